@@ -1,0 +1,5 @@
+//! ArUco markers: dictionaries, identification and printable marker images.
+
+mod error;
+
+pub use error::DictionaryError;

@@ -1,0 +1,50 @@
+//! Command-line front end: parses arguments (clap derive) and hands each subcommand its
+//! validated arguments. Exit codes: 0 success, 1 some inputs failed (the others were still
+//! processed), 2 the command could not run at all (bad arguments, unreadable calibration).
+
+#[cfg(feature = "camera")]
+mod cameras;
+mod common;
+mod marker;
+mod undistort;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Overhead-camera localization: calibrate, undistort, detect ArUco markers, track robots.
+#[derive(Debug, Parser)]
+#[command(name = "overcam", version, about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Undistort images with a calibration file.
+    Undistort(undistort::Args),
+    /// Draw a marker to print: PNG identical to OpenCV's generateImageMarker, or SVG to scale.
+    Marker(marker::Args),
+    /// List the webcams nokhwa can open (feature `camera`).
+    #[cfg(feature = "camera")]
+    Cameras(cameras::Args),
+}
+
+/// Parses the command line, runs the subcommand and turns its result into an exit code.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Undistort(args) => undistort::run(args),
+        Command::Marker(args) => marker::run(args),
+        #[cfg(feature = "camera")]
+        Command::Cameras(args) => cameras::run(args),
+    };
+    match result {
+        Ok(code) => code,
+        Err(err) if common::is_broken_pipe(&err) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("overcam: {err:#}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,20 @@
+//! The crate-wide error: one variant per area, each wrapping that area's own error enum.
+
+use thiserror::Error;
+
+/// Any error overcam's library returns.
+#[derive(Debug, Error)]
+pub enum Error {
+    /// A camera model or undistortion problem.
+    #[error(transparent)]
+    Camera(#[from] crate::camera::CameraError),
+    /// A calibration file could not be read or written.
+    #[error(transparent)]
+    CalibFile(#[from] crate::camera::CalibFileError),
+    /// A marker dictionary problem.
+    #[error(transparent)]
+    Dictionary(#[from] crate::aruco::DictionaryError),
+    /// A rotation or pose problem.
+    #[error(transparent)]
+    Pose(#[from] crate::pose::PoseError),
+}

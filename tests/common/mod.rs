@@ -1,0 +1,57 @@
+//! Shared helpers for the integration tests: where the shared photographs and the OpenCV
+//! fixtures live, and the rule that under `CI=true` a missing one is a failure, never a skip.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+/// True when running under CI (`CI=true`), where nothing may be skipped.
+pub fn in_ci() -> bool {
+    std::env::var("CI").map(|v| v == "true").unwrap_or(false)
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The shared photographs (`OVERCAM_DATA`, default `../shared/data`). `None` means skip the
+/// test; under CI a missing folder panics.
+pub fn data_dir() -> Option<PathBuf> {
+    let dir = std::env::var_os("OVERCAM_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("../shared/data"));
+    if dir.join("README.md").is_file() {
+        return Some(dir);
+    }
+    missing(&format!("shared data folder {}", dir.display()))
+}
+
+/// The folder that `tests/opencv/crosscheck.py` wrote for one area (`OVERCAM_OPENCV`, default
+/// `target/opencv`), e.g. `opencv_dir("camera")`. `None` means skip; under CI, panics.
+pub fn opencv_dir(area: &str) -> Option<PathBuf> {
+    let base = std::env::var_os("OVERCAM_OPENCV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("target/opencv"));
+    let dir = base.join(area);
+    if dir.join("done").is_file() {
+        return Some(dir);
+    }
+    missing(&format!(
+        "OpenCV fixtures {} (run `bash tests/run.sh`, which generates them)",
+        dir.display()
+    ))
+}
+
+fn missing(what: &str) -> Option<PathBuf> {
+    if in_ci() {
+        panic!("CI=true and the {what} is missing: a cross-check may not be skipped in CI");
+    }
+    eprintln!("SKIPPED (not in CI): the {what} is missing");
+    None
+}
+
+/// Reads a JSON fixture file.
+pub fn read_json(path: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("cannot read fixture {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("bad JSON in {}: {e}", path.display()))
+}

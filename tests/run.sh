@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# The whole test suite, exactly as CI runs it (.ci/run calls this script).
+#
+# 1. creates .venv with the pinned OpenCV (tests/opencv/requirements.txt), if it is not there;
+# 2. runs tests/opencv/crosscheck.py, which writes OpenCV's answers to target/opencv/;
+# 3. checks formatting and clippy, then runs every Rust test.
+# With libclang available (CI installs it) the webcam feature `camera` is built and tested too.
+# OVERCAM_DATA points at the shared photographs (default ../shared/data).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+export OVERCAM_DATA="${OVERCAM_DATA:-$(pwd)/../shared/data}"
+if [ ! -f "$OVERCAM_DATA/README.md" ]; then
+  echo "tests/run.sh: shared data not found at $OVERCAM_DATA (set OVERCAM_DATA)" >&2
+  exit 1
+fi
+
+PY=.venv/bin/python
+if [ ! -x "$PY" ] || ! "$PY" -m pip install -q --disable-pip-version-check -r tests/opencv/requirements.txt; then
+  rm -rf .venv
+  python3 -m venv .venv
+  "$PY" -m pip install -q --disable-pip-version-check -r tests/opencv/requirements.txt
+fi
+echo "== OpenCV fixtures ($("$PY" -c 'import cv2; print(cv2.__version__)'))"
+"$PY" tests/opencv/crosscheck.py --data "$OVERCAM_DATA" --out target/opencv
+
+FEATURES=()
+if [ "${CI:-}" = "true" ] && ! ldconfig -p 2>/dev/null | grep -q libclang; then
+  echo "== installing libclang-dev for the camera feature"
+  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libclang-dev) >/dev/null
+fi
+if ldconfig -p 2>/dev/null | grep -q libclang; then
+  FEATURES=(--all-features)
+else
+  echo "== libclang not found: the camera feature is not built (CI builds it)"
+fi
+
+echo "== cargo fmt / clippy"
+cargo fmt --all -- --check
+cargo clippy --all-targets "${FEATURES[@]}" -- -D warnings
+echo "== cargo test ${FEATURES[*]}"
+cargo test "${FEATURES[@]}"
