@@ -24,12 +24,13 @@ fi
 echo "== OpenCV fixtures ($("$PY" -c 'import cv2; print(cv2.__version__)'))"
 "$PY" tests/opencv/crosscheck.py --data "$OVERCAM_DATA" --out target/opencv
 
+have_libclang() { dpkg -s libclang-dev >/dev/null 2>&1 || ldconfig -p 2>/dev/null | grep -q 'libclang[-0-9.]*\.so '; }
 FEATURES=()
-if [ "${CI:-}" = "true" ] && ! ldconfig -p 2>/dev/null | grep -q libclang; then
+if [ "${CI:-}" = "true" ] && ! have_libclang; then
   echo "== installing libclang-dev for the camera feature"
   (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libclang-dev) >/dev/null
 fi
-if ldconfig -p 2>/dev/null | grep -q libclang; then
+if have_libclang; then
   FEATURES=(--all-features)
 else
   echo "== libclang not found: the camera feature is not built (CI builds it)"
@@ -38,5 +39,9 @@ fi
 echo "== cargo fmt / clippy"
 cargo fmt --all -- --check
 cargo clippy --all-targets "${FEATURES[@]}" -- -D warnings
+if [ ${#FEATURES[@]} -gt 0 ]; then
+  echo "== the default build (no features) must build on its own too"
+  cargo clippy --all-targets -- -D warnings
+fi
 echo "== cargo test ${FEATURES[*]}"
 cargo test "${FEATURES[@]}"
