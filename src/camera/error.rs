@@ -44,6 +44,29 @@ pub enum CameraError {
         /// The size given.
         actual: ImageSize,
     },
+    /// A numeric parameter outside its allowed range.
+    #[error("{name} = {value} must be {requirement}")]
+    BadParameter {
+        /// Which parameter.
+        name: &'static str,
+        /// The value given.
+        value: f64,
+        /// What it must be.
+        requirement: &'static str,
+    },
+    /// The distortion folds the image border so badly that no valid new camera matrix
+    /// exists (OpenCV would return a non-positive or non-finite focal length).
+    #[error("no valid new camera matrix: fx = {fx}, fy = {fy}, cx = {cx}, cy = {cy} (pixels); the distortion model is not invertible near the image border")]
+    DegenerateNewCamera {
+        /// Focal length x that came out (pixels).
+        fx: f64,
+        /// Focal length y (pixels).
+        fy: f64,
+        /// Principal point x (pixels).
+        cx: f64,
+        /// Principal point y (pixels).
+        cy: f64,
+    },
     /// A matrix that must be inverted is singular.
     #[error("{what} is singular and cannot be inverted")]
     Singular {

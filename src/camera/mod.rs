@@ -6,6 +6,13 @@
 
 mod error;
 mod model;
+mod optimal;
+mod undistort_points;
 
 pub use error::{CalibFileError, CameraError};
 pub use model::{CameraModel, Distortion, ImageSize, Intrinsics};
+pub use optimal::{optimal_new_camera_matrix, PixelRect};
+pub use undistort_points::{
+    undistort_point, undistort_points, undistort_points_to, OutputFrame, UndistortMode,
+    UndistortedPoint, OPENCV_ITERATIONS, PARITY_CONVERGED_PX,
+};
