@@ -3,8 +3,10 @@
 //!
 //! OpenCV's method, reproduced step for step:
 //! 1. Sample a 9x9 grid over the pixel centres `0..=W-1` × `0..=H-1` (step `(W-1)/8`), keep
-//!    only the 28 border points that are not image corners, and undistort them with
-//!    `undistortPoints`' default five iterations ([`UndistortMode::OpenCvParity`]).
+//!    only its 32 border points (corners included), and undistort them with
+//!    `undistortPoints`' default five iterations ([`UndistortMode::OpenCvParity`]). This is
+//!    what OpenCV 4.14 does, checked bit for bit against it; the newest 4.x/5.x source also
+//!    drops the 4 corners (28 points), and releases before about 4.6 used all 81 points.
 //! 2. The *inner* rectangle spans from the largest left-column x to the smallest right-column
 //!    x (and likewise for the top row / bottom row y); the *outer* one is their bounding box.
 //! 3. Without centring: the matrices that map the inner and the outer rectangle onto
@@ -210,13 +212,11 @@ fn undistort_rectangles(
     const N: u32 = 9;
     let step_x = f64::from(image_size.width - 1) / f64::from(N - 1);
     let step_y = f64::from(image_size.height - 1) / f64::from(N - 1);
-    let mut grid = Vec::with_capacity(4 * (N as usize - 2));
+    let mut grid = Vec::with_capacity(4 * (N as usize - 1));
     let mut pts = Vec::with_capacity(grid.capacity());
     for y in 0..N {
         for x in 0..N {
-            let border = x == 0 || x == N - 1 || y == 0 || y == N - 1;
-            let corner = (x == 0 || x == N - 1) && (y == 0 || y == N - 1);
-            if border && !corner {
+            if x == 0 || x == N - 1 || y == 0 || y == N - 1 {
                 grid.push((x, y));
                 pts.push(Vector2::new(f64::from(x) * step_x, f64::from(y) * step_y));
             }
