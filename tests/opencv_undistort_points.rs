@@ -323,7 +323,7 @@ fn accurate_mode_beats_opencv_against_ground_truth() {
 #[test]
 fn accurate_residuals_on_random_pixels() {
     let Some(fx) = fixture() else { return };
-    let (mut converged, mut total) = (0usize, 0usize);
+    let (mut converged, mut total, mut folded) = (0usize, 0usize, 0usize);
     let mut worst_converged = 0.0f64;
     for case in &fx.cases {
         let model = fx.model(case);
@@ -334,11 +334,15 @@ fn accurate_residuals_on_random_pixels() {
             if u.converged {
                 converged += 1;
                 worst_converged = worst_converged.max(u.residual_px);
+            } else if u.residual_px <= 1e-9 {
+                folded += 1;
             }
         }
     }
     println!(
         "accurate mode on random image pixels (corners included): {converged}/{total} converged, \
-         max residual of converged {worst_converged:e} px; the rest lie where the model folds"
+         max residual of converged {worst_converged:e} px; of the rest, {folded} reproject \
+         exactly but on the folded branch (Jacobian determinant <= 0); the others lie beyond the \
+         fold of the radial polynomial, with no preimage on the branch through the centre"
     );
 }

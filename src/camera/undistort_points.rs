@@ -159,15 +159,8 @@ pub fn undistort_points_to(
     frame: &OutputFrame,
 ) -> Result<Vec<UndistortedPoint>, CameraError> {
     mode.validate()?;
-    if let Some((i, p)) = pixels
-        .iter()
-        .enumerate()
-        .find(|(_, p)| !(p.x.is_finite() && p.y.is_finite()))
-    {
-        return Err(CameraError::NotFinite {
-            name: format!("pixel {i}"),
-            value: if p.x.is_finite() { p.y } else { p.x },
-        });
+    for (i, &p) in pixels.iter().enumerate() {
+        check_pixel(i, p)?;
     }
     for (name, m) in [
         ("rectification R", frame.rectification),
@@ -195,9 +188,19 @@ pub fn undistort_point(
     pixel: Vector2<f64>,
     mode: UndistortMode,
 ) -> Result<UndistortedPoint, CameraError> {
-    let v = undistort_points(model, std::slice::from_ref(&pixel), mode)?;
-    v.into_iter().next().ok_or(CameraError::Singular {
-        what: "an empty undistortion result",
+    mode.validate()?;
+    check_pixel(0, pixel)?;
+    Ok(Solver::new(model, mode, &OutputFrame::normalized()).point(pixel))
+}
+
+/// Rejects a non-finite input pixel, naming its index.
+fn check_pixel(index: usize, p: Vector2<f64>) -> Result<(), CameraError> {
+    if p.x.is_finite() && p.y.is_finite() {
+        return Ok(());
+    }
+    Err(CameraError::NotFinite {
+        name: format!("pixel {index}"),
+        value: if p.x.is_finite() { p.y } else { p.x },
     })
 }
 
@@ -349,7 +352,7 @@ impl<'a> Solver<'a> {
         let Some(mut ev) = self.eval(p) else {
             return (d, false);
         };
-        let mut res = self.residual_px(p, pixel);
+        let mut res = self.eval_residual_px(&ev, pixel);
         if !res.is_finite() {
             return (p, false);
         }
@@ -365,7 +368,7 @@ impl<'a> Solver<'a> {
             for _ in 0..40 {
                 let cand = p + step * scale;
                 if let Some(cev) = self.eval(cand) {
-                    let cres = self.residual_px(cand, pixel);
+                    let cres = self.eval_residual_px(&cev, pixel);
                     if cres.is_finite() && cres < res {
                         p = cand;
                         ev = cev;
@@ -383,6 +386,20 @@ impl<'a> Solver<'a> {
         let det =
             ev.jacobian[(0, 0)] * ev.jacobian[(1, 1)] - ev.jacobian[(0, 1)] * ev.jacobian[(1, 0)];
         (p, det > 0.0)
+    }
+
+    /// Reprojection residual (pixels) from an evaluation: tilt and K applied to its distorted
+    /// point, so the model is not evaluated twice per Newton step.
+    fn eval_residual_px(&self, ev: &Eval, pixel: Vector2<f64>) -> f64 {
+        let d = match self.model.distortion.tilt() {
+            None => ev.distorted,
+            Some((m, _)) => {
+                let v = m * nalgebra::Vector3::new(ev.distorted.x, ev.distorted.y, 1.0);
+                let inv_z = if v.z != 0.0 { 1.0 / v.z } else { 1.0 };
+                Vector2::new(v.x * inv_z, v.y * inv_z)
+            }
+        };
+        (self.model.intrinsics.pixel_from_normalized(d) - pixel).norm()
     }
 
     /// Radial, tangential and thin-prism distortion (no tilt) of a normalized point and its
@@ -543,7 +560,7 @@ mod tests {
         let m = camera(&[0.0, 0.0, 0.0, 0.0, 0.0, -2.0, 0.0, 0.0]);
         let px = m
             .intrinsics
-            .pixel_from_normalized(Vector2::new(0.7071, 0.0));
+            .pixel_from_normalized(Vector2::new(std::f64::consts::FRAC_1_SQRT_2, 0.0));
         for mode in [UndistortMode::OpenCvParity, UndistortMode::accurate()] {
             let u = undistort_point(&m, px, mode).unwrap();
             assert!(
