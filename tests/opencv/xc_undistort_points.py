@@ -137,7 +137,7 @@ def distort(d, p):
     xd = x * rad + 2 * c[2] * x * y + c[3] * (r2 + 2 * x * x) + c[8] * r2 + c[9] * r4
     yd = y * rad + c[2] * (r2 + 2 * y * y) + 2 * c[3] * x * y + c[10] * r2 + c[11] * r4
     m = tilt(c[12], c[13])
-    v = np.stack([xd, yd, np.ones_like(xd)]) .T @ m.T
+    v = np.stack([xd, yd, np.ones_like(xd)]).T @ m.T
     return v[:, :2] / v[:, 2:3]
 
 
