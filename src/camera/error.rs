@@ -50,6 +50,23 @@ pub enum CameraError {
         /// Which matrix.
         what: &'static str,
     },
+    /// An object point lies on or behind the camera's image plane (depth z ≤ 0 in the camera
+    /// frame), where the pinhole projection divides by zero or mirrors the point (OpenCV's
+    /// `projectPoints` divides anyway).
+    #[error("object point {index} is at depth {depth} m in the camera frame; only points in front of the camera (depth > 0) can be projected")]
+    PointBehindCamera {
+        /// Index of the point in the input.
+        index: usize,
+        /// Its z coordinate in the camera frame (metres).
+        depth: f64,
+    },
+    /// An object point projects to a non-finite pixel: a non-finite coordinate, a depth so
+    /// small that the division overflows, or a rational-model denominator of zero.
+    #[error("object point {index} projects to a non-finite pixel (non-finite coordinates, overflow at tiny depth, or a zero distortion denominator)")]
+    ProjectionNotFinite {
+        /// Index of the point in the input.
+        index: usize,
+    },
 }
 
 use super::ImageSize;

@@ -6,6 +6,12 @@
 
 mod error;
 mod model;
+mod project;
 
 pub use error::{CalibFileError, CameraError};
 pub use model::{CameraModel, Distortion, ImageSize, Intrinsics};
+pub use project::{
+    project_points, project_points_into, project_points_with_jacobian,
+    project_points_with_jacobian_into, PointJacobian, ProjectionJacobian, Projector,
+    JACOBIAN_DISTORTION, JACOBIAN_FOCAL, JACOBIAN_PRINCIPAL, JACOBIAN_RVEC, JACOBIAN_TVEC,
+};
