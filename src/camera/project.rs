@@ -233,7 +233,7 @@ impl Projector {
         let cam_x = r[(0, 0)] * px + r[(0, 1)] * py + r[(0, 2)] * pz + t.x;
         let cam_y = r[(1, 0)] * px + r[(1, 1)] * py + r[(1, 2)] * pz + t.y;
         let cam_z = r[(2, 0)] * px + r[(2, 1)] * py + r[(2, 2)] * pz + t.z;
-        if !(cam_z > 0.0) {
+        if cam_z.is_nan() || cam_z <= 0.0 {
             if !point.iter().all(|v| v.is_finite()) {
                 return Err(CameraError::ProjectionNotFinite { index });
             }

@@ -182,7 +182,7 @@ pub fn rodrigues_from_rotation(r: &Matrix3<f64>) -> Result<Vector3<f64>, PoseErr
         }
     }
     let determinant = r.determinant();
-    if !(determinant > 0.0) {
+    if determinant.is_nan() || determinant <= 0.0 {
         return Err(PoseError::NotARotation { determinant });
     }
     let orthonormality = (r.transpose() * r - Matrix3::identity()).amax();
@@ -201,7 +201,7 @@ pub fn rodrigues_from_rotation(r: &Matrix3<f64>) -> Result<Vector3<f64>, PoseErr
     };
     let projected = u * v_t;
     let det = projected.determinant();
-    if !(det > 0.0) {
+    if det.is_nan() || det <= 0.0 {
         return Err(PoseError::NotARotation { determinant });
     }
     Ok(rodrigues_from_orthonormal(&projected))
@@ -233,7 +233,7 @@ pub(crate) fn rodrigues_from_orthonormal(r: &Matrix3<f64>) -> Vector3<f64> {
         .unwrap_or(0);
     let column = sym.column(j).into_owned();
     let norm = column.norm();
-    if !(norm > 0.0) {
+    if norm.is_nan() || norm <= 0.0 {
         return Vector3::zeros();
     }
     let mut axis = column / norm;
