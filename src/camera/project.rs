@@ -202,9 +202,17 @@ impl Projector {
                 d_tau_y,
             }
         });
+        let rotation = rotation_from_rodrigues(rvec);
+        if !rotation.iter().all(|v| v.is_finite()) {
+            // Only an rvec whose norm overflows (> ~1e154) gets here.
+            return Err(CameraError::NotFinite {
+                name: "rvec".to_string(),
+                value: rvec.norm(),
+            });
+        }
         let i = &model.intrinsics;
         Ok(Self {
-            rotation: rotation_from_rodrigues(rvec),
+            rotation,
             d_rotation: rodrigues_derivatives(rvec),
             translation: *tvec,
             fx: i.fx,
@@ -233,10 +241,10 @@ impl Projector {
         let cam_x = r[(0, 0)] * px + r[(0, 1)] * py + r[(0, 2)] * pz + t.x;
         let cam_y = r[(1, 0)] * px + r[(1, 1)] * py + r[(1, 2)] * pz + t.y;
         let cam_z = r[(2, 0)] * px + r[(2, 1)] * py + r[(2, 2)] * pz + t.z;
-        if cam_z.is_nan() || cam_z <= 0.0 {
-            if !point.iter().all(|v| v.is_finite()) {
-                return Err(CameraError::ProjectionNotFinite { index });
-            }
+        if !cam_z.is_finite() || !point.iter().all(|v| v.is_finite()) {
+            return Err(CameraError::ProjectionNotFinite { index });
+        }
+        if cam_z <= 0.0 {
             return Err(CameraError::PointBehindCamera {
                 index,
                 depth: cam_z,
@@ -416,6 +424,18 @@ impl Projector {
 
 /// Projects object points (metres) to pixels with the pose rvec/tvec (object → camera):
 /// OpenCV's `projectPoints` without Jacobian. See the module doc for the conventions.
+///
+/// ```
+/// use nalgebra::Vector3;
+/// use overcam::camera::{project_points, CameraModel, Distortion, Intrinsics};
+///
+/// let k = Intrinsics::new(800.0, 800.0, 320.0, 240.0, 0.0)?;
+/// let model = CameraModel::new(k, Distortion::from_coeffs(&[-0.2, 0.05, 0.0, 0.0])?)?;
+/// let (rvec, tvec) = (Vector3::zeros(), Vector3::new(0.0, 0.0, 2.0));
+/// let pixels = project_points(&model, &rvec, &tvec, &[Vector3::zeros()])?;
+/// assert_eq!((pixels[0].x, pixels[0].y), (320.0, 240.0));
+/// # Ok::<(), overcam::Error>(())
+/// ```
 ///
 /// # Errors
 /// As [`Projector::new`] and [`Projector::project`] (naming the first failing point).

@@ -15,6 +15,22 @@ use std::ops::Mul;
 /// A rigid transform `X_to = R·X_from + t` (see the module doc for the `T_to_from` naming).
 ///
 /// The rotation and translation are finite by construction.
+///
+/// ```
+/// use nalgebra::Vector3;
+/// use overcam::pose::Se3;
+///
+/// // A marker 1.5 m in front of the camera, turned a quarter turn about the optical axis.
+/// let t_cam_marker = Se3::from_rvec_tvec(
+///     &Vector3::new(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+///     &Vector3::new(0.0, 0.0, 1.5),
+/// )?;
+/// let corner_cam = t_cam_marker.apply(&Vector3::new(0.05, 0.0, 0.0));
+/// assert!((corner_cam - Vector3::new(0.0, 0.05, 1.5)).norm() < 1e-15);
+/// let t_marker_cam = t_cam_marker.inverse();
+/// assert!((t_marker_cam.apply(&corner_cam) - Vector3::new(0.05, 0.0, 0.0)).norm() < 1e-15);
+/// # Ok::<(), overcam::Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Se3 {
     rotation: Rotation3<f64>,
