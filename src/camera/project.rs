@@ -689,6 +689,53 @@ mod tests {
         check_against_central_differences(&FULL, 0.0, Vector3::new(2.9, 0.3, -0.4))
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        #[test]
+        fn point_jacobian_matches_central_differences(
+            r in proptest::array::uniform3(-2.0..2.0f64),
+            p in proptest::array::uniform3(-0.3..0.3f64),
+            k in proptest::array::uniform14(-0.05..0.05f64),
+        ) {
+            let intr = Intrinsics::new(900.0, 880.0, 640.0, 360.0, 0.0)
+                .map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+            let eval = |k: &[f64; 14], rvec: &Vector3<f64>| -> Option<Vector2<f64>> {
+                let model = CameraModel::new(intr, Distortion::from_coeffs(k).ok()?).ok()?;
+                let tvec = Vector3::new(0.0, 0.0, 1.0);
+                Projector::new(&model, rvec, &tvec).ok()?.project(0, &Vector3::from(p)).ok()
+            };
+            let rvec = Vector3::from(r);
+            let model = CameraModel::new(intr, Distortion::from_coeffs(&k)
+                .map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?)
+                .map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+            let mut jac = PointJacobian::default();
+            let proj = Projector::new(&model, &rvec, &Vector3::new(0.0, 0.0, 1.0))
+                .map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+            proptest::prop_assume!(proj.project_with_jacobian(0, &Vector3::from(p), &mut jac).is_ok());
+            let h = 1e-6;
+            for c in 0..14 {
+                let (mut plus, mut minus) = (k, k);
+                plus[c] += h;
+                minus[c] -= h;
+                if let (Some(a), Some(b)) = (eval(&plus, &rvec), eval(&minus, &rvec)) {
+                    let fd = (a - b) / (2.0 * h);
+                    let got = jac.distortion.column(c).into_owned();
+                    proptest::prop_assert!((got - fd).amax() < 1e-5 * (1.0 + fd.amax()), "coefficient {}: {} vs {}", c, got, fd);
+                }
+            }
+            for i in 0..3 {
+                let (mut plus, mut minus) = (rvec, rvec);
+                plus[i] += h;
+                minus[i] -= h;
+                if let (Some(a), Some(b)) = (eval(&k, &plus), eval(&k, &minus)) {
+                    let fd = (a - b) / (2.0 * h);
+                    let got = jac.rvec.column(i).into_owned();
+                    proptest::prop_assert!((got - fd).amax() < 1e-5 * (1.0 + fd.amax()), "rvec {}: {} vs {}", i, got, fd);
+                }
+            }
+        }
+    }
+
     #[test]
     fn point_jacobian_has_tilt_derivatives_at_zero_tilt() -> Result<(), CameraError> {
         // A 12-coefficient model has τ = 0, yet ∂/∂τ exists (OpenCV's default dM/dτ).

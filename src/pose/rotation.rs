@@ -526,7 +526,10 @@ mod tests {
         #[test]
         fn euler_round_trip(roll in -3.1..3.1f64, pitch in -1.5..1.5f64, yaw in -3.1..3.1f64) {
             let e = EulerAngles { roll, pitch, yaw };
-            let back = euler_from_rotation(&rotation_from_euler(&e));
+            let r = rotation_from_euler(&e);
+            let back = euler_from_rotation(&r);
+            // The original system's formulas, which the stable roll equals away from lock.
+            prop_assert!((back.roll - r[(2, 1)].atan2(r[(2, 2)])).abs() < 1e-12);
             prop_assert!((back.roll - roll).abs() < 1e-12);
             prop_assert!((back.pitch - pitch).abs() < 1e-12);
             prop_assert!((back.yaw - yaw).abs() < 1e-12);
