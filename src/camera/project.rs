@@ -15,7 +15,10 @@
 //!   pixels. A non-finite result is [`CameraError::ProjectionNotFinite`]; no NaN or ∞ is ever
 //!   returned. A calibration's Levenberg–Marquardt should treat either as a rejected step.
 //! - The rotation part of the Jacobian uses the accurate ∂R/∂r of
-//!   [`pose`](crate::pose) (OpenCV's loses ~1e-8 near θ = 0).
+//!   [`pose`](crate::pose) (OpenCV's is off by up to 4e-9 near θ ≈ 1e-8).
+//! - With no distortion coefficients OpenCV's Python binding still returns five (zero-)
+//!   coefficient columns (15 in all); here the Jacobian has the model's 10 columns, and
+//!   [`PointJacobian::distortion`] has the derivatives for every coefficient.
 //!
 //! # Jacobian layout
 //! [`ProjectionJacobian`] has OpenCV's shape: 2 rows per point (u then v) and the columns

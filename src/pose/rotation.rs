@@ -7,7 +7,7 @@
 //!
 //! The 3×9 Jacobian (row i = ∂R/∂rᵢ flattened row-major, OpenCV's layout for a vector input)
 //! is **not** OpenCV's formula: OpenCV divides 1 − cos θ by θ, which cancels to 0 for
-//! θ ≲ 1e-8 and leaves an error of up to ~1e-8 in the Jacobian near the identity. Here
+//! θ ≲ 1e-8 and leaves an error of up to ~4e-9 (measured) in the Jacobian near the identity. Here
 //! R = I + α[r]× + β[r]×² with α = sin θ/θ, β = (1 − cos θ)/θ² (as 2 sin²(θ/2)/θ²) and their
 //! θ-derivatives, switching to Taylor series below [`SERIES_THETA`], so every entry is accurate
 //! to ~1e-16 absolute at any θ (pinned against a 100-digit reference in the cross-check).
