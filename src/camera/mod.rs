@@ -2,16 +2,22 @@
 //! calibration files.
 //!
 //! Every operation here has an OpenCV function of the same purpose and is cross-checked against
-//! it in `tests/opencv_camera.rs`.
+//! it in `tests/opencv_*.rs`.
 
 mod error;
 mod model;
 mod optimal;
+mod project;
 mod undistort_points;
 
 pub use error::{CalibFileError, CameraError};
 pub use model::{CameraModel, Distortion, ImageSize, Intrinsics};
 pub use optimal::{optimal_new_camera_matrix, PixelRect};
+pub use project::{
+    project_points, project_points_into, project_points_with_jacobian,
+    project_points_with_jacobian_into, PointJacobian, ProjectionJacobian, Projector,
+    JACOBIAN_DISTORTION, JACOBIAN_FOCAL, JACOBIAN_PRINCIPAL, JACOBIAN_RVEC, JACOBIAN_TVEC,
+};
 pub use undistort_points::{
     undistort_point, undistort_points, undistort_points_to, OutputFrame, UndistortMode,
     UndistortedPoint, OPENCV_ITERATIONS, PARITY_CONVERGED_PX,
