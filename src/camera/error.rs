@@ -81,4 +81,184 @@ pub enum CalibFileError {
         /// What is wrong with the camera.
         source: CameraError,
     },
+    /// One field's values do not make a valid camera (focal length, distortion count, size).
+    #[error("{path}: `{field}`: {source}")]
+    InvalidField {
+        /// The file.
+        path: PathBuf,
+        /// The field, e.g. `camera_matrix`.
+        field: String,
+        /// What is wrong with the camera.
+        source: CameraError,
+    },
+    /// A field the format requires is absent.
+    #[error("{path}: missing field `{field}`{}", misspelt(.field, .similar))]
+    MissingField {
+        /// The file.
+        path: PathBuf,
+        /// The field required, e.g. `camera_matrix` or `camera_matrix.rows`.
+        field: String,
+        /// A field present in the file whose name is close (a probable misspelling).
+        similar: Option<String>,
+    },
+    /// A field our own JSON schema does not define (probably misspelt).
+    #[error("{path}: unknown field `{field}` in an overcam JSON calibration{}", did_you_mean(.similar))]
+    UnknownField {
+        /// The file.
+        path: PathBuf,
+        /// The field found.
+        field: String,
+        /// The schema field whose name is close.
+        similar: Option<String>,
+    },
+    /// A field holds the wrong kind of value (a string where a number belongs, ...).
+    #[error("{path}: `{field}` must be {expected}, found {found}")]
+    WrongType {
+        /// The file.
+        path: PathBuf,
+        /// The field.
+        field: String,
+        /// What the format requires there.
+        expected: String,
+        /// What the file has.
+        found: String,
+    },
+    /// A number is NaN or infinite (`.Nan`, `.Inf`, or too large for f64).
+    #[error("{path}: `{field}` is {text}, not a finite number")]
+    NotFinite {
+        /// The file.
+        path: PathBuf,
+        /// The field and index, e.g. `camera_matrix.data[4]`.
+        field: String,
+        /// The value as written.
+        text: String,
+    },
+    /// A matrix whose rows x cols is not what the field needs.
+    #[error("{path}: `{field}` is {rows}x{cols}; {expected}")]
+    BadShape {
+        /// The file.
+        path: PathBuf,
+        /// The field.
+        field: String,
+        /// Rows declared.
+        rows: u64,
+        /// Columns declared.
+        cols: u64,
+        /// The shape required.
+        expected: String,
+    },
+    /// A matrix whose data length disagrees with its declared rows x cols.
+    #[error("{path}: `{field}` declares rows x cols = {rows}x{cols} = {expected} values but its data has {len}")]
+    DataLength {
+        /// The file.
+        path: PathBuf,
+        /// The field.
+        field: String,
+        /// Rows declared.
+        rows: u64,
+        /// Columns declared.
+        cols: u64,
+        /// rows x cols x channels.
+        expected: u64,
+        /// Values found in `data`.
+        len: usize,
+    },
+    /// A camera matrix entry that must be 0 or 1 in a pinhole camera matrix is not.
+    #[error("{path}: camera_matrix[{row}][{col}] = {value}, but a pinhole camera matrix [[fx s cx] [0 fy cy] [0 0 1]] has {expected} there")]
+    NotPinhole {
+        /// The file.
+        path: PathBuf,
+        /// Row index (0-based).
+        row: usize,
+        /// Column index (0-based).
+        col: usize,
+        /// The value found.
+        value: f64,
+        /// The value required (0 or 1).
+        expected: f64,
+    },
+    /// A ROS `distortion_model` overcam cannot use, or one whose coefficient count is wrong.
+    #[error("{path}: distortion_model `{model}`: {reason}")]
+    DistortionModel {
+        /// The file.
+        path: PathBuf,
+        /// The model named in the file.
+        model: String,
+        /// Why it cannot be used.
+        reason: String,
+    },
+    /// The JSON `schema_version` is not one this build reads.
+    #[error("{path}: schema_version {found} is not supported; this overcam reads schema_version {supported}")]
+    SchemaVersion {
+        /// The file.
+        path: PathBuf,
+        /// The version found.
+        found: String,
+        /// The version this build reads and writes.
+        supported: u32,
+    },
+    /// The file parses but is not a camera calibration in any known format.
+    #[error("{path}: not a camera calibration: {reason}")]
+    NotCalibration {
+        /// The file.
+        path: PathBuf,
+        /// What was found instead.
+        reason: String,
+    },
+    /// The file is empty or only whitespace.
+    #[error("{path}: the file is empty")]
+    Empty {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The file is not UTF-8 text.
+    #[error("{path}: not UTF-8 text (invalid byte at offset {offset}); calibration files are UTF-8 YAML or JSON")]
+    NotUtf8 {
+        /// The file.
+        path: PathBuf,
+        /// Byte offset of the first invalid byte.
+        offset: usize,
+    },
+    /// The file holds binary data (a NUL or other control byte).
+    #[error("{path}: binary data (control byte 0x{byte:02x} at offset {offset}), not a YAML or JSON calibration")]
+    Binary {
+        /// The file.
+        path: PathBuf,
+        /// The control byte found.
+        byte: u8,
+        /// Its byte offset.
+        offset: usize,
+    },
+    /// The path names a directory.
+    #[error("{path}: is a directory, not a calibration file")]
+    IsDirectory {
+        /// The path.
+        path: PathBuf,
+    },
+    /// The file is too large to be a calibration.
+    #[error("{path}: {size} bytes is more than the {limit}-byte limit for a calibration file")]
+    TooLarge {
+        /// The file.
+        path: PathBuf,
+        /// Its size in bytes.
+        size: u64,
+        /// The limit in bytes.
+        limit: u64,
+    },
+}
+
+/// The tail of a missing-field message when the file has a near miss.
+fn misspelt(field: &str, similar: &Option<String>) -> String {
+    match similar {
+        Some(s) => format!(" (the file has `{s}`: did you mean `{field}`?)"),
+        None => String::new(),
+    }
+}
+
+/// The tail of an unknown-field message when the schema has a near miss.
+fn did_you_mean(similar: &Option<String>) -> String {
+    match similar {
+        Some(s) => format!(" (did you mean `{s}`?)"),
+        None => String::new(),
+    }
 }

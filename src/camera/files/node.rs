@@ -1,0 +1,301 @@
+//! A format-neutral tree of a parsed YAML or JSON document, and the checked accessors every
+//! format reader uses so that each error names the file, the field and the problem.
+//!
+//! Both YAML and JSON are parsed with serde-saphyr (JSON is YAML 1.2 flow syntax), because its
+//! float parsing is Rust's correctly rounded `str::parse::<f64>`: serde_json without its
+//! `float_roundtrip` feature may be one ulp off, which would break bit-exact round trips.
+
+use super::super::CalibFileError;
+use serde::de::{Deserialize, Deserializer, MapAccess, SeqAccess, Visitor};
+use std::fmt;
+use std::path::Path;
+
+/// One node of a parsed document. Maps keep the file's key order.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Node {
+    Null,
+    Bool(bool),
+    Int(i128),
+    Float(f64),
+    Str(String),
+    Seq(Vec<Node>),
+    Map(Vec<(String, Node)>),
+}
+
+impl Node {
+    /// A short description for "found ..." messages.
+    pub(crate) fn describe(&self) -> String {
+        match self {
+            Node::Null => "nothing (null)".to_string(),
+            Node::Bool(b) => format!("the boolean {b}"),
+            Node::Int(i) => format!("the integer {i}"),
+            Node::Float(f) => format!("the number {f}"),
+            Node::Str(s) => {
+                let short: String = s.chars().take(40).collect();
+                let more = if short.len() < s.len() { "..." } else { "" };
+                format!("the string \"{short}{more}\"")
+            }
+            Node::Seq(v) => format!("a list of {} items", v.len()),
+            Node::Map(m) => format!("a map of {} fields", m.len()),
+        }
+    }
+
+    /// The value under `key` when this is a map.
+    pub(crate) fn get(&self, key: &str) -> Option<&Node> {
+        match self {
+            Node::Map(m) => m.iter().find(|(k, _)| k == key).map(|(_, v)| v),
+            _ => None,
+        }
+    }
+
+    /// The keys of a map (empty otherwise).
+    pub(crate) fn keys(&self) -> Vec<&str> {
+        match self {
+            Node::Map(m) => m.iter().map(|(k, _)| k.as_str()).collect(),
+            _ => Vec::new(),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Node {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(NodeVisitor)
+    }
+}
+
+struct NodeVisitor;
+
+impl<'de> Visitor<'de> for NodeVisitor {
+    type Value = Node;
+
+    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("any YAML or JSON value")
+    }
+    fn visit_bool<E>(self, v: bool) -> Result<Node, E> {
+        Ok(Node::Bool(v))
+    }
+    fn visit_i64<E>(self, v: i64) -> Result<Node, E> {
+        Ok(Node::Int(v.into()))
+    }
+    fn visit_u64<E>(self, v: u64) -> Result<Node, E> {
+        Ok(Node::Int(v.into()))
+    }
+    fn visit_i128<E>(self, v: i128) -> Result<Node, E> {
+        Ok(Node::Int(v))
+    }
+    fn visit_u128<E>(self, v: u128) -> Result<Node, E> {
+        // Beyond i128 only as a float: such a value is never a valid calibration entry.
+        Ok(i128::try_from(v).map_or(Node::Float(v as f64), Node::Int))
+    }
+    fn visit_f64<E>(self, v: f64) -> Result<Node, E> {
+        Ok(Node::Float(v))
+    }
+    fn visit_str<E>(self, v: &str) -> Result<Node, E> {
+        Ok(Node::Str(v.to_string()))
+    }
+    fn visit_string<E>(self, v: String) -> Result<Node, E> {
+        Ok(Node::Str(v))
+    }
+    fn visit_bytes<E>(self, v: &[u8]) -> Result<Node, E> {
+        Ok(Node::Str(String::from_utf8_lossy(v).into_owned()))
+    }
+    fn visit_unit<E>(self) -> Result<Node, E> {
+        Ok(Node::Null)
+    }
+    fn visit_none<E>(self) -> Result<Node, E> {
+        Ok(Node::Null)
+    }
+    fn visit_some<D: Deserializer<'de>>(self, d: D) -> Result<Node, D::Error> {
+        Node::deserialize(d)
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Node, A::Error> {
+        let mut out = Vec::new();
+        while let Some(v) = seq.next_element::<Node>()? {
+            out.push(v);
+        }
+        Ok(Node::Seq(out))
+    }
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Node, A::Error> {
+        let mut out = Vec::new();
+        while let Some(k) = map.next_key::<Node>()? {
+            let key = match k {
+                Node::Str(s) => s,
+                Node::Int(i) => i.to_string(),
+                Node::Float(f) => f.to_string(),
+                Node::Bool(b) => b.to_string(),
+                Node::Null => "null".to_string(),
+                other => other.describe(),
+            };
+            let v = map.next_value::<Node>()?;
+            out.push((key, v));
+        }
+        Ok(Node::Map(out))
+    }
+}
+
+/// Parses YAML (or JSON) text into a [`Node`] tree. `.nan`/`.inf` become floats so that the
+/// readers can name the field that holds them; OpenCV's `.Nan` spelling stays a string and is
+/// recognised by [`Ctx::number`].
+pub(crate) fn parse_tree(text: &str, path: &Path, what: &str) -> Result<Node, CalibFileError> {
+    let options = serde_saphyr::options! {
+        non_finite_float_policy: serde_saphyr::NonFiniteFloatPolicy::PassThrough,
+        with_snippet: false,
+    };
+    serde_saphyr::from_str_with_options::<Node>(text, options).map_err(|e| {
+        let location = e
+            .location()
+            .map(|l| format!(" at line {} column {}", l.line(), l.column()))
+            .unwrap_or_default();
+        let message = e.to_string();
+        let message = message.lines().next().unwrap_or("").trim().to_string();
+        CalibFileError::Parse {
+            path: path.to_path_buf(),
+            message: format!("not valid {what}{location}: {message}"),
+        }
+    })
+}
+
+/// OpenCV's and YAML's spellings of NaN and infinity, which may arrive as strings.
+pub(crate) fn is_non_finite_spelling(s: &str) -> bool {
+    let t = s.trim();
+    let t = t.strip_prefix(['-', '+']).unwrap_or(t);
+    matches!(
+        t.to_ascii_lowercase().as_str(),
+        ".nan" | ".inf" | "nan" | "inf" | "infinity"
+    )
+}
+
+/// Levenshtein distance, for "did you mean" suggestions (keys are short).
+fn edit_distance(a: &str, b: &str) -> usize {
+    let a: Vec<char> = a.chars().collect();
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    let mut cur = vec![0; b.len() + 1];
+    for (i, ca) in a.iter().enumerate() {
+        cur[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let sub = prev[j] + usize::from(ca != cb);
+            cur[j + 1] = sub.min(prev[j + 1] + 1).min(cur[j] + 1);
+        }
+        std::mem::swap(&mut prev, &mut cur);
+    }
+    prev[b.len()]
+}
+
+/// The candidate closest to `name` when it is close enough to be a misspelling: at most a
+/// third of the name's length in edits (at least 1, at most 3), case ignored.
+pub(crate) fn closest<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<String> {
+    let lower = name.to_ascii_lowercase();
+    let limit = (name.chars().count() / 3).clamp(1, 3);
+    candidates
+        .into_iter()
+        .filter(|c| *c != name)
+        .map(|c| (edit_distance(&lower, &c.to_ascii_lowercase()), c))
+        .filter(|(d, _)| *d <= limit)
+        .min_by_key(|(d, _)| *d)
+        .map(|(_, c)| c.to_string())
+}
+
+/// The reading context: the file's path, for every error.
+#[derive(Clone, Copy)]
+pub(crate) struct Ctx<'a> {
+    pub(crate) path: &'a Path,
+}
+
+impl Ctx<'_> {
+    pub(crate) fn err_type(&self, field: &str, expected: &str, found: &Node) -> CalibFileError {
+        CalibFileError::WrongType {
+            path: self.path.to_path_buf(),
+            field: field.to_string(),
+            expected: expected.to_string(),
+            found: found.describe(),
+        }
+    }
+
+    /// The value of a required field of `map`; a missing one is reported with the closest
+    /// key of the map (ignoring keys in `known`, which are other fields of the format).
+    pub(crate) fn required<'n>(
+        &self,
+        map: &'n Node,
+        prefix: &str,
+        field: &str,
+        known: &[&str],
+    ) -> Result<&'n Node, CalibFileError> {
+        map.get(field).ok_or_else(|| {
+            let keys = map.keys();
+            let similar = closest(field, keys.into_iter().filter(|k| !known.contains(k)));
+            CalibFileError::MissingField {
+                path: self.path.to_path_buf(),
+                field: format!("{prefix}{field}"),
+                similar,
+            }
+        })
+    }
+
+    /// A finite number (an integer is converted exactly when it fits f64's 53 bits, else
+    /// rounded to nearest, as `strtod` would).
+    pub(crate) fn number(&self, node: &Node, field: &str) -> Result<f64, CalibFileError> {
+        let not_finite = |text: String| CalibFileError::NotFinite {
+            path: self.path.to_path_buf(),
+            field: field.to_string(),
+            text,
+        };
+        match node {
+            Node::Int(i) => Ok(*i as f64),
+            Node::Float(f) if f.is_finite() => Ok(*f),
+            Node::Float(f) => Err(not_finite(f.to_string())),
+            Node::Str(s) if is_non_finite_spelling(s) => Err(not_finite(s.clone())),
+            other => Err(self.err_type(field, "a number", other)),
+        }
+    }
+
+    /// A non-negative integer (a float with an integral value is accepted, e.g. `3.`).
+    pub(crate) fn count(&self, node: &Node, field: &str) -> Result<u64, CalibFileError> {
+        let bad = || self.err_type(field, "a non-negative integer", node);
+        match node {
+            Node::Int(i) => u64::try_from(*i).map_err(|_| bad()),
+            Node::Float(f) if f.fract() == 0.0 && *f >= 0.0 && *f < 1.8e19 => Ok(*f as u64),
+            _ => Err(bad()),
+        }
+    }
+
+    /// A string (a number is given back as its text, since YAML resolves unquoted `123`).
+    pub(crate) fn string(&self, node: &Node, field: &str) -> Result<String, CalibFileError> {
+        match node {
+            Node::Str(s) => Ok(s.clone()),
+            Node::Int(i) => Ok(i.to_string()),
+            Node::Float(f) => Ok(f.to_string()),
+            Node::Bool(b) => Ok(b.to_string()),
+            other => Err(self.err_type(field, "a string", other)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closest_finds_one_letter_typos_only() {
+        let keys = ["image_width", "camera_matix", "flags"];
+        assert_eq!(closest("camera_matrix", keys), Some("camera_matix".into()));
+        assert_eq!(closest("distortion_coefficients", keys), None);
+        assert_eq!(closest("camera_matrix", ["Camera_Matrix"]), Some("Camera_Matrix".into()));
+    }
+
+    #[test]
+    fn tree_keeps_key_order_ints_and_floats() {
+        let t = parse_tree("b: 1\na: 2.\nc: [1, .5, x]\n", Path::new("t.yml"), "YAML").unwrap();
+        assert_eq!(t.keys(), vec!["b", "a", "c"]);
+        assert_eq!(t.get("b"), Some(&Node::Int(1)));
+        assert_eq!(t.get("a"), Some(&Node::Float(2.0)));
+        assert_eq!(
+            t.get("c"),
+            Some(&Node::Seq(vec![
+                Node::Int(1),
+                Node::Float(0.5),
+                Node::Str("x".into())
+            ]))
+        );
+    }
+}

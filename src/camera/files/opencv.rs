@@ -1,0 +1,262 @@
+//! OpenCV FileStorage YAML, as OpenCV's calibration samples and `cv2.FileStorage` write it.
+//!
+//! Reading takes `camera_matrix` and `distortion_coefficients` (`!!opencv-matrix` nodes with
+//! rows, cols, dt, data), `image_width`/`image_height` and `avg_reprojection_error` when present,
+//! and ignores every other field OpenCV writes (calibration_time, nr_of_frames, flags,
+//! per_view_reprojection_errors, extrinsic_parameters, image_points, ...). Values are converted
+//! for their `dt` as OpenCV does (a `dt: f` value is rounded to f32), so the f64 values equal
+//! what `cv2.FileStorage(...).getNode(...).mat()` gives.
+//!
+//! Writing reproduces OpenCV 4.14's emitter (`persistence_yml.cpp`, `doubleToString`): a
+//! double that is an integer in i32 range is written `N.`, any other as C's `%.17g`; flow
+//! sequences wrap when a line would pass column 71, continuing at the indent of the sequence.
+//! The one deliberate difference: OpenCV writes `-0.0` as `0.`, overcam writes `-0.` (which
+//! OpenCV reads back as `-0.0`), so that every f64 round-trips. `tests/calib_files.rs` compares
+//! the written text byte for byte with `cv2.FileStorage`'s.
+
+use super::node::{parse_tree, Ctx, Node};
+use super::{camera_from, distortion_values, image_size, read_mat, rms, Calibration};
+use crate::camera::CalibFileError;
+use std::fmt::Write;
+
+/// The top-level fields this reader uses (excluded from "did you mean" suggestions).
+const KNOWN: [&str; 6] = [
+    "image_width",
+    "image_height",
+    "camera_matrix",
+    "distortion_coefficients",
+    "avg_reprojection_error",
+    "camera_name",
+];
+
+/// OpenCV's YAML line wrap margin (`FileStorage::Impl::wrap_margin`).
+const WRAP_MARGIN: usize = 71;
+/// OpenCV's YAML indent step for block structures.
+const INDENT: usize = 3;
+
+pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileError> {
+    let tree = parse_tree(text, ctx.path, "OpenCV FileStorage YAML")?;
+    parse_tree_opencv(&tree, ctx)
+}
+
+fn parse_tree_opencv(tree: &Node, ctx: Ctx<'_>) -> Result<Calibration, CalibFileError> {
+    if !matches!(tree, Node::Map(_))
+        || (tree.get("camera_matrix").is_none()
+            && tree.get("distortion_coefficients").is_none()
+            && super::node::closest("camera_matrix", tree.keys()).is_none())
+    {
+        return Err(super::not_calibration(ctx, tree));
+    }
+    let k = read_mat(
+        ctx,
+        ctx.required(tree, "", "camera_matrix", &KNOWN)?,
+        "camera_matrix",
+    )?;
+    let d_node = ctx.required(tree, "", "distortion_coefficients", &KNOWN)?;
+    let d = distortion_values(
+        ctx,
+        read_mat(ctx, d_node, "distortion_coefficients")?,
+        "distortion_coefficients",
+    )?;
+    let model = camera_from(ctx, &k, "camera_matrix", &d, "distortion_coefficients")?;
+    let camera_name = match tree.get("camera_name") {
+        Some(n) => Some(ctx.string(n, "camera_name")?),
+        None => None,
+    };
+    Ok(Calibration {
+        model,
+        image_size: image_size(ctx, tree, &KNOWN)?,
+        rms_px: rms(ctx, tree.get("avg_reprojection_error"), "avg_reprojection_error")?,
+        camera_name,
+    })
+}
+
+/// OpenCV's text for a double: `N.` for an integer in i32 range, `%.17g` otherwise, `.Nan`,
+/// `.Inf`, `-.Inf` for the specials; `-0.` for negative zero (OpenCV writes `0.`).
+pub(crate) fn double_to_string(v: f64) -> String {
+    if v.is_nan() {
+        return ".Nan".to_string();
+    }
+    if v.is_infinite() {
+        return if v > 0.0 { ".Inf" } else { "-.Inf" }.to_string();
+    }
+    if v == 0.0 && v.is_sign_negative() {
+        return "-0.".to_string();
+    }
+    if v.fract() == 0.0 && v >= i32::MIN as f64 && v <= i32::MAX as f64 {
+        return format!("{}.", v as i32);
+    }
+    format_g17(v)
+}
+
+/// C's `printf("%.17g", v)` for a finite `v`: 17 significant digits, exponent form when the
+/// decimal exponent is below -4 or at least 17, trailing zeros removed.
+fn format_g17(v: f64) -> String {
+    const PRECISION: i32 = 17;
+    // Rust's exact formatting rounds correctly, as glibc's printf does.
+    let e = format!("{:.*e}", (PRECISION - 1) as usize, v);
+    let (mantissa, exp) = e.split_once('e').unwrap_or((&e, "0"));
+    let exp: i32 = exp.parse().unwrap_or(0);
+    let (sign, mantissa) = match mantissa.strip_prefix('-') {
+        Some(m) => ("-", m),
+        None => ("", mantissa),
+    };
+    let digits: String = mantissa.chars().filter(char::is_ascii_digit).collect();
+    let strip = |s: String| -> String {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
+    if exp < -4 || exp >= PRECISION {
+        let m = strip(format!("{}.{}", &digits[..1], &digits[1..]));
+        let esign = if exp < 0 { '-' } else { '+' };
+        format!("{sign}{m}e{esign}{:02}", exp.unsigned_abs())
+    } else if exp >= 0 {
+        let split = exp as usize + 1;
+        let s = format!("{}.{}", &digits[..split], &digits[split..]);
+        format!("{sign}{}", strip(s))
+    } else {
+        let zeros = "0".repeat((-exp - 1) as usize);
+        format!("{sign}{}", strip(format!("0.{zeros}{digits}")))
+    }
+}
+
+/// OpenCV's quoting of a string value (`write(key, str, quote = false)`): plain when it is
+/// made of letters, digits, space and `_-()/+;` and does not start like a number; otherwise
+/// double-quoted with `\\`, `\"`, `\'` and control characters escaped.
+fn opencv_string(s: &str) -> String {
+    let plain_char =
+        |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | ' ' | '-' | '(' | ')' | '/' | '+' | ';');
+    let starts_numeric = s
+        .chars()
+        .next()
+        .is_some_and(|c| c.is_ascii_digit() || matches!(c, '+' | '-' | '.'));
+    if !s.is_empty() && !s.starts_with(' ') && s.chars().all(plain_char) && !starts_numeric {
+        return s.to_string();
+    }
+    let mut out = String::from("\"");
+    for c in s.chars() {
+        match c {
+            '\\' | '"' | '\'' => {
+                out.push('\\');
+                out.push(c);
+            }
+            '\n' => out.push_str("\\n"),
+            '\r' => out.push_str("\\r"),
+            '\t' => out.push_str("\\t"),
+            c if (c as u32) < 0x20 => {
+                let _ = write!(out, "\\x{:02x}", c as u32);
+            }
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
+}
+
+/// Writes a flow sequence `[ a, b, ... ]` after `head` (e.g. `   data: [`), wrapping as
+/// OpenCV's emitter does: before an item, if the line would pass [`WRAP_MARGIN`] (and the item
+/// does not start within 10 columns of the indent), a new line indented by `indent` starts.
+fn flow_seq(out: &mut String, head: &str, indent: usize, items: &[String]) {
+    let mut line = head.to_string();
+    for (i, item) in items.iter().enumerate() {
+        if i > 0 {
+            line.push(',');
+        }
+        let new_offset = line.len() + item.len();
+        if new_offset > WRAP_MARGIN && new_offset - indent > 10 {
+            out.push_str(&line);
+            out.push('\n');
+            line = " ".repeat(indent);
+        } else {
+            line.push(' ');
+        }
+        line.push_str(item);
+    }
+    if !items.is_empty() {
+        line.push(' ');
+    }
+    line.push(']');
+    out.push_str(&line);
+    out.push('\n');
+}
+
+/// An `!!opencv-matrix` node of doubles.
+fn matrix(out: &mut String, key: &str, rows: usize, cols: usize, data: &[f64]) {
+    let pad = " ".repeat(INDENT);
+    let _ = writeln!(out, "{key}: !!opencv-matrix");
+    let _ = writeln!(out, "{pad}rows: {rows}");
+    let _ = writeln!(out, "{pad}cols: {cols}");
+    let _ = writeln!(out, "{pad}dt: d");
+    let items: Vec<String> = data.iter().map(|&v| double_to_string(v)).collect();
+    // The sequence is a flow node inside a block map: OpenCV indents it by INDENT + 1.
+    flow_seq(out, &format!("{pad}data: ["), 2 * INDENT + 1, &items);
+}
+
+/// The file as OpenCV's calibration sample writes it: header, image size, camera matrix,
+/// distortion as a 1xN row, `avg_reprojection_error`. `camera_name` (not an OpenCV field) is
+/// written after the image size when present.
+pub(crate) fn format(cal: &Calibration) -> String {
+    let mut out = String::from("%YAML:1.0\n---\n");
+    if let Some(size) = cal.image_size {
+        let _ = writeln!(out, "image_width: {}", size.width);
+        let _ = writeln!(out, "image_height: {}", size.height);
+    }
+    if let Some(name) = &cal.camera_name {
+        let _ = writeln!(out, "camera_name: {}", opencv_string(name));
+    }
+    let k = cal.model.intrinsics.matrix();
+    let k_data: Vec<f64> = (0..3)
+        .flat_map(|r| (0..3).map(move |c| k[(r, c)]))
+        .collect();
+    matrix(&mut out, "camera_matrix", 3, 3, &k_data);
+    let d = cal.model.distortion.coeffs();
+    matrix(&mut out, "distortion_coefficients", 1, d.len(), d);
+    if let Some(rms) = cal.rms_px {
+        let _ = writeln!(out, "avg_reprojection_error: {}", double_to_string(rms));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn doubles_are_written_as_opencv_4_14_writes_them() {
+        // Expected strings are cv2.FileStorage 4.14's output for the same values.
+        let cases: [(f64, &str); 14] = [
+            (0.5, "0.5"),
+            (1099511627776.0, "1099511627776"),
+            (2147483648.0, "2147483648"),
+            (2147483647.0, "2147483647."),
+            (-2147483648.0, "-2147483648."),
+            (-2147483649.0, "-2147483649"),
+            (1e17, "1e+17"),
+            (1e-5, "1.0000000000000001e-05"),
+            (0.1, "0.10000000000000001"),
+            (123.456, "123.456"),
+            (1e-320, "9.9998886718268301e-321"),
+            (f64::MAX, "1.7976931348623157e+308"),
+            (0.41, "0.40999999999999998"),
+            (1358.6135773923263, "1358.6135773923263"),
+        ];
+        for (v, want) in cases {
+            assert_eq!(double_to_string(v), want, "{v:?}");
+        }
+        assert_eq!(double_to_string(f64::NAN), ".Nan");
+        assert_eq!(double_to_string(f64::NEG_INFINITY), "-.Inf");
+        assert_eq!(double_to_string(-0.0), "-0.");
+    }
+
+    #[test]
+    fn strings_are_quoted_as_opencv_quotes_them() {
+        assert_eq!(opencv_string("hello world"), "hello world");
+        assert_eq!(opencv_string("cam:0"), "\"cam:0\"");
+        assert_eq!(opencv_string("0cam"), "\"0cam\"");
+        assert_eq!(opencv_string(""), "\"\"");
+        assert_eq!(opencv_string("a\"b"), "\"a\\\"b\"");
+    }
+}

@@ -1,0 +1,163 @@
+//! ROS `camera_info` YAML, as camera_calibration_parsers (`parse_yml.cpp`) reads and writes it.
+//!
+//! Reading: `camera_matrix` and `distortion_coefficients` are `{rows, cols, data}` maps (block
+//! or flow); `camera_name` is optional; a missing `distortion_model` means `plumb_bob`.
+//! `plumb_bob` takes 4 or 5 coefficients (k1 k2 p1 p2 [k3]) and `rational_polynomial` 8, 12 or
+//! 14 (OpenCV's longer vectors, which ROS's image_geometry hands to OpenCV unchanged); an empty
+//! vector means no distortion. `equidistant` (fisheye) and other models are rejected.
+//! `rectification_matrix` and `projection_matrix` are not read (a monocular camera has R = I).
+//!
+//! Writing uses the key order of camera_calibration_parsers, with `rectification_matrix` = I
+//! and `projection_matrix` = [K | 0] (the unrectified monocular camera; ROS's calibrator
+//! would put its `getOptimalNewCameraMatrix` there instead). The model name is `plumb_bob` for
+//! up to 5 coefficients and `rational_polynomial` otherwise. `image_width`/`image_height` and
+//! `camera_name` are left out when unknown. Numbers are the shortest text that reads back to
+//! the same f64.
+
+use super::node::{parse_tree, Ctx, Node};
+use super::{camera_from, distortion_values, image_size, read_mat, shortest_float, Calibration};
+use crate::camera::CalibFileError;
+use std::fmt::Write;
+
+/// The top-level fields of a ROS file (excluded from "did you mean" suggestions).
+const KNOWN: [&str; 8] = [
+    "image_width",
+    "image_height",
+    "camera_name",
+    "camera_matrix",
+    "distortion_model",
+    "distortion_coefficients",
+    "rectification_matrix",
+    "projection_matrix",
+];
+
+pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileError> {
+    let tree = parse_tree(text, ctx.path, "ROS camera_info YAML")?;
+    if !matches!(tree, Node::Map(_)) {
+        return Err(super::not_calibration(ctx, &tree));
+    }
+    let model_name = match tree.get("distortion_model") {
+        Some(n) => ctx.string(n, "distortion_model")?,
+        None => "plumb_bob".to_string(),
+    };
+    let allowed: &[usize] = match model_name.as_str() {
+        "plumb_bob" => &[0, 4, 5],
+        "rational_polynomial" => &[0, 8, 12, 14],
+        "equidistant" | "fisheye" => {
+            return Err(CalibFileError::DistortionModel {
+                path: ctx.path.to_path_buf(),
+                model: model_name,
+                reason: "the fisheye (equidistant) model is not OpenCV's pinhole model; \
+                         overcam supports plumb_bob and rational_polynomial"
+                    .to_string(),
+            })
+        }
+        _ => {
+            return Err(CalibFileError::DistortionModel {
+                path: ctx.path.to_path_buf(),
+                model: model_name,
+                reason: "unknown model; overcam supports plumb_bob and rational_polynomial"
+                    .to_string(),
+            })
+        }
+    };
+    let k = read_mat(
+        ctx,
+        ctx.required(&tree, "", "camera_matrix", &KNOWN)?,
+        "camera_matrix",
+    )?;
+    let d_node = ctx.required(&tree, "", "distortion_coefficients", &KNOWN)?;
+    let d = distortion_values(
+        ctx,
+        read_mat(ctx, d_node, "distortion_coefficients")?,
+        "distortion_coefficients",
+    )?;
+    // A count OpenCV does not know is reported by camera_from with the full list; a count
+    // OpenCV knows but the model does not take is a model mismatch.
+    if matches!(d.len(), 0 | 4 | 5 | 8 | 12 | 14) && !allowed.contains(&d.len()) {
+        return Err(CalibFileError::DistortionModel {
+            path: ctx.path.to_path_buf(),
+            model: model_name.clone(),
+            reason: format!(
+                "distortion_coefficients has {} values, but {model_name} takes {}",
+                d.len(),
+                if model_name == "plumb_bob" {
+                    "4 or 5 (k1 k2 p1 p2 [k3]); use rational_polynomial for 8"
+                } else {
+                    "8 (k1 k2 p1 p2 k3 k4 k5 k6), or OpenCV's 12 or 14"
+                }
+            ),
+        });
+    }
+    let model = camera_from(ctx, &k, "camera_matrix", &d, "distortion_coefficients")?;
+    let camera_name = match tree.get("camera_name") {
+        Some(n) => Some(ctx.string(n, "camera_name")?),
+        None => None,
+    };
+    Ok(Calibration {
+        model,
+        image_size: image_size(ctx, &tree, &KNOWN)?,
+        rms_px: None,
+        camera_name,
+    })
+}
+
+/// A `{rows, cols, data}` block map, `data` a flow list.
+fn matrix(out: &mut String, key: &str, rows: usize, cols: usize, data: &[f64]) {
+    let items: Vec<String> = data.iter().map(|&v| shortest_float(v)).collect();
+    let _ = writeln!(out, "{key}:");
+    let _ = writeln!(out, "  rows: {rows}");
+    let _ = writeln!(out, "  cols: {cols}");
+    let _ = writeln!(out, "  data: [{}]", items.join(", "));
+}
+
+/// A YAML double-quoted string when `s` is not safe as a plain scalar.
+fn yaml_string(s: &str) -> String {
+    let plain = !s.is_empty()
+        && s
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '/' | '.'))
+        && s.chars().next().is_some_and(|c| c.is_ascii_alphabetic())
+        && !matches!(
+            s.to_ascii_lowercase().as_str(),
+            "true" | "false" | "yes" | "no" | "on" | "off" | "null" | "y" | "n"
+        );
+    if plain {
+        return s.to_string();
+    }
+    // serde_json's string escaping is valid YAML double-quoted syntax.
+    serde_json::to_string(s).unwrap_or_else(|_| "\"\"".to_string())
+}
+
+pub(crate) fn format(cal: &Calibration) -> String {
+    let mut out = String::new();
+    if let Some(size) = cal.image_size {
+        let _ = writeln!(out, "image_width: {}", size.width);
+        let _ = writeln!(out, "image_height: {}", size.height);
+    }
+    if let Some(name) = &cal.camera_name {
+        let _ = writeln!(out, "camera_name: {}", yaml_string(name));
+    }
+    let k = cal.model.intrinsics.matrix();
+    let k_data: Vec<f64> = (0..3)
+        .flat_map(|r| (0..3).map(move |c| k[(r, c)]))
+        .collect();
+    matrix(&mut out, "camera_matrix", 3, 3, &k_data);
+    let d = cal.model.distortion.coeffs();
+    let model = if d.len() <= 5 {
+        "plumb_bob"
+    } else {
+        "rational_polynomial"
+    };
+    let _ = writeln!(out, "distortion_model: {model}");
+    matrix(&mut out, "distortion_coefficients", 1, d.len(), d);
+    let identity = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    matrix(&mut out, "rectification_matrix", 3, 3, &identity);
+    let mut p = Vec::with_capacity(12);
+    for r in 0..3 {
+        p.extend_from_slice(&k_data[3 * r..3 * r + 3]);
+        p.push(0.0);
+    }
+    matrix(&mut out, "projection_matrix", 3, 4, &p);
+    out
+}
