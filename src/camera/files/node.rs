@@ -141,7 +141,17 @@ pub(crate) fn parse_tree(text: &str, path: &Path, what: &str) -> Result<Node, Ca
         non_finite_float_policy: serde_saphyr::NonFiniteFloatPolicy::PassThrough,
         with_snippet: false,
     };
-    serde_saphyr::from_str_with_options::<Node>(text, options).map_err(|e| {
+    // OpenCV's `%YAML:1.0` is not a valid YAML directive without a following `---`: blank
+    // that line (keeping line numbers for error messages).
+    let text = match text.trim_start().strip_prefix("%YAML:") {
+        Some(rest) => {
+            let skipped = text.len() - rest.len();
+            let line_end = text[skipped..].find('\n').map_or(text.len(), |i| skipped + i);
+            std::borrow::Cow::Owned(text[line_end..].to_string())
+        }
+        None => std::borrow::Cow::Borrowed(text),
+    };
+    serde_saphyr::from_str_with_options::<Node>(&text, options).map_err(|e| {
         let location = e
             .location()
             .map(|l| format!(" at line {} column {}", l.line(), l.column()))
@@ -165,21 +175,38 @@ pub(crate) fn is_non_finite_spelling(s: &str) -> bool {
     )
 }
 
-/// Levenshtein distance, for "did you mean" suggestions (keys are short).
+/// Words that YAML readers (1.1 or 1.2) resolve to a boolean, null or special float when
+/// unquoted, so a string with that text must be quoted.
+pub(crate) fn is_yaml_keyword(s: &str) -> bool {
+    matches!(
+        s.to_ascii_lowercase().as_str(),
+        "true" | "false" | "yes" | "no" | "on" | "off" | "y" | "n" | "null" | "~"
+    ) || is_non_finite_spelling(s)
+}
+
+/// Edit distance with adjacent transpositions (optimal string alignment), for "did you
+/// mean" suggestions: `widht` is one edit from `width`.
 fn edit_distance(a: &str, b: &str) -> usize {
     let a: Vec<char> = a.chars().collect();
     let b: Vec<char> = b.chars().collect();
-    let mut prev: Vec<usize> = (0..=b.len()).collect();
-    let mut cur = vec![0; b.len() + 1];
-    for (i, ca) in a.iter().enumerate() {
-        cur[0] = i + 1;
-        for (j, cb) in b.iter().enumerate() {
-            let sub = prev[j] + usize::from(ca != cb);
-            cur[j + 1] = sub.min(prev[j + 1] + 1).min(cur[j] + 1);
-        }
-        std::mem::swap(&mut prev, &mut cur);
+    let mut d = vec![vec![0usize; b.len() + 1]; a.len() + 1];
+    for (i, row) in d.iter_mut().enumerate() {
+        row[0] = i;
     }
-    prev[b.len()]
+    for j in 0..=b.len() {
+        d[0][j] = j;
+    }
+    for i in 1..=a.len() {
+        for j in 1..=b.len() {
+            let cost = usize::from(a[i - 1] != b[j - 1]);
+            let mut v = (d[i - 1][j] + 1).min(d[i][j - 1] + 1).min(d[i - 1][j - 1] + cost);
+            if i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] {
+                v = v.min(d[i - 2][j - 2] + 1);
+            }
+            d[i][j] = v;
+        }
+    }
+    d[a.len()][b.len()]
 }
 
 /// The candidate closest to `name` when it is close enough to be a misspelling: at most a

@@ -35,7 +35,8 @@ const WRAP_MARGIN: usize = 71;
 const INDENT: usize = 3;
 
 pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileError> {
-    let tree = parse_tree(text, ctx.path, "OpenCV FileStorage YAML")?;
+    let text = unescape_single_quotes(text);
+    let tree = parse_tree(&text, ctx.path, "OpenCV FileStorage YAML")?;
     parse_tree_opencv(&tree, ctx)
 }
 
@@ -69,6 +70,43 @@ fn parse_tree_opencv(tree: &Node, ctx: Ctx<'_>) -> Result<Calibration, CalibFile
         rms_px: rms(ctx, tree.get("avg_reprojection_error"), "avg_reprojection_error")?,
         camera_name,
     })
+}
+
+/// OpenCV escapes `'` as `\'` inside double-quoted strings, which YAML does not allow: turn
+/// those escapes back into `'` (only inside double quotes, outside comments).
+fn unescape_single_quotes(text: &str) -> std::borrow::Cow<'_, str> {
+    if !text.contains("\\'") {
+        return std::borrow::Cow::Borrowed(text);
+    }
+    let mut out = String::with_capacity(text.len());
+    let (mut in_string, mut in_comment, mut prev) = (false, false, '\n');
+    let mut chars = text.chars();
+    while let Some(c) = chars.next() {
+        if in_comment {
+            in_comment = c != '\n';
+        } else if in_string {
+            if c == '\\' {
+                match chars.next() {
+                    Some('\'') => out.push('\''),
+                    Some(n) => {
+                        out.push(c);
+                        out.push(n);
+                    }
+                    None => out.push(c),
+                }
+                prev = 'x';
+                continue;
+            }
+            in_string = c != '"';
+        } else if c == '"' {
+            in_string = true;
+        } else if c == '#' && prev.is_whitespace() {
+            in_comment = true;
+        }
+        out.push(c);
+        prev = c;
+    }
+    std::borrow::Cow::Owned(out)
 }
 
 /// OpenCV's text for a double: `N.` for an integer in i32 range, `%.17g` otherwise, `.Nan`,
@@ -124,8 +162,9 @@ fn format_g17(v: f64) -> String {
 }
 
 /// OpenCV's quoting of a string value (`write(key, str, quote = false)`): plain when it is
-/// made of letters, digits, space and `_-()/+;` and does not start like a number; otherwise
-/// double-quoted with `\\`, `\"`, `\'` and control characters escaped.
+/// made of letters, digits, space and `_-()/+;` and does not start like a number (overcam also
+/// quotes words a YAML reader would take for a boolean or null, such as `Y`); otherwise
+/// double-quoted with `\\`, `\"` and control characters escaped (OpenCV also escapes `'`).
 fn opencv_string(s: &str) -> String {
     let plain_char =
         |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | ' ' | '-' | '(' | ')' | '/' | '+' | ';');
@@ -133,13 +172,19 @@ fn opencv_string(s: &str) -> String {
         .chars()
         .next()
         .is_some_and(|c| c.is_ascii_digit() || matches!(c, '+' | '-' | '.'));
-    if !s.is_empty() && !s.starts_with(' ') && s.chars().all(plain_char) && !starts_numeric {
+    if !s.is_empty()
+        && !s.starts_with(' ')
+        && s.chars().all(plain_char)
+        && !starts_numeric
+        && !super::node::is_yaml_keyword(s)
+    {
         return s.to_string();
     }
     let mut out = String::from("\"");
     for c in s.chars() {
         match c {
-            '\\' | '"' | '\'' => {
+            // OpenCV also escapes `'`, which YAML readers other than OpenCV's reject.
+            '\\' | '"' => {
                 out.push('\\');
                 out.push(c);
             }

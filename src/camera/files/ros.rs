@@ -118,10 +118,7 @@ fn yaml_string(s: &str) -> String {
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '/' | '.'))
         && s.chars().next().is_some_and(|c| c.is_ascii_alphabetic())
-        && !matches!(
-            s.to_ascii_lowercase().as_str(),
-            "true" | "false" | "yes" | "no" | "on" | "off" | "null" | "y" | "n"
-        );
+        && !super::node::is_yaml_keyword(s);
     if plain {
         return s.to_string();
     }
