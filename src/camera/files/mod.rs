@@ -218,7 +218,11 @@ fn not_calibration(ctx: Ctx<'_>, tree: &Node) -> CalibFileError {
             .to_string()
     } else {
         let shown: Vec<&str> = keys.iter().take(6).copied().collect();
-        let more = if keys.len() > shown.len() { ", ..." } else { "" };
+        let more = if keys.len() > shown.len() {
+            ", ..."
+        } else {
+            ""
+        };
         format!(
             "it has no camera_matrix (fields: {}{more})",
             if shown.is_empty() {
@@ -291,10 +295,7 @@ pub fn write_calibration(
 }
 
 /// A new, exclusively created temporary file `.<name>.<pid>.<n>.tmp` in `dir`.
-fn create_temp(
-    dir: &Path,
-    name: &std::ffi::OsStr,
-) -> std::io::Result<(PathBuf, std::fs::File)> {
+fn create_temp(dir: &Path, name: &std::ffi::OsStr) -> std::io::Result<(PathBuf, std::fs::File)> {
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let mut last_err = None;
@@ -345,10 +346,22 @@ fn elem_type(ctx: Ctx<'_>, field: &str, dt: &str) -> Result<(u64, ElemType), Cal
     let ty = match rest {
         "d" => Some(ElemType::F64),
         "f" => Some(ElemType::F32),
-        "u" => Some(ElemType::Int { min: 0.0, max: 255.0 }),
-        "c" => Some(ElemType::Int { min: -128.0, max: 127.0 }),
-        "w" => Some(ElemType::Int { min: 0.0, max: 65535.0 }),
-        "s" => Some(ElemType::Int { min: -32768.0, max: 32767.0 }),
+        "u" => Some(ElemType::Int {
+            min: 0.0,
+            max: 255.0,
+        }),
+        "c" => Some(ElemType::Int {
+            min: -128.0,
+            max: 127.0,
+        }),
+        "w" => Some(ElemType::Int {
+            min: 0.0,
+            max: 65535.0,
+        }),
+        "s" => Some(ElemType::Int {
+            min: -32768.0,
+            max: 32767.0,
+        }),
         "i" => Some(ElemType::Int {
             min: i32::MIN as f64,
             max: i32::MAX as f64,
@@ -477,20 +490,18 @@ pub(crate) fn camera_from_k(
             });
         }
     }
-    let intrinsics =
-        Intrinsics::new(k[0], k[4], k[2], k[5], k[1]).map_err(|source| {
-            CalibFileError::InvalidField {
-                path: ctx.path.to_path_buf(),
-                field: k_field.to_string(),
-                source,
-            }
-        })?;
-    let distortion =
-        Distortion::from_coeffs(d).map_err(|source| CalibFileError::InvalidField {
+    let intrinsics = Intrinsics::new(k[0], k[4], k[2], k[5], k[1]).map_err(|source| {
+        CalibFileError::InvalidField {
             path: ctx.path.to_path_buf(),
-            field: d_field.to_string(),
+            field: k_field.to_string(),
             source,
-        })?;
+        }
+    })?;
+    let distortion = Distortion::from_coeffs(d).map_err(|source| CalibFileError::InvalidField {
+        path: ctx.path.to_path_buf(),
+        field: d_field.to_string(),
+        source,
+    })?;
     CameraModel::new(intrinsics, distortion).map_err(|source| CalibFileError::InvalidField {
         path: ctx.path.to_path_buf(),
         field: k_field.to_string(),
@@ -543,7 +554,11 @@ pub(crate) fn image_size(
 }
 
 /// An optional RMS reprojection error (pixels): finite and non-negative.
-pub(crate) fn rms(ctx: Ctx<'_>, node: Option<&Node>, field: &str) -> Result<Option<f64>, CalibFileError> {
+pub(crate) fn rms(
+    ctx: Ctx<'_>,
+    node: Option<&Node>,
+    field: &str,
+) -> Result<Option<f64>, CalibFileError> {
     let Some(node) = node else { return Ok(None) };
     if matches!(node, Node::Null) {
         return Ok(None);

@@ -146,7 +146,9 @@ pub(crate) fn parse_tree(text: &str, path: &Path, what: &str) -> Result<Node, Ca
     let text = match text.trim_start().strip_prefix("%YAML:") {
         Some(rest) => {
             let skipped = text.len() - rest.len();
-            let line_end = text[skipped..].find('\n').map_or(text.len(), |i| skipped + i);
+            let line_end = text[skipped..]
+                .find('\n')
+                .map_or(text.len(), |i| skipped + i);
             std::borrow::Cow::Owned(text[line_end..].to_string())
         }
         None => std::borrow::Cow::Borrowed(text),
@@ -199,7 +201,9 @@ fn edit_distance(a: &str, b: &str) -> usize {
     for i in 1..=a.len() {
         for j in 1..=b.len() {
             let cost = usize::from(a[i - 1] != b[j - 1]);
-            let mut v = (d[i - 1][j] + 1).min(d[i][j - 1] + 1).min(d[i - 1][j - 1] + cost);
+            let mut v = (d[i - 1][j] + 1)
+                .min(d[i][j - 1] + 1)
+                .min(d[i - 1][j - 1] + cost);
             if i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] {
                 v = v.min(d[i - 2][j - 2] + 1);
             }
@@ -211,7 +215,10 @@ fn edit_distance(a: &str, b: &str) -> usize {
 
 /// The candidate closest to `name` when it is close enough to be a misspelling: at most a
 /// third of the name's length in edits (at least 1, at most 3), case ignored.
-pub(crate) fn closest<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<String> {
+pub(crate) fn closest<'a>(
+    name: &str,
+    candidates: impl IntoIterator<Item = &'a str>,
+) -> Option<String> {
     let lower = name.to_ascii_lowercase();
     let limit = (name.chars().count() / 3).clamp(1, 3);
     candidates
@@ -307,7 +314,10 @@ mod tests {
         let keys = ["image_width", "camera_matix", "flags"];
         assert_eq!(closest("camera_matrix", keys), Some("camera_matix".into()));
         assert_eq!(closest("distortion_coefficients", keys), None);
-        assert_eq!(closest("camera_matrix", ["Camera_Matrix"]), Some("Camera_Matrix".into()));
+        assert_eq!(
+            closest("camera_matrix", ["Camera_Matrix"]),
+            Some("Camera_Matrix".into())
+        );
     }
 
     #[test]

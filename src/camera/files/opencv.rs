@@ -67,7 +67,11 @@ fn parse_tree_opencv(tree: &Node, ctx: Ctx<'_>) -> Result<Calibration, CalibFile
     Ok(Calibration {
         model,
         image_size: image_size(ctx, tree, &KNOWN)?,
-        rms_px: rms(ctx, tree.get("avg_reprojection_error"), "avg_reprojection_error")?,
+        rms_px: rms(
+            ctx,
+            tree.get("avg_reprojection_error"),
+            "avg_reprojection_error",
+        )?,
         camera_name,
     })
 }
@@ -166,8 +170,9 @@ fn format_g17(v: f64) -> String {
 /// quotes words a YAML reader would take for a boolean or null, such as `Y`); otherwise
 /// double-quoted with `\\`, `\"` and control characters escaped (OpenCV also escapes `'`).
 fn opencv_string(s: &str) -> String {
-    let plain_char =
-        |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | ' ' | '-' | '(' | ')' | '/' | '+' | ';');
+    let plain_char = |c: char| {
+        c.is_ascii_alphanumeric() || matches!(c, '_' | ' ' | '-' | '(' | ')' | '/' | '+' | ';')
+    };
     let starts_numeric = s
         .chars()
         .next()

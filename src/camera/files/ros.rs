@@ -114,8 +114,7 @@ fn matrix(out: &mut String, key: &str, rows: usize, cols: usize, data: &[f64]) {
 /// A YAML double-quoted string when `s` is not safe as a plain scalar.
 fn yaml_string(s: &str) -> String {
     let plain = !s.is_empty()
-        && s
-            .chars()
+        && s.chars()
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '/' | '.'))
         && s.chars().next().is_some_and(|c| c.is_ascii_alphabetic())
         && !super::node::is_yaml_keyword(s);

@@ -232,12 +232,19 @@ fn json_reads() {
 fn misspelt_camera_matrix_is_suggested() {
     let msg = error_says(
         &OPENCV.replace("camera_matrix", "camera_matix"),
-        &["missing field `camera_matrix`", "camera_matix", "did you mean"],
+        &[
+            "missing field `camera_matrix`",
+            "camera_matix",
+            "did you mean",
+        ],
     );
     assert!(!msg.contains('\n'), "one line: {msg}");
     error_says(
         &OPENCV.replace("distortion_coefficients", "distortion_coeficients"),
-        &["missing field `distortion_coefficients`", "distortion_coeficients"],
+        &[
+            "missing field `distortion_coefficients`",
+            "distortion_coeficients",
+        ],
     );
 }
 
@@ -249,7 +256,9 @@ fn missing_distortion_is_named() {
 
 #[test]
 fn camera_matrix_not_3x3_is_rejected() {
-    let text = OPENCV.replacen("rows: 3", "rows: 1", 1).replacen("cols: 3", "cols: 9", 1);
+    let text = OPENCV
+        .replacen("rows: 3", "rows: 1", 1)
+        .replacen("cols: 3", "cols: 9", 1);
     error_says(&text, &["`camera_matrix` is 1x9", "3x3"]);
 }
 
@@ -315,10 +324,9 @@ fn unknown_distortion_counts_are_rejected() {
 
 #[test]
 fn distortion_must_be_a_row_or_a_column() {
-    let text = OPENCV.replace("rows: 1\n   cols: 5", "rows: 2\n   cols: 3").replace(
-        "-0.024117646630521856 ]",
-        "-0.024117646630521856, 0. ]",
-    );
+    let text = OPENCV
+        .replace("rows: 1\n   cols: 5", "rows: 2\n   cols: 3")
+        .replace("-0.024117646630521856 ]", "-0.024117646630521856, 0. ]");
     error_says(&text, &["distortion_coefficients", "2x3", "1xN"]);
 }
 
@@ -388,7 +396,10 @@ fn non_calibrations_are_rejected_with_what_they_are() {
         "%YAML:1.0\nadaptiveThreshWinSizeMin: 3\nadaptiveThreshWinSizeMax: 23\n",
         &["not a camera calibration", "detector parameter"],
     );
-    error_says("foo: 1\nbar: 2\n", &["not a camera calibration", "foo, bar"]);
+    error_says(
+        "foo: 1\nbar: 2\n",
+        &["not a camera calibration", "foo, bar"],
+    );
     error_says("- 1\n- 2\n", &["not a camera calibration", "list"]);
     error_says("just some words\n", &["not a camera calibration"]);
     error_says("<?xml version=\"1.0\"?>\n<opencv_storage>\n", &["XML"]);
@@ -415,14 +426,18 @@ fn ros_bad_models_and_counts_are_rejected() {
     );
     error_says(
         &ROS.replace("plumb_bob", "kannala"),
-        &["distortion_model `kannala`", "plumb_bob and rational_polynomial"],
+        &[
+            "distortion_model `kannala`",
+            "plumb_bob and rational_polynomial",
+        ],
     );
     error_says(
         &ROS.replace("plumb_bob", "rational_polynomial"),
         &["rational_polynomial", "has 5 values"],
     );
     error_says(
-        &ROS.replace("cols: 5", "cols: 3").replace(", 0.00336531, 0]", "]"),
+        &ROS.replace("cols: 5", "cols: 3")
+            .replace(", 0.00336531, 0]", "]"),
         &["3 distortion coefficients"],
     );
 }
@@ -438,7 +453,11 @@ fn ros_missing_and_misspelt_fields_are_named() {
         &["missing field `camera_matrix.data`", "dta"],
     );
     error_says(
-        &ROS.replacen("rows: 3\n  cols: 3\n  data: [628", "rows: 3\n  cols: 4\n  data: [628", 1),
+        &ROS.replacen(
+            "rows: 3\n  cols: 3\n  data: [628",
+            "rows: 3\n  cols: 4\n  data: [628",
+            1,
+        ),
         &["camera_matrix", "3x4 = 12", "has 9"],
     );
 }
@@ -526,8 +545,12 @@ fn write_is_atomic_and_leaves_no_temporary_file() {
     assert_eq!(names, vec![std::ffi::OsString::from("out.yml")]);
     let err = write_calibration(dir.path(), &cal, CalibFormat::Json).unwrap_err();
     assert!(err.to_string().contains("is a directory"), "{err}");
-    let err = write_calibration(&dir.path().join("no/such/dir/x.yml"), &cal, CalibFormat::Json)
-        .unwrap_err();
+    let err = write_calibration(
+        &dir.path().join("no/such/dir/x.yml"),
+        &cal,
+        CalibFormat::Json,
+    )
+    .unwrap_err();
     assert!(err.to_string().contains("no/such/dir"), "{err}");
 }
 
