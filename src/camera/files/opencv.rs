@@ -151,7 +151,7 @@ fn format_g17(v: f64) -> String {
             s
         }
     };
-    if exp < -4 || exp >= PRECISION {
+    if !(-4..PRECISION).contains(&exp) {
         let m = strip(format!("{}.{}", &digits[..1], &digits[1..]));
         let esign = if exp < 0 { '-' } else { '+' };
         format!("{sign}{m}e{esign}{:02}", exp.unsigned_abs())

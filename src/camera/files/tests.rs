@@ -1,5 +1,8 @@
 //! Unit tests of the three formats: every bad input gives an error that names the file and the
 //! problem; in-memory round trips are bit-exact (proptest).
+// Expected values are the files' own digits, written as OpenCV wrote them (17 significant).
+#![allow(clippy::excessive_precision)]
+
 use super::*;
 use proptest::prelude::*;
 
