@@ -8,8 +8,8 @@
 //! `str::parse`, so the fixture's JSON reader plays no part.
 //!
 //! Directions checked:
-//! - OpenCV → overcam: every calibration in the shared data, and 54 files written by
-//!   cv2.FileStorage, read to the same f64 values as OpenCV reads;
+//! - OpenCV → overcam: every calibration in the shared data, and 54 YAML and 18 XML files
+//!   written by cv2.FileStorage, read to the same f64 values as OpenCV reads;
 //! - overcam → OpenCV: files written by `write_calibration(OpenCvYaml)` read by cv2.FileStorage
 //!   (run through `.venv/bin/python`) to the same f64 values, and cv2.FileStorage's own output
 //!   for those values is byte-identical to ours (except for -0.0, which OpenCV writes as `0.`).
@@ -131,10 +131,14 @@ fn files_written_by_opencv_read_bit_exactly() {
                     .unwrap()
             )
         );
-        counts.insert((d.len(), e["column"].as_bool().unwrap()));
+        counts.insert((
+            d.len(),
+            e["column"].as_bool().unwrap(),
+            file.ends_with(".xml"),
+        ));
     }
-    // Every coefficient count as a row and as a column.
-    assert_eq!(counts.len(), 10, "{counts:?}");
+    // Every coefficient count as a row and as a column, in YAML and in XML.
+    assert_eq!(counts.len(), 20, "{counts:?}");
 }
 
 #[test]
@@ -145,10 +149,12 @@ fn our_opencv_text_is_byte_identical_to_cv2_filestorage() {
     let manifest = common::read_json(&fixtures.join("written.json"));
     let mut compared = 0;
     for e in manifest.as_array().expect("list") {
-        if e["column"].as_bool() == Some(true) {
-            continue; // overcam writes the distortion as a 1xN row, as cv2.calibrateCamera returns it
+        let file = e["file"].as_str().unwrap();
+        if e["column"].as_bool() == Some(true) || file.ends_with(".xml") {
+            // overcam writes YAML, with the distortion as a 1xN row as calibrateCamera returns it
+            continue;
         }
-        let path = fixtures.join(e["file"].as_str().unwrap());
+        let path = fixtures.join(file);
         let opencv_text = std::fs::read_to_string(&path).unwrap();
         let cal = read_calibration(&path).unwrap();
         let ours = format_calibration(&cal, CalibFormat::OpenCvYaml);

@@ -6,7 +6,7 @@ Writes into the fixture folder:
   OpenCV's number format (integers at the i32 limits, exponent-form thresholds, subnormals, a
   %.17g rounding tie), each written by cv2.FileStorage exactly as overcam's writer orders the
   fields: image_width, image_height, camera_matrix, distortion_coefficients,
-  avg_reprojection_error;
+  avg_reprojection_error; every third one also as FileStorage XML (`.xml`);
 - `written.json`: for each file the values given to OpenCV (Python repr strings, so that the
   Rust side parses them exactly) and whether the distortion is a column;
 - `shared.json`: for every `.yml`/`.yaml` file of the shared data (`*/meta/`,
@@ -124,9 +124,13 @@ def generate(out: pathlib.Path, data: pathlib.Path) -> None:
     written = out / "written"
     written.mkdir()
     manifest = []
-    for name, size, k, d, rms, column in random_cases(rng) + special_cases():
+    for i, (name, size, k, d, rms, column) in enumerate(random_cases(rng) + special_cases()):
         dm = d.reshape(-1, 1) if column else d.reshape(1, -1)
         write(written / name, size, k, dm, rms)
         manifest.append(record(f"written/{name}", size, k, d, rms, column))
+        if i % 3 == 0:  # the same calibration as FileStorage XML
+            xml = name.replace(".yml", ".xml")
+            write(written / xml, size, k, dm, rms)
+            manifest.append(record(f"written/{xml}", size, k, d, rms, column))
     (out / "written.json").write_text(json.dumps(manifest, indent=1))
     (out / "shared.json").write_text(json.dumps(read_shared(data), indent=1))

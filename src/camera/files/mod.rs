@@ -1,4 +1,5 @@
-//! Calibration files: OpenCV FileStorage YAML, ROS `camera_info` YAML and overcam's JSON.
+//! Calibration files: OpenCV FileStorage YAML, ROS `camera_info` YAML and overcam's JSON
+//! (read and write), and OpenCV FileStorage XML (read only).
 //!
 //! [`read_calibration`] detects the format (see [`detect_format`]); every reader checks the
 //! values as strictly as [`CameraModel`] does and names the file, the field and the problem in
@@ -15,6 +16,7 @@ mod json;
 mod node;
 mod opencv;
 mod ros;
+mod xml;
 
 use super::{CalibFileError, CameraError, CameraModel, Distortion, ImageSize, Intrinsics};
 use node::{Ctx, Node};
@@ -70,7 +72,8 @@ impl Calibration {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum CalibFormat {
     /// OpenCV FileStorage YAML (`%YAML:1.0`, `!!opencv-matrix`), as OpenCV's calibration
-    /// sample and `cv2.FileStorage` write it.
+    /// sample and `cv2.FileStorage` write it. Also what [`parse_calibration`] reports for
+    /// OpenCV FileStorage XML, which overcam reads but writes as YAML.
     OpenCvYaml,
     /// ROS `camera_info` YAML (camera_calibration_parsers): `plumb_bob` or
     /// `rational_polynomial`.
@@ -158,6 +161,7 @@ pub fn parse_calibration(
     let ctx = Ctx { path };
     let cal = match format {
         CalibFormat::Json => json::parse(text, ctx)?,
+        CalibFormat::OpenCvYaml if text.trim_start().starts_with('<') => xml::parse(text, ctx)?,
         CalibFormat::OpenCvYaml => opencv::parse(text, ctx)?,
         CalibFormat::RosYaml => ros::parse(text, ctx)?,
     };
@@ -167,6 +171,7 @@ pub fn parse_calibration(
 /// Decides the format of calibration text:
 /// - JSON when the text is a JSON object;
 /// - OpenCV YAML when it starts with OpenCV's `%YAML:` header or has an `!!opencv-matrix` tag;
+///   also OpenCV FileStorage XML, when the text starts with `<`;
 /// - ROS YAML when the YAML map has `distortion_model` or `projection_matrix`, or a
 ///   `camera_matrix` without OpenCV's tag;
 /// - otherwise a [`CalibFileError::NotCalibration`] (or the YAML syntax error) naming the file.
@@ -187,12 +192,8 @@ pub fn detect_format(text: &str, path: &Path) -> Result<CalibFormat, CalibFileEr
         return Ok(CalibFormat::OpenCvYaml);
     }
     if trimmed.starts_with('<') {
-        return Err(CalibFileError::NotCalibration {
-            path: path.to_path_buf(),
-            reason: "this looks like XML (OpenCV FileStorage XML is not supported; \
-                     re-save it as YAML with cv2.FileStorage)"
-                .to_string(),
-        });
+        // OpenCV FileStorage XML; xml::parse_tree reports any other XML.
+        return Ok(CalibFormat::OpenCvYaml);
     }
     let tree = node::parse_tree(text, path, "YAML")?;
     if tree.get("distortion_model").is_some()

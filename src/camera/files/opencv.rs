@@ -40,7 +40,7 @@ pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileEr
     parse_tree_opencv(&tree, ctx)
 }
 
-fn parse_tree_opencv(tree: &Node, ctx: Ctx<'_>) -> Result<Calibration, CalibFileError> {
+pub(crate) fn parse_tree_opencv(tree: &Node, ctx: Ctx<'_>) -> Result<Calibration, CalibFileError> {
     if !matches!(tree, Node::Map(_))
         || (tree.get("camera_matrix").is_none()
             && tree.get("distortion_coefficients").is_none()
@@ -167,7 +167,8 @@ fn format_g17(v: f64) -> String {
 
 /// OpenCV's quoting of a string value (`write(key, str, quote = false)`): plain when it is
 /// made of letters, digits, space and `_-()/+;` and does not start like a number (overcam also
-/// quotes words a YAML reader would take for a boolean or null, such as `Y`); otherwise
+/// quotes words a YAML reader would take for a boolean or null, such as `Y`, and strings
+/// ending in a space, which YAML would strip); otherwise
 /// double-quoted with `\\`, `\"` and control characters escaped (OpenCV also escapes `'`).
 fn opencv_string(s: &str) -> String {
     let plain_char = |c: char| {
@@ -179,6 +180,7 @@ fn opencv_string(s: &str) -> String {
         .is_some_and(|c| c.is_ascii_digit() || matches!(c, '+' | '-' | '.'));
     if !s.is_empty()
         && !s.starts_with(' ')
+        && !s.ends_with(' ')
         && s.chars().all(plain_char)
         && !starts_numeric
         && !super::node::is_yaml_keyword(s)

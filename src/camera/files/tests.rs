@@ -405,7 +405,14 @@ fn non_calibrations_are_rejected_with_what_they_are() {
     );
     error_says("- 1\n- 2\n", &["not a camera calibration", "list"]);
     error_says("just some words\n", &["not a camera calibration"]);
-    error_says("<?xml version=\"1.0\"?>\n<opencv_storage>\n", &["XML"]);
+    error_says(
+        "<?xml version=\"1.0\"?>\n<html><body>hi</body></html>\n",
+        &["not a camera calibration", "<html>"],
+    );
+    error_says(
+        "<?xml version=\"1.0\"?>\n<opencv_storage>\n<flags>0</flags>\n</opencv_storage>\n",
+        &["not a camera calibration", "flags"],
+    );
 }
 
 #[test]
