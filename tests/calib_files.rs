@@ -107,6 +107,62 @@ fn every_shared_calibration_loads_as_opencv_reads_it() {
 }
 
 #[test]
+fn every_shared_metadata_file_loads_or_is_rejected_by_name() {
+    // Without the OpenCV fixtures: calibrations load, everything else (ArUco dictionary,
+    // detector parameters, marker layouts, NumPy files) fails with a message naming the file.
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let mut loaded = Vec::new();
+    for set in std::fs::read_dir(&data).unwrap() {
+        let set = set.unwrap().path();
+        for sub in ["meta", "author_calibration"] {
+            let Ok(entries) = std::fs::read_dir(set.join(sub)) else {
+                continue;
+            };
+            for entry in entries {
+                let path = entry.unwrap().path();
+                if !path.is_file() {
+                    continue;
+                }
+                let name = path.file_name().unwrap().to_string_lossy().to_string();
+                match read_calibration(&path) {
+                    Ok(_) => loaded.push(name),
+                    Err(e) => {
+                        let msg = e.to_string();
+                        assert!(msg.contains(&path.display().to_string()), "{msg}");
+                        let expected = match path.extension().and_then(|e| e.to_str()) {
+                            Some("npz" | "npy") => "binary data",
+                            _ => "not a camera calibration",
+                        };
+                        assert!(msg.contains(expected), "{msg}");
+                        if name.ends_with(".npy") {
+                            assert!(msg.contains("NumPy"), "{msg}");
+                        }
+                        if name == "tutorial_dict.yml" {
+                            assert!(msg.contains("ArUco dictionary"), "{msg}");
+                        }
+                        if name == "detector_params.yml" {
+                            assert!(msg.contains("detector parameter"), "{msg}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+    loaded.sort();
+    assert_eq!(
+        loaded,
+        [
+            "camera.yaml",
+            "camera.yaml",
+            "tutorial_camera_charuco.yml",
+            "tutorial_camera_params.yml"
+        ],
+    );
+}
+
+#[test]
 fn files_written_by_opencv_read_bit_exactly() {
     let Some(fixtures) = common::opencv_dir("files") else {
         return;

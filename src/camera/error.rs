@@ -220,8 +220,10 @@ pub enum CalibFileError {
         offset: usize,
     },
     /// The file holds binary data (a NUL or other control byte).
-    #[error("{path}: binary data (control byte 0x{byte:02x} at offset {offset}), not a YAML or JSON calibration")]
+    #[error("{path}: binary data{looks_like} (control byte 0x{byte:02x} at offset {offset}), not a YAML or JSON calibration")]
     Binary {
+        /// What the first bytes suggest, e.g. " (a NumPy .npy array)", or empty.
+        looks_like: String,
         /// The file.
         path: PathBuf,
         /// The control byte found.

@@ -43,6 +43,10 @@ const FIELDS: [&str; 6] = [
 pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileError> {
     // JSON is YAML 1.2 flow syntax; serde-saphyr parses floats exactly (see node.rs).
     let tree = parse_tree(text, ctx.path, "JSON")?;
+    if tree.get("camera_matrix").is_none() && tree.get("schema_version").is_none() {
+        // Some other JSON document (a marker layout, a config): say what it has.
+        return Err(super::not_calibration(ctx, &tree));
+    }
     if let Node::Map(entries) = &tree {
         for (key, _) in entries {
             if !FIELDS.contains(&key.as_str()) {

@@ -139,7 +139,17 @@ fn text_from_bytes<'a>(bytes: &'a [u8], path: &Path) -> Result<&'a str, CalibFil
         .iter()
         .position(|&b| b < 0x20 && !matches!(b, b'\n' | b'\r' | b'\t'))
     {
+        let looks_like = if bytes.starts_with(b"\x93NUMPY") {
+            " (a NumPy .npy array; save it with cv2.FileStorage or as overcam JSON)"
+        } else if bytes.starts_with(b"PK\x03\x04") {
+            " (a zip archive, e.g. a NumPy .npz)"
+        } else if bytes.starts_with(b"\x89PNG") || bytes.starts_with(b"\xFF\xD8\xFF") {
+            " (an image)"
+        } else {
+            ""
+        };
         return Err(CalibFileError::Binary {
+            looks_like: looks_like.to_string(),
             path: path.to_path_buf(),
             byte: bytes[offset],
             offset,

@@ -35,7 +35,9 @@ impl Node {
                 let more = if short.len() < s.len() { "..." } else { "" };
                 format!("the string \"{short}{more}\"")
             }
+            Node::Seq(v) if v.len() == 1 => "a list of 1 item".to_string(),
             Node::Seq(v) => format!("a list of {} items", v.len()),
+            Node::Map(m) if m.len() == 1 => "a map of 1 field".to_string(),
             Node::Map(m) => format!("a map of {} fields", m.len()),
         }
     }
