@@ -193,10 +193,13 @@ pub fn detect_format(text: &str, path: &Path) -> Result<CalibFormat, CalibFileEr
             path: path.to_path_buf(),
         });
     }
-    if trimmed.starts_with('{')
-        && serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(text).is_ok()
-    {
-        return Ok(CalibFormat::Json);
+    let mut json_error = None;
+    if trimmed.starts_with('{') {
+        match serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(text) {
+            Ok(_) => return Ok(CalibFormat::Json),
+            // Maybe a YAML flow map (a ROS file), or our JSON with a NaN: decided below.
+            Err(e) => json_error = Some(e),
+        }
     }
     if trimmed.starts_with("%YAML:") || text.contains("!!opencv-matrix") {
         return Ok(CalibFormat::OpenCvYaml);
@@ -205,7 +208,21 @@ pub fn detect_format(text: &str, path: &Path) -> Result<CalibFormat, CalibFileEr
         // OpenCV FileStorage XML; xml::parse_tree reports any other XML.
         return Ok(CalibFormat::OpenCvYaml);
     }
-    let tree = node::parse_tree(text, path, "YAML")?;
+    let tree = match (node::parse_tree(text, path, "YAML"), json_error) {
+        (Ok(tree), _) => tree,
+        // Starts like JSON and is neither JSON nor YAML: JSON's message is the useful one.
+        (Err(_), Some(e)) => {
+            return Err(CalibFileError::Parse {
+                path: path.to_path_buf(),
+                message: format!("not valid JSON: {e}"),
+            })
+        }
+        (Err(e), None) => return Err(e),
+    };
+    if tree.get("schema_version").is_some() || tree.get("dist_coeffs").is_some() {
+        // Our JSON schema with something JSON cannot hold (NaN): the JSON reader names it.
+        return Ok(CalibFormat::Json);
+    }
     if tree.get("distortion_model").is_some()
         || tree.get("projection_matrix").is_some()
         || tree.get("camera_matrix").is_some()

@@ -423,7 +423,7 @@ fn empty_and_broken_text_is_rejected() {
         "%YAML:1.0\ncamera_matrix: !!opencv-matrix\n   rows: [3\n",
         &["not valid OpenCV FileStorage YAML", "line"],
     );
-    error_says("{\"schema_version\": 1,", &["not valid YAML"]);
+    error_says("{\"schema_version\": 1,", &["not valid JSON", "line 1"]);
 }
 
 // ---- bad input: ROS ----
@@ -511,6 +511,40 @@ fn json_bad_inputs_are_named() {
     error_says(
         &JSON.replace("\"width\": 640", "\"widht\": 640"),
         &["image_size.widht", "did you mean `image_size.width`"],
+    );
+}
+
+#[test]
+fn json_and_ros_non_finite_and_non_pinhole_values_are_named() {
+    error_says(
+        &JSON.replace("324.099", "NaN"),
+        &["camera_matrix[0][2]", "NaN", "not a finite number"],
+    );
+    error_says(
+        &JSON.replace("-0.206384", "Infinity"),
+        &["dist_coeffs[1]", "Infinity"],
+    );
+    error_says(
+        &JSON.replace("[0, 0, 1]]", "[0, 0.5, 1]]"),
+        &["camera_matrix[2][1] = 0.5"],
+    );
+    error_says(&JSON.replace("628.158", "0"), &["fx = 0"]);
+    error_says(
+        &ROS.replacen("628.156", ".nan", 1),
+        &["camera_matrix.data[4]", "NaN"],
+    );
+    error_says(
+        &ROS.replacen(
+            "0, 0, 1]\ndistortion_model",
+            "0, 1, 1]\ndistortion_model",
+            1,
+        ),
+        &["camera_matrix[2][1] = 1"],
+    );
+    error_says(&ROS.replacen("628.158", "-628.158", 1), &["fx = -628.158"]);
+    error_says(
+        "{camera_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}}",
+        &["missing field `distortion_coefficients`"],
     );
 }
 
