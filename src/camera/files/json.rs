@@ -196,7 +196,7 @@ pub(crate) fn format(cal: &Calibration) -> String {
         tail.push(format!("  \"rms_px\": {}", number(rms)));
     }
     if let Some(name) = &cal.camera_name {
-        let quoted = serde_json::to_string(name).unwrap_or_else(|_| "\"\"".to_string());
+        let quoted = super::node::quoted(name);
         tail.push(format!("  \"camera_name\": {quoted}"));
     }
     out.push_str(&tail.join(",\n"));

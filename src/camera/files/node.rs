@@ -179,6 +179,28 @@ pub(crate) fn is_non_finite_spelling(s: &str) -> bool {
     )
 }
 
+/// A double-quoted string valid both as JSON and as YAML: `\\`, `"` and every character YAML
+/// does not allow unescaped (controls, DEL, C1 controls, BOM, line separators) escaped.
+pub(crate) fn quoted(s: &str) -> String {
+    let mut out = String::with_capacity(s.len() + 2);
+    out.push('"');
+    for c in s.chars() {
+        match c {
+            '\\' => out.push_str("\\\\"),
+            '"' => out.push_str("\\\""),
+            '\n' => out.push_str("\\n"),
+            '\r' => out.push_str("\\r"),
+            '\t' => out.push_str("\\t"),
+            c if c.is_control() || matches!(c, '\u{feff}' | '\u{2028}' | '\u{2029}') => {
+                out.push_str(&format!("\\u{:04x}", c as u32));
+            }
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
+}
+
 /// Words that YAML readers (1.1 or 1.2) resolve to a boolean, null or special float when
 /// unquoted, so a string with that text must be quoted.
 pub(crate) fn is_yaml_keyword(s: &str) -> bool {

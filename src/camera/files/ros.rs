@@ -11,8 +11,8 @@
 //! and `projection_matrix` = [K | 0] (the unrectified monocular camera; ROS's calibrator
 //! would put its `getOptimalNewCameraMatrix` there instead). The model name is `plumb_bob` for
 //! up to 5 coefficients and `rational_polynomial` otherwise. `image_width`/`image_height` and
-//! `camera_name` are left out when unknown. Numbers are the shortest text that reads back to
-//! the same f64.
+//! `camera_name` are left out when unknown; ROS has no field for the calibration's RMS error,
+//! so `rms_px` is not written. Numbers are the shortest text that reads back to the same f64.
 
 use super::node::{parse_tree, Ctx, Node};
 use super::{camera_from, distortion_values, image_size, read_mat, shortest_float, Calibration};
@@ -121,8 +121,7 @@ fn yaml_string(s: &str) -> String {
     if plain {
         return s.to_string();
     }
-    // serde_json's string escaping is valid YAML double-quoted syntax.
-    serde_json::to_string(s).unwrap_or_else(|_| "\"\"".to_string())
+    super::node::quoted(s)
 }
 
 pub(crate) fn format(cal: &Calibration) -> String {

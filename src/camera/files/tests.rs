@@ -629,6 +629,33 @@ fn shortest_float_reads_back_in_every_yaml_reader() {
     assert_eq!(shortest_float(123456.789), "123456.789");
 }
 
+#[test]
+fn awkward_camera_names_round_trip_in_every_format() {
+    let (mut cal, _) = parse(OPENCV).unwrap();
+    for name in [
+        "tab\there \"q\" back\\slash it's",
+        "new\nline\r\u{1}\u{1f}\u{7f}\u{85}\u{feff}",
+        "ünïcødé カメラ",
+        " padded ",
+        "null",
+        "- dash",
+        "#hash: colon",
+        "",
+    ] {
+        cal.camera_name = Some(name.to_string());
+        for format in [
+            CalibFormat::OpenCvYaml,
+            CalibFormat::RosYaml,
+            CalibFormat::Json,
+        ] {
+            let text = format_calibration(&cal, format);
+            let (back, _) =
+                parse(&text).unwrap_or_else(|e| panic!("{format} {name:?}: {e}\n{text}"));
+            assert_eq!(back.camera_name.as_deref(), Some(name), "{format}\n{text}");
+        }
+    }
+}
+
 // ---- round trips ----
 
 fn finite() -> impl Strategy<Value = f64> {
