@@ -727,3 +727,56 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(500))]
+
+    #[test]
+    fn mangled_files_give_errors_not_panics(
+        which in 0usize..4,
+        cuts in prop::collection::vec((0.0f64..1.0, 0usize..8, "[ -~\n]{0,3}"), 1..4),
+    ) {
+        let mut text = [OPENCV, ROS, JSON, XML_SAMPLE][which].to_string();
+        for (at, len, insert) in cuts {
+            let mut start = ((text.len() as f64) * at) as usize;
+            while !text.is_char_boundary(start) {
+                start -= 1;
+            }
+            let mut end = (start + len).min(text.len());
+            while !text.is_char_boundary(end) {
+                end += 1;
+            }
+            text.replace_range(start..end, &insert);
+        }
+        // Either outcome is fine; an error must name the file.
+        if let Err(e) = parse(&text) {
+            prop_assert!(e.to_string().contains(PATH), "{}", e);
+        }
+    }
+
+    #[test]
+    fn arbitrary_text_gives_errors_not_panics(text in "\\PC{0,200}") {
+        if let Err(e) = parse(&text) {
+            prop_assert!(e.to_string().contains(PATH), "{}", e);
+        }
+    }
+}
+
+const XML_SAMPLE: &str = r#"<?xml version="1.0"?>
+<opencv_storage>
+<image_width>640</image_width>
+<image_height>480</image_height>
+<camera_matrix type_id="opencv-matrix">
+  <rows>3</rows>
+  <cols>3</cols>
+  <dt>d</dt>
+  <data>
+    800.5 0. 319.5 0. 801.25 239.5 0. 0. 1.</data></camera_matrix>
+<distortion_coefficients type_id="opencv-matrix">
+  <rows>1</rows>
+  <cols>5</cols>
+  <dt>d</dt>
+  <data>
+    0.1 -0.2 1e-05 0. 0.5</data></distortion_coefficients>
+</opencv_storage>
+"#;
