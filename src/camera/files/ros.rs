@@ -6,6 +6,8 @@
 //! 14 (OpenCV's longer vectors, which ROS's image_geometry hands to OpenCV unchanged); an empty
 //! vector means no distortion. `equidistant` (fisheye) and other models are rejected.
 //! `rectification_matrix` and `projection_matrix` are not read (a monocular camera has R = I).
+//! A `sensor_msgs/CameraInfo` message saved with `rostopic echo` / `ros2 topic echo` (flat `K`
+//! and `D` lists, `k` and `d` in ROS 2, `width`/`height`) is read too.
 //!
 //! Writing uses the key order of camera_calibration_parsers, with `rectification_matrix` = I
 //! and `projection_matrix` = [K | 0] (the unrectified monocular camera; ROS's calibrator
@@ -15,8 +17,10 @@
 //! so `rms_px` is not written. Numbers are the shortest text that reads back to the same f64.
 
 use super::node::{parse_tree, Ctx, Node};
-use super::{camera_from, distortion_values, image_size, read_mat, shortest_float, Calibration};
-use crate::camera::CalibFileError;
+use super::{
+    camera_from, distortion_values, image_size, read_mat, shortest_float, Calibration, Mat,
+};
+use crate::camera::{CalibFileError, ImageSize};
 use std::fmt::Write;
 
 /// The top-level fields of a ROS file (excluded from "did you mean" suggestions).
@@ -61,17 +65,25 @@ pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileEr
             })
         }
     };
-    let k = read_mat(
-        ctx,
-        ctx.required(&tree, "", "camera_matrix", &KNOWN)?,
-        "camera_matrix",
-    )?;
-    let d_node = ctx.required(&tree, "", "distortion_coefficients", &KNOWN)?;
-    let d = distortion_values(
-        ctx,
-        read_mat(ctx, d_node, "distortion_coefficients")?,
-        "distortion_coefficients",
-    )?;
+    let message_k = ["k", "K"].into_iter().find(|f| tree.get(f).is_some());
+    let (k, k_field, d, d_field, size) = match message_k {
+        Some(k_field) if tree.get("camera_matrix").is_none() => message_form(ctx, &tree, k_field)?,
+        _ => {
+            let k = read_mat(
+                ctx,
+                ctx.required(&tree, "", "camera_matrix", &KNOWN)?,
+                "camera_matrix",
+            )?;
+            let d_node = ctx.required(&tree, "", "distortion_coefficients", &KNOWN)?;
+            let d = distortion_values(
+                ctx,
+                read_mat(ctx, d_node, "distortion_coefficients")?,
+                "distortion_coefficients",
+            )?;
+            let size = image_size(ctx, &tree, &KNOWN)?;
+            (k, "camera_matrix", d, "distortion_coefficients", size)
+        }
+    };
     // A count OpenCV does not know is reported by camera_from with the full list; a count
     // OpenCV knows but the model does not take is a model mismatch.
     if matches!(d.len(), 0 | 4 | 5 | 8 | 12 | 14) && !allowed.contains(&d.len()) {
@@ -89,17 +101,81 @@ pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileEr
             ),
         });
     }
-    let model = camera_from(ctx, &k, "camera_matrix", &d, "distortion_coefficients")?;
+    let model = camera_from(ctx, &k, k_field, &d, d_field)?;
     let camera_name = match tree.get("camera_name") {
         Some(n) => Some(ctx.string(n, "camera_name")?),
         None => None,
     };
     Ok(Calibration {
         model,
-        image_size: image_size(ctx, &tree, &KNOWN)?,
+        image_size: size,
         rms_px: None,
         camera_name,
     })
+}
+
+/// The fields of a `sensor_msgs/CameraInfo` message as `rostopic echo` prints it: flat lists
+/// `K` (9 values) and `D` (`k`/`d` in ROS 2), and `width`/`height` (0 x 0 means unknown).
+#[allow(clippy::type_complexity)]
+fn message_form(
+    ctx: Ctx<'_>,
+    tree: &Node,
+    k_field: &'static str,
+) -> Result<(Mat, &'static str, Vec<f64>, &'static str, Option<ImageSize>), CalibFileError> {
+    let list = |field: &str| -> Result<Vec<f64>, CalibFileError> {
+        match tree.get(field) {
+            Some(Node::Seq(items)) => items
+                .iter()
+                .enumerate()
+                .map(|(i, v)| ctx.number(v, &format!("{field}[{i}]")))
+                .collect(),
+            Some(other) => Err(ctx.err_type(field, "a list of numbers", other)),
+            None => Err(CalibFileError::MissingField {
+                path: ctx.path.to_path_buf(),
+                field: field.to_string(),
+                similar: None,
+            }),
+        }
+    };
+    let k = list(k_field)?;
+    if k.len() != 9 {
+        return Err(CalibFileError::BadShape {
+            path: ctx.path.to_path_buf(),
+            field: k_field.to_string(),
+            rows: 1,
+            cols: k.len() as u64,
+            expected: "a camera matrix is 9 values (3x3, row-major)".to_string(),
+        });
+    }
+    let d_field = if k_field == "K" { "D" } else { "d" };
+    let d = list(d_field)?;
+    let side = |field: &str| -> Result<u32, CalibFileError> {
+        match tree.get(field) {
+            None => Ok(0),
+            Some(n) => {
+                let v = ctx.count(n, field)?;
+                u32::try_from(v).map_err(|_| ctx.err_type(field, "a size below 2^32 pixels", n))
+            }
+        }
+    };
+    let (w, h) = (side("width")?, side("height")?);
+    let size = if (w, h) == (0, 0) {
+        None
+    } else {
+        Some(
+            ImageSize::new(w, h).map_err(|source| CalibFileError::InvalidField {
+                path: ctx.path.to_path_buf(),
+                field: "width/height".to_string(),
+                source,
+            })?,
+        )
+    };
+    let k = Mat {
+        rows: 3,
+        cols: 3,
+        data: k,
+    };
+    Ok((k, k_field, d, d_field, size))
 }
 
 /// A `{rows, cols, data}` block map, `data` a flow list.

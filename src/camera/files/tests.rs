@@ -212,6 +212,39 @@ distortion_model: rational_polynomial
 }
 
 #[test]
+fn ros_camera_info_messages_read() {
+    let ros2 = "header:
+  stamp: {sec: 0, nanosec: 0}
+  frame_id: camera
+height: 480
+width: 640
+distortion_model: plumb_bob
+d: [0.1, -0.2, 0.001, 0.002, 0.0]
+k: [500.0, 0.0, 320.0, 0.0, 510.0, 240.0, 0.0, 0.0, 1.0]
+r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+p: [500.0, 0.0, 320.0, 0.0, 0.0, 510.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+binning_x: 0
+";
+    let (cal, format) = parse(ros2).unwrap();
+    assert_eq!(format, CalibFormat::RosYaml);
+    assert_eq!(cal.model.intrinsics.fy, 510.0);
+    assert_eq!(cal.model.distortion.coeffs()[3], 0.002);
+    assert_eq!(cal.image_size, Some(ImageSize::new(640, 480).unwrap()));
+    let ros1 = ros2
+        .replace("\nd:", "\nD:")
+        .replace("\nk:", "\nK:")
+        .replace("height: 480", "height: 0")
+        .replace("width: 640", "width: 0");
+    let (cal, _) = parse(&ros1).unwrap();
+    assert_eq!(cal.image_size, None);
+    error_says(
+        &ros2.replace("0.0, 0.0, 1.0]\nr:", "0.0, 1.0]\nr:"),
+        &["`k` is 1x8", "9 values"],
+    );
+    error_says(&ros2.replace("\nd: [", "\ndd: ["), &["missing field `d`"]);
+}
+
+#[test]
 fn ros_missing_distortion_model_means_plumb_bob() {
     let text = ROS.replace("distortion_model: plumb_bob\n", "");
     let (cal, format) = parse(&text).unwrap();
