@@ -5,12 +5,17 @@
 //! it in `tests/opencv_*.rs`.
 
 mod error;
+mod files;
 mod model;
 mod optimal;
 mod project;
 mod undistort_points;
 
 pub use error::{CalibFileError, CameraError};
+pub use files::{
+    detect_format, format_calibration, parse_calibration, read_calibration, write_calibration,
+    CalibFormat, Calibration, JSON_SCHEMA_VERSION, MAX_CALIBRATION_FILE_BYTES,
+};
 pub use model::{CameraModel, Distortion, ImageSize, Intrinsics};
 pub use optimal::{optimal_new_camera_matrix, PixelRect};
 pub use project::{
