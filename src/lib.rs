@@ -26,6 +26,7 @@
 pub mod aruco;
 pub mod camera;
 pub mod pose;
+pub mod sim;
 
 mod error;
 

@@ -1,9 +1,14 @@
-//! ArUco markers: dictionaries, identification and printable marker images.
+//! ArUco markers: dictionaries, identification, printable marker images, and the detector's
+//! shared types and parameters.
 
 mod dictionary;
 mod error;
 mod marker_image;
+mod params;
+mod types;
 
 pub use dictionary::{Dictionary, Identified, MarkerBits, MAX_MARKER_SIZE, MIN_MARKER_SIZE};
 pub use error::DictionaryError;
 pub use marker_image::{marker_image, marker_svg, DEFAULT_QUIET_ZONE_CELLS};
+pub use params::{CornerRefine, DetectorParameters};
+pub use types::{Candidate, CandidateGroup, Detection, Marker, Pixel};
