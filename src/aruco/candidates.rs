@@ -1,0 +1,502 @@
+//! The detector's first stage, from a grey image to OpenCV 4.14's candidate tree
+//! (`_detectInitialCandidates`, `_reorderCandidatesCorners`, `filterTooCloseCandidates` in
+//! `objdetect/src/aruco/aruco_detector.cpp`).
+//!
+//! Per threshold window win = min + i·step (made odd), in parallel over the windows:
+//! [`adaptive_threshold_mean_inv`](super::adaptive_threshold_mean_inv), contours
+//! ([`find_contours`](super::find_contours)), and per contour of n points:
+//! - keep n in [⌊minMarkerPerimeterRate·max(W, H)⌋, ⌊maxMarkerPerimeterRate·max(W, H)⌋]
+//!   (OpenCV casts to `unsigned`);
+//! - approxPolyDP with ε = polygonalApproxAccuracyRate·n must give 4 vertices and be convex;
+//! - the shortest squared side (f64, starting from max(W, H)²) must be ≥
+//!   (minCornerDistanceRate·n)².
+//!
+//! The windows' candidates are concatenated in window order and each made clockwise (y down)
+//! by swapping corners 1 and 3 when (p1 − p0) × (p2 − p0) < 0 (f64).
+//!
+//! Grouping, all in `f32` as OpenCV (`Point2f`, `float` perimeters):
+//! - perimeter = Σ sqrt(side²); stable sort by perimeter, largest first;
+//! - distance(a, b) = sqrt(min over the 4 cyclic shifts of the mean squared corner distance);
+//! - for i < j, link when distance < perimeter_j·(float)minMarkerDistanceRate: a new group if
+//!   neither has one, else the one without a group joins the other's; two grouped candidates
+//!   are not merged; a candidate linked to nothing is a group of its own;
+//! - a group's members in ascending index order (descending with detectInvertedMarker); the
+//!   first is the representative; a group whose representative has a corner closer than
+//!   minDistanceToBorder to the edge (x < d, y < d, x > W−1−d, y > H−1−d) is dropped whole;
+//! - walking the other members, one whose distance to the current reference exceeds
+//!   minGroupDistance·moduleSize(member) becomes an alternate and the new reference;
+//!   moduleSize = perimeter/(4·(markerSize + 2·markerBorderBits));
+//! - representatives in sorted order; from the last to the first, the parent is the nearest
+//!   earlier representative containing all 4 corners (`pointPolygonTest ≥ 0`), and the
+//!   parent's depth becomes max(its depth, child depth + 1).
+//!
+//! `useAruco3Detection` is not implemented here (the detector rejects it); this follows
+//! OpenCV's path with it off, where `detectMarkers` zeroes `minSideLengthCanonicalImg`.
+
+use super::contours::{for_each_contour, ContourScratch};
+use super::params::DetectorParameters;
+use super::polygon::{approx_poly_dp_closed_into, is_contour_convex, ApproxScratch};
+use super::threshold::{adaptive_threshold_mean_inv_with, ThresholdScratch};
+use super::types::{Candidate, CandidateGroup, Pixel};
+use image::GrayImage;
+use nalgebra::Point2;
+use rayon::prelude::*;
+
+/// Per-window buffers (threshold image, running sums, contour labels, polygon stack).
+#[derive(Debug, Default, Clone)]
+struct ScaleScratch {
+    binary: GrayImage,
+    threshold: ThresholdScratch,
+    contours: ContourScratch,
+    approx: ApproxScratch,
+    polygon: Vec<Pixel>,
+}
+
+/// Buffers reused across frames by [`find_candidates`], one set per threshold window, so a
+/// video stream allocates little per frame.
+#[derive(Debug, Default, Clone)]
+pub struct CandidateScratch {
+    scales: Vec<ScaleScratch>,
+}
+
+impl CandidateScratch {
+    /// Empty scratch; buffers grow on first use.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// The threshold windows OpenCV runs (in order), or `None` when OpenCV would assert
+/// (min < 3, max < min, step ≤ 0).
+pub fn threshold_windows(params: &DetectorParameters) -> Option<Vec<u32>> {
+    let (min, max, step) = (
+        params.adaptive_thresh_win_size_min,
+        params.adaptive_thresh_win_size_max,
+        params.adaptive_thresh_win_size_step,
+    );
+    if min < 3 || max < min || step <= 0 {
+        return None;
+    }
+    let n = (max - min) / step + 1;
+    Some(
+        (0..n)
+            .map(|i| {
+                let w = (min + i * step) as u32;
+                if w % 2 == 0 {
+                    w + 1
+                } else {
+                    w
+                }
+            })
+            .collect(),
+    )
+}
+
+/// OpenCV 4.14's grouped candidate tree for `gray` (see the module docs), in OpenCV's order.
+///
+/// `marker_size` is the dictionary's cells per side (for the module size). Parameters OpenCV
+/// asserts on (threshold windows, see [`threshold_windows`]; a negative
+/// minMarkerDistanceRate or minDistanceToBorder) give no candidates: the detector validates
+/// them first. An empty image gives no candidates.
+pub fn find_candidates(
+    gray: &GrayImage,
+    marker_size: usize,
+    params: &DetectorParameters,
+    scratch: &mut CandidateScratch,
+) -> Vec<CandidateGroup> {
+    let (w, h) = gray.dimensions();
+    if w == 0 || h == 0 || params.min_marker_distance_rate < 0.0 || params.min_distance_to_border < 0
+    {
+        return Vec::new();
+    }
+    let Some(windows) = threshold_windows(params) else {
+        return Vec::new();
+    };
+    let found = initial_candidates(gray, &windows, params, scratch);
+    group_candidates(found, (w, h), marker_size, params)
+}
+
+/// Contour limits of `_findMarkerContours`, in points.
+struct Limits {
+    min_len: usize,
+    max_len: usize,
+    accuracy: f64,
+    min_corner_rate: f64,
+    max_dim: f64,
+}
+
+/// Threshold + contours + polygon filters per window, in parallel; concatenated in window
+/// order, corners made clockwise.
+fn initial_candidates(
+    gray: &GrayImage,
+    windows: &[u32],
+    params: &DetectorParameters,
+    scratch: &mut CandidateScratch,
+) -> Vec<Candidate> {
+    let max_dim = gray.width().max(gray.height());
+    let limits = Limits {
+        min_len: unsigned_cast(params.min_marker_perimeter_rate * f64::from(max_dim)),
+        max_len: unsigned_cast(params.max_marker_perimeter_rate * f64::from(max_dim)),
+        accuracy: params.polygonal_approx_accuracy_rate,
+        min_corner_rate: params.min_corner_distance_rate,
+        max_dim: f64::from(max_dim),
+    };
+    if scratch.scales.len() < windows.len() {
+        scratch.scales.resize_with(windows.len(), ScaleScratch::default);
+    }
+    let per_scale: Vec<Vec<Candidate>> = scratch.scales[..windows.len()]
+        .par_iter_mut()
+        .zip(windows.par_iter())
+        .map(|(s, &win)| scale_candidates(gray, win, params.adaptive_thresh_constant, &limits, s))
+        .collect();
+    let mut all: Vec<Candidate> = per_scale.into_iter().flatten().collect();
+    for c in &mut all {
+        make_clockwise(&mut c.corners);
+    }
+    all
+}
+
+/// C++'s `(unsigned int)` of a double: truncation; negative or NaN gives 0 here.
+fn unsigned_cast(v: f64) -> usize {
+    if v.is_nan() || v <= 0.0 {
+        0
+    } else {
+        v.min(f64::from(u32::MAX)) as u32 as usize
+    }
+}
+
+/// One window: threshold, contours, and the shape filters of `_findMarkerContours`.
+fn scale_candidates(
+    gray: &GrayImage,
+    win: u32,
+    c: f64,
+    limits: &Limits,
+    s: &mut ScaleScratch,
+) -> Vec<Candidate> {
+    adaptive_threshold_mean_inv_with(gray, win, c, &mut s.binary, &mut s.threshold);
+    let mut out = Vec::new();
+    let (approx, polygon) = (&mut s.approx, &mut s.polygon);
+    for_each_contour(&s.binary, &mut s.contours, |contour| {
+        let n = contour.len();
+        if n < limits.min_len || n > limits.max_len {
+            return;
+        }
+        approx_poly_dp_closed_into(contour, n as f64 * limits.accuracy, approx, polygon);
+        if polygon.len() != 4 || !is_contour_convex(polygon) {
+            return;
+        }
+        let mut min_dist_sq = limits.max_dim * limits.max_dim;
+        for j in 0..4 {
+            let (a, b) = (polygon[j], polygon[(j + 1) % 4]);
+            let dx = f64::from(a.x) - f64::from(b.x);
+            let dy = f64::from(a.y) - f64::from(b.y);
+            min_dist_sq = min_dist_sq.min(dx * dx + dy * dy);
+        }
+        let min_corner = n as f64 * limits.min_corner_rate;
+        if min_dist_sq < min_corner * min_corner {
+            return;
+        }
+        let corner = |p: Pixel| Point2::new(p.x as f32, p.y as f32);
+        out.push(Candidate {
+            corners: [corner(polygon[0]), corner(polygon[1]), corner(polygon[2]), corner(polygon[3])],
+            contour: contour.to_vec(),
+        });
+    });
+    // for_each_contour visits in discovery order; OpenCV lists contours in reverse.
+    out.reverse();
+    out
+}
+
+/// `_reorderCandidatesCorners`: swap corners 1 and 3 when the turn 0→1→2 is anticlockwise.
+fn make_clockwise(c: &mut [Point2<f32>; 4]) {
+    let dx1 = f64::from(c[1].x) - f64::from(c[0].x);
+    let dy1 = f64::from(c[1].y) - f64::from(c[0].y);
+    let dx2 = f64::from(c[2].x) - f64::from(c[0].x);
+    let dy2 = f64::from(c[2].y) - f64::from(c[0].y);
+    if dx1 * dy2 - dy1 * dx2 < 0.0 {
+        c.swap(1, 3);
+    }
+}
+
+/// Squared norm in f32, as `normL2Sqr<float>`.
+#[inline]
+fn norm_sq(a: Point2<f32>, b: Point2<f32>) -> f32 {
+    let (dx, dy) = (a.x - b.x, a.y - b.y);
+    dx * dx + dy * dy
+}
+
+/// Sum of the 4 side lengths (f32, in order), OpenCV's candidate perimeter.
+fn perimeter(c: &[Point2<f32>; 4]) -> f32 {
+    let mut p = 0.0f32;
+    for i in 0..4 {
+        p += norm_sq(c[i], c[(i + 1) % 4]).sqrt();
+    }
+    p
+}
+
+/// `getAverageDistance`: sqrt of the smallest mean squared corner distance over the 4 cyclic
+/// alignments (f32).
+fn average_distance(a: &[Point2<f32>; 4], b: &[Point2<f32>; 4]) -> f32 {
+    let mut min_sq = f32::MAX;
+    for fc in 0..4 {
+        let mut d = 0.0f32;
+        for c in 0..4 {
+            d += norm_sq(a[(c + fc) % 4], b[c]);
+        }
+        d /= 4.0;
+        min_sq = min_sq.min(d);
+    }
+    min_sq.sqrt()
+}
+
+/// `getAverageModuleSize` (f32): perimeter / (4·(markerSize + 2·borderBits)).
+fn module_size(c: &[Point2<f32>; 4], marker_size: usize, border_bits: i32) -> f32 {
+    let modules = marker_size as i64 + 2 * i64::from(border_bits);
+    perimeter(c) / (4.0f32 * modules as f32)
+}
+
+/// `pointPolygonTest(polygon, p, false)` for float polygons: 1 inside, 0 on an edge, −1 out.
+fn point_polygon_test(poly: &[Point2<f32>; 4], pt: Point2<f32>) -> i32 {
+    let mut counter = 0;
+    let mut v = poly[3];
+    for &next in poly {
+        let v0 = v;
+        v = next;
+        if (v0.y <= pt.y && v.y <= pt.y) || (v0.y > pt.y && v.y > pt.y) || (v0.x < pt.x && v.x < pt.x)
+        {
+            if pt.y == v.y
+                && (pt.x == v.x
+                    || (pt.y == v0.y
+                        && ((v0.x <= pt.x && pt.x <= v.x) || (v.x <= pt.x && pt.x <= v0.x))))
+            {
+                return 0;
+            }
+            continue;
+        }
+        let mut dist = f64::from(pt.y - v0.y) * f64::from(v.x - v0.x)
+            - f64::from(pt.x - v0.x) * f64::from(v.y - v0.y);
+        if dist == 0.0 {
+            return 0;
+        }
+        if v.y < v0.y {
+            dist = -dist;
+        }
+        if dist > 0.0 {
+            counter += 1;
+        }
+    }
+    if counter % 2 == 0 {
+        -1
+    } else {
+        1
+    }
+}
+
+/// `filterTooCloseCandidates`: sort, group, pick representatives and alternates, hierarchy.
+fn group_candidates(
+    found: Vec<Candidate>,
+    (width, height): (u32, u32),
+    marker_size: usize,
+    params: &DetectorParameters,
+) -> Vec<CandidateGroup> {
+    let mut tree: Vec<(f32, Candidate)> = found.into_iter().map(|c| (perimeter(&c.corners), c)).collect();
+    // Stable, descending perimeter (OpenCV's operator< is `perimeter > other.perimeter`).
+    tree.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap_or(std::cmp::Ordering::Equal));
+    let n = tree.len();
+    let rate = params.min_marker_distance_rate as f32;
+    let mut group_id: Vec<Option<usize>> = vec![None; n];
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let mut unlinked = vec![true; n];
+    for i in 0..n {
+        for j in i + 1..n {
+            let d = average_distance(&tree[i].1.corners, &tree[j].1.corners);
+            if d < tree[j].0 * rate {
+                unlinked[i] = false;
+                unlinked[j] = false;
+                match (group_id[i], group_id[j]) {
+                    (None, None) => {
+                        group_id[i] = Some(groups.len());
+                        group_id[j] = Some(groups.len());
+                        groups.push(vec![i, j]);
+                    }
+                    (Some(g), None) => {
+                        group_id[j] = Some(g);
+                        groups[g].push(j);
+                    }
+                    (None, Some(g)) => {
+                        group_id[i] = Some(g);
+                        groups[g].push(i);
+                    }
+                    (Some(_), Some(_)) => {}
+                }
+            }
+        }
+        if unlinked[i] {
+            unlinked[i] = false;
+            group_id[i] = Some(groups.len());
+            groups.push(vec![i]);
+        }
+    }
+
+    let border = params.min_distance_to_border;
+    let (min_b, max_x, max_y) = (
+        border as f32,
+        (width as i64 - 1 - i64::from(border)) as f32,
+        (height as i64 - 1 - i64::from(border)) as f32,
+    );
+    let mut selected = vec![false; n];
+    let mut alternates: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for g in &mut groups {
+        if params.detect_inverted_marker {
+            g.sort_by(|a, b| b.cmp(a));
+        } else {
+            g.sort();
+        }
+        let rep = g[0];
+        let too_near = tree[rep]
+            .1
+            .corners
+            .iter()
+            .any(|p| p.x < min_b || p.y < min_b || p.x > max_x || p.y > max_y);
+        if too_near {
+            continue;
+        }
+        selected[rep] = true;
+        let mut reference = rep;
+        for &id in &g[1..] {
+            let d = average_distance(&tree[id].1.corners, &tree[reference].1.corners);
+            let m = module_size(&tree[id].1.corners, marker_size, params.marker_border_bits);
+            if d > params.min_group_distance * m {
+                reference = id;
+                alternates[rep].push(id);
+            }
+        }
+    }
+
+    // Alternates are copies taken before the representatives move out.
+    let alt_copies: Vec<Vec<Candidate>> = (0..n)
+        .map(|i| alternates[i].iter().map(|&a| tree[a].1.clone()).collect())
+        .collect();
+    let mut out: Vec<CandidateGroup> = Vec::new();
+    for ((i, (_, cand)), alts) in tree.into_iter().enumerate().zip(alt_copies) {
+        if selected[i] {
+            out.push(CandidateGroup {
+                candidate: cand,
+                alternates: alts,
+                parent: None,
+                depth: 0,
+            });
+        }
+    }
+    for i in (0..out.len()).rev() {
+        for j in (0..i).rev() {
+            let inner = out[i].candidate.corners;
+            let outer = out[j].candidate.corners;
+            if inner.iter().all(|&p| point_polygon_test(&outer, p) >= 0) {
+                out[i].parent = Some(j);
+                out[j].depth = out[j].depth.max(out[i].depth + 1);
+                break;
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square_image(w: u32, h: u32, squares: &[(u32, u32, u32)]) -> GrayImage {
+        let mut img = GrayImage::from_pixel(w, h, image::Luma([220]));
+        for &(x0, y0, side) in squares {
+            for y in y0..y0 + side {
+                for x in x0..x0 + side {
+                    img.put_pixel(x, y, image::Luma([20]));
+                }
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn black_square_gives_one_clockwise_group() {
+        let img = square_image(200, 150, &[(50, 40, 60)]);
+        let groups = find_candidates(&img, 4, &DetectorParameters::default(), &mut CandidateScratch::new());
+        assert_eq!(groups.len(), 1, "{groups:?}");
+        let c = &groups[0].candidate.corners;
+        let cross = (c[1].x - c[0].x) * (c[2].y - c[0].y) - (c[1].y - c[0].y) * (c[2].x - c[0].x);
+        assert!(cross > 0.0);
+        for p in c {
+            assert!((p.x - 50.0).abs() <= 1.0 || (p.x - 109.0).abs() <= 1.0, "{p:?}");
+        }
+    }
+
+    #[test]
+    fn nested_squares_form_a_hierarchy() {
+        // A black frame with a white inside holding a black square.
+        let mut img = square_image(300, 300, &[(50, 50, 200)]);
+        for y in 80..220 {
+            for x in 80..220 {
+                img.put_pixel(x, y, image::Luma([220]));
+            }
+        }
+        for y in 120..180 {
+            for x in 120..180 {
+                img.put_pixel(x, y, image::Luma([20]));
+            }
+        }
+        let groups = find_candidates(&img, 4, &DetectorParameters::default(), &mut CandidateScratch::new());
+        assert!(groups.len() >= 2, "{groups:?}");
+        let last = groups.len() - 1;
+        assert!(groups[last].parent.is_some());
+        assert!(groups[0].depth >= 1);
+    }
+
+    #[test]
+    fn degenerate_images_give_no_candidates() {
+        let p = DetectorParameters::default();
+        let mut s = CandidateScratch::new();
+        assert!(find_candidates(&GrayImage::new(0, 0), 4, &p, &mut s).is_empty());
+        assert!(find_candidates(&GrayImage::new(1, 1), 4, &p, &mut s).is_empty());
+        assert!(find_candidates(&GrayImage::new(64, 48), 4, &p, &mut s).is_empty());
+        let white = GrayImage::from_pixel(64, 48, image::Luma([255]));
+        assert!(find_candidates(&white, 4, &p, &mut s).is_empty());
+        let mut seed = 1u64;
+        let noise = GrayImage::from_fn(320, 240, |_, _| {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            image::Luma([(seed >> 56) as u8])
+        });
+        let _ = find_candidates(&noise, 4, &p, &mut s);
+    }
+
+    #[test]
+    fn invalid_windows_give_no_candidates() {
+        let img = square_image(200, 150, &[(50, 40, 60)]);
+        let mut s = CandidateScratch::new();
+        for (min, max, step) in [(2, 23, 10), (13, 3, 10), (3, 23, 0)] {
+            let p = DetectorParameters {
+                adaptive_thresh_win_size_min: min,
+                adaptive_thresh_win_size_max: max,
+                adaptive_thresh_win_size_step: step,
+                ..DetectorParameters::default()
+            };
+            assert!(threshold_windows(&p).is_none());
+            assert!(find_candidates(&img, 4, &p, &mut s).is_empty());
+        }
+        assert_eq!(threshold_windows(&DetectorParameters::default()), Some(vec![3, 13, 23]));
+    }
+
+    #[test]
+    fn point_polygon_test_inside_edge_outside() {
+        let sq = [
+            Point2::new(0.0f32, 0.0),
+            Point2::new(10.0, 0.0),
+            Point2::new(10.0, 10.0),
+            Point2::new(0.0, 10.0),
+        ];
+        assert_eq!(point_polygon_test(&sq, Point2::new(5.0, 5.0)), 1);
+        assert_eq!(point_polygon_test(&sq, Point2::new(10.0, 5.0)), 0);
+        assert_eq!(point_polygon_test(&sq, Point2::new(0.0, 0.0)), 0);
+        assert_eq!(point_polygon_test(&sq, Point2::new(11.0, 5.0)), -1);
+    }
+}

@@ -1,0 +1,304 @@
+//! OpenCV's `adaptiveThreshold(src, 255, ADAPTIVE_THRESH_MEAN_C, THRESH_BINARY_INV, win, C)` on
+//! 8-bit images, bit-exact.
+//!
+//! What OpenCV computes (imgproc `thresh.cpp` and the box filter of `box_filter.simd.hpp`):
+//! - mean = `boxFilter(src, CV_8U, win×win, normalize, BORDER_REPLICATE)`, an **8-bit rounded**
+//!   mean. For a window area ≤ 256 the sums are 16-bit and the division is a fixed-point
+//!   multiply with 23 fractional bits: d = area, divScale = ⌊2²³/d⌋, divDelta = ⌊d/2⌋, and
+//!   whichever of the two the fractional part of 2²³/d favours is incremented (divDelta when
+//!   the fraction is < 0.5, divScale otherwise); mean = ((sum + divDelta)·divScale) >> 23.
+//!   Larger areas use 32-bit sums multiplied by `(float)(1/area)` and rounded to nearest even.
+//! - dst = 255 where src − mean ≤ −⌊C⌋ (BINARY_INV uses the floor of C), else 0.
+//!
+//! The pip wheel's IPP build gives the same bits: measured identical on every pixel of the
+//! shared photographs at windows 3, 13 and 23 (`tests/opencv_candidates.rs`).
+//!
+//! Implementation: per band of rows, a vertical running sum per column (one add and one
+//! subtract per pixel, vectorisable) kept in a padded row that replicates the edge columns, then
+//! a horizontal running sum along that row. Bands run in parallel with rayon; the only buffers
+//! are the per-band column sums in [`ThresholdScratch`].
+
+use image::GrayImage;
+use rayon::prelude::*;
+
+/// Fractional bits of OpenCV's fixed-point division for window areas ≤ 256.
+const DIV_SHIFT: u32 = 23;
+/// Largest window area OpenCV sums in 16 bits (and divides in fixed point).
+const MAX_U16_AREA: u64 = 256;
+/// Bands per rayon thread: enough to balance load, few enough that re-summing the first row
+/// of each band (win rows) stays small against the band's running updates.
+const BANDS_PER_THREAD: usize = 4;
+
+/// Reusable buffers for [`adaptive_threshold_mean_inv_with`], so a video stream does not
+/// allocate per frame.
+#[derive(Debug, Default, Clone)]
+pub struct ThresholdScratch {
+    /// Per band: the padded column sums of the current row (width + 2·(win/2) entries).
+    cols: Vec<u32>,
+}
+
+impl ThresholdScratch {
+    /// Empty scratch; buffers grow on first use.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// The window OpenCV's detector actually uses for a requested size: at least 3, and odd
+/// (even sizes are incremented, as `_threshold` in aruco_detector.cpp does).
+pub fn effective_window(win: u32) -> u32 {
+    let w = win.max(3);
+    if w % 2 == 0 {
+        w.saturating_add(1)
+    } else {
+        w
+    }
+}
+
+/// OpenCV's `⌊C⌋` for BINARY_INV, clamped to the range where it still changes the result
+/// (|src − mean| ≤ 255); NaN behaves like OpenCV's (cvFloor(NaN) = INT_MIN: nothing is set).
+fn integer_delta(c: f64) -> i32 {
+    if c.is_nan() {
+        return 256;
+    }
+    c.floor().clamp(-256.0, 256.0) as i32
+}
+
+/// `cv2.adaptiveThreshold(src, 255, ADAPTIVE_THRESH_MEAN_C, THRESH_BINARY_INV, win, c)`,
+/// bit-exact. `win` is the window side in pixels (made odd and ≥ 3 by [`effective_window`]);
+/// `c` is in grey levels. `dst` is resized to `src` when its size differs. Allocates a
+/// scratch per call; use [`adaptive_threshold_mean_inv_with`] in loops.
+pub fn adaptive_threshold_mean_inv(src: &GrayImage, win: u32, c: f64, dst: &mut GrayImage) {
+    let mut scratch = ThresholdScratch::new();
+    adaptive_threshold_mean_inv_with(src, win, c, dst, &mut scratch);
+}
+
+/// [`adaptive_threshold_mean_inv`] with caller-owned buffers.
+pub fn adaptive_threshold_mean_inv_with(
+    src: &GrayImage,
+    win: u32,
+    c: f64,
+    dst: &mut GrayImage,
+    scratch: &mut ThresholdScratch,
+) {
+    let (w, h) = src.dimensions();
+    if dst.dimensions() != (w, h) {
+        *dst = GrayImage::new(w, h);
+    }
+    if w == 0 || h == 0 {
+        return;
+    }
+    let win = effective_window(win);
+    let area = u64::from(win) * u64::from(win);
+    let delta = integer_delta(c);
+    if area <= MAX_U16_AREA {
+        let d = area;
+        let exact = f64::from(1u32 << DIV_SHIFT) / d as f64;
+        let mut div_scale = exact.floor() as u64;
+        let mut div_delta = d / 2;
+        if exact - (div_scale as f64) < 0.5 {
+            div_delta += 1;
+        } else {
+            div_scale += 1;
+        }
+        run(src, win, delta, dst, scratch, move |s: u32| {
+            (((u64::from(s) + div_delta) * div_scale) >> DIV_SHIFT) as i32
+        });
+    } else {
+        let scale = (1.0 / area as f64) as f32;
+        run(src, win, delta, dst, scratch, move |s: u32| {
+            ((s as f32) * scale).round_ties_even().min(255.0) as i32
+        });
+    }
+}
+
+/// The banded running-sum box filter plus the threshold, generic over the mean rule.
+fn run<M: Fn(u32) -> i32 + Sync>(
+    src: &GrayImage,
+    win: u32,
+    delta: i32,
+    dst: &mut GrayImage,
+    scratch: &mut ThresholdScratch,
+    mean: M,
+) {
+    let (w, h) = (src.width() as usize, src.height() as usize);
+    let k = (win / 2) as usize;
+    let padded = w + 2 * k;
+    let threads = rayon::current_num_threads().max(1);
+    let bands = (threads * BANDS_PER_THREAD).min(h).max(1);
+    let band_rows = h.div_ceil(bands);
+    let bands = h.div_ceil(band_rows);
+    scratch.cols.resize(bands * padded, 0);
+    let src_raw: &[u8] = src.as_raw();
+    let row = |y: isize| -> &[u8] {
+        let y = y.clamp(0, h as isize - 1) as usize;
+        &src_raw[y * w..(y + 1) * w]
+    };
+    let win_len = win as usize;
+    dst.as_mut()
+        .par_chunks_mut(band_rows * w)
+        .zip(scratch.cols.par_chunks_mut(padded))
+        .enumerate()
+        .for_each(|(band, (out, cols))| {
+            let y0 = band * band_rows;
+            // cols[k..k + w] are the column sums; k replicated entries pad each side.
+            let mid = &mut cols[k..k + w];
+            mid.fill(0);
+            for dy in -(k as isize)..=(k as isize) {
+                for (c, &p) in mid.iter_mut().zip(row(y0 as isize + dy)) {
+                    *c += u32::from(p);
+                }
+            }
+            for (yi, out_row) in out.chunks_mut(w).enumerate() {
+                let y = (y0 + yi) as isize;
+                if yi > 0 {
+                    let add = row(y + k as isize);
+                    let sub = row(y - k as isize - 1);
+                    for ((c, &a), &s) in cols[k..k + w].iter_mut().zip(add).zip(sub) {
+                        *c = *c + u32::from(a) - u32::from(s);
+                    }
+                }
+                let (first, last) = (cols[k], cols[k + w - 1]);
+                cols[..k].fill(first);
+                cols[k + w..].fill(last);
+                horizontal(cols, win_len, row(y), out_row, delta, &mean);
+            }
+        });
+}
+
+/// One output row: the horizontal running sum over the padded column sums, then the mean and
+/// the BINARY_INV test `src − mean ≤ −delta`.
+#[inline]
+fn horizontal<M: Fn(u32) -> i32>(
+    cols: &[u32],
+    win: usize,
+    srow: &[u8],
+    out: &mut [u8],
+    delta: i32,
+    mean: &M,
+) {
+    let w = out.len();
+    let mut s: u32 = cols[..win].iter().sum();
+    for x in 0..w {
+        out[x] = if i32::from(srow[x]) + delta <= mean(s) { 255 } else { 0 };
+        if x + 1 < w {
+            s = s + cols[x + win] - cols[x];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Straightforward reference: replicate border, exact OpenCV division rules.
+    fn reference(src: &GrayImage, win: u32, c: f64) -> GrayImage {
+        let win = effective_window(win);
+        let (w, h) = src.dimensions();
+        let k = (win / 2) as i64;
+        let area = u64::from(win * win);
+        let delta = integer_delta(c);
+        GrayImage::from_fn(w, h, |x, y| {
+            let mut s = 0u64;
+            for dy in -k..=k {
+                for dx in -k..=k {
+                    let xx = (x as i64 + dx).clamp(0, w as i64 - 1) as u32;
+                    let yy = (y as i64 + dy).clamp(0, h as i64 - 1) as u32;
+                    s += u64::from(src.get_pixel(xx, yy)[0]);
+                }
+            }
+            let m = if area <= 256 {
+                let exact = f64::from(1u32 << 23) / area as f64;
+                let (mut ds, mut dd) = (exact.floor() as u64, area / 2);
+                if exact - (ds as f64) < 0.5 {
+                    dd += 1
+                } else {
+                    ds += 1
+                }
+                (((s + dd) * ds) >> 23) as i32
+            } else {
+                ((s as f32) * ((1.0 / area as f64) as f32)).round_ties_even() as i32
+            };
+            let v = i32::from(src.get_pixel(x, y)[0]);
+            image::Luma([if v + delta <= m { 255 } else { 0 }])
+        })
+    }
+
+    fn noise(w: u32, h: u32, seed: u64) -> GrayImage {
+        let mut s = seed;
+        GrayImage::from_fn(w, h, |_, _| {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            image::Luma([(s >> 56) as u8])
+        })
+    }
+
+    #[test]
+    fn fixed_point_division_matches_rounding_for_small_areas() {
+        // 3×3: OpenCV's constants give round-half-up of sum/9 for every reachable sum.
+        for s in 0..=(9 * 255u32) {
+            let exact = f64::from(1u32 << 23) / 9.0;
+            let (mut ds, mut dd) = (exact.floor() as u64, 4u64);
+            if exact - (ds as f64) < 0.5 {
+                dd += 1
+            } else {
+                ds += 1
+            }
+            let m = ((u64::from(s) + dd) * ds) >> 23;
+            assert_eq!(m, (u64::from(s) * 2 + 9) / 18, "sum {s}");
+        }
+    }
+
+    #[test]
+    fn empty_and_tiny_images_do_not_panic() {
+        let mut dst = GrayImage::new(3, 3);
+        adaptive_threshold_mean_inv(&GrayImage::new(0, 0), 3, 7.0, &mut dst);
+        assert_eq!(dst.dimensions(), (0, 0));
+        let one = GrayImage::from_pixel(1, 1, image::Luma([9]));
+        adaptive_threshold_mean_inv(&one, 23, 7.0, &mut dst);
+        assert_eq!(dst.as_raw(), &vec![0u8]);
+    }
+
+    #[test]
+    fn uniform_images_are_background_and_negative_c_marks_everything() {
+        for v in [0u8, 255] {
+            let img = GrayImage::from_pixel(17, 9, image::Luma([v]));
+            let mut dst = GrayImage::new(0, 0);
+            adaptive_threshold_mean_inv(&img, 13, 7.0, &mut dst);
+            assert!(dst.pixels().all(|p| p[0] == 0));
+            adaptive_threshold_mean_inv(&img, 13, -0.5, &mut dst);
+            assert!(dst.pixels().all(|p| p[0] == 255), "src ≤ mean + 1");
+            adaptive_threshold_mean_inv(&img, 13, f64::NAN, &mut dst);
+            assert!(dst.pixels().all(|p| p[0] == 0));
+        }
+    }
+
+    #[test]
+    fn dark_square_on_white_is_marked_at_its_border() {
+        let mut img = GrayImage::from_pixel(40, 40, image::Luma([200]));
+        for y in 10..30 {
+            for x in 10..30 {
+                img.put_pixel(x, y, image::Luma([20]));
+            }
+        }
+        let mut dst = GrayImage::new(0, 0);
+        adaptive_threshold_mean_inv(&img, 7, 7.0, &mut dst);
+        assert_eq!(dst.get_pixel(10, 20)[0], 255);
+        assert_eq!(dst.get_pixel(20, 20)[0], 0);
+        assert_eq!(dst.get_pixel(5, 5)[0], 0);
+        assert_eq!(dst, reference(&img, 7, 7.0));
+    }
+
+    proptest! {
+        #[test]
+        fn banded_running_sums_equal_the_direct_box_mean(
+            w in 1u32..40, h in 1u32..40, win in 0u32..30, c in -10.0f64..20.0, seed in any::<u64>()
+        ) {
+            let img = noise(w, h, seed);
+            let mut dst = GrayImage::new(0, 0);
+            let mut scratch = ThresholdScratch::new();
+            adaptive_threshold_mean_inv_with(&img, win, c, &mut dst, &mut scratch);
+            prop_assert_eq!(dst, reference(&img, win, c));
+        }
+    }
+}
