@@ -105,7 +105,10 @@ pub fn find_candidates(
     scratch: &mut CandidateScratch,
 ) -> Vec<CandidateGroup> {
     let (w, h) = gray.dimensions();
-    if w == 0 || h == 0 || params.min_marker_distance_rate < 0.0 || params.min_distance_to_border < 0
+    if w == 0
+        || h == 0
+        || params.min_marker_distance_rate < 0.0
+        || params.min_distance_to_border < 0
     {
         return Vec::new();
     }
@@ -142,7 +145,9 @@ fn initial_candidates(
         max_dim: f64::from(max_dim),
     };
     if scratch.scales.len() < windows.len() {
-        scratch.scales.resize_with(windows.len(), ScaleScratch::default);
+        scratch
+            .scales
+            .resize_with(windows.len(), ScaleScratch::default);
     }
     let per_scale: Vec<Vec<Candidate>> = scratch.scales[..windows.len()]
         .par_iter_mut()
@@ -198,7 +203,12 @@ fn scale_candidates(
         }
         let corner = |p: Pixel| Point2::new(p.x as f32, p.y as f32);
         out.push(Candidate {
-            corners: [corner(polygon[0]), corner(polygon[1]), corner(polygon[2]), corner(polygon[3])],
+            corners: [
+                corner(polygon[0]),
+                corner(polygon[1]),
+                corner(polygon[2]),
+                corner(polygon[3]),
+            ],
             contour: contour.to_vec(),
         });
     });
@@ -262,7 +272,9 @@ fn point_polygon_test(poly: &[Point2<f32>; 4], pt: Point2<f32>) -> i32 {
     for &next in poly {
         let v0 = v;
         v = next;
-        if (v0.y <= pt.y && v.y <= pt.y) || (v0.y > pt.y && v.y > pt.y) || (v0.x < pt.x && v.x < pt.x)
+        if (v0.y <= pt.y && v.y <= pt.y)
+            || (v0.y > pt.y && v.y > pt.y)
+            || (v0.x < pt.x && v.x < pt.x)
         {
             if pt.y == v.y
                 && (pt.x == v.x
@@ -299,7 +311,10 @@ fn group_candidates(
     marker_size: usize,
     params: &DetectorParameters,
 ) -> Vec<CandidateGroup> {
-    let mut tree: Vec<(f32, Candidate)> = found.into_iter().map(|c| (perimeter(&c.corners), c)).collect();
+    let mut tree: Vec<(f32, Candidate)> = found
+        .into_iter()
+        .map(|c| (perimeter(&c.corners), c))
+        .collect();
     // Stable, descending perimeter (OpenCV's operator< is `perimeter > other.perimeter`).
     tree.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap_or(std::cmp::Ordering::Equal));
     let n = tree.len();
@@ -421,13 +436,21 @@ mod tests {
     #[test]
     fn black_square_gives_one_clockwise_group() {
         let img = square_image(200, 150, &[(50, 40, 60)]);
-        let groups = find_candidates(&img, 4, &DetectorParameters::default(), &mut CandidateScratch::new());
+        let groups = find_candidates(
+            &img,
+            4,
+            &DetectorParameters::default(),
+            &mut CandidateScratch::new(),
+        );
         assert_eq!(groups.len(), 1, "{groups:?}");
         let c = &groups[0].candidate.corners;
         let cross = (c[1].x - c[0].x) * (c[2].y - c[0].y) - (c[1].y - c[0].y) * (c[2].x - c[0].x);
         assert!(cross > 0.0);
         for p in c {
-            assert!((p.x - 50.0).abs() <= 1.0 || (p.x - 109.0).abs() <= 1.0, "{p:?}");
+            assert!(
+                (p.x - 50.0).abs() <= 1.0 || (p.x - 109.0).abs() <= 1.0,
+                "{p:?}"
+            );
         }
     }
 
@@ -445,7 +468,12 @@ mod tests {
                 img.put_pixel(x, y, image::Luma([20]));
             }
         }
-        let groups = find_candidates(&img, 4, &DetectorParameters::default(), &mut CandidateScratch::new());
+        let groups = find_candidates(
+            &img,
+            4,
+            &DetectorParameters::default(),
+            &mut CandidateScratch::new(),
+        );
         assert!(groups.len() >= 2, "{groups:?}");
         let last = groups.len() - 1;
         assert!(groups[last].parent.is_some());
@@ -463,7 +491,9 @@ mod tests {
         assert!(find_candidates(&white, 4, &p, &mut s).is_empty());
         let mut seed = 1u64;
         let noise = GrayImage::from_fn(320, 240, |_, _| {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             image::Luma([(seed >> 56) as u8])
         });
         let _ = find_candidates(&noise, 4, &p, &mut s);
@@ -483,7 +513,10 @@ mod tests {
             assert!(threshold_windows(&p).is_none());
             assert!(find_candidates(&img, 4, &p, &mut s).is_empty());
         }
-        assert_eq!(threshold_windows(&DetectorParameters::default()), Some(vec![3, 13, 23]));
+        assert_eq!(
+            threshold_windows(&DetectorParameters::default()),
+            Some(vec![3, 13, 23])
+        );
     }
 
     #[test]

@@ -186,7 +186,11 @@ mod tests {
         let h = rows.len() as u32;
         let w = rows.first().map_or(0, |r| r.len()) as u32;
         GrayImage::from_fn(w, h, |x, y| {
-            image::Luma([if rows[y as usize].as_bytes()[x as usize] == b'#' { 255 } else { 0 }])
+            image::Luma([if rows[y as usize].as_bytes()[x as usize] == b'#' {
+                255
+            } else {
+                0
+            }])
         })
     }
 
@@ -202,7 +206,16 @@ mod tests {
             c,
             vec![
                 pts(&[(1, 2), (2, 1), (3, 2), (2, 3)]),
-                pts(&[(1, 1), (1, 2), (1, 3), (2, 3), (3, 3), (3, 2), (3, 1), (2, 1)]),
+                pts(&[
+                    (1, 1),
+                    (1, 2),
+                    (1, 3),
+                    (2, 3),
+                    (3, 3),
+                    (3, 2),
+                    (3, 1),
+                    (2, 1)
+                ]),
             ]
         );
     }
@@ -213,7 +226,16 @@ mod tests {
         let c = find_contours(&img(&["###", "###", "###"]));
         assert_eq!(
             c,
-            vec![pts(&[(0, 0), (0, 1), (0, 2), (1, 2), (2, 2), (2, 1), (2, 0), (1, 0)])]
+            vec![pts(&[
+                (0, 0),
+                (0, 1),
+                (0, 2),
+                (1, 2),
+                (2, 2),
+                (2, 1),
+                (2, 0),
+                (1, 0)
+            ])]
         );
     }
 
@@ -236,7 +258,9 @@ mod tests {
     fn every_contour_pixel_is_foreground_on_noise() {
         let mut s = 7u64;
         let im = GrayImage::from_fn(37, 23, |_, _| {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             image::Luma([if (s >> 60) < 7 { 255 } else { 0 }])
         });
         for c in find_contours(&im) {

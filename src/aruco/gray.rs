@@ -21,7 +21,9 @@ const SHIFT: u32 = 14;
 /// Grey level of one RGB pixel, bit-exact with OpenCV.
 #[inline]
 pub(crate) fn gray_level(r: u8, g: u8, b: u8) -> u8 {
-    let y = (u32::from(r) * R_WEIGHT + u32::from(g) * G_WEIGHT + u32::from(b) * B_WEIGHT
+    let y = (u32::from(r) * R_WEIGHT
+        + u32::from(g) * G_WEIGHT
+        + u32::from(b) * B_WEIGHT
         + (1 << (SHIFT - 1)))
         >> SHIFT;
     // The weights sum to 2¹⁴, so y ≤ 255.

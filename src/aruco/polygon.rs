@@ -100,8 +100,7 @@ pub fn approx_poly_dp_closed_into(
             let mut at = a;
             while p != b {
                 let pt = contour[p];
-                let dist =
-                    (f64::from(pt.y - sp.y) * dx - f64::from(pt.x - sp.x) * dy).abs();
+                let dist = (f64::from(pt.y - sp.y) * dx - f64::from(pt.x - sp.x) * dy).abs();
                 if dist > max_dist {
                     max_dist = dist;
                     at = p;

@@ -180,7 +180,11 @@ fn horizontal<M: Fn(u32) -> i32>(
     let w = out.len();
     let mut s: u32 = cols[..win].iter().sum();
     for x in 0..w {
-        out[x] = if i32::from(srow[x]) + delta <= mean(s) { 255 } else { 0 };
+        out[x] = if i32::from(srow[x]) + delta <= mean(s) {
+            255
+        } else {
+            0
+        };
         if x + 1 < w {
             s = s + cols[x + win] - cols[x];
         }
@@ -228,7 +232,9 @@ mod tests {
     fn noise(w: u32, h: u32, seed: u64) -> GrayImage {
         let mut s = seed;
         GrayImage::from_fn(w, h, |_, _| {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             image::Luma([(s >> 56) as u8])
         })
     }

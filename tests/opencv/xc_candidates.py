@@ -11,7 +11,8 @@ grey image is the one OpenCV saw), writes into `out/`:
   them in order (each as int32 length then int32 (x, y) pairs), and per contour at least
   `min_len` = int(0.03*max(W, H)) points long its index, length, first two points and FNV-1a hash
   of its int32 (x, y) points; the first 40 full contours of length >= 50 for the first image;
-  and `detectMarkers(grey)` with default parameters: accepted corners + ids and rejected corners;
+  and `detectMarkers(grey)` with default parameters: accepted corners + ids and rejected corners
+  (and under `inverted` the same with `detectInvertedMarker = True`);
 - `approx.json` + `approx_contours.bin`: every contour of one image at window 13 (int32 x, y
   pairs, concatenated; lengths in the JSON) with `approxPolyDP(c, 0.03*len, True)` and
   `isContourConvex` of the result.
@@ -132,6 +133,13 @@ def generate(out: pathlib.Path, data: pathlib.Path) -> None:
         rec["accepted"] = [c.reshape(4, 2).tolist() for c in corners]
         rec["ids"] = [] if ids is None else [int(i) for i in ids.reshape(-1)]
         rec["rejected"] = [c.reshape(4, 2).tolist() for c in rejected]
+        inv_params = cv2.aruco.DetectorParameters()
+        inv_params.detectInvertedMarker = True
+        corners, ids, rejected = cv2.aruco.ArucoDetector(dictionary, inv_params).detectMarkers(grey)
+        rec["inverted"] = {
+            "accepted": [c.reshape(4, 2).tolist() for c in corners],
+            "rejected": [c.reshape(4, 2).tolist() for c in rejected],
+        }
         records.append(rec)
     (out / "images.json").write_text(json.dumps({"c": C, "images": records}))
 
