@@ -1,10 +1,20 @@
-//! Rotations (Rodrigues, Euler angles) and rigid transforms.
+//! Rotations (Rodrigues, Euler angles), rigid transforms, and marker pose (IPPE with
+//! Levenberg–Marquardt refinement).
 
 mod error;
+mod ippe;
+mod marker;
+mod refine;
 mod rigid;
 mod rotation;
 
 pub use error::PoseError;
+pub use ippe::{
+    rotation_of, solve_planar, solve_square, PosePair, PoseSolution, COLLINEAR_RATIO,
+    EDGE_ON_AREA_REL, IPPE_SMALL, REPEATED_REL, ROT2VEC_MIN_SIN,
+};
+pub use marker::marker_object_points;
+pub use refine::{refine_pair, refine_pose_lm, RefineCriteria, RefinedPose};
 pub use rigid::Se3;
 pub(crate) use rotation::rodrigues_derivatives;
 pub use rotation::{
