@@ -18,9 +18,11 @@ A case's block at `offset`: fx fy cx cy, dist (n_dist), object points (3n), imag
 
 Truth set (`truth.json` + `truth.f64`, camera fx fy cx cy and dist at offset 0): one
 distorted 1920x1080 camera, 2000 square markers
-at random distances, tilts and in-plane rotations with Gaussian corner noise (sigma 0.1-1
+anywhere in the image (where the 5-iteration undistortion of OpenCV is worst: corners) at
+random distances, tilts and in-plane rotations with Gaussian corner noise (sigma 0.1-1
 px). Per case: side, true rvec (3), true tvec (3), noisy corners (8), OpenCV's solution 0
-rvec (3) tvec (3) (IPPE_SQUARE) and its solvePnPRefineLM rvec (3) tvec (3).
+rvec (3) tvec (3) (IPPE_SQUARE), its solvePnPRefineLM rvec (3) tvec (3), and OpenCV's
+solution 1 rvec (3) tvec (3) (solution 0 again when there is none).
 """
 
 import json
@@ -165,13 +167,13 @@ def rot(axis, angle):
     return cv2.Rodrigues(np.asarray(axis, float).reshape(3, 1) * angle)[0]
 
 
-def random_pose(rng, K, size, radius, dmin, dmax, tilt_max_deg):
+def random_pose(rng, K, size, radius, dmin, dmax, tilt_max_deg, margin=0.2):
     """A plane pose: object z towards the camera, tilted, centre inside the image."""
     W, H = size
     for _ in range(100):
         depth = rng.uniform(dmin, dmax)
-        u = rng.uniform(0.2 * W, 0.8 * W)
-        v = rng.uniform(0.2 * H, 0.8 * H)
+        u = rng.uniform(margin * W, (1 - margin) * W)
+        v = rng.uniform(margin * H, (1 - margin) * H)
         centre = np.array([(u - K[0, 2]) / K[0, 0] * depth, (v - K[1, 2]) / K[1, 1] * depth, depth])
         spin = rot([0, 0, 1], rng.uniform(-math.pi, math.pi))
         az = rng.uniform(0, 2 * math.pi)
@@ -245,7 +247,7 @@ def truth(out: pathlib.Path, rng):
     while made < TRUTH_CASES:
         side = rng.uniform(0.03, 0.2)
         obj = square_points(side)
-        rvec, tvec = random_pose(rng, K, size, side, 0.3, 4.0, 70)
+        rvec, tvec = random_pose(rng, K, size, side, 0.3, 4.0, 70, margin=0.02)
         px = project(obj, rvec, tvec, K, D)
         if not in_view(obj, rvec, tvec, px, size):
             continue
@@ -268,9 +270,12 @@ def truth(out: pathlib.Path, rng):
         w.add(tvecs[0].ravel())
         w.add(r.ravel())
         w.add(t.ravel())
-        w.cases.append(dict(offset=off, sigma_px=sigma))
+        second = n_sol > 1
+        w.add(rvecs[1].ravel() if second else rvecs[0].ravel())
+        w.add(tvecs[1].ravel() if second else tvecs[0].ravel())
+        w.cases.append(dict(offset=off, sigma_px=sigma, second=bool(second)))
         made += 1
-    w.save(out, "truth", dict(n_dist=len(D), size=list(size), block_f64=32))
+    w.save(out, "truth", dict(n_dist=len(D), size=list(size), block_f64=33))
 
 
 def generate(out: pathlib.Path, data: pathlib.Path) -> None:
