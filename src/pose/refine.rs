@@ -20,7 +20,7 @@
 use super::ippe::{pixel_rmse, PosePair, PoseSolution};
 use super::PoseError;
 use crate::camera::{CameraModel, PointJacobian, Projector};
-use nalgebra::{DMatrix, DVector, Matrix6, Vector2, Vector3, Vector6};
+use nalgebra::{Matrix2x6, Matrix6, Vector2, Vector3, Vector6};
 
 /// When to stop (OpenCV's `TermCriteria(COUNT + EPS, max_iterations, epsilon)`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,43 +73,57 @@ pub struct RefinedPose {
     pub initial_error_px: f64,
 }
 
-/// Residuals (pixels) and optionally the 2N×6 Jacobian at x = (rvec, tvec); `None` when a
-/// point falls behind the camera or projects to a non-finite pixel.
+/// What one evaluation at x = (rvec, tvec) gives: ‖r‖², ‖r‖∞ and, with the Jacobian, the
+/// normal equations JᵀJ and Jᵀr accumulated point by point (no 2N×6 matrix is formed).
+#[derive(Debug, Clone, Copy)]
+struct Eval {
+    sum_sq: f64,
+    max_abs: f64,
+    jtj: Matrix6<f64>,
+    jtr: Vector6<f64>,
+}
+
+/// Residuals are projected − observed pixels. `None` when a point falls behind the camera or
+/// projects to a non-finite pixel.
 fn evaluate(
     model: &CameraModel,
     object: &[Vector3<f64>],
     pixels: &[Vector2<f64>],
     x: &Vector6<f64>,
-    jac: Option<&mut DMatrix<f64>>,
-) -> Option<DVector<f64>> {
+    with_jacobian: bool,
+) -> Option<Eval> {
     let rvec = Vector3::new(x[0], x[1], x[2]);
     let tvec = Vector3::new(x[3], x[4], x[5]);
     let proj = Projector::new(model, &rvec, &tvec).ok()?;
-    let mut r = DVector::zeros(2 * object.len());
-    match jac {
-        Some(j) => {
-            let mut pj = PointJacobian::default();
-            for (i, (p, m)) in object.iter().zip(pixels).enumerate() {
-                let q = proj.project_with_jacobian(i, p, &mut pj).ok()?;
-                r[2 * i] = q.x - m.x;
-                r[2 * i + 1] = q.y - m.y;
-                for row in 0..2 {
-                    for c in 0..3 {
-                        j[(2 * i + row, c)] = pj.rvec[(row, c)];
-                        j[(2 * i + row, c + 3)] = pj.tvec[(row, c)];
-                    }
+    let mut e = Eval {
+        sum_sq: 0.0,
+        max_abs: 0.0,
+        jtj: Matrix6::zeros(),
+        jtr: Vector6::zeros(),
+    };
+    let mut pj = PointJacobian::default();
+    for (i, (p, m)) in object.iter().zip(pixels).enumerate() {
+        let q = if with_jacobian {
+            proj.project_with_jacobian(i, p, &mut pj).ok()?
+        } else {
+            proj.project(i, p).ok()?
+        };
+        let r = q - m;
+        e.sum_sq += r.x * r.x + r.y * r.y;
+        e.max_abs = e.max_abs.max(r.x.abs()).max(r.y.abs());
+        if with_jacobian {
+            let j = Matrix2x6::from_fn(|row, c| {
+                if c < 3 {
+                    pj.rvec[(row, c)]
+                } else {
+                    pj.tvec[(row, c - 3)]
                 }
-            }
-        }
-        None => {
-            for (i, (p, m)) in object.iter().zip(pixels).enumerate() {
-                let q = proj.project(i, p).ok()?;
-                r[2 * i] = q.x - m.x;
-                r[2 * i + 1] = q.y - m.y;
-            }
+            });
+            e.jtj += j.transpose() * j;
+            e.jtr += j.transpose() * r;
         }
     }
-    r.iter().all(|v| v.is_finite()).then_some(r)
+    (e.sum_sq.is_finite() && e.jtj.iter().all(|v| v.is_finite())).then_some(e)
 }
 
 /// Solves the symmetric system a·d = v (Cholesky, SVD as fallback).
@@ -172,38 +186,26 @@ pub fn refine_pose_lm(
     let initial_error_px = pixel_rmse(model, object_points, image_px, rvec, tvec)
         .map_err(|e| behind_error(e, object_points, rvec, tvec))?;
 
-    let n2 = 2 * object_points.len();
     let mut x = Vector6::new(rvec.x, rvec.y, rvec.z, tvec.x, tvec.y, tvec.z);
-    let mut jac = DMatrix::zeros(n2, 6);
-    let Some(mut r) = evaluate(model, object_points, image_px, &x, Some(&mut jac)) else {
+    let Some(mut cur) = evaluate(model, object_points, image_px, &x, true) else {
         return Err(PoseError::NumericalFailure {
             stage: "refinement start",
         });
     };
-    let normal = |j: &DMatrix<f64>, r: &DVector<f64>| -> (Matrix6<f64>, Vector6<f64>) {
-        let jt = j.transpose();
-        let a = &jt * j;
-        let v = &jt * r;
-        (
-            Matrix6::from_fn(|i, k| a[(i, k)]),
-            Vector6::from_fn(|i, _| v[i]),
-        )
-    };
-    let mut s = r.norm_squared();
-    let (mut a, mut v) = normal(&jac, &r);
-    let diag = a.diagonal();
+    let diag = cur.jtj.diagonal();
     let (r_lo, r_hi) = (0.25, 0.75);
     let (mut lambda, mut lc) = (1.0f64, 0.75f64);
     let mut iterations = 0;
     loop {
+        let (a, v, s) = (cur.jtj, cur.jtr, cur.sum_sq);
         let mut ap = a;
         for i in 0..6 {
             ap[(i, i)] += lambda * diag[i];
         }
         let d = solve6(&ap, &v).unwrap_or_else(Vector6::zeros);
         let xd = x - d;
-        let rd = evaluate(model, object_points, image_px, &xd, None);
-        let sd = rd.as_ref().map_or(f64::INFINITY, |r| r.norm_squared());
+        let sd = evaluate(model, object_points, image_px, &xd, false)
+            .map_or(f64::INFINITY, |e| e.sum_sq);
         // Predicted decrease d·(2v − A·d).
         let ds = d.dot(&(v * 2.0 - a * d));
         let rho = (s - sd) / if ds.abs() > f64::EPSILON { ds } else { 1.0 };
@@ -232,17 +234,15 @@ pub fn refine_pose_lm(
             lambda *= nu;
         }
         if sd < s {
-            if let Some(rn) = evaluate(model, object_points, image_px, &xd, Some(&mut jac)) {
-                s = sd;
+            if let Some(e) = evaluate(model, object_points, image_px, &xd, true) {
                 x = xd;
-                r = rn;
-                (a, v) = normal(&jac, &r);
+                cur = e;
             }
         }
         iterations += 1;
         let proceed = iterations < criteria.max_iterations
             && d.amax() >= criteria.epsilon
-            && r.amax() >= criteria.epsilon;
+            && cur.max_abs >= criteria.epsilon;
         if !proceed {
             break;
         }
