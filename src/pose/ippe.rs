@@ -886,7 +886,10 @@ mod tests {
         let obj = marker_object_points(0.08).unwrap();
         let px = project_points(&model, &rvec, &tvec, &obj).unwrap();
         let pair = solve_square(&model, 0.08, &px, UndistortMode::accurate()).unwrap();
-        assert!((pair.best.tvec - tvec).norm() < 1e-10 * tvec.norm(), "{pair:?} {tvec}");
+        assert!(
+            (pair.best.tvec - tvec).norm() < 1e-10 * tvec.norm(),
+            "{pair:?} {tvec}"
+        );
         assert!(rot_angle(&pair.best.rvec, &rvec) < 1e-9);
         assert!(pair.best.reprojection_error_px < 1e-6);
         assert!(pair.ambiguity() > 1.0);
@@ -979,6 +982,44 @@ mod tests {
             solve_planar(&model, &obj3[..4], &px5, m),
             Err(PoseError::PointCountMismatch { .. })
         ));
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn arbitrary_corners_give_finite_poses_or_errors(
+            c in proptest::collection::vec(-1e4f64..1e4, 8),
+            side in -1.0f64..2.0,
+        ) {
+            let model = camera(&[-0.3, 0.1, 0.001, 0.0, -0.02]);
+            let px: Vec<Vector2<f64>> = c.chunks(2).map(|p| Vector2::new(p[0], p[1])).collect();
+            for mode in [UndistortMode::OpenCvParity, UndistortMode::accurate()] {
+                if let Ok(pair) = solve_square(&model, side, &px, mode) {
+                    for s in pair.solutions() {
+                        proptest::prop_assert!(s.rvec.iter().chain(s.tvec.iter()).all(|v| v.is_finite()));
+                        proptest::prop_assert!(s.reprojection_error_px.is_finite());
+                    }
+                    proptest::prop_assert!(!pair.ambiguity().is_nan());
+                }
+            }
+        }
+
+        #[test]
+        fn random_visible_markers_are_recovered(
+            rx in 2.4f64..3.9, ry in -0.7f64..0.7, rz in -3.0f64..3.0,
+            tx in -0.3f64..0.3, ty in -0.2f64..0.2, tz in 0.4f64..3.0,
+        ) {
+            let model = camera(&[-0.2, 0.05, 0.0, 0.0, 0.0]);
+            let rvec = Vector3::new(rx, ry, rz);
+            let tvec = Vector3::new(tx, ty, tz);
+            let obj = marker_object_points(0.1).unwrap();
+            let px = project_points(&model, &rvec, &tvec, &obj).unwrap();
+            // Skip markers seen from behind (their pose has the marker's back to the camera).
+            let normal_z = rotation_from_rodrigues(&rvec)[(2, 2)];
+            proptest::prop_assume!(normal_z < -0.2);
+            let pair = solve_square(&model, 0.1, &px, UndistortMode::accurate()).unwrap();
+            proptest::prop_assert!((pair.best.tvec - tvec).norm() < 1e-9 * tvec.norm());
+            proptest::prop_assert!(rot_angle(&pair.best.rvec, &rvec) < 1e-9);
+        }
     }
 
     #[test]
