@@ -95,7 +95,11 @@ fn random_marker(rng: &mut Rng, model: &CameraModel) -> Truth {
         let u = rng.uniform(0.02 * SIZE.0, 0.98 * SIZE.0);
         let v = rng.uniform(0.02 * SIZE.1, 0.98 * SIZE.1);
         let tvec = Vector3::new((u - i.cx) / i.fx * depth, (v - i.cy) / i.fy * depth, depth);
-        let spin = rotation_from_rodrigues(&Vector3::new(0.0, 0.0, rng.uniform(-3.14159, 3.14159)));
+        let spin = rotation_from_rodrigues(&Vector3::new(
+            0.0,
+            0.0,
+            rng.uniform(-std::f64::consts::PI, std::f64::consts::PI),
+        ));
         let az = rng.uniform(0.0, std::f64::consts::TAU);
         let tilt_angle = rng.uniform(0.0, 70f64.to_radians());
         let tilt = rotation_from_rodrigues(&(Vector3::new(az.cos(), az.sin(), 0.0) * tilt_angle));

@@ -394,7 +394,7 @@ fn square_homography(p: &[Vector2<f64>; 4], half: f64) -> Result<Matrix3<f64>, P
     let to_unit = Matrix3::new(inv2h, 0.0, 0.5, 0.0, -inv2h, 0.5, 0.0, 0.0, 1.0);
     let h = unit * to_unit;
     let h22 = h[(2, 2)];
-    if !(h22.abs() > f64::EPSILON) || !h.iter().all(|v| v.is_finite()) {
+    if h22.is_nan() || h22.abs() <= f64::EPSILON || !h.iter().all(|v| v.is_finite()) {
         return Err(PoseError::DegenerateHomography {
             reason: "square homography is singular",
         });
@@ -528,7 +528,7 @@ fn translation_for(
     }
     // Normal matrix [[n, 0, −Σu], [0, n, −Σv], [−Σu, −Σv, Σ(u² + v²)]].
     let det = n * n * suv2 - n * sv * sv - n * su * su;
-    if !(det.abs() > 0.0) || !det.is_finite() {
+    if !det.is_finite() || det == 0.0 {
         return Err(PoseError::DegenerateHomography {
             reason: "translation normal equations are singular",
         });
@@ -595,7 +595,7 @@ fn canonicalize(
             stage: "object plane",
         });
     };
-    if !(off <= limit) {
+    if off.is_nan() || off > limit {
         return Err(PoseError::NotPlanar {
             distance: if off.is_nan() { f64::INFINITY } else { off },
             limit,
@@ -722,7 +722,8 @@ fn homography_ho(src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Result<Matrix3<f
     );
     let h = tb * hn * ta;
     let h22 = h[(2, 2)];
-    if !(h22.abs() > f64::EPSILON * h.abs().max()) || !h.iter().all(|v| v.is_finite()) {
+    if h22.is_nan() || h22.abs() <= f64::EPSILON * h.abs().max() || !h.iter().all(|v| v.is_finite())
+    {
         return Err(PoseError::DegenerateHomography {
             reason: "plane homography maps the origin to infinity",
         });
@@ -789,7 +790,7 @@ pub(crate) fn pixel_rmse(
 fn behind(object: &[Vector3<f64>], c: &Candidate) -> Option<(usize, f64)> {
     object.iter().enumerate().find_map(|(i, p)| {
         let z = (c.rotation * p + c.translation).z;
-        (!(z > 0.0)).then_some((i, z))
+        (z.is_nan() || z <= 0.0).then_some((i, z))
     })
 }
 

@@ -214,7 +214,7 @@ pub fn refine_pose_lm(
             if lambda < lc {
                 lambda = 0.0;
             }
-        } else if !(rho >= r_lo) {
+        } else if rho.is_nan() || rho < r_lo {
             let t = d.dot(&v);
             let mut nu = (sd - s) / if t.abs() > f64::EPSILON { t } else { 1.0 } + 2.0;
             nu = if nu.is_nan() {
@@ -274,7 +274,7 @@ fn behind_error(
         .enumerate()
         .find_map(|(index, p)| {
             let z = (r * p + tvec).z;
-            (!(z > 0.0)).then_some(PoseError::BehindCamera { index, depth_m: z })
+            (z.is_nan() || z <= 0.0).then_some(PoseError::BehindCamera { index, depth_m: z })
         })
         .unwrap_or(e)
 }
