@@ -44,6 +44,21 @@ pub enum CameraError {
         /// The size given.
         actual: ImageSize,
     },
+    /// A map plane whose length is not the number of pixels of its size.
+    #[error("map plane has {actual} values; its size needs {expected}")]
+    MapLength {
+        /// width x height of the map.
+        expected: usize,
+        /// The length given.
+        actual: usize,
+    },
+    /// An image too large for a remap table, whose offsets are 32-bit and whose fixed-point
+    /// coordinates are 16-bit (OpenCV's limit too: sides below 32767 pixels).
+    #[error("image size {size} is too large to remap (each side must be below 32767 pixels)")]
+    ImageTooLarge {
+        /// The size given.
+        size: ImageSize,
+    },
     /// A matrix that must be inverted is singular.
     #[error("{what} is singular and cannot be inverted")]
     Singular {

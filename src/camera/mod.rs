@@ -5,7 +5,13 @@
 //! it in `tests/opencv_camera.rs`.
 
 mod error;
+mod map;
 mod model;
+mod remap;
+mod undistorter;
 
 pub use error::{CalibFileError, CameraError};
+pub use map::{FixedPointMap, UndistortMap, INTER_BITS, INTER_TAB_SIZE, OUTSIDE_COORD};
 pub use model::{CameraModel, Distortion, ImageSize, Intrinsics};
+pub use remap::{Interpolation, RemapTable};
+pub use undistorter::{UndistortOptions, Undistorter};

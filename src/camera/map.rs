@@ -1,0 +1,437 @@
+//! Undistortion maps: OpenCV's `initUndistortRectifyMap`.
+//!
+//! For every destination pixel (j, i) the map holds the source pixel that lands there:
+//! (x, y, w) = (newK · R)⁻¹ · (j, i, 1), then (x/w, y/w) goes through the forward distortion
+//! model and the camera matrix K. Everything is computed in `f64`, as OpenCV does, and only
+//! the result is stored:
+//! - [`UndistortMap`]: two `f32` maps (OpenCV's `CV_32FC1` pair), the form `cv2.remap` takes;
+//! - [`FixedPointMap`]: OpenCV's `CV_16SC2` + `CV_16UC1` pair (integer source pixel and a
+//!   1/32-pixel fraction index), the form `cv2.undistort` builds internally. It is rounded
+//!   from the `f64` coordinates, not from the `f32` map, exactly like OpenCV; rounding the
+//!   `f32` map instead moves about 0.2 % of the pixels to the neighbouring 1/32 step.
+//!
+//! The polynomial is evaluated in OpenCV's Horner order, so the maps agree with OpenCV's to
+//! about 1e-12 pixels (OpenCV's SIMD path fuses some multiply-adds; ours does not).
+//!
+//! Divergence from OpenCV: the skew entry K[0][1] of the *distorting* camera is used
+//! (u = fx x + skew y + cx, as [`CameraModel::pixel_from_normalized`]); OpenCV ignores it. Its
+//! calibration always yields skew 0, where both agree.
+//!
+//! A coordinate that is not finite (a rational model whose denominator vanishes) is stored as
+//! [`OUTSIDE_COORD`], far outside every image, so NaN never reaches a map.
+
+use super::{CameraError, CameraModel, ImageSize, Intrinsics};
+use nalgebra::Matrix3;
+use rayon::prelude::*;
+
+/// Bits of sub-pixel precision in a fixed-point map (OpenCV's `INTER_BITS`).
+pub const INTER_BITS: u32 = 5;
+/// Sub-pixel steps per pixel (OpenCV's `INTER_TAB_SIZE`, 32).
+pub const INTER_TAB_SIZE: i32 = 1 << INTER_BITS;
+/// The value stored for a source coordinate that is not finite: far outside every image, so a
+/// remap writes the border value there.
+pub const OUTSIDE_COORD: f32 = -1.0e6;
+
+/// Destination-to-source maps as two `f32` planes (OpenCV's `CV_32FC1` pair), row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UndistortMap {
+    size: ImageSize,
+    map_x: Vec<f32>,
+    map_y: Vec<f32>,
+}
+
+/// Destination-to-source maps in OpenCV's fixed-point form: `xy` is the integer source pixel
+/// (`CV_16SC2`, floor of the coordinate at 1/32 pixel), `frac` is the fraction index
+/// `(v & 31) * 32 + (u & 31)` (`CV_16UC1`) where u, v are the coordinates in 1/32 pixel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FixedPointMap {
+    size: ImageSize,
+    xy: Vec<[i16; 2]>,
+    frac: Vec<u16>,
+}
+
+/// Everything the per-pixel kernel needs, flattened once per map.
+#[derive(Debug, Clone, Copy)]
+struct MapKernel {
+    /// (newK[:, :3] · R)⁻¹, row-major.
+    ir: [f64; 9],
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    skew: f64,
+    k: [f64; 14],
+    rational: bool,
+    tilt: Option<[f64; 9]>,
+    /// True when w does not depend on the column (ir[6] == 0), so 1/w is one division per row.
+    affine_rows: bool,
+}
+
+impl MapKernel {
+    fn new(
+        model: &CameraModel,
+        new_intrinsics: &Intrinsics,
+        rectification: Option<&Matrix3<f64>>,
+    ) -> Result<Self, CameraError> {
+        model.intrinsics.validate()?;
+        new_intrinsics.validate()?;
+        let r = rectification.copied().unwrap_or_else(Matrix3::identity);
+        if let Some((i, v)) = r.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(CameraError::NotFinite {
+                name: format!("rectification R[{}][{}]", i % 3, i / 3),
+                value: *v,
+            });
+        }
+        let m = new_intrinsics.matrix() * r;
+        let inv = m.try_inverse().ok_or(CameraError::Singular {
+            what: "new camera matrix times rectification",
+        })?;
+        if inv.iter().any(|v| !v.is_finite()) {
+            return Err(CameraError::Singular {
+                what: "new camera matrix times rectification",
+            });
+        }
+        let mut ir = [0.0; 9];
+        for row in 0..3 {
+            for col in 0..3 {
+                ir[row * 3 + col] = inv[(row, col)];
+            }
+        }
+        let k = *model.distortion.all_coeffs();
+        let tilt = model.distortion.tilt().map(|(t, _)| {
+            let mut a = [0.0; 9];
+            for row in 0..3 {
+                for col in 0..3 {
+                    a[row * 3 + col] = t[(row, col)];
+                }
+            }
+            a
+        });
+        let intr = &model.intrinsics;
+        Ok(Self {
+            ir,
+            fx: intr.fx,
+            fy: intr.fy,
+            cx: intr.cx,
+            cy: intr.cy,
+            skew: intr.skew,
+            k,
+            rational: k[5] != 0.0 || k[6] != 0.0 || k[7] != 0.0,
+            tilt,
+            affine_rows: ir[6] == 0.0,
+        })
+    }
+
+    /// Source pixel (u, v) of every pixel of destination row `i`, passed to `emit(j, u, v)`.
+    #[inline(always)]
+    fn row(&self, i: usize, width: usize, mut emit: impl FnMut(usize, f64, f64)) {
+        let ir = &self.ir;
+        let fi = i as f64;
+        let (x0, y0, w0) = (fi * ir[1] + ir[2], fi * ir[4] + ir[5], fi * ir[7] + ir[8]);
+        let inv_w_row = 1.0 / w0;
+        let [k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4, _, _] = self.k;
+        for j in 0..width {
+            let fj = j as f64;
+            let (xh, yh) = (x0 + fj * ir[0], y0 + fj * ir[3]);
+            let inv_w = if self.affine_rows {
+                inv_w_row
+            } else {
+                1.0 / (w0 + fj * ir[6])
+            };
+            let (x, y) = (xh * inv_w, yh * inv_w);
+            let (x2, y2) = (x * x, y * y);
+            let r2 = x2 + y2;
+            let xy2 = 2.0 * x * y;
+            let mut kr = 1.0 + ((k3 * r2 + k2) * r2 + k1) * r2;
+            if self.rational {
+                kr /= 1.0 + ((k6 * r2 + k5) * r2 + k4) * r2;
+            }
+            let r4 = r2 * r2;
+            let xd = x * kr + p1 * xy2 + p2 * (r2 + 2.0 * x2) + s1 * r2 + s2 * r4;
+            let yd = y * kr + p1 * (r2 + 2.0 * y2) + p2 * xy2 + s3 * r2 + s4 * r4;
+            let (xt, yt) = match &self.tilt {
+                None => (xd, yd),
+                Some(t) => {
+                    let z = t[6] * xd + t[7] * yd + t[8];
+                    let iz = if z != 0.0 { 1.0 / z } else { 1.0 };
+                    (
+                        (t[0] * xd + t[1] * yd + t[2]) * iz,
+                        (t[3] * xd + t[4] * yd + t[5]) * iz,
+                    )
+                }
+            };
+            let u = self.fx * xt + self.skew * yt + self.cx;
+            let v = self.fy * yt + self.cy;
+            emit(j, u, v);
+        }
+    }
+}
+
+/// OpenCV's `cvRound` of a `f64` to `i32`: nearest, ties to even, saturating; non-finite
+/// values go far outside (so a remap writes the border value).
+#[inline(always)]
+fn round_fixed(v: f64) -> i32 {
+    if v.is_finite() {
+        // `as` saturates at the i32 range, like OpenCV's SIMD pack.
+        v.round_ties_even() as i32
+    } else {
+        i32::MIN
+    }
+}
+
+/// One fixed-point entry from a coordinate pair in pixels.
+#[inline(always)]
+pub(crate) fn fixed_from_coords(u: f64, v: f64) -> ([i16; 2], u16) {
+    let iu = round_fixed(u * INTER_TAB_SIZE as f64);
+    let iv = round_fixed(v * INTER_TAB_SIZE as f64);
+    let mask = INTER_TAB_SIZE - 1;
+    let sat = |q: i32| q.clamp(i16::MIN as i32, i16::MAX as i32) as i16;
+    (
+        [sat(iu >> INTER_BITS), sat(iv >> INTER_BITS)],
+        ((iv & mask) * INTER_TAB_SIZE + (iu & mask)) as u16,
+    )
+}
+
+impl UndistortMap {
+    /// OpenCV's `initUndistortRectifyMap(K, D, R, newK, size, CV_32FC1)`: for each pixel of a
+    /// `size` destination image seen by a pinhole camera `new_intrinsics` (rotated by
+    /// `rectification`, identity when `None`), the source pixel of `model` that it shows.
+    pub fn new(
+        model: &CameraModel,
+        size: ImageSize,
+        new_intrinsics: &Intrinsics,
+        rectification: Option<&Matrix3<f64>>,
+    ) -> Result<Self, CameraError> {
+        let kernel = MapKernel::new(model, new_intrinsics, rectification)?;
+        let size = ImageSize::new(size.width, size.height)?;
+        let width = size.width as usize;
+        let mut map_x = vec![0.0f32; size.area()];
+        let mut map_y = vec![0.0f32; size.area()];
+        map_x
+            .par_chunks_mut(width)
+            .zip(map_y.par_chunks_mut(width))
+            .enumerate()
+            .for_each(|(i, (row_x, row_y))| {
+                kernel.row(i, width, |j, u, v| {
+                    let (fu, fv) = (u as f32, v as f32);
+                    if fu.is_finite() && fv.is_finite() {
+                        row_x[j] = fu;
+                        row_y[j] = fv;
+                    } else {
+                        row_x[j] = OUTSIDE_COORD;
+                        row_y[j] = OUTSIDE_COORD;
+                    }
+                });
+            });
+        Ok(Self { size, map_x, map_y })
+    }
+
+    /// Maps from planes computed elsewhere (e.g. OpenCV's); both must have `size.area()`
+    /// values. Non-finite values are replaced by [`OUTSIDE_COORD`].
+    pub fn from_planes(
+        size: ImageSize,
+        mut map_x: Vec<f32>,
+        mut map_y: Vec<f32>,
+    ) -> Result<Self, CameraError> {
+        let size = ImageSize::new(size.width, size.height)?;
+        for plane in [&map_x, &map_y] {
+            if plane.len() != size.area() {
+                return Err(CameraError::MapLength {
+                    expected: size.area(),
+                    actual: plane.len(),
+                });
+            }
+        }
+        for v in map_x.iter_mut().chain(map_y.iter_mut()) {
+            if !v.is_finite() {
+                *v = OUTSIDE_COORD;
+            }
+        }
+        Ok(Self { size, map_x, map_y })
+    }
+
+    /// Destination size (pixels).
+    pub fn size(&self) -> ImageSize {
+        self.size
+    }
+
+    /// Source x of each destination pixel (pixels, row-major).
+    pub fn map_x(&self) -> &[f32] {
+        &self.map_x
+    }
+
+    /// Source y of each destination pixel (pixels, row-major).
+    pub fn map_y(&self) -> &[f32] {
+        &self.map_y
+    }
+
+    /// The source pixel of destination pixel (x, y), or `None` outside the map.
+    pub fn get(&self, x: u32, y: u32) -> Option<(f32, f32)> {
+        if x >= self.size.width || y >= self.size.height {
+            return None;
+        }
+        let i = y as usize * self.size.width as usize + x as usize;
+        Some((self.map_x[i], self.map_y[i]))
+    }
+}
+
+impl FixedPointMap {
+    /// OpenCV's `initUndistortRectifyMap(K, D, R, newK, size, CV_16SC2)`: the map of
+    /// [`UndistortMap::new`], rounded to 1/32 pixel from the `f64` coordinates.
+    pub fn new(
+        model: &CameraModel,
+        size: ImageSize,
+        new_intrinsics: &Intrinsics,
+        rectification: Option<&Matrix3<f64>>,
+    ) -> Result<Self, CameraError> {
+        let kernel = MapKernel::new(model, new_intrinsics, rectification)?;
+        let size = ImageSize::new(size.width, size.height)?;
+        let width = size.width as usize;
+        let mut xy = vec![[0i16; 2]; size.area()];
+        let mut frac = vec![0u16; size.area()];
+        xy.par_chunks_mut(width)
+            .zip(frac.par_chunks_mut(width))
+            .enumerate()
+            .for_each(|(i, (row_xy, row_f))| {
+                kernel.row(i, width, |j, u, v| {
+                    let (p, f) = fixed_from_coords(u, v);
+                    row_xy[j] = p;
+                    row_f[j] = f;
+                });
+            });
+        Ok(Self { size, xy, frac })
+    }
+
+    /// OpenCV's `convertMaps(map_x, map_y, CV_16SC2)`: rounds the `f32` maps to 1/32 pixel
+    /// (what `cv2.remap` did with float maps before OpenCV 4.11).
+    pub fn from_float(map: &UndistortMap) -> Self {
+        let mut xy = vec![[0i16; 2]; map.size.area()];
+        let mut frac = vec![0u16; map.size.area()];
+        xy.par_iter_mut()
+            .zip(frac.par_iter_mut())
+            .zip(map.map_x.par_iter().zip(map.map_y.par_iter()))
+            .for_each(|((p, f), (&u, &v))| {
+                let (pp, ff) = fixed_from_coords(u as f64, v as f64);
+                *p = pp;
+                *f = ff;
+            });
+        Self {
+            size: map.size,
+            xy,
+            frac,
+        }
+    }
+
+    /// Destination size (pixels).
+    pub fn size(&self) -> ImageSize {
+        self.size
+    }
+
+    /// Integer source pixel (x, y) of each destination pixel (OpenCV's `CV_16SC2` map).
+    pub fn xy(&self) -> &[[i16; 2]] {
+        &self.xy
+    }
+
+    /// Fraction index `(fy * 32 + fx)` in 1/32 pixel of each destination pixel (OpenCV's
+    /// `CV_16UC1` map), always below 1024.
+    pub fn frac(&self) -> &[u16] {
+        &self.frac
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Distortion;
+    use nalgebra::Vector2;
+
+    fn camera(coeffs: &[f64]) -> Result<CameraModel, CameraError> {
+        CameraModel::new(
+            Intrinsics::new(500.0, 510.0, 160.0, 120.0, 0.0)?,
+            Distortion::from_coeffs(coeffs)?,
+        )
+    }
+
+    #[test]
+    fn map_agrees_with_forward_model() -> Result<(), CameraError> {
+        let coeffs = [
+            -0.3, 0.1, 0.001, -0.002, 0.02, 0.01, -0.005, 0.002, 0.001, -0.001, 0.002, 0.0005,
+            0.01, -0.02,
+        ];
+        for n in [0, 4, 5, 8, 12, 14] {
+            let model = camera(&coeffs[..n])?;
+            let new_k = Intrinsics::new(400.0, 420.0, 150.0, 125.0, 0.0)?;
+            let size = ImageSize::new(37, 23)?;
+            let map = UndistortMap::new(&model, size, &new_k, None)?;
+            for (y, x) in [(0u32, 0u32), (5, 17), (22, 36)] {
+                let p = new_k.normalized_from_pixel(Vector2::new(x as f64, y as f64));
+                let expect = model.pixel_from_normalized(p);
+                let (u, v) = map
+                    .get(x, y)
+                    .ok_or(CameraError::Singular { what: "test" })?;
+                assert!(
+                    (u as f64 - expect.x).abs() < 1e-3 && (v as f64 - expect.y).abs() < 1e-3,
+                    "n={n} ({x},{y}): map ({u},{v}) vs model {expect:?}"
+                );
+            }
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn identity_camera_maps_each_pixel_to_itself() -> Result<(), CameraError> {
+        let model = camera(&[])?;
+        let size = ImageSize::new(8, 5)?;
+        let map = UndistortMap::new(&model, size, &model.intrinsics, None)?;
+        for y in 0..5 {
+            for x in 0..8 {
+                let (u, v) = map
+                    .get(x, y)
+                    .ok_or(CameraError::Singular { what: "test" })?;
+                assert!((u - x as f32).abs() < 1e-4 && (v - y as f32).abs() < 1e-4);
+            }
+        }
+        let fixed = FixedPointMap::new(&model, size, &model.intrinsics, None)?;
+        assert_eq!(fixed.xy()[8 + 3], [3, 1]);
+        assert!(fixed.frac().iter().all(|&f| f == 0));
+        Ok(())
+    }
+
+    #[test]
+    fn fixed_point_rounds_like_cv_round() {
+        // 2.5/32 rounds to even (2), 3.5/32 to 4; negative coordinates floor.
+        assert_eq!(fixed_from_coords(2.5 / 32.0, 0.0), ([0, 0], 2));
+        assert_eq!(fixed_from_coords(3.5 / 32.0, 0.0), ([0, 0], 4));
+        assert_eq!(
+            fixed_from_coords(-1.0 / 32.0, 1.0 + 1.0 / 32.0),
+            ([-1, 1], 32 + 31)
+        );
+        assert_eq!(fixed_from_coords(f64::NAN, 0.0).0, [i16::MIN, 0]);
+        assert_eq!(fixed_from_coords(1e12, -1e12).0, [i16::MAX, i16::MIN]);
+    }
+
+    #[test]
+    fn rotation_changes_the_map_and_singular_is_rejected() -> Result<(), CameraError> {
+        let model = camera(&[-0.2, 0.05, 0.0, 0.0])?;
+        let size = ImageSize::new(16, 12)?;
+        let r = nalgebra::Rotation3::from_euler_angles(0.05, -0.03, 0.02).into_inner();
+        let a = UndistortMap::new(&model, size, &model.intrinsics, None)?;
+        let b = UndistortMap::new(&model, size, &model.intrinsics, Some(&r))?;
+        assert_ne!(a, b);
+        let zero = Matrix3::zeros();
+        assert!(matches!(
+            UndistortMap::new(&model, size, &model.intrinsics, Some(&zero)),
+            Err(CameraError::Singular { .. })
+        ));
+        Ok(())
+    }
+
+    #[test]
+    fn from_planes_checks_length_and_removes_nan() -> Result<(), CameraError> {
+        let size = ImageSize::new(2, 2)?;
+        assert!(UndistortMap::from_planes(size, vec![0.0; 3], vec![0.0; 4]).is_err());
+        let m = UndistortMap::from_planes(size, vec![f32::NAN; 4], vec![0.0; 4])?;
+        assert!(m.map_x().iter().all(|&v| v == OUTSIDE_COORD));
+        Ok(())
+    }
+}
