@@ -1,16 +1,18 @@
 //! Bilinear remap of 8-bit images with OpenCV's exact arithmetic (`cv::remap`, INTER_LINEAR,
 //! BORDER_CONSTANT with value 0).
 //!
-//! OpenCV has two bilinear kernels for 8-bit images and both are reproduced bit for bit:
-//! - [`Interpolation::FixedPoint`]: maps in the `CV_16SC2` + `CV_16UC1` form, which is what
-//!   `cv::undistort` builds. Coordinates are quantised to 1/32 pixel and the four weights are
+//! Two bilinear kernels for 8-bit images:
+//! - fixed point ([`Interpolation::FixedPoint`], [`Interpolation::FixedPointFromFloatMap`]),
+//!   bit-exact with OpenCV 4.14's `undistort` and `remap` (`tests/opencv_remap.rs`): maps in
+//!   the `CV_16SC2` + `CV_16UC1` form, which is what `cv::undistort` builds, and what 4.14
+//!   converts float maps to. Coordinates are quantised to 1/32 pixel and the four weights are
 //!   15-bit integers `32 (32 - ax)(32 - ay)`, ...; the output is
 //!   `(Σ wᵢ pᵢ + 2¹⁴) >> 15`. That equals `(S + 512) >> 10` with
 //!   `S = (32 - ay)((32 - ax) p00 + ax p01) + ay((32 - ax) p10 + ax p11)`, which is what is
 //!   computed here. (OpenCV's table stores 32767 and 1 instead of 32768 and 0 for the zero
 //!   fraction; that never changes an 8-bit result.)
-//! - [`Interpolation::Float`]: `cv::remap` with `CV_32FC1` maps since OpenCV 4.11 (the
-//!   `warp_kernels` rewrite): α = x − ⌊x⌋ in `f32`, `v0 = fma(α, p01 − p00, p00)`,
+//! - [`Interpolation::Float`]: the float kernel of OpenCV's newer `warp_kernels` source
+//!   (not what opencv-python 4.14.0 runs for 8-bit images, see the variant): α = x − ⌊x⌋ in `f32`, `v0 = fma(α, p01 − p00, p00)`,
 //!   `v1 = fma(α, p11 − p10, p10)`, `v = fma(β, v1 − v0, v0)`, rounded half to even. Fused
 //!   multiply-adds are what OpenCV's AVX2 and NEON code uses; on x86-64 the kernel is
 //!   compiled for FMA and chosen at run time, otherwise `f32::mul_add` (correctly rounded,
@@ -41,15 +43,24 @@ const PARTIAL: u32 = u32::MAX - 1;
 /// Largest side a table accepts: OpenCV's `SHRT_MAX` limit, and it keeps offsets in 32 bits.
 const MAX_SIDE: u32 = i16::MAX as u32 - 1;
 
-/// Which of OpenCV's two 8-bit bilinear kernels to reproduce.
+/// Which bilinear arithmetic to use (and which OpenCV call to reproduce bit for bit).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Interpolation {
-    /// 1/32-pixel coordinates and 15-bit integer weights: `cv::undistort`, and `cv::remap`
-    /// with fixed-point (`CV_16SC2`) maps. The fastest; bit-exact with OpenCV.
+    /// 1/32-pixel coordinates rounded from the `f64` map, 15-bit integer weights:
+    /// `cv::undistort`, and `cv::remap` with `initUndistortRectifyMap(..., CV_16SC2)` maps.
+    /// The fastest; bit-exact with OpenCV 4.14.
     #[default]
     FixedPoint,
-    /// `f32` coordinates and fused multiply-adds: `cv::remap` with `CV_32FC1` maps in
-    /// OpenCV ≥ 4.11. No quantisation of the coordinates; bit-exact with OpenCV.
+    /// The same kernel on coordinates first rounded to the `f32` map: `cv::remap` with
+    /// `initUndistortRectifyMap(..., CV_32FC1)` maps (OpenCV 4.14 converts them with
+    /// `convertMaps` semantics). Bit-exact with OpenCV 4.14; about 2 % of the pixels differ
+    /// by a grey level or two from [`Interpolation::FixedPoint`].
+    FixedPointFromFloatMap,
+    /// `f32` coordinates and fused multiply-adds, no 1/32-pixel quantisation: the float
+    /// kernel of OpenCV's newer `warp_kernels` source (read in the 4.x development tree).
+    /// opencv-python 4.14.0 does not use it for 8-bit images (measured: its float-map
+    /// remap equals the fixed-point one), so this mode is not cross-checked against a
+    /// release; it is the most accurate.
     Float,
 }
 
@@ -130,16 +141,16 @@ impl RemapTable {
         ))
     }
 
-    /// A table from float maps (`CV_32FC1`), for source images of `src_size`. With
-    /// [`Interpolation::FixedPoint`] the coordinates are first rounded to 1/32 pixel as
-    /// OpenCV's `convertMaps` does.
+    /// A table from float maps (`CV_32FC1`), for source images of `src_size`. With either
+    /// fixed-point mode the `f32` coordinates are rounded to 1/32 pixel as OpenCV's
+    /// `convertMaps` (and 4.14's `remap`) does.
     pub fn from_float(
         map: &UndistortMap,
         src_size: ImageSize,
         interpolation: Interpolation,
     ) -> Result<Self, CameraError> {
         match interpolation {
-            Interpolation::FixedPoint => {
+            Interpolation::FixedPoint | Interpolation::FixedPointFromFloatMap => {
                 Self::from_fixed_point(&FixedPointMap::from_float(map), src_size)
             }
             Interpolation::Float => {
@@ -220,12 +231,9 @@ impl RemapTable {
         self.dst_size
     }
 
-    /// The kernel this table reproduces.
-    pub fn interpolation(&self) -> Interpolation {
-        match self.weights {
-            Weights::Fixed(_) => Interpolation::FixedPoint,
-            Weights::Float(_) => Interpolation::Float,
-        }
+    /// True for the float kernel, false for the fixed-point one.
+    pub fn is_float(&self) -> bool {
+        matches!(self.weights, Weights::Float(_))
     }
 
     /// Remaps a grey image into a new image of [`RemapTable::dst_size`].

@@ -58,9 +58,9 @@ impl Undistorter {
                 let map = FixedPointMap::new(model, image_size, new_intrinsics, r)?;
                 RemapTable::from_fixed_point(&map, image_size)?
             }
-            Interpolation::Float => {
+            Interpolation::FixedPointFromFloatMap | Interpolation::Float => {
                 let map = UndistortMap::new(model, image_size, new_intrinsics, r)?;
-                RemapTable::from_float(&map, image_size, Interpolation::Float)?
+                RemapTable::from_float(&map, image_size, options.interpolation)?
             }
         };
         Ok(Self {
@@ -144,7 +144,11 @@ mod tests {
         let m = CameraModel::new(model()?.intrinsics, Distortion::none())?;
         let size = ImageSize::new(80, 60)?;
         let img = GrayImage::from_fn(80, 60, |x, y| image::Luma([(x * 3 + y) as u8]));
-        for interpolation in [Interpolation::FixedPoint, Interpolation::Float] {
+        for interpolation in [
+            Interpolation::FixedPoint,
+            Interpolation::FixedPointFromFloatMap,
+            Interpolation::Float,
+        ] {
             let opts = UndistortOptions {
                 interpolation,
                 ..Default::default()
