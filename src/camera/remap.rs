@@ -578,7 +578,9 @@ mod tests {
             // The last column blends with the border 0: (v + 0) / 2 rounded.
             let v = src.get_pixel(5, 1)[0] as u32;
             let expect = match interp {
-                Interpolation::FixedPoint => fixed_at([v, 0, 0, 0], 5.5, 1.0),
+                Interpolation::FixedPoint | Interpolation::FixedPointFromFloatMap => {
+                    fixed_at([v, 0, 0, 0], 5.5, 1.0)
+                }
                 Interpolation::Float => (v as f32 / 2.0).round_ties_even() as u8,
             };
             assert_eq!(out.get_pixel(5, 1)[0], expect, "{interp:?}");
