@@ -62,6 +62,7 @@ struct MapKernel {
     skew: f64,
     k: [f64; 14],
     rational: bool,
+    prism: bool,
     tilt: Option<[f64; 9]>,
     /// True when w does not depend on the column (ir[6] == 0), so 1/w is one division per row.
     affine_rows: bool,
@@ -117,53 +118,102 @@ impl MapKernel {
             skew: intr.skew,
             k,
             rational: k[5] != 0.0 || k[6] != 0.0 || k[7] != 0.0,
+            prism: k[8..12].iter().any(|&c| c != 0.0),
             tilt,
             affine_rows: ir[6] == 0.0,
         })
     }
 
-    /// Source pixel (u, v) of every pixel of destination row `i`, passed to `emit(j, u, v)`.
-    #[inline(always)]
-    fn row(&self, i: usize, width: usize, mut emit: impl FnMut(usize, f64, f64)) {
-        let ir = &self.ir;
-        let fi = i as f64;
-        let (x0, y0, w0) = (fi * ir[1] + ir[2], fi * ir[4] + ir[5], fi * ir[7] + ir[8]);
-        let inv_w_row = 1.0 / w0;
-        let [k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4, _, _] = self.k;
-        for j in 0..width {
-            let fj = j as f64;
-            let (xh, yh) = (x0 + fj * ir[0], y0 + fj * ir[3]);
-            let inv_w = if self.affine_rows {
-                inv_w_row
-            } else {
-                1.0 / (w0 + fj * ir[6])
-            };
-            let (x, y) = (xh * inv_w, yh * inv_w);
-            let (x2, y2) = (x * x, y * y);
-            let r2 = x2 + y2;
-            let xy2 = 2.0 * x * y;
-            let mut kr = 1.0 + ((k3 * r2 + k2) * r2 + k1) * r2;
-            if self.rational {
-                kr /= 1.0 + ((k6 * r2 + k5) * r2 + k4) * r2;
-            }
-            let r4 = r2 * r2;
-            let xd = x * kr + p1 * xy2 + p2 * (r2 + 2.0 * x2) + s1 * r2 + s2 * r4;
-            let yd = y * kr + p1 * (r2 + 2.0 * y2) + p2 * xy2 + s3 * r2 + s4 * r4;
-            let (xt, yt) = match &self.tilt {
-                None => (xd, yd),
-                Some(t) => {
-                    let z = t[6] * xd + t[7] * yd + t[8];
-                    let iz = if z != 0.0 { 1.0 / z } else { 1.0 };
-                    (
-                        (t[0] * xd + t[1] * yd + t[2]) * iz,
-                        (t[3] * xd + t[4] * yd + t[5]) * iz,
-                    )
-                }
-            };
-            let u = self.fx * xt + self.skew * yt + self.cx;
-            let v = self.fy * yt + self.cy;
-            emit(j, u, v);
+    /// Source pixels (u, v) of every pixel of destination row `i`, into `us` and `vs`.
+    fn row(&self, i: usize, us: &mut [f64], vs: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: `row_avx2` only requires AVX2, which the running CPU has (checked just
+            // above).
+            unsafe { row_avx2(self, i, us, vs) };
+            return;
         }
+        row_dispatch(self, i, us, vs)
+    }
+}
+
+/// [`MapKernel::row`] compiled for AVX2 (four `f64` lanes; no fused multiply-add, so the
+/// results are the same bits as without it).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn row_avx2(k: &MapKernel, i: usize, us: &mut [f64], vs: &mut [f64]) {
+    row_dispatch(k, i, us, vs)
+}
+
+/// Picks the loop without the terms that are zero (each is a compile-time flag, so every
+/// loop is branch-free and vectorises).
+#[inline(always)]
+fn row_dispatch(k: &MapKernel, i: usize, us: &mut [f64], vs: &mut [f64]) {
+    match (k.rational, k.prism, k.tilt.is_some(), k.affine_rows) {
+        (false, false, false, true) => row_impl::<false, false, false, false>(k, i, us, vs),
+        (true, false, false, true) => row_impl::<true, false, false, false>(k, i, us, vs),
+        (_, _, _, true) => row_impl::<true, true, true, false>(k, i, us, vs),
+        (false, false, false, false) => row_impl::<false, false, false, true>(k, i, us, vs),
+        (_, _, _, false) => row_impl::<true, true, true, true>(k, i, us, vs),
+    }
+}
+
+/// The map of one row: (x, y, w) = iR (j, i, 1), then the distortion of (x/w, y/w) in OpenCV's
+/// Horner order, then K. The flags drop the rational denominator, the thin-prism terms, the
+/// tilt and the per-column 1/w when they are not needed.
+#[inline(always)]
+fn row_impl<const RATIONAL: bool, const PRISM: bool, const TILT: bool, const PERSP: bool>(
+    k: &MapKernel,
+    i: usize,
+    us: &mut [f64],
+    vs: &mut [f64],
+) {
+    let ir = &k.ir;
+    let fi = i as f64;
+    let (x0, y0, w0) = (fi * ir[1] + ir[2], fi * ir[4] + ir[5], fi * ir[7] + ir[8]);
+    let inv_w_row = 1.0 / w0;
+    let [k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4, _, _] = k.k;
+    let t = k
+        .tilt
+        .unwrap_or([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]);
+    for (j, (u, v)) in us.iter_mut().zip(vs.iter_mut()).enumerate() {
+        let fj = j as f64;
+        let (xh, yh) = (x0 + fj * ir[0], y0 + fj * ir[3]);
+        let inv_w = if PERSP {
+            1.0 / (w0 + fj * ir[6])
+        } else {
+            inv_w_row
+        };
+        let (x, y) = (xh * inv_w, yh * inv_w);
+        let (x2, y2) = (x * x, y * y);
+        let r2 = x2 + y2;
+        let xy2 = 2.0 * x * y;
+        let mut kr = 1.0 + ((k3 * r2 + k2) * r2 + k1) * r2;
+        if RATIONAL {
+            kr /= 1.0 + ((k6 * r2 + k5) * r2 + k4) * r2;
+        }
+        let mut xd = x * kr + p1 * xy2 + p2 * (r2 + 2.0 * x2);
+        let mut yd = y * kr + p1 * (r2 + 2.0 * y2) + p2 * xy2;
+        if PRISM {
+            let r4 = r2 * r2;
+            xd += s1 * r2 + s2 * r4;
+            yd += s3 * r2 + s4 * r4;
+        }
+        let (xt, yt) = if TILT {
+            let z = t[6] * xd + t[7] * yd + t[8];
+            let iz = if z != 0.0 { 1.0 / z } else { 1.0 };
+            (
+                (t[0] * xd + t[1] * yd + t[2]) * iz,
+                (t[3] * xd + t[4] * yd + t[5]) * iz,
+            )
+        } else {
+            (xd, yd)
+        };
+        *u = k.fx * xt + k.skew * yt + k.cx;
+        *v = k.fy * yt + k.cy;
     }
 }
 
@@ -171,9 +221,17 @@ impl MapKernel {
 /// values go far outside (so a remap writes the border value).
 #[inline(always)]
 fn round_fixed(v: f64) -> i32 {
-    if v.is_finite() {
+    /// 1.5 * 2^52: adding and subtracting it rounds to an integer, ties to even, in the
+    /// default rounding mode, for |v| < 2^51 (without SSE4.1, `round_ties_even` is a libm
+    /// call per pixel).
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    if v.abs() < 1.0e15 {
         // `as` saturates at the i32 range, like OpenCV's SIMD pack.
-        v.round_ties_even() as i32
+        ((v + MAGIC) - MAGIC) as i32
+    } else if v.is_nan() {
+        i32::MIN
+    } else if v > 0.0 {
+        i32::MAX
     } else {
         i32::MIN
     }
@@ -211,18 +269,20 @@ impl UndistortMap {
             .par_chunks_mut(width)
             .zip(map_y.par_chunks_mut(width))
             .enumerate()
-            .for_each(|(i, (row_x, row_y))| {
-                kernel.row(i, width, |j, u, v| {
-                    let (fu, fv) = (u as f32, v as f32);
-                    if fu.is_finite() && fv.is_finite() {
-                        row_x[j] = fu;
-                        row_y[j] = fv;
-                    } else {
-                        row_x[j] = OUTSIDE_COORD;
-                        row_y[j] = OUTSIDE_COORD;
+            .for_each_init(
+                || (vec![0.0; width], vec![0.0; width]),
+                |(us, vs), (i, (row_x, row_y))| {
+                    kernel.row(i, us, vs);
+                    for (((mx, my), &u), &v) in
+                        row_x.iter_mut().zip(row_y.iter_mut()).zip(&*us).zip(&*vs)
+                    {
+                        let (fu, fv) = (u as f32, v as f32);
+                        let ok = fu.is_finite() && fv.is_finite();
+                        *mx = if ok { fu } else { OUTSIDE_COORD };
+                        *my = if ok { fv } else { OUTSIDE_COORD };
                     }
-                });
-            });
+                },
+            );
         Ok(Self { size, map_x, map_y })
     }
 
@@ -292,13 +352,17 @@ impl FixedPointMap {
         xy.par_chunks_mut(width)
             .zip(frac.par_chunks_mut(width))
             .enumerate()
-            .for_each(|(i, (row_xy, row_f))| {
-                kernel.row(i, width, |j, u, v| {
-                    let (p, f) = fixed_from_coords(u, v);
-                    row_xy[j] = p;
-                    row_f[j] = f;
-                });
-            });
+            .for_each_init(
+                || (vec![0.0; width], vec![0.0; width]),
+                |(us, vs), (i, (row_xy, row_f))| {
+                    kernel.row(i, us, vs);
+                    for (((p, f), &u), &v) in
+                        row_xy.iter_mut().zip(row_f.iter_mut()).zip(&*us).zip(&*vs)
+                    {
+                        (*p, *f) = fixed_from_coords(u, v);
+                    }
+                },
+            );
         Ok(Self { size, xy, frac })
     }
 

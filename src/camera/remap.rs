@@ -28,7 +28,9 @@
 //! the weights, so the per-frame loop does no floor, no multiplication for the address and no
 //! bounds checks; the few border pixels are fixed in a second, checked pass per row.
 
-use super::map::{fixed_from_coords, FixedPointMap, UndistortMap, INTER_BITS, INTER_TAB_SIZE};
+#[cfg(test)]
+use super::map::fixed_from_coords;
+use super::map::{FixedPointMap, UndistortMap, INTER_BITS, INTER_TAB_SIZE};
 use super::{CameraError, ImageSize};
 use image::{GrayImage, ImageBuffer, Pixel, RgbImage, RgbaImage};
 use rayon::prelude::*;
@@ -40,6 +42,8 @@ const ROWS_PER_TASK: usize = 16;
 const OUTSIDE: u32 = u32::MAX;
 /// Offset sentinel: part of the 2x2 neighbourhood is outside; fixed in the border pass.
 const PARTIAL: u32 = u32::MAX - 1;
+/// Pixels (of one byte) the fast paths may read from the bottom-left neighbour onwards.
+const FAST_READ_SLACK: i64 = 8;
 /// Largest side a table accepts: OpenCV's `SHRT_MAX` limit, and it keeps offsets in 32 bits.
 const MAX_SIDE: u32 = i16::MAX as u32 - 1;
 
@@ -97,13 +101,108 @@ pub struct RemapTable {
     partial: Vec<Partial>,
     /// `partial[partial_rows[y]..partial_rows[y + 1]]` are the partial pixels of row y.
     partial_rows: Vec<u32>,
+    /// Source windows of blocks of destination pixels (fixed-point tables only).
+    windows: Option<Windows>,
 }
 
-/// Where a top-left neighbour (ix, iy) falls in a `w` x `h` source.
+/// Destination pixels per grey block: their top-left neighbours must lie in a 16-byte window.
+const GRAY_BLOCK: usize = 8;
+/// Destination pixels per RGB block: their neighbourhoods must lie in a 16-byte (5-pixel)
+/// window.
+const RGB_BLOCK: usize = 4;
+/// Block sentinel: the block's pixels are not all interior or do not share a window.
+const NO_WINDOW: u32 = u32::MAX;
+
+/// For blocks of consecutive destination pixels whose source neighbourhoods all fall in one
+/// 16-byte window of three source rows (nearly all of an undistortion map, whose scale is
+/// close to 1 and whose rows are gently curved), the window start and each pixel's position
+/// in it: three vector loads and byte shuffles replace eight scalar gathers.
+#[derive(Debug, Clone, PartialEq)]
+struct Windows {
+    /// Per row, `width / GRAY_BLOCK` blocks: the offset of the window's first pixel (first
+    /// row and column of the block's top-left neighbours), or [`NO_WINDOW`].
+    gray_base: Vec<u32>,
+    /// Per pixel: column minus its grey block's first column (0..=14), plus [`NEXT_ROW`].
+    gray_rel: Vec<u8>,
+    /// Per row, `width / RGB_BLOCK` blocks: as `gray_base` for RGB images.
+    rgb_base: Vec<u32>,
+    /// Per pixel: as `gray_rel` for RGB blocks (column part 0..=3).
+    rgb_rel: Vec<u8>,
+}
+
+/// Bit of a `rel` byte that says "the top-left neighbour is one source row below the
+/// window's first row"; `pshufb` ignores bits 4 to 6 of an index, so it rides along.
+const NEXT_ROW: u8 = 0x40;
+
+impl Windows {
+    fn new(ofs: &[u32], dst_width: usize, src_size: ImageSize) -> Self {
+        let (w, area) = (src_size.width as u64, src_size.area() as u64);
+        // Three source rows are loaded per block (16 bytes from each).
+        let (gray_base, gray_rel) =
+            Self::blocks(ofs, dst_width, src_size.width, GRAY_BLOCK, 14, |b| {
+                b as u64 + 2 * w + 16 <= area
+            });
+        let (rgb_base, rgb_rel) = Self::blocks(ofs, dst_width, src_size.width, RGB_BLOCK, 3, |b| {
+            3 * (b as u64 + 2 * w) + 16 <= 3 * area
+        });
+        Self {
+            gray_base,
+            gray_rel,
+            rgb_base,
+            rgb_rel,
+        }
+    }
+
+    /// Blocks whose top-left neighbours span at most `max_dx` columns and two rows.
+    fn blocks(
+        ofs: &[u32],
+        dst_width: usize,
+        src_width: u32,
+        block: usize,
+        max_dx: u32,
+        fits: impl Fn(u32) -> bool,
+    ) -> (Vec<u32>, Vec<u8>) {
+        let per_row = dst_width / block;
+        let mut base = Vec::with_capacity(per_row * (ofs.len() / dst_width.max(1)));
+        let mut rel = vec![0u8; ofs.len()];
+        for (row, rel_row) in ofs.chunks(dst_width).zip(rel.chunks_mut(dst_width)) {
+            for (b, r) in row.chunks_exact(block).zip(rel_row.chunks_exact_mut(block)) {
+                if b.iter().any(|&o| o >= PARTIAL) {
+                    base.push(NO_WINDOW);
+                    continue;
+                }
+                let (mut x0, mut x1, mut y0, mut y1) = (u32::MAX, 0, u32::MAX, 0);
+                for &o in b {
+                    let (x, y) = (o % src_width, o / src_width);
+                    (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+                }
+                let start = y0 * src_width + x0;
+                if x1 - x0 <= max_dx && y1 - y0 <= 1 && fits(start) {
+                    base.push(start);
+                    for (r, &o) in r.iter_mut().zip(b) {
+                        let (x, y) = (o % src_width, o / src_width);
+                        *r = (x - x0) as u8 | if y > y0 { NEXT_ROW } else { 0 };
+                    }
+                } else {
+                    base.push(NO_WINDOW);
+                }
+            }
+        }
+        (base, rel)
+    }
+}
+
+/// Where a top-left neighbour (ix, iy) falls in a `w` x `h` source. Interior pixels are
+/// those whose 2x2 neighbourhood is inside and whose fast-path reads (8 bytes from the
+/// bottom-left neighbour of a grey image, [`FAST_READ_SLACK`] pixels) stay inside too; the
+/// handful of pixels at the very end of the image that fail the second test are computed by
+/// the checked path, with identical results.
 #[inline]
 fn classify(ix: i32, iy: i32, w: i32, h: i32) -> u32 {
-    if ix >= 0 && iy >= 0 && ix < w - 1 && iy < h - 1 {
-        (iy as u32) * (w as u32) + ix as u32
+    let interior = ix >= 0 && iy >= 0 && ix < w - 1 && iy < h - 1;
+    let o = (iy as i64) * (w as i64) + ix as i64;
+    if interior && o + w as i64 + FAST_READ_SLACK <= w as i64 * h as i64 {
+        o as u32
     } else if ix < -1 || iy < -1 || ix >= w || iy >= h {
         OUTSIDE
     } else {
@@ -211,6 +310,8 @@ impl RemapTable {
             }
         }
         partial_rows.push(partial.len() as u32);
+        let windows =
+            matches!(weights, Weights::Fixed(_)).then(|| Windows::new(&ofs, width, src_size));
         Self {
             src_size,
             dst_size,
@@ -218,6 +319,7 @@ impl RemapTable {
             weights,
             partial,
             partial_rows,
+            windows,
         }
     }
 
@@ -314,16 +416,67 @@ impl RemapTable {
         };
         #[cfg(target_arch = "x86_64")]
         let use_fma = std::arch::is_x86_feature_detected!("fma");
+        #[cfg(target_arch = "x86_64")]
+        let use_avx2 = std::arch::is_x86_feature_detected!("avx2");
+        #[cfg(target_arch = "x86_64")]
+        let use_ssse3 = std::arch::is_x86_feature_detected!("ssse3");
         dst[..row_len * self.dst_size.height as usize]
             .par_chunks_mut(row_len * ROWS_PER_TASK)
             .enumerate()
             .for_each(|(band, rows)| {
+                let mut packed = match self.weights {
+                    Weights::Fixed(_) => vec![0u32; row_len],
+                    Weights::Float(_) => Vec::new(),
+                };
                 for (k, row) in rows.chunks_exact_mut(row_len).enumerate() {
                     let y = band * ROWS_PER_TASK + k;
                     let range = y * width..(y + 1) * width;
                     let ofs = &self.ofs[range.clone()];
                     match &self.weights {
-                        Weights::Fixed(w) => fixed_row::<CN>(&src, ofs, &w[range.clone()], row),
+                        Weights::Fixed(w) => {
+                            let w = &w[range.clone()];
+                            #[cfg(target_arch = "x86_64")]
+                            let done = match &self.windows {
+                                Some(win) if use_ssse3 && (CN == 1 || CN == 3) => {
+                                    let (base, rel, per_row) = if CN == 1 {
+                                        (&win.gray_base, &win.gray_rel, width / GRAY_BLOCK)
+                                    } else {
+                                        (&win.rgb_base, &win.rgb_rel, width / RGB_BLOCK)
+                                    };
+                                    let base = &base[y * per_row..(y + 1) * per_row];
+                                    // SAFETY: the CPU has SSSE3 (checked before the loop), and
+                                    // the windows were built by `Windows::new` for this table's
+                                    // source size (checked against the image by
+                                    // `remap_image`), as `ssse3::fixed_row` requires.
+                                    unsafe {
+                                        ssse3::fixed_row::<CN>(
+                                            &src,
+                                            ofs,
+                                            w,
+                                            base,
+                                            &rel[range.clone()],
+                                            row,
+                                        )
+                                    };
+                                    true
+                                }
+                                _ => false,
+                            };
+                            #[cfg(not(target_arch = "x86_64"))]
+                            let done = false;
+                            #[cfg(target_arch = "x86_64")]
+                            if !done && use_avx2 {
+                                // SAFETY: `fixed_row_avx2` only requires AVX2, which the
+                                // running CPU has (checked before the loop).
+                                unsafe { fixed_row_avx2::<CN>(&src, ofs, w, row, &mut packed) };
+                            } else if !done {
+                                fixed_row::<CN>(&src, ofs, w, row, &mut packed);
+                            }
+                            #[cfg(not(target_arch = "x86_64"))]
+                            if !done {
+                                fixed_row::<CN>(&src, ofs, w, row, &mut packed);
+                            }
+                        }
                         Weights::Float(w) => {
                             let w = &w[range.clone()];
                             #[cfg(target_arch = "x86_64")]
@@ -361,6 +514,12 @@ struct Source<'a, const CN: usize> {
 }
 
 impl<const CN: usize> Source<'_, CN> {
+    /// True when some pixel has its whole 2x2 neighbourhood inside (width, height >= 2).
+    #[inline(always)]
+    fn has_interior(&self) -> bool {
+        self.width >= 2 && self.height >= 2
+    }
+
     /// The four neighbours of channel c of top-left pixel offset `o` (pixels).
     ///
     /// # Safety
@@ -380,6 +539,52 @@ impl<const CN: usize> Source<'_, CN> {
                 *self.px.get_unchecked(b) as u32,
                 *self.px.get_unchecked(b + CN) as u32,
             ]
+        }
+    }
+
+    /// Packs the 2x2 neighbourhood of each channel of top-left pixel offset `o` (pixels) into
+    /// `out[c]` = p00 | p01 << 8 | p10 << 16 | p11 << 24.
+    ///
+    /// # Safety
+    /// As [`Source::quad`].
+    #[inline(always)]
+    unsafe fn gather(&self, o: usize, out: &mut [u32]) {
+        let a = o * CN;
+        let b = a + self.width * CN;
+        debug_assert!(b + 2 * CN <= self.px.len());
+        let p = self.px.as_ptr();
+        if CN == 1 {
+            // SAFETY: bytes a, a + 1, b, b + 1 are inside `px` (the caller's guarantee, see
+            // `quad`); unaligned reads of u16 are allowed by `read_unaligned`.
+            let (t, d) = unsafe {
+                (
+                    (p.add(a) as *const u16).read_unaligned(),
+                    (p.add(b) as *const u16).read_unaligned(),
+                )
+            };
+            out[0] = u16::from_le(t) as u32 | (u16::from_le(d) as u32) << 16;
+        } else if b + 8 <= self.px.len() {
+            // SAFETY: a + 8 <= b + 8 <= px.len() was just checked, so both 8-byte reads are
+            // inside `px`; `read_unaligned` has no alignment requirement.
+            let (t, d) = unsafe {
+                (
+                    u64::from_le((p.add(a) as *const u64).read_unaligned()),
+                    u64::from_le((p.add(b) as *const u64).read_unaligned()),
+                )
+            };
+            for (c, v) in out.iter_mut().enumerate() {
+                let (s0, s1) = (8 * c as u32, 8 * (c + CN) as u32);
+                *v = ((t >> s0) & 0xff) as u32
+                    | (((t >> s1) & 0xff) as u32) << 8
+                    | (((d >> s0) & 0xff) as u32) << 16
+                    | (((d >> s1) & 0xff) as u32) << 24;
+            }
+        } else {
+            for (c, v) in out.iter_mut().enumerate() {
+                // SAFETY: as in `quad`, whose contract the caller upholds.
+                let [p00, p01, p10, p11] = unsafe { self.quad(o, c) };
+                *v = p00 | p01 << 8 | p10 << 16 | p11 << 24;
+            }
         }
     }
 
@@ -439,20 +644,78 @@ fn float_blend(p: [u32; 4], [alpha, beta]: [f32; 2]) -> u8 {
     v.round_ties_even().clamp(0.0, 255.0) as u8
 }
 
+/// The interior pass of one row, in two phases so that the arithmetic vectorises:
+/// 1. gather: per pixel and channel, the 2x2 neighbourhood packed into one `u32`
+///    (p00 | p01 << 8 | p10 << 16 | p11 << 24), 0 for pixels that are not interior (the
+///    border pass fixes the partial ones);
+/// 2. blend: lane-wise integer arithmetic over the packed values and the fractions.
+///
+/// `packed` is scratch space of at least `ofs.len() * CN` values.
 #[inline(always)]
-fn fixed_row<const CN: usize>(src: &Source<CN>, ofs: &[u32], frac: &[u16], row: &mut [u8]) {
-    for ((out, &o), &f) in row.chunks_exact_mut(CN).zip(ofs).zip(frac) {
+fn fixed_row<const CN: usize>(
+    src: &Source<CN>,
+    ofs: &[u32],
+    frac: &[u16],
+    row: &mut [u8],
+    packed: &mut [u32],
+) {
+    if !src.has_interior() {
+        row.fill(0);
+        return;
+    }
+    let packed = &mut packed[..ofs.len() * CN];
+    for (quad, &o) in packed.chunks_exact_mut(CN).zip(ofs) {
         if o < PARTIAL {
-            for (c, v) in out.iter_mut().enumerate() {
-                // SAFETY: offsets below PARTIAL come from `classify`, which returns them only
-                // for 0 <= ix < width - 1 and 0 <= iy < height - 1 of this source size (checked
-                // against the image by `remap_image`), as `quad` requires.
-                *v = fixed_blend(unsafe { src.quad(o as usize, c) }, f);
-            }
+            // SAFETY: offsets below PARTIAL come from `classify`, which returns them only for
+            // 0 <= ix < width - 1 and 0 <= iy < height - 1 of this source size (checked against
+            // the image by `remap_image`), as `gather` requires.
+            unsafe { src.gather(o as usize, quad) };
         } else {
-            out.fill(0);
+            quad.fill(0);
         }
     }
+    for ((out, quad), &f) in row
+        .chunks_exact_mut(CN)
+        .zip(packed.chunks_exact(CN))
+        .zip(frac)
+    {
+        for (v, &q) in out.iter_mut().zip(quad) {
+            *v = fixed_blend_packed(q, f);
+        }
+    }
+}
+
+/// [`fixed_blend`] on a packed neighbourhood (p00 | p01 << 8 | p10 << 16 | p11 << 24), written
+/// with differences so that it is a handful of lane-wise operations.
+#[inline(always)]
+fn fixed_blend_packed(q: u32, frac: u16) -> u8 {
+    let p00 = (q & 0xff) as i32;
+    let p01 = ((q >> 8) & 0xff) as i32;
+    let p10 = ((q >> 16) & 0xff) as i32;
+    let p11 = (q >> 24) as i32;
+    let ax = (frac & 31) as i32;
+    let ay = ((frac >> INTER_BITS) & 31) as i32;
+    let h0 = (p00 << INTER_BITS) + ax * (p01 - p00);
+    let h1 = (p10 << INTER_BITS) + ax * (p11 - p10);
+    let s = (h0 << INTER_BITS) + ay * (h1 - h0);
+    // 0 <= s <= 1024 * 255: the result is in 0..=255.
+    ((s + (1 << (2 * INTER_BITS - 1))) >> (2 * INTER_BITS)) as u8
+}
+
+/// [`fixed_row`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn fixed_row_avx2<const CN: usize>(
+    src: &Source<CN>,
+    ofs: &[u32],
+    frac: &[u16],
+    row: &mut [u8],
+    packed: &mut [u32],
+) {
+    fixed_row::<CN>(src, ofs, frac, row, packed)
 }
 
 #[inline(always)]
@@ -482,6 +745,190 @@ unsafe fn float_row_fma<const CN: usize>(
     row: &mut [u8],
 ) {
     float_row::<CN>(src, ofs, ab, row)
+}
+
+/// The fixed-point interior pass with SSSE3 byte shuffles on source windows.
+#[cfg(target_arch = "x86_64")]
+mod ssse3 {
+    use super::{fixed_blend_packed, Source, GRAY_BLOCK, NEXT_ROW, NO_WINDOW, PARTIAL, RGB_BLOCK};
+    use std::arch::x86_64::*;
+
+    /// OpenCV's blend of eight values: `top`/`bottom` hold byte pairs (p00, p01) / (p10, p11),
+    /// `wx` byte pairs (32 - ax, ax), `wy` 16-bit values (32 - ay) and ay for the low and high
+    /// four values. Returns 8 results as 16-bit lanes.
+    #[inline(always)]
+    unsafe fn blend8(
+        top: __m128i,
+        bottom: __m128i,
+        wx: __m128i,
+        wy_lo: __m128i,
+        wy_hi: __m128i,
+    ) -> __m128i {
+        // SAFETY: plain SSSE3 arithmetic; the caller runs with SSSE3 enabled.
+        unsafe {
+            // Unsigned pixel times signed weight: p00 (32 - ax) + p01 ax <= 8160, no saturation.
+            let h0 = _mm_maddubs_epi16(top, wx);
+            let h1 = _mm_maddubs_epi16(bottom, wx);
+            let lo = _mm_madd_epi16(_mm_unpacklo_epi16(h0, h1), wy_lo);
+            let hi = _mm_madd_epi16(_mm_unpackhi_epi16(h0, h1), wy_hi);
+            let round = _mm_set1_epi32(512);
+            let lo = _mm_srli_epi32::<10>(_mm_add_epi32(lo, round));
+            let hi = _mm_srli_epi32::<10>(_mm_add_epi32(hi, round));
+            _mm_packs_epi32(lo, hi)
+        }
+    }
+
+    /// (32 - a) | a << 8 and the (32 - a, a) 16-bit pairs for eight 5-bit fractions.
+    #[inline(always)]
+    unsafe fn weights(a: __m128i) -> (__m128i, __m128i, __m128i) {
+        // SAFETY: plain SSE2 arithmetic.
+        unsafe {
+            let na = _mm_sub_epi16(_mm_set1_epi16(32), a);
+            (
+                _mm_or_si128(na, _mm_slli_epi16::<8>(a)),
+                _mm_unpacklo_epi16(na, a),
+                _mm_unpackhi_epi16(na, a),
+            )
+        }
+    }
+
+    /// One pixel by the scalar path.
+    #[inline(always)]
+    fn pixel<const CN: usize>(src: &Source<CN>, o: u32, f: u16, out: &mut [u8]) {
+        if o < PARTIAL {
+            let mut quad = [0u32; 4];
+            // SAFETY: interior offset from `classify`, as `Source::gather` requires.
+            unsafe { src.gather(o as usize, &mut quad[..CN]) };
+            for (v, &q) in out.iter_mut().zip(&quad[..CN]) {
+                *v = fixed_blend_packed(q, f);
+            }
+        } else {
+            out.fill(0);
+        }
+    }
+
+    /// The interior pass of one row (see `super::fixed_row`) for CN = 1 or 3.
+    ///
+    /// # Safety
+    /// The CPU must support SSSE3; `base` and `rel` must be this row's entries of a
+    /// `Windows` built for this table and source size: then every window start `b` satisfies
+    /// `(b + 2 * width) * CN + 16 <= src.px.len()`, so the three 16-byte loads per block are
+    /// inside `src.px`, and every shuffle index is below 16.
+    #[target_feature(enable = "ssse3")]
+    pub(super) unsafe fn fixed_row<const CN: usize>(
+        src: &Source<CN>,
+        ofs: &[u32],
+        frac: &[u16],
+        base: &[u32],
+        rel: &[u8],
+        row: &mut [u8],
+    ) {
+        let block = if CN == 1 { GRAY_BLOCK } else { RGB_BLOCK };
+        let n = ofs.len().min(frac.len()).min(rel.len()).min(row.len() / CN);
+        let stride = src.width * CN;
+        let p = src.px.as_ptr();
+        let mut x = 0;
+        for &b in base {
+            if x + block > n {
+                break;
+            }
+            if b == NO_WINDOW {
+                for k in x..x + block {
+                    pixel(src, ofs[k], frac[k], &mut row[k * CN..(k + 1) * CN]);
+                }
+                x += block;
+                continue;
+            }
+            // SAFETY: SSSE3 is available (the caller's guarantee); the three 16-byte loads
+            // start at `b * CN + {0, 1, 2} * stride`, inside `src.px` by the function's
+            // contract; `rel` and `frac` reads are at x..x + block <= n; stores are checked
+            // against `row.len()`.
+            unsafe {
+                let a = b as usize * CN;
+                let row0 = _mm_loadu_si128(p.add(a) as *const __m128i);
+                let row1 = _mm_loadu_si128(p.add(a + stride) as *const __m128i);
+                let row2 = _mm_loadu_si128(p.add(a + 2 * stride) as *const __m128i);
+                let next = _mm_set1_epi8(NEXT_ROW as i8);
+                // Pairs (p00, p01) and (p10, p11) picked by `idx`, whose NEXT_ROW bits choose
+                // rows (1, 2) instead of (0, 1).
+                let pick = |idx: __m128i| {
+                    let m = _mm_cmpeq_epi8(_mm_and_si128(idx, next), next);
+                    let (a0, a1, a2) = (
+                        _mm_shuffle_epi8(row0, idx),
+                        _mm_shuffle_epi8(row1, idx),
+                        _mm_shuffle_epi8(row2, idx),
+                    );
+                    (
+                        _mm_or_si128(_mm_andnot_si128(m, a0), _mm_and_si128(m, a1)),
+                        _mm_or_si128(_mm_andnot_si128(m, a1), _mm_and_si128(m, a2)),
+                    )
+                };
+                if CN == 1 {
+                    let r = _mm_loadl_epi64(rel.as_ptr().add(x) as *const __m128i);
+                    let idx = _mm_unpacklo_epi8(r, _mm_add_epi8(r, _mm_set1_epi8(1)));
+                    let f = _mm_loadu_si128(frac.as_ptr().add(x) as *const __m128i);
+                    let m31 = _mm_set1_epi16(31);
+                    let (wx, _, _) = weights(_mm_and_si128(f, m31));
+                    let (_, wy_lo, wy_hi) = weights(_mm_and_si128(_mm_srli_epi16::<5>(f), m31));
+                    let (top, bot) = pick(idx);
+                    let v = blend8(top, bot, wx, wy_lo, wy_hi);
+                    _mm_storel_epi64(
+                        row.as_mut_ptr().add(x) as *mut __m128i,
+                        _mm_packus_epi16(v, v),
+                    );
+                } else {
+                    // Four pixels, twelve values j = 3k + c at window byte 3 col_k + c.
+                    let r = _mm_cvtsi32_si128(i32::from_le_bytes([
+                        rel[x],
+                        rel[x + 1],
+                        rel[x + 2],
+                        rel[x + 3],
+                    ]));
+                    let spread = _mm_setr_epi8(0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3, -1, -1, -1, -1);
+                    let r3 = _mm_shuffle_epi8(r, spread);
+                    let flags = _mm_and_si128(r3, next);
+                    let col = _mm_andnot_si128(next, r3);
+                    let q = _mm_add_epi8(
+                        _mm_add_epi8(col, _mm_add_epi8(col, col)),
+                        _mm_setr_epi8(0, 1, 2, 0, 1, 2, 0, 1, 2, 0, 1, 2, 0, 0, 0, 0),
+                    );
+                    let q = _mm_or_si128(q, flags);
+                    let q1 = _mm_add_epi8(q, _mm_set1_epi8(3));
+                    let idx_a = _mm_unpacklo_epi8(q, q1);
+                    let idx_b = _mm_unpackhi_epi8(q, q1);
+                    let f = _mm_loadl_epi64(frac.as_ptr().add(x) as *const __m128i);
+                    let m31 = _mm_set1_epi16(31);
+                    // Fractions of pixels 0..4 repeated per channel: values 0..8 and 8..12.
+                    let rep_a = _mm_setr_epi8(0, 1, 0, 1, 0, 1, 2, 3, 2, 3, 2, 3, 4, 5, 4, 5);
+                    let rep_b =
+                        _mm_setr_epi8(4, 5, 6, 7, 6, 7, 6, 7, -1, -1, -1, -1, -1, -1, -1, -1);
+                    let (fa, fb) = (_mm_shuffle_epi8(f, rep_a), _mm_shuffle_epi8(f, rep_b));
+                    let (wxa, _, _) = weights(_mm_and_si128(fa, m31));
+                    let (_, wya_lo, wya_hi) = weights(_mm_and_si128(_mm_srli_epi16::<5>(fa), m31));
+                    let (wxb, _, _) = weights(_mm_and_si128(fb, m31));
+                    let (_, wyb_lo, wyb_hi) = weights(_mm_and_si128(_mm_srli_epi16::<5>(fb), m31));
+                    let (ta, ba) = pick(idx_a);
+                    let (tb, bb) = pick(idx_b);
+                    let va = blend8(ta, ba, wxa, wya_lo, wya_hi);
+                    let vb = blend8(tb, bb, wxb, wyb_lo, wyb_hi);
+                    let out = _mm_packus_epi16(va, vb);
+                    let dst = row.as_mut_ptr().add(x * 3);
+                    if x * 3 + 16 <= row.len() {
+                        // Bytes 12..16 land on the next pixel, rewritten later.
+                        _mm_storeu_si128(dst as *mut __m128i, out);
+                    } else {
+                        let mut tmp = [0u8; 16];
+                        _mm_storeu_si128(tmp.as_mut_ptr() as *mut __m128i, out);
+                        row[x * 3..x * 3 + 12].copy_from_slice(&tmp[..12]);
+                    }
+                }
+            }
+            x += block;
+        }
+        for k in x..n {
+            pixel(src, ofs[k], frac[k], &mut row[k * CN..(k + 1) * CN]);
+        }
+    }
 }
 
 /// Rounds one float coordinate pair to OpenCV's fixed point and gives the interpolation of
