@@ -123,29 +123,75 @@ impl MapKernel {
             affine_rows: ir[6] == 0.0,
         })
     }
+}
 
-    /// Source pixels (u, v) of every pixel of destination row `i`, into `us` and `vs`.
-    fn row(&self, i: usize, us: &mut [f64], vs: &mut [f64]) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: `row_avx2` only requires AVX2, which the running CPU has (checked just
-            // above).
-            unsafe { row_avx2(self, i, us, vs) };
-            return;
-        }
-        row_dispatch(self, i, us, vs)
+/// One row of a float map: [`MapKernel::row`], then `f32`, non-finite values replaced.
+#[inline(always)]
+fn float_row_body(
+    k: &MapKernel,
+    i: usize,
+    us: &mut [f64],
+    vs: &mut [f64],
+    mx: &mut [f32],
+    my: &mut [f32],
+) {
+    row_dispatch(k, i, us, vs);
+    for (((mx, my), &u), &v) in mx.iter_mut().zip(my.iter_mut()).zip(&*us).zip(&*vs) {
+        let (fu, fv) = (u as f32, v as f32);
+        let ok = fu.is_finite() && fv.is_finite();
+        *mx = if ok { fu } else { OUTSIDE_COORD };
+        *my = if ok { fv } else { OUTSIDE_COORD };
     }
 }
 
-/// [`MapKernel::row`] compiled for AVX2 (four `f64` lanes; no fused multiply-add, so the
-/// results are the same bits as without it).
+/// One row of a fixed-point map: [`MapKernel::row`], then rounding to 1/32 pixel.
+#[inline(always)]
+fn fixed_row_body(
+    k: &MapKernel,
+    i: usize,
+    us: &mut [f64],
+    vs: &mut [f64],
+    xy: &mut [[i16; 2]],
+    fr: &mut [u16],
+) {
+    row_dispatch(k, i, us, vs);
+    for (((p, f), &u), &v) in xy.iter_mut().zip(fr.iter_mut()).zip(&*us).zip(&*vs) {
+        (*p, *f) = fixed_from_coords(u, v);
+    }
+}
+
+/// [`float_row_body`] compiled for AVX2.
 ///
 /// # Safety
 /// The CPU must support AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn row_avx2(k: &MapKernel, i: usize, us: &mut [f64], vs: &mut [f64]) {
-    row_dispatch(k, i, us, vs)
+unsafe fn float_row_avx2(
+    k: &MapKernel,
+    i: usize,
+    us: &mut [f64],
+    vs: &mut [f64],
+    mx: &mut [f32],
+    my: &mut [f32],
+) {
+    float_row_body(k, i, us, vs, mx, my)
+}
+
+/// [`fixed_row_body`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn fixed_row_avx2(
+    k: &MapKernel,
+    i: usize,
+    us: &mut [f64],
+    vs: &mut [f64],
+    xy: &mut [[i16; 2]],
+    fr: &mut [u16],
+) {
+    fixed_row_body(k, i, us, vs, xy, fr)
 }
 
 /// Picks the loop without the terms that are zero (each is a compile-time flag, so every
@@ -217,24 +263,22 @@ fn row_impl<const RATIONAL: bool, const PRISM: bool, const TILT: bool, const PER
     }
 }
 
-/// OpenCV's `cvRound` of a `f64` to `i32`: nearest, ties to even, saturating; non-finite
-/// values go far outside (so a remap writes the border value).
+/// OpenCV's `cvRound` of a `f64` to `i32`: nearest, ties to even, saturating (at ±1e9,
+/// far outside any image); NaN goes to -1e9 so that a remap writes the border value.
+/// Branch-free so that map rows vectorise.
 #[inline(always)]
 fn round_fixed(v: f64) -> i32 {
     /// 1.5 * 2^52: adding and subtracting it rounds to an integer, ties to even, in the
     /// default rounding mode, for |v| < 2^51 (without SSE4.1, `round_ties_even` is a libm
     /// call per pixel).
     const MAGIC: f64 = 6_755_399_441_055_744.0;
-    if v.abs() < 1.0e15 {
-        // `as` saturates at the i32 range, like OpenCV's SIMD pack.
-        ((v + MAGIC) - MAGIC) as i32
-    } else if v.is_nan() {
-        i32::MIN
-    } else if v > 0.0 {
-        i32::MAX
+    const LIMIT: f64 = 1.0e9;
+    let c = if v.is_nan() {
+        -LIMIT
     } else {
-        i32::MIN
-    }
+        v.clamp(-LIMIT, LIMIT)
+    };
+    ((c + MAGIC) - MAGIC) as i32
 }
 
 /// One fixed-point entry from a coordinate pair in pixels.
@@ -263,6 +307,8 @@ impl UndistortMap {
         let kernel = MapKernel::new(model, new_intrinsics, rectification)?;
         let size = ImageSize::new(size.width, size.height)?;
         let width = size.width as usize;
+        #[cfg(target_arch = "x86_64")]
+        let avx2 = std::arch::is_x86_feature_detected!("avx2");
         let mut map_x = vec![0.0f32; size.area()];
         let mut map_y = vec![0.0f32; size.area()];
         map_x
@@ -272,15 +318,13 @@ impl UndistortMap {
             .for_each_init(
                 || (vec![0.0; width], vec![0.0; width]),
                 |(us, vs), (i, (row_x, row_y))| {
-                    kernel.row(i, us, vs);
-                    for (((mx, my), &u), &v) in
-                        row_x.iter_mut().zip(row_y.iter_mut()).zip(&*us).zip(&*vs)
-                    {
-                        let (fu, fv) = (u as f32, v as f32);
-                        let ok = fu.is_finite() && fv.is_finite();
-                        *mx = if ok { fu } else { OUTSIDE_COORD };
-                        *my = if ok { fv } else { OUTSIDE_COORD };
+                    #[cfg(target_arch = "x86_64")]
+                    if avx2 {
+                        // SAFETY: the CPU has AVX2 (checked before the loop).
+                        unsafe { float_row_avx2(&kernel, i, us, vs, row_x, row_y) };
+                        return;
                     }
+                    float_row_body(&kernel, i, us, vs, row_x, row_y);
                 },
             );
         Ok(Self { size, map_x, map_y })
@@ -335,6 +379,46 @@ impl UndistortMap {
     }
 }
 
+/// Fixed-point map rows on demand (for building a remap table in one pass, without the
+/// intermediate map).
+pub(crate) struct FixedRows {
+    kernel: MapKernel,
+    #[cfg(target_arch = "x86_64")]
+    avx2: bool,
+}
+
+impl FixedRows {
+    pub(crate) fn new(
+        model: &CameraModel,
+        new_intrinsics: &Intrinsics,
+        rectification: Option<&Matrix3<f64>>,
+    ) -> Result<Self, CameraError> {
+        Ok(Self {
+            kernel: MapKernel::new(model, new_intrinsics, rectification)?,
+            #[cfg(target_arch = "x86_64")]
+            avx2: std::arch::is_x86_feature_detected!("avx2"),
+        })
+    }
+
+    /// Row `i` of the fixed-point map; `us`, `vs` are scratch rows of the same width.
+    pub(crate) fn row(
+        &self,
+        i: usize,
+        us: &mut [f64],
+        vs: &mut [f64],
+        xy: &mut [[i16; 2]],
+        frac: &mut [u16],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: the CPU has AVX2 (checked in `new`).
+            unsafe { fixed_row_avx2(&self.kernel, i, us, vs, xy, frac) };
+            return;
+        }
+        fixed_row_body(&self.kernel, i, us, vs, xy, frac);
+    }
+}
+
 impl FixedPointMap {
     /// OpenCV's `initUndistortRectifyMap(K, D, R, newK, size, CV_16SC2)`: the map of
     /// [`UndistortMap::new`], rounded to 1/32 pixel from the `f64` coordinates.
@@ -347,6 +431,8 @@ impl FixedPointMap {
         let kernel = MapKernel::new(model, new_intrinsics, rectification)?;
         let size = ImageSize::new(size.width, size.height)?;
         let width = size.width as usize;
+        #[cfg(target_arch = "x86_64")]
+        let avx2 = std::arch::is_x86_feature_detected!("avx2");
         let mut xy = vec![[0i16; 2]; size.area()];
         let mut frac = vec![0u16; size.area()];
         xy.par_chunks_mut(width)
@@ -355,12 +441,13 @@ impl FixedPointMap {
             .for_each_init(
                 || (vec![0.0; width], vec![0.0; width]),
                 |(us, vs), (i, (row_xy, row_f))| {
-                    kernel.row(i, us, vs);
-                    for (((p, f), &u), &v) in
-                        row_xy.iter_mut().zip(row_f.iter_mut()).zip(&*us).zip(&*vs)
-                    {
-                        (*p, *f) = fixed_from_coords(u, v);
+                    #[cfg(target_arch = "x86_64")]
+                    if avx2 {
+                        // SAFETY: the CPU has AVX2 (checked before the loop).
+                        unsafe { fixed_row_avx2(&kernel, i, us, vs, row_xy, row_f) };
+                        return;
                     }
+                    fixed_row_body(&kernel, i, us, vs, row_xy, row_f);
                 },
             );
         Ok(Self { size, xy, frac })

@@ -30,9 +30,10 @@
 
 #[cfg(test)]
 use super::map::fixed_from_coords;
-use super::map::{FixedPointMap, UndistortMap, INTER_BITS, INTER_TAB_SIZE};
-use super::{CameraError, ImageSize};
+use super::map::{FixedPointMap, FixedRows, UndistortMap, INTER_BITS, INTER_TAB_SIZE};
+use super::{CameraError, CameraModel, ImageSize, Intrinsics};
 use image::{GrayImage, ImageBuffer, Pixel, RgbImage, RgbaImage};
+use nalgebra::Matrix3;
 use rayon::prelude::*;
 
 /// Rows per rayon task: 16 rows of 1080p (30k pixels) amortise the task overhead while
@@ -134,61 +135,45 @@ struct Windows {
 /// window's first row"; `pshufb` ignores bits 4 to 6 of an index, so it rides along.
 const NEXT_ROW: u8 = 0x40;
 
-impl Windows {
-    fn new(ofs: &[u32], dst_width: usize, src_size: ImageSize) -> Self {
-        let (w, area) = (src_size.width as u64, src_size.area() as u64);
-        // Three source rows are loaded per block (16 bytes from each).
-        let (gray_base, gray_rel) =
-            Self::blocks(ofs, dst_width, src_size.width, GRAY_BLOCK, 14, |b| {
-                b as u64 + 2 * w + 16 <= area
-            });
-        let (rgb_base, rgb_rel) = Self::blocks(ofs, dst_width, src_size.width, RGB_BLOCK, 3, |b| {
-            3 * (b as u64 + 2 * w) + 16 <= 3 * area
-        });
-        Self {
-            gray_base,
-            gray_rel,
-            rgb_base,
-            rgb_rel,
+/// Fills one destination row's window bases and positions for blocks of `block` pixels whose
+/// top-left neighbours span at most `max_dx` columns and two rows and whose window start `b`
+/// passes `fits(b)`.
+#[allow(clippy::too_many_arguments)]
+fn row_windows(
+    ofs: &[u32],
+    xy: &[[i16; 2]],
+    src_width: u32,
+    block: usize,
+    max_dx: i32,
+    fits: impl Fn(u64) -> bool,
+    base: &mut [u32],
+    rel: &mut [u8],
+) {
+    for (((b, bxy), r), base) in ofs
+        .chunks_exact(block)
+        .zip(xy.chunks_exact(block))
+        .zip(rel.chunks_exact_mut(block))
+        .zip(base.iter_mut())
+    {
+        *base = NO_WINDOW;
+        if b.iter().any(|&o| o >= PARTIAL) {
+            continue;
         }
-    }
-
-    /// Blocks whose top-left neighbours span at most `max_dx` columns and two rows.
-    fn blocks(
-        ofs: &[u32],
-        dst_width: usize,
-        src_width: u32,
-        block: usize,
-        max_dx: u32,
-        fits: impl Fn(u32) -> bool,
-    ) -> (Vec<u32>, Vec<u8>) {
-        let per_row = dst_width / block;
-        let mut base = Vec::with_capacity(per_row * (ofs.len() / dst_width.max(1)));
-        let mut rel = vec![0u8; ofs.len()];
-        for (row, rel_row) in ofs.chunks(dst_width).zip(rel.chunks_mut(dst_width)) {
-            for (b, r) in row.chunks_exact(block).zip(rel_row.chunks_exact_mut(block)) {
-                if b.iter().any(|&o| o >= PARTIAL) {
-                    base.push(NO_WINDOW);
-                    continue;
-                }
-                let (mut x0, mut x1, mut y0, mut y1) = (u32::MAX, 0, u32::MAX, 0);
-                for &o in b {
-                    let (x, y) = (o % src_width, o / src_width);
-                    (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
-                }
-                let start = y0 * src_width + x0;
-                if x1 - x0 <= max_dx && y1 - y0 <= 1 && fits(start) {
-                    base.push(start);
-                    for (r, &o) in r.iter_mut().zip(b) {
-                        let (x, y) = (o % src_width, o / src_width);
-                        *r = (x - x0) as u8 | if y > y0 { NEXT_ROW } else { 0 };
-                    }
-                } else {
-                    base.push(NO_WINDOW);
-                }
+        let (mut x0, mut x1, mut y0, mut y1) = (i16::MAX, i16::MIN, i16::MAX, i16::MIN);
+        for p in bxy {
+            x0 = x0.min(p[0]);
+            x1 = x1.max(p[0]);
+            y0 = y0.min(p[1]);
+            y1 = y1.max(p[1]);
+        }
+        // Interior pixels have x, y >= 0.
+        let start = y0 as u64 * src_width as u64 + x0 as u64;
+        if (x1 as i32 - x0 as i32) <= max_dx && y1 - y0 <= 1 && fits(start) {
+            *base = start as u32;
+            for (r, p) in r.iter_mut().zip(bxy) {
+                *r = (p[0] - x0) as u8 | if p[1] > y0 { NEXT_ROW } else { 0 };
             }
         }
-        (base, rel)
     }
 }
 
@@ -221,23 +206,125 @@ impl RemapTable {
     /// A fixed-point table from OpenCV's fixed-point maps (what `cv::undistort` uses), for
     /// source images of `src_size`.
     pub fn from_fixed_point(map: &FixedPointMap, src_size: ImageSize) -> Result<Self, CameraError> {
+        let width = map.size().width as usize;
+        Self::fixed_from_rows(src_size, map.size(), |i, _, _, xy, frac| {
+            xy.copy_from_slice(&map.xy()[i * width..(i + 1) * width]);
+            frac.copy_from_slice(&map.frac()[i * width..(i + 1) * width]);
+        })
+    }
+
+    /// A fixed-point table straight from the camera (as [`FixedPointMap::new`] then
+    /// [`RemapTable::from_fixed_point`], in one pass and without the intermediate map).
+    pub(crate) fn fixed_from_camera(
+        model: &CameraModel,
+        size: ImageSize,
+        new_intrinsics: &Intrinsics,
+        rectification: Option<&Matrix3<f64>>,
+    ) -> Result<Self, CameraError> {
+        let rows = FixedRows::new(model, new_intrinsics, rectification)?;
+        let size = ImageSize::new(size.width, size.height)?;
+        Self::fixed_from_rows(size, size, |i, us, vs, xy, frac| {
+            rows.row(i, us, vs, xy, frac)
+        })
+    }
+
+    /// The fixed-point table, one destination row at a time (in parallel): `produce(i, us,
+    /// vs, xy, frac)` writes row i of the fixed-point map into `xy` and `frac` (`us`, `vs` are
+    /// `f64` scratch rows).
+    fn fixed_from_rows(
+        src_size: ImageSize,
+        dst_size: ImageSize,
+        produce: impl Fn(usize, &mut [f64], &mut [f64], &mut [[i16; 2]], &mut [u16]) + Sync,
+    ) -> Result<Self, CameraError> {
         check_size(src_size)?;
-        check_size(map.size())?;
+        check_size(dst_size)?;
         let (w, h) = (src_size.width as i32, src_size.height as i32);
-        let ofs: Vec<u32> = map
-            .xy()
-            .par_iter()
-            .map(|&[x, y]| classify(x as i32, y as i32, w, h))
+        let (sw, area) = (src_size.width as u64, src_size.area() as u64);
+        let width = dst_size.width as usize;
+        let n = dst_size.area();
+        let (gpr, rpr) = ((width / GRAY_BLOCK).max(1), (width / RGB_BLOCK).max(1));
+        let height = dst_size.height as usize;
+        let mut ofs = vec![0u32; n];
+        let mut frac = vec![0u16; n];
+        let mut gray_base = vec![NO_WINDOW; gpr * height];
+        let mut rgb_base = vec![NO_WINDOW; rpr * height];
+        let mut gray_rel = vec![0u8; n];
+        let mut rgb_rel = vec![0u8; n];
+        let partials: Vec<Vec<Partial>> = ofs
+            .par_chunks_mut(width)
+            .zip(frac.par_chunks_mut(width))
+            .zip(
+                gray_rel
+                    .par_chunks_mut(width)
+                    .zip(rgb_rel.par_chunks_mut(width)),
+            )
+            .zip(
+                gray_base
+                    .par_chunks_mut(gpr)
+                    .zip(rgb_base.par_chunks_mut(rpr)),
+            )
+            .enumerate()
+            .map_init(
+                || (vec![0.0; width], vec![0.0; width], vec![[0i16; 2]; width]),
+                |(us, vs, xy), (i, (((o, f), (gr, rr)), (gb, rb)))| {
+                    produce(i, us, vs, xy, f);
+                    let mut part = Vec::new();
+                    for (x, (o, p)) in o.iter_mut().zip(xy.iter()).enumerate() {
+                        *o = classify(p[0] as i32, p[1] as i32, w, h);
+                        if *o == PARTIAL {
+                            part.push(Partial {
+                                x: x as u32,
+                                ix: p[0] as i32,
+                                iy: p[1] as i32,
+                            });
+                        }
+                    }
+                    // Three source rows are loaded per block (16 bytes from each).
+                    row_windows(
+                        o,
+                        xy,
+                        src_size.width,
+                        GRAY_BLOCK,
+                        14,
+                        |b| b + 2 * sw + 16 <= area,
+                        gb,
+                        gr,
+                    );
+                    row_windows(
+                        o,
+                        xy,
+                        src_size.width,
+                        RGB_BLOCK,
+                        3,
+                        |b| 3 * (b + 2 * sw) + 16 <= 3 * area,
+                        rb,
+                        rr,
+                    );
+                    part
+                },
+            )
             .collect();
-        let weights = Weights::Fixed(map.frac().to_vec());
-        let xy = map.xy();
-        Ok(Self::with_partials(
+        let mut partial_rows = Vec::with_capacity(height + 1);
+        let mut partial = Vec::new();
+        for p in partials {
+            partial_rows.push(partial.len() as u32);
+            partial.extend(p);
+        }
+        partial_rows.push(partial.len() as u32);
+        Ok(Self {
             src_size,
-            map.size(),
+            dst_size,
             ofs,
-            weights,
-            |i| (xy[i][0] as i32, xy[i][1] as i32),
-        ))
+            weights: Weights::Fixed(frac),
+            partial,
+            partial_rows,
+            windows: Some(Windows {
+                gray_base,
+                gray_rel,
+                rgb_base,
+                rgb_rel,
+            }),
+        })
     }
 
     /// A table from float maps (`CV_32FC1`), for source images of `src_size`. With either
@@ -310,8 +397,7 @@ impl RemapTable {
             }
         }
         partial_rows.push(partial.len() as u32);
-        let windows =
-            matches!(weights, Weights::Fixed(_)).then(|| Windows::new(&ofs, width, src_size));
+        let windows = None;
         Self {
             src_size,
             dst_size,

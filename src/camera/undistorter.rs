@@ -5,7 +5,7 @@
 //! border 0), which is what `tests/opencv_remap.rs` checks. OpenCV rebuilds the map for every
 //! call; building it once is most of the speed-up.
 
-use super::map::{FixedPointMap, UndistortMap};
+use super::map::UndistortMap;
 use super::remap::{Interpolation, RemapTable};
 use super::{CameraError, CameraModel, ImageSize, Intrinsics};
 use image::{GrayImage, RgbImage, RgbaImage};
@@ -55,8 +55,7 @@ impl Undistorter {
         let r = options.rectification.as_ref();
         let table = match options.interpolation {
             Interpolation::FixedPoint => {
-                let map = FixedPointMap::new(model, image_size, new_intrinsics, r)?;
-                RemapTable::from_fixed_point(&map, image_size)?
+                RemapTable::fixed_from_camera(model, image_size, new_intrinsics, r)?
             }
             Interpolation::FixedPointFromFloatMap | Interpolation::Float => {
                 let map = UndistortMap::new(model, image_size, new_intrinsics, r)?;
