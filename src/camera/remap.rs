@@ -135,40 +135,47 @@ struct Windows {
 /// window's first row"; `pshufb` ignores bits 4 to 6 of an index, so it rides along.
 const NEXT_ROW: u8 = 0x40;
 
-/// Fills one destination row's window bases and positions for blocks of `block` pixels whose
+/// Fills one destination row's window bases and positions for blocks of `B` pixels whose
 /// top-left neighbours span at most `max_dx` columns and two rows and whose window start `b`
 /// passes `fits(b)`.
 #[allow(clippy::too_many_arguments)]
-fn row_windows(
+#[inline(always)]
+fn row_windows<const B: usize>(
     ofs: &[u32],
     xy: &[[i16; 2]],
     src_width: u32,
-    block: usize,
-    max_dx: i32,
+    max_dx: i16,
     fits: impl Fn(u64) -> bool,
     base: &mut [u32],
     rel: &mut [u8],
 ) {
     for (((b, bxy), r), base) in ofs
-        .chunks_exact(block)
-        .zip(xy.chunks_exact(block))
-        .zip(rel.chunks_exact_mut(block))
+        .chunks_exact(B)
+        .zip(xy.chunks_exact(B))
+        .zip(rel.chunks_exact_mut(B))
         .zip(base.iter_mut())
     {
         *base = NO_WINDOW;
-        if b.iter().any(|&o| o >= PARTIAL) {
+        let (Ok(b), Ok(bxy)): (Result<&[u32; B], _>, Result<&[[i16; 2]; B], _>) =
+            (b.try_into(), bxy.try_into())
+        else {
             continue;
-        }
+        };
+        let mut bad = false;
         let (mut x0, mut x1, mut y0, mut y1) = (i16::MAX, i16::MIN, i16::MAX, i16::MIN);
-        for p in bxy {
-            x0 = x0.min(p[0]);
-            x1 = x1.max(p[0]);
-            y0 = y0.min(p[1]);
-            y1 = y1.max(p[1]);
+        for k in 0..B {
+            bad |= b[k] >= PARTIAL;
+            x0 = x0.min(bxy[k][0]);
+            x1 = x1.max(bxy[k][0]);
+            y0 = y0.min(bxy[k][1]);
+            y1 = y1.max(bxy[k][1]);
+        }
+        if bad || x1.wrapping_sub(x0) > max_dx || y1.wrapping_sub(y0) > 1 {
+            continue;
         }
         // Interior pixels have x, y >= 0.
         let start = y0 as u64 * src_width as u64 + x0 as u64;
-        if (x1 as i32 - x0 as i32) <= max_dx && y1 - y0 <= 1 && fits(start) {
+        if fits(start) {
             *base = start as u32;
             for (r, p) in r.iter_mut().zip(bxy) {
                 *r = (p[0] - x0) as u8 | if p[1] > y0 { NEXT_ROW } else { 0 };
@@ -280,21 +287,19 @@ impl RemapTable {
                         }
                     }
                     // Three source rows are loaded per block (16 bytes from each).
-                    row_windows(
+                    row_windows::<GRAY_BLOCK>(
                         o,
                         xy,
                         src_size.width,
-                        GRAY_BLOCK,
                         14,
                         |b| b + 2 * sw + 16 <= area,
                         gb,
                         gr,
                     );
-                    row_windows(
+                    row_windows::<RGB_BLOCK>(
                         o,
                         xy,
                         src_size.width,
-                        RGB_BLOCK,
                         3,
                         |b| 3 * (b + 2 * sw) + 16 <= 3 * area,
                         rb,
