@@ -113,6 +113,8 @@ const GRAY_BLOCK: usize = 8;
 const RGB_BLOCK: usize = 4;
 /// Block sentinel: the block's pixels are not all interior or do not share a window.
 const NO_WINDOW: u32 = u32::MAX;
+/// Flag on a block base: some top-left neighbours are one row below the window's first row.
+const TWO_ROWS: u32 = 1 << 31;
 
 /// For blocks of consecutive destination pixels whose source neighbourhoods all fall in one
 /// 16-byte window of three source rows (nearly all of an undistortion map, whose scale is
@@ -176,7 +178,8 @@ fn row_windows<const B: usize>(
         // Interior pixels have x, y >= 0.
         let start = y0 as u64 * src_width as u64 + x0 as u64;
         if fits(start) {
-            *base = start as u32;
+            // Source areas are below 2^31 pixels (MAX_SIDE), so bit 31 is free.
+            *base = start as u32 | if y1 > y0 { TWO_ROWS } else { 0 };
             for (r, p) in r.iter_mut().zip(bxy) {
                 *r = (p[0] - x0) as u8 | if p[1] > y0 { NEXT_ROW } else { 0 };
             }
@@ -841,7 +844,9 @@ unsafe fn float_row_fma<const CN: usize>(
 /// The fixed-point interior pass with SSSE3 byte shuffles on source windows.
 #[cfg(target_arch = "x86_64")]
 mod ssse3 {
-    use super::{fixed_blend_packed, Source, GRAY_BLOCK, NEXT_ROW, NO_WINDOW, PARTIAL, RGB_BLOCK};
+    use super::{
+        fixed_blend_packed, Source, GRAY_BLOCK, NEXT_ROW, NO_WINDOW, PARTIAL, RGB_BLOCK, TWO_ROWS,
+    };
     use std::arch::x86_64::*;
 
     /// OpenCV's blend of eight values: `top`/`bottom` hold byte pairs (p00, p01) / (p10, p11),
@@ -935,14 +940,22 @@ mod ssse3 {
             // contract; `rel` and `frac` reads are at x..x + block <= n; stores are checked
             // against `row.len()`.
             unsafe {
-                let a = b as usize * CN;
+                let two_rows = b & TWO_ROWS != 0;
+                let a = (b & !TWO_ROWS) as usize * CN;
                 let row0 = _mm_loadu_si128(p.add(a) as *const __m128i);
                 let row1 = _mm_loadu_si128(p.add(a + stride) as *const __m128i);
-                let row2 = _mm_loadu_si128(p.add(a + 2 * stride) as *const __m128i);
+                let row2 = if two_rows {
+                    _mm_loadu_si128(p.add(a + 2 * stride) as *const __m128i)
+                } else {
+                    row1
+                };
                 let next = _mm_set1_epi8(NEXT_ROW as i8);
                 // Pairs (p00, p01) and (p10, p11) picked by `idx`, whose NEXT_ROW bits choose
                 // rows (1, 2) instead of (0, 1).
                 let pick = |idx: __m128i| {
+                    if !two_rows {
+                        return (_mm_shuffle_epi8(row0, idx), _mm_shuffle_epi8(row1, idx));
+                    }
                     let m = _mm_cmpeq_epi8(_mm_and_si128(idx, next), next);
                     let (a0, a1, a2) = (
                         _mm_shuffle_epi8(row0, idx),
@@ -954,11 +967,11 @@ mod ssse3 {
                         _mm_or_si128(_mm_andnot_si128(m, a1), _mm_and_si128(m, a2)),
                     )
                 };
+                let m31 = _mm_set1_epi16(31);
                 if CN == 1 {
                     let r = _mm_loadl_epi64(rel.as_ptr().add(x) as *const __m128i);
                     let idx = _mm_unpacklo_epi8(r, _mm_add_epi8(r, _mm_set1_epi8(1)));
                     let f = _mm_loadu_si128(frac.as_ptr().add(x) as *const __m128i);
-                    let m31 = _mm_set1_epi16(31);
                     let (wx, _, _) = weights(_mm_and_si128(f, m31));
                     let (_, wy_lo, wy_hi) = weights(_mm_and_si128(_mm_srli_epi16::<5>(f), m31));
                     let (top, bot) = pick(idx);
@@ -987,21 +1000,37 @@ mod ssse3 {
                     let q1 = _mm_add_epi8(q, _mm_set1_epi8(3));
                     let idx_a = _mm_unpacklo_epi8(q, q1);
                     let idx_b = _mm_unpackhi_epi8(q, q1);
+                    // Weights of the four pixels, then repeated per channel (values 0..8 and
+                    // 8..12): byte pairs for x, 32-bit pairs for y.
                     let f = _mm_loadl_epi64(frac.as_ptr().add(x) as *const __m128i);
-                    let m31 = _mm_set1_epi16(31);
-                    // Fractions of pixels 0..4 repeated per channel: values 0..8 and 8..12.
-                    let rep_a = _mm_setr_epi8(0, 1, 0, 1, 0, 1, 2, 3, 2, 3, 2, 3, 4, 5, 4, 5);
-                    let rep_b =
-                        _mm_setr_epi8(4, 5, 6, 7, 6, 7, 6, 7, -1, -1, -1, -1, -1, -1, -1, -1);
-                    let (fa, fb) = (_mm_shuffle_epi8(f, rep_a), _mm_shuffle_epi8(f, rep_b));
-                    let (wxa, _, _) = weights(_mm_and_si128(fa, m31));
-                    let (_, wya_lo, wya_hi) = weights(_mm_and_si128(_mm_srli_epi16::<5>(fa), m31));
-                    let (wxb, _, _) = weights(_mm_and_si128(fb, m31));
-                    let (_, wyb_lo, wyb_hi) = weights(_mm_and_si128(_mm_srli_epi16::<5>(fb), m31));
+                    let (wx, wy_lo, _) = weights(_mm_and_si128(f, m31));
+                    let _ = wy_lo;
+                    let ay = _mm_and_si128(_mm_srli_epi16::<5>(f), m31);
+                    let wy = _mm_unpacklo_epi16(_mm_sub_epi16(_mm_set1_epi16(32), ay), ay);
+                    let wxa = _mm_shuffle_epi8(
+                        wx,
+                        _mm_setr_epi8(0, 1, 0, 1, 0, 1, 2, 3, 2, 3, 2, 3, 4, 5, 4, 5),
+                    );
+                    let wxb = _mm_shuffle_epi8(
+                        wx,
+                        _mm_setr_epi8(4, 5, 6, 7, 6, 7, 6, 7, -1, -1, -1, -1, -1, -1, -1, -1),
+                    );
+                    let wya_lo = _mm_shuffle_epi8(
+                        wy,
+                        _mm_setr_epi8(0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3, 4, 5, 6, 7),
+                    );
+                    let wya_hi = _mm_shuffle_epi8(
+                        wy,
+                        _mm_setr_epi8(4, 5, 6, 7, 4, 5, 6, 7, 8, 9, 10, 11, 8, 9, 10, 11),
+                    );
+                    let wyb_lo = _mm_shuffle_epi8(
+                        wy,
+                        _mm_setr_epi8(8, 9, 10, 11, 12, 13, 14, 15, 12, 13, 14, 15, 12, 13, 14, 15),
+                    );
                     let (ta, ba) = pick(idx_a);
                     let (tb, bb) = pick(idx_b);
                     let va = blend8(ta, ba, wxa, wya_lo, wya_hi);
-                    let vb = blend8(tb, bb, wxb, wyb_lo, wyb_hi);
+                    let vb = blend8(tb, bb, wxb, wyb_lo, _mm_setzero_si128());
                     let out = _mm_packus_epi16(va, vb);
                     let dst = row.as_mut_ptr().add(x * 3);
                     if x * 3 + 16 <= row.len() {
