@@ -127,7 +127,7 @@ impl MapKernel {
 
 /// One row of a float map: [`MapKernel::row`], then `f32`, non-finite values replaced.
 #[inline(always)]
-fn float_row_body(
+fn float_row_body<const F: bool>(
     k: &MapKernel,
     i: usize,
     us: &mut [f64],
@@ -135,7 +135,7 @@ fn float_row_body(
     mx: &mut [f32],
     my: &mut [f32],
 ) {
-    row_dispatch(k, i, us, vs);
+    row_dispatch::<F>(k, i, us, vs);
     for (((mx, my), &u), &v) in mx.iter_mut().zip(my.iter_mut()).zip(&*us).zip(&*vs) {
         let (fu, fv) = (u as f32, v as f32);
         let ok = fu.is_finite() && fv.is_finite();
@@ -146,7 +146,7 @@ fn float_row_body(
 
 /// One row of a fixed-point map: [`MapKernel::row`], then rounding to 1/32 pixel.
 #[inline(always)]
-fn fixed_row_body(
+fn fixed_row_body<const F: bool>(
     k: &MapKernel,
     i: usize,
     us: &mut [f64],
@@ -154,18 +154,18 @@ fn fixed_row_body(
     xy: &mut [[i16; 2]],
     fr: &mut [u16],
 ) {
-    row_dispatch(k, i, us, vs);
+    row_dispatch::<F>(k, i, us, vs);
     for (((p, f), &u), &v) in xy.iter_mut().zip(fr.iter_mut()).zip(&*us).zip(&*vs) {
         (*p, *f) = fixed_from_coords(u, v);
     }
 }
 
-/// [`float_row_body`] compiled for AVX2.
+/// [`float_row_body`] compiled for AVX2 with fused multiply-adds.
 ///
 /// # Safety
-/// The CPU must support AVX2.
+/// The CPU must support AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 unsafe fn float_row_avx2(
     k: &MapKernel,
     i: usize,
@@ -174,15 +174,15 @@ unsafe fn float_row_avx2(
     mx: &mut [f32],
     my: &mut [f32],
 ) {
-    float_row_body(k, i, us, vs, mx, my)
+    float_row_body::<true>(k, i, us, vs, mx, my)
 }
 
-/// [`fixed_row_body`] compiled for AVX2.
+/// [`fixed_row_body`] compiled for AVX2 with fused multiply-adds.
 ///
 /// # Safety
-/// The CPU must support AVX2.
+/// The CPU must support AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 unsafe fn fixed_row_avx2(
     k: &MapKernel,
     i: usize,
@@ -191,42 +191,62 @@ unsafe fn fixed_row_avx2(
     xy: &mut [[i16; 2]],
     fr: &mut [u16],
 ) {
-    fixed_row_body(k, i, us, vs, xy, fr)
+    fixed_row_body::<true>(k, i, us, vs, xy, fr)
 }
 
 /// Picks the loop without the terms that are zero (each is a compile-time flag, so every
 /// loop is branch-free and vectorises).
 #[inline(always)]
-fn row_dispatch(k: &MapKernel, i: usize, us: &mut [f64], vs: &mut [f64]) {
+fn row_dispatch<const F: bool>(k: &MapKernel, i: usize, us: &mut [f64], vs: &mut [f64]) {
     match (k.rational, k.prism, k.tilt.is_some(), k.affine_rows) {
-        (false, false, false, true) => row_impl::<false, false, false, false>(k, i, us, vs),
-        (true, false, false, true) => row_impl::<true, false, false, false>(k, i, us, vs),
-        (_, _, _, true) => row_impl::<true, true, true, false>(k, i, us, vs),
-        (false, false, false, false) => row_impl::<false, false, false, true>(k, i, us, vs),
-        (_, _, _, false) => row_impl::<true, true, true, true>(k, i, us, vs),
+        (false, false, false, true) => row_impl::<false, false, false, false, F>(k, i, us, vs),
+        (true, false, false, true) => row_impl::<true, false, false, false, F>(k, i, us, vs),
+        (_, _, _, true) => row_impl::<true, true, true, false, F>(k, i, us, vs),
+        (false, false, false, false) => row_impl::<false, false, false, true, F>(k, i, us, vs),
+        (_, _, _, false) => row_impl::<true, true, true, true, F>(k, i, us, vs),
+    }
+}
+
+/// `a * b + c`, fused when `F` (the kernel is then compiled with FMA enabled; otherwise
+/// `mul_add` would be a libm call).
+#[inline(always)]
+fn madd<const F: bool>(a: f64, b: f64, c: f64) -> f64 {
+    if F {
+        a.mul_add(b, c)
+    } else {
+        a * b + c
     }
 }
 
 /// The map of one row: (x, y, w) = iR (j, i, 1), then the distortion of (x/w, y/w) in OpenCV's
 /// Horner order, then K. The flags drop the rational denominator, the thin-prism terms, the
-/// tilt and the per-column 1/w when they are not needed.
+/// tilt and the per-column 1/w when they are not needed; `F` fuses the multiply-adds where
+/// OpenCV's SIMD code (`v_muladd`) fuses them.
 #[inline(always)]
-fn row_impl<const RATIONAL: bool, const PRISM: bool, const TILT: bool, const PERSP: bool>(
+fn row_impl<
+    const RATIONAL: bool,
+    const PRISM: bool,
+    const TILT: bool,
+    const PERSP: bool,
+    const F: bool,
+>(
     k: &MapKernel,
     i: usize,
     us: &mut [f64],
     vs: &mut [f64],
 ) {
     let ir = &k.ir;
-    let fi = i as f64;
+    let fi = i as i32 as f64;
     let (x0, y0, w0) = (fi * ir[1] + ir[2], fi * ir[4] + ir[5], fi * ir[7] + ir[8]);
     let inv_w_row = 1.0 / w0;
     let [k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4, _, _] = k.k;
     let t = k
         .tilt
         .unwrap_or([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]);
+    let (fx, fy, cx, cy, skew) = (k.fx, k.fy, k.cx, k.cy, k.skew);
     for (j, (u, v)) in us.iter_mut().zip(vs.iter_mut()).enumerate() {
-        let fj = j as f64;
+        // Through i32: a vector usize-to-f64 conversion is a slow emulation on x86-64.
+        let fj = j as i32 as f64;
         let (xh, yh) = (x0 + fj * ir[0], y0 + fj * ir[3]);
         let inv_w = if PERSP {
             1.0 / (w0 + fj * ir[6])
@@ -237,29 +257,30 @@ fn row_impl<const RATIONAL: bool, const PRISM: bool, const TILT: bool, const PER
         let (x2, y2) = (x * x, y * y);
         let r2 = x2 + y2;
         let xy2 = 2.0 * x * y;
-        let mut kr = 1.0 + ((k3 * r2 + k2) * r2 + k1) * r2;
+        let mut kr = madd::<F>(madd::<F>(madd::<F>(k3, r2, k2), r2, k1), r2, 1.0);
         if RATIONAL {
-            kr /= 1.0 + ((k6 * r2 + k5) * r2 + k4) * r2;
+            kr /= madd::<F>(madd::<F>(madd::<F>(k6, r2, k5), r2, k4), r2, 1.0);
         }
-        let mut xd = x * kr + p1 * xy2 + p2 * (r2 + 2.0 * x2);
-        let mut yd = y * kr + p1 * (r2 + 2.0 * y2) + p2 * xy2;
+        let (xk, yk) = (x * kr, y * kr);
+        let mut xd = madd::<F>(p1, xy2, madd::<F>(madd::<F>(2.0, x2, r2), p2, xk));
+        let mut yd = madd::<F>(p2, xy2, madd::<F>(madd::<F>(2.0, y2, r2), p1, yk));
         if PRISM {
             let r4 = r2 * r2;
-            xd += s1 * r2 + s2 * r4;
-            yd += s3 * r2 + s4 * r4;
+            xd = madd::<F>(s1, r2, madd::<F>(s2, r4, xd));
+            yd = madd::<F>(s3, r2, madd::<F>(s4, r4, yd));
         }
         let (xt, yt) = if TILT {
-            let z = t[6] * xd + t[7] * yd + t[8];
+            let z = madd::<F>(t[6], xd, madd::<F>(t[7], yd, t[8]));
             let iz = if z != 0.0 { 1.0 / z } else { 1.0 };
             (
-                (t[0] * xd + t[1] * yd + t[2]) * iz,
-                (t[3] * xd + t[4] * yd + t[5]) * iz,
+                madd::<F>(t[0], xd, madd::<F>(t[1], yd, t[2])) * iz,
+                madd::<F>(t[3], xd, madd::<F>(t[4], yd, t[5])) * iz,
             )
         } else {
             (xd, yd)
         };
-        *u = k.fx * xt + k.skew * yt + k.cx;
-        *v = k.fy * yt + k.cy;
+        *u = madd::<F>(fx, xt, madd::<F>(skew, yt, cx));
+        *v = madd::<F>(fy, yt, cy);
     }
 }
 
@@ -308,7 +329,8 @@ impl UndistortMap {
         let size = ImageSize::new(size.width, size.height)?;
         let width = size.width as usize;
         #[cfg(target_arch = "x86_64")]
-        let avx2 = std::arch::is_x86_feature_detected!("avx2");
+        let avx2 = std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma");
         let mut map_x = vec![0.0f32; size.area()];
         let mut map_y = vec![0.0f32; size.area()];
         map_x
@@ -324,7 +346,7 @@ impl UndistortMap {
                         unsafe { float_row_avx2(&kernel, i, us, vs, row_x, row_y) };
                         return;
                     }
-                    float_row_body(&kernel, i, us, vs, row_x, row_y);
+                    float_row_body::<false>(&kernel, i, us, vs, row_x, row_y);
                 },
             );
         Ok(Self { size, map_x, map_y })
@@ -396,7 +418,8 @@ impl FixedRows {
         Ok(Self {
             kernel: MapKernel::new(model, new_intrinsics, rectification)?,
             #[cfg(target_arch = "x86_64")]
-            avx2: std::arch::is_x86_feature_detected!("avx2"),
+            avx2: std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma"),
         })
     }
 
@@ -415,7 +438,7 @@ impl FixedRows {
             unsafe { fixed_row_avx2(&self.kernel, i, us, vs, xy, frac) };
             return;
         }
-        fixed_row_body(&self.kernel, i, us, vs, xy, frac);
+        fixed_row_body::<false>(&self.kernel, i, us, vs, xy, frac);
     }
 }
 
@@ -432,7 +455,8 @@ impl FixedPointMap {
         let size = ImageSize::new(size.width, size.height)?;
         let width = size.width as usize;
         #[cfg(target_arch = "x86_64")]
-        let avx2 = std::arch::is_x86_feature_detected!("avx2");
+        let avx2 = std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma");
         let mut xy = vec![[0i16; 2]; size.area()];
         let mut frac = vec![0u16; size.area()];
         xy.par_chunks_mut(width)
@@ -447,7 +471,7 @@ impl FixedPointMap {
                         unsafe { fixed_row_avx2(&kernel, i, us, vs, row_xy, row_f) };
                         return;
                     }
-                    fixed_row_body(&kernel, i, us, vs, row_xy, row_f);
+                    fixed_row_body::<false>(&kernel, i, us, vs, row_xy, row_f);
                 },
             );
         Ok(Self { size, xy, frac })
