@@ -10,8 +10,11 @@
 //!   from the `f64` coordinates, not from the `f32` map, exactly like OpenCV; rounding the
 //!   `f32` map instead moves about 0.2 % of the pixels to the neighbouring 1/32 step.
 //!
-//! The polynomial is evaluated in OpenCV's Horner order, so the maps agree with OpenCV's to
-//! about 1e-12 pixels (OpenCV's SIMD path fuses some multiply-adds; ours does not).
+//! The polynomial is evaluated in OpenCV's Horner order and, on CPUs with AVX2 and FMA, with
+//! fused multiply-adds where OpenCV's SIMD code fuses them (elsewhere unfused, about 1e-13
+//! pixels away). `tests/opencv_remap.rs` measured both maps identical to OpenCV 4.14's at
+//! every sampled pixel of seven cameras. Rows are computed in parallel (rayon), each by a
+//! loop specialised for the terms that are non-zero, so that it vectorises.
 //!
 //! Divergence from OpenCV: the skew entry K[0][1] of the *distorting* camera is used
 //! (u = fx x + skew y + cx, as [`CameraModel::pixel_from_normalized`]); OpenCV ignores it. Its

@@ -11,8 +11,9 @@
 //!   `S = (32 - ay)((32 - ax) p00 + ax p01) + ay((32 - ax) p10 + ax p11)`, which is what is
 //!   computed here. (OpenCV's table stores 32767 and 1 instead of 32768 and 0 for the zero
 //!   fraction; that never changes an 8-bit result.)
-//! - [`Interpolation::Float`]: the float kernel of OpenCV's newer `warp_kernels` source
-//!   (not what opencv-python 4.14.0 runs for 8-bit images, see the variant): α = x − ⌊x⌋ in `f32`, `v0 = fma(α, p01 − p00, p00)`,
+//! - [`Interpolation::Float`]: the float kernel of OpenCV's newer `warp_kernels` source (not
+//!   what opencv-python 4.14.0 runs for 8-bit images, see the variant): α = x − ⌊x⌋ in `f32`,
+//!   `v0 = fma(α, p01 − p00, p00)`,
 //!   `v1 = fma(α, p11 − p10, p10)`, `v = fma(β, v1 − v0, v0)`, rounded half to even. Fused
 //!   multiply-adds are what OpenCV's AVX2 and NEON code uses; on x86-64 the kernel is
 //!   compiled for FMA and chosen at run time, otherwise `f32::mul_add` (correctly rounded,
@@ -25,8 +26,17 @@
 //!
 //! Speed: a [`RemapTable`] is built once per map and source size. It holds, per destination
 //! pixel, the source offset of the top-left neighbour (or a sentinel for the border cases) and
-//! the weights, so the per-frame loop does no floor, no multiplication for the address and no
-//! bounds checks; the few border pixels are fixed in a second, checked pass per row.
+//! the weights, so the per-frame loop does no floor and no address arithmetic; the few border
+//! pixels are fixed in a second, checked pass per row. For the fixed-point kernel it also
+//! groups destination pixels in blocks (8 grey, 4 RGB) whose neighbourhoods fit in one 16-byte
+//! window of three source rows (all of a typical undistortion map): per block, three vector
+//! loads and `pshufb` byte shuffles replace the per-pixel gathers, and `pmaddubsw`/`pmaddwd`
+//! do OpenCV's integer blend exactly (SSSE3, chosen at run time; x86-64 only). Other blocks,
+//! RGBA images and other CPUs use a scalar gather plus a vectorised blend. AVX2 gathers were
+//! tried and were slower than scalar loads on the AMD Zen 1 machine the benchmarks ran on.
+//!
+//! `unsafe` is confined to the inner loops (unchecked loads whose bounds the table
+//! construction guarantees, and the SIMD intrinsics); each block states its invariant.
 
 #[cfg(test)]
 use super::map::fixed_from_coords;
