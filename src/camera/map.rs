@@ -302,7 +302,10 @@ fn round_fixed(v: f64) -> i32 {
     } else {
         v.clamp(-LIMIT, LIMIT)
     };
-    ((c + MAGIC) - MAGIC) as i32
+    let r = (c + MAGIC) - MAGIC;
+    // SAFETY: `r` is an integer in [-1e9, 1e9] (clamped, NaN replaced), so it is finite and
+    // representable in i32; the unchecked conversion vectorises, the saturating `as` does not.
+    unsafe { r.to_int_unchecked::<i32>() }
 }
 
 /// One fixed-point entry from a coordinate pair in pixels.

@@ -191,7 +191,8 @@ fn row_windows<const B: usize>(
             // Source areas are below 2^31 pixels (MAX_SIDE), so bit 31 is free.
             *base = start as u32 | if y1 > y0 { TWO_ROWS } else { 0 };
             for (r, p) in r.iter_mut().zip(bxy) {
-                *r = (p[0] - x0) as u8 | if p[1] > y0 { NEXT_ROW } else { 0 };
+                // y is y0 or y0 + 1: the second term is 0 or NEXT_ROW, without a branch.
+                *r = (p[0] - x0) as u8 | ((p[1] - y0) as u8) * NEXT_ROW;
             }
         }
     }
@@ -202,13 +203,19 @@ fn row_windows<const B: usize>(
 /// bottom-left neighbour of a grey image, [`FAST_READ_SLACK`] pixels) stay inside too; the
 /// handful of pixels at the very end of the image that fail the second test are computed by
 /// the checked path, with identical results.
-#[inline]
+#[inline(always)]
 fn classify(ix: i32, iy: i32, w: i32, h: i32) -> u32 {
-    let interior = ix >= 0 && iy >= 0 && ix < w - 1 && iy < h - 1;
-    let o = (iy as i64) * (w as i64) + ix as i64;
-    if interior && o + w as i64 + FAST_READ_SLACK <= w as i64 * h as i64 {
-        o as u32
-    } else if ix < -1 || iy < -1 || ix >= w || iy >= h {
+    // Sides are below 2^15 (MAX_SIDE), so none of this overflows; unsigned comparisons test
+    // both bounds at once.
+    let (w, h) = (w as u32, h as u32);
+    let (x, y) = (ix as u32, iy as u32);
+    let interior = x < w - 1 && y < h - 1;
+    let o = y.wrapping_mul(w).wrapping_add(x);
+    let fast = interior && o + w + FAST_READ_SLACK as u32 <= w * h;
+    let outside = ix.wrapping_add(1) as u32 > w || iy.wrapping_add(1) as u32 > h;
+    if fast {
+        o
+    } else if outside {
         OUTSIDE
     } else {
         PARTIAL
@@ -288,9 +295,11 @@ impl RemapTable {
                 || (vec![0.0; width], vec![0.0; width], vec![[0i16; 2]; width]),
                 |(us, vs, xy), (i, (((o, f), (gr, rr)), (gb, rb)))| {
                     produce(i, us, vs, xy, f);
-                    let mut part = Vec::new();
-                    for (x, (o, p)) in o.iter_mut().zip(xy.iter()).enumerate() {
+                    for (o, p) in o.iter_mut().zip(xy.iter()) {
                         *o = classify(p[0] as i32, p[1] as i32, w, h);
+                    }
+                    let mut part = Vec::new();
+                    for (x, (o, p)) in o.iter().zip(xy.iter()).enumerate() {
                         if *o == PARTIAL {
                             part.push(Partial {
                                 x: x as u32,
