@@ -1246,3 +1246,76 @@ mod tests {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod proptests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The fixed-point remap computed the plain way: per pixel and channel, checked reads with
+    /// the border 0 and [`fixed_blend`]; the reference for every fast path.
+    fn reference(map: &FixedPointMap, src: &[u8], w: usize, h: usize, cn: usize) -> Vec<u8> {
+        let mut out = Vec::with_capacity(map.xy().len() * cn);
+        for (&[x, y], &f) in map.xy().iter().zip(map.frac()) {
+            let (x, y) = (x as i64, y as i64);
+            let outside = x < -1 || y < -1 || x >= w as i64 || y >= h as i64;
+            for c in 0..cn {
+                let at = |xx: i64, yy: i64| {
+                    if xx >= 0 && yy >= 0 && (xx as usize) < w && (yy as usize) < h {
+                        src[(yy as usize * w + xx as usize) * cn + c] as u32
+                    } else {
+                        0
+                    }
+                };
+                let p = [at(x, y), at(x + 1, y), at(x, y + 1), at(x + 1, y + 1)];
+                out.push(if outside { 0 } else { fixed_blend(p, f) });
+            }
+        }
+        out
+    }
+
+    proptest! {
+        /// Smooth maps (an affine map plus a small curvature, as undistortion maps are) and
+        /// random images: grey, RGB and RGBA remaps equal the reference, so the window, gather
+        /// and border paths agree with the formula everywhere, including across source rows.
+        #[test]
+        fn fast_paths_equal_the_reference(
+            (w, h) in (2usize..70, 2usize..40),
+            (dw, dh) in (1usize..70, 1usize..40),
+            a in 0.6f32..1.4, b in -0.2f32..0.2, c in -3.0f32..3.0,
+            d in -0.2f32..0.2, e in 0.6f32..1.4, f in -3.0f32..3.0,
+            k in -0.002f32..0.002,
+            seed in any::<u64>(),
+        ) {
+            let size = ImageSize::new(dw as u32, dh as u32).expect("size");
+            let src_size = ImageSize::new(w as u32, h as u32).expect("size");
+            let mut mx = Vec::new();
+            let mut my = Vec::new();
+            for y in 0..dh {
+                for x in 0..dw {
+                    let (xf, yf) = (x as f32, y as f32);
+                    let r2 = (xf - dw as f32 / 2.0).powi(2) + (yf - dh as f32 / 2.0).powi(2);
+                    mx.push(a * xf + b * yf + c + k * r2 * xf / 10.0);
+                    my.push(d * xf + e * yf + f + k * r2 * yf / 10.0);
+                }
+            }
+            let map = UndistortMap::from_planes(size, mx, my).expect("map");
+            let fixed = FixedPointMap::from_float(&map);
+            let table = RemapTable::from_fixed_point(&fixed, src_size).expect("table");
+            let mut state = seed | 1;
+            let mut next = || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 24) as u8
+            };
+            let rgba: Vec<u8> = (0..w * h * 4).map(|_| next()).collect();
+            let rgba = RgbaImage::from_raw(w as u32, h as u32, rgba).expect("image");
+            let rgb = image::DynamicImage::ImageRgba8(rgba.clone()).to_rgb8();
+            let gray = GrayImage::from_fn(w as u32, h as u32, |x, y| image::Luma([rgba.get_pixel(x, y)[1]]));
+            prop_assert_eq!(table.remap_gray(&gray).expect("remap").into_raw(), reference(&fixed, gray.as_raw(), w, h, 1));
+            prop_assert_eq!(table.remap_rgb(&rgb).expect("remap").into_raw(), reference(&fixed, rgb.as_raw(), w, h, 3));
+            prop_assert_eq!(table.remap_rgba(&rgba).expect("remap").into_raw(), reference(&fixed, rgba.as_raw(), w, h, 4));
+        }
+    }
+}
