@@ -13,6 +13,8 @@ use overcam::camera::{
 };
 use std::hint::black_box;
 
+// The values as the calibration file writes them.
+#[allow(clippy::excessive_precision)]
 fn camera() -> CameraModel {
     CameraModel::new(
         Intrinsics::new(
