@@ -484,7 +484,7 @@ impl FixedPointMap {
     }
 
     /// OpenCV's `convertMaps(map_x, map_y, CV_16SC2)`: rounds the `f32` maps to 1/32 pixel
-    /// (what `cv2.remap` did with float maps before OpenCV 4.11).
+    /// (what `cv2.remap` does with float maps in OpenCV 4.14, measured in `tests/opencv_remap.rs`).
     pub fn from_float(map: &UndistortMap) -> Self {
         let mut xy = vec![[0i16; 2]; map.size.area()];
         let mut frac = vec![0u16; map.size.area()];

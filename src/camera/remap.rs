@@ -192,7 +192,7 @@ fn row_windows<const B: usize>(
             *base = start as u32 | if y1 > y0 { TWO_ROWS } else { 0 };
             for (r, p) in r.iter_mut().zip(bxy) {
                 // y is y0 or y0 + 1: the second term is 0 or NEXT_ROW, without a branch.
-                *r = (p[0] - x0) as u8 | ((p[1] - y0) as u8) * NEXT_ROW;
+                *r = (p[0] - x0) as u8 | (((p[1] - y0) as u8) * NEXT_ROW);
             }
         }
     }
