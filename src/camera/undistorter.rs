@@ -22,6 +22,21 @@ pub struct UndistortOptions {
 }
 
 /// Undistorts images of one size from one camera into a pinhole camera `new_intrinsics`.
+///
+/// ```
+/// use overcam::camera::{CameraModel, Distortion, ImageSize, Intrinsics, Undistorter};
+///
+/// let model = CameraModel::new(
+///     Intrinsics::new(500.0, 500.0, 159.5, 119.5, 0.0)?,
+///     Distortion::from_coeffs(&[-0.3, 0.1, 0.0, 0.0, 0.0])?,
+/// )?;
+/// let size = ImageSize::new(320, 240)?;
+/// let undistorter = Undistorter::new(&model, size, &model.intrinsics)?; // once per camera
+/// let frame = image::GrayImage::new(320, 240);
+/// let mut out = image::GrayImage::new(320, 240);
+/// undistorter.undistort_gray_into(&frame, &mut out)?; // every frame
+/// # Ok::<(), overcam::Error>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct Undistorter {
     table: RemapTable,
