@@ -6,16 +6,20 @@
 
 mod error;
 mod files;
+mod map;
 mod model;
 mod optimal;
 mod project;
+mod remap;
 mod undistort_points;
+mod undistorter;
 
 pub use error::{CalibFileError, CameraError};
 pub use files::{
     detect_format, format_calibration, parse_calibration, read_calibration, write_calibration,
     CalibFormat, Calibration, JSON_SCHEMA_VERSION, MAX_CALIBRATION_FILE_BYTES,
 };
+pub use map::{FixedPointMap, UndistortMap, INTER_BITS, INTER_TAB_SIZE, OUTSIDE_COORD};
 pub use model::{CameraModel, Distortion, ImageSize, Intrinsics};
 pub use optimal::{optimal_new_camera_matrix, PixelRect};
 pub use project::{
@@ -23,7 +27,9 @@ pub use project::{
     project_points_with_jacobian_into, PointJacobian, ProjectionJacobian, Projector,
     JACOBIAN_DISTORTION, JACOBIAN_FOCAL, JACOBIAN_PRINCIPAL, JACOBIAN_RVEC, JACOBIAN_TVEC,
 };
+pub use remap::{Interpolation, RemapTable};
 pub use undistort_points::{
     undistort_point, undistort_points, undistort_points_to, OutputFrame, UndistortMode,
     UndistortedPoint, OPENCV_ITERATIONS, PARITY_CONVERGED_PX,
 };
+pub use undistorter::{UndistortOptions, Undistorter};
