@@ -1,12 +1,139 @@
-//! `overcam undistort` (being written).
+//! `overcam undistort`: removes lens distortion from photos with a calibration file.
+//!
+//! One JSON line per input on stdout (`{"image", "output", "width", "height", "roi"}` or
+//! `{"image", "error"}`); a bad input is reported and the others are still processed.
 
+use super::common::Failures;
+use anyhow::{bail, Context};
+use image::DynamicImage;
+use overcam::camera::{
+    optimal_new_camera_matrix, read_calibration, Calibration, ImageSize, Intrinsics, PixelRect,
+    Undistorter,
+};
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Arguments of `overcam undistort`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Calibration file: OpenCV YAML, ROS camera_info YAML or overcam JSON (detected).
+    #[arg(long, value_name = "FILE")]
+    calib: PathBuf,
+    /// Free scaling, as getOptimalNewCameraMatrix: 0 keeps only valid pixels, 1 keeps every
+    /// source pixel. Without it the output uses the calibration's own camera matrix, as
+    /// cv2.undistort does.
+    #[arg(long, value_name = "A")]
+    alpha: Option<f64>,
+    /// Images to undistort (PNG or JPEG; grey stays grey, colour stays colour).
+    #[arg(required = true, value_name = "INPUT")]
+    inputs: Vec<PathBuf>,
+    /// Output file (one input) or folder (several inputs, or an existing folder). Outputs keep
+    /// the input's file name; the extension chooses the format.
+    #[arg(short, long, value_name = "OUT")]
+    out: PathBuf,
+}
 
-/// Runs the subcommand.
-pub fn run(_args: &Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("not implemented yet")
+/// Runs `overcam undistort`.
+pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    if let Some(alpha) = args.alpha {
+        if !(0.0..=1.0).contains(&alpha) {
+            bail!("--alpha {alpha} is outside [0, 1]");
+        }
+    }
+    let calib = read_calibration(&args.calib)?;
+    let out_is_dir = args.inputs.len() > 1 || args.out.is_dir();
+    let out_dir = if out_is_dir {
+        args.out.as_path()
+    } else {
+        args.out.parent().unwrap_or(Path::new(""))
+    };
+    if !out_dir.as_os_str().is_empty() && !out_dir.is_dir() {
+        bail!(
+            "output folder {} does not exist (create it first)",
+            out_dir.display()
+        );
+    }
+
+    let mut undistorters: HashMap<ImageSize, (Undistorter, PixelRect)> = HashMap::new();
+    let mut failures = Failures::default();
+    let mut stdout = std::io::stdout().lock();
+    for input in &args.inputs {
+        let output = if out_is_dir {
+            match input.file_name() {
+                Some(name) => args.out.join(name),
+                None => {
+                    failures.report(input, &"not a file name");
+                    continue;
+                }
+            }
+        } else {
+            args.out.clone()
+        };
+        let line = match undistort_one(args, &calib, input, &output, &mut undistorters) {
+            Ok((size, roi)) => serde_json::json!({
+                "image": input,
+                "output": output,
+                "width": size.width,
+                "height": size.height,
+                "roi": [roi.x, roi.y, roi.width, roi.height],
+            }),
+            Err(err) => {
+                failures.report(input, &err);
+                serde_json::json!({ "image": input, "error": format!("{err:#}") })
+            }
+        };
+        writeln!(stdout, "{line}")?;
+    }
+    Ok(failures.exit_code())
+}
+
+fn undistort_one(
+    args: &Args,
+    calib: &Calibration,
+    input: &Path,
+    output: &Path,
+    undistorters: &mut HashMap<ImageSize, (Undistorter, PixelRect)>,
+) -> anyhow::Result<(ImageSize, PixelRect)> {
+    let img = image::ImageReader::open(input)
+        .context("cannot open")?
+        .with_guessed_format()
+        .context("cannot read")?
+        .decode()
+        .context("not a readable image")?;
+    let size = ImageSize::new(img.width(), img.height())?;
+    if let Some(expected) = calib.image_size {
+        if expected != size {
+            bail!(
+                "image is {size} but the calibration {} is for {expected}",
+                args.calib.display()
+            );
+        }
+    }
+    if !undistorters.contains_key(&size) {
+        let (new_k, roi): (Intrinsics, PixelRect) = match args.alpha {
+            Some(alpha) => optimal_new_camera_matrix(&calib.model, size, alpha, size, false)?,
+            None => (
+                calib.model.intrinsics,
+                PixelRect {
+                    x: 0,
+                    y: 0,
+                    width: size.width as i32,
+                    height: size.height as i32,
+                },
+            ),
+        };
+        let und = Undistorter::new(&calib.model, size, &new_k)?;
+        undistorters.insert(size, (und, roi));
+    }
+    let (und, roi) = &undistorters[&size];
+    let result = match img {
+        DynamicImage::ImageLuma8(grey) => DynamicImage::ImageLuma8(und.undistort_gray(&grey)?),
+        other => DynamicImage::ImageRgb8(und.undistort_rgb(&other.to_rgb8())?),
+    };
+    result
+        .save(output)
+        .with_context(|| format!("cannot write {}", output.display()))?;
+    Ok((size, *roi))
 }

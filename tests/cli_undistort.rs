@@ -1,0 +1,148 @@
+//! `overcam undistort` end to end: the written image equals the library's `Undistorter`
+//! output (which `tests/opencv_remap.rs` checks against OpenCV), and bad input is reported per
+//! file with the right exit code while the other inputs are still processed.
+
+use image::GrayImage;
+use overcam::camera::{read_calibration, Undistorter};
+use std::path::Path;
+use std::process::Command;
+
+const CALIB: &str = "%YAML:1.0
+---
+image_width: 64
+image_height: 48
+camera_matrix: !!opencv-matrix
+   rows: 3
+   cols: 3
+   dt: d
+   data: [ 60., 0., 31.5, 0., 60., 23.5, 0., 0., 1. ]
+distortion_coefficients: !!opencv-matrix
+   rows: 1
+   cols: 5
+   dt: d
+   data: [ -0.3, 0.1, 0.001, -0.002, 0. ]
+";
+
+fn overcam(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_overcam"))
+        .args(args)
+        .output()
+        .expect("run overcam")
+}
+
+fn test_image(w: u32, h: u32) -> GrayImage {
+    GrayImage::from_fn(w, h, |x, y| image::Luma([((x * 7 + y * 13) % 251) as u8]))
+}
+
+fn setup(dir: &Path) {
+    std::fs::write(dir.join("cam.yaml"), CALIB).unwrap();
+    test_image(64, 48).save(dir.join("a.png")).unwrap();
+    test_image(64, 48).save(dir.join("b.png")).unwrap();
+    test_image(32, 32).save(dir.join("small.png")).unwrap();
+    std::fs::write(dir.join("junk.png"), b"this is not a png").unwrap();
+}
+
+#[test]
+fn output_equals_the_library_undistorter() {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let out_path = dir.path().join("out.png");
+    let out = overcam(&[
+        "undistort".as_ref(),
+        "--calib".as_ref(),
+        dir.path().join("cam.yaml").as_os_str(),
+        dir.path().join("a.png").as_os_str(),
+        "-o".as_ref(),
+        out_path.as_os_str(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let cal = read_calibration(&dir.path().join("cam.yaml")).unwrap();
+    let size = cal.image_size.unwrap();
+    let und = Undistorter::new(&cal.model, size, &cal.model.intrinsics).unwrap();
+    let expected = und.undistort_gray(&test_image(64, 48)).unwrap();
+    let got = image::open(&out_path).unwrap().to_luma8();
+    assert_eq!(got, expected);
+}
+
+#[test]
+fn bad_inputs_are_reported_and_the_rest_processed() {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let outdir = dir.path().join("out");
+    std::fs::create_dir(&outdir).unwrap();
+    let p = |n: &str| dir.path().join(n);
+    let out = overcam(&[
+        "undistort".as_ref(),
+        "--calib".as_ref(),
+        p("cam.yaml").as_os_str(),
+        p("a.png").as_os_str(),
+        p("junk.png").as_os_str(),
+        p("missing.png").as_os_str(),
+        p("small.png").as_os_str(),
+        p("b.png").as_os_str(),
+        "-o".as_ref(),
+        outdir.as_os_str(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
+    assert!(outdir.join("a.png").is_file() && outdir.join("b.png").is_file());
+    for name in ["junk.png", "missing.png", "small.png"] {
+        assert!(stderr.contains(name), "stderr does not name {name}: {stderr}");
+        assert!(!outdir.join(name).exists());
+    }
+    assert!(stderr.contains("32x32") && stderr.contains("64x48"), "{stderr}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(stdout.lines().count(), 5, "{stdout}");
+    assert_eq!(stdout.matches("\"error\"").count(), 3, "{stdout}");
+}
+
+#[test]
+fn missing_output_folder_and_bad_calibration_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let p = |n: &str| dir.path().join(n);
+    let out = overcam(&[
+        "undistort".as_ref(),
+        "--calib".as_ref(),
+        p("cam.yaml").as_os_str(),
+        p("a.png").as_os_str(),
+        p("b.png").as_os_str(),
+        "-o".as_ref(),
+        p("no/such/folder").as_os_str(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no/such/folder"));
+
+    std::fs::write(p("bad.yaml"), CALIB.replace("camera_matrix", "camera_matix")).unwrap();
+    let out = overcam(&[
+        "undistort".as_ref(),
+        "--calib".as_ref(),
+        p("bad.yaml").as_os_str(),
+        p("a.png").as_os_str(),
+        "-o".as_ref(),
+        p("x.png").as_os_str(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("bad.yaml") && stderr.contains("camera_matrix"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
+fn alpha_out_of_range_is_rejected() {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let p = |n: &str| dir.path().join(n);
+    let out = overcam(&[
+        "undistort".as_ref(),
+        "--calib".as_ref(),
+        p("cam.yaml").as_os_str(),
+        "--alpha".as_ref(),
+        "1.5".as_ref(),
+        p("a.png").as_os_str(),
+        "-o".as_ref(),
+        p("x.png").as_os_str(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("alpha"));
+}
