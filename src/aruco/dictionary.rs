@@ -524,6 +524,66 @@ impl Dictionary {
         })
     }
 
+    /// OpenCV 4.14's `identify` on cell white ratios (`n²` values, row-major): a cell is an
+    /// error against a black code cell when its ratio is > `valid_bit_id_threshold` and against a
+    /// white one when it is < `1 − valid_bit_id_threshold` (`f32`, as OpenCV), so a ratio in
+    /// between mismatches both. Then the first id whose best rotation has at most
+    /// `int(max_correction_bits · rate)` errors, as [`Dictionary::identify`]. `None` when the
+    /// slice does not hold `marker_size²` ratios.
+    pub fn identify_ratios(
+        &self,
+        ratios: &[f32],
+        error_correction_rate: f64,
+        valid_bit_id_threshold: f32,
+    ) -> Option<Identified> {
+        let n = self.marker_size;
+        if ratios.len() != n * n {
+            return None;
+        }
+        let inv = 1.0f32 - valid_bit_id_threshold;
+        let (mut not_black, mut not_white) = (0u64, 0u64);
+        for &r in ratios {
+            not_black = (not_black << 1) | u64::from(r > valid_bit_id_threshold);
+            not_white = (not_white << 1) | u64::from(r < inv);
+        }
+        self.identify_masks(not_black, not_white, error_correction_rate)
+    }
+
+    /// The search of [`Dictionary::identify_ratios`] on packed masks (module doc bit order):
+    /// `not_black` marks cells that are errors against a black code cell, `not_white` against a
+    /// white one. The distance to a code `c` is `popcount(not_black & !c | not_white & c)`.
+    pub fn identify_masks(
+        &self,
+        not_black: u64,
+        not_white: u64,
+        error_correction_rate: f64,
+    ) -> Option<Identified> {
+        let threshold = opencv_int(f64::from(self.max_correction_bits) * error_correction_rate);
+        if threshold < 0 {
+            return None;
+        }
+        let m = mask(self.marker_size);
+        let (not_black, not_white) = (not_black & m, not_white & m);
+        let threshold = threshold.min(64) as u32;
+        self.codes.iter().enumerate().find_map(|(id, rotations)| {
+            let mut best = (0u8, u32::MAX);
+            for (r, &code) in rotations.iter().enumerate() {
+                let d = ((not_black & !code) | (not_white & code)).count_ones();
+                if d < best.1 {
+                    best = (r as u8, d);
+                    if d == 0 {
+                        break;
+                    }
+                }
+            }
+            (best.1 <= threshold).then_some(Identified {
+                id,
+                rotation: best.0,
+                hamming: best.1,
+            })
+        })
+    }
+
     /// OpenCV's `getDistanceToId`: the smallest Hamming distance between `bits` and marker `id`,
     /// over the 4 rotations or rotation 0 only.
     pub fn distance_to_id(
@@ -785,6 +845,52 @@ mod tests {
             err.contains("50 markers") && err.contains("DICT_4X4_50"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn ratio_identify_agrees_with_binary_identify_on_clean_cells() {
+        let d = Dictionary::predefined("5x5_100").unwrap();
+        for id in [0usize, 7, 99] {
+            for k in 0..4 {
+                let code = d.codes()[id][k];
+                let ratios: Vec<f32> = (0..25)
+                    .map(|i| {
+                        if code & (1 << (24 - i)) != 0 {
+                            1.0
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect();
+                let a = d.identify_ratios(&ratios, 0.6, 0.49);
+                let b = d.identify_cells(code, 0.6);
+                assert_eq!(a, b);
+            }
+        }
+    }
+
+    #[test]
+    fn half_white_cell_mismatches_both_colours() {
+        // 6x6_250 corrects int(5 * 0.2) = 1 cell: one 0.5 cell is one error, two are too many.
+        let d = Dictionary::predefined("6x6_250").unwrap();
+        let code = d.codes()[3][0];
+        let mut ratios: Vec<f32> = (0..36)
+            .map(|i| {
+                if code & (1 << (35 - i)) != 0 {
+                    1.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        ratios[0] = 0.5;
+        let found = d.identify_ratios(&ratios, 0.2, 0.49).unwrap();
+        assert_eq!((found.id, found.hamming), (3, 1));
+        ratios[1] = 0.5;
+        assert!(d
+            .identify_ratios(&ratios, 0.2, 0.49)
+            .is_none_or(|f| f.id != 3));
+        assert!(d.identify_ratios(&ratios[..5], 0.2, 0.49).is_none());
     }
 
     proptest::proptest! {

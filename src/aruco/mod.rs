@@ -1,6 +1,7 @@
 //! ArUco markers: dictionaries, identification, printable marker images, and the detector's
 //! shared types and parameters.
 
+pub mod bits;
 mod dictionary;
 mod error;
 mod marker_image;

@@ -1,0 +1,507 @@
+//! Reading a candidate's cells, bit-exact with OpenCV 4.14's `_extractCellPixelRatio`,
+//! `_getBorderErrors` and the inverted-marker branch of `_identifyOneCandidate`.
+//!
+//! 1. `getPerspectiveTransform` (8×8 LU with partial pivoting, in `f64`) maps the 4 corners to
+//!    the **centres** of the outer pixels of an `S = (n + 2b)·c` canonical image.
+//! 2. `warpPerspective(INTER_NEAREST, BORDER_CONSTANT = 0)`: the matrix is inverted with the
+//!    closed-form 3×3 inverse, every canonical pixel is mapped in `f64` (OpenCV's 32-pixel block
+//!    bookkeeping included, since it changes the rounding) and rounded half-to-even.
+//! 3. Uniform content (population std-dev of the inner region below `minOtsuStdDev`) gives all
+//!    cells white (mean > 127) or black; otherwise Otsu over the whole canonical image.
+//! 4. Each cell's white ratio is counted inside the cell minus `int(margin·c)` pixels per side,
+//!    as an `f32` division.
+//! 5. A border cell is an error when its ratio is > `validBitIdThreshold` (an inverted-marker
+//!    error when it is < `1 − validBitIdThreshold`, in `f32`).
+
+use super::dictionary::{Dictionary, Identified};
+use super::params::DetectorParameters;
+use image::GrayImage;
+use nalgebra::Point2;
+
+/// How cells are read: the geometry of the canonical image and the thresholds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CellReader {
+    /// Data cells per side (the dictionary's marker size).
+    pub marker_size: usize,
+    /// Black border width in cells (`markerBorderBits`, ≥ 1).
+    pub border_bits: usize,
+    /// Canonical pixels per cell (`perspectiveRemovePixelPerCell`, ≥ 1).
+    pub cell_size: usize,
+    /// Fraction of a cell ignored on each side (`perspectiveRemoveIgnoredMarginPerCell`).
+    pub margin_rate: f64,
+    /// Below this std-dev the canonical image is taken as uniform (grey levels).
+    pub min_otsu_std_dev: f64,
+}
+
+impl CellReader {
+    /// The reader for a dictionary's marker size and the detector parameters.
+    pub fn new(marker_size: usize, params: &DetectorParameters) -> Self {
+        Self {
+            marker_size,
+            border_bits: params.marker_border_bits.max(1) as usize,
+            cell_size: params.perspective_remove_pixel_per_cell.max(1) as usize,
+            margin_rate: params.perspective_remove_ignored_margin_per_cell,
+            min_otsu_std_dev: params.min_otsu_std_dev,
+        }
+    }
+
+    /// Cells per side including the border.
+    pub fn cells_per_side(&self) -> usize {
+        self.marker_size + 2 * self.border_bits
+    }
+
+    /// Side of the canonical image, pixels.
+    pub fn canonical_side(&self) -> usize {
+        self.cells_per_side() * self.cell_size
+    }
+}
+
+/// Reusable buffers for reading one candidate.
+#[derive(Debug, Clone, Default)]
+pub struct BitsScratch {
+    /// The canonical image (grey, then binarised), row-major, `S×S`.
+    pub canonical: Vec<u8>,
+    /// White ratio per cell, row-major, `(n+2b)²`, border included.
+    pub ratios: Vec<f32>,
+}
+
+/// What decoding one candidate found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Decoded {
+    /// Id, stored rotation and Hamming distance from the dictionary.
+    pub identified: Identified,
+    /// True when read as a white-on-black marker.
+    pub inverted: bool,
+}
+
+/// OpenCV's `getPerspectiveTransform(src, dst)` (DECOMP_LU): the homography (row-major, `h[8]`
+/// = 1) mapping `src[i]` to `dst[i]`. A singular system gives OpenCV's zero matrix with `h[8]` = 1.
+pub fn perspective_transform(src: &[Point2<f32>; 4], dst: &[Point2<f32>; 4]) -> [f64; 9] {
+    let mut a = [[0.0f64; 8]; 8];
+    let mut b = [0.0f64; 8];
+    for i in 0..4 {
+        let (sx, sy) = (f64::from(src[i].x), f64::from(src[i].y));
+        let (dx, dy) = (f64::from(dst[i].x), f64::from(dst[i].y));
+        a[i][0] = sx;
+        a[i + 4][3] = sx;
+        a[i][1] = sy;
+        a[i + 4][4] = sy;
+        a[i][2] = 1.0;
+        a[i + 4][5] = 1.0;
+        a[i][6] = -sx * dx;
+        a[i][7] = -sy * dx;
+        a[i + 4][6] = -sx * dy;
+        a[i + 4][7] = -sy * dy;
+        b[i] = dx;
+        b[i + 4] = dy;
+    }
+    let mut h = [0.0; 9];
+    if lu_solve(&mut a, &mut b) {
+        h[..8].copy_from_slice(&b);
+    }
+    h[8] = 1.0;
+    h
+}
+
+/// OpenCV's `LUImpl` on an 8×8 system: Gaussian elimination with partial pivoting (first
+/// largest |pivot|), singular below `100·DBL_EPSILON`. Leaves the solution in `b`.
+fn lu_solve(a: &mut [[f64; 8]; 8], b: &mut [f64; 8]) -> bool {
+    const M: usize = 8;
+    let eps = f64::EPSILON * 100.0;
+    for i in 0..M {
+        let mut k = i;
+        for j in i + 1..M {
+            if a[j][i].abs() > a[k][i].abs() {
+                k = j;
+            }
+        }
+        if a[k][i].abs() < eps {
+            return false;
+        }
+        if k != i {
+            a.swap(i, k);
+            b.swap(i, k);
+        }
+        let d = -1.0 / a[i][i];
+        for j in i + 1..M {
+            let alpha = a[j][i] * d;
+            for c in i + 1..M {
+                a[j][c] += alpha * a[i][c];
+            }
+            b[j] += alpha * b[i];
+        }
+        a[i][i] = -d;
+    }
+    for i in (0..M).rev() {
+        let mut s = b[i];
+        for k in i + 1..M {
+            s -= a[i][k] * b[k];
+        }
+        b[i] = s * a[i][i];
+    }
+    true
+}
+
+/// OpenCV's `invert(M, DECOMP_LU)` for a 3×3 `f64` matrix: the closed-form adjugate over the
+/// determinant; a zero determinant gives the zero matrix (what `warpPerspective` then uses).
+pub fn invert3(m: &[f64; 9]) -> [f64; 9] {
+    let s = |r: usize, c: usize| m[r * 3 + c];
+    let det = s(0, 0) * (s(1, 1) * s(2, 2) - s(1, 2) * s(2, 1))
+        - s(0, 1) * (s(1, 0) * s(2, 2) - s(1, 2) * s(2, 0))
+        + s(0, 2) * (s(1, 0) * s(2, 1) - s(1, 1) * s(2, 0));
+    if det == 0.0 || !det.is_finite() {
+        return [0.0; 9];
+    }
+    let d = 1.0 / det;
+    [
+        (s(1, 1) * s(2, 2) - s(1, 2) * s(2, 1)) * d,
+        (s(0, 2) * s(2, 1) - s(0, 1) * s(2, 2)) * d,
+        (s(0, 1) * s(1, 2) - s(0, 2) * s(1, 1)) * d,
+        (s(1, 2) * s(2, 0) - s(1, 0) * s(2, 2)) * d,
+        (s(0, 0) * s(2, 2) - s(0, 2) * s(2, 0)) * d,
+        (s(0, 2) * s(1, 0) - s(0, 0) * s(1, 2)) * d,
+        (s(1, 0) * s(2, 1) - s(1, 1) * s(2, 0)) * d,
+        (s(0, 1) * s(2, 0) - s(0, 0) * s(2, 1)) * d,
+        (s(0, 0) * s(1, 1) - s(0, 1) * s(1, 0)) * d,
+    ]
+}
+
+/// `saturate_cast<short>(cvRound(clamp(v, INT_MIN, INT_MAX)))`, NaN going to `INT_MAX` as
+/// OpenCV's `std::min`/`std::max` order does.
+#[inline]
+fn round_coordinate(v: f64) -> i32 {
+    let clamped = if v.is_nan() {
+        f64::from(i32::MAX)
+    } else {
+        v.clamp(f64::from(i32::MIN), f64::from(i32::MAX))
+    };
+    (clamped.round_ties_even() as i64).clamp(i64::from(i16::MIN), i64::from(i16::MAX)) as i32
+}
+
+/// OpenCV's `warpPerspective(src, dst, M, S×S, INTER_NEAREST, BORDER_CONSTANT, 0)` with the
+/// forward matrix `m` (canonical = M · image). `out` receives `side²` pixels.
+pub fn warp_nearest(gray: &GrayImage, m: &[f64; 9], side: usize, out: &mut Vec<u8>) {
+    const BLOCK: usize = 32;
+    let inv = invert3(m);
+    out.clear();
+    out.resize(side * side, 0);
+    if side == 0 {
+        return;
+    }
+    let (w, h) = (gray.width() as i32, gray.height() as i32);
+    let src = gray.as_raw();
+    // OpenCV's block sizes: the x origin of a block enters the arithmetic.
+    let bh0 = (BLOCK / 2).min(side);
+    let bw0 = (BLOCK * BLOCK / bh0).min(side);
+    let bh0 = (BLOCK * BLOCK / bw0).min(side);
+    let mut y = 0;
+    while y < side {
+        let bh = bh0.min(side - y);
+        let mut x = 0;
+        while x < side {
+            let bw = bw0.min(side - x);
+            for y1 in 0..bh {
+                let yy = (y + y1) as f64;
+                let xf = x as f64;
+                let x0 = inv[0] * xf + inv[1] * yy + inv[2];
+                let y0 = inv[3] * xf + inv[4] * yy + inv[5];
+                let w0 = inv[6] * xf + inv[7] * yy + inv[8];
+                let row = &mut out[(y + y1) * side + x..(y + y1) * side + x + bw];
+                for (x1, px) in row.iter_mut().enumerate() {
+                    let x1f = x1 as f64;
+                    let ww = w0 + inv[6] * x1f;
+                    let ww = if ww != 0.0 { 1.0 / ww } else { 0.0 };
+                    let sx = round_coordinate((x0 + inv[0] * x1f) * ww);
+                    let sy = round_coordinate((y0 + inv[3] * x1f) * ww);
+                    *px = if sx >= 0 && sx < w && sy >= 0 && sy < h {
+                        src[sy as usize * w as usize + sx as usize]
+                    } else {
+                        0
+                    };
+                }
+            }
+            x += bw;
+        }
+        y += bh;
+    }
+}
+
+/// The canonical image of a candidate (before binarisation), as the detector computes it.
+pub fn canonical_image(
+    gray: &GrayImage,
+    corners: &[Point2<f32>; 4],
+    side: usize,
+    out: &mut Vec<u8>,
+) {
+    let last = side.saturating_sub(1) as f32;
+    let dst = [
+        Point2::new(0.0, 0.0),
+        Point2::new(last, 0.0),
+        Point2::new(last, last),
+        Point2::new(0.0, last),
+    ];
+    let m = perspective_transform(corners, &dst);
+    warp_nearest(gray, &m, side, out);
+}
+
+/// OpenCV's Otsu threshold (`getThreshVal_Otsu_8u`): the first level maximising the
+/// between-class variance, bins whose class weight is within `FLT_EPSILON` of 0 or 1 skipped.
+pub fn otsu_threshold(pixels: &[u8]) -> u8 {
+    let mut hist = [0u32; 256];
+    for &p in pixels {
+        hist[p as usize] += 1;
+    }
+    if pixels.is_empty() {
+        return 0;
+    }
+    let scale = 1.0 / pixels.len() as f64;
+    let mut mu = 0.0;
+    for (i, &n) in hist.iter().enumerate() {
+        mu += i as f64 * f64::from(n);
+    }
+    mu *= scale;
+    let (mut mu1, mut q1) = (0.0f64, 0.0f64);
+    let (mut max_sigma, mut max_val) = (0.0f64, 0u8);
+    let eps = f64::from(f32::EPSILON);
+    for (i, &n) in hist.iter().enumerate() {
+        let p_i = f64::from(n) * scale;
+        mu1 *= q1;
+        q1 += p_i;
+        let q2 = 1.0 - q1;
+        if q1.min(q2) < eps || q1.max(q2) > 1.0 - eps {
+            continue;
+        }
+        mu1 = (mu1 + i as f64 * p_i) / q1;
+        let mu2 = (mu - q1 * mu1) / q2;
+        let sigma = q1 * q2 * (mu1 - mu2) * (mu1 - mu2);
+        if sigma > max_sigma {
+            max_sigma = sigma;
+            max_val = i as u8;
+        }
+    }
+    max_val
+}
+
+/// OpenCV's `meanStdDev` of the square `[lo, hi)²` of a `side`-wide image: (mean, population
+/// std-dev), computed as `sum·(1/n)` and `sqrt(max(sqsum·(1/n) − mean², 0))`.
+fn mean_std_dev(img: &[u8], side: usize, lo: usize, hi: usize) -> (f64, f64) {
+    let (mut sum, mut sq) = (0u64, 0u64);
+    for r in lo..hi {
+        for &p in &img[r * side + lo..r * side + hi] {
+            sum += u64::from(p);
+            sq += u64::from(p) * u64::from(p);
+        }
+    }
+    let n = (hi.saturating_sub(lo)) * (hi.saturating_sub(lo));
+    let scale = if n > 0 { 1.0 / n as f64 } else { 0.0 };
+    let mean = sum as f64 * scale;
+    let var = (sq as f64 * scale - mean * mean).max(0.0);
+    (mean, var.sqrt())
+}
+
+/// The white ratio of every cell (border included, row-major) of the candidate, OpenCV's
+/// `_extractCellPixelRatio`. Also leaves the binarised canonical image in `scratch.canonical`.
+pub fn cell_ratios<'a>(
+    gray: &GrayImage,
+    corners: &[Point2<f32>; 4],
+    reader: &CellReader,
+    scratch: &'a mut BitsScratch,
+) -> &'a [f32] {
+    let cells = reader.cells_per_side();
+    let c = reader.cell_size;
+    let side = reader.canonical_side();
+    canonical_image(gray, corners, side, &mut scratch.canonical);
+    scratch.ratios.clear();
+    scratch.ratios.resize(cells * cells, 0.0);
+    let img = &mut scratch.canonical;
+    let (mean, std) = mean_std_dev(img, side, c / 2, side - c / 2);
+    if std < reader.min_otsu_std_dev {
+        let v = if mean > 127.0 { 1.0 } else { 0.0 };
+        scratch.ratios.iter_mut().for_each(|r| *r = v);
+        return &scratch.ratios;
+    }
+    let t = otsu_threshold(img);
+    for p in img.iter_mut() {
+        *p = if *p > t { 255 } else { 0 };
+    }
+    let margin = (reader.margin_rate * c as f64) as i64;
+    let inner = c as i64 - 2 * margin;
+    if inner <= 0 {
+        // OpenCV's empty Rect: countNonZero 0 / total 0 = NaN in float.
+        scratch.ratios.iter_mut().for_each(|r| *r = f32::NAN);
+        return &scratch.ratios;
+    }
+    let (margin, inner) = (margin as usize, inner as usize);
+    let total = (inner * inner) as f32;
+    for y in 0..cells {
+        for x in 0..cells {
+            let (x0, y0) = (x * c + margin, y * c + margin);
+            let mut white = 0u32;
+            for r in y0..y0 + inner {
+                white += img[r * side + x0..r * side + x0 + inner]
+                    .iter()
+                    .filter(|&&p| p != 0)
+                    .count() as u32;
+            }
+            scratch.ratios[y * cells + x] = white as f32 / total;
+        }
+    }
+    &scratch.ratios
+}
+
+/// OpenCV's `_getBorderErrors`: (border cells with ratio > `threshold`, border cells with ratio
+/// < `1 − threshold`), the second counting errors of a white-on-black marker.
+pub fn border_errors(ratios: &[f32], reader: &CellReader, threshold: f32) -> (u32, u32) {
+    let n = reader.cells_per_side();
+    let b = reader.border_bits;
+    let inv = 1.0f32 - threshold;
+    let (mut err, mut inv_err) = (0u32, 0u32);
+    let mut count = |r: f32| {
+        if r > threshold {
+            err += 1;
+        }
+        if r < inv {
+            inv_err += 1;
+        }
+    };
+    for y in 0..n {
+        for k in 0..b {
+            count(ratios[y * n + k]);
+            count(ratios[y * n + n - 1 - k]);
+        }
+    }
+    for x in b..n.saturating_sub(b) {
+        for k in 0..b {
+            count(ratios[k * n + x]);
+            count(ratios[(n - 1 - k) * n + x]);
+        }
+    }
+    (err, inv_err)
+}
+
+/// OpenCV's `_identifyOneCandidate` for the classic detector: reads the cells, checks the
+/// border (and the inverted reading when `params.detect_inverted_marker`), identifies the inner
+/// cells with [`Dictionary::identify_ratios`]. `None` means "not a marker".
+pub fn decode_candidate(
+    gray: &GrayImage,
+    corners: &[Point2<f32>; 4],
+    dictionary: &Dictionary,
+    params: &DetectorParameters,
+    scratch: &mut BitsScratch,
+) -> Option<Decoded> {
+    let reader = CellReader::new(dictionary.marker_size(), params);
+    cell_ratios(gray, corners, &reader, scratch);
+    let n = dictionary.marker_size();
+    let max_border = (((n * n) as f64) * params.max_erroneous_bits_in_border_rate) as i64;
+    let threshold = params.valid_bit_id_threshold;
+    let (mut errors, inv_errors) = border_errors(&scratch.ratios, &reader, threshold);
+    let mut inverted = false;
+    if params.detect_inverted_marker && inv_errors < errors {
+        errors = inv_errors;
+        scratch.ratios.iter_mut().for_each(|r| *r = 1.0f32 - *r);
+        inverted = true;
+    }
+    if i64::from(errors) > max_border {
+        return None;
+    }
+    let cells = reader.cells_per_side();
+    let b = reader.border_bits;
+    let mut inner = [0.0f32; 64];
+    for r in 0..n {
+        for c in 0..n {
+            inner[r * n + c] = scratch.ratios[(r + b) * cells + c + b];
+        }
+    }
+    dictionary
+        .identify_ratios(&inner[..n * n], params.error_correction_rate, threshold)
+        .map(|identified| Decoded {
+            identified,
+            inverted,
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn homography_maps_corners_to_targets() {
+        let src = [
+            Point2::new(10.0f32, 12.0),
+            Point2::new(50.0, 8.0),
+            Point2::new(55.0, 60.0),
+            Point2::new(5.0, 50.0),
+        ];
+        let dst = [
+            Point2::new(0.0f32, 0.0),
+            Point2::new(23.0, 0.0),
+            Point2::new(23.0, 23.0),
+            Point2::new(0.0, 23.0),
+        ];
+        let h = perspective_transform(&src, &dst);
+        for (s, d) in src.iter().zip(&dst) {
+            let (x, y) = (f64::from(s.x), f64::from(s.y));
+            let w = h[6] * x + h[7] * y + h[8];
+            let u = (h[0] * x + h[1] * y + h[2]) / w;
+            let v = (h[3] * x + h[4] * y + h[5]) / w;
+            assert!((u - f64::from(d.x)).abs() < 1e-9 && (v - f64::from(d.y)).abs() < 1e-9);
+        }
+        let inv = invert3(&h);
+        let mut prod = [0.0; 9];
+        for r in 0..3 {
+            for c in 0..3 {
+                prod[r * 3 + c] = (0..3).map(|k| h[r * 3 + k] * inv[k * 3 + c]).sum();
+            }
+        }
+        for (i, p) in prod.iter().enumerate() {
+            let expected = if i % 4 == 0 { 1.0 } else { 0.0 };
+            assert!((p - expected).abs() < 1e-9, "{prod:?}");
+        }
+    }
+
+    #[test]
+    fn degenerate_corners_give_zero_matrix() {
+        let p = Point2::new(3.0f32, 3.0);
+        let h = perspective_transform(&[p; 4], &[p; 4]);
+        assert_eq!(h, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+        let gray = GrayImage::from_pixel(4, 4, image::Luma([9]));
+        let mut out = Vec::new();
+        warp_nearest(&gray, &h, 6, &mut out);
+        // Zero inverse: every pixel maps to (0, 0).
+        assert!(out.iter().all(|&v| v == 9));
+    }
+
+    #[test]
+    fn otsu_splits_two_levels() {
+        let mut px = vec![20u8; 100];
+        px.extend(vec![200u8; 50]);
+        assert_eq!(otsu_threshold(&px), 20);
+        assert_eq!(otsu_threshold(&[7u8; 10]), 0);
+        assert_eq!(otsu_threshold(&[]), 0);
+    }
+
+    #[test]
+    fn rounding_is_half_to_even_and_saturating() {
+        assert_eq!(round_coordinate(2.5), 2);
+        assert_eq!(round_coordinate(3.5), 4);
+        assert_eq!(round_coordinate(-0.5), 0);
+        assert_eq!(round_coordinate(f64::NAN), i32::from(i16::MAX));
+        assert_eq!(round_coordinate(-1e300), i32::from(i16::MIN));
+    }
+
+    #[test]
+    fn border_counts_white_and_black_cells() {
+        let reader = CellReader {
+            marker_size: 2,
+            border_bits: 1,
+            cell_size: 4,
+            margin_rate: 0.0,
+            min_otsu_std_dev: 5.0,
+        };
+        let mut r = vec![0.0f32; 16];
+        r[0] = 1.0; // one white border cell
+        r[5] = 1.0; // inner cell, ignored
+        r[1] = 0.5; // ambiguous: error for both readings
+        assert_eq!(border_errors(&r, &reader, 0.49), (2, 11));
+    }
+}
