@@ -104,7 +104,8 @@ pub fn perspective_transform(src: &[Point2<f32>; 4], dst: &[Point2<f32>; 4]) -> 
 }
 
 /// OpenCV's `LUImpl` on an 8×8 system: Gaussian elimination with partial pivoting (first
-/// largest |pivot|), singular below `100·DBL_EPSILON`. Leaves the solution in `b`.
+/// largest |pivot|), singular below `100·DBL_EPSILON`, back substitution dividing by the
+/// pivot. Leaves the solution in `b`.
 fn lu_solve(a: &mut [[f64; 8]; 8], b: &mut [f64; 8]) -> bool {
     const M: usize = 8;
     let eps = f64::EPSILON * 100.0;
@@ -130,14 +131,13 @@ fn lu_solve(a: &mut [[f64; 8]; 8], b: &mut [f64; 8]) -> bool {
             }
             b[j] += alpha * b[i];
         }
-        a[i][i] = -d;
     }
     for i in (0..M).rev() {
         let mut s = b[i];
         for k in i + 1..M {
             s -= a[i][k] * b[k];
         }
-        b[i] = s * a[i][i];
+        b[i] = s / a[i][i];
     }
     true
 }

@@ -1,0 +1,236 @@
+//! Decoding candidates, corner refinement and detector-parameter files against OpenCV 4.14
+//! (fixtures from `tests/opencv/xc_decode.py`, area `decode`).
+//!
+//! Tolerances:
+//! - canonical images, cell ratios, ids, rotations, accept/reject: bit-exact (deterministic).
+//! - `SUBPIX_TOL_PX` = 0.01 px: cornerSubPix on OpenCV's own corners; both sides run the same
+//!   float algorithm, only summation order and `getRectSubPix` rounding differ.
+//! - `CONTOUR_TOL_PX` = 0.01 px: contour line fits, solved in `f32` on both sides.
+
+mod common;
+
+use image::GrayImage;
+use nalgebra::Point2;
+use overcam::aruco::bits::{self, BitsScratch, CellReader};
+use overcam::aruco::{DetectorParameters, Dictionary};
+use serde_json::Value;
+use std::path::Path;
+
+/// cornerSubPix on the same corners, same window: float summation order only.
+const SUBPIX_TOL_PX: f64 = 0.01;
+/// Contour-line refinement: `f32` normal equations on both sides.
+const CONTOUR_TOL_PX: f64 = 0.01;
+
+fn load_gray(dir: &Path, png: &str) -> GrayImage {
+    image::open(dir.join(png))
+        .unwrap_or_else(|e| panic!("cannot read {png}: {e}"))
+        .to_luma8()
+}
+
+fn dictionary(data: &Path, spec: &str) -> Dictionary {
+    if spec.contains('/') {
+        Dictionary::load(data.join(spec).to_str().unwrap()).unwrap()
+    } else {
+        Dictionary::predefined(spec).unwrap().clone()
+    }
+}
+
+fn quad(v: &Value) -> [Point2<f32>; 4] {
+    let p = |i: usize| {
+        Point2::new(
+            v[i][0].as_f64().unwrap() as f32,
+            v[i][1].as_f64().unwrap() as f32,
+        )
+    };
+    [p(0), p(1), p(2), p(3)]
+}
+
+fn rotate(q: &[Point2<f32>; 4], k: usize) -> [Point2<f32>; 4] {
+    [q[k % 4], q[(k + 1) % 4], q[(k + 2) % 4], q[(k + 3) % 4]]
+}
+
+/// OpenCV's `correctCornerPosition`: new[i] = old[(i − r) mod 4].
+fn correct(q: &[Point2<f32>; 4], r: u8) -> [Point2<f32>; 4] {
+    let r = r as usize;
+    [
+        q[(4 - r) % 4],
+        q[(5 - r) % 4],
+        q[(6 - r) % 4],
+        q[(7 - r) % 4],
+    ]
+}
+
+struct Fixture {
+    dir: std::path::PathBuf,
+    data: std::path::PathBuf,
+    images: Vec<Value>,
+}
+
+fn fixture() -> Option<Fixture> {
+    let dir = common::opencv_dir("decode")?;
+    let data = common::data_dir()?;
+    let images = common::read_json(&dir.join("images.json"))
+        .as_array()
+        .unwrap()
+        .clone();
+    Some(Fixture { dir, data, images })
+}
+
+#[test]
+fn canonical_images_and_cell_ratios_match_opencv() {
+    let Some(fx) = fixture() else { return };
+    let entries = common::read_json(&fx.dir.join("canon.json"));
+    let blob = std::fs::read(fx.dir.join("canon.bin")).unwrap();
+    let grays: Vec<GrayImage> = fx
+        .images
+        .iter()
+        .map(|e| load_gray(&fx.dir, e["png"].as_str().unwrap()))
+        .collect();
+    let params = DetectorParameters::default();
+    let mut scratch = BitsScratch::default();
+    let (mut images_ok, mut ratios_ok, mut total) = (0, 0, 0);
+    let mut failures = Vec::new();
+    for (k, e) in entries.as_array().unwrap().iter().enumerate() {
+        let gray = &grays[e["image"].as_u64().unwrap() as usize];
+        let corners = quad(&e["corners"]);
+        let n = e["marker_size"].as_u64().unwrap() as usize;
+        let cell = e["cell_size"].as_u64().unwrap() as usize;
+        let side = e["side"].as_u64().unwrap() as usize;
+        let off = e["offset"].as_u64().unwrap() as usize;
+        let expected = &blob[off..off + side * side];
+        let mut canon = Vec::new();
+        bits::canonical_image(gray, &corners, side, &mut canon);
+        total += 1;
+        if canon == expected {
+            images_ok += 1;
+        } else if failures.len() < 5 {
+            let diff = canon.iter().zip(expected).filter(|(a, b)| a != b).count();
+            failures.push(format!(
+                "entry {k} ({}): {diff} of {} canonical pixels differ, corners {corners:?}",
+                e["source"],
+                side * side
+            ));
+        }
+        let mut p = params.clone();
+        p.perspective_remove_pixel_per_cell = cell as i32;
+        let reader = CellReader::new(n, &p);
+        let ours = bits::cell_ratios(gray, &corners, &reader, &mut scratch).to_vec();
+        let theirs: Vec<f32> = e["ratios"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap() as f32)
+            .collect();
+        if ours == theirs {
+            ratios_ok += 1;
+        } else if failures.len() < 10 {
+            failures.push(format!(
+                "entry {k}: ratios differ\n ours   {ours:?}\n opencv {theirs:?}"
+            ));
+        }
+    }
+    eprintln!(
+        "canonical images identical: {images_ok}/{total}, ratios identical {ratios_ok}/{total}"
+    );
+    assert!(
+        images_ok == total && ratios_ok == total,
+        "{}",
+        failures.join("\n")
+    );
+}
+
+#[test]
+fn opencv_markers_decode_to_their_id_and_corner_order() {
+    let Some(fx) = fixture() else { return };
+    let params = DetectorParameters::default();
+    let mut scratch = BitsScratch::default();
+    let (mut ok, mut total) = (0, 0);
+    let mut failures = Vec::new();
+    for e in &fx.images {
+        let Some(spec) = e["dictionary"].as_str() else {
+            continue;
+        };
+        let d = dictionary(&fx.data, spec);
+        let gray = load_gray(&fx.dir, e["png"].as_str().unwrap());
+        let none = &e["none"];
+        for (m, c) in none["corners"].as_array().unwrap().iter().enumerate() {
+            let out = quad(c);
+            let id = none["ids"][m].as_u64().unwrap() as usize;
+            for start in 0..4 {
+                let input = rotate(&out, start);
+                total += 1;
+                match bits::decode_candidate(&gray, &input, &d, &params, &mut scratch) {
+                    Some(dec)
+                        if dec.identified.id == id
+                            && correct(&input, dec.identified.rotation) == out =>
+                    {
+                        ok += 1
+                    }
+                    other => failures.push(format!(
+                        "{} marker {m} (id {id}) start {start}: decoded {other:?}",
+                        e["name"]
+                    )),
+                }
+            }
+        }
+    }
+    eprintln!("accepted markers decoded identically: {ok}/{total}");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn opencv_rejected_candidates_do_not_decode() {
+    let Some(fx) = fixture() else { return };
+    let params = DetectorParameters::default();
+    let mut scratch = BitsScratch::default();
+    let (mut rejected, mut total) = (0, 0);
+    let mut failures = Vec::new();
+    for e in &fx.images {
+        let Some(spec) = e["dictionary"].as_str() else {
+            continue;
+        };
+        let d = dictionary(&fx.data, spec);
+        let gray = load_gray(&fx.dir, e["png"].as_str().unwrap());
+        for c in e["none"]["rejected"].as_array().unwrap() {
+            total += 1;
+            match bits::decode_candidate(&gray, &quad(c), &d, &params, &mut scratch) {
+                None => rejected += 1,
+                Some(dec) => {
+                    failures.push(format!("{}: rejected {c} decodes as {dec:?}", e["name"]))
+                }
+            }
+        }
+    }
+    eprintln!("OpenCV's rejected candidates not decoded: {rejected}/{total}");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn flipped_cells_are_accepted_or_rejected_as_opencv() {
+    let Some(fx) = fixture() else { return };
+    let cases = common::read_json(&fx.dir.join("synthetic.json"));
+    let params = DetectorParameters::default();
+    let mut scratch = BitsScratch::default();
+    let mut failures = Vec::new();
+    let mut checked = 0;
+    for c in cases.as_array().unwrap() {
+        let d = Dictionary::predefined(c["dictionary"].as_str().unwrap()).unwrap();
+        let gray = load_gray(&fx.dir, c["png"].as_str().unwrap());
+        for (m, q) in c["corners"].as_array().unwrap().iter().enumerate() {
+            checked += 1;
+            let id = c["ids"][m].as_u64().unwrap() as usize;
+            let got = bits::decode_candidate(&gray, &quad(q), d, &params, &mut scratch);
+            if got.map(|g| g.identified.id) != Some(id) {
+                failures.push(format!("{}: OpenCV id {id}, ours {got:?}", c["png"]));
+            }
+        }
+        for q in c["rejected"].as_array().unwrap() {
+            checked += 1;
+            if let Some(g) = bits::decode_candidate(&gray, &quad(q), d, &params, &mut scratch) {
+                failures.push(format!("{}: OpenCV rejected {q}, ours {g:?}", c["png"]));
+            }
+        }
+    }
+    eprintln!("synthetic candidates checked: {checked}");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
