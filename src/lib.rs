@@ -24,6 +24,7 @@
 #![deny(missing_docs)]
 
 pub mod aruco;
+pub mod calib;
 pub mod camera;
 pub mod pose;
 pub mod sim;

@@ -234,3 +234,49 @@ fn flipped_cells_are_accepted_or_rejected_as_opencv() {
     eprintln!("synthetic candidates checked: {checked}");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+#[test]
+fn corner_subpix_matches_opencv_on_its_own_corners() {
+    use overcam::calib::{corner_subpix, SubpixCriteria};
+    let Some(fx) = fixture() else { return };
+    let (mut worst, mut count) = (0.0f64, 0);
+    let mut failures = Vec::new();
+    for e in &fx.images {
+        if e["dictionary"].is_null() {
+            continue;
+        }
+        let gray = load_gray(&fx.dir, e["png"].as_str().unwrap());
+        for (m, (c, s)) in e["none"]["corners"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(e["own_subpix"].as_array().unwrap())
+            .enumerate()
+        {
+            let win = s["win"].as_u64().unwrap() as usize;
+            let mut ours = quad(c);
+            corner_subpix(
+                &gray,
+                &mut ours,
+                (win, win),
+                None,
+                SubpixCriteria::default(),
+            )
+            .unwrap();
+            let theirs = quad(&s["corners"]);
+            for k in 0..4 {
+                let d = f64::from((ours[k] - theirs[k]).norm());
+                worst = worst.max(d);
+                count += 1;
+                if d > SUBPIX_TOL_PX {
+                    failures.push(format!(
+                        "{} marker {m} corner {k} (win {win}): ours {:?}, OpenCV {:?}",
+                        e["name"], ours[k], theirs[k]
+                    ));
+                }
+            }
+        }
+    }
+    eprintln!("cornerSubPix: {count} corners, worst difference {worst:.2e} px");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

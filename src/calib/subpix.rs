@@ -1,0 +1,289 @@
+//! OpenCV's `cornerSubPix` (`imgproc/src/cornersubpix.cpp`): each corner moves to the point
+//! where the image gradients in a Gaussian-weighted window are orthogonal to the offsets.
+//!
+//! Per iteration: a `(2w+3)×(2h+3)` float patch is sampled bilinearly around the estimate
+//! (`getRectSubPix` semantics, replicated border), central-difference gradients give the 2×2
+//! system `Σ m·g·gᵀ · q = Σ m·g·gᵀ · p`, and the estimate moves by its solution. It stops after
+//! `max_iterations`, when the step is below `epsilon`, when the system is singular, or when
+//! the next estimate would leave the image (keeping the previous one). A corner that ends more
+//! than the half-window away from its start is returned unchanged, as OpenCV does.
+
+use image::GrayImage;
+use nalgebra::Point2;
+use thiserror::Error;
+
+/// Stop rule (OpenCV's `TermCriteria(MAX_ITER | EPS, max_iterations, epsilon)`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SubpixCriteria {
+    /// Iterations, clamped to 1..=100 as OpenCV.
+    pub max_iterations: u32,
+    /// Stop when the corner moves less than this (pixels).
+    pub epsilon: f64,
+}
+
+impl Default for SubpixCriteria {
+    /// The ArUco detector's defaults: 30 iterations, 0.1 px.
+    fn default() -> Self {
+        Self {
+            max_iterations: 30,
+            epsilon: 0.1,
+        }
+    }
+}
+
+/// Why `cornerSubPix` cannot run (OpenCV asserts the same conditions).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SubpixError {
+    /// The half-window must be at least 1 pixel each way.
+    #[error("cornerSubPix half-window {half_width}x{half_height} must be at least 1x1 pixels")]
+    EmptyWindow {
+        /// Half-width given, pixels.
+        half_width: usize,
+        /// Half-height given, pixels.
+        half_height: usize,
+    },
+    /// The image must be at least `2·half + 5` pixels each way.
+    #[error("image {width}x{height} is too small for a {half_width}x{half_height} half-window (needs {min_width}x{min_height})")]
+    ImageTooSmall {
+        /// Image width, pixels.
+        width: u32,
+        /// Image height, pixels.
+        height: u32,
+        /// Half-width, pixels.
+        half_width: usize,
+        /// Half-height, pixels.
+        half_height: usize,
+        /// 2·half_width + 5.
+        min_width: usize,
+        /// 2·half_height + 5.
+        min_height: usize,
+    },
+    /// A starting corner lies outside the image (or is not finite).
+    #[error("corner {index} at ({x}, {y}) is outside the {width}x{height} image")]
+    CornerOutside {
+        /// Index in the corner list.
+        index: usize,
+        /// Column, pixels.
+        x: f32,
+        /// Row, pixels.
+        y: f32,
+        /// Image width, pixels.
+        width: u32,
+        /// Image height, pixels.
+        height: u32,
+    },
+}
+
+/// The Gaussian window weights, `exp(−(i/h)²)·exp(−(j/w)²)` in `f32`, zero zone cleared.
+fn window_mask(w: usize, h: usize, zero_zone: Option<(usize, usize)>) -> Vec<f32> {
+    let (ww, wh) = (2 * w + 1, 2 * h + 1);
+    let mut mask = vec![0.0f32; ww * wh];
+    for i in 0..wh {
+        let y = (i as f32 - h as f32) / h as f32;
+        let vy = (-y * y).exp();
+        for j in 0..ww {
+            let x = (j as f32 - w as f32) / w as f32;
+            mask[i * ww + j] = vy * (-x * x).exp();
+        }
+    }
+    if let Some((zw, zh)) = zero_zone {
+        if 2 * zw + 1 < ww && 2 * zh + 1 < wh {
+            for i in h - zh..=h + zh {
+                for j in w - zw..=w + zw {
+                    mask[i * ww + j] = 0.0;
+                }
+            }
+        }
+    }
+    mask
+}
+
+/// `getRectSubPix(src, (pw, ph), centre)` into `f32`: bilinear samples of the patch whose
+/// centre is `centre`, coordinates clamped to the image (replicated border).
+fn rect_subpix(gray: &GrayImage, pw: usize, ph: usize, centre: Point2<f32>, out: &mut [f32]) {
+    let (w, h) = (gray.width() as i64, gray.height() as i64);
+    let src = gray.as_raw();
+    let cx = centre.x - (pw as f32 - 1.0) * 0.5;
+    let cy = centre.y - (ph as f32 - 1.0) * 0.5;
+    let (ix, iy) = (cx.floor(), cy.floor());
+    let (a, b) = (cx - ix, cy - iy);
+    let (ix, iy) = (ix as i64, iy as i64);
+    let a11 = (1.0 - a) * (1.0 - b);
+    let a12 = a * (1.0 - b);
+    let a21 = (1.0 - a) * b;
+    let a22 = a * b;
+    let px = |x: i64, y: i64| -> f32 {
+        let x = x.clamp(0, w - 1) as usize;
+        let y = y.clamp(0, h - 1) as usize;
+        f32::from(src[y * w as usize + x])
+    };
+    for r in 0..ph {
+        let y = iy + r as i64;
+        for c in 0..pw {
+            let x = ix + c as i64;
+            out[r * pw + c] =
+                px(x, y) * a11 + px(x + 1, y) * a12 + px(x, y + 1) * a21 + px(x + 1, y + 1) * a22;
+        }
+    }
+}
+
+/// OpenCV's `cornerSubPix(gray, corners, Size(half.0, half.1), zeroZone, criteria)`, refining
+/// `corners` in place (pixels, pixel centres at integers).
+pub fn corner_subpix(
+    gray: &GrayImage,
+    corners: &mut [Point2<f32>],
+    half: (usize, usize),
+    zero_zone: Option<(usize, usize)>,
+    criteria: SubpixCriteria,
+) -> Result<(), SubpixError> {
+    let (w, h) = half;
+    if corners.is_empty() {
+        return Ok(());
+    }
+    if w == 0 || h == 0 {
+        return Err(SubpixError::EmptyWindow {
+            half_width: w,
+            half_height: h,
+        });
+    }
+    let (iw, ih) = (gray.width(), gray.height());
+    if (iw as usize) < 2 * w + 5 || (ih as usize) < 2 * h + 5 {
+        return Err(SubpixError::ImageTooSmall {
+            width: iw,
+            height: ih,
+            half_width: w,
+            half_height: h,
+            min_width: 2 * w + 5,
+            min_height: 2 * h + 5,
+        });
+    }
+    let inside = |p: Point2<f32>| p.x >= 0.0 && p.y >= 0.0 && p.x < iw as f32 && p.y < ih as f32;
+    if let Some((index, p)) = corners.iter().enumerate().find(|(_, p)| !inside(**p)) {
+        return Err(SubpixError::CornerOutside {
+            index,
+            x: p.x,
+            y: p.y,
+            width: iw,
+            height: ih,
+        });
+    }
+    let max_iters = criteria.max_iterations.clamp(1, 100);
+    let eps = criteria.epsilon.max(0.0);
+    let eps2 = eps * eps;
+    let (ww, wh) = (2 * w + 1, 2 * h + 1);
+    let (pw, ph) = (ww + 2, wh + 2);
+    let mask = window_mask(w, h, zero_zone);
+    let mut patch = vec![0.0f32; pw * ph];
+    for corner in corners.iter_mut() {
+        let start = *corner;
+        let mut ci = start;
+        let mut iter = 0;
+        loop {
+            rect_subpix(gray, pw, ph, ci, &mut patch);
+            let (mut a, mut b, mut c, mut bb1, mut bb2) = (0.0f64, 0.0, 0.0, 0.0, 0.0);
+            for i in 0..wh {
+                let py = i as f64 - h as f64;
+                let row = (i + 1) * pw + 1;
+                for j in 0..ww {
+                    let m = f64::from(mask[i * ww + j]);
+                    let k = row + j;
+                    let tgx = f64::from(patch[k + 1] - patch[k - 1]);
+                    let tgy = f64::from(patch[k + pw] - patch[k - pw]);
+                    let gxx = tgx * tgx * m;
+                    let gxy = tgx * tgy * m;
+                    let gyy = tgy * tgy * m;
+                    let px = j as f64 - w as f64;
+                    a += gxx;
+                    b += gxy;
+                    c += gyy;
+                    bb1 += gxx * px + gxy * py;
+                    bb2 += gxy * px + gyy * py;
+                }
+            }
+            let det = a * c - b * b;
+            if det.abs() <= f64::EPSILON * f64::EPSILON {
+                break;
+            }
+            let scale = 1.0 / det;
+            let next = Point2::new(
+                (f64::from(ci.x) + c * scale * bb1 - b * scale * bb2) as f32,
+                (f64::from(ci.y) - b * scale * bb1 + a * scale * bb2) as f32,
+            );
+            let dx = f64::from(next.x - ci.x);
+            let dy = f64::from(next.y - ci.y);
+            let err = dx * dx + dy * dy;
+            if !inside(next) {
+                break;
+            }
+            ci = next;
+            iter += 1;
+            if iter >= max_iters || err <= eps2 {
+                break;
+            }
+        }
+        if (ci.x - start.x).abs() > w as f32 || (ci.y - start.y).abs() > h as f32 {
+            ci = start;
+        }
+        *corner = ci;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A white square on black with a corner at (20.5, 20.5) between pixel centres.
+    fn square() -> GrayImage {
+        GrayImage::from_fn(48, 48, |x, y| {
+            image::Luma([if x >= 21 && y >= 21 { 220 } else { 30 }])
+        })
+    }
+
+    #[test]
+    fn corner_moves_to_the_edge_crossing() {
+        let img = square();
+        let mut c = [Point2::new(22.0f32, 19.0)];
+        let tight = SubpixCriteria {
+            max_iterations: 100,
+            epsilon: 1e-4,
+        };
+        corner_subpix(&img, &mut c, (5, 5), None, tight).unwrap();
+        // Bilinear sampling of a hard step biases the fixed point by a few hundredths.
+        assert!(
+            (c[0].x - 20.5).abs() < 0.1 && (c[0].y - 20.5).abs() < 0.1,
+            "{c:?}"
+        );
+    }
+
+    #[test]
+    fn flat_image_leaves_corner_unchanged() {
+        let img = GrayImage::from_pixel(30, 30, image::Luma([90]));
+        let mut c = [Point2::new(12.3f32, 14.7)];
+        corner_subpix(&img, &mut c, (3, 3), None, SubpixCriteria::default()).unwrap();
+        assert_eq!(c[0], Point2::new(12.3, 14.7));
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let img = square();
+        let crit = SubpixCriteria::default();
+        let mut c = [Point2::new(60.0f32, 1.0)];
+        assert!(matches!(
+            corner_subpix(&img, &mut c, (3, 3), None, crit),
+            Err(SubpixError::CornerOutside { index: 0, .. })
+        ));
+        let mut c = [Point2::new(f32::NAN, 1.0)];
+        assert!(corner_subpix(&img, &mut c, (3, 3), None, crit).is_err());
+        let mut c = [Point2::new(5.0f32, 5.0)];
+        assert!(matches!(
+            corner_subpix(&img, &mut c, (0, 3), None, crit),
+            Err(SubpixError::EmptyWindow { .. })
+        ));
+        let tiny = GrayImage::new(6, 6);
+        assert!(matches!(
+            corner_subpix(&tiny, &mut c, (3, 3), None, crit),
+            Err(SubpixError::ImageTooSmall { .. })
+        ));
+    }
+}
