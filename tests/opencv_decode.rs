@@ -5,7 +5,8 @@
 //! - canonical images, cell ratios, ids, rotations, accept/reject: bit-exact (deterministic).
 //! - `SUBPIX_TOL_PX` = 0.01 px: cornerSubPix on OpenCV's own corners; both sides run the same
 //!   float algorithm, only summation order and `getRectSubPix` rounding differ.
-//! - `CONTOUR_TOL_PX` = 0.01 px: contour line fits, solved in `f32` on both sides.
+//! - `CONTOUR_TOL_PX` = 0.05 px: contour line fits; OpenCV's `f32` normal equations on
+//!   1080p coordinates are ill-conditioned, overcam sums them in `f64` (measured worst 0.033 px).
 
 mod common;
 
@@ -18,8 +19,8 @@ use std::path::Path;
 
 /// cornerSubPix on the same corners, same window: float summation order only.
 const SUBPIX_TOL_PX: f64 = 0.01;
-/// Contour-line refinement: `f32` normal equations on both sides.
-const CONTOUR_TOL_PX: f64 = 0.01;
+/// Contour-line refinement: OpenCV's `f32` sums lose ~0.02 px at 1080p; ours are `f64`.
+const CONTOUR_TOL_PX: f64 = 0.05;
 
 fn load_gray(dir: &Path, png: &str) -> GrayImage {
     image::open(dir.join(png))
@@ -279,4 +280,111 @@ fn corner_subpix_matches_opencv_on_its_own_corners() {
     }
     eprintln!("cornerSubPix: {count} corners, worst difference {worst:.2e} px");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// OpenCV's SUBPIX and CONTOUR detections list the same markers as NONE, in the same order.
+fn same_ids(e: &Value, key: &str) -> bool {
+    e[key]["ids"] == e["none"]["ids"]
+}
+
+#[test]
+fn aruco_subpix_rule_matches_opencv_subpix_detection() {
+    use overcam::aruco::refine::refine_subpix;
+    use overcam::calib::SubpixCriteria;
+    let Some(fx) = fixture() else { return };
+    let (mut worst, mut count) = (0.0f64, 0);
+    let mut failures = Vec::new();
+    for e in &fx.images {
+        let Some(spec) = e["dictionary"].as_str() else {
+            continue;
+        };
+        assert!(
+            same_ids(e, "subpix"),
+            "{}: SUBPIX ids differ from NONE",
+            e["name"]
+        );
+        let n = dictionary(&fx.data, spec).marker_size();
+        let gray = load_gray(&fx.dir, e["png"].as_str().unwrap());
+        for (m, (c, s)) in e["none"]["corners"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(e["subpix"]["corners"].as_array().unwrap())
+            .enumerate()
+        {
+            let mut ours = quad(c);
+            refine_subpix(&gray, &mut ours, n, 1, 0.3, 5, SubpixCriteria::default());
+            let theirs = quad(s);
+            for k in 0..4 {
+                let d = f64::from((ours[k] - theirs[k]).norm());
+                worst = worst.max(d);
+                count += 1;
+                if d > SUBPIX_TOL_PX {
+                    failures.push(format!(
+                        "{} marker {m} corner {k}: ours {:?}, OpenCV {:?}",
+                        e["name"], ours[k], theirs[k]
+                    ));
+                }
+            }
+        }
+    }
+    eprintln!("SUBPIX detection: {count} corners, worst difference {worst:.2e} px");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn contour_refinement_matches_opencv() {
+    use overcam::aruco::refine::refine_contour_lines;
+    use overcam::aruco::Pixel;
+    let Some(fx) = fixture() else { return };
+    let (mut worst, mut count, mut skipped) = (0.0f64, 0, 0);
+    let mut failures = Vec::new();
+    for e in &fx.images {
+        if e["dictionary"].is_null() {
+            continue;
+        }
+        assert!(
+            same_ids(e, "contour"),
+            "{}: CONTOUR ids differ from NONE",
+            e["name"]
+        );
+        for (m, c) in e["none"]["corners"].as_array().unwrap().iter().enumerate() {
+            let Some(contour) = e["contours"][m].as_array() else {
+                skipped += 1;
+                continue;
+            };
+            let contour: Vec<Pixel> = contour
+                .iter()
+                .map(|p| Pixel {
+                    x: p[0].as_i64().unwrap() as i32,
+                    y: p[1].as_i64().unwrap() as i32,
+                })
+                .collect();
+            let mut ours = quad(c);
+            assert!(
+                refine_contour_lines(&contour, &mut ours),
+                "{} marker {m}",
+                e["name"]
+            );
+            let theirs = quad(&e["contour"]["corners"][m]);
+            for k in 0..4 {
+                let d = f64::from((ours[k] - theirs[k]).norm());
+                worst = worst.max(d);
+                count += 1;
+                if d > CONTOUR_TOL_PX {
+                    failures.push(format!(
+                        "{} marker {m} corner {k}: ours {:?}, OpenCV {:?}",
+                        e["name"], ours[k], theirs[k]
+                    ));
+                }
+            }
+        }
+    }
+    eprintln!("CONTOUR: {count} corners, worst difference {worst:.2e} px, {skipped} markers without a matching contour");
+    assert!(
+        failures.is_empty(),
+        "{} of {count}:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
 }

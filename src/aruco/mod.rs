@@ -6,6 +6,7 @@ mod dictionary;
 mod error;
 mod marker_image;
 mod params;
+pub mod refine;
 mod types;
 
 pub use dictionary::{Dictionary, Identified, MarkerBits, MAX_MARKER_SIZE, MIN_MARKER_SIZE};

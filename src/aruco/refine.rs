@@ -1,0 +1,262 @@
+//! Corner refinement after identification, as OpenCV 4.14's detector does it.
+//!
+//! - [`subpix_half_window`]: the 4.9+ rule `min(cornerRefinementWinSize, max(1,
+//!   round(relativeCornerRefinmentWinSize · moduleSize)))`, all in `f32` like OpenCV, then
+//!   [`crate::calib::corner_subpix`].
+//! - [`refine_contour_lines`]: `_refineCandidateLines`: the contour is split into the 4 runs
+//!   that start at each corner (points before the first corner join the last run), a line is
+//!   fitted to each run by least squares (y on x when the run is wider than tall, else x on y;
+//!   normal equations in `f32`), and each corner becomes the crossing of its two lines.
+
+use super::types::Pixel;
+use crate::calib::{corner_subpix, SubpixCriteria};
+use image::GrayImage;
+use nalgebra::Point2;
+
+/// OpenCV's `getAverageModuleSize`: the mean side length (`f32`) over the cells per side
+/// including the border.
+pub fn module_size(corners: &[Point2<f32>; 4], marker_size: usize, border_bits: usize) -> f32 {
+    let mut sum = 0.0f32;
+    for i in 0..4 {
+        let d = corners[i] - corners[(i + 1) % 4];
+        sum += (d.x * d.x + d.y * d.y).sqrt();
+    }
+    sum / (4.0 * (marker_size + 2 * border_bits) as f32)
+}
+
+/// The cornerSubPix half-window (pixels) for one marker: OpenCV 4.9+'s rule.
+pub fn subpix_half_window(
+    corners: &[Point2<f32>; 4],
+    marker_size: usize,
+    border_bits: usize,
+    relative_win_size: f32,
+    max_win_size: i32,
+) -> usize {
+    let rel = relative_win_size * module_size(corners, marker_size, border_bits);
+    let rounded = if rel.is_finite() {
+        rel.round_ties_even()
+            .clamp(i32::MIN as f32, i32::MAX as f32) as i32
+    } else {
+        i32::MIN
+    };
+    rounded.max(1).min(max_win_size).max(1) as usize
+}
+
+/// Refines one marker's corners with cornerSubPix and the aruco window rule. Corners the
+/// refinement cannot handle (image too small for the window) are left as they are.
+pub fn refine_subpix(
+    gray: &GrayImage,
+    corners: &mut [Point2<f32>; 4],
+    marker_size: usize,
+    border_bits: usize,
+    relative_win_size: f32,
+    max_win_size: i32,
+    criteria: SubpixCriteria,
+) {
+    let w = subpix_half_window(
+        corners,
+        marker_size,
+        border_bits,
+        relative_win_size,
+        max_win_size,
+    );
+    let mut refined = *corners;
+    if corner_subpix(gray, &mut refined, (w, w), None, criteria).is_ok() {
+        *corners = refined;
+    }
+}
+
+/// A line `a·x + b·y + c = 0` as OpenCV's `_interpolate2Dline` returns it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Line {
+    a: f32,
+    b: f32,
+    c: f32,
+}
+
+/// Least squares `v = k·u + m` over `(u, v)` pairs through the normal equations (sums in
+/// `f64`, stored and solved in `f32` as OpenCV's float `solve(…, DECOMP_NORMAL)`); a singular
+/// system gives `(0, 0)` as OpenCV's failed solve does.
+fn fit(points: impl Iterator<Item = (f32, f32)> + Clone) -> (f32, f32) {
+    let (mut suu, mut su, mut n, mut suv, mut sv) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for (u, v) in points {
+        let (u, v) = (f64::from(u), f64::from(v));
+        suu += u * u;
+        su += u;
+        n += 1.0;
+        suv += u * v;
+        sv += v;
+    }
+    // [suu su; su n] [k; m] = [suv; sv], LU with partial pivoting in f32.
+    let mut a = [[suu as f32, su as f32], [su as f32, n as f32]];
+    let mut b = [suv as f32, sv as f32];
+    if a[1][0].abs() > a[0][0].abs() {
+        a.swap(0, 1);
+        b.swap(0, 1);
+    }
+    let eps = f32::EPSILON * 10.0;
+    if a[0][0].abs() < eps {
+        return (0.0, 0.0);
+    }
+    let d = -1.0 / a[0][0];
+    let alpha = a[1][0] * d;
+    a[1][1] += alpha * a[0][1];
+    b[1] += alpha * b[0];
+    if a[1][1].abs() < eps {
+        return (0.0, 0.0);
+    }
+    let m = b[1] / a[1][1];
+    let k = (b[0] - a[0][1] * m) / a[0][0];
+    (k, m)
+}
+
+fn interpolate_line(points: &[Point2<f32>]) -> Line {
+    let (mut min_x, mut max_x, mut min_y, mut max_y) =
+        (points[0].x, points[0].x, points[0].y, points[0].y);
+    for p in points {
+        min_x = min_x.min(p.x);
+        max_x = max_x.max(p.x);
+        min_y = min_y.min(p.y);
+        max_y = max_y.max(p.y);
+    }
+    if max_x - min_x > max_y - min_y {
+        let (k, m) = fit(points.iter().map(|p| (p.x, p.y)));
+        Line {
+            a: k,
+            b: -1.0,
+            c: m,
+        }
+    } else {
+        let (k, m) = fit(points.iter().map(|p| (p.y, p.x)));
+        Line {
+            a: -1.0,
+            b: k,
+            c: m,
+        }
+    }
+}
+
+/// `Matx22f::solve` of the two lines (Cramer's rule in `f32`); `None` when parallel.
+fn cross(l1: Line, l2: Line) -> Option<Point2<f32>> {
+    let det = l1.a * l2.b - l1.b * l2.a;
+    if det == 0.0 || !det.is_finite() {
+        return None;
+    }
+    let d = 1.0 / det;
+    let (b0, b1) = (-l1.c, -l2.c);
+    let p = Point2::new((b0 * l2.b - b1 * l1.b) * d, (b1 * l1.a - b0 * l2.a) * d);
+    (p.x.is_finite() && p.y.is_finite()).then_some(p)
+}
+
+/// OpenCV's `_refineCandidateLines` on a marker's contour and corners (output order). Returns
+/// `false` and leaves the corners unchanged where OpenCV would assert (a corner is not a
+/// contour pixel, a run has fewer than 2 points) or would return (0, 0) (parallel lines).
+pub fn refine_contour_lines(contour: &[Pixel], corners: &mut [Point2<f32>; 4]) -> bool {
+    let mut runs: [Vec<Point2<f32>>; 5] = Default::default();
+    let mut corner_index = [None::<usize>; 4];
+    let mut group = 4;
+    for (i, p) in contour.iter().enumerate() {
+        let q = Point2::new(p.x as f32, p.y as f32);
+        for (j, c) in corners.iter().enumerate() {
+            if *c == q {
+                corner_index[j] = Some(i);
+                group = j;
+            }
+        }
+        runs[group].push(q);
+    }
+    let [Some(c0), Some(c1), Some(c2), Some(c3)] = corner_index else {
+        return false;
+    };
+    let extra = std::mem::take(&mut runs[4]);
+    runs[group].extend(extra);
+    let mut inc = 1;
+    if c0 > c1 && c3 > c0 {
+        inc = -1;
+    }
+    if c2 > c3 && c1 > c2 {
+        inc = -1;
+    }
+    if runs[..4].iter().any(|r| r.len() < 2) {
+        return false;
+    }
+    let lines: Vec<Line> = runs[..4].iter().map(|r| interpolate_line(r)).collect();
+    let mut out = *corners;
+    for (i, o) in out.iter_mut().enumerate() {
+        let other = if inc < 0 { (i + 1) % 4 } else { (i + 3) % 4 };
+        match cross(lines[i], lines[other]) {
+            Some(p) => *o = p,
+            None => return false,
+        }
+    }
+    *corners = out;
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square_contour(x0: i32, y0: i32, s: i32) -> Vec<Pixel> {
+        let mut c = Vec::new();
+        for x in x0..x0 + s {
+            c.push(Pixel { x, y: y0 });
+        }
+        for y in y0..y0 + s {
+            c.push(Pixel { x: x0 + s, y });
+        }
+        for x in (x0 + 1..=x0 + s).rev() {
+            c.push(Pixel { x, y: y0 + s });
+        }
+        for y in (y0 + 1..=y0 + s).rev() {
+            c.push(Pixel { x: x0, y });
+        }
+        c
+    }
+
+    #[test]
+    fn axis_aligned_square_keeps_its_corners() {
+        let contour = square_contour(10, 20, 30);
+        let mut corners = [
+            Point2::new(10.0f32, 20.0),
+            Point2::new(40.0, 20.0),
+            Point2::new(40.0, 50.0),
+            Point2::new(10.0, 50.0),
+        ];
+        let before = corners;
+        assert!(refine_contour_lines(&contour, &mut corners));
+        for (a, b) in corners.iter().zip(&before) {
+            assert!((a - b).norm() < 1e-3, "{corners:?}");
+        }
+    }
+
+    #[test]
+    fn corner_not_on_contour_is_left_alone() {
+        let contour = square_contour(0, 0, 10);
+        let mut corners = [
+            Point2::new(0.5f32, 0.0),
+            Point2::new(10.0, 0.0),
+            Point2::new(10.0, 10.0),
+            Point2::new(0.0, 10.0),
+        ];
+        let before = corners;
+        assert!(!refine_contour_lines(&contour, &mut corners));
+        assert_eq!(corners, before);
+        assert!(!refine_contour_lines(&[], &mut corners));
+    }
+
+    #[test]
+    fn window_rule_follows_module_size() {
+        // 4x4 marker, side 60 px: module 10 px, 0.3 * 10 = 3.
+        let c = [
+            Point2::new(0.0f32, 0.0),
+            Point2::new(60.0, 0.0),
+            Point2::new(60.0, 60.0),
+            Point2::new(0.0, 60.0),
+        ];
+        assert_eq!(subpix_half_window(&c, 4, 1, 0.3, 5), 3);
+        assert_eq!(subpix_half_window(&c, 4, 1, 1.0, 5), 5);
+        assert_eq!(subpix_half_window(&c, 4, 1, 0.01, 5), 1);
+        assert_eq!(subpix_half_window(&c, 4, 1, f32::NAN, 5), 1);
+    }
+}
