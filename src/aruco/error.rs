@@ -162,3 +162,41 @@ pub enum DictionaryError {
         side_mm: f64,
     },
 }
+
+/// Why the detector cannot be built or cannot run.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum DetectError {
+    /// A detector parameter is outside the range OpenCV accepts (or is not finite).
+    #[error("detector parameter {name} = {value} is invalid: {expected}")]
+    BadParameter {
+        /// OpenCV's camelCase name of the parameter.
+        name: &'static str,
+        /// The value given.
+        value: String,
+        /// The accepted range.
+        expected: &'static str,
+    },
+    /// ArUco3 detection (`useAruco3Detection`) is not implemented by overcam.
+    #[error("useAruco3Detection is not supported by overcam's detector; set it to false")]
+    Aruco3Unsupported,
+    /// The canonical image would be unreasonably large.
+    #[error("canonical image of {side} pixels per side ({cells} cells x {cell_size} px) exceeds the {max} px limit")]
+    CanonicalTooLarge {
+        /// (markerSize + 2·borderBits)·pixelPerCell.
+        side: usize,
+        /// Cells per side including the border.
+        cells: usize,
+        /// perspectiveRemovePixelPerCell.
+        cell_size: usize,
+        /// The limit, pixels.
+        max: usize,
+    },
+    /// The image has no pixels (OpenCV asserts `!image.empty()`).
+    #[error("image is {width}x{height}: nothing to detect in")]
+    EmptyImage {
+        /// Width, pixels.
+        width: u32,
+        /// Height, pixels.
+        height: u32,
+    },
+}
