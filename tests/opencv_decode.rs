@@ -388,3 +388,159 @@ fn contour_refinement_matches_opencv() {
         failures.join("\n")
     );
 }
+
+/// Our parameters as OpenCV's field names and Python values (floats widened to f64).
+fn as_opencv_values(p: &DetectorParameters) -> serde_json::Map<String, Value> {
+    let f = |v: f64| Value::from(v);
+    let i = |v: i32| Value::from(v);
+    let pairs: Vec<(&str, Value)> = vec![
+        (
+            "adaptiveThreshWinSizeMin",
+            i(p.adaptive_thresh_win_size_min),
+        ),
+        (
+            "adaptiveThreshWinSizeMax",
+            i(p.adaptive_thresh_win_size_max),
+        ),
+        (
+            "adaptiveThreshWinSizeStep",
+            i(p.adaptive_thresh_win_size_step),
+        ),
+        ("adaptiveThreshConstant", f(p.adaptive_thresh_constant)),
+        ("minMarkerPerimeterRate", f(p.min_marker_perimeter_rate)),
+        ("maxMarkerPerimeterRate", f(p.max_marker_perimeter_rate)),
+        (
+            "polygonalApproxAccuracyRate",
+            f(p.polygonal_approx_accuracy_rate),
+        ),
+        ("minCornerDistanceRate", f(p.min_corner_distance_rate)),
+        ("minDistanceToBorder", i(p.min_distance_to_border)),
+        ("minMarkerDistanceRate", f(p.min_marker_distance_rate)),
+        ("minGroupDistance", f(f64::from(p.min_group_distance))),
+        (
+            "cornerRefinementMethod",
+            i(p.corner_refinement_method.opencv_code()),
+        ),
+        ("cornerRefinementWinSize", i(p.corner_refinement_win_size)),
+        (
+            "relativeCornerRefinmentWinSize",
+            f(f64::from(p.relative_corner_refinment_win_size)),
+        ),
+        (
+            "cornerRefinementMaxIterations",
+            i(p.corner_refinement_max_iterations),
+        ),
+        (
+            "cornerRefinementMinAccuracy",
+            f(p.corner_refinement_min_accuracy),
+        ),
+        ("markerBorderBits", i(p.marker_border_bits)),
+        (
+            "perspectiveRemovePixelPerCell",
+            i(p.perspective_remove_pixel_per_cell),
+        ),
+        (
+            "perspectiveRemoveIgnoredMarginPerCell",
+            f(p.perspective_remove_ignored_margin_per_cell),
+        ),
+        (
+            "maxErroneousBitsInBorderRate",
+            f(p.max_erroneous_bits_in_border_rate),
+        ),
+        ("minOtsuStdDev", f(p.min_otsu_std_dev)),
+        ("errorCorrectionRate", f(p.error_correction_rate)),
+        (
+            "aprilTagQuadDecimate",
+            f(f64::from(p.april_tag_quad_decimate)),
+        ),
+        ("aprilTagQuadSigma", f(f64::from(p.april_tag_quad_sigma))),
+        (
+            "aprilTagMinClusterPixels",
+            i(p.april_tag_min_cluster_pixels),
+        ),
+        ("aprilTagMaxNmaxima", i(p.april_tag_max_nmaxima)),
+        (
+            "aprilTagCriticalRad",
+            f(f64::from(p.april_tag_critical_rad)),
+        ),
+        (
+            "aprilTagMaxLineFitMse",
+            f(f64::from(p.april_tag_max_line_fit_mse)),
+        ),
+        (
+            "aprilTagMinWhiteBlackDiff",
+            i(p.april_tag_min_white_black_diff),
+        ),
+        ("aprilTagDeglitch", i(p.april_tag_deglitch)),
+        (
+            "detectInvertedMarker",
+            i(i32::from(p.detect_inverted_marker)),
+        ),
+        ("useAruco3Detection", i(i32::from(p.use_aruco3_detection))),
+        (
+            "minSideLengthCanonicalImg",
+            i(p.min_side_length_canonical_img),
+        ),
+        (
+            "minMarkerLengthRatioOriginalImg",
+            f(f64::from(p.min_marker_length_ratio_original_img)),
+        ),
+        (
+            "validBitIdThreshold",
+            f(f64::from(p.valid_bit_id_threshold)),
+        ),
+    ];
+    pairs.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
+}
+
+fn close(a: Option<f64>, b: Option<f64>) -> bool {
+    match (a, b) {
+        (Some(a), Some(b)) => a == b || (a - b).abs() <= 1e-15 * a.abs().max(1.0),
+        _ => false,
+    }
+}
+
+fn same_values(ours: &serde_json::Map<String, Value>, theirs: &Value) -> Vec<String> {
+    let theirs = theirs.as_object().unwrap();
+    let mut diffs = Vec::new();
+    for (k, v) in theirs {
+        match ours.get(k) {
+            // serde_json's float parsing may be 1 ulp off Python's repr.
+            Some(o) if close(o.as_f64(), v.as_f64()) => {}
+            o => diffs.push(format!("{k}: ours {o:?}, OpenCV {v}")),
+        }
+    }
+    if ours.len() != theirs.len() {
+        diffs.push(format!(
+            "{} fields here, {} in OpenCV",
+            ours.len(),
+            theirs.len()
+        ));
+    }
+    diffs
+}
+
+#[test]
+fn detector_parameter_files_read_and_write_as_opencv() {
+    let Some(fx) = fixture() else { return };
+    let cases = common::read_json(&fx.dir.join("params.json"));
+    for c in cases.as_array().unwrap() {
+        let file = c["file"].as_str().unwrap();
+        let text = std::fs::read_to_string(fx.dir.join(file)).unwrap();
+        let (p, ignored) =
+            DetectorParameters::from_opencv_yaml_with_ignored(&text, Path::new(file)).unwrap();
+        let diffs = same_values(&as_opencv_values(&p), &c["read"]);
+        assert!(
+            diffs.is_empty(),
+            "{file}: read differently:\n{}",
+            diffs.join("\n")
+        );
+        if c.get("written_from").is_some() {
+            // cv2 wrote this file from `written_from` (= what we just read): write it back.
+            assert!(ignored.is_empty(), "{file}: {ignored:?}");
+            assert_eq!(p.to_opencv_yaml(), text, "{file}: written text differs");
+        } else {
+            eprintln!("{file}: ignored keys {ignored:?}");
+        }
+    }
+}

@@ -146,7 +146,8 @@ impl Default for DetectorParameters {
             april_tag_quad_sigma: 0.0,
             april_tag_min_cluster_pixels: 5,
             april_tag_max_nmaxima: 10,
-            april_tag_critical_rad: 10.0 * std::f32::consts::PI / 180.0,
+            // OpenCV computes 10·CV_PI/180 in double and stores it as float.
+            april_tag_critical_rad: (10.0 * std::f64::consts::PI / 180.0) as f32,
             april_tag_max_line_fit_mse: 10.0,
             april_tag_min_white_black_diff: 5,
             april_tag_deglitch: 0,
@@ -155,6 +156,372 @@ impl Default for DetectorParameters {
             min_side_length_canonical_img: 32,
             min_marker_length_ratio_original_img: 0.0,
             valid_bit_id_threshold: 0.49,
+        }
+    }
+}
+
+/// A detector-parameter file that cannot be read.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamsFileError {
+    /// A line is not `key: value`.
+    #[error("{path}:{line}: not a `key: value` line: '{text}'")]
+    MalformedLine {
+        /// The file (or `<text>`).
+        path: std::path::PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// The offending line.
+        text: String,
+    },
+    /// A known key holds a value of the wrong kind.
+    #[error("{path}:{line}: {key} must be {expected}, found '{value}'")]
+    BadValue {
+        /// The file.
+        path: std::path::PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// OpenCV's key.
+        key: &'static str,
+        /// What the key holds.
+        expected: &'static str,
+        /// The value found.
+        value: String,
+    },
+}
+
+/// How one key is stored, for reading and writing OpenCV's file.
+#[derive(Clone, Copy)]
+enum Slot {
+    Int(fn(&mut DetectorParameters) -> &mut i32),
+    Double(fn(&mut DetectorParameters) -> &mut f64),
+    Float(fn(&mut DetectorParameters) -> &mut f32),
+    Bool(fn(&mut DetectorParameters) -> &mut bool),
+    Method,
+}
+
+/// The keys OpenCV 4.14's `readDetectorParameters`/`writeDetectorParameters` handle, in its
+/// order (the AprilTag fields, `detectInvertedMarker` and `validBitIdThreshold` are not in it).
+const KEYS: [(&str, Slot); 25] = [
+    (
+        "adaptiveThreshWinSizeMin",
+        Slot::Int(|p| &mut p.adaptive_thresh_win_size_min),
+    ),
+    (
+        "adaptiveThreshWinSizeMax",
+        Slot::Int(|p| &mut p.adaptive_thresh_win_size_max),
+    ),
+    (
+        "adaptiveThreshWinSizeStep",
+        Slot::Int(|p| &mut p.adaptive_thresh_win_size_step),
+    ),
+    (
+        "adaptiveThreshConstant",
+        Slot::Double(|p| &mut p.adaptive_thresh_constant),
+    ),
+    (
+        "minMarkerPerimeterRate",
+        Slot::Double(|p| &mut p.min_marker_perimeter_rate),
+    ),
+    (
+        "maxMarkerPerimeterRate",
+        Slot::Double(|p| &mut p.max_marker_perimeter_rate),
+    ),
+    (
+        "polygonalApproxAccuracyRate",
+        Slot::Double(|p| &mut p.polygonal_approx_accuracy_rate),
+    ),
+    (
+        "minCornerDistanceRate",
+        Slot::Double(|p| &mut p.min_corner_distance_rate),
+    ),
+    (
+        "minDistanceToBorder",
+        Slot::Int(|p| &mut p.min_distance_to_border),
+    ),
+    (
+        "minMarkerDistanceRate",
+        Slot::Double(|p| &mut p.min_marker_distance_rate),
+    ),
+    ("cornerRefinementMethod", Slot::Method),
+    (
+        "cornerRefinementWinSize",
+        Slot::Int(|p| &mut p.corner_refinement_win_size),
+    ),
+    (
+        "relativeCornerRefinmentWinSize",
+        Slot::Float(|p| &mut p.relative_corner_refinment_win_size),
+    ),
+    (
+        "cornerRefinementMaxIterations",
+        Slot::Int(|p| &mut p.corner_refinement_max_iterations),
+    ),
+    (
+        "cornerRefinementMinAccuracy",
+        Slot::Double(|p| &mut p.corner_refinement_min_accuracy),
+    ),
+    ("markerBorderBits", Slot::Int(|p| &mut p.marker_border_bits)),
+    (
+        "perspectiveRemovePixelPerCell",
+        Slot::Int(|p| &mut p.perspective_remove_pixel_per_cell),
+    ),
+    (
+        "perspectiveRemoveIgnoredMarginPerCell",
+        Slot::Double(|p| &mut p.perspective_remove_ignored_margin_per_cell),
+    ),
+    (
+        "maxErroneousBitsInBorderRate",
+        Slot::Double(|p| &mut p.max_erroneous_bits_in_border_rate),
+    ),
+    ("minOtsuStdDev", Slot::Double(|p| &mut p.min_otsu_std_dev)),
+    (
+        "errorCorrectionRate",
+        Slot::Double(|p| &mut p.error_correction_rate),
+    ),
+    (
+        "minGroupDistance",
+        Slot::Float(|p| &mut p.min_group_distance),
+    ),
+    (
+        "useAruco3Detection",
+        Slot::Bool(|p| &mut p.use_aruco3_detection),
+    ),
+    (
+        "minSideLengthCanonicalImg",
+        Slot::Int(|p| &mut p.min_side_length_canonical_img),
+    ),
+    (
+        "minMarkerLengthRatioOriginalImg",
+        Slot::Float(|p| &mut p.min_marker_length_ratio_original_img),
+    ),
+];
+
+/// A YAML number as OpenCV's FileStorage reads it (`.nan`, `.inf` included).
+fn parse_real(v: &str) -> Option<f64> {
+    match v.to_ascii_lowercase().as_str() {
+        ".nan" => Some(f64::NAN),
+        ".inf" | "+.inf" => Some(f64::INFINITY),
+        "-.inf" => Some(f64::NEG_INFINITY),
+        s => s.parse::<f64>().ok(),
+    }
+}
+
+/// An integer key: integers as they are, reals rounded half to even (FileNode's `cvRound`).
+fn parse_int(v: &str) -> Option<i32> {
+    if let Ok(i) = v.parse::<i64>() {
+        return i32::try_from(i).ok();
+    }
+    let r = parse_real(v)?;
+    let r = r.round_ties_even();
+    (r.is_finite() && r >= f64::from(i32::MIN) && r <= f64::from(i32::MAX)).then_some(r as i32)
+}
+
+/// C's `%.17g` with OpenCV's integer rule (`7.`), as FileStorage writes doubles.
+fn opencv_real(v: f64) -> String {
+    if v.is_nan() {
+        return ".Nan".into();
+    }
+    if v.is_infinite() {
+        return if v > 0.0 {
+            ".Inf".into()
+        } else {
+            "-.Inf".into()
+        };
+    }
+    if v == v.round_ties_even() && v.abs() < 2_147_483_648.0 {
+        return format!("{}.", v as i64);
+    }
+    let e = format!("{v:.16e}");
+    let (mantissa, exp) = e.split_once('e').unwrap_or((&e, "0"));
+    let exp: i32 = exp.parse().unwrap_or(0);
+    let negative = mantissa.starts_with('-');
+    let digits: String = mantissa.chars().filter(|c| c.is_ascii_digit()).collect();
+    let sign = if negative { "-" } else { "" };
+    let trim = |s: String| -> String {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
+    if (-4..17).contains(&exp) {
+        let s = if exp >= 0 {
+            let (int, frac) = digits.split_at((exp + 1) as usize);
+            format!("{int}.{frac}")
+        } else {
+            format!("0.{}{digits}", "0".repeat((-exp - 1) as usize))
+        };
+        format!("{sign}{}", trim(s))
+    } else {
+        let (first, rest) = digits.split_at(1);
+        let m = trim(format!("{first}.{rest}"));
+        let es = if exp < 0 { '-' } else { '+' };
+        format!("{sign}{m}e{es}{:02}", exp.abs())
+    }
+}
+
+impl DetectorParameters {
+    /// Reads OpenCV's detector-parameter YAML (`readDetectorParameters`): starting from the
+    /// defaults, the 25 keys OpenCV knows are read, others are ignored. `path` names the file
+    /// in errors. Use [`DetectorParameters::from_opencv_yaml_with_ignored`] to list the ignored
+    /// keys.
+    pub fn from_opencv_yaml(text: &str, path: &std::path::Path) -> Result<Self, ParamsFileError> {
+        Self::from_opencv_yaml_with_ignored(text, path).map(|(p, _)| p)
+    }
+
+    /// [`DetectorParameters::from_opencv_yaml`] that also returns the keys it ignored (OpenCV
+    /// ignores them silently: e.g. `detectInvertedMarker`, `aprilTag*`, keys of older versions).
+    ///
+    /// Keys are read as flat `key: value` lines at any indentation; `%YAML`, `---` and `#`
+    /// comments are skipped. Integer keys round real values as FileStorage does; booleans are
+    /// integers (non-zero = true); `cornerRefinementMethod` 3 (AprilTag) is refused.
+    pub fn from_opencv_yaml_with_ignored(
+        text: &str,
+        path: &std::path::Path,
+    ) -> Result<(Self, Vec<String>), ParamsFileError> {
+        let mut params = Self::default();
+        let mut ignored = Vec::new();
+        for (index, raw) in text.lines().enumerate() {
+            let line = raw.trim();
+            if line.is_empty()
+                || line.starts_with('#')
+                || line.starts_with('%')
+                || line == "---"
+                || line == "..."
+            {
+                continue;
+            }
+            let malformed = || ParamsFileError::MalformedLine {
+                path: path.to_path_buf(),
+                line: index + 1,
+                text: raw.to_string(),
+            };
+            let (key, value) = line.split_once(':').ok_or_else(malformed)?;
+            let key = key.trim().trim_matches('"');
+            let value = value
+                .split(" #")
+                .next()
+                .unwrap_or("")
+                .trim()
+                .trim_matches('"');
+            if key.is_empty() {
+                return Err(malformed());
+            }
+            if value.is_empty() || value == "{" {
+                continue; // a nested mapping's name
+            }
+            let Some((name, slot)) = KEYS.iter().find(|(k, _)| *k == key) else {
+                ignored.push(key.to_string());
+                continue;
+            };
+            let bad = |expected: &'static str| ParamsFileError::BadValue {
+                path: path.to_path_buf(),
+                line: index + 1,
+                key: name,
+                expected,
+                value: value.to_string(),
+            };
+            match slot {
+                Slot::Int(f) => {
+                    *f(&mut params) = parse_int(value).ok_or_else(|| bad("an integer"))?
+                }
+                Slot::Double(f) => {
+                    *f(&mut params) = parse_real(value).ok_or_else(|| bad("a number"))?
+                }
+                Slot::Float(f) => {
+                    *f(&mut params) = parse_real(value).ok_or_else(|| bad("a number"))? as f32
+                }
+                Slot::Bool(f) => {
+                    *f(&mut params) = parse_int(value).ok_or_else(|| bad("0 or 1"))? != 0
+                }
+                Slot::Method => {
+                    params.corner_refinement_method = parse_int(value)
+                        .and_then(CornerRefine::from_opencv_code)
+                        .ok_or_else(|| bad("0 (none), 1 (subpix) or 2 (contour)"))?
+                }
+            }
+        }
+        Ok((params, ignored))
+    }
+
+    /// The YAML OpenCV's `writeDetectorParameters` writes: the same 25 keys, in its order and
+    /// number format (`%.17g`, integral reals as `7.`, `f32` fields widened to `f64`).
+    pub fn to_opencv_yaml(&self) -> String {
+        let mut p = self.clone();
+        let mut out = String::from("%YAML:1.0\n---\n");
+        for (key, slot) in KEYS {
+            let value = match slot {
+                Slot::Int(f) => f(&mut p).to_string(),
+                Slot::Double(f) => opencv_real(*f(&mut p)),
+                Slot::Float(f) => opencv_real(f64::from(*f(&mut p))),
+                Slot::Bool(f) => u8::from(*f(&mut p)).to_string(),
+                Slot::Method => p.corner_refinement_method.opencv_code().to_string(),
+            };
+            out.push_str(&format!("{key}: {value}\n"));
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    #[test]
+    fn reals_print_like_percent_17g() {
+        assert_eq!(opencv_real(0.03), "0.029999999999999999");
+        assert_eq!(opencv_real(0.13), "0.13");
+        assert_eq!(opencv_real(7.0), "7.");
+        assert_eq!(opencv_real(f64::from(0.3f32)), "0.30000001192092896");
+        assert_eq!(opencv_real(1e-7), "9.9999999999999995e-08");
+        assert_eq!(opencv_real(-2.5), "-2.5");
+        assert_eq!(opencv_real(f64::NAN), ".Nan");
+    }
+
+    #[test]
+    fn written_text_reads_back_to_the_same_parameters() {
+        let mut p = DetectorParameters::default();
+        p.min_group_distance = 0.3;
+        p.corner_refinement_method = CornerRefine::Contour;
+        p.use_aruco3_detection = true;
+        let text = p.to_opencv_yaml();
+        let (q, ignored) =
+            DetectorParameters::from_opencv_yaml_with_ignored(&text, Path::new("<text>")).unwrap();
+        assert_eq!(q, p);
+        assert!(ignored.is_empty());
+    }
+
+    #[test]
+    fn unknown_keys_are_listed_and_bad_values_named() {
+        let text = "%YAML:1.0\ndetectInvertedMarker: 1\nminOtsuStdDev: 3 # comment\nfoo: bar\n";
+        let (p, ignored) =
+            DetectorParameters::from_opencv_yaml_with_ignored(text, Path::new("x.yml")).unwrap();
+        assert_eq!(p.min_otsu_std_dev, 3.0);
+        assert!(!p.detect_inverted_marker);
+        assert_eq!(ignored, ["detectInvertedMarker", "foo"]);
+        let err = DetectorParameters::from_opencv_yaml("markerBorderBits: two", Path::new("x.yml"))
+            .unwrap_err();
+        assert!(matches!(
+            err,
+            ParamsFileError::BadValue {
+                key: "markerBorderBits",
+                line: 1,
+                ..
+            }
+        ));
+        let err = DetectorParameters::from_opencv_yaml("cornerRefinementMethod: 3", Path::new("x"))
+            .unwrap_err();
+        assert!(matches!(err, ParamsFileError::BadValue { .. }));
+        assert!(DetectorParameters::from_opencv_yaml("no colon", Path::new("x")).is_err());
+        let p =
+            DetectorParameters::from_opencv_yaml("markerBorderBits: 2.5", Path::new("x")).unwrap();
+        assert_eq!(p.marker_border_bits, 2);
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn arbitrary_text_never_panics(text in "\\PC{0,200}") {
+            let _ = DetectorParameters::from_opencv_yaml(&text, Path::new("x"));
         }
     }
 }
