@@ -175,7 +175,19 @@ fn round_coordinate(v: f64) -> i32 {
     } else {
         v.clamp(f64::from(i32::MIN), f64::from(i32::MAX))
     };
-    (clamped.round_ties_even() as i64).clamp(i64::from(i16::MIN), i64::from(i16::MAX)) as i32
+    (round_half_even(clamped) as i64).clamp(i64::from(i16::MIN), i64::from(i16::MAX)) as i32
+}
+
+/// Round half to even without a libm call: adding and removing 1.5·2⁵² rounds in the FPU's
+/// default mode (to nearest, ties to even) for |v| < 2⁵¹; larger values are integers already.
+#[inline]
+fn round_half_even(v: f64) -> f64 {
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    if v.abs() < 2_251_799_813_685_248.0 {
+        (v + MAGIC) - MAGIC
+    } else {
+        v
+    }
 }
 
 /// OpenCV's `warpPerspective(src, dst, M, S×S, INTER_NEAREST, BORDER_CONSTANT, 0)` with the
@@ -472,6 +484,40 @@ mod tests {
     }
 
     #[test]
+    fn nasty_corners_and_images_never_panic() {
+        let d = Dictionary::predefined("4x4_50").unwrap();
+        let params = DetectorParameters::default();
+        let mut scratch = BitsScratch::default();
+        let images = [
+            GrayImage::new(0, 0),
+            GrayImage::new(1, 1),
+            GrayImage::from_pixel(50, 40, image::Luma([0])),
+            GrayImage::from_pixel(50, 40, image::Luma([255])),
+            GrayImage::from_fn(50, 40, |x, y| {
+                image::Luma([((x * 7919 + y * 104729) % 251) as u8])
+            }),
+        ];
+        let p = |x: f32, y: f32| Point2::new(x, y);
+        let quads = [
+            [p(1.0, 1.0), p(30.0, 2.0), p(31.0, 30.0), p(2.0, 29.0)],
+            [p(f32::NAN, 0.0), p(1.0, 0.0), p(1.0, 1.0), p(0.0, 1.0)],
+            [
+                p(-1e30, 0.0),
+                p(1e30, 0.0),
+                p(1e30, 1e30),
+                p(0.0, f32::INFINITY),
+            ],
+            [p(5.0, 5.0); 4],
+        ];
+        for img in &images {
+            for q in &quads {
+                let _ = decode_candidate(img, q, d, &params, &mut scratch);
+                assert!(scratch.ratios.iter().all(|r| !r.is_nan()));
+            }
+        }
+    }
+
+    #[test]
     fn otsu_splits_two_levels() {
         let mut px = vec![20u8; 100];
         px.extend(vec![200u8; 50]);
@@ -487,6 +533,17 @@ mod tests {
         assert_eq!(round_coordinate(-0.5), 0);
         assert_eq!(round_coordinate(f64::NAN), i32::from(i16::MAX));
         assert_eq!(round_coordinate(-1e300), i32::from(i16::MIN));
+        for v in [
+            0.5,
+            1.5,
+            -1.5,
+            -2.5,
+            1e15 + 0.5,
+            123.49999999999999,
+            -0.49999999999999994,
+        ] {
+            assert_eq!(round_half_even(v), v.round_ties_even(), "{v}");
+        }
     }
 
     #[test]
