@@ -15,13 +15,15 @@
 //! of rayon threads.
 
 use super::bits::{decode_candidate, BitsScratch, CellReader, Decoded};
+use super::candidates::{find_candidates, CandidateScratch};
 use super::dictionary::Dictionary;
 use super::error::DetectError;
+use super::gray::gray_from_rgb;
 use super::params::{CornerRefine, DetectorParameters};
 use super::refine::{refine_contour_lines, refine_subpix};
 use super::types::{Candidate, CandidateGroup, Detection, Marker};
 use crate::calib::SubpixCriteria;
-use image::GrayImage;
+use image::{GrayImage, RgbImage};
 use nalgebra::Point2;
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -34,6 +36,7 @@ pub const MAX_CANONICAL_SIDE: usize = 1024;
 pub struct Detector {
     dictionary: Arc<Dictionary>,
     params: DetectorParameters,
+    candidates: CandidateScratch,
     results: Vec<Option<(Decoded, Option<usize>)>>,
     visited: Vec<bool>,
     levels: Vec<Vec<usize>>,
@@ -198,6 +201,7 @@ impl Detector {
         Ok(Self {
             dictionary,
             params,
+            candidates: CandidateScratch::new(),
             results: Vec::new(),
             visited: Vec::new(),
             levels: Vec::new(),
@@ -212,6 +216,29 @@ impl Detector {
     /// The parameters in use.
     pub fn params(&self) -> &DetectorParameters {
         &self.params
+    }
+
+    /// Detects the markers in a grey image (OpenCV's `detectMarkers`): candidates, decoding,
+    /// refinement. A 0-pixel image is an error, as in OpenCV.
+    pub fn detect(&mut self, gray: &GrayImage) -> Result<Detection, DetectError> {
+        if gray.width() == 0 || gray.height() == 0 {
+            return Err(DetectError::EmptyImage {
+                width: gray.width(),
+                height: gray.height(),
+            });
+        }
+        let groups = find_candidates(
+            gray,
+            self.dictionary.marker_size(),
+            &self.params,
+            &mut self.candidates,
+        );
+        self.decode_groups(gray, &groups)
+    }
+
+    /// [`Detector::detect`] on a colour image, converted to grey as OpenCV's `cvtColor` does.
+    pub fn detect_rgb(&mut self, rgb: &RgbImage) -> Result<Detection, DetectError> {
+        self.detect(&gray_from_rgb(rgb))
     }
 
     /// The decoding and refinement stages on candidate groups from the candidate stage (tree

@@ -2,12 +2,17 @@
 //! shared types and parameters.
 
 pub mod bits;
+mod candidates;
+mod contours;
 mod detector;
 mod dictionary;
 mod error;
+mod gray;
 mod marker_image;
 mod params;
+mod polygon;
 pub mod refine;
+mod threshold;
 mod types;
 
 pub use detector::{validate as validate_parameters, Detector, MAX_CANONICAL_SIDE};
@@ -15,4 +20,11 @@ pub use dictionary::{Dictionary, Identified, MarkerBits, MAX_MARKER_SIZE, MIN_MA
 pub use error::{DetectError, DictionaryError};
 pub use marker_image::{marker_image, marker_svg, DEFAULT_QUIET_ZONE_CELLS};
 pub use params::{CornerRefine, DetectorParameters, ParamsFileError};
+pub use candidates::{find_candidates, threshold_windows, CandidateScratch};
+pub use contours::{find_contours, for_each_contour, ContourScratch};
+pub use gray::gray_from_rgb;
+pub use polygon::{approx_poly_dp_closed, approx_poly_dp_closed_into, is_contour_convex, ApproxScratch};
+pub use threshold::{
+    adaptive_threshold_mean_inv, adaptive_threshold_mean_inv_with, effective_window, ThresholdScratch,
+};
 pub use types::{Candidate, CandidateGroup, Detection, Marker, Pixel};
