@@ -5,6 +5,8 @@
 //! - canonical images, cell ratios, ids, rotations, accept/reject: bit-exact (deterministic).
 //! - `SUBPIX_TOL_PX` = 0.01 px: cornerSubPix on OpenCV's own corners; both sides run the same
 //!   float algorithm, only summation order and `getRectSubPix` rounding differ.
+//! - `SUBPIX_DETECT_TOL_PX` = 0.1 px: full detector with SUBPIX vs OpenCV's (issue target).
+//! - `MIN_WITHIN_1PX` = 95 %: markers whose corners are within 1 px of OpenCV's (issue target).
 //! - `CONTOUR_TOL_PX` = 0.05 px: contour line fits; OpenCV's `f32` normal equations on
 //!   1080p coordinates are ill-conditioned, overcam sums them in `f64` (measured worst 0.033 px).
 
@@ -19,6 +21,10 @@ use std::path::Path;
 
 /// cornerSubPix on the same corners, same window: float summation order only.
 const SUBPIX_TOL_PX: f64 = 0.01;
+/// Full detector with SUBPIX vs OpenCV's SUBPIX detection: same corners in, same algorithm.
+const SUBPIX_DETECT_TOL_PX: f64 = 0.1;
+/// Issue target: share of markers whose 4 integer corners are within 1 px of OpenCV's.
+const MIN_WITHIN_1PX: f64 = 0.95;
 /// Contour-line refinement: OpenCV's `f32` sums lose ~0.02 px at 1080p; ours are `f64`.
 const CONTOUR_TOL_PX: f64 = 0.05;
 
@@ -542,5 +548,203 @@ fn detector_parameter_files_read_and_write_as_opencv() {
         } else {
             eprintln!("{file}: ignored keys {ignored:?}");
         }
+    }
+}
+
+/// Full-detector agreement with OpenCV (after the candidate stage): ids, corners, rejected.
+#[test]
+fn detector_matches_opencv_on_the_photos() {
+    use overcam::aruco::{CornerRefine, Detector};
+    let Some(fx) = fixture() else { return };
+    let mut lines = Vec::new();
+    let mut failures = Vec::new();
+    let (mut markers, mut identical, mut within_1px) = (0, 0, 0);
+    let (mut rejected_same, mut images) = (0, 0);
+    let (mut subpix_worst, mut subpix_count) = (0.0f64, 0);
+    for e in &fx.images {
+        let Some(spec) = e["dictionary"].as_str() else {
+            continue;
+        };
+        images += 1;
+        let d = dictionary(&fx.data, spec);
+        let gray = load_gray(&fx.dir, e["png"].as_str().unwrap());
+        let mut det = Detector::new(d.clone(), DetectorParameters::default()).unwrap();
+        let ours = det.detect(&gray).unwrap();
+        let none = &e["none"];
+        let their_ids: Vec<u64> = none["ids"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap())
+            .collect();
+        let our_ids: Vec<u64> = ours.markers.iter().map(|m| u64::from(m.id)).collect();
+        let mut a = their_ids.clone();
+        let mut b = our_ids.clone();
+        a.sort_unstable();
+        b.sort_unstable();
+        if a != b {
+            failures.push(format!(
+                "{}: ids ours {our_ids:?}, OpenCV {their_ids:?}",
+                e["name"]
+            ));
+            continue;
+        }
+        if our_ids != their_ids {
+            lines.push(format!(
+                "{}: same ids, other order: ours {our_ids:?}, OpenCV {their_ids:?}",
+                e["name"]
+            ));
+        }
+        // Pair each OpenCV marker with ours of the same id and nearest first corner.
+        for (m, c) in none["corners"].as_array().unwrap().iter().enumerate() {
+            let theirs = quad(c);
+            let best = ours
+                .markers
+                .iter()
+                .filter(|o| u64::from(o.id) == their_ids[m])
+                .map(|o| {
+                    (0..4)
+                        .map(|k| {
+                            let t = theirs[k];
+                            ((o.corners[k].x - f64::from(t.x)).powi(2)
+                                + (o.corners[k].y - f64::from(t.y)).powi(2))
+                            .sqrt()
+                        })
+                        .fold(0.0f64, f64::max)
+                })
+                .fold(f64::INFINITY, f64::min);
+            markers += 1;
+            if best == 0.0 {
+                identical += 1;
+            }
+            if best <= 1.0 {
+                within_1px += 1;
+            } else {
+                lines.push(format!(
+                    "{} marker {m} (id {}): worst corner {best:.2} px off",
+                    e["name"], their_ids[m]
+                ));
+            }
+        }
+        let their_rej: Vec<[Point2<f32>; 4]> = none["rejected"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(quad)
+            .collect();
+        let our_rej: Vec<[Point2<f32>; 4]> = ours
+            .rejected
+            .iter()
+            .map(|q| q.map(|p| Point2::new(p.x as f32, p.y as f32)))
+            .collect();
+        if their_rej == our_rej {
+            rejected_same += 1;
+        } else {
+            lines.push(format!(
+                "{}: rejected lists differ ({} ours, {} OpenCV)",
+                e["name"],
+                our_rej.len(),
+                their_rej.len()
+            ));
+        }
+        // SUBPIX on the same detections.
+        let mut p = DetectorParameters::default();
+        p.corner_refinement_method = CornerRefine::Subpix;
+        let sub = Detector::new(d.clone(), p).unwrap().detect(&gray).unwrap();
+        if sub.markers.len() == ours.markers.len() && our_ids == their_ids {
+            for (o, c) in sub
+                .markers
+                .iter()
+                .zip(e["subpix"]["corners"].as_array().unwrap())
+            {
+                let t = quad(c);
+                for k in 0..4 {
+                    let dd = ((o.corners[k].x - f64::from(t[k].x)).powi(2)
+                        + (o.corners[k].y - f64::from(t[k].y)).powi(2))
+                    .sqrt();
+                    subpix_count += 1;
+                    subpix_worst = subpix_worst.max(dd);
+                    if dd > SUBPIX_DETECT_TOL_PX {
+                        lines.push(format!(
+                            "{} SUBPIX id {} corner {k}: {dd:.3} px",
+                            e["name"], o.id
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    let frac = within_1px as f64 / markers.max(1) as f64;
+    eprintln!(
+        "detector: {images} images, {markers} markers, {identical} with identical corners, {within_1px} within 1 px ({:.1} %), rejected lists identical in {rejected_same}/{images} images; SUBPIX {subpix_count} corners, worst {subpix_worst:.2e} px",
+        100.0 * frac
+    );
+    for l in &lines {
+        eprintln!("  {l}");
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    assert!(
+        frac >= MIN_WITHIN_1PX,
+        "only {:.1} % of markers within 1 px",
+        100.0 * frac
+    );
+    assert!(
+        subpix_worst <= SUBPIX_DETECT_TOL_PX,
+        "SUBPIX worst {subpix_worst} px"
+    );
+}
+
+/// The detector gives the same output with 1 and 2 rayon threads.
+#[test]
+fn detector_output_does_not_depend_on_thread_count() {
+    use overcam::aruco::Detector;
+    let Some(fx) = fixture() else { return };
+    for e in fx
+        .images
+        .iter()
+        .filter(|e| !e["dictionary"].is_null())
+        .take(6)
+    {
+        let d = dictionary(&fx.data, e["dictionary"].as_str().unwrap());
+        let gray = load_gray(&fx.dir, e["png"].as_str().unwrap());
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                Detector::new(d.clone(), DetectorParameters::default())
+                    .unwrap()
+                    .detect(&gray)
+                    .unwrap()
+            })
+        };
+        assert_eq!(run(1), run(2), "{}", e["name"]);
+    }
+}
+
+#[test]
+fn detector_survives_bad_images() {
+    use overcam::aruco::Detector;
+    let d = Dictionary::predefined("4x4_50").unwrap().clone();
+    let mut det = Detector::new(d, DetectorParameters::default()).unwrap();
+    assert!(det.detect(&GrayImage::new(0, 0)).is_err());
+    assert!(det.detect(&GrayImage::new(0, 10)).is_err());
+    for img in [
+        GrayImage::new(1, 1),
+        GrayImage::new(2, 300),
+        GrayImage::from_pixel(64, 48, image::Luma([0])),
+        GrayImage::from_pixel(64, 48, image::Luma([255])),
+        GrayImage::from_fn(320, 240, |x, y| {
+            let h = (x.wrapping_mul(2_654_435_761) ^ y.wrapping_mul(40_503))
+                .wrapping_mul(2_246_822_519);
+            image::Luma([(h >> 24) as u8])
+        }),
+    ] {
+        let out = det.detect(&img).unwrap();
+        assert!(out
+            .markers
+            .iter()
+            .all(|m| m.corners.iter().all(|p| p.x.is_finite() && p.y.is_finite())));
     }
 }
