@@ -748,3 +748,69 @@ fn detector_survives_bad_images() {
             .all(|m| m.corners.iter().all(|p| p.x.is_finite() && p.y.is_finite())));
     }
 }
+
+/// Full detector with CONTOUR refinement and on the flipped-cell markers.
+#[test]
+fn detector_contour_and_synthetic_match_opencv() {
+    use overcam::aruco::{CornerRefine, Detector};
+    let Some(fx) = fixture() else { return };
+    let mut worst = 0.0f64;
+    let mut failures = Vec::new();
+    for e in fx.images.iter().filter(|e| !e["dictionary"].is_null()) {
+        let d = dictionary(&fx.data, e["dictionary"].as_str().unwrap());
+        let gray = load_gray(&fx.dir, e["png"].as_str().unwrap());
+        let mut p = DetectorParameters::default();
+        p.corner_refinement_method = CornerRefine::Contour;
+        let ours = Detector::new(d, p).unwrap().detect(&gray).unwrap();
+        let theirs = e["contour"]["corners"].as_array().unwrap();
+        if ours.markers.len() != theirs.len() {
+            failures.push(format!(
+                "{}: {} markers, OpenCV {}",
+                e["name"],
+                ours.markers.len(),
+                theirs.len()
+            ));
+            continue;
+        }
+        for (o, c) in ours.markers.iter().zip(theirs) {
+            let t = quad(c);
+            for k in 0..4 {
+                let dd = ((o.corners[k].x - f64::from(t[k].x)).powi(2)
+                    + (o.corners[k].y - f64::from(t[k].y)).powi(2))
+                .sqrt();
+                worst = worst.max(dd);
+                if dd > CONTOUR_TOL_PX {
+                    failures.push(format!(
+                        "{} CONTOUR id {} corner {k}: {dd:.3} px",
+                        e["name"], o.id
+                    ));
+                }
+            }
+        }
+    }
+    let cases = common::read_json(&fx.dir.join("synthetic.json"));
+    let mut synthetic = 0;
+    for c in cases.as_array().unwrap() {
+        let d = Dictionary::predefined(c["dictionary"].as_str().unwrap())
+            .unwrap()
+            .clone();
+        let gray = load_gray(&fx.dir, c["png"].as_str().unwrap());
+        let ours = Detector::new(d, DetectorParameters::default())
+            .unwrap()
+            .detect(&gray)
+            .unwrap();
+        let ids: Vec<u64> = ours.markers.iter().map(|m| u64::from(m.id)).collect();
+        let theirs: Vec<u64> = c["ids"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap())
+            .collect();
+        synthetic += 1;
+        if ids != theirs {
+            failures.push(format!("{}: ids ours {ids:?}, OpenCV {theirs:?}", c["png"]));
+        }
+    }
+    eprintln!("CONTOUR detector worst {worst:.2e} px; {synthetic} synthetic images");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
