@@ -1,12 +1,14 @@
 //! Decoding stage of the ArUco detector: one candidate (perspective removal, Otsu, cells,
-//! identification) for several dictionaries, and cornerSubPix on one marker.
+//! identification) for several dictionaries, cornerSubPix on one marker, and the full
+//! `Detector::detect` on a 1080p photo (`OVERCAM_DATA`, default `../shared/data`; skipped when
+//! absent) with 1 thread and with all threads.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use image::GrayImage;
 use nalgebra::Point2;
 use overcam::aruco::bits::{decode_candidate, BitsScratch};
 use overcam::aruco::refine::refine_subpix;
-use overcam::aruco::{marker_image, DetectorParameters, Dictionary};
+use overcam::aruco::{gray_from_rgb, marker_image, Detector, DetectorParameters, Dictionary};
 use overcam::calib::SubpixCriteria;
 use std::hint::black_box;
 
@@ -63,5 +65,45 @@ fn bench(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench);
+fn bench_detect(c: &mut Criterion) {
+    let data = std::env::var_os("OVERCAM_DATA")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data")
+        });
+    let path = data.join("kerbaljeb-webcam-aruco-4x4/three_marker_WIN_20210715_16_19_54_Pro.jpg");
+    let Ok(img) = image::open(&path) else {
+        eprintln!("skipping detect bench: {} not found", path.display());
+        return;
+    };
+    let gray = gray_from_rgb(&img.to_rgb8());
+    let d = Dictionary::predefined("4x4_50")
+        .expect("dictionary")
+        .clone();
+    let mut det = Detector::new(d, DetectorParameters::default()).expect("detector");
+    let groups = overcam::aruco::find_candidates(
+        &gray,
+        4,
+        &DetectorParameters::default(),
+        &mut overcam::aruco::CandidateScratch::new(),
+    );
+    c.bench_function("decode_groups_1080p", |b| {
+        b.iter(|| {
+            det.decode_groups(black_box(&gray), &groups)
+                .expect("decode")
+        })
+    });
+    let all = rayon::current_num_threads();
+    for threads in [1, all] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        c.bench_function(&format!("detect_1080p/threads_{threads}"), |b| {
+            b.iter(|| pool.install(|| det.detect(black_box(&gray)).expect("detect")))
+        });
+    }
+}
+
+criterion_group!(benches, bench, bench_detect);
 criterion_main!(benches);
