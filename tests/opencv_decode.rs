@@ -10,6 +10,9 @@
 //! - `CONTOUR_TOL_PX` = 0.05 px: contour line fits; OpenCV's `f32` normal equations on
 //!   1080p coordinates are ill-conditioned, overcam sums them in `f64` (measured worst 0.033 px).
 
+// Corner k of two quads is compared side by side.
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 
 use image::GrayImage;
@@ -648,8 +651,10 @@ fn detector_matches_opencv_on_the_photos() {
             ));
         }
         // SUBPIX on the same detections.
-        let mut p = DetectorParameters::default();
-        p.corner_refinement_method = CornerRefine::Subpix;
+        let p = DetectorParameters {
+            corner_refinement_method: CornerRefine::Subpix,
+            ..Default::default()
+        };
         let sub = Detector::new(d.clone(), p).unwrap().detect(&gray).unwrap();
         if sub.markers.len() == ours.markers.len() && our_ids == their_ids {
             for (o, c) in sub
@@ -759,8 +764,10 @@ fn detector_contour_and_synthetic_match_opencv() {
     for e in fx.images.iter().filter(|e| !e["dictionary"].is_null()) {
         let d = dictionary(&fx.data, e["dictionary"].as_str().unwrap());
         let gray = load_gray(&fx.dir, e["png"].as_str().unwrap());
-        let mut p = DetectorParameters::default();
-        p.corner_refinement_method = CornerRefine::Contour;
+        let p = DetectorParameters {
+            corner_refinement_method: CornerRefine::Contour,
+            ..Default::default()
+        };
         let ours = Detector::new(d, p).unwrap().detect(&gray).unwrap();
         let theirs = e["contour"]["corners"].as_array().unwrap();
         if ours.markers.len() != theirs.len() {

@@ -126,8 +126,9 @@ fn lu_solve(a: &mut [[f64; 8]; 8], b: &mut [f64; 8]) -> bool {
         let d = -1.0 / a[i][i];
         for j in i + 1..M {
             let alpha = a[j][i] * d;
-            for c in i + 1..M {
-                a[j][c] += alpha * a[i][c];
+            let pivot_row = a[i];
+            for (x, &y) in a[j].iter_mut().zip(&pivot_row).skip(i + 1) {
+                *x += alpha * y;
             }
             b[j] += alpha * b[i];
         }

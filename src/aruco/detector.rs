@@ -406,8 +406,10 @@ mod tests {
             Detector::new(d.clone(), p).unwrap_err(),
             DetectError::Aruco3Unsupported
         );
-        let mut p = DetectorParameters::default();
-        p.marker_border_bits = 0;
+        let p = DetectorParameters {
+            marker_border_bits: 0,
+            ..Default::default()
+        };
         assert!(matches!(
             Detector::new(d.clone(), p).unwrap_err(),
             DetectError::BadParameter {
@@ -415,14 +417,18 @@ mod tests {
                 ..
             }
         ));
-        let mut p = DetectorParameters::default();
-        p.perspective_remove_pixel_per_cell = 1000;
+        let p = DetectorParameters {
+            perspective_remove_pixel_per_cell: 1000,
+            ..Default::default()
+        };
         assert!(matches!(
             Detector::new(d.clone(), p).unwrap_err(),
             DetectError::CanonicalTooLarge { .. }
         ));
-        let mut p = DetectorParameters::default();
-        p.error_correction_rate = f64::NAN;
+        let p = DetectorParameters {
+            error_correction_rate: f64::NAN,
+            ..Default::default()
+        };
         assert!(Detector::new(d, p).is_err());
     }
 

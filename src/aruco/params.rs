@@ -480,10 +480,12 @@ mod tests {
 
     #[test]
     fn written_text_reads_back_to_the_same_parameters() {
-        let mut p = DetectorParameters::default();
-        p.min_group_distance = 0.3;
-        p.corner_refinement_method = CornerRefine::Contour;
-        p.use_aruco3_detection = true;
+        let p = DetectorParameters {
+            min_group_distance: 0.3,
+            corner_refinement_method: CornerRefine::Contour,
+            use_aruco3_detection: true,
+            ..Default::default()
+        };
         let text = p.to_opencv_yaml();
         let (q, ignored) =
             DetectorParameters::from_opencv_yaml_with_ignored(&text, Path::new("<text>")).unwrap();
