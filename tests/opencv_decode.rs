@@ -215,22 +215,31 @@ fn opencv_rejected_candidates_do_not_decode() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
+/// Default parameters, with `detectInvertedMarker` when the case says so.
+fn synthetic_params(c: &Value) -> DetectorParameters {
+    DetectorParameters {
+        detect_inverted_marker: c["detect_inverted_marker"].as_bool().unwrap_or(false),
+        ..Default::default()
+    }
+}
+
 #[test]
 fn flipped_cells_are_accepted_or_rejected_as_opencv() {
     let Some(fx) = fixture() else { return };
     let cases = common::read_json(&fx.dir.join("synthetic.json"));
-    let params = DetectorParameters::default();
     let mut scratch = BitsScratch::default();
     let mut failures = Vec::new();
     let mut checked = 0;
     for c in cases.as_array().unwrap() {
         let d = Dictionary::predefined(c["dictionary"].as_str().unwrap()).unwrap();
         let gray = load_gray(&fx.dir, c["png"].as_str().unwrap());
+        let params = synthetic_params(c);
+        let inverted = c["inverted"].as_bool().unwrap_or(false);
         for (m, q) in c["corners"].as_array().unwrap().iter().enumerate() {
             checked += 1;
             let id = c["ids"][m].as_u64().unwrap() as usize;
             let got = bits::decode_candidate(&gray, &quad(q), d, &params, &mut scratch);
-            if got.map(|g| g.identified.id) != Some(id) {
+            if got.map(|g| (g.identified.id, g.inverted)) != Some((id, inverted)) {
                 failures.push(format!("{}: OpenCV id {id}, ours {got:?}", c["png"]));
             }
         }
@@ -802,11 +811,24 @@ fn detector_contour_and_synthetic_match_opencv() {
             .unwrap()
             .clone();
         let gray = load_gray(&fx.dir, c["png"].as_str().unwrap());
-        let ours = Detector::new(d, DetectorParameters::default())
+        let ours = Detector::new(d, synthetic_params(c))
             .unwrap()
             .detect(&gray)
             .unwrap();
         let ids: Vec<u64> = ours.markers.iter().map(|m| u64::from(m.id)).collect();
+        let corners: Vec<[Point2<f32>; 4]> =
+            c["corners"].as_array().unwrap().iter().map(quad).collect();
+        let our_corners: Vec<[Point2<f32>; 4]> = ours
+            .markers
+            .iter()
+            .map(|m| m.corners.map(|p| Point2::new(p.x as f32, p.y as f32)))
+            .collect();
+        if corners != our_corners {
+            failures.push(format!(
+                "{}: corners ours {our_corners:?}, OpenCV {corners:?}",
+                c["png"]
+            ));
+        }
         let theirs: Vec<u64> = c["ids"]
             .as_array()
             .unwrap()

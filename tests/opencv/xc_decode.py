@@ -11,7 +11,8 @@ Writes into `out/`:
   INTER_NEAREST, exactly as the detector calls them) and the cell ratios recomputed from them,
   for accepted and rejected candidates of the photos and for random quads on a noise image;
 - `synthetic/*.png` + `synthetic.json`: markers with 0..k flipped cells, padded with white and
-  warped, with OpenCV's detection;
+  warped, with OpenCV's detection; white-on-black markers (and a normal one) detected with
+  `detectInvertedMarker` (`"detect_inverted_marker": true`, `"inverted"` says which);
 - `params/*.yml` + `params.json`: detector-parameter files as cv2 writes them and the values cv2
   reads back from them.
 """
@@ -235,6 +236,25 @@ def synthetic(out: pathlib.Path, rng) -> None:
                     cases.append({"png": name, "dictionary": dname[len("DICT_"):].lower(),
                                   "id": mid, "flips": flips, "variant": variant,
                                   "max_correction_bits": int(d.maxCorrectionBits), **res})
+    # White-on-black markers with detectInvertedMarker, plus a normal one under the same flag.
+    for dname, mid in (("DICT_4X4_50", 7), ("DICT_6X6_250", 1), ("DICT_5X5_1000", 3)):
+        d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dname))
+        n = d.markerSize
+        base = cv2.aruco.generateImageMarker(d, mid, (n + 2) * 12, borderBits=1)
+        base = cv2.copyMakeBorder(base, 36, 36, 36, 36, cv2.BORDER_CONSTANT, value=255)
+        for variant, img in enumerate((255 - base, base)):
+            name = f"synthetic/inverted_{dname}_{mid}_{variant}.png"
+            cv2.imwrite(str(out / name), img)
+            p = cv2.aruco.DetectorParameters()
+            p.detectInvertedMarker = True
+            corners, ids, rejected = cv2.aruco.ArucoDetector(d, p).detectMarkers(img)
+            cases.append({"png": name, "dictionary": dname[len("DICT_"):].lower(), "id": mid,
+                          "flips": 0, "variant": variant, "inverted": variant == 0,
+                          "detect_inverted_marker": True,
+                          "max_correction_bits": int(d.maxCorrectionBits),
+                          "ids": [] if ids is None else [int(i) for i in ids.ravel()],
+                          "corners": [c.reshape(4, 2).astype(float).tolist() for c in corners],
+                          "rejected": [c.reshape(4, 2).astype(float).tolist() for c in rejected]})
     (out / "synthetic.json").write_text(json.dumps(cases))
 
 
