@@ -32,7 +32,7 @@ SETS = {
 CANON_PER_IMAGE = 24
 # The 1080p webcam set has 32 near-identical photos; a few keep the fixture small.
 KERBAL_KEEP = ("aruco_far", "aruco_med", "aruco_near", "indoor_z1_39m",
-               "three_marker_WIN_20210715_16_19_54_Pro", "precision_pos1_WIN_20210721_10_02_10_Pro")
+               "three_marker_WIN_20210715_16_19_54_Pro")
 
 
 def dictionary_for(spec: str, data: pathlib.Path, set_dir: str):
