@@ -10,7 +10,8 @@
 //!   point undistortion, undistortion maps and [`camera::Undistorter`], calibration files.
 //! - [`pose`]: Rodrigues rotations, Euler angles, rigid transforms.
 //! - [`aruco`]: marker dictionaries (every OpenCV predefined one, and custom YAML), Hamming
-//!   identification, printable marker images.
+//!   identification, printable marker images, the marker detector ([`aruco::Detector`]).
+//! - [`calib`]: cornerSubPix.
 //!
 //! # Conventions
 //! - Pixels: x to the right, y down; integer coordinates are pixel **centres** (OpenCV's

@@ -1,5 +1,6 @@
-//! ArUco markers: dictionaries, identification, printable marker images, and the detector's
-//! shared types and parameters.
+//! ArUco markers: dictionaries, identification, printable marker images, and the detector
+//! ([`Detector`]: candidates, decoding in [`bits`], refinement in [`refine`]) with its
+//! parameters (OpenCV's YAML files included).
 
 pub mod bits;
 mod candidates;
