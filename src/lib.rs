@@ -11,7 +11,7 @@
 //! - [`pose`]: Rodrigues rotations, Euler angles, rigid transforms.
 //! - [`aruco`]: marker dictionaries (every OpenCV predefined one, and custom YAML), Hamming
 //!   identification, printable marker images, the marker detector ([`aruco::Detector`]).
-//! - [`calib`]: cornerSubPix.
+//! - [`calib`]: OpenCV's cornerSubPix, shared by the detector and calibration.
 //!
 //! # Conventions
 //! - Pixels: x to the right, y down; integer coordinates are pixel **centres** (OpenCV's
