@@ -1,21 +1,26 @@
-//! ArUco markers: dictionaries, identification, printable marker images, and the detector's
-//! shared types and parameters.
+//! ArUco markers: dictionaries, identification, printable marker images, and the detector
+//! ([`Detector`]: candidates, decoding in [`bits`], refinement in [`refine`]) with its
+//! parameters (OpenCV's YAML files included).
 
+pub mod bits;
 mod candidates;
 mod contours;
+mod detector;
 mod dictionary;
 mod error;
 mod gray;
 mod marker_image;
 mod params;
 mod polygon;
+pub mod refine;
 mod threshold;
 mod types;
 
+pub use detector::{validate as validate_parameters, Detector, MAX_CANONICAL_SIDE};
 pub use dictionary::{Dictionary, Identified, MarkerBits, MAX_MARKER_SIZE, MIN_MARKER_SIZE};
-pub use error::DictionaryError;
+pub use error::{DetectError, DictionaryError};
 pub use marker_image::{marker_image, marker_svg, DEFAULT_QUIET_ZONE_CELLS};
-pub use params::{CornerRefine, DetectorParameters};
+pub use params::{CornerRefine, DetectorParameters, ParamsFileError};
 pub use candidates::{find_candidates, threshold_windows, CandidateScratch};
 pub use contours::{find_contours, for_each_contour, ContourScratch};
 pub use gray::gray_from_rgb;
