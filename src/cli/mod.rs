@@ -2,9 +2,11 @@
 //! validated arguments. Exit codes: 0 success, 1 some inputs failed (the others were still
 //! processed), 2 the command could not run at all (bad arguments, unreadable calibration).
 
+mod annotate;
 #[cfg(feature = "camera")]
 mod cameras;
 mod common;
+mod detect;
 mod marker;
 mod undistort;
 
@@ -21,6 +23,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Detect ArUco markers (and, with --calib, their pose): one JSON line per image.
+    Detect(detect::Args),
     /// Undistort images with a calibration file.
     Undistort(undistort::Args),
     /// Draw a marker to print: PNG identical to OpenCV's generateImageMarker, or SVG to scale.
@@ -34,6 +38,7 @@ enum Command {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
+        Command::Detect(args) => detect::run(args),
         Command::Undistort(args) => undistort::run(args),
         Command::Marker(args) => marker::run(args),
         #[cfg(feature = "camera")]

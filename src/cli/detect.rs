@@ -1,0 +1,302 @@
+//! `overcam detect`: ArUco markers in photos, one JSON line per image; with `--calib` and
+//! `--marker-length`, each marker's IPPE pose (both solutions and their ambiguity).
+
+use super::annotate;
+use super::common::Failures;
+use anyhow::{bail, Context};
+use image::DynamicImage;
+use nalgebra::Vector2;
+use overcam::aruco::{CornerRefine, Detection, Detector, DetectorParameters, Dictionary};
+use overcam::camera::{read_calibration, CameraModel, UndistortMode};
+use overcam::pose::{solve_square, PosePair, PoseSolution};
+use serde_json::{json, Value};
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+/// Corner refinement on the command line (OpenCV's names).
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum RefineArg {
+    /// Integer contour corners (OpenCV's default).
+    None,
+    /// cornerSubPix with OpenCV's 4.9+ window rule (overcam's default).
+    Subpix,
+    /// Line fits to the contour.
+    Contour,
+}
+
+/// How corners are undistorted before the pose is solved.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum UndistortArg {
+    /// OpenCV's five fixed iterations (same answers as cv2.solvePnP).
+    Parity,
+    /// Iterate to convergence (1e-9 px): better at strong distortion.
+    Accurate,
+}
+
+/// Arguments of `overcam detect`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Dictionary: OpenCV's name without DICT_, lower case (4x4_50, 6x6_250, aruco_original,
+    /// apriltag_36h11), or the path of a custom dictionary YAML.
+    #[arg(long, default_value = "4x4_50")]
+    dict: String,
+    /// Corner refinement [default: subpix, or the --params file's method].
+    #[arg(long, value_enum)]
+    refine: Option<RefineArg>,
+    /// OpenCV detector-parameters YAML (as cv2.aruco.DetectorParameters.writeDetectorParameters).
+    #[arg(long, value_name = "FILE")]
+    params: Option<PathBuf>,
+    /// Also detect white-on-black (inverted) markers.
+    #[arg(long)]
+    inverted: bool,
+    /// Write an annotated PNG per image into this folder (outlines, ids, corner 0; axes with
+    /// a pose).
+    #[arg(long, value_name = "DIR")]
+    annotate: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
+    /// Calibration file (OpenCV YAML, ROS YAML or JSON): adds each marker's pose.
+    #[arg(long, value_name = "FILE", requires = "marker_length")]
+    calib: Option<PathBuf>,
+    /// Marker side in metres (the black square), for all ids, or ID=METRES per id (repeat).
+    #[arg(
+        long = "marker-length",
+        value_name = "METRES|ID=METRES",
+        requires = "calib",
+        allow_negative_numbers = true
+    )]
+    marker_length: Vec<String>,
+    /// Corner undistortion for the pose.
+    #[arg(long, value_enum, default_value = "accurate")]
+    undistort: UndistortArg,
+    /// Images (PNG or JPEG).
+    #[arg(required = true, value_name = "IMAGE")]
+    images: Vec<PathBuf>,
+}
+
+/// Marker side lengths: one for every id, or per id.
+#[derive(Debug, Default)]
+struct MarkerLengths {
+    all: Option<f64>,
+    per_id: HashMap<u32, f64>,
+}
+
+impl MarkerLengths {
+    fn parse(args: &[String]) -> anyhow::Result<Self> {
+        let mut lengths = Self::default();
+        for arg in args {
+            let (id, value) = match arg.split_once('=') {
+                Some((id, v)) => (
+                    Some(id.trim().parse::<u32>().with_context(|| {
+                        format!("--marker-length {arg}: '{id}' is not a marker id")
+                    })?),
+                    v,
+                ),
+                None => (None, arg.as_str()),
+            };
+            let metres: f64 = value
+                .trim()
+                .parse()
+                .with_context(|| format!("--marker-length {arg}: '{value}' is not a number"))?;
+            if !(metres.is_finite() && metres > 0.0) {
+                bail!("--marker-length {arg}: the side must be a positive length in metres");
+            }
+            match id {
+                Some(id) => {
+                    lengths.per_id.insert(id, metres);
+                }
+                None => lengths.all = Some(metres),
+            }
+        }
+        Ok(lengths)
+    }
+
+    fn get(&self, id: u32) -> Option<f64> {
+        self.per_id.get(&id).copied().or(self.all)
+    }
+}
+
+struct PoseSetup {
+    model: CameraModel,
+    lengths: MarkerLengths,
+    mode: UndistortMode,
+}
+
+/// Runs `overcam detect`.
+pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    if let Some(n) = args.threads {
+        if n == 0 {
+            bail!("--threads must be at least 1");
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .context("cannot start the thread pool")?;
+    }
+    let dictionary = Dictionary::load(&args.dict)?;
+    let mut params = match &args.params {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read {}", path.display()))?;
+            DetectorParameters::from_opencv_yaml(&text, path)?
+        }
+        None => DetectorParameters {
+            corner_refinement_method: CornerRefine::Subpix,
+            ..DetectorParameters::default()
+        },
+    };
+    if let Some(refine) = args.refine {
+        params.corner_refinement_method = match refine {
+            RefineArg::None => CornerRefine::None,
+            RefineArg::Subpix => CornerRefine::Subpix,
+            RefineArg::Contour => CornerRefine::Contour,
+        };
+    }
+    if args.inverted {
+        params.detect_inverted_marker = true;
+    }
+    let mut detector = Detector::new(dictionary, params)?;
+    let pose = match &args.calib {
+        Some(path) => Some(PoseSetup {
+            model: read_calibration(path)?.model,
+            lengths: MarkerLengths::parse(&args.marker_length)?,
+            mode: match args.undistort {
+                UndistortArg::Parity => UndistortMode::OpenCvParity,
+                UndistortArg::Accurate => UndistortMode::accurate(),
+            },
+        }),
+        None => None,
+    };
+    if let Some(dir) = &args.annotate {
+        if !dir.is_dir() {
+            bail!(
+                "--annotate folder {} does not exist (create it first)",
+                dir.display()
+            );
+        }
+    }
+
+    let mut failures = Failures::default();
+    let mut stdout = std::io::stdout().lock();
+    for path in &args.images {
+        let line = match detect_one(&mut detector, pose.as_ref(), args, path) {
+            Ok(line) => line,
+            Err(err) => {
+                failures.report(path, &err);
+                json!({ "image": path, "error": format!("{err:#}") })
+            }
+        };
+        writeln!(stdout, "{line}")?;
+    }
+    Ok(failures.exit_code())
+}
+
+fn detect_one(
+    detector: &mut Detector,
+    pose: Option<&PoseSetup>,
+    args: &Args,
+    path: &Path,
+) -> anyhow::Result<Value> {
+    let img = image::ImageReader::open(path)
+        .context("cannot open")?
+        .with_guessed_format()
+        .context("cannot read")?
+        .decode()
+        .context("not a readable image")?;
+    let (width, height) = (img.width(), img.height());
+    let start = Instant::now();
+    let detection = match &img {
+        DynamicImage::ImageLuma8(grey) => detector.detect(grey)?,
+        other => detector.detect_rgb(&other.to_rgb8())?,
+    };
+    let detect_ms = start.elapsed().as_secs_f64() * 1e3;
+
+    let poses: Vec<Option<Result<PosePair, String>>> = detection
+        .markers
+        .iter()
+        .map(|m| {
+            let setup = pose?;
+            let Some(side) = setup.lengths.get(m.id) else {
+                return Some(Err(format!("no --marker-length for id {}", m.id)));
+            };
+            let corners: Vec<Vector2<f64>> =
+                m.corners.iter().map(|p| Vector2::new(p.x, p.y)).collect();
+            Some(solve_square(&setup.model, side, &corners, setup.mode).map_err(|e| e.to_string()))
+        })
+        .collect();
+
+    if let Some(dir) = &args.annotate {
+        let name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "image".into());
+        let out = dir.join(format!("{name}.png"));
+        let side_and_model = |i: usize| -> Option<(&CameraModel, f64, &PoseSolution)> {
+            let setup = pose?;
+            let pair = poses[i].as_ref()?.as_ref().ok()?;
+            Some((
+                &setup.model,
+                setup.lengths.get(detection.markers[i].id)?,
+                &pair.best,
+            ))
+        };
+        annotate::draw_detection(&img, &detection, &side_and_model)
+            .save(&out)
+            .with_context(|| format!("cannot write {}", out.display()))?;
+    }
+
+    Ok(json!({
+        "image": path,
+        "width": width,
+        "height": height,
+        "detect_ms": (detect_ms * 1000.0).round() / 1000.0,
+        "markers": markers_json(&detection, &poses),
+        "rejected": detection.rejected.len(),
+    }))
+}
+
+fn solution_json(s: &PoseSolution) -> Value {
+    json!({
+        "rvec": [s.rvec.x, s.rvec.y, s.rvec.z],
+        "tvec": [s.tvec.x, s.tvec.y, s.tvec.z],
+        "reprojection_error": s.reprojection_error_px,
+    })
+}
+
+fn markers_json(detection: &Detection, poses: &[Option<Result<PosePair, String>>]) -> Vec<Value> {
+    detection
+        .markers
+        .iter()
+        .zip(poses)
+        .map(|(m, pose)| {
+            let mut v = json!({
+                "id": m.id,
+                "corners": m.corners.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>(),
+                "hamming": m.hamming,
+            });
+            if m.inverted {
+                v["inverted"] = json!(true);
+            }
+            match pose {
+                Some(Ok(pair)) => {
+                    let mut p = solution_json(&pair.best);
+                    p["alternative"] = pair.second.as_ref().map_or(Value::Null, solution_json);
+                    let ambiguity = pair.ambiguity();
+                    p["ambiguity"] = if ambiguity.is_finite() {
+                        json!(ambiguity)
+                    } else {
+                        Value::Null
+                    };
+                    v["pose"] = p;
+                }
+                Some(Err(e)) => v["pose_error"] = json!(e),
+                None => {}
+            }
+            v
+        })
+        .collect()
+}

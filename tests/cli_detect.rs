@@ -1,0 +1,258 @@
+//! `overcam detect` end to end on images whose marker corners are known by construction
+//! (a marker image pasted at a known offset), plus the pose fields, annotation, thread-count
+//! independence, and bad input.
+
+use image::{GrayImage, Luma};
+use overcam::aruco::{marker_image, Dictionary};
+use serde_json::Value;
+use std::path::Path;
+use std::process::Command;
+
+const CALIB: &str = "%YAML:1.0
+---
+image_width: 400
+image_height: 300
+camera_matrix: !!opencv-matrix
+   rows: 3
+   cols: 3
+   dt: d
+   data: [ 500., 0., 199.5, 0., 500., 149.5, 0., 0., 1. ]
+distortion_coefficients: !!opencv-matrix
+   rows: 1
+   cols: 5
+   dt: d
+   data: [ 0., 0., 0., 0., 0. ]
+";
+
+/// Marker `id` of 4x4_50, `side` pixels including its black border, pasted at (x0, y0) on a
+/// white 400x300 image. Its outer corners are the pixel centres (x0, y0) .. (x0+side-1, ...).
+fn scene(markers: &[(u32, u32, u32, u32)]) -> GrayImage {
+    let dict = Dictionary::predefined("4x4_50").unwrap();
+    let mut img = GrayImage::from_pixel(400, 300, Luma([255]));
+    for &(id, side, x0, y0) in markers {
+        let m = marker_image(dict, id as usize, side, 1).unwrap();
+        image::imageops::replace(&mut img, &m, x0 as i64, y0 as i64);
+    }
+    img
+}
+
+fn overcam(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_overcam"))
+        .args(args)
+        .output()
+        .expect("run overcam")
+}
+
+fn lines(out: &std::process::Output) -> Vec<Value> {
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not JSON: {l}: {e}")))
+        .collect()
+}
+
+fn setup(dir: &Path) {
+    scene(&[(7, 120, 40, 60), (3, 90, 250, 100)])
+        .save(dir.join("two.png"))
+        .unwrap();
+    GrayImage::from_pixel(64, 64, Luma([255]))
+        .save(dir.join("empty.png"))
+        .unwrap();
+    std::fs::write(dir.join("cam.yaml"), CALIB).unwrap();
+    std::fs::write(dir.join("junk.jpg"), b"\xff\xd8 truncated").unwrap();
+}
+
+fn corners(m: &Value) -> Vec<(f64, f64)> {
+    m["corners"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| (c[0].as_f64().unwrap(), c[1].as_f64().unwrap()))
+        .collect()
+}
+
+#[test]
+fn ids_and_integer_corners_are_the_pasted_markers() {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let p = dir.path().join("two.png");
+    let out = overcam(&[
+        "detect".as_ref(),
+        "--refine".as_ref(),
+        "none".as_ref(),
+        p.as_os_str(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let l = &lines(&out)[0];
+    assert_eq!(l["width"], 400);
+    assert_eq!(l["height"], 300);
+    assert!(l["detect_ms"].as_f64().unwrap() >= 0.0);
+    let markers = l["markers"].as_array().unwrap();
+    let mut ids: Vec<u64> = markers.iter().map(|m| m["id"].as_u64().unwrap()).collect();
+    ids.sort();
+    assert_eq!(ids, vec![3, 7]);
+    for m in markers {
+        let (side, x0, y0) = if m["id"] == 7 {
+            (120.0, 40.0, 60.0)
+        } else {
+            (90.0, 250.0, 100.0)
+        };
+        let e = side - 1.0;
+        // Clockwise from the marker's top-left; the marker is upright.
+        let expected = [(x0, y0), (x0 + e, y0), (x0 + e, y0 + e), (x0, y0 + e)];
+        assert_eq!(corners(m), expected.to_vec(), "marker {}", m["id"]);
+        assert_eq!(m["hamming"], 0);
+        assert!(m.get("pose").is_none());
+    }
+}
+
+#[test]
+fn subpix_default_stays_near_the_true_corners() {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let out = overcam(&["detect".as_ref(), dir.path().join("two.png").as_os_str()]);
+    assert!(out.status.success());
+    for m in lines(&out)[0]["markers"].as_array().unwrap() {
+        let (side, x0, y0) = if m["id"] == 7 {
+            (120.0, 40.0, 60.0)
+        } else {
+            (90.0, 250.0, 100.0)
+        };
+        // The true edge of a pasted marker lies half a pixel outside the outer pixel centres.
+        let t = [
+            (x0 - 0.5, y0 - 0.5),
+            (x0 + side - 0.5, y0 - 0.5),
+            (x0 + side - 0.5, y0 + side - 0.5),
+            (x0 - 0.5, y0 + side - 0.5),
+        ];
+        for (c, t) in corners(m).iter().zip(t) {
+            assert!((c.0 - t.0).hypot(c.1 - t.1) < 0.75, "{c:?} vs {t:?}");
+        }
+    }
+}
+
+#[test]
+fn pose_fields_with_calibration_and_per_id_lengths() {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let d = dir.path();
+    let out = overcam(&[
+        "detect".as_ref(),
+        "--calib".as_ref(),
+        d.join("cam.yaml").as_os_str(),
+        "--marker-length".as_ref(),
+        "7=0.12".as_ref(),
+        d.join("two.png").as_os_str(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for m in lines(&out)[0]["markers"].as_array().unwrap() {
+        if m["id"] == 7 {
+            let pose = &m["pose"];
+            let tz = pose["tvec"][2].as_f64().unwrap();
+            // 120 px for 0.12 m at f = 500 px: about 0.5 m away.
+            assert!((tz - 0.5).abs() < 0.01, "{pose}");
+            assert!(pose["reprojection_error"].as_f64().unwrap() < 0.5);
+            assert_eq!(pose["rvec"].as_array().unwrap().len(), 3);
+            assert!(pose.get("alternative").is_some() && pose.get("ambiguity").is_some());
+        } else {
+            assert!(m.get("pose").is_none());
+            assert!(m["pose_error"]
+                .as_str()
+                .unwrap()
+                .contains("no --marker-length for id 3"));
+        }
+    }
+}
+
+#[test]
+fn bad_files_are_reported_and_the_rest_processed() {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let d = dir.path();
+    let ann = d.join("ann");
+    std::fs::create_dir(&ann).unwrap();
+    let out = overcam(&[
+        "detect".as_ref(),
+        "--annotate".as_ref(),
+        ann.as_os_str(),
+        d.join("junk.jpg").as_os_str(),
+        d.join("two.png").as_os_str(),
+        d.join("missing.png").as_os_str(),
+        d.join("empty.png").as_os_str(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("junk.jpg") && stderr.contains("missing.png"),
+        "{stderr}"
+    );
+    let l = lines(&out);
+    assert_eq!(l.len(), 4);
+    assert!(l[0]["error"].is_string() && l[2]["error"].is_string());
+    assert_eq!(l[1]["markers"].as_array().unwrap().len(), 2);
+    assert_eq!(l[3]["markers"].as_array().unwrap().len(), 0);
+    assert!(ann.join("two.png").is_file() && ann.join("empty.png").is_file());
+    assert!(!ann.join("junk.png").exists());
+}
+
+#[test]
+fn one_and_two_threads_give_the_same_markers() {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let p = dir.path().join("two.png");
+    let run = |n: &str| {
+        let mut l = lines(&overcam(&[
+            "detect".as_ref(),
+            "--threads".as_ref(),
+            n.as_ref(),
+            p.as_os_str(),
+        ]))[0]
+            .clone();
+        l.as_object_mut().unwrap().remove("detect_ms");
+        l
+    };
+    assert_eq!(run("1"), run("2"));
+}
+
+#[test]
+fn bad_arguments_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let d = dir.path();
+    for (args, needle) in [
+        (vec!["--dict", "9x9_50"], "9x9_50"),
+        (
+            vec!["--calib", "cam.yaml", "--marker-length", "-1"],
+            "positive",
+        ),
+        (
+            vec!["--calib", "cam.yaml", "--marker-length", "x=0.1"],
+            "not a marker id",
+        ),
+        (vec!["--annotate", "no/such/dir"], "no/such/dir"),
+        (vec!["--threads", "0"], "threads"),
+    ] {
+        let mut full: Vec<std::ffi::OsString> = vec!["detect".into()];
+        for a in &args {
+            full.push(if a.ends_with(".yaml") {
+                d.join(a).into()
+            } else {
+                a.into()
+            });
+        }
+        full.push(d.join("two.png").into());
+        let refs: Vec<&std::ffi::OsStr> = full.iter().map(|s| s.as_os_str()).collect();
+        let out = overcam(&refs);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+}
