@@ -17,4 +17,7 @@ pub enum Error {
     /// A rotation or pose problem.
     #[error(transparent)]
     Pose(#[from] crate::pose::PoseError),
+    /// A scene renderer problem.
+    #[error(transparent)]
+    Sim(#[from] crate::sim::SimError),
 }
