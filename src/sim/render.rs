@@ -4,11 +4,13 @@
 //! # Image formation
 //! 1. **Rays.** Each output pixel has `supersampling²` sub-samples on a regular grid, at
 //!    `(x + (i + ½)/s − ½, y + (j + ½)/s − ½)` (pixel-centre convention). [`Renderer::new`]
-//!    inverts the distortion of every sub-sample once
-//!    ([`UndistortMode::accurate`], residual ≤ 1e-9 px) and keeps, per sub-sample, the
+//!    inverts the distortion of every sub-sample once (exactly on a 2-pixel grid with
+//!    [`UndistortMode::accurate`], then Newton steps from the interpolated grid to a
+//!    reprojection residual ≤ [`RAY_TOLERANCE_PX`]) and keeps, per sub-sample, the
 //!    difference between the undistorted normalized ray and the pinhole one as two `f32`
-//!    (8 bytes per sub-sample; about 1e-8 of a pixel of rounding). A camera without
-//!    distortion needs no map. Sub-samples where the model cannot be inverted (beyond the fold
+//!    (8 bytes per sub-sample; the `f32` rounding is |difference| · f · 6e-8 px, about 1e-5
+//!    px at the corners of a strongly distorted 1080p image). A camera without distortion
+//!    needs no map. Sub-samples where the model cannot be inverted (beyond the fold
 //!    of a strong barrel polynomial) see the background's `outside` reflectance and are
 //!    counted by [`Renderer::unmapped_samples`].
 //! 2. **Surfaces.** A ray hits every front-facing marker plane (the camera on the marker's +z
@@ -38,11 +40,12 @@ use super::rng::SimRng;
 use super::texture::{CompiledTexture, Texture};
 use crate::aruco::{Dictionary, MarkerBits};
 use crate::camera::{
-    project_points, undistort_points, CameraError, CameraModel, ImageSize, Projector, UndistortMode,
+    project_points, undistort_point, undistort_points, CameraError, CameraModel, ImageSize,
+    Projector, UndistortMode,
 };
 use crate::pose::Se3;
 use image::GrayImage;
-use nalgebra::{Matrix3, Point2, Vector2, Vector3};
+use nalgebra::{Matrix2, Matrix3, Point2, Vector2, Vector3};
 use rayon::prelude::*;
 
 /// Largest supersampling factor (sub-samples per pixel side).
@@ -59,6 +62,58 @@ const BOUND_POINTS_PER_SIDE: usize = 32;
 /// Padding of a marker's image bound (pixels): covers the curve between outline points and
 /// the sub-samples up to half a pixel away from a pixel centre.
 const BOUND_PAD_PX: f64 = 3.0;
+
+/// Spacing of the ray map's exactly inverted nodes, pixels. Interpolating between nodes this
+/// close is within about 1e-3 px of the inverse even at strong distortion, so one or two
+/// Newton steps reach [`RAY_TOLERANCE_PX`].
+const RAY_GRID_PX: usize = 2;
+
+/// Reprojection residual every ray of the map meets, pixels.
+pub const RAY_TOLERANCE_PX: f64 = 1e-7;
+
+/// Newton steps tried from the interpolated start before a sub-sample is solved on its own.
+const RAY_NEWTON_STEPS: usize = 4;
+
+/// The undistorted normalized ray of `target` (pixels) from the grid nodes around it, or
+/// `None` when a node is missing or Newton does not reach [`RAY_TOLERANCE_PX`].
+#[inline]
+fn solve_from_grid(
+    camera: &CameraModel,
+    nodes: &[Option<Vector2<f64>>],
+    nx: usize,
+    ny: usize,
+    target: Vector2<f64>,
+) -> Option<Vector2<f64>> {
+    let g = RAY_GRID_PX as f64;
+    let (gx, gy) = ((target.x + 0.5) / g, (target.y + 0.5) / g);
+    let i = (gx.floor().max(0.0) as usize).min(nx - 2);
+    let j = (gy.floor().max(0.0) as usize).min(ny - 2);
+    let (tx, ty) = (gx - i as f64, gy - j as f64);
+    let n00 = nodes[j * nx + i]?;
+    let n10 = nodes[j * nx + i + 1]?;
+    let n01 = nodes[(j + 1) * nx + i]?;
+    let n11 = nodes[(j + 1) * nx + i + 1]?;
+    let mut n = n00 * ((1.0 - tx) * (1.0 - ty))
+        + n10 * (tx * (1.0 - ty))
+        + n01 * ((1.0 - tx) * ty)
+        + n11 * (tx * ty);
+    // d(normalized)/d(pixel) over the cell: the inverse of the forward Jacobian.
+    let du = ((n10 - n00) + (n11 - n01)) * (0.5 / g);
+    let dv = ((n01 - n00) + (n11 - n10)) * (0.5 / g);
+    let j_inv = Matrix2::from_columns(&[du, dv]);
+    for _ in 0..RAY_NEWTON_STEPS {
+        let residual = camera.pixel_from_normalized(n) - target;
+        if !(residual.x.is_finite() && residual.y.is_finite()) {
+            return None;
+        }
+        if residual.norm() <= RAY_TOLERANCE_PX {
+            return Some(n);
+        }
+        n -= j_inv * residual;
+    }
+    let residual = camera.pixel_from_normalized(n) - target;
+    (residual.norm() <= RAY_TOLERANCE_PX).then_some(n)
+}
 
 /// A marker placed in the scene.
 #[derive(Debug, Clone, PartialEq)]
@@ -456,35 +511,70 @@ impl Renderer {
         Ok(renderer)
     }
 
+    /// Fills the ray map. The distortion is inverted exactly ([`UndistortMode::accurate`])
+    /// only on a coarse grid of nodes every [`RAY_GRID_PX`] pixels; each sub-sample starts
+    /// from the bilinear interpolation of its cell's nodes and takes Newton steps on the
+    /// forward model with the cell's finite-difference Jacobian until it reprojects within
+    /// [`RAY_TOLERANCE_PX`]. A sub-sample that does not get there (a cell touching a node the
+    /// lens cannot invert) is solved on its own with the accurate mode, and flagged NaN if
+    /// that fails too.
     fn build_ray_map(&mut self) -> Result<(), SimError> {
         let (w, h) = (self.size.width as usize, self.size.height as usize);
         let ss = self.supersampling as usize;
+        let g = RAY_GRID_PX as f64;
+        // Nodes at pixel coordinates (−0.5 + i·g, −0.5 + j·g), covering every sub-sample.
+        let (nx, ny) = (w.div_ceil(RAY_GRID_PX) + 1, h.div_ceil(RAY_GRID_PX) + 1);
+        let node_pixels: Vec<Vector2<f64>> = (0..ny)
+            .flat_map(|j| {
+                (0..nx).map(move |i| Vector2::new(i as f64 * g - 0.5, j as f64 * g - 0.5))
+            })
+            .collect();
+        let camera = self.camera;
+        let nodes: Vec<Option<Vector2<f64>>> =
+            undistort_points(&camera, &node_pixels, UndistortMode::accurate())?
+                .into_iter()
+                .map(|s| s.converged.then_some(s.normalized))
+                .collect();
         let per_row = w * ss * ss;
         let mut deltas = vec![[0f32; 2]; h * per_row];
-        let camera = self.camera;
         let offsets = self.offsets();
         let unmapped: Result<Vec<u64>, CameraError> = deltas
             .par_chunks_mut(per_row)
             .enumerate()
             .map(|(y, row)| {
-                let mut pixels = Vec::with_capacity(per_row);
+                let mut bad = 0;
+                let mut slots = row.iter_mut();
                 for x in 0..w {
                     for oy in &offsets {
                         for ox in &offsets {
-                            pixels.push(Vector2::new(x as f64 + ox, y as f64 + oy));
+                            let target = Vector2::new(x as f64 + ox, y as f64 + oy);
+                            let solved = match solve_from_grid(&camera, &nodes, nx, ny, target) {
+                                Some(n) => Some(n),
+                                None => {
+                                    let s = undistort_point(
+                                        &camera,
+                                        target,
+                                        UndistortMode::accurate(),
+                                    )?;
+                                    s.converged.then_some(s.normalized)
+                                }
+                            };
+                            let slot = slots.next().ok_or(CameraError::BadParameter {
+                                name: "ray map row",
+                                value: per_row as f64,
+                                requirement: "as long as the sub-samples of one row",
+                            })?;
+                            *slot = match solved {
+                                Some(n) => {
+                                    let d = n - camera.intrinsics.normalized_from_pixel(target);
+                                    [d.x as f32, d.y as f32]
+                                }
+                                None => {
+                                    bad += 1;
+                                    [f32::NAN; 2]
+                                }
+                            };
                         }
-                    }
-                }
-                let solved = undistort_points(&camera, &pixels, UndistortMode::accurate())?;
-                let mut bad = 0;
-                for ((slot, s), p) in row.iter_mut().zip(&solved).zip(&pixels) {
-                    if s.converged {
-                        let pin = camera.intrinsics.normalized_from_pixel(*p);
-                        let d = s.normalized - pin;
-                        *slot = [d.x as f32, d.y as f32];
-                    } else {
-                        *slot = [f32::NAN; 2];
-                        bad += 1;
                     }
                 }
                 Ok(bad)
@@ -688,13 +778,19 @@ impl Renderer {
             .zip(radiance.par_chunks(w))
             .enumerate()
             .for_each(|(y, (out, inp))| {
-                let mut rng = SimRng::stream(scene.seed, y as u64);
-                for (o, &v) in out.iter_mut().zip(inp) {
-                    let mut v = f64::from(v);
-                    if scene.noise_sigma > 0.0 {
-                        v += scene.noise_sigma * rng.gaussian();
+                let quantise = |v: f64| v.round().clamp(0.0, 255.0) as u8;
+                if scene.noise_sigma > 0.0 {
+                    let mut rng = SimRng::stream(scene.seed, y as u64);
+                    for (o, v) in out.chunks_mut(2).zip(inp.chunks(2)) {
+                        let (n0, n1) = rng.gaussian_pair();
+                        for ((o, &v), n) in o.iter_mut().zip(v).zip([n0, n1]) {
+                            *o = quantise(f64::from(v) + scene.noise_sigma * n);
+                        }
                     }
-                    *o = v.round().clamp(0.0, 255.0) as u8;
+                } else {
+                    for (o, &v) in out.iter_mut().zip(inp) {
+                        *o = quantise(f64::from(v));
+                    }
                 }
             });
         let image = GrayImage::from_raw(self.size.width, self.size.height, data).ok_or(
@@ -850,4 +946,78 @@ pub fn render(
     scene: &Scene,
 ) -> Result<RenderedScene, SimError> {
     Renderer::new(*camera, size, supersampling)?.render(scene)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{Distortion, Intrinsics};
+
+    fn strong_camera() -> CameraModel {
+        let k = Intrinsics::new(500.0, 505.0, 161.0, 119.0, 0.4).unwrap();
+        let d =
+            Distortion::from_coeffs(&[-0.38, 0.17, 0.003, -0.002, -0.035, 0.01, 0.0, 0.0]).unwrap();
+        CameraModel::new(k, d).unwrap()
+    }
+
+    #[test]
+    fn ray_map_reprojects_onto_its_sub_samples() -> Result<(), SimError> {
+        let cam = strong_camera();
+        let ss = 3;
+        let r = Renderer::new(cam, ImageSize::new(320, 240)?, ss)?;
+        assert_eq!(r.unmapped_samples(), 0);
+        let deltas = r.deltas.as_ref().ok_or(SimError::BadParameter {
+            name: "ray map",
+            value: 0.0,
+            requirement: "present",
+        })?;
+        let offsets = r.offsets();
+        let mut worst: f64 = 0.0;
+        let mut rng = SimRng::new(5);
+        for _ in 0..20_000 {
+            let (x, y) = (
+                (rng.uniform() * 320.0) as usize,
+                (rng.uniform() * 240.0) as usize,
+            );
+            let (i, j) = (
+                (rng.uniform() * 3.0) as usize,
+                (rng.uniform() * 3.0) as usize,
+            );
+            let target = Vector2::new(x as f64 + offsets[i], y as f64 + offsets[j]);
+            let [dx, dy] = deltas[(y * 320 + x) * 9 + j * 3 + i];
+            let n = cam.intrinsics.normalized_from_pixel(target)
+                + Vector2::new(f64::from(dx), f64::from(dy));
+            worst = worst.max((cam.pixel_from_normalized(n) - target).norm());
+        }
+        // f32 storage of the ray difference: |difference| · f · 2⁻²⁴ ≈ 0.3 · 500 · 6e-8.
+        assert!(worst < 2e-5, "worst reprojection {worst} px");
+        Ok(())
+    }
+
+    #[test]
+    fn grid_solver_meets_its_tolerance_or_gives_up() -> Result<(), SimError> {
+        let cam = strong_camera();
+        // Nodes where the renderer puts them: pixel (−0.5 + 2i, −0.5 + 2j).
+        let nodes_px: Vec<Vector2<f64>> = (0..3)
+            .flat_map(|j| {
+                (0..3).map(move |i| Vector2::new(2.0 * i as f64 - 0.5, 2.0 * j as f64 - 0.5))
+            })
+            .collect();
+        let nodes: Vec<Option<Vector2<f64>>> =
+            undistort_points(&cam, &nodes_px, UndistortMode::accurate())?
+                .iter()
+                .map(|s| s.converged.then_some(s.normalized))
+                .collect();
+        let target = Vector2::new(1.3, 2.7);
+        let n = solve_from_grid(&cam, &nodes, 3, 3, target).ok_or(SimError::BadParameter {
+            name: "grid solve",
+            value: 0.0,
+            requirement: "converged",
+        })?;
+        assert!((cam.pixel_from_normalized(n) - target).norm() <= RAY_TOLERANCE_PX);
+        let mut missing = nodes.clone();
+        missing[4] = None;
+        assert!(solve_from_grid(&cam, &missing, 3, 3, target).is_none());
+        Ok(())
+    }
 }

@@ -1,5 +1,4 @@
-//! A tiny seeded pseudo-random generator (SplitMix64, Steele, Lea & Flood 2014) and the
-//! integer hash the procedural textures use.
+//! A tiny seeded pseudo-random generator (SplitMix64, Steele, Lea & Flood 2014).
 //!
 //! Written here rather than taken from `rand` so that a seed means the same image on every
 //! platform and every version of the crate: the tests pin images by seed.
@@ -8,21 +7,12 @@
 const GAMMA: u64 = 0x9e37_79b9_7f4a_7c15;
 
 /// SplitMix64's output finaliser: a bijective 64-bit mixer (every input bit affects every
-/// output bit), also used as the lattice hash of the textures.
+/// output bit).
 #[inline]
 pub fn mix64(mut z: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^ (z >> 31)
-}
-
-/// Hash of a seed and two lattice coordinates.
-#[inline]
-pub fn hash2(seed: u64, x: i64, y: i64) -> u64 {
-    mix64(
-        mix64(seed ^ (x as u64).wrapping_mul(GAMMA))
-            ^ (y as u64).wrapping_mul(0xd1b5_4a32_d192_ed03),
-    )
 }
 
 /// A hash mapped to `[0, 1)` with 53 random bits.
@@ -76,6 +66,17 @@ impl SimRng {
         let u2 = self.uniform();
         (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
     }
+
+    /// Two independent standard normals from one Box–Muller transform (half the cost of two
+    /// [`SimRng::gaussian`] calls).
+    #[inline]
+    pub fn gaussian_pair(&mut self) -> (f64, f64) {
+        let u1 = 1.0 - self.uniform();
+        let u2 = self.uniform();
+        let radius = (-2.0 * u1.ln()).sqrt();
+        let (sin, cos) = (std::f64::consts::TAU * u2).sin_cos();
+        (radius * cos, radius * sin)
+    }
 }
 
 #[cfg(test)]
@@ -106,6 +107,15 @@ mod tests {
         assert!(mean.abs() < 0.01, "mean {mean}");
         assert!((var - 1.0).abs() < 0.01, "variance {var}");
         assert!(xs.iter().all(|x| x.is_finite()));
+        let pairs: Vec<(f64, f64)> = (0..n / 2).map(|_| r.gaussian_pair()).collect();
+        let var_a = pairs.iter().map(|p| p.0 * p.0).sum::<f64>() / (n / 2) as f64;
+        let var_b = pairs.iter().map(|p| p.1 * p.1).sum::<f64>() / (n / 2) as f64;
+        let cov = pairs.iter().map(|p| p.0 * p.1).sum::<f64>() / (n / 2) as f64;
+        assert!(
+            (var_a - 1.0).abs() < 0.015 && (var_b - 1.0).abs() < 0.015,
+            "{var_a} {var_b}"
+        );
+        assert!(cov.abs() < 0.015, "pair covariance {cov}");
     }
 
     #[test]

@@ -7,7 +7,7 @@
 //! marker-like dark shapes but no marker code, so a detector must report nothing on it.
 
 use super::error::{non_negative, positive, reflectance, SimError};
-use super::rng::{hash2, unit_from_hash, SimRng};
+use super::rng::SimRng;
 
 /// Largest number of clutter shapes (bounds memory and build time).
 pub const MAX_CLUTTER_SHAPES: u32 = 1_000_000;
@@ -155,10 +155,46 @@ impl Texture {
         }
     }
 
-    /// Prepares the texture for sampling (builds the clutter's shapes and grid).
+    /// Prepares the texture for sampling (noise tables, the clutter's shapes and grid).
     pub(crate) fn compile(&self) -> Result<CompiledTexture, SimError> {
         self.validate()?;
         Ok(match *self {
+            Texture::Uniform { reflectance } => CompiledTexture::Uniform(reflectance),
+            Texture::ValueNoise {
+                feature_m,
+                octaves,
+                mean,
+                amplitude,
+                seed,
+            } => CompiledTexture::Noise {
+                lattice: Lattice::new(seed),
+                inv_feature: 1.0 / feature_m,
+                octaves,
+                mean,
+                amplitude,
+            },
+            Texture::Checker {
+                cell_m,
+                dark,
+                light,
+            } => CompiledTexture::Checker {
+                inv_cell: 1.0 / cell_m,
+                dark,
+                light,
+            },
+            Texture::Wood {
+                ring_m,
+                warp,
+                dark,
+                light,
+                seed,
+            } => CompiledTexture::Wood {
+                lattice: Lattice::new(seed),
+                inv_ring: 1.0 / ring_m,
+                warp,
+                dark,
+                light,
+            },
             Texture::Clutter {
                 extent_m,
                 count,
@@ -166,8 +202,69 @@ impl Texture {
                 base,
                 seed,
             } => CompiledTexture::Clutter(Clutter::new(extent_m, count, max_size_m, base, seed)?),
-            _ => CompiledTexture::Plain(self.clone()),
         })
+    }
+}
+
+/// Lattice period of the value noise, cells per octave (a power of two).
+const LATTICE: usize = 256;
+
+/// Value-noise lattice: a seeded permutation (doubled to skip one wrap) and one random value
+/// per entry. Table lookups instead of hashing keep a noise sample at a few nanoseconds.
+#[derive(Debug, Clone)]
+pub(crate) struct Lattice {
+    perm: Vec<u8>,
+    values: Vec<f64>,
+}
+
+impl Lattice {
+    pub(crate) fn new(seed: u64) -> Self {
+        let mut rng = SimRng::new(seed);
+        let mut perm: Vec<u8> = (0..LATTICE).map(|i| i as u8).collect();
+        for i in (1..LATTICE).rev() {
+            let j = (rng.next_u64() % (i as u64 + 1)) as usize;
+            perm.swap(i, j);
+        }
+        let doubled: Vec<u8> = perm.iter().chain(perm.iter()).copied().collect();
+        let values = (0..LATTICE).map(|_| rng.uniform()).collect();
+        Self {
+            perm: doubled,
+            values,
+        }
+    }
+
+    #[inline]
+    fn at(&self, ix: i64, iy: i64) -> f64 {
+        let a = self.perm[(ix & (LATTICE as i64 - 1)) as usize] as usize;
+        self.values[self.perm[a + (iy & (LATTICE as i64 - 1)) as usize] as usize]
+    }
+
+    /// Value noise in `[0, 1]` at (x, y) in lattice units.
+    #[inline]
+    fn noise(&self, x: f64, y: f64) -> f64 {
+        let (fx, fy) = (x.floor(), y.floor());
+        let (ix, iy) = (fx as i64, fy as i64);
+        let (tx, ty) = (fade(x - fx), fade(y - fy));
+        let (v00, v10) = (self.at(ix, iy), self.at(ix + 1, iy));
+        let (v01, v11) = (self.at(ix, iy + 1), self.at(ix + 1, iy + 1));
+        let top = v00 + (v10 - v00) * tx;
+        let bottom = v01 + (v11 - v01) * tx;
+        top + (bottom - top) * ty
+    }
+
+    /// Fractal value noise in `[0, 1]`: octaves of halving size and amplitude, each shifted
+    /// by an irrational offset so their lattices do not line up.
+    #[inline]
+    fn fbm(&self, x: f64, y: f64, octaves: u32) -> f64 {
+        let (mut sum, mut norm, mut amp, mut freq) = (0.0, 0.0, 1.0, 1.0);
+        for octave in 0..octaves {
+            let shift = f64::from(octave) * 17.618_034;
+            sum += amp * self.noise(x * freq + shift, y * freq - shift);
+            norm += amp;
+            amp *= 0.5;
+            freq *= 2.0;
+        }
+        sum / norm
     }
 }
 
@@ -177,37 +274,29 @@ fn fade(t: f64) -> f64 {
     t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
 }
 
-/// Value noise in `[0, 1]` at (x, y) in lattice units.
-#[inline]
-fn value_noise(seed: u64, x: f64, y: f64) -> f64 {
-    let (fx, fy) = (x.floor(), y.floor());
-    let (ix, iy) = (fx as i64, fy as i64);
-    let (tx, ty) = (fade(x - fx), fade(y - fy));
-    let v = |dx: i64, dy: i64| unit_from_hash(hash2(seed, ix + dx, iy + dy));
-    let top = v(0, 0) + (v(1, 0) - v(0, 0)) * tx;
-    let bottom = v(0, 1) + (v(1, 1) - v(0, 1)) * tx;
-    top + (bottom - top) * ty
-}
-
-/// Fractal value noise in `[0, 1]`: octaves of halving size and amplitude, normalised.
-#[inline]
-fn fbm(seed: u64, x: f64, y: f64, octaves: u32) -> f64 {
-    let (mut sum, mut norm, mut amp, mut freq) = (0.0, 0.0, 1.0, 1.0);
-    for octave in 0..octaves {
-        sum += amp * value_noise(seed.wrapping_add(u64::from(octave)), x * freq, y * freq);
-        norm += amp;
-        amp *= 0.5;
-        freq *= 2.0;
-    }
-    sum / norm
-}
-
 /// A texture ready to sample.
 #[derive(Debug, Clone)]
 pub(crate) enum CompiledTexture {
-    /// Evaluated directly.
-    Plain(Texture),
-    /// Shapes binned in a grid.
+    Uniform(f64),
+    Noise {
+        lattice: Lattice,
+        inv_feature: f64,
+        octaves: u32,
+        mean: f64,
+        amplitude: f64,
+    },
+    Checker {
+        inv_cell: f64,
+        dark: f64,
+        light: f64,
+    },
+    Wood {
+        lattice: Lattice,
+        inv_ring: f64,
+        warp: f64,
+        dark: f64,
+        light: f64,
+    },
     Clutter(Clutter),
 }
 
@@ -216,50 +305,47 @@ impl CompiledTexture {
     #[inline]
     pub(crate) fn sample(&self, x: f64, y: f64) -> f64 {
         match self {
+            CompiledTexture::Uniform(r) => *r,
             CompiledTexture::Clutter(c) => c.sample(x, y),
-            CompiledTexture::Plain(t) => match *t {
-                Texture::Uniform { reflectance } => reflectance,
-                Texture::ValueNoise {
-                    feature_m,
-                    octaves,
-                    mean,
-                    amplitude,
-                    seed,
-                } => {
-                    let n = fbm(seed, x / feature_m, y / feature_m, octaves);
-                    (mean + amplitude * (2.0 * n - 1.0)).clamp(0.0, 1.0)
+            CompiledTexture::Noise {
+                lattice,
+                inv_feature,
+                octaves,
+                mean,
+                amplitude,
+            } => {
+                let n = lattice.fbm(x * inv_feature, y * inv_feature, *octaves);
+                (mean + amplitude * (2.0 * n - 1.0)).clamp(0.0, 1.0)
+            }
+            CompiledTexture::Checker {
+                inv_cell,
+                dark,
+                light,
+            } => {
+                let i = (x * inv_cell).floor() as i64 + (y * inv_cell).floor() as i64;
+                if i.rem_euclid(2) == 0 {
+                    *dark
+                } else {
+                    *light
                 }
-                Texture::Checker {
-                    cell_m,
-                    dark,
-                    light,
-                } => {
-                    let i = (x / cell_m).floor() as i64 + (y / cell_m).floor() as i64;
-                    if i.rem_euclid(2) == 0 {
-                        dark
-                    } else {
-                        light
-                    }
-                }
-                Texture::Wood {
-                    ring_m,
-                    warp,
-                    dark,
-                    light,
-                    seed,
-                } => {
-                    let (u, v) = (x / ring_m, y / ring_m);
-                    // Rings stretched along x like a plank's grain, warped by coarse noise.
-                    let r = (0.15 * u * u + v * v).sqrt()
-                        + warp * (2.0 * fbm(seed, u * 0.25, v * 0.25, 3) - 1.0);
-                    let band = 0.5 + 0.5 * (std::f64::consts::TAU * r).cos();
-                    // Sharpened bands: thin dark latewood, wide light earlywood.
-                    let grain = band * band * band;
-                    let fine = 0.1 * (fbm(seed ^ 0x5eed, u * 8.0, v * 0.5, 2) - 0.5);
-                    (light + (dark - light) * grain + fine).clamp(0.0, 1.0)
-                }
-                Texture::Clutter { base, .. } => base,
-            },
+            }
+            CompiledTexture::Wood {
+                lattice,
+                inv_ring,
+                warp,
+                dark,
+                light,
+            } => {
+                let (u, v) = (x * inv_ring, y * inv_ring);
+                // Rings stretched along x like a plank's grain, warped by coarse noise.
+                let r = (0.15 * u * u + v * v).sqrt()
+                    + warp * (2.0 * lattice.fbm(u * 0.25, v * 0.25, 3) - 1.0);
+                let band = 0.5 + 0.5 * (std::f64::consts::TAU * r).cos();
+                // Sharpened bands: thin dark latewood, wide light earlywood.
+                let grain = band * band * band;
+                let fine = 0.1 * (lattice.noise(u * 8.0 + 101.5, v * 0.5 - 57.25) - 0.5);
+                (light + (dark - light) * grain + fine).clamp(0.0, 1.0)
+            }
         }
     }
 }
@@ -314,7 +400,7 @@ pub(crate) struct Clutter {
     starts: Vec<u32>,
     members: Vec<u32>,
     base: f64,
-    seed: u64,
+    lattice: Lattice,
 }
 
 impl Clutter {
@@ -398,7 +484,7 @@ impl Clutter {
             starts,
             members,
             base,
-            seed,
+            lattice: Lattice::new(seed ^ 0xba5e),
         })
     }
 
@@ -419,7 +505,7 @@ impl Clutter {
             }
         }
         let feature = 4.0 * self.cell_m;
-        let noise = value_noise(self.seed ^ 0xba5e, x / feature, y / feature);
+        let noise = self.lattice.noise(x / feature, y / feature);
         (self.base + CLUTTER_BASE_NOISE * (2.0 * noise - 1.0)).clamp(0.0, 1.0)
     }
 }
@@ -476,8 +562,9 @@ mod tests {
     #[test]
     fn value_noise_is_continuous_across_lattice_lines() {
         for x in [0.0, 1.0, -3.0] {
-            let a = value_noise(4, x - 1e-9, 0.3);
-            let b = value_noise(4, x + 1e-9, 0.3);
+            let lattice = Lattice::new(4);
+            let a = lattice.noise(x - 1e-9, 0.3);
+            let b = lattice.noise(x + 1e-9, 0.3);
             assert!((a - b).abs() < 1e-6, "{a} {b}");
         }
     }
