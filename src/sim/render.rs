@@ -37,7 +37,7 @@
 
 use super::error::{non_negative, positive, reflectance, SimError};
 use super::rng::SimRng;
-use super::texture::{CompiledTexture, Texture};
+use super::texture::{floor_fast, CompiledTexture, Texture};
 use crate::aruco::{Dictionary, MarkerBits};
 use crate::camera::{
     project_points, undistort_point, undistort_points, CameraError, CameraModel, ImageSize,
@@ -114,6 +114,11 @@ fn solve_from_grid(
     let residual = camera.pixel_from_normalized(n) - target;
     (residual.norm() <= RAY_TOLERANCE_PX).then_some(n)
 }
+
+/// A background pixel whose texture's finest feature spans at least this many pixels is
+/// sampled once at its centre instead of `supersampling²` times: the box average over the
+/// pixel then differs from the centre value by under 3 % of that feature's contrast.
+const SMOOTH_FEATURE_PX: f64 = 4.0;
 
 /// A marker placed in the scene.
 #[derive(Debug, Clone, PartialEq)]
@@ -389,7 +394,7 @@ struct MarkerCaster {
     /// n · t (negative when front-facing).
     nt: f64,
     half: f64,
-    cell_m: f64,
+    inv_cell_m: f64,
     cells: i64,
     margin: i64,
     border: i64,
@@ -410,8 +415,8 @@ impl MarkerCaster {
         let depth = self.nt / nr;
         let lx = depth * self.ax.dot(r) - self.b.x;
         let ly = depth * self.ay.dot(r) - self.b.y;
-        let col = ((lx + self.half) / self.cell_m).floor();
-        let row = ((self.half - ly) / self.cell_m).floor();
+        let col = floor_fast((lx + self.half) * self.inv_cell_m);
+        let row = floor_fast((self.half - ly) * self.inv_cell_m);
         let lo = -(self.margin as f64);
         let hi = (self.cells + self.margin) as f64;
         if !(col >= lo && col < hi && row >= lo && row < hi) {
@@ -442,6 +447,7 @@ struct PlaneCaster {
     b: Vector3<f64>,
     nt: f64,
     texture: CompiledTexture,
+    finest_feature_m: f64,
     outside: f64,
 }
 
@@ -457,6 +463,42 @@ impl PlaneCaster {
         let u = depth * self.ax.dot(r) - self.b.x;
         let v = depth * self.ay.dot(r) - self.b.y;
         self.texture.sample(u, v)
+    }
+
+    /// Plane coordinates (metres) of the ray's hit, if it hits.
+    #[inline]
+    fn point(&self, r: &Vector3<f64>) -> Option<Vector2<f64>> {
+        let depth = self.nt / self.n.dot(r);
+        (depth > 0.0 && depth.is_finite()).then(|| {
+            Vector2::new(
+                depth * self.ax.dot(r) - self.b.x,
+                depth * self.ay.dot(r) - self.b.y,
+            )
+        })
+    }
+
+    /// One sample at the mean of a pixel's `ss²` rays when the texture's finest feature spans
+    /// at least [`SMOOTH_FEATURE_PX`] pixels there; `None` otherwise.
+    #[inline]
+    fn smooth_sample(&self, rays: &[Option<Vector3<f64>>], ss: usize) -> Option<f64> {
+        let finest = self.finest_feature_m;
+        if finest <= 0.0 {
+            return None;
+        }
+        let first = self.point(rays.first()?.as_ref()?)?;
+        let last = self.point(rays.last()?.as_ref()?)?;
+        // The first and last sub-samples are (ss − 1)/ss of a pixel apart along each axis.
+        let pixel_m =
+            (last - first).norm() * ss as f64 / ((ss - 1) as f64 * std::f64::consts::SQRT_2);
+        if !(finest.is_infinite() || finest >= SMOOTH_FEATURE_PX * pixel_m) {
+            return None;
+        }
+        let mut mean = Vector3::zeros();
+        for r in rays {
+            mean += r.as_ref()?;
+        }
+        let p = self.point(&(mean / rays.len() as f64))?;
+        Some(self.texture.sample(p.x, p.y))
     }
 }
 
@@ -717,7 +759,7 @@ impl Renderer {
             b,
             nt,
             half,
-            cell_m,
+            inv_cell_m: 1.0 / cell_m,
             cells,
             margin: i64::from(m.margin_cells),
             border: i64::from(m.border_bits),
@@ -743,13 +785,15 @@ impl Renderer {
             .map(|m| self.caster(m))
             .collect::<Result<_, _>>()?;
         let (ax, ay, n, b, nt) = plane_frame(&scene.background.T_cam_plane);
+        let texture = scene.background.texture.compile()?;
         let plane = PlaneCaster {
             ax,
             ay,
             n,
             b,
             nt,
-            texture: scene.background.texture.compile()?,
+            finest_feature_m: texture.finest_feature_m(),
+            texture,
             outside: scene.background.outside,
         };
         let (w, h) = (self.size.width as usize, self.size.height as usize);
@@ -814,6 +858,7 @@ impl Renderer {
         let ss = self.supersampling as usize;
         let offsets = self.offsets();
         let k = &self.camera.intrinsics;
+        let (inv_fx, inv_fy) = (1.0 / k.fx, 1.0 / k.fy);
         let inv = 1.0 / (ss * ss) as f64;
         let yi = y as i64;
         let row_markers: Vec<(usize, &MarkerCaster)> = casters
@@ -824,6 +869,7 @@ impl Renderer {
             .collect();
         let mut occluded = vec![false; casters.len()];
         let mut here: Vec<(usize, &MarkerCaster)> = Vec::with_capacity(row_markers.len());
+        let mut rays: Vec<Option<Vector3<f64>>> = Vec::with_capacity(ss * ss);
         let w = row.len();
         for (x, out) in row.iter_mut().enumerate() {
             let xi = x as i64;
@@ -834,40 +880,56 @@ impl Renderer {
                     .filter(|(_, c)| xi >= c.x_range.0 && xi <= c.x_range.1),
             );
             let base = (y * w + x) * ss * ss;
-            let mut sum = 0.0;
+            rays.clear();
+            let mut mapped = true;
             for (j, oy) in offsets.iter().enumerate() {
-                let yn = (y as f64 + oy - k.cy) / k.fy;
+                let yn = (y as f64 + oy - k.cy) * inv_fy;
                 for (i, ox) in offsets.iter().enumerate() {
-                    let mut xn = (x as f64 + ox - k.cx - k.skew * yn) / k.fx;
-                    let mut yn = yn;
-                    if let Some(d) = &self.deltas {
-                        let [dx, dy] = d[base + j * ss + i];
-                        if dx.is_nan() {
-                            sum += plane.outside;
-                            continue;
+                    let xn = (x as f64 + ox - k.cx - k.skew * yn) * inv_fx;
+                    let ray = match &self.deltas {
+                        None => Some(Vector3::new(xn, yn, 1.0)),
+                        Some(d) => {
+                            let [dx, dy] = d[base + j * ss + i];
+                            (!dx.is_nan())
+                                .then(|| Vector3::new(xn + f64::from(dx), yn + f64::from(dy), 1.0))
                         }
-                        xn += f64::from(dx);
-                        yn += f64::from(dy);
-                    }
-                    let r = Vector3::new(xn, yn, 1.0);
-                    let mut best: Option<(f64, f64, usize)> = None;
-                    for &(index, c) in &here {
-                        if let Some((depth, value)) = c.hit(&r) {
-                            match best {
-                                Some((d, _, _)) if d <= depth => occluded[index] = true,
-                                Some((_, _, nearer_before)) => {
-                                    occluded[nearer_before] = true;
-                                    best = Some((depth, value, index));
-                                }
-                                None => best = Some((depth, value, index)),
-                            }
-                        }
-                    }
-                    sum += match best {
-                        Some((_, value, _)) => value,
-                        None => plane.sample(&r),
                     };
+                    mapped &= ray.is_some();
+                    rays.push(ray);
                 }
+            }
+            // Fast path: a pixel that only sees a texture smooth at its scale is sampled once,
+            // at the mean ray (the box average differs from it by a small fraction of the
+            // finest feature's contrast).
+            if here.is_empty() && mapped && ss > 1 {
+                if let Some(value) = plane.smooth_sample(&rays, ss) {
+                    *out = value as f32;
+                    continue;
+                }
+            }
+            let mut sum = 0.0;
+            for ray in &rays {
+                let Some(r) = ray else {
+                    sum += plane.outside;
+                    continue;
+                };
+                let mut best: Option<(f64, f64, usize)> = None;
+                for &(index, c) in &here {
+                    if let Some((depth, value)) = c.hit(r) {
+                        match best {
+                            Some((d, _, _)) if d <= depth => occluded[index] = true,
+                            Some((_, _, nearer_before)) => {
+                                occluded[nearer_before] = true;
+                                best = Some((depth, value, index));
+                            }
+                            None => best = Some((depth, value, index)),
+                        }
+                    }
+                }
+                sum += match best {
+                    Some((_, value, _)) => value,
+                    None => plane.sample(r),
+                };
             }
             *out = (sum * inv) as f32;
         }

@@ -242,7 +242,7 @@ impl Lattice {
     /// Value noise in `[0, 1]` at (x, y) in lattice units.
     #[inline]
     fn noise(&self, x: f64, y: f64) -> f64 {
-        let (fx, fy) = (x.floor(), y.floor());
+        let (fx, fy) = (floor_fast(x), floor_fast(y));
         let (ix, iy) = (fx as i64, fy as i64);
         let (tx, ty) = (fade(x - fx), fade(y - fy));
         let (v00, v10) = (self.at(ix, iy), self.at(ix + 1, iy));
@@ -265,6 +265,19 @@ impl Lattice {
             freq *= 2.0;
         }
         sum / norm
+    }
+}
+
+/// `x.floor()` without the libm call that baseline x86-64 (no SSE4.1 `roundsd`) makes for
+/// `f64::floor`: the renderer floors several times per sub-sample. Exact for |x| < 2⁶³;
+/// saturates beyond, and NaN gives 0 (callers only pass finite values).
+#[inline]
+pub(crate) fn floor_fast(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t > x {
+        t - 1.0
+    } else {
+        t
     }
 }
 
@@ -301,6 +314,22 @@ pub(crate) enum CompiledTexture {
 }
 
 impl CompiledTexture {
+    /// Size of the finest detail, metres: infinite for a uniform texture, 0 for textures
+    /// with sharp edges (which must be supersampled).
+    pub(crate) fn finest_feature_m(&self) -> f64 {
+        match self {
+            CompiledTexture::Uniform(_) => f64::INFINITY,
+            CompiledTexture::Noise {
+                inv_feature,
+                octaves,
+                ..
+            } => 1.0 / (inv_feature * f64::from(1u32 << (octaves - 1))),
+            // The fine grain runs at an eighth of the ring spacing.
+            CompiledTexture::Wood { inv_ring, .. } => 0.125 / inv_ring,
+            CompiledTexture::Checker { .. } | CompiledTexture::Clutter(_) => 0.0,
+        }
+    }
+
     /// Reflectance in `[0, 1]` at plane point (x, y), metres.
     #[inline]
     pub(crate) fn sample(&self, x: f64, y: f64) -> f64 {
@@ -322,7 +351,7 @@ impl CompiledTexture {
                 dark,
                 light,
             } => {
-                let i = (x * inv_cell).floor() as i64 + (y * inv_cell).floor() as i64;
+                let i = floor_fast(x * inv_cell) as i64 + floor_fast(y * inv_cell) as i64;
                 if i.rem_euclid(2) == 0 {
                     *dark
                 } else {
@@ -490,8 +519,8 @@ impl Clutter {
 
     #[inline]
     fn sample(&self, x: f64, y: f64) -> f64 {
-        let gx = ((x - self.origin) / self.cell_m).floor();
-        let gy = ((y - self.origin) / self.cell_m).floor();
+        let gx = floor_fast((x - self.origin) / self.cell_m);
+        let gy = floor_fast((y - self.origin) / self.cell_m);
         let n = self.cells as f64;
         if gx >= 0.0 && gy >= 0.0 && gx < n && gy < n {
             let cell = gy as usize * self.cells + gx as usize;
@@ -566,6 +595,24 @@ mod tests {
             let a = lattice.noise(x - 1e-9, 0.3);
             let b = lattice.noise(x + 1e-9, 0.3);
             assert!((a - b).abs() < 1e-6, "{a} {b}");
+        }
+    }
+
+    #[test]
+    fn fast_floor_is_floor() {
+        for x in [
+            -2.5,
+            -2.0,
+            -1e-300,
+            -0.0,
+            0.0,
+            0.3,
+            1.0,
+            7.999_999,
+            1e15 + 0.5,
+            -1e15 - 0.5,
+        ] {
+            assert_eq!(floor_fast(x), x.floor(), "{x}");
         }
     }
 
