@@ -11,6 +11,32 @@
 //!
 //! The image formation model and the ground-truth conventions are in the doc of
 //! [`Renderer`]'s module (`render.rs`); textures are described in [`Texture`].
+//!
+//! ```
+//! use nalgebra::Point2;
+//! use overcam::aruco::Dictionary;
+//! use overcam::camera::{CameraModel, Distortion, ImageSize, Intrinsics};
+//! use overcam::sim::{Background, PlacedMarker, Renderer, Scene, View};
+//!
+//! let k = Intrinsics::new(300.0, 300.0, 160.0, 120.0, 0.0)?;
+//! let camera = CameraModel::new(k, Distortion::from_coeffs(&[-0.2, 0.05, 0.0, 0.0])?)?;
+//! let renderer = Renderer::new(camera, ImageSize::new(320, 240)?, 2)?;
+//! let pose = View::facing(0.5, Point2::new(160.0, 120.0)).tilted(30.0, 0.0).pose(&camera)?;
+//! let marker = PlacedMarker::new(Dictionary::predefined("4x4_50")?, 7, 0.1, pose)?;
+//! let rendered = renderer.render(&Scene::new(Background::uniform(0.8), vec![marker]))?;
+//! assert!(rendered.truth[0].visible());
+//! let corners = rendered.truth[0].corners.ok_or("behind the camera")?;
+//! assert!(corners[0].x < corners[1].x); // top-left, then top-right
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! # Speed
+//! Measured in release on the shared 2-core build machine (other builds running; CPU time
+//! per image, which is about twice the wall time on two free cores), 1920x1080 with 2x2
+//! supersampling, 12 markers, blur and noise on: uniform background 0.28 s, value noise
+//! 0.51 s, clutter 0.68 s, wood 1.2 s (its grain is finer than 4 pixels there, so every
+//! sub-sample evaluates it). Building the ray map of that camera: 1.1 s once.
+//! `benches/sim_render.rs` has the same cases.
 
 mod error;
 mod render;

@@ -19,6 +19,10 @@
 //!    black border and the 0-bits, 1 in the 1-bits and the quiet zone, exactly as
 //!    `generateImageMarker` draws the marker plus a white margin. Otherwise the ray hits the
 //!    background plane ([`Background`]), which never hides a marker.
+//!    A background-only pixel whose texture is smooth at the pixel's scale (finest feature at
+//!    least `SMOOTH_FEATURE_PX` = 4 pixels: uniform, coarse value noise, coarse wood) is
+//!    sampled once at its mean ray instead; checker and clutter edges are always
+//!    supersampled.
 //! 3. **Pixel value.** The mean reflectance over the sub-samples (a box filter), mapped to
 //!    grey by [`Lighting`] (black level, white level, a linear gradient and vignetting as a
 //!    multiplicative gain), then a separable Gaussian blur of `blur_sigma_px`, additive
@@ -478,7 +482,7 @@ impl PlaneCaster {
     }
 
     /// One sample at the mean of a pixel's `ss²` rays when the texture's finest feature spans
-    /// at least [`SMOOTH_FEATURE_PX`] pixels there; `None` otherwise.
+    /// at least `SMOOTH_FEATURE_PX` = 4 pixels there; `None` otherwise.
     #[inline]
     fn smooth_sample(&self, rays: &[Option<Vector3<f64>>], ss: usize) -> Option<f64> {
         let finest = self.finest_feature_m;
