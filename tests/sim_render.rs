@@ -672,11 +672,70 @@ fn bad_scene_parameters_are_errors() -> TestResult {
     scene.blur_sigma_px = f64::NAN;
     let err = renderer.render(&scene).err().ok_or("NaN blur accepted")?;
     assert!(err.to_string().contains("blur_sigma_px"), "{err}");
+    scene.blur_sigma_px = 1e6;
+    assert!(renderer.render(&scene).is_err(), "a huge blur was accepted");
     let dict = Dictionary::predefined("4x4_50")?;
     let pose = View::facing(1.0, Point2::new(32.0, 24.0)).pose(&cam)?;
     let mut m = PlacedMarker::new(dict, 0, 0.1, pose)?;
     m.border_bits = 0;
     assert!(renderer.render(&white_scene(vec![m])).is_err());
     assert!(PlacedMarker::new(dict, 50, 0.1, pose).is_err());
+    Ok(())
+}
+
+#[test]
+fn corner_order_follows_the_marker_not_the_image() -> TestResult {
+    let cam = pinhole(320, 240, 300.0)?;
+    let renderer = Renderer::new(cam, ImageSize::new(320, 240)?, 1)?;
+    let dict = Dictionary::predefined("4x4_50")?;
+    let upright = View::facing(1.0, Point2::new(160.0, 120.0)).pose(&cam)?;
+    let turned = View::facing(1.0, Point2::new(160.0, 120.0))
+        .rolled(180.0)
+        .pose(&cam)?;
+    let truth = renderer.truth(&white_scene(vec![
+        PlacedMarker::new(dict, 0, 0.2, upright)?,
+        PlacedMarker::new(dict, 0, 0.2, turned)?,
+    ]))?;
+    let a = truth[0].corners.ok_or("no corners")?;
+    let b = truth[1].corners.ok_or("no corners")?;
+    // Upright: top-left is up (small y) and left (small x), clockwise in the image.
+    assert!(a[0].x < a[1].x && a[0].y < a[3].y, "{a:?}");
+    let cross = (a[1] - a[0]).perp(&(a[2] - a[1]));
+    assert!(cross > 0.0, "not clockwise in the image (y down): {a:?}");
+    // Turned half a turn: the marker's top-left is now at the image's bottom-right.
+    for i in 0..4 {
+        assert!((b[i] - a[(i + 2) % 4]).norm() < 1e-9, "{b:?} vs {a:?}");
+    }
+    Ok(())
+}
+
+#[test]
+fn smooth_background_is_sampled_at_pixel_centres() -> TestResult {
+    // With a pinhole camera the mean sub-sample ray of a pixel is its centre ray, so a texture
+    // smooth at the pixel's scale renders the same at 1x1 and 4x4 supersampling.
+    let cam = pinhole(200, 150, 200.0)?;
+    let size = ImageSize::new(200, 150)?;
+    let background = Background::fronto_parallel(
+        Texture::ValueNoise {
+            feature_m: 0.5,
+            octaves: 3,
+            mean: 0.5,
+            amplitude: 0.4,
+            seed: 4,
+        },
+        1.0,
+    );
+    let scene = Scene::new(background, vec![]);
+    let one = Renderer::new(cam, size, 1)?.render(&scene)?;
+    let four = Renderer::new(cam, size, 4)?.render(&scene)?;
+    let worst = one
+        .image
+        .pixels()
+        .zip(four.image.pixels())
+        .map(|(p, q)| (i32::from(p.0[0]) - i32::from(q.0[0])).abs())
+        .max()
+        .unwrap_or(0);
+    // One grey level: the mean of 16 rays rounds differently from the centre ray.
+    assert!(worst <= 1, "1x1 and 4x4 differ by {worst} grey levels");
     Ok(())
 }

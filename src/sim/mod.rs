@@ -47,7 +47,7 @@ mod view;
 pub use error::SimError;
 pub use render::{
     render, Background, Lighting, MarkerTruth, PlacedMarker, RenderedScene, Renderer, Scene,
-    Visibility, MAX_RAY_SAMPLES, MAX_SUPERSAMPLING, RAY_TOLERANCE_PX,
+    Visibility, MAX_BLUR_SIGMA_PX, MAX_RAY_SAMPLES, MAX_SUPERSAMPLING, RAY_TOLERANCE_PX,
 };
 pub use rng::SimRng;
 pub use texture::{Texture, MAX_CLUTTER_SHAPES, MAX_OCTAVES};

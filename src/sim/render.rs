@@ -55,6 +55,9 @@ use rayon::prelude::*;
 /// Largest supersampling factor (sub-samples per pixel side).
 pub const MAX_SUPERSAMPLING: u32 = 16;
 
+/// Largest blur standard deviation, pixels (the kernel has 8σ + 1 taps).
+pub const MAX_BLUR_SIGMA_PX: f64 = 64.0;
+
 /// Largest ray map, in sub-samples (8 bytes each: 1 GiB).
 pub const MAX_RAY_SAMPLES: u64 = 1 << 27;
 
@@ -780,6 +783,13 @@ impl Renderer {
     /// or invalid markers.
     pub fn render(&self, scene: &Scene) -> Result<RenderedScene, SimError> {
         non_negative("blur_sigma_px", scene.blur_sigma_px)?;
+        if scene.blur_sigma_px > MAX_BLUR_SIGMA_PX {
+            return Err(SimError::BadParameter {
+                name: "blur_sigma_px",
+                value: scene.blur_sigma_px,
+                requirement: "at most 64 pixels",
+            });
+        }
         non_negative("noise_sigma", scene.noise_sigma)?;
         scene.lighting.validate()?;
         reflectance("background outside", scene.background.outside)?;
