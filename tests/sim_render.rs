@@ -426,6 +426,24 @@ fn marker_partly_outside_is_not_visible_and_renders() -> TestResult {
     let r = renderer.render(&white_scene(vec![PlacedMarker::new(dict, 0, 0.2, pose)?]))?;
     assert_eq!(r.truth[0].visibility, Visibility::PartlyOutside);
     assert!(!r.truth[0].visible());
+    assert!(!r.truth[0].visible_with_margin(ImageSize::new(320, 240)?, 0.0));
+    // Inside, but with a corner 2 px from the right edge: visible, not with a 3 px margin.
+    let corners = r.truth[0].corners.ok_or("no corners")?;
+    let right = corners.iter().map(|c| c.x).fold(f64::MIN, f64::max);
+    let shift = right - 317.0;
+    let inside = View::facing(0.8, Point2::new(318.0 - shift, 120.0)).pose(&cam)?;
+    let t = renderer.truth(&white_scene(vec![PlacedMarker::new(dict, 0, 0.2, inside)?]))?;
+    assert!(t[0].visible(), "{:?}", t[0]);
+    assert!(
+        t[0].visible_with_margin(ImageSize::new(320, 240)?, 1.0),
+        "{:?}",
+        t[0]
+    );
+    assert!(
+        !t[0].visible_with_margin(ImageSize::new(320, 240)?, 3.0),
+        "{:?}",
+        t[0]
+    );
     // Something black was drawn at the right edge.
     assert!((0..240).any(|y| r.image.get_pixel(319, y).0[0] < 10));
     Ok(())

@@ -365,6 +365,23 @@ impl MarkerTruth {
     pub fn visible(&self) -> bool {
         self.visibility == Visibility::Visible
     }
+
+    /// True when visible and every corner is at least `margin_px` pixels inside the pixel
+    /// centres of an image of `size` (`[margin, W − 1 − margin]`): detectors reject markers
+    /// touching the border (OpenCV's `minDistanceToBorder` is 3 px), so a test that expects a
+    /// detection should ask for that margin.
+    pub fn visible_with_margin(&self, size: ImageSize, margin_px: f64) -> bool {
+        let (w, h) = (f64::from(size.width), f64::from(size.height));
+        self.visible()
+            && self.corners.is_some_and(|c| {
+                c.iter().all(|p| {
+                    p.x >= margin_px
+                        && p.y >= margin_px
+                        && p.x <= w - 1.0 - margin_px
+                        && p.y <= h - 1.0 - margin_px
+                })
+            })
+    }
 }
 
 /// A rendered image and its ground truth.
