@@ -36,7 +36,8 @@
 //! supersampling, 12 markers, blur and noise on: uniform background 0.28 s, value noise
 //! 0.51 s, clutter 0.68 s, wood 1.2 s (its grain is finer than 4 pixels there, so every
 //! sub-sample evaluates it). Building the ray map of that camera: 1.1 s once.
-//! `benches/sim_render.rs` has the same cases.
+//! `benches/sim_render.rs` has the same cases (its wall times at a load average of 7 on the
+//! 2 cores: uniform 0.41 s, noise 0.77 s, clutter 1.36 s, wood 1.95 s, ray map 1.86 s).
 
 mod error;
 mod render;
