@@ -10,7 +10,8 @@
 //! the distance from the window's start to the edge at that row's centre, exactly (for a
 //! near-vertical edge; columns for a near-horizontal one). A blur preserves that sum too.
 //!
-//! Tolerances (what was measured is in the final report of the commit):
+//! Tolerances (measured when written: worst corner 0.024 px at 55° tilt and 0.004 px up to
+//! 35°, worst edge sample 0.027 px over 244 rows and columns, blur shift 0.0006 px):
 //! - [`CORNER_TOL_PX`] = 0.05 px: corners from lines fitted to rendered edges, undistorted
 //!   camera, 8×8 supersampling. The residual error is the point-sampling of the sub-sample
 //!   grid (each sub-row counts whole sub-samples), averaged along the edge by the fit.
