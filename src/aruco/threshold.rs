@@ -101,15 +101,31 @@ pub fn adaptive_threshold_mean_inv_with(
         } else {
             div_scale += 1;
         }
+        // (sum + divDelta)·divScale < 2³² for every area ≤ 256 (≈ 255·2²³ + small terms).
+        let (dd, ds) = (div_delta as u32, div_scale as u32);
         run(src, win, delta, dst, scratch, move |s: u32| {
-            (((u64::from(s) + div_delta) * div_scale) >> DIV_SHIFT) as i32
+            ((s + dd).wrapping_mul(ds) >> DIV_SHIFT) as i32
         });
     } else {
         let scale = (1.0 / area as f64) as f32;
         run(src, win, delta, dst, scratch, move |s: u32| {
-            ((s as f32) * scale).round_ties_even().min(255.0) as i32
+            // s ≤ 255·area fits i32; signed conversion is one instruction.
+            round_half_even((s as i32) as f32 * scale)
         });
     }
+}
+
+/// 1.5·2²³: adding and subtracting it rounds an f32 below 2²² to the nearest integer, ties to
+/// even (the FPU's default mode), which is what OpenCV's `v_round` does; `round_ties_even`
+/// is a library call on baseline x86-64.
+const ROUND_MAGIC: f32 = 12_582_912.0;
+
+/// Round to nearest, ties to even, for 0 ≤ v < 2²²: after adding 1.5·2²³ the integer sits in
+/// the low mantissa bits, so the difference of the bit patterns is the rounded value (no
+/// float-to-int conversion, which vectorises badly).
+#[inline]
+fn round_half_even(v: f32) -> i32 {
+    (v + ROUND_MAGIC).to_bits() as i32 - ROUND_MAGIC.to_bits() as i32
 }
 
 /// The banded running-sum box filter plus the threshold, generic over the mean rule.
@@ -124,11 +140,13 @@ fn run<M: Fn(u32) -> i32 + Sync>(
     let (w, h) = (src.width() as usize, src.height() as usize);
     let k = (win / 2) as usize;
     let padded = w + 2 * k;
+    // Per band: padded column sums, then one row of box sums.
+    let per_band = padded + w;
     let threads = rayon::current_num_threads().max(1);
     let bands = (threads * BANDS_PER_THREAD).min(h).max(1);
     let band_rows = h.div_ceil(bands);
     let bands = h.div_ceil(band_rows);
-    scratch.cols.resize(bands * padded, 0);
+    scratch.cols.resize(bands * per_band, 0);
     let src_raw: &[u8] = src.as_raw();
     let row = |y: isize| -> &[u8] {
         let y = y.clamp(0, h as isize - 1) as usize;
@@ -137,9 +155,10 @@ fn run<M: Fn(u32) -> i32 + Sync>(
     let win_len = win as usize;
     dst.as_mut()
         .par_chunks_mut(band_rows * w)
-        .zip(scratch.cols.par_chunks_mut(padded))
+        .zip(scratch.cols.par_chunks_mut(per_band))
         .enumerate()
-        .for_each(|(band, (out, cols))| {
+        .for_each(|(band, (out, buf))| {
+            let (cols, sums) = buf.split_at_mut(padded);
             let y0 = band * band_rows;
             // cols[k..k + w] are the column sums; k replicated entries pad each side.
             let mid = &mut cols[k..k + w];
@@ -161,33 +180,36 @@ fn run<M: Fn(u32) -> i32 + Sync>(
                 let (first, last) = (cols[k], cols[k + w - 1]);
                 cols[..k].fill(first);
                 cols[k + w..].fill(last);
-                horizontal(cols, win_len, row(y), out_row, delta, &mean);
+                horizontal(cols, win_len, sums, row(y), out_row, delta, &mean);
             }
         });
 }
 
-/// One output row: the horizontal running sum over the padded column sums, then the mean and
-/// the BINARY_INV test `src − mean ≤ −delta`.
+/// One output row: the horizontal running sum over the padded column sums (serial), then the
+/// mean and the BINARY_INV test `src − mean ≤ −delta` (a separate loop the compiler can
+/// vectorise).
 #[inline]
 fn horizontal<M: Fn(u32) -> i32>(
     cols: &[u32],
     win: usize,
+    sums: &mut [u32],
     srow: &[u8],
     out: &mut [u8],
     delta: i32,
     mean: &M,
 ) {
-    let w = out.len();
     let mut s: u32 = cols[..win].iter().sum();
-    for x in 0..w {
-        out[x] = if i32::from(srow[x]) + delta <= mean(s) {
+    sums[0] = s;
+    for ((sum, &add), &sub) in sums[1..].iter_mut().zip(&cols[win..]).zip(cols.iter()) {
+        s = s + add - sub;
+        *sum = s;
+    }
+    for ((o, &v), &sum) in out.iter_mut().zip(srow).zip(sums.iter()) {
+        *o = if i32::from(v) + delta <= mean(sum) {
             255
         } else {
             0
         };
-        if x + 1 < w {
-            s = s + cols[x + win] - cols[x];
-        }
     }
 }
 
