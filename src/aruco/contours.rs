@@ -22,13 +22,18 @@ use super::types::Pixel;
 use image::GrayImage;
 
 /// Background.
-const BG: i8 = 0;
+const BG: u8 = 0;
 /// Foreground, not yet on a followed border.
-const FG: i8 = 1;
+const FG: u8 = 1;
 /// On a followed border.
-const VISITED: i8 = 2;
-/// On a followed border, and its east neighbour is background ("right edge").
-const RIGHT_EDGE: i8 = -2;
+const VISITED: u8 = 2;
+/// On a followed border, and its east neighbour is background ("right edge"; OpenCV's
+/// negative mark).
+const RIGHT_EDGE: u8 = 0xFE;
+/// Low 7 bits of every byte of a word.
+const LOW7: u64 = 0x7F7F_7F7F_7F7F_7F7F;
+/// High bit of every byte of a word.
+const HIGH: u64 = 0x8080_8080_8080_8080;
 
 /// Chain-code steps (OpenCV's order: east, then counter-clockwise on screen).
 const STEPS: [(i32, i32); 8] = [
@@ -45,7 +50,7 @@ const STEPS: [(i32, i32); 8] = [
 /// Reusable buffers for contour extraction (the padded label image and one contour's points).
 #[derive(Debug, Default, Clone)]
 pub struct ContourScratch {
-    labels: Vec<i8>,
+    labels: Vec<u8>,
     points: Vec<Pixel>,
 }
 
@@ -84,53 +89,75 @@ pub fn for_each_contour<F: FnMut(&[Pixel])>(
     for (y, row) in binary.as_raw().chunks_exact(w).enumerate() {
         let dst = &mut labels[(y + 1) * stride + 1..(y + 1) * stride + 1 + w];
         for (d, &v) in dst.iter_mut().zip(row) {
-            *d = i8::from(v != 0);
+            *d = u8::from(v != 0);
         }
     }
     let offsets: [isize; 8] = STEPS.map(|(dx, dy)| dx as isize + dy as isize * stride as isize);
     let points = &mut scratch.points;
     for y in 1..=h {
         let row = y * stride;
-        let mut prev = labels[row];
         let mut x = 1;
+        // Invariant: when position x is examined, OpenCV's `prev` equals labels[row + x − 1]
+        // (a border followed from x − 1 has already re-marked it), so only positions where a
+        // label differs from its left neighbour can start a border. Eight positions at a time,
+        // the bytes of (word ^ word shifted by one) that are non-zero mark those positions.
         while x < stride {
-            let p = labels[row + x];
-            if p != prev {
+            let (first, mask) = if x + 8 <= stride {
+                let d = word(labels, row + x) ^ word(labels, row + x - 1);
+                (x, ((((d & LOW7) + LOW7) | d) & HIGH))
+            } else {
+                let d = u64::from(labels[row + x] != labels[row + x - 1]) << 7;
+                (x, d)
+            };
+            let span = if x + 8 <= stride { 8 } else { 1 };
+            let mut m = mask;
+            let mut resume = first + span;
+            while m != 0 {
+                let xx = first + (m.trailing_zeros() / 8) as usize;
+                m &= m - 1;
+                let (prev, p) = (labels[row + xx - 1], labels[row + xx]);
                 let start = if prev == BG && p == FG {
-                    Some((x, false))
-                } else if p == BG && prev >= FG {
-                    Some((x - 1, true))
+                    Some((xx, false))
+                } else if p == BG && (prev == FG || prev == VISITED) {
+                    Some((xx - 1, true))
                 } else {
                     None
                 };
                 if let Some((sx, hole)) = start {
                     points.clear();
-                    follow(labels, &offsets, stride, row + sx, hole, points);
+                    let origin = Pixel {
+                        x: sx as i32 - 1,
+                        y: y as i32 - 1,
+                    };
+                    follow(labels, &offsets, row + sx, origin, hole, points);
                     f(points);
-                    prev = labels[row + x];
-                    x += 1;
-                    continue;
+                    // Labels to the right may have changed: rescan from the next position.
+                    resume = xx + 1;
+                    break;
                 }
             }
-            prev = p;
-            x += 1;
+            x = resume;
         }
     }
 }
 
+/// Eight labels as a little-endian word (byte 0 = the label at `i`).
+#[inline]
+fn word(labels: &[u8], i: usize) -> u64 {
+    let mut b = [0u8; 8];
+    b.copy_from_slice(&labels[i..i + 8]);
+    u64::from_le_bytes(b)
+}
+
 /// Follows one border from `i0` (index into the padded labels), writing its pixels.
 fn follow(
-    labels: &mut [i8],
+    labels: &mut [u8],
     offsets: &[isize; 8],
-    stride: usize,
     i0: usize,
+    origin: Pixel,
     hole: bool,
     points: &mut Vec<Pixel>,
 ) {
-    let pixel = |i: usize| Pixel {
-        x: (i % stride) as i32 - 1,
-        y: (i / stride) as i32 - 1,
-    };
     let at = |i: usize, s: usize| (i as isize + offsets[s]) as usize;
     // First neighbour: clockwise from the background neighbour.
     let first_dir = if hole { 0 } else { 4 };
@@ -149,10 +176,11 @@ fn follow(
     }
     let Some(i1) = found else {
         labels[i0] = RIGHT_EDGE;
-        points.push(pixel(i0));
+        points.push(origin);
         return;
     };
     let mut i3 = i0;
+    let mut pt = origin;
     loop {
         let s_end = s;
         let mut i4;
@@ -169,11 +197,13 @@ fn follow(
         } else if labels[i3] == FG {
             labels[i3] = VISITED;
         }
-        points.push(pixel(i3));
+        points.push(pt);
         if i4 == i0 && i3 == i1 {
             break;
         }
         i3 = i4;
+        pt.x += STEPS[s].0;
+        pt.y += STEPS[s].1;
         s = (s + 4) & 7;
     }
 }
