@@ -36,7 +36,7 @@
 use super::contours::{for_each_contour, ContourScratch};
 use super::params::DetectorParameters;
 use super::polygon::{approx_poly_dp_closed_into, is_contour_convex, ApproxScratch};
-use super::threshold::{adaptive_threshold_mean_inv_with, ThresholdScratch};
+use super::threshold::{adaptive_threshold_mean_inv_with, ThresholdScratch, MAX_THRESHOLD_WINDOW};
 use super::types::{Candidate, CandidateGroup, Pixel};
 use image::GrayImage;
 use nalgebra::Point2;
@@ -67,14 +67,15 @@ impl CandidateScratch {
 }
 
 /// The threshold windows OpenCV runs (in order), or `None` when OpenCV would assert
-/// (min < 3, max < min, step ≤ 0).
+/// (min < 3, max < min, step ≤ 0) or max exceeds [`MAX_THRESHOLD_WINDOW`] (overcam's limit,
+/// which also bounds the number of windows).
 pub fn threshold_windows(params: &DetectorParameters) -> Option<Vec<u32>> {
     let (min, max, step) = (
         params.adaptive_thresh_win_size_min,
         params.adaptive_thresh_win_size_max,
         params.adaptive_thresh_win_size_step,
     );
-    if min < 3 || max < min || step <= 0 {
+    if min < 3 || max < min || step <= 0 || max as i64 >= i64::from(MAX_THRESHOLD_WINDOW) {
         return None;
     }
     let n = (max - min) / step + 1;
@@ -503,7 +504,7 @@ mod tests {
     fn invalid_windows_give_no_candidates() {
         let img = square_image(200, 150, &[(50, 40, 60)]);
         let mut s = CandidateScratch::new();
-        for (min, max, step) in [(2, 23, 10), (13, 3, 10), (3, 23, 0)] {
+        for (min, max, step) in [(2, 23, 10), (13, 3, 10), (3, 23, 0), (3, i32::MAX, 1)] {
             let p = DetectorParameters {
                 adaptive_thresh_win_size_min: min,
                 adaptive_thresh_win_size_max: max,

@@ -22,5 +22,6 @@ pub use gray::gray_from_rgb;
 pub use polygon::{approx_poly_dp_closed, approx_poly_dp_closed_into, is_contour_convex, ApproxScratch};
 pub use threshold::{
     adaptive_threshold_mean_inv, adaptive_threshold_mean_inv_with, effective_window, ThresholdScratch,
+    MAX_THRESHOLD_WINDOW,
 };
 pub use types::{Candidate, CandidateGroup, Detection, Marker, Pixel};

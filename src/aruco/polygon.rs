@@ -47,7 +47,7 @@ pub fn approx_poly_dp_closed_into(
 ) {
     out.clear();
     let count = contour.len();
-    if count == 0 || !(epsilon >= 0.0 && epsilon < MAX_EPSILON) {
+    if count == 0 || !(0.0..MAX_EPSILON).contains(&epsilon) {
         return;
     }
     let eps2 = epsilon * epsilon;

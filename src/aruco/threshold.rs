@@ -29,6 +29,11 @@ const MAX_U16_AREA: u64 = 256;
 /// of each band (win rows) stays small against the band's running updates.
 const BANDS_PER_THREAD: usize = 4;
 
+/// Largest window side handled (pixels). Sums stay exact in `u32`/`i32` and allocation stays
+/// bounded; larger requests are clamped to it (OpenCV would accept them, but nothing useful
+/// needs a window wider than a 1080p image's height times two).
+pub const MAX_THRESHOLD_WINDOW: u32 = 2047;
+
 /// Reusable buffers for [`adaptive_threshold_mean_inv_with`], so a video stream does not
 /// allocate per frame.
 #[derive(Debug, Default, Clone)]
@@ -45,9 +50,10 @@ impl ThresholdScratch {
 }
 
 /// The window OpenCV's detector actually uses for a requested size: at least 3, and odd
-/// (even sizes are incremented, as `_threshold` in aruco_detector.cpp does).
+/// (even sizes are incremented, as `_threshold` in aruco_detector.cpp does); at most
+/// [`MAX_THRESHOLD_WINDOW`].
 pub fn effective_window(win: u32) -> u32 {
-    let w = win.max(3);
+    let w = win.clamp(3, MAX_THRESHOLD_WINDOW);
     if w % 2 == 0 {
         w.saturating_add(1)
     } else {
@@ -285,6 +291,17 @@ mod tests {
         let one = GrayImage::from_pixel(1, 1, image::Luma([9]));
         adaptive_threshold_mean_inv(&one, 23, 7.0, &mut dst);
         assert_eq!(dst.as_raw(), &vec![0u8]);
+    }
+
+    #[test]
+    fn huge_windows_are_clamped_not_allocated() {
+        let img = noise(9, 7, 3);
+        let mut dst = GrayImage::new(0, 0);
+        adaptive_threshold_mean_inv(&img, u32::MAX, 7.0, &mut dst);
+        assert_eq!(dst.dimensions(), (9, 7));
+        assert_eq!(effective_window(u32::MAX), MAX_THRESHOLD_WINDOW);
+        assert_eq!(effective_window(4), 5);
+        assert_eq!(effective_window(0), 3);
     }
 
     #[test]
