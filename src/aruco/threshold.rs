@@ -204,11 +204,18 @@ fn horizontal<M: Fn(u32) -> i32>(
     delta: i32,
     mean: &M,
 ) {
-    let mut s: u32 = cols[..win].iter().sum();
-    sums[0] = s;
-    for ((sum, &add), &sub) in sums[1..].iter_mut().zip(&cols[win..]).zip(cols.iter()) {
-        s = s + add - sub;
-        *sum = s;
+    if win == 3 {
+        // The detector's smallest window: three shifted adds vectorise, a running sum does not.
+        for (((sum, &a), &b), &c) in sums.iter_mut().zip(cols).zip(&cols[1..]).zip(&cols[2..]) {
+            *sum = a + b + c;
+        }
+    } else {
+        let mut s: u32 = cols[..win].iter().sum();
+        sums[0] = s;
+        for ((sum, &add), &sub) in sums[1..].iter_mut().zip(&cols[win..]).zip(cols.iter()) {
+            s = s + add - sub;
+            *sum = s;
+        }
     }
     for ((o, &v), &sum) in out.iter_mut().zip(srow).zip(sums.iter()) {
         *o = if i32::from(v) + delta <= mean(sum) {
