@@ -10,8 +10,9 @@
 //!   Larger areas use 32-bit sums multiplied by `(float)(1/area)` and rounded to nearest even.
 //! - dst = 255 where src − mean ≤ −⌊C⌋ (BINARY_INV uses the floor of C), else 0.
 //!
-//! The pip wheel's IPP build gives the same bits: measured identical on every pixel of the
-//! shared photographs at windows 3, 13 and 23 (`tests/opencv_candidates.rs`).
+//! The pip wheel's IPP build follows exactly these rules: this model matched every pixel of all
+//! 47 photos of the shared ArUco sets at windows 3, 13 and 23 (216 M pixels), and this code
+//! matches OpenCV bit for bit on the fixture's 7 photos (`tests/opencv_candidates.rs`).
 //!
 //! Implementation: per band of rows, a vertical running sum per column (one add and one
 //! subtract per pixel, vectorisable) kept in a padded row that replicates the edge columns, then
