@@ -211,6 +211,66 @@ fn follow(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    /// The scan one position at a time, as OpenCV writes it (reference for the word scan).
+    fn scalar_contours(binary: &GrayImage) -> Vec<Vec<Pixel>> {
+        let (w, h) = (binary.width() as usize, binary.height() as usize);
+        let stride = w + 2;
+        let mut labels = vec![BG; stride * (h + 2)];
+        for y in 0..h {
+            for x in 0..w {
+                labels[(y + 1) * stride + x + 1] =
+                    u8::from(binary.get_pixel(x as u32, y as u32)[0] != 0);
+            }
+        }
+        let offsets: [isize; 8] = STEPS.map(|(dx, dy)| dx as isize + dy as isize * stride as isize);
+        let mut all = Vec::new();
+        for y in 1..=h {
+            let row = y * stride;
+            let mut prev = labels[row];
+            for x in 1..stride {
+                let p = labels[row + x];
+                if p != prev {
+                    let start = if prev == BG && p == FG {
+                        Some((x, false))
+                    } else if p == BG && (prev == FG || prev == VISITED) {
+                        Some((x - 1, true))
+                    } else {
+                        None
+                    };
+                    if let Some((sx, hole)) = start {
+                        let mut pts = Vec::new();
+                        let origin = Pixel {
+                            x: sx as i32 - 1,
+                            y: y as i32 - 1,
+                        };
+                        follow(&mut labels, &offsets, row + sx, origin, hole, &mut pts);
+                        all.push(pts);
+                        prev = labels[row + x];
+                        continue;
+                    }
+                }
+                prev = p;
+            }
+        }
+        all.reverse();
+        all
+    }
+
+    proptest! {
+        #[test]
+        fn word_scan_equals_the_scalar_scan(
+            w in 1u32..40, h in 1u32..12, density in 1u64..15, seed in any::<u64>()
+        ) {
+            let mut s = seed;
+            let im = GrayImage::from_fn(w, h, |_, _| {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                image::Luma([if (s >> 60) < density { 255 } else { 0 }])
+            });
+            prop_assert_eq!(find_contours(&im), scalar_contours(&im));
+        }
+    }
 
     fn img(rows: &[&str]) -> GrayImage {
         let h = rows.len() as u32;
