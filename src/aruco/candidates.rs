@@ -33,19 +33,19 @@
 //! `useAruco3Detection` is not implemented here (the detector rejects it); this follows
 //! OpenCV's path with it off, where `detectMarkers` zeroes `minSideLengthCanonicalImg`.
 
-use super::contours::{for_each_contour, ContourScratch};
+use super::contours::{trace_labels, ContourScratch};
 use super::params::DetectorParameters;
 use super::polygon::{approx_poly_dp_closed_into, is_contour_convex, ApproxScratch};
-use super::threshold::{adaptive_threshold_mean_inv_with, ThresholdScratch, MAX_THRESHOLD_WINDOW};
+use super::threshold::{adaptive_threshold_into, ThresholdScratch, MAX_THRESHOLD_WINDOW};
 use super::types::{Candidate, CandidateGroup, Pixel};
 use image::GrayImage;
 use nalgebra::Point2;
 use rayon::prelude::*;
 
-/// Per-window buffers (threshold image, running sums, contour labels, polygon stack).
+/// Per-window buffers (running sums, contour labels that the threshold writes directly,
+/// polygon stack).
 #[derive(Debug, Default, Clone)]
 struct ScaleScratch {
-    binary: GrayImage,
     threshold: ThresholdScratch,
     contours: ContourScratch,
     approx: ApproxScratch,
@@ -179,10 +179,13 @@ fn scale_candidates(
     limits: &Limits,
     s: &mut ScaleScratch,
 ) -> Vec<Candidate> {
-    adaptive_threshold_mean_inv_with(gray, win, c, &mut s.binary, &mut s.threshold);
+    let (w, h) = (gray.width() as usize, gray.height() as usize);
+    let rows = s.contours.label_rows(w, h);
+    // The contour labels are 0/1 with one pixel of padding: write the threshold straight in.
+    adaptive_threshold_into(gray, win, c, rows, w + 2, 1, 1, &mut s.threshold);
     let mut out = Vec::new();
     let (approx, polygon) = (&mut s.approx, &mut s.polygon);
-    for_each_contour(&s.binary, &mut s.contours, |contour| {
+    trace_labels(&mut s.contours, |contour| {
         let n = contour.len();
         if n < limits.min_len || n > limits.max_len {
             return;
@@ -213,7 +216,7 @@ fn scale_candidates(
             contour: contour.to_vec(),
         });
     });
-    // for_each_contour visits in discovery order; OpenCV lists contours in reverse.
+    // trace_labels visits in discovery order; OpenCV lists contours in reverse.
     out.reverse();
     out
 }

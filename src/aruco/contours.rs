@@ -51,6 +51,9 @@ const STEPS: [(i32, i32); 8] = [
 #[derive(Debug, Default, Clone)]
 pub struct ContourScratch {
     labels: Vec<u8>,
+    /// Image size the labels are laid out for (their zero padding stays valid between calls:
+    /// border following never marks a background pixel).
+    dims: (usize, usize),
     points: Vec<Pixel>,
 }
 
@@ -58,6 +61,19 @@ impl ContourScratch {
     /// Empty scratch; buffers grow on first use.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// Lays the padded labels out for a `w`×`h` image and returns its rows 1..=h (each
+    /// `w + 2` bytes, pixel x at byte x + 1), for the caller to fill with 0/1. The padding is
+    /// zero.
+    pub(crate) fn label_rows(&mut self, w: usize, h: usize) -> &mut [u8] {
+        let stride = w + 2;
+        if self.dims != (w, h) || self.labels.len() != stride * (h + 2) {
+            self.labels.clear();
+            self.labels.resize(stride * (h + 2), BG);
+            self.dims = (w, h);
+        }
+        &mut self.labels[stride..stride * (h + 1)]
     }
 }
 
@@ -76,22 +92,34 @@ pub fn find_contours(binary: &GrayImage) -> Vec<Vec<Pixel>> {
 pub fn for_each_contour<F: FnMut(&[Pixel])>(
     binary: &GrayImage,
     scratch: &mut ContourScratch,
-    mut f: F,
+    f: F,
 ) {
     let (w, h) = (binary.width() as usize, binary.height() as usize);
     if w == 0 || h == 0 {
         return;
     }
     let stride = w + 2;
-    let labels = &mut scratch.labels;
-    labels.clear();
-    labels.resize(stride * (h + 2), BG);
-    for (y, row) in binary.as_raw().chunks_exact(w).enumerate() {
-        let dst = &mut labels[(y + 1) * stride + 1..(y + 1) * stride + 1 + w];
-        for (d, &v) in dst.iter_mut().zip(row) {
+    let rows = scratch.label_rows(w, h);
+    for (dst, row) in rows
+        .chunks_exact_mut(stride)
+        .zip(binary.as_raw().chunks_exact(w))
+    {
+        for (d, &v) in dst[1..=w].iter_mut().zip(row) {
             *d = u8::from(v != 0);
         }
     }
+    trace_labels(scratch, f);
+}
+
+/// Follows every border of labels filled through [`ContourScratch::label_rows`], calling `f`
+/// in discovery order.
+pub(crate) fn trace_labels<F: FnMut(&[Pixel])>(scratch: &mut ContourScratch, mut f: F) {
+    let (w, h) = scratch.dims;
+    if w == 0 || h == 0 {
+        return;
+    }
+    let stride = w + 2;
+    let labels = &mut scratch.labels;
     let offsets: [isize; 8] = STEPS.map(|(dx, dy)| dx as isize + dy as isize * stride as isize);
     let points = &mut scratch.points;
     for y in 1..=h {

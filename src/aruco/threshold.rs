@@ -92,7 +92,57 @@ pub fn adaptive_threshold_mean_inv_with(
     if dst.dimensions() != (w, h) {
         *dst = GrayImage::new(w, h);
     }
-    if w == 0 || h == 0 {
+    let out = Output {
+        buf: dst.as_mut(),
+        stride: w as usize,
+        x_off: 0,
+        on: 255,
+    };
+    dispatch(src, win, c, out, scratch);
+}
+
+/// The threshold written as 0/`on` into `rows` (the image's rows at `stride` bytes each,
+/// starting `x_off` bytes into each row): how the detector fills the padded contour labels
+/// directly, without an intermediate image. `rows` must hold `height · stride` bytes.
+#[allow(clippy::too_many_arguments)] // the public function's five plus the output layout
+pub(crate) fn adaptive_threshold_into(
+    src: &GrayImage,
+    win: u32,
+    c: f64,
+    rows: &mut [u8],
+    stride: usize,
+    x_off: usize,
+    on: u8,
+    scratch: &mut ThresholdScratch,
+) {
+    let out = Output {
+        buf: rows,
+        stride,
+        x_off,
+        on,
+    };
+    dispatch(src, win, c, out, scratch);
+}
+
+/// Where and how the threshold is written.
+struct Output<'a> {
+    /// `height` rows of `stride` bytes.
+    buf: &'a mut [u8],
+    stride: usize,
+    /// Offset of pixel 0 in each row.
+    x_off: usize,
+    /// Value written for "src ≤ mean − δ" (0 otherwise).
+    on: u8,
+}
+
+/// Picks OpenCV's division rule for the window area, then runs the banded filter.
+fn dispatch(src: &GrayImage, win: u32, c: f64, out: Output<'_>, scratch: &mut ThresholdScratch) {
+    let (w, h) = src.dimensions();
+    if w == 0
+        || h == 0
+        || out.stride < out.x_off + w as usize
+        || out.buf.len() < out.stride * h as usize
+    {
         return;
     }
     let win = effective_window(win);
@@ -110,12 +160,12 @@ pub fn adaptive_threshold_mean_inv_with(
         }
         // (sum + divDelta)·divScale < 2³² for every area ≤ 256 (≈ 255·2²³ + small terms).
         let (dd, ds) = (div_delta as u32, div_scale as u32);
-        run(src, win, delta, dst, scratch, move |s: u32| {
+        run(src, win, delta, out, scratch, move |s: u32| {
             ((s + dd).wrapping_mul(ds) >> DIV_SHIFT) as i32
         });
     } else {
         let scale = (1.0 / area as f64) as f32;
-        run(src, win, delta, dst, scratch, move |s: u32| {
+        run(src, win, delta, out, scratch, move |s: u32| {
             // s ≤ 255·area fits i32; signed conversion is one instruction.
             round_half_even((s as i32) as f32 * scale)
         });
@@ -140,10 +190,16 @@ fn run<M: Fn(u32) -> i32 + Sync>(
     src: &GrayImage,
     win: u32,
     delta: i32,
-    dst: &mut GrayImage,
+    out: Output<'_>,
     scratch: &mut ThresholdScratch,
     mean: M,
 ) {
+    let Output {
+        buf,
+        stride,
+        x_off,
+        on,
+    } = out;
     let (w, h) = (src.width() as usize, src.height() as usize);
     let k = (win / 2) as usize;
     let padded = w + 2 * k;
@@ -160,8 +216,8 @@ fn run<M: Fn(u32) -> i32 + Sync>(
         &src_raw[y * w..(y + 1) * w]
     };
     let win_len = win as usize;
-    dst.as_mut()
-        .par_chunks_mut(band_rows * w)
+    buf[..h * stride]
+        .par_chunks_mut(band_rows * stride)
         .zip(scratch.cols.par_chunks_mut(per_band))
         .enumerate()
         .for_each(|(band, (out, buf))| {
@@ -175,7 +231,8 @@ fn run<M: Fn(u32) -> i32 + Sync>(
                     *c += u32::from(p);
                 }
             }
-            for (yi, out_row) in out.chunks_mut(w).enumerate() {
+            for (yi, out_row) in out.chunks_mut(stride).enumerate() {
+                let out_row = &mut out_row[x_off..x_off + w];
                 let y = (y0 + yi) as isize;
                 if yi > 0 {
                     let add = row(y + k as isize);
@@ -187,7 +244,7 @@ fn run<M: Fn(u32) -> i32 + Sync>(
                 let (first, last) = (cols[k], cols[k + w - 1]);
                 cols[..k].fill(first);
                 cols[k + w..].fill(last);
-                horizontal(cols, win_len, sums, row(y), out_row, delta, &mean);
+                horizontal(cols, win_len, sums, row(y), out_row, delta, on, &mean);
             }
         });
 }
@@ -195,6 +252,7 @@ fn run<M: Fn(u32) -> i32 + Sync>(
 /// One output row: the horizontal running sum over the padded column sums (serial), then the
 /// mean and the BINARY_INV test `src − mean ≤ −delta` (a separate loop the compiler can
 /// vectorise).
+#[allow(clippy::too_many_arguments)] // the hot inner loop: plain slices, no struct
 #[inline]
 fn horizontal<M: Fn(u32) -> i32>(
     cols: &[u32],
@@ -203,6 +261,7 @@ fn horizontal<M: Fn(u32) -> i32>(
     srow: &[u8],
     out: &mut [u8],
     delta: i32,
+    on: u8,
     mean: &M,
 ) {
     if win == 3 {
@@ -220,7 +279,7 @@ fn horizontal<M: Fn(u32) -> i32>(
     }
     for ((o, &v), &sum) in out.iter_mut().zip(srow).zip(sums.iter()) {
         *o = if i32::from(v) + delta <= mean(sum) {
-            255
+            on
         } else {
             0
         };
