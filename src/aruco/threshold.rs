@@ -403,6 +403,25 @@ mod tests {
 
     proptest! {
         #[test]
+        fn strided_output_equals_the_image_output(
+            w in 1u32..30, h in 1u32..20, win in 3u32..25, seed in any::<u64>()
+        ) {
+            let img = noise(w, h, seed);
+            let mut dst = GrayImage::new(0, 0);
+            adaptive_threshold_mean_inv(&img, win, 7.0, &mut dst);
+            let stride = w as usize + 2;
+            let mut rows = vec![9u8; stride * h as usize];
+            adaptive_threshold_into(&img, win, 7.0, &mut rows, stride, 1, 1, &mut ThresholdScratch::new());
+            for (y, row) in rows.chunks_exact(stride).enumerate() {
+                prop_assert_eq!(row[0], 9);
+                prop_assert_eq!(row[stride - 1], 9);
+                for x in 0..w as usize {
+                    prop_assert_eq!(row[x + 1] * 255, dst.get_pixel(x as u32, y as u32)[0]);
+                }
+            }
+        }
+
+        #[test]
         fn banded_running_sums_equal_the_direct_box_mean(
             w in 1u32..40, h in 1u32..40, win in 0u32..30, c in -10.0f64..20.0, seed in any::<u64>()
         ) {
