@@ -129,8 +129,8 @@ struct Limits {
     max_dim: f64,
 }
 
-/// Threshold + contours + polygon filters per window, in parallel; concatenated in window
-/// order, corners made clockwise.
+/// Threshold + contours + polygon filters per window; concatenated in window order, corners
+/// made clockwise.
 fn initial_candidates(
     gray: &GrayImage,
     windows: &[u32],
@@ -150,10 +150,29 @@ fn initial_candidates(
             .scales
             .resize_with(windows.len(), ScaleScratch::default);
     }
-    let per_scale: Vec<Vec<Candidate>> = scratch.scales[..windows.len()]
+    let scales = &mut scratch.scales[..windows.len()];
+    // Two phases, each parallel without nesting big tasks inside small ones: the thresholds
+    // one after another, each split into row bands; then the contours of all windows in
+    // parallel. (Running whole windows in parallel with banded thresholds inside was slower
+    // on 2 threads than on 1: a thread waiting for its bands steals a whole window.)
+    let (w, h) = (gray.width() as usize, gray.height() as usize);
+    for (s, &win) in scales.iter_mut().zip(windows) {
+        let rows = s.contours.label_rows(w, h);
+        // The contour labels are 0/1 with one pixel of padding: write the threshold there.
+        adaptive_threshold_into(
+            gray,
+            win,
+            params.adaptive_thresh_constant,
+            rows,
+            w + 2,
+            1,
+            1,
+            &mut s.threshold,
+        );
+    }
+    let per_scale: Vec<Vec<Candidate>> = scales
         .par_iter_mut()
-        .zip(windows.par_iter())
-        .map(|(s, &win)| scale_candidates(gray, win, params.adaptive_thresh_constant, &limits, s))
+        .map(|s| scale_candidates(&limits, s))
         .collect();
     let mut all: Vec<Candidate> = per_scale.into_iter().flatten().collect();
     for c in &mut all {
@@ -171,18 +190,8 @@ fn unsigned_cast(v: f64) -> usize {
     }
 }
 
-/// One window: threshold, contours, and the shape filters of `_findMarkerContours`.
-fn scale_candidates(
-    gray: &GrayImage,
-    win: u32,
-    c: f64,
-    limits: &Limits,
-    s: &mut ScaleScratch,
-) -> Vec<Candidate> {
-    let (w, h) = (gray.width() as usize, gray.height() as usize);
-    let rows = s.contours.label_rows(w, h);
-    // The contour labels are 0/1 with one pixel of padding: write the threshold straight in.
-    adaptive_threshold_into(gray, win, c, rows, w + 2, 1, 1, &mut s.threshold);
+/// One thresholded window: contours and the shape filters of `_findMarkerContours`.
+fn scale_candidates(limits: &Limits, s: &mut ScaleScratch) -> Vec<Candidate> {
     let mut out = Vec::new();
     let (approx, polygon) = (&mut s.approx, &mut s.polygon);
     trace_labels(&mut s.contours, |contour| {
