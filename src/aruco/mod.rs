@@ -1,5 +1,5 @@
 //! ArUco markers: dictionaries, identification, printable marker images, and the detector
-//! ([`Detector`]: candidates, decoding in [`bits`], refinement in [`refine`]) with its
+//! ([`Detector`]: grey image → candidate tree in [`find_candidates`], decoding in [`bits`], refinement in [`refine`]) with its
 //! parameters (OpenCV's YAML files included).
 
 pub mod bits;
@@ -16,16 +16,19 @@ pub mod refine;
 mod threshold;
 mod types;
 
+pub use candidates::{find_candidates, threshold_windows, CandidateScratch};
+pub use contours::{find_contours, for_each_contour, ContourScratch};
 pub use detector::{validate as validate_parameters, Detector, MAX_CANONICAL_SIDE};
 pub use dictionary::{Dictionary, Identified, MarkerBits, MAX_MARKER_SIZE, MIN_MARKER_SIZE};
 pub use error::{DetectError, DictionaryError};
+pub use gray::gray_from_rgb;
 pub use marker_image::{marker_image, marker_svg, DEFAULT_QUIET_ZONE_CELLS};
 pub use params::{CornerRefine, DetectorParameters, ParamsFileError};
-pub use candidates::{find_candidates, threshold_windows, CandidateScratch};
-pub use contours::{find_contours, for_each_contour, ContourScratch};
-pub use gray::gray_from_rgb;
-pub use polygon::{approx_poly_dp_closed, approx_poly_dp_closed_into, is_contour_convex, ApproxScratch};
+pub use polygon::{
+    approx_poly_dp_closed, approx_poly_dp_closed_into, is_contour_convex, ApproxScratch,
+};
 pub use threshold::{
-    adaptive_threshold_mean_inv, adaptive_threshold_mean_inv_with, effective_window, ThresholdScratch,
+    adaptive_threshold_mean_inv, adaptive_threshold_mean_inv_with, effective_window,
+    ThresholdScratch, MAX_THRESHOLD_WINDOW,
 };
 pub use types::{Candidate, CandidateGroup, Detection, Marker, Pixel};

@@ -10,8 +10,9 @@
 //!   Larger areas use 32-bit sums multiplied by `(float)(1/area)` and rounded to nearest even.
 //! - dst = 255 where src − mean ≤ −⌊C⌋ (BINARY_INV uses the floor of C), else 0.
 //!
-//! The pip wheel's IPP build gives the same bits: measured identical on every pixel of the
-//! shared photographs at windows 3, 13 and 23 (`tests/opencv_candidates.rs`).
+//! The pip wheel's IPP build follows exactly these rules: this model matched every pixel of all
+//! 47 photos of the shared ArUco sets at windows 3, 13 and 23 (216 M pixels), and this code
+//! matches OpenCV bit for bit on the fixture's 7 photos (`tests/opencv_candidates.rs`).
 //!
 //! Implementation: per band of rows, a vertical running sum per column (one add and one
 //! subtract per pixel, vectorisable) kept in a padded row that replicates the edge columns, then
@@ -29,6 +30,11 @@ const MAX_U16_AREA: u64 = 256;
 /// of each band (win rows) stays small against the band's running updates.
 const BANDS_PER_THREAD: usize = 4;
 
+/// Largest window side handled (pixels). Sums stay exact in `u32`/`i32` and allocation stays
+/// bounded; larger requests are clamped to it (OpenCV would accept them, but nothing useful
+/// needs a window wider than a 1080p image's height times two).
+pub const MAX_THRESHOLD_WINDOW: u32 = 2047;
+
 /// Reusable buffers for [`adaptive_threshold_mean_inv_with`], so a video stream does not
 /// allocate per frame.
 #[derive(Debug, Default, Clone)]
@@ -45,9 +51,10 @@ impl ThresholdScratch {
 }
 
 /// The window OpenCV's detector actually uses for a requested size: at least 3, and odd
-/// (even sizes are incremented, as `_threshold` in aruco_detector.cpp does).
+/// (even sizes are incremented, as `_threshold` in aruco_detector.cpp does); at most
+/// [`MAX_THRESHOLD_WINDOW`].
 pub fn effective_window(win: u32) -> u32 {
-    let w = win.max(3);
+    let w = win.clamp(3, MAX_THRESHOLD_WINDOW);
     if w % 2 == 0 {
         w.saturating_add(1)
     } else {
@@ -85,7 +92,57 @@ pub fn adaptive_threshold_mean_inv_with(
     if dst.dimensions() != (w, h) {
         *dst = GrayImage::new(w, h);
     }
-    if w == 0 || h == 0 {
+    let out = Output {
+        buf: dst.as_mut(),
+        stride: w as usize,
+        x_off: 0,
+        on: 255,
+    };
+    dispatch(src, win, c, out, scratch);
+}
+
+/// The threshold written as 0/`on` into `rows` (the image's rows at `stride` bytes each,
+/// starting `x_off` bytes into each row): how the detector fills the padded contour labels
+/// directly, without an intermediate image. `rows` must hold `height · stride` bytes.
+#[allow(clippy::too_many_arguments)] // the public function's five plus the output layout
+pub(crate) fn adaptive_threshold_into(
+    src: &GrayImage,
+    win: u32,
+    c: f64,
+    rows: &mut [u8],
+    stride: usize,
+    x_off: usize,
+    on: u8,
+    scratch: &mut ThresholdScratch,
+) {
+    let out = Output {
+        buf: rows,
+        stride,
+        x_off,
+        on,
+    };
+    dispatch(src, win, c, out, scratch);
+}
+
+/// Where and how the threshold is written.
+struct Output<'a> {
+    /// `height` rows of `stride` bytes.
+    buf: &'a mut [u8],
+    stride: usize,
+    /// Offset of pixel 0 in each row.
+    x_off: usize,
+    /// Value written for "src ≤ mean − δ" (0 otherwise).
+    on: u8,
+}
+
+/// Picks OpenCV's division rule for the window area, then runs the banded filter.
+fn dispatch(src: &GrayImage, win: u32, c: f64, out: Output<'_>, scratch: &mut ThresholdScratch) {
+    let (w, h) = src.dimensions();
+    if w == 0
+        || h == 0
+        || out.stride < out.x_off + w as usize
+        || out.buf.len() < out.stride * h as usize
+    {
         return;
     }
     let win = effective_window(win);
@@ -101,15 +158,31 @@ pub fn adaptive_threshold_mean_inv_with(
         } else {
             div_scale += 1;
         }
-        run(src, win, delta, dst, scratch, move |s: u32| {
-            (((u64::from(s) + div_delta) * div_scale) >> DIV_SHIFT) as i32
+        // (sum + divDelta)·divScale < 2³² for every area ≤ 256 (≈ 255·2²³ + small terms).
+        let (dd, ds) = (div_delta as u32, div_scale as u32);
+        run(src, win, delta, out, scratch, move |s: u32| {
+            ((s + dd).wrapping_mul(ds) >> DIV_SHIFT) as i32
         });
     } else {
         let scale = (1.0 / area as f64) as f32;
-        run(src, win, delta, dst, scratch, move |s: u32| {
-            ((s as f32) * scale).round_ties_even().min(255.0) as i32
+        run(src, win, delta, out, scratch, move |s: u32| {
+            // s ≤ 255·area fits i32; signed conversion is one instruction.
+            round_half_even((s as i32) as f32 * scale)
         });
     }
+}
+
+/// 1.5·2²³: adding and subtracting it rounds an f32 below 2²² to the nearest integer, ties to
+/// even (the FPU's default mode), which is what OpenCV's `v_round` does; `round_ties_even`
+/// is a library call on baseline x86-64.
+const ROUND_MAGIC: f32 = 12_582_912.0;
+
+/// Round to nearest, ties to even, for 0 ≤ v < 2²²: after adding 1.5·2²³ the integer sits in
+/// the low mantissa bits, so the difference of the bit patterns is the rounded value (no
+/// float-to-int conversion, which vectorises badly).
+#[inline]
+fn round_half_even(v: f32) -> i32 {
+    (v + ROUND_MAGIC).to_bits() as i32 - ROUND_MAGIC.to_bits() as i32
 }
 
 /// The banded running-sum box filter plus the threshold, generic over the mean rule.
@@ -117,29 +190,38 @@ fn run<M: Fn(u32) -> i32 + Sync>(
     src: &GrayImage,
     win: u32,
     delta: i32,
-    dst: &mut GrayImage,
+    out: Output<'_>,
     scratch: &mut ThresholdScratch,
     mean: M,
 ) {
+    let Output {
+        buf,
+        stride,
+        x_off,
+        on,
+    } = out;
     let (w, h) = (src.width() as usize, src.height() as usize);
     let k = (win / 2) as usize;
     let padded = w + 2 * k;
+    // Per band: padded column sums, then one row of box sums.
+    let per_band = padded + w;
     let threads = rayon::current_num_threads().max(1);
     let bands = (threads * BANDS_PER_THREAD).min(h).max(1);
     let band_rows = h.div_ceil(bands);
     let bands = h.div_ceil(band_rows);
-    scratch.cols.resize(bands * padded, 0);
+    scratch.cols.resize(bands * per_band, 0);
     let src_raw: &[u8] = src.as_raw();
     let row = |y: isize| -> &[u8] {
         let y = y.clamp(0, h as isize - 1) as usize;
         &src_raw[y * w..(y + 1) * w]
     };
     let win_len = win as usize;
-    dst.as_mut()
-        .par_chunks_mut(band_rows * w)
-        .zip(scratch.cols.par_chunks_mut(padded))
+    buf[..h * stride]
+        .par_chunks_mut(band_rows * stride)
+        .zip(scratch.cols.par_chunks_mut(per_band))
         .enumerate()
-        .for_each(|(band, (out, cols))| {
+        .for_each(|(band, (out, buf))| {
+            let (cols, sums) = buf.split_at_mut(padded);
             let y0 = band * band_rows;
             // cols[k..k + w] are the column sums; k replicated entries pad each side.
             let mid = &mut cols[k..k + w];
@@ -149,7 +231,8 @@ fn run<M: Fn(u32) -> i32 + Sync>(
                     *c += u32::from(p);
                 }
             }
-            for (yi, out_row) in out.chunks_mut(w).enumerate() {
+            for (yi, out_row) in out.chunks_mut(stride).enumerate() {
+                let out_row = &mut out_row[x_off..x_off + w];
                 let y = (y0 + yi) as isize;
                 if yi > 0 {
                     let add = row(y + k as isize);
@@ -161,33 +244,45 @@ fn run<M: Fn(u32) -> i32 + Sync>(
                 let (first, last) = (cols[k], cols[k + w - 1]);
                 cols[..k].fill(first);
                 cols[k + w..].fill(last);
-                horizontal(cols, win_len, row(y), out_row, delta, &mean);
+                horizontal(cols, win_len, sums, row(y), out_row, delta, on, &mean);
             }
         });
 }
 
-/// One output row: the horizontal running sum over the padded column sums, then the mean and
-/// the BINARY_INV test `src − mean ≤ −delta`.
+/// One output row: the horizontal running sum over the padded column sums (serial), then the
+/// mean and the BINARY_INV test `src − mean ≤ −delta` (a separate loop the compiler can
+/// vectorise).
+#[allow(clippy::too_many_arguments)] // the hot inner loop: plain slices, no struct
 #[inline]
 fn horizontal<M: Fn(u32) -> i32>(
     cols: &[u32],
     win: usize,
+    sums: &mut [u32],
     srow: &[u8],
     out: &mut [u8],
     delta: i32,
+    on: u8,
     mean: &M,
 ) {
-    let w = out.len();
-    let mut s: u32 = cols[..win].iter().sum();
-    for x in 0..w {
-        out[x] = if i32::from(srow[x]) + delta <= mean(s) {
-            255
+    if win == 3 {
+        // The detector's smallest window: three shifted adds vectorise, a running sum does not.
+        for (((sum, &a), &b), &c) in sums.iter_mut().zip(cols).zip(&cols[1..]).zip(&cols[2..]) {
+            *sum = a + b + c;
+        }
+    } else {
+        let mut s: u32 = cols[..win].iter().sum();
+        sums[0] = s;
+        for ((sum, &add), &sub) in sums[1..].iter_mut().zip(&cols[win..]).zip(cols.iter()) {
+            s = s + add - sub;
+            *sum = s;
+        }
+    }
+    for ((o, &v), &sum) in out.iter_mut().zip(srow).zip(sums.iter()) {
+        *o = if i32::from(v) + delta <= mean(sum) {
+            on
         } else {
             0
         };
-        if x + 1 < w {
-            s = s + cols[x + win] - cols[x];
-        }
     }
 }
 
@@ -266,6 +361,17 @@ mod tests {
     }
 
     #[test]
+    fn huge_windows_are_clamped_not_allocated() {
+        let img = noise(9, 7, 3);
+        let mut dst = GrayImage::new(0, 0);
+        adaptive_threshold_mean_inv(&img, u32::MAX, 7.0, &mut dst);
+        assert_eq!(dst.dimensions(), (9, 7));
+        assert_eq!(effective_window(u32::MAX), MAX_THRESHOLD_WINDOW);
+        assert_eq!(effective_window(4), 5);
+        assert_eq!(effective_window(0), 3);
+    }
+
+    #[test]
     fn uniform_images_are_background_and_negative_c_marks_everything() {
         for v in [0u8, 255] {
             let img = GrayImage::from_pixel(17, 9, image::Luma([v]));
@@ -296,6 +402,25 @@ mod tests {
     }
 
     proptest! {
+        #[test]
+        fn strided_output_equals_the_image_output(
+            w in 1u32..30, h in 1u32..20, win in 3u32..25, seed in any::<u64>()
+        ) {
+            let img = noise(w, h, seed);
+            let mut dst = GrayImage::new(0, 0);
+            adaptive_threshold_mean_inv(&img, win, 7.0, &mut dst);
+            let stride = w as usize + 2;
+            let mut rows = vec![9u8; stride * h as usize];
+            adaptive_threshold_into(&img, win, 7.0, &mut rows, stride, 1, 1, &mut ThresholdScratch::new());
+            for (y, row) in rows.chunks_exact(stride).enumerate() {
+                prop_assert_eq!(row[0], 9);
+                prop_assert_eq!(row[stride - 1], 9);
+                for x in 0..w as usize {
+                    prop_assert_eq!(row[x + 1] * 255, dst.get_pixel(x as u32, y as u32)[0]);
+                }
+            }
+        }
+
         #[test]
         fn banded_running_sums_equal_the_direct_box_mean(
             w in 1u32..40, h in 1u32..40, win in 0u32..30, c in -10.0f64..20.0, seed in any::<u64>()

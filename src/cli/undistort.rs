@@ -10,6 +10,7 @@ use overcam::camera::{
     optimal_new_camera_matrix, read_calibration, Calibration, ImageSize, Intrinsics, PixelRect,
     Undistorter,
 };
+use std::collections::hash_map::Entry;
 use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -111,23 +112,24 @@ fn undistort_one(
             );
         }
     }
-    if !undistorters.contains_key(&size) {
-        let (new_k, roi): (Intrinsics, PixelRect) = match args.alpha {
-            Some(alpha) => optimal_new_camera_matrix(&calib.model, size, alpha, size, false)?,
-            None => (
-                calib.model.intrinsics,
-                PixelRect {
-                    x: 0,
-                    y: 0,
-                    width: size.width as i32,
-                    height: size.height as i32,
-                },
-            ),
-        };
-        let und = Undistorter::new(&calib.model, size, &new_k)?;
-        undistorters.insert(size, (und, roi));
-    }
-    let (und, roi) = &undistorters[&size];
+    let (und, roi) = match undistorters.entry(size) {
+        Entry::Occupied(entry) => entry.into_mut(),
+        Entry::Vacant(entry) => {
+            let (new_k, roi): (Intrinsics, PixelRect) = match args.alpha {
+                Some(alpha) => optimal_new_camera_matrix(&calib.model, size, alpha, size, false)?,
+                None => (
+                    calib.model.intrinsics,
+                    PixelRect {
+                        x: 0,
+                        y: 0,
+                        width: size.width as i32,
+                        height: size.height as i32,
+                    },
+                ),
+            };
+            entry.insert((Undistorter::new(&calib.model, size, &new_k)?, roi))
+        }
+    };
     let result = match img {
         DynamicImage::ImageLuma8(grey) => DynamicImage::ImageLuma8(und.undistort_gray(&grey)?),
         other => DynamicImage::ImageRgb8(und.undistort_rgb(&other.to_rgb8())?),
