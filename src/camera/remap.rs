@@ -27,13 +27,17 @@
 //! Speed: a [`RemapTable`] is built once per map and source size. It holds, per destination
 //! pixel, the source offset of the top-left neighbour (or a sentinel for the border cases) and
 //! the weights, so the per-frame loop does no floor and no address arithmetic; the few border
-//! pixels are fixed in a second, checked pass per row. For the fixed-point kernel it also
-//! groups destination pixels in blocks (8 grey, 4 RGB) whose neighbourhoods fit in one 16-byte
+//! pixels are fixed in a second, checked pass per row. For grey images the fixed-point table
+//! also groups destination pixels in blocks of 8 whose top-left neighbours fit in one 16-byte
 //! window of three source rows (all of a typical undistortion map): per block, three vector
 //! loads and `pshufb` byte shuffles replace the per-pixel gathers, and `pmaddubsw`/`pmaddwd`
-//! do OpenCV's integer blend exactly (SSSE3, chosen at run time; x86-64 only). Other blocks,
-//! RGBA images and other CPUs use a scalar gather plus a vectorised blend. AVX2 gathers were
-//! tried and were slower than scalar loads on the AMD Zen 1 machine the benchmarks ran on.
+//! do OpenCV's integer blend exactly (SSSE3, chosen at run time; x86-64 only). RGB images use
+//! a per-pixel SSSE3 kernel (two 8-byte loads per pixel, the three channels blended together)
+//! with a software prefetch of the source rows 128 pixels ahead, which halved its time on the
+//! benchmark machine; an RGB variant of the window kernel was no faster than this kernel
+//! without the prefetch. RGBA images and other CPUs use a scalar gather plus a vectorised
+//! blend. AVX2 gathers were tried and were slower than scalar loads on the AMD Zen 1 machine
+//! the benchmarks ran on.
 //!
 //! `unsafe` is confined to the inner loops (unchecked loads whose bounds the table
 //! construction guarantees, and the SIMD intrinsics); each block states its invariant.
@@ -118,9 +122,9 @@ pub struct RemapTable {
 
 /// Destination pixels per grey block: their top-left neighbours must lie in a 16-byte window.
 const GRAY_BLOCK: usize = 8;
-/// Destination pixels per RGB block: their neighbourhoods must lie in a 16-byte (5-pixel)
-/// window.
-const RGB_BLOCK: usize = 4;
+/// Pixels ahead of the current one whose source rows the RGB kernel prefetches (64 to 256
+/// measured alike on the benchmark machine).
+const PREFETCH_AHEAD: usize = 128;
 /// Block sentinel: the block's pixels are not all interior or do not share a window.
 const NO_WINDOW: u32 = u32::MAX;
 /// Flag on a block base: some top-left neighbours are one row below the window's first row.
@@ -137,10 +141,6 @@ struct Windows {
     gray_base: Vec<u32>,
     /// Per pixel: column minus its grey block's first column (0..=14), plus [`NEXT_ROW`].
     gray_rel: Vec<u8>,
-    /// Per row, `width / RGB_BLOCK` blocks: as `gray_base` for RGB images.
-    rgb_base: Vec<u32>,
-    /// Per pixel: as `gray_rel` for RGB blocks (column part 0..=3).
-    rgb_rel: Vec<u8>,
 }
 
 /// Bit of a `rel` byte that says "the top-left neighbour is one source row below the
@@ -269,37 +269,25 @@ impl RemapTable {
         let (sw, area) = (src_size.width as u64, src_size.area() as u64);
         let width = dst_size.width as usize;
         let n = dst_size.area();
-        let (gpr, rpr) = ((width / GRAY_BLOCK).max(1), (width / RGB_BLOCK).max(1));
+        let gpr = (width / GRAY_BLOCK).max(1);
         let height = dst_size.height as usize;
         let mut ofs = vec![0u32; n];
         let mut frac = vec![0u16; n];
         let mut gray_base = vec![NO_WINDOW; gpr * height];
-        let mut rgb_base = vec![NO_WINDOW; rpr * height];
         let mut gray_rel = vec![0u8; n];
-        let mut rgb_rel = vec![0u8; n];
         let partials: Vec<Vec<Partial>> = ofs
             .par_chunks_mut(width)
             .zip(frac.par_chunks_mut(width))
-            .zip(
-                gray_rel
-                    .par_chunks_mut(width)
-                    .zip(rgb_rel.par_chunks_mut(width)),
-            )
-            .zip(
-                gray_base
-                    .par_chunks_mut(gpr)
-                    .zip(rgb_base.par_chunks_mut(rpr)),
-            )
+            .zip(gray_rel.par_chunks_mut(width))
+            .zip(gray_base.par_chunks_mut(gpr))
             .enumerate()
             .map_init(
                 || (vec![0.0; width], vec![0.0; width], vec![[0i16; 2]; width]),
-                |(us, vs, xy), (i, (((o, f), (gr, rr)), (gb, rb)))| {
+                |(us, vs, xy), (i, (((o, f), gr), gb))| {
                     produce(i, us, vs, xy, f);
-                    for (o, p) in o.iter_mut().zip(xy.iter()) {
-                        *o = classify(p[0] as i32, p[1] as i32, w, h);
-                    }
                     let mut part = Vec::new();
-                    for (x, (o, p)) in o.iter().zip(xy.iter()).enumerate() {
+                    for (x, (o, p)) in o.iter_mut().zip(xy.iter()).enumerate() {
+                        *o = classify(p[0] as i32, p[1] as i32, w, h);
                         if *o == PARTIAL {
                             part.push(Partial {
                                 x: x as u32,
@@ -317,15 +305,6 @@ impl RemapTable {
                         |b| b + 2 * sw + 16 <= area,
                         gb,
                         gr,
-                    );
-                    row_windows::<RGB_BLOCK>(
-                        o,
-                        xy,
-                        src_size.width,
-                        3,
-                        |b| 3 * (b + 2 * sw) + 16 <= 3 * area,
-                        rb,
-                        rr,
                     );
                     part
                 },
@@ -348,8 +327,6 @@ impl RemapTable {
             windows: Some(Windows {
                 gray_base,
                 gray_rel,
-                rgb_base,
-                rgb_rel,
             }),
         })
     }
@@ -550,16 +527,25 @@ impl RemapTable {
                             let w = &w[range.clone()];
                             #[cfg(target_arch = "x86_64")]
                             let done = match &self.windows {
-                                Some(win) if use_ssse3 && (CN == 1 || CN == 3) => {
-                                    let (base, rel, per_row) = if CN == 1 {
-                                        (&win.gray_base, &win.gray_rel, width / GRAY_BLOCK)
-                                    } else {
-                                        (&win.rgb_base, &win.rgb_rel, width / RGB_BLOCK)
+                                _ if use_ssse3 && CN == 3 => {
+                                    let src3 = Source::<3> {
+                                        px: src.px,
+                                        width: src.width,
+                                        height: src.height,
                                     };
-                                    let base = &base[y * per_row..(y + 1) * per_row];
+                                    // SAFETY: the CPU has SSSE3 (checked before the loop) and
+                                    // `ofs` comes from `classify` for this table's source
+                                    // size (checked against the image by `remap_image`), as
+                                    // `ssse3::rgb_row` requires.
+                                    unsafe { ssse3::rgb_row(&src3, ofs, w, row) };
+                                    true
+                                }
+                                Some(win) if use_ssse3 && CN == 1 => {
+                                    let base = &win.gray_base
+                                        [y * (width / GRAY_BLOCK)..(y + 1) * (width / GRAY_BLOCK)];
                                     // SAFETY: the CPU has SSSE3 (checked before the loop), and
-                                    // the windows were built by `Windows::new` for this table's
-                                    // source size (checked against the image by
+                                    // the windows were built by `fixed_from_rows` for this
+                                    // table's source size (checked against the image by
                                     // `remap_image`), as `ssse3::fixed_row` requires.
                                     unsafe {
                                         ssse3::fixed_row::<CN>(
@@ -567,7 +553,7 @@ impl RemapTable {
                                             ofs,
                                             w,
                                             base,
-                                            &rel[range.clone()],
+                                            &win.gray_rel[range.clone()],
                                             row,
                                         )
                                     };
@@ -864,7 +850,8 @@ unsafe fn float_row_fma<const CN: usize>(
 #[cfg(target_arch = "x86_64")]
 mod ssse3 {
     use super::{
-        fixed_blend_packed, Source, GRAY_BLOCK, NEXT_ROW, NO_WINDOW, PARTIAL, RGB_BLOCK, TWO_ROWS,
+        fixed_blend_packed, Source, GRAY_BLOCK, NEXT_ROW, NO_WINDOW, PARTIAL, PREFETCH_AHEAD,
+        TWO_ROWS,
     };
     use std::arch::x86_64::*;
 
@@ -922,7 +909,106 @@ mod ssse3 {
         }
     }
 
-    /// The interior pass of one row (see `super::fixed_row`) for CN = 1 or 3.
+    /// The interior pass of one RGB row pixel by pixel, without source windows: per pixel,
+    /// two 8-byte loads (the pixel and its right neighbour in the top and bottom source rows)
+    /// interleaved into vertical byte pairs (p00, p10), `pmaddubsw` with (32 - ay, ay) gives
+    /// the column blends, one `pshufb` pairs them per channel and `pmaddwd` with (32 - ax, ax)
+    /// gives OpenCV's sum `S` (the same integer in either order, bilinear weights being
+    /// products). Four pixels per step, twelve bytes stored.
+    ///
+    /// # Safety
+    /// The CPU must support SSSE3; every offset below `PARTIAL` in `ofs` must come from
+    /// `classify` for this source size: then `o + width + FAST_READ_SLACK <= width * height`
+    /// (pixels), so the 8-byte reads at bytes `3 o` and `3 o + 3 width` are inside `src.px`.
+    #[target_feature(enable = "ssse3")]
+    pub(super) unsafe fn rgb_row(src: &Source<3>, ofs: &[u32], frac: &[u16], row: &mut [u8]) {
+        let n = ofs.len().min(frac.len()).min(row.len() / 3);
+        let stride = src.width * 3;
+        let p = src.px.as_ptr();
+        let mut x = 0;
+        // SAFETY: SSSE3 is available (the caller's guarantee); the source reads are inside
+        // `src.px` by the function's contract (offsets >= PARTIAL take the scalar path); the
+        // `frac` read covers x..x + 4 <= n; stores are checked against `row.len()`.
+        unsafe {
+            let m31 = _mm_set1_epi16(31);
+            let c32 = _mm_set1_epi16(32);
+            let round = _mm_set1_epi32(512);
+            // Words v0r v0g v0b v1r v1g v1b . . to the pairs (v0c, v1c).
+            let hpair = _mm_setr_epi8(0, 1, 6, 7, 2, 3, 8, 9, 4, 5, 10, 11, -1, -1, -1, -1);
+            let compact = _mm_setr_epi8(0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, -1, -1, -1, -1);
+            while x + 4 <= n {
+                let o = [ofs[x], ofs[x + 1], ofs[x + 2], ofs[x + 3]];
+                if o[0].max(o[1]).max(o[2]).max(o[3]) >= PARTIAL {
+                    for k in x..x + 4 {
+                        pixel(src, ofs[k], frac[k], &mut row[k * 3..k * 3 + 3]);
+                    }
+                    x += 4;
+                    continue;
+                }
+                // Without it the loads wait on the source rows (measured: about twice as
+                // slow); a prefetch is only a hint, any address is allowed.
+                if let Some(&q) = ofs.get(x + PREFETCH_AHEAD) {
+                    if q < PARTIAL {
+                        let a = p.wrapping_add(q as usize * 3);
+                        _mm_prefetch::<_MM_HINT_T0>(a as *const i8);
+                        _mm_prefetch::<_MM_HINT_T0>(a.wrapping_add(stride) as *const i8);
+                    }
+                }
+                let f = _mm_loadl_epi64(frac.as_ptr().add(x) as *const __m128i);
+                let ax = _mm_and_si128(f, m31);
+                let ay = _mm_and_si128(_mm_srli_epi16::<5>(f), m31);
+                // Dword k: bytes (32 - ay, ay) twice; words (32 - ax, ax).
+                let wy = _mm_or_si128(_mm_sub_epi16(c32, ay), _mm_slli_epi16::<8>(ay));
+                let wy = _mm_unpacklo_epi16(wy, wy);
+                let wx = _mm_unpacklo_epi16(_mm_sub_epi16(c32, ax), ax);
+                let one = |o: u32, wy: __m128i, wx: __m128i| {
+                    let a = p.add(o as usize * 3);
+                    let t = _mm_loadl_epi64(a as *const __m128i);
+                    let b = _mm_loadl_epi64(a.add(stride) as *const __m128i);
+                    let v = _mm_maddubs_epi16(_mm_unpacklo_epi8(t, b), wy);
+                    let s = _mm_madd_epi16(_mm_shuffle_epi8(v, hpair), wx);
+                    _mm_srli_epi32::<10>(_mm_add_epi32(s, round))
+                };
+                let s0 = one(
+                    o[0],
+                    _mm_shuffle_epi32::<0x00>(wy),
+                    _mm_shuffle_epi32::<0x00>(wx),
+                );
+                let s1 = one(
+                    o[1],
+                    _mm_shuffle_epi32::<0x55>(wy),
+                    _mm_shuffle_epi32::<0x55>(wx),
+                );
+                let s2 = one(
+                    o[2],
+                    _mm_shuffle_epi32::<0xaa>(wy),
+                    _mm_shuffle_epi32::<0xaa>(wx),
+                );
+                let s3 = one(
+                    o[3],
+                    _mm_shuffle_epi32::<0xff>(wy),
+                    _mm_shuffle_epi32::<0xff>(wx),
+                );
+                let out = _mm_packus_epi16(_mm_packs_epi32(s0, s1), _mm_packs_epi32(s2, s3));
+                let out = _mm_shuffle_epi8(out, compact);
+                let dst = row.as_mut_ptr().add(x * 3);
+                if x * 3 + 16 <= row.len() {
+                    // Bytes 12..16 are zero and land on the next pixel, rewritten later.
+                    _mm_storeu_si128(dst as *mut __m128i, out);
+                } else {
+                    let mut tmp = [0u8; 16];
+                    _mm_storeu_si128(tmp.as_mut_ptr() as *mut __m128i, out);
+                    row[x * 3..x * 3 + 12].copy_from_slice(&tmp[..12]);
+                }
+                x += 4;
+            }
+        }
+        for k in x..n {
+            pixel(src, ofs[k], frac[k], &mut row[k * 3..k * 3 + 3]);
+        }
+    }
+
+    /// The interior pass of one grey row (see `super::fixed_row`); CN must be 1.
     ///
     /// # Safety
     /// The CPU must support SSSE3; `base` and `rel` must be this row's entries of a
@@ -938,7 +1024,7 @@ mod ssse3 {
         rel: &[u8],
         row: &mut [u8],
     ) {
-        let block = if CN == 1 { GRAY_BLOCK } else { RGB_BLOCK };
+        let block = GRAY_BLOCK;
         let n = ofs.len().min(frac.len()).min(rel.len()).min(row.len() / CN);
         let stride = src.width * CN;
         let p = src.px.as_ptr();
@@ -987,80 +1073,17 @@ mod ssse3 {
                     )
                 };
                 let m31 = _mm_set1_epi16(31);
-                if CN == 1 {
-                    let r = _mm_loadl_epi64(rel.as_ptr().add(x) as *const __m128i);
-                    let idx = _mm_unpacklo_epi8(r, _mm_add_epi8(r, _mm_set1_epi8(1)));
-                    let f = _mm_loadu_si128(frac.as_ptr().add(x) as *const __m128i);
-                    let (wx, _, _) = weights(_mm_and_si128(f, m31));
-                    let (_, wy_lo, wy_hi) = weights(_mm_and_si128(_mm_srli_epi16::<5>(f), m31));
-                    let (top, bot) = pick(idx);
-                    let v = blend8(top, bot, wx, wy_lo, wy_hi);
-                    _mm_storel_epi64(
-                        row.as_mut_ptr().add(x) as *mut __m128i,
-                        _mm_packus_epi16(v, v),
-                    );
-                } else {
-                    // Four pixels, twelve values j = 3k + c at window byte 3 col_k + c.
-                    let r = _mm_cvtsi32_si128(i32::from_le_bytes([
-                        rel[x],
-                        rel[x + 1],
-                        rel[x + 2],
-                        rel[x + 3],
-                    ]));
-                    let spread = _mm_setr_epi8(0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3, -1, -1, -1, -1);
-                    let r3 = _mm_shuffle_epi8(r, spread);
-                    let flags = _mm_and_si128(r3, next);
-                    let col = _mm_andnot_si128(next, r3);
-                    let q = _mm_add_epi8(
-                        _mm_add_epi8(col, _mm_add_epi8(col, col)),
-                        _mm_setr_epi8(0, 1, 2, 0, 1, 2, 0, 1, 2, 0, 1, 2, 0, 0, 0, 0),
-                    );
-                    let q = _mm_or_si128(q, flags);
-                    let q1 = _mm_add_epi8(q, _mm_set1_epi8(3));
-                    let idx_a = _mm_unpacklo_epi8(q, q1);
-                    let idx_b = _mm_unpackhi_epi8(q, q1);
-                    // Weights of the four pixels, then repeated per channel (values 0..8 and
-                    // 8..12): byte pairs for x, 32-bit pairs for y.
-                    let f = _mm_loadl_epi64(frac.as_ptr().add(x) as *const __m128i);
-                    let (wx, wy_lo, _) = weights(_mm_and_si128(f, m31));
-                    let _ = wy_lo;
-                    let ay = _mm_and_si128(_mm_srli_epi16::<5>(f), m31);
-                    let wy = _mm_unpacklo_epi16(_mm_sub_epi16(_mm_set1_epi16(32), ay), ay);
-                    let wxa = _mm_shuffle_epi8(
-                        wx,
-                        _mm_setr_epi8(0, 1, 0, 1, 0, 1, 2, 3, 2, 3, 2, 3, 4, 5, 4, 5),
-                    );
-                    let wxb = _mm_shuffle_epi8(
-                        wx,
-                        _mm_setr_epi8(4, 5, 6, 7, 6, 7, 6, 7, -1, -1, -1, -1, -1, -1, -1, -1),
-                    );
-                    let wya_lo = _mm_shuffle_epi8(
-                        wy,
-                        _mm_setr_epi8(0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3, 4, 5, 6, 7),
-                    );
-                    let wya_hi = _mm_shuffle_epi8(
-                        wy,
-                        _mm_setr_epi8(4, 5, 6, 7, 4, 5, 6, 7, 8, 9, 10, 11, 8, 9, 10, 11),
-                    );
-                    let wyb_lo = _mm_shuffle_epi8(
-                        wy,
-                        _mm_setr_epi8(8, 9, 10, 11, 12, 13, 14, 15, 12, 13, 14, 15, 12, 13, 14, 15),
-                    );
-                    let (ta, ba) = pick(idx_a);
-                    let (tb, bb) = pick(idx_b);
-                    let va = blend8(ta, ba, wxa, wya_lo, wya_hi);
-                    let vb = blend8(tb, bb, wxb, wyb_lo, _mm_setzero_si128());
-                    let out = _mm_packus_epi16(va, vb);
-                    let dst = row.as_mut_ptr().add(x * 3);
-                    if x * 3 + 16 <= row.len() {
-                        // Bytes 12..16 land on the next pixel, rewritten later.
-                        _mm_storeu_si128(dst as *mut __m128i, out);
-                    } else {
-                        let mut tmp = [0u8; 16];
-                        _mm_storeu_si128(tmp.as_mut_ptr() as *mut __m128i, out);
-                        row[x * 3..x * 3 + 12].copy_from_slice(&tmp[..12]);
-                    }
-                }
+                let r = _mm_loadl_epi64(rel.as_ptr().add(x) as *const __m128i);
+                let idx = _mm_unpacklo_epi8(r, _mm_add_epi8(r, _mm_set1_epi8(1)));
+                let f = _mm_loadu_si128(frac.as_ptr().add(x) as *const __m128i);
+                let (wx, _, _) = weights(_mm_and_si128(f, m31));
+                let (_, wy_lo, wy_hi) = weights(_mm_and_si128(_mm_srli_epi16::<5>(f), m31));
+                let (top, bot) = pick(idx);
+                let v = blend8(top, bot, wx, wy_lo, wy_hi);
+                _mm_storel_epi64(
+                    row.as_mut_ptr().add(x) as *mut __m128i,
+                    _mm_packus_epi16(v, v),
+                );
             }
             x += block;
         }
