@@ -211,14 +211,14 @@ fn classify(ix: i32, iy: i32, w: i32, h: i32) -> u32 {
     let (x, y) = (ix as u32, iy as u32);
     let interior = x < w - 1 && y < h - 1;
     let o = y.wrapping_mul(w).wrapping_add(x);
-    let fast = interior && o + w + FAST_READ_SLACK as u32 <= w * h;
-    let outside = ix.wrapping_add(1) as u32 > w || iy.wrapping_add(1) as u32 > h;
+    let fast = interior & (o.wrapping_add(w + FAST_READ_SLACK as u32) <= w * h);
+    let outside = (ix.wrapping_add(1) as u32 > w) | (iy.wrapping_add(1) as u32 > h);
+    // Selects, not branches, so that the classification of a row vectorises.
+    let border = if outside { OUTSIDE } else { PARTIAL };
     if fast {
         o
-    } else if outside {
-        OUTSIDE
     } else {
-        PARTIAL
+        border
     }
 }
 
@@ -285,9 +285,12 @@ impl RemapTable {
                 || (vec![0.0; width], vec![0.0; width], vec![[0i16; 2]; width]),
                 |(us, vs, xy), (i, (((o, f), gr), gb))| {
                     produce(i, us, vs, xy, f);
-                    let mut part = Vec::new();
-                    for (x, (o, p)) in o.iter_mut().zip(xy.iter()).enumerate() {
+                    // Two loops: the first has no branch and vectorises.
+                    for (o, p) in o.iter_mut().zip(xy.iter()) {
                         *o = classify(p[0] as i32, p[1] as i32, w, h);
+                    }
+                    let mut part = Vec::new();
+                    for (x, (o, p)) in o.iter().zip(xy.iter()).enumerate() {
                         if *o == PARTIAL {
                             part.push(Partial {
                                 x: x as u32,
