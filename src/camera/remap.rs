@@ -936,9 +936,16 @@ mod ssse3 {
             let m31 = _mm_set1_epi16(31);
             let c32 = _mm_set1_epi16(32);
             let round = _mm_set1_epi32(512);
-            // Words v0r v0g v0b v1r v1g v1b . . to the pairs (v0c, v1c).
-            let hpair = _mm_setr_epi8(0, 1, 6, 7, 2, 3, 8, 9, 4, 5, 10, 11, -1, -1, -1, -1);
-            let compact = _mm_setr_epi8(0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, -1, -1, -1, -1);
+            // From words v0r v0g v0b v1r v1g v1b: the pairs (v0c, v1c) of the first k channels
+            // at the start of a register (lo) or of the last k at its end (hi).
+            let pair_lo3 = _mm_setr_epi8(0, 1, 6, 7, 2, 3, 8, 9, 4, 5, 10, 11, -1, -1, -1, -1);
+            let pair_hi1 =
+                _mm_setr_epi8(-1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, 0, 1, 6, 7);
+            let pair_lo2 = _mm_setr_epi8(2, 3, 8, 9, 4, 5, 10, 11, -1, -1, -1, -1, -1, -1, -1, -1);
+            let pair_hi2 = _mm_setr_epi8(-1, -1, -1, -1, -1, -1, -1, -1, 0, 1, 6, 7, 2, 3, 8, 9);
+            let pair_lo1 =
+                _mm_setr_epi8(4, 5, 10, 11, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
+            let pair_hi3 = _mm_setr_epi8(-1, -1, -1, -1, 0, 1, 6, 7, 2, 3, 8, 9, 4, 5, 10, 11);
             while x + 4 <= n {
                 let o = [ofs[x], ofs[x + 1], ofs[x + 2], ofs[x + 3]];
                 if o[0].max(o[1]).max(o[2]).max(o[3]) >= PARTIAL {
@@ -964,39 +971,34 @@ mod ssse3 {
                 let wy = _mm_or_si128(_mm_sub_epi16(c32, ay), _mm_slli_epi16::<8>(ay));
                 let wy = _mm_unpacklo_epi16(wy, wy);
                 let wx = _mm_unpacklo_epi16(_mm_sub_epi16(c32, ax), ax);
-                let one = |o: u32, wy: __m128i, wx: __m128i| {
+                // Column blends of one pixel: words v0r v0g v0b v1r v1g v1b (and two unused).
+                let cols = |o: u32, wy: __m128i| {
                     let a = p.add(o as usize * 3);
                     let t = _mm_loadl_epi64(a as *const __m128i);
                     let b = _mm_loadl_epi64(a.add(stride) as *const __m128i);
-                    let v = _mm_maddubs_epi16(_mm_unpacklo_epi8(t, b), wy);
-                    let s = _mm_madd_epi16(_mm_shuffle_epi8(v, hpair), wx);
-                    _mm_srli_epi32::<10>(_mm_add_epi32(s, round))
+                    _mm_maddubs_epi16(_mm_unpacklo_epi8(t, b), wy)
                 };
-                let s0 = one(
-                    o[0],
-                    _mm_shuffle_epi32::<0x00>(wy),
-                    _mm_shuffle_epi32::<0x00>(wx),
-                );
-                let s1 = one(
-                    o[1],
-                    _mm_shuffle_epi32::<0x55>(wy),
-                    _mm_shuffle_epi32::<0x55>(wx),
-                );
-                let s2 = one(
-                    o[2],
-                    _mm_shuffle_epi32::<0xaa>(wy),
-                    _mm_shuffle_epi32::<0xaa>(wx),
-                );
-                let s3 = one(
-                    o[3],
-                    _mm_shuffle_epi32::<0xff>(wy),
-                    _mm_shuffle_epi32::<0xff>(wx),
-                );
-                let out = _mm_packus_epi16(_mm_packs_epi32(s0, s1), _mm_packs_epi32(s2, s3));
-                let out = _mm_shuffle_epi8(out, compact);
+                let va = cols(o[0], _mm_shuffle_epi32::<0x00>(wy));
+                let vb = cols(o[1], _mm_shuffle_epi32::<0x55>(wy));
+                let vc = cols(o[2], _mm_shuffle_epi32::<0xaa>(wy));
+                let vd = cols(o[3], _mm_shuffle_epi32::<0xff>(wy));
+                // The twelve (v0, v1) pairs in output order, four per register, so that three
+                // `pmaddwd` give the sums of A.rgb B.r | B.gb C.rg | C.b D.rgb.
+                let sh = _mm_shuffle_epi8;
+                let r1 = _mm_or_si128(sh(va, pair_lo3), sh(vb, pair_hi1));
+                let r2 = _mm_or_si128(sh(vb, pair_lo2), sh(vc, pair_hi2));
+                let r3 = _mm_or_si128(sh(vc, pair_lo1), sh(vd, pair_hi3));
+                let sum = |r: __m128i, w: __m128i| {
+                    _mm_srli_epi32::<10>(_mm_add_epi32(_mm_madd_epi16(r, w), round))
+                };
+                let s1 = sum(r1, _mm_shuffle_epi32::<0x40>(wx));
+                let s2 = sum(r2, _mm_shuffle_epi32::<0xa5>(wx));
+                let s3 = sum(r3, _mm_shuffle_epi32::<0xfe>(wx));
+                // Bytes 0..12 are the four pixels; 12..16 repeat 8..12.
+                let out = _mm_packus_epi16(_mm_packs_epi32(s1, s2), _mm_packs_epi32(s3, s3));
                 let dst = row.as_mut_ptr().add(x * 3);
                 if x * 3 + 16 <= row.len() {
-                    // Bytes 12..16 are zero and land on the next pixel, rewritten later.
+                    // Bytes 12..16 land on the next pixel, rewritten later.
                     _mm_storeu_si128(dst as *mut __m128i, out);
                 } else {
                     let mut tmp = [0u8; 16];
