@@ -1,0 +1,189 @@
+//! Marker-detection timing for `benches/opencv_detect.py`: reads a JSON manifest of grey PNGs
+//! (written by OpenCV, so both sides see identical pixels) with their dictionaries, runs
+//! `Detector::detect` with default parameters (OpenCV's, `CORNER_REFINE_NONE`) `runs` times per
+//! image in a rayon pool of 1 thread and/or in the default pool, and prints one JSON object with
+//! the per-image median time (milliseconds) and the ids found.
+//!
+//! With `--stages`, each image is also split into the candidate stage (`find_candidates`, with
+//! one adaptive threshold per window timed alone) and the decoding stage (`decode_groups`).
+//!
+//! Usage: `cargo run --release --example bench_detect -- MANIFEST.json [--threads 1,0]
+//! [--runs N] [--stages]`, where thread count 0 is rayon's default pool. The manifest is
+//! `{"images": [{"path": "a.png", "dictionary": "DICT_4X4_50" | "/path/dict.yml"}]}`.
+
+use anyhow::{bail, Context, Result};
+use image::GrayImage;
+use overcam::aruco::{
+    adaptive_threshold_mean_inv_with, find_candidates, threshold_windows, CandidateScratch,
+    Detector, DetectorParameters, Dictionary, ThresholdScratch,
+};
+use serde::Deserialize;
+use serde_json::{json, Value};
+use std::hint::black_box;
+use std::time::Instant;
+
+#[derive(Deserialize)]
+struct Entry {
+    path: String,
+    dictionary: String,
+}
+
+#[derive(Deserialize)]
+struct Manifest {
+    images: Vec<Entry>,
+}
+
+/// Median of `runs` timings of `f` (milliseconds), after one untimed warm-up call.
+fn median_ms(runs: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    let mut t: Vec<f64> = (0..runs)
+        .map(|_| {
+            let start = Instant::now();
+            f();
+            start.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    let n = t.len();
+    if n % 2 == 1 {
+        t[n / 2]
+    } else {
+        (t[n / 2 - 1] + t[n / 2]) / 2.0
+    }
+}
+
+/// Times one image in the current rayon pool.
+fn time_image(
+    gray: &GrayImage,
+    dictionary: &Dictionary,
+    runs: usize,
+    stages: bool,
+) -> Result<Value> {
+    let params = DetectorParameters::default();
+    let mut detector = Detector::new(dictionary.clone(), params.clone())?;
+    let detection = detector.detect(gray)?;
+    let mut ids: Vec<u32> = detection.markers.iter().map(|m| m.id).collect();
+    ids.sort_unstable();
+    let detect_ms = median_ms(runs, || {
+        black_box(detector.detect(black_box(gray)).ok());
+    });
+    let mut out = json!({
+        "median_ms": detect_ms,
+        "markers": ids.len(),
+        "ids": ids,
+        "threads": rayon::current_num_threads(),
+    });
+    if stages {
+        let size = dictionary.marker_size();
+        let mut scratch = CandidateScratch::new();
+        let groups = find_candidates(gray, size, &params, &mut scratch);
+        let candidates_ms = median_ms(runs, || {
+            black_box(find_candidates(black_box(gray), size, &params, &mut scratch));
+        });
+        let decode_ms = median_ms(runs, || {
+            black_box(detector.decode_groups(black_box(gray), &groups).ok());
+        });
+        let mut dst = GrayImage::new(gray.width(), gray.height());
+        let mut th = ThresholdScratch::new();
+        let windows = threshold_windows(&params).unwrap_or_default();
+        let threshold: Vec<Value> = windows
+            .iter()
+            .map(|&w| {
+                let ms = median_ms(runs, || {
+                    adaptive_threshold_mean_inv_with(
+                        black_box(gray),
+                        w,
+                        params.adaptive_thresh_constant,
+                        &mut dst,
+                        &mut th,
+                    );
+                    black_box(&dst);
+                });
+                json!({"window": w, "ms": ms})
+            })
+            .collect();
+        out["stages"] = json!({
+            "threshold_one_window": threshold,
+            "find_candidates_ms": candidates_ms,
+            "decode_groups_ms": decode_ms,
+            "groups": groups.len(),
+        });
+    }
+    Ok(out)
+}
+
+fn main() -> Result<()> {
+    let mut manifest_path = None;
+    let mut threads = vec![1usize, 0];
+    let mut runs = 10usize;
+    let mut stages = false;
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--threads" => {
+                let v = args.next().context("--threads needs a list, e.g. 1,0")?;
+                threads = v
+                    .split(',')
+                    .map(|s| s.trim().parse::<usize>())
+                    .collect::<Result<_, _>>()
+                    .context("--threads: comma-separated counts, 0 = default pool")?;
+            }
+            "--runs" => {
+                runs = args
+                    .next()
+                    .context("--runs needs a number")?
+                    .parse()
+                    .context("--runs: a positive integer")?;
+            }
+            "--stages" => stages = true,
+            _ if manifest_path.is_none() => manifest_path = Some(a),
+            _ => bail!("unexpected argument {a:?}"),
+        }
+    }
+    if runs == 0 {
+        bail!("--runs must be at least 1");
+    }
+    let manifest_path = manifest_path.context("usage: bench_detect MANIFEST.json [options]")?;
+    let text = std::fs::read_to_string(&manifest_path)
+        .with_context(|| format!("reading {manifest_path}"))?;
+    let manifest: Manifest = serde_json::from_str(&text).context("parsing the manifest")?;
+
+    let mut images = Vec::new();
+    for e in &manifest.images {
+        let gray = image::open(&e.path)
+            .with_context(|| format!("decoding {}", e.path))?
+            .to_luma8();
+        let dictionary = Dictionary::load(&e.dictionary)
+            .with_context(|| format!("dictionary {}", e.dictionary))?;
+        images.push((e, gray, dictionary));
+    }
+
+    let mut configs = Vec::new();
+    for &n in &threads {
+        let run_all = || -> Result<Vec<Value>> {
+            images
+                .iter()
+                .map(|(e, gray, dict)| {
+                    let mut v = time_image(gray, dict, runs, stages)?;
+                    v["path"] = json!(e.path);
+                    v["size"] = json!([gray.width(), gray.height()]);
+                    Ok(v)
+                })
+                .collect()
+        };
+        let (pool_threads, results) = if n == 0 {
+            (rayon::current_num_threads(), run_all()?)
+        } else {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build()?;
+            let (t, r) = pool.install(|| (rayon::current_num_threads(), run_all()));
+            (t, r?)
+        };
+        configs.push(json!({
+            "requested_threads": n,
+            "threads": pool_threads,
+            "images": results,
+        }));
+    }
+    println!("{}", json!({"runs": runs, "configs": configs}));
+    Ok(())
+}
