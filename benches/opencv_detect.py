@@ -212,11 +212,10 @@ def main():
 
     # Aggregate per group.
     med = {k: {s: [statistics.median(v) for v in times[k][s]] for s in ("cv", "ours")} for k in configs}
-    groups = []
+    by_group = {}
     for i, im in enumerate(images):
-        if not groups or groups[-1][0] != im["group"]:
-            groups.append((im["group"], []))
-        groups[-1][1].append(i)
+        by_group.setdefault(im["group"], []).append(i)
+    groups = list(by_group.items())
 
     def mean(key, side, idx):
         return statistics.fmean(med[key][side][i] for i in idx)
