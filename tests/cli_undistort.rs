@@ -55,7 +55,11 @@ fn output_equals_the_library_undistorter() {
         "-o".as_ref(),
         out_path.as_os_str(),
     ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let cal = read_calibration(&dir.path().join("cam.yaml")).unwrap();
     let size = cal.image_size.unwrap();
     let und = Undistorter::new(&cal.model, size, &cal.model.intrinsics).unwrap();
@@ -87,10 +91,16 @@ fn bad_inputs_are_reported_and_the_rest_processed() {
     assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
     assert!(outdir.join("a.png").is_file() && outdir.join("b.png").is_file());
     for name in ["junk.png", "missing.png", "small.png"] {
-        assert!(stderr.contains(name), "stderr does not name {name}: {stderr}");
+        assert!(
+            stderr.contains(name),
+            "stderr does not name {name}: {stderr}"
+        );
         assert!(!outdir.join(name).exists());
     }
-    assert!(stderr.contains("32x32") && stderr.contains("64x48"), "{stderr}");
+    assert!(
+        stderr.contains("32x32") && stderr.contains("64x48"),
+        "{stderr}"
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(stdout.lines().count(), 5, "{stdout}");
     assert_eq!(stdout.matches("\"error\"").count(), 3, "{stdout}");
@@ -113,7 +123,11 @@ fn missing_output_folder_and_bad_calibration_exit_2() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no/such/folder"));
 
-    std::fs::write(p("bad.yaml"), CALIB.replace("camera_matrix", "camera_matix")).unwrap();
+    std::fs::write(
+        p("bad.yaml"),
+        CALIB.replace("camera_matrix", "camera_matix"),
+    )
+    .unwrap();
     let out = overcam(&[
         "undistort".as_ref(),
         "--calib".as_ref(),
@@ -124,7 +138,10 @@ fn missing_output_folder_and_bad_calibration_exit_2() {
     ]);
     assert_eq!(out.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("bad.yaml") && stderr.contains("camera_matrix"), "{stderr}");
+    assert!(
+        stderr.contains("bad.yaml") && stderr.contains("camera_matrix"),
+        "{stderr}"
+    );
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
 

@@ -33,19 +33,19 @@
 //! `useAruco3Detection` is not implemented here (the detector rejects it); this follows
 //! OpenCV's path with it off, where `detectMarkers` zeroes `minSideLengthCanonicalImg`.
 
-use super::contours::{for_each_contour, ContourScratch};
+use super::contours::{trace_labels, ContourScratch};
 use super::params::DetectorParameters;
 use super::polygon::{approx_poly_dp_closed_into, is_contour_convex, ApproxScratch};
-use super::threshold::{adaptive_threshold_mean_inv_with, ThresholdScratch};
+use super::threshold::{adaptive_threshold_into, ThresholdScratch, MAX_THRESHOLD_WINDOW};
 use super::types::{Candidate, CandidateGroup, Pixel};
 use image::GrayImage;
 use nalgebra::Point2;
 use rayon::prelude::*;
 
-/// Per-window buffers (threshold image, running sums, contour labels, polygon stack).
+/// Per-window buffers (running sums, contour labels that the threshold writes directly,
+/// polygon stack).
 #[derive(Debug, Default, Clone)]
 struct ScaleScratch {
-    binary: GrayImage,
     threshold: ThresholdScratch,
     contours: ContourScratch,
     approx: ApproxScratch,
@@ -67,14 +67,15 @@ impl CandidateScratch {
 }
 
 /// The threshold windows OpenCV runs (in order), or `None` when OpenCV would assert
-/// (min < 3, max < min, step ≤ 0).
+/// (min < 3, max < min, step ≤ 0) or max exceeds [`MAX_THRESHOLD_WINDOW`] (overcam's limit,
+/// which also bounds the number of windows).
 pub fn threshold_windows(params: &DetectorParameters) -> Option<Vec<u32>> {
     let (min, max, step) = (
         params.adaptive_thresh_win_size_min,
         params.adaptive_thresh_win_size_max,
         params.adaptive_thresh_win_size_step,
     );
-    if min < 3 || max < min || step <= 0 {
+    if min < 3 || max < min || step <= 0 || max as i64 >= i64::from(MAX_THRESHOLD_WINDOW) {
         return None;
     }
     let n = (max - min) / step + 1;
@@ -128,8 +129,8 @@ struct Limits {
     max_dim: f64,
 }
 
-/// Threshold + contours + polygon filters per window, in parallel; concatenated in window
-/// order, corners made clockwise.
+/// Threshold + contours + polygon filters per window; concatenated in window order, corners
+/// made clockwise.
 fn initial_candidates(
     gray: &GrayImage,
     windows: &[u32],
@@ -149,10 +150,29 @@ fn initial_candidates(
             .scales
             .resize_with(windows.len(), ScaleScratch::default);
     }
-    let per_scale: Vec<Vec<Candidate>> = scratch.scales[..windows.len()]
+    let scales = &mut scratch.scales[..windows.len()];
+    // Two phases, each parallel without nesting big tasks inside small ones: the thresholds
+    // one after another, each split into row bands; then the contours of all windows in
+    // parallel. (Running whole windows in parallel with banded thresholds inside was slower
+    // on 2 threads than on 1: a thread waiting for its bands steals a whole window.)
+    let (w, h) = (gray.width() as usize, gray.height() as usize);
+    for (s, &win) in scales.iter_mut().zip(windows) {
+        let rows = s.contours.label_rows(w, h);
+        // The contour labels are 0/1 with one pixel of padding: write the threshold there.
+        adaptive_threshold_into(
+            gray,
+            win,
+            params.adaptive_thresh_constant,
+            rows,
+            w + 2,
+            1,
+            1,
+            &mut s.threshold,
+        );
+    }
+    let per_scale: Vec<Vec<Candidate>> = scales
         .par_iter_mut()
-        .zip(windows.par_iter())
-        .map(|(s, &win)| scale_candidates(gray, win, params.adaptive_thresh_constant, &limits, s))
+        .map(|s| scale_candidates(&limits, s))
         .collect();
     let mut all: Vec<Candidate> = per_scale.into_iter().flatten().collect();
     for c in &mut all {
@@ -170,18 +190,11 @@ fn unsigned_cast(v: f64) -> usize {
     }
 }
 
-/// One window: threshold, contours, and the shape filters of `_findMarkerContours`.
-fn scale_candidates(
-    gray: &GrayImage,
-    win: u32,
-    c: f64,
-    limits: &Limits,
-    s: &mut ScaleScratch,
-) -> Vec<Candidate> {
-    adaptive_threshold_mean_inv_with(gray, win, c, &mut s.binary, &mut s.threshold);
+/// One thresholded window: contours and the shape filters of `_findMarkerContours`.
+fn scale_candidates(limits: &Limits, s: &mut ScaleScratch) -> Vec<Candidate> {
     let mut out = Vec::new();
     let (approx, polygon) = (&mut s.approx, &mut s.polygon);
-    for_each_contour(&s.binary, &mut s.contours, |contour| {
+    trace_labels(&mut s.contours, |contour| {
         let n = contour.len();
         if n < limits.min_len || n > limits.max_len {
             return;
@@ -212,7 +225,7 @@ fn scale_candidates(
             contour: contour.to_vec(),
         });
     });
-    // for_each_contour visits in discovery order; OpenCV lists contours in reverse.
+    // trace_labels visits in discovery order; OpenCV lists contours in reverse.
     out.reverse();
     out
 }
@@ -503,7 +516,7 @@ mod tests {
     fn invalid_windows_give_no_candidates() {
         let img = square_image(200, 150, &[(50, 40, 60)]);
         let mut s = CandidateScratch::new();
-        for (min, max, step) in [(2, 23, 10), (13, 3, 10), (3, 23, 0)] {
+        for (min, max, step) in [(2, 23, 10), (13, 3, 10), (3, 23, 0), (3, i32::MAX, 1)] {
             let p = DetectorParameters {
                 adaptive_thresh_win_size_min: min,
                 adaptive_thresh_win_size_max: max,

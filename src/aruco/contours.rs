@@ -22,13 +22,18 @@ use super::types::Pixel;
 use image::GrayImage;
 
 /// Background.
-const BG: i8 = 0;
+const BG: u8 = 0;
 /// Foreground, not yet on a followed border.
-const FG: i8 = 1;
+const FG: u8 = 1;
 /// On a followed border.
-const VISITED: i8 = 2;
-/// On a followed border, and its east neighbour is background ("right edge").
-const RIGHT_EDGE: i8 = -2;
+const VISITED: u8 = 2;
+/// On a followed border, and its east neighbour is background ("right edge"; OpenCV's
+/// negative mark).
+const RIGHT_EDGE: u8 = 0xFE;
+/// Low 7 bits of every byte of a word.
+const LOW7: u64 = 0x7F7F_7F7F_7F7F_7F7F;
+/// High bit of every byte of a word.
+const HIGH: u64 = 0x8080_8080_8080_8080;
 
 /// Chain-code steps (OpenCV's order: east, then counter-clockwise on screen).
 const STEPS: [(i32, i32); 8] = [
@@ -45,7 +50,10 @@ const STEPS: [(i32, i32); 8] = [
 /// Reusable buffers for contour extraction (the padded label image and one contour's points).
 #[derive(Debug, Default, Clone)]
 pub struct ContourScratch {
-    labels: Vec<i8>,
+    labels: Vec<u8>,
+    /// Image size the labels are laid out for (their zero padding stays valid between calls:
+    /// border following never marks a background pixel).
+    dims: (usize, usize),
     points: Vec<Pixel>,
 }
 
@@ -53,6 +61,19 @@ impl ContourScratch {
     /// Empty scratch; buffers grow on first use.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// Lays the padded labels out for a `w`×`h` image and returns its rows 1..=h (each
+    /// `w + 2` bytes, pixel x at byte x + 1), for the caller to fill with 0/1. The padding is
+    /// zero.
+    pub(crate) fn label_rows(&mut self, w: usize, h: usize) -> &mut [u8] {
+        let stride = w + 2;
+        if self.dims != (w, h) || self.labels.len() != stride * (h + 2) {
+            self.labels.clear();
+            self.labels.resize(stride * (h + 2), BG);
+            self.dims = (w, h);
+        }
+        &mut self.labels[stride..stride * (h + 1)]
     }
 }
 
@@ -71,66 +92,100 @@ pub fn find_contours(binary: &GrayImage) -> Vec<Vec<Pixel>> {
 pub fn for_each_contour<F: FnMut(&[Pixel])>(
     binary: &GrayImage,
     scratch: &mut ContourScratch,
-    mut f: F,
+    f: F,
 ) {
     let (w, h) = (binary.width() as usize, binary.height() as usize);
     if w == 0 || h == 0 {
         return;
     }
     let stride = w + 2;
-    let labels = &mut scratch.labels;
-    labels.clear();
-    labels.resize(stride * (h + 2), BG);
-    for (y, row) in binary.as_raw().chunks_exact(w).enumerate() {
-        let dst = &mut labels[(y + 1) * stride + 1..(y + 1) * stride + 1 + w];
-        for (d, &v) in dst.iter_mut().zip(row) {
-            *d = i8::from(v != 0);
+    let rows = scratch.label_rows(w, h);
+    for (dst, row) in rows
+        .chunks_exact_mut(stride)
+        .zip(binary.as_raw().chunks_exact(w))
+    {
+        for (d, &v) in dst[1..=w].iter_mut().zip(row) {
+            *d = u8::from(v != 0);
         }
     }
+    trace_labels(scratch, f);
+}
+
+/// Follows every border of labels filled through [`ContourScratch::label_rows`], calling `f`
+/// in discovery order.
+pub(crate) fn trace_labels<F: FnMut(&[Pixel])>(scratch: &mut ContourScratch, mut f: F) {
+    let (w, h) = scratch.dims;
+    if w == 0 || h == 0 {
+        return;
+    }
+    let stride = w + 2;
+    let labels = &mut scratch.labels;
     let offsets: [isize; 8] = STEPS.map(|(dx, dy)| dx as isize + dy as isize * stride as isize);
     let points = &mut scratch.points;
     for y in 1..=h {
         let row = y * stride;
-        let mut prev = labels[row];
         let mut x = 1;
+        // Invariant: when position x is examined, OpenCV's `prev` equals labels[row + x − 1]
+        // (a border followed from x − 1 has already re-marked it), so only positions where a
+        // label differs from its left neighbour can start a border. Eight positions at a time,
+        // the bytes of (word ^ word shifted by one) that are non-zero mark those positions.
         while x < stride {
-            let p = labels[row + x];
-            if p != prev {
+            let (first, mask) = if x + 8 <= stride {
+                let d = word(labels, row + x) ^ word(labels, row + x - 1);
+                (x, ((((d & LOW7) + LOW7) | d) & HIGH))
+            } else {
+                let d = u64::from(labels[row + x] != labels[row + x - 1]) << 7;
+                (x, d)
+            };
+            let span = if x + 8 <= stride { 8 } else { 1 };
+            let mut m = mask;
+            let mut resume = first + span;
+            while m != 0 {
+                let xx = first + (m.trailing_zeros() / 8) as usize;
+                m &= m - 1;
+                let (prev, p) = (labels[row + xx - 1], labels[row + xx]);
                 let start = if prev == BG && p == FG {
-                    Some((x, false))
-                } else if p == BG && prev >= FG {
-                    Some((x - 1, true))
+                    Some((xx, false))
+                } else if p == BG && (prev == FG || prev == VISITED) {
+                    Some((xx - 1, true))
                 } else {
                     None
                 };
                 if let Some((sx, hole)) = start {
                     points.clear();
-                    follow(labels, &offsets, stride, row + sx, hole, points);
+                    let origin = Pixel {
+                        x: sx as i32 - 1,
+                        y: y as i32 - 1,
+                    };
+                    follow(labels, &offsets, row + sx, origin, hole, points);
                     f(points);
-                    prev = labels[row + x];
-                    x += 1;
-                    continue;
+                    // Labels to the right may have changed: rescan from the next position.
+                    resume = xx + 1;
+                    break;
                 }
             }
-            prev = p;
-            x += 1;
+            x = resume;
         }
     }
 }
 
+/// Eight labels as a little-endian word (byte 0 = the label at `i`).
+#[inline]
+fn word(labels: &[u8], i: usize) -> u64 {
+    let mut b = [0u8; 8];
+    b.copy_from_slice(&labels[i..i + 8]);
+    u64::from_le_bytes(b)
+}
+
 /// Follows one border from `i0` (index into the padded labels), writing its pixels.
 fn follow(
-    labels: &mut [i8],
+    labels: &mut [u8],
     offsets: &[isize; 8],
-    stride: usize,
     i0: usize,
+    origin: Pixel,
     hole: bool,
     points: &mut Vec<Pixel>,
 ) {
-    let pixel = |i: usize| Pixel {
-        x: (i % stride) as i32 - 1,
-        y: (i / stride) as i32 - 1,
-    };
     let at = |i: usize, s: usize| (i as isize + offsets[s]) as usize;
     // First neighbour: clockwise from the background neighbour.
     let first_dir = if hole { 0 } else { 4 };
@@ -149,10 +204,11 @@ fn follow(
     }
     let Some(i1) = found else {
         labels[i0] = RIGHT_EDGE;
-        points.push(pixel(i0));
+        points.push(origin);
         return;
     };
     let mut i3 = i0;
+    let mut pt = origin;
     loop {
         let s_end = s;
         let mut i4;
@@ -169,11 +225,13 @@ fn follow(
         } else if labels[i3] == FG {
             labels[i3] = VISITED;
         }
-        points.push(pixel(i3));
+        points.push(pt);
         if i4 == i0 && i3 == i1 {
             break;
         }
         i3 = i4;
+        pt.x += STEPS[s].0;
+        pt.y += STEPS[s].1;
         s = (s + 4) & 7;
     }
 }
@@ -181,6 +239,66 @@ fn follow(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    /// The scan one position at a time, as OpenCV writes it (reference for the word scan).
+    fn scalar_contours(binary: &GrayImage) -> Vec<Vec<Pixel>> {
+        let (w, h) = (binary.width() as usize, binary.height() as usize);
+        let stride = w + 2;
+        let mut labels = vec![BG; stride * (h + 2)];
+        for y in 0..h {
+            for x in 0..w {
+                labels[(y + 1) * stride + x + 1] =
+                    u8::from(binary.get_pixel(x as u32, y as u32)[0] != 0);
+            }
+        }
+        let offsets: [isize; 8] = STEPS.map(|(dx, dy)| dx as isize + dy as isize * stride as isize);
+        let mut all = Vec::new();
+        for y in 1..=h {
+            let row = y * stride;
+            let mut prev = labels[row];
+            for x in 1..stride {
+                let p = labels[row + x];
+                if p != prev {
+                    let start = if prev == BG && p == FG {
+                        Some((x, false))
+                    } else if p == BG && (prev == FG || prev == VISITED) {
+                        Some((x - 1, true))
+                    } else {
+                        None
+                    };
+                    if let Some((sx, hole)) = start {
+                        let mut pts = Vec::new();
+                        let origin = Pixel {
+                            x: sx as i32 - 1,
+                            y: y as i32 - 1,
+                        };
+                        follow(&mut labels, &offsets, row + sx, origin, hole, &mut pts);
+                        all.push(pts);
+                        prev = labels[row + x];
+                        continue;
+                    }
+                }
+                prev = p;
+            }
+        }
+        all.reverse();
+        all
+    }
+
+    proptest! {
+        #[test]
+        fn word_scan_equals_the_scalar_scan(
+            w in 1u32..40, h in 1u32..12, density in 1u64..15, seed in any::<u64>()
+        ) {
+            let mut s = seed;
+            let im = GrayImage::from_fn(w, h, |_, _| {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                image::Luma([if (s >> 60) < density { 255 } else { 0 }])
+            });
+            prop_assert_eq!(find_contours(&im), scalar_contours(&im));
+        }
+    }
 
     fn img(rows: &[&str]) -> GrayImage {
         let h = rows.len() as u32;
