@@ -78,7 +78,12 @@ fn time_image(
         let mut scratch = CandidateScratch::new();
         let groups = find_candidates(gray, size, &params, &mut scratch);
         let candidates_ms = median_ms(runs, || {
-            black_box(find_candidates(black_box(gray), size, &params, &mut scratch));
+            black_box(find_candidates(
+                black_box(gray),
+                size,
+                &params,
+                &mut scratch,
+            ));
         });
         let decode_ms = median_ms(runs, || {
             black_box(detector.decode_groups(black_box(gray), &groups).ok());
