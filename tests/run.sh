@@ -21,6 +21,8 @@ if [ ! -x "$PY" ] || ! "$PY" -m pip install -q --disable-pip-version-check -r te
   python3 -m venv .venv
   "$PY" -m pip install -q --disable-pip-version-check -r tests/opencv/requirements.txt
 fi
+echo "== rendered ground-truth views (examples/render_views.rs, read by xc_renders.py)"
+cargo run --release --quiet --example render_views -- --out target/renders
 echo "== OpenCV fixtures ($("$PY" -c 'import cv2; print(cv2.__version__)'))"
 "$PY" tests/opencv/crosscheck.py --data "$OVERCAM_DATA" --out target/opencv
 
