@@ -195,7 +195,7 @@ fn score(truth: &[Value], dets: &[Vec<Det>]) -> (Score, BTreeMap<String, Score>)
                 continue;
             }
             let found = hit[k].then(|| errs[k].clone().unwrap_or_default());
-            let mut add = |s: &mut Score| {
+            let add = |s: &mut Score| {
                 s.expected += 1;
                 if let Some(e) = &found {
                     s.hits += 1;
