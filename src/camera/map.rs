@@ -321,6 +321,29 @@ pub(crate) fn fixed_from_coords(u: f64, v: f64) -> ([i16; 2], u16) {
     )
 }
 
+/// True when the CPU has the AVX2 and FMA instructions the `*_row_avx2` kernels use.
+#[cfg(target_arch = "x86_64")]
+fn has_avx2_fma() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+}
+
+/// Fills two per-pixel planes of rows `width` long, rows in parallel; each rayon task owns two
+/// `f64` scratch rows that `row(i, us, vs, a_row, b_row)` may use for row `i`.
+fn fill_rows<A: Send, B: Send>(
+    width: usize,
+    a: &mut [A],
+    b: &mut [B],
+    row: impl Fn(usize, &mut [f64], &mut [f64], &mut [A], &mut [B]) + Sync,
+) {
+    a.par_chunks_mut(width)
+        .zip(b.par_chunks_mut(width))
+        .enumerate()
+        .for_each_init(
+            || (vec![0.0; width], vec![0.0; width]),
+            |(us, vs), (i, (row_a, row_b))| row(i, us, vs, row_a, row_b),
+        );
+}
+
 impl UndistortMap {
     /// OpenCV's `initUndistortRectifyMap(K, D, R, newK, size, CV_32FC1)`: for each pixel of a
     /// `size` destination image seen by a pinhole camera `new_intrinsics` (rotated by
@@ -335,26 +358,18 @@ impl UndistortMap {
         let size = ImageSize::new(size.width, size.height)?;
         let width = size.width as usize;
         #[cfg(target_arch = "x86_64")]
-        let avx2 = std::arch::is_x86_feature_detected!("avx2")
-            && std::arch::is_x86_feature_detected!("fma");
+        let avx2 = has_avx2_fma();
         let mut map_x = vec![0.0f32; size.area()];
         let mut map_y = vec![0.0f32; size.area()];
-        map_x
-            .par_chunks_mut(width)
-            .zip(map_y.par_chunks_mut(width))
-            .enumerate()
-            .for_each_init(
-                || (vec![0.0; width], vec![0.0; width]),
-                |(us, vs), (i, (row_x, row_y))| {
-                    #[cfg(target_arch = "x86_64")]
-                    if avx2 {
-                        // SAFETY: the CPU has AVX2 (checked before the loop).
-                        unsafe { float_row_avx2(&kernel, i, us, vs, row_x, row_y) };
-                        return;
-                    }
-                    float_row_body::<false>(&kernel, i, us, vs, row_x, row_y);
-                },
-            );
+        fill_rows(width, &mut map_x, &mut map_y, |i, us, vs, row_x, row_y| {
+            #[cfg(target_arch = "x86_64")]
+            if avx2 {
+                // SAFETY: the CPU has AVX2 and FMA (checked before the loop).
+                unsafe { float_row_avx2(&kernel, i, us, vs, row_x, row_y) };
+                return;
+            }
+            float_row_body::<false>(&kernel, i, us, vs, row_x, row_y);
+        });
         Ok(Self { size, map_x, map_y })
     }
 
@@ -424,8 +439,7 @@ impl FixedRows {
         Ok(Self {
             kernel: MapKernel::new(model, new_intrinsics, rectification)?,
             #[cfg(target_arch = "x86_64")]
-            avx2: std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma"),
+            avx2: has_avx2_fma(),
         })
     }
 
@@ -457,29 +471,14 @@ impl FixedPointMap {
         new_intrinsics: &Intrinsics,
         rectification: Option<&Matrix3<f64>>,
     ) -> Result<Self, CameraError> {
-        let kernel = MapKernel::new(model, new_intrinsics, rectification)?;
+        let rows = FixedRows::new(model, new_intrinsics, rectification)?;
         let size = ImageSize::new(size.width, size.height)?;
         let width = size.width as usize;
-        #[cfg(target_arch = "x86_64")]
-        let avx2 = std::arch::is_x86_feature_detected!("avx2")
-            && std::arch::is_x86_feature_detected!("fma");
         let mut xy = vec![[0i16; 2]; size.area()];
         let mut frac = vec![0u16; size.area()];
-        xy.par_chunks_mut(width)
-            .zip(frac.par_chunks_mut(width))
-            .enumerate()
-            .for_each_init(
-                || (vec![0.0; width], vec![0.0; width]),
-                |(us, vs), (i, (row_xy, row_f))| {
-                    #[cfg(target_arch = "x86_64")]
-                    if avx2 {
-                        // SAFETY: the CPU has AVX2 (checked before the loop).
-                        unsafe { fixed_row_avx2(&kernel, i, us, vs, row_xy, row_f) };
-                        return;
-                    }
-                    fixed_row_body::<false>(&kernel, i, us, vs, row_xy, row_f);
-                },
-            );
+        fill_rows(width, &mut xy, &mut frac, |i, us, vs, row_xy, row_f| {
+            rows.row(i, us, vs, row_xy, row_f)
+        });
         Ok(Self { size, xy, frac })
     }
 

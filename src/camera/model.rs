@@ -104,6 +104,13 @@ impl Intrinsics {
         )
     }
 
+    /// The camera matrix K as 9 values, row by row (the `data` of calibration files).
+    pub fn matrix_row_major(&self) -> [f64; 9] {
+        [
+            self.fx, self.skew, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0,
+        ]
+    }
+
     /// Normalized image coordinates to pixels (no distortion).
     #[inline]
     pub fn pixel_from_normalized(&self, p: Vector2<f64>) -> Vector2<f64> {

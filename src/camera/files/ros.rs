@@ -209,10 +209,7 @@ pub(crate) fn format(cal: &Calibration) -> String {
     if let Some(name) = &cal.camera_name {
         let _ = writeln!(out, "camera_name: {}", yaml_string(name));
     }
-    let k = cal.model.intrinsics.matrix();
-    let k_data: Vec<f64> = (0..3)
-        .flat_map(|r| (0..3).map(move |c| k[(r, c)]))
-        .collect();
+    let k_data = cal.model.intrinsics.matrix_row_major();
     matrix(&mut out, "camera_matrix", 3, 3, &k_data);
     let d = cal.model.distortion.coeffs();
     let model = if d.len() <= 5 {
