@@ -17,6 +17,9 @@ pub enum Error {
     /// A rotation or pose problem.
     #[error(transparent)]
     Pose(#[from] crate::pose::PoseError),
+    /// A localization problem.
+    #[error(transparent)]
+    Localize(#[from] crate::localize::LocalizeError),
     /// A scene renderer problem.
     #[error(transparent)]
     Sim(#[from] crate::sim::SimError),

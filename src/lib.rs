@@ -12,6 +12,7 @@
 //! - [`aruco`]: marker dictionaries (every OpenCV predefined one, and custom YAML), Hamming
 //!   identification, printable marker images, the marker detector ([`aruco::Detector`]).
 //! - [`calib`]: OpenCV's cornerSubPix, shared by the detector and calibration.
+//! - [`localize`]: robots in the world frame of a floor marker; odometry ↔ world conversion.
 //!
 //! # Conventions
 //! - Pixels: x to the right, y down; integer coordinates are pixel **centres** (OpenCV's
@@ -27,6 +28,7 @@
 pub mod aruco;
 pub mod calib;
 pub mod camera;
+pub mod localize;
 pub mod pose;
 pub mod sim;
 

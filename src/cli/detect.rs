@@ -8,9 +8,8 @@ use image::DynamicImage;
 use nalgebra::Vector2;
 use overcam::aruco::{CornerRefine, Detection, Detector, DetectorParameters, Dictionary};
 use overcam::camera::{read_calibration, CameraModel, UndistortMode};
-use overcam::pose::{solve_square, PosePair, PoseSolution};
+use overcam::pose::{solve_square, MarkerLengths, PosePair, PoseSolution};
 use serde_json::{json, Value};
-use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -76,48 +75,6 @@ pub struct Args {
     /// Images (PNG or JPEG).
     #[arg(required = true, value_name = "IMAGE")]
     images: Vec<PathBuf>,
-}
-
-/// Marker side lengths: one for every id, or per id.
-#[derive(Debug, Default)]
-struct MarkerLengths {
-    all: Option<f64>,
-    per_id: HashMap<u32, f64>,
-}
-
-impl MarkerLengths {
-    fn parse(args: &[String]) -> anyhow::Result<Self> {
-        let mut lengths = Self::default();
-        for arg in args {
-            let (id, value) = match arg.split_once('=') {
-                Some((id, v)) => (
-                    Some(id.trim().parse::<u32>().with_context(|| {
-                        format!("--marker-length {arg}: '{id}' is not a marker id")
-                    })?),
-                    v,
-                ),
-                None => (None, arg.as_str()),
-            };
-            let metres: f64 = value
-                .trim()
-                .parse()
-                .with_context(|| format!("--marker-length {arg}: '{value}' is not a number"))?;
-            if !(metres.is_finite() && metres > 0.0) {
-                bail!("--marker-length {arg}: the side must be a positive length in metres");
-            }
-            match id {
-                Some(id) => {
-                    lengths.per_id.insert(id, metres);
-                }
-                None => lengths.all = Some(metres),
-            }
-        }
-        Ok(lengths)
-    }
-
-    fn get(&self, id: u32) -> Option<f64> {
-        self.per_id.get(&id).copied().or(self.all)
-    }
 }
 
 struct PoseSetup {

@@ -6,6 +6,14 @@ use thiserror::Error;
 /// A rotation or pose that cannot be computed.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum PoseError {
+    /// A marker-length spec (`METRES` or `ID=METRES`) that cannot be used.
+    #[error("marker length '{spec}': {problem}")]
+    BadMarkerLengthSpec {
+        /// The spec as given.
+        spec: String,
+        /// What is wrong with it.
+        problem: String,
+    },
     /// An input value was NaN or infinite.
     #[error("{what} contains a value that is not finite")]
     NotFinite {

@@ -7,6 +7,77 @@
 
 use super::PoseError;
 use nalgebra::Vector3;
+use std::collections::BTreeMap;
+
+/// Marker side lengths (metres, the black square): one for every id, or per id. Built from
+/// command-line specs such as `0.05` (every id) and `3=0.095` (id 3), as `detect` and
+/// `localize` take them.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MarkerLengths {
+    /// The side of every id not listed in `per_id`, metres.
+    pub all: Option<f64>,
+    /// Sides of single ids, metres.
+    pub per_id: BTreeMap<u32, f64>,
+}
+
+impl MarkerLengths {
+    /// One side for every id, metres.
+    ///
+    /// # Errors
+    /// [`PoseError::BadSideLength`] unless `side_m` is finite and positive.
+    pub fn uniform(side_m: f64) -> Result<Self, PoseError> {
+        check_side(side_m)?;
+        Ok(Self {
+            all: Some(side_m),
+            per_id: BTreeMap::new(),
+        })
+    }
+
+    /// Parses specs `METRES` or `ID=METRES`; a later spec for the same id wins.
+    ///
+    /// # Errors
+    /// [`PoseError::BadMarkerLengthSpec`] naming the spec and the problem.
+    pub fn parse<S: AsRef<str>>(specs: &[S]) -> Result<Self, PoseError> {
+        let mut lengths = Self::default();
+        for spec in specs {
+            let spec = spec.as_ref();
+            let bad = |problem: String| PoseError::BadMarkerLengthSpec {
+                spec: spec.to_string(),
+                problem,
+            };
+            let (id, value) = match spec.split_once('=') {
+                Some((id, v)) => (
+                    Some(
+                        id.trim()
+                            .parse::<u32>()
+                            .map_err(|_| bad(format!("'{id}' is not a marker id")))?,
+                    ),
+                    v,
+                ),
+                None => (None, spec),
+            };
+            let metres: f64 = value
+                .trim()
+                .parse()
+                .map_err(|_| bad(format!("'{value}' is not a number")))?;
+            if !(metres.is_finite() && metres > 0.0) {
+                return Err(bad("the side must be a positive length in metres".into()));
+            }
+            match id {
+                Some(id) => {
+                    lengths.per_id.insert(id, metres);
+                }
+                None => lengths.all = Some(metres),
+            }
+        }
+        Ok(lengths)
+    }
+
+    /// The side of marker `id`, metres, if known.
+    pub fn get(&self, id: u32) -> Option<f64> {
+        self.per_id.get(&id).copied().or(self.all)
+    }
+}
 
 /// Checks a marker side length (metres): finite and positive.
 pub(crate) fn check_side(side_m: f64) -> Result<(), PoseError> {
@@ -50,6 +121,20 @@ mod tests {
         assert_eq!(c[1], Vector3::new(1.0, 1.0, 0.0));
         assert_eq!(c[2], Vector3::new(1.0, -1.0, 0.0));
         assert_eq!(c[3], Vector3::new(-1.0, -1.0, 0.0));
+    }
+
+    #[test]
+    fn marker_lengths_parse_uniform_and_per_id() {
+        let l = MarkerLengths::parse(&["0.05", "3=0.095", " 4 = 0.02 "]).unwrap();
+        assert_eq!(l.get(0), Some(0.05));
+        assert_eq!(l.get(3), Some(0.095));
+        assert_eq!(l.get(4), Some(0.02));
+        let only = MarkerLengths::parse(&["7=0.1"]).unwrap();
+        assert_eq!(only.get(1), None);
+        for bad in ["x", "1=", "a=0.1", "-0.1", "0", "nan", "inf"] {
+            let err = MarkerLengths::parse(&[bad]).unwrap_err();
+            assert!(err.to_string().contains(bad), "{bad}: {err}");
+        }
     }
 
     #[test]

@@ -13,7 +13,7 @@ pub use ippe::{
     rotation_of, solve_planar, solve_square, PosePair, PoseSolution, COLLINEAR_RATIO,
     EDGE_ON_AREA_REL, IPPE_SMALL, REPEATED_REL, ROT2VEC_MIN_SIN,
 };
-pub use marker::marker_object_points;
+pub use marker::{marker_object_points, MarkerLengths};
 pub use refine::{refine_pair, refine_pose_lm, RefineCriteria, RefinedPose};
 pub use rigid::Se3;
 pub(crate) use rotation::rodrigues_derivatives;

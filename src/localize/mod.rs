@@ -1,0 +1,23 @@
+//! Localization: robot poses in the world frame defined by a floor marker, and conversion
+//! between a robot's drifting odometry frame and the world frame.
+//!
+//! Data flows one way: a grey frame → [`crate::aruco::Detector`] → marker poses
+//! ([`crate::pose`]) → [`FrameEstimate`] (world frame, robots). [`odometry`] converts between
+//! the world frame and a robot's odometry frame with the original study's method.
+//!
+//! World frame: origin at the world marker's centre, x along the marker's x axis (its
+//! top-left → top-right edge direction), y along its y axis (bottom → top as printed), z up out
+//! of the floor; right-handed, metres, yaw counter-clockwise positive (radians) seen from
+//! above. A robot's heading is the direction of its marker's x axis, plus the robot's
+//! `yaw_offset_rad` for markers mounted another way.
+
+mod error;
+pub mod odometry;
+mod world;
+
+pub use error::LocalizeError;
+pub use odometry::{OdometryConversion, Pose2};
+pub use world::{
+    FrameEstimate, Localizer, LocalizerConfig, RobotEstimate, RobotSpec, WorldPose,
+    DEFAULT_WORLD_MARKER,
+};
