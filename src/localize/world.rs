@@ -224,7 +224,7 @@ impl Localizer {
                 let Ok(t_cam_robot) = pair.best.se3() else {
                     continue;
                 };
-                let mut pose = WorldPose::from_se3(&(&t_world_cam * &t_cam_robot));
+                let mut pose = WorldPose::from_se3(&t_world_cam.compose(&t_cam_robot));
                 pose.yaw = super::odometry::wrap_angle(pose.yaw + spec.yaw_offset_rad);
                 robots.push(RobotEstimate {
                     id: spec.id,
