@@ -27,6 +27,10 @@ pub enum SimError {
         /// What it must be.
         requirement: &'static str,
     },
+    /// [`super::Renderer::render_over`] was given a scene that does not extend the cached one
+    /// (another background, or its first markers differ from the cached markers).
+    #[error("the scene does not extend the cached one: same background and the cached markers first are required")]
+    CacheMismatch,
     /// The supersampling factor is outside `1..=max`.
     #[error(
         "supersampling = {supersampling} must be between 1 and {max} (sub-samples per pixel side)"

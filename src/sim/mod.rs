@@ -8,6 +8,8 @@
 //! - [`Scene`]: [`PlacedMarker`]s (any dictionary, any pose) on a [`Background`] (a
 //!   [`Texture`] on a plane), [`Lighting`], blur and noise.
 //! - [`View`]: marker poses for sweeps (distance, tilt, roll, image position).
+//! - [`arena`]: an overhead camera above a floor with a world marker and robots driving
+//!   known paths, rendered frame by frame with the floor cached ([`Renderer::cache`]).
 //!
 //! The image formation model and the ground-truth conventions are in the doc of
 //! [`Renderer`]'s module (`render.rs`); textures are described in [`Texture`].
@@ -39,6 +41,7 @@
 //! `benches/sim_render.rs` has the same cases (its wall times at a load average of 7 on the
 //! 2 cores: uniform 0.41 s, noise 0.77 s, clutter 1.36 s, wood 1.95 s, ray map 1.86 s).
 
+pub mod arena;
 mod error;
 mod render;
 mod rng;
@@ -47,8 +50,9 @@ mod view;
 
 pub use error::SimError;
 pub use render::{
-    render, Background, Lighting, MarkerTruth, PlacedMarker, RenderedScene, Renderer, Scene,
-    Visibility, MAX_BLUR_SIGMA_PX, MAX_RAY_SAMPLES, MAX_SUPERSAMPLING, RAY_TOLERANCE_PX,
+    render, Background, Lighting, MarkerTruth, PlacedMarker, RadianceCache, RenderedScene,
+    Renderer, Scene, Visibility, MAX_BLUR_SIGMA_PX, MAX_RAY_SAMPLES, MAX_SUPERSAMPLING,
+    RAY_TOLERANCE_PX,
 };
 pub use rng::SimRng;
 pub use texture::{Texture, MAX_CLUTTER_SHAPES, MAX_OCTAVES};

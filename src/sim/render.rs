@@ -393,6 +393,16 @@ pub struct RenderedScene {
     pub truth: Vec<MarkerTruth>,
 }
 
+/// The radiance (before lighting, blur and noise) of a scene's parts that stay put, from
+/// [`Renderer::cache`], reused by [`Renderer::render_over`].
+#[derive(Debug, Clone)]
+pub struct RadianceCache {
+    radiance: Vec<f32>,
+    background: Background,
+    markers: Vec<PlacedMarker>,
+    occluded: Vec<bool>,
+}
+
 /// A camera ready to render many scenes: owns the per-sub-sample ray map.
 #[derive(Debug, Clone)]
 pub struct Renderer {
@@ -799,6 +809,115 @@ impl Renderer {
     /// Invalid scene parameters ([`SimError::BadParameter`] naming the field, texture limits)
     /// or invalid markers.
     pub fn render(&self, scene: &Scene) -> Result<RenderedScene, SimError> {
+        self.check_finish(scene)?;
+        let cache = self.cache(scene)?;
+        self.finish(scene, cache.radiance, &cache.occluded)
+    }
+
+    /// The radiance of `scene` before lighting, blur and noise: build it once for the parts
+    /// of a sequence that do not move (the floor and floor markers) and render each frame
+    /// with [`Renderer::render_over`].
+    ///
+    /// # Errors
+    /// As [`Renderer::render`].
+    pub fn cache(&self, scene: &Scene) -> Result<RadianceCache, SimError> {
+        reflectance("background outside", scene.background.outside)?;
+        let casters: Vec<Option<MarkerCaster>> = scene
+            .markers
+            .iter()
+            .map(|m| self.caster(m))
+            .collect::<Result<_, _>>()?;
+        let plane = self.plane_caster(&scene.background)?;
+        let (w, h) = (self.size.width as usize, self.size.height as usize);
+        let mut radiance = vec![0f32; w * h];
+        let occluded_rows: Vec<Vec<usize>> = radiance
+            .par_chunks_mut(w)
+            .enumerate()
+            .map(|(y, row)| self.render_span(y, 0, w, row, &casters, &plane))
+            .collect();
+        let mut occluded = vec![false; scene.markers.len()];
+        for i in occluded_rows.into_iter().flatten() {
+            occluded[i] = true;
+        }
+        Ok(RadianceCache {
+            radiance,
+            background: scene.background.clone(),
+            markers: scene.markers.clone(),
+            occluded,
+        })
+    }
+
+    /// Renders `scene`, whose background equals the cache's and whose markers start with the
+    /// cache's markers; only the pixels the other (moving) markers may cover are cast again.
+    /// The image and truth are the ones [`Renderer::render`] gives for `scene` (the same
+    /// pixels: each is computed by the same code); a cached marker that a moving one covers
+    /// is reported [`Visibility::Occluded`].
+    ///
+    /// # Errors
+    /// [`SimError::CacheMismatch`] when the scene does not extend the cached one, and
+    /// [`Renderer::render`]'s errors.
+    pub fn render_over(
+        &self,
+        cache: &RadianceCache,
+        scene: &Scene,
+    ) -> Result<RenderedScene, SimError> {
+        self.check_finish(scene)?;
+        let n_static = cache.markers.len();
+        if scene.background != cache.background
+            || scene.markers.len() < n_static
+            || scene.markers[..n_static] != cache.markers[..]
+        {
+            return Err(SimError::CacheMismatch);
+        }
+        let casters: Vec<Option<MarkerCaster>> = scene
+            .markers
+            .iter()
+            .map(|m| self.caster(m))
+            .collect::<Result<_, _>>()?;
+        let plane = self.plane_caster(&scene.background)?;
+        let w = self.size.width as usize;
+        let mut radiance = cache.radiance.clone();
+        let moving = &casters[n_static..];
+        let occluded_rows: Vec<Vec<usize>> = radiance
+            .par_chunks_mut(w)
+            .enumerate()
+            .map(|(y, row)| {
+                let yi = y as i64;
+                let mut spans: Vec<(usize, usize)> = moving
+                    .iter()
+                    .flatten()
+                    .filter(|c| yi >= c.y_range.0 && yi <= c.y_range.1)
+                    .map(|c| {
+                        let lo = c.x_range.0.clamp(0, w as i64) as usize;
+                        let hi = (c.x_range.1 + 1).clamp(0, w as i64) as usize;
+                        (lo, hi)
+                    })
+                    .filter(|(lo, hi)| lo < hi)
+                    .collect();
+                spans.sort_unstable();
+                let mut merged: Vec<(usize, usize)> = Vec::with_capacity(spans.len());
+                for (lo, hi) in spans {
+                    match merged.last_mut() {
+                        Some(last) if lo <= last.1 => last.1 = last.1.max(hi),
+                        _ => merged.push((lo, hi)),
+                    }
+                }
+                let mut hidden = Vec::new();
+                for (lo, hi) in merged {
+                    hidden.extend(self.render_span(y, lo, hi, &mut row[lo..hi], &casters, &plane));
+                }
+                hidden
+            })
+            .collect();
+        let mut occluded = cache.occluded.clone();
+        occluded.resize(scene.markers.len(), false);
+        for i in occluded_rows.into_iter().flatten() {
+            occluded[i] = true;
+        }
+        self.finish(scene, radiance, &occluded)
+    }
+
+    fn check_finish(&self, scene: &Scene) -> Result<(), SimError> {
         non_negative("blur_sigma_px", scene.blur_sigma_px)?;
         if scene.blur_sigma_px > MAX_BLUR_SIGMA_PX {
             return Err(SimError::BadParameter {
@@ -808,16 +927,13 @@ impl Renderer {
             });
         }
         non_negative("noise_sigma", scene.noise_sigma)?;
-        scene.lighting.validate()?;
-        reflectance("background outside", scene.background.outside)?;
-        let casters: Vec<Option<MarkerCaster>> = scene
-            .markers
-            .iter()
-            .map(|m| self.caster(m))
-            .collect::<Result<_, _>>()?;
-        let (ax, ay, n, b, nt) = plane_frame(&scene.background.T_cam_plane);
-        let texture = scene.background.texture.compile()?;
-        let plane = PlaneCaster {
+        scene.lighting.validate()
+    }
+
+    fn plane_caster(&self, background: &Background) -> Result<PlaneCaster, SimError> {
+        let (ax, ay, n, b, nt) = plane_frame(&background.T_cam_plane);
+        let texture = background.texture.compile()?;
+        Ok(PlaneCaster {
             ax,
             ay,
             n,
@@ -825,23 +941,22 @@ impl Renderer {
             nt,
             finest_feature_m: texture.finest_feature_m(),
             texture,
-            outside: scene.background.outside,
-        };
+            outside: background.outside,
+        })
+    }
+
+    /// Truth, lighting, blur, noise and quantisation of a rendered radiance image.
+    fn finish(
+        &self,
+        scene: &Scene,
+        mut radiance: Vec<f32>,
+        occluded: &[bool],
+    ) -> Result<RenderedScene, SimError> {
         let (w, h) = (self.size.width as usize, self.size.height as usize);
-        let mut radiance = vec![0f32; w * h];
-        let occluded_rows: Vec<Vec<usize>> = radiance
-            .par_chunks_mut(w)
-            .enumerate()
-            .map(|(y, row)| self.render_row(y, row, &casters, &plane))
-            .collect();
-        let mut occluded = vec![false; scene.markers.len()];
-        for i in occluded_rows.into_iter().flatten() {
-            occluded[i] = true;
-        }
         let truth = scene
             .markers
             .iter()
-            .zip(&occluded)
+            .zip(occluded)
             .map(|(m, &o)| self.marker_truth(m, o))
             .collect::<Result<Vec<_>, _>>()?;
         self.apply_lighting(&mut radiance, &scene.lighting);
@@ -877,12 +992,14 @@ impl Renderer {
         Ok(RenderedScene { image, truth })
     }
 
-    /// Mean reflectance of each pixel of row `y`; returns the markers found hidden behind a
-    /// nearer one.
-    fn render_row(
+    /// Mean reflectance of the pixels `x0..x1` of row `y` (`span` holds exactly those);
+    /// returns the markers found hidden behind a nearer one.
+    fn render_span(
         &self,
         y: usize,
-        row: &mut [f32],
+        x0: usize,
+        x1: usize,
+        span: &mut [f32],
         casters: &[Option<MarkerCaster>],
         plane: &PlaneCaster,
     ) -> Vec<usize> {
@@ -901,8 +1018,9 @@ impl Renderer {
         let mut occluded = vec![false; casters.len()];
         let mut here: Vec<(usize, &MarkerCaster)> = Vec::with_capacity(row_markers.len());
         let mut rays: Vec<Option<Vector3<f64>>> = Vec::with_capacity(ss * ss);
-        let w = row.len();
-        for (x, out) in row.iter_mut().enumerate() {
+        let w = self.size.width as usize;
+        debug_assert_eq!(span.len(), x1 - x0);
+        for (x, out) in (x0..x1).zip(span.iter_mut()) {
             let xi = x as i64;
             here.clear();
             here.extend(
