@@ -433,7 +433,7 @@ mod tests {
         // A 480x270 version of the same camera keeps the unit tests quick.
         c.camera = CameraModel::new(
             Intrinsics::new(350.0, 350.0, 239.5, 134.5, 0.0).unwrap(),
-            c.camera.distortion.clone(),
+            c.camera.distortion,
         )
         .unwrap();
         c.size = ImageSize::new(480, 270).unwrap();
