@@ -52,6 +52,18 @@ pub struct LocalizerConfig {
 }
 
 impl LocalizerConfig {
+    /// A configuration with overcam's defaults for everything not given (accurate
+    /// undistortion). Build configurations with this and set fields afterwards, so new
+    /// fields keep their defaults.
+    pub fn new(world_marker: u32, robots: Vec<RobotSpec>, lengths: MarkerLengths) -> Self {
+        Self {
+            world_marker,
+            robots,
+            lengths,
+            undistort: UndistortMode::accurate(),
+        }
+    }
+
     /// Checks that every marker has a length and robots are listed once with finite heights.
     ///
     /// # Errors
