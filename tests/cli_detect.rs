@@ -256,3 +256,119 @@ fn bad_arguments_exit_2() {
         assert!(!stderr.contains("panicked"), "{stderr}");
     }
 }
+
+/// CRC-32 (IEEE) for hand-made PNG chunks.
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut crc = 0xFFFF_FFFFu32;
+    for &b in bytes {
+        crc ^= u32::from(b);
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xEDB8_8320
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
+/// A PNG signature and IHDR chunk declaring `w`x`h` grey pixels, with no image data.
+fn png_header_only(w: u32, h: u32) -> Vec<u8> {
+    let mut out = b"\x89PNG\r\n\x1a\n".to_vec();
+    let mut chunk = b"IHDR".to_vec();
+    chunk.extend_from_slice(&w.to_be_bytes());
+    chunk.extend_from_slice(&h.to_be_bytes());
+    chunk.extend_from_slice(&[8, 0, 0, 0, 0]); // 8-bit grey, deflate, no filter, no interlace
+    out.extend_from_slice(&13u32.to_be_bytes());
+    out.extend_from_slice(&chunk);
+    out.extend_from_slice(&crc32(&chunk).to_be_bytes());
+    out
+}
+
+#[test]
+fn degenerate_huge_and_busy_images_are_reported_or_processed_without_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("huge.png"), png_header_only(100_000, 100_000)).unwrap();
+    std::fs::write(d.join("zero.png"), b"").unwrap();
+    let mut truncated = std::fs::read({
+        let p = d.join("ok.png");
+        scene(&[(7, 120, 40, 60)]).save(&p).unwrap();
+        p
+    })
+    .unwrap();
+    truncated.truncate(truncated.len() / 2);
+    std::fs::write(d.join("truncated.png"), truncated).unwrap();
+    GrayImage::from_pixel(1, 1, Luma([0]))
+        .save(d.join("one.png"))
+        .unwrap();
+    GrayImage::from_pixel(2, 2, Luma([255]))
+        .save(d.join("two_by_two.png"))
+        .unwrap();
+    GrayImage::from_pixel(640, 480, Luma([0]))
+        .save(d.join("black.png"))
+        .unwrap();
+    GrayImage::from_pixel(640, 480, Luma([255]))
+        .save(d.join("white.png"))
+        .unwrap();
+    let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+    GrayImage::from_fn(640, 480, |_, _| {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        Luma([(seed >> 56) as u8])
+    })
+    .save(d.join("noise.png"))
+    .unwrap();
+    // 3600 separate black 12x12 squares: every one is a quad candidate.
+    GrayImage::from_fn(1920, 1080, |x, y| {
+        Luma([if (x % 24) < 12 && (y % 24) < 12 {
+            0
+        } else {
+            255
+        }])
+    })
+    .save(d.join("quads.png"))
+    .unwrap();
+    let names = [
+        "huge.png",
+        "zero.png",
+        "truncated.png",
+        "one.png",
+        "two_by_two.png",
+        "black.png",
+        "white.png",
+        "noise.png",
+        "quads.png",
+        "ok.png",
+    ];
+    let paths: Vec<std::path::PathBuf> = names.iter().map(|n| d.join(n)).collect();
+    let mut args: Vec<&std::ffi::OsStr> = vec!["detect".as_ref()];
+    args.extend(paths.iter().map(|p| p.as_os_str()));
+    let out = overcam(&args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    let l = lines(&out);
+    assert_eq!(l.len(), names.len(), "one line per input: {l:?}");
+    for (line, name) in l.iter().zip(names) {
+        assert!(line["image"].as_str().unwrap().ends_with(name), "{line}");
+        let failed = matches!(name, "huge.png" | "zero.png" | "truncated.png");
+        assert_eq!(line["error"].is_string(), failed, "{name}: {line}");
+        if failed {
+            assert!(
+                stderr.contains(name),
+                "{name} not named on stderr: {stderr}"
+            );
+        } else {
+            assert_eq!(
+                line["markers"].as_array().map(Vec::len),
+                Some(usize::from(name == "ok.png")),
+                "{name}: {line}"
+            );
+        }
+    }
+    let huge = l[0]["error"].as_str().unwrap();
+    assert!(huge.contains("limit"), "huge header: {huge}");
+}

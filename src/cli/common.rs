@@ -1,5 +1,8 @@
-//! Helpers shared by the subcommands: per-input error reports and exit codes.
+//! Helpers shared by the subcommands: image loading with decoder limits, per-input error
+//! reports and exit codes.
 
+use anyhow::Context;
+use image::DynamicImage;
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -34,4 +37,26 @@ impl Failures {
             ExitCode::from(1)
         }
     }
+}
+
+/// Largest image side the commands decode, pixels: beyond any camera (a 16K frame), small
+/// enough that a forged header cannot make the decoder allocate gigabytes.
+pub const MAX_IMAGE_SIDE_PX: u32 = 16384;
+
+/// Most memory one image decode may allocate, bytes (a 16384x16384 grey image is 256 MiB).
+pub const MAX_DECODE_ALLOC_BYTES: u64 = 1 << 30;
+
+/// Opens and decodes an image with [`MAX_IMAGE_SIDE_PX`] and [`MAX_DECODE_ALLOC_BYTES`] as
+/// decoder limits, the format guessed from the content (not the extension).
+pub fn open_image(path: &Path) -> anyhow::Result<DynamicImage> {
+    let mut reader = image::ImageReader::open(path)
+        .context("cannot open")?
+        .with_guessed_format()
+        .context("cannot read")?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_IMAGE_SIDE_PX);
+    limits.max_image_height = Some(MAX_IMAGE_SIDE_PX);
+    limits.max_alloc = Some(MAX_DECODE_ALLOC_BYTES);
+    reader.limits(limits);
+    reader.decode().context("not a readable image")
 }

@@ -2,7 +2,7 @@
 //! `--marker-length`, each marker's IPPE pose (both solutions and their ambiguity).
 
 use super::annotate;
-use super::common::Failures;
+use super::common::{open_image, Failures};
 use anyhow::{bail, Context};
 use image::DynamicImage;
 use nalgebra::Vector2;
@@ -158,12 +158,7 @@ fn detect_one(
     args: &Args,
     path: &Path,
 ) -> anyhow::Result<Value> {
-    let img = image::ImageReader::open(path)
-        .context("cannot open")?
-        .with_guessed_format()
-        .context("cannot read")?
-        .decode()
-        .context("not a readable image")?;
+    let img = open_image(path)?;
     let (width, height) = (img.width(), img.height());
     let start = Instant::now();
     let detection = match &img {

@@ -3,7 +3,7 @@
 //! One JSON line per input on stdout (`{"image", "output", "width", "height", "roi"}` or
 //! `{"image", "error"}`); a bad input is reported and the others are still processed.
 
-use super::common::Failures;
+use super::common::{open_image, Failures};
 use anyhow::{bail, Context};
 use image::DynamicImage;
 use overcam::camera::{
@@ -97,12 +97,7 @@ fn undistort_one(
     output: &Path,
     undistorters: &mut HashMap<ImageSize, (Undistorter, PixelRect)>,
 ) -> anyhow::Result<(ImageSize, PixelRect)> {
-    let img = image::ImageReader::open(input)
-        .context("cannot open")?
-        .with_guessed_format()
-        .context("cannot read")?
-        .decode()
-        .context("not a readable image")?;
+    let img = open_image(input)?;
     let size = ImageSize::new(img.width(), img.height())?;
     if let Some(expected) = calib.image_size {
         if expected != size {
