@@ -20,6 +20,9 @@ pub enum Error {
     /// A localization problem.
     #[error(transparent)]
     Localize(#[from] crate::localize::LocalizeError),
+    /// A camera calibration problem.
+    #[error(transparent)]
+    Calib(#[from] crate::calib::CalibError),
     /// A scene renderer problem.
     #[error(transparent)]
     Sim(#[from] crate::sim::SimError),

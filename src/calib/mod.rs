@@ -1,6 +1,21 @@
-//! Calibration building blocks. For now: OpenCV's `cornerSubPix`, shared by the ArUco
-//! detector's corner refinement and the chessboard stage.
+//! Calibration: OpenCV's `cornerSubPix` (shared with the ArUco detector's corner
+//! refinement), chessboard detection, Zhang's closed-form start, a Levenberg–Marquardt
+//! driver, and the planar camera calibration (`calibrateCameraExtended`) with a re-check of
+//! an existing calibration on new photos.
 
+pub mod calibrate;
+pub mod chessboard;
+mod error;
+pub mod lm;
 pub mod subpix;
+pub mod zhang;
 
+pub use calibrate::{
+    board_object_points, calibrate, check_calibration, CalibrationOptions, CalibrationResult,
+    CheckResult, StdDevs, View,
+};
+pub use chessboard::{
+    find_chessboard, refine_corners, BoardSize, ChessboardError, ChessboardParams,
+};
+pub use error::CalibError;
 pub use subpix::{corner_subpix, SubpixCriteria, SubpixError};

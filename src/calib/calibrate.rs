@@ -1,0 +1,1000 @@
+//! Planar camera calibration: OpenCV's `calibrateCameraExtended` with our own solver.
+//!
+//! 1. Start ([`zhang`](super::zhang)): homography per view, closed-form fx, fy with the
+//!    principal point at the image centre, zero distortion, the pose of each view from its
+//!    homography refined by `solvePnPRefineLM`'s LM (intrinsics fixed).
+//! 2. Global Levenberg–Marquardt ([`lm`](super::lm), OpenCV's λ schedule and Marquardt
+//!    scaling) over the intrinsics (fx fy cx cy k1 k2 p1 p2 k3 [k4 k5 k6]) and every view's
+//!    (rvec, tvec), on the pixel residuals projected − observed, with the analytic Jacobian
+//!    of [`Projector::project_with_jacobian`]. The normal equations are accumulated block by
+//!    block, views in parallel: U (intrinsic × intrinsic, summed over views), V_i (6 × 6 per
+//!    view), W_i (intrinsic × view i). The damped system is solved by the Schur complement
+//!    S = U − Σ W_i V_i⁻¹ W_iᵀ (size ≤ 12), so the cost is linear in the number of views.
+//!    OpenCV stops after 30 iterations; we iterate to convergence (at most
+//!    `max_iterations`), so the RMS is never higher than OpenCV's from the same start.
+//! 3. Outputs as OpenCV: RMS = sqrt(Σ‖e‖² / N points); per-view RMS sqrt(Σ_view ‖e‖² / n);
+//!    standard deviations sqrt(diag(JᵀJ)⁻¹ · σ²) with σ² = Σ‖e‖² / (2N − free parameters),
+//!    the intrinsic block of (JᵀJ)⁻¹ being S⁻¹ (exact, no full inverse needed); 0 for fixed
+//!    parameters.
+//!
+//! Outlier rule: a view is listed in [`CalibrationResult::outliers`] when its RMS exceeds
+//! [`OUTLIER_MEDIAN_FACTOR`] × the median per-view RMS and [`OUTLIER_FLOOR_PX`]. The views
+//! are still used; the caller decides whether to drop them and calibrate again.
+//!
+//! [`check_calibration`] re-scores a model on new views: each pose is found by IPPE and
+//! refined by LM with the intrinsics fixed; the verdict is "drift" when the overall RMS
+//! exceeds max([`DRIFT_FLOOR_PX`], [`DRIFT_FACTOR`] × the calibration's own RMS).
+
+use super::error::CalibError;
+use super::lm::{minimize, LmReport, LmSettings, NormalEquations};
+use super::zhang::{extrinsics_from_homography, find_homography, init_intrinsics};
+use crate::camera::{
+    CameraError, CameraModel, Distortion, ImageSize, Intrinsics, PointJacobian, Projector,
+    UndistortMode,
+};
+use crate::pose::{refine_pose_lm, solve_planar, RefineCriteria};
+use nalgebra::{DMatrix, DVector, Matrix6, SMatrix, Vector2, Vector3, Vector6};
+use rayon::prelude::*;
+
+/// Largest number of intrinsic parameters: fx fy cx cy + 8 distortion coefficients.
+const MAX_INTRINSICS: usize = 12;
+/// Slots of the intrinsic block.
+const FX: usize = 0;
+const FY: usize = 1;
+const CX: usize = 2;
+const CY: usize = 3;
+const DIST: usize = 4;
+
+/// A view is an outlier when its RMS exceeds this multiple of the median per-view RMS...
+pub const OUTLIER_MEDIAN_FACTOR: f64 = 3.0;
+/// ...and this many pixels (so a set of uniformly tiny errors flags nothing).
+pub const OUTLIER_FLOOR_PX: f64 = 0.5;
+/// [`check_calibration`]'s verdict: drift when the RMS exceeds this multiple of the
+/// calibration's RMS...
+pub const DRIFT_FACTOR: f64 = 2.0;
+/// ...and this many pixels (the reference RMS of a good calibration is often ≈ 0.2 px,
+/// while new photos with fixed intrinsics score higher without any drift).
+pub const DRIFT_FLOOR_PX: f64 = 1.0;
+/// Minimum views for a calibration.
+pub const MIN_VIEWS: usize = 3;
+/// Minimum points per view (a homography needs 4).
+pub const MIN_POINTS: usize = 4;
+/// Largest |z| of an object point, metres, for the board to count as planar (OpenCV: 1e-5).
+pub const PLANAR_Z_M: f64 = 1e-5;
+
+/// One view of a planar board: its points on the board (metres, z = 0) and where they were
+/// seen (pixels, OpenCV's pixel-centre convention).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct View {
+    /// Board points, metres, z = 0.
+    pub object_points: Vec<Vector3<f64>>,
+    /// Observed pixels, same order.
+    pub image_points: Vec<Vector2<f64>>,
+}
+
+/// What to estimate (OpenCV's `CALIB_*` flags) and when to stop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CalibrationOptions {
+    /// `CALIB_FIX_K3`: k3 = 0.
+    pub fix_k3: bool,
+    /// `CALIB_FIX_ASPECT_RATIO`: fx = `aspect_ratio` · fy throughout.
+    pub fix_aspect_ratio: bool,
+    /// The fixed fx / fy (used only with `fix_aspect_ratio`; positive).
+    pub aspect_ratio: f64,
+    /// `CALIB_ZERO_TANGENT_DIST`: p1 = p2 = 0.
+    pub zero_tangent: bool,
+    /// `CALIB_FIX_PRINCIPAL_POINT`: (cx, cy) stays at ((W−1)/2, (H−1)/2).
+    pub fix_principal_point: bool,
+    /// `CALIB_RATIONAL_MODEL`: 8 coefficients, k4 k5 k6 free.
+    pub rational: bool,
+    /// Accepted LM iterations at most (OpenCV: 30; we stop earlier on convergence).
+    pub max_iterations: usize,
+}
+
+impl Default for CalibrationOptions {
+    /// OpenCV's flags = 0: fx, fy, cx, cy, k1, k2, p1, p2, k3 free.
+    fn default() -> Self {
+        Self {
+            fix_k3: false,
+            fix_aspect_ratio: false,
+            aspect_ratio: 1.0,
+            zero_tangent: false,
+            fix_principal_point: false,
+            rational: false,
+            max_iterations: 200,
+        }
+    }
+}
+
+/// Standard deviations of the intrinsics (OpenCV's `stdDeviationsIntrinsics`), 0 for fixed
+/// parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StdDevs {
+    /// σ(fx), pixels.
+    pub fx: f64,
+    /// σ(fy), pixels.
+    pub fy: f64,
+    /// σ(cx), pixels.
+    pub cx: f64,
+    /// σ(cy), pixels.
+    pub cy: f64,
+    /// σ of each distortion coefficient, in the model's order (k1 k2 p1 p2 k3 [k4 k5 k6]).
+    pub distortion: Vec<f64>,
+}
+
+/// A calibration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationResult {
+    /// The camera (5 coefficients, 8 with the rational model).
+    pub model: CameraModel,
+    /// Image size the model belongs to.
+    pub image_size: ImageSize,
+    /// sqrt(Σ‖e‖² / N points), pixels (OpenCV's return value).
+    pub rms: f64,
+    /// Per view sqrt(Σ‖e‖² / n), pixels (OpenCV's `perViewErrors`).
+    pub per_view_rms: Vec<f64>,
+    /// Standard deviations of the intrinsics.
+    pub std_devs: StdDevs,
+    /// Pose of each view (rvec radians, tvec metres; board → camera).
+    pub extrinsics: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// Views whose RMS breaks the outlier rule (see the module doc), indices into the input.
+    pub outliers: Vec<usize>,
+    /// Accepted LM iterations.
+    pub iterations: usize,
+    /// True when LM stopped on a tolerance rather than the iteration limit.
+    pub converged: bool,
+}
+
+/// Board corners of a chessboard with `cols × rows` inner corners and `square_m` squares,
+/// row by row (OpenCV's order): corner (r, c) at (c·s, r·s, 0).
+pub fn board_object_points(cols: usize, rows: usize, square_m: f64) -> Vec<Vector3<f64>> {
+    (0..rows)
+        .flat_map(|r| {
+            (0..cols).map(move |c| Vector3::new(c as f64 * square_m, r as f64 * square_m, 0.0))
+        })
+        .collect()
+}
+
+fn check_views(views: &[View], min_views: usize) -> Result<usize, CalibError> {
+    if views.len() < min_views {
+        return Err(CalibError::TooFewViews {
+            count: views.len(),
+            required: min_views,
+        });
+    }
+    let mut total = 0;
+    for (i, v) in views.iter().enumerate() {
+        if v.object_points.len() != v.image_points.len() {
+            return Err(CalibError::PointCountMismatch {
+                view: i,
+                object: v.object_points.len(),
+                image: v.image_points.len(),
+            });
+        }
+        if v.object_points.len() < MIN_POINTS {
+            return Err(CalibError::TooFewPoints {
+                view: i,
+                count: v.object_points.len(),
+                required: MIN_POINTS,
+            });
+        }
+        if !v
+            .object_points
+            .iter()
+            .all(|p| p.iter().all(|x| x.is_finite()))
+        {
+            return Err(CalibError::NotFinite {
+                view: i,
+                what: "object point",
+            });
+        }
+        if !v
+            .image_points
+            .iter()
+            .all(|p| p.iter().all(|x| x.is_finite()))
+        {
+            return Err(CalibError::NotFinite {
+                view: i,
+                what: "image point",
+            });
+        }
+        if let Some((index, p)) = v
+            .object_points
+            .iter()
+            .enumerate()
+            .find(|(_, p)| p.z.abs() > PLANAR_Z_M)
+        {
+            return Err(CalibError::NotPlanar {
+                view: i,
+                index,
+                z: p.z,
+            });
+        }
+        total += v.object_points.len();
+    }
+    Ok(total)
+}
+
+/// Which intrinsic slots are free, and how fx follows fy.
+#[derive(Debug, Clone)]
+struct Layout {
+    /// Number of intrinsic slots (4 + distortion length).
+    n_intr: usize,
+    /// Distortion length (5 or 8).
+    n_dist: usize,
+    /// Free intrinsic slots.
+    free: Vec<usize>,
+    /// fx = ratio · fy when set.
+    aspect: Option<f64>,
+}
+
+impl Layout {
+    fn new(options: &CalibrationOptions) -> Self {
+        let n_dist = if options.rational { 8 } else { 5 };
+        let n_intr = DIST + n_dist;
+        let mut fixed = [false; MAX_INTRINSICS];
+        if options.fix_aspect_ratio {
+            fixed[FX] = true;
+        }
+        if options.fix_principal_point {
+            fixed[CX] = true;
+            fixed[CY] = true;
+        }
+        if options.zero_tangent {
+            fixed[DIST + 2] = true;
+            fixed[DIST + 3] = true;
+        }
+        if options.fix_k3 {
+            fixed[DIST + 4] = true;
+        }
+        let free = (0..n_intr).filter(|&i| !fixed[i]).collect();
+        Self {
+            n_intr,
+            n_dist,
+            free,
+            aspect: options.fix_aspect_ratio.then_some(options.aspect_ratio),
+        }
+    }
+
+    /// The camera from the intrinsic slots of `params`.
+    fn model(&self, params: &[f64]) -> Result<CameraModel, CameraError> {
+        let fy = params[FY];
+        let fx = self.aspect.map_or(params[FX], |a| a * fy);
+        let k = Intrinsics::new(fx, fy, params[CX], params[CY], 0.0)?;
+        let d = Distortion::from_coeffs(&params[DIST..DIST + self.n_dist])?;
+        CameraModel::new(k, d)
+    }
+}
+
+/// One view's share of the normal equations.
+#[derive(Debug, Clone)]
+struct ViewBlock {
+    u: SMatrix<f64, MAX_INTRINSICS, MAX_INTRINSICS>,
+    w: SMatrix<f64, MAX_INTRINSICS, 6>,
+    v: Matrix6<f64>,
+    g_intr: SMatrix<f64, MAX_INTRINSICS, 1>,
+    g_pose: Vector6<f64>,
+    cost: f64,
+}
+
+fn pose_of(params: &[f64], base: usize) -> (Vector3<f64>, Vector3<f64>) {
+    (
+        Vector3::new(params[base], params[base + 1], params[base + 2]),
+        Vector3::new(params[base + 3], params[base + 4], params[base + 5]),
+    )
+}
+
+/// Σ‖e‖² of one view.
+fn view_cost(
+    model: &CameraModel,
+    view: &View,
+    rvec: &Vector3<f64>,
+    tvec: &Vector3<f64>,
+) -> Option<f64> {
+    let proj = Projector::new(model, rvec, tvec).ok()?;
+    let mut sum = 0.0;
+    for (i, (m, p)) in view
+        .object_points
+        .iter()
+        .zip(&view.image_points)
+        .enumerate()
+    {
+        sum += (proj.project(i, m).ok()? - p).norm_squared();
+    }
+    sum.is_finite().then_some(sum)
+}
+
+fn view_block(
+    layout: &Layout,
+    model: &CameraModel,
+    view: &View,
+    rvec: &Vector3<f64>,
+    tvec: &Vector3<f64>,
+) -> Option<ViewBlock> {
+    let proj = Projector::new(model, rvec, tvec).ok()?;
+    let mut b = ViewBlock {
+        u: SMatrix::zeros(),
+        w: SMatrix::zeros(),
+        v: Matrix6::zeros(),
+        g_intr: SMatrix::zeros(),
+        g_pose: Vector6::zeros(),
+        cost: 0.0,
+    };
+    let mut pj = PointJacobian::default();
+    let n_dist = layout.n_dist;
+    for (i, (m, p)) in view
+        .object_points
+        .iter()
+        .zip(&view.image_points)
+        .enumerate()
+    {
+        let e = proj.project_with_jacobian(i, m, &mut pj).ok()? - p;
+        b.cost += e.norm_squared();
+        let mut ji = SMatrix::<f64, 2, MAX_INTRINSICS>::zeros();
+        ji[(0, FX)] = pj.focal[(0, 0)];
+        ji[(1, FY)] = pj.focal[(1, 1)];
+        ji[(0, CX)] = 1.0;
+        ji[(1, CY)] = 1.0;
+        for c in 0..n_dist {
+            ji[(0, DIST + c)] = pj.distortion[(0, c)];
+            ji[(1, DIST + c)] = pj.distortion[(1, c)];
+        }
+        if let Some(a) = layout.aspect {
+            // fx = a·fy: ∂/∂fy gains a·∂/∂fx.
+            ji[(0, FY)] += a * ji[(0, FX)];
+            ji[(1, FY)] += a * ji[(1, FX)];
+            ji[(0, FX)] = 0.0;
+            ji[(1, FX)] = 0.0;
+        }
+        let mut jp = SMatrix::<f64, 2, 6>::zeros();
+        jp.fixed_view_mut::<2, 3>(0, 0).copy_from(&pj.rvec);
+        jp.fixed_view_mut::<2, 3>(0, 3).copy_from(&pj.tvec);
+        b.u += ji.transpose() * ji;
+        b.w += ji.transpose() * jp;
+        b.v += jp.transpose() * jp;
+        b.g_intr += ji.transpose() * e;
+        b.g_pose += jp.transpose() * e;
+    }
+    b.cost.is_finite().then_some(b)
+}
+
+/// The calibration's normal equations in blocks.
+struct Problem<'a> {
+    views: &'a [View],
+    layout: Layout,
+    blocks: Vec<ViewBlock>,
+    u: SMatrix<f64, MAX_INTRINSICS, MAX_INTRINSICS>,
+    g: SMatrix<f64, MAX_INTRINSICS, 1>,
+}
+
+impl Problem<'_> {
+    fn n_params(&self) -> usize {
+        self.layout.n_intr + 6 * self.views.len()
+    }
+
+    /// S = U_d − Σ W_i V_i,d⁻¹ W_iᵀ on the free intrinsics, the reduced right-hand side, and
+    /// each V_i,d's Cholesky factor. `lambda` = 0 gives the undamped complement.
+    #[allow(clippy::type_complexity)]
+    fn schur(
+        &self,
+        lambda: f64,
+    ) -> Option<(
+        DMatrix<f64>,
+        DVector<f64>,
+        Vec<nalgebra::Cholesky<f64, nalgebra::U6>>,
+    )> {
+        let free = &self.layout.free;
+        let nf = free.len();
+        let mut s = DMatrix::from_fn(nf, nf, |r, c| self.u[(free[r], free[c])]);
+        for i in 0..nf {
+            s[(i, i)] *= 1.0 + lambda;
+        }
+        let mut rhs = DVector::from_fn(nf, |r, _| self.g[free[r]]);
+        let mut factors = Vec::with_capacity(self.blocks.len());
+        for b in &self.blocks {
+            let mut v = b.v;
+            for i in 0..6 {
+                v[(i, i)] *= 1.0 + lambda;
+            }
+            let ch = v.cholesky()?;
+            // Rows of W on the free slots.
+            let wf = DMatrix::from_fn(nf, 6, |r, c| b.w[(free[r], c)]);
+            let vinv_wt = {
+                let mut m = DMatrix::zeros(6, nf);
+                for r in 0..nf {
+                    let col = ch.solve(&Vector6::from_fn(|c, _| wf[(r, c)]));
+                    m.set_column(r, &col);
+                }
+                m
+            };
+            s -= &wf * &vinv_wt;
+            let vinv_g = ch.solve(&b.g_pose);
+            rhs -= &wf * DVector::from_column_slice(vinv_g.as_slice());
+            factors.push(ch);
+        }
+        Some((s, rhs, factors))
+    }
+}
+
+impl NormalEquations for Problem<'_> {
+    fn len(&self) -> usize {
+        self.n_params()
+    }
+
+    fn cost(&mut self, params: &[f64]) -> Option<f64> {
+        let model = self.layout.model(params).ok()?;
+        let base = self.layout.n_intr;
+        self.views
+            .par_iter()
+            .enumerate()
+            .map(|(i, v)| {
+                let (r, t) = pose_of(params, base + 6 * i);
+                view_cost(&model, v, &r, &t)
+            })
+            .collect::<Option<Vec<f64>>>()
+            .map(|c| c.iter().sum())
+    }
+
+    fn linearize(&mut self, params: &[f64]) -> Option<f64> {
+        let model = self.layout.model(params).ok()?;
+        let base = self.layout.n_intr;
+        let layout = &self.layout;
+        self.blocks = self
+            .views
+            .par_iter()
+            .enumerate()
+            .map(|(i, v)| {
+                let (r, t) = pose_of(params, base + 6 * i);
+                view_block(layout, &model, v, &r, &t)
+            })
+            .collect::<Option<Vec<_>>>()?;
+        self.u = SMatrix::zeros();
+        self.g = SMatrix::zeros();
+        let mut cost = 0.0;
+        for b in &self.blocks {
+            self.u += b.u;
+            self.g += b.g_intr;
+            cost += b.cost;
+        }
+        Some(cost)
+    }
+
+    fn solve_damped(&mut self, lambda: f64, delta: &mut [f64]) -> bool {
+        let Some((s, rhs, factors)) = self.schur(lambda) else {
+            return false;
+        };
+        let Some(d_intr) = super::lm::solve_spd(s, &rhs) else {
+            return false;
+        };
+        delta.iter_mut().for_each(|d| *d = 0.0);
+        let free = &self.layout.free;
+        let mut full = SMatrix::<f64, MAX_INTRINSICS, 1>::zeros();
+        for (k, &slot) in free.iter().enumerate() {
+            full[slot] = d_intr[k];
+            delta[slot] = d_intr[k];
+        }
+        let base = self.layout.n_intr;
+        for (i, (b, ch)) in self.blocks.iter().zip(&factors).enumerate() {
+            let d = ch.solve(&(b.g_pose - b.w.transpose() * full));
+            delta[base + 6 * i..base + 6 * i + 6].copy_from_slice(d.as_slice());
+        }
+        true
+    }
+}
+
+/// Calibrates a camera from views of a planar board (see the module doc).
+///
+/// ```
+/// use nalgebra::Vector3;
+/// use overcam::calib::{board_object_points, calibrate, CalibrationOptions, View};
+/// use overcam::camera::{project_points, CameraModel, Distortion, ImageSize, Intrinsics};
+///
+/// let truth = CameraModel::new(
+///     Intrinsics::new(800.0, 790.0, 322.0, 241.0, 0.0)?,
+///     Distortion::from_coeffs(&[-0.2, 0.05, 0.001, -0.0005, 0.0])?,
+/// )?;
+/// let board = board_object_points(9, 6, 0.025);
+/// let views: Vec<View> = [(0.3, 0.1), (-0.2, 0.35), (0.1, -0.4), (-0.35, -0.2)]
+///     .iter()
+///     .map(|&(a, b)| {
+///         let rvec = Vector3::new(a, b, 0.1);
+///         let tvec = Vector3::new(-0.1, -0.06, 0.5);
+///         let image_points = project_points(&truth, &rvec, &tvec, &board).unwrap();
+///         View { object_points: board.clone(), image_points }
+///     })
+///     .collect();
+/// let result = calibrate(&views, ImageSize::new(640, 480)?, &CalibrationOptions::default())?;
+/// assert!((result.model.intrinsics.fx - 800.0).abs() < 1e-3);
+/// assert!(result.rms < 1e-6);
+/// # Ok::<(), overcam::Error>(())
+/// ```
+///
+/// # Errors
+/// [`CalibError::TooFewViews`] (< 3), [`CalibError::TooFewPoints`] (< 4 in a view),
+/// [`CalibError::PointCountMismatch`], [`CalibError::NotFinite`], [`CalibError::NotPlanar`],
+/// [`CalibError::DegenerateHomography`], [`CalibError::DegenerateViews`] (e.g. every board
+/// parallel to the image plane), [`CalibError::TooManyParameters`],
+/// [`CalibError::BadOption`], [`CalibError::Evaluation`].
+pub fn calibrate(
+    views: &[View],
+    image_size: ImageSize,
+    options: &CalibrationOptions,
+) -> Result<CalibrationResult, CalibError> {
+    if options.fix_aspect_ratio && !(options.aspect_ratio.is_finite() && options.aspect_ratio > 0.0)
+    {
+        return Err(CalibError::BadOption {
+            name: "aspect_ratio",
+            value: options.aspect_ratio,
+            requirement: "finite and positive",
+        });
+    }
+    if options.max_iterations == 0 {
+        return Err(CalibError::BadOption {
+            name: "max_iterations",
+            value: 0.0,
+            requirement: "at least 1",
+        });
+    }
+    let total = check_views(views, MIN_VIEWS)?;
+    let layout = Layout::new(options);
+    let n_free = layout.free.len() + 6 * views.len();
+    if n_free >= 2 * total {
+        return Err(CalibError::TooManyParameters {
+            free: n_free,
+            observations: 2 * total,
+        });
+    }
+
+    // 1. Closed-form start.
+    let homographies = views
+        .par_iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let obj: Vec<Vector2<f64>> = v.object_points.iter().map(|p| p.xy()).collect();
+            find_homography(&obj, &v.image_points, true)
+                .ok_or(CalibError::DegenerateHomography { view: i })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let k0 = init_intrinsics(&homographies, image_size, layout.aspect)?;
+    let eval_err = |view: usize, e: &dyn std::fmt::Display| CalibError::Evaluation {
+        view,
+        reason: e.to_string(),
+    };
+    let start_model = CameraModel::new(
+        k0,
+        Distortion::from_coeffs(&[0.0; 5]).map_err(|e| eval_err(0, &e))?,
+    )
+    .map_err(|e| eval_err(0, &e))?;
+    let poses = views
+        .par_iter()
+        .zip(&homographies)
+        .enumerate()
+        .map(|(i, (v, h))| {
+            let (r, t) = extrinsics_from_homography(&k0, h)
+                .ok_or(CalibError::DegenerateHomography { view: i })?;
+            Ok(refine_pose_lm(
+                &start_model,
+                &v.object_points,
+                &v.image_points,
+                &r,
+                &t,
+                &RefineCriteria::default(),
+            )
+            .map(|p| (p.solution.rvec, p.solution.tvec))
+            .unwrap_or((r, t)))
+        })
+        .collect::<Result<Vec<_>, CalibError>>()?;
+
+    let mut params = vec![0.0; layout.n_intr + 6 * views.len()];
+    params[FX] = k0.fx;
+    params[FY] = k0.fy;
+    params[CX] = k0.cx;
+    params[CY] = k0.cy;
+    for (i, (r, t)) in poses.iter().enumerate() {
+        let b = layout.n_intr + 6 * i;
+        params[b..b + 3].copy_from_slice(r.as_slice());
+        params[b + 3..b + 6].copy_from_slice(t.as_slice());
+    }
+
+    // 2. Global LM.
+    let mut problem = Problem {
+        views,
+        layout: layout.clone(),
+        blocks: Vec::new(),
+        u: SMatrix::zeros(),
+        g: SMatrix::zeros(),
+    };
+    let settings = LmSettings {
+        max_iterations: options.max_iterations,
+        ..LmSettings::default()
+    };
+    let report: LmReport =
+        minimize(&mut problem, &mut params, &settings).ok_or_else(|| CalibError::Evaluation {
+            view: 0,
+            reason:
+                "a board point is behind the camera or projects to a non-finite pixel at the start"
+                    .into(),
+        })?;
+    if let Some(a) = layout.aspect {
+        params[FX] = a * params[FY];
+    }
+
+    // 3. Outputs at the final parameters (`minimize` leaves the last linearisation there).
+    let model = layout.model(&params).map_err(|e| eval_err(0, &e))?;
+    let mut per_view_rms = Vec::with_capacity(views.len());
+    let mut extrinsics = Vec::with_capacity(views.len());
+    let mut sum_sq = 0.0;
+    for (i, v) in views.iter().enumerate() {
+        let (r, t) = pose_of(&params, layout.n_intr + 6 * i);
+        let c = view_cost(&model, v, &r, &t)
+            .ok_or_else(|| eval_err(i, &"non-finite final projection"))?;
+        sum_sq += c;
+        per_view_rms.push((c / v.object_points.len() as f64).sqrt());
+        extrinsics.push((r, t));
+    }
+    let rms = (sum_sq / total as f64).sqrt();
+    let std_devs = std_devs(&problem, sum_sq, total, n_free);
+    let outliers = outliers(&per_view_rms);
+    Ok(CalibrationResult {
+        model,
+        image_size,
+        rms,
+        per_view_rms,
+        std_devs,
+        extrinsics,
+        outliers,
+        iterations: report.iterations,
+        converged: report.converged,
+    })
+}
+
+/// OpenCV's standard deviations from the undamped Schur complement's inverse.
+fn std_devs(problem: &Problem, sum_sq: f64, total: usize, n_free: usize) -> StdDevs {
+    let layout = &problem.layout;
+    let mut sd = [0.0; MAX_INTRINSICS];
+    let sigma2 = sum_sq / (2 * total - n_free) as f64;
+    if let Some((s, _, _)) = problem.schur(0.0) {
+        let svd = s.svd(true, true);
+        let smax = svd.singular_values.max();
+        if let Ok(inv) = svd.pseudo_inverse(smax * 1e-15) {
+            for (k, &slot) in layout.free.iter().enumerate() {
+                let v = (inv[(k, k)] * sigma2).sqrt();
+                sd[slot] = if v.is_finite() { v } else { 0.0 };
+            }
+        }
+    }
+    StdDevs {
+        fx: sd[FX],
+        fy: sd[FY],
+        cx: sd[CX],
+        cy: sd[CY],
+        distortion: sd[DIST..DIST + layout.n_dist].to_vec(),
+    }
+}
+
+fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        0.0
+    } else if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn outliers(per_view_rms: &[f64]) -> Vec<usize> {
+    let limit = (OUTLIER_MEDIAN_FACTOR * median(per_view_rms)).max(OUTLIER_FLOOR_PX);
+    per_view_rms
+        .iter()
+        .enumerate()
+        .filter(|(_, &r)| r > limit)
+        .map(|(i, _)| i)
+        .collect()
+}
+
+/// A calibration re-scored on new views.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckResult {
+    /// sqrt(Σ‖e‖² / N points) over all views, pixels.
+    pub rms: f64,
+    /// Per view sqrt(Σ‖e‖² / n), pixels.
+    pub per_view_rms: Vec<f64>,
+    /// Pose of each view (board → camera).
+    pub extrinsics: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// The RMS above which the calibration is said to have drifted, pixels.
+    pub threshold_px: f64,
+    /// True when `rms > threshold_px`.
+    pub drifted: bool,
+}
+
+/// Re-scores `model` on new views: each view's pose is estimated (IPPE, then LM with the
+/// intrinsics fixed) and its reprojection RMS reported. `reference_rms` is the
+/// calibration's own RMS when known; the drift threshold is
+/// max([`DRIFT_FLOOR_PX`], [`DRIFT_FACTOR`] × reference).
+///
+/// # Errors
+/// As [`calibrate`]'s input checks (at least 1 view), [`CalibError::Evaluation`] when a
+/// view's pose cannot be found.
+pub fn check_calibration(
+    model: &CameraModel,
+    views: &[View],
+    reference_rms: Option<f64>,
+) -> Result<CheckResult, CalibError> {
+    let total = check_views(views, 1)?;
+    let results = views
+        .par_iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let pair = solve_planar(
+                model,
+                &v.object_points,
+                &v.image_points,
+                UndistortMode::OpenCvParity,
+            )
+            .map_err(|e| CalibError::Evaluation {
+                view: i,
+                reason: e.to_string(),
+            })?;
+            let criteria = RefineCriteria {
+                max_iterations: 50,
+                ..RefineCriteria::default()
+            };
+            let (r, t) = match refine_pose_lm(
+                model,
+                &v.object_points,
+                &v.image_points,
+                &pair.best.rvec,
+                &pair.best.tvec,
+                &criteria,
+            ) {
+                Ok(p) => (p.solution.rvec, p.solution.tvec),
+                Err(_) => (pair.best.rvec, pair.best.tvec),
+            };
+            let c = view_cost(model, v, &r, &t).ok_or_else(|| CalibError::Evaluation {
+                view: i,
+                reason: "non-finite projection".into(),
+            })?;
+            Ok((c, r, t))
+        })
+        .collect::<Result<Vec<_>, CalibError>>()?;
+    let sum: f64 = results.iter().map(|r| r.0).sum();
+    let rms = (sum / total as f64).sqrt();
+    let threshold_px = reference_rms
+        .filter(|r| r.is_finite() && *r >= 0.0)
+        .map_or(DRIFT_FLOOR_PX, |r| (DRIFT_FACTOR * r).max(DRIFT_FLOOR_PX));
+    Ok(CheckResult {
+        rms,
+        per_view_rms: results
+            .iter()
+            .zip(views)
+            .map(|(r, v)| (r.0 / v.object_points.len() as f64).sqrt())
+            .collect(),
+        extrinsics: results.iter().map(|r| (r.1, r.2)).collect(),
+        threshold_px,
+        drifted: rms > threshold_px,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::project_points;
+    use crate::sim::SimRng;
+
+    fn truth() -> CameraModel {
+        CameraModel::new(
+            Intrinsics::new(1400.0, 1390.0, 965.0, 530.0, 0.0).unwrap(),
+            Distortion::from_coeffs(&[-0.32, 0.14, 0.0012, -0.0008, -0.03]).unwrap(),
+        )
+        .unwrap()
+    }
+
+    fn views(model: &CameraModel, n: usize, noise_px: f64, seed: u64) -> Vec<View> {
+        let board = board_object_points(9, 6, 0.03);
+        let mut rng = SimRng::new(seed);
+        (0..n)
+            .map(|_| {
+                let rvec = Vector3::new(
+                    rng.range(-0.5, 0.5),
+                    rng.range(-0.5, 0.5),
+                    rng.range(-0.3, 0.3),
+                );
+                let tvec = Vector3::new(
+                    rng.range(-0.25, 0.05),
+                    rng.range(-0.15, 0.0),
+                    rng.range(0.45, 0.8),
+                );
+                let image_points = project_points(model, &rvec, &tvec, &board)
+                    .unwrap()
+                    .into_iter()
+                    .map(|p| p + Vector2::new(rng.gaussian(), rng.gaussian()) * noise_px)
+                    .collect();
+                View {
+                    object_points: board.clone(),
+                    image_points,
+                }
+            })
+            .collect()
+    }
+
+    fn size() -> ImageSize {
+        ImageSize::new(1920, 1080).unwrap()
+    }
+
+    #[test]
+    fn noiseless_views_give_the_truth() {
+        let t = truth();
+        let r = calibrate(
+            &views(&t, 12, 0.0, 1),
+            size(),
+            &CalibrationOptions::default(),
+        )
+        .unwrap();
+        let (a, b) = (r.model.intrinsics, t.intrinsics);
+        assert!(
+            (a.fx - b.fx).abs() < 1e-6 && (a.cy - b.cy).abs() < 1e-6,
+            "{a:?}"
+        );
+        for (x, y) in r
+            .model
+            .distortion
+            .coeffs()
+            .iter()
+            .zip(t.distortion.coeffs())
+        {
+            assert!((x - y).abs() < 1e-8, "{x} {y}");
+        }
+        assert!(r.rms < 1e-7 && r.outliers.is_empty(), "{}", r.rms);
+    }
+
+    #[test]
+    fn options_fix_what_they_name() {
+        let t = truth();
+        let vs = views(&t, 15, 0.2, 2);
+        let o = CalibrationOptions {
+            fix_k3: true,
+            zero_tangent: true,
+            fix_principal_point: true,
+            fix_aspect_ratio: true,
+            aspect_ratio: 1.0,
+            ..CalibrationOptions::default()
+        };
+        let r = calibrate(&vs, size(), &o).unwrap();
+        let k = r.model.intrinsics;
+        assert_eq!((k.cx, k.cy), (959.5, 539.5));
+        assert_eq!(k.fx, k.fy);
+        let d = r.model.distortion.coeffs();
+        assert_eq!((d[2], d[3], d[4]), (0.0, 0.0, 0.0));
+        assert_eq!(r.std_devs.cx, 0.0);
+        assert!(r.std_devs.fy > 0.0 && r.std_devs.distortion[0] > 0.0);
+        let rational = CalibrationOptions {
+            rational: true,
+            ..CalibrationOptions::default()
+        };
+        let r = calibrate(&vs, size(), &rational).unwrap();
+        assert_eq!(r.model.distortion.coeffs().len(), 8);
+        assert!(r.rms < 0.3, "{}", r.rms);
+    }
+
+    #[test]
+    fn noisy_views_are_close_and_std_devs_cover_the_error() {
+        let t = truth();
+        let r = calibrate(
+            &views(&t, 30, 0.2, 3),
+            size(),
+            &CalibrationOptions::default(),
+        )
+        .unwrap();
+        let (a, b) = (r.model.intrinsics, t.intrinsics);
+        assert!(
+            (a.fx - b.fx).abs() < 5.0 * r.std_devs.fx + 0.5,
+            "{} ± {}",
+            a.fx,
+            r.std_devs.fx
+        );
+        assert!(
+            (a.cx - b.cx).abs() < 5.0 * r.std_devs.cx + 0.5,
+            "{} ± {}",
+            a.cx,
+            r.std_devs.cx
+        );
+        assert!((r.rms - 0.2 * 2f64.sqrt()).abs() < 0.05, "{}", r.rms);
+        assert_eq!(r.per_view_rms.len(), 30);
+    }
+
+    #[test]
+    fn a_disturbed_view_is_an_outlier() {
+        let t = truth();
+        let mut vs = views(&t, 12, 0.1, 4);
+        for p in vs[5].image_points.iter_mut().step_by(3) {
+            p.x += 6.0;
+        }
+        let r = calibrate(&vs, size(), &CalibrationOptions::default()).unwrap();
+        assert_eq!(r.outliers, vec![5], "{:?}", r.per_view_rms);
+    }
+
+    #[test]
+    fn bad_input_is_a_clear_error() {
+        let t = truth();
+        let vs = views(&t, 5, 0.0, 5);
+        let err = calibrate(&vs[..2], size(), &CalibrationOptions::default()).unwrap_err();
+        assert_eq!(
+            err,
+            CalibError::TooFewViews {
+                count: 2,
+                required: 3
+            }
+        );
+        let mut bad = vs.clone();
+        bad[1].image_points[7].x = f64::NAN;
+        let err = calibrate(&bad, size(), &CalibrationOptions::default()).unwrap_err();
+        assert_eq!(
+            err,
+            CalibError::NotFinite {
+                view: 1,
+                what: "image point"
+            }
+        );
+        let mut bad = vs.clone();
+        bad[2].image_points.truncate(3);
+        bad[2].object_points.truncate(3);
+        assert!(matches!(
+            calibrate(&bad, size(), &CalibrationOptions::default()),
+            Err(CalibError::TooFewPoints {
+                view: 2,
+                count: 3,
+                ..
+            })
+        ));
+        let mut bad = vs.clone();
+        bad[0].image_points.pop();
+        assert!(matches!(
+            calibrate(&bad, size(), &CalibrationOptions::default()),
+            Err(CalibError::PointCountMismatch { view: 0, .. })
+        ));
+        let mut bad = vs.clone();
+        bad[3].object_points[0].z = 0.01;
+        assert!(matches!(
+            calibrate(&bad, size(), &CalibrationOptions::default()),
+            Err(CalibError::NotPlanar { view: 3, .. })
+        ));
+    }
+
+    #[test]
+    fn boards_parallel_to_the_image_plane_are_rejected() {
+        let t = truth();
+        let board = board_object_points(9, 6, 0.03);
+        let vs: Vec<View> = [0.0, 0.8, 2.0, -1.1]
+            .iter()
+            .map(|&roll| View {
+                object_points: board.clone(),
+                image_points: project_points(
+                    &t,
+                    &Vector3::new(0.0, 0.0, roll),
+                    &Vector3::new(-0.1, -0.05, 0.6),
+                    &board,
+                )
+                .unwrap(),
+            })
+            .collect();
+        let err = calibrate(&vs, size(), &CalibrationOptions::default()).unwrap_err();
+        assert!(matches!(err, CalibError::DegenerateViews { .. }), "{err}");
+    }
+
+    #[test]
+    fn check_finds_no_drift_on_its_own_camera_and_drift_on_another() {
+        let t = truth();
+        let vs = views(&t, 6, 0.2, 6);
+        let ok = check_calibration(&t, &vs, Some(0.25)).unwrap();
+        assert!(!ok.drifted && ok.rms < 0.4, "{}", ok.rms);
+        let mut other = t;
+        other.intrinsics.fx *= 1.03;
+        other.intrinsics.cx += 15.0;
+        let bad = check_calibration(&other, &vs, Some(0.25)).unwrap();
+        assert!(bad.drifted && bad.rms > ok.rms, "{}", bad.rms);
+        assert_eq!(bad.threshold_px, DRIFT_FLOOR_PX);
+    }
+}
