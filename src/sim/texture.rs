@@ -79,6 +79,25 @@ pub enum Texture {
         /// Shape seed.
         seed: u64,
     },
+    /// A finite calibration chessboard of `cols × rows` inner corners: (cols + 1) × (rows + 1)
+    /// squares of side `square_m`, the first inner corner at the plane origin and inner corner
+    /// (r, c) at (c·s, r·s) (OpenCV's object points), the corner square at (−s, −s) dark. The
+    /// squares sit on white paper (reflectance 1) extending `margin_m` beyond them; the rest of
+    /// the plane is `light`.
+    Chessboard {
+        /// Inner corners per row (at least 1).
+        cols: u32,
+        /// Rows of inner corners (at least 1).
+        rows: u32,
+        /// Side of one square, metres (positive).
+        square_m: f64,
+        /// White paper around the squares, metres (≥ 0).
+        margin_m: f64,
+        /// Reflectance of the dark squares.
+        dark: f64,
+        /// Reflectance of the light squares and of the plane beyond the paper.
+        light: f64,
+    },
 }
 
 impl Texture {
@@ -152,6 +171,26 @@ impl Texture {
                 }
                 Ok(())
             }
+            Texture::Chessboard {
+                cols,
+                rows,
+                square_m,
+                margin_m,
+                dark,
+                light,
+            } => {
+                if cols == 0 || rows == 0 {
+                    return Err(SimError::BadParameter {
+                        name: "chessboard cols/rows",
+                        value: f64::from(cols.min(rows)),
+                        requirement: "at least 1",
+                    });
+                }
+                positive("chessboard square_m", square_m)?;
+                non_negative("chessboard margin_m", margin_m)?;
+                reflectance("chessboard dark", dark)?;
+                reflectance("chessboard light", light)
+            }
         }
     }
 
@@ -202,6 +241,26 @@ impl Texture {
                 base,
                 seed,
             } => CompiledTexture::Clutter(Clutter::new(extent_m, count, max_size_m, base, seed)?),
+            Texture::Chessboard {
+                cols,
+                rows,
+                square_m,
+                margin_m,
+                dark,
+                light,
+            } => CompiledTexture::Chessboard {
+                inv_cell: 1.0 / square_m,
+                cols: i64::from(cols),
+                rows: i64::from(rows),
+                paper: [
+                    -square_m - margin_m,
+                    f64::from(cols) * square_m + margin_m,
+                    -square_m - margin_m,
+                    f64::from(rows) * square_m + margin_m,
+                ],
+                dark,
+                light,
+            },
         })
     }
 }
@@ -311,6 +370,15 @@ pub(crate) enum CompiledTexture {
         light: f64,
     },
     Clutter(Clutter),
+    Chessboard {
+        inv_cell: f64,
+        cols: i64,
+        rows: i64,
+        /// The paper: x from, x to, y from, y to (metres).
+        paper: [f64; 4],
+        dark: f64,
+        light: f64,
+    },
 }
 
 impl CompiledTexture {
@@ -326,7 +394,9 @@ impl CompiledTexture {
             } => 1.0 / (inv_feature * f64::from(1u32 << (octaves - 1))),
             // The fine grain runs at an eighth of the ring spacing.
             CompiledTexture::Wood { inv_ring, .. } => 0.125 / inv_ring,
-            CompiledTexture::Checker { .. } | CompiledTexture::Clutter(_) => 0.0,
+            CompiledTexture::Checker { .. }
+            | CompiledTexture::Clutter(_)
+            | CompiledTexture::Chessboard { .. } => 0.0,
         }
     }
 
@@ -353,6 +423,29 @@ impl CompiledTexture {
             } => {
                 let i = floor_fast(x * inv_cell) as i64 + floor_fast(y * inv_cell) as i64;
                 if i.rem_euclid(2) == 0 {
+                    *dark
+                } else {
+                    *light
+                }
+            }
+            CompiledTexture::Chessboard {
+                inv_cell,
+                cols,
+                rows,
+                paper,
+                dark,
+                light,
+            } => {
+                if x < paper[0] || x > paper[1] || y < paper[2] || y > paper[3] {
+                    return *light;
+                }
+                let (i, j) = (
+                    floor_fast(x * inv_cell) as i64,
+                    floor_fast(y * inv_cell) as i64,
+                );
+                if i < -1 || j < -1 || i >= *cols || j >= *rows {
+                    1.0
+                } else if (i + j).rem_euclid(2) == 0 {
                     *dark
                 } else {
                     *light
@@ -627,6 +720,41 @@ mod tests {
         assert_eq!(c.sample(0.5, 0.5), 0.0);
         assert_eq!(c.sample(1.5, 0.5), 1.0);
         assert_eq!(c.sample(-0.5, 0.5), 1.0);
+        Ok(())
+    }
+
+    #[test]
+    fn chessboard_has_dark_corner_squares_white_paper_and_light_beyond() -> Result<(), SimError> {
+        let c = Texture::Chessboard {
+            cols: 3,
+            rows: 2,
+            square_m: 1.0,
+            margin_m: 0.5,
+            dark: 0.1,
+            light: 0.8,
+        }
+        .compile()?;
+        // 4 × 3 squares from (−1, −1) to (3, 2), the one at (−1, −1) dark.
+        assert_eq!(c.sample(-0.5, -0.5), 0.1);
+        assert_eq!(c.sample(0.5, -0.5), 0.8);
+        assert_eq!(c.sample(2.5, -0.5), 0.8);
+        assert_eq!(c.sample(2.5, 1.5), 0.8);
+        assert_eq!(c.sample(-0.5, 1.5), 0.1);
+        assert_eq!(c.sample(0.5, 0.5), 0.1);
+        // Paper margin, then the plane.
+        assert_eq!(c.sample(3.2, 0.5), 1.0);
+        assert_eq!(c.sample(-1.4, 0.5), 1.0);
+        assert_eq!(c.sample(3.6, 0.5), 0.8);
+        assert_eq!(c.sample(0.5, -1.6), 0.8);
+        let bad = Texture::Chessboard {
+            cols: 0,
+            rows: 2,
+            square_m: 1.0,
+            margin_m: 0.0,
+            dark: 0.0,
+            light: 1.0,
+        };
+        assert!(bad.validate().is_err());
         Ok(())
     }
 
