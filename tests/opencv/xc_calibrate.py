@@ -1,0 +1,169 @@
+"""Area `calibrate`: OpenCV's chessboard calibration on the shared photos and on overcam's
+ground-truth renders.
+
+Per shared set with `"kind": "chessboard"` (`<set>.json`):
+- every image is read in grey; images whose size differs from the set's majority size are
+  skipped (recorded in `rejected` with the reason), like udacity's two 1281x721 photos;
+- findChessboardCorners(flags ADAPTIVE_THRESH | NORMALIZE_IMAGE), then
+  cornerSubPix((11, 11), (-1, -1), (EPS + MAX_ITER, 30, 0.001)); the corners (float64) of each
+  image where the board was found are written, so overcam calibrates on the same points;
+- object points (c·s, r·s, 0) with s = the set's square_size;
+- calibrateCameraExtended with flags 0, CALIB_FIX_K3 and CALIB_RATIONAL_MODEL: K, D, rms,
+  per-view errors, intrinsic standard deviations, and the best of 3 timings (seconds).
+
+From `target/renders/calib/truth.json` (`OVERCAM_RENDERS`, written by
+`cargo run --release --example render_chessboards -- --out target/renders/calib`):
+- `synthetic_corners.json`: calibrateCameraExtended (flags 0) on the noisy true corners;
+- `synthetic_images.json`: findChessboardCorners + cornerSubPix on the rendered images, then
+  calibrateCameraExtended (flags 0); the corners are written for overcam.
+The renders are required: without them this area fails after writing the shared sets.
+"""
+
+import json
+import os
+import pathlib
+import time
+
+import cv2
+import numpy as np
+
+CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.001)
+FLAGS = {
+    "default": 0,
+    "fix_k3": cv2.CALIB_FIX_K3,
+    "rational": cv2.CALIB_RATIONAL_MODEL,
+}
+
+
+def object_points(cols, rows, square):
+    g = np.zeros((rows * cols, 3), np.float32)
+    g[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square
+    return g
+
+
+def calibrate(obj, img, size, flags, repeats=3):
+    best = None
+    result = None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        r = cv2.calibrateCameraExtended(obj, img, size, None, None, flags=flags)
+        dt = time.perf_counter() - t0
+        best = dt if best is None else min(best, dt)
+        result = r
+    rms, k, d, _rv, _tv, std_in, _std_ex, per_view = result
+    return {
+        "rms": float(rms),
+        "camera_matrix": k.tolist(),
+        "dist_coeffs": d.ravel().tolist(),
+        "per_view_rms": per_view.ravel().tolist(),
+        "std_devs": std_in.ravel().tolist(),
+        "seconds": best,
+    }
+
+
+def find_corners(gray, cols, rows):
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+    ok, c = cv2.findChessboardCorners(gray, (cols, rows), flags=flags)
+    if not ok:
+        return None
+    c = cv2.cornerSubPix(gray, c, (11, 11), (-1, -1), CRITERIA)
+    return c.reshape(-1, 2).astype(np.float64)
+
+
+def shared_set(d: pathlib.Path, out: pathlib.Path):
+    meta = json.loads((d / "set.json").read_text())
+    cols, rows = meta["pattern_size"]
+    square = float(meta.get("square_size", 1.0))
+    files = sorted(p for p in d.iterdir() if p.suffix.lower() in (".jpg", ".jpeg", ".png"))
+    grays = {p.name: cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in files}
+    sizes = {}
+    for name, g in grays.items():
+        if g is not None:
+            sizes.setdefault((g.shape[1], g.shape[0]), []).append(name)
+    size = max(sizes, key=lambda s: len(sizes[s]))
+    views, rejected = [], []
+    for name, g in grays.items():
+        if g is None:
+            rejected.append({"image": name, "reason": "unreadable"})
+            continue
+        if (g.shape[1], g.shape[0]) != size:
+            rejected.append({"image": name, "reason": f"size {g.shape[1]}x{g.shape[0]} differs from {size[0]}x{size[1]}"})
+            continue
+        c = find_corners(g, cols, rows)
+        if c is None:
+            rejected.append({"image": name, "reason": "board not found"})
+            continue
+        views.append({"image": name, "corners": c.tolist()})
+    obj = object_points(cols, rows, square)
+    objs = [obj] * len(views)
+    imgs = [np.array(v["corners"], np.float32).reshape(-1, 1, 2) for v in views]
+    results = {k: calibrate(objs, imgs, size, f, 3 if f == 0 else 1) for k, f in FLAGS.items()}
+    fixture = {
+        "set": d.name,
+        "board": {"cols": cols, "rows": rows, "square": square},
+        "image_size": list(size),
+        "views": views,
+        "rejected": rejected,
+        "opencv": results,
+    }
+    (out / f"{d.name}.json").write_text(json.dumps(fixture))
+
+
+def renders_dir() -> pathlib.Path:
+    root = pathlib.Path(__file__).resolve().parents[2]
+    d = pathlib.Path(os.environ.get("OVERCAM_RENDERS", "target/renders"))
+    if not d.is_absolute():
+        d = root / d
+    return d / "calib"
+
+
+def synthetic(out: pathlib.Path):
+    src = renders_dir()
+    truth_file = src / "truth.json"
+    if not truth_file.is_file():
+        raise FileNotFoundError(
+            f"{truth_file} missing: run `cargo run --release --example render_chessboards -- "
+            "--out target/renders/calib` first")
+    truth = json.loads(truth_file.read_text())
+    b = truth["board"]
+    size = tuple(truth["image_size"])
+    obj = object_points(b["cols"], b["rows"], b["square_m"])
+    noisy = [v for v in truth["views"] if "noisy_corners" in v]
+    imgs = [np.array(v["noisy_corners"], np.float32).reshape(-1, 1, 2) for v in noisy]
+    # float32 is what OpenCV calibrates on; overcam gets the same rounded values.
+    rounded = [i.reshape(-1, 2).astype(np.float64).tolist() for i in imgs]
+    (out / "synthetic_corners.json").write_text(json.dumps({
+        "image_size": list(size),
+        "board": b,
+        "views": [{"view": i, "corners": c} for i, c in enumerate(rounded)],
+        "opencv": calibrate([obj] * len(imgs), imgs, size, 0),
+    }))
+    views, rejected = [], []
+    for i, v in enumerate(truth["views"]):
+        if "file" not in v:
+            continue
+        g = cv2.imread(str(src / v["file"]), cv2.IMREAD_GRAYSCALE)
+        c = find_corners(g, b["cols"], b["rows"])
+        if c is None:
+            rejected.append(v["file"])
+            continue
+        views.append({"image": v["file"], "view": i, "corners": c.tolist()})
+    imgs = [np.array(v["corners"], np.float32).reshape(-1, 1, 2) for v in views]
+    (out / "synthetic_images.json").write_text(json.dumps({
+        "image_size": list(size),
+        "board": b,
+        "views": views,
+        "rejected": rejected,
+        "opencv": calibrate([obj] * len(imgs), imgs, size, 0),
+    }))
+
+
+def generate(out: pathlib.Path, data: pathlib.Path) -> None:
+    sets = []
+    for d in sorted(data.iterdir()):
+        f = d / "set.json"
+        if f.is_file() and json.loads(f.read_text()).get("kind") == "chessboard":
+            shared_set(d, out)
+            sets.append(d.name)
+    (out / "sets.json").write_text(json.dumps(sets))
+    synthetic(out)
