@@ -3,6 +3,7 @@
 //! processed), 2 the command could not run at all (bad arguments, unreadable calibration).
 
 mod annotate;
+mod calibrate;
 #[cfg(feature = "camera")]
 mod cameras;
 mod common;
@@ -23,6 +24,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Calibrate a camera from chessboard photos (or a webcam), or re-check a calibration.
+    Calibrate(calibrate::Args),
     /// Detect ArUco markers (and, with --calib, their pose): one JSON line per image.
     Detect(detect::Args),
     /// Undistort images with a calibration file.
@@ -38,6 +41,7 @@ enum Command {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
+        Command::Calibrate(args) => calibrate::run(args),
         Command::Detect(args) => detect::run(args),
         Command::Undistort(args) => undistort::run(args),
         Command::Marker(args) => marker::run(args),
