@@ -4,8 +4,9 @@
 //! same corners:
 //! - `synthetic_corners`: 100 views, true corners + Gaussian noise σ = 0.2 px (rounded to
 //!   float32 as OpenCV takes them);
-//! - `synthetic_images`: the rendered images (blur, grey noise, room lighting) through
-//!   OpenCV's findChessboardCorners + cornerSubPix (11×11, 30 iterations, 0.001).
+//! - `synthetic_images`: 20 rendered images (blur, grey noise, room lighting) through
+//!   OpenCV's cornerSubPix (11×11, 30 iterations, 0.001), started from the true corners
+//!   moved by up to 1.5 px.
 //!
 //! Tolerances:
 //! - [`TRUTH_REL`]: fx, fy, cx, cy within 0.5 % of the truth (the task's bound);

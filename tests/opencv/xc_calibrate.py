@@ -9,12 +9,14 @@ Per shared set with `"kind": "chessboard"` (`<set>.json`):
   image where the board was found are written, so overcam calibrates on the same points;
 - object points (c·s, r·s, 0) with s = the set's square_size;
 - calibrateCameraExtended with flags 0, CALIB_FIX_K3 and CALIB_RATIONAL_MODEL: K, D, rms,
-  per-view errors, intrinsic standard deviations, and the best of 3 timings (seconds).
+  per-view errors, intrinsic standard deviations, and the best of 3 timings (seconds) of
+  calibrateCameraExtended (`seconds`) and of plain calibrateCamera (`seconds_plain`).
 
 From `target/renders/calib/truth.json` (`OVERCAM_RENDERS`, written by
 `cargo run --release --example render_chessboards -- --out target/renders/calib`):
 - `synthetic_corners.json`: calibrateCameraExtended (flags 0) on the noisy true corners;
-- `synthetic_images.json`: findChessboardCorners + cornerSubPix on the rendered images, then
+- `synthetic_images.json`: cornerSubPix on the rendered images (started from the true corners
+  moved by up to 1.5 px: findChessboardCorners is too slow on these 1080p renders), then
   calibrateCameraExtended (flags 0); the corners are written for overcam.
 The renders are required: without them this area fails after writing the shared sets.
 """
@@ -51,7 +53,14 @@ def calibrate(obj, img, size, flags, repeats=3):
         best = dt if best is None else min(best, dt)
         result = r
     rms, k, d, _rv, _tv, std_in, _std_ex, per_view = result
+    plain = None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        cv2.calibrateCamera(obj, img, size, None, None, flags=flags)
+        dt = time.perf_counter() - t0
+        plain = dt if plain is None else min(plain, dt)
     return {
+        "seconds_plain": plain,
         "rms": float(rms),
         "camera_matrix": k.tolist(),
         "dist_coeffs": d.ravel().tolist(),
@@ -139,15 +148,16 @@ def synthetic(out: pathlib.Path):
         "opencv": calibrate([obj] * len(imgs), imgs, size, 0),
     }))
     views, rejected = [], []
+    rng = np.random.default_rng(20261213)
     for i, v in enumerate(truth["views"]):
         if "file" not in v:
             continue
         g = cv2.imread(str(src / v["file"]), cv2.IMREAD_GRAYSCALE)
-        c = find_corners(g, b["cols"], b["rows"])
-        if c is None:
-            rejected.append(v["file"])
-            continue
-        views.append({"image": v["file"], "view": i, "corners": c.tolist()})
+        # findChessboardCorners takes ~5 s per rendered 1080p image here, so cornerSubPix
+        # starts instead from the true corners moved by up to 1.5 px (a detector's error).
+        start = np.array(v["corners"], np.float32) + rng.uniform(-1.5, 1.5, (len(v["corners"]), 2)).astype(np.float32)
+        c = cv2.cornerSubPix(g, start.reshape(-1, 1, 2), (11, 11), (-1, -1), CRITERIA)
+        views.append({"image": v["file"], "view": i, "corners": c.reshape(-1, 2).astype(np.float64).tolist()})
     imgs = [np.array(v["corners"], np.float32).reshape(-1, 1, 2) for v in views]
     (out / "synthetic_images.json").write_text(json.dumps({
         "image_size": list(size),
