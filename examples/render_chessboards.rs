@@ -45,12 +45,11 @@ fn camera() -> anyhow::Result<CameraModel> {
     )?)
 }
 
+/// A pose (rvec, tvec) and the board's true corners, pixels.
+type Pose = (Vector3<f64>, Vector3<f64>, Vec<nalgebra::Vector2<f64>>);
+
 /// A random pose that keeps the whole board inside the image.
-fn pose(
-    rng: &mut SimRng,
-    model: &CameraModel,
-    size: ImageSize,
-) -> anyhow::Result<(Vector3<f64>, Vector3<f64>, Vec<nalgebra::Vector2<f64>>)> {
+fn pose(rng: &mut SimRng, model: &CameraModel, size: ImageSize) -> anyhow::Result<Pose> {
     let board = board_object_points(COLS, ROWS, SQUARE_M);
     let centre = Vector3::new(
         (COLS - 1) as f64 * SQUARE_M / 2.0,

@@ -173,7 +173,7 @@ pub fn find_homography(
     let t_img_inv = Matrix3::new(1.0 / si.x, 0.0, ci.x, 0.0, 1.0 / si.y, ci.y, 0.0, 0.0, 1.0);
     let mut hm = t_img_inv * hn * t_obj;
     let h33 = hm[(2, 2)];
-    if !(h33.abs() > f64::MIN_POSITIVE) {
+    if h33.is_nan() || h33.abs() <= f64::MIN_POSITIVE {
         return None;
     }
     hm /= h33;
