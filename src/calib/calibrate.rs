@@ -824,6 +824,102 @@ mod tests {
         ImageSize::new(1920, 1080).unwrap()
     }
 
+    /// The Schur-complement step equals the dense solve of the full damped normal equations
+    /// built from `project_points_with_jacobian` (OpenCV's column layout).
+    #[test]
+    fn schur_step_equals_the_dense_solve() {
+        use crate::camera::{project_points_with_jacobian, JACOBIAN_DISTORTION};
+        let t = truth();
+        let vs = views(&t, 4, 0.3, 9);
+        let options = CalibrationOptions {
+            fix_k3: true,
+            ..CalibrationOptions::default()
+        };
+        let layout = Layout::new(&options);
+        let mut params = vec![0.0; layout.n_intr + 24];
+        let k = t.intrinsics;
+        params[..4].copy_from_slice(&[k.fx * 1.01, k.fy * 0.99, k.cx + 3.0, k.cy - 2.0]);
+        params[DIST] = -0.2;
+        let mut rng = SimRng::new(10);
+        let board = board_object_points(9, 6, 0.03);
+        for (i, v) in vs.iter().enumerate() {
+            let pair =
+                solve_planar(&t, &board, &v.image_points, UndistortMode::OpenCvParity).unwrap();
+            let b = layout.n_intr + 6 * i;
+            params[b..b + 3].copy_from_slice(pair.best.rvec.as_slice());
+            params[b + 3..b + 6].copy_from_slice(pair.best.tvec.as_slice());
+            params[b + 5] += rng.range(-0.01, 0.01);
+        }
+        let mut problem = Problem {
+            views: &vs,
+            layout: layout.clone(),
+            blocks: Vec::new(),
+            u: SMatrix::zeros(),
+            g: SMatrix::zeros(),
+        };
+        let cost = problem.linearize(&params).unwrap();
+        let lambda = 0.01;
+        let mut delta = vec![0.0; problem.len()];
+        assert!(problem.solve_damped(lambda, &mut delta));
+        // Dense: free intrinsics (fx fy cx cy k1 k2 p1 p2) then 6 per view.
+        let nf = layout.free.len();
+        let n = nf + 24;
+        let mut jtj = DMatrix::<f64>::zeros(n, n);
+        let mut jte = DVector::<f64>::zeros(n);
+        let model = layout.model(&params).unwrap();
+        let mut dense_cost = 0.0;
+        for (i, v) in vs.iter().enumerate() {
+            let (r, tv) = pose_of(&params, layout.n_intr + 6 * i);
+            let (px, jac) =
+                project_points_with_jacobian(&model, &r, &tv, &v.object_points).unwrap();
+            let jac = jac.into_matrix();
+            for (p, (q, obs)) in px.iter().zip(&v.image_points).enumerate() {
+                let e = q - obs;
+                dense_cost += e.norm_squared();
+                for row in 0..2 {
+                    let mut j = DVector::<f64>::zeros(n);
+                    for (c, &slot) in layout.free.iter().enumerate() {
+                        j[c] = if slot < DIST {
+                            jac[(2 * p + row, 6 + slot)]
+                        } else {
+                            jac[(2 * p + row, JACOBIAN_DISTORTION + slot - DIST)]
+                        };
+                    }
+                    for c in 0..6 {
+                        j[nf + 6 * i + c] = jac[(2 * p + row, c)];
+                    }
+                    jtj += &j * j.transpose();
+                    jte += &j * e[row];
+                }
+            }
+        }
+        assert!(
+            (cost - dense_cost).abs() < 1e-9 * cost,
+            "{cost} {dense_cost}"
+        );
+        let dense = super::super::lm::solve_marquardt(&jtj, &jte, lambda).unwrap();
+        for (c, &slot) in layout.free.iter().enumerate() {
+            let rel = (delta[slot] - dense[c]).abs() / dense[c].abs().max(1e-9);
+            assert!(rel < 1e-6, "slot {slot}: {} vs {}", delta[slot], dense[c]);
+        }
+        assert_eq!(delta[DIST + 4], 0.0);
+        for i in 0..24 {
+            let (a, b) = (delta[layout.n_intr + i], dense[nf + i]);
+            assert!(
+                (a - b).abs() < 1e-6 * b.abs().max(1e-6),
+                "pose {i}: {a} vs {b}"
+            );
+        }
+        // The intrinsic block of the inverse is the inverse of the Schur complement.
+        let (s, _, _) = problem.schur(0.0).unwrap();
+        let inv_s = s.try_inverse().unwrap();
+        let inv = jtj.try_inverse().unwrap();
+        for c in 0..nf {
+            let rel = (inv_s[(c, c)] - inv[(c, c)]).abs() / inv[(c, c)];
+            assert!(rel < 1e-6, "{c}: {} vs {}", inv_s[(c, c)], inv[(c, c)]);
+        }
+    }
+
     #[test]
     fn noiseless_views_give_the_truth() {
         let t = truth();
