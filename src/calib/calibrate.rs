@@ -2,7 +2,7 @@
 //!
 //! 1. Start ([`zhang`](super::zhang)): homography per view, closed-form fx, fy with the
 //!    principal point at the image centre, zero distortion, the pose of each view from its
-//!    homography refined by `solvePnPRefineLM`'s LM (intrinsics fixed).
+//!    homography refined by a few iterations of `solvePnPRefineLM`'s LM (intrinsics fixed).
 //! 2. Global Levenberg–Marquardt ([`lm`](super::lm), OpenCV's λ schedule and Marquardt
 //!    scaling) over the intrinsics (fx fy cx cy k1 k2 p1 p2 k3 [k4 k5 k6]) and every view's
 //!    (rvec, tvec), on the pixel residuals projected − observed, with the analytic Jacobian
@@ -55,6 +55,9 @@ pub const DRIFT_FACTOR: f64 = 2.0;
 /// ...and this many pixels (the reference RMS of a good calibration is often ≈ 0.2 px,
 /// while new photos with fixed intrinsics score higher without any drift).
 pub const DRIFT_FLOOR_PX: f64 = 1.0;
+/// LM iterations refining each view's start pose (OpenCV: 20). The global LM refines the
+/// poses again, so a few suffice; more only cost time.
+const START_POSE_ITERATIONS: usize = 5;
 /// Minimum views for a calibration.
 pub const MIN_VIEWS: usize = 3;
 /// Minimum points per view (a homography needs 4).
@@ -322,6 +325,12 @@ fn view_block(
     };
     let mut pj = PointJacobian::default();
     let n_dist = layout.n_dist;
+    let ni = layout.n_intr;
+    let nt = ni + 6;
+    // Upper triangle of [intrinsics | pose]ᵀ[intrinsics | pose] and the gradient, summed
+    // over the view's points with plain loops (the blocks are split out at the end).
+    let mut h = [[0.0f64; MAX_INTRINSICS + 6]; MAX_INTRINSICS + 6];
+    let mut g = [0.0f64; MAX_INTRINSICS + 6];
     for (i, (m, p)) in view
         .object_points
         .iter()
@@ -330,30 +339,61 @@ fn view_block(
     {
         let e = proj.project_with_jacobian(i, m, &mut pj).ok()? - p;
         b.cost += e.norm_squared();
-        let mut ji = SMatrix::<f64, 2, MAX_INTRINSICS>::zeros();
-        ji[(0, FX)] = pj.focal[(0, 0)];
-        ji[(1, FY)] = pj.focal[(1, 1)];
-        ji[(0, CX)] = 1.0;
-        ji[(1, CY)] = 1.0;
+        let mut j = [[0.0f64; MAX_INTRINSICS + 6]; 2];
+        j[0][FX] = pj.focal[(0, 0)];
+        j[1][FY] = pj.focal[(1, 1)];
+        j[0][CX] = 1.0;
+        j[1][CY] = 1.0;
         for c in 0..n_dist {
-            ji[(0, DIST + c)] = pj.distortion[(0, c)];
-            ji[(1, DIST + c)] = pj.distortion[(1, c)];
+            j[0][DIST + c] = pj.distortion[(0, c)];
+            j[1][DIST + c] = pj.distortion[(1, c)];
         }
         if let Some(a) = layout.aspect {
             // fx = a·fy: ∂/∂fy gains a·∂/∂fx.
-            ji[(0, FY)] += a * ji[(0, FX)];
-            ji[(1, FY)] += a * ji[(1, FX)];
-            ji[(0, FX)] = 0.0;
-            ji[(1, FX)] = 0.0;
+            for row in &mut j {
+                row[FY] += a * row[FX];
+                row[FX] = 0.0;
+            }
         }
-        let mut jp = SMatrix::<f64, 2, 6>::zeros();
-        jp.fixed_view_mut::<2, 3>(0, 0).copy_from(&pj.rvec);
-        jp.fixed_view_mut::<2, 3>(0, 3).copy_from(&pj.tvec);
-        b.u += ji.transpose() * ji;
-        b.w += ji.transpose() * jp;
-        b.v += jp.transpose() * jp;
-        b.g_intr += ji.transpose() * e;
-        b.g_pose += jp.transpose() * e;
+        for c in 0..3 {
+            for row in 0..2 {
+                j[row][ni + c] = pj.rvec[(row, c)];
+                j[row][ni + 3 + c] = pj.tvec[(row, c)];
+            }
+        }
+        let (j0, j1) = (&j[0], &j[1]);
+        for a in 0..nt {
+            let (x0, x1) = (j0[a], j1[a]);
+            if x0 == 0.0 && x1 == 0.0 {
+                continue;
+            }
+            let row = &mut h[a];
+            for c in a..nt {
+                row[c] += x0 * j0[c] + x1 * j1[c];
+            }
+            g[a] += x0 * e.x + x1 * e.y;
+        }
+    }
+    for a in 0..nt {
+        for c in a..nt {
+            let v = h[a][c];
+            match (a < ni, c < ni) {
+                (true, true) => {
+                    b.u[(a, c)] = v;
+                    b.u[(c, a)] = v;
+                }
+                (true, false) => b.w[(a, c - ni)] = v,
+                _ => {
+                    b.v[(a - ni, c - ni)] = v;
+                    b.v[(c - ni, a - ni)] = v;
+                }
+            }
+        }
+        if a < ni {
+            b.g_intr[a] = g[a];
+        } else {
+            b.g_pose[a - ni] = g[a];
+        }
     }
     b.cost.is_finite().then_some(b)
 }
@@ -384,12 +424,11 @@ impl Problem<'_> {
         Vec<nalgebra::Cholesky<f64, nalgebra::U6>>,
     )> {
         let free = &self.layout.free;
-        let nf = free.len();
-        let mut s = DMatrix::from_fn(nf, nf, |r, c| self.u[(free[r], free[c])]);
-        for i in 0..nf {
-            s[(i, i)] *= 1.0 + lambda;
+        let mut s_full = self.u;
+        for i in 0..MAX_INTRINSICS {
+            s_full[(i, i)] *= 1.0 + lambda;
         }
-        let mut rhs = DVector::from_fn(nf, |r, _| self.g[free[r]]);
+        let mut rhs_full = self.g;
         let mut factors = Vec::with_capacity(self.blocks.len());
         for b in &self.blocks {
             let mut v = b.v;
@@ -397,21 +436,16 @@ impl Problem<'_> {
                 v[(i, i)] *= 1.0 + lambda;
             }
             let ch = v.cholesky()?;
-            // Rows of W on the free slots.
-            let wf = DMatrix::from_fn(nf, 6, |r, c| b.w[(free[r], c)]);
-            let vinv_wt = {
-                let mut m = DMatrix::zeros(6, nf);
-                for r in 0..nf {
-                    let col = ch.solve(&Vector6::from_fn(|c, _| wf[(r, c)]));
-                    m.set_column(r, &col);
-                }
-                m
-            };
-            s -= &wf * &vinv_wt;
-            let vinv_g = ch.solve(&b.g_pose);
-            rhs -= &wf * DVector::from_column_slice(vinv_g.as_slice());
+            let vinv_wt = ch.solve(&b.w.transpose());
+            s_full -= b.w * vinv_wt;
+            rhs_full -= b.w * ch.solve(&b.g_pose);
             factors.push(ch);
         }
+        // Fixed slots' rows and columns are dropped (their entries never mix into the free
+        // ones).
+        let nf = free.len();
+        let s = DMatrix::from_fn(nf, nf, |r, c| s_full[(free[r], free[c])]);
+        let rhs = DVector::from_fn(nf, |r, _| rhs_full[free[r]]);
         Some((s, rhs, factors))
     }
 }
@@ -578,7 +612,10 @@ pub fn calibrate(
                 &v.image_points,
                 &r,
                 &t,
-                &RefineCriteria::default(),
+                &RefineCriteria {
+                    max_iterations: START_POSE_ITERATIONS,
+                    ..RefineCriteria::default()
+                },
             )
             .map(|p| (p.solution.rvec, p.solution.tvec))
             .unwrap_or((r, t)))
