@@ -13,12 +13,17 @@
 //! - [`CLOSENESS_SLACK_REL`]: our error to the truth at most OpenCV's + 1e-7 relative (both
 //!   reach the same minimum; the slack covers rounding of the last iterations);
 //! - [`CLOSENESS_SLACK_PX`]: the same for the lens model's largest pixel error to the truth
-//!   at the observed corners (1e-3 px).
+//!   at the observed corners (1e-3 px);
+//! - [`SUBPIX_SLACK_PX`]: overcam's whole pipeline (its own `corner_subpix` on the rendered
+//!   images from OpenCV's start points, then `calibrate`) against OpenCV's (0.01 px).
 
 mod common;
 
+use nalgebra::Point2;
 use nalgebra::Vector2;
-use overcam::calib::{board_object_points, calibrate, CalibrationOptions, View};
+use overcam::calib::{
+    board_object_points, calibrate, corner_subpix, CalibrationOptions, SubpixCriteria, View,
+};
 use overcam::camera::{
     undistort_point, CameraModel, Distortion, ImageSize, Intrinsics, UndistortMode,
 };
@@ -27,6 +32,9 @@ use std::path::PathBuf;
 
 /// Relative bound on fx, fy, cx, cy against the truth.
 const TRUTH_REL: f64 = 0.005;
+/// Our own cornerSubPix's corners may differ from OpenCV's by float32 rounding: slack on the
+/// lens error of the whole overcam pipeline against OpenCV's.
+const SUBPIX_SLACK_PX: f64 = 0.01;
 /// Relative slack when comparing our error with OpenCV's.
 const CLOSENESS_SLACK_REL: f64 = 1e-7;
 /// Pixel slack when comparing the lens models' errors.
@@ -169,4 +177,88 @@ fn calibration_recovers_the_rendered_camera_at_least_as_well_as_opencv() {
     let mut failures = check_set("synthetic_corners.json", &truth, size);
     failures.extend(check_set("synthetic_images.json", &truth, size));
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// overcam's own pipeline on the rendered images: `corner_subpix` from the same start points
+/// as OpenCV's cornerSubPix, then `calibrate`.
+#[test]
+fn overcam_subpix_and_calibration_recover_the_rendered_camera() {
+    let Some(dir) = renders_dir() else {
+        return;
+    };
+    let Some(cv_dir) = common::opencv_dir("calibrate") else {
+        return;
+    };
+    let t = common::read_json(&dir.join("truth.json"));
+    let truth = model_from(&t["camera_matrix"], &t["dist_coeffs"]);
+    let s = &t["image_size"];
+    let size =
+        ImageSize::new(s[0].as_u64().unwrap() as u32, s[1].as_u64().unwrap() as u32).unwrap();
+    let fx = common::read_json(&cv_dir.join("synthetic_images.json"));
+    let b = &fx["board"];
+    let object = board_object_points(
+        b["cols"].as_u64().unwrap() as usize,
+        b["rows"].as_u64().unwrap() as usize,
+        b["square_m"].as_f64().unwrap(),
+    );
+    let points = |v: &Value| -> Vec<Vector2<f64>> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|p| Vector2::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
+            .collect()
+    };
+    let criteria = SubpixCriteria {
+        max_iterations: 30,
+        epsilon: 0.001,
+    };
+    let mut worst_vs_opencv = 0.0f64;
+    let mut views = Vec::new();
+    for v in fx["views"].as_array().unwrap() {
+        let gray = image::open(dir.join(v["image"].as_str().unwrap()))
+            .unwrap()
+            .to_luma8();
+        let mut corners: Vec<Point2<f32>> = points(&v["start"])
+            .iter()
+            .map(|p| Point2::new(p.x as f32, p.y as f32))
+            .collect();
+        corner_subpix(&gray, &mut corners, (11, 11), None, criteria).unwrap();
+        let ours: Vec<Vector2<f64>> = corners
+            .iter()
+            .map(|p| Vector2::new(f64::from(p.x), f64::from(p.y)))
+            .collect();
+        for (a, c) in ours.iter().zip(points(&v["corners"])) {
+            worst_vs_opencv = worst_vs_opencv.max((a - c).norm());
+        }
+        views.push(View {
+            object_points: object.clone(),
+            image_points: ours,
+        });
+    }
+    let ours = calibrate(&views, size, &CalibrationOptions::default()).unwrap();
+    let o = &fx["opencv"];
+    let cv = model_from(&o["camera_matrix"], &o["dist_coeffs"]);
+    let (our_lens, cv_lens) = (
+        lens_error_px(&ours.model, &truth, &views),
+        lens_error_px(&cv, &truth, &views),
+    );
+    let (a, k) = (ours.model.intrinsics, truth.intrinsics);
+    let rels = [
+        (a.fx - k.fx).abs() / k.fx,
+        (a.fy - k.fy).abs() / k.fy,
+        (a.cx - k.cx).abs() / k.cx,
+        (a.cy - k.cy).abs() / k.cy,
+    ];
+    println!(
+        "overcam subpix + calibrate on {} rendered images: corners within {worst_vs_opencv:.2e} px \
+         of OpenCV's cornerSubPix; fx/fy/cx/cy rel err to truth {rels:?}; lens error {our_lens:.4} px \
+         (OpenCV pipeline {cv_lens:.4} px); rms {:.5}",
+        views.len(),
+        ours.rms
+    );
+    assert!(rels.iter().all(|r| *r < TRUTH_REL), "{rels:?}");
+    assert!(
+        our_lens <= cv_lens + SUBPIX_SLACK_PX,
+        "lens error {our_lens} px vs OpenCV's pipeline {cv_lens} px"
+    );
 }

@@ -17,7 +17,8 @@ From `target/renders/calib/truth.json` (`OVERCAM_RENDERS`, written by
 - `synthetic_corners.json`: calibrateCameraExtended (flags 0) on the noisy true corners;
 - `synthetic_images.json`: cornerSubPix on the rendered images (started from the true corners
   moved by up to 1.5 px: findChessboardCorners is too slow on these 1080p renders), then
-  calibrateCameraExtended (flags 0); the corners are written for overcam.
+  calibrateCameraExtended (flags 0); the start points and OpenCV's corners are written for
+  overcam.
 The renders are required: without them this area fails after writing the shared sets.
 """
 
@@ -156,8 +157,13 @@ def synthetic(out: pathlib.Path):
         # findChessboardCorners takes ~5 s per rendered 1080p image here, so cornerSubPix
         # starts instead from the true corners moved by up to 1.5 px (a detector's error).
         start = np.array(v["corners"], np.float32) + rng.uniform(-1.5, 1.5, (len(v["corners"]), 2)).astype(np.float32)
-        c = cv2.cornerSubPix(g, start.reshape(-1, 1, 2), (11, 11), (-1, -1), CRITERIA)
-        views.append({"image": v["file"], "view": i, "corners": c.reshape(-1, 2).astype(np.float64).tolist()})
+        c = cv2.cornerSubPix(g, start.reshape(-1, 1, 2).copy(), (11, 11), (-1, -1), CRITERIA)
+        views.append({
+            "image": v["file"],
+            "view": i,
+            "start": start.astype(np.float64).tolist(),
+            "corners": c.reshape(-1, 2).astype(np.float64).tolist(),
+        })
     imgs = [np.array(v["corners"], np.float32).reshape(-1, 1, 2) for v in views]
     (out / "synthetic_images.json").write_text(json.dumps({
         "image_size": list(size),
