@@ -355,10 +355,10 @@ fn view_block(
                 row[FX] = 0.0;
             }
         }
-        for c in 0..3 {
-            for row in 0..2 {
-                j[row][ni + c] = pj.rvec[(row, c)];
-                j[row][ni + 3 + c] = pj.tvec[(row, c)];
+        for (r, row) in j.iter_mut().enumerate() {
+            for c in 0..3 {
+                row[ni + c] = pj.rvec[(r, c)];
+                row[ni + 3 + c] = pj.tvec[(r, c)];
             }
         }
         let (j0, j1) = (&j[0], &j[1]);
@@ -374,9 +374,8 @@ fn view_block(
             g[a] += x0 * e.x + x1 * e.y;
         }
     }
-    for a in 0..nt {
-        for c in a..nt {
-            let v = h[a][c];
+    for (a, h_row) in h.iter().enumerate().take(nt) {
+        for (c, &v) in h_row.iter().enumerate().take(nt).skip(a) {
             match (a < ni, c < ni) {
                 (true, true) => {
                     b.u[(a, c)] = v;
