@@ -13,10 +13,15 @@
 
 mod error;
 pub mod odometry;
+pub mod server;
+pub mod source;
+pub mod tracker;
 mod world;
 
 pub use error::LocalizeError;
 pub use odometry::{OdometryConversion, Pose2};
+pub use source::{Frame, FrameSource, ImageFolder, SourceError, SyntheticArena};
+pub use tracker::{State, Tracker, TrackerConfig, TrackerHandle};
 pub use world::{
     FrameEstimate, Localizer, LocalizerConfig, RobotEstimate, RobotSpec, WorldPose,
     DEFAULT_WORLD_MARKER,
