@@ -7,6 +7,7 @@ mod annotate;
 mod cameras;
 mod common;
 mod detect;
+mod localize;
 mod marker;
 mod undistort;
 
@@ -27,6 +28,9 @@ enum Command {
     Detect(detect::Args),
     /// Undistort images with a calibration file.
     Undistort(undistort::Args),
+    /// Track robots in the world frame (camera, images or the synthetic arena): one JSON line
+    /// per frame, optionally served over TCP.
+    Localize(localize::Args),
     /// Draw a marker to print: PNG identical to OpenCV's generateImageMarker, or SVG to scale.
     Marker(marker::Args),
     /// List the webcams nokhwa can open (feature `camera`).
@@ -40,6 +44,7 @@ pub fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Detect(args) => detect::run(args),
         Command::Undistort(args) => undistort::run(args),
+        Command::Localize(args) => localize::run(args),
         Command::Marker(args) => marker::run(args),
         #[cfg(feature = "camera")]
         Command::Cameras(args) => cameras::run(args),

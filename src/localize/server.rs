@@ -1,1 +1,638 @@
-//! placeholder
+//! The pose server: newline-delimited JSON over TCP (std::net and threads, no async runtime).
+//!
+//! Every state the tracker publishes goes to every client as one line, the object
+//! [`State::to_json`] builds (the line `overcam localize` prints). A client may send requests,
+//! one JSON object per line:
+//!
+//! - `{"robot": ID, "odom": {"x": .., "y": .., "yaw": ..}}` (metres, radians; an optional
+//!   `"request_id"` is echoed) → `{"reply": "odom", "robot", "frame", "t", "age_ms",
+//!   "world": {x, y, yaw}, "odom": {..}, "r", "vd": [x, y], "odom_in_world": {..},
+//!   "truth"?}`: the robot's current world pose, the odometry ↔ world conversion computed from
+//!   that pair ([`OdometryConversion::from_pair`]) and the odometry pose converted back to the
+//!   world with it.
+//! - anything else → `{"error": "..."}`; a robot that is not currently seen (never, or stale)
+//!   → `{"error": "robot 7 is not currently seen ...", "robot": 7}`. The connection stays up.
+//!
+//! Replies come in request order. Each client has a bounded outgoing queue: when a client
+//! does not read, the oldest queued update lines are dropped (and counted), so a slow client
+//! never stalls the others or the tracker. A request line longer than
+//! [`ServerConfig::max_line_bytes`] is answered with an error and skipped up to its newline
+//! without being buffered. Only loopback addresses are served unless `allow_remote` is set.
+
+use super::tracker::{State, TrackerHandle};
+use super::{OdometryConversion, Pose2};
+use serde_json::{json, Value};
+use std::collections::VecDeque;
+use std::io::{ErrorKind, Read, Write};
+use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream, ToSocketAddrs};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::Duration;
+use thiserror::Error;
+
+/// Default request line limit, bytes.
+pub const DEFAULT_MAX_LINE_BYTES: usize = 64 * 1024;
+/// Default outgoing queue per client, lines.
+pub const DEFAULT_CLIENT_QUEUE: usize = 64;
+/// Default limit on simultaneous clients.
+pub const DEFAULT_MAX_CLIENTS: usize = 64;
+
+/// How the server runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServerConfig {
+    /// Address to listen on (`host:port`; port 0 picks a free one).
+    pub addr: String,
+    /// Allow an address that is not loopback (every host on the network can then connect).
+    pub allow_remote: bool,
+    /// Outgoing queue per client, lines.
+    pub client_queue: usize,
+    /// Longest accepted request line, bytes.
+    pub max_line_bytes: usize,
+    /// Most simultaneous clients; further connections get an error line and are closed.
+    pub max_clients: usize,
+}
+
+impl ServerConfig {
+    /// A configuration for `addr` with the defaults.
+    pub fn new(addr: impl Into<String>) -> Self {
+        Self {
+            addr: addr.into(),
+            allow_remote: false,
+            client_queue: DEFAULT_CLIENT_QUEUE,
+            max_line_bytes: DEFAULT_MAX_LINE_BYTES,
+            max_clients: DEFAULT_MAX_CLIENTS,
+        }
+    }
+}
+
+/// Why the server could not start.
+#[derive(Debug, Error)]
+pub enum ServerError {
+    /// The address does not parse or resolve.
+    #[error("cannot use address '{addr}': {reason}")]
+    BadAddress {
+        /// The address given.
+        addr: String,
+        /// Why.
+        reason: String,
+    },
+    /// The address is not loopback and remote clients were not allowed.
+    #[error("refusing to serve on {addr}, which is not a loopback address (pass --allow-remote to accept connections from the network)")]
+    NotLoopback {
+        /// The resolved address.
+        addr: SocketAddr,
+    },
+    /// Binding failed (port in use, permission).
+    #[error("cannot listen on {addr}: {source}")]
+    Bind {
+        /// The address.
+        addr: SocketAddr,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// A thread could not be started.
+    #[error("cannot start a server thread: {0}")]
+    Thread(std::io::Error),
+}
+
+/// Counters since the server started.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ServerStats {
+    /// Clients connected now.
+    pub clients: usize,
+    /// Connections accepted so far.
+    pub accepted: u64,
+    /// Lines dropped from slow clients' queues.
+    pub dropped_lines: u64,
+    /// Requests answered (replies and errors).
+    pub requests: u64,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+struct Outgoing {
+    /// (is a reply, line with its newline)
+    lines: VecDeque<(bool, String)>,
+    closed: bool,
+}
+
+struct Client {
+    outgoing: Mutex<Outgoing>,
+    cond: Condvar,
+    stream: TcpStream,
+    capacity: usize,
+}
+
+impl Client {
+    /// Queues a line; when full, drops the oldest update line (or, with only replies queued,
+    /// the oldest reply). Returns whether a line was dropped.
+    fn push(&self, reply: bool, line: String) -> bool {
+        let mut g = lock(&self.outgoing);
+        if g.closed {
+            return false;
+        }
+        let mut dropped = false;
+        if g.lines.len() >= self.capacity {
+            match g.lines.iter().position(|(r, _)| !r) {
+                Some(i) => {
+                    g.lines.remove(i);
+                }
+                None => {
+                    g.lines.pop_front();
+                }
+            }
+            dropped = true;
+        }
+        g.lines.push_back((reply, line));
+        self.cond.notify_all();
+        dropped
+    }
+
+    fn close(&self) {
+        lock(&self.outgoing).closed = true;
+        self.cond.notify_all();
+        let _ = self.stream.shutdown(Shutdown::Both);
+    }
+
+    fn is_closed(&self) -> bool {
+        lock(&self.outgoing).closed
+    }
+}
+
+struct Shared {
+    config: ServerConfig,
+    tracker: TrackerHandle,
+    clients: Mutex<Vec<Arc<Client>>>,
+    stop: AtomicBool,
+    accepted: AtomicU64,
+    dropped: AtomicU64,
+    requests: AtomicU64,
+    threads: Mutex<Vec<JoinHandle<()>>>,
+}
+
+/// A running pose server. Dropping it stops it and closes every connection.
+pub struct Server {
+    shared: Arc<Shared>,
+    local_addr: SocketAddr,
+    threads: Vec<JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for Server {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Server")
+            .field("local_addr", &self.local_addr)
+            .field("stats", &self.stats())
+            .finish()
+    }
+}
+
+impl Server {
+    /// Listens on `config.addr` and serves the states of `tracker`.
+    ///
+    /// # Errors
+    /// [`ServerError`]: a bad or non-loopback address, a failed bind, no thread.
+    pub fn start(tracker: TrackerHandle, config: ServerConfig) -> Result<Self, ServerError> {
+        let addrs: Vec<SocketAddr> = config
+            .addr
+            .to_socket_addrs()
+            .map_err(|e| ServerError::BadAddress {
+                addr: config.addr.clone(),
+                reason: e.to_string(),
+            })?
+            .collect();
+        let Some(&addr) = addrs.first() else {
+            return Err(ServerError::BadAddress {
+                addr: config.addr.clone(),
+                reason: "it resolves to no address".into(),
+            });
+        };
+        if !config.allow_remote {
+            if let Some(&bad) = addrs.iter().find(|a| !a.ip().is_loopback()) {
+                return Err(ServerError::NotLoopback { addr: bad });
+            }
+        }
+        let listener =
+            TcpListener::bind(addr).map_err(|source| ServerError::Bind { addr, source })?;
+        let local_addr = listener
+            .local_addr()
+            .map_err(|source| ServerError::Bind { addr, source })?;
+        listener
+            .set_nonblocking(true)
+            .map_err(|source| ServerError::Bind { addr, source })?;
+        let shared = Arc::new(Shared {
+            config,
+            tracker,
+            clients: Mutex::new(Vec::new()),
+            stop: AtomicBool::new(false),
+            accepted: AtomicU64::new(0),
+            dropped: AtomicU64::new(0),
+            requests: AtomicU64::new(0),
+            threads: Mutex::new(Vec::new()),
+        });
+        // Subscribe before returning so no state published after start is missed.
+        let subscription = shared.tracker.subscribe(shared.config.client_queue.max(1));
+        let s = shared.clone();
+        let broadcast = std::thread::Builder::new()
+            .name("overcam-serve-broadcast".into())
+            .spawn(move || {
+                while !s.stop.load(Ordering::SeqCst) {
+                    match subscription.recv_timeout(Duration::from_millis(100)) {
+                        Ok(state) => broadcast_state(&s, &state),
+                        Err(super::tracker::RecvError::Timeout) => {}
+                        Err(super::tracker::RecvError::Ended) => break,
+                    }
+                }
+            })
+            .map_err(ServerError::Thread)?;
+        let s = shared.clone();
+        let accept = std::thread::Builder::new()
+            .name("overcam-serve-accept".into())
+            .spawn(move || accept_loop(&s, listener));
+        let accept = match accept {
+            Ok(a) => a,
+            Err(e) => {
+                shared.stop.store(true, Ordering::SeqCst);
+                let _ = broadcast.join();
+                return Err(ServerError::Thread(e));
+            }
+        };
+        Ok(Self {
+            shared,
+            local_addr,
+            threads: vec![broadcast, accept],
+        })
+    }
+
+    /// The address actually listened on (the port chosen for port 0).
+    pub fn local_addr(&self) -> SocketAddr {
+        self.local_addr
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> ServerStats {
+        let clients = lock(&self.shared.clients)
+            .iter()
+            .filter(|c| !c.is_closed())
+            .count();
+        ServerStats {
+            clients,
+            accepted: self.shared.accepted.load(Ordering::Relaxed),
+            dropped_lines: self.shared.dropped.load(Ordering::Relaxed),
+            requests: self.shared.requests.load(Ordering::Relaxed),
+        }
+    }
+
+    /// Stops accepting, closes every connection and joins all threads.
+    pub fn stop(&mut self) {
+        self.shared.stop.store(true, Ordering::SeqCst);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+        for c in lock(&self.shared.clients).drain(..) {
+            c.close();
+        }
+        let threads: Vec<JoinHandle<()>> = lock(&self.shared.threads).drain(..).collect();
+        for t in threads {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+fn broadcast_state(shared: &Shared, state: &State) {
+    let line = format!("{}\n", state.to_json());
+    let mut clients = lock(&shared.clients);
+    clients.retain(|c| !c.is_closed());
+    for c in clients.iter() {
+        if c.push(false, line.clone()) {
+            shared.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+fn accept_loop(shared: &Arc<Shared>, listener: TcpListener) {
+    while !shared.stop.load(Ordering::SeqCst) {
+        match listener.accept() {
+            Ok((stream, _peer)) => {
+                shared.accepted.fetch_add(1, Ordering::Relaxed);
+                if let Err(e) = add_client(shared, stream) {
+                    eprintln!("overcam: serve: cannot start a client: {e}");
+                }
+            }
+            Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::Interrupted => {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            Err(_) => std::thread::sleep(Duration::from_millis(50)),
+        }
+    }
+}
+
+fn add_client(shared: &Arc<Shared>, stream: TcpStream) -> std::io::Result<()> {
+    stream.set_nonblocking(false)?;
+    let _ = stream.set_nodelay(true);
+    let live = {
+        let mut clients = lock(&shared.clients);
+        clients.retain(|c| !c.is_closed());
+        clients.len()
+    };
+    if live >= shared.config.max_clients {
+        let mut s = stream;
+        let line =
+            json!({"error": format!("too many clients (at most {})", shared.config.max_clients)});
+        let _ = s.write_all(format!("{line}\n").as_bytes());
+        let _ = s.shutdown(Shutdown::Both);
+        return Ok(());
+    }
+    stream.set_read_timeout(Some(Duration::from_millis(200)))?;
+    let client = Arc::new(Client {
+        outgoing: Mutex::new(Outgoing {
+            lines: VecDeque::new(),
+            closed: false,
+        }),
+        cond: Condvar::new(),
+        stream: stream.try_clone()?,
+        capacity: shared.config.client_queue.max(1),
+    });
+    let writer_stream = stream.try_clone()?;
+    let (c, s) = (client.clone(), shared.clone());
+    let reader = std::thread::Builder::new()
+        .name("overcam-serve-read".into())
+        .spawn(move || read_loop(&s, &c, stream))?;
+    let c = client.clone();
+    let writer = std::thread::Builder::new()
+        .name("overcam-serve-write".into())
+        .spawn(move || write_loop(&c, writer_stream));
+    let writer = match writer {
+        Ok(w) => w,
+        Err(e) => {
+            client.close();
+            let _ = reader.join();
+            return Err(e);
+        }
+    };
+    lock(&shared.clients).push(client);
+    let mut threads = lock(&shared.threads);
+    threads.retain(|t| !t.is_finished());
+    threads.push(reader);
+    threads.push(writer);
+    Ok(())
+}
+
+fn write_loop(client: &Client, mut stream: TcpStream) {
+    loop {
+        let line = {
+            let mut g = lock(&client.outgoing);
+            loop {
+                if g.closed {
+                    return;
+                }
+                if let Some((_, line)) = g.lines.pop_front() {
+                    break line;
+                }
+                g = match client.cond.wait(g) {
+                    Ok(g) => g,
+                    Err(e) => e.into_inner(),
+                };
+            }
+        };
+        if stream.write_all(line.as_bytes()).is_err() {
+            client.close();
+            return;
+        }
+    }
+}
+
+fn read_loop(shared: &Shared, client: &Client, mut stream: TcpStream) {
+    let limit = shared.config.max_line_bytes.max(1);
+    let mut pending: Vec<u8> = Vec::new();
+    let mut discarding = false;
+    let mut buf = [0u8; 4096];
+    loop {
+        if shared.stop.load(Ordering::SeqCst) || client.is_closed() {
+            break;
+        }
+        let n = match stream.read(&mut buf) {
+            Ok(0) => break,
+            Ok(n) => n,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                ) =>
+            {
+                continue
+            }
+            Err(_) => break,
+        };
+        let mut chunk = &buf[..n];
+        while !chunk.is_empty() {
+            match chunk.iter().position(|&b| b == b'\n') {
+                Some(i) => {
+                    if discarding {
+                        discarding = false;
+                    } else {
+                        pending.extend_from_slice(&chunk[..i]);
+                        let reply = answer(shared, &pending);
+                        shared.requests.fetch_add(1, Ordering::Relaxed);
+                        if client.push(true, format!("{reply}\n")) {
+                            shared.dropped.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                    pending.clear();
+                    chunk = &chunk[i + 1..];
+                }
+                None => {
+                    if !discarding {
+                        pending.extend_from_slice(chunk);
+                        if pending.len() > limit {
+                            pending.clear();
+                            discarding = true;
+                            let reply = json!({
+                                "error": format!("request line longer than {limit} bytes (skipped up to its newline)")
+                            });
+                            shared.requests.fetch_add(1, Ordering::Relaxed);
+                            if client.push(true, format!("{reply}\n")) {
+                                shared.dropped.fetch_add(1, Ordering::Relaxed);
+                            }
+                        }
+                    }
+                    chunk = &[];
+                }
+            }
+        }
+    }
+    // A partial line left by a client that went away is simply discarded.
+    client.close();
+}
+
+fn answer(shared: &Shared, line: &[u8]) -> Value {
+    let Ok(text) = std::str::from_utf8(line) else {
+        return json!({"error": "malformed request: not UTF-8"});
+    };
+    let text = text.trim();
+    if text.is_empty() {
+        return json!({"error": "malformed request: empty line"});
+    }
+    handle_request(text, shared.tracker.latest().as_ref())
+}
+
+/// The reply to one request line, given the tracker's latest state (ages current).
+pub fn handle_request(line: &str, state: Option<&State>) -> Value {
+    const USAGE: &str =
+        "expected {\"robot\": ID, \"odom\": {\"x\": METRES, \"y\": METRES, \"yaw\": RADIANS}}";
+    let request: Value = match serde_json::from_str(line) {
+        Ok(v) => v,
+        Err(e) => return json!({"error": format!("malformed request: {e}; {USAGE}")}),
+    };
+    let request_id = request.get("request_id").cloned();
+    let with_id = |mut v: Value| {
+        if let Some(id) = &request_id {
+            v["request_id"] = id.clone();
+        }
+        v
+    };
+    let robot = request
+        .get("robot")
+        .and_then(Value::as_u64)
+        .and_then(|r| u32::try_from(r).ok());
+    let odom = request.get("odom").and_then(|o| {
+        let f = |k: &str| o.get(k).and_then(Value::as_f64);
+        Some(Pose2::new(f("x")?, f("y")?, f("yaw")?))
+    });
+    let (Some(robot), Some(odom)) = (robot, odom) else {
+        return with_id(json!({"error": format!("malformed request: {USAGE}")}));
+    };
+    let seen = state.and_then(|s| s.robot(robot).map(|r| (s, r)));
+    let Some((state, r)) = seen.filter(|(_, r)| !r.stale) else {
+        let detail = match state.and_then(|s| s.robot(robot)) {
+            Some(r) => format!(" (last seen {:.0} ms ago)", r.age_ms),
+            None => " (never seen)".into(),
+        };
+        return with_id(json!({
+            "error": format!("robot {robot} is not currently seen{detail}"),
+            "robot": robot,
+        }));
+    };
+    let world = r.pose.pose2();
+    let conv = match OdometryConversion::from_pair(world, odom) {
+        Ok(c) => c,
+        Err(e) => return with_id(json!({"error": format!("bad odometry: {e}"), "robot": robot})),
+    };
+    let back = conv.to_world(odom);
+    let pose = |p: Pose2| json!({"x": p.x, "y": p.y, "yaw": p.yaw});
+    let mut v = json!({
+        "reply": "odom",
+        "robot": robot,
+        "frame": r.last_seen_frame,
+        "t": state.t_s,
+        "age_ms": (r.age_ms * 10.0).round() / 10.0,
+        "world": pose(world),
+        "odom": pose(odom),
+        "r": conv.r,
+        "vd": [conv.vd.x, conv.vd.y],
+        "odom_in_world": pose(back),
+    });
+    if let Some(t) = r.truth.filter(|_| r.seen) {
+        v["truth"] = pose(t);
+    }
+    with_id(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::localize::tracker::{RobotState, Status};
+    use crate::localize::WorldPose;
+    use std::time::Instant;
+
+    fn state(stale: bool) -> State {
+        State {
+            seq: 1,
+            frame: 7,
+            t_s: 0.25,
+            captured_at: Instant::now(),
+            latency_ms: 1.0,
+            image: None,
+            world_visible: true,
+            robots: vec![RobotState {
+                id: 1,
+                pose: WorldPose {
+                    x: 0.3,
+                    y: -0.2,
+                    z: 0.06,
+                    yaw: 1.0,
+                    pitch: 0.0,
+                    roll: 0.0,
+                },
+                covariance: None,
+                seen: true,
+                last_seen_frame: 7,
+                last_seen_at: Instant::now(),
+                age_ms: 3.0,
+                stale,
+                truth: None,
+            }],
+            smoothed: false,
+            status: Status::Ok,
+        }
+    }
+
+    #[test]
+    fn odometry_request_gets_the_conversion_from_the_pair() {
+        let s = state(false);
+        let v = handle_request(
+            r#"{"robot": 1, "odom": {"x": 0.1, "y": 0.05, "yaw": 0.4}, "request_id": 9}"#,
+            Some(&s),
+        );
+        assert_eq!(v["reply"], "odom");
+        assert_eq!(v["request_id"], 9);
+        let r = v["r"].as_f64().unwrap();
+        assert!((r - 0.6).abs() < 1e-12);
+        // Vd = Vw − R(r)·Vc, independently.
+        let (sn, cs) = 0.6f64.sin_cos();
+        let vd = [0.3 - (cs * 0.1 - sn * 0.05), -0.2 - (sn * 0.1 + cs * 0.05)];
+        assert!((v["vd"][0].as_f64().unwrap() - vd[0]).abs() < 1e-12);
+        assert!((v["vd"][1].as_f64().unwrap() - vd[1]).abs() < 1e-12);
+        assert!((v["odom_in_world"]["x"].as_f64().unwrap() - 0.3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn unseen_stale_and_malformed_requests_get_errors() {
+        let odom = r#"{"x": 0, "y": 0, "yaw": 0}"#;
+        let v = handle_request(
+            &format!(r#"{{"robot": 5, "odom": {odom}}}"#),
+            Some(&state(false)),
+        );
+        assert!(v["error"].as_str().unwrap().contains("robot 5"), "{v}");
+        let v = handle_request(
+            &format!(r#"{{"robot": 1, "odom": {odom}}}"#),
+            Some(&state(true)),
+        );
+        assert!(
+            v["error"].as_str().unwrap().contains("not currently seen"),
+            "{v}"
+        );
+        let v = handle_request(&format!(r#"{{"robot": 1, "odom": {odom}}}"#), None);
+        assert!(v["error"].as_str().unwrap().contains("robot 1"), "{v}");
+        for bad in [
+            "{",
+            "[1]",
+            r#"{"robot": "a"}"#,
+            r#"{"robot": 1, "odom": {"x": 1}}"#,
+        ] {
+            let v = handle_request(bad, Some(&state(false)));
+            assert!(
+                v["error"].as_str().unwrap().starts_with("malformed"),
+                "{bad}: {v}"
+            );
+        }
+    }
+}

@@ -456,6 +456,21 @@ mod webcam {
             }
         }
 
+        /// Opens the camera now; a failure is fatal ([`SourceError::Fatal`]): for a camera
+        /// that must be there at start. Later read errors are retryable.
+        ///
+        /// # Errors
+        /// The camera cannot be opened.
+        pub fn connect(&mut self) -> Result<(), SourceError> {
+            if self.camera.is_none() {
+                let camera = self.open().map_err(|e| SourceError::Fatal {
+                    reason: e.to_string(),
+                })?;
+                self.camera = Some(camera);
+            }
+            Ok(())
+        }
+
         fn open(&self) -> Result<Camera, SourceError> {
             let device = |e: nokhwa::NokhwaError| SourceError::Device {
                 reason: format!("camera {}: {e}", self.config.index),
