@@ -158,17 +158,14 @@ struct Setup {
     lengths: MarkerLengths,
 }
 
-fn setup(args: &Args, arena: Option<&Arena>) -> anyhow::Result<Setup> {
+fn setup(args: &Args, robots: Vec<RobotSpec>, arena: Option<&Arena>) -> anyhow::Result<Setup> {
     let camera = match (&args.calib, arena) {
         (Some(path), _) => read_calibration(path)?.model,
         (None, Some(a)) => *a.camera(),
         (None, None) => bail!("--calib FILE is required (except with --synthetic)"),
     };
-    let robots: Vec<RobotSpec> = if !args.robots.is_empty() {
-        args.robots
-            .iter()
-            .map(|s| parse_robot(s))
-            .collect::<anyhow::Result<_>>()?
+    let robots: Vec<RobotSpec> = if !robots.is_empty() {
+        robots
     } else if let Some(a) = arena {
         a.config()
             .robots
@@ -218,12 +215,26 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     if args.camera.is_some() {
         bail!("--camera needs overcam built with the `camera` feature (cargo build --features camera)");
     }
+    // Everything that can be checked cheaply is checked before the arena is built.
+    let robots: Vec<RobotSpec> = args
+        .robots
+        .iter()
+        .map(|s| parse_robot(s))
+        .collect::<anyhow::Result<_>>()?;
+    if !args.marker_length.is_empty() {
+        MarkerLengths::parse(&args.marker_length)?;
+    }
+    if let Some(addr) = &args.serve {
+        let mut config = ServerConfig::new(addr.clone());
+        config.allow_remote = args.allow_remote;
+        config.resolve()?;
+    }
     let arena = if args.synthetic {
         Some(Arena::default_1080p().context("cannot build the synthetic arena")?)
     } else {
         None
     };
-    let s = setup(args, arena.as_ref())?;
+    let s = setup(args, robots, arena.as_ref())?;
     let dictionary = Dictionary::load(&args.dict)?;
     let params = DetectorParameters {
         corner_refinement_method: CornerRefine::Subpix,

@@ -64,6 +64,35 @@ impl ServerConfig {
             max_clients: DEFAULT_MAX_CLIENTS,
         }
     }
+
+    /// The address to bind: the first one `addr` resolves to, checked to be loopback unless
+    /// `allow_remote`.
+    ///
+    /// # Errors
+    /// [`ServerError::BadAddress`] or [`ServerError::NotLoopback`].
+    pub fn resolve(&self) -> Result<SocketAddr, ServerError> {
+        let config = self;
+        let addrs: Vec<SocketAddr> = config
+            .addr
+            .to_socket_addrs()
+            .map_err(|e| ServerError::BadAddress {
+                addr: config.addr.clone(),
+                reason: e.to_string(),
+            })?
+            .collect();
+        let Some(&addr) = addrs.first() else {
+            return Err(ServerError::BadAddress {
+                addr: config.addr.clone(),
+                reason: "it resolves to no address".into(),
+            });
+        };
+        if !config.allow_remote {
+            if let Some(&bad) = addrs.iter().find(|a| !a.ip().is_loopback()) {
+                return Err(ServerError::NotLoopback { addr: bad });
+            }
+        }
+        Ok(addr)
+    }
 }
 
 /// Why the server could not start.
@@ -195,25 +224,7 @@ impl Server {
     /// # Errors
     /// [`ServerError`]: a bad or non-loopback address, a failed bind, no thread.
     pub fn start(tracker: TrackerHandle, config: ServerConfig) -> Result<Self, ServerError> {
-        let addrs: Vec<SocketAddr> = config
-            .addr
-            .to_socket_addrs()
-            .map_err(|e| ServerError::BadAddress {
-                addr: config.addr.clone(),
-                reason: e.to_string(),
-            })?
-            .collect();
-        let Some(&addr) = addrs.first() else {
-            return Err(ServerError::BadAddress {
-                addr: config.addr.clone(),
-                reason: "it resolves to no address".into(),
-            });
-        };
-        if !config.allow_remote {
-            if let Some(&bad) = addrs.iter().find(|a| !a.ip().is_loopback()) {
-                return Err(ServerError::NotLoopback { addr: bad });
-            }
-        }
+        let addr = config.resolve()?;
         let listener =
             TcpListener::bind(addr).map_err(|source| ServerError::Bind { addr, source })?;
         let local_addr = listener
