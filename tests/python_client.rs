@@ -1,0 +1,95 @@
+//! The Python client against the real binary: `overcam localize --synthetic --serve
+//! 127.0.0.1:0` (the port is read from its stderr line `listening on ADDR`), then
+//! `examples/python/test_client.py ADDR`, which checks world poses against the arena truth
+//! (1 cm, 2°) and that r/Vd reproduce the reported world pose (1e-9).
+//!
+//! Uses `.venv/bin/python` if present, else `python3`; outside CI a missing Python skips the
+//! test, under `CI=true` it fails.
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+struct Killed(Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn python() -> Option<PathBuf> {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let venv = root.join(".venv/bin/python");
+    if venv.is_file() {
+        return Some(venv);
+    }
+    let ok = Command::new("python3")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(PathBuf::from("python3"));
+    }
+    if common::in_ci() {
+        panic!("CI=true and no python (.venv/bin/python or python3) to run the client test");
+    }
+    eprintln!("SKIPPED (not in CI): no python to run examples/python/test_client.py");
+    None
+}
+
+#[test]
+fn python_client_checks_poses_and_conversions_against_the_server() {
+    let Some(python) = python() else { return };
+    let mut child = Command::new(env!("CARGO_BIN_EXE_overcam"))
+        .args([
+            "localize",
+            "--synthetic",
+            "--serve",
+            "127.0.0.1:0",
+            "--fps",
+            "10",
+            // Debug builds on a loaded machine take a few hundred ms per frame.
+            "--stale-ms",
+            "10000",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start overcam localize");
+    let stderr = child.stderr.take().unwrap();
+    let child = Killed(child);
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let addr = loop {
+        let line = rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("overcam reports `listening on ADDR` on stderr");
+        if let Some(a) = line.strip_prefix("overcam: listening on ") {
+            break a.trim().to_string();
+        }
+    };
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/python/test_client.py");
+    let out = Command::new(&python)
+        .arg(&script)
+        .arg(&addr)
+        .output()
+        .expect("run the python client test");
+    drop(child);
+    let report = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "python client test failed:\n{report}");
+    assert!(report.contains("OK"), "{report}");
+}
