@@ -255,3 +255,32 @@ fn an_empty_image_folder_is_an_error() {
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
     assert!(stderr(&out).contains("no images"), "{}", stderr(&out));
 }
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_stops_cleanly_with_exit_0() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_overcam"))
+        .args(["localize", "--synthetic", "--fps", "5"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start overcam");
+    let mut stdout = BufReader::new(child.stdout.take().unwrap());
+    let mut first = String::new();
+    stdout.read_line(&mut first).unwrap();
+    let v: Value = serde_json::from_str(&first).unwrap();
+    assert_eq!(v["frame"], 0);
+    let pid = child.id().to_string();
+    let killed = Command::new("kill").args(["-INT", &pid]).status().unwrap();
+    assert!(killed.success());
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut stdout, &mut rest).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    for line in rest.lines() {
+        serde_json::from_str::<Value>(line).unwrap_or_else(|e| panic!("cut line {line}: {e}"));
+    }
+    assert!(stderr(&out).contains("processed"), "{}", stderr(&out));
+}

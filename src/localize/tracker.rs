@@ -129,7 +129,10 @@ pub struct RobotState {
     pub last_seen_frame: u64,
     /// Capture time of the last sighting.
     pub last_seen_at: Instant,
-    /// Age of the last sighting when the state was published or read, milliseconds.
+    /// Age of the last sighting, milliseconds: when the state was published (live sources)
+    /// or relative to the state's own frame (sources that process every frame, which are not
+    /// real time); [`TrackerHandle::latest`] and [`TrackerHandle::next`] recompute it from the
+    /// clock when read.
     pub age_ms: f64,
     /// True when `age_ms` exceeds the tracker's limit: the pose must not be trusted as
     /// current.
@@ -949,6 +952,7 @@ fn process_loop(shared: &Shared, mut localizer: Localizer) {
         }
         match item {
             Item::Frame(frame) => {
+                let lossless = shared.mailbox.lossless.load(Ordering::SeqCst);
                 let (world_visible, status, seen) = match localizer.process(&frame.image) {
                     Ok(est) => (est.world_visible(), Status::Ok, est.robots),
                     Err(e) => (
@@ -1024,7 +1028,10 @@ fn process_loop(shared: &Shared, mut localizer: Localizer) {
                         smoothed: smoothing.is_some(),
                         status,
                     };
-                    s.refreshed(now, stale_after)
+                    // A recorded source (every frame processed) is not real time: ages are
+                    // measured to the frame itself, so queueing does not make a pose stale.
+                    let reference = if lossless { frame.captured_at } else { now };
+                    s.refreshed(reference, stale_after)
                 });
             }
             Item::Skipped { path, reason } => {
@@ -1296,6 +1303,7 @@ mod tests {
             assert!(s.world_visible);
             let r = s.robot(1).unwrap();
             assert!(r.seen && !r.stale);
+            assert_eq!(r.age_ms, 0.0, "measured to its own frame");
         }
         t.wait();
         assert_eq!(frames, (0..12).collect::<Vec<_>>());
