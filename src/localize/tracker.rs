@@ -158,7 +158,7 @@ pub struct State {
     pub image: Option<PathBuf>,
     /// Whether the world marker was found in that frame.
     pub world_visible: bool,
-    /// Robots seen at least once, in configuration order.
+    /// Robots seen at least once, by marker id.
     pub robots: Vec<RobotState>,
     /// Whether poses are smoothed.
     pub smoothed: bool,
@@ -936,16 +936,9 @@ struct Track {
 fn process_loop(shared: &Shared, mut localizer: Localizer) {
     let c = &shared.counters;
     let smoothing = shared.config.smoothing;
-    let mut tracks: Vec<Track> = localizer
-        .config()
-        .robots
-        .iter()
-        .map(|r| Track {
-            id: r.id,
-            last: None,
-            filter: None,
-        })
-        .collect();
+    // Tracks are made on a robot's first sighting (only the localizer's documented output
+    // is used), kept sorted by marker id.
+    let mut tracks: Vec<Track> = Vec::new();
     while let Some(item) = shared.mailbox.take() {
         if shared.stop.load(Ordering::SeqCst) {
             break;
@@ -964,6 +957,18 @@ fn process_loop(shared: &Shared, mut localizer: Localizer) {
                     ),
                 };
                 c.processed.fetch_add(1, Ordering::Relaxed);
+                for est in &seen {
+                    if let Err(at) = tracks.binary_search_by_key(&est.id, |t| t.id) {
+                        tracks.insert(
+                            at,
+                            Track {
+                                id: est.id,
+                                last: None,
+                                filter: None,
+                            },
+                        );
+                    }
+                }
                 for track in &mut tracks {
                     let truth = frame
                         .truth
