@@ -214,12 +214,25 @@ impl FrameSource for ImageFolder {
     }
 }
 
-/// Reads an image file as grey (colour converted as OpenCV's `COLOR_BGR2GRAY`).
+/// Largest image side an image source decodes, pixels (beyond any camera; a forged header
+/// cannot make the decoder allocate gigabytes).
+pub const MAX_IMAGE_SIDE_PX: u32 = 16384;
+/// Most memory one image decode may allocate, bytes.
+pub const MAX_DECODE_ALLOC_BYTES: u64 = 1 << 30;
+
+/// Reads an image file as grey (colour converted as OpenCV's `COLOR_BGR2GRAY`), with decoder
+/// limits ([`MAX_IMAGE_SIDE_PX`], [`MAX_DECODE_ALLOC_BYTES`]).
 fn read_gray(path: &Path) -> Result<GrayImage, String> {
-    let img = image::ImageReader::open(path)
+    let mut reader = image::ImageReader::open(path)
         .map_err(|e| format!("cannot open: {e}"))?
         .with_guessed_format()
-        .map_err(|e| format!("cannot read: {e}"))?
+        .map_err(|e| format!("cannot read: {e}"))?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_IMAGE_SIDE_PX);
+    limits.max_image_height = Some(MAX_IMAGE_SIDE_PX);
+    limits.max_alloc = Some(MAX_DECODE_ALLOC_BYTES);
+    reader.limits(limits);
+    let img = reader
         .decode()
         .map_err(|e| format!("not a readable image: {e}"))?;
     Ok(match img {
