@@ -20,13 +20,13 @@ pub enum Error {
     /// A localization problem.
     #[error(transparent)]
     Localize(#[from] crate::localize::LocalizeError),
+    /// A scene renderer problem.
+    #[error(transparent)]
+    Sim(#[from] crate::sim::SimError),
     /// A frame source failed (unreadable image, camera error).
     #[error(transparent)]
     Source(#[from] crate::localize::SourceError),
     /// The pose server could not start.
     #[error(transparent)]
     Server(#[from] crate::localize::server::ServerError),
-    /// A scene renderer problem.
-    #[error(transparent)]
-    Sim(#[from] crate::sim::SimError),
 }
