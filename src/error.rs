@@ -26,4 +26,10 @@ pub enum Error {
     /// A scene renderer problem.
     #[error(transparent)]
     Sim(#[from] crate::sim::SimError),
+    /// A frame source failed (unreadable image, camera error).
+    #[error(transparent)]
+    Source(#[from] crate::localize::SourceError),
+    /// The pose server could not start.
+    #[error(transparent)]
+    Server(#[from] crate::localize::server::ServerError),
 }

@@ -8,6 +8,7 @@ mod calibrate;
 mod cameras;
 mod common;
 mod detect;
+mod localize;
 mod marker;
 mod undistort;
 
@@ -30,6 +31,9 @@ enum Command {
     Detect(detect::Args),
     /// Undistort images with a calibration file.
     Undistort(undistort::Args),
+    /// Track robots in the world frame (camera, images or the synthetic arena): one JSON line
+    /// per frame, optionally served over TCP.
+    Localize(localize::Args),
     /// Draw a marker to print: PNG identical to OpenCV's generateImageMarker, or SVG to scale.
     Marker(marker::Args),
     /// List the webcams nokhwa can open (feature `camera`).
@@ -44,6 +48,7 @@ pub fn main() -> ExitCode {
         Command::Calibrate(args) => calibrate::run(args),
         Command::Detect(args) => detect::run(args),
         Command::Undistort(args) => undistort::run(args),
+        Command::Localize(args) => localize::run(args),
         Command::Marker(args) => marker::run(args),
         #[cfg(feature = "camera")]
         Command::Cameras(args) => cameras::run(args),
