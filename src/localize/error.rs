@@ -24,6 +24,20 @@ pub enum LocalizeError {
     /// The configuration is inconsistent.
     #[error("bad localizer configuration: {0}")]
     BadConfig(String),
+    /// A floor map is malformed.
+    #[error("bad world map: {reason}")]
+    BadMap {
+        /// What is wrong.
+        reason: String,
+    },
+    /// A floor map file cannot be read.
+    #[error("cannot read world map {path}: {reason}")]
+    MapFile {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        reason: String,
+    },
     /// An input value was NaN or infinite.
     #[error("{what} is not finite")]
     NotFinite {

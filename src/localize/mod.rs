@@ -11,13 +11,19 @@
 //! above. A robot's heading is the direction of its marker's x axis, plus the robot's
 //! `yaw_offset_rad` for markers mounted another way.
 
+mod edges;
 mod error;
+mod map;
 pub mod odometry;
+mod planar;
 mod world;
 
+pub use edges::{refine_corners_by_edges, EDGE_SPAN, MAX_SHIFT_PX, MIN_CONTRAST};
 pub use error::LocalizeError;
 pub use odometry::{OdometryConversion, Pose2};
+pub use map::{MapMarker, WorldMap};
 pub use world::{
-    FrameEstimate, Localizer, LocalizerConfig, RobotEstimate, RobotSpec, WorldPose,
-    DEFAULT_WORLD_MARKER,
+    Estimator, FrameEstimate, Localizer, LocalizerConfig, RobotEstimate, RobotSpec,
+    WorldPose, WorldSource, DEFAULT_FUSION_WINDOW, DEFAULT_JUMP_FRAMES, DEFAULT_JUMP_PX,
+    DEFAULT_WORLD_MARKER, WORLD_AMBIGUITY_RATIO,
 };

@@ -4,12 +4,16 @@
 //! script subtracted camera-frame translations and Euler angles, which is only right for a
 //! camera looking straight down and aligned with the world marker).
 
-use super::LocalizeError;
+use super::planar;
+use super::{refine_corners_by_edges, LocalizeError, WorldMap};
 use crate::aruco::{Detection, Detector, Marker};
 use crate::camera::{CameraModel, UndistortMode};
-use crate::pose::{euler_from_rotation, solve_square, MarkerLengths, PosePair, Se3};
+use crate::pose::{
+    euler_from_rotation, marker_object_points, refine_pair, refine_pose_lm, rotation_of,
+    solve_planar, solve_square, MarkerLengths, PoseSolution, RefineCriteria, Se3,
+};
 use image::GrayImage;
-use nalgebra::{Matrix3, Vector2};
+use nalgebra::{Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// The world marker's id when none is given (DICT_4X4_50 id 0).
@@ -38,10 +42,38 @@ impl RobotSpec {
     }
 }
 
+/// How a robot's (x, y, yaw) is estimated from its marker.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Estimator {
+    /// The marker's full 6-DoF pose (IPPE, floor-normal choice, LM refinement), then
+    /// `T_world_cam · T_cam_robot`.
+    Full3d,
+    /// x, y, yaw on the plane z = robot height, the marker parallel to the floor, fitted to
+    /// the four corners (3-DoF LM from the chosen IPPE pose). More accurate on the arena
+    /// (see `tests/localize_truth.rs`), so the default.
+    #[default]
+    Planar,
+}
+
+/// Where a frame's world frame came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WorldSource {
+    /// Floor markers were seen in this frame (the world may still be the fused estimate).
+    Seen,
+    /// No floor marker was seen: the last (fused) world frame is used.
+    Remembered,
+    /// No world frame yet.
+    #[default]
+    Unknown,
+}
+
 /// What the localizer needs besides the camera and the detector.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LocalizerConfig {
-    /// Id of the floor marker that defines the world frame.
+    /// Id of the floor marker that defines the world frame (at the origin, axes along the
+    /// world's), used when `map` is `None`.
     pub world_marker: u32,
     /// The robots to report.
     pub robots: Vec<RobotSpec>,
@@ -49,27 +81,81 @@ pub struct LocalizerConfig {
     pub lengths: MarkerLengths,
     /// How marker corners are undistorted before IPPE.
     pub undistort: UndistortMode,
+    /// How robots are estimated (default [`Estimator::Planar`]).
+    pub estimator: Estimator,
+    /// Floor markers at known poses that together define the world frame; `None` is the
+    /// world marker alone at the origin.
+    pub map: Option<WorldMap>,
+    /// Re-measure the corners of the floor and robot markers from their edges
+    /// ([`super::refine_corners_by_edges`]) before the pose (default on: removes the
+    /// detector's inward corner bias).
+    pub refine_edges: bool,
+    /// Fuse the world frame over frames (default on): the camera and the floor are taken as
+    /// static, so the floor markers' corners are averaged over the last `fusion_window`
+    /// frames and the world is solved from the averages.
+    pub fuse_world: bool,
+    /// Frames in the running average of the floor corners (≥ 1).
+    pub fusion_window: u32,
+    /// A floor marker whose corners move more than this (RMS, pixels) from their average is a
+    /// jump: the frame keeps the fused world; after `jump_frames` such frames in a row the
+    /// average restarts (the camera was moved).
+    pub jump_px: f64,
+    /// Consecutive jumping frames that re-anchor the fused world (≥ 1).
+    pub jump_frames: u32,
+    /// Corner noise σ (pixels per coordinate) for the covariances; `None` estimates it from
+    /// each marker's residuals.
+    pub corner_sigma_px: Option<f64>,
 }
+
+/// Default [`LocalizerConfig::fusion_window`]: 10 s at 30 fps.
+pub const DEFAULT_FUSION_WINDOW: u32 = 300;
+/// Default [`LocalizerConfig::jump_px`]: far above the corner noise (0.05-0.2 px) and below a
+/// bumped camera's shift.
+pub const DEFAULT_JUMP_PX: f64 = 1.5;
+/// Default [`LocalizerConfig::jump_frames`].
+pub const DEFAULT_JUMP_FRAMES: u32 = 3;
+/// When the two world poses' pixel errors are within this ratio, the one nearer the previous
+/// world wins over the lower error (temporal consistency of the world marker's ambiguity).
+pub const WORLD_AMBIGUITY_RATIO: f64 = 3.0;
 
 impl LocalizerConfig {
     /// A configuration with overcam's defaults for everything not given (accurate
-    /// undistortion). Build configurations with this and set fields afterwards, so new
-    /// fields keep their defaults.
+    /// undistortion, planar estimator, edge refinement, world fusion). Build configurations
+    /// with this and set fields afterwards, so new fields keep their defaults.
     pub fn new(world_marker: u32, robots: Vec<RobotSpec>, lengths: MarkerLengths) -> Self {
         Self {
             world_marker,
             robots,
             lengths,
             undistort: UndistortMode::accurate(),
+            estimator: Estimator::default(),
+            map: None,
+            refine_edges: true,
+            fuse_world: true,
+            fusion_window: DEFAULT_FUSION_WINDOW,
+            jump_px: DEFAULT_JUMP_PX,
+            jump_frames: DEFAULT_JUMP_FRAMES,
+            corner_sigma_px: None,
         }
     }
 
-    /// Checks that every marker has a length and robots are listed once with finite heights.
+    /// The floor map in use: `map`, or the world marker alone at the origin.
+    pub fn world_map(&self) -> WorldMap {
+        self.map
+            .clone()
+            .unwrap_or_else(|| WorldMap::single(self.world_marker, None))
+    }
+
+    /// Checks that every marker has a length, robots are listed once with finite heights and
+    /// do not reuse floor ids, and the fusion settings are in range.
     ///
     /// # Errors
-    /// [`LocalizeError::NoMarkerLength`] or [`LocalizeError::BadConfig`].
+    /// [`LocalizeError::NoMarkerLength`], [`LocalizeError::BadConfig`] or
+    /// [`LocalizeError::BadMap`].
     pub fn validate(&self) -> Result<(), LocalizeError> {
-        let mut ids = vec![self.world_marker];
+        let map = self.world_map();
+        map.validate()?;
+        let mut ids: Vec<u32> = map.markers.iter().map(|m| m.id).collect();
         for robot in &self.robots {
             if !robot.height_m.is_finite() || !robot.yaw_offset_rad.is_finite() {
                 return Err(LocalizeError::BadConfig(format!(
@@ -79,15 +165,36 @@ impl LocalizerConfig {
             }
             if ids.contains(&robot.id) {
                 return Err(LocalizeError::BadConfig(format!(
-                    "marker id {} is used twice (world marker and robots must differ)",
+                    "marker id {} is used twice (floor markers and robots must differ)",
                     robot.id
                 )));
             }
             ids.push(robot.id);
         }
-        for id in ids {
-            if self.lengths.get(id).is_none() {
-                return Err(LocalizeError::NoMarkerLength { id });
+        for m in &map.markers {
+            map.corners_world(m, &self.lengths)?;
+        }
+        for robot in &self.robots {
+            if self.lengths.get(robot.id).is_none() {
+                return Err(LocalizeError::NoMarkerLength { id: robot.id });
+            }
+        }
+        if self.fusion_window == 0 || self.jump_frames == 0 {
+            return Err(LocalizeError::BadConfig(
+                "fusion_window and jump_frames must be at least 1".into(),
+            ));
+        }
+        if !(self.jump_px.is_finite() && self.jump_px > 0.0) {
+            return Err(LocalizeError::BadConfig(format!(
+                "jump_px is {} (must be positive pixels)",
+                self.jump_px
+            )));
+        }
+        if let Some(s) = self.corner_sigma_px {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(LocalizeError::BadConfig(format!(
+                    "corner_sigma_px is {s} (must be positive pixels)"
+                )));
             }
         }
         Ok(())
@@ -139,47 +246,76 @@ impl WorldPose {
 pub struct RobotEstimate {
     /// The robot's marker id.
     pub id: u32,
-    /// Its pose in the world frame (heading includes the robot's yaw offset).
+    /// Its pose in the world frame (heading includes the robot's yaw offset). With
+    /// [`Estimator::Planar`], x, y and yaw are the planar fit and z, roll, pitch those of the
+    /// unconstrained 3-D pose (a check of the flat-floor assumption).
     pub pose: WorldPose,
-    /// The robot marker's pose in the camera frame.
+    /// The robot marker's pose in the camera frame (the chosen, refined 3-D pose).
     pub T_cam_robot: Se3,
-    /// Covariance of (x, y, yaw) in metres² and radians², if computed.
+    /// Covariance of (x, y, yaw) in metres² and radians² from the corner noise (the world
+    /// frame's own error is not included), if computed.
     pub covariance: Option<Matrix3<f64>>,
-    /// RMS reprojection error of the chosen marker pose, pixels.
+    /// RMS reprojection error of the estimate, pixels (over the 8 corner coordinates).
     pub reprojection_error_px: f64,
-    /// The IPPE ambiguity ratio of the robot marker (see [`PosePair::ambiguity`]).
+    /// The IPPE ambiguity ratio of the robot marker (see [`crate::pose::PosePair::ambiguity`]).
     pub ambiguity: f64,
+    /// True when the floor normal chose IPPE's second (higher-error) solution: the flip
+    /// that picking the lower error would have made.
+    pub ippe_second: bool,
 }
 
 /// What one frame says about the world and the robots.
 #[derive(Debug, Clone, PartialEq, Default)]
 #[allow(non_snake_case)] // frame-pair names, `T_to_from`
 pub struct FrameEstimate {
-    /// The world frame in the camera frame, when the world marker was seen.
+    /// The world frame in the camera frame used for this frame (seen or remembered).
     pub T_cam_world: Option<Se3>,
-    /// Robots seen in this frame (only when the world is known), in configuration order.
+    /// Where `T_cam_world` came from.
+    pub world_source: WorldSource,
+    /// Floor markers seen in this frame (ids).
+    pub floor_markers_seen: Vec<u32>,
+    /// Robots seen in this frame (only when a world is known), in configuration order.
     pub robots: Vec<RobotEstimate>,
-    /// The detector's output for the frame.
+    /// The detector's output for the frame (corners of floor and robot markers edge-refined
+    /// when the configuration says so).
     pub detection: Detection,
 }
 
 impl FrameEstimate {
-    /// True when the world marker was seen and its pose computed.
+    /// True when floor markers were seen in this frame and gave the world frame.
     pub fn world_visible(&self) -> bool {
-        self.T_cam_world.is_some()
+        self.world_source == WorldSource::Seen
     }
 }
 
-/// Frame → world frame and robot poses. Owns a [`Detector`] (and its scratch buffers).
+/// Running averages of the floor markers' corners (static camera).
+#[derive(Debug, Clone, Default)]
+struct Fusion {
+    /// Per floor marker id: frames averaged (capped at the window) and the mean corners.
+    means: Vec<(u32, u32, [Vector2<f64>; 4])>,
+    /// Consecutive frames whose corners jumped.
+    jumping: u32,
+}
+
+/// One floor marker's observation: world corners and pixels.
+type FloorObs = (u32, [Vector3<f64>; 4], [Vector2<f64>; 4]);
+
+/// Frame → world frame and robot poses. Owns a [`Detector`] (and its scratch buffers) and the
+/// fused world frame.
 #[derive(Debug)]
 pub struct Localizer {
     camera: CameraModel,
     detector: Detector,
     config: LocalizerConfig,
+    /// Floor markers with their world corners.
+    floor: Vec<(u32, [Vector3<f64>; 4])>,
+    fusion: Fusion,
+    /// The last world frame used (fused or per frame).
+    world: Option<Se3>,
 }
 
 impl Localizer {
-    /// A localizer for `camera` with `detector` (its dictionary holds the world and robot
+    /// A localizer for `camera` with `detector` (its dictionary holds the floor and robot
     /// markers).
     ///
     /// # Errors
@@ -190,10 +326,19 @@ impl Localizer {
         config: LocalizerConfig,
     ) -> Result<Self, LocalizeError> {
         config.validate()?;
+        let map = config.world_map();
+        let floor = map
+            .markers
+            .iter()
+            .map(|m| Ok((m.id, map.corners_world(m, &config.lengths)?)))
+            .collect::<Result<Vec<_>, LocalizeError>>()?;
         Ok(Self {
             camera,
             detector,
             config,
+            floor,
+            fusion: Fusion::default(),
+            world: None,
         })
     }
 
@@ -207,71 +352,265 @@ impl Localizer {
         &self.config
     }
 
-    /// Detects markers in a grey frame and estimates the world frame and robots.
+    /// The current world frame (fused, or the last seen), if any.
+    #[allow(non_snake_case)]
+    pub fn T_cam_world(&self) -> Option<Se3> {
+        self.world
+    }
+
+    /// Forgets the fused and remembered world frame (e.g. after moving the camera on
+    /// purpose).
+    pub fn reset_world(&mut self) {
+        self.fusion = Fusion::default();
+        self.world = None;
+    }
+
+    /// Detects markers in a grey frame, refines the corners of the markers in use from their
+    /// edges (when configured) and estimates the world frame and robots.
     ///
     /// # Errors
     /// [`LocalizeError::Detect`] when the detector rejects the frame.
     pub fn process(&mut self, gray: &GrayImage) -> Result<FrameEstimate, LocalizeError> {
-        let detection = self.detector.detect(gray)?;
+        let mut detection = self.detector.detect(gray)?;
+        if self.config.refine_edges {
+            let border = self.detector.params().marker_border_bits.max(1) as usize;
+            let cells = self.detector.dictionary().marker_size() + 2 * border;
+            for m in &mut detection.markers {
+                if self.uses(m.id) {
+                    m.corners = refine_corners_by_edges(gray, &self.camera, &m.corners, cells);
+                }
+            }
+        }
         Ok(self.estimate(detection))
     }
 
+    fn uses(&self, id: u32) -> bool {
+        self.floor.iter().any(|f| f.0 == id) || self.config.robots.iter().any(|r| r.id == id)
+    }
+
     /// Estimates the world frame and robots from detections (from this crate's detector or
-    /// any other, corners in OpenCV's order and pixel convention). Markers whose pose fails
-    /// are left out.
-    pub fn estimate(&self, detection: Detection) -> FrameEstimate {
-        let world = find(&detection.markers, self.config.world_marker)
-            .and_then(|m| self.marker_pose(m).ok())
-            .and_then(|pair| pair.best.se3().ok());
+    /// any other, corners in OpenCV's order and pixel convention; no edge refinement here),
+    /// updating the fused world. Markers whose pose fails are left out.
+    pub fn estimate(&mut self, detection: Detection) -> FrameEstimate {
+        let obs: Vec<FloorObs> = self
+            .floor
+            .iter()
+            .filter_map(|(id, world)| {
+                find(&detection.markers, *id).map(|m| (*id, *world, m.corners.map(|p| p.coords)))
+            })
+            .collect();
+        let floor_markers_seen = obs.iter().map(|o| o.0).collect();
+        let (world, world_source) = self.update_world(&obs);
         let mut robots = Vec::new();
         if let Some(t_cam_world) = world {
-            let t_world_cam = t_cam_world.inverse();
             for spec in &self.config.robots {
-                let Some(marker) = find(&detection.markers, spec.id) else {
-                    continue;
-                };
-                let Ok(pair) = self.marker_pose(marker) else {
-                    continue;
-                };
-                let Ok(t_cam_robot) = pair.best.se3() else {
-                    continue;
-                };
-                let mut pose = WorldPose::from_se3(&t_world_cam.compose(&t_cam_robot));
-                pose.yaw = super::odometry::wrap_angle(pose.yaw + spec.yaw_offset_rad);
-                robots.push(RobotEstimate {
-                    id: spec.id,
-                    pose,
-                    T_cam_robot: t_cam_robot,
-                    covariance: None,
-                    reprojection_error_px: pair.best.reprojection_error_px,
-                    ambiguity: pair.ambiguity(),
-                });
+                if let Some(marker) = find(&detection.markers, spec.id) {
+                    if let Some(r) = self.robot(&t_cam_world, spec, marker) {
+                        robots.push(r);
+                    }
+                }
             }
         }
         FrameEstimate {
             T_cam_world: world,
+            world_source,
+            floor_markers_seen,
             robots,
             detection,
         }
     }
 
-    fn marker_pose(&self, marker: &Marker) -> Result<PosePair, LocalizeError> {
-        let side = self
-            .config
-            .lengths
-            .get(marker.id)
-            .ok_or(LocalizeError::NoMarkerLength { id: marker.id })?;
-        let corners: Vec<Vector2<f64>> = marker
-            .corners
+    /// This frame's world frame and where it came from; updates the fusion.
+    fn update_world(&mut self, obs: &[FloorObs]) -> (Option<Se3>, WorldSource) {
+        if obs.is_empty() {
+            let source = if self.world.is_some() {
+                WorldSource::Remembered
+            } else {
+                WorldSource::Unknown
+            };
+            return (self.world, source);
+        }
+        if !self.config.fuse_world {
+            let frame = self.solve_world(obs, self.world.as_ref());
+            return match frame {
+                Some(w) => {
+                    self.world = Some(w);
+                    (Some(w), WorldSource::Seen)
+                }
+                None => (self.world, self.remembered()),
+            };
+        }
+        // Jump test against the running averages.
+        let jump = obs.iter().any(|(id, _, px)| {
+            self.fusion.means.iter().any(|(mid, _, mean)| {
+                mid == id && {
+                    let ss: f64 = (0..4).map(|k| (px[k] - mean[k]).norm_squared()).sum();
+                    (ss / 4.0).sqrt() > self.config.jump_px
+                }
+            })
+        });
+        if jump {
+            self.fusion.jumping += 1;
+            if self.fusion.jumping < self.config.jump_frames {
+                if self.world.is_some() {
+                    return (self.world, WorldSource::Seen);
+                }
+            } else {
+                self.fusion = Fusion::default();
+                self.world = None;
+            }
+        } else {
+            self.fusion.jumping = 0;
+        }
+        let window = self.config.fusion_window;
+        for (id, _, px) in obs {
+            match self.fusion.means.iter_mut().find(|m| m.0 == *id) {
+                Some((_, n, mean)) => {
+                    *n = (*n + 1).min(window);
+                    let w = 1.0 / f64::from(*n);
+                    for k in 0..4 {
+                        mean[k] += (px[k] - mean[k]) * w;
+                    }
+                }
+                None => self.fusion.means.push((*id, 1, *px)),
+            }
+        }
+        let fused_obs: Vec<FloorObs> = self
+            .fusion
+            .means
             .iter()
-            .map(|p| Vector2::new(p.x, p.y))
+            .filter_map(|(id, _, mean)| {
+                self.floor
+                    .iter()
+                    .find(|f| f.0 == *id)
+                    .map(|f| (*id, f.1, *mean))
+            })
             .collect();
-        Ok(solve_square(
+        let reference = self.world;
+        match self
+            .solve_world(&fused_obs, reference.as_ref())
+            .or_else(|| self.solve_world(obs, reference.as_ref()))
+        {
+            Some(w) => {
+                self.world = Some(w);
+                (Some(w), WorldSource::Seen)
+            }
+            None => (self.world, self.remembered()),
+        }
+    }
+
+    fn remembered(&self) -> WorldSource {
+        if self.world.is_some() {
+            WorldSource::Remembered
+        } else {
+            WorldSource::Unknown
+        }
+    }
+
+    /// `T_cam_world` from floor observations: IPPE on all their corners together, both
+    /// solutions refined by LM; the lower pixel error wins unless the two are within
+    /// [`WORLD_AMBIGUITY_RATIO`] and a previous world exists, then the nearer rotation wins.
+    fn solve_world(&self, obs: &[FloorObs], reference: Option<&Se3>) -> Option<Se3> {
+        let object: Vec<Vector3<f64>> = obs.iter().flat_map(|o| o.1).collect();
+        let image: Vec<Vector2<f64>> = obs.iter().flat_map(|o| o.2).collect();
+        let pair = solve_planar(&self.camera, &object, &image, self.config.undistort).ok()?;
+        let pair = refine_pair(
             &self.camera,
-            side,
+            &object,
+            &image,
+            &pair,
+            &RefineCriteria::default(),
+        )
+        .unwrap_or(pair);
+        let best = pair.best.se3().ok()?;
+        let (Some(reference), Some(second)) = (reference, pair.second) else {
+            return Some(best);
+        };
+        if pair.ambiguity() > WORLD_AMBIGUITY_RATIO {
+            return Some(best);
+        }
+        let second = second.se3().ok()?;
+        let dist = |t: &Se3| (t.rotation().inverse() * reference.rotation()).angle();
+        Some(if dist(&second) < dist(&best) {
+            second
+        } else {
+            best
+        })
+    }
+
+    /// One robot from its marker: IPPE, the solution whose normal agrees best with the
+    /// world's z axis, then the configured estimator.
+    fn robot(&self, t_cam_world: &Se3, spec: &RobotSpec, marker: &Marker) -> Option<RobotEstimate> {
+        let side = self.config.lengths.get(marker.id)?;
+        let corners: [Vector2<f64>; 4] = marker.corners.map(|p| p.coords);
+        let pair = solve_square(&self.camera, side, &corners, self.config.undistort).ok()?;
+        let up = t_cam_world.rotation() * Vector3::z();
+        let agreement = |s: &PoseSolution| (rotation_of(s) * Vector3::z()).dot(&up);
+        let (chosen, ippe_second) = match pair.second {
+            Some(second) if agreement(&second) > agreement(&pair.best) => (second, true),
+            _ => (pair.best, false),
+        };
+        let object = marker_object_points(side).ok()?;
+        let refined = refine_pose_lm(
+            &self.camera,
+            &object,
             &corners,
-            self.config.undistort,
-        )?)
+            &chosen.rvec,
+            &chosen.tvec,
+            &RefineCriteria::default(),
+        )
+        .map(|r| r.solution)
+        .unwrap_or(chosen);
+        let t_cam_robot = refined.se3().ok()?;
+        let t_world_cam = t_cam_world.inverse();
+        let full = WorldPose::from_se3(&t_world_cam.compose(&t_cam_robot));
+        let (mut pose, covariance, error_px) = match self.config.estimator {
+            Estimator::Full3d => {
+                let var = planar::noise_variance(
+                    self.config.corner_sigma_px,
+                    8.0 * refined.reprojection_error_px.powi(2),
+                    6,
+                );
+                let cov =
+                    planar::full3d_covariance(&self.camera, &t_world_cam, &t_cam_robot, &object, var);
+                (full, cov, refined.reprojection_error_px)
+            }
+            Estimator::Planar => {
+                // The planar fit starts from the 3-D pose's heading (its x axis on the floor).
+                let xa = (t_world_cam.compose(&t_cam_robot)).rotation() * Vector3::x();
+                let start = super::Pose2::new(full.x, full.y, xa.y.atan2(xa.x));
+                let fit = planar::fit_planar(
+                    &self.camera,
+                    t_cam_world,
+                    &object,
+                    &corners,
+                    spec.height_m,
+                    start,
+                )?;
+                let var = planar::noise_variance(self.config.corner_sigma_px, fit.ssr, 3);
+                let cov = fit.jtj.try_inverse().map(|inv| inv * var);
+                let pose = WorldPose {
+                    x: fit.pose.x,
+                    y: fit.pose.y,
+                    yaw: fit.pose.yaw,
+                    ..full
+                };
+                (pose, cov, fit.rms_px)
+            }
+        };
+        pose.yaw = super::odometry::wrap_angle(pose.yaw + spec.yaw_offset_rad);
+        let finite = [pose.x, pose.y, pose.z, pose.yaw, pose.pitch, pose.roll]
+            .iter()
+            .all(|v| v.is_finite());
+        finite.then(|| RobotEstimate {
+            id: spec.id,
+            pose,
+            T_cam_robot: t_cam_robot,
+            covariance: covariance.filter(|c| c.iter().all(|v| v.is_finite())),
+            reprojection_error_px: error_px,
+            ambiguity: pair.ambiguity(),
+            ippe_second,
+        })
     }
 }
 

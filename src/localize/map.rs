@@ -1,0 +1,179 @@
+//! The floor map: markers lying on the floor at known world poses, which together define the
+//! world frame (one occluded marker then does not lose it).
+//!
+//! File format (JSON, metres and radians):
+//! `{"markers": [{"id": 0, "x": 0, "y": 0, "yaw": 0, "size": 0.05}, ...]}`; `yaw` is the
+//! marker's x axis counter-clockwise from the world x axis, `size` (the black square's side)
+//! may be left out to take the marker length of the localizer's configuration.
+
+use super::{LocalizeError, Pose2};
+use crate::pose::{marker_object_points, MarkerLengths};
+use nalgebra::{Rotation3, Vector3};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// One floor marker of a [`WorldMap`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MapMarker {
+    /// Marker id.
+    pub id: u32,
+    /// Centre x in the world frame, metres.
+    pub x: f64,
+    /// Centre y in the world frame, metres.
+    pub y: f64,
+    /// Direction of the marker's x axis, radians counter-clockwise from world x.
+    #[serde(default)]
+    pub yaw: f64,
+    /// Side of the black square, metres; `None` takes the configuration's marker length.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub size: Option<f64>,
+}
+
+impl MapMarker {
+    /// The marker's pose on the floor.
+    pub fn pose(&self) -> Pose2 {
+        Pose2::new(self.x, self.y, self.yaw)
+    }
+}
+
+/// Floor markers at known poses (world frame, z = 0).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct WorldMap {
+    /// The markers, each id once.
+    pub markers: Vec<MapMarker>,
+}
+
+impl WorldMap {
+    /// The map of a single world marker at the origin (the world frame's definition).
+    pub fn single(id: u32, size_m: Option<f64>) -> Self {
+        Self {
+            markers: vec![MapMarker {
+                id,
+                x: 0.0,
+                y: 0.0,
+                yaw: 0.0,
+                size: size_m,
+            }],
+        }
+    }
+
+    /// Parses the JSON format of the module doc and validates it.
+    ///
+    /// # Errors
+    /// [`LocalizeError::BadMap`] for malformed JSON, a repeated id, a non-finite value or a
+    /// non-positive size.
+    pub fn from_json(text: &str) -> Result<Self, LocalizeError> {
+        let map: WorldMap = serde_json::from_str(text).map_err(|e| LocalizeError::BadMap {
+            reason: e.to_string(),
+        })?;
+        map.validate()?;
+        Ok(map)
+    }
+
+    /// Reads a map file (see [`WorldMap::from_json`]).
+    ///
+    /// # Errors
+    /// [`LocalizeError::MapFile`] when the file cannot be read, else as
+    /// [`WorldMap::from_json`].
+    pub fn load(path: &Path) -> Result<Self, LocalizeError> {
+        let text = std::fs::read_to_string(path).map_err(|e| LocalizeError::MapFile {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        Self::from_json(&text)
+    }
+
+    /// Checks ids are unique and values finite, sizes positive.
+    ///
+    /// # Errors
+    /// [`LocalizeError::BadMap`].
+    pub fn validate(&self) -> Result<(), LocalizeError> {
+        if self.markers.is_empty() {
+            return Err(LocalizeError::BadMap {
+                reason: "no markers".into(),
+            });
+        }
+        for (i, m) in self.markers.iter().enumerate() {
+            if self.markers[..i].iter().any(|o| o.id == m.id) {
+                return Err(LocalizeError::BadMap {
+                    reason: format!("marker id {} is listed twice", m.id),
+                });
+            }
+            if ![m.x, m.y, m.yaw].iter().all(|v| v.is_finite()) {
+                return Err(LocalizeError::BadMap {
+                    reason: format!("marker {} has a pose that is not finite", m.id),
+                });
+            }
+            if let Some(s) = m.size {
+                if !(s.is_finite() && s > 0.0) {
+                    return Err(LocalizeError::BadMap {
+                        reason: format!("marker {} has size {s} (must be positive metres)", m.id),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The marker with `id`.
+    pub fn get(&self, id: u32) -> Option<&MapMarker> {
+        self.markers.iter().find(|m| m.id == id)
+    }
+
+    /// World coordinates (metres, z = 0) of a map marker's four corners in the detector's
+    /// order, its size from the map or else from `lengths`.
+    ///
+    /// # Errors
+    /// [`LocalizeError::NoMarkerLength`] when neither gives a size.
+    pub fn corners_world(
+        &self,
+        marker: &MapMarker,
+        lengths: &MarkerLengths,
+    ) -> Result<[Vector3<f64>; 4], LocalizeError> {
+        let side = marker
+            .size
+            .or_else(|| lengths.get(marker.id))
+            .ok_or(LocalizeError::NoMarkerLength { id: marker.id })?;
+        let rot = Rotation3::from_axis_angle(&Vector3::z_axis(), marker.yaw);
+        let t = Vector3::new(marker.x, marker.y, 0.0);
+        Ok(marker_object_points(side)?.map(|p| rot * p + t))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn map_json_round_trips_and_size_is_optional() {
+        let map = WorldMap::from_json(
+            r#"{"markers": [{"id": 0, "x": 0, "y": 0, "yaw": 0, "size": 0.05},
+                            {"id": 7, "x": 0.8, "y": -0.2, "yaw": 1.57}]}"#,
+        )
+        .unwrap();
+        assert_eq!(map.markers.len(), 2);
+        assert_eq!(map.get(7).unwrap().size, None);
+        let back = WorldMap::from_json(&serde_json::to_string(&map).unwrap()).unwrap();
+        assert_eq!(back, map);
+        let lengths = MarkerLengths::uniform(0.1).unwrap();
+        let c = map.corners_world(map.get(7).unwrap(), &lengths).unwrap();
+        let centre = c.iter().sum::<Vector3<f64>>() / 4.0;
+        assert!((centre - Vector3::new(0.8, -0.2, 0.0)).norm() < 1e-12);
+        assert!(((c[1] - c[0]).norm() - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_maps_name_the_problem() {
+        for (text, needle) in [
+            (r#"{"markers": []}"#, "no markers"),
+            (r#"{"markers": [{"id": 1, "x": 0, "y": 0}, {"id": 1, "x": 1, "y": 0}]}"#, "twice"),
+            (r#"{"markers": [{"id": 1, "x": 0, "y": 0, "size": -1}]}"#, "size"),
+            (r#"{"markers": [{"id": 1}]}"#, "missing field"),
+        ] {
+            let err = WorldMap::from_json(text).unwrap_err().to_string();
+            assert!(err.contains(needle), "{text}: {err}");
+        }
+        let missing = WorldMap::load(Path::new("/nonexistent/map.json")).unwrap_err();
+        assert!(missing.to_string().contains("/nonexistent/map.json"));
+    }
+}
