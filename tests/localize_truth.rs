@@ -280,3 +280,171 @@ fn default_arena_meets_the_targets() {
     assert!(s[3] <= MEDIAN_YAW_DEG, "median yaw {}°", s[3]);
     assert!(s[5] <= FLIP_DEG, "max yaw {}°", s[5]);
 }
+
+#[test]
+fn floor_map_keeps_the_world_when_the_world_marker_is_hidden() {
+    let mut cfg = ArenaConfig::default_1080p().unwrap().with_floor_map();
+    // A second robot parked far outside the view: never reported.
+    cfg.robots.push(overcam::sim::arena::ArenaRobot {
+        id: 9,
+        height_m: ARENA_ROBOT_HEIGHT_M,
+        side_m: ARENA_MARKER_SIDE_M,
+        path: RobotPath::Still(Pose2::new(4.0, 3.0, 0.0)),
+    });
+    let map = cfg.world_map();
+    let arena = Arena::new(cfg).unwrap();
+    let mut fused = localizer(&arena, |c| c.map = Some(map.clone()));
+    let mut single = localizer(&arena, |c| {
+        c.map = Some(map.clone());
+        c.fuse_world = false;
+    });
+    let list: Vec<u64> = (560..600).step_by(8).chain(600..630).collect();
+    let rendered: Vec<ArenaFrame> = list.par_iter().map(|&i| arena.frame(i).unwrap()).collect();
+    let (mut e_fused, mut e_single) = (Vec::new(), Vec::new());
+    for frame in &rendered {
+        assert!(!frame.robots[1].visible);
+        for (loc, errs) in [(&mut fused, &mut e_fused), (&mut single, &mut e_single)] {
+            let est = loc.process(&frame.image).unwrap();
+            assert!(est.world_visible(), "frame {}", frame.index);
+            assert!(est.robots.iter().all(|r| r.id != 9), "frame {}", frame.index);
+            let hidden = arena.world_hidden(frame.index);
+            assert_eq!(
+                est.floor_markers_seen.contains(&ARENA_WORLD_ID),
+                !hidden,
+                "frame {}: {:?}",
+                frame.index,
+                est.floor_markers_seen
+            );
+            assert!(est.floor_markers_seen.len() >= 3, "{:?}", est.floor_markers_seen);
+            if hidden {
+                errs.extend(errors(frame, &est));
+            }
+        }
+    }
+    println!("{}", row("map, world marker hidden, fused", &e_fused));
+    println!("{}", row("map, world marker hidden, per frame", &e_single));
+    for e in [&e_fused, &e_single] {
+        assert_eq!(e.len(), 30);
+        assert!(stats(e)[2] < HIDDEN_POS_MM, "{:?}", stats(e));
+        assert!(stats(e)[5] < FLIP_DEG, "{:?}", stats(e));
+    }
+}
+
+/// splitmix64 uniform in (0, 1) and Box–Muller normals.
+struct Rng(u64);
+
+impl Rng {
+    fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64 + 0.5 / (1u64 << 53) as f64
+    }
+
+    fn normal(&mut self) -> f64 {
+        let (a, b) = (self.uniform(), self.uniform());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    }
+}
+
+/// Spread of (x, y, yaw) over estimates against the RMS predicted σ: the ratios.
+fn spread_ratios(poses: &[[f64; 3]], var: &[f64; 3]) -> [f64; 3] {
+    let n = poses.len() as f64;
+    std::array::from_fn(|k| {
+        let mean = poses.iter().map(|p| p[k]).sum::<f64>() / n;
+        let spread =
+            (poses.iter().map(|p| (p[k] - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        spread / (var[k] / n).sqrt()
+    })
+}
+
+/// The covariance's math under its noise model: exact world corners, robot corners with
+/// Gaussian noise σ = 0.2 px, 400 trials; spread against the predicted σ (from the residuals
+/// and from the stated σ) within `COV_FACTOR`.
+#[test]
+fn covariance_matches_the_spread_under_gaussian_corner_noise() {
+    use overcam::aruco::Marker;
+    use overcam::camera::project_points;
+    use overcam::pose::marker_object_points;
+    let arena = ArenaConfig::default_1080p().unwrap();
+    let t_cam_world = arena.T_world_cam.inverse();
+    let project = |t: &Se3| {
+        let (rv, tv) = t.to_rvec_tvec();
+        let px = project_points(&arena.camera, &rv, &tv, &marker_object_points(0.05).unwrap())
+            .unwrap();
+        std::array::from_fn::<Point2<f64>, 4, _>(|k| Point2::from(px[k]))
+    };
+    let world = project(&t_cam_world);
+    let truth = Pose2::new(0.62, 0.34, 0.7);
+    let t_world_robot = Se3::new(
+        nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), truth.yaw),
+        Vector3::new(truth.x, truth.y, ARENA_ROBOT_HEIGHT_M),
+    )
+    .unwrap();
+    let robot = project(&t_cam_world.compose(&t_world_robot));
+    const SIGMA: f64 = 0.2;
+    for estimator in [Estimator::Planar, Estimator::Full3d] {
+        for stated in [None, Some(SIGMA)] {
+            let mut c = config(&arena);
+            c.estimator = estimator;
+            c.corner_sigma_px = stated;
+            let mut loc = Localizer::new(arena.camera, detector(), c).unwrap();
+            let mut rng = Rng(42);
+            let (mut poses, mut var) = (Vec::new(), [0.0; 3]);
+            for _ in 0..400 {
+                let noisy = robot.map(|p| p + nalgebra::Vector2::new(rng.normal(), rng.normal()) * SIGMA);
+                let marker = |id, corners| Marker { id, corners, hamming: 0, inverted: false };
+                let det = Detection {
+                    markers: vec![marker(ARENA_WORLD_ID, world), marker(ARENA_ROBOT_ID, noisy)],
+                    rejected: vec![],
+                };
+                let est = loc.estimate(det);
+                let r = &est.robots[0];
+                let cov = r.covariance.expect("covariance");
+                for k in 0..3 {
+                    var[k] += cov[(k, k)];
+                }
+                poses.push([r.pose.x, r.pose.y, r.pose.yaw]);
+            }
+            let ratios = spread_ratios(&poses, &var);
+            println!("{estimator:?}, σ {stated:?}: spread / predicted (x, y, yaw) = {ratios:.2?}");
+            for r in ratios {
+                assert!((1.0 / COV_FACTOR..=COV_FACTOR).contains(&r), "{estimator:?} {stated:?}: {ratios:?}");
+            }
+        }
+    }
+}
+
+/// On renders of a still robot (48 noisy frames, the fused world warmed up on them first):
+/// the spread against the predicted σ, printed. The residual σ over-predicts the frame-to-frame
+/// spread here: the edge-refined corners' residuals are mostly systematic (the same in every
+/// frame), not noise, so `corner_sigma_px` should be set when a calibrated σ is needed.
+#[test]
+fn covariance_against_the_spread_of_a_still_robot_on_renders() {
+    let mut cfg = ArenaConfig::default_1080p().unwrap();
+    cfg.robots[0].path = RobotPath::Still(Pose2::new(0.62, 0.34, 0.7));
+    let arena = Arena::new(cfg).unwrap();
+    let rendered: Vec<ArenaFrame> = (0..48u64)
+        .into_par_iter()
+        .map(|i| arena.frame(i).unwrap())
+        .collect();
+    for estimator in [Estimator::Planar, Estimator::Full3d] {
+        let mut loc = localizer(&arena, |c| c.estimator = estimator);
+        for frame in &rendered {
+            loc.process(&frame.image).unwrap();
+        }
+        let (mut poses, mut var) = (Vec::new(), [0.0; 3]);
+        for frame in &rendered {
+            let est = loc.process(&frame.image).unwrap();
+            let r = &est.robots[0];
+            let c = r.covariance.expect("covariance");
+            for k in 0..3 {
+                var[k] += c[(k, k)];
+            }
+            poses.push([r.pose.x, r.pose.y, r.pose.yaw]);
+        }
+        let ratios = spread_ratios(&poses, &var);
+        println!("renders, {estimator:?}, residual σ: spread / predicted (x, y, yaw) = {ratios:.2?}");
+    }
+}

@@ -215,6 +215,43 @@ impl ArenaConfig {
     }
 }
 
+/// Ids of the floor markers [`ArenaConfig::with_floor_map`] adds.
+pub const ARENA_EXTRA_FLOOR_IDS: [u32; 3] = [2, 3, 4];
+
+impl ArenaConfig {
+    /// Adds three more 5 cm floor markers (ids [`ARENA_EXTRA_FLOOR_IDS`]) around the robot's
+    /// path, turned against the world axes, so that the world frame survives the world
+    /// marker being covered.
+    pub fn with_floor_map(mut self) -> Self {
+        let places = [(0.95, -0.05, 0.4), (0.05, 0.6, -1.2), (0.9, 0.6, 2.5)];
+        for (id, (x, y, yaw)) in ARENA_EXTRA_FLOOR_IDS.iter().zip(places) {
+            self.floor_markers.push(FloorMarker {
+                id: *id,
+                side_m: ARENA_MARKER_SIDE_M,
+                pose: Pose2::new(x, y, yaw),
+            });
+        }
+        self
+    }
+
+    /// The floor markers as a localizer map (world poses and sizes).
+    pub fn world_map(&self) -> crate::localize::WorldMap {
+        crate::localize::WorldMap {
+            markers: self
+                .floor_markers
+                .iter()
+                .map(|m| crate::localize::MapMarker {
+                    id: m.id,
+                    x: m.pose.x,
+                    y: m.pose.y,
+                    yaw: m.pose.yaw,
+                    size: Some(m.side_m),
+                })
+                .collect(),
+        }
+    }
+}
+
 /// The truth of one robot in one frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RobotTruth {
@@ -508,6 +545,15 @@ mod tests {
         assert!(arena.frame(0).unwrap().world_visible);
         assert!(!arena.frame(600).unwrap().world_visible);
         assert!(arena.frame(0).unwrap().robots[0].visible);
+    }
+
+    #[test]
+    fn floor_map_lists_every_floor_marker() {
+        let c = small().with_floor_map();
+        let map = c.world_map();
+        assert_eq!(map.markers.len(), 4);
+        assert_eq!(map.markers[0].id, ARENA_WORLD_ID);
+        assert!(map.validate().is_ok());
     }
 
     #[test]
