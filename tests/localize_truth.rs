@@ -448,3 +448,102 @@ fn covariance_against_the_spread_of_a_still_robot_on_renders() {
         println!("renders, {estimator:?}, residual σ: spread / predicted (x, y, yaw) = {ratios:.2?}");
     }
 }
+
+/// (median, p95, max) rows for one pipeline's poses from `poses.json`.
+fn opencv_errors(
+    poses: &serde_json::Value,
+    truth: &serde_json::Value,
+    key: &str,
+) -> Vec<(u64, f64, f64)> {
+    let mut out = Vec::new();
+    for (p, t) in poses["frames"].as_array().unwrap().iter().zip(truth["frames"].as_array().unwrap()) {
+        for r in t["robots"].as_array().unwrap() {
+            if !r["visible"].as_bool().unwrap() {
+                continue;
+            }
+            let id = r["id"].as_u64().unwrap().to_string();
+            if let Some(v) = p[key].get(&id) {
+                let (x, y, yaw) = (v[0].as_f64().unwrap(), v[1].as_f64().unwrap(), v[2].as_f64().unwrap());
+                let (tx, ty, tyaw) = (r["x"].as_f64().unwrap(), r["y"].as_f64().unwrap(), r["yaw"].as_f64().unwrap());
+                let pos = (x - tx).hypot(y - ty) * 1e3;
+                let dyaw = overcam::localize::odometry::wrap_angle(yaw - tyaw).abs().to_degrees();
+                out.push((t["index"].as_u64().unwrap(), pos, dyaw));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn overcam_is_at_least_as_accurate_as_opencv() {
+    let Some(dir) = common::opencv_dir("localize") else {
+        return;
+    };
+    let renders = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/renders/arena");
+    let read = |p: std::path::PathBuf| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())))
+            .unwrap()
+    };
+    let truth = read(renders.join("truth.json"));
+    let poses = read(dir.join("poses.json"));
+    let arena = Arena::default_1080p().unwrap();
+    let frames = truth["frames"].as_array().unwrap();
+    let images: Vec<image::GrayImage> = frames
+        .par_iter()
+        .map(|f| {
+            let p = renders.join(f["file"].as_str().unwrap());
+            image::open(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())).to_luma8()
+        })
+        .collect();
+    let mut ours_all = Vec::new();
+    let mut by_variant: Vec<(&str, Localizer, Vec<(u64, f64, f64)>)> = vec![
+        ("overcam (planar, fused, edges)", localizer(&arena, |_| {}), Vec::new()),
+        (
+            "overcam full3d, per frame, edges",
+            localizer(&arena, |c| {
+                c.estimator = Estimator::Full3d;
+                c.fuse_world = false;
+            }),
+            Vec::new(),
+        ),
+    ];
+    for (f, img) in frames.iter().zip(&images) {
+        let index = f["index"].as_u64().unwrap();
+        let robots: Vec<_> = f["robots"].as_array().unwrap().iter().collect();
+        for (k, (_, loc, errs)) in by_variant.iter_mut().enumerate() {
+            let est = loc.process(img).unwrap();
+            for r in &robots {
+                if !r["visible"].as_bool().unwrap() {
+                    continue;
+                }
+                let id = r["id"].as_u64().unwrap() as u32;
+                if let Some(e) = est.robots.iter().find(|e| e.id == id) {
+                    let pos = (e.pose.x - r["x"].as_f64().unwrap()).hypot(e.pose.y - r["y"].as_f64().unwrap()) * 1e3;
+                    let yaw = overcam::localize::odometry::wrap_angle(e.pose.yaw - r["yaw"].as_f64().unwrap())
+                        .abs()
+                        .to_degrees();
+                    if k == 0 {
+                        ours_all.push((index, pos, yaw));
+                    }
+                    if poses["frames"].as_array().unwrap().iter().any(|p| p["index"] == index && p["world_seen"] == true) {
+                        errs.push((index, pos, yaw));
+                    }
+                }
+            }
+        }
+    }
+    let cv_rigid = opencv_errors(&poses, &truth, "rigid");
+    let cv_script = opencv_errors(&poses, &truth, "script");
+    println!("{} frames of target/renders/arena (stride {})", frames.len(), truth["stride"]);
+    for (name, _, e) in &by_variant {
+        println!("{}", row(name, e));
+    }
+    println!("{}", row("opencv subpix + IPPE + rigid", &cv_rigid));
+    println!("{}", row("opencv subpix + IPPE + script", &cv_script));
+    println!("{}", row("overcam, all frames (world hidden too)", &ours_all));
+    let (ours, cv) = (stats(&by_variant[0].2), stats(&cv_rigid));
+    assert!(by_variant[0].2.len() >= cv_rigid.len(), "overcam reported fewer robots");
+    assert!(ours[0] <= cv[0], "median position: overcam {} mm vs OpenCV {} mm", ours[0], cv[0]);
+    assert!(ours[3] <= cv[3], "median yaw: overcam {}° vs OpenCV {}°", ours[3], cv[3]);
+    assert!(ours_all.len() > by_variant[0].2.len(), "hidden-world frames must be reported");
+}
