@@ -57,8 +57,10 @@ fn main() -> Result<()> {
                            "z": r.z_m, "visible": r.visible})
                 })
                 .collect();
-            Ok(json!({"file": file, "index": index, "world_visible": frame.world_visible,
-                      "robots": robots}))
+            Ok(
+                json!({"file": file, "index": index, "world_visible": frame.world_visible,
+                      "robots": robots}),
+            )
         })
         .collect::<Result<_>>()?;
     let c = arena.config();
@@ -73,7 +75,10 @@ fn main() -> Result<()> {
         "stride": stride,
         "frames": entries,
     });
-    std::fs::write(out.join("truth.json"), serde_json::to_string_pretty(&truth)?)?;
+    std::fs::write(
+        out.join("truth.json"),
+        serde_json::to_string_pretty(&truth)?,
+    )?;
     eprintln!(
         "{} frames (stride {stride}) in {} in {:.1} s",
         frames,

@@ -33,13 +33,13 @@ mod common;
 use nalgebra::{Point2, Vector3};
 use overcam::aruco::{CornerRefine, Detection, Detector, DetectorParameters, Dictionary};
 use overcam::localize::{
-    refine_corners_by_edges, Estimator, FrameEstimate, Localizer, LocalizerConfig, MapMarker,
-    Pose2, RobotSpec, WorldMap, WorldSource,
+    refine_corners_by_edges, Estimator, FrameEstimate, Localizer, LocalizerConfig, Pose2,
+    RobotSpec, WorldSource,
 };
 use overcam::pose::{euler_from_rotation, MarkerLengths, Se3};
 use overcam::sim::arena::{
-    Arena, ArenaConfig, ArenaFrame, FloorMarker, RobotPath, ARENA_MARKER_SIDE_M,
-    ARENA_ROBOT_HEIGHT_M, ARENA_ROBOT_ID, ARENA_WORLD_ID,
+    Arena, ArenaConfig, ArenaFrame, RobotPath, ARENA_MARKER_SIDE_M, ARENA_ROBOT_HEIGHT_M,
+    ARENA_ROBOT_ID, ARENA_WORLD_ID,
 };
 use rayon::prelude::*;
 use std::time::Instant;
@@ -231,7 +231,13 @@ fn default_arena_meets_the_targets() {
     ];
     let mut others: Vec<(&str, bool, Localizer)> = variants
         .into_iter()
-        .map(|(n, e, c)| (n, e, Localizer::new(*arena.camera(), detector(), c).unwrap()))
+        .map(|(n, e, c)| {
+            (
+                n,
+                e,
+                Localizer::new(*arena.camera(), detector(), c).unwrap(),
+            )
+        })
         .collect();
     let mut det = detector();
     let list = frames();
@@ -239,15 +245,18 @@ fn default_arena_meets_the_targets() {
     let mut errs_other = vec![Vec::new(); others.len()];
     let mut hidden_checked = 0;
     for chunk in list.chunks(CHUNK) {
-        let rendered: Vec<ArenaFrame> = chunk
-            .par_iter()
-            .map(|&i| arena.frame(i).unwrap())
-            .collect();
+        let rendered: Vec<ArenaFrame> =
+            chunk.par_iter().map(|&i| arena.frame(i).unwrap()).collect();
         for frame in &rendered {
             let est = default.process(&frame.image).unwrap();
             let e = errors(frame, &est);
             if arena.world_hidden(frame.index) {
-                assert_eq!(est.world_source, WorldSource::Remembered, "frame {}", frame.index);
+                assert_eq!(
+                    est.world_source,
+                    WorldSource::Remembered,
+                    "frame {}",
+                    frame.index
+                );
                 assert!(!est.world_visible());
                 if frame.robots[0].visible {
                     assert_eq!(e.len(), 1, "frame {}: robot not reported", frame.index);
@@ -306,7 +315,11 @@ fn floor_map_keeps_the_world_when_the_world_marker_is_hidden() {
         for (loc, errs) in [(&mut fused, &mut e_fused), (&mut single, &mut e_single)] {
             let est = loc.process(&frame.image).unwrap();
             assert!(est.world_visible(), "frame {}", frame.index);
-            assert!(est.robots.iter().all(|r| r.id != 9), "frame {}", frame.index);
+            assert!(
+                est.robots.iter().all(|r| r.id != 9),
+                "frame {}",
+                frame.index
+            );
             let hidden = arena.world_hidden(frame.index);
             assert_eq!(
                 est.floor_markers_seen.contains(&ARENA_WORLD_ID),
@@ -315,7 +328,11 @@ fn floor_map_keeps_the_world_when_the_world_marker_is_hidden() {
                 frame.index,
                 est.floor_markers_seen
             );
-            assert!(est.floor_markers_seen.len() >= 3, "{:?}", est.floor_markers_seen);
+            assert!(
+                est.floor_markers_seen.len() >= 3,
+                "{:?}",
+                est.floor_markers_seen
+            );
             if hidden {
                 errs.extend(errors(frame, &est));
             }
@@ -353,8 +370,7 @@ fn spread_ratios(poses: &[[f64; 3]], var: &[f64; 3]) -> [f64; 3] {
     let n = poses.len() as f64;
     std::array::from_fn(|k| {
         let mean = poses.iter().map(|p| p[k]).sum::<f64>() / n;
-        let spread =
-            (poses.iter().map(|p| (p[k] - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        let spread = (poses.iter().map(|p| (p[k] - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
         spread / (var[k] / n).sqrt()
     })
 }
@@ -371,8 +387,13 @@ fn covariance_matches_the_spread_under_gaussian_corner_noise() {
     let t_cam_world = arena.T_world_cam.inverse();
     let project = |t: &Se3| {
         let (rv, tv) = t.to_rvec_tvec();
-        let px = project_points(&arena.camera, &rv, &tv, &marker_object_points(0.05).unwrap())
-            .unwrap();
+        let px = project_points(
+            &arena.camera,
+            &rv,
+            &tv,
+            &marker_object_points(0.05).unwrap(),
+        )
+        .unwrap();
         std::array::from_fn::<Point2<f64>, 4, _>(|k| Point2::from(px[k]))
     };
     let world = project(&t_cam_world);
@@ -393,8 +414,14 @@ fn covariance_matches_the_spread_under_gaussian_corner_noise() {
             let mut rng = Rng(42);
             let (mut poses, mut var) = (Vec::new(), [0.0; 3]);
             for _ in 0..400 {
-                let noisy = robot.map(|p| p + nalgebra::Vector2::new(rng.normal(), rng.normal()) * SIGMA);
-                let marker = |id, corners| Marker { id, corners, hamming: 0, inverted: false };
+                let noisy =
+                    robot.map(|p| p + nalgebra::Vector2::new(rng.normal(), rng.normal()) * SIGMA);
+                let marker = |id, corners| Marker {
+                    id,
+                    corners,
+                    hamming: 0,
+                    inverted: false,
+                };
                 let det = Detection {
                     markers: vec![marker(ARENA_WORLD_ID, world), marker(ARENA_ROBOT_ID, noisy)],
                     rejected: vec![],
@@ -410,7 +437,10 @@ fn covariance_matches_the_spread_under_gaussian_corner_noise() {
             let ratios = spread_ratios(&poses, &var);
             println!("{estimator:?}, σ {stated:?}: spread / predicted (x, y, yaw) = {ratios:.2?}");
             for r in ratios {
-                assert!((1.0 / COV_FACTOR..=COV_FACTOR).contains(&r), "{estimator:?} {stated:?}: {ratios:?}");
+                assert!(
+                    (1.0 / COV_FACTOR..=COV_FACTOR).contains(&r),
+                    "{estimator:?} {stated:?}: {ratios:?}"
+                );
             }
         }
     }
@@ -445,9 +475,14 @@ fn covariance_against_the_spread_of_a_still_robot_on_renders() {
             poses.push([r.pose.x, r.pose.y, r.pose.yaw]);
         }
         let ratios = spread_ratios(&poses, &var);
-        println!("renders, {estimator:?}, residual σ: spread / predicted (x, y, yaw) = {ratios:.2?}");
+        println!(
+            "renders, {estimator:?}, residual σ: spread / predicted (x, y, yaw) = {ratios:.2?}"
+        );
     }
 }
+
+/// (frame, position mm, |yaw| degrees) per robot estimate.
+type Errors = Vec<(u64, f64, f64)>;
 
 /// (median, p95, max) rows for one pipeline's poses from `poses.json`.
 fn opencv_errors(
@@ -456,17 +491,32 @@ fn opencv_errors(
     key: &str,
 ) -> Vec<(u64, f64, f64)> {
     let mut out = Vec::new();
-    for (p, t) in poses["frames"].as_array().unwrap().iter().zip(truth["frames"].as_array().unwrap()) {
+    for (p, t) in poses["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(truth["frames"].as_array().unwrap())
+    {
         for r in t["robots"].as_array().unwrap() {
             if !r["visible"].as_bool().unwrap() {
                 continue;
             }
             let id = r["id"].as_u64().unwrap().to_string();
             if let Some(v) = p[key].get(&id) {
-                let (x, y, yaw) = (v[0].as_f64().unwrap(), v[1].as_f64().unwrap(), v[2].as_f64().unwrap());
-                let (tx, ty, tyaw) = (r["x"].as_f64().unwrap(), r["y"].as_f64().unwrap(), r["yaw"].as_f64().unwrap());
+                let (x, y, yaw) = (
+                    v[0].as_f64().unwrap(),
+                    v[1].as_f64().unwrap(),
+                    v[2].as_f64().unwrap(),
+                );
+                let (tx, ty, tyaw) = (
+                    r["x"].as_f64().unwrap(),
+                    r["y"].as_f64().unwrap(),
+                    r["yaw"].as_f64().unwrap(),
+                );
                 let pos = (x - tx).hypot(y - ty) * 1e3;
-                let dyaw = overcam::localize::odometry::wrap_angle(yaw - tyaw).abs().to_degrees();
+                let dyaw = overcam::localize::odometry::wrap_angle(yaw - tyaw)
+                    .abs()
+                    .to_degrees();
                 out.push((t["index"].as_u64().unwrap(), pos, dyaw));
             }
         }
@@ -481,8 +531,10 @@ fn overcam_is_at_least_as_accurate_as_opencv() {
     };
     let renders = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/renders/arena");
     let read = |p: std::path::PathBuf| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())))
-            .unwrap()
+        serde_json::from_str(
+            &std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
+        )
+        .unwrap()
     };
     let truth = read(renders.join("truth.json"));
     let poses = read(dir.join("poses.json"));
@@ -492,12 +544,18 @@ fn overcam_is_at_least_as_accurate_as_opencv() {
         .par_iter()
         .map(|f| {
             let p = renders.join(f["file"].as_str().unwrap());
-            image::open(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())).to_luma8()
+            image::open(&p)
+                .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+                .to_luma8()
         })
         .collect();
     let mut ours_all = Vec::new();
-    let mut by_variant: Vec<(&str, Localizer, Vec<(u64, f64, f64)>)> = vec![
-        ("overcam (planar, fused, edges)", localizer(&arena, |_| {}), Vec::new()),
+    let mut by_variant: Vec<(&str, Localizer, Errors)> = vec![
+        (
+            "overcam (planar, fused, edges)",
+            localizer(&arena, |_| {}),
+            Vec::new(),
+        ),
         (
             "overcam full3d, per frame, edges",
             localizer(&arena, |c| {
@@ -518,14 +576,23 @@ fn overcam_is_at_least_as_accurate_as_opencv() {
                 }
                 let id = r["id"].as_u64().unwrap() as u32;
                 if let Some(e) = est.robots.iter().find(|e| e.id == id) {
-                    let pos = (e.pose.x - r["x"].as_f64().unwrap()).hypot(e.pose.y - r["y"].as_f64().unwrap()) * 1e3;
-                    let yaw = overcam::localize::odometry::wrap_angle(e.pose.yaw - r["yaw"].as_f64().unwrap())
-                        .abs()
-                        .to_degrees();
+                    let pos = (e.pose.x - r["x"].as_f64().unwrap())
+                        .hypot(e.pose.y - r["y"].as_f64().unwrap())
+                        * 1e3;
+                    let yaw = overcam::localize::odometry::wrap_angle(
+                        e.pose.yaw - r["yaw"].as_f64().unwrap(),
+                    )
+                    .abs()
+                    .to_degrees();
                     if k == 0 {
                         ours_all.push((index, pos, yaw));
                     }
-                    if poses["frames"].as_array().unwrap().iter().any(|p| p["index"] == index && p["world_seen"] == true) {
+                    if poses["frames"]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .any(|p| p["index"] == index && p["world_seen"] == true)
+                    {
                         errs.push((index, pos, yaw));
                     }
                 }
@@ -534,16 +601,39 @@ fn overcam_is_at_least_as_accurate_as_opencv() {
     }
     let cv_rigid = opencv_errors(&poses, &truth, "rigid");
     let cv_script = opencv_errors(&poses, &truth, "script");
-    println!("{} frames of target/renders/arena (stride {})", frames.len(), truth["stride"]);
+    println!(
+        "{} frames of target/renders/arena (stride {})",
+        frames.len(),
+        truth["stride"]
+    );
     for (name, _, e) in &by_variant {
         println!("{}", row(name, e));
     }
     println!("{}", row("opencv subpix + IPPE + rigid", &cv_rigid));
     println!("{}", row("opencv subpix + IPPE + script", &cv_script));
-    println!("{}", row("overcam, all frames (world hidden too)", &ours_all));
+    println!(
+        "{}",
+        row("overcam, all frames (world hidden too)", &ours_all)
+    );
     let (ours, cv) = (stats(&by_variant[0].2), stats(&cv_rigid));
-    assert!(by_variant[0].2.len() >= cv_rigid.len(), "overcam reported fewer robots");
-    assert!(ours[0] <= cv[0], "median position: overcam {} mm vs OpenCV {} mm", ours[0], cv[0]);
-    assert!(ours[3] <= cv[3], "median yaw: overcam {}° vs OpenCV {}°", ours[3], cv[3]);
-    assert!(ours_all.len() > by_variant[0].2.len(), "hidden-world frames must be reported");
+    assert!(
+        by_variant[0].2.len() >= cv_rigid.len(),
+        "overcam reported fewer robots"
+    );
+    assert!(
+        ours[0] <= cv[0],
+        "median position: overcam {} mm vs OpenCV {} mm",
+        ours[0],
+        cv[0]
+    );
+    assert!(
+        ours[3] <= cv[3],
+        "median yaw: overcam {}° vs OpenCV {}°",
+        ours[3],
+        cv[3]
+    );
+    assert!(
+        ours_all.len() > by_variant[0].2.len(),
+        "hidden-world frames must be reported"
+    );
 }

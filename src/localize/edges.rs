@@ -62,7 +62,11 @@ fn edge_offset(img: &GrayImage, p: Vector2<f64>, normal: Vector2<f64>, reach: f6
     }
     let k = (profile.len() / 4).max(1);
     let inner = profile[..k].iter().map(|v| v.1).sum::<f64>() / k as f64;
-    let outer = profile[profile.len() - k..].iter().map(|v| v.1).sum::<f64>() / k as f64;
+    let outer = profile[profile.len() - k..]
+        .iter()
+        .map(|v| v.1)
+        .sum::<f64>()
+        / k as f64;
     if outer - inner < MIN_CONTRAST {
         return None;
     }
@@ -92,11 +96,13 @@ fn fit_line(points: &[Vector2<f64>]) -> Option<(Vector2<f64>, f64)> {
         cov += d * d.transpose();
     }
     let eig = cov.symmetric_eigen();
-    let i = if eig.eigenvalues[0] <= eig.eigenvalues[1] { 0 } else { 1 };
+    let i = if eig.eigenvalues[0] <= eig.eigenvalues[1] {
+        0
+    } else {
+        1
+    };
     let n: Vector2<f64> = eig.eigenvectors.column(i).into();
-    n.iter()
-        .all(|v| v.is_finite())
-        .then(|| (n, n.dot(&mean)))
+    n.iter().all(|v| v.is_finite()).then(|| (n, n.dot(&mean)))
 }
 
 /// The marker's corners (pixels, detector order) re-measured from its four edges, or the
@@ -124,7 +130,7 @@ fn refine(
         let (a, b) = (c[k], c[(k + 1) % 4]);
         let d = b - a;
         let len = d.norm();
-        if !(len > 4.0) {
+        if len.is_nan() || len <= 4.0 {
             return None;
         }
         let mut normal = Vector2::new(d.y, -d.x) / len;

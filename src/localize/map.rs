@@ -166,8 +166,14 @@ mod tests {
     fn bad_maps_name_the_problem() {
         for (text, needle) in [
             (r#"{"markers": []}"#, "no markers"),
-            (r#"{"markers": [{"id": 1, "x": 0, "y": 0}, {"id": 1, "x": 1, "y": 0}]}"#, "twice"),
-            (r#"{"markers": [{"id": 1, "x": 0, "y": 0, "size": -1}]}"#, "size"),
+            (
+                r#"{"markers": [{"id": 1, "x": 0, "y": 0}, {"id": 1, "x": 1, "y": 0}]}"#,
+                "twice",
+            ),
+            (
+                r#"{"markers": [{"id": 1, "x": 0, "y": 0, "size": -1}]}"#,
+                "size",
+            ),
             (r#"{"markers": [{"id": 1}]}"#, "missing field"),
         ] {
             let err = WorldMap::from_json(text).unwrap_err().to_string();

@@ -20,10 +20,10 @@ mod world;
 
 pub use edges::{refine_corners_by_edges, EDGE_SPAN, MAX_SHIFT_PX, MIN_CONTRAST};
 pub use error::LocalizeError;
-pub use odometry::{OdometryConversion, Pose2};
 pub use map::{MapMarker, WorldMap};
+pub use odometry::{OdometryConversion, Pose2};
 pub use world::{
-    Estimator, FrameEstimate, Localizer, LocalizerConfig, RobotEstimate, RobotSpec,
-    WorldPose, WorldSource, DEFAULT_FUSION_WINDOW, DEFAULT_JUMP_FRAMES, DEFAULT_JUMP_PX,
-    DEFAULT_WORLD_MARKER, WORLD_AMBIGUITY_RATIO,
+    Estimator, FrameEstimate, Localizer, LocalizerConfig, RobotEstimate, RobotSpec, WorldPose,
+    WorldSource, DEFAULT_FUSION_WINDOW, DEFAULT_JUMP_FRAMES, DEFAULT_JUMP_PX, DEFAULT_WORLD_MARKER,
+    WORLD_AMBIGUITY_RATIO,
 };

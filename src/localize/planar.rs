@@ -159,14 +159,17 @@ pub(crate) fn full3d_covariance(
             x[0], x[1], x[2],
         )));
         let r_w = t_world_cam.rotation() * r;
-        let p = t_world_cam.rotation() * Vector3::new(x[3], x[4], x[5])
-            + t_world_cam.translation();
+        let p = t_world_cam.rotation() * Vector3::new(x[3], x[4], x[5]) + t_world_cam.translation();
         let xa = r_w * Vector3::x();
         Vector3::new(p.x, p.y, xa.y.atan2(xa.x))
     };
     let mut g = nalgebra::Matrix3x6::zeros();
     for i in 0..6 {
-        let h = if i < 3 { 1e-7 } else { 1e-7 * x0.fixed_rows::<3>(3).norm().max(1e-3) };
+        let h = if i < 3 {
+            1e-7
+        } else {
+            1e-7 * x0.fixed_rows::<3>(3).norm().max(1e-3)
+        };
         let (mut a, mut b) = (x0, x0);
         a[i] += h;
         b[i] -= h;
@@ -225,8 +228,15 @@ mod tests {
         let (rv, tv) = t_cam_robot.to_rvec_tvec();
         let px = project_points(&camera, &rv, &tv, &object).unwrap();
         let px: [Vector2<f64>; 4] = [px[0], px[1], px[2], px[3]];
-        let fit = fit_planar(&camera, &t_cam_world, &object, &px, 0.06, Pose2::new(0.3, 0.0, 0.0))
-            .unwrap();
+        let fit = fit_planar(
+            &camera,
+            &t_cam_world,
+            &object,
+            &px,
+            0.06,
+            Pose2::new(0.3, 0.0, 0.0),
+        )
+        .unwrap();
         let planar = fit.jtj.try_inverse().unwrap() * 0.01;
         let full = full3d_covariance(&camera, &t_cam_world.inverse(), &t_cam_robot, &object, 0.01)
             .unwrap();

@@ -571,8 +571,13 @@ impl Localizer {
                     8.0 * refined.reprojection_error_px.powi(2),
                     6,
                 );
-                let cov =
-                    planar::full3d_covariance(&self.camera, &t_world_cam, &t_cam_robot, &object, var);
+                let cov = planar::full3d_covariance(
+                    &self.camera,
+                    &t_world_cam,
+                    &t_cam_robot,
+                    &object,
+                    var,
+                );
                 (full, cov, refined.reprojection_error_px)
             }
             Estimator::Planar => {
@@ -616,4 +621,151 @@ impl Localizer {
 
 fn find(markers: &[Marker], id: u32) -> Option<&Marker> {
     markers.iter().find(|m| m.id == id)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::aruco::{DetectorParameters, Dictionary};
+    use crate::camera::{project_points, Distortion, Intrinsics};
+    use nalgebra::{Point2, Rotation3};
+
+    fn camera() -> CameraModel {
+        CameraModel::new(
+            Intrinsics::new(1400.0, 1400.0, 959.5, 539.5, 0.0).unwrap(),
+            Distortion::from_coeffs(&[-0.12, 0.08, 0.0, 0.0, 0.0]).unwrap(),
+        )
+        .unwrap()
+    }
+
+    /// `T_cam_world` of a camera `height` metres up, looking down, tilted by `tilt` radians.
+    fn t_cam_world(x: f64, tilt: f64) -> Se3 {
+        let down = Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI + tilt);
+        Se3::new(down, Vector3::new(x, 0.1, 1.5)).unwrap().inverse()
+    }
+
+    fn corners(t_cam_marker: &Se3) -> [Point2<f64>; 4] {
+        let (rv, tv) = t_cam_marker.to_rvec_tvec();
+        let px = project_points(&camera(), &rv, &tv, &marker_object_points(0.05).unwrap()).unwrap();
+        std::array::from_fn(|k| Point2::from(px[k]))
+    }
+
+    fn marker(id: u32, corners: [Point2<f64>; 4]) -> Marker {
+        Marker {
+            id,
+            corners,
+            hamming: 0,
+            inverted: false,
+        }
+    }
+
+    fn localizer(config: LocalizerConfig) -> Localizer {
+        let det = Detector::new(
+            Dictionary::load("4x4_50").unwrap(),
+            DetectorParameters::default(),
+        )
+        .unwrap();
+        Localizer::new(camera(), det, config).unwrap()
+    }
+
+    fn config() -> LocalizerConfig {
+        let mut robot = RobotSpec::new(1, 0.06);
+        robot.yaw_offset_rad = 0.5;
+        LocalizerConfig::new(0, vec![robot], MarkerLengths::uniform(0.05).unwrap())
+    }
+
+    fn robot_at(world: &Se3, x: f64, y: f64, yaw: f64) -> Marker {
+        let t = Se3::new(
+            Rotation3::from_axis_angle(&Vector3::z_axis(), yaw),
+            Vector3::new(x, y, 0.06),
+        )
+        .unwrap();
+        marker(1, corners(&world.compose(&t)))
+    }
+
+    fn detection(markers: Vec<Marker>) -> Detection {
+        Detection {
+            markers,
+            rejected: vec![],
+        }
+    }
+
+    #[test]
+    fn exact_corners_give_the_exact_robot_pose_with_both_estimators() {
+        let world = t_cam_world(0.3, 0.1);
+        for estimator in [Estimator::Planar, Estimator::Full3d] {
+            let mut c = config();
+            c.estimator = estimator;
+            let mut loc = localizer(c);
+            let est = loc.estimate(detection(vec![
+                marker(0, corners(&world)),
+                robot_at(&world, 0.4, 0.2, 1.0),
+            ]));
+            assert_eq!(est.world_source, WorldSource::Seen);
+            let r = &est.robots[0];
+            assert!((r.pose.x - 0.4).abs() < 1e-7, "{estimator:?} {:?}", r.pose);
+            assert!((r.pose.y - 0.2).abs() < 1e-7, "{estimator:?} {:?}", r.pose);
+            assert!((r.pose.z - 0.06).abs() < 1e-6, "{estimator:?} {:?}", r.pose);
+            // The yaw offset is added to the marker's heading.
+            assert!(
+                (r.pose.yaw - 1.5).abs() < 1e-7,
+                "{estimator:?} {:?}",
+                r.pose
+            );
+            assert!(r.pose.roll.abs() < 1e-6 && r.pose.pitch.abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn a_hidden_world_is_remembered_and_unknown_before_any() {
+        let world = t_cam_world(0.3, 0.1);
+        let mut loc = localizer(config());
+        let robot = robot_at(&world, 0.1, -0.1, 0.0);
+        let first = loc.estimate(detection(vec![robot.clone()]));
+        assert_eq!(first.world_source, WorldSource::Unknown);
+        assert!(first.robots.is_empty() && first.T_cam_world.is_none());
+        loc.estimate(detection(vec![marker(0, corners(&world))]));
+        let later = loc.estimate(detection(vec![robot]));
+        assert_eq!(later.world_source, WorldSource::Remembered);
+        assert!(!later.world_visible());
+        assert_eq!(later.robots.len(), 1);
+        assert!((later.robots[0].pose.x - 0.1).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_moved_camera_re_anchors_the_fused_world_after_jump_frames() {
+        let (a, b) = (t_cam_world(0.3, 0.1), t_cam_world(0.35, 0.12));
+        let mut loc = localizer(config());
+        for _ in 0..5 {
+            loc.estimate(detection(vec![marker(0, corners(&a))]));
+        }
+        let near = |t: Option<Se3>, to: &Se3| {
+            t.is_some_and(|t| (t.translation() - to.translation()).norm() < 1e-6)
+        };
+        for k in 1..=DEFAULT_JUMP_FRAMES {
+            let est = loc.estimate(detection(vec![marker(0, corners(&b))]));
+            assert_eq!(est.world_source, WorldSource::Seen);
+            if k < DEFAULT_JUMP_FRAMES {
+                assert!(near(est.T_cam_world, &a), "frame {k} keeps the fused world");
+            } else {
+                assert!(near(est.T_cam_world, &b), "frame {k} re-anchors");
+            }
+        }
+    }
+
+    #[test]
+    fn bad_configurations_are_rejected() {
+        let mut c = config();
+        c.map = Some(WorldMap::single(1, Some(0.05)));
+        assert!(matches!(c.validate(), Err(LocalizeError::BadConfig(_))));
+        let mut c = config();
+        c.fusion_window = 0;
+        assert!(c.validate().is_err());
+        let mut c = config();
+        c.jump_px = f64::NAN;
+        assert!(c.validate().is_err());
+        let mut c = config();
+        c.lengths = MarkerLengths::parse(&["0=0.05"]).unwrap();
+        assert_eq!(c.validate(), Err(LocalizeError::NoMarkerLength { id: 1 }));
+    }
 }
