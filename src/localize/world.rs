@@ -1,8 +1,32 @@
 //! Robot poses in the world frame from one frame's marker detections.
 //!
-//! `T_world_robot = T_cam_world⁻¹ · T_cam_robot`, a proper rigid transform (the original
-//! script subtracted camera-frame translations and Euler angles, which is only right for a
-//! camera looking straight down and aligned with the world marker).
+//! Per frame ([`Localizer::process`]):
+//! 1. **Detect** with the configured [`Detector`]; the corners of the floor and robot markers
+//!    are re-measured from their edges ([`super::refine_corners_by_edges`], on by default):
+//!    the detector's `cornerSubPix` corners sit 0.15-0.3 px inside a blurred marker, which
+//!    tilts a 5 cm world marker by ~0.7° and moves robots by millimetres.
+//! 2. **World frame** `T_cam_world` from every visible floor marker of the [`WorldMap`]
+//!    together: IPPE (`solve_planar`) on all their corners, both solutions refined by LM.
+//!    *World ambiguity*: the lower pixel error wins, except when the two are within
+//!    [`WORLD_AMBIGUITY_RATIO`] and a previous world exists: then the one whose rotation is
+//!    nearer the previous world wins (temporal consistency; with several floor markers the
+//!    pose is rarely ambiguous at all).
+//! 3. **Fusion** (on by default; the camera and the floor are static): each floor marker's
+//!    corners are averaged over the last [`LocalizerConfig::fusion_window`] frames and the
+//!    world is solved from the averages of every floor marker seen so far. A frame whose
+//!    floor corners move more than `jump_px` from their averages keeps the fused world; after
+//!    `jump_frames` such frames in a row the averages restart from the new view (a bumped
+//!    camera). A frame without floor markers uses the last world ([`WorldSource::Remembered`]).
+//! 4. **Robots**: IPPE on the robot marker; of its two mirror solutions the one whose marker
+//!    normal agrees best with the world's z axis (`R_cam_world·e_z`) is taken, since a
+//!    robot's marker lies parallel to the floor — this removes the flips that picking the
+//!    lower reprojection error makes on small markers. The pose is then refined by LM
+//!    ([`Estimator::Full3d`]: `T_world_robot = T_cam_world⁻¹ · T_cam_robot`, a proper rigid
+//!    transform; the original script subtracted camera-frame translations and Euler angles,
+//!    which is only right for a camera looking straight down along the world axes) or fitted
+//!    on the plane z = robot height ([`Estimator::Planar`], the default: 3 parameters against
+//!    8 corner coordinates). The covariance of (x, y, yaw) comes from the reprojection
+//!    Jacobian.
 
 use super::planar;
 use super::{refine_corners_by_edges, LocalizeError, WorldMap};
