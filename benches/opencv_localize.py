@@ -67,13 +67,16 @@ def opencv_times(truth, blobs, runs, threads):
 
     for b in blobs:
         frame(b)
-    t = []
+    t, dec = [], []
     for _ in range(runs):
         for b in blobs:
             start = time.perf_counter()
             frame(b)
             t.append((time.perf_counter() - start) * 1e3)
-    return statistics.median(t)
+            start = time.perf_counter()
+            cv2.imdecode(b, cv2.IMREAD_GRAYSCALE)
+            dec.append((time.perf_counter() - start) * 1e3)
+    return statistics.median(t), statistics.median(dec)
 
 
 def overcam_times(directory, frames, runs, threads):
@@ -102,28 +105,34 @@ def main():
     configs = {"1 thread": (1, 1), f"default ({default_threads} cv2 threads, rayon pool)": (default_threads, 0)}
     rows = []
     for name, (cv_threads, ours_req) in configs.items():
-        cv_t, ours_t, dec_t, threads = [], [], [], None
+        cv_t, cv_dec, ours_t, dec_t, det_t, threads = [], [], [], [], [], None
         for r in range(args.rounds):
             def do_cv():
-                cv_t.append(opencv_times(truth, blobs, args.runs, cv_threads))
+                total, dec = opencv_times(truth, blobs, args.runs, cv_threads)
+                cv_t.append(total)
+                cv_dec.append(dec)
 
             def do_ours():
                 nonlocal threads
                 c = overcam_times(directory, len(files), args.runs, ours_req)
                 ours_t.append(c["median_ms"])
                 dec_t.append(c["decode_ms"])
+                det_t.append(c["detect_ms"])
                 threads = c["threads"]
 
             for f in ((do_cv, do_ours) if r % 2 == 0 else (do_ours, do_cv)):
                 f()
         cv_m, ours_m = statistics.median(cv_t), statistics.median(ours_t)
-        rows.append((name, threads, cv_m, ours_m, statistics.median(dec_t), cv_m / ours_m))
+        rows.append((name, threads, cv_m, statistics.median(cv_dec), ours_m,
+                     statistics.median(dec_t), statistics.median(det_t), cv_m / ours_m))
     print(f"Localization end to end per 1080p arena frame ({len(files)} frames x {args.runs} runs, "
           f"{args.rounds} rounds; OpenCV {cv2.__version__}; load before: {load})\n")
-    print("| config | overcam threads | OpenCV ms | overcam ms (PNG decode part) | OpenCV / overcam |")
-    print("|---|---|---|---|---|")
-    for name, threads, cv_m, ours_m, dec, ratio in rows:
-        print(f"| {name} | {threads} | {cv_m:.2f} | {ours_m:.2f} ({dec:.2f}) | {ratio:.2f}x |")
+    print("| config | overcam threads | OpenCV ms (PNG decode part) | overcam ms (PNG decode part) "
+          "| overcam detector alone ms | OpenCV / overcam | same without decode |")
+    print("|---|---|---|---|---|---|---|")
+    for name, threads, cv_m, cv_dec, ours_m, dec, det, ratio in rows:
+        print(f"| {name} | {threads} | {cv_m:.2f} ({cv_dec:.2f}) | {ours_m:.2f} ({dec:.2f}) "
+              f"| {det:.2f} | {ratio:.2f}x | {(cv_m - cv_dec) / (ours_m - dec):.2f}x |")
 
 
 if __name__ == "__main__":

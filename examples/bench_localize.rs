@@ -2,7 +2,8 @@
 //! PNG decode (from bytes in memory) + detection (CORNER_REFINE_SUBPIX) + edge refinement +
 //! world frame + robot poses (`Localizer::process`, default configuration), in a rayon pool
 //! of 1 thread and/or rayon's default pool. Prints one JSON object with the median time per
-//! frame (milliseconds) of the whole pipeline and of its decode part.
+//! frame (milliseconds) of the whole pipeline and of its decode part, and of the detector
+//! alone on the decoded frame (timed separately, for the breakdown).
 //!
 //! Usage: `cargo run --release --example bench_localize -- DIR [--threads 1,0] [--frames N]
 //! [--runs R]`, DIR being `examples/render_arena.rs`'s output (truth.json + PNGs).
@@ -30,6 +31,13 @@ fn median(mut t: Vec<f64>) -> f64 {
     }
 }
 
+fn subpix() -> DetectorParameters {
+    DetectorParameters {
+        corner_refinement_method: CornerRefine::Subpix,
+        ..DetectorParameters::default()
+    }
+}
+
 fn localizer(truth: &Value) -> Result<Localizer> {
     let k: Vec<f64> = serde_json::from_value(truth["camera"]["K"].clone())?;
     let d: Vec<f64> = serde_json::from_value(truth["camera"]["dist"].clone())?;
@@ -54,11 +62,7 @@ fn localizer(truth: &Value) -> Result<Localizer> {
         robots,
         MarkerLengths::uniform(side)?,
     );
-    let params = DetectorParameters {
-        corner_refinement_method: CornerRefine::Subpix,
-        ..DetectorParameters::default()
-    };
-    let detector = Detector::new(Dictionary::load("4x4_50")?, params)?;
+    let detector = Detector::new(Dictionary::load("4x4_50")?, subpix())?;
     Ok(Localizer::new(camera, detector, config)?)
 }
 
@@ -104,9 +108,10 @@ fn main() -> Result<()> {
         .collect::<Result<_>>()?;
     let mut configs = Vec::new();
     for &n in &threads {
-        let run = || -> Result<(usize, f64, f64, usize)> {
+        let run = || -> Result<(usize, [f64; 3], usize)> {
             let mut loc = localizer(&truth)?;
-            let (mut total, mut decode) = (Vec::new(), Vec::new());
+            let mut detector = Detector::new(Dictionary::load("4x4_50")?, subpix())?;
+            let (mut total, mut decode, mut detect) = (Vec::new(), Vec::new(), Vec::new());
             let mut robots = 0;
             for r in 0..=runs {
                 for b in &bytes {
@@ -120,24 +125,27 @@ fn main() -> Result<()> {
                         total.push(all);
                         decode.push(decoded);
                         robots += est.robots.len();
+                        // The detector alone (not part of the total), for the breakdown.
+                        let start = Instant::now();
+                        black_box(detector.detect(&gray)?);
+                        detect.push(start.elapsed().as_secs_f64() * 1e3);
                     }
                 }
             }
             Ok((
                 rayon::current_num_threads(),
-                median(total),
-                median(decode),
+                [median(total), median(decode), median(detect)],
                 robots,
             ))
         };
-        let (t, total, decode, robots) = if n == 0 {
+        let (t, [total, decode, detect], robots) = if n == 0 {
             run()?
         } else {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build()?;
             pool.install(run)?
         };
         configs.push(json!({
-            "requested_threads": n, "threads": t, "median_ms": total, "decode_ms": decode,
+            "requested_threads": n, "threads": t, "median_ms": total, "decode_ms": decode, "detect_ms": detect,
             "robots_reported": robots, "frames": bytes.len(), "runs": runs,
         }));
     }

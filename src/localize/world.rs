@@ -80,6 +80,21 @@ pub enum Estimator {
     Planar,
 }
 
+impl std::str::FromStr for Estimator {
+    type Err = LocalizeError;
+
+    /// `full3d` or `planar` (case-insensitive), for command lines.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.to_ascii_lowercase().as_str() {
+            "full3d" | "full-3d" | "3d" => Ok(Estimator::Full3d),
+            "planar" => Ok(Estimator::Planar),
+            _ => Err(LocalizeError::BadConfig(format!(
+                "unknown estimator {s:?} (use full3d or planar)"
+            ))),
+        }
+    }
+}
+
 /// Where a frame's world frame came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -775,6 +790,13 @@ mod tests {
                 assert!(near(est.T_cam_world, &b), "frame {k} re-anchors");
             }
         }
+    }
+
+    #[test]
+    fn estimators_parse_from_their_names() {
+        assert_eq!("planar".parse::<Estimator>(), Ok(Estimator::Planar));
+        assert_eq!("Full3d".parse::<Estimator>(), Ok(Estimator::Full3d));
+        assert!("flat".parse::<Estimator>().is_err());
     }
 
     #[test]
