@@ -10,11 +10,13 @@
 //! `truth.json`: the camera (`K` row-major, `dist` OpenCV's coefficients), image size, marker
 //! side (metres), world marker id, robot ids and marker heights, and per frame its file, index,
 //! whether the world marker is in view, and each robot's true world pose (x, y metres, yaw
-//! radians) and visibility. Frames are rendered in parallel (rayon); a 1080p frame is about
-//! 1.5 MB of PNG.
+//! radians) and visibility. `map.json` is the floor map ([`overcam::localize::WorldMap`]'s
+//! format). With `--floor-map` three more floor markers are laid out
+//! (`ArenaConfig::with_floor_map`). Frames are rendered in parallel (rayon); a 1080p frame is
+//! about 0.9 MB of PNG.
 
 use anyhow::{bail, Context, Result};
-use overcam::sim::arena::{Arena, ARENA_MARKER_SIDE_M, ARENA_WORLD_ID};
+use overcam::sim::arena::{Arena, ArenaConfig, ARENA_MARKER_SIDE_M, ARENA_WORLD_ID};
 use rayon::prelude::*;
 use serde_json::{json, Value};
 use std::path::PathBuf;
@@ -23,6 +25,7 @@ use std::time::Instant;
 fn main() -> Result<()> {
     let mut out = PathBuf::from("target/renders/arena");
     let (mut frames, mut stride) = (150u64, 8u64);
+    let mut floor_map = false;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         let mut value = |name: &str| args.next().with_context(|| format!("{name} needs a value"));
@@ -30,14 +33,21 @@ fn main() -> Result<()> {
             "--out" => out = PathBuf::from(value("--out")?),
             "--frames" => frames = value("--frames")?.parse().context("--frames: a count")?,
             "--stride" => stride = value("--stride")?.parse().context("--stride: a count")?,
-            _ => bail!("unexpected argument {a:?} (use --out DIR --frames N --stride S)"),
+            "--floor-map" => floor_map = true,
+            _ => bail!(
+                "unexpected argument {a:?} (use --out DIR --frames N --stride S [--floor-map])"
+            ),
         }
     }
     if frames == 0 || stride == 0 {
         bail!("--frames and --stride must be at least 1");
     }
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let arena = Arena::default_1080p()?;
+    let mut config = ArenaConfig::default_1080p()?;
+    if floor_map {
+        config = config.with_floor_map();
+    }
+    let arena = Arena::new(config)?;
     let start = Instant::now();
     let entries: Vec<Value> = (0..frames)
         .into_par_iter()
@@ -78,6 +88,10 @@ fn main() -> Result<()> {
     std::fs::write(
         out.join("truth.json"),
         serde_json::to_string_pretty(&truth)?,
+    )?;
+    std::fs::write(
+        out.join("map.json"),
+        serde_json::to_string_pretty(&c.world_map())?,
     )?;
     eprintln!(
         "{} frames (stride {stride}) in {} in {:.1} s",

@@ -1,9 +1,11 @@
 //! Localization: robot poses in the world frame defined by a floor marker, and conversion
 //! between a robot's drifting odometry frame and the world frame.
 //!
-//! Data flows one way: a grey frame → [`crate::aruco::Detector`] → marker poses
-//! ([`crate::pose`]) → [`FrameEstimate`] (world frame, robots). [`odometry`] converts between
-//! the world frame and a robot's odometry frame with the original study's method.
+//! Data flows one way: a grey frame → [`crate::aruco::Detector`] → edge-refined corners
+//! ([`refine_corners_by_edges`]) → marker poses ([`crate::pose`]) → [`FrameEstimate`] (world
+//! frame from the floor markers of a [`WorldMap`], fused over frames; robots with the
+//! floor-normal flip choice, planar or full 3-D, with covariances). [`odometry`] converts
+//! between the world frame and a robot's odometry frame with the original study's method.
 //!
 //! World frame: origin at the world marker's centre, x along the marker's x axis (its
 //! top-left → top-right edge direction), y along its y axis (bottom → top as printed), z up out
