@@ -30,7 +30,9 @@
 //! Measured (338 frames, default localizer): position median 0.25 mm, p95 0.49, max 0.53;
 //! yaw median 0.019°, p95 0.067°, max 0.22°. OpenCV subpix + IPPE + rigid on the 150 shared
 //! frames: 3.26 mm / 0.19° median, 3.4° max yaw; the script's subtraction: 438 mm / 92°.
-//! The whole file takes ~125 s of CPU at the test profile (opt-level 1), mostly rendering.
+//! A one-off release run over every frame of 0..1020 gave the same picture: median 0.29 mm,
+//! p95 0.53, max 0.57; yaw median 0.022°, p95 0.086°, max 0.27° (full 3-D: max 2.4 mm).
+//! The whole file takes ~150 s of CPU at the test profile (opt-level 1), mostly rendering.
 //!
 //! Tolerances: `MEDIAN_POS_MM` = 3 mm, `MEDIAN_YAW_DEG` = 0.5°, `FLIP_DEG` = 10° (the issue's
 //! targets); `HIDDEN_POS_MM` = 10 mm (a remembered or map world must stay in the
