@@ -23,6 +23,10 @@ if [ ! -x "$PY" ] || ! "$PY" -m pip install -q --disable-pip-version-check -r te
 fi
 echo "== rendered ground-truth views (examples/render_views.rs, read by xc_renders.py)"
 cargo run --release --quiet --example render_views -- --out target/renders
+echo "== rendered calibration views (examples/render_chessboards.rs, read by xc_calibrate.py)"
+cargo run --release --quiet --example render_chessboards -- --out target/renders/calib
+echo "== rendered arena (examples/render_arena.rs, read by xc_localize.py and tests/localize_truth.rs)"
+cargo run --release --quiet --example render_arena -- --out target/renders/arena --frames 150 --stride 8
 echo "== OpenCV fixtures ($("$PY" -c 'import cv2; print(cv2.__version__)'))"
 "$PY" tests/opencv/crosscheck.py --data "$OVERCAM_DATA" --out target/opencv
 
