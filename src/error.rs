@@ -20,6 +20,9 @@ pub enum Error {
     /// A localization problem.
     #[error(transparent)]
     Localize(#[from] crate::localize::LocalizeError),
+    /// A chessboard detection problem.
+    #[error(transparent)]
+    Chessboard(#[from] crate::calib::ChessboardError),
     /// A scene renderer problem.
     #[error(transparent)]
     Sim(#[from] crate::sim::SimError),

@@ -1,0 +1,407 @@
+//! Lattice growing: from a seed candidate and two neighbours, predict each next lattice
+//! position from the ones already found (linear extrapolation along a row or column, or the
+//! parallelogram of three neighbours), accept the nearest unused candidate that passes the
+//! X-corner ring test, and repeat until nothing more can be added.
+
+use super::response::{is_x_corner, Candidate, FloatImage};
+use std::collections::HashMap;
+
+/// Bucketed candidate positions for radius queries.
+pub struct SpatialIndex {
+    cell: f32,
+    cols: usize,
+    rows: usize,
+    starts: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl SpatialIndex {
+    /// Buckets `cands` into square cells of `cell` working pixels.
+    pub fn new(cands: &[Candidate], width: usize, height: usize, cell: f32) -> Self {
+        let cols = (width as f32 / cell).ceil().max(1.0) as usize;
+        let rows = (height as f32 / cell).ceil().max(1.0) as usize;
+        let key = |c: &Candidate| {
+            let cx = ((c.x / cell) as usize).min(cols - 1);
+            let cy = ((c.y / cell) as usize).min(rows - 1);
+            cy * cols + cx
+        };
+        let mut counts = vec![0u32; cols * rows + 1];
+        for c in cands {
+            counts[key(c) + 1] += 1;
+        }
+        for i in 1..counts.len() {
+            counts[i] += counts[i - 1];
+        }
+        let mut fill = counts.clone();
+        let mut items = vec![0u32; cands.len()];
+        for (i, c) in cands.iter().enumerate() {
+            let k = key(c);
+            items[fill[k] as usize] = i as u32;
+            fill[k] += 1;
+        }
+        Self {
+            cell,
+            cols,
+            rows,
+            starts: counts,
+            items,
+        }
+    }
+
+    /// Calls `f(index)` for every candidate in the cells touching the disc `(x, y, r)`.
+    pub fn for_each_near(&self, x: f32, y: f32, r: f32, mut f: impl FnMut(usize)) {
+        let c0 = ((x - r) / self.cell).floor().max(0.0) as usize;
+        let r0 = ((y - r) / self.cell).floor().max(0.0) as usize;
+        let c1 = ((x + r) / self.cell).floor();
+        let r1 = ((y + r) / self.cell).floor();
+        if c1 < 0.0 || r1 < 0.0 || !c1.is_finite() || !r1.is_finite() {
+            return;
+        }
+        let c1 = (c1 as usize).min(self.cols - 1);
+        let r1 = (r1 as usize).min(self.rows - 1);
+        for cy in r0..=r1 {
+            for cx in c0..=c1 {
+                let k = cy * self.cols + cx;
+                for &i in &self.items[self.starts[k] as usize..self.starts[k + 1] as usize] {
+                    f(i as usize);
+                }
+            }
+        }
+    }
+}
+
+/// Knobs of the X-corner test used while growing.
+#[derive(Debug, Clone, Copy)]
+pub struct RingTest {
+    /// Ring radius as a fraction of the local corner spacing.
+    pub radius_fraction: f32,
+    /// Smallest ring radius, working pixels.
+    pub min_radius: f32,
+    /// Grey levels between the ring's extremes, at least.
+    pub min_contrast: f32,
+    /// Largest mean |I(θ) − I(θ+π)| as a fraction of the contrast.
+    pub max_asymmetry: f32,
+}
+
+impl RingTest {
+    fn passes(&self, img: &FloatImage, c: &Candidate, spacing: f32) -> bool {
+        let r = (self.radius_fraction * spacing).max(self.min_radius);
+        is_x_corner(
+            img,
+            c.x,
+            c.y,
+            r,
+            self.min_contrast,
+            self.max_asymmetry,
+        )
+    }
+}
+
+/// A grown lattice: candidate index per lattice position `(i, j)`.
+pub struct Lattice {
+    /// Lattice position → candidate index.
+    pub cells: HashMap<(i32, i32), usize>,
+}
+
+impl Lattice {
+    /// `(i_min, i_max, j_min, j_max)` of the filled positions.
+    pub fn bounds(&self) -> (i32, i32, i32, i32) {
+        let mut b = (i32::MAX, i32::MIN, i32::MAX, i32::MIN);
+        for &(i, j) in self.cells.keys() {
+            b.0 = b.0.min(i);
+            b.1 = b.1.max(i);
+            b.2 = b.2.min(j);
+            b.3 = b.3.max(j);
+        }
+        b
+    }
+}
+
+/// Grows the lattice through the candidates.
+pub struct Grower<'a> {
+    /// The working image (for the ring test).
+    pub img: &'a FloatImage,
+    /// All candidates, strongest first.
+    pub cands: &'a [Candidate],
+    /// Their index.
+    pub index: &'a SpatialIndex,
+    /// The ring test.
+    pub ring: RingTest,
+    /// Stop when the lattice spans more than this many positions along either axis.
+    pub max_extent: i32,
+    /// Search radius as a fraction of the local spacing.
+    pub search_fraction: f32,
+    stamp: Vec<u32>,
+    round: u32,
+}
+
+const AXES: [(i32, i32); 4] = [(1, 0), (-1, 0), (0, 1), (0, -1)];
+
+impl<'a> Grower<'a> {
+    /// A grower over `cands`.
+    pub fn new(
+        img: &'a FloatImage,
+        cands: &'a [Candidate],
+        index: &'a SpatialIndex,
+        ring: RingTest,
+        max_extent: i32,
+    ) -> Self {
+        Self {
+            img,
+            cands,
+            index,
+            ring,
+            max_extent,
+            search_fraction: 0.35,
+            stamp: vec![0; cands.len()],
+            round: 0,
+        }
+    }
+
+    fn pos(&self, i: usize) -> (f32, f32) {
+        (self.cands[i].x, self.cands[i].y)
+    }
+
+    /// Up to `k` nearest candidates to candidate `seed` within `radius`, nearest first.
+    pub fn neighbours(&self, seed: usize, radius: f32, k: usize) -> Vec<(usize, f32)> {
+        let (x, y) = self.pos(seed);
+        let mut near = Vec::new();
+        self.index.for_each_near(x, y, radius, |i| {
+            if i == seed {
+                return;
+            }
+            let (dx, dy) = (self.cands[i].x - x, self.cands[i].y - y);
+            let d = (dx * dx + dy * dy).sqrt();
+            if d <= radius && d > 1.5 {
+                near.push((i, d));
+            }
+        });
+        near.sort_by(|a, b| a.1.total_cmp(&b.1));
+        near.truncate(k);
+        near
+    }
+
+    /// Starts a lattice at `seed` with `a` at (1, 0) and `b` at (0, 1), after the ring test
+    /// of all three, and grows it. `None` when the start fails the test.
+    pub fn grow(&mut self, seed: usize, a: usize, b: usize) -> Option<Lattice> {
+        let (sx, sy) = self.pos(seed);
+        let da = dist(self.pos(a), (sx, sy));
+        let db = dist(self.pos(b), (sx, sy));
+        let spacing = da.min(db);
+        for &c in &[seed, a, b] {
+            if !self.ring.passes(self.img, &self.cands[c], spacing) {
+                return None;
+            }
+        }
+        self.round = self.round.wrapping_add(1);
+        if self.round == 0 {
+            self.stamp.iter_mut().for_each(|s| *s = 0);
+            self.round = 1;
+        }
+        let round = self.round;
+        let mut cells: HashMap<(i32, i32), usize> = HashMap::new();
+        let mut order = vec![(0, 0), (1, 0), (0, 1)];
+        for (&p, &c) in order.iter().zip(&[seed, a, b]) {
+            cells.insert(p, c);
+            self.stamp[c] = round;
+        }
+        let mut bounds = (0, 1, 0, 1);
+        loop {
+            let mut added = false;
+            let mut k = 0;
+            while k < order.len() {
+                let (i, j) = order[k];
+                k += 1;
+                for (di, dj) in AXES {
+                    let q = (i + di, j + dj);
+                    if cells.contains_key(&q) {
+                        continue;
+                    }
+                    let Some(c) = self.predict_and_match(&cells, q, round) else {
+                        continue;
+                    };
+                    cells.insert(q, c);
+                    self.stamp[c] = round;
+                    order.push(q);
+                    added = true;
+                    bounds.0 = bounds.0.min(q.0);
+                    bounds.1 = bounds.1.max(q.0);
+                    bounds.2 = bounds.2.min(q.1);
+                    bounds.3 = bounds.3.max(q.1);
+                    if bounds.1 - bounds.0 + 1 > self.max_extent
+                        || bounds.3 - bounds.2 + 1 > self.max_extent
+                    {
+                        return Some(Lattice { cells });
+                    }
+                }
+            }
+            if !added {
+                break;
+            }
+        }
+        Some(Lattice { cells })
+    }
+
+    /// Predicts lattice position `q` from its filled neighbours and returns the nearest
+    /// unused candidate near the prediction that passes the ring test.
+    fn predict_and_match(
+        &self,
+        cells: &HashMap<(i32, i32), usize>,
+        q: (i32, i32),
+        round: u32,
+    ) -> Option<usize> {
+        let get = |p: (i32, i32)| cells.get(&p).map(|&c| self.pos(c));
+        let (mut px, mut py, mut n) = (0.0f32, 0.0f32, 0usize);
+        let mut spacing = f32::MAX;
+        for (di, dj) in AXES {
+            if let (Some(a), Some(b)) = (
+                get((q.0 - di, q.1 - dj)),
+                get((q.0 - 2 * di, q.1 - 2 * dj)),
+            ) {
+                px += 2.0 * a.0 - b.0;
+                py += 2.0 * a.1 - b.1;
+                n += 1;
+                spacing = spacing.min(dist(a, b));
+            }
+        }
+        for (di, dj) in [(1, 1), (1, -1), (-1, 1), (-1, -1)] {
+            if let (Some(a), Some(b), Some(c)) = (
+                get((q.0 - di, q.1)),
+                get((q.0, q.1 - dj)),
+                get((q.0 - di, q.1 - dj)),
+            ) {
+                px += a.0 + b.0 - c.0;
+                py += a.1 + b.1 - c.1;
+                n += 1;
+                spacing = spacing.min(dist(a, c)).min(dist(b, c));
+            }
+        }
+        if n == 0 || !(spacing > 1.0) {
+            return None;
+        }
+        let (px, py) = (px / n as f32, py / n as f32);
+        let r = self.search_fraction * spacing;
+        let mut near: Vec<(usize, f32)> = Vec::new();
+        self.index.for_each_near(px, py, r, |i| {
+            if self.stamp[i] == round {
+                return;
+            }
+            let d = dist(self.pos(i), (px, py));
+            if d <= r {
+                near.push((i, d));
+            }
+        });
+        near.sort_by(|a, b| a.1.total_cmp(&b.1));
+        near.into_iter()
+            .map(|(i, _)| i)
+            .find(|&i| self.ring.passes(self.img, &self.cands[i], spacing))
+    }
+}
+
+fn dist(a: (f32, f32), b: (f32, f32)) -> f32 {
+    ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt()
+}
+
+/// Mean grey of five samples around `(x, y)`: the centre and ±`spread` along both vectors.
+fn patch(img: &FloatImage, x: f32, y: f32, e: (f32, f32), f: (f32, f32), spread: f32) -> f32 {
+    let mut s = img.sample(x, y);
+    for (a, b) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
+        s += img.sample(
+            x + spread * (a * e.0 + b * f.0),
+            y + spread * (a * e.1 + b * f.1),
+        );
+    }
+    s * 0.2
+}
+
+/// The chessboard test at a lattice point: the four squares around it, half a lattice step
+/// away along both directions, alternate dark / bright (diagonal squares alike, adjacent ones
+/// differing by at least `min_contrast`). Corners on the board's outline fail it (the
+/// squares beyond them are the white margin).
+fn squares_alternate(
+    img: &FloatImage,
+    p: (f32, f32),
+    e: (f32, f32),
+    f: (f32, f32),
+    min_contrast: f32,
+) -> bool {
+    let at = |si: f32, sj: f32| {
+        patch(
+            img,
+            p.0 + 0.5 * (si * e.0 + sj * f.0),
+            p.1 + 0.5 * (si * e.1 + sj * f.1),
+            e,
+            f,
+            0.12,
+        )
+    };
+    let (a, b, c, d) = (at(1.0, 1.0), at(-1.0, 1.0), at(-1.0, -1.0), at(1.0, -1.0));
+    let (lo_pair, hi_pair) = if a + c < b + d { ((a, c), (b, d)) } else { ((b, d), (a, c)) };
+    let gap = hi_pair.0.min(hi_pair.1) - lo_pair.0.max(lo_pair.1);
+    gap >= min_contrast
+}
+
+/// Drops lattice points that fail [`squares_alternate`] (with lattice vectors from their
+/// neighbours), then keeps the 4-connected part holding the most points.
+pub fn clean(lattice: &mut Lattice, img: &FloatImage, cands: &[Candidate], min_contrast: f32) {
+    let pos = |cells: &HashMap<(i32, i32), usize>, q: (i32, i32)| {
+        cells.get(&q).map(|&c| (cands[c].x, cands[c].y))
+    };
+    let step = |cells: &HashMap<(i32, i32), usize>, q: (i32, i32), d: (i32, i32)| {
+        let p = pos(cells, q)?;
+        let fwd = pos(cells, (q.0 + d.0, q.1 + d.1));
+        let back = pos(cells, (q.0 - d.0, q.1 - d.1));
+        match (fwd, back) {
+            (Some(a), Some(b)) => Some((0.5 * (a.0 - b.0), 0.5 * (a.1 - b.1))),
+            (Some(a), None) => Some((a.0 - p.0, a.1 - p.1)),
+            (None, Some(b)) => Some((p.0 - b.0, p.1 - b.1)),
+            (None, None) => None,
+        }
+    };
+    let bad: Vec<(i32, i32)> = lattice
+        .cells
+        .keys()
+        .copied()
+        .filter(|&q| {
+            let (Some(p), Some(e), Some(f)) = (
+                pos(&lattice.cells, q),
+                step(&lattice.cells, q, (1, 0)),
+                step(&lattice.cells, q, (0, 1)),
+            ) else {
+                return true;
+            };
+            !squares_alternate(img, p, e, f, min_contrast)
+        })
+        .collect();
+    for q in bad {
+        lattice.cells.remove(&q);
+    }
+    // Largest 4-connected component.
+    let mut seen: HashMap<(i32, i32), u32> = HashMap::new();
+    let mut best = (0usize, 0u32);
+    let keys: Vec<(i32, i32)> = lattice.cells.keys().copied().collect();
+    let mut label = 0u32;
+    for &k in &keys {
+        if seen.contains_key(&k) {
+            continue;
+        }
+        label += 1;
+        let mut stack = vec![k];
+        seen.insert(k, label);
+        let mut size = 0;
+        while let Some(q) = stack.pop() {
+            size += 1;
+            for (di, dj) in AXES {
+                let n = (q.0 + di, q.1 + dj);
+                if lattice.cells.contains_key(&n) && !seen.contains_key(&n) {
+                    seen.insert(n, label);
+                    stack.push(n);
+                }
+            }
+        }
+        if size > best.0 {
+            best = (size, label);
+        }
+    }
+    lattice.cells.retain(|q, _| seen.get(q) == Some(&best.1));
+}

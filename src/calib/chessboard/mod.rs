@@ -1,0 +1,481 @@
+//! Chessboard inner-corner detection, a replacement for OpenCV's `findChessboardCorners`
+//! (flags `ADAPTIVE_THRESH | NORMALIZE_IMAGE`) with the same found/not-found rule for a whole
+//! board and the same corner order.
+//!
+//! Not OpenCV's quad linking: corners are saddle points of the (downsampled, blurred) image
+//! (`Ixy² − Ixx·Iyy` maxima), each checked by a ring test (an X-junction is point-symmetric
+//! with four sectors; the L-corners on the board's outline and edges are not), and the board
+//! is grown as a lattice from a seed by predicting each next corner from the ones found. The
+//! board is found only when the lattice is exactly `cols × rows` (either way round) and cannot
+//! grow further; a partial board, or a larger board than asked for, is not found. Then, as
+//! OpenCV: sub-pixel refinement, the monotony check, the 8-pixel border rule, and OpenCV's
+//! ordering (see [`order`]). An image without candidates for `cols·rows` corners is rejected
+//! right after the response filter.
+
+mod grid;
+mod order;
+mod response;
+
+use crate::calib::subpix::{corner_subpix, SubpixCriteria, SubpixError};
+use grid::{Grower, RingTest, SpatialIndex};
+use image::GrayImage;
+use nalgebra::Point2;
+use thiserror::Error;
+
+/// Inner-corner counts of a chessboard (OpenCV's patternSize: cols = corners per row).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BoardSize {
+    /// Inner corners per row (OpenCV's `patternSize.width`).
+    pub cols: usize,
+    /// Rows of inner corners (OpenCV's `patternSize.height`).
+    pub rows: usize,
+}
+
+impl BoardSize {
+    /// Inner corners in all, `cols · rows`.
+    pub fn corners(&self) -> usize {
+        self.cols * self.rows
+    }
+
+    fn validate(&self) -> Result<(), ChessboardError> {
+        if self.cols <= 2 || self.rows <= 2 || self.cols > MAX_SIDE || self.rows > MAX_SIDE {
+            return Err(ChessboardError::BoardSize {
+                cols: self.cols,
+                rows: self.rows,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Largest inner-corner count per side accepted (far beyond any printed board).
+const MAX_SIDE: usize = 1000;
+
+impl std::str::FromStr for BoardSize {
+    type Err = ChessboardError;
+
+    /// `"9x6"` or `"9X6"`: corners per row, then rows; both must be above 2.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || ChessboardError::BoardSizeSyntax { text: s.to_string() };
+        let (a, b) = s.trim().split_once(['x', 'X']).ok_or_else(bad)?;
+        let cols: usize = a.trim().parse().map_err(|_| bad())?;
+        let rows: usize = b.trim().parse().map_err(|_| bad())?;
+        let size = BoardSize { cols, rows };
+        size.validate()?;
+        Ok(size)
+    }
+}
+
+impl std::fmt::Display for BoardSize {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}x{}", self.cols, self.rows)
+    }
+}
+
+/// Why the chessboard search cannot run.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ChessboardError {
+    /// Both inner-corner counts must be above 2 (OpenCV's rule) and at most 1000.
+    #[error("board size {cols}x{rows}: both inner-corner counts must be in 3..=1000")]
+    BoardSize {
+        /// Corners per row given.
+        cols: usize,
+        /// Rows given.
+        rows: usize,
+    },
+    /// The text is not `COLSxROWS`.
+    #[error("board size {text:?} is not COLSxROWS (inner corners, e.g. 9x6)")]
+    BoardSizeSyntax {
+        /// The text given.
+        text: String,
+    },
+    /// The image is too small to hold a board away from OpenCV's 8-pixel border.
+    #[error("image {width}x{height} is too small for a chessboard (needs at least {min}x{min} pixels)")]
+    ImageTooSmall {
+        /// Image width, pixels.
+        width: u32,
+        /// Image height, pixels.
+        height: u32,
+        /// Smallest side accepted, pixels.
+        min: u32,
+    },
+    /// A parameter is out of range.
+    #[error("chessboard parameter {name} = {value} is out of range ({limit})")]
+    Param {
+        /// Field name.
+        name: &'static str,
+        /// Value given.
+        value: f64,
+        /// The rule broken.
+        limit: &'static str,
+    },
+    /// The sub-pixel refinement refused the input.
+    #[error(transparent)]
+    Subpix(#[from] SubpixError),
+}
+
+/// Smallest image side accepted, pixels: two 8-pixel borders and room for three squares.
+pub const MIN_IMAGE_SIDE: u32 = 24;
+
+/// OpenCV's border rule: a corner within this many pixels of the image edge rejects the board.
+pub const OPENCV_BORDER_PX: f64 = 8.0;
+
+/// Half-window of the usual calibration refinement (`cornerSubPix(gray, c, (11, 11), ...)`),
+/// pixels: a 23×23 window.
+pub const CALIB_SUBPIX_HALF_WINDOW: usize = 11;
+
+/// Stop rule of the usual calibration refinement: 30 iterations or 0.001 px.
+pub const CALIB_SUBPIX_CRITERIA: SubpixCriteria = SubpixCriteria {
+    max_iterations: 30,
+    epsilon: 0.001,
+};
+
+/// Knobs of [`find_chessboard`]; the defaults match OpenCV's decisions on the test photos.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChessboardParams {
+    /// Images whose larger side exceeds this are box-downsampled by `ceil(side / this)` for the
+    /// search (pixels); corners are refined at full resolution.
+    pub max_working_side: u32,
+    /// Smallest `sqrt` saddle response of a candidate, grey levels per pixel².
+    pub min_strength: f32,
+    /// Smallest saddle response relative to the strongest in the image.
+    pub relative_strength: f32,
+    /// Candidates closer than this to a stronger one are dropped (working pixels); corners
+    /// closer than about twice this are not found.
+    pub min_distance: f32,
+    /// Radius of the X-corner test every candidate must pass before the lattice search,
+    /// working pixels.
+    pub prefilter_radius: f32,
+    /// At most this many candidates (strongest kept).
+    pub max_candidates: usize,
+    /// At most this many seeds are tried.
+    pub max_seeds: usize,
+    /// Ring radius of the X-corner test, as a fraction of the local corner spacing.
+    pub ring_radius_fraction: f32,
+    /// Grey levels between the ring's darkest and brightest sample, at least.
+    pub min_contrast: f32,
+    /// Largest mean difference of opposite ring samples, as a fraction of the contrast.
+    pub max_asymmetry: f32,
+    /// Sub-pixel refinement at full resolution: half-window as a fraction of the smallest
+    /// corner spacing, clamped to `2..=refine_max_half_window` pixels.
+    pub refine_window_fraction: f64,
+    /// Largest refinement half-window, pixels.
+    pub refine_max_half_window: usize,
+    /// Stop rule of that refinement.
+    pub refine_criteria: SubpixCriteria,
+}
+
+impl Default for ChessboardParams {
+    fn default() -> Self {
+        Self {
+            max_working_side: 1280,
+            min_strength: 2.0,
+            relative_strength: 0.15,
+            min_distance: 5.0,
+            prefilter_radius: 3.0,
+            max_candidates: 5000,
+            max_seeds: 40,
+            ring_radius_fraction: 0.25,
+            min_contrast: 12.0,
+            max_asymmetry: 0.3,
+            refine_window_fraction: 0.2,
+            refine_max_half_window: 6,
+            refine_criteria: SubpixCriteria {
+                max_iterations: 30,
+                epsilon: 0.01,
+            },
+        }
+    }
+}
+
+impl ChessboardParams {
+    fn validate(&self) -> Result<(), ChessboardError> {
+        let check = |ok: bool, name: &'static str, value: f64, limit: &'static str| {
+            if ok {
+                Ok(())
+            } else {
+                Err(ChessboardError::Param { name, value, limit })
+            }
+        };
+        check(
+            self.max_working_side >= 64,
+            "max_working_side",
+            f64::from(self.max_working_side),
+            "at least 64",
+        )?;
+        check(
+            self.min_strength.is_finite() && self.min_strength >= 0.0,
+            "min_strength",
+            f64::from(self.min_strength),
+            "finite, >= 0",
+        )?;
+        check(
+            (0.0..1.0).contains(&self.relative_strength),
+            "relative_strength",
+            f64::from(self.relative_strength),
+            "in [0, 1)",
+        )?;
+        check(
+            self.ring_radius_fraction > 0.0 && self.ring_radius_fraction < 0.5,
+            "ring_radius_fraction",
+            f64::from(self.ring_radius_fraction),
+            "in (0, 0.5)",
+        )?;
+        check(
+            self.min_contrast.is_finite() && self.min_contrast >= 0.0,
+            "min_contrast",
+            f64::from(self.min_contrast),
+            "finite, >= 0",
+        )?;
+        check(
+            self.max_asymmetry > 0.0 && self.max_asymmetry <= 1.0,
+            "max_asymmetry",
+            f64::from(self.max_asymmetry),
+            "in (0, 1]",
+        )?;
+        check(
+            self.refine_window_fraction > 0.0 && self.refine_window_fraction < 0.5,
+            "refine_window_fraction",
+            self.refine_window_fraction,
+            "in (0, 0.5)",
+        )?;
+        check(
+            self.refine_max_half_window >= 2,
+            "refine_max_half_window",
+            self.refine_max_half_window as f64,
+            "at least 2",
+        )
+    }
+}
+
+/// Finds the inner corners of a `board` chessboard in `gray`: `Ok(None)` when the whole board
+/// is not there, else `cols · rows` corners (pixels, centres at integers), row by row in
+/// OpenCV's order (see [`order`]), refined to sub-pixel precision.
+pub fn find_chessboard(
+    gray: &GrayImage,
+    board: BoardSize,
+    params: &ChessboardParams,
+) -> Result<Option<Vec<Point2<f64>>>, ChessboardError> {
+    board.validate()?;
+    params.validate()?;
+    let (w, h) = gray.dimensions();
+    if w < MIN_IMAGE_SIDE || h < MIN_IMAGE_SIDE {
+        return Err(ChessboardError::ImageTooSmall {
+            width: w,
+            height: h,
+            min: MIN_IMAGE_SIDE,
+        });
+    }
+    let factor = w.max(h).div_ceil(params.max_working_side).max(1) as usize;
+    let work = response::working_image(gray, factor);
+    let cands = response::candidates(
+        &work,
+        params.min_strength,
+        params.relative_strength,
+        params.min_distance,
+        params.max_candidates,
+    );
+    let cands: Vec<response::Candidate> = cands
+        .into_iter()
+        .filter(|c| {
+            response::is_x_corner(
+                &work,
+                c.x,
+                c.y,
+                params.prefilter_radius,
+                params.min_contrast,
+                params.max_asymmetry,
+            )
+        })
+        .collect();
+    let n = board.corners();
+    if std::env::var_os("OVERCAM_CB_DEBUG").is_some() {
+        eprintln!("factor {factor}, {} candidates, strongest {:?}", cands.len(), cands.first());
+    }
+    if cands.len() < n {
+        return Ok(None);
+    }
+    let index = SpatialIndex::new(&cands, work.width, work.height, 16.0);
+    let ring = RingTest {
+        radius_fraction: params.ring_radius_fraction,
+        min_radius: 1.5,
+        min_contrast: params.min_contrast,
+        max_asymmetry: params.max_asymmetry,
+    };
+    let max_extent = board.cols.max(board.rows) as i32 + 4;
+    let mut grower = Grower::new(&work, &cands, &index, ring, max_extent);
+    let mut used = vec![false; cands.len()];
+    let reach = work.width.max(work.height) as f32 / 4.0;
+    let mut attempts = 0;
+    for seed in 0..cands.len() {
+        if used[seed] {
+            continue;
+        }
+        attempts += 1;
+        if attempts > params.max_seeds {
+            break;
+        }
+        let near = grower.neighbours(seed, reach, 8);
+        let Some((a, b)) = pick_axes(&cands, seed, &near) else {
+            if std::env::var_os("OVERCAM_CB_DEBUG").is_some() {
+                eprintln!("seed {seed} ({:.1},{:.1}): no axes, near {:?}", cands[seed].x, cands[seed].y, near.iter().map(|&(i, d)| (cands[i].x as i32, cands[i].y as i32, d as i32)).collect::<Vec<_>>());
+            }
+            continue;
+        };
+        if std::env::var_os("OVERCAM_CB_DEBUG").is_some() {
+            eprintln!("seed {seed} ({:.1},{:.1}): axes ({:.0},{:.0}) ({:.0},{:.0})", cands[seed].x, cands[seed].y, cands[a].x, cands[a].y, cands[b].x, cands[b].y);
+        }
+        let Some(mut lattice) = grower.grow(seed, a, b) else {
+            continue;
+        };
+        grid::clean(&mut lattice, &work, &cands, params.min_contrast);
+        if lattice.cells.len() < n {
+            continue;
+        }
+        if lattice.cells.len() >= 4 {
+            for &c in lattice.cells.values() {
+                used[c] = true;
+            }
+        }
+        let (i0, i1, j0, j1) = lattice.bounds();
+        let (ni, nj) = ((i1 - i0 + 1) as usize, (j1 - j0 + 1) as usize);
+        if std::env::var_os("OVERCAM_CB_DEBUG").is_some() {
+            eprintln!("seed {seed} ({:.1},{:.1}) s={:.1}: lattice {} cells, {ni}x{nj}", cands[seed].x, cands[seed].y, cands[seed].strength, lattice.cells.len());
+            let mut v: Vec<_> = lattice.cells.iter().collect();
+            v.sort();
+            for (k, c) in v { eprint!("{k:?}=({:.0},{:.0}) ", cands[*c].x, cands[*c].y); }
+            eprintln!();
+        }
+        if lattice.cells.len() != ni * nj || ni * nj != n {
+            continue;
+        }
+        if !((ni == board.cols && nj == board.rows) || (ni == board.rows && nj == board.cols)) {
+            continue;
+        }
+        // grid[j][i] in working pixels.
+        let grid: Vec<Vec<Point2<f32>>> = (j0..=j1)
+            .map(|j| {
+                (i0..=i1)
+                    .map(|i| {
+                        let c = cands[lattice.cells[&(i, j)]];
+                        Point2::new(c.x, c.y)
+                    })
+                    .collect()
+            })
+            .collect();
+        return finish(gray, &work, factor, board, &grid, params);
+    }
+    Ok(None)
+}
+
+/// The two lattice directions at a seed: its nearest neighbour, and the nearest one not
+/// along that direction (angle 45°..135°, length ratio within 1:3).
+fn pick_axes(
+    cands: &[response::Candidate],
+    seed: usize,
+    near: &[(usize, f32)],
+) -> Option<(usize, usize)> {
+    let s = cands[seed];
+    for &(a, da) in near.iter().take(2) {
+        let (ax, ay) = (cands[a].x - s.x, cands[a].y - s.y);
+        for &(b, db) in near {
+            if b == a || db > 3.0 * da || da > 3.0 * db {
+                continue;
+            }
+            let (bx, by) = (cands[b].x - s.x, cands[b].y - s.y);
+            let cos = (ax * bx + ay * by) / (da * db);
+            if cos.abs() < std::f32::consts::FRAC_1_SQRT_2 {
+                return Some((a, b));
+            }
+        }
+    }
+    None
+}
+
+/// From a complete lattice to OpenCV's answer: full-resolution coordinates, sub-pixel
+/// refinement, OpenCV's order, the monotony check and the border rule.
+fn finish(
+    gray: &GrayImage,
+    work: &response::FloatImage,
+    factor: usize,
+    board: BoardSize,
+    grid: &[Vec<Point2<f32>>],
+    params: &ChessboardParams,
+) -> Result<Option<Vec<Point2<f64>>>, ChessboardError> {
+    let ordered = order::opencv_order(work, grid, board);
+    let f = factor as f32;
+    let shift = (f - 1.0) * 0.5;
+    let (w, h) = gray.dimensions();
+    let mut full: Vec<Point2<f32>> = ordered
+        .iter()
+        .map(|p| {
+            Point2::new(
+                (p.x * f + shift).clamp(0.0, w as f32 - 1.0),
+                (p.y * f + shift).clamp(0.0, h as f32 - 1.0),
+            )
+        })
+        .collect();
+    let spacing = min_spacing(&full, board);
+    let half = ((params.refine_window_fraction * spacing).round() as usize)
+        .clamp(2, params.refine_max_half_window);
+    corner_subpix(gray, &mut full, (half, half), None, params.refine_criteria)?;
+    let corners: Vec<Point2<f64>> = full
+        .iter()
+        .map(|p| Point2::new(f64::from(p.x), f64::from(p.y)))
+        .collect();
+    if corners.iter().any(|p| !p.x.is_finite() || !p.y.is_finite()) {
+        return Ok(None);
+    }
+    if !order::monotone(&corners, board) {
+        return Ok(None);
+    }
+    let (wf, hf) = (f64::from(w), f64::from(h));
+    let b = OPENCV_BORDER_PX;
+    if corners
+        .iter()
+        .any(|p| p.x <= b || p.x > wf - b || p.y <= b || p.y > hf - b)
+    {
+        return Ok(None);
+    }
+    Ok(Some(corners))
+}
+
+/// Smallest distance between neighbouring corners of a row-major board, pixels.
+fn min_spacing(c: &[Point2<f32>], board: BoardSize) -> f64 {
+    let mut best = f32::MAX;
+    for r in 0..board.rows {
+        for k in 0..board.cols {
+            let p = c[r * board.cols + k];
+            if k + 1 < board.cols {
+                best = best.min((c[r * board.cols + k + 1] - p).norm());
+            }
+            if r + 1 < board.rows {
+                best = best.min((c[(r + 1) * board.cols + k] - p).norm());
+            }
+        }
+    }
+    f64::from(best)
+}
+
+/// The usual calibration refinement (OpenCV's `cornerSubPix(gray, corners, (half, half),
+/// (-1, -1), criteria)`), in place, on `f64` corners; see [`CALIB_SUBPIX_HALF_WINDOW`] and
+/// [`CALIB_SUBPIX_CRITERIA`] for the tutorial's values.
+pub fn refine_corners(
+    gray: &GrayImage,
+    corners: &mut [Point2<f64>],
+    half_window: usize,
+    criteria: SubpixCriteria,
+) -> Result<(), ChessboardError> {
+    let mut c32: Vec<Point2<f32>> = corners
+        .iter()
+        .map(|p| Point2::new(p.x as f32, p.y as f32))
+        .collect();
+    corner_subpix(gray, &mut c32, (half_window, half_window), None, criteria)?;
+    for (o, p) in corners.iter_mut().zip(&c32) {
+        *o = Point2::new(f64::from(p.x), f64::from(p.y));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests;

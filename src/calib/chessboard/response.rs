@@ -1,0 +1,368 @@
+//! Corner candidates: the working image (box-downsampled when large), a saddle response
+//! `Ixy² − Ixx·Iyy` of its binomially blurred copy (positive at X-junctions, ≈ 0 on edges,
+//! negative on blobs), strict 3×3 maxima above a threshold, and the ring test that tells a
+//! chessboard X-corner (point-symmetric, four sectors) from an L-corner or an edge.
+
+use image::GrayImage;
+use rayon::prelude::*;
+
+/// Rows per rayon task for the filters: small images run on one task.
+const ROWS_PER_TASK: usize = 32;
+
+/// A float image, row-major.
+#[derive(Debug, Clone)]
+pub struct FloatImage {
+    /// Width, pixels.
+    pub width: usize,
+    /// Height, pixels.
+    pub height: usize,
+    /// `width * height` grey values (0..255).
+    pub data: Vec<f32>,
+}
+
+impl FloatImage {
+    /// Bilinear sample at `(x, y)` (pixel centres at integers), clamped to the image.
+    pub fn sample(&self, x: f32, y: f32) -> f32 {
+        let (w, h) = (self.width as i64, self.height as i64);
+        let xf = x.floor();
+        let yf = y.floor();
+        let (ax, ay) = (x - xf, y - yf);
+        let (x0, y0) = (xf as i64, yf as i64);
+        let px = |xx: i64, yy: i64| -> f32 {
+            let xx = xx.clamp(0, w - 1) as usize;
+            let yy = yy.clamp(0, h - 1) as usize;
+            self.data[yy * self.width + xx]
+        };
+        let top = px(x0, y0) * (1.0 - ax) + px(x0 + 1, y0) * ax;
+        let bottom = px(x0, y0 + 1) * (1.0 - ax) + px(x0 + 1, y0 + 1) * ax;
+        top * (1.0 - ay) + bottom * ay
+    }
+}
+
+/// The working image: `gray` averaged over `factor × factor` blocks (`factor = 1` copies).
+/// Working pixel `(u, v)` covers full-resolution pixels `factor·u .. factor·u + factor − 1`,
+/// so its centre is at full-resolution `factor·u + (factor − 1)/2`.
+pub fn working_image(gray: &GrayImage, factor: usize) -> FloatImage {
+    let (fw, fh) = (gray.width() as usize, gray.height() as usize);
+    let f = factor.max(1);
+    let (w, h) = (fw / f, fh / f);
+    let src = gray.as_raw();
+    let mut data = vec![0.0f32; w * h];
+    let norm = 1.0 / (f * f) as f32;
+    data.par_chunks_mut(w.max(1) * ROWS_PER_TASK)
+        .enumerate()
+        .for_each(|(band, rows)| {
+            for (k, row) in rows.chunks_mut(w.max(1)).enumerate() {
+                let v = band * ROWS_PER_TASK + k;
+                if f == 1 {
+                    for (o, &p) in row.iter_mut().zip(&src[v * fw..v * fw + w]) {
+                        *o = f32::from(p);
+                    }
+                    continue;
+                }
+                for (u, o) in row.iter_mut().enumerate() {
+                    let mut sum = 0u32;
+                    for dy in 0..f {
+                        let base = (v * f + dy) * fw + u * f;
+                        for &p in &src[base..base + f] {
+                            sum += u32::from(p);
+                        }
+                    }
+                    *o = sum as f32 * norm;
+                }
+            }
+        });
+    FloatImage {
+        width: w,
+        height: h,
+        data,
+    }
+}
+
+/// Binomial `[1 4 6 4 1]/16` blur in both directions (σ = 1 pixel), replicated border.
+fn blur(img: &FloatImage) -> FloatImage {
+    let (w, h) = (img.width, img.height);
+    let src = &img.data;
+    let mut vert = vec![0.0f32; w * h];
+    vert.par_chunks_mut(w * ROWS_PER_TASK)
+        .enumerate()
+        .for_each(|(band, rows)| {
+            for (k, row) in rows.chunks_mut(w).enumerate() {
+                let y = (band * ROWS_PER_TASK + k) as i64;
+                let r = |d: i64| {
+                    let yy = (y + d).clamp(0, h as i64 - 1) as usize;
+                    &src[yy * w..yy * w + w]
+                };
+                let (a, b, c, d, e) = (r(-2), r(-1), r(0), r(1), r(2));
+                for x in 0..w {
+                    row[x] = (a[x] + e[x] + 4.0 * (b[x] + d[x]) + 6.0 * c[x]) * (1.0 / 16.0);
+                }
+            }
+        });
+    let mut out = vec![0.0f32; w * h];
+    out.par_chunks_mut(w * ROWS_PER_TASK)
+        .enumerate()
+        .for_each(|(band, rows)| {
+            for (k, row) in rows.chunks_mut(w).enumerate() {
+                let y = band * ROWS_PER_TASK + k;
+                let s = &vert[y * w..y * w + w];
+                let at = |x: i64| s[x.clamp(0, w as i64 - 1) as usize];
+                for x in 0..w {
+                    if x >= 2 && x + 2 < w {
+                        row[x] = (s[x - 2] + s[x + 2] + 4.0 * (s[x - 1] + s[x + 1]) + 6.0 * s[x])
+                            * (1.0 / 16.0);
+                    } else {
+                        let xi = x as i64;
+                        row[x] = (at(xi - 2) + at(xi + 2) + 4.0 * (at(xi - 1) + at(xi + 1))
+                            + 6.0 * s[x])
+                            * (1.0 / 16.0);
+                    }
+                }
+            }
+        });
+    FloatImage {
+        width: w,
+        height: h,
+        data: out,
+    }
+}
+
+/// A corner candidate in working-image pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    /// Column, working pixels (sub-pixel peak).
+    pub x: f32,
+    /// Row, working pixels.
+    pub y: f32,
+    /// `sqrt` of the saddle response, grey levels per pixel².
+    pub strength: f32,
+}
+
+/// Saddle response `Ixy² − Ixx·Iyy` of the blurred image (zero on a 2-pixel border).
+fn saddle(blurred: &FloatImage) -> Vec<f32> {
+    let (w, h) = (blurred.width, blurred.height);
+    let b = &blurred.data;
+    let mut out = vec![0.0f32; w * h];
+    out.par_chunks_mut(w * ROWS_PER_TASK)
+        .enumerate()
+        .for_each(|(band, rows)| {
+            for (k, row) in rows.chunks_mut(w).enumerate() {
+                let y = band * ROWS_PER_TASK + k;
+                if y < 2 || y + 2 >= h {
+                    continue;
+                }
+                let up = &b[(y - 1) * w..y * w];
+                let mid = &b[y * w..(y + 1) * w];
+                let down = &b[(y + 1) * w..(y + 2) * w];
+                for x in 2..w.saturating_sub(2) {
+                    let ixx = mid[x + 1] - 2.0 * mid[x] + mid[x - 1];
+                    let iyy = down[x] - 2.0 * mid[x] + up[x];
+                    let ixy = 0.25 * (down[x + 1] - down[x - 1] - up[x + 1] + up[x - 1]);
+                    row[x] = ixy * ixy - ixx * iyy;
+                }
+            }
+        });
+    out
+}
+
+/// Corner candidates of the working image: strict 3×3 maxima of the saddle response whose
+/// square root is at least `max(min_strength, relative · strongest)`, strongest first, at
+/// most `max_count`, none within `min_distance` pixels of a stronger one.
+pub fn candidates(
+    work: &FloatImage,
+    min_strength: f32,
+    relative: f32,
+    min_distance: f32,
+    max_count: usize,
+) -> Vec<Candidate> {
+    let (w, h) = (work.width, work.height);
+    if w < 7 || h < 7 {
+        return Vec::new();
+    }
+    let s = saddle(&blur(work));
+    let peak = s.par_iter().copied().reduce(|| 0.0f32, f32::max);
+    let floor = min_strength.max(relative * peak.max(0.0).sqrt());
+    let t = floor * floor;
+    if !(peak > t) {
+        return Vec::new();
+    }
+    let rows: Vec<Vec<Candidate>> = (3..h - 3)
+        .into_par_iter()
+        .map(|y| {
+            let mut found = Vec::new();
+            let r = &s[y * w..(y + 1) * w];
+            for x in 3..w - 3 {
+                let v = r[x];
+                if v < t || v <= r[x - 1] || v < r[x + 1] {
+                    continue;
+                }
+                let up = &s[(y - 1) * w..y * w];
+                let down = &s[(y + 1) * w..(y + 2) * w];
+                if v <= up[x - 1] || v <= up[x] || v <= up[x + 1] {
+                    continue;
+                }
+                if v < down[x - 1] || v < down[x] || v < down[x + 1] {
+                    continue;
+                }
+                let offset = |a: f32, c: f32| {
+                    let den = 2.0 * v - a - c;
+                    if den > 0.0 {
+                        (0.5 * (c - a) / den).clamp(-0.5, 0.5)
+                    } else {
+                        0.0
+                    }
+                };
+                found.push(Candidate {
+                    x: x as f32 + offset(r[x - 1], r[x + 1]),
+                    y: y as f32 + offset(up[x], down[x]),
+                    strength: v.sqrt(),
+                });
+            }
+            found
+        })
+        .collect();
+    let mut all: Vec<Candidate> = rows.into_iter().flatten().collect();
+    all.sort_by(|a, b| b.strength.total_cmp(&a.strength));
+    let kept = suppress(&all, w, h, min_distance, max_count);
+    kept
+}
+
+/// Greedy non-maximum suppression: strongest first, a candidate is dropped when a kept one
+/// lies within `radius` pixels; at most `max_count` kept.
+fn suppress(
+    sorted: &[Candidate],
+    w: usize,
+    h: usize,
+    radius: f32,
+    max_count: usize,
+) -> Vec<Candidate> {
+    let cell = radius.max(1.0);
+    let cols = (w as f32 / cell).ceil() as usize + 1;
+    let rows = (h as f32 / cell).ceil() as usize + 1;
+    let mut grid: Vec<Vec<u32>> = vec![Vec::new(); cols * rows];
+    let mut kept: Vec<Candidate> = Vec::new();
+    let r2 = radius * radius;
+    for c in sorted {
+        if kept.len() >= max_count {
+            break;
+        }
+        let (cx, cy) = ((c.x / cell) as usize, (c.y / cell) as usize);
+        let mut clear = true;
+        'outer: for gy in cy.saturating_sub(1)..=(cy + 1).min(rows - 1) {
+            for gx in cx.saturating_sub(1)..=(cx + 1).min(cols - 1) {
+                for &k in &grid[gy * cols + gx] {
+                    let o = kept[k as usize];
+                    if (o.x - c.x).powi(2) + (o.y - c.y).powi(2) < r2 {
+                        clear = false;
+                        break 'outer;
+                    }
+                }
+            }
+        }
+        if clear {
+            grid[cy.min(rows - 1) * cols + cx.min(cols - 1)].push(kept.len() as u32);
+            kept.push(*c);
+        }
+    }
+    kept
+}
+
+/// Ring samples per X-corner test.
+const RING: usize = 16;
+
+/// The X-corner test on a ring of radius `radius` (working pixels) around `(x, y)`: the ring
+/// must have at least `min_contrast` grey levels between its extremes, opposite samples must
+/// agree (mean |I(θ) − I(θ+π)| at most `max_asymmetry` of the contrast: an X-junction is
+/// point-symmetric, an L-corner or an edge is not) and it must cross its mid level 4 times.
+pub fn is_x_corner(
+    img: &FloatImage,
+    x: f32,
+    y: f32,
+    radius: f32,
+    min_contrast: f32,
+    max_asymmetry: f32,
+) -> bool {
+    let mut v = [0.0f32; RING];
+    for (k, s) in v.iter_mut().enumerate() {
+        let a = k as f32 * (std::f32::consts::TAU / RING as f32);
+        *s = img.sample(x + radius * a.cos(), y + radius * a.sin());
+    }
+    let (lo, hi) = v
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(l, h), &s| (l.min(s), h.max(s)));
+    let contrast = hi - lo;
+    if !(contrast >= min_contrast) {
+        return false;
+    }
+    let asym: f32 = (0..RING / 2).map(|k| (v[k] - v[k + RING / 2]).abs()).sum();
+    if asym / (RING / 2) as f32 > max_asymmetry * contrast {
+        return false;
+    }
+    let mid = 0.5 * (hi + lo);
+    let band = 0.1 * contrast;
+    let mut classes = Vec::with_capacity(RING);
+    for &s in &v {
+        if s > mid + band {
+            classes.push(true);
+        } else if s < mid - band {
+            classes.push(false);
+        }
+    }
+    let n = classes.len();
+    if n < 4 {
+        return false;
+    }
+    let changes = (0..n).filter(|&k| classes[k] != classes[(k + 1) % n]).count();
+    changes == 4
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn to_float(g: &GrayImage) -> FloatImage {
+        working_image(g, 1)
+    }
+
+    /// A 4-square checker crossing at (20, 20) (between pixels 19 and 20 would be 19.5).
+    fn x_corner() -> GrayImage {
+        GrayImage::from_fn(41, 41, |x, y| {
+            image::Luma([if (x < 20) == (y < 20) { 30 } else { 220 }])
+        })
+    }
+
+    #[test]
+    fn saddle_peaks_at_an_x_corner() {
+        let c = candidates(&to_float(&x_corner()), 1.0, 0.1, 4.0, 10);
+        assert!(!c.is_empty());
+        assert!((c[0].x - 19.5).abs() < 0.6 && (c[0].y - 19.5).abs() < 0.6, "{c:?}");
+    }
+
+    #[test]
+    fn ring_accepts_x_and_rejects_l_and_edges() {
+        let x = to_float(&x_corner());
+        assert!(is_x_corner(&x, 19.5, 19.5, 6.0, 20.0, 0.3));
+        let l = to_float(&GrayImage::from_fn(41, 41, |x, y| {
+            image::Luma([if x < 20 && y < 20 { 30 } else { 220 }])
+        }));
+        assert!(!is_x_corner(&l, 19.5, 19.5, 6.0, 20.0, 0.3));
+        let e = to_float(&GrayImage::from_fn(41, 41, |x, _| {
+            image::Luma([if x < 20 { 30 } else { 220 }])
+        }));
+        assert!(!is_x_corner(&e, 19.5, 19.5, 6.0, 20.0, 0.3));
+    }
+
+    #[test]
+    fn uniform_image_has_no_candidates() {
+        let u = to_float(&GrayImage::from_pixel(64, 64, image::Luma([128])));
+        assert!(candidates(&u, 1.0, 0.1, 4.0, 10).is_empty());
+    }
+
+    #[test]
+    fn downsampling_averages_blocks() {
+        let g = GrayImage::from_fn(4, 2, |x, _| image::Luma([if x < 2 { 10 } else { 30 }]));
+        let w = working_image(&g, 2);
+        assert_eq!((w.width, w.height), (2, 1));
+        assert_eq!(w.data, vec![10.0, 30.0]);
+    }
+}

@@ -1,0 +1,167 @@
+//! `find_chessboard` against OpenCV's `findChessboardCorners(gray, size, ADAPTIVE_THRESH |
+//! NORMALIZE_IMAGE)` on every shared chessboard photo (fixtures from
+//! `tests/opencv/xc_chessboard.py`, on the grey pixels OpenCV saw).
+//!
+//! Checked per image: the same found / not-found; the same order (corner by corner, OpenCV's
+//! raw corners against ours); after the calibration refinement (`cornerSubPix` 11×11, 30
+//! iterations, 0.001 px) on both sides, the distance between the two corner sets.
+//!
+//! Tolerances:
+//! - `ORDER_TOL_PX` = 2 px: OpenCV's raw corners are its quad corners after a 5×5
+//!   cornerSubPix; a wrong order moves a corner by a whole square (≥ 15 px here).
+//! - `SUBPIX_MEDIAN_TOL_PX` = 0.05 px and `SUBPIX_MAX_TOL_PX` = 0.2 px: the same refinement
+//!   from two starting points a fraction of a pixel apart stops within its 0.001 px step
+//!   rule of the same fixed point, except where the 23×23 window reaches neighbouring
+//!   corners (small squares), where the fixed point is shallow.
+//!
+//! Known differences, reported and allowed: on odd×odd boards (9x7) OpenCV's choice between
+//! the two 180°-related orders depends on its contour scan; ours puts row 0 on top. On a
+//! wrong, smaller size (8x6 on a 9x6 board) OpenCV sometimes returns a sub-board; we never do.
+
+mod common;
+
+use image::GrayImage;
+use nalgebra::Point2;
+use overcam::calib::{
+    find_chessboard, refine_corners, BoardSize, ChessboardParams, CALIB_SUBPIX_CRITERIA,
+    CALIB_SUBPIX_HALF_WINDOW,
+};
+use serde_json::Value;
+use std::collections::BTreeMap;
+
+const ORDER_TOL_PX: f64 = 2.0;
+const SUBPIX_MEDIAN_TOL_PX: f64 = 0.05;
+const SUBPIX_MAX_TOL_PX: f64 = 0.2;
+
+fn points(v: &Value) -> Vec<Point2<f64>> {
+    v.as_array()
+        .expect("corner list")
+        .iter()
+        .map(|p| Point2::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
+        .collect()
+}
+
+fn max_dist(a: &[Point2<f64>], b: &[Point2<f64>]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p - q).norm())
+        .fold(0.0, f64::max)
+}
+
+#[derive(Default)]
+struct SetStats {
+    images: usize,
+    found_agree: usize,
+    found_both: usize,
+    order_agree: usize,
+    order_180: usize,
+    dists: Vec<f64>,
+}
+
+#[test]
+fn chessboard_matches_opencv() {
+    let Some(dir) = common::opencv_dir("chessboard") else {
+        return;
+    };
+    let fixture = common::read_json(&dir.join("cases.json"));
+    let params = ChessboardParams::default();
+    let mut stats: BTreeMap<String, SetStats> = BTreeMap::new();
+    let mut failures = Vec::new();
+    let mut sub_boards = 0;
+    let mut images: BTreeMap<String, GrayImage> = BTreeMap::new();
+    for case in fixture["cases"].as_array().unwrap() {
+        let png = case["png"].as_str().unwrap();
+        let gray = images
+            .entry(png.to_string())
+            .or_insert_with(|| {
+                image::open(dir.join("images").join(png))
+                    .unwrap_or_else(|e| panic!("{png}: {e}"))
+                    .to_luma8()
+            })
+            .clone();
+        let kind = case["kind"].as_str().unwrap();
+        let pattern = &case["pattern"];
+        let board = BoardSize {
+            cols: pattern[0].as_u64().unwrap() as usize,
+            rows: pattern[1].as_u64().unwrap() as usize,
+        };
+        let cv_found = case["found"].as_bool().unwrap();
+        let ours = find_chessboard(&gray, board, &params)
+            .unwrap_or_else(|e| panic!("{png} {board}: {e}"));
+        let label = format!("{png} {board} ({kind})");
+        let key = format!("{} [{kind}]", case["set"].as_str().unwrap());
+        let st = stats.entry(key).or_default();
+        st.images += 1;
+        if kind == "wrong" {
+            if ours.is_some() {
+                failures.push(format!("{label}: found a board of the wrong size"));
+            } else if cv_found {
+                sub_boards += 1;
+                st.found_agree += 0;
+            } else {
+                st.found_agree += 1;
+            }
+            continue;
+        }
+        if ours.is_some() != cv_found {
+            failures.push(format!(
+                "{label}: OpenCV found = {cv_found}, overcam found = {}",
+                ours.is_some()
+            ));
+            continue;
+        }
+        st.found_agree += 1;
+        let Some(mut ours) = ours else { continue };
+        st.found_both += 1;
+        let cv_raw = points(&case["corners"]);
+        let cv_sub = points(&case["subpix"]);
+        let direct = max_dist(&ours, &cv_raw);
+        let odd_odd = board.cols % 2 == 1 && board.rows % 2 == 1;
+        if direct > ORDER_TOL_PX {
+            let turned: Vec<Point2<f64>> = ours.iter().rev().copied().collect();
+            if odd_odd && max_dist(&turned, &cv_raw) <= ORDER_TOL_PX {
+                st.order_180 += 1;
+                ours = turned;
+            } else {
+                failures.push(format!(
+                    "{label}: order or position differs by {direct:.2} px; OpenCV corner 0 {:?}, \
+                     1 {:?}; overcam corner 0 {:?}, 1 {:?}",
+                    cv_raw[0], cv_raw[1], ours[0], ours[1]
+                ));
+                continue;
+            }
+        } else {
+            st.order_agree += 1;
+        }
+        refine_corners(&gray, &mut ours, CALIB_SUBPIX_HALF_WINDOW, CALIB_SUBPIX_CRITERIA)
+            .unwrap();
+        st.dists
+            .extend(ours.iter().zip(&cv_sub).map(|(p, q)| (p - q).norm()));
+    }
+    let mut all = Vec::new();
+    println!(
+        "set [kind]: images, found/not-found agreeing, found by both, same order, \
+         180° turned (odd×odd), subpix distance median / max (px)"
+    );
+    for (key, st) in &mut stats {
+        st.dists.sort_by(f64::total_cmp);
+        let med = st.dists.get(st.dists.len() / 2).copied().unwrap_or(0.0);
+        let max = st.dists.last().copied().unwrap_or(0.0);
+        println!(
+            "{key}: {} images, {} agree, {} found, {} same order, {} turned, {med:.4} / {max:.4}",
+            st.images, st.found_agree, st.found_both, st.order_agree, st.order_180
+        );
+        all.extend_from_slice(&st.dists);
+    }
+    all.sort_by(f64::total_cmp);
+    let med = all.get(all.len() / 2).copied().unwrap_or(0.0);
+    let max = all.last().copied().unwrap_or(0.0);
+    println!(
+        "all: {} corners, median {med:.4} px, max {max:.4} px; wrong sizes where OpenCV \
+         returned a sub-board (we do not): {sub_boards}",
+        all.len()
+    );
+    assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));
+    assert!(med <= SUBPIX_MEDIAN_TOL_PX, "median {med} px > {SUBPIX_MEDIAN_TOL_PX}");
+    assert!(max <= SUBPIX_MAX_TOL_PX, "max {max} px > {SUBPIX_MAX_TOL_PX}");
+}
