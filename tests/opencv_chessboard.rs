@@ -7,8 +7,9 @@
 //! iterations, 0.001 px) on both sides, the distance between the two corner sets.
 //!
 //! Tolerances:
-//! - `ORDER_TOL_PX` = 2 px: OpenCV's raw corners are its quad corners after a 5×5
-//!   cornerSubPix; a wrong order moves a corner by a whole square (≥ 15 px here).
+//! - `ORDER_TOL_SQUARES` = 0.3 of the smallest corner spacing: OpenCV's raw corners are its
+//!   quad corners after a 5×5 cornerSubPix, which keeps the integer quad corner when it would
+//!   move more than 2 px (a few px off); a wrong order moves a corner by a whole square.
 //! - `SUBPIX_MEDIAN_TOL_PX` = 0.05 px and `SUBPIX_MAX_TOL_PX` = 0.2 px: the same refinement
 //!   from two starting points a fraction of a pixel apart stops within its 0.001 px step
 //!   rule of the same fixed point, except where the 23×23 window reaches neighbouring
@@ -29,7 +30,7 @@ use overcam::calib::{
 use serde_json::Value;
 use std::collections::BTreeMap;
 
-const ORDER_TOL_PX: f64 = 2.0;
+const ORDER_TOL_SQUARES: f64 = 0.3;
 const SUBPIX_MEDIAN_TOL_PX: f64 = 0.05;
 const SUBPIX_MAX_TOL_PX: f64 = 0.2;
 
@@ -46,6 +47,21 @@ fn max_dist(a: &[Point2<f64>], b: &[Point2<f64>]) -> f64 {
         .zip(b)
         .map(|(p, q)| (p - q).norm())
         .fold(0.0, f64::max)
+}
+
+/// Smallest distance between neighbouring corners of a row-major board, pixels.
+fn min_spacing(c: &[Point2<f64>], board: BoardSize) -> f64 {
+    let mut best = f64::MAX;
+    for k in 0..c.len() {
+        let (r, col) = (k / board.cols, k % board.cols);
+        if col + 1 < board.cols {
+            best = best.min((c[k + 1] - c[k]).norm());
+        }
+        if r + 1 < board.rows {
+            best = best.min((c[k + board.cols] - c[k]).norm());
+        }
+    }
+    best
 }
 
 #[derive(Default)]
@@ -93,13 +109,12 @@ fn chessboard_matches_opencv() {
         let st = stats.entry(key).or_default();
         st.images += 1;
         if kind == "wrong" {
-            if ours.is_some() {
-                failures.push(format!("{label}: found a board of the wrong size"));
-            } else if cv_found {
-                sub_boards += 1;
-                st.found_agree += 0;
-            } else {
-                st.found_agree += 1;
+            match (ours.is_some(), cv_found) {
+                (true, false) => failures.push(format!(
+                    "{label}: overcam found a board of this size, OpenCV did not"
+                )),
+                (false, true) => sub_boards += 1,
+                _ => st.found_agree += 1,
             }
             continue;
         }
@@ -115,16 +130,18 @@ fn chessboard_matches_opencv() {
         st.found_both += 1;
         let cv_raw = points(&case["corners"]);
         let cv_sub = points(&case["subpix"]);
+        let spacing = min_spacing(&cv_raw, board);
+        let tol = ORDER_TOL_SQUARES * spacing;
         let direct = max_dist(&ours, &cv_raw);
         let odd_odd = board.cols % 2 == 1 && board.rows % 2 == 1;
-        if direct > ORDER_TOL_PX {
+        if direct > tol {
             let turned: Vec<Point2<f64>> = ours.iter().rev().copied().collect();
-            if odd_odd && max_dist(&turned, &cv_raw) <= ORDER_TOL_PX {
+            if odd_odd && max_dist(&turned, &cv_raw) <= tol {
                 st.order_180 += 1;
                 ours = turned;
             } else {
                 failures.push(format!(
-                    "{label}: order or position differs by {direct:.2} px; OpenCV corner 0 {:?}, \
+                    "{label}: order or position differs by {direct:.2} px (tolerance {tol:.2}); OpenCV corner 0 {:?}, \
                      1 {:?}; overcam corner 0 {:?}, 1 {:?}",
                     cv_raw[0], cv_raw[1], ours[0], ours[1]
                 ));

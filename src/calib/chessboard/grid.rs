@@ -3,7 +3,7 @@
 //! parallelogram of three neighbours), accept the nearest unused candidate that passes the
 //! X-corner ring test, and repeat until nothing more can be added.
 
-use super::response::{is_x_corner, Candidate, FloatImage};
+use super::response::{is_x_corner, peak_near, Candidate, FloatImage};
 use std::collections::HashMap;
 
 /// Bucketed candidate positions for radius queries.
@@ -127,6 +127,12 @@ pub struct Grower<'a> {
     pub index: &'a SpatialIndex,
     /// The ring test.
     pub ring: RingTest,
+    /// The saddle response map (working pixels), searched where no candidate is found.
+    pub saddle: &'a [f32],
+    /// Smallest strength of a corner taken from the response map.
+    pub fill_strength: f32,
+    /// Corners taken from the response map; index `cands.len() + k`.
+    pub extra: Vec<Candidate>,
     /// Stop when the lattice spans more than this many positions along either axis.
     pub max_extent: i32,
     /// Search radius as a fraction of the local spacing.
@@ -134,6 +140,15 @@ pub struct Grower<'a> {
     stamp: Vec<u32>,
     round: u32,
 }
+
+/// A corner taken from the response map (no candidate near the prediction) must be at least
+/// this fraction as strong as the corners it was predicted from: an L-corner on the board's
+/// outline is about half as strong as an X-corner of the same contrast.
+const FILL_RELATIVE: f32 = 0.6;
+
+/// Lattice points weaker than this fraction of the lattice's median strength are dropped
+/// (outline L-corners, about 0.5).
+const WEAK_RELATIVE: f32 = 0.55;
 
 const AXES: [(i32, i32); 4] = [(1, 0), (-1, 0), (0, 1), (0, -1)];
 
@@ -144,6 +159,8 @@ impl<'a> Grower<'a> {
         cands: &'a [Candidate],
         index: &'a SpatialIndex,
         ring: RingTest,
+        saddle: &'a [f32],
+        fill_strength: f32,
         max_extent: i32,
     ) -> Self {
         Self {
@@ -151,15 +168,28 @@ impl<'a> Grower<'a> {
             cands,
             index,
             ring,
+            saddle,
+            fill_strength,
+            extra: Vec::new(),
             max_extent,
-            search_fraction: 0.35,
+            search_fraction: 0.25,
             stamp: vec![0; cands.len()],
             round: 0,
         }
     }
 
+    /// Candidate `i`, from the list or from the response map.
+    pub fn point(&self, i: usize) -> Candidate {
+        if i < self.cands.len() {
+            self.cands[i]
+        } else {
+            self.extra[i - self.cands.len()]
+        }
+    }
+
     fn pos(&self, i: usize) -> (f32, f32) {
-        (self.cands[i].x, self.cands[i].y)
+        let c = self.point(i);
+        (c.x, c.y)
     }
 
     /// Up to `k` nearest candidates to candidate `seed` within `radius`, nearest first.
@@ -188,9 +218,11 @@ impl<'a> Grower<'a> {
         let da = dist(self.pos(a), (sx, sy));
         let db = dist(self.pos(b), (sx, sy));
         let spacing = da.min(db);
-        for &c in &[seed, a, b] {
-            if !self.ring.passes(self.img, &self.cands[c], spacing) {
-                return None;
+        if self.ring.radius_fraction > 0.0 {
+            for &c in &[seed, a, b] {
+                if !self.ring.passes(self.img, &self.cands[c], spacing) {
+                    return None;
+                }
             }
         }
         self.round = self.round.wrapping_add(1);
@@ -217,22 +249,25 @@ impl<'a> Grower<'a> {
                     if cells.contains_key(&q) {
                         continue;
                     }
+                    let nb = (
+                        bounds.0.min(q.0),
+                        bounds.1.max(q.0),
+                        bounds.2.min(q.1),
+                        bounds.3.max(q.1),
+                    );
+                    if nb.1 - nb.0 + 1 > self.max_extent || nb.3 - nb.2 + 1 > self.max_extent {
+                        continue;
+                    }
                     let Some(c) = self.predict_and_match(&cells, q, round) else {
                         continue;
                     };
                     cells.insert(q, c);
-                    self.stamp[c] = round;
+                    if c < self.stamp.len() {
+                        self.stamp[c] = round;
+                    }
                     order.push(q);
                     added = true;
-                    bounds.0 = bounds.0.min(q.0);
-                    bounds.1 = bounds.1.max(q.0);
-                    bounds.2 = bounds.2.min(q.1);
-                    bounds.3 = bounds.3.max(q.1);
-                    if bounds.1 - bounds.0 + 1 > self.max_extent
-                        || bounds.3 - bounds.2 + 1 > self.max_extent
-                    {
-                        return Some(Lattice { cells });
-                    }
+                    bounds = nb;
                 }
             }
             if !added {
@@ -245,7 +280,7 @@ impl<'a> Grower<'a> {
     /// Predicts lattice position `q` from its filled neighbours and returns the nearest
     /// unused candidate near the prediction that passes the ring test.
     fn predict_and_match(
-        &self,
+        &mut self,
         cells: &HashMap<(i32, i32), usize>,
         q: (i32, i32),
         round: u32,
@@ -253,6 +288,8 @@ impl<'a> Grower<'a> {
         let get = |p: (i32, i32)| cells.get(&p).map(|&c| self.pos(c));
         let (mut px, mut py, mut n) = (0.0f32, 0.0f32, 0usize);
         let mut spacing = f32::MAX;
+        let strength = |p: (i32, i32)| cells.get(&p).map_or(f32::MAX, |&c| self.point(c).strength);
+        let mut weakest = f32::MAX;
         for (di, dj) in AXES {
             if let (Some(a), Some(b)) = (
                 get((q.0 - di, q.1 - dj)),
@@ -261,6 +298,7 @@ impl<'a> Grower<'a> {
                 px += 2.0 * a.0 - b.0;
                 py += 2.0 * a.1 - b.1;
                 n += 1;
+                weakest = weakest.min(strength((q.0 - di, q.1 - dj)));
                 spacing = spacing.min(dist(a, b));
             }
         }
@@ -273,6 +311,9 @@ impl<'a> Grower<'a> {
                 px += a.0 + b.0 - c.0;
                 py += a.1 + b.1 - c.1;
                 n += 1;
+                weakest = weakest
+                    .min(strength((q.0 - di, q.1)))
+                    .min(strength((q.0, q.1 - dj)));
                 spacing = spacing.min(dist(a, c)).min(dist(b, c));
             }
         }
@@ -292,9 +333,34 @@ impl<'a> Grower<'a> {
             }
         });
         near.sort_by(|a, b| a.1.total_cmp(&b.1));
-        near.into_iter()
-            .map(|(i, _)| i)
-            .find(|&i| self.ring.passes(self.img, &self.cands[i], spacing))
+        let found = near.into_iter().map(|(i, _)| i).find(|&i| {
+            self.ring.radius_fraction <= 0.0 || self.ring.passes(self.img, &self.cands[i], spacing)
+        });
+        if found.is_some() {
+            return found;
+        }
+        // No candidate: the strongest response near the prediction, if it is not a corner
+        // already in the lattice.
+        let c = peak_near(
+            self.saddle,
+            self.img.width,
+            self.img.height,
+            px,
+            py,
+            r,
+            self.fill_strength.max(FILL_RELATIVE * weakest),
+        )?;
+        let mut taken = false;
+        self.index.for_each_near(c.x, c.y, 0.5 * spacing, |i| {
+            if self.stamp[i] == round && dist(self.pos(i), (c.x, c.y)) < 0.5 * spacing {
+                taken = true;
+            }
+        });
+        if taken {
+            return None;
+        }
+        self.extra.push(c);
+        Some(self.cands.len() + self.extra.len() - 1)
     }
 }
 
@@ -343,9 +409,10 @@ fn squares_alternate(
 
 /// Drops lattice points that fail [`squares_alternate`] (with lattice vectors from their
 /// neighbours), then keeps the 4-connected part holding the most points.
-pub fn clean(lattice: &mut Lattice, img: &FloatImage, cands: &[Candidate], min_contrast: f32) {
+pub fn clean(lattice: &mut Lattice, grower: &Grower<'_>, min_contrast: f32) {
+    let img = grower.img;
     let pos = |cells: &HashMap<(i32, i32), usize>, q: (i32, i32)| {
-        cells.get(&q).map(|&c| (cands[c].x, cands[c].y))
+        cells.get(&q).map(|&c| grower.pos(c))
     };
     let step = |cells: &HashMap<(i32, i32), usize>, q: (i32, i32), d: (i32, i32)| {
         let p = pos(cells, q)?;
@@ -376,6 +443,19 @@ pub fn clean(lattice: &mut Lattice, img: &FloatImage, cands: &[Candidate], min_c
     for q in bad {
         lattice.cells.remove(&q);
     }
+    // L-corners on the outline respond about half as strongly as the X-corners.
+    let mut st: Vec<f32> = lattice
+        .cells
+        .values()
+        .map(|&c| grower.point(c).strength)
+        .collect();
+    if !st.is_empty() {
+        st.sort_by(f32::total_cmp);
+        let floor = WEAK_RELATIVE * st[st.len() / 2];
+        lattice
+            .cells
+            .retain(|_, c| grower.point(*c).strength >= floor);
+    }
     // Largest 4-connected component.
     let mut seen: HashMap<(i32, i32), u32> = HashMap::new();
     let mut best = (0usize, 0u32);
@@ -404,4 +484,34 @@ pub fn clean(lattice: &mut Lattice, img: &FloatImage, cands: &[Candidate], min_c
         }
     }
     lattice.cells.retain(|q, _| seen.get(q) == Some(&best.1));
+    trim_sparse_sides(lattice);
+}
+
+/// Removes outermost rows or columns that are at most half filled (stray outline corners
+/// beyond a complete board), one at a time, sparsest first.
+fn trim_sparse_sides(lattice: &mut Lattice) {
+    while !lattice.cells.is_empty() {
+        let (i0, i1, j0, j1) = lattice.bounds();
+        let (ni, nj) = (i1 - i0 + 1, j1 - j0 + 1);
+        let count = |f: &dyn Fn(&(i32, i32)) -> bool| lattice.cells.keys().filter(|k| f(k)).count();
+        let sides = [
+            (count(&|k| k.0 == i0), nj, 0),
+            (count(&|k| k.0 == i1), nj, 1),
+            (count(&|k| k.1 == j0), ni, 2),
+            (count(&|k| k.1 == j1), ni, 3),
+        ];
+        let Some(&(_, _, side)) = sides
+            .iter()
+            .filter(|s| 2 * s.0 <= s.1 as usize && s.1 > 1)
+            .min_by_key(|s| s.0)
+        else {
+            return;
+        };
+        lattice.cells.retain(|k, _| match side {
+            0 => k.0 != i0,
+            1 => k.0 != i1,
+            2 => k.1 != j0,
+            _ => k.1 != j1,
+        });
+    }
 }

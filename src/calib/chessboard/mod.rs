@@ -150,7 +150,9 @@ pub struct ChessboardParams {
     pub max_candidates: usize,
     /// At most this many seeds are tried.
     pub max_seeds: usize,
-    /// Ring radius of the X-corner test, as a fraction of the local corner spacing.
+    /// Ring radius of a second X-corner test while growing, as a fraction of the local corner
+    /// spacing (0 = off: the candidates already passed the test at `prefilter_radius` and the
+    /// lattice is checked square by square).
     pub ring_radius_fraction: f32,
     /// Grey levels between the ring's darkest and brightest sample, at least.
     pub min_contrast: f32,
@@ -175,7 +177,7 @@ impl Default for ChessboardParams {
             prefilter_radius: 3.0,
             max_candidates: 5000,
             max_seeds: 40,
-            ring_radius_fraction: 0.25,
+            ring_radius_fraction: 0.0,
             min_contrast: 12.0,
             max_asymmetry: 0.3,
             refine_window_fraction: 0.2,
@@ -216,10 +218,10 @@ impl ChessboardParams {
             "in [0, 1)",
         )?;
         check(
-            self.ring_radius_fraction > 0.0 && self.ring_radius_fraction < 0.5,
+            (0.0..0.5).contains(&self.ring_radius_fraction),
             "ring_radius_fraction",
             f64::from(self.ring_radius_fraction),
-            "in (0, 0.5)",
+            "in [0, 0.5)",
         )?;
         check(
             self.min_contrast.is_finite() && self.min_contrast >= 0.0,
@@ -268,7 +270,7 @@ pub fn find_chessboard(
     }
     let factor = w.max(h).div_ceil(params.max_working_side).max(1) as usize;
     let work = response::working_image(gray, factor);
-    let cands = response::candidates(
+    let (cands, saddle) = response::candidates(
         &work,
         params.min_strength,
         params.relative_strength,
@@ -289,9 +291,6 @@ pub fn find_chessboard(
         })
         .collect();
     let n = board.corners();
-    if std::env::var_os("OVERCAM_CB_DEBUG").is_some() {
-        eprintln!("factor {factor}, {} candidates, strongest {:?}", cands.len(), cands.first());
-    }
     if cands.len() < n {
         return Ok(None);
     }
@@ -303,7 +302,15 @@ pub fn find_chessboard(
         max_asymmetry: params.max_asymmetry,
     };
     let max_extent = board.cols.max(board.rows) as i32 + 4;
-    let mut grower = Grower::new(&work, &cands, &index, ring, max_extent);
+    let mut grower = Grower::new(
+        &work,
+        &cands,
+        &index,
+        ring,
+        &saddle,
+        params.min_strength,
+        max_extent,
+    );
     let mut used = vec![false; cands.len()];
     let reach = work.width.max(work.height) as f32 / 4.0;
     let mut attempts = 0;
@@ -317,39 +324,41 @@ pub fn find_chessboard(
         }
         let near = grower.neighbours(seed, reach, 8);
         let Some((a, b)) = pick_axes(&cands, seed, &near) else {
-            if std::env::var_os("OVERCAM_CB_DEBUG").is_some() {
-                eprintln!("seed {seed} ({:.1},{:.1}): no axes, near {:?}", cands[seed].x, cands[seed].y, near.iter().map(|&(i, d)| (cands[i].x as i32, cands[i].y as i32, d as i32)).collect::<Vec<_>>());
-            }
             continue;
         };
-        if std::env::var_os("OVERCAM_CB_DEBUG").is_some() {
-            eprintln!("seed {seed} ({:.1},{:.1}): axes ({:.0},{:.0}) ({:.0},{:.0})", cands[seed].x, cands[seed].y, cands[a].x, cands[a].y, cands[b].x, cands[b].y);
-        }
         let Some(mut lattice) = grower.grow(seed, a, b) else {
             continue;
         };
-        grid::clean(&mut lattice, &work, &cands, params.min_contrast);
-        if lattice.cells.len() < n {
-            continue;
+        let before = lattice.cells.len();
+        grid::clean(&mut lattice, &grower, params.min_contrast);
+        if std::env::var_os("OVERCAM_CB_DEBUG").is_some() {
+            let b = lattice.bounds();
+            eprintln!("seed {seed}: grown {before}, clean {} bounds {b:?} extra {}", lattice.cells.len(), grower.extra.len());
+            if lattice.cells.len() > 20 {
+                for j in b.2..=b.3 {
+                    for i in b.0..=b.1 {
+                        match lattice.cells.get(&(i, j)) {
+                            Some(&c) => { let p = grower.point(c); eprint!("{:4.0},{:4.0}:{:3.0} ", p.x, p.y, p.strength) },
+                            None => eprint!("     ------     "),
+                        }
+                    }
+                    eprintln!();
+                }
+            }
         }
-        if lattice.cells.len() >= 4 {
-            for &c in lattice.cells.values() {
+        for &c in lattice.cells.values() {
+            if c < used.len() {
                 used[c] = true;
             }
         }
-        let (i0, i1, j0, j1) = lattice.bounds();
-        let (ni, nj) = ((i1 - i0 + 1) as usize, (j1 - j0 + 1) as usize);
-        if std::env::var_os("OVERCAM_CB_DEBUG").is_some() {
-            eprintln!("seed {seed} ({:.1},{:.1}) s={:.1}: lattice {} cells, {ni}x{nj}", cands[seed].x, cands[seed].y, cands[seed].strength, lattice.cells.len());
-            let mut v: Vec<_> = lattice.cells.iter().collect();
-            v.sort();
-            for (k, c) in v { eprint!("{k:?}=({:.0},{:.0}) ", cands[*c].x, cands[*c].y); }
-            eprintln!();
-        }
-        if lattice.cells.len() != ni * nj || ni * nj != n {
+        if lattice.cells.len() != n {
             continue;
         }
-        if !((ni == board.cols && nj == board.rows) || (ni == board.rows && nj == board.cols)) {
+        let (i0, i1, j0, j1) = lattice.bounds();
+        let (ni, nj) = ((i1 - i0 + 1) as usize, (j1 - j0 + 1) as usize);
+        if ni * nj != n
+            || !((ni == board.cols && nj == board.rows) || (ni == board.rows && nj == board.cols))
+        {
             continue;
         }
         // grid[j][i] in working pixels.
@@ -357,7 +366,7 @@ pub fn find_chessboard(
             .map(|j| {
                 (i0..=i1)
                     .map(|i| {
-                        let c = cands[lattice.cells[&(i, j)]];
+                        let c = grower.point(lattice.cells[&(i, j)]);
                         Point2::new(c.x, c.y)
                     })
                     .collect()

@@ -168,23 +168,24 @@ fn saddle(blurred: &FloatImage) -> Vec<f32> {
 /// Corner candidates of the working image: strict 3×3 maxima of the saddle response whose
 /// square root is at least `max(min_strength, relative · strongest)`, strongest first, at
 /// most `max_count`, none within `min_distance` pixels of a stronger one.
+/// Also returns the saddle response map (row-major, working pixels).
 pub fn candidates(
     work: &FloatImage,
     min_strength: f32,
     relative: f32,
     min_distance: f32,
     max_count: usize,
-) -> Vec<Candidate> {
+) -> (Vec<Candidate>, Vec<f32>) {
     let (w, h) = (work.width, work.height);
     if w < 7 || h < 7 {
-        return Vec::new();
+        return (Vec::new(), Vec::new());
     }
     let s = saddle(&blur(work));
     let peak = s.par_iter().copied().reduce(|| 0.0f32, f32::max);
     let floor = min_strength.max(relative * peak.max(0.0).sqrt());
     let t = floor * floor;
     if !(peak > t) {
-        return Vec::new();
+        return (Vec::new(), s);
     }
     let rows: Vec<Vec<Candidate>> = (3..h - 3)
         .into_par_iter()
@@ -224,7 +225,57 @@ pub fn candidates(
     let mut all: Vec<Candidate> = rows.into_iter().flatten().collect();
     all.sort_by(|a, b| b.strength.total_cmp(&a.strength));
     let kept = suppress(&all, w, h, min_distance, max_count);
-    kept
+    (kept, s)
+}
+
+/// The strongest saddle response in the disc `(x, y, r)` as a candidate (sub-pixel peak),
+/// if its strength is at least `min_strength`.
+pub fn peak_near(
+    s: &[f32],
+    w: usize,
+    h: usize,
+    x: f32,
+    y: f32,
+    r: f32,
+    min_strength: f32,
+) -> Option<Candidate> {
+    if w < 7 || h < 7 || s.len() != w * h {
+        return None;
+    }
+    let x0 = ((x - r).floor().max(1.0) as usize).min(w - 2);
+    let x1 = ((x + r).ceil().max(1.0) as usize).min(w - 2);
+    let y0 = ((y - r).floor().max(1.0) as usize).min(h - 2);
+    let y1 = ((y + r).ceil().max(1.0) as usize).min(h - 2);
+    let mut best: Option<(usize, usize, f32)> = None;
+    for yy in y0..=y1 {
+        for xx in x0..=x1 {
+            let (dx, dy) = (xx as f32 - x, yy as f32 - y);
+            if dx * dx + dy * dy > r * r {
+                continue;
+            }
+            let v = s[yy * w + xx];
+            if best.is_none_or(|b| v > b.2) {
+                best = Some((xx, yy, v));
+            }
+        }
+    }
+    let (bx, by, v) = best?;
+    if !(v >= min_strength * min_strength) {
+        return None;
+    }
+    let offset = |a: f32, c: f32| {
+        let den = 2.0 * v - a - c;
+        if den > 0.0 {
+            (0.5 * (c - a) / den).clamp(-0.5, 0.5)
+        } else {
+            0.0
+        }
+    };
+    Some(Candidate {
+        x: bx as f32 + offset(s[by * w + bx - 1], s[by * w + bx + 1]),
+        y: by as f32 + offset(s[(by - 1) * w + bx], s[(by + 1) * w + bx]),
+        strength: v.sqrt(),
+    })
 }
 
 /// Greedy non-maximum suppression: strongest first, a candidate is dropped when a kept one
@@ -333,7 +384,7 @@ mod tests {
 
     #[test]
     fn saddle_peaks_at_an_x_corner() {
-        let c = candidates(&to_float(&x_corner()), 1.0, 0.1, 4.0, 10);
+        let (c, _) = candidates(&to_float(&x_corner()), 1.0, 0.1, 4.0, 10);
         assert!(!c.is_empty());
         assert!((c[0].x - 19.5).abs() < 0.6 && (c[0].y - 19.5).abs() < 0.6, "{c:?}");
     }
@@ -355,7 +406,7 @@ mod tests {
     #[test]
     fn uniform_image_has_no_candidates() {
         let u = to_float(&GrayImage::from_pixel(64, 64, image::Luma([128])));
-        assert!(candidates(&u, 1.0, 0.1, 4.0, 10).is_empty());
+        assert!(candidates(&u, 1.0, 0.1, 4.0, 10).0.is_empty());
     }
 
     #[test]
