@@ -5,6 +5,7 @@
 mod annotate;
 #[cfg(feature = "camera")]
 mod cameras;
+mod chessboard;
 mod common;
 mod detect;
 mod marker;
@@ -25,6 +26,8 @@ struct Cli {
 enum Command {
     /// Detect ArUco markers (and, with --calib, their pose): one JSON line per image.
     Detect(detect::Args),
+    /// Find chessboard inner corners (OpenCV's order): one JSON line per image.
+    Chessboard(chessboard::Args),
     /// Undistort images with a calibration file.
     Undistort(undistort::Args),
     /// Draw a marker to print: PNG identical to OpenCV's generateImageMarker, or SVG to scale.
@@ -39,6 +42,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Detect(args) => detect::run(args),
+        Command::Chessboard(args) => chessboard::run(args),
         Command::Undistort(args) => undistort::run(args),
         Command::Marker(args) => marker::run(args),
         #[cfg(feature = "camera")]

@@ -1,0 +1,93 @@
+//! `overcam chessboard`: chessboard inner corners in photos, one JSON line per image
+//! (`{"image", "found", "corners"}`), images in parallel, printed in input order.
+//!
+//! Corners are refined by default with the usual calibration `cornerSubPix` (half-window 11,
+//! 30 iterations, 0.001 px); `--subpix HALF` changes the half-window, `--no-subpix` prints the
+//! detector's own corners (already refined with a small window).
+
+use super::common::Failures;
+use anyhow::{bail, Context};
+use overcam::calib::{
+    find_chessboard, refine_corners, BoardSize, ChessboardParams, CALIB_SUBPIX_CRITERIA,
+    CALIB_SUBPIX_HALF_WINDOW,
+};
+use rayon::prelude::*;
+use serde_json::{json, Value};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Arguments of `overcam chessboard`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Inner corners per row x rows of inner corners (OpenCV's patternSize), e.g. 9x6.
+    #[arg(long, value_name = "COLSxROWS")]
+    board: BoardSize,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
+    /// Half-window of the calibration cornerSubPix, pixels (OpenCV tutorial: 11).
+    #[arg(long, value_name = "HALF", default_value_t = CALIB_SUBPIX_HALF_WINDOW)]
+    subpix: usize,
+    /// Print the detector's corners without the calibration cornerSubPix.
+    #[arg(long, conflicts_with = "subpix")]
+    no_subpix: bool,
+    /// Images (PNG or JPEG).
+    #[arg(required = true, value_name = "IMAGE")]
+    images: Vec<PathBuf>,
+}
+
+/// Runs `overcam chessboard`.
+pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    if args.subpix == 0 {
+        bail!("--subpix must be at least 1");
+    }
+    if args.threads == Some(0) {
+        bail!("--threads must be at least 1");
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+        .context("cannot start the thread pool")?;
+    let params = ChessboardParams::default();
+    let results: Vec<anyhow::Result<Value>> = pool.install(|| {
+        args.images
+            .par_iter()
+            .map(|path| find_one(path, args, &params))
+            .collect()
+    });
+    let mut failures = Failures::default();
+    let mut stdout = std::io::stdout().lock();
+    for (path, result) in args.images.iter().zip(results) {
+        let line = match result {
+            Ok(line) => line,
+            Err(err) => {
+                failures.report(path, &err);
+                json!({ "image": path, "error": format!("{err:#}") })
+            }
+        };
+        writeln!(stdout, "{line}")?;
+    }
+    Ok(failures.exit_code())
+}
+
+fn find_one(path: &Path, args: &Args, params: &ChessboardParams) -> anyhow::Result<Value> {
+    let gray = image::ImageReader::open(path)
+        .context("cannot open")?
+        .with_guessed_format()
+        .context("cannot read")?
+        .decode()
+        .context("not a readable image")?
+        .to_luma8();
+    let Some(mut corners) = find_chessboard(&gray, args.board, params)? else {
+        return Ok(json!({ "image": path, "found": false }));
+    };
+    if !args.no_subpix {
+        refine_corners(&gray, &mut corners, args.subpix, CALIB_SUBPIX_CRITERIA)?;
+    }
+    Ok(json!({
+        "image": path,
+        "found": true,
+        "corners": corners.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>(),
+    }))
+}
