@@ -15,6 +15,10 @@
 //!   rule of the same fixed point, except where the 23×23 window reaches neighbouring
 //!   corners (small squares), where the fixed point is shallow.
 //!
+//! Not compared: OpenCV corners that are still integer quad corners after its 11×11
+//! cornerSubPix (it keeps the start when the refinement would move more than the window;
+//! in udacity calibration15 such a corner sits 19 px off, inside a square).
+//!
 //! Known differences, reported and allowed: on odd×odd boards (9x7) OpenCV's choice between
 //! the two 180°-related orders depends on its contour scan; ours puts row 0 on top. On a
 //! wrong, smaller size (8x6 on a 9x6 board) OpenCV sometimes returns a sub-board; we never do.
@@ -42,11 +46,12 @@ fn points(v: &Value) -> Vec<Point2<f64>> {
         .collect()
 }
 
-fn max_dist(a: &[Point2<f64>], b: &[Point2<f64>]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(p, q)| (p - q).norm())
-        .fold(0.0, f64::max)
+/// Median corner-to-corner distance: a wrong order moves most corners by a square, while a
+/// single bad OpenCV corner (see `unrefined`) moves one.
+fn median_dist(a: &[Point2<f64>], b: &[Point2<f64>]) -> f64 {
+    let mut d: Vec<f64> = a.iter().zip(b).map(|(p, q)| (p - q).norm()).collect();
+    d.sort_by(f64::total_cmp);
+    d[d.len() / 2]
 }
 
 /// Smallest distance between neighbouring corners of a row-major board, pixels.
@@ -84,6 +89,7 @@ fn chessboard_matches_opencv() {
     let mut stats: BTreeMap<String, SetStats> = BTreeMap::new();
     let mut failures = Vec::new();
     let mut sub_boards = 0;
+    let mut unrefined = 0;
     let mut images: BTreeMap<String, GrayImage> = BTreeMap::new();
     for case in fixture["cases"].as_array().unwrap() {
         let png = case["png"].as_str().unwrap();
@@ -132,11 +138,11 @@ fn chessboard_matches_opencv() {
         let cv_sub = points(&case["subpix"]);
         let spacing = min_spacing(&cv_raw, board);
         let tol = ORDER_TOL_SQUARES * spacing;
-        let direct = max_dist(&ours, &cv_raw);
+        let direct = median_dist(&ours, &cv_raw);
         let odd_odd = board.cols % 2 == 1 && board.rows % 2 == 1;
         if direct > tol {
             let turned: Vec<Point2<f64>> = ours.iter().rev().copied().collect();
-            if odd_odd && max_dist(&turned, &cv_raw) <= tol {
+            if odd_odd && median_dist(&turned, &cv_raw) <= tol {
                 st.order_180 += 1;
                 ours = turned;
             } else {
@@ -152,8 +158,14 @@ fn chessboard_matches_opencv() {
         }
         refine_corners(&gray, &mut ours, CALIB_SUBPIX_HALF_WINDOW, CALIB_SUBPIX_CRITERIA)
             .unwrap();
-        st.dists
-            .extend(ours.iter().zip(&cv_sub).map(|(p, q)| (p - q).norm()));
+        for ((p, q), raw) in ours.iter().zip(&cv_sub).zip(&cv_raw) {
+            if q == raw && q.x.fract() == 0.0 && q.y.fract() == 0.0 {
+                // OpenCV kept an integer quad corner that its cornerSubPix would move too far.
+                unrefined += 1;
+                continue;
+            }
+            st.dists.push((p - q).norm());
+        }
     }
     let mut all = Vec::new();
     println!(
@@ -175,7 +187,8 @@ fn chessboard_matches_opencv() {
     let max = all.last().copied().unwrap_or(0.0);
     println!(
         "all: {} corners, median {med:.4} px, max {max:.4} px; wrong sizes where OpenCV \
-         returned a sub-board (we do not): {sub_boards}",
+         returned a sub-board (we do not): {sub_boards}; OpenCV corners left unrefined \
+         (integer quad corners, not compared): {unrefined}",
         all.len()
     );
     assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));

@@ -329,23 +329,7 @@ pub fn find_chessboard(
         let Some(mut lattice) = grower.grow(seed, a, b) else {
             continue;
         };
-        let before = lattice.cells.len();
         grid::clean(&mut lattice, &grower, params.min_contrast);
-        if std::env::var_os("OVERCAM_CB_DEBUG").is_some() {
-            let b = lattice.bounds();
-            eprintln!("seed {seed}: grown {before}, clean {} bounds {b:?} extra {}", lattice.cells.len(), grower.extra.len());
-            if lattice.cells.len() > 20 {
-                for j in b.2..=b.3 {
-                    for i in b.0..=b.1 {
-                        match lattice.cells.get(&(i, j)) {
-                            Some(&c) => { let p = grower.point(c); eprint!("{:4.0},{:4.0}:{:3.0} ", p.x, p.y, p.strength) },
-                            None => eprint!("     ------     "),
-                        }
-                    }
-                    eprintln!();
-                }
-            }
-        }
         for &c in lattice.cells.values() {
             if c < used.len() {
                 used[c] = true;

@@ -1,0 +1,131 @@
+#!/usr/bin/env python3
+"""Chessboard timing, side by side: OpenCV's findChessboardCorners (ADAPTIVE_THRESH |
+NORMALIZE_IMAGE, + cornerSubPix 11x11/30/0.001 when found) against overcam's find_chessboard
+(+ refine_corners), on the same grey pixels (decoded by cv2, written as PNG to a temporary
+folder that `examples/bench_chessboard.rs`, release, reads), plus a board-free 1080p photo and a
+uniform 1080p frame.
+
+Per thread count (1 and 2) OpenCV runs in this process (cv2.setNumThreads) and overcam in a
+subprocess; each side times every image --runs times after a warm-up and keeps the median.
+Prints a table per set (mean of the per-image medians, ms) and the found counts.
+
+Usage: .venv/bin/python benches/opencv_chessboard.py [--data DIR] [--runs 5] [--no-build]
+"""
+
+import argparse
+import json
+import os
+import pathlib
+import statistics
+import subprocess
+import tempfile
+import time
+
+import cv2
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+EXE = ROOT / "target" / "release" / "examples" / "bench_chessboard"
+FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.001)
+
+
+def median_ms(runs, fn):
+    fn()
+    t = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        fn()
+        t.append((time.perf_counter() - start) * 1e3)
+    return statistics.median(t)
+
+
+def build_images(data, tmp):
+    images = []
+
+    def add(group, name, gray, board):
+        png = tmp / f"{len(images):03d}.png"
+        cv2.imwrite(str(png), gray)
+        images.append({"group": group, "name": name, "png": str(png), "gray": gray, "board": board})
+
+    for set_dir in sorted(p for p in data.iterdir() if (p / "set.json").is_file()):
+        meta = json.loads((set_dir / "set.json").read_text())
+        if meta.get("kind") != "chessboard":
+            continue
+        board = tuple(meta["pattern_size"])
+        for path in sorted(p for p in set_dir.iterdir() if p.suffix.lower() in (".jpg", ".png")):
+            gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+            add(set_dir.name, f"{set_dir.name}/{path.name}", gray, board)
+    aruco = data / "kerbaljeb-webcam-aruco-4x4" / "aruco_near.jpg"
+    gray = cv2.imread(str(aruco), cv2.IMREAD_GRAYSCALE)
+    if gray is not None:
+        add("board-free 1080p photo (9x6)", str(aruco.name), gray, (9, 6))
+    add("uniform 1080p frame (9x6)", "uniform", np.full((1080, 1920), 128, np.uint8), (9, 6))
+    return images
+
+
+def time_opencv(images, runs, threads):
+    cv2.setNumThreads(threads)
+    out = []
+    for im in images:
+        gray, board = im["gray"], im["board"]
+
+        def run():
+            found, c = cv2.findChessboardCorners(gray, board, flags=FLAGS)
+            if found:
+                cv2.cornerSubPix(gray, c, (11, 11), (-1, -1), SUBPIX)
+            return found
+
+        found = run()
+        find_ms = median_ms(runs, lambda: cv2.findChessboardCorners(gray, board, flags=FLAGS))
+        total_ms = median_ms(runs, run)
+        out.append({"found": bool(found), "find_ms": find_ms, "total_ms": total_ms})
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", default=os.environ.get("OVERCAM_DATA", str(ROOT.parent / "shared" / "data")))
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--no-build", action="store_true")
+    args = ap.parse_args()
+    data = pathlib.Path(args.data)
+    if not args.no_build:
+        subprocess.run(["cargo", "build", "--release", "--example", "bench_chessboard"], cwd=ROOT, check=True)
+    load = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    with tempfile.TemporaryDirectory(prefix="overcam-chessboard-") as tmp_name:
+        tmp = pathlib.Path(tmp_name)
+        images = build_images(data, tmp)
+        manifest = tmp / "manifest.json"
+        manifest.write_text(json.dumps({"images": [{"path": im["png"], "board": list(im["board"])}
+                                                   for im in images]}))
+        lines = [f"OpenCV {cv2.__version__} findChessboardCorners (+ cornerSubPix 11x11 when found) vs "
+                 f"overcam find_chessboard (+ refine_corners 11x11), ms per image (mean over the set of "
+                 f"per-image medians of {args.runs} calls). Load: `{load}`.", ""]
+        for threads in (1, 2):
+            cv = time_opencv(images, args.runs, threads)
+            res = subprocess.run([str(EXE), str(manifest), "--threads", str(threads), "--runs", str(args.runs)],
+                                 check=True, capture_output=True, text=True)
+            ours = json.loads(res.stdout)["images"]
+            lines += [f"### {threads} thread(s)", "",
+                      "| images | n | OpenCV find | overcam find | ratio | OpenCV find+subpix | overcam find+subpix "
+                      "| ratio | found (OpenCV / overcam) |",
+                      "|---|---|---|---|---|---|---|---|---|"]
+            groups = {}
+            for i, im in enumerate(images):
+                groups.setdefault(im["group"], []).append(i)
+            for group, idx in groups.items():
+                cf = statistics.fmean(cv[i]["find_ms"] for i in idx)
+                of = statistics.fmean(ours[i]["find_ms"] for i in idx)
+                ct = statistics.fmean(cv[i]["total_ms"] for i in idx)
+                ot = statistics.fmean(ours[i]["find_ms"] + ours[i]["subpix_ms"] for i in idx)
+                nf_cv = sum(cv[i]["found"] for i in idx)
+                nf_o = sum(ours[i]["found"] for i in idx)
+                lines.append(f"| {group} | {len(idx)} | {cf:.2f} | {of:.2f} | {cf / of:.2f}x | {ct:.2f} | "
+                             f"{ot:.2f} | {ct / ot:.2f}x | {nf_cv} / {nf_o} |")
+            lines.append("")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
