@@ -126,7 +126,9 @@ fn main() -> Result<()> {
     let (pool_threads, results) = if threads == 0 {
         (rayon::current_num_threads(), run_all()?)
     } else {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()?;
         let (t, r) = pool.install(|| (rayon::current_num_threads(), run_all()));
         (t, r?)
     };

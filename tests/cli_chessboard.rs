@@ -41,7 +41,9 @@ fn write_inputs(dir: &Path) -> (std::path::PathBuf, std::path::PathBuf, std::pat
     let good = dir.join("board.png");
     board().save(&good).unwrap();
     let blank = dir.join("blank.png");
-    GrayImage::from_pixel(320, 240, Luma([200])).save(&blank).unwrap();
+    GrayImage::from_pixel(320, 240, Luma([200]))
+        .save(&blank)
+        .unwrap();
     let broken = dir.join("broken.png");
     std::fs::write(&broken, b"not an image").unwrap();
     (good, blank, broken)
@@ -60,7 +62,12 @@ fn prints_one_line_per_image_in_order_with_an_error_line() {
         broken.as_os_str(),
         good.as_os_str(),
     ]);
-    assert_eq!(out.status.code(), Some(1), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("broken.png"), "stderr: {stderr}");
     let v = lines(&out);

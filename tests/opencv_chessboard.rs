@@ -108,8 +108,8 @@ fn chessboard_matches_opencv() {
             rows: pattern[1].as_u64().unwrap() as usize,
         };
         let cv_found = case["found"].as_bool().unwrap();
-        let ours = find_chessboard(&gray, board, &params)
-            .unwrap_or_else(|e| panic!("{png} {board}: {e}"));
+        let ours =
+            find_chessboard(&gray, board, &params).unwrap_or_else(|e| panic!("{png} {board}: {e}"));
         let label = format!("{png} {board} ({kind})");
         let key = format!("{} [{kind}]", case["set"].as_str().unwrap());
         let st = stats.entry(key).or_default();
@@ -156,8 +156,13 @@ fn chessboard_matches_opencv() {
         } else {
             st.order_agree += 1;
         }
-        refine_corners(&gray, &mut ours, CALIB_SUBPIX_HALF_WINDOW, CALIB_SUBPIX_CRITERIA)
-            .unwrap();
+        refine_corners(
+            &gray,
+            &mut ours,
+            CALIB_SUBPIX_HALF_WINDOW,
+            CALIB_SUBPIX_CRITERIA,
+        )
+        .unwrap();
         for ((p, q), raw) in ours.iter().zip(&cv_sub).zip(&cv_raw) {
             if q == raw && q.x.fract() == 0.0 && q.y.fract() == 0.0 {
                 // OpenCV kept an integer quad corner that its cornerSubPix would move too far.
@@ -191,7 +196,18 @@ fn chessboard_matches_opencv() {
          (integer quad corners, not compared): {unrefined}",
         all.len()
     );
-    assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));
-    assert!(med <= SUBPIX_MEDIAN_TOL_PX, "median {med} px > {SUBPIX_MEDIAN_TOL_PX}");
-    assert!(max <= SUBPIX_MAX_TOL_PX, "max {max} px > {SUBPIX_MAX_TOL_PX}");
+    assert!(
+        failures.is_empty(),
+        "{} failures:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+    assert!(
+        med <= SUBPIX_MEDIAN_TOL_PX,
+        "median {med} px > {SUBPIX_MEDIAN_TOL_PX}"
+    );
+    assert!(
+        max <= SUBPIX_MAX_TOL_PX,
+        "max {max} px > {SUBPIX_MAX_TOL_PX}"
+    );
 }

@@ -3,7 +3,7 @@
 //! parallelogram of three neighbours), accept the nearest unused candidate that passes the
 //! X-corner ring test, and repeat until nothing more can be added.
 
-use super::response::{is_x_corner, peak_near, Candidate, FloatImage};
+use super::response::{is_point_symmetric, is_x_corner, peak_near, Candidate, FloatImage};
 use std::collections::HashMap;
 
 /// Bucketed candidate positions for radius queries.
@@ -86,14 +86,7 @@ pub struct RingTest {
 impl RingTest {
     fn passes(&self, img: &FloatImage, c: &Candidate, spacing: f32) -> bool {
         let r = (self.radius_fraction * spacing).max(self.min_radius);
-        is_x_corner(
-            img,
-            c.x,
-            c.y,
-            r,
-            self.min_contrast,
-            self.max_asymmetry,
-        )
+        is_x_corner(img, c.x, c.y, r, self.min_contrast, self.max_asymmetry)
     }
 }
 
@@ -148,7 +141,19 @@ const FILL_RELATIVE: f32 = 0.6;
 
 /// Lattice points weaker than this fraction of the lattice's median strength are dropped
 /// (outline L-corners, about 0.5).
-const WEAK_RELATIVE: f32 = 0.55;
+const WEAK_RELATIVE: f32 = 0.25;
+
+/// Ring radius of the point-symmetry test of lattice points, fraction of the local spacing.
+const SYMMETRY_RADIUS: f32 = 0.2;
+
+/// Where the squares around a lattice point are sampled, fraction of a lattice step along
+/// both directions (short of the square centres: the outer squares of a board seen at an
+/// angle can be narrow).
+const SQUARE_OFFSET: f32 = 0.35;
+
+/// A candidate joins the lattice only if at least this fraction as strong as the weakest
+/// corner it was predicted from (stops growth into faint texture beyond the board).
+const ACCEPT_RELATIVE: f32 = 0.35;
 
 const AXES: [(i32, i32); 4] = [(1, 0), (-1, 0), (0, 1), (0, -1)];
 
@@ -291,10 +296,9 @@ impl<'a> Grower<'a> {
         let strength = |p: (i32, i32)| cells.get(&p).map_or(f32::MAX, |&c| self.point(c).strength);
         let mut weakest = f32::MAX;
         for (di, dj) in AXES {
-            if let (Some(a), Some(b)) = (
-                get((q.0 - di, q.1 - dj)),
-                get((q.0 - 2 * di, q.1 - 2 * dj)),
-            ) {
+            if let (Some(a), Some(b)) =
+                (get((q.0 - di, q.1 - dj)), get((q.0 - 2 * di, q.1 - 2 * dj)))
+            {
                 px += 2.0 * a.0 - b.0;
                 py += 2.0 * a.1 - b.1;
                 n += 1;
@@ -333,8 +337,11 @@ impl<'a> Grower<'a> {
             }
         });
         near.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let min_strength = ACCEPT_RELATIVE * weakest;
         let found = near.into_iter().map(|(i, _)| i).find(|&i| {
-            self.ring.radius_fraction <= 0.0 || self.ring.passes(self.img, &self.cands[i], spacing)
+            self.cands[i].strength >= min_strength
+                && (self.ring.radius_fraction <= 0.0
+                    || self.ring.passes(self.img, &self.cands[i], spacing))
         });
         if found.is_some() {
             return found;
@@ -394,15 +401,19 @@ fn squares_alternate(
     let at = |si: f32, sj: f32| {
         patch(
             img,
-            p.0 + 0.5 * (si * e.0 + sj * f.0),
-            p.1 + 0.5 * (si * e.1 + sj * f.1),
+            p.0 + SQUARE_OFFSET * (si * e.0 + sj * f.0),
+            p.1 + SQUARE_OFFSET * (si * e.1 + sj * f.1),
             e,
             f,
-            0.12,
+            0.08,
         )
     };
     let (a, b, c, d) = (at(1.0, 1.0), at(-1.0, 1.0), at(-1.0, -1.0), at(1.0, -1.0));
-    let (lo_pair, hi_pair) = if a + c < b + d { ((a, c), (b, d)) } else { ((b, d), (a, c)) };
+    let (lo_pair, hi_pair) = if a + c < b + d {
+        ((a, c), (b, d))
+    } else {
+        ((b, d), (a, c))
+    };
     let gap = hi_pair.0.min(hi_pair.1) - lo_pair.0.max(lo_pair.1);
     gap >= min_contrast
 }
@@ -411,9 +422,8 @@ fn squares_alternate(
 /// neighbours), then keeps the 4-connected part holding the most points.
 pub fn clean(lattice: &mut Lattice, grower: &Grower<'_>, min_contrast: f32) {
     let img = grower.img;
-    let pos = |cells: &HashMap<(i32, i32), usize>, q: (i32, i32)| {
-        cells.get(&q).map(|&c| grower.pos(c))
-    };
+    let pos =
+        |cells: &HashMap<(i32, i32), usize>, q: (i32, i32)| cells.get(&q).map(|&c| grower.pos(c));
     let step = |cells: &HashMap<(i32, i32), usize>, q: (i32, i32), d: (i32, i32)| {
         let p = pos(cells, q)?;
         let fwd = pos(cells, (q.0 + d.0, q.1 + d.1));
@@ -437,7 +447,12 @@ pub fn clean(lattice: &mut Lattice, grower: &Grower<'_>, min_contrast: f32) {
             ) else {
                 return true;
             };
+            let spacing = (e.0 * e.0 + e.1 * e.1)
+                .sqrt()
+                .min((f.0 * f.0 + f.1 * f.1).sqrt());
+            let r = (SYMMETRY_RADIUS * spacing).max(grower.ring.min_radius);
             !squares_alternate(img, p, e, f, min_contrast)
+                || !is_point_symmetric(img, p.0, p.1, r, min_contrast, grower.ring.max_asymmetry)
         })
         .collect();
     for q in bad {

@@ -56,7 +56,9 @@ impl std::str::FromStr for BoardSize {
 
     /// `"9x6"` or `"9X6"`: corners per row, then rows; both must be above 2.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let bad = || ChessboardError::BoardSizeSyntax { text: s.to_string() };
+        let bad = || ChessboardError::BoardSizeSyntax {
+            text: s.to_string(),
+        };
         let (a, b) = s.trim().split_once(['x', 'X']).ok_or_else(bad)?;
         let cols: usize = a.trim().parse().map_err(|_| bad())?;
         let rows: usize = b.trim().parse().map_err(|_| bad())?;
@@ -90,7 +92,9 @@ pub enum ChessboardError {
         text: String,
     },
     /// The image is too small to hold a board away from OpenCV's 8-pixel border.
-    #[error("image {width}x{height} is too small for a chessboard (needs at least {min}x{min} pixels)")]
+    #[error(
+        "image {width}x{height} is too small for a chessboard (needs at least {min}x{min} pixels)"
+    )]
     ImageTooSmall {
         /// Image width, pixels.
         width: u32,
@@ -172,7 +176,7 @@ impl Default for ChessboardParams {
         Self {
             max_working_side: 1280,
             min_strength: 2.0,
-            relative_strength: 0.15,
+            relative_strength: 0.06,
             min_distance: 5.0,
             prefilter_radius: 3.0,
             max_candidates: 5000,
@@ -301,7 +305,7 @@ pub fn find_chessboard(
         min_contrast: params.min_contrast,
         max_asymmetry: params.max_asymmetry,
     };
-    let max_extent = board.cols.max(board.rows) as i32 + 4;
+    let max_extent = board.cols.max(board.rows) as i32 + 6;
     let mut grower = Grower::new(
         &work,
         &cands,
@@ -313,8 +317,27 @@ pub fn find_chessboard(
     );
     let mut used = vec![false; cands.len()];
     let reach = work.width.max(work.height) as f32 / 4.0;
+    // Seeds: candidates whose nearest neighbours come in opposite pairs (an interior board
+    // corner has two) first, strongest first within each group; texture rarely does.
+    let nearest: Vec<Vec<(usize, f32)>> = (0..cands.len())
+        .map(|i| {
+            let mut r = 16.0f32;
+            loop {
+                let near = grower.neighbours(i, r, 8);
+                if near.len() >= 6 || r >= reach {
+                    return near;
+                }
+                r = (2.0 * r).min(reach);
+            }
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..cands.len()).collect();
+    let pairs: Vec<usize> = (0..cands.len())
+        .map(|i| opposite_pairs(&cands, i, &nearest[i]))
+        .collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(pairs[i].min(2)));
     let mut attempts = 0;
-    for seed in 0..cands.len() {
+    for seed in order {
         if used[seed] {
             continue;
         }
@@ -322,8 +345,8 @@ pub fn find_chessboard(
         if attempts > params.max_seeds {
             break;
         }
-        let near = grower.neighbours(seed, reach, 8);
-        let Some((a, b)) = pick_axes(&cands, seed, &near) else {
+        let near = &nearest[seed];
+        let Some((a, b)) = pick_axes(&cands, seed, near) else {
             continue;
         };
         let Some(mut lattice) = grower.grow(seed, a, b) else {
@@ -359,6 +382,23 @@ pub fn find_chessboard(
         return finish(gray, &work, factor, board, &grid, params);
     }
     Ok(None)
+}
+
+/// How many pairs of `near` lie on opposite sides of candidate `i` (`a + b ≈ 2i`, within a
+/// fifth of their distance).
+fn opposite_pairs(cands: &[response::Candidate], i: usize, near: &[(usize, f32)]) -> usize {
+    let s = cands[i];
+    let mut n = 0;
+    for (k, &(a, da)) in near.iter().enumerate() {
+        for &(b, db) in &near[k + 1..] {
+            let ex = cands[a].x + cands[b].x - 2.0 * s.x;
+            let ey = cands[a].y + cands[b].y - 2.0 * s.y;
+            if (ex * ex + ey * ey).sqrt() < 0.2 * da.min(db) {
+                n += 1;
+            }
+        }
+    }
+    n
 }
 
 /// The two lattice directions at a seed: its nearest neighbour, and the nearest one not

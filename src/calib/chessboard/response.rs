@@ -113,7 +113,9 @@ fn blur(img: &FloatImage) -> FloatImage {
                             * (1.0 / 16.0);
                     } else {
                         let xi = x as i64;
-                        row[x] = (at(xi - 2) + at(xi + 2) + 4.0 * (at(xi - 1) + at(xi + 1))
+                        row[x] = (at(xi - 2)
+                            + at(xi + 2)
+                            + 4.0 * (at(xi - 1) + at(xi + 1))
                             + 6.0 * s[x])
                             * (1.0 / 16.0);
                     }
@@ -363,8 +365,37 @@ pub fn is_x_corner(
     if n < 4 {
         return false;
     }
-    let changes = (0..n).filter(|&k| classes[k] != classes[(k + 1) % n]).count();
+    let changes = (0..n)
+        .filter(|&k| classes[k] != classes[(k + 1) % n])
+        .count();
     changes == 4
+}
+
+/// Point-symmetry test alone: on a ring of radius `radius` the mean |I(θ) − I(θ+π)| is at
+/// most `max_asymmetry` of the ring's contrast, which is at least `min_contrast`. An X-corner
+/// scores about 0 at any angle between its edges; an L-corner about 0.5.
+pub fn is_point_symmetric(
+    img: &FloatImage,
+    x: f32,
+    y: f32,
+    radius: f32,
+    min_contrast: f32,
+    max_asymmetry: f32,
+) -> bool {
+    let mut v = [0.0f32; RING];
+    for (k, s) in v.iter_mut().enumerate() {
+        let a = k as f32 * (std::f32::consts::TAU / RING as f32);
+        *s = img.sample(x + radius * a.cos(), y + radius * a.sin());
+    }
+    let (lo, hi) = v
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(l, h), &s| (l.min(s), h.max(s)));
+    let contrast = hi - lo;
+    if !(contrast >= min_contrast) {
+        return false;
+    }
+    let asym: f32 = (0..RING / 2).map(|k| (v[k] - v[k + RING / 2]).abs()).sum();
+    asym / (RING / 2) as f32 <= max_asymmetry * contrast
 }
 
 #[cfg(test)]
@@ -386,7 +417,10 @@ mod tests {
     fn saddle_peaks_at_an_x_corner() {
         let (c, _) = candidates(&to_float(&x_corner()), 1.0, 0.1, 4.0, 10);
         assert!(!c.is_empty());
-        assert!((c[0].x - 19.5).abs() < 0.6 && (c[0].y - 19.5).abs() < 0.6, "{c:?}");
+        assert!(
+            (c[0].x - 19.5).abs() < 0.6 && (c[0].y - 19.5).abs() < 0.6,
+            "{c:?}"
+        );
     }
 
     #[test]
