@@ -321,7 +321,7 @@ impl<'a> Grower<'a> {
                 spacing = spacing.min(dist(a, c)).min(dist(b, c));
             }
         }
-        if n == 0 || !(spacing > 1.0) {
+        if n == 0 || spacing.is_nan() || spacing <= 1.0 {
             return None;
         }
         let (px, py) = (px / n as f32, py / n as f32);

@@ -186,7 +186,7 @@ pub fn candidates(
     let peak = s.par_iter().copied().reduce(|| 0.0f32, f32::max);
     let floor = min_strength.max(relative * peak.max(0.0).sqrt());
     let t = floor * floor;
-    if !(peak > t) {
+    if peak.is_nan() || peak <= t {
         return (Vec::new(), s);
     }
     let rows: Vec<Vec<Candidate>> = (3..h - 3)
@@ -262,7 +262,7 @@ pub fn peak_near(
         }
     }
     let (bx, by, v) = best?;
-    if !(v >= min_strength * min_strength) {
+    if v.is_nan() || v < min_strength * min_strength {
         return None;
     }
     let offset = |a: f32, c: f32| {
@@ -344,7 +344,7 @@ pub fn is_x_corner(
         .iter()
         .fold((f32::MAX, f32::MIN), |(l, h), &s| (l.min(s), h.max(s)));
     let contrast = hi - lo;
-    if !(contrast >= min_contrast) {
+    if contrast.is_nan() || contrast < min_contrast {
         return false;
     }
     let asym: f32 = (0..RING / 2).map(|k| (v[k] - v[k + RING / 2]).abs()).sum();
@@ -391,7 +391,7 @@ pub fn is_point_symmetric(
         .iter()
         .fold((f32::MAX, f32::MIN), |(l, h), &s| (l.min(s), h.max(s)));
     let contrast = hi - lo;
-    if !(contrast >= min_contrast) {
+    if contrast.is_nan() || contrast < min_contrast {
         return false;
     }
     let asym: f32 = (0..RING / 2).map(|k| (v[k] - v[k + RING / 2]).abs()).sum();
