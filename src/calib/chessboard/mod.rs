@@ -274,6 +274,13 @@ pub fn find_chessboard(
     }
     let factor = w.max(h).div_ceil(params.max_working_side).max(1) as usize;
     let work = response::working_image(gray, factor);
+    let (lo, hi) = work
+        .data
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+    if hi - lo < params.min_contrast {
+        return Ok(None);
+    }
     let (cands, saddle) = response::candidates(
         &work,
         params.min_strength,
@@ -336,6 +343,12 @@ pub fn find_chessboard(
         .map(|i| opposite_pairs(&cands, i, &nearest[i]))
         .collect();
     order.sort_by_key(|&i| std::cmp::Reverse(pairs[i].min(2)));
+    // Early rejection: a board has (cols − 2)·(rows − 2) interior corners with two opposite
+    // neighbour pairs; fewer than a quarter of that many lattice-like candidates means no board.
+    let lattice_like = pairs.iter().filter(|&&p| p >= 2).count();
+    if lattice_like * 4 < (board.cols - 2) * (board.rows - 2) {
+        return Ok(None);
+    }
     let mut attempts = 0;
     for seed in order {
         if used[seed] {
