@@ -179,7 +179,7 @@ impl Default for ChessboardParams {
             relative_strength: 0.06,
             min_distance: 5.0,
             prefilter_radius: 3.0,
-            max_candidates: 5000,
+            max_candidates: 1500,
             max_seeds: 40,
             ring_radius_fraction: 0.0,
             min_contrast: 12.0,
@@ -305,7 +305,7 @@ pub fn find_chessboard(
     if cands.len() < n {
         return Ok(None);
     }
-    let index = SpatialIndex::new(&cands, work.width, work.height, 16.0);
+    let index = SpatialIndex::new(&cands, work.width, work.height, 32.0);
     let ring = RingTest {
         radius_fraction: params.ring_radius_fraction,
         min_radius: 1.5,

@@ -94,8 +94,10 @@ fn blur(img: &FloatImage) -> FloatImage {
                     &src[yy * w..yy * w + w]
                 };
                 let (a, b, c, d, e) = (r(-2), r(-1), r(0), r(1), r(2));
-                for x in 0..w {
-                    row[x] = (a[x] + e[x] + 4.0 * (b[x] + d[x]) + 6.0 * c[x]) * (1.0 / 16.0);
+                for (o, ((((a, b), c), d), e)) in
+                    row.iter_mut().zip(a.iter().zip(b).zip(c).zip(d).zip(e))
+                {
+                    *o = (a + e + 4.0 * (b + d) + 6.0 * c) * (1.0 / 16.0);
                 }
             }
         });
@@ -107,18 +109,30 @@ fn blur(img: &FloatImage) -> FloatImage {
                 let y = band * ROWS_PER_TASK + k;
                 let s = &vert[y * w..y * w + w];
                 let at = |x: i64| s[x.clamp(0, w as i64 - 1) as usize];
-                for x in 0..w {
-                    if x >= 2 && x + 2 < w {
-                        row[x] = (s[x - 2] + s[x + 2] + 4.0 * (s[x - 1] + s[x + 1]) + 6.0 * s[x])
-                            * (1.0 / 16.0);
-                    } else {
-                        let xi = x as i64;
-                        row[x] = (at(xi - 2)
-                            + at(xi + 2)
-                            + 4.0 * (at(xi - 1) + at(xi + 1))
-                            + 6.0 * s[x])
-                            * (1.0 / 16.0);
+                let edge = |x: usize| {
+                    let xi = x as i64;
+                    (at(xi - 2) + at(xi + 2) + 4.0 * (at(xi - 1) + at(xi + 1)) + 6.0 * s[x])
+                        * (1.0 / 16.0)
+                };
+                if w < 5 {
+                    for (x, o) in row.iter_mut().enumerate() {
+                        *o = edge(x);
                     }
+                    continue;
+                }
+                for x in [0, 1, w - 2, w - 1] {
+                    row[x] = edge(x);
+                }
+                let n = w - 4;
+                for (o, ((((a, b), c), d), e)) in row[2..w - 2].iter_mut().zip(
+                    s[..n]
+                        .iter()
+                        .zip(&s[1..n + 1])
+                        .zip(&s[2..n + 2])
+                        .zip(&s[3..n + 3])
+                        .zip(&s[4..n + 4]),
+                ) {
+                    *o = (a + e + 4.0 * (b + d) + 6.0 * c) * (1.0 / 16.0);
                 }
             }
         });
@@ -156,11 +170,25 @@ fn saddle(blurred: &FloatImage) -> Vec<f32> {
                 let up = &b[(y - 1) * w..y * w];
                 let mid = &b[y * w..(y + 1) * w];
                 let down = &b[(y + 1) * w..(y + 2) * w];
-                for x in 2..w.saturating_sub(2) {
-                    let ixx = mid[x + 1] - 2.0 * mid[x] + mid[x - 1];
-                    let iyy = down[x] - 2.0 * mid[x] + up[x];
-                    let ixy = 0.25 * (down[x + 1] - down[x - 1] - up[x + 1] + up[x - 1]);
-                    row[x] = ixy * ixy - ixx * iyy;
+                if w < 5 {
+                    continue;
+                }
+                let n = w - 4;
+                let it = row[2..w - 2]
+                    .iter_mut()
+                    .zip(mid[1..n + 1].iter().zip(&mid[2..n + 2]).zip(&mid[3..n + 3]))
+                    .zip(up[1..n + 1].iter().zip(&up[2..n + 2]).zip(&up[3..n + 3]))
+                    .zip(
+                        down[1..n + 1]
+                            .iter()
+                            .zip(&down[2..n + 2])
+                            .zip(&down[3..n + 3]),
+                    );
+                for ((((o, ((ml, mc), mr)), ((ul, uc), ur)), ((dl, dc), dr))) in it {
+                    let ixx = mr - 2.0 * mc + ml;
+                    let iyy = dc - 2.0 * mc + uc;
+                    let ixy = 0.25 * (dr - dl - ur + ul);
+                    *o = ixy * ixy - ixx * iyy;
                 }
             }
         });
@@ -289,21 +317,25 @@ fn suppress(
     radius: f32,
     max_count: usize,
 ) -> Vec<Candidate> {
-    let cell = radius.max(1.0);
+    // Cells of side radius/√2 hold at most one kept candidate; neighbours within `radius`
+    // lie in the 5×5 block of cells around.
+    let cell = (radius * std::f32::consts::FRAC_1_SQRT_2).max(0.5);
     let cols = (w as f32 / cell).ceil() as usize + 1;
     let rows = (h as f32 / cell).ceil() as usize + 1;
-    let mut grid: Vec<Vec<u32>> = vec![Vec::new(); cols * rows];
+    let mut grid = vec![u32::MAX; cols * rows];
     let mut kept: Vec<Candidate> = Vec::new();
     let r2 = radius * radius;
     for c in sorted {
         if kept.len() >= max_count {
             break;
         }
-        let (cx, cy) = ((c.x / cell) as usize, (c.y / cell) as usize);
+        let cx = ((c.x / cell) as usize).min(cols - 1);
+        let cy = ((c.y / cell) as usize).min(rows - 1);
         let mut clear = true;
-        'outer: for gy in cy.saturating_sub(1)..=(cy + 1).min(rows - 1) {
-            for gx in cx.saturating_sub(1)..=(cx + 1).min(cols - 1) {
-                for &k in &grid[gy * cols + gx] {
+        'outer: for gy in cy.saturating_sub(2)..=(cy + 2).min(rows - 1) {
+            for gx in cx.saturating_sub(2)..=(cx + 2).min(cols - 1) {
+                let k = grid[gy * cols + gx];
+                if k != u32::MAX {
                     let o = kept[k as usize];
                     if (o.x - c.x).powi(2) + (o.y - c.y).powi(2) < r2 {
                         clear = false;
@@ -312,8 +344,8 @@ fn suppress(
                 }
             }
         }
-        if clear {
-            grid[cy.min(rows - 1) * cols + cx.min(cols - 1)].push(kept.len() as u32);
+        if clear && grid[cy * cols + cx] == u32::MAX {
+            grid[cy * cols + cx] = kept.len() as u32;
             kept.push(*c);
         }
     }
