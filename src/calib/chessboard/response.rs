@@ -184,7 +184,7 @@ fn saddle(blurred: &FloatImage) -> Vec<f32> {
                             .zip(&down[2..n + 2])
                             .zip(&down[3..n + 3]),
                     );
-                for ((((o, ((ml, mc), mr)), ((ul, uc), ur)), ((dl, dc), dr))) in it {
+                for (((o, ((ml, mc), mr)), ((ul, uc), ur)), ((dl, dc), dr)) in it {
                     let ixx = mr - 2.0 * mc + ml;
                     let iyy = dc - 2.0 * mc + uc;
                     let ixy = 0.25 * (dr - dl - ur + ul);
