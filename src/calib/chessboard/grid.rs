@@ -1,7 +1,8 @@
 //! Lattice growing: from a seed candidate and two neighbours, predict each next lattice
 //! position from the ones already found (linear extrapolation along a row or column, or the
-//! parallelogram of three neighbours), accept the nearest unused candidate that passes the
-//! X-corner ring test, and repeat until nothing more can be added.
+//! parallelogram of three neighbours), accept the nearest unused candidate at least a third as
+//! strong as its predictors (or the strongest saddle response there), and repeat until
+//! nothing more can be added; then [`clean`] the lattice.
 
 use super::response::{is_point_symmetric, is_x_corner, peak_near, Candidate, FloatImage};
 use std::collections::HashMap;

@@ -2,15 +2,23 @@
 //! (flags `ADAPTIVE_THRESH | NORMALIZE_IMAGE`) with the same found/not-found rule for a whole
 //! board and the same corner order.
 //!
-//! Not OpenCV's quad linking: corners are saddle points of the (downsampled, blurred) image
-//! (`Ixy² − Ixx·Iyy` maxima), each checked by a ring test (an X-junction is point-symmetric
-//! with four sectors; the L-corners on the board's outline and edges are not), and the board
-//! is grown as a lattice from a seed by predicting each next corner from the ones found. The
-//! board is found only when the lattice is exactly `cols × rows` (either way round) and cannot
-//! grow further; a partial board, or a larger board than asked for, is not found. Then, as
-//! OpenCV: sub-pixel refinement, the monotony check, the 8-pixel border rule, and OpenCV's
-//! ordering (see [`order`]). An image without candidates for `cols·rows` corners is rejected
-//! right after the response filter.
+//! Not OpenCV's quad linking. Corners are saddle points of the working image (box-downsampled
+//! above `max_working_side`, binomially blurred): maxima of `Ixy² − Ixx·Iyy`, thinned by
+//! distance and kept when a small ring around them is point-symmetric with four sectors (an
+//! X-junction; edges and the L-corners of the board's outline are not). The board is grown as
+//! a lattice from a seed (lattice-like candidates first: two opposite neighbour pairs),
+//! predicting each next corner from the ones found (extrapolation or parallelogram); where no
+//! candidate is near a prediction, the strongest response there is taken if strong enough.
+//! The lattice is then cleaned (the four squares around each corner must alternate dark and
+//! bright, the corner must be point-symmetric at a quarter of the spacing, stray half-empty
+//! outer rows go) and the board is found only when exactly `cols × rows` corners remain
+//! (either way round): a partial board, or a larger board than asked for, is not found (OpenCV
+//! sometimes returns a sub-board then). Then, as OpenCV: sub-pixel refinement, the monotony
+//! check, the 8-pixel border rule, and OpenCV's corner order (module `order`).
+//!
+//! Early rejection: a flat working image, fewer candidates than corners, or fewer than a
+//! quarter of the interior corners' count of lattice-like candidates return `None` before
+//! any lattice is grown.
 
 mod grid;
 mod order;
@@ -256,7 +264,9 @@ impl ChessboardParams {
 
 /// Finds the inner corners of a `board` chessboard in `gray`: `Ok(None)` when the whole board
 /// is not there, else `cols · rows` corners (pixels, centres at integers), row by row in
-/// OpenCV's order (see [`order`]), refined to sub-pixel precision.
+/// OpenCV's order (corner 0 and row direction as `findChessboardCorners`; see the module
+/// doc for odd×odd boards), refined to sub-pixel precision (cornerSubPix, half-window a fifth
+/// of the corner spacing, 2..=6 px).
 pub fn find_chessboard(
     gray: &GrayImage,
     board: BoardSize,

@@ -8,10 +8,12 @@
 //! For an even×even board it then turns the list by 180° when the first corner of the last
 //! row is above corner 0.
 //!
-//! For odd×even boards the two black board corners give the same answer, so this is exact.
-//! For even×even boards the 180° rule decides. For odd×odd boards the two black corners give
-//! answers 180° apart and OpenCV's pick depends on the order its contour scan meets the
-//! quads; here the even×even rule is applied instead (row 0 is the one nearer the top).
+//! For odd×even boards the two black board corners give the same answer, so this is exact
+//! (9x6: every shared photo agrees). For even×even boards the 180° rule decides. For odd×odd
+//! boards (9x7) the two black corners give answers 180° apart and OpenCV's pick depends on
+//! the order its contour scan and quad graph meet the quads (not reproduced); here the
+//! even×even rule is applied instead, row 0 being the one nearer the top, which matches
+//! OpenCV on 9 of the 13 9x7 photos.
 
 use super::response::FloatImage;
 use super::BoardSize;
