@@ -188,7 +188,7 @@ impl Default for ChessboardParams {
             min_distance: 5.0,
             prefilter_radius: 3.0,
             max_candidates: 1500,
-            max_seeds: 40,
+            max_seeds: 20,
             ring_radius_fraction: 0.0,
             min_contrast: 12.0,
             max_asymmetry: 0.3,
