@@ -355,6 +355,35 @@ fn suppress(
 /// Ring samples per X-corner test.
 const RING: usize = 16;
 
+/// `(cos, sin)` of the ring's sample angles, `2πk/16`.
+const RING_DIRS: [(f32, f32); RING] = [
+    (1.0, 0.0),
+    (0.923_879_5, 0.382_683_43),
+    (0.707_106_77, 0.707_106_77),
+    (0.382_683_43, 0.923_879_5),
+    (0.0, 1.0),
+    (-0.382_683_43, 0.923_879_5),
+    (-0.707_106_77, 0.707_106_77),
+    (-0.923_879_5, 0.382_683_43),
+    (-1.0, 0.0),
+    (-0.923_879_5, -0.382_683_43),
+    (-0.707_106_77, -0.707_106_77),
+    (-0.382_683_43, -0.923_879_5),
+    (0.0, -1.0),
+    (0.382_683_43, -0.923_879_5),
+    (0.707_106_77, -0.707_106_77),
+    (0.923_879_5, -0.382_683_43),
+];
+
+/// Bilinear samples on the ring of `radius` around `(x, y)`.
+fn ring_samples(img: &FloatImage, x: f32, y: f32, radius: f32) -> [f32; RING] {
+    let mut v = [0.0f32; RING];
+    for (s, (c, si)) in v.iter_mut().zip(RING_DIRS) {
+        *s = img.sample(x + radius * c, y + radius * si);
+    }
+    v
+}
+
 /// The X-corner test on a ring of radius `radius` (working pixels) around `(x, y)`: the ring
 /// must have at least `min_contrast` grey levels between its extremes, opposite samples must
 /// agree (mean |I(θ) − I(θ+π)| at most `max_asymmetry` of the contrast: an X-junction is
@@ -367,11 +396,7 @@ pub fn is_x_corner(
     min_contrast: f32,
     max_asymmetry: f32,
 ) -> bool {
-    let mut v = [0.0f32; RING];
-    for (k, s) in v.iter_mut().enumerate() {
-        let a = k as f32 * (std::f32::consts::TAU / RING as f32);
-        *s = img.sample(x + radius * a.cos(), y + radius * a.sin());
-    }
+    let v = ring_samples(img, x, y, radius);
     let (lo, hi) = v
         .iter()
         .fold((f32::MAX, f32::MIN), |(l, h), &s| (l.min(s), h.max(s)));
@@ -414,11 +439,7 @@ pub fn is_point_symmetric(
     min_contrast: f32,
     max_asymmetry: f32,
 ) -> bool {
-    let mut v = [0.0f32; RING];
-    for (k, s) in v.iter_mut().enumerate() {
-        let a = k as f32 * (std::f32::consts::TAU / RING as f32);
-        *s = img.sample(x + radius * a.cos(), y + radius * a.sin());
-    }
+    let v = ring_samples(img, x, y, radius);
     let (lo, hi) = v
         .iter()
         .fold((f32::MAX, f32::MIN), |(l, h), &s| (l.min(s), h.max(s)));
@@ -467,6 +488,17 @@ mod tests {
             image::Luma([if x < 20 { 30 } else { 220 }])
         }));
         assert!(!is_x_corner(&e, 19.5, 19.5, 6.0, 20.0, 0.3));
+    }
+
+    #[test]
+    fn ring_directions_are_the_sixteen_angles() {
+        for (k, (c, s)) in RING_DIRS.iter().enumerate() {
+            let a = k as f32 * std::f32::consts::TAU / RING as f32;
+            assert!(
+                (c - a.cos()).abs() < 1e-6 && (s - a.sin()).abs() < 1e-6,
+                "{k}"
+            );
+        }
     }
 
     #[test]
