@@ -23,6 +23,9 @@ pub enum Error {
     /// A camera calibration problem.
     #[error(transparent)]
     Calib(#[from] crate::calib::CalibError),
+    /// A chessboard detection problem.
+    #[error(transparent)]
+    Chessboard(#[from] crate::calib::ChessboardError),
     /// A scene renderer problem.
     #[error(transparent)]
     Sim(#[from] crate::sim::SimError),

@@ -1,7 +1,8 @@
 //! Calibration: OpenCV's `cornerSubPix` (shared with the ArUco detector's corner
-//! refinement), chessboard detection, Zhang's closed-form start, a Levenberg–Marquardt
-//! driver, and the planar camera calibration (`calibrateCameraExtended`) with a re-check of
-//! an existing calibration on new photos.
+//! refinement), the chessboard inner-corner detector ([`find_chessboard`], OpenCV's
+//! `findChessboardCorners` order and decisions), Zhang's closed-form start, a
+//! Levenberg–Marquardt driver, and the planar camera calibration (`calibrateCameraExtended`)
+//! with a re-check of an existing calibration on new photos.
 
 pub mod calibrate;
 pub mod chessboard;
@@ -16,6 +17,7 @@ pub use calibrate::{
 };
 pub use chessboard::{
     find_chessboard, refine_corners, BoardSize, ChessboardError, ChessboardParams,
+    CALIB_SUBPIX_CRITERIA, CALIB_SUBPIX_HALF_WINDOW,
 };
 pub use error::CalibError;
 pub use subpix::{corner_subpix, SubpixCriteria, SubpixError};

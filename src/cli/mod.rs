@@ -6,6 +6,7 @@ mod annotate;
 mod calibrate;
 #[cfg(feature = "camera")]
 mod cameras;
+mod chessboard;
 mod common;
 mod detect;
 mod localize;
@@ -29,6 +30,8 @@ enum Command {
     Calibrate(calibrate::Args),
     /// Detect ArUco markers (and, with --calib, their pose): one JSON line per image.
     Detect(detect::Args),
+    /// Find chessboard inner corners (OpenCV's order): one JSON line per image.
+    Chessboard(chessboard::Args),
     /// Undistort images with a calibration file.
     Undistort(undistort::Args),
     /// Track robots in the world frame (camera, images or the synthetic arena): one JSON line
@@ -47,6 +50,7 @@ pub fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Calibrate(args) => calibrate::run(args),
         Command::Detect(args) => detect::run(args),
+        Command::Chessboard(args) => chessboard::run(args),
         Command::Undistort(args) => undistort::run(args),
         Command::Localize(args) => localize::run(args),
         Command::Marker(args) => marker::run(args),
