@@ -28,6 +28,9 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 const EXACT_TOL: f64 = 1e-12;
+/// A static scene's pose between two frames: only the world fusion's rounding moves it (metres
+/// and radians).
+const STATIC_SCENE_TOL: f64 = 1e-9;
 
 fn localizer() -> Localizer {
     let camera = CameraModel::new(
@@ -213,10 +216,13 @@ fn odometry_replies_match_the_conversion_computed_independently() {
         assert_eq!(v["request_id"], "q");
         let w = &v["world"];
         let (wx, wy, wyaw) = (f(w, "x"), f(w, "y"), f(w, "yaw"));
-        // The world pose is the tracker's (a static scene: every frame gives the same pose).
+        // The world pose is the tracker's. The scene is static, but the localizer fuses the
+        // world frame over frames, so a newer frame may differ in the last digits.
         let latest = rig.tracker.latest().unwrap();
         let robot = latest.robot(1).unwrap();
-        assert_eq!((robot.pose.x, robot.pose.y, robot.pose.yaw), (wx, wy, wyaw));
+        for (a, b) in [(robot.pose.x, wx), (robot.pose.y, wy), (robot.pose.yaw, wyaw)] {
+            assert!((a - b).abs() < STATIC_SCENE_TOL, "tracker {a} vs reply {b}: {v}");
+        }
         // The marker is turned by 90° in the image: a heading far from 0.
         assert!(wyaw.abs() > 0.5, "{v}");
         // Independently: r = θw − θc, Vd = Vw − R(r)·Vc.

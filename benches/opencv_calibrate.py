@@ -1,0 +1,126 @@
+#!/usr/bin/env python3
+"""Whole calibration, side by side: for each shared chessboard set (and the rendered 1080p views
+of examples/render_chessboards.rs) the time from image files to camera matrix:
+
+- OpenCV: cv2.imread (grey) + findChessboardCorners(ADAPTIVE_THRESH | NORMALIZE_IMAGE) +
+  cornerSubPix((11,11), 30, 0.001) on every image, then calibrateCamera (flags 0) on the views
+  of the majority size, in this process, with cv2.setNumThreads(1) or OpenCV's default;
+- overcam: the release binary `overcam calibrate --board B --square 1 --out TMP DIR`, the whole
+  process (start-up, decoding, detection, sub-pixel, calibration with standard deviations,
+  writing the YAML), with RAYON_NUM_THREADS=1 or 2.
+
+Each side runs --runs times per thread count; the median is reported (seconds), with the
+ratio OpenCV / overcam and both RMS values.
+
+Usage: .venv/bin/python benches/opencv_calibrate.py [--data DIR] [--runs 3] [--renders DIR]
+"""
+
+import argparse
+import json
+import os
+import pathlib
+import statistics
+import subprocess
+import tempfile
+import time
+from collections import Counter
+
+import cv2
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+EXE = ROOT / "target" / "release" / "overcam"
+FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.001)
+IMAGE_EXT = {".png", ".jpg", ".jpeg", ".bmp"}
+
+
+def images(folder):
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_EXT)
+
+
+def opencv_run(files, cols, rows):
+    objp = np.zeros((cols * rows, 3), np.float32)
+    objp[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2)
+    views = []
+    for f in files:
+        g = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
+        if g is None:
+            continue
+        ok, corners = cv2.findChessboardCorners(g, (cols, rows), flags=FLAGS)
+        if ok:
+            corners = cv2.cornerSubPix(g, corners, (11, 11), (-1, -1), SUBPIX)
+            views.append(((g.shape[1], g.shape[0]), corners))
+    size = Counter(s for s, _ in views).most_common(1)[0][0]
+    img = [c for s, c in views if s == size]
+    rms, *_ = cv2.calibrateCamera([objp] * len(img), img, size, None, None)
+    return rms, len(img)
+
+
+def overcam_run(folder, board, threads, out):
+    env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
+    p = subprocess.run(
+        [str(EXE), "calibrate", "--board", board, "--square", "1", "--out", str(out), str(folder)],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    if p.returncode not in (0, 1):
+        raise SystemExit(f"overcam calibrate failed on {folder}: {p.stderr}")
+    summary = json.loads(p.stdout)
+    return summary["rms"], summary["views_used"]
+
+
+def timed(runs, fn):
+    t, result = [], None
+    for _ in range(runs):
+        start = time.perf_counter()
+        result = fn()
+        t.append(time.perf_counter() - start)
+    return statistics.median(t), result
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", type=pathlib.Path, default=ROOT.parent / "shared" / "data")
+    ap.add_argument("--renders", type=pathlib.Path, default=ROOT / "target" / "renders" / "calib")
+    ap.add_argument("--runs", type=int, default=3)
+    args = ap.parse_args()
+    if not EXE.is_file():
+        raise SystemExit(f"{EXE} missing: cargo build --release")
+    sets = []
+    for d in sorted(args.data.iterdir()):
+        meta = d / "set.json"
+        if meta.is_file():
+            m = json.loads(meta.read_text())
+            if m.get("kind") == "chessboard":
+                cols, rows = m["pattern_size"]
+                sets.append((d.name, d, cols, rows))
+    truth = args.renders / "truth.json"
+    if truth.is_file():
+        t = json.loads(truth.read_text())
+        b = t["board"]
+        sets.append(("rendered 1080p (render_chessboards)", args.renders, b["cols"], b["rows"]))
+    print(f"OpenCV {cv2.__version__}, nproc {os.cpu_count()}, load {os.getloadavg()[0]:.1f}, median of {args.runs} runs (s)")
+    print()
+    print("| set | images | OpenCV 1 thread | overcam 1 thread | ratio | OpenCV default threads | overcam 2 threads | ratio | RMS OpenCV / overcam |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---|")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = pathlib.Path(tmp) / "cal.yaml"
+        for name, folder, cols, rows in sets:
+            files = images(folder)
+            row = []
+            for threads in (1, 2):
+                cv2.setNumThreads(1 if threads == 1 else -1)
+                cv_t, (cv_rms, cv_n) = timed(args.runs, lambda: opencv_run(files, cols, rows))
+                oc_t, (oc_rms, oc_n) = timed(args.runs, lambda: overcam_run(folder, f"{cols}x{rows}", threads, out))
+                row.append((cv_t, oc_t))
+            print(
+                f"| {name} | {len(files)} ({cv_n} / {oc_n} used) | {row[0][0]:.3f} | {row[0][1]:.3f} | {row[0][0] / row[0][1]:.2f} "
+                f"| {row[1][0]:.3f} | {row[1][1]:.3f} | {row[1][0] / row[1][1]:.2f} | {cv_rms:.4f} / {oc_rms:.4f} |",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
