@@ -41,6 +41,10 @@ pub const MAX_THRESHOLD_WINDOW: u32 = 2047;
 pub struct ThresholdScratch {
     /// Per band: the padded column sums of the current row (width + 2·(win/2) entries).
     cols: Vec<u32>,
+    /// Per band, for the exact kernel in 16-bit lanes: column sums, two doubling levels, sums.
+    narrow: Vec<u16>,
+    /// The same in 32-bit lanes.
+    wide: Vec<u32>,
 }
 
 impl ThresholdScratch {
@@ -135,7 +139,8 @@ struct Output<'a> {
     on: u8,
 }
 
-/// Picks OpenCV's division rule for the window area, then runs the banded filter.
+/// Picks the exact integer kernel when it applies (every window the detector uses by
+/// default), else OpenCV's division rule for the window area, then runs the banded filter.
 fn dispatch(src: &GrayImage, win: u32, c: f64, out: Output<'_>, scratch: &mut ThresholdScratch) {
     let (w, h) = src.dimensions();
     if w == 0
@@ -146,29 +151,75 @@ fn dispatch(src: &GrayImage, win: u32, c: f64, out: Output<'_>, scratch: &mut Th
         return;
     }
     let win = effective_window(win);
-    let area = u64::from(win) * u64::from(win);
     let delta = integer_delta(c);
-    if area <= MAX_U16_AREA {
-        let d = area;
-        let exact = f64::from(1u32 << DIV_SHIFT) / d as f64;
-        let mut div_scale = exact.floor() as u64;
-        let mut div_delta = d / 2;
-        if exact - (div_scale as f64) < 0.5 {
-            div_delta += 1;
-        } else {
-            div_scale += 1;
-        }
-        // (sum + divDelta)·divScale < 2³² for every area ≤ 256 (≈ 255·2²³ + small terms).
-        let (dd, ds) = (div_delta as u32, div_scale as u32);
-        run(src, win, delta, out, scratch, move |s: u32| {
+    if let Some(fast) = FastTest::new(win, delta) {
+        run_fast(src, &fast, out, scratch);
+        return;
+    }
+    run_division(src, win, delta, out, scratch);
+}
+
+/// OpenCV's own division rules (fixed point for areas ≤ 256, f32 above) applied to running
+/// sums: the general path, for windows and constants outside [`FastTest`]'s range.
+fn run_division(
+    src: &GrayImage,
+    win: u32,
+    delta: i32,
+    out: Output<'_>,
+    scratch: &mut ThresholdScratch,
+) {
+    match MeanRule::new(win) {
+        MeanRule::Fixed { dd, ds } => run(src, win, delta, out, scratch, move |s: u32| {
             ((s + dd).wrapping_mul(ds) >> DIV_SHIFT) as i32
-        });
-    } else {
-        let scale = (1.0 / area as f64) as f32;
-        run(src, win, delta, out, scratch, move |s: u32| {
+        }),
+        MeanRule::Float { scale } => run(src, win, delta, out, scratch, move |s: u32| {
             // s ≤ 255·area fits i32; signed conversion is one instruction.
             round_half_even((s as i32) as f32 * scale)
-        });
+        }),
+    }
+}
+
+/// OpenCV's 8-bit box mean for one window: which division it uses and its constants.
+#[derive(Debug, Clone, Copy)]
+enum MeanRule {
+    /// Area ≤ 256: mean = ((sum + dd)·ds) >> 23.
+    Fixed { dd: u32, ds: u32 },
+    /// Larger areas: mean = round-half-even(sum · (f32)(1/area)).
+    Float { scale: f32 },
+}
+
+impl MeanRule {
+    fn new(win: u32) -> Self {
+        let area = u64::from(win) * u64::from(win);
+        if area <= MAX_U16_AREA {
+            let d = area;
+            let exact = f64::from(1u32 << DIV_SHIFT) / d as f64;
+            let mut div_scale = exact.floor() as u64;
+            let mut div_delta = d / 2;
+            if exact - (div_scale as f64) < 0.5 {
+                div_delta += 1;
+            } else {
+                div_scale += 1;
+            }
+            // (sum + divDelta)·divScale < 2³² for every area ≤ 256 (≈ 255·2²³ + small terms).
+            MeanRule::Fixed {
+                dd: div_delta as u32,
+                ds: div_scale as u32,
+            }
+        } else {
+            MeanRule::Float {
+                scale: (1.0 / area as f64) as f32,
+            }
+        }
+    }
+
+    /// The mean of a window sum, as OpenCV rounds it.
+    #[cfg(test)]
+    fn mean(self, s: u32) -> i32 {
+        match self {
+            MeanRule::Fixed { dd, ds } => ((s + dd).wrapping_mul(ds) >> DIV_SHIFT) as i32,
+            MeanRule::Float { scale } => round_half_even((s as i32) as f32 * scale),
+        }
     }
 }
 
@@ -286,6 +337,311 @@ fn horizontal<M: Fn(u32) -> i32>(
     }
 }
 
+/// Largest window the exact integer kernel handles. For every odd window up to it, OpenCV's
+/// mean (fixed point up to area 256, f32 above) equals round-half-up of sum/area for every
+/// reachable sum (`opencv_mean_is_round_half_up` checks all of them); beyond it f32 rounding
+/// can differ and the general path runs.
+const FAST_MAX_WIN: u32 = 127;
+
+/// The threshold test as one integer comparison, exact for the windows of [`FAST_MAX_WIN`]:
+/// with A = win² (odd) and mean = ⌊(2s + A)/(2A)⌋ (round half up), `v + δ ≤ mean` holds iff
+/// 2s + A ≥ 2A(v + δ), i.e. iff s + (A − 1)/2 ≥ A·(v + δ). Written with non-negative sides:
+/// `s + add_s ≥ (v + add_v)·area`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct FastTest {
+    win: u32,
+    area: u32,
+    add_s: u32,
+    add_v: u32,
+    /// Both sides stay ≤ 65535, so 16-bit lanes suffice.
+    narrow: bool,
+}
+
+impl FastTest {
+    /// The test for an effective window and integer δ, or `None` outside the proven range.
+    fn new(win: u32, delta: i32) -> Option<Self> {
+        if !(3..=FAST_MAX_WIN).contains(&win) || win % 2 == 0 {
+            return None;
+        }
+        let area = win * win;
+        let add_s = (area - 1) / 2 + delta.min(0).unsigned_abs() * area;
+        let add_v = delta.max(0).unsigned_abs();
+        let max_left = 255 * area + add_s;
+        let max_right = (255 + add_v) * area;
+        Some(Self {
+            win,
+            area,
+            add_s,
+            add_v,
+            narrow: max_left.max(max_right) <= u32::from(u16::MAX),
+        })
+    }
+}
+
+/// Unsigned lanes of the exact kernel: `u16` (twice the SIMD width) when the sums fit.
+trait Lane: Copy + Default + Send + Sync {
+    fn of(v: u32) -> Self;
+    fn byte(v: u8) -> Self;
+    fn add(self, o: Self) -> Self;
+    fn sub(self, o: Self) -> Self;
+    fn mul(self, o: Self) -> Self;
+    fn ge(self, o: Self) -> bool;
+}
+
+impl Lane for u16 {
+    #[inline(always)]
+    fn of(v: u32) -> Self {
+        v as u16
+    }
+    #[inline(always)]
+    fn byte(v: u8) -> Self {
+        u16::from(v)
+    }
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        self.wrapping_add(o)
+    }
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        self.wrapping_sub(o)
+    }
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        self.wrapping_mul(o)
+    }
+    #[inline(always)]
+    fn ge(self, o: Self) -> bool {
+        self >= o
+    }
+}
+
+impl Lane for u32 {
+    #[inline(always)]
+    fn of(v: u32) -> Self {
+        v
+    }
+    #[inline(always)]
+    fn byte(v: u8) -> Self {
+        u32::from(v)
+    }
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        self.wrapping_add(o)
+    }
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        self.wrapping_sub(o)
+    }
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        self.wrapping_mul(o)
+    }
+    #[inline(always)]
+    fn ge(self, o: Self) -> bool {
+        self >= o
+    }
+}
+
+/// The exact kernel over row bands in parallel, in 16- or 32-bit lanes.
+fn run_fast(src: &GrayImage, test: &FastTest, out: Output<'_>, scratch: &mut ThresholdScratch) {
+    if test.narrow {
+        run_fast_lanes::<u16>(src, test, out, &mut scratch.narrow);
+    } else {
+        run_fast_lanes::<u32>(src, test, out, &mut scratch.wide);
+    }
+}
+
+/// Per band: the padded column sums, two doubling levels and the row of box sums.
+fn run_fast_lanes<L: Lane>(src: &GrayImage, test: &FastTest, out: Output<'_>, bufs: &mut Vec<L>) {
+    let Output {
+        buf,
+        stride,
+        x_off,
+        on,
+    } = out;
+    let (w, h) = (src.width() as usize, src.height() as usize);
+    let k = (test.win / 2) as usize;
+    let padded = w + 2 * k;
+    let per_band = 3 * padded + w;
+    let threads = rayon::current_num_threads().max(1);
+    // One thread: one band (no band re-summing its first window of rows).
+    let bands = if threads == 1 {
+        1
+    } else {
+        (threads * BANDS_PER_THREAD).min(h).max(1)
+    };
+    let band_rows = h.div_ceil(bands);
+    let bands = h.div_ceil(band_rows);
+    bufs.resize(bands * per_band, L::default());
+    #[cfg(target_arch = "x86_64")]
+    let avx2 = std::arch::is_x86_feature_detected!("avx2");
+    let src_raw: &[u8] = src.as_raw();
+    buf[..h * stride]
+        .par_chunks_mut(band_rows * stride)
+        .zip(bufs.par_chunks_mut(per_band))
+        .enumerate()
+        .for_each(|(band, (out, tmp))| {
+            let job = Band {
+                src: src_raw,
+                w,
+                h,
+                y0: band * band_rows,
+                k,
+                test,
+                stride,
+                x_off,
+                on,
+            };
+            #[cfg(target_arch = "x86_64")]
+            if avx2 {
+                // SAFETY: the running CPU has AVX2 (checked above).
+                unsafe { band_avx2(&job, out, tmp) };
+                return;
+            }
+            band_fast(&job, out, tmp);
+        });
+}
+
+/// One band's inputs.
+struct Band<'a> {
+    src: &'a [u8],
+    w: usize,
+    h: usize,
+    /// First output row of the band.
+    y0: usize,
+    /// Half window.
+    k: usize,
+    test: &'a FastTest,
+    stride: usize,
+    x_off: usize,
+    on: u8,
+}
+
+impl Band<'_> {
+    /// Source row `y`, replicated past the top and bottom edges.
+    #[inline(always)]
+    fn row(&self, y: isize) -> &[u8] {
+        let y = y.clamp(0, self.h as isize - 1) as usize;
+        &self.src[y * self.w..(y + 1) * self.w]
+    }
+}
+
+/// [`band_fast`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn band_avx2<L: Lane>(job: &Band<'_>, out: &mut [u8], tmp: &mut [L]) {
+    band_fast(job, out, tmp)
+}
+
+/// One band of output rows: vertical running sums per column, then per row the horizontal
+/// box sum by doubling (sums of 1, 2, 4, … adjacent columns, the window's binary digits picked
+/// at consecutive offsets), then the integer test. Every loop is a plain element-wise zip
+/// the compiler vectorises.
+#[inline(always)]
+fn band_fast<L: Lane>(job: &Band<'_>, out: &mut [u8], tmp: &mut [L]) {
+    let (w, k) = (job.w, job.k);
+    let padded = w + 2 * k;
+    let (cols, rest) = tmp.split_at_mut(padded);
+    let (lvl_a, rest) = rest.split_at_mut(padded);
+    let (lvl_b, rest) = rest.split_at_mut(padded);
+    let acc = &mut rest[..w];
+    let y0 = job.y0 as isize;
+    {
+        let mid = &mut cols[k..k + w];
+        mid.fill(L::default());
+        for dy in -(k as isize)..=(k as isize) {
+            for (c, &p) in mid.iter_mut().zip(job.row(y0 + dy)) {
+                *c = c.add(L::byte(p));
+            }
+        }
+    }
+    let area = L::of(job.test.area);
+    let add_s = L::of(job.test.add_s);
+    let add_v = L::of(job.test.add_v);
+    let on = job.on;
+    for (yi, out_row) in out.chunks_mut(job.stride).enumerate() {
+        let y = y0 + yi as isize;
+        if yi > 0 {
+            let add = job.row(y + k as isize);
+            let sub = job.row(y - k as isize - 1);
+            for ((c, &a), &s) in cols[k..k + w].iter_mut().zip(add).zip(sub) {
+                *c = c.add(L::byte(a)).sub(L::byte(s));
+            }
+        }
+        let (first, last) = (cols[k], cols[k + w - 1]);
+        cols[..k].fill(first);
+        cols[k + w..].fill(last);
+        box_sums(cols, job.test.win as usize, lvl_a, lvl_b, acc);
+        let out_row = &mut out_row[job.x_off..job.x_off + w];
+        for ((o, &v), &s) in out_row.iter_mut().zip(job.row(y)).zip(acc.iter()) {
+            let pass = s.add(add_s).ge(L::byte(v).add(add_v).mul(area));
+            *o = if pass { on } else { 0 };
+        }
+    }
+}
+
+/// `acc[x] = Σ cols[x .. x + win]` for x < acc.len() (cols holds acc.len() + win − 1 entries):
+/// level m holds sums of m = 1, 2, 4, … adjacent entries; each binary digit of `win` adds the
+/// current level at the running offset.
+#[inline(always)]
+fn box_sums<L: Lane>(cols: &[L], win: usize, lvl_a: &mut [L], lvl_b: &mut [L], acc: &mut [L]) {
+    let w = acc.len();
+    let mut len = cols.len();
+    let mut size = 1;
+    let mut off = 0;
+    let mut started = false;
+    let mut bits = win;
+    let mut take = |level: &[L], off: usize, started: &mut bool| {
+        if *started {
+            for (a, &c) in acc.iter_mut().zip(&level[off..off + w]) {
+                *a = a.add(c);
+            }
+        } else {
+            acc.copy_from_slice(&level[off..off + w]);
+            *started = true;
+        }
+    };
+    if bits & 1 == 1 {
+        take(cols, off, &mut started);
+        off += size;
+    }
+    bits >>= 1;
+    if bits == 0 {
+        return;
+    }
+    for (n, (&a, &b)) in lvl_a[..len - size]
+        .iter_mut()
+        .zip(cols.iter().zip(&cols[size..len]))
+    {
+        *n = a.add(b);
+    }
+    len -= size;
+    size *= 2;
+    let (mut cur, mut nxt) = (lvl_a, lvl_b);
+    loop {
+        if bits & 1 == 1 {
+            take(cur, off, &mut started);
+            off += size;
+        }
+        bits >>= 1;
+        if bits == 0 {
+            return;
+        }
+        for (n, (&a, &b)) in nxt[..len - size]
+            .iter_mut()
+            .zip(cur.iter().zip(&cur[size..len]))
+        {
+            *n = a.add(b);
+        }
+        len -= size;
+        size *= 2;
+        std::mem::swap(&mut cur, &mut nxt);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -347,6 +703,84 @@ mod tests {
             }
             let m = ((u64::from(s) + dd) * ds) >> 23;
             assert_eq!(m, (u64::from(s) * 2 + 9) / 18, "sum {s}");
+        }
+    }
+
+    #[test]
+    fn opencv_mean_is_round_half_up() {
+        // The exact kernel's premise, for every window it takes and every reachable sum.
+        for win in (3..=FAST_MAX_WIN).step_by(2) {
+            let area = win * win;
+            let rule = MeanRule::new(win);
+            for s in 0..=255 * area {
+                let m = (2 * s + area) / (2 * area);
+                assert_eq!(rule.mean(s), m as i32, "window {win}, sum {s}");
+            }
+        }
+    }
+
+    #[test]
+    fn fast_test_covers_the_default_windows_in_16_bits_where_it_can() {
+        let t = |win| FastTest::new(win, 7).map(|f| f.narrow);
+        assert_eq!(t(3), Some(true));
+        assert_eq!(t(13), Some(true));
+        assert_eq!(t(23), Some(false));
+        assert_eq!(t(FAST_MAX_WIN + 2), None);
+        assert_eq!(FastTest::new(15, -256).map(|f| f.narrow), Some(false));
+    }
+
+    /// The general path (OpenCV's division rules) on the same image.
+    fn by_division(src: &GrayImage, win: u32, c: f64) -> GrayImage {
+        let (w, h) = src.dimensions();
+        let mut dst = GrayImage::new(w, h);
+        let out = Output {
+            buf: dst.as_mut(),
+            stride: w as usize,
+            x_off: 0,
+            on: 255,
+        };
+        run_division(
+            src,
+            effective_window(win),
+            integer_delta(c),
+            out,
+            &mut ThresholdScratch::new(),
+        );
+        dst
+    }
+
+    #[test]
+    fn exact_kernel_equals_opencv_division_for_every_window_it_takes() {
+        let img = noise(61, 37, 11);
+        let mut smooth = img.clone();
+        for (x, y, p) in smooth.enumerate_pixels_mut() {
+            p[0] = ((x * 3 + y * 5) % 256) as u8;
+        }
+        for win in (3..=FAST_MAX_WIN).step_by(2) {
+            for c in [7.0, 0.0, -3.5, 40.0, 300.0, -300.0] {
+                for im in [&img, &smooth] {
+                    let mut dst = GrayImage::new(0, 0);
+                    adaptive_threshold_mean_inv(im, win, c, &mut dst);
+                    assert!(dst == by_division(im, win, c), "window {win}, c {c}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn one_band_equals_many_bands() {
+        let img = noise(203, 151, 5);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        for win in [3, 13, 23] {
+            let mut one = GrayImage::new(0, 0);
+            pool.install(|| adaptive_threshold_mean_inv(&img, win, 7.0, &mut one));
+            let mut many = GrayImage::new(0, 0);
+            adaptive_threshold_mean_inv(&img, win, 7.0, &mut many);
+            assert!(one == many, "window {win}");
+            assert!(one == reference(&img, win, 7.0), "window {win}");
         }
     }
 
