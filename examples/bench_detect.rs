@@ -2,7 +2,7 @@
 //! (written by OpenCV, so both sides see identical pixels) with their dictionaries, runs
 //! `Detector::detect` with default parameters (OpenCV's, `CORNER_REFINE_NONE`) `runs` times per
 //! image in a rayon pool of 1 thread and/or in the default pool, and prints one JSON object with
-//! the per-image median time (milliseconds) and the ids found.
+//! the per-image median and minimum time (milliseconds) and the ids found.
 //!
 //! With `--stages`, each image is also split into the candidate stage (`find_candidates`, with
 //! one adaptive threshold per window timed alone) and the decoding stage (`decode_groups`).
@@ -34,7 +34,13 @@ struct Manifest {
 }
 
 /// Median of `runs` timings of `f` (milliseconds), after one untimed warm-up call.
-fn median_ms(runs: usize, mut f: impl FnMut()) -> f64 {
+fn median_ms(runs: usize, f: impl FnMut()) -> f64 {
+    timings_ms(runs, f).0
+}
+
+/// (median, minimum) of `runs` timings of `f` (milliseconds), after one untimed warm-up call.
+/// The minimum is the steadier figure on a machine shared with other jobs.
+fn timings_ms(runs: usize, mut f: impl FnMut()) -> (f64, f64) {
     f();
     let mut t: Vec<f64> = (0..runs)
         .map(|_| {
@@ -45,11 +51,12 @@ fn median_ms(runs: usize, mut f: impl FnMut()) -> f64 {
         .collect();
     t.sort_by(f64::total_cmp);
     let n = t.len();
-    if n % 2 == 1 {
+    let median = if n % 2 == 1 {
         t[n / 2]
     } else {
         (t[n / 2 - 1] + t[n / 2]) / 2.0
-    }
+    };
+    (median, t[0])
 }
 
 /// Times one image in the current rayon pool.
@@ -64,11 +71,12 @@ fn time_image(
     let detection = detector.detect(gray)?;
     let mut ids: Vec<u32> = detection.markers.iter().map(|m| m.id).collect();
     ids.sort_unstable();
-    let detect_ms = median_ms(runs, || {
+    let (detect_ms, min_ms) = timings_ms(runs, || {
         black_box(detector.detect(black_box(gray)).ok());
     });
     let mut out = json!({
         "median_ms": detect_ms,
+        "min_ms": min_ms,
         "markers": ids.len(),
         "ids": ids,
         "threads": rayon::current_num_threads(),

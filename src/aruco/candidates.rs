@@ -50,6 +50,8 @@ struct ScaleScratch {
     contours: ContourScratch,
     approx: ApproxScratch,
     polygon: Vec<Pixel>,
+    /// The current contour's points (only built for contours of a candidate's length).
+    points: Vec<Pixel>,
 }
 
 /// Buffers reused across frames by [`find_candidates`], one set per threshold window, so a
@@ -193,12 +195,14 @@ fn unsigned_cast(v: f64) -> usize {
 /// One thresholded window: contours and the shape filters of `_findMarkerContours`.
 fn scale_candidates(limits: &Limits, s: &mut ScaleScratch) -> Vec<Candidate> {
     let mut out = Vec::new();
-    let (approx, polygon) = (&mut s.approx, &mut s.polygon);
-    trace_labels(&mut s.contours, |contour| {
-        let n = contour.len();
+    let (approx, polygon, points) = (&mut s.approx, &mut s.polygon, &mut s.points);
+    trace_labels(&mut s.contours, |border| {
+        let n = border.len();
         if n < limits.min_len || n > limits.max_len {
             return;
         }
+        border.points_into(points);
+        let contour = &points[..];
         approx_poly_dp_closed_into(contour, n as f64 * limits.accuracy, approx, polygon);
         if polygon.len() != 4 || !is_contour_convex(polygon) {
             return;

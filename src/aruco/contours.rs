@@ -23,17 +23,15 @@ use image::GrayImage;
 
 /// Background.
 const BG: u8 = 0;
-/// Foreground, not yet on a followed border.
+/// Foreground, not yet on a followed border. Every foreground label is odd (bit 0 alone tells
+/// foreground from background) and marking only sets bits: FG | 2 = VISITED, any | 6 =
+/// RIGHT_EDGE.
 const FG: u8 = 1;
 /// On a followed border.
-const VISITED: u8 = 2;
+const VISITED: u8 = 3;
 /// On a followed border, and its east neighbour is background ("right edge"; OpenCV's
 /// negative mark).
-const RIGHT_EDGE: u8 = 0xFE;
-/// Low 7 bits of every byte of a word.
-const LOW7: u64 = 0x7F7F_7F7F_7F7F_7F7F;
-/// High bit of every byte of a word.
-const HIGH: u64 = 0x8080_8080_8080_8080;
+const RIGHT_EDGE: u8 = 7;
 
 /// Chain-code steps (OpenCV's order: east, then counter-clockwise on screen).
 const STEPS: [(i32, i32); 8] = [
@@ -47,13 +45,22 @@ const STEPS: [(i32, i32); 8] = [
     (1, 1),
 ];
 
-/// Reusable buffers for contour extraction (the padded label image and one contour's points).
+/// Reusable buffers for contour extraction (the padded label image, its neighbour masks, the
+/// step table and one contour).
 #[derive(Debug, Default, Clone)]
 pub struct ContourScratch {
     labels: Vec<u8>,
+    /// Per padded pixel, which of its 8 neighbours are foreground (bit d for chain direction d).
+    masks: Vec<u8>,
+    /// [`step_table`] for `table_stride`.
+    table: Vec<u64>,
+    table_stride: usize,
     /// Image size the labels are laid out for (their zero padding stays valid between calls:
     /// border following never marks a background pixel).
     dims: (usize, usize),
+    /// One border's chain codes (one per point).
+    dirs: Vec<u8>,
+    /// One border's points, for [`for_each_contour`].
     points: Vec<Pixel>,
 }
 
@@ -64,13 +71,17 @@ impl ContourScratch {
     }
 
     /// Lays the padded labels out for a `w`×`h` image and returns its rows 1..=h (each
-    /// `w + 2` bytes, pixel x at byte x + 1), for the caller to fill with 0/1. The padding is
-    /// zero.
+    /// `w + 2` bytes, pixel x at byte x + 1), for the caller to fill with 0/1 (the first and
+    /// last byte of each row are padding: [`trace_labels`] zeroes them again). The padding
+    /// rows are zero.
     pub(crate) fn label_rows(&mut self, w: usize, h: usize) -> &mut [u8] {
         let stride = w + 2;
-        if self.dims != (w, h) || self.labels.len() != stride * (h + 2) {
+        let len = stride * (h + 2);
+        if self.dims != (w, h) || self.labels.len() != len {
             self.labels.clear();
-            self.labels.resize(stride * (h + 2), BG);
+            self.labels.resize(len, BG);
+            self.masks.clear();
+            self.masks.resize(len, 0);
             self.dims = (w, h);
         }
         &mut self.labels[stride..stride * (h + 1)]
@@ -92,7 +103,7 @@ pub fn find_contours(binary: &GrayImage) -> Vec<Vec<Pixel>> {
 pub fn for_each_contour<F: FnMut(&[Pixel])>(
     binary: &GrayImage,
     scratch: &mut ContourScratch,
-    f: F,
+    mut f: F,
 ) {
     let (w, h) = (binary.width() as usize, binary.height() as usize);
     if w == 0 || h == 0 {
@@ -108,131 +119,368 @@ pub fn for_each_contour<F: FnMut(&[Pixel])>(
             *d = u8::from(v != 0);
         }
     }
-    trace_labels(scratch, f);
+    let mut points = std::mem::take(&mut scratch.points);
+    trace_labels(scratch, |border| {
+        border.points_into(&mut points);
+        f(&points);
+    });
+    scratch.points = points;
+}
+
+/// One followed border as its start pixel and chain codes, valid during the callback of
+/// [`trace_labels`]: its points are only computed when asked for.
+pub(crate) struct Border<'a> {
+    origin: Pixel,
+    /// Chain code of the step after each point (the last one returns to the start).
+    dirs: &'a [u8],
+}
+
+impl Border<'_> {
+    /// Number of points (OpenCV's contour size).
+    pub(crate) fn len(&self) -> usize {
+        self.dirs.len()
+    }
+
+    /// The points in traversal order, written into `out` (cleared first).
+    pub(crate) fn points_into(&self, out: &mut Vec<Pixel>) {
+        out.clear();
+        let mut pt = pack(self.origin);
+        out.extend(self.dirs.iter().map(|&d| {
+            let p = unpack(pt);
+            pt = pt.wrapping_add(PACKED_STEPS[usize::from(d & 7)]);
+            p
+        }));
+    }
 }
 
 /// Follows every border of labels filled through [`ContourScratch::label_rows`], calling `f`
 /// in discovery order.
-pub(crate) fn trace_labels<F: FnMut(&[Pixel])>(scratch: &mut ContourScratch, mut f: F) {
+///
+/// The raster scan tests 16 or 32 positions at once for OpenCV's two start conditions (outer:
+/// left neighbour background and the pixel unvisited foreground; hole: the pixel background
+/// and its left neighbour foreground but not a right edge). When position x is examined,
+/// OpenCV's `prev` equals the label at x − 1 (a border followed from x − 1 has already
+/// re-marked it), so the conditions read the labels directly; after each border the scan
+/// resumes just after its start, since the border may have re-marked labels further right.
+pub(crate) fn trace_labels<F: FnMut(&Border<'_>)>(scratch: &mut ContourScratch, mut f: F) {
     let (w, h) = scratch.dims;
     if w == 0 || h == 0 {
         return;
     }
     let stride = w + 2;
-    let labels = &mut scratch.labels;
-    let offsets: [isize; 8] = STEPS.map(|(dx, dy)| dx as isize + dy as isize * stride as isize);
-    let points = &mut scratch.points;
+    let len = stride * (h + 2);
+    if scratch.labels.len() != len || scratch.masks.len() != len {
+        return;
+    }
+    // Padding columns must be background (the follower relies on it to stay inside).
+    for row in scratch.labels[stride..stride * (h + 1)].chunks_exact_mut(stride) {
+        row[0] = BG;
+        row[stride - 1] = BG;
+    }
+    if scratch.table_stride != stride || scratch.table.len() != TABLE_LEN {
+        scratch.table = step_table(stride);
+        scratch.table_stride = stride;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the running CPU has AVX2 (checked just above).
+        unsafe { trace_avx2(scratch, &mut f) };
+        return;
+    }
+    trace_body::<false, F>(scratch, &mut f);
+}
+
+/// [`trace_body`] compiled for AVX2, with the 32-position scan.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn trace_avx2<F: FnMut(&Border<'_>)>(scratch: &mut ContourScratch, f: &mut F) {
+    trace_body::<true, F>(scratch, f)
+}
+
+/// Neighbour masks, then the scan and the borders. `AVX2` selects the 32-position scan (only
+/// instantiated inside [`trace_avx2`]). The labels, masks and table are laid out for the
+/// scratch's dims (checked by [`trace_labels`]).
+#[inline(always)]
+fn trace_body<const AVX2: bool, F: FnMut(&Border<'_>)>(scratch: &mut ContourScratch, f: &mut F) {
+    let (w, h) = scratch.dims;
+    let stride = w + 2;
+    let ContourScratch {
+        labels,
+        masks,
+        table,
+        dirs,
+        ..
+    } = scratch;
+    neighbour_masks(labels, masks, w, h);
+    let (labels, masks, table) = (&mut labels[..], &masks[..], &table[..]);
+    let width = if AVX2 { 32 } else { 16 };
     for y in 1..=h {
         let row = y * stride;
         let mut x = 1;
-        // Invariant: when position x is examined, OpenCV's `prev` equals labels[row + x − 1]
-        // (a border followed from x − 1 has already re-marked it), so only positions where a
-        // label differs from its left neighbour can start a border. Eight positions at a time,
-        // the bytes of (word ^ word shifted by one) that are non-zero mark those positions.
         while x < stride {
-            let (first, mask) = if x + 8 <= stride {
-                let d = word(labels, row + x) ^ word(labels, row + x - 1);
-                (x, ((((d & LOW7) + LOW7) | d) & HIGH))
+            let (m, span) = if x + width <= stride {
+                (starts_at::<AVX2>(labels, row + x), width)
+            } else if stride > width {
+                // The last positions of the row, as a full block minus what was scanned.
+                let first = stride - width;
+                (starts_at::<AVX2>(labels, row + first) >> (x - first), stride - x)
             } else {
-                let d = u64::from(labels[row + x] != labels[row + x - 1]) << 7;
-                (x, d)
+                let p = row + x;
+                (u32::from(is_start(labels[p - 1], labels[p])), 1)
             };
-            let span = if x + 8 <= stride { 8 } else { 1 };
-            let mut m = mask;
-            let mut resume = first + span;
-            while m != 0 {
-                let xx = first + (m.trailing_zeros() / 8) as usize;
-                m &= m - 1;
-                let (prev, p) = (labels[row + xx - 1], labels[row + xx]);
-                let start = if prev == BG && p == FG {
-                    Some((xx, false))
-                } else if p == BG && (prev == FG || prev == VISITED) {
-                    Some((xx - 1, true))
-                } else {
-                    None
-                };
-                if let Some((sx, hole)) = start {
-                    points.clear();
-                    let origin = Pixel {
-                        x: sx as i32 - 1,
-                        y: y as i32 - 1,
-                    };
-                    follow(labels, &offsets, row + sx, origin, hole, points);
-                    f(points);
-                    // Labels to the right may have changed: rescan from the next position.
-                    resume = xx + 1;
+            if m == 0 {
+                x += span;
+                continue;
+            }
+            let xx = x + m.trailing_zeros() as usize;
+            // Outer when the pixel is unvisited foreground, else a hole ending at xx − 1.
+            let (sx, hole) = if labels[row + xx] == FG {
+                (xx, false)
+            } else {
+                (xx - 1, true)
+            };
+            follow(labels, masks, table, stride, row + sx, hole, dirs);
+            f(&Border {
+                origin: Pixel {
+                    x: sx as i32 - 1,
+                    y: y as i32 - 1,
+                },
+                dirs,
+            });
+            x = xx + 1;
+        }
+    }
+}
+
+/// OpenCV's border start test at one position (`prev` = left neighbour's label).
+#[inline(always)]
+fn is_start(prev: u8, p: u8) -> bool {
+    (prev == BG && p == FG) || (p == BG && (prev == FG || prev == VISITED))
+}
+
+/// [`is_start`] at the 16 (32 with `AVX2`) positions from `i` (bit j for position i + j).
+#[inline(always)]
+fn starts_at<const AVX2: bool>(labels: &[u8], i: usize) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if AVX2 {
+            let window = &labels[i - 1..i + 32];
+            // SAFETY: only instantiated with AVX2 = true inside `trace_avx2`, whose caller
+            // checked the CPU; `window` holds the 33 bytes read.
+            return unsafe { starts32(window) };
+        }
+        let window = &labels[i - 1..i + 16];
+        starts16(window)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = AVX2;
+        let mut m = 0;
+        for j in 0..16 {
+            m |= u32::from(is_start(labels[i + j - 1], labels[i + j])) << j;
+        }
+        m
+    }
+}
+
+/// [`is_start`] on `window[1..17]` with left neighbours `window[0..16]`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn starts16(window: &[u8]) -> u32 {
+    use std::arch::x86_64::*;
+    assert!(window.len() >= 17);
+    // SAFETY: loads of 16 bytes at offsets 0 and 1 of a 17-byte window; SSE2 is part of
+    // x86-64.
+    unsafe {
+        let b = _mm_loadu_si128(window.as_ptr() as *const __m128i);
+        let a = _mm_loadu_si128(window.as_ptr().add(1) as *const __m128i);
+        let bg = _mm_setzero_si128();
+        let fg = _mm_set1_epi8(FG as i8);
+        let visited = _mm_set1_epi8(VISITED as i8);
+        let outer = _mm_and_si128(_mm_cmpeq_epi8(b, bg), _mm_cmpeq_epi8(a, fg));
+        // b ∈ {FG, VISITED} ⇔ b | 2 = VISITED (labels are 0, FG, VISITED, RIGHT_EDGE).
+        let b_open = _mm_cmpeq_epi8(_mm_or_si128(b, _mm_set1_epi8(2)), visited);
+        let hole = _mm_and_si128(_mm_cmpeq_epi8(a, bg), b_open);
+        _mm_movemask_epi8(_mm_or_si128(outer, hole)) as u32
+    }
+}
+
+/// [`starts16`] for 32 positions (`window` of 33 bytes).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn starts32(window: &[u8]) -> u32 {
+    use std::arch::x86_64::*;
+    assert!(window.len() >= 33);
+    // SAFETY: loads of 32 bytes at offsets 0 and 1 of a 33-byte window.
+    unsafe {
+        let b = _mm256_loadu_si256(window.as_ptr() as *const __m256i);
+        let a = _mm256_loadu_si256(window.as_ptr().add(1) as *const __m256i);
+        let bg = _mm256_setzero_si256();
+        let fg = _mm256_set1_epi8(FG as i8);
+        let visited = _mm256_set1_epi8(VISITED as i8);
+        let outer = _mm256_and_si256(_mm256_cmpeq_epi8(b, bg), _mm256_cmpeq_epi8(a, fg));
+        let b_open = _mm256_cmpeq_epi8(_mm256_or_si256(b, _mm256_set1_epi8(2)), visited);
+        let hole = _mm256_and_si256(_mm256_cmpeq_epi8(a, bg), b_open);
+        _mm256_movemask_epi8(_mm256_or_si256(outer, hole)) as u32
+    }
+}
+
+/// `masks[i]` = bit d set when the neighbour of pixel i in chain direction d is foreground
+/// (bit 0 of its label), for the interior pixels. Foreground-ness never changes while borders
+/// are followed (marks only set bits 1-2), so one vectorised pass serves every step.
+#[inline(always)]
+fn neighbour_masks(labels: &[u8], masks: &mut [u8], w: usize, h: usize) {
+    let stride = w + 2;
+    for y in 1..=h {
+        let (up, mid, dn) = (
+            &labels[(y - 1) * stride..y * stride],
+            &labels[y * stride..(y + 1) * stride],
+            &labels[(y + 1) * stride..(y + 2) * stride],
+        );
+        let out = &mut masks[y * stride + 1..y * stride + 1 + w];
+        let (nw, n, ne) = (&up[..w], &up[1..w + 1], &up[2..w + 2]);
+        let (wst, est) = (&mid[..w], &mid[2..w + 2]);
+        let (sw, s, se) = (&dn[..w], &dn[1..w + 1], &dn[2..w + 2]);
+        for x in 0..w {
+            out[x] = (est[x] & 1)
+                | ((ne[x] & 1) << 1)
+                | ((n[x] & 1) << 2)
+                | ((nw[x] & 1) << 3)
+                | ((wst[x] & 1) << 4)
+                | ((sw[x] & 1) << 5)
+                | ((s[x] & 1) << 6)
+                | ((se[x] & 1) << 7);
+        }
+    }
+}
+
+/// Entries of [`step_table`]: 8 search starts × 256 neighbour masks.
+const TABLE_LEN: usize = 8 * 256;
+
+/// OpenCV's counter-clockwise search of one step, precomputed for a row stride. Entry
+/// `(s << 8) | mask` (the search examines s + 1, s + 2, … of the foreground neighbours in
+/// `mask`): bits 0-2 the first foreground direction d; bits 3-5 the mark to OR into the pixel
+/// (2 = visited; 6 = right edge: the east neighbour was examined on the way and was
+/// background); bits 8-10 the next step's start d + 4 (mod 8), ready to OR with the next
+/// mask; bits 16-63 the index offset of direction d (signed).
+fn step_table(stride: usize) -> Vec<u64> {
+    let offset = |d: usize| STEPS[d].0 as i64 + STEPS[d].1 as i64 * stride as i64;
+    let mut t = vec![0u64; TABLE_LEN];
+    for s in 0..8 {
+        for mask in 0..256usize {
+            // No foreground neighbour cannot happen inside a border (the previous pixel is
+            // one); the entry then stays put.
+            let (mut d, mut mark) = (s, 2u64);
+            for j in 1..=8 {
+                let dd = (s + j) & 7;
+                if mask & (1 << dd) != 0 {
+                    d = dd;
+                    mark = if s + j > 8 { 6 } else { 2 };
                     break;
                 }
             }
-            x = resume;
+            let off = if mask == 0 { 0 } else { offset(d) };
+            t[(s << 8) | mask] =
+                d as u64 | (mark << 3) | ((((d + 4) & 7) as u64) << 8) | ((off as u64) << 16);
         }
+    }
+    t
+}
+
+/// A pixel packed as y·2³² + x, so one add moves it (x stays ≥ 0 inside the image).
+#[inline(always)]
+fn pack(p: Pixel) -> u64 {
+    (u64::from(p.y as u32) << 32) | u64::from(p.x as u32)
+}
+
+#[inline(always)]
+fn unpack(v: u64) -> Pixel {
+    Pixel {
+        x: v as u32 as i32,
+        y: (v >> 32) as u32 as i32,
     }
 }
 
-/// Eight labels as a little-endian word (byte 0 = the label at `i`).
-#[inline]
-fn word(labels: &[u8], i: usize) -> u64 {
-    let mut b = [0u8; 8];
-    b.copy_from_slice(&labels[i..i + 8]);
-    u64::from_le_bytes(b)
-}
+/// [`STEPS`] packed like [`pack`] (two's complement).
+const PACKED_STEPS: [u64; 8] = {
+    let mut t = [0u64; 8];
+    let mut s = 0;
+    while s < 8 {
+        t[s] = ((STEPS[s].1 as i64) << 32).wrapping_add(STEPS[s].0 as i64) as u64;
+        s += 1;
+    }
+    t
+};
 
-/// Follows one border from `i0` (index into the padded labels), writing its pixels.
+/// Follows one border from `i0` (index into the padded labels), writing the chain code of
+/// each step into `dirs` (cleared first). A step is one mask read and one table look-up (no
+/// data-dependent branch per examined neighbour), and the walk only moves to foreground
+/// pixels, which are interior, so every index stays inside the labels.
+#[inline(always)]
 fn follow(
     labels: &mut [u8],
-    offsets: &[isize; 8],
+    masks: &[u8],
+    table: &[u64],
+    stride: usize,
     i0: usize,
-    origin: Pixel,
     hole: bool,
-    points: &mut Vec<Pixel>,
+    dirs: &mut Vec<u8>,
 ) {
-    let at = |i: usize, s: usize| (i as isize + offsets[s]) as usize;
-    // First neighbour: clockwise from the background neighbour.
+    dirs.clear();
+    let mask0 = masks[i0];
+    if mask0 == 0 {
+        // An isolated pixel: OpenCV's first search examines east last and finds nothing.
+        labels[i0] = RIGHT_EDGE;
+        dirs.push(0);
+        return;
+    }
+    // First neighbour: clockwise from the background neighbour (west for outer borders, east
+    // for holes); one exists.
     let first_dir = if hole { 0 } else { 4 };
     let mut s = first_dir;
-    let mut found = None;
     loop {
         s = (s + 7) & 7;
-        let i1 = at(i0, s);
-        if labels[i1] != BG {
-            found = Some(i1);
-            break;
-        }
-        if s == first_dir {
+        if mask0 & (1 << s) != 0 || s == first_dir {
             break;
         }
     }
-    let Some(i1) = found else {
-        labels[i0] = RIGHT_EDGE;
-        points.push(origin);
-        return;
-    };
-    let mut i3 = i0;
-    let mut pt = origin;
+    let (dx, dy) = STEPS[s];
+    let i1 = (i0 as isize + dx as isize + dy as isize * stride as isize) as usize;
+    // The search of the first step from i0 starts after s (the direction of i1).
+    let (mut i3, mut state, mut mask) = (i0, s << 8, mask0);
     loop {
-        let s_end = s;
-        let mut i4;
-        loop {
-            s += 1;
-            i4 = at(i3, s & 7);
-            if labels[i4] != BG {
+        // Room for a block of steps, then steps without a capacity check.
+        dirs.reserve(1024);
+        let start = dirs.len();
+        let out = dirs.spare_capacity_mut();
+        let mut n = 0;
+        let mut done = false;
+        while n < out.len() {
+            let e = table[(state | usize::from(mask)) & (TABLE_LEN - 1)];
+            labels[i3] |= (e >> 3) as u8 & 6;
+            out[n].write(e as u8 & 7);
+            n += 1;
+            let i4 = i3.wrapping_add((e as i64 >> 16) as usize);
+            if i4 == i0 && i3 == i1 {
+                done = true;
                 break;
             }
+            i3 = i4;
+            state = e as usize & 0x700;
+            mask = masks[i3];
         }
-        s &= 7;
-        if s >= 1 && s <= s_end {
-            labels[i3] = RIGHT_EDGE;
-        } else if labels[i3] == FG {
-            labels[i3] = VISITED;
+        // SAFETY: the first n spare entries were written just above.
+        unsafe { dirs.set_len(start + n) };
+        if done {
+            return;
         }
-        points.push(pt);
-        if i4 == i0 && i3 == i1 {
-            break;
-        }
-        i3 = i4;
-        pt.x += STEPS[s].0;
-        pt.y += STEPS[s].1;
-        s = (s + 4) & 7;
     }
 }
 
@@ -241,7 +489,65 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    /// The scan one position at a time, as OpenCV writes it (reference for the word scan).
+    /// OpenCV's follower one neighbour at a time (the reference for the table-driven one).
+    fn follow_reference(
+        labels: &mut [u8],
+        offsets: &[isize; 8],
+        i0: usize,
+        origin: Pixel,
+        hole: bool,
+        points: &mut Vec<Pixel>,
+    ) {
+        let at = |i: usize, s: usize| (i as isize + offsets[s]) as usize;
+        let first_dir = if hole { 0 } else { 4 };
+        let mut s = first_dir;
+        let mut found = None;
+        loop {
+            s = (s + 7) & 7;
+            let i1 = at(i0, s);
+            if labels[i1] != BG {
+                found = Some(i1);
+                break;
+            }
+            if s == first_dir {
+                break;
+            }
+        }
+        let Some(i1) = found else {
+            labels[i0] = RIGHT_EDGE;
+            points.push(origin);
+            return;
+        };
+        let mut i3 = i0;
+        let mut pt = origin;
+        loop {
+            let s_end = s;
+            let mut i4;
+            loop {
+                s += 1;
+                i4 = at(i3, s & 7);
+                if labels[i4] != BG {
+                    break;
+                }
+            }
+            s &= 7;
+            if s >= 1 && s <= s_end {
+                labels[i3] = RIGHT_EDGE;
+            } else if labels[i3] == FG {
+                labels[i3] = VISITED;
+            }
+            points.push(pt);
+            if i4 == i0 && i3 == i1 {
+                break;
+            }
+            i3 = i4;
+            pt.x += STEPS[s].0;
+            pt.y += STEPS[s].1;
+            s = (s + 4) & 7;
+        }
+    }
+
+    /// The scan one position at a time with the reference follower, as OpenCV writes it.
     fn scalar_contours(binary: &GrayImage) -> Vec<Vec<Pixel>> {
         let (w, h) = (binary.width() as usize, binary.height() as usize);
         let stride = w + 2;
@@ -273,7 +579,7 @@ mod tests {
                             x: sx as i32 - 1,
                             y: y as i32 - 1,
                         };
-                        follow(&mut labels, &offsets, row + sx, origin, hole, &mut pts);
+                        follow_reference(&mut labels, &offsets, row + sx, origin, hole, &mut pts);
                         all.push(pts);
                         prev = labels[row + x];
                         continue;
@@ -288,8 +594,8 @@ mod tests {
 
     proptest! {
         #[test]
-        fn word_scan_equals_the_scalar_scan(
-            w in 1u32..40, h in 1u32..12, density in 1u64..15, seed in any::<u64>()
+        fn fast_scan_and_follower_equal_the_reference(
+            w in 1u32..70, h in 1u32..24, density in 1u64..15, seed in any::<u64>()
         ) {
             let mut s = seed;
             let im = GrayImage::from_fn(w, h, |_, _| {
