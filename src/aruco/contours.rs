@@ -53,7 +53,7 @@ pub struct ContourScratch {
     /// Per padded pixel, which of its 8 neighbours are foreground (bit d for chain direction d).
     masks: Vec<u8>,
     /// [`step_table`] for `table_stride`.
-    table: Vec<u64>,
+    table: Option<Box<[u64; TABLE_LEN]>>,
     table_stride: usize,
     /// Image size the labels are laid out for (their zero padding stays valid between calls:
     /// border following never marks a background pixel).
@@ -177,8 +177,8 @@ pub(crate) fn trace_labels<F: FnMut(&Border<'_>)>(scratch: &mut ContourScratch, 
         row[0] = BG;
         row[stride - 1] = BG;
     }
-    if scratch.table_stride != stride || scratch.table.len() != TABLE_LEN {
-        scratch.table = step_table(stride);
+    if scratch.table_stride != stride || scratch.table.is_none() {
+        scratch.table = Some(step_table(stride));
         scratch.table_stride = stride;
     }
     #[cfg(target_arch = "x86_64")]
@@ -214,45 +214,69 @@ fn trace_body<const AVX2: bool, F: FnMut(&Border<'_>)>(scratch: &mut ContourScra
         dirs,
         ..
     } = scratch;
+    let Some(table) = table.as_deref() else {
+        return;
+    };
     neighbour_masks(labels, masks, w, h);
-    let (labels, masks, table) = (&mut labels[..], &masks[..], &table[..]);
-    let width = if AVX2 { 32 } else { 16 };
-    for y in 1..=h {
+    let (labels, masks) = (&mut labels[..], &masks[..]);
+    let mut at = (1, 1);
+    while let Some((y, xx)) = next_start::<AVX2>(labels, stride, h, at) {
         let row = y * stride;
-        let mut x = 1;
+        // Outer when the pixel is unvisited foreground, else a hole ending at xx − 1.
+        let (sx, hole) = if labels[row + xx] == FG {
+            (xx, false)
+        } else {
+            (xx - 1, true)
+        };
+        follow(labels, masks, table, stride, row + sx, hole, dirs);
+        f(&Border {
+            origin: Pixel {
+                x: sx as i32 - 1,
+                y: y as i32 - 1,
+            },
+            dirs,
+        });
+        at = (y, xx + 1);
+    }
+}
+
+/// The first border start at or after `(y, x)` in raster order (rows 1..=h, positions
+/// 1..stride − 1), 16 or 32 positions per test. `labels` holds `(h + 2)·stride` bytes.
+#[inline(always)]
+fn next_start<const AVX2: bool>(
+    labels: &[u8],
+    stride: usize,
+    h: usize,
+    (mut y, mut x): (usize, usize),
+) -> Option<(usize, usize)> {
+    let width = if AVX2 { 32 } else { 16 };
+    assert!(labels.len() >= stride * (h + 2));
+    while y <= h {
+        let row = y * stride;
         while x < stride {
             let (m, span) = if x + width <= stride {
-                (starts_at::<AVX2>(labels, row + x), width)
+                // SAFETY: 1 ≤ x and x + width ≤ stride with y ≤ h, so the bytes from
+                // row + x − 1 to row + x + width stay inside the (h + 2)·stride labels.
+                (unsafe { starts_at::<AVX2>(labels, row + x) }, width)
             } else if stride > width {
                 // The last positions of the row, as a full block minus what was scanned.
                 let first = stride - width;
-                (starts_at::<AVX2>(labels, row + first) >> (x - first), stride - x)
+                // SAFETY: as above, with first ≥ 1 and first + width = stride.
+                let m = unsafe { starts_at::<AVX2>(labels, row + first) };
+                (m >> (x - first), stride - x)
             } else {
                 let p = row + x;
                 (u32::from(is_start(labels[p - 1], labels[p])), 1)
             };
-            if m == 0 {
-                x += span;
-                continue;
+            if m != 0 {
+                return Some((y, x + m.trailing_zeros() as usize));
             }
-            let xx = x + m.trailing_zeros() as usize;
-            // Outer when the pixel is unvisited foreground, else a hole ending at xx − 1.
-            let (sx, hole) = if labels[row + xx] == FG {
-                (xx, false)
-            } else {
-                (xx - 1, true)
-            };
-            follow(labels, masks, table, stride, row + sx, hole, dirs);
-            f(&Border {
-                origin: Pixel {
-                    x: sx as i32 - 1,
-                    y: y as i32 - 1,
-                },
-                dirs,
-            });
-            x = xx + 1;
+            x += span;
         }
+        y += 1;
+        x = 1;
     }
+    None
 }
 
 /// OpenCV's border start test at one position (`prev` = left neighbour's label).
@@ -262,18 +286,23 @@ fn is_start(prev: u8, p: u8) -> bool {
 }
 
 /// [`is_start`] at the 16 (32 with `AVX2`) positions from `i` (bit j for position i + j).
+///
+/// # Safety
+/// `i ≥ 1` and `i + 16` (`i + 32` with `AVX2`) ≤ `labels.len()`; `AVX2` only on a CPU with
+/// AVX2.
 #[inline(always)]
-fn starts_at<const AVX2: bool>(labels: &[u8], i: usize) -> u32 {
+unsafe fn starts_at<const AVX2: bool>(labels: &[u8], i: usize) -> u32 {
+    debug_assert!(i >= 1 && i + if AVX2 { 32 } else { 16 } <= labels.len());
     #[cfg(target_arch = "x86_64")]
     {
+        // SAFETY: the caller's bounds.
+        let window = unsafe { labels.as_ptr().add(i - 1) };
         if AVX2 {
-            let window = &labels[i - 1..i + 32];
-            // SAFETY: only instantiated with AVX2 = true inside `trace_avx2`, whose caller
-            // checked the CPU; `window` holds the 33 bytes read.
+            // SAFETY: the caller's bounds and CPU (only instantiated inside `trace_avx2`).
             return unsafe { starts32(window) };
         }
-        let window = &labels[i - 1..i + 16];
-        starts16(window)
+        // SAFETY: the caller's bounds.
+        unsafe { starts16(window) }
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -286,17 +315,18 @@ fn starts_at<const AVX2: bool>(labels: &[u8], i: usize) -> u32 {
     }
 }
 
-/// [`is_start`] on `window[1..17]` with left neighbours `window[0..16]`.
+/// [`is_start`] on the bytes `window + 1 .. window + 17`, with left neighbours from `window`.
+///
+/// # Safety
+/// The 17 bytes from `window` must be readable.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn starts16(window: &[u8]) -> u32 {
+unsafe fn starts16(window: *const u8) -> u32 {
     use std::arch::x86_64::*;
-    assert!(window.len() >= 17);
-    // SAFETY: loads of 16 bytes at offsets 0 and 1 of a 17-byte window; SSE2 is part of
-    // x86-64.
+    // SAFETY: loads of 16 bytes at offsets 0 and 1 (caller); SSE2 is part of x86-64.
     unsafe {
-        let b = _mm_loadu_si128(window.as_ptr() as *const __m128i);
-        let a = _mm_loadu_si128(window.as_ptr().add(1) as *const __m128i);
+        let b = _mm_loadu_si128(window as *const __m128i);
+        let a = _mm_loadu_si128(window.add(1) as *const __m128i);
         let bg = _mm_setzero_si128();
         let fg = _mm_set1_epi8(FG as i8);
         let visited = _mm_set1_epi8(VISITED as i8);
@@ -308,20 +338,19 @@ fn starts16(window: &[u8]) -> u32 {
     }
 }
 
-/// [`starts16`] for 32 positions (`window` of 33 bytes).
+/// [`starts16`] for 32 positions (33 bytes from `window`).
 ///
 /// # Safety
-/// The CPU must support AVX2.
+/// The CPU must support AVX2 and the 33 bytes from `window` must be readable.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn starts32(window: &[u8]) -> u32 {
+unsafe fn starts32(window: *const u8) -> u32 {
     use std::arch::x86_64::*;
-    assert!(window.len() >= 33);
-    // SAFETY: loads of 32 bytes at offsets 0 and 1 of a 33-byte window.
+    // SAFETY: loads of 32 bytes at offsets 0 and 1 (caller).
     unsafe {
-        let b = _mm256_loadu_si256(window.as_ptr() as *const __m256i);
-        let a = _mm256_loadu_si256(window.as_ptr().add(1) as *const __m256i);
+        let b = _mm256_loadu_si256(window as *const __m256i);
+        let a = _mm256_loadu_si256(window.add(1) as *const __m256i);
         let bg = _mm256_setzero_si256();
         let fg = _mm256_set1_epi8(FG as i8);
         let visited = _mm256_set1_epi8(VISITED as i8);
@@ -349,14 +378,15 @@ fn neighbour_masks(labels: &[u8], masks: &mut [u8], w: usize, h: usize) {
         let (wst, est) = (&mid[..w], &mid[2..w + 2]);
         let (sw, s, se) = (&dn[..w], &dn[1..w + 1], &dn[2..w + 2]);
         for x in 0..w {
-            out[x] = (est[x] & 1)
-                | ((ne[x] & 1) << 1)
-                | ((n[x] & 1) << 2)
-                | ((nw[x] & 1) << 3)
-                | ((wst[x] & 1) << 4)
-                | ((sw[x] & 1) << 5)
-                | ((s[x] & 1) << 6)
-                | ((se[x] & 1) << 7);
+            // Horner on bytes (x + x never carries out of a byte): bit d = direction d.
+            let mut m = se[x] & 1;
+            m = m + m + (s[x] & 1);
+            m = m + m + (sw[x] & 1);
+            m = m + m + (wst[x] & 1);
+            m = m + m + (nw[x] & 1);
+            m = m + m + (n[x] & 1);
+            m = m + m + (ne[x] & 1);
+            out[x] = m + m + (est[x] & 1);
         }
     }
 }
@@ -366,13 +396,13 @@ const TABLE_LEN: usize = 8 * 256;
 
 /// OpenCV's counter-clockwise search of one step, precomputed for a row stride. Entry
 /// `(s << 8) | mask` (the search examines s + 1, s + 2, … of the foreground neighbours in
-/// `mask`): bits 0-2 the first foreground direction d; bits 3-5 the mark to OR into the pixel
+/// `mask`): bits 0-7 the first foreground direction d; bits 8-10 the next step's start
+/// d + 4 (mod 8), ready to OR with the next mask; bits 16-23 the mark to OR into the pixel
 /// (2 = visited; 6 = right edge: the east neighbour was examined on the way and was
-/// background); bits 8-10 the next step's start d + 4 (mod 8), ready to OR with the next
-/// mask; bits 16-63 the index offset of direction d (signed).
-fn step_table(stride: usize) -> Vec<u64> {
+/// background); bits 24-63 the index offset of direction d (signed).
+fn step_table(stride: usize) -> Box<[u64; TABLE_LEN]> {
     let offset = |d: usize| STEPS[d].0 as i64 + STEPS[d].1 as i64 * stride as i64;
-    let mut t = vec![0u64; TABLE_LEN];
+    let mut t = Box::new([0u64; TABLE_LEN]);
     for s in 0..8 {
         for mask in 0..256usize {
             // No foreground neighbour cannot happen inside a border (the previous pixel is
@@ -388,7 +418,7 @@ fn step_table(stride: usize) -> Vec<u64> {
             }
             let off = if mask == 0 { 0 } else { offset(d) };
             t[(s << 8) | mask] =
-                d as u64 | (mark << 3) | ((((d + 4) & 7) as u64) << 8) | ((off as u64) << 16);
+                d as u64 | ((((d + 4) & 7) as u64) << 8) | (mark << 16) | ((off as u64) << 24);
         }
     }
     t
@@ -419,21 +449,46 @@ const PACKED_STEPS: [u64; 8] = {
     t
 };
 
+/// Per (hole, mask): the first foreground direction of OpenCV's first search, clockwise from
+/// the background neighbour (west for outer borders, east for holes), examined last itself.
+static FIRST: [u8; 512] = {
+    let mut t = [0u8; 512];
+    let mut i = 0;
+    while i < 512 {
+        let (hole, mask) = (i >> 8, i & 0xFF);
+        let first_dir = if hole == 1 { 0 } else { 4 };
+        let mut s = first_dir;
+        loop {
+            s = (s + 7) & 7;
+            if mask & (1 << s) != 0 || s == first_dir {
+                break;
+            }
+        }
+        t[i] = s as u8;
+        i += 1;
+    }
+    t
+};
+
 /// Follows one border from `i0` (index into the padded labels), writing the chain code of
 /// each step into `dirs` (cleared first). A step is one mask read and one table look-up (no
-/// data-dependent branch per examined neighbour), and the walk only moves to foreground
-/// pixels, which are interior, so every index stays inside the labels.
-#[inline(always)]
+/// data-dependent branch per examined neighbour).
+///
+/// Every index stays inside the labels: the walk only moves to neighbours whose mask bit is
+/// set, i.e. whose label has bit 0 set, and those are interior pixels (the padding rows and
+/// columns are zero, and [`neighbour_masks`] only computes interior masks).
+#[inline(never)]
 fn follow(
     labels: &mut [u8],
     masks: &[u8],
-    table: &[u64],
+    table: &[u64; TABLE_LEN],
     stride: usize,
     i0: usize,
     hole: bool,
     dirs: &mut Vec<u8>,
 ) {
     dirs.clear();
+    let len = labels.len().min(masks.len());
     let mask0 = masks[i0];
     if mask0 == 0 {
         // An isolated pixel: OpenCV's first search examines east last and finds nothing.
@@ -441,20 +496,12 @@ fn follow(
         dirs.push(0);
         return;
     }
-    // First neighbour: clockwise from the background neighbour (west for outer borders, east
-    // for holes); one exists.
-    let first_dir = if hole { 0 } else { 4 };
-    let mut s = first_dir;
-    loop {
-        s = (s + 7) & 7;
-        if mask0 & (1 << s) != 0 || s == first_dir {
-            break;
-        }
-    }
+    let s = usize::from(FIRST[(usize::from(hole) << 8) | usize::from(mask0)]);
     let (dx, dy) = STEPS[s];
     let i1 = (i0 as isize + dx as isize + dy as isize * stride as isize) as usize;
     // The search of the first step from i0 starts after s (the direction of i1).
     let (mut i3, mut state, mut mask) = (i0, s << 8, mask0);
+    let (labels, masks) = (labels.as_mut_ptr(), masks.as_ptr());
     loop {
         // Room for a block of steps, then steps without a capacity check.
         dirs.reserve(1024);
@@ -464,17 +511,24 @@ fn follow(
         let mut done = false;
         while n < out.len() {
             let e = table[(state | usize::from(mask)) & (TABLE_LEN - 1)];
-            labels[i3] |= (e >> 3) as u8 & 6;
-            out[n].write(e as u8 & 7);
+            debug_assert!(i3 < len);
+            // SAFETY: i3 is a foreground pixel, hence interior (see above).
+            unsafe { *labels.add(i3) |= (e >> 16) as u8 };
+            out[n].write(e as u8);
             n += 1;
-            let i4 = i3.wrapping_add((e as i64 >> 16) as usize);
-            if i4 == i0 && i3 == i1 {
-                done = true;
-                break;
+            let i4 = i3.wrapping_add((e as i64 >> 24) as usize);
+            if i4 == i0 {
+                // Rare: only the step from i1 back to i0 ends the walk.
+                if i3 == i1 {
+                    done = true;
+                    break;
+                }
             }
             i3 = i4;
             state = e as usize & 0x700;
-            mask = masks[i3];
+            debug_assert!(i3 < len);
+            // SAFETY: as above (mask bit d was set, so i4 is foreground).
+            mask = unsafe { *masks.add(i3) };
         }
         // SAFETY: the first n spare entries were written just above.
         unsafe { dirs.set_len(start + n) };
