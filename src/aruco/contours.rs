@@ -658,6 +658,44 @@ mod tests {
             });
             prop_assert_eq!(find_contours(&im), scalar_contours(&im));
         }
+
+        #[test]
+        fn fast_follower_equals_the_reference_on_blobs_and_frames(
+            w in 20u32..140, h in 10u32..60,
+            rects in prop::collection::vec((0u32..140, 0u32..60, 1u32..40, 1u32..30, any::<bool>()), 1..12),
+        ) {
+            // Filled and cleared rectangles: long borders, holes, nesting, blobs at the edges.
+            let mut im = GrayImage::new(w, h);
+            for &(x0, y0, rw, rh, on) in &rects {
+                for y in y0..(y0 + rh).min(h) {
+                    for x in x0..(x0 + rw).min(w) {
+                        im.put_pixel(x, y, image::Luma([if on { 255 } else { 0 }]));
+                    }
+                }
+            }
+            prop_assert_eq!(find_contours(&im), scalar_contours(&im));
+        }
+    }
+
+    #[test]
+    fn reused_scratch_gives_the_same_contours() {
+        let mut s = 3u64;
+        let im = GrayImage::from_fn(57, 33, |_, _| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            image::Luma([if (s >> 60) < 6 { 255 } else { 0 }])
+        });
+        let other = GrayImage::from_fn(57, 33, |x, y| {
+            image::Luma([((x / 5 + y / 4) % 2 * 255) as u8])
+        });
+        let mut scratch = ContourScratch::new();
+        for img in [&im, &other, &im] {
+            let mut got = Vec::new();
+            for_each_contour(img, &mut scratch, |c| got.push(c.to_vec()));
+            got.reverse();
+            assert_eq!(got, scalar_contours(img));
+        }
     }
 
     fn img(rows: &[&str]) -> GrayImage {

@@ -158,7 +158,9 @@ impl Metric for I32 {
     }
     #[inline(always)]
     fn max_cross(seg: &[Pixel], a: Pixel, dx: i32, dy: i32) -> i32 {
-        seg.iter().map(|&p| cross_i32(p, a, dx, dy)).fold(0, i32::max)
+        seg.iter()
+            .map(|&p| cross_i32(p, a, dx, dy))
+            .fold(0, i32::max)
     }
     #[inline(always)]
     fn first_cross(seg: &[Pixel], a: Pixel, dx: i32, dy: i32, v: i32) -> Option<usize> {
@@ -473,7 +475,10 @@ mod tests {
             let dist = (f64::from(pt.x - s.x) * dy - f64::from(pt.y - s.y) * dx).abs();
             let inner = f64::from(pt.x - s.x) * f64::from(e.x - pt.x)
                 + f64::from(pt.y - s.y) * f64::from(e.y - pt.y);
-            if dist * dist <= 0.5 * eps2 * (dx * dx + dy * dy) && dx != 0.0 && dy != 0.0 && inner >= 0.0
+            if dist * dist <= 0.5 * eps2 * (dx * dx + dy * dy)
+                && dx != 0.0
+                && dy != 0.0
+                && inner >= 0.0
             {
                 new_count -= 1;
                 s = e;
@@ -541,7 +546,16 @@ mod tests {
 
     /// A closed 8-connected random walk (contour-like: long runs, corners, revisits).
     fn walk(steps: &[(u8, u8)], x0: i32, y0: i32) -> Vec<Pixel> {
-        const D: [(i32, i32); 8] = [(1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1), (0, 1), (1, 1)];
+        const D: [(i32, i32); 8] = [
+            (1, 0),
+            (1, -1),
+            (0, -1),
+            (-1, -1),
+            (-1, 0),
+            (-1, 1),
+            (0, 1),
+            (1, 1),
+        ];
         let mut p = Pixel { x: x0, y: y0 };
         let mut v = Vec::new();
         for &(d, run) in steps {
