@@ -41,7 +41,9 @@ pub const MAX_THRESHOLD_WINDOW: u32 = 2047;
 pub struct ThresholdScratch {
     /// Per band: the padded column sums of the current row (width + 2·(win/2) entries).
     cols: Vec<u32>,
-    /// Per band, for the exact kernel in 16-bit lanes: column sums, two doubling levels, sums.
+    /// Per band, for the exact kernel: 16-bit column sums and two doubling levels.
+    levels: Vec<u16>,
+    /// Per band, the row of box sums in 16-bit lanes.
     narrow: Vec<u16>,
     /// The same in 32-bit lanes.
     wide: Vec<u32>,
@@ -381,9 +383,9 @@ impl FastTest {
 /// Unsigned lanes of the exact kernel: `u16` (twice the SIMD width) when the sums fit.
 trait Lane: Copy + Default + Send + Sync {
     fn of(v: u32) -> Self;
+    fn wide(v: u16) -> Self;
     fn byte(v: u8) -> Self;
     fn add(self, o: Self) -> Self;
-    fn sub(self, o: Self) -> Self;
     fn mul(self, o: Self) -> Self;
     fn ge(self, o: Self) -> bool;
 }
@@ -394,16 +396,16 @@ impl Lane for u16 {
         v as u16
     }
     #[inline(always)]
+    fn wide(v: u16) -> Self {
+        v
+    }
+    #[inline(always)]
     fn byte(v: u8) -> Self {
         u16::from(v)
     }
     #[inline(always)]
     fn add(self, o: Self) -> Self {
         self.wrapping_add(o)
-    }
-    #[inline(always)]
-    fn sub(self, o: Self) -> Self {
-        self.wrapping_sub(o)
     }
     #[inline(always)]
     fn mul(self, o: Self) -> Self {
@@ -421,16 +423,16 @@ impl Lane for u32 {
         v
     }
     #[inline(always)]
+    fn wide(v: u16) -> Self {
+        u32::from(v)
+    }
+    #[inline(always)]
     fn byte(v: u8) -> Self {
         u32::from(v)
     }
     #[inline(always)]
     fn add(self, o: Self) -> Self {
         self.wrapping_add(o)
-    }
-    #[inline(always)]
-    fn sub(self, o: Self) -> Self {
-        self.wrapping_sub(o)
     }
     #[inline(always)]
     fn mul(self, o: Self) -> Self {
@@ -445,14 +447,21 @@ impl Lane for u32 {
 /// The exact kernel over row bands in parallel, in 16- or 32-bit lanes.
 fn run_fast(src: &GrayImage, test: &FastTest, out: Output<'_>, scratch: &mut ThresholdScratch) {
     if test.narrow {
-        run_fast_lanes::<u16>(src, test, out, &mut scratch.narrow);
+        run_fast_lanes::<u16>(src, test, out, &mut scratch.levels, &mut scratch.narrow);
     } else {
-        run_fast_lanes::<u32>(src, test, out, &mut scratch.wide);
+        run_fast_lanes::<u32>(src, test, out, &mut scratch.levels, &mut scratch.wide);
     }
 }
 
-/// Per band: the padded column sums, two doubling levels and the row of box sums.
-fn run_fast_lanes<L: Lane>(src: &GrayImage, test: &FastTest, out: Output<'_>, bufs: &mut Vec<L>) {
+/// Per band: the padded column sums and two doubling levels (16-bit: a column sums at most
+/// 255·127), and the row of box sums in `L`.
+fn run_fast_lanes<L: Lane>(
+    src: &GrayImage,
+    test: &FastTest,
+    out: Output<'_>,
+    levels: &mut Vec<u16>,
+    sums: &mut Vec<L>,
+) {
     let Output {
         buf,
         stride,
@@ -462,7 +471,7 @@ fn run_fast_lanes<L: Lane>(src: &GrayImage, test: &FastTest, out: Output<'_>, bu
     let (w, h) = (src.width() as usize, src.height() as usize);
     let k = (test.win / 2) as usize;
     let padded = w + 2 * k;
-    let per_band = 3 * padded + w;
+    let per_band = 3 * padded;
     let threads = rayon::current_num_threads().max(1);
     // One thread: one band (no band re-summing its first window of rows).
     let bands = if threads == 1 {
@@ -472,15 +481,16 @@ fn run_fast_lanes<L: Lane>(src: &GrayImage, test: &FastTest, out: Output<'_>, bu
     };
     let band_rows = h.div_ceil(bands);
     let bands = h.div_ceil(band_rows);
-    bufs.resize(bands * per_band, L::default());
+    levels.resize(bands * per_band, 0);
+    sums.resize(bands * w, L::default());
     #[cfg(target_arch = "x86_64")]
     let avx2 = std::arch::is_x86_feature_detected!("avx2");
     let src_raw: &[u8] = src.as_raw();
     buf[..h * stride]
         .par_chunks_mut(band_rows * stride)
-        .zip(bufs.par_chunks_mut(per_band))
+        .zip(levels.par_chunks_mut(per_band).zip(sums.par_chunks_mut(w)))
         .enumerate()
-        .for_each(|(band, (out, tmp))| {
+        .for_each(|(band, (out, (tmp, acc)))| {
             let job = Band {
                 src: src_raw,
                 w,
@@ -495,10 +505,10 @@ fn run_fast_lanes<L: Lane>(src: &GrayImage, test: &FastTest, out: Output<'_>, bu
             #[cfg(target_arch = "x86_64")]
             if avx2 {
                 // SAFETY: the running CPU has AVX2 (checked above).
-                unsafe { band_avx2(&job, out, tmp) };
+                unsafe { band_avx2(&job, out, tmp, acc) };
                 return;
             }
-            band_fast(&job, out, tmp);
+            band_fast(&job, out, tmp, acc);
         });
 }
 
@@ -532,8 +542,8 @@ impl Band<'_> {
 /// The CPU must support AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn band_avx2<L: Lane>(job: &Band<'_>, out: &mut [u8], tmp: &mut [L]) {
-    band_fast(job, out, tmp)
+unsafe fn band_avx2<L: Lane>(job: &Band<'_>, out: &mut [u8], tmp: &mut [u16], acc: &mut [L]) {
+    band_fast(job, out, tmp, acc)
 }
 
 /// One band of output rows: vertical running sums per column, then per row the horizontal
@@ -541,20 +551,22 @@ unsafe fn band_avx2<L: Lane>(job: &Band<'_>, out: &mut [u8], tmp: &mut [L]) {
 /// at consecutive offsets), then the integer test. Every loop is a plain element-wise zip
 /// the compiler vectorises.
 #[inline(always)]
-fn band_fast<L: Lane>(job: &Band<'_>, out: &mut [u8], tmp: &mut [L]) {
+fn band_fast<L: Lane>(job: &Band<'_>, out: &mut [u8], tmp: &mut [u16], acc: &mut [L]) {
     let (w, k) = (job.w, job.k);
     let padded = w + 2 * k;
     let (cols, rest) = tmp.split_at_mut(padded);
     let (lvl_a, rest) = rest.split_at_mut(padded);
-    let (lvl_b, rest) = rest.split_at_mut(padded);
-    let acc = &mut rest[..w];
+    let lvl_b = &mut rest[..padded];
+    let acc = &mut acc[..w];
+    let win = job.test.win as usize;
+    let max_level = max_level(win, job.test.narrow);
     let y0 = job.y0 as isize;
     {
         let mid = &mut cols[k..k + w];
-        mid.fill(L::default());
+        mid.fill(0);
         for dy in -(k as isize)..=(k as isize) {
             for (c, &p) in mid.iter_mut().zip(job.row(y0 + dy)) {
-                *c = c.add(L::byte(p));
+                *c = c.wrapping_add(u16::from(p));
             }
         }
     }
@@ -568,13 +580,13 @@ fn band_fast<L: Lane>(job: &Band<'_>, out: &mut [u8], tmp: &mut [L]) {
             let add = job.row(y + k as isize);
             let sub = job.row(y - k as isize - 1);
             for ((c, &a), &s) in cols[k..k + w].iter_mut().zip(add).zip(sub) {
-                *c = c.add(L::byte(a)).sub(L::byte(s));
+                *c = c.wrapping_add(u16::from(a)).wrapping_sub(u16::from(s));
             }
         }
         let (first, last) = (cols[k], cols[k + w - 1]);
         cols[..k].fill(first);
         cols[k + w..].fill(last);
-        box_sums(cols, job.test.win as usize, lvl_a, lvl_b, acc);
+        box_sums(cols, win, max_level, lvl_a, lvl_b, acc);
         let out_row = &mut out_row[job.x_off..job.x_off + w];
         for ((o, &v), &s) in out_row.iter_mut().zip(job.row(y)).zip(acc.iter()) {
             let pass = s.add(add_s).ge(L::byte(v).add(add_v).mul(area));
@@ -583,58 +595,87 @@ fn band_fast<L: Lane>(job: &Band<'_>, out: &mut [u8], tmp: &mut [L]) {
     }
 }
 
+/// The largest doubling level (a power of two ≤ `win`) whose 16-bit sums cannot overflow:
+/// any when the whole box sum fits 16 bits (`narrow`), else m with 255·win·m ≤ 65535.
+fn max_level(win: usize, narrow: bool) -> usize {
+    let top = 1usize << (usize::BITS - 1 - win.leading_zeros());
+    if narrow {
+        return top;
+    }
+    let mut m = 1;
+    while m * 2 <= top && 255 * win * m * 2 <= usize::from(u16::MAX) {
+        m *= 2;
+    }
+    m
+}
+
 /// `acc[x] = Σ cols[x .. x + win]` for x < acc.len() (cols holds acc.len() + win − 1 entries):
-/// level m holds sums of m = 1, 2, 4, … adjacent entries; each binary digit of `win` adds the
-/// current level at the running offset.
+/// level m holds sums of m = 1, 2, 4, … adjacent entries (16-bit, up to `max_level`); with
+/// win = q·max_level + r, each binary digit of r adds its level at the running offset, then
+/// the top level is added q times (widened to `L`).
 #[inline(always)]
-fn box_sums<L: Lane>(cols: &[L], win: usize, lvl_a: &mut [L], lvl_b: &mut [L], acc: &mut [L]) {
+fn box_sums<L: Lane>(
+    cols: &[u16],
+    win: usize,
+    max_level: usize,
+    lvl_a: &mut [u16],
+    lvl_b: &mut [u16],
+    acc: &mut [L],
+) {
     let w = acc.len();
-    let mut len = cols.len();
-    let mut size = 1;
-    let mut off = 0;
+    let (q, r) = (win / max_level, win % max_level);
     let mut started = false;
-    let mut bits = win;
-    let mut take = |level: &[L], off: usize, started: &mut bool| {
-        if *started {
+    let mut off = 0;
+    let mut take = |level: &[u16], off: usize| {
+        if started {
             for (a, &c) in acc.iter_mut().zip(&level[off..off + w]) {
-                *a = a.add(c);
+                *a = a.add(L::wide(c));
             }
         } else {
-            acc.copy_from_slice(&level[off..off + w]);
-            *started = true;
+            for (a, &c) in acc.iter_mut().zip(&level[off..off + w]) {
+                *a = L::wide(c);
+            }
+            started = true;
         }
     };
-    if bits & 1 == 1 {
-        take(cols, off, &mut started);
-        off += size;
-    }
-    bits >>= 1;
-    if bits == 0 {
+    if max_level == 1 {
+        for _ in 0..q {
+            take(cols, off);
+            off += 1;
+        }
         return;
     }
-    for (n, (&a, &b)) in lvl_a[..len - size]
-        .iter_mut()
-        .zip(cols.iter().zip(&cols[size..len]))
-    {
-        *n = a.add(b);
+    if r & 1 == 1 {
+        take(cols, off);
+        off += 1;
     }
-    len -= size;
-    size *= 2;
+    let mut len = cols.len();
+    for (n, (&a, &b)) in lvl_a[..len - 1]
+        .iter_mut()
+        .zip(cols.iter().zip(&cols[1..len]))
+    {
+        *n = a.wrapping_add(b);
+    }
+    len -= 1;
+    let mut size = 2;
     let (mut cur, mut nxt) = (lvl_a, lvl_b);
     loop {
-        if bits & 1 == 1 {
-            take(cur, off, &mut started);
-            off += size;
-        }
-        bits >>= 1;
-        if bits == 0 {
+        if size == max_level {
+            for _ in 0..q {
+                take(cur, off);
+                off += size;
+            }
             return;
+        }
+        if r & size != 0 {
+            take(cur, off);
+            off += size;
         }
         for (n, (&a, &b)) in nxt[..len - size]
             .iter_mut()
             .zip(cur.iter().zip(&cur[size..len]))
         {
-            *n = a.add(b);
+            *n = a.wrapping_add(b);
         }
         len -= size;
         size *= 2;
@@ -717,6 +758,21 @@ mod tests {
                 assert_eq!(rule.mean(s), m as i32, "window {win}, sum {s}");
             }
         }
+    }
+
+    #[test]
+    fn doubling_levels_stay_in_16_bits() {
+        for win in (3..=FAST_MAX_WIN as usize).step_by(2) {
+            for narrow in [false, true] {
+                let m = max_level(win, narrow);
+                assert!(m.is_power_of_two() && m <= win, "window {win}");
+                if !narrow {
+                    assert!(255 * win * m <= 65535, "window {win}");
+                }
+            }
+        }
+        assert_eq!(max_level(23, false), 8);
+        assert_eq!(max_level(13, true), 8);
     }
 
     #[test]
