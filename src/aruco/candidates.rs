@@ -36,7 +36,9 @@
 use super::contours::{trace_labels, ContourScratch};
 use super::params::DetectorParameters;
 use super::polygon::{approx_poly_dp_closed_into, is_contour_convex, ApproxScratch};
-use super::threshold::{adaptive_threshold_into, ThresholdScratch, MAX_THRESHOLD_WINDOW};
+use super::threshold::{
+    adaptive_threshold_into, ThresholdScratch, MAX_THRESHOLD_WINDOW, SERIAL_PIXELS,
+};
 use super::types::{Candidate, CandidateGroup, Pixel};
 use image::GrayImage;
 use nalgebra::Point2;
@@ -172,10 +174,18 @@ fn initial_candidates(
             &mut s.threshold,
         );
     }
-    let per_scale: Vec<Vec<Candidate>> = scales
-        .par_iter_mut()
-        .map(|s| scale_candidates(&limits, s))
-        .collect();
+    // Small images: the windows one after another (task overhead would dominate).
+    let per_scale: Vec<Vec<Candidate>> = if w * h < SERIAL_PIXELS {
+        scales
+            .iter_mut()
+            .map(|s| scale_candidates(&limits, s))
+            .collect()
+    } else {
+        scales
+            .par_iter_mut()
+            .map(|s| scale_candidates(&limits, s))
+            .collect()
+    };
     let mut all: Vec<Candidate> = per_scale.into_iter().flatten().collect();
     for c in &mut all {
         make_clockwise(&mut c.corners);

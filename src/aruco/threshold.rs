@@ -30,6 +30,10 @@ const MAX_U16_AREA: u64 = 256;
 /// of each band (win rows) stays small against the band's running updates.
 const BANDS_PER_THREAD: usize = 4;
 
+/// Images with fewer pixels run the exact kernel in one band: splitting them costs more in
+/// task overhead than it saves (a 140×174 crop was slower on 2 threads than on 1).
+pub(crate) const SERIAL_PIXELS: usize = 1 << 17;
+
 /// Largest window side handled (pixels). Sums stay exact in `u32`/`i32` and allocation stays
 /// bounded; larger requests are clamped to it (OpenCV would accept them, but nothing useful
 /// needs a window wider than a 1080p image's height times two).
@@ -473,8 +477,9 @@ fn run_fast_lanes<L: Lane>(
     let padded = w + 2 * k;
     let per_band = 3 * padded;
     let threads = rayon::current_num_threads().max(1);
-    // One thread: one band (no band re-summing its first window of rows).
-    let bands = if threads == 1 {
+    // One thread or a small image: one band (no band re-summing its first window of rows,
+    // no task overhead that would outweigh the work).
+    let bands = if threads == 1 || w * h < SERIAL_PIXELS {
         1
     } else {
         (threads * BANDS_PER_THREAD).min(h).max(1)
