@@ -14,10 +14,15 @@
 //! 47 photos of the shared ArUco sets at windows 3, 13 and 23 (216 M pixels), and this code
 //! matches OpenCV bit for bit on the fixture's 7 photos (`tests/opencv_candidates.rs`).
 //!
-//! Implementation: per band of rows, a vertical running sum per column (one add and one
-//! subtract per pixel, vectorisable) kept in a padded row that replicates the edge columns, then
-//! a horizontal running sum along that row. Bands run in parallel with rayon; the only buffers
-//! are the per-band column sums in [`ThresholdScratch`].
+//! Implementation: for every window up to [`FAST_MAX_WIN`] (the detector's 3, 13 and 23 among
+//! them) OpenCV's mean equals round-half-up of sum/area for every reachable sum (checked
+//! exhaustively in the tests), so the test becomes one integer comparison per pixel,
+//! `sum + (A − 1)/2 ≥ A·(v + ⌊C⌋)`. Per band of rows, 16-bit column sums are updated with one
+//! add and one subtract per pixel; per row, the horizontal box sum is built by doubling (sums
+//! of 1, 2, 4, … adjacent columns, picked at consecutive offsets), in 16-bit lanes when the
+//! whole sum fits (windows 3 and 13) and 32-bit for the final sums otherwise. Every loop is an
+//! element-wise zip the compiler vectorises; an AVX2 copy is picked at run time. Bands run in
+//! parallel with rayon. Other windows use OpenCV's division rules on running sums.
 
 use image::GrayImage;
 use rayon::prelude::*;
