@@ -40,7 +40,7 @@ pub fn approx_poly_dp_closed(contour: &[Pixel], epsilon: f64) -> Vec<Pixel> {
 
 /// [`approx_poly_dp_closed`] writing into `out` (cleared first), with reusable buffers.
 ///
-/// Contours with every coordinate within ±[`SMALL_COORD`] (any image up to 16383 pixels
+/// Contours with every coordinate within ±16383 (any image up to 16383 pixels
 /// wide) take an exact 32-bit integer path whose distance loops vectorise (AVX2 when the CPU
 /// has it); others the f64 arithmetic OpenCV uses. Both compute the same integers, so the
 /// output is the same.
@@ -73,7 +73,7 @@ pub fn approx_poly_dp_closed_into(
 
 /// Largest |coordinate| of the 32-bit path: differences stay below 2¹⁵, so squared distances
 /// and cross products stay below 2³¹.
-pub const SMALL_COORD: i32 = (1 << 14) - 1;
+const SMALL_COORD: i32 = (1 << 14) - 1;
 
 /// Whether every coordinate is within ±[`SMALL_COORD`] (one vectorisable pass).
 fn small_coordinates(contour: &[Pixel]) -> bool {
