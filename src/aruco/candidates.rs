@@ -36,7 +36,9 @@
 use super::contours::{trace_labels, ContourScratch};
 use super::params::DetectorParameters;
 use super::polygon::{approx_poly_dp_closed_into, is_contour_convex, ApproxScratch};
-use super::threshold::{adaptive_threshold_into, ThresholdScratch, MAX_THRESHOLD_WINDOW};
+use super::threshold::{
+    adaptive_threshold_into, ThresholdScratch, MAX_THRESHOLD_WINDOW, SERIAL_PIXELS,
+};
 use super::types::{Candidate, CandidateGroup, Pixel};
 use image::GrayImage;
 use nalgebra::Point2;
@@ -50,6 +52,8 @@ struct ScaleScratch {
     contours: ContourScratch,
     approx: ApproxScratch,
     polygon: Vec<Pixel>,
+    /// The current contour's points (only built for contours of a candidate's length).
+    points: Vec<Pixel>,
 }
 
 /// Buffers reused across frames by [`find_candidates`], one set per threshold window, so a
@@ -170,10 +174,18 @@ fn initial_candidates(
             &mut s.threshold,
         );
     }
-    let per_scale: Vec<Vec<Candidate>> = scales
-        .par_iter_mut()
-        .map(|s| scale_candidates(&limits, s))
-        .collect();
+    // Small images: the windows one after another (task overhead would dominate).
+    let per_scale: Vec<Vec<Candidate>> = if w * h < SERIAL_PIXELS {
+        scales
+            .iter_mut()
+            .map(|s| scale_candidates(&limits, s))
+            .collect()
+    } else {
+        scales
+            .par_iter_mut()
+            .map(|s| scale_candidates(&limits, s))
+            .collect()
+    };
     let mut all: Vec<Candidate> = per_scale.into_iter().flatten().collect();
     for c in &mut all {
         make_clockwise(&mut c.corners);
@@ -193,12 +205,14 @@ fn unsigned_cast(v: f64) -> usize {
 /// One thresholded window: contours and the shape filters of `_findMarkerContours`.
 fn scale_candidates(limits: &Limits, s: &mut ScaleScratch) -> Vec<Candidate> {
     let mut out = Vec::new();
-    let (approx, polygon) = (&mut s.approx, &mut s.polygon);
-    trace_labels(&mut s.contours, |contour| {
-        let n = contour.len();
+    let (approx, polygon, points) = (&mut s.approx, &mut s.polygon, &mut s.points);
+    trace_labels(&mut s.contours, |border| {
+        let n = border.len();
         if n < limits.min_len || n > limits.max_len {
             return;
         }
+        border.points_into(points);
+        let contour = &points[..];
         approx_poly_dp_closed_into(contour, n as f64 * limits.accuracy, approx, polygon);
         if polygon.len() != 4 || !is_contour_convex(polygon) {
             return;
