@@ -220,8 +220,15 @@ fn odometry_replies_match_the_conversion_computed_independently() {
         // world frame over frames, so a newer frame may differ in the last digits.
         let latest = rig.tracker.latest().unwrap();
         let robot = latest.robot(1).unwrap();
-        for (a, b) in [(robot.pose.x, wx), (robot.pose.y, wy), (robot.pose.yaw, wyaw)] {
-            assert!((a - b).abs() < STATIC_SCENE_TOL, "tracker {a} vs reply {b}: {v}");
+        for (a, b) in [
+            (robot.pose.x, wx),
+            (robot.pose.y, wy),
+            (robot.pose.yaw, wyaw),
+        ] {
+            assert!(
+                (a - b).abs() < STATIC_SCENE_TOL,
+                "tracker {a} vs reply {b}: {v}"
+            );
         }
         // The marker is turned by 90° in the image: a heading far from 0.
         assert!(wyaw.abs() > 0.5, "{v}");
