@@ -59,13 +59,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let mut failures = Failures::default();
     let mut stdout = std::io::stdout().lock();
     for (path, result) in args.images.iter().zip(results) {
-        let line = match result {
-            Ok(line) => line,
-            Err(err) => {
-                failures.report(path, &err);
-                json!({ "image": path, "error": format!("{err:#}") })
-            }
-        };
+        let line = failures.json_line(path, result);
         writeln!(stdout, "{line}")?;
     }
     Ok(failures.exit_code())

@@ -29,6 +29,19 @@ impl Failures {
         self.count += 1;
     }
 
+    /// The JSON line of one input: its result, or `{"image", "error"}` (reported on stderr)
+    /// when it failed.
+    pub fn json_line(
+        &mut self,
+        input: &Path,
+        result: anyhow::Result<serde_json::Value>,
+    ) -> serde_json::Value {
+        result.unwrap_or_else(|err| {
+            self.report(input, &err);
+            serde_json::json!({ "image": input, "error": format!("{err:#}") })
+        })
+    }
+
     /// Exit code 1 if any input failed, else 0.
     pub fn exit_code(&self) -> ExitCode {
         if self.count == 0 {

@@ -140,13 +140,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let mut failures = Failures::default();
     let mut stdout = std::io::stdout().lock();
     for path in &args.images {
-        let line = match detect_one(&mut detector, pose.as_ref(), args, path) {
-            Ok(line) => line,
-            Err(err) => {
-                failures.report(path, &err);
-                json!({ "image": path, "error": format!("{err:#}") })
-            }
-        };
+        let line = failures.json_line(path, detect_one(&mut detector, pose.as_ref(), args, path));
         writeln!(stdout, "{line}")?;
     }
     Ok(failures.exit_code())

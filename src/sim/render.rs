@@ -822,11 +822,7 @@ impl Renderer {
     /// As [`Renderer::render`].
     pub fn cache(&self, scene: &Scene) -> Result<RadianceCache, SimError> {
         reflectance("background outside", scene.background.outside)?;
-        let casters: Vec<Option<MarkerCaster>> = scene
-            .markers
-            .iter()
-            .map(|m| self.caster(m))
-            .collect::<Result<_, _>>()?;
+        let casters = self.casters(&scene.markers)?;
         let plane = self.plane_caster(&scene.background)?;
         let (w, h) = (self.size.width as usize, self.size.height as usize);
         let mut radiance = vec![0f32; w * h];
@@ -869,11 +865,7 @@ impl Renderer {
         {
             return Err(SimError::CacheMismatch);
         }
-        let casters: Vec<Option<MarkerCaster>> = scene
-            .markers
-            .iter()
-            .map(|m| self.caster(m))
-            .collect::<Result<_, _>>()?;
+        let casters = self.casters(&scene.markers)?;
         let plane = self.plane_caster(&scene.background)?;
         let w = self.size.width as usize;
         let mut radiance = cache.radiance.clone();
@@ -928,6 +920,10 @@ impl Renderer {
         }
         non_negative("noise_sigma", scene.noise_sigma)?;
         scene.lighting.validate()
+    }
+
+    fn casters(&self, markers: &[PlacedMarker]) -> Result<Vec<Option<MarkerCaster>>, SimError> {
+        markers.iter().map(|m| self.caster(m)).collect()
     }
 
     fn plane_caster(&self, background: &Background) -> Result<PlaneCaster, SimError> {
