@@ -27,12 +27,11 @@
 //!   (target/renders/arena) against `tests/opencv/xc_localize.py`'s OpenCV pipelines on the
 //!   same PNGs.
 //!
-//! Measured (338 frames, default localizer): position median 0.25 mm, p95 0.49, max 0.53;
-//! yaw median 0.019°, p95 0.067°, max 0.22°. OpenCV subpix + IPPE + rigid on the 150 shared
-//! frames: 3.26 mm / 0.19° median, 3.4° max yaw; the script's subtraction: 438 mm / 92°.
-//! A one-off release run over every frame of 0..1020 gave the same picture: median 0.29 mm,
-//! p95 0.53, max 0.57; yaw median 0.022°, p95 0.086°, max 0.27° (full 3-D: max 2.4 mm).
-//! The whole file takes ~150 s of CPU at the test profile (opt-level 1), mostly rendering.
+//! Measured (every frame of 0..1020, default localizer): position median 0.29 mm, p95 0.53,
+//! max 0.57; yaw median 0.022°, p95 0.086°, max 0.27° (full 3-D: max 2.4 mm). OpenCV subpix +
+//! IPPE + rigid on the 150 shared frames: 3.26 mm / 0.19° median, 3.4° max yaw; the script's
+//! subtraction: 438 mm / 92°. The long test takes ~140 s on two quiet cores at the test
+//! profile (opt-level 1), mostly rendering.
 //!
 //! Tolerances: `MEDIAN_POS_MM` = 3 mm, `MEDIAN_YAW_DEG` = 0.5°, `FLIP_DEG` = 10° (the issue's
 //! targets); `HIDDEN_POS_MM` = 10 mm (a remembered or map world must stay in the
@@ -61,10 +60,11 @@ const FLIP_DEG: f64 = 10.0;
 const HIDDEN_POS_MM: f64 = 10.0;
 const COV_FACTOR: f64 = 2.0;
 const SCRIPT_MIN_ERR_MM: f64 = 10.0;
-/// The sequence covers frames 0..SEQ_END.
-const SEQ_END: u64 = 1200;
-/// Stride over the sequence (rendering is ~0.4 s of CPU per frame in the test profile).
-const STRIDE: u64 = 4;
+/// The sequence covers frames 0..SEQ_END (34 s at 30 fps; the issue asks for 1000+ frames).
+const SEQ_END: u64 = 1020;
+/// Stride over the sequence: every frame (rendering is ~0.1-0.4 s of CPU per frame in the
+/// test profile, depending on load).
+const STRIDE: u64 = 1;
 /// Frames rendered in parallel at once (memory: 2 MB each).
 const CHUNK: usize = 32;
 
