@@ -9,8 +9,8 @@
 //!
 //! - `the_scripts_subtraction_is_wrong_on_a_tilted_camera`: exact truth, no rendering; the
 //!   original script's camera-frame subtraction against the rigid transform.
-//! - `default_arena_meets_the_targets`: frames 0..`SEQ_END` with stride `STRIDE` plus every
-//!   frame of 590..640 (the hidden stretch and its edges): see [`frames`] for exactly which.
+//! - `default_arena_meets_the_targets`: every frame of 0..`SEQ_END`, the hidden stretch
+//!   600-629 included.
 //!   The default localizer (planar, edge-refined corners, fused world) must reach the issue's
 //!   `MEDIAN_POS_MM`, `MEDIAN_YAW_DEG` and `FLIP_DEG`; frames 600-629 must use the remembered
 //!   world and still report the robot. Full-3D and planar, with and without fusion and edge
@@ -62,19 +62,13 @@ const COV_FACTOR: f64 = 2.0;
 const SCRIPT_MIN_ERR_MM: f64 = 10.0;
 /// The sequence covers frames 0..SEQ_END (34 s at 30 fps; the issue asks for 1000+ frames).
 const SEQ_END: u64 = 1020;
-/// Stride over the sequence: every frame (rendering is ~0.1-0.4 s of CPU per frame in the
-/// test profile, depending on load).
-const STRIDE: u64 = 1;
 /// Frames rendered in parallel at once (memory: 2 MB each).
 const CHUNK: usize = 32;
 
-/// The frames of the long test: every `STRIDE`-th of 0..SEQ_END, and all of 590..640.
+/// The frames of the long test: every frame of 0..SEQ_END (rendering is ~0.1-0.4 s of CPU
+/// per frame in the test profile, depending on load).
 fn frames() -> Vec<u64> {
-    let mut f: Vec<u64> = (0..SEQ_END)
-        .filter(|i| i % STRIDE == 0 || (590..640).contains(i))
-        .collect();
-    f.dedup();
-    f
+    (0..SEQ_END).collect()
 }
 
 fn detector() -> Detector {
@@ -286,7 +280,7 @@ fn default_arena_meets_the_targets() {
         }
     }
     println!(
-        "{} frames of 0..{SEQ_END} (stride {STRIDE} + all of 590..640) in {:.1} s",
+        "{} frames of 0..{SEQ_END} in {:.1} s",
         list.len(),
         start.elapsed().as_secs_f64()
     );

@@ -161,9 +161,9 @@ fn detect(gray: &image::GrayImage, board: BoardSize) -> Result<Option<Vec<Vector
 }
 
 fn process(path: &Path, board: BoardSize) -> Found {
-    let img = match image::open(path) {
+    let img = match super::common::open_image(path) {
         Ok(i) => i,
-        Err(e) => return Found::Rejected(format!("unreadable: {e}")),
+        Err(e) => return Found::Rejected(format!("unreadable: {e:#}")),
     };
     let gray = img.to_luma8();
     let Ok(size) = ImageSize::new(gray.width(), gray.height()) else {
