@@ -11,8 +11,11 @@
 //! - [`pose`]: Rodrigues rotations, Euler angles, rigid transforms.
 //! - [`aruco`]: marker dictionaries (every OpenCV predefined one, and custom YAML), Hamming
 //!   identification, printable marker images, the marker detector ([`aruco::Detector`]).
-//! - [`calib`]: OpenCV's cornerSubPix, shared by the detector and calibration.
-//! - [`localize`]: robots in the world frame of a floor marker; odometry ↔ world conversion.
+//! - [`calib`]: OpenCV's cornerSubPix (shared with the detector), chessboard corners, Zhang's
+//!   closed form, Levenberg–Marquardt calibration and its re-check on new photos.
+//! - [`localize`]: robots in the world frame of floor markers, odometry ↔ world conversion,
+//!   frame sources, the tracker thread and the TCP pose server.
+//! - [`sim`]: the scene renderer with exact ground truth, and the synthetic arena.
 //!
 //! # Conventions
 //! - Pixels: x to the right, y down; integer coordinates are pixel **centres** (OpenCV's
