@@ -384,6 +384,27 @@ fn ring_samples(img: &FloatImage, x: f32, y: f32, radius: f32) -> [f32; RING] {
     v
 }
 
+/// The ring samples of radius `radius` around `(x, y)`, their minimum and maximum and their
+/// mean |I(θ) − I(θ+π)|, when the ring has at least `min_contrast` between its extremes.
+fn contrasted_ring(
+    img: &FloatImage,
+    x: f32,
+    y: f32,
+    radius: f32,
+    min_contrast: f32,
+) -> Option<([f32; RING], f32, f32, f32)> {
+    let v = ring_samples(img, x, y, radius);
+    let (lo, hi) = v
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(l, h), &s| (l.min(s), h.max(s)));
+    let contrast = hi - lo;
+    if contrast.is_nan() || contrast < min_contrast {
+        return None;
+    }
+    let asym: f32 = (0..RING / 2).map(|k| (v[k] - v[k + RING / 2]).abs()).sum();
+    Some((v, lo, hi, asym / (RING / 2) as f32))
+}
+
 /// The X-corner test on a ring of radius `radius` (working pixels) around `(x, y)`: the ring
 /// must have at least `min_contrast` grey levels between its extremes, opposite samples must
 /// agree (mean |I(θ) − I(θ+π)| at most `max_asymmetry` of the contrast: an X-junction is
@@ -396,16 +417,11 @@ pub fn is_x_corner(
     min_contrast: f32,
     max_asymmetry: f32,
 ) -> bool {
-    let v = ring_samples(img, x, y, radius);
-    let (lo, hi) = v
-        .iter()
-        .fold((f32::MAX, f32::MIN), |(l, h), &s| (l.min(s), h.max(s)));
-    let contrast = hi - lo;
-    if contrast.is_nan() || contrast < min_contrast {
+    let Some((v, lo, hi, asym)) = contrasted_ring(img, x, y, radius, min_contrast) else {
         return false;
-    }
-    let asym: f32 = (0..RING / 2).map(|k| (v[k] - v[k + RING / 2]).abs()).sum();
-    if asym / (RING / 2) as f32 > max_asymmetry * contrast {
+    };
+    let contrast = hi - lo;
+    if asym > max_asymmetry * contrast {
         return false;
     }
     let mid = 0.5 * (hi + lo);
@@ -439,16 +455,8 @@ pub fn is_point_symmetric(
     min_contrast: f32,
     max_asymmetry: f32,
 ) -> bool {
-    let v = ring_samples(img, x, y, radius);
-    let (lo, hi) = v
-        .iter()
-        .fold((f32::MAX, f32::MIN), |(l, h), &s| (l.min(s), h.max(s)));
-    let contrast = hi - lo;
-    if contrast.is_nan() || contrast < min_contrast {
-        return false;
-    }
-    let asym: f32 = (0..RING / 2).map(|k| (v[k] - v[k + RING / 2]).abs()).sum();
-    asym / (RING / 2) as f32 <= max_asymmetry * contrast
+    contrasted_ring(img, x, y, radius, min_contrast)
+        .is_some_and(|(_, lo, hi, asym)| asym <= max_asymmetry * (hi - lo))
 }
 
 #[cfg(test)]
