@@ -107,12 +107,7 @@ fn check_set(file: &str, truth: &CameraModel, size: ImageSize) -> Vec<String> {
         .iter()
         .map(|v| View {
             object_points: object.clone(),
-            image_points: v["corners"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|p| Vector2::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
-                .collect(),
+            image_points: common::points2(&v["corners"]),
         })
         .collect();
     let ours = calibrate(&views, size, &CalibrationOptions::default()).unwrap();
@@ -201,13 +196,7 @@ fn overcam_subpix_and_calibration_recover_the_rendered_camera() {
         b["rows"].as_u64().unwrap() as usize,
         b["square_m"].as_f64().unwrap(),
     );
-    let points = |v: &Value| -> Vec<Vector2<f64>> {
-        v.as_array()
-            .unwrap()
-            .iter()
-            .map(|p| Vector2::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
-            .collect()
-    };
+    let points = common::points2;
     let criteria = SubpixCriteria {
         max_iterations: 30,
         epsilon: 0.001,

@@ -56,12 +56,7 @@ fn views_of(fixture: &Value) -> Vec<View> {
         .iter()
         .map(|v| View {
             object_points: object.clone(),
-            image_points: v["corners"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|p| Vector2::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
-                .collect(),
+            image_points: common::points2(&v["corners"]),
         })
         .collect()
 }

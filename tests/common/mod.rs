@@ -55,3 +55,15 @@ pub fn read_json(path: &std::path::Path) -> serde_json::Value {
         .unwrap_or_else(|e| panic!("cannot read fixture {}: {e}", path.display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("bad JSON in {}: {e}", path.display()))
 }
+
+/// A JSON list of `[x, y]` pairs (pixels) as vectors; panics on another shape (fixture bug).
+pub fn points2(v: &serde_json::Value) -> Vec<nalgebra::Vector2<f64>> {
+    v.as_array()
+        .unwrap_or_else(|| panic!("not a point list: {v}"))
+        .iter()
+        .map(|p| {
+            let c = |i: usize| p[i].as_f64().unwrap_or_else(|| panic!("bad point {p}"));
+            nalgebra::Vector2::new(c(0), c(1))
+        })
+        .collect()
+}
