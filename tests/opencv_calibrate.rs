@@ -38,6 +38,9 @@ const RMS_RATIO: f64 = 1.01;
 const STD_REL: f64 = 0.10;
 /// OpenCV's RMS / ours above which the two did not reach the same minimum.
 const SAME_MINIMUM: f64 = 1.01;
+/// At most this share of the 2·GRID² inversions of the model comparison may fail to
+/// converge, so that the comparison covers the image (measured: at most 1 of 1152).
+const MAX_SKIPPED_SHARE: f64 = 0.05;
 /// Grid over the image for the model comparison, per axis.
 const GRID: usize = 24;
 
@@ -183,6 +186,12 @@ fn compare(
         theirs.distortion.coeffs()
     );
     let mut failures = Vec::new();
+    let inversions = 2 * GRID * GRID;
+    if skipped as f64 > MAX_SKIPPED_SHARE * inversions as f64 {
+        failures.push(format!(
+            "{name}: {skipped} of {inversions} model-comparison inversions did not converge"
+        ));
+    }
     if rels.iter().any(|r| *r > INTRINSICS_REL) {
         failures.push(format!(
             "{name}: intrinsics differ by {rels:?} > {INTRINSICS_REL}"
