@@ -12,7 +12,14 @@ of examples/render_chessboards.rs) the time from image files to camera matrix:
 Each side runs --runs times per thread count; the median is reported (seconds), with the
 ratio OpenCV / overcam and both RMS values.
 
+--rendered-runs N times the rendered set N times instead of --runs (OpenCV takes about 2 s per
+rendered image there, so one run of it costs as much as all the photo sets). --max-images N
+keeps the first N images of each set (a quick check of the script, not a
+measurement). With --json FILE the medians also go to a JSON file (benches/benchjson.py; read
+by benches/report.py).
+
 Usage: .venv/bin/python benches/opencv_calibrate.py [--data DIR] [--runs 3] [--renders DIR]
+       [--rendered-runs N] [--max-images N] [--json FILE]
 """
 
 import argparse
@@ -27,6 +34,8 @@ from collections import Counter
 
 import cv2
 import numpy as np
+
+import benchjson
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 EXE = ROOT / "target" / "release" / "overcam"
@@ -85,7 +94,11 @@ def main():
     ap.add_argument("--data", type=pathlib.Path, default=ROOT.parent / "shared" / "data")
     ap.add_argument("--renders", type=pathlib.Path, default=ROOT / "target" / "renders" / "calib")
     ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--rendered-runs", type=int, help="runs for the rendered set (default: --runs)")
+    ap.add_argument("--max-images", type=int, help="only the first N images of each set (quick check)")
+    ap.add_argument("--json", help="also write the medians to this JSON file")
     args = ap.parse_args()
+    begin = benchjson.start()
     if not EXE.is_file():
         raise SystemExit(f"{EXE} missing: cargo build --release")
     sets = []
@@ -95,31 +108,48 @@ def main():
             m = json.loads(meta.read_text())
             if m.get("kind") == "chessboard":
                 cols, rows = m["pattern_size"]
-                sets.append((d.name, d, cols, rows))
+                sets.append((d.name, d, cols, rows, args.runs))
     truth = args.renders / "truth.json"
     if truth.is_file():
         t = json.loads(truth.read_text())
         b = t["board"]
-        sets.append(("rendered 1080p (render_chessboards)", args.renders, b["cols"], b["rows"]))
+        sets.append(("rendered 1080p (render_chessboards)", args.renders, b["cols"], b["rows"],
+                     args.rendered_runs or args.runs))
     print(f"OpenCV {cv2.__version__}, nproc {os.cpu_count()}, load {os.getloadavg()[0]:.1f}, median of {args.runs} runs (s)")
     print()
     print("| set | images | OpenCV 1 thread | overcam 1 thread | ratio | OpenCV default threads | overcam 2 threads | ratio | RMS OpenCV / overcam |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---|")
+    results = []
     with tempfile.TemporaryDirectory() as tmp:
         out = pathlib.Path(tmp) / "cal.yaml"
-        for name, folder, cols, rows in sets:
+        for name, folder, cols, rows, runs in sets:
             files = images(folder)
+            if args.max_images:
+                # overcam reads a folder: give it one with only the kept images.
+                files = files[: args.max_images]
+                folder = pathlib.Path(tmp) / f"set{len(results)}"
+                folder.mkdir()
+                for f in files:
+                    (folder / f.name).symlink_to(f.resolve())
+                files = images(folder)
             row = []
             for threads in (1, 2):
                 cv2.setNumThreads(1 if threads == 1 else -1)
-                cv_t, (cv_rms, cv_n) = timed(args.runs, lambda: opencv_run(files, cols, rows))
-                oc_t, (oc_rms, oc_n) = timed(args.runs, lambda: overcam_run(folder, f"{cols}x{rows}", threads, out))
+                cv_t, (cv_rms, cv_n) = timed(runs, lambda: opencv_run(files, cols, rows))
+                oc_t, (oc_rms, oc_n) = timed(runs, lambda: overcam_run(folder, f"{cols}x{rows}", threads, out))
                 row.append((cv_t, oc_t))
             print(
                 f"| {name} | {len(files)} ({cv_n} / {oc_n} used) | {row[0][0]:.3f} | {row[0][1]:.3f} | {row[0][0] / row[0][1]:.2f} "
                 f"| {row[1][0]:.3f} | {row[1][1]:.3f} | {row[1][0] / row[1][1]:.2f} | {cv_rms:.4f} / {oc_rms:.4f} |",
                 flush=True,
             )
+            results.append({"label": name, "images": len(files), "runs": runs, "board": [cols, rows],
+                            "used_opencv": cv_n, "used_overcam": oc_n, "rms_opencv": cv_rms, "rms_overcam": oc_rms,
+                            "1": {"opencv_s": row[0][0], "overcam_s": row[0][1]},
+                            "default": {"opencv_s": row[1][0], "overcam_s": row[1][1]}})
+    benchjson.write(args.json, "calibrate", begin, runs=args.runs, rendered_runs=args.rendered_runs,
+                    max_images=args.max_images,
+                    opencv_default_threads=cv2.getNumThreads(), sets=results)
 
 
 if __name__ == "__main__":

@@ -9,7 +9,12 @@ Per thread count (1 and 2) OpenCV runs in this process (cv2.setNumThreads) and o
 subprocess; each side times every image --runs times after a warm-up and keeps the median.
 Prints a table per set (mean of the per-image medians, ms) and the found counts.
 
+--max-images N keeps the first N images of each set (a quick check of the script, not a
+measurement). With --json FILE the per-image medians also go to a JSON file
+(benches/benchjson.py; read by benches/report.py).
+
 Usage: .venv/bin/python benches/opencv_chessboard.py [--data DIR] [--runs 5] [--no-build]
+       [--max-images N] [--json FILE]
 """
 
 import argparse
@@ -23,6 +28,8 @@ import time
 
 import cv2
 import numpy as np
+
+import benchjson
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 EXE = ROOT / "target" / "release" / "examples" / "bench_chessboard"
@@ -40,7 +47,7 @@ def median_ms(runs, fn):
     return statistics.median(t)
 
 
-def build_images(data, tmp):
+def build_images(data, tmp, max_images=None):
     images = []
 
     def add(group, name, gray, board):
@@ -53,7 +60,8 @@ def build_images(data, tmp):
         if meta.get("kind") != "chessboard":
             continue
         board = tuple(meta["pattern_size"])
-        for path in sorted(p for p in set_dir.iterdir() if p.suffix.lower() in (".jpg", ".png")):
+        paths = sorted(p for p in set_dir.iterdir() if p.suffix.lower() in (".jpg", ".png"))
+        for path in paths[:max_images]:
             gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
             add(set_dir.name, f"{set_dir.name}/{path.name}", gray, board)
     aruco = data / "kerbaljeb-webcam-aruco-4x4" / "aruco_near.jpg"
@@ -88,25 +96,30 @@ def main():
     ap.add_argument("--data", default=os.environ.get("OVERCAM_DATA", str(ROOT.parent / "shared" / "data")))
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--no-build", action="store_true")
+    ap.add_argument("--max-images", type=int, help="only the first N images of each set (quick check)")
+    ap.add_argument("--json", help="also write the numbers to this JSON file")
     args = ap.parse_args()
+    begin = benchjson.start()
     data = pathlib.Path(args.data)
     if not args.no_build:
         subprocess.run(["cargo", "build", "--release", "--example", "bench_chessboard"], cwd=ROOT, check=True)
     load = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     with tempfile.TemporaryDirectory(prefix="overcam-chessboard-") as tmp_name:
         tmp = pathlib.Path(tmp_name)
-        images = build_images(data, tmp)
+        images = build_images(data, tmp, args.max_images)
         manifest = tmp / "manifest.json"
         manifest.write_text(json.dumps({"images": [{"path": im["png"], "board": list(im["board"])}
                                                    for im in images]}))
         lines = [f"OpenCV {cv2.__version__} findChessboardCorners (+ cornerSubPix 11x11 when found) vs "
                  f"overcam find_chessboard (+ refine_corners 11x11), ms per image (mean over the set of "
                  f"per-image medians of {args.runs} calls). Load: `{load}`.", ""]
+        per_threads = {}
         for threads in (1, 2):
             cv = time_opencv(images, args.runs, threads)
             res = subprocess.run([str(EXE), str(manifest), "--threads", str(threads), "--runs", str(args.runs)],
                                  check=True, capture_output=True, text=True)
             ours = json.loads(res.stdout)["images"]
+            per_threads[threads] = (cv, ours)
             lines += [f"### {threads} thread(s)", "",
                       "| images | n | OpenCV find | overcam find | ratio | OpenCV find+subpix | overcam find+subpix "
                       "| ratio | found (OpenCV / overcam) |",
@@ -125,6 +138,23 @@ def main():
                              f"{ot:.2f} | {ct / ot:.2f}x | {nf_cv} / {nf_o} |")
             lines.append("")
     print("\n".join(lines))
+    groups = {}
+    for i, im in enumerate(images):
+        groups.setdefault(im["group"], []).append(i)
+    out_groups = []
+    for group, idx in groups.items():
+        g = {"label": group, "n": len(idx), "board": list(images[idx[0]]["board"])}
+        for threads, (cv, ours) in per_threads.items():
+            g[str(threads)] = {
+                "opencv_find_ms": statistics.fmean(cv[i]["find_ms"] for i in idx),
+                "overcam_find_ms": statistics.fmean(ours[i]["find_ms"] for i in idx),
+                "opencv_total_ms": statistics.fmean(cv[i]["total_ms"] for i in idx),
+                "overcam_total_ms": statistics.fmean(ours[i]["find_ms"] + ours[i]["subpix_ms"] for i in idx),
+                "found_opencv": sum(cv[i]["found"] for i in idx),
+                "found_overcam": sum(bool(ours[i]["found"]) for i in idx),
+            }
+        out_groups.append(g)
+    benchjson.write(args.json, "chessboard", begin, runs=args.runs, max_images=args.max_images, groups=out_groups)
 
 
 if __name__ == "__main__":

@@ -12,10 +12,11 @@ call and keeps the median, and the table shows the median over rounds (median of
 averaged over the images of a group. Both use default parameters (CORNER_REFINE_NONE). The ids
 each side found are compared per image.
 
-Writes BENCHMARKS-detect.md (unless --no-write) and prints it.
+Writes BENCHMARKS-detect.md (unless --no-write) and prints it; with --json FILE the same
+numbers go to a JSON file too (benches/benchjson.py; read by benches/report.py).
 
 Usage: .venv/bin/python benches/opencv_detect.py [--data DIR] [--rounds 3] [--runs 7]
-       [--upscale 3] [--no-build] [--no-write]
+       [--upscale 3] [--no-build] [--no-write] [--json FILE]
 """
 
 import argparse
@@ -29,6 +30,8 @@ import tempfile
 import time
 
 import cv2
+
+import benchjson
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 EXE = ROOT / "target" / "release" / "examples" / "bench_detect"
@@ -148,7 +151,9 @@ def main():
                     help="1080p photo for the per-stage breakdown")
     ap.add_argument("--no-build", action="store_true", help="use the already built release example")
     ap.add_argument("--no-write", action="store_true", help="only print, do not write BENCHMARKS-detect.md")
+    ap.add_argument("--json", help="also write the numbers to this JSON file")
     args = ap.parse_args()
+    begin = benchjson.start()
     data = pathlib.Path(args.data)
     default_threads = cv2.getNumThreads()
     if not args.no_build:
@@ -291,6 +296,27 @@ def main():
         "",
     ]
     text = "\n".join(lines)
+    stage_json = None
+    if stage_rows:
+        by = {row[0]: row for row in stage_rows}
+        stage_json = {"image": images[stage]["name"], "size": list(images[stage]["size"]), "calls": args.runs * 3,
+                      "configs": {key: {"opencv_threads": r[1], "overcam_threads": r[2], "overcam": r[3],
+                                        "opencv_threshold_ms": r[4], "opencv_detect_ms": r[5],
+                                        "overcam_detect_ms": r[6]} for key, r in by.items()}}
+    benchjson.write(
+        args.json, "detect", begin, rounds=args.rounds, runs=args.runs, upscale=args.upscale,
+        threads={"1": {"opencv": 1, "overcam": our_threads.get("1", 1)},
+                 "default": {"opencv": default_threads, "overcam": our_threads.get("default")}},
+        groups=[{"label": g, "n": len(idx),
+                 "markers_opencv": sum(len(ids["cv"][i]) for i in idx),
+                 "markers_overcam": sum(len(ids["ours"][i]) for i in idx),
+                 **{k: {"opencv_ms": mean(k, "cv", idx), "overcam_ms": mean(k, "ours", idx)} for k in configs}}
+                for g, idx in groups],
+        images=[{"name": im["name"], "size": list(im["size"]), "group": im["group"],
+                 "ids_opencv": ids["cv"][i], "ids_overcam": ids["ours"][i],
+                 **{k: {"opencv_ms": med[k]["cv"][i], "overcam_ms": med[k]["ours"][i]} for k in configs}}
+                for i, im in enumerate(images)],
+        stages=stage_json)
     if not args.no_write:
         (ROOT / "BENCHMARKS-detect.md").write_text(text)
     print(text)

@@ -10,10 +10,11 @@ image::load_from_memory + Localizer::process (detection with subpix, edge refine
 world, planar robot fit, covariance). Per configuration (1 thread; 2 threads = cv2's default
 against rayon's default pool on this machine) and round, the sides alternate order; each
 times every frame `--runs` times after a warm-up pass and keeps the median; the table shows
-the median over rounds. Prints a markdown table (writes nothing).
+the median over rounds. Prints a markdown table (writes nothing, except with --json FILE the
+same medians as JSON: benches/benchjson.py, read by benches/report.py).
 
 Usage: .venv/bin/python benches/opencv_localize.py [--dir target/renders/arena] [--frames 20]
-       [--runs 5] [--rounds 3] [--no-build]
+       [--runs 5] [--rounds 3] [--no-build] [--json FILE]
 """
 
 import argparse
@@ -27,6 +28,8 @@ import time
 
 import cv2
 import numpy as np
+
+import benchjson
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 EXE = ROOT / "target" / "release" / "examples" / "bench_localize"
@@ -93,7 +96,9 @@ def main():
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--no-build", action="store_true")
+    ap.add_argument("--json", help="also write the medians to this JSON file")
     args = ap.parse_args()
+    begin = benchjson.start()
     directory = pathlib.Path(args.dir)
     truth = json.loads((directory / "truth.json").read_text())
     files = [f["file"] for f in truth["frames"]][: args.frames]
@@ -133,6 +138,11 @@ def main():
     for name, threads, cv_m, cv_dec, ours_m, dec, det, ratio in rows:
         print(f"| {name} | {threads} | {cv_m:.2f} ({cv_dec:.2f}) | {ours_m:.2f} ({dec:.2f}) "
               f"| {det:.2f} | {ratio:.2f}x | {(cv_m - cv_dec) / (ours_m - dec):.2f}x |")
+    benchjson.write(args.json, "localize", begin, frames=len(files), runs=args.runs, rounds=args.rounds,
+                    rows=[{"label": name, "overcam_threads": threads, "opencv_threads": cfg[0],
+                           "opencv_ms": cv_m, "opencv_decode_ms": cv_dec, "overcam_ms": ours_m,
+                           "overcam_decode_ms": dec, "overcam_detect_ms": det}
+                          for (name, threads, cv_m, cv_dec, ours_m, dec, det, _), cfg in zip(rows, configs.values())])
 
 
 if __name__ == "__main__":

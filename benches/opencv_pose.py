@@ -7,9 +7,12 @@ cv2.solvePnPGeneric (both solutions and their errors, what overcam's solve_squar
 and solvePnP followed by solvePnPRefineLM. overcam: `examples/bench_pose.rs` in release mode,
 which prints JSON; it uses the same camera and the same marker generator.
 
-Writes the table to BENCHMARKS-pose.md (section "Marker pose (issue 4)").
+Writes the table to BENCHMARKS-pose.md (section "Marker pose (issue 4)") unless --no-write;
+with --json FILE the rates also go to a JSON file (benches/benchjson.py; read by
+benches/report.py).
 
-Usage: .venv/bin/python benches/opencv_pose.py [--seconds 1.0] [--no-build]
+Usage: .venv/bin/python benches/opencv_pose.py [--seconds 1.0] [--no-build] [--no-write]
+       [--json FILE]
 """
 
 import argparse
@@ -21,6 +24,8 @@ import time
 
 import cv2
 import numpy as np
+
+import benchjson
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 K = np.array([[1400.0, 0.0, 962.0], [0.0, 1395.0, 541.0], [0.0, 0.0, 1.0]])
@@ -69,7 +74,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=1.0)
     ap.add_argument("--no-build", action="store_true", help="use the already built release example")
+    ap.add_argument("--no-write", action="store_true", help="only print, do not write BENCHMARKS-pose.md")
+    ap.add_argument("--json", help="also write the rates to this JSON file")
     args = ap.parse_args()
+    begin = benchjson.start()
     cv2.setNumThreads(1)
     sets = markers()
     obj = square_points(SIDE)
@@ -119,7 +127,16 @@ def main():
         "",
     ]
     text = "\n".join(lines)
-    (ROOT / "BENCHMARKS-pose.md").write_text(text)
+    pairs = [("`solvePnP(IPPE_SQUARE)`", "solvePnP", "`solve_square` parity", "square_parity"),
+             ("`solvePnPGeneric(IPPE_SQUARE)`", "solvePnPGeneric", "`solve_square` parity", "square_parity"),
+             ("`solvePnPGeneric(IPPE_SQUARE)`", "solvePnPGeneric", "`solve_square` accurate", "square_accurate"),
+             ("`solvePnP` + `solvePnPRefineLM`", "refined", "`solve_square` + `refine_pair` (both solutions)",
+              "square_parity_refined")]
+    benchjson.write(args.json, "pose", begin, seconds=args.seconds, markers=len(sets),
+                    rows=[{"opencv_call": a, "overcam_call": c, "opencv_poses_per_s": cv[b],
+                           "overcam_poses_per_s": ours[d]["poses_per_s"]} for a, b, c, d in pairs])
+    if not args.no_write:
+        (ROOT / "BENCHMARKS-pose.md").write_text(text)
     print(text)
 
 

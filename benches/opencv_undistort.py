@@ -12,8 +12,12 @@ The whole comparison is repeated --runs times (alternating OpenCV and overcam, s
 from other processes hits both alike) and the table reports the median of the per-run medians.
 Prints a Markdown table with the ratios OpenCV time / overcam time (above 1: overcam faster).
 
+With --json FILE the same medians are also written as JSON (benches/benchjson.py; read by
+benches/report.py, which scripts/bench-all.sh runs).
+
 Usage (from the crate root):
   .venv/bin/python benches/opencv_undistort.py [--data ../shared/data] [--reps 30] [--runs 3]
+       [--no-build] [--json FILE]
 """
 
 import argparse
@@ -28,6 +32,8 @@ import time
 
 import cv2
 import numpy as np
+
+import benchjson
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
@@ -91,7 +97,9 @@ def main():
     ap.add_argument("--reps", type=int, default=30, help="timed calls per operation and run")
     ap.add_argument("--runs", type=int, default=3, help="repetitions of the whole comparison")
     ap.add_argument("--no-build", action="store_true", help="do not run cargo build first")
+    ap.add_argument("--json", type=pathlib.Path, help="also write the medians to this JSON file")
     args = ap.parse_args()
+    begin = benchjson.start()
 
     image = args.data / "kerbaljeb-webcam-aruco-4x4/aruco_near.jpg"
     calib = args.data / "kerbaljeb-webcam-aruco-4x4/meta/camera.yaml"
@@ -129,10 +137,16 @@ def main():
     print()
     print(f"| operation | OpenCV 1 thread | overcam 1 thread | ratio | OpenCV {threads_all} threads | overcam {threads_all} threads | ratio |")
     print("|---|---:|---:|---:|---:|---:|---:|")
+    rows = []
     for label, kc, ko in ROWS:
         c1, o1 = med(runs_cv, "single_thread", kc), med(runs_oc, "single_thread", ko)
         ca, oa = med(runs_cv, "all_threads", kc), med(runs_oc, "all_threads", ko)
         print(f"| {label} | {c1:.2f} | {o1:.2f} | {c1 / o1:.2f} | {ca:.2f} | {oa:.2f} | {ca / oa:.2f} |")
+        rows.append({"label": label, "opencv_key": kc, "overcam_key": ko,
+                     "1": {"opencv_ms": c1, "overcam_ms": o1},
+                     "all": {"opencv_ms": ca, "overcam_ms": oa}})
+    benchjson.write(args.json, "undistort", begin, image=str(image), size=[img.shape[1], img.shape[0]],
+                    reps=args.reps, runs=args.runs, threads_all=threads_all, rows=rows)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,164 @@
+#!/usr/bin/env bash
+# Every comparison against OpenCV, measured in one run, written to BENCHMARKS.md.
+#
+#   bash scripts/bench-all.sh [--quick] [--out FILE]
+#
+# 1. records the machine and versions (benches/report.py machine): date, load average, CPU,
+#    memory, kernel, rustc/cargo, the overcam commit (and whether the tree is dirty), Python,
+#    numpy, cv2, and the main crates' versions from Cargo.lock;
+# 2. creates .venv with the pinned OpenCV if it is missing (exactly as tests/run.sh does);
+# 3. builds the release binary and every bench example once, and the accuracy tests;
+# 4. renders the inputs that are missing (examples/render_views, render_chessboards,
+#    render_arena; the same commands as tests/run.sh) and the OpenCV fixtures the accuracy
+#    tests read (tests/opencv/crosscheck.py, areas renders, ippe, calibrate, localize);
+# 5. runs, in sequence, every side-by-side timing (benches/opencv_{undistort,detect,pose,
+#    chessboard,calibrate,localize}.py --json), the peer comparison if examples/bench_peers.rs
+#    exists, and the accuracy tables of tests/{detect,pose,calibrate,localize}_truth.rs;
+# 6. writes FILE (default BENCHMARKS.md) entirely from this run (benches/report.py render):
+#    ratios and verdicts against the goal are computed, not written by hand.
+#
+# --quick: one or a few calls per measurement and only the first images of each chessboard set,
+#          to test the script (a few minutes); the file then says QUICK at the top. Write it
+#          elsewhere (--out target/BENCHMARKS-quick.md), never over the real BENCHMARKS.md.
+# --out FILE: where to write (default BENCHMARKS.md in the crate root).
+#
+# Raw results of the run (JSON, logs) stay in target/bench-all/. A full run takes about 15
+# minutes on the 2-core machine of BENCHMARKS.md when quiet (the duration is in the file). Run
+# it on a quiet machine: every figure is a wall-clock time. A failing step does not stop the
+# run; its section says so. OVERCAM_DATA points at the shared photographs (default
+# ../shared/data).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+QUICK=0
+OUT=BENCHMARKS.md
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --quick) QUICK=1 ;;
+    --out) OUT="$2"; shift ;;
+    --out=*) OUT="${1#--out=}" ;;
+    -h|--help) sed -n '2,27p' "$0"; exit 0 ;;
+    *) echo "bench-all.sh: unknown argument $1 (use --quick, --out FILE)" >&2; exit 2 ;;
+  esac
+  shift
+done
+
+export OVERCAM_DATA="${OVERCAM_DATA:-$(pwd)/../shared/data}"
+if [ ! -f "$OVERCAM_DATA/README.md" ]; then
+  echo "bench-all.sh: shared data not found at $OVERCAM_DATA (set OVERCAM_DATA)" >&2
+  exit 1
+fi
+
+PY=.venv/bin/python
+if [ ! -x "$PY" ] || ! "$PY" -m pip install -q --disable-pip-version-check -r tests/opencv/requirements.txt; then
+  rm -rf .venv
+  python3 -m venv .venv
+  "$PY" -m pip install -q --disable-pip-version-check -r tests/opencv/requirements.txt
+fi
+
+RUN=target/bench-all
+rm -rf "$RUN"
+mkdir -p "$RUN"
+STEPS="$RUN/steps.tsv"
+: > "$STEPS"
+QUICK_FLAG=()
+[ "$QUICK" = 1 ] && QUICK_FLAG=(--quick)
+"$PY" benches/report.py machine --out "$RUN/machine.json" "${QUICK_FLAG[@]}"
+
+# step NAME CMD...: runs CMD with its output in $RUN/NAME.log (and on the terminal), records
+# the seconds and the exit status; a failure is recorded, not fatal.
+step() {
+  local name="$1"; shift
+  echo "== $name: $*"
+  local t0 rc
+  t0=$(date +%s%N)
+  set +e
+  "$@" 2>&1 | tee "$RUN/$name.log"
+  rc=${PIPESTATUS[0]}
+  set -e
+  printf '%s\t%d\t%d\n' "$name" "$(( ($(date +%s%N) - t0) / 1000000000 ))" "$rc" >> "$STEPS"
+  [ "$rc" = 0 ] || echo "== $name FAILED (exit $rc), continuing"
+  return 0
+}
+
+PEERS=0
+[ -f examples/bench_peers.rs ] && PEERS=1
+EXAMPLES=(bench_undistort bench_detect bench_pose bench_chessboard bench_localize
+          render_views render_chessboards render_arena)
+[ "$PEERS" = 1 ] && EXAMPLES+=(bench_peers)
+EXAMPLE_ARGS=()
+for e in "${EXAMPLES[@]}"; do EXAMPLE_ARGS+=(--example "$e"); done
+TESTS=(detect_truth pose_truth calibrate_truth localize_truth)
+TEST_ARGS=()
+for t in "${TESTS[@]}"; do TEST_ARGS+=(--test "$t"); done
+
+# Builds must work: without them nothing below means anything.
+echo "== build: release binary and examples, accuracy tests"
+t0=$(date +%s)
+cargo build --release --quiet --bin overcam "${EXAMPLE_ARGS[@]}"
+cargo test --quiet --no-run "${TEST_ARGS[@]}"
+printf 'build\t%d\t0\n' "$(( $(date +%s) - t0 ))" >> "$STEPS"
+
+EX=target/release/examples
+# Inputs: rendered only when missing; fixtures regenerated when missing or when their renders were.
+RENDERED=0
+if [ ! -f target/renders/truth.json ]; then
+  step render_views "$EX/render_views" --out target/renders; RENDERED=1
+fi
+if [ ! -f target/renders/calib/truth.json ]; then
+  step render_chessboards "$EX/render_chessboards" --out target/renders/calib; RENDERED=1
+fi
+if [ ! -f target/renders/arena/truth.json ]; then
+  step render_arena "$EX/render_arena" --out target/renders/arena --frames 150 --stride 8; RENDERED=1
+fi
+AREAS=()
+for a in renders ippe calibrate localize; do
+  if [ "$RENDERED" = 1 ] || [ ! -f "target/opencv/$a/done" ]; then AREAS+=("$a"); fi
+done
+if [ ${#AREAS[@]} -gt 0 ]; then
+  step fixtures "$PY" tests/opencv/crosscheck.py --data "$OVERCAM_DATA" --out target/opencv "${AREAS[@]}"
+fi
+
+if [ "$QUICK" = 1 ]; then
+  UNDISTORT=(--reps 5 --runs 1)
+  DETECT=(--rounds 1 --runs 1 --upscale 1)
+  POSE=(--seconds 0.1)
+  CHESS=(--runs 1 --max-images 3)
+  CALIB=(--runs 1 --max-images 5)
+  LOCALIZE=(--frames 4 --runs 1 --rounds 1)
+  LOCALIZE_TRUTH_SKIP=(--skip default_arena_meets_the_targets)
+else
+  UNDISTORT=(--reps 30 --runs 3)
+  DETECT=(--rounds 3 --runs 7 --upscale 3)
+  POSE=(--seconds 1.0)
+  CHESS=(--runs 5)
+  CALIB=(--runs 3 --rendered-runs 1)
+  LOCALIZE=(--frames 20 --runs 5 --rounds 3)
+  LOCALIZE_TRUTH_SKIP=()
+fi
+
+# Timings first (the accuracy tests below only need to be correct, not quiet).
+step undistort "$PY" benches/opencv_undistort.py --data "$OVERCAM_DATA" --no-build "${UNDISTORT[@]}" --json "$RUN/undistort.json"
+step detect "$PY" benches/opencv_detect.py --data "$OVERCAM_DATA" --no-build --no-write "${DETECT[@]}" --json "$RUN/detect.json"
+step pose "$PY" benches/opencv_pose.py --no-build --no-write "${POSE[@]}" --json "$RUN/pose.json"
+step chessboard "$PY" benches/opencv_chessboard.py --data "$OVERCAM_DATA" --no-build "${CHESS[@]}" --json "$RUN/chessboard.json"
+step calibrate "$PY" benches/opencv_calibrate.py --data "$OVERCAM_DATA" "${CALIB[@]}" --json "$RUN/calibrate.json"
+step localize "$PY" benches/opencv_localize.py --no-build "${LOCALIZE[@]}" --json "$RUN/localize.json"
+if [ "$PEERS" = 1 ]; then
+  step peers bash -c '"$1" --data "$2" --json "$3" > "$4"; rc=$?; cat "$4"; exit $rc' _ \
+    "$EX/bench_peers" "$OVERCAM_DATA" "$RUN/peers.json" "$RUN/peers.md"
+else
+  echo "== peers: skipped, examples/bench_peers.rs does not exist"
+fi
+
+# Accuracy against OpenCV and the truth (test profile, as CI runs them). CI=true: a missing
+# fixture fails instead of skipping.
+export CI=true
+rm -f target/detect_truth.json
+step test_detect_truth cargo test --quiet --test detect_truth -- --nocapture --test-threads=1
+[ -f target/detect_truth.json ] && cp target/detect_truth.json "$RUN/"
+step test_pose_truth cargo test --quiet --test pose_truth -- --nocapture --test-threads=1
+step test_calibrate_truth cargo test --quiet --test calibrate_truth -- --nocapture --test-threads=1
+step test_localize_truth cargo test --quiet --test localize_truth -- --nocapture --test-threads=1 "${LOCALIZE_TRUTH_SKIP[@]}"
+
+"$PY" benches/report.py render --dir "$RUN" --out "$OUT"
