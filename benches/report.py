@@ -482,14 +482,14 @@ def sec_detect_truth(run, steps, summ):
                       f"OpenCV {c['false_positives_marker_free']}: " + ("met" if ok else "**NOT met**"))
         rr, ok = summ.accuracy("Detection vs truth", f"mean corner error, {r}", c["corner_error_mean_px"],
                                o["corner_error_mean_px"])
-        checks.append(f"- mean corner error, {r}: overcam {o['corner_error_mean_px']:.4f} px, OpenCV "
-                      f"{c['corner_error_mean_px']:.4f} px (ratio {rr:.4f}): " + ("met" if ok else "**NOT met**"))
+        checks.append(f"- mean corner error, {r}: overcam {o['corner_error_mean_px']:.6f} px, OpenCV "
+                      f"{c['corner_error_mean_px']:.6f} px (ratio {rr:.6f}): " + ("met" if ok else "**NOT met**"))
     cv_best = min((m["corner_error_mean_px"] for k, m in methods.items() if k.startswith("opencv")), default=None)
     if cv_best is not None and "overcam subpix" in methods:
         o = methods["overcam subpix"]["corner_error_mean_px"]
         rr, ok = summ.accuracy("Detection vs truth", "overcam subpix mean corner error vs OpenCV's best", cv_best, o)
-        checks.append(f"- overcam default (subpix) mean corner error {o:.4f} px against OpenCV's best refinement "
-                      f"{cv_best:.4f} px (ratio {rr:.4f}): " + ("met" if ok else "**NOT met**"))
+        checks.append(f"- overcam default (subpix) mean corner error {o:.6f} px against OpenCV's best refinement "
+                      f"{cv_best:.6f} px (ratio {rr:.6f}): " + ("met" if ok else "**NOT met**"))
     zero_fp = methods.get("overcam subpix", {}).get("false_positives_marker_free")
     if zero_fp is not None:
         summ.boolean("Detection vs truth", "no false positive on marker-free images (overcam subpix)", zero_fp == 0,
@@ -594,15 +594,34 @@ ROW_RE = re.compile(r"(?P<name>\S.*?)\s+n\s+(?P<n>\d+)\s+pos mm median (?P<pm>[\
 
 
 def parse_localize_rows(text):
-    rows = []
+    """[(table, name, n, [pos median, p95, max, yaw median, p95, max])] from localize_truth's
+    output; the table is "sequence", "opencv" or "map" after the line that introduces it."""
+    rows, table = [], None
     for line in text.splitlines():
+        if line.startswith("."):  # libtest's progress dot: a test ended
+            table = None
+        if "frames of 0.." in line:
+            table = "sequence"
+        elif "frames of target/renders/arena" in line:
+            table = "opencv"
         m = ROW_RE.search(line)
         if m:
-            name = m.group("name").split(" ... ")[-1].strip()
+            name = m.group("name").split(" ... ")[-1].strip().lstrip(".")
             if name.startswith("test "):
                 continue
-            rows.append((name, int(m.group("n")), [float(m.group(k)) for k in ("pm", "pp", "px", "ym", "yp", "yx")]))
+            t = "map" if name.startswith("map,") else (table or "other")
+            rows.append((t, name, int(m.group("n")),
+                         [float(m.group(k)) for k in ("pm", "pp", "px", "ym", "yp", "yx")]))
     return rows
+
+
+LOCALIZE_TABLES = (
+    ("sequence", "Every frame of the 1020-frame sequence (the world marker covered in 600-629), overcam's variants:"),
+    ("opencv", "Side by side with OpenCV on the frames of `target/renders/arena` (those where the world marker is "
+               "visible, and the last row with every frame):"),
+    ("map", "Three more floor markers, the world marker hidden (frames 600-629): the world comes from the others."),
+    ("other", "Other rows:"),
+)
 
 
 def sec_localize_truth(run, steps, summ, quick):
@@ -623,17 +642,22 @@ def sec_localize_truth(run, steps, summ, quick):
            "camera-frame subtraction) on the same PNGs, on the frames where OpenCV sees the world marker.", ""]
     if quick:
         out += ["**`--quick`: the 1020-frame sequence (`default_arena_meets_the_targets`) was skipped.**", ""]
-    out += ["| pipeline | frames | position median / p95 / max (mm) | yaw median / p95 / max (°) |",
-            "|---|---:|---|---|"]
-    for name, n, v in rows:
-        out.append(f"| {name} | {n} | {v[0]:.3f} / {v[1]:.3f} / {v[2]:.3f} | {v[3]:.3f} / {v[4]:.3f} / {v[5]:.3f} |")
-    out.append("")
+    for key, head in LOCALIZE_TABLES:
+        sel = [r for r in rows if r[0] == key]
+        if not sel:
+            continue
+        out += [head, "", "| pipeline | frames | position median / p95 / max (mm) | yaw median / p95 / max (°) |",
+                "|---|---:|---|---|"]
+        for _, name, n, v in sel:
+            out.append(f"| {name} | {n} | {v[0]:.3f} / {v[1]:.3f} / {v[2]:.3f} | {v[3]:.3f} / {v[4]:.3f} / "
+                       f"{v[5]:.3f} |")
+        out.append("")
     for line in text.splitlines():
         for key in ("script subtraction:", "frames of 0..", "frames of target/renders/arena"):
             if key in line:
                 out += ["- " + line.split(" ... ")[-1].strip().lstrip(".")]
     out.append("")
-    by = {name: v for name, _, v in rows}
+    by = {name: v for t, name, _, v in rows if t == "opencv"}
     ours, cv = by.get("overcam (planar, fused, edges)"), by.get("opencv subpix + IPPE + rigid")
     if ours and cv:
         stats = ["position median", "position p95", "position max", "yaw median", "yaw p95", "yaw max"]
@@ -755,7 +779,7 @@ def summary_table(summ):
             elif kind == "speed":
                 out.append(f"- {sec}: {label}: NOT met ({r:.2f}x, goal {goal})")
             else:
-                out.append(f"- {sec}: {label}: NOT met (ratio {r:.4f}, goal {goal})")
+                out.append(f"- {sec}: {label}: NOT met (ratio {r:.6f}, goal {goal})")
         out.append("")
     elif summ.rows:
         out += ["Every comparison meets its goal.", ""]
