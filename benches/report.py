@@ -90,6 +90,7 @@ def machine(args):
     dirty = sh("git", "status", "--porcelain", "--untracked-files=no")
     info = {
         "quick": args.quick,
+        "command": args.command,
         "start_utc": utc_now(),
         "start_epoch": datetime.datetime.now(datetime.timezone.utc).timestamp(),
         "load_start": loadavg(),
@@ -471,28 +472,28 @@ def sec_detect_truth(run, steps, summ):
         o, c = methods.get(f"overcam {r}"), methods.get(f"opencv {r}")
         if not o or not c:
             continue
-        ok = summ.boolean("Detection vs truth", f"recall {r} ≥ OpenCV's", o["recall"] >= c["recall"],
+        ok = summ.boolean(title, f"recall {r} ≥ OpenCV's", o["recall"] >= c["recall"],
                           f"{o['recall']:.4f} vs {c['recall']:.4f}")
         checks.append(f"- recall, refinement {r}: overcam {o['recall']:.4f}, OpenCV {c['recall']:.4f}: "
                       + ("met" if ok else "**NOT met**"))
-        ok = summ.boolean("Detection vs truth", f"false positives on marker-free images {r} ≤ OpenCV's",
+        ok = summ.boolean(title, f"false positives on marker-free images {r} ≤ OpenCV's",
                           o["false_positives_marker_free"] <= c["false_positives_marker_free"],
                           f"{o['false_positives_marker_free']} vs {c['false_positives_marker_free']}")
         checks.append(f"- false positives on marker-free images, {r}: overcam {o['false_positives_marker_free']}, "
                       f"OpenCV {c['false_positives_marker_free']}: " + ("met" if ok else "**NOT met**"))
-        rr, ok = summ.accuracy("Detection vs truth", f"mean corner error, {r}", c["corner_error_mean_px"],
+        rr, ok = summ.accuracy(title, f"mean corner error, {r}", c["corner_error_mean_px"],
                                o["corner_error_mean_px"])
         checks.append(f"- mean corner error, {r}: overcam {o['corner_error_mean_px']:.6f} px, OpenCV "
                       f"{c['corner_error_mean_px']:.6f} px (ratio {rr:.6f}): " + ("met" if ok else "**NOT met**"))
     cv_best = min((m["corner_error_mean_px"] for k, m in methods.items() if k.startswith("opencv")), default=None)
     if cv_best is not None and "overcam subpix" in methods:
         o = methods["overcam subpix"]["corner_error_mean_px"]
-        rr, ok = summ.accuracy("Detection vs truth", "overcam subpix mean corner error vs OpenCV's best", cv_best, o)
+        rr, ok = summ.accuracy(title, "overcam subpix mean corner error vs OpenCV's best", cv_best, o)
         checks.append(f"- overcam default (subpix) mean corner error {o:.6f} px against OpenCV's best refinement "
                       f"{cv_best:.6f} px (ratio {rr:.6f}): " + ("met" if ok else "**NOT met**"))
     zero_fp = methods.get("overcam subpix", {}).get("false_positives_marker_free")
     if zero_fp is not None:
-        summ.boolean("Detection vs truth", "no false positive on marker-free images (overcam subpix)", zero_fp == 0,
+        summ.boolean(title, "no false positive on marker-free images (overcam subpix)", zero_fp == 0,
                      f"{zero_fp}")
         checks.append(f"- no false positive on marker-free images (issue 3, overcam subpix): {zero_fp}: "
                       + ("met" if zero_fp == 0 else "**NOT met**"))
@@ -542,6 +543,9 @@ def sec_pose_truth(run, steps, summ):
         for name, v in rows:
             out.append(f"| {name} | {v[0]:.4f} | {v[1]:.4f} | {v[2]:.3f} | {v[3]:.3f} |")
         out.append("")
+    exact = next((line for line in text.splitlines() if "noise-free, " in line), None)
+    if exact:
+        out += ["- " + from_key(exact, "noise-free, "), ""]
     flip_line = next((line for line in text.splitlines() if "flipped (rotation error" in line), None)
     if flip_line:
         out += [from_key(flip_line, "flipped (rotation error"), ""]
@@ -768,7 +772,7 @@ def summary_table(summ):
             notmet = [x for x in rows if not x[5]]
             below += notmet
             ratios = [x[3] for x in rows if x[3] is not None]
-            ws = f"{min(ratios):.2f}x" if ratios else ""
+            ws = (f"{min(ratios):.2f}x" if kind == "speed" else f"{min(ratios):.4f}") if ratios else ""
             out.append(f"| {sec} | {kind} | {len(rows)} | {len(rows) - len(notmet)} | {ws} | {len(notmet) or ''} |")
     out.append("")
     if below:
@@ -809,7 +813,7 @@ def render(args):
                  "script only. These numbers are not benchmarks.**", ""]
     head += ["# Benchmarks", "",
              "Every comparison against OpenCV below was measured in one run of one command, "
-             f"`scripts/bench-all.sh{' --quick' if m['quick'] else ''}`, which also wrote this whole file "
+             f"`{m.get('command', 'bash scripts/bench-all.sh')}`, which also wrote this whole file "
              "(nothing in it is edited by hand). overcam and `opencv-contrib-python-headless` on the same "
              "images, the same machine, in sequence. Ratios are OpenCV / overcam (above 1: overcam is faster or "
              "more accurate). Accuracy against OpenCV at the level of single functions (the cross-check "
@@ -847,6 +851,7 @@ def main():
     a = sub.add_parser("machine")
     a.add_argument("--out", required=True)
     a.add_argument("--quick", action="store_true")
+    a.add_argument("--command", default="bash scripts/bench-all.sh", help="the command line of the run")
     b = sub.add_parser("render")
     b.add_argument("--dir", required=True)
     b.add_argument("--out", required=True)

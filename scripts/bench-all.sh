@@ -22,12 +22,16 @@
 #          elsewhere (--out target/BENCHMARKS-quick.md), never over the real BENCHMARKS.md.
 # --out FILE: where to write (default BENCHMARKS.md in the crate root).
 #
-# Raw results of the run (JSON, logs) stay in target/bench-all/. A full run takes about 15
-# minutes on the 2-core machine of BENCHMARKS.md when quiet (the duration is in the file). Run
-# it on a quiet machine: every figure is a wall-clock time. A failing step does not stop the
-# run; its section says so. OVERCAM_DATA points at the shared photographs (default
-# ../shared/data).
+# Raw results of the run (JSON, logs) stay in target/bench-all/. A full run is estimated at
+# 14-20 minutes on the 2-core machine of BENCHMARKS.md when quiet (about 10 of them timing,
+# 4 accuracy tests, the rest builds and missing renders); the file states the measured
+# duration and the seconds of every step. --quick took 8 minutes with the machine loaded
+# (load 18). Run it on a quiet machine: every figure is a wall-clock time. A failing step does
+# not stop the run; its section says so. OVERCAM_DATA points at the shared photographs
+# (default ../shared/data).
 set -euo pipefail
+ARGS=("$@")
+SELF="$(cd "$(dirname "$0")" && pwd)/$(basename "$0")"
 cd "$(dirname "$0")/.."
 
 QUICK=0
@@ -37,7 +41,7 @@ while [ $# -gt 0 ]; do
     --quick) QUICK=1 ;;
     --out) OUT="$2"; shift ;;
     --out=*) OUT="${1#--out=}" ;;
-    -h|--help) sed -n '2,27p' "$0"; exit 0 ;;
+    -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$SELF"; exit 0 ;;
     *) echo "bench-all.sh: unknown argument $1 (use --quick, --out FILE)" >&2; exit 2 ;;
   esac
   shift
@@ -63,7 +67,8 @@ STEPS="$RUN/steps.tsv"
 : > "$STEPS"
 QUICK_FLAG=()
 [ "$QUICK" = 1 ] && QUICK_FLAG=(--quick)
-"$PY" benches/report.py machine --out "$RUN/machine.json" "${QUICK_FLAG[@]}"
+"$PY" benches/report.py machine --out "$RUN/machine.json" "${QUICK_FLAG[@]}" \
+  --command "bash scripts/bench-all.sh${ARGS[*]:+ ${ARGS[*]}}"
 
 # step NAME CMD...: runs CMD with its output in $RUN/NAME.log (and on the terminal), records
 # the seconds and the exit status; a failure is recorded, not fatal.
