@@ -133,11 +133,17 @@ def main():
                     (folder / f.name).symlink_to(f.resolve())
                 files = images(folder)
             row = []
-            for threads in (1, 2):
-                cv2.setNumThreads(1 if threads == 1 else -1)
-                cv_t, (cv_rms, cv_n) = timed(runs, lambda: opencv_run(files, cols, rows))
-                oc_t, (oc_rms, oc_n) = timed(runs, lambda: overcam_run(folder, f"{cols}x{rows}", threads, out))
-                row.append((cv_t, oc_t))
+            try:
+                for threads in (1, 2):
+                    cv2.setNumThreads(1 if threads == 1 else -1)
+                    cv_t, (cv_rms, cv_n) = timed(runs, lambda: opencv_run(files, cols, rows))
+                    oc_t, (oc_rms, oc_n) = timed(runs, lambda: overcam_run(folder, f"{cols}x{rows}", threads, out))
+                    row.append((cv_t, oc_t))
+            except (SystemExit, cv2.error, IndexError) as e:
+                # One set that cannot be calibrated (too few boards found) does not end the run.
+                print(f"| {name} | {len(files)} | failed: {str(e).strip()} |", flush=True)
+                results.append({"label": name, "images": len(files), "runs": runs, "error": str(e).strip()})
+                continue
             print(
                 f"| {name} | {len(files)} ({cv_n} / {oc_n} used) | {row[0][0]:.3f} | {row[0][1]:.3f} | {row[0][0] / row[0][1]:.2f} "
                 f"| {row[1][0]:.3f} | {row[1][1]:.3f} | {row[1][0] / row[1][1]:.2f} | {cv_rms:.4f} / {oc_rms:.4f} |",

@@ -394,6 +394,10 @@ def sec_calibrate(run, steps, summ):
             "OpenCV default threads | overcam 2 threads | ratio | RMS OpenCV / overcam | goal ≥ 2x |",
             "|---|---|---:|---:|---:|---:|---:|---:|---|---|"]
     for s in d["sets"]:
+        if "error" in s:
+            summ.boolean(title, f"{s['label']}: calibrated by both", False, s["error"])
+            out.append(f"| {s['label']} | {s['images']} | **failed**: {s['error']} | | | | | | | |")
+            continue
         a, b = s["1"], s["default"]
         r1 = summ.speed(title, f"{s['label']}, 1 thread", a["opencv_s"], a["overcam_s"])
         r2 = summ.speed(title, f"{s['label']}, 2 threads", b["opencv_s"], b["overcam_s"])

@@ -108,13 +108,13 @@ EX=target/release/examples
 # Inputs: rendered only when missing; fixtures regenerated when missing or when their renders were.
 RENDERED=0
 if [ ! -f target/renders/truth.json ]; then
-  step render_views "$EX/render_views" --out target/renders; RENDERED=1
+  step render_views cargo run --release --quiet --example render_views -- --out target/renders; RENDERED=1
 fi
 if [ ! -f target/renders/calib/truth.json ]; then
-  step render_chessboards "$EX/render_chessboards" --out target/renders/calib; RENDERED=1
+  step render_chessboards cargo run --release --quiet --example render_chessboards -- --out target/renders/calib; RENDERED=1
 fi
 if [ ! -f target/renders/arena/truth.json ]; then
-  step render_arena "$EX/render_arena" --out target/renders/arena --frames 150 --stride 8; RENDERED=1
+  step render_arena cargo run --release --quiet --example render_arena -- --out target/renders/arena --frames 150 --stride 8; RENDERED=1
 fi
 AREAS=()
 for a in renders ippe calibrate localize; do
