@@ -20,17 +20,19 @@
 # --quick: one or a few calls per measurement and only the first images of each chessboard set,
 #          to test the script (a few minutes); the file then says QUICK at the top. Write it
 #          elsewhere (--out target/BENCHMARKS-quick.md), never over the real BENCHMARKS.md.
-# --out FILE: where to write (default BENCHMARKS.md in the crate root).
+# --out FILE: where to write (default BENCHMARKS.md in the crate root; a relative FILE is
+#             relative to the current directory).
 #
 # Raw results of the run (JSON, logs) stay in target/bench-all/. A full run is estimated at
 # 14-20 minutes on the 2-core machine of BENCHMARKS.md when quiet (about 10 of them timing,
 # 4 accuracy tests, the rest builds and missing renders); the file states the measured
 # duration and the seconds of every step. --quick took 8 minutes with the machine loaded
-# (load 18). Run it on a quiet machine: every figure is a wall-clock time. A failing step does
+# (load 18), 18 minutes from a state without renders or fixtures (load 20-25). Run it on a quiet machine: every figure is a wall-clock time. A failing step does
 # not stop the run; its section says so. OVERCAM_DATA points at the shared photographs
 # (default ../shared/data).
 set -euo pipefail
 ARGS=("$@")
+CALLER_PWD="$(pwd)"
 SELF="$(cd "$(dirname "$0")" && pwd)/$(basename "$0")"
 cd "$(dirname "$0")/.."
 
@@ -39,8 +41,8 @@ OUT=BENCHMARKS.md
 while [ $# -gt 0 ]; do
   case "$1" in
     --quick) QUICK=1 ;;
-    --out) OUT="$2"; shift ;;
-    --out=*) OUT="${1#--out=}" ;;
+    --out) OUT="$(cd "$CALLER_PWD" && realpath -m "${2:?--out needs a file}")"; shift ;;
+    --out=*) OUT="$(cd "$CALLER_PWD" && realpath -m "${1#--out=}")" ;;
     -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$SELF"; exit 0 ;;
     *) echo "bench-all.sh: unknown argument $1 (use --quick, --out FILE)" >&2; exit 2 ;;
   esac
