@@ -27,9 +27,9 @@
 # 14-20 minutes on the 2-core machine of BENCHMARKS.md when quiet (about 10 of them timing,
 # 4 accuracy tests, the rest builds and missing renders); the file states the measured
 # duration and the seconds of every step. --quick took 8 minutes with the machine loaded
-# (load 18), 18 minutes from a state without renders or fixtures (load 20-25). Run it on a quiet machine: every figure is a wall-clock time. A failing step does
-# not stop the run; its section says so. OVERCAM_DATA points at the shared photographs
-# (default ../shared/data).
+# (load 18), 18 minutes from a state without renders or fixtures (load 20-25). Run it on a
+# quiet machine: every figure is a wall-clock time. A failing step does not stop the run; its
+# section says so. OVERCAM_DATA points at the shared photographs (default ../shared/data).
 set -euo pipefail
 ARGS=("$@")
 CALLER_PWD="$(pwd)"
