@@ -31,6 +31,7 @@
 pub mod aruco;
 pub mod calib;
 pub mod camera;
+pub mod image_io;
 pub mod localize;
 pub mod pose;
 pub mod sim;

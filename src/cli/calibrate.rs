@@ -161,11 +161,10 @@ fn detect(gray: &image::GrayImage, board: BoardSize) -> Result<Option<Vec<Vector
 }
 
 fn process(path: &Path, board: BoardSize) -> Found {
-    let img = match super::common::open_image(path) {
-        Ok(i) => i,
+    let gray = match super::common::open_gray(path) {
+        Ok(g) => g,
         Err(e) => return Found::Rejected(format!("unreadable: {e:#}")),
     };
-    let gray = img.to_luma8();
     let Ok(size) = ImageSize::new(gray.width(), gray.height()) else {
         return Found::Rejected("empty image".into());
     };

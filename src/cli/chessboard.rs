@@ -66,7 +66,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
 }
 
 fn find_one(path: &Path, args: &Args, params: &ChessboardParams) -> anyhow::Result<Value> {
-    let gray = super::common::open_image(path)?.to_luma8();
+    let gray = super::common::open_gray(path)?;
     let Some(mut corners) = find_chessboard(&gray, args.board, params)? else {
         return Ok(json!({ "image": path, "found": false }));
     };

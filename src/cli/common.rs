@@ -1,8 +1,8 @@
-//! Helpers shared by the subcommands: image loading with decoder limits, per-input error
-//! reports and exit codes.
+//! Helpers shared by the subcommands: image loading (through `overcam::image_io`), per-input
+//! error reports and exit codes.
 
 use anyhow::Context;
-use image::DynamicImage;
+use image::{DynamicImage, GrayImage};
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -67,33 +67,14 @@ impl Failures {
     }
 }
 
-/// Largest image side the commands decode, pixels: beyond any camera (a 16K frame), small
-/// enough that a forged header cannot make the decoder allocate gigabytes.
-pub const MAX_IMAGE_SIDE_PX: u32 = 16384;
-
-/// Most memory one image decode may allocate, bytes (a 16384x16384 grey image is 256 MiB).
-pub const MAX_DECODE_ALLOC_BYTES: u64 = 1 << 30;
-
-/// Opens and decodes an image with [`MAX_IMAGE_SIDE_PX`] and [`MAX_DECODE_ALLOC_BYTES`] as
-/// decoder limits, the format guessed from the content (not the extension).
+/// Opens and decodes an image, keeping its colour ([`overcam::image_io::open`]: decoder
+/// limits, format guessed from the content, one-line errors).
 pub fn open_image(path: &Path) -> anyhow::Result<DynamicImage> {
-    let mut reader = image::ImageReader::open(path)
-        .context("cannot open")?
-        .with_guessed_format()
-        .context("cannot read")?;
-    let mut limits = image::Limits::default();
-    limits.max_image_width = Some(MAX_IMAGE_SIDE_PX);
-    limits.max_image_height = Some(MAX_IMAGE_SIDE_PX);
-    limits.max_alloc = Some(MAX_DECODE_ALLOC_BYTES);
-    reader.limits(limits);
-    // The decoder's message alone, on one line: its error chain repeats it, and some decoder
-    // messages end in a newline, which would split the per-file report on stderr.
-    reader.decode().map_err(|e| {
-        let message = e
-            .to_string()
-            .split_whitespace()
-            .collect::<Vec<_>>()
-            .join(" ");
-        anyhow::anyhow!("not a readable image: {message}")
-    })
+    Ok(overcam::image_io::open(path)?)
+}
+
+/// Opens and decodes an image as grey, as OpenCV's `imread(IMREAD_GRAYSCALE)`
+/// ([`overcam::image_io::open_gray`]: a JPEG's luma channel, decoder limits).
+pub fn open_gray(path: &Path) -> anyhow::Result<GrayImage> {
+    Ok(overcam::image_io::open_gray(path)?)
 }

@@ -214,37 +214,10 @@ impl FrameSource for ImageFolder {
     }
 }
 
-/// Largest image side an image source decodes, pixels (beyond any camera; a forged header
-/// cannot make the decoder allocate gigabytes).
-pub const MAX_IMAGE_SIDE_PX: u32 = 16384;
-/// Most memory one image decode may allocate, bytes.
-pub const MAX_DECODE_ALLOC_BYTES: u64 = 1 << 30;
-
-/// Reads an image file as grey (colour converted as OpenCV's `COLOR_BGR2GRAY`), with decoder
-/// limits ([`MAX_IMAGE_SIDE_PX`], [`MAX_DECODE_ALLOC_BYTES`]).
+/// Reads an image file as grey ([`crate::image_io::open_gray`]: a JPEG's luma channel as
+/// OpenCV's `imread(IMREAD_GRAYSCALE)`, decoder limits), the error as one line.
 fn read_gray(path: &Path) -> Result<GrayImage, String> {
-    let mut reader = image::ImageReader::open(path)
-        .map_err(|e| format!("cannot open: {e}"))?
-        .with_guessed_format()
-        .map_err(|e| format!("cannot read: {e}"))?;
-    let mut limits = image::Limits::default();
-    limits.max_image_width = Some(MAX_IMAGE_SIDE_PX);
-    limits.max_image_height = Some(MAX_IMAGE_SIDE_PX);
-    limits.max_alloc = Some(MAX_DECODE_ALLOC_BYTES);
-    reader.limits(limits);
-    let img = reader.decode().map_err(|e| {
-        // On one line: some decoder messages end in a newline.
-        let message = e
-            .to_string()
-            .split_whitespace()
-            .collect::<Vec<_>>()
-            .join(" ");
-        format!("not a readable image: {message}")
-    })?;
-    Ok(match img {
-        image::DynamicImage::ImageLuma8(g) => g,
-        other => crate::aruco::gray_from_rgb(&other.to_rgb8()),
-    })
+    crate::image_io::open_gray(path).map_err(|e| e.to_string())
 }
 
 fn has_wildcard(s: &str) -> bool {
@@ -426,7 +399,7 @@ mod webcam {
     /// The pixel format asked of the camera.
     #[derive(Debug, Clone, Copy, PartialEq, Eq)]
     pub enum PixelFormat {
-        /// Motion JPEG (decoded with the `image` crate: nokhwa's MJPEG decoder is C).
+        /// Motion JPEG (decoded to luma by [`crate::image_io::decode_gray`]: nokhwa's MJPEG decoder is C).
         Mjpeg,
         /// YUYV 4:2:2 (decoded with nokhwa's decoder).
         Yuyv,
@@ -531,13 +504,9 @@ mod webcam {
 
     fn decode(buffer: &nokhwa::Buffer) -> Result<GrayImage, String> {
         if buffer.source_frame_format() == FrameFormat::MJPEG {
-            let img =
-                image::load_from_memory_with_format(buffer.buffer(), image::ImageFormat::Jpeg)
-                    .map_err(|e| format!("bad MJPEG frame: {e}"))?;
-            return Ok(match img {
-                image::DynamicImage::ImageLuma8(g) => g,
-                other => crate::aruco::gray_from_rgb(&other.to_rgb8()),
-            });
+            // With the decoder limits: the frame's header comes from the device.
+            return crate::image_io::decode_gray(buffer.buffer())
+                .map_err(|e| format!("bad MJPEG frame: {e}"));
         }
         buffer
             .decode_image::<LumaFormat>()
