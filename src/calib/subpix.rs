@@ -112,6 +112,12 @@ fn rect_subpix(gray: &GrayImage, pw: usize, ph: usize, centre: Point2<f32>, out:
     let a12 = a * (1.0 - b);
     let a21 = (1.0 - a) * b;
     let a22 = a * b;
+    if ix >= 0 && iy >= 0 && ix + (pw as i64) < w && iy + (ph as i64) < h {
+        let weights = [a11, a12, a21, a22];
+        let (ix, iy, w) = (ix as usize, iy as usize, w as usize);
+        rect_subpix_inside(src, w, (ix, iy), (pw, ph), weights, out);
+        return;
+    }
     let px = |x: i64, y: i64| -> f32 {
         let x = x.clamp(0, w - 1) as usize;
         let y = y.clamp(0, h - 1) as usize;
@@ -125,6 +131,58 @@ fn rect_subpix(gray: &GrayImage, pw: usize, ph: usize, centre: Point2<f32>, out:
                 px(x, y) * a11 + px(x + 1, y) * a12 + px(x, y + 1) * a21 + px(x + 1, y + 1) * a22;
         }
     }
+}
+
+/// [`rect_subpix`] when the `(pw + 1)×(ph + 1)` source block at `(ix, iy)` lies inside the
+/// image (the usual case): no clamping, whole rows, the same arithmetic in the same order, so
+/// the samples are bit-identical.
+fn rect_subpix_inside(
+    src: &[u8],
+    stride: usize,
+    (ix, iy): (usize, usize),
+    (pw, ph): (usize, usize),
+    [a11, a12, a21, a22]: [f32; 4],
+    out: &mut [f32],
+) {
+    for (r, dst) in out.chunks_exact_mut(pw).take(ph).enumerate() {
+        let top = &src[(iy + r) * stride + ix..][..pw + 1];
+        let bottom = &src[(iy + r + 1) * stride + ix..][..pw + 1];
+        for (c, d) in dst.iter_mut().enumerate() {
+            *d = f32::from(top[c]) * a11
+                + f32::from(top[c + 1]) * a12
+                + f32::from(bottom[c]) * a21
+                + f32::from(bottom[c + 1]) * a22;
+        }
+    }
+}
+
+/// The sums of one iteration over the `(2w+1)×(2h+1)` window of a `(2w+3)`-wide `patch`:
+/// `[Σ m·gx², Σ m·gx·gy, Σ m·gy², Σ m·(gx²·x + gx·gy·y), Σ m·(gx·gy·x + gy²·y)]`, with
+/// central-difference gradients in `f32` and sums in `f64` in OpenCV's order (row by row).
+fn gradient_moments(patch: &[f32], mask: &[f64], (w, h): (usize, usize)) -> [f64; 5] {
+    let (ww, wh) = (2 * w + 1, 2 * h + 1);
+    let pw = ww + 2;
+    let (mut a, mut b, mut c, mut bb1, mut bb2) = (0.0f64, 0.0, 0.0, 0.0, 0.0);
+    for (i, m_row) in mask.chunks_exact(ww).take(wh).enumerate() {
+        let py = i as f64 - h as f64;
+        let up = &patch[i * pw..][..pw];
+        let mid = &patch[(i + 1) * pw..][..pw];
+        let down = &patch[(i + 2) * pw..][..pw];
+        for (j, &m) in m_row.iter().enumerate() {
+            let tgx = f64::from(mid[j + 2] - mid[j]);
+            let tgy = f64::from(down[j + 1] - up[j + 1]);
+            let gxx = tgx * tgx * m;
+            let gxy = tgx * tgy * m;
+            let gyy = tgy * tgy * m;
+            let px = j as f64 - w as f64;
+            a += gxx;
+            b += gxy;
+            c += gyy;
+            bb1 += gxx * px + gxy * py;
+            bb2 += gxy * px + gyy * py;
+        }
+    }
+    [a, b, c, bb1, bb2]
 }
 
 /// OpenCV's `cornerSubPix(gray, corners, Size(half.0, half.1), zeroZone, criteria)`, refining
@@ -172,7 +230,10 @@ pub fn corner_subpix(
     let eps2 = eps * eps;
     let (ww, wh) = (2 * w + 1, 2 * h + 1);
     let (pw, ph) = (ww + 2, wh + 2);
-    let mask = window_mask(w, h, zero_zone);
+    let mask: Vec<f64> = window_mask(w, h, zero_zone)
+        .into_iter()
+        .map(f64::from)
+        .collect();
     let mut patch = vec![0.0f32; pw * ph];
     for corner in corners.iter_mut() {
         let start = *corner;
@@ -180,26 +241,7 @@ pub fn corner_subpix(
         let mut iter = 0;
         loop {
             rect_subpix(gray, pw, ph, ci, &mut patch);
-            let (mut a, mut b, mut c, mut bb1, mut bb2) = (0.0f64, 0.0, 0.0, 0.0, 0.0);
-            for i in 0..wh {
-                let py = i as f64 - h as f64;
-                let row = (i + 1) * pw + 1;
-                for j in 0..ww {
-                    let m = f64::from(mask[i * ww + j]);
-                    let k = row + j;
-                    let tgx = f64::from(patch[k + 1] - patch[k - 1]);
-                    let tgy = f64::from(patch[k + pw] - patch[k - pw]);
-                    let gxx = tgx * tgx * m;
-                    let gxy = tgx * tgy * m;
-                    let gyy = tgy * tgy * m;
-                    let px = j as f64 - w as f64;
-                    a += gxx;
-                    b += gxy;
-                    c += gyy;
-                    bb1 += gxx * px + gxy * py;
-                    bb2 += gxy * px + gyy * py;
-                }
-            }
+            let [a, b, c, bb1, bb2] = gradient_moments(&patch, &mask, (w, h));
             let det = a * c - b * b;
             if det.abs() <= f64::EPSILON * f64::EPSILON {
                 break;
@@ -254,6 +296,46 @@ mod tests {
             (c[0].x - 20.5).abs() < 0.1 && (c[0].y - 20.5).abs() < 0.1,
             "{c:?}"
         );
+    }
+
+    #[test]
+    fn inside_patches_are_bit_identical_to_the_clamped_sampling() {
+        let img = GrayImage::from_fn(40, 30, |x, y| {
+            image::Luma([((x * 37 + y * 91) % 251) as u8])
+        });
+        let (w, h) = (img.width() as i64, img.height() as i64);
+        let (pw, ph) = (9, 7);
+        let mut got = vec![0.0f32; pw * ph];
+        for (cx, cy) in [
+            (20.3f32, 15.7f32),
+            (4.0, 3.0),
+            (5.01, 4.5),
+            (34.9, 25.2),
+            (0.2, 29.0),
+            (38.5, 1.5),
+        ] {
+            rect_subpix(&img, pw, ph, Point2::new(cx, cy), &mut got);
+            let x0 = cx - (pw as f32 - 1.0) * 0.5;
+            let y0 = cy - (ph as f32 - 1.0) * 0.5;
+            let (a, b) = (x0 - x0.floor(), y0 - y0.floor());
+            let px = |x: i64, y: i64| {
+                f32::from(img.get_pixel(x.clamp(0, w - 1) as u32, y.clamp(0, h - 1) as u32)[0])
+            };
+            for r in 0..ph {
+                for c in 0..pw {
+                    let (x, y) = (x0.floor() as i64 + c as i64, y0.floor() as i64 + r as i64);
+                    let want = px(x, y) * ((1.0 - a) * (1.0 - b))
+                        + px(x + 1, y) * (a * (1.0 - b))
+                        + px(x, y + 1) * ((1.0 - a) * b)
+                        + px(x + 1, y + 1) * (a * b);
+                    assert_eq!(
+                        got[r * pw + c].to_bits(),
+                        want.to_bits(),
+                        "({cx}, {cy}) r {r} c {c}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

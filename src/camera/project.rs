@@ -100,12 +100,10 @@ impl ProjectionJacobian {
     }
 }
 
-/// The tilt map, its derivatives with respect to τx and τy.
+/// The tilt map M (only when τ ≠ 0).
 #[derive(Debug, Clone, Copy)]
 struct Tilt {
     m: Matrix3<f64>,
-    d_tau_x: Matrix3<f64>,
-    d_tau_y: Matrix3<f64>,
 }
 
 /// ∂M/∂τx and ∂M/∂τy of OpenCV's tilt matrix M = P(R)·R, R = Ry(τy)·Rx(τx),
@@ -152,7 +150,9 @@ pub struct Projector {
     n_dist: usize,
     /// `None` when τx = τy = 0 (OpenCV then applies the identity, which changes nothing).
     tilt: Option<Tilt>,
-    tau: (f64, f64),
+    /// ∂M/∂τx, ∂M/∂τy at the model's τ (the Jacobian needs them even at τ = 0), computed once
+    /// per pose instead of once per point.
+    d_tau: (Matrix3<f64>, Matrix3<f64>),
 }
 
 /// Everything the forward model computes for one point that the Jacobian reuses.
@@ -197,14 +197,8 @@ impl Projector {
         }
         let k = *model.distortion.all_coeffs();
         let tau = (k[coeff::TAU_X], k[coeff::TAU_Y]);
-        let tilt = model.distortion.tilt().map(|(m, _)| {
-            let (d_tau_x, d_tau_y) = tilt_derivatives(tau.0, tau.1);
-            Tilt {
-                m: *m,
-                d_tau_x,
-                d_tau_y,
-            }
-        });
+        let d_tau = tilt_derivatives(tau.0, tau.1);
+        let tilt = model.distortion.tilt().map(|(m, _)| Tilt { m: *m });
         let rotation = rotation_from_rodrigues(rvec);
         if !rotation.iter().all(|v| v.is_finite()) {
             // Only an rvec whose norm overflows (> ~1e154) gets here.
@@ -226,7 +220,7 @@ impl Projector {
             k,
             n_dist: model.distortion.coeffs().len(),
             tilt,
-            tau,
+            d_tau,
         })
     }
 
@@ -407,10 +401,7 @@ impl Projector {
             jac.distortion.set_column(c, &(a * Vector2::new(dx, dy)));
         }
         // τx, τy: ∂M/∂τ changes v = M·(x″, y″, 1) and so (x‴, y‴) = (v.x, v.y)/v.z.
-        let (m_tau_x, m_tau_y) = match &self.tilt {
-            Some(tilt) => (tilt.d_tau_x, tilt.d_tau_y),
-            None => tilt_derivatives(self.tau.0, self.tau.1),
-        };
+        let (m_tau_x, m_tau_y) = self.d_tau;
         let base = Vector3::new(f.xd0, f.yd0, 1.0);
         for (c, dm) in [(coeff::TAU_X, m_tau_x), (coeff::TAU_Y, m_tau_y)] {
             let dv = dm * base;
