@@ -193,7 +193,48 @@ fn round_half_even(v: f64) -> f64 {
 
 /// OpenCV's `warpPerspective(src, dst, M, S×S, INTER_NEAREST, BORDER_CONSTANT, 0)` with the
 /// forward matrix `m` (canonical = M · image). `out` receives `side²` pixels.
+///
+/// With AVX2 four pixels are mapped at once: the same `f64` operations in the same order
+/// (no fused multiply-add), so the result is identical to the scalar path.
 pub fn warp_nearest(gray: &GrayImage, m: &[f64; 9], side: usize, out: &mut Vec<u8>) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        // The vector path computes `y·w + x` in `i32`.
+        let small = (gray.width() as u64) * (gray.height() as u64) < (1u64 << 31);
+        if small && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is available (checked above).
+            warp_blocks(gray, m, side, out, |a, o| unsafe { warp_row_avx2(a, o) });
+            return;
+        }
+    }
+    warp_blocks(gray, m, side, out, warp_row_scalar);
+}
+
+/// One row segment of a warp block: the mapped origin and the matrix terms along x.
+struct RowArgs<'a> {
+    src: &'a [u8],
+    width: i32,
+    height: i32,
+    /// Numerators and denominator at the segment's first pixel.
+    x0: f64,
+    y0: f64,
+    w0: f64,
+    /// Their steps per pixel along x (`inv[0]`, `inv[3]`, `inv[6]`).
+    dx: f64,
+    dy: f64,
+    dw: f64,
+}
+
+/// OpenCV's block walk of `warpPerspective`: the x origin of a block enters the arithmetic,
+/// so the blocks are reproduced; `row` maps one row segment.
+#[inline(always)]
+fn warp_blocks(
+    gray: &GrayImage,
+    m: &[f64; 9],
+    side: usize,
+    out: &mut Vec<u8>,
+    mut row: impl FnMut(&RowArgs<'_>, &mut [u8]),
+) {
     const BLOCK: usize = 32;
     let inv = invert3(m);
     out.clear();
@@ -201,9 +242,17 @@ pub fn warp_nearest(gray: &GrayImage, m: &[f64; 9], side: usize, out: &mut Vec<u
     if side == 0 {
         return;
     }
-    let (w, h) = (gray.width() as i32, gray.height() as i32);
-    let src = gray.as_raw();
-    // OpenCV's block sizes: the x origin of a block enters the arithmetic.
+    let mut args = RowArgs {
+        src: gray.as_raw(),
+        width: gray.width() as i32,
+        height: gray.height() as i32,
+        x0: 0.0,
+        y0: 0.0,
+        w0: 0.0,
+        dx: inv[0],
+        dy: inv[3],
+        dw: inv[6],
+    };
     let bh0 = (BLOCK / 2).min(side);
     let bw0 = (BLOCK * BLOCK / bh0).min(side);
     let bh0 = (BLOCK * BLOCK / bw0).min(side);
@@ -216,26 +265,95 @@ pub fn warp_nearest(gray: &GrayImage, m: &[f64; 9], side: usize, out: &mut Vec<u
             for y1 in 0..bh {
                 let yy = (y + y1) as f64;
                 let xf = x as f64;
-                let x0 = inv[0] * xf + inv[1] * yy + inv[2];
-                let y0 = inv[3] * xf + inv[4] * yy + inv[5];
-                let w0 = inv[6] * xf + inv[7] * yy + inv[8];
-                let row = &mut out[(y + y1) * side + x..(y + y1) * side + x + bw];
-                for (x1, px) in row.iter_mut().enumerate() {
-                    let x1f = x1 as f64;
-                    let ww = w0 + inv[6] * x1f;
-                    let ww = if ww != 0.0 { 1.0 / ww } else { 0.0 };
-                    let sx = round_coordinate((x0 + inv[0] * x1f) * ww);
-                    let sy = round_coordinate((y0 + inv[3] * x1f) * ww);
-                    *px = if sx >= 0 && sx < w && sy >= 0 && sy < h {
-                        src[sy as usize * w as usize + sx as usize]
-                    } else {
-                        0
-                    };
-                }
+                args.x0 = inv[0] * xf + inv[1] * yy + inv[2];
+                args.y0 = inv[3] * xf + inv[4] * yy + inv[5];
+                args.w0 = inv[6] * xf + inv[7] * yy + inv[8];
+                let start = (y + y1) * side + x;
+                row(&args, &mut out[start..start + bw]);
             }
             x += bw;
         }
         y += bh;
+    }
+}
+
+/// One pixel of a row segment, `x1` pixels from its start (OpenCV's per-pixel formula).
+#[inline(always)]
+fn warp_pixel(a: &RowArgs<'_>, x1: usize) -> u8 {
+    let x1f = x1 as f64;
+    let ww = a.w0 + a.dw * x1f;
+    let ww = if ww != 0.0 { 1.0 / ww } else { 0.0 };
+    let sx = round_coordinate((a.x0 + a.dx * x1f) * ww);
+    let sy = round_coordinate((a.y0 + a.dy * x1f) * ww);
+    if sx >= 0 && sx < a.width && sy >= 0 && sy < a.height {
+        a.src[sy as usize * a.width as usize + sx as usize]
+    } else {
+        0
+    }
+}
+
+fn warp_row_scalar(a: &RowArgs<'_>, out: &mut [u8]) {
+    for (x1, px) in out.iter_mut().enumerate() {
+        *px = warp_pixel(a, x1);
+    }
+}
+
+/// [`warp_row_scalar`] four pixels at a time. Per lane the same IEEE operations: `w0 + dw·x1`,
+/// `1/w` (0 where w = 0, NaN kept), `(x0 + dx·x1)·w`; then the clamp to the `i16` range, which
+/// equals OpenCV's clamp to `int`, `cvRound` and `saturate_cast<short>` because rounding is
+/// monotone (`minpd` returns its second operand for NaN, giving `i16::MAX` as OpenCV's
+/// `std::min(INT_MAX, NaN)` does), and `cvtpd2dq` rounds half to even.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn warp_row_avx2(a: &RowArgs<'_>, out: &mut [u8]) {
+    use std::arch::x86_64::*;
+    let n4 = out.len() / 4 * 4;
+    let lanes = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
+    let (zero, one) = (_mm256_setzero_pd(), _mm256_set1_pd(1.0));
+    let (lo, hi) = (
+        _mm256_set1_pd(f64::from(i16::MIN)),
+        _mm256_set1_pd(f64::from(i16::MAX)),
+    );
+    let (dx, dy, dw) = (
+        _mm256_set1_pd(a.dx),
+        _mm256_set1_pd(a.dy),
+        _mm256_set1_pd(a.dw),
+    );
+    let (x0, y0, w0) = (
+        _mm256_set1_pd(a.x0),
+        _mm256_set1_pd(a.y0),
+        _mm256_set1_pd(a.w0),
+    );
+    let (wv, hv) = (_mm_set1_epi32(a.width), _mm_set1_epi32(a.height));
+    let minus1 = _mm_set1_epi32(-1);
+    let mut idx = [0i32; 4];
+    let mut x1 = 0;
+    while x1 < n4 {
+        let xv = _mm256_add_pd(_mm256_set1_pd(x1 as f64), lanes);
+        let ww = _mm256_add_pd(w0, _mm256_mul_pd(dw, xv));
+        let nz = _mm256_cmp_pd::<_CMP_NEQ_UQ>(ww, zero);
+        let r = _mm256_and_pd(_mm256_div_pd(one, ww), nz);
+        let fx = _mm256_mul_pd(_mm256_add_pd(x0, _mm256_mul_pd(dx, xv)), r);
+        let fy = _mm256_mul_pd(_mm256_add_pd(y0, _mm256_mul_pd(dy, xv)), r);
+        let sx = _mm256_cvtpd_epi32(_mm256_max_pd(_mm256_min_pd(fx, hi), lo));
+        let sy = _mm256_cvtpd_epi32(_mm256_max_pd(_mm256_min_pd(fy, hi), lo));
+        let inside = _mm_and_si128(
+            _mm_and_si128(_mm_cmpgt_epi32(sx, minus1), _mm_cmpgt_epi32(wv, sx)),
+            _mm_and_si128(_mm_cmpgt_epi32(sy, minus1), _mm_cmpgt_epi32(hv, sy)),
+        );
+        // Outside pixels get index -1, which `get` turns into the border value 0.
+        let i = _mm_or_si128(
+            _mm_and_si128(_mm_add_epi32(_mm_mullo_epi32(sy, wv), sx), inside),
+            _mm_andnot_si128(inside, minus1),
+        );
+        _mm_storeu_si128(idx.as_mut_ptr().cast(), i);
+        for (px, &k) in out[x1..x1 + 4].iter_mut().zip(&idx) {
+            *px = a.src.get(k as usize).copied().unwrap_or(0);
+        }
+        x1 += 4;
+    }
+    for (x1, px) in out.iter_mut().enumerate().skip(n4) {
+        *px = warp_pixel(a, x1);
     }
 }
 
@@ -264,20 +382,32 @@ pub fn otsu_threshold(pixels: &[u8]) -> u8 {
     for &p in pixels {
         hist[p as usize] += 1;
     }
-    if pixels.is_empty() {
+    otsu_from_histogram(&hist, pixels.len())
+}
+
+/// [`otsu_threshold`] from the histogram of `n` pixels. Only the bins from the lowest to the
+/// highest non-empty one are visited: below, the class weight stays exactly 0 (skipped, state
+/// unchanged); from the highest on, it is 1 within far less than `FLT_EPSILON` (skipped, and
+/// the state is never read again). The result is the full loop's.
+fn otsu_from_histogram(hist: &[u32; 256], n: usize) -> u8 {
+    if n == 0 {
         return 0;
     }
-    let scale = 1.0 / pixels.len() as f64;
-    let mut mu = 0.0;
-    for (i, &n) in hist.iter().enumerate() {
-        mu += i as f64 * f64::from(n);
-    }
-    mu *= scale;
+    let scale = 1.0 / n as f64;
+    // Σ i·hᵢ is an exact integer in f64 as well, whatever the order.
+    let total: u64 = hist
+        .iter()
+        .enumerate()
+        .map(|(i, &c)| i as u64 * u64::from(c))
+        .sum();
+    let mu = total as f64 * scale;
+    let lo = hist.iter().position(|&c| c != 0).unwrap_or(0);
+    let hi = hist.iter().rposition(|&c| c != 0).unwrap_or(0);
     let (mut mu1, mut q1) = (0.0f64, 0.0f64);
     let (mut max_sigma, mut max_val) = (0.0f64, 0u8);
     let eps = f64::from(f32::EPSILON);
-    for (i, &n) in hist.iter().enumerate() {
-        let p_i = f64::from(n) * scale;
+    for (i, &c) in hist.iter().enumerate().take(hi + 1).skip(lo) {
+        let p_i = f64::from(c) * scale;
         mu1 *= q1;
         q1 += p_i;
         let q2 = 1.0 - q1;
@@ -296,14 +426,19 @@ pub fn otsu_threshold(pixels: &[u8]) -> u8 {
 }
 
 /// OpenCV's `meanStdDev` of the square `[lo, hi)²` of a `side`-wide image: (mean, population
-/// std-dev), computed as `sum·(1/n)` and `sqrt(max(sqsum·(1/n) − mean², 0))`.
+/// std-dev), computed as `sum·(1/n)` and `sqrt(max(sqsum·(1/n) − mean², 0))`. The sums are
+/// exact integers, so the order of summation does not matter.
 fn mean_std_dev(img: &[u8], side: usize, lo: usize, hi: usize) -> (f64, f64) {
     let (mut sum, mut sq) = (0u64, 0u64);
     for r in lo..hi {
-        for &p in &img[r * side + lo..r * side + hi] {
-            sum += u64::from(p);
-            sq += u64::from(p) * u64::from(p);
-        }
+        let row = &img[r * side + lo..r * side + hi];
+        // At most 1024 pixels of 255² per row: u32 does not overflow.
+        sum += u64::from(row.iter().map(|&p| u32::from(p)).sum::<u32>());
+        sq += u64::from(
+            row.iter()
+                .map(|&p| u32::from(p) * u32::from(p))
+                .sum::<u32>(),
+        );
     }
     let n = (hi.saturating_sub(lo)) * (hi.saturating_sub(lo));
     let scale = if n > 0 { 1.0 / n as f64 } else { 0.0 };
@@ -312,8 +447,83 @@ fn mean_std_dev(img: &[u8], side: usize, lo: usize, hi: usize) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
+/// Widest canonical image whose rows fit one `u64` bit mask (the fast cell count).
+const MASK_SIDE: usize = 64;
+
+/// Bit `x` of row `r` set when canonical pixel `(x, r)` is above `t` (white after Otsu).
+fn row_masks(img: &[u8], side: usize, t: u8, masks: &mut [u64]) {
+    for (mask, row) in masks.iter_mut().zip(img.chunks_exact(side)) {
+        let mut bits = 0u64;
+        let mut x = 0;
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::*;
+            // SSE2 is part of x86_64: unsigned p > t as a signed compare of p ^ 0x80.
+            // SAFETY: the loads read 16 bytes inside `row` (x + 16 ≤ side).
+            unsafe {
+                let bias = _mm_set1_epi8(i8::MIN);
+                let tv = _mm_set1_epi8((t ^ 0x80) as i8);
+                while x + 16 <= side {
+                    let p = _mm_loadu_si128(row.as_ptr().add(x).cast());
+                    let gt = _mm_cmpgt_epi8(_mm_xor_si128(p, bias), tv);
+                    bits |= u64::from(_mm_movemask_epi8(gt) as u16) << x;
+                    x += 16;
+                }
+            }
+        }
+        for (i, &p) in row.iter().enumerate().skip(x) {
+            bits |= u64::from(p > t) << i;
+        }
+        *mask = bits;
+    }
+}
+
+/// White pixels per cell from the row masks: cell `(x, y)` counts rows `y·c + margin ..` and
+/// columns `x·c + margin ..`, `inner` of each.
+#[inline(always)]
+fn count_cells(
+    masks: &[u64],
+    cells: usize,
+    c: usize,
+    margin: usize,
+    inner: usize,
+    out: &mut [f32],
+) {
+    let keep = if inner >= 64 {
+        u64::MAX
+    } else {
+        (1u64 << inner) - 1
+    };
+    let total = (inner * inner) as f32;
+    for (y, out_row) in out.chunks_exact_mut(cells).enumerate() {
+        let rows = &masks[y * c + margin..y * c + margin + inner];
+        for (x, r) in out_row.iter_mut().enumerate() {
+            let shift = x * c + margin;
+            let white: u32 = rows
+                .iter()
+                .map(|&m| ((m >> shift) & keep).count_ones())
+                .sum();
+            *r = white as f32 / total;
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "popcnt")]
+unsafe fn count_cells_popcnt(
+    masks: &[u64],
+    cells: usize,
+    c: usize,
+    margin: usize,
+    inner: usize,
+    out: &mut [f32],
+) {
+    count_cells(masks, cells, c, margin, inner, out)
+}
+
 /// The white ratio of every cell (border included, row-major) of the candidate, OpenCV's
-/// `_extractCellPixelRatio`. Also leaves the binarised canonical image in `scratch.canonical`.
+/// `_extractCellPixelRatio` on the Otsu-binarised canonical image. Leaves the grey canonical
+/// image in `scratch.canonical`.
 pub fn cell_ratios<'a>(
     gray: &GrayImage,
     corners: &[Point2<f32>; 4],
@@ -326,7 +536,7 @@ pub fn cell_ratios<'a>(
     canonical_image(gray, corners, side, &mut scratch.canonical);
     scratch.ratios.clear();
     scratch.ratios.resize(cells * cells, 0.0);
-    let img = &mut scratch.canonical;
+    let img = &scratch.canonical;
     let (mean, std) = mean_std_dev(img, side, c / 2, side - c / 2);
     if std < reader.min_otsu_std_dev {
         let v = if mean > 127.0 { 1.0 } else { 0.0 };
@@ -334,9 +544,6 @@ pub fn cell_ratios<'a>(
         return &scratch.ratios;
     }
     let t = otsu_threshold(img);
-    for p in img.iter_mut() {
-        *p = if *p > t { 255 } else { 0 };
-    }
     let margin = (reader.margin_rate * c as f64) as i64;
     let inner = c as i64 - 2 * margin;
     if inner <= 0 {
@@ -345,6 +552,19 @@ pub fn cell_ratios<'a>(
         return &scratch.ratios;
     }
     let (margin, inner) = (margin as usize, inner as usize);
+    if side <= MASK_SIDE {
+        let mut masks = [0u64; MASK_SIDE];
+        row_masks(img, side, t, &mut masks[..side]);
+        let masks = &masks[..side];
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("popcnt") {
+            // SAFETY: POPCNT is available (checked above).
+            unsafe { count_cells_popcnt(masks, cells, c, margin, inner, &mut scratch.ratios) };
+            return &scratch.ratios;
+        }
+        count_cells(masks, cells, c, margin, inner, &mut scratch.ratios);
+        return &scratch.ratios;
+    }
     let total = (inner * inner) as f32;
     for y in 0..cells {
         for x in 0..cells {
@@ -353,7 +573,7 @@ pub fn cell_ratios<'a>(
             for r in y0..y0 + inner {
                 white += img[r * side + x0..r * side + x0 + inner]
                     .iter()
-                    .filter(|&&p| p != 0)
+                    .filter(|&&p| p > t)
                     .count() as u32;
             }
             scratch.ratios[y * cells + x] = white as f32 / total;
