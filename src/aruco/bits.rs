@@ -326,7 +326,11 @@ unsafe fn warp_row_avx2(a: &RowArgs<'_>, out: &mut [u8]) {
     );
     let (wv, hv) = (_mm_set1_epi32(a.width), _mm_set1_epi32(a.height));
     let minus1 = _mm_set1_epi32(-1);
-    let mut idx = [0i32; 4];
+    let three = _mm_set1_epi32(3);
+    let zero_i = _mm_setzero_si128();
+    // Byte 3 of each 32-bit lane into bytes 0..4.
+    let pick = _mm_setr_epi8(3, 7, 11, 15, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
+    let base = a.src.as_ptr().wrapping_sub(3).cast::<i32>();
     let mut x1 = 0;
     while x1 < n4 {
         let xv = _mm256_add_pd(_mm256_set1_pd(x1 as f64), lanes);
@@ -341,19 +345,30 @@ unsafe fn warp_row_avx2(a: &RowArgs<'_>, out: &mut [u8]) {
             _mm_and_si128(_mm_cmpgt_epi32(sx, minus1), _mm_cmpgt_epi32(wv, sx)),
             _mm_and_si128(_mm_cmpgt_epi32(sy, minus1), _mm_cmpgt_epi32(hv, sy)),
         );
-        // Outside pixels get index -1, which `get` turns into the border value 0.
-        let i = _mm_or_si128(
-            _mm_and_si128(_mm_add_epi32(_mm_mullo_epi32(sy, wv), sx), inside),
-            _mm_andnot_si128(inside, minus1),
-        );
-        _mm_storeu_si128(idx.as_mut_ptr().cast(), i);
-        for (px, &k) in out[x1..x1 + 4].iter_mut().zip(&idx) {
-            *px = a.src.get(k as usize).copied().unwrap_or(0);
+        let k = _mm_add_epi32(_mm_mullo_epi32(sy, wv), sx);
+        // The gather reads the 4 bytes ending at each pixel, so pixels 0 to 2 of the image
+        // (rarely sampled) take the scalar formula.
+        let low = _mm_and_si128(inside, _mm_cmpgt_epi32(three, k));
+        if _mm_movemask_epi8(low) != 0 {
+            warp_pixels_cold(a, x1, &mut out[x1..x1 + 4]);
+        } else {
+            // SAFETY: only inside lanes are read (mask), where 3 ≤ k < width·height, so bytes
+            // k − 3 ..= k of `src` are read.
+            let words = _mm_mask_i32gather_epi32::<1>(zero_i, base, k, inside);
+            let bytes = _mm_cvtsi128_si32(_mm_shuffle_epi8(words, pick)) as u32;
+            out[x1..x1 + 4].copy_from_slice(&bytes.to_le_bytes());
         }
         x1 += 4;
     }
-    for (x1, px) in out.iter_mut().enumerate().skip(n4) {
-        *px = warp_pixel(a, x1);
+    warp_pixels_cold(a, n4, &mut out[n4..]);
+}
+
+/// The scalar formula for the pixels `first..` of a row segment, out of the vector loop.
+#[cold]
+#[inline(never)]
+fn warp_pixels_cold(a: &RowArgs<'_>, first: usize, out: &mut [u8]) {
+    for (l, px) in out.iter_mut().enumerate() {
+        *px = warp_pixel(a, first + l);
     }
 }
 
@@ -735,6 +750,150 @@ mod tests {
                 let _ = decode_candidate(img, q, d, &params, &mut scratch);
                 assert!(scratch.ratios.iter().all(|r| !r.is_nan()));
             }
+        }
+    }
+
+    /// Deterministic pseudo-random numbers in [0, 1) (xorshift).
+    fn rng(state: &mut u64) -> f32 {
+        *state ^= *state << 13;
+        *state ^= *state >> 7;
+        *state ^= *state << 17;
+        (*state >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    fn noise(w: u32, h: u32) -> GrayImage {
+        GrayImage::from_fn(w, h, |x, y| {
+            image::Luma([((x * 7919 + y * 104729 + x * y) % 251) as u8])
+        })
+    }
+
+    #[test]
+    fn vector_warp_equals_scalar_warp() {
+        let gray = noise(61, 47);
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let (mut fast, mut slow) = (Vec::new(), Vec::new());
+        let p = |x: f32, y: f32| Point2::new(x, y);
+        let mut quads = vec![
+            // Pixels 0 to 2 of the image sampled (the gather's scalar case).
+            [p(-0.4, -0.4), p(3.0, 0.0), p(3.0, 3.0), p(0.0, 3.0)],
+            [p(f32::NAN, 0.0), p(1.0, 0.0), p(1.0, 1.0), p(0.0, 1.0)],
+            [
+                p(-1e30, 0.0),
+                p(1e30, 0.0),
+                p(1e30, 1e30),
+                p(0.0, f32::INFINITY),
+            ],
+            [p(5.0, 5.0); 4],
+            [p(0.0, 0.0), p(1e6, 0.0), p(1e6, 1e6), p(0.0, 1e6)],
+        ];
+        for _ in 0..300 {
+            quads.push(std::array::from_fn(|_| {
+                p(rng(&mut state) * 90.0 - 15.0, rng(&mut state) * 80.0 - 15.0)
+            }));
+        }
+        for (k, q) in quads.iter().enumerate() {
+            let side = [32, 24, 30, 7, 3, 1, 70][k % 7];
+            let last = (side - 1) as f32;
+            let dst = [p(0.0, 0.0), p(last, 0.0), p(last, last), p(0.0, last)];
+            let m = perspective_transform(q, &dst);
+            warp_nearest(&gray, &m, side, &mut fast);
+            warp_blocks(&gray, &m, side, &mut slow, warp_row_scalar);
+            assert_eq!(fast, slow, "quad {k}: {q:?}");
+        }
+    }
+
+    /// OpenCV's full Otsu loop over all 256 bins, as `getThreshVal_Otsu_8u` runs it.
+    fn otsu_full_loop(pixels: &[u8]) -> u8 {
+        let mut hist = [0u32; 256];
+        for &v in pixels {
+            hist[v as usize] += 1;
+        }
+        let scale = 1.0 / pixels.len() as f64;
+        let mut mu = 0.0;
+        for (i, &n) in hist.iter().enumerate() {
+            mu += i as f64 * f64::from(n);
+        }
+        mu *= scale;
+        let (mut mu1, mut q1, mut max_sigma, mut max_val) = (0.0f64, 0.0f64, 0.0f64, 0u8);
+        let eps = f64::from(f32::EPSILON);
+        for (i, &n) in hist.iter().enumerate() {
+            let p_i = f64::from(n) * scale;
+            mu1 *= q1;
+            q1 += p_i;
+            let q2 = 1.0 - q1;
+            if q1.min(q2) < eps || q1.max(q2) > 1.0 - eps {
+                continue;
+            }
+            mu1 = (mu1 + i as f64 * p_i) / q1;
+            let mu2 = (mu - q1 * mu1) / q2;
+            let sigma = q1 * q2 * (mu1 - mu2) * (mu1 - mu2);
+            if sigma > max_sigma {
+                max_sigma = sigma;
+                max_val = i as u8;
+            }
+        }
+        max_val
+    }
+
+    #[test]
+    fn otsu_over_the_used_bins_equals_the_full_loop() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        for k in 0..2000 {
+            let n = 1 + (rng(&mut state) * 1200.0) as usize;
+            let (lo, span) = (rng(&mut state) * 256.0, rng(&mut state) * 256.0);
+            let levels = 1 + k % 5;
+            let px: Vec<u8> = (0..n)
+                .map(|_| {
+                    let l = (rng(&mut state) * levels as f32).floor() / levels as f32;
+                    (lo + span * l + rng(&mut state) * 12.0).min(255.0) as u8
+                })
+                .collect();
+            assert_eq!(otsu_threshold(&px), otsu_full_loop(&px), "case {k}");
+        }
+    }
+
+    #[test]
+    fn mask_cell_counts_equal_pixel_counts() {
+        let gray = noise(80, 80);
+        let q = [
+            Point2::new(3.2f32, 4.1),
+            Point2::new(70.0, 6.0),
+            Point2::new(75.5, 72.0),
+            Point2::new(5.0, 69.0),
+        ];
+        let mut scratch = BitsScratch::default();
+        for (n, cell, margin) in [
+            (4, 4, 0.13),
+            (6, 4, 0.0),
+            (5, 7, 0.3),
+            (4, 12, 0.2),
+            (6, 9, 0.1),
+        ] {
+            let reader = CellReader {
+                marker_size: n,
+                border_bits: 1,
+                cell_size: cell,
+                margin_rate: margin,
+                min_otsu_std_dev: 5.0,
+            };
+            let got = cell_ratios(&gray, &q, &reader, &mut scratch).to_vec();
+            let side = reader.canonical_side();
+            let img = &scratch.canonical;
+            let t = otsu_threshold(img);
+            let m = (margin * cell as f64) as usize;
+            let inner = cell - 2 * m;
+            let cells = reader.cells_per_side();
+            let expected: Vec<f32> = (0..cells * cells)
+                .map(|i| {
+                    let (x0, y0) = ((i % cells) * cell + m, (i / cells) * cell + m);
+                    let white = (y0..y0 + inner)
+                        .flat_map(|r| &img[r * side + x0..r * side + x0 + inner])
+                        .filter(|&&p| p > t)
+                        .count();
+                    white as f32 / (inner * inner) as f32
+                })
+                .collect();
+            assert_eq!(got, expected, "n {n} cell {cell} margin {margin}");
         }
     }
 

@@ -155,12 +155,8 @@ fn initial_candidates(
             .resize_with(windows.len(), ScaleScratch::default);
     }
     let scales = &mut scratch.scales[..windows.len()];
-    // Two phases, each parallel without nesting big tasks inside small ones: the thresholds
-    // one after another, each split into row bands; then the contours of all windows in
-    // parallel. (Running whole windows in parallel with banded thresholds inside was slower
-    // on 2 threads than on 1: a thread waiting for its bands steals a whole window.)
     let (w, h) = (gray.width() as usize, gray.height() as usize);
-    for (s, &win) in scales.iter_mut().zip(windows) {
+    let threshold = |s: &mut ScaleScratch, win: u32| {
         let rows = s.contours.label_rows(w, h);
         // The contour labels are 0/1 with one pixel of padding: write the threshold there.
         adaptive_threshold_into(
@@ -173,14 +169,28 @@ fn initial_candidates(
             1,
             &mut s.threshold,
         );
-    }
-    // Small images: the windows one after another (task overhead would dominate).
+    };
     let per_scale: Vec<Vec<Candidate>> = if w * h < SERIAL_PIXELS {
-        scales
-            .iter_mut()
-            .map(|s| scale_candidates(&limits, s))
-            .collect()
+        // Small images: one task per window, threshold and contours together (the threshold
+        // runs in one band there); with one thread, simply one window after another.
+        let one = |(s, &win): (&mut ScaleScratch, &u32)| {
+            threshold(s, win);
+            scale_candidates(&limits, s)
+        };
+        if rayon::current_num_threads() > 1 {
+            scales.par_iter_mut().zip(windows).map(one).collect()
+        } else {
+            scales.iter_mut().zip(windows).map(one).collect()
+        }
     } else {
+        // Two phases, each parallel without nesting big tasks inside small ones: the
+        // thresholds one after another, each split into row bands; then the contours of all
+        // windows in parallel. (Running whole windows in parallel with banded thresholds
+        // inside was slower on 2 threads than on 1: a thread waiting for its bands steals a
+        // whole window.)
+        for (s, &win) in scales.iter_mut().zip(windows) {
+            threshold(s, win);
+        }
         scales
             .par_iter_mut()
             .map(|s| scale_candidates(&limits, s))
