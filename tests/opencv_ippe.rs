@@ -4,15 +4,20 @@
 //!
 //! Tolerances:
 //! - `POSE_REL` = 1e-9: rvec and tvec of both solutions, relative to the vector's norm (the
-//!   issue's requirement; the homography is computed by a different closed form, so the
-//!   results agree to rounding, not bit for bit).
+//!   issue's requirement). The solvers evaluate OpenCV's formulas in OpenCV's order, so the
+//!   square variant is bit-identical on every photo and random marker (measured 0); the
+//!   planar variant differs only through the homography's null vector (our SVD is not
+//!   OpenCV's Jacobi SVD), measured ≤ 1.5e-10 apart from the one case below.
 //! - `ERR_REL` = 1e-9: the pixel RMSE of each solution, relative above 1 px, in pixels below.
-//! - `RVEC_ILL_REL` = 1e-7, `ERR_ILL_REL` = 1e-6: at most 1 % of the solutions may have an
-//!   rvec beyond `POSE_REL` (measured: 4 of 2154, up to 3e-8, with tvec still within 2e-15).
-//!   On those inputs the IPPE rotation itself is ill-conditioned in the homography: our own
-//!   square and planar solvers, fed the same corners, differ from each other by the same
-//!   3e-8, and our rvec equals `cv::Rodrigues` of our matrix to 1e-16. The reprojection
-//!   error of such a solution then differs by up to 3e-7 relative.
+//! - `PLANAR_ILL_MAX` = 1 solution, `RVEC_ILL_REL` = 5e-8, `ERR_ILL_REL` = 1e-7: at most one
+//!   `SOLVEPNP_IPPE` (planar) solution may have an rvec beyond `POSE_REL`; square solutions
+//!   get no allowance. Measured: `square218-as-planar` solution 0, rvec 2.95e-8 apart, tvec
+//!   identical, error 1.6e-8 apart. Its rotation angle is π − 2.6e-4, where IPPE's
+//!   rotation-to-vector formula divides by sin θ and amplifies the homography's last-bit
+//!   rounding (H₂₁ differs by 1.4e-13 relative between two correct SVDs). Against the IPPE
+//!   answer for the same (double) inputs computed with 60 digits, ours is 1.24e-8 off and
+//!   OpenCV's 1.72e-8: neither is more right at 1e-9, ours is the closer (both square solvers,
+//!   bit-identical, are 8.1e-10 off).
 //! - `GARBAGE_PX` = 3 px: where we reject the corners as degenerate, OpenCV's best pose must
 //!   miss them by more than this (the noise is at most 1 px), i.e. OpenCV's answer is no pose.
 //! - `REFINE_REL` = 1e-6: our LM against `solvePnPRefineLM` from the same start; both stop on
@@ -33,8 +38,9 @@ const POSE_REL: f64 = 1e-9;
 const ERR_REL: f64 = 1e-9;
 const REFINE_REL: f64 = 1e-6;
 const GARBAGE_PX: f64 = 3.0;
-const RVEC_ILL_REL: f64 = 1e-7;
-const ERR_ILL_REL: f64 = 1e-6;
+const RVEC_ILL_REL: f64 = 5e-8;
+const ERR_ILL_REL: f64 = 1e-7;
+const PLANAR_ILL_MAX: usize = 1;
 
 /// OpenCV's answer for one solution.
 #[derive(Debug, Clone, Copy)]
@@ -169,7 +175,8 @@ fn ippe_matches_opencv_on_photos_and_random_planes() {
     let mut dropped = 0;
     let mut rejected = Vec::new();
     let (mut total, mut ill) = (0usize, 0usize);
-    let mut worst_ok = [0.0f64; 2];
+    // Worst pose difference within POSE_REL: photo squares, random squares, random planar.
+    let mut worst_ok = [0.0f64; 3];
     for case in &cases {
         let ours = solve(case);
         let front: Vec<CvSolution> = case
@@ -217,10 +224,30 @@ fn ippe_matches_opencv_on_photos_and_random_planes() {
             let dp = dr.max(dt);
             total += 1;
             if dr > POSE_REL {
+                if case.square {
+                    failures.push(format!(
+                        "{} solution {k}: square rvec beyond {POSE_REL:e}: ours {:?}, OpenCV {:?} (rel {dr:e})",
+                        case.name,
+                        m.rvec.as_slice(),
+                        cv.rvec.as_slice()
+                    ));
+                }
                 ill += 1;
+                let theta = cv.rvec.norm();
+                println!(
+                    "beyond POSE_REL: {} solution {k}: rvec rel {dr:e}, tvec rel {dt:e}, |rvec| {theta} (pi - |rvec| = {:e}); ours {:?}, OpenCV {:?}",
+                    case.name,
+                    std::f64::consts::PI - theta,
+                    m.rvec.as_slice(),
+                    cv.rvec.as_slice()
+                );
             }
             let de = err_rel(m.reprojection_error_px, cv.err);
-            let kind = (case.kind == "random") as usize;
+            let kind = match (case.kind == "random", case.square) {
+                (false, _) => 0,
+                (true, true) => 1,
+                (true, false) => 2,
+            };
             if dr <= POSE_REL {
                 worst_ok[kind] = worst_ok[kind].max(dp);
             }
@@ -251,12 +278,12 @@ fn ippe_matches_opencv_on_photos_and_random_planes() {
         compared[0], compared[1], worst_pose.0, worst_pose.1, worst_err.0, worst_err.1, rejected
     );
     println!(
-        "rvec beyond {POSE_REL:e}: {ill} of {total} solutions; max pose rel diff of the others: photos {:e}, random {:e}",
-        worst_ok[0], worst_ok[1]
+        "rvec beyond {POSE_REL:e}: {ill} of {total} solutions; max pose rel diff of the others: photos {:e}, random squares {:e}, random planar {:e}",
+        worst_ok[0], worst_ok[1], worst_ok[2]
     );
     assert!(rejected.len() <= 5, "too many rejected: {rejected:?}");
     assert!(
-        ill * 100 <= total,
+        ill <= PLANAR_ILL_MAX,
         "{ill} of {total} rvecs beyond {POSE_REL:e}"
     );
     assert!(

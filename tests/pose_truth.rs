@@ -19,17 +19,29 @@
 //! small or far marker whose two IPPE poses fit the noisy corners almost equally) and by the
 //! corner noise; OpenCV's undistortion bias (its five fixed-point iterations, up to 1.3° of
 //! rotation on noise-free corners in the image corners) is small beside them. So the
-//! assertions are: on the poses where that bias exceeds `BIAS_DEG`, accurate mode's
-//! nearer-solution rotation median and p95 are no worse than OpenCV's (`NO_WORSE`) and the
-//! translation ones within `T_TIE`; over all poses the nearer-solution statistics are within
-//! `TIE` of OpenCV's; and accurate mode (plain and refined) flips no more often than OpenCV
-//! (plain and refined).
+//! assertions are: parity mode equals OpenCV's solution 0 on every pose (`EXACT`; measured
+//! bit-identical on all 1996 solved poses); on the poses where that bias exceeds `BIAS_DEG`,
+//! accurate mode's nearer-solution rotation median and p95 are no worse than OpenCV's
+//! (`NO_WORSE`) and the translation ones within `T_TIE`; over all poses the nearer-solution
+//! statistics are within `TIE` of OpenCV's, and per pose accurate's nearer rotation is not
+//! worse on significantly more poses (sign test, `PAIRED_Z`); and accurate mode (plain and
+//! refined) flips no more often than OpenCV (plain and refined).
+//!
+//! Why `TIE` and not `NO_WORSE` over all poses: accurate's nearer-solution rotation median is
+//! 1.0746° against OpenCV's 1.0744° (ratio 1.0002; the other three statistics are better).
+//! Parity is bit-identical to OpenCV, so the gap is the exact undistortion alone, and per
+//! pose it is a coin toss: accurate is better on 1001 poses, worse on 995 (z = +0.13), and
+//! the mean difference is 0.000 ± 0.006° (the 4 corner sets overcam rejects left out). The
+//! 0.0002° is about one rank step of the 2000-sample median, far inside its sampling noise.
+//! Translation: accurate is better on 908 poses and worse on 1088 (z = −4.0, more often a
+//! hair worse) but better on average and in median and p95.
 //!
 //! Tolerances (ratios ours / OpenCV unless stated): `EXACT` = 1e-9 rad and relative (the
 //! issue's requirement); `NO_WORSE` = 1.0; `TIE` = 1.001 (a statistical tie over 2000 poses
 //! sharing the same noise: measured 1.0002 worst); `T_TIE` = 1.01 (translation is
-//! depth-noise limited, measured 1.007 worst on the 366 biased poses); `BIAS_DEG` = 0.01°;
-//! `FLIP_DEG` = 20° (a larger rotation error is a flipped solution).
+//! depth-noise limited, measured 1.007 worst on the 366 biased poses); `PAIRED_Z` = 2 (two
+//! standard deviations of the sign test); `BIAS_DEG` = 0.01°; `FLIP_DEG` = 20° (a larger
+//! rotation error is a flipped solution).
 
 mod common;
 
@@ -46,6 +58,7 @@ const NO_WORSE: f64 = 1.0;
 const FLIP_DEG: f64 = 20.0;
 const BIAS_DEG: f64 = 0.01;
 const TIE: f64 = 1.001;
+const PAIRED_Z: f64 = 2.0;
 const T_TIE: f64 = 1.01;
 const SIZE: (f64, f64) = (1920.0, 1080.0);
 
@@ -269,6 +282,8 @@ fn noisy_poses_against_opencv_on_the_same_corners() {
     let mut biased: [Stats; 2] = Default::default();
     let cases = header_json["cases"].as_array().unwrap();
     let mut rejected = 0;
+    let mut paired_z = Vec::new();
+    let (mut parity_identical, mut parity_worst) = (0usize, 0.0f64);
     for c in cases {
         let o = c["offset"].as_u64().unwrap() as usize;
         let b = &data[o..o + 33];
@@ -323,6 +338,12 @@ fn noisy_poses_against_opencv_on_the_same_corners() {
         for (m, mode) in modes.into_iter().enumerate() {
             match solve_square(&model, truth.side, &truth.corners, mode) {
                 Ok(p) => {
+                    if m == 0 {
+                        let d = (p.best.rvec - cv[0].0).norm() / cv[0].0.norm();
+                        let dt = (p.best.tvec - cv[0].1).norm() / cv[0].1.norm();
+                        parity_identical += (d == 0.0 && dt == 0.0) as usize;
+                        parity_worst = parity_worst.max(d).max(dt);
+                    }
                     chosen[2 + m].push(&truth, &p.best);
                     nearest[1 + m].push(&truth, &near(&p));
                     if m == 1 && is_biased {
@@ -382,6 +403,45 @@ fn noisy_poses_against_opencv_on_the_same_corners() {
         flips(&chosen[2]),
         flips(&chosen[3]),
         flips(&chosen[4])
+    );
+    // Paired, per pose: accurate's nearer solution against OpenCV's on the same corners.
+    for (what, a, b) in [
+        ("rotation", &nearest[2].rot_deg, &nearest[0].rot_deg),
+        ("translation", &nearest[2].trans_mm, &nearest[0].trans_mm),
+    ] {
+        // Poses overcam rejects (counted as 180° and |t| above) are left out here.
+        let d: Vec<f64> = a
+            .iter()
+            .zip(b)
+            .zip(&nearest[2].rot_deg)
+            .filter(|(_, &r)| r != 180.0)
+            .map(|((x, y), _)| x - y)
+            .collect();
+        let better = d.iter().filter(|&&v| v < 0.0).count();
+        let worse = d.iter().filter(|&&v| v > 0.0).count();
+        let mean = d.iter().sum::<f64>() / d.len() as f64;
+        let sd =
+            (d.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (d.len() - 1) as f64).sqrt();
+        let z = (better as f64 - worse as f64) / ((better + worse) as f64).sqrt();
+        println!(
+            "paired {what} (nearer solution, accurate − OpenCV): accurate better on {better}, worse on {worse}, equal on {} poses (sign test z = {z:+.2}); mean difference {mean:+.3e} ± {:.1e} (standard error)",
+            d.len() - better - worse,
+            sd / (d.len() as f64).sqrt()
+        );
+        paired_z.push(z);
+    }
+    println!(
+        "parity against OpenCV's solution 0: bit-identical on {parity_identical} of {} solved poses, max relative difference {parity_worst:e}",
+        cases.len() - rejected
+    );
+    assert!(
+        parity_worst <= EXACT,
+        "parity differs from OpenCV by {parity_worst:e}"
+    );
+    assert!(
+        paired_z[0] >= -PAIRED_Z,
+        "accurate's nearer rotation is worse than OpenCV's on significantly more poses (z {})",
+        paired_z[0]
     );
     let (cv_near, acc_near) = (nearest[0].summary(), nearest[2].summary());
     let (cv_b, acc_b) = (biased[0].summary(), biased[1].summary());

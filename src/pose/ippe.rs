@@ -7,10 +7,10 @@
 //!    five fixed-point iterations), [`UndistortMode::Accurate`] inverts the distortion to
 //!    1e-9 px and is better at strong distortion.
 //! 2. A homography H maps the object plane (canonical frame: centroid at the origin, plane
-//!    z = 0) to the normalized image. For the square it is the closed-form map of four
-//!    points (here derived as the unit-square-to-quadrilateral map composed with the square's
-//!    scaling); for N points it is Harker & O'Leary's linear estimate on isotropically
-//!    normalized data, as OpenCV uses.
+//!    z = 0) to the normalized image. For the square it is OpenCV's closed-form solution of
+//!    the four-point system in parity mode and the better-conditioned quadrilateral map
+//!    (built from corner differences) in accurate mode; for N points it is Harker & O'Leary's linear estimate on
+//!    isotropically normalized data, as OpenCV uses.
 //! 3. IPPE looks at H only at the plane origin: its value v (the image of the origin) and its
 //!    2×2 Jacobian J there. Rotating the viewing ray of v onto the optical axis turns J into
 //!    the top-left 2×2 block of a scaled rotation; its largest singular value is the scale,
@@ -22,6 +22,15 @@
 //!    `solvePnPGeneric` reports it: RMSE = ‖project(obj) − img‖₂ / √(2N), the projection
 //!    using the full camera model (so the error is the root mean square over all 2N
 //!    coordinates, not over points).
+//!
+//! # Arithmetic order
+//! Steps 2-4 evaluate OpenCV's expressions in OpenCV's order (sums left to right, the same
+//! association of products, reciprocals where OpenCV multiplies by one), because the rotation
+//! vector near θ = π amplifies last-bit differences to 1e-8. The square variant is then
+//! bit-identical to `solvePnPGeneric(SOLVEPNP_IPPE_SQUARE)` in parity mode (accurate mode
+//! keeps the order but not OpenCV's square homography formula); the planar one
+//! differs only through the SVD giving the homography's null vector (ours is not OpenCV's
+//! Jacobi SVD), usually by < 1e-10 relative.
 //!
 //! # Ordering
 //! OpenCV orders the two poses by a different error: the RMS over the 2N *normalized*
@@ -190,7 +199,11 @@ pub fn solve_square(
     let img: [Vector2<f64>; 4] = [normalized[0], normalized[1], normalized[2], normalized[3]];
     check_square_quad(&img)?;
     let half = side_m / 2.0;
-    let h = square_homography(&img, half)?;
+    let h = if matches!(mode, UndistortMode::OpenCvParity) {
+        square_homography_cv(&img, half)?
+    } else {
+        square_homography_quad(&img, half)?
+    };
     let obj2d: Vec<Vector2<f64>> = object.iter().map(|p| p.xy()).collect();
     let candidates = canonical_poses(&h, &obj2d, &normalized)?;
     finish(model, &object, corners_px, &normalized, candidates, mode)
@@ -363,13 +376,72 @@ fn check_square_quad(p: &[Vector2<f64>; 4]) -> Result<(), PoseError> {
     Ok(())
 }
 
-/// The homography (H₂₂ = 1) from the canonical square (−h, h), (h, h), (h, −h), (−h, −h) to
-/// four normalized points.
+/// Parity mode's homography (H₂₂ = 1) from the canonical square (−h, h), (h, h), (h, −h),
+/// (−h, −h) to four normalized points.
 ///
-/// Written as the projective map of the unit square (0,0), (1,0), (1,1), (0,1) onto the
+/// The closed-form solution of the four-point DLT that OpenCV's `homographyFromSquarePoints`
+/// evaluates, expanded into cubic polynomials of the negated corner coordinates and summed in
+/// the same order (each sum left to right, each triple product as (a·b)·c), so that the
+/// rounding is the same as OpenCV's. H is the cofactor solution divided by −h·D, with D the
+/// signed-area polynomial below. The plain quadrilateral-map form (Heckbert) gives the same
+/// matrix up to rounding, and where the IPPE rotation is ill-conditioned (a marker seen almost
+/// face-on) that rounding shows in the rotation vector at 1e-9 relative.
+fn square_homography_cv(p: &[Vector2<f64>; 4], half: f64) -> Result<Matrix3<f64>, PoseError> {
+    let (x0, y0, x1, y1) = (-p[0].x, -p[0].y, -p[1].x, -p[1].y);
+    let (x2, y2, x3, y3) = (-p[2].x, -p[2].y, -p[3].x, -p[3].y);
+    let area = x0 * y1 - x1 * y0 - x0 * y3 + x1 * y2 - x2 * y1 + x3 * y0 + x2 * y3 - x3 * y2;
+    let det = half * area;
+    let inv = -1.0 / det;
+    let inv_h = inv * half;
+    let h00 = inv
+        * (x0 * x2 * y1 - x1 * x2 * y0 - x0 * x3 * y1 + x1 * x3 * y0 - x0 * x2 * y3
+            + x0 * x3 * y2
+            + x1 * x2 * y3
+            - x1 * x3 * y2);
+    let h01 = inv
+        * (x0 * x1 * y2 - x0 * x2 * y1 - x0 * x1 * y3 + x1 * x3 * y0 + x0 * x2 * y3
+            - x2 * x3 * y0
+            - x1 * x3 * y2
+            + x2 * x3 * y1);
+    let h02 = inv_h
+        * (x0 * x1 * y2 - x1 * x2 * y0 - x0 * x1 * y3 + x0 * x3 * y1 - x0 * x3 * y2
+            + x2 * x3 * y0
+            + x1 * x2 * y3
+            - x2 * x3 * y1);
+    let h10 = inv
+        * (x0 * y1 * y2 - x1 * y0 * y2 - x0 * y1 * y3 + x1 * y0 * y3 - x2 * y0 * y3
+            + x3 * y0 * y2
+            + x2 * y1 * y3
+            - x3 * y1 * y2);
+    let h11 = inv
+        * (x1 * y0 * y2 - x2 * y0 * y1 - x0 * y1 * y3 + x3 * y0 * y1 + x0 * y2 * y3
+            - x3 * y0 * y2
+            - x1 * y2 * y3
+            + x2 * y1 * y3);
+    let h12 = inv_h
+        * (x0 * y1 * y2 - x2 * y0 * y1 - x1 * y0 * y3 + x3 * y0 * y1 - x0 * y2 * y3
+            + x2 * y0 * y3
+            + x1 * y2 * y3
+            - x3 * y1 * y2);
+    let h20 =
+        -inv * (x0 * y2 - x2 * y0 - x0 * y3 - x1 * y2 + x2 * y1 + x3 * y0 + x1 * y3 - x3 * y1);
+    let h21 = inv * (x0 * y1 - x1 * y0 - x0 * y2 + x2 * y0 + x1 * y3 - x3 * y1 - x2 * y3 + x3 * y2);
+    let h = Matrix3::new(h00, h01, h02, h10, h11, h12, h20, h21, 1.0);
+    if !det.is_finite() || det == 0.0 || !h.iter().all(|v| v.is_finite()) {
+        return Err(PoseError::DegenerateHomography {
+            reason: "square homography is singular",
+        });
+    }
+    Ok(h)
+}
+
+/// Accurate mode's square homography (H₂₂ = 1), the same map as [`square_homography_cv`]:
+/// the projective map of the unit square (0,0), (1,0), (1,1), (0,1) onto the
 /// quadrilateral (Heckbert 1989), composed with the affine map taking the canonical square
-/// to the unit square: s = (X + h)/(2h), t = (h − Y)/(2h).
-fn square_homography(p: &[Vector2<f64>; 4], half: f64) -> Result<Matrix3<f64>, PoseError> {
+/// to the unit square: s = (X + h)/(2h), t = (h − Y)/(2h). Built from corner differences,
+/// it is better conditioned than OpenCV's expanded cubic polynomials, whose cancellation on a
+/// small far marker costs up to 3e-9 rad of rotation on noise-free corners (1e-9 with this).
+fn square_homography_quad(p: &[Vector2<f64>; 4], half: f64) -> Result<Matrix3<f64>, PoseError> {
     let (x0, y0, x1, y1) = (p[0].x, p[0].y, p[1].x, p[1].y);
     let (x2, y2, x3, y3) = (p[2].x, p[2].y, p[3].x, p[3].y);
     let sx = x0 - x1 + x2 - x3;
@@ -448,9 +520,20 @@ fn canonical_poses(
         rv[(1, 0)] - q * rv[(2, 0)],
         rv[(1, 1)] - q * rv[(2, 1)],
     );
-    let det_b = b[(0, 0)] * b[(1, 1)] - b[(0, 1)] * b[(1, 0)];
-    let b_inv = Matrix2::new(b[(1, 1)], -b[(0, 1)], -b[(1, 0)], b[(0, 0)]) * (1.0 / det_b);
-    let a = b_inv * j;
+    // B⁻¹·J as OpenCV evaluates it: the reciprocal determinant times the cofactors.
+    let dt_inv = 1.0 / (b[(0, 0)] * b[(1, 1)] - b[(0, 1)] * b[(1, 0)]);
+    let bi = Matrix2::new(
+        dt_inv * b[(1, 1)],
+        -dt_inv * b[(0, 1)],
+        -dt_inv * b[(1, 0)],
+        dt_inv * b[(0, 0)],
+    );
+    let a = Matrix2::new(
+        bi[(0, 0)] * j[(0, 0)] + bi[(0, 1)] * j[(1, 0)],
+        bi[(0, 0)] * j[(0, 1)] + bi[(0, 1)] * j[(1, 1)],
+        bi[(1, 0)] * j[(0, 0)] + bi[(1, 1)] * j[(1, 0)],
+        bi[(1, 0)] * j[(0, 1)] + bi[(1, 1)] * j[(1, 1)],
+    );
     // Largest singular value of A from the eigenvalues of A·Aᵀ.
     let s00 = a[(0, 0)] * a[(0, 0)] + a[(0, 1)] * a[(0, 1)];
     let s01 = a[(0, 0)] * a[(1, 0)] + a[(0, 1)] * a[(1, 1)];
@@ -462,22 +545,28 @@ fn canonical_poses(
             reason: "homography Jacobian at the plane origin vanishes",
         });
     }
-    let rt = a / gamma;
+    let rt = a.map(|v| v / gamma);
     // Complete the 2×2 block to orthonormal columns; the sign of (b0, b1) is the flip.
-    let b0 = (1.0 - rt[(0, 0)] * rt[(0, 0)] - rt[(1, 0)] * rt[(1, 0)])
+    // Summed as OpenCV does (−x² − y² + 1, not 1 − x² − y²): a face-on marker makes these
+    // tiny differences of O(1) numbers, so their rounding decides the last bits of R.
+    let b0 = (-(rt[(0, 0)] * rt[(0, 0)]) - rt[(1, 0)] * rt[(1, 0)] + 1.0)
         .max(0.0)
         .sqrt();
-    let mut b1 = (1.0 - rt[(0, 1)] * rt[(0, 1)] - rt[(1, 1)] * rt[(1, 1)])
+    let mut b1 = (-(rt[(0, 1)] * rt[(0, 1)]) - rt[(1, 1)] * rt[(1, 1)] + 1.0)
         .max(0.0)
         .sqrt();
-    if -(rt[(0, 0)] * rt[(0, 1)] + rt[(1, 0)] * rt[(1, 1)]) < 0.0 {
+    if -(rt[(0, 0)] * rt[(0, 1)]) - rt[(1, 0)] * rt[(1, 1)] < 0.0 {
         b1 = -b1;
     }
     let complete = |sign: f64| {
         let c0 = Vector3::new(rt[(0, 0)], rt[(1, 0)], sign * b0);
         let c1 = Vector3::new(rt[(0, 1)], rt[(1, 1)], sign * b1);
         let c2 = c0.cross(&c1);
-        rv * Matrix3::from_columns(&[c0, c1, c2])
+        // Rv·[c0 c1 c2], each entry summed over k = 0, 1, 2 in order.
+        Matrix3::from_fn(|i, jj| {
+            let c = [c0, c1, c2][jj];
+            rv[(i, 0)] * c[0] + rv[(i, 1)] * c[1] + rv[(i, 2)] * c[2]
+        })
     };
     let ra = complete(1.0);
     let rb = complete(-1.0);
@@ -512,19 +601,21 @@ fn translation_for(
     let n = obj.len() as f64;
     let (mut su, mut sv, mut suv2) = (0.0, 0.0, 0.0);
     let (mut b0, mut b1, mut b2) = (0.0, 0.0, 0.0);
+    // Accumulated as OpenCV's computeTranslation does (with −u, −v and each increment added
+    // term by term), so that the sums round the same way.
     for (o, m) in obj.iter().zip(img) {
         let rx = r[(0, 0)] * o.x + r[(0, 1)] * o.y;
         let ry = r[(1, 0)] * o.x + r[(1, 1)] * o.y;
         let rz = r[(2, 0)] * o.x + r[(2, 1)] * o.y;
-        let (u, v) = (m.x, m.y);
-        su += u;
-        sv += v;
-        suv2 += u * u + v * v;
-        let bx = u * rz - rx;
-        let by = v * rz - ry;
+        let (nu, nv) = (-m.x, -m.y);
+        su += m.x;
+        sv += m.y;
+        suv2 = suv2 + nu * nu + nv * nv;
+        let bx = -nu * rz - rx;
+        let by = -nv * rz - ry;
         b0 += bx;
         b1 += by;
-        b2 -= u * bx + v * by;
+        b2 = b2 + nu * bx + nv * by;
     }
     // Normal matrix [[n, 0, −Σu], [0, n, −Σv], [−Σu, −Σv, Σ(u² + v²)]].
     let det = n * n * suv2 - n * sv * sv - n * su * su;
@@ -572,8 +663,10 @@ fn canonicalize(
     let (a, b, c) = (obj[0], obj[1], obj[2]);
     let normal = (a - b).cross(&(a - c));
     let mut best: Option<(Vec<Vector3<f64>>, Matrix3<f64>, f64)> = None;
-    if normal.norm() > IPPE_SMALL {
-        let r = rotate_to_z(&normal);
+    let nrm = (normal.x * normal.x + normal.y * normal.y + normal.z * normal.z).sqrt();
+    if nrm > IPPE_SMALL {
+        // OpenCV normalizes the normal before rotate_to_z normalizes it again.
+        let r = rotate_to_z(&(normal / nrm));
         let (pts, off) = aligned(&r);
         best = Some((pts, r, off));
     }
@@ -610,7 +703,10 @@ fn canonicalize(
 fn normalize_isotropic(points: &[Vector2<f64>]) -> (Vec<Vector2<f64>>, f64, Vector2<f64>) {
     let n = points.len() as f64;
     let mean = points.iter().sum::<Vector2<f64>>() / n;
-    let kappa: f64 = points.iter().map(|p| (p - mean).norm_squared()).sum();
+    let kappa = points.iter().fold(0.0, |k, p| {
+        let d = p - mean;
+        k + d.x * d.x + d.y * d.y
+    });
     let beta = (2.0 * n / kappa).sqrt();
     (
         points.iter().map(|p| (p - mean) * beta).collect(),
@@ -626,6 +722,8 @@ fn homography_ho(src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Result<Matrix3<f
     let n = src.len();
     let (a, beta_a, mean_a) = normalize_isotropic(src);
     let (b, beta_b, mean_b) = normalize_isotropic(dst);
+    // Every product below is summed over its inner index in increasing order, as OpenCV's
+    // gemm does for these small matrices, so that the rounding matches.
     // Products −b·a per point and their means.
     let c: Vec<[f64; 4]> = a
         .iter()
@@ -641,40 +739,50 @@ fn homography_ho(src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Result<Matrix3<f
     for m in &mut mc {
         *m /= n as f64;
     }
-    let mx = DMatrix::from_fn(n, 3, |i, k| match k {
-        0 => c[i][0] - mc[0],
-        1 => c[i][1] - mc[1],
-        _ => -b[i].x,
-    });
-    let my = DMatrix::from_fn(n, 3, |i, k| match k {
-        0 => c[i][2] - mc[2],
-        1 => c[i][3] - mc[3],
-        _ => -b[i].y,
-    });
-    // Pseudo-inverse of the 2×N source matrix: (A·Aᵀ)⁻¹·A.
-    let data_a = DMatrix::from_fn(2, n, |r, i| a[i][r]);
-    let aat = &data_a * data_a.transpose();
-    let det = aat[(0, 0)] * aat[(1, 1)] - aat[(0, 1)] * aat[(1, 0)];
-    let aat_inv = DMatrix::from_row_slice(
-        2,
-        2,
-        &[
-            aat[(1, 1)] / det,
-            -aat[(0, 1)] / det,
-            -aat[(1, 0)] / det,
-            aat[(0, 0)] / det,
-        ],
-    );
-    let pp = aat_inv * &data_a;
-    let bx = &pp * &mx;
-    let by = &pp * &my;
-    let ex = data_a.transpose() * &bx;
-    let ey = data_a.transpose() * &by;
+    // Mx, My (N×3) row by row.
+    let mx: Vec<[f64; 3]> = (0..n)
+        .map(|i| [c[i][0] - mc[0], c[i][1] - mc[1], -b[i].x])
+        .collect();
+    let my: Vec<[f64; 3]> = (0..n)
+        .map(|i| [c[i][2] - mc[2], c[i][3] - mc[3], -b[i].y])
+        .collect();
+    // Pseudo-inverse of the 2×N source matrix A: (A·Aᵀ)⁻¹·A.
+    let (mut s00, mut s01, mut s10, mut s11) = (0.0, 0.0, 0.0, 0.0);
+    for p in &a {
+        s00 += p.x * p.x;
+        s01 += p.x * p.y;
+        s10 += p.y * p.x;
+        s11 += p.y * p.y;
+    }
+    let det = s00 * s11 - s01 * s10;
+    let inv = [[s11 / det, -s01 / det], [-s10 / det, s00 / det]];
+    let pp: Vec<[f64; 2]> = a
+        .iter()
+        .map(|p| {
+            [
+                inv[0][0] * p.x + inv[0][1] * p.y,
+                inv[1][0] * p.x + inv[1][1] * p.y,
+            ]
+        })
+        .collect();
+    // Bx = Pp·Mx, By = Pp·My (2×3).
+    let project = |m: &[[f64; 3]]| -> [[f64; 3]; 2] {
+        let mut out = [[0.0; 3]; 2];
+        for (r, row) in out.iter_mut().enumerate() {
+            for (k, v) in row.iter_mut().enumerate() {
+                *v = (0..n).fold(0.0, |s, i| s + pp[i][r] * m[i][k]);
+            }
+        }
+        out
+    };
+    let bx = project(&mx);
+    let by = project(&my);
+    // D = [Mx − Aᵀ·Bx; My − Aᵀ·By] (2N×3).
     let mut d = DMatrix::zeros(2 * n, 3);
     for i in 0..n {
         for k in 0..3 {
-            d[(i, k)] = mx[(i, k)] - ex[(i, k)];
-            d[(i + n, k)] = my[(i, k)] - ey[(i, k)];
+            d[(i, k)] = mx[i][k] - (a[i].x * bx[0][k] + a[i].y * bx[1][k]);
+            d[(i + n, k)] = my[i][k] - (a[i].x * by[0][k] + a[i].y * by[1][k]);
         }
     }
     if !d.iter().all(|v| v.is_finite()) {
@@ -689,13 +797,21 @@ fn homography_ho(src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Result<Matrix3<f
         });
     };
     let k = svd.singular_values.imin();
-    let h789 = Vector3::new(vt[(k, 0)], vt[(k, 1)], vt[(k, 2)]);
-    let h12 = -(&bx * h789);
-    let h45 = -(&by * h789);
+    let h789 = [vt[(k, 0)], vt[(k, 1)], vt[(k, 2)]];
+    let back =
+        |m: &[[f64; 3]; 2], r: usize| -(m[r][0] * h789[0] + m[r][1] * h789[1] + m[r][2] * h789[2]);
     let h3 = -(mc[0] * h789[0] + mc[1] * h789[1]);
     let h6 = -(mc[2] * h789[0] + mc[3] * h789[1]);
     let hn = Matrix3::new(
-        h12[0], h12[1], h3, h45[0], h45[1], h6, h789[0], h789[1], h789[2],
+        back(&bx, 0),
+        back(&bx, 1),
+        h3,
+        back(&by, 0),
+        back(&by, 1),
+        h6,
+        h789[0],
+        h789[1],
+        h789[2],
     );
     // De-normalize: H = T_b⁻¹ · Hn · T_a.
     let tb = Matrix3::new(
@@ -720,7 +836,7 @@ fn homography_ho(src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Result<Matrix3<f
         0.0,
         1.0,
     );
-    let h = tb * hn * ta;
+    let h = mul3(&mul3(&tb, &hn), &ta);
     let h22 = h[(2, 2)];
     if h22.is_nan() || h22.abs() <= f64::EPSILON * h.abs().max() || !h.iter().all(|v| v.is_finite())
     {
@@ -728,7 +844,13 @@ fn homography_ho(src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> Result<Matrix3<f
             reason: "plane homography maps the origin to infinity",
         });
     }
-    Ok(h * (1.0 / h22))
+    let h22_inv = 1.0 / h22;
+    Ok(h.map(|v| v * h22_inv))
+}
+
+/// 3×3 product with each entry summed over k = 0, 1, 2 in order (OpenCV's `Matx` product).
+fn mul3(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
+    Matrix3::from_fn(|i, j| a[(i, 0)] * b[(0, j)] + a[(i, 1)] * b[(1, j)] + a[(i, 2)] * b[(2, j)])
 }
 
 /// IPPE's rotation-to-vector formula (see the module doc), made safe near 0 and π.
