@@ -31,10 +31,13 @@
 //! 1.0746° against OpenCV's 1.0744° (ratio 1.0002; the other three statistics are better).
 //! Parity is bit-identical to OpenCV, so the gap is the exact undistortion alone, and per
 //! pose it is a coin toss: accurate is better on 1001 poses, worse on 995 (z = +0.13), and
-//! the mean difference is 0.000 ± 0.006° (the 4 corner sets overcam rejects left out). The
-//! 0.0002° is about one rank step of the 2000-sample median, far inside its sampling noise.
-//! Translation: accurate is better on 908 poses and worse on 1088 (z = −4.0, more often a
-//! hair worse) but better on average and in median and p95.
+//! the mean difference is −0.0001 ± 0.0004° (the 4 corner sets overcam rejects left out).
+//! The 0.0002° is about one rank step of the 2000-sample median, inside its sampling noise.
+//! Translation: accurate is better on 905 poses and worse on 1090 (z = −4.1) by a mean of
+//! +0.008 ± 0.006 mm, yet better in median and p95. Under corner noise IPPE puts the marker
+//! too near (mean depth error −0.159 %); OpenCV's five iterations under-correct the barrel
+//! distortion, so the marker looks slightly smaller, i.e. farther, which cancels a sliver of
+//! that bias (−0.155 %). Luck of the sign, not accuracy: it is the bias `BIAS_DEG` measures.
 //!
 //! Tolerances (ratios ours / OpenCV unless stated): `EXACT` = 1e-9 rad and relative (the
 //! issue's requirement); `NO_WORSE` = 1.0; `TIE` = 1.001 (a statistical tie over 2000 poses
@@ -284,6 +287,8 @@ fn noisy_poses_against_opencv_on_the_same_corners() {
     let mut rejected = 0;
     let mut paired_z = Vec::new();
     let (mut parity_identical, mut parity_worst) = (0usize, 0.0f64);
+    // Signed relative depth error of the nearer solution (OpenCV, accurate).
+    let mut depth_bias: [Vec<f64>; 2] = Default::default();
     for c in cases {
         let o = c["offset"].as_u64().unwrap() as usize;
         let b = &data[o..o + 33];
@@ -346,6 +351,10 @@ fn noisy_poses_against_opencv_on_the_same_corners() {
                     }
                     chosen[2 + m].push(&truth, &p.best);
                     nearest[1 + m].push(&truth, &near(&p));
+                    if m == 1 {
+                        depth_bias[0].push(near_cv.1.z / truth.tvec.z - 1.0);
+                        depth_bias[1].push(near(&p).tvec.z / truth.tvec.z - 1.0);
+                    }
                     if m == 1 && is_biased {
                         biased[1].push(&truth, &near(&p));
                     }
@@ -430,6 +439,12 @@ fn noisy_poses_against_opencv_on_the_same_corners() {
         );
         paired_z.push(z);
     }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    println!(
+        "mean signed depth error of the nearer solution (z/z_true − 1): OpenCV {:+.3e}, accurate {:+.3e}",
+        mean(&depth_bias[0]),
+        mean(&depth_bias[1])
+    );
     println!(
         "parity against OpenCV's solution 0: bit-identical on {parity_identical} of {} solved poses, max relative difference {parity_worst:e}",
         cases.len() - rejected
