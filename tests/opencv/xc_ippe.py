@@ -17,7 +17,7 @@ A case's block at `offset`: fx fy cx cy, dist (n_dist), object points (3n), imag
 (2n), then per solution rvec (3) tvec (3) error (1), then, if `refined`, rvec (3) tvec (3).
 
 Truth set (`truth.json` + `truth.f64`, camera fx fy cx cy and dist at offset 0): one
-distorted 1920x1080 camera, 2000 square markers
+distorted 1920x1080 camera, 10 000 square markers
 anywhere in the image (where the 5-iteration undistortion of OpenCV is worst: corners) at
 random distances, tilts and in-plane rotations with Gaussian corner noise (sigma 0.1-1
 px). Per case: side, true rvec (3), true tvec (3), noisy corners (8), OpenCV's solution 0
@@ -35,7 +35,7 @@ import numpy as np
 SEED = 20261213
 RANDOM_PLANAR = 300
 RANDOM_SQUARE = 300
-TRUTH_CASES = 2000
+TRUTH_CASES = 10000
 TRUTH_K = np.array([[1400.0, 0.0, 962.0], [0.0, 1395.0, 541.0], [0.0, 0.0, 1.0]])
 TRUTH_D = np.array([-0.30, 0.11, 0.0008, -0.0005, -0.02])
 TRUTH_SIZE = (1920, 1080)
