@@ -4,8 +4,11 @@
 //! image in a rayon pool of `--threads` threads (0 = rayon's default pool), and prints one JSON
 //! object with the per-image median times (milliseconds) and whether the board was found.
 //!
+//! With `--corners` each image's entry also carries the corners found (pixels), to compare two
+//! builds' answers exactly.
+//!
 //! Usage: `cargo run --release --example bench_chessboard -- MANIFEST.json [--threads 1]
-//! [--runs N]`; the manifest is `{"images": [{"path": "a.png", "board": [9, 6]}]}`.
+//! [--runs N] [--corners]`; the manifest is `{"images": [{"path": "a.png", "board": [9, 6]}]}`.
 
 use anyhow::{bail, Context, Result};
 use overcam::calib::{
@@ -51,6 +54,7 @@ fn main() -> Result<()> {
     let mut manifest_path = None;
     let mut threads = 1usize;
     let mut runs = 5usize;
+    let mut with_corners = false;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
@@ -68,6 +72,7 @@ fn main() -> Result<()> {
                     .parse()
                     .context("--runs: a positive integer")?;
             }
+            "--corners" => with_corners = true,
             _ if manifest_path.is_none() => manifest_path = Some(a),
             _ => bail!("unexpected argument {a:?}"),
         }
@@ -114,12 +119,18 @@ fn main() -> Result<()> {
                     }),
                     None => 0.0,
                 };
-                Ok(json!({
+                let mut entry = json!({
                     "path": e.path,
                     "found": found.is_some(),
                     "find_ms": find_ms,
                     "subpix_ms": subpix_ms,
-                }))
+                });
+                if with_corners {
+                    let xy: Vec<[f64; 2]> =
+                        found.iter().flatten().map(|p| [p.x, p.y]).collect();
+                    entry["corners"] = json!(xy);
+                }
+                Ok(entry)
             })
             .collect()
     };

@@ -5,7 +5,36 @@
 //! nothing more can be added; then [`clean`] the lattice.
 
 use super::response::{is_point_symmetric, is_x_corner, peak_near, Candidate, FloatImage};
-use std::collections::HashMap;
+use std::collections::HashMap as StdHashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// Multiplicative hash of lattice positions (SipHash, the default, dominated the growth time;
+/// positions come from the lattice, not from an adversary).
+#[derive(Default, Clone, Copy)]
+pub struct PosHasher(u64);
+
+impl Hasher for PosHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+
+    fn write_i32(&mut self, v: i32) {
+        self.write_u64(u64::from(v as u32));
+    }
+
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(26) ^ v).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    }
+}
+
+/// Hash map keyed by lattice position, hashed with [`PosHasher`].
+pub type HashMap<K, V> = StdHashMap<K, V, BuildHasherDefault<PosHasher>>;
 
 /// Bucketed candidate positions for radius queries.
 pub struct SpatialIndex {
@@ -237,7 +266,7 @@ impl<'a> Grower<'a> {
             self.round = 1;
         }
         let round = self.round;
-        let mut cells: HashMap<(i32, i32), usize> = HashMap::new();
+        let mut cells: HashMap<(i32, i32), usize> = HashMap::default();
         let mut order = vec![(0, 0), (1, 0), (0, 1)];
         for (&p, &c) in order.iter().zip(&[seed, a, b]) {
             cells.insert(p, c);
@@ -473,7 +502,7 @@ pub fn clean(lattice: &mut Lattice, grower: &Grower<'_>, min_contrast: f32) {
             .retain(|_, c| grower.point(*c).strength >= floor);
     }
     // Largest 4-connected component.
-    let mut seen: HashMap<(i32, i32), u32> = HashMap::new();
+    let mut seen: HashMap<(i32, i32), u32> = HashMap::default();
     let mut best = (0usize, 0u32);
     let keys: Vec<(i32, i32)> = lattice.cells.keys().copied().collect();
     let mut label = 0u32;

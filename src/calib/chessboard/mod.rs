@@ -283,16 +283,13 @@ pub fn find_chessboard(
         });
     }
     let factor = w.max(h).div_ceil(params.max_working_side).max(1) as usize;
-    let work = response::working_image(gray, factor);
-    let (lo, hi) = work
-        .data
-        .iter()
-        .fold((f32::MAX, f32::MIN), |(l, h), &v| (l.min(v), h.max(v)));
-    if hi - lo < params.min_contrast {
+    let working = response::working_image(gray, factor);
+    if working.contrast() < params.min_contrast {
         return Ok(None);
     }
+    let work = &working.img;
     let (cands, saddle) = response::candidates(
-        &work,
+        &working,
         params.min_strength,
         params.relative_strength,
         params.min_distance,
@@ -302,7 +299,7 @@ pub fn find_chessboard(
         .into_iter()
         .filter(|c| {
             response::is_x_corner(
-                &work,
+                work,
                 c.x,
                 c.y,
                 params.prefilter_radius,
@@ -324,7 +321,7 @@ pub fn find_chessboard(
     };
     let max_extent = board.cols.max(board.rows) as i32 + 6;
     let mut grower = Grower::new(
-        &work,
+        work,
         &cands,
         &index,
         ring,
@@ -402,7 +399,7 @@ pub fn find_chessboard(
                     .collect()
             })
             .collect();
-        return finish(gray, &work, factor, board, &grid, params);
+        return finish(gray, work, factor, board, &grid, params);
     }
     Ok(None)
 }

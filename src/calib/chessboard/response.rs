@@ -23,6 +23,26 @@ pub struct FloatImage {
 impl FloatImage {
     /// Bilinear sample at `(x, y)` (pixel centres at integers), clamped to the image.
     pub fn sample(&self, x: f32, y: f32) -> f32 {
+        // Inside the image (the usual case) truncation is the floor and no clamp is needed;
+        // the result is the same as below.
+        if x >= 0.0 && y >= 0.0 {
+            let (x0, y0) = (x as i32 as usize, y as i32 as usize);
+            if x < i32::MAX as f32
+                && y < i32::MAX as f32
+                && x0 + 1 < self.width
+                && y0 + 1 < self.height
+            {
+                let (ax, ay) = (x - x0 as f32, y - y0 as f32);
+                let i = y0 * self.width + x0;
+                let (t, b) = (
+                    &self.data[i..i + 2],
+                    &self.data[i + self.width..i + self.width + 2],
+                );
+                let top = t[0] * (1.0 - ax) + t[1] * ax;
+                let bottom = b[0] * (1.0 - ax) + b[1] * ax;
+                return top * (1.0 - ay) + bottom * ay;
+            }
+        }
         let (w, h) = (self.width as i64, self.height as i64);
         let xf = x.floor();
         let yf = y.floor();
@@ -39,107 +59,134 @@ impl FloatImage {
     }
 }
 
+/// Integer grey levels of the working image, row-major: the photo's own pixels, or sums of
+/// `factor × factor` blocks.
+#[derive(Debug, Clone)]
+enum Levels<'a> {
+    /// `factor = 1`: the photo itself.
+    Gray(&'a [u8]),
+    /// Block sums (or, above [`MAX_SUM_FACTOR`], block means rounded to whole grey levels).
+    Sums(Vec<u16>),
+}
+
+/// Largest downsampling factor whose block sums fit in `u16` (`255 · 16² = 65280`); larger
+/// factors use block means rounded to whole grey levels.
+const MAX_SUM_FACTOR: usize = 16;
+
+/// The working image twice: integer levels for the saddle filter (exact integer arithmetic) and
+/// floats for the ring tests, `img.data[k] = levels[k] · scale`.
+#[derive(Debug, Clone)]
+pub struct Working<'a> {
+    /// The working image, grey levels 0..255.
+    pub img: FloatImage,
+    levels: Levels<'a>,
+    /// Grey levels per integer level: `1 / factor²` (1 for the photo itself or rounded means).
+    scale: f32,
+}
+
+impl Working<'_> {
+    /// Grey levels between the darkest and the brightest working pixel (0 when empty).
+    pub fn contrast(&self) -> f32 {
+        fn span<T: Copy + Ord + Into<u32>>(v: &[T]) -> u32 {
+            // 32 lanes of running minima and maxima (vectorised), then across the lanes.
+            let Some(&first) = v.first() else {
+                return 0;
+            };
+            let (mut lo, mut hi) = ([first; 32], [first; 32]);
+            let chunks = v.chunks_exact(32);
+            let tail = chunks.remainder();
+            for c in chunks {
+                for k in 0..32 {
+                    lo[k] = lo[k].min(c[k]);
+                    hi[k] = hi[k].max(c[k]);
+                }
+            }
+            let lo = lo.iter().chain(tail).copied().min().unwrap_or(first);
+            let hi = hi.iter().chain(tail).copied().max().unwrap_or(first);
+            hi.into() - lo.into()
+        }
+        let levels = match &self.levels {
+            Levels::Gray(g) => span(g),
+            Levels::Sums(s) => span(s),
+        };
+        levels as f32 * self.scale
+    }
+}
+
 /// The working image: `gray` averaged over `factor × factor` blocks (`factor = 1` copies).
 /// Working pixel `(u, v)` covers full-resolution pixels `factor·u .. factor·u + factor − 1`,
 /// so its centre is at full-resolution `factor·u + (factor − 1)/2`.
-pub fn working_image(gray: &GrayImage, factor: usize) -> FloatImage {
+pub fn working_image(gray: &GrayImage, factor: usize) -> Working<'_> {
     let (fw, fh) = (gray.width() as usize, gray.height() as usize);
     let f = factor.max(1);
     let (w, h) = (fw / f, fh / f);
     let src = gray.as_raw();
-    let mut data = vec![0.0f32; w * h];
-    let norm = 1.0 / (f * f) as f32;
-    data.par_chunks_mut(w.max(1) * ROWS_PER_TASK)
-        .enumerate()
-        .for_each(|(band, rows)| {
-            for (k, row) in rows.chunks_mut(w.max(1)).enumerate() {
-                let v = band * ROWS_PER_TASK + k;
-                if f == 1 {
-                    for (o, &p) in row.iter_mut().zip(&src[v * fw..v * fw + w]) {
-                        *o = f32::from(p);
+    if f == 1 {
+        return Working {
+            img: FloatImage {
+                width: w,
+                height: h,
+                data: src.iter().map(|&p| f32::from(p)).collect(),
+            },
+            levels: Levels::Gray(src),
+            scale: 1.0,
+        };
+    }
+    let mut sums = vec![0u16; w * h];
+    if w > 0 {
+        sums.par_chunks_mut(w * ROWS_PER_TASK)
+            .enumerate()
+            .for_each_init(
+                || vec![0u32; w * f],
+                |col, (band, rows)| {
+                    for (k, row) in rows.chunks_mut(w).enumerate() {
+                        let v = band * ROWS_PER_TASK + k;
+                        block_row(src, fw, v, f, col, row);
                     }
-                    continue;
-                }
-                for (u, o) in row.iter_mut().enumerate() {
-                    let mut sum = 0u32;
-                    for dy in 0..f {
-                        let base = (v * f + dy) * fw + u * f;
-                        for &p in &src[base..base + f] {
-                            sum += u32::from(p);
-                        }
-                    }
-                    *o = sum as f32 * norm;
-                }
-            }
-        });
-    FloatImage {
-        width: w,
-        height: h,
-        data,
+                },
+            );
+    }
+    let (scale, img_scale) = if f <= MAX_SUM_FACTOR {
+        (1.0 / (f * f) as f32, 1.0 / (f * f) as f32)
+    } else {
+        (1.0, 1.0)
+    };
+    Working {
+        img: FloatImage {
+            width: w,
+            height: h,
+            data: sums.iter().map(|&s| f32::from(s) * img_scale).collect(),
+        },
+        levels: Levels::Sums(sums),
+        scale,
     }
 }
 
-/// Binomial `[1 4 6 4 1]/16` blur in both directions (σ = 1 pixel), replicated border.
-fn blur(img: &FloatImage) -> FloatImage {
-    let (w, h) = (img.width, img.height);
-    let src = &img.data;
-    let mut vert = vec![0.0f32; w * h];
-    vert.par_chunks_mut(w * ROWS_PER_TASK)
-        .enumerate()
-        .for_each(|(band, rows)| {
-            for (k, row) in rows.chunks_mut(w).enumerate() {
-                let y = (band * ROWS_PER_TASK + k) as i64;
-                let r = |d: i64| {
-                    let yy = (y + d).clamp(0, h as i64 - 1) as usize;
-                    &src[yy * w..yy * w + w]
-                };
-                let (a, b, c, d, e) = (r(-2), r(-1), r(0), r(1), r(2));
-                for (o, ((((a, b), c), d), e)) in
-                    row.iter_mut().zip(a.iter().zip(b).zip(c).zip(d).zip(e))
-                {
-                    *o = (a + e + 4.0 * (b + d) + 6.0 * c) * (1.0 / 16.0);
-                }
-            }
-        });
-    let mut out = vec![0.0f32; w * h];
-    out.par_chunks_mut(w * ROWS_PER_TASK)
-        .enumerate()
-        .for_each(|(band, rows)| {
-            for (k, row) in rows.chunks_mut(w).enumerate() {
-                let y = band * ROWS_PER_TASK + k;
-                let s = &vert[y * w..y * w + w];
-                let at = |x: i64| s[x.clamp(0, w as i64 - 1) as usize];
-                let edge = |x: usize| {
-                    let xi = x as i64;
-                    (at(xi - 2) + at(xi + 2) + 4.0 * (at(xi - 1) + at(xi + 1)) + 6.0 * s[x])
-                        * (1.0 / 16.0)
-                };
-                if w < 5 {
-                    for (x, o) in row.iter_mut().enumerate() {
-                        *o = edge(x);
-                    }
-                    continue;
-                }
-                for x in [0, 1, w - 2, w - 1] {
-                    row[x] = edge(x);
-                }
-                let n = w - 4;
-                for (o, ((((a, b), c), d), e)) in row[2..w - 2].iter_mut().zip(
-                    s[..n]
-                        .iter()
-                        .zip(&s[1..n + 1])
-                        .zip(&s[2..n + 2])
-                        .zip(&s[3..n + 3])
-                        .zip(&s[4..n + 4]),
-                ) {
-                    *o = (a + e + 4.0 * (b + d) + 6.0 * c) * (1.0 / 16.0);
-                }
-            }
-        });
-    FloatImage {
-        width: w,
-        height: h,
-        data: out,
+/// Working row `v`: column sums of the `f` photo rows into `col` (`w·f` columns), then sums of
+/// `f` adjacent columns (rounded means above [`MAX_SUM_FACTOR`]).
+fn block_row(src: &[u8], fw: usize, v: usize, f: usize, col: &mut [u32], out: &mut [u16]) {
+    col.fill(0);
+    let n = col.len();
+    for dy in 0..f {
+        let base = (v * f + dy) * fw;
+        for (c, &p) in col.iter_mut().zip(&src[base..base + n]) {
+            *c += u32::from(p);
+        }
+    }
+    if f == 2 {
+        for (o, pair) in out.iter_mut().zip(col.chunks_exact(2)) {
+            *o = (pair[0] + pair[1]) as u16;
+        }
+        return;
+    }
+    let area = (f * f) as u64;
+    for (o, block) in out.iter_mut().zip(col.chunks_exact(f)) {
+        let sum: u64 = block.iter().map(|&c| u64::from(c)).sum();
+        *o = if f <= MAX_SUM_FACTOR {
+            sum as u16
+        } else {
+            ((sum + area / 2) / area) as u16
+        };
     }
 }
 
@@ -154,45 +201,171 @@ pub struct Candidate {
     pub strength: f32,
 }
 
-/// Saddle response `Ixy² − Ixx·Iyy` of the blurred image (zero on a 2-pixel border).
-fn saddle(blurred: &FloatImage) -> Vec<f32> {
-    let (w, h) = (blurred.width, blurred.height);
-    let b = &blurred.data;
-    let mut out = vec![0.0f32; w * h];
-    out.par_chunks_mut(w * ROWS_PER_TASK)
+/// One band's inputs for [`saddle_band`].
+struct SaddleJob<'a> {
+    levels: &'a Levels<'a>,
+    w: usize,
+    h: usize,
+    /// Grey levels² per unit of the integer second derivatives, squared: `(scale / 256)²`
+    /// is applied as `scale / 256` on each factor.
+    unit: f32,
+}
+
+/// Saddle response `Ixy² − Ixx·Iyy` of the binomially blurred working image (`[1 4 6 4 1]/16`
+/// both ways, σ = 1 pixel, replicated border; zero on a 2-pixel border), and its largest value
+/// (at least 0). The blur and the derivatives are integer (exact); the products are `f32`, so
+/// the map equals the one computed in floats throughout when `scale` is a power of two.
+fn saddle(work: &Working<'_>) -> (Vec<f32>, f32) {
+    let (w, h) = (work.img.width, work.img.height);
+    let n = w * h;
+    let job = SaddleJob {
+        levels: &work.levels,
+        w,
+        h,
+        unit: work.scale / 256.0,
+    };
+    let mut out: Vec<f32> = Vec::with_capacity(n);
+    #[cfg(target_arch = "x86_64")]
+    let avx2 = std::arch::is_x86_feature_detected!("avx2");
+    let peaks: Vec<f32> = out.spare_capacity_mut()[..n]
+        .par_chunks_mut(w * ROWS_PER_TASK)
         .enumerate()
-        .for_each(|(band, rows)| {
-            for (k, row) in rows.chunks_mut(w).enumerate() {
-                let y = band * ROWS_PER_TASK + k;
-                if y < 2 || y + 2 >= h {
-                    continue;
-                }
-                let up = &b[(y - 1) * w..y * w];
-                let mid = &b[y * w..(y + 1) * w];
-                let down = &b[(y + 1) * w..(y + 2) * w];
-                if w < 5 {
-                    continue;
-                }
-                let n = w - 4;
-                let it = row[2..w - 2]
-                    .iter_mut()
-                    .zip(mid[1..n + 1].iter().zip(&mid[2..n + 2]).zip(&mid[3..n + 3]))
-                    .zip(up[1..n + 1].iter().zip(&up[2..n + 2]).zip(&up[3..n + 3]))
-                    .zip(
-                        down[1..n + 1]
-                            .iter()
-                            .zip(&down[2..n + 2])
-                            .zip(&down[3..n + 3]),
-                    );
-                for (((o, ((ml, mc), mr)), ((ul, uc), ur)), ((dl, dc), dr)) in it {
-                    let ixx = mr - 2.0 * mc + ml;
-                    let iyy = dc - 2.0 * mc + uc;
-                    let ixy = 0.25 * (dr - dl - ur + ul);
-                    *o = ixy * ixy - ixx * iyy;
+        .map(|(band, rows)| {
+            #[cfg(target_arch = "x86_64")]
+            if avx2 {
+                // SAFETY: the running CPU has AVX2 (checked above).
+                return unsafe { saddle_band_avx2(&job, band * ROWS_PER_TASK, rows) };
+            }
+            saddle_band(&job, band * ROWS_PER_TASK, rows)
+        })
+        .collect();
+    // SAFETY: `saddle_band` initialises every element of its rows (each of the `n / w` rows
+    // is written in full, see there), and the bands cover `out[..n]`.
+    unsafe { out.set_len(n) };
+    let peak = peaks.into_iter().fold(0.0f32, f32::max);
+    (out, peak)
+}
+
+/// [`saddle_band`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn saddle_band_avx2(
+    job: &SaddleJob<'_>,
+    y0: usize,
+    out: &mut [std::mem::MaybeUninit<f32>],
+) -> f32 {
+    saddle_band(job, y0, out)
+}
+
+/// Rows `y0..` of the saddle map (`out.len() / w` of them, each written in full); returns their
+/// largest value (at least 0).
+#[inline(always)]
+fn saddle_band(job: &SaddleJob<'_>, y0: usize, out: &mut [std::mem::MaybeUninit<f32>]) -> f32 {
+    let (w, h) = (job.w, job.h);
+    let mut pad = vec![0u32; w + 4];
+    let mut ring = [vec![0i32; w], vec![0i32; w], vec![0i32; w]];
+    let mut row = vec![0.0f32; w];
+    let mut peak = 0.0f32;
+    let mut next = y0.max(2) - 1;
+    let (u, uxy) = (job.unit, 0.25 * job.unit);
+    let mut lanes = [0.0f32; 8];
+    for (k, o) in out.chunks_mut(w).enumerate() {
+        let y = y0 + k;
+        if y >= 2 && y + 2 < h && w >= 5 {
+            row[..2].fill(0.0);
+            row[w - 2..].fill(0.0);
+            while next <= y + 1 {
+                blur_row(job, next, &mut pad, &mut ring[next % 3]);
+                next += 1;
+            }
+            let (up, mid, down) = (&ring[(y - 1) % 3], &ring[y % 3], &ring[(y + 1) % 3]);
+            let m = w - 4;
+            let (ml, mc, mr) = (&mid[1..m + 1], &mid[2..m + 2], &mid[3..m + 3]);
+            let (ul, uc, ur) = (&up[1..m + 1], &up[2..m + 2], &up[3..m + 3]);
+            let (dl, dc, dr) = (&down[1..m + 1], &down[2..m + 2], &down[3..m + 3]);
+            let r = &mut row[2..m + 2];
+            for i in 0..m {
+                let ixx = (mr[i] - 2 * mc[i] + ml[i]) as f32 * u;
+                let iyy = (dc[i] - 2 * mc[i] + uc[i]) as f32 * u;
+                let ixy = (dr[i] - dl[i] - ur[i] + ul[i]) as f32 * uxy;
+                r[i] = ixy * ixy - ixx * iyy;
+            }
+            // Lane-wise maxima (vectorised; the map has no NaN).
+            let chunks = r.chunks_exact(8);
+            for &v in chunks.remainder() {
+                peak = if v > peak { v } else { peak };
+            }
+            for c in chunks {
+                for (l, &v) in lanes.iter_mut().zip(c) {
+                    *l = if v > *l { v } else { *l };
                 }
             }
-        });
-    out
+        } else {
+            row.fill(0.0);
+        }
+        assert_eq!(o.len(), row.len(), "saddle rows are whole");
+        for (d, &v) in o.iter_mut().zip(&row) {
+            d.write(v);
+        }
+    }
+    lanes.iter().fold(peak, |p, &v| if v > p { v } else { p })
+}
+
+/// Blurred working row `r` (×256, integer): the vertical `[1 4 6 4 1]` of rows `r − 2..=r + 2`
+/// (replicated past the edges) into `pad[2..w + 2]`, edges replicated, then the horizontal one.
+#[inline(always)]
+fn blur_row(job: &SaddleJob<'_>, r: usize, pad: &mut [u32], out: &mut [i32]) {
+    let (w, h) = (job.w, job.h);
+    let at = |d: isize| (r as isize + d).clamp(0, h as isize - 1) as usize * w;
+    let rows = [at(-2), at(-1), at(0), at(1), at(2)];
+    let mid = &mut pad[2..w + 2];
+    match job.levels {
+        Levels::Gray(g) => vertical(rows.map(|o| &g[o..o + w]), mid),
+        Levels::Sums(s) => vertical(rows.map(|o| &s[o..o + w]), mid),
+    }
+    let (first, last) = (pad[2], pad[w + 1]);
+    pad[..2].fill(first);
+    pad[w + 2..].fill(last);
+    let (a, b, c, d, e) = (
+        &pad[..w],
+        &pad[1..w + 1],
+        &pad[2..w + 2],
+        &pad[3..w + 3],
+        &pad[4..w + 4],
+    );
+    let out = &mut out[..w];
+    for i in 0..w {
+        out[i] = (a[i] + e[i] + 4 * (b[i] + d[i]) + 6 * c[i]) as i32;
+    }
+}
+
+/// The vertical `[1 4 6 4 1]` of five rows.
+#[inline(always)]
+fn vertical<T: Copy + Into<u32>>(rows: [&[T]; 5], out: &mut [u32]) {
+    let n = out.len();
+    let [a, b, c, d, e] = rows.map(|r| &r[..n]);
+    for i in 0..n {
+        out[i] = a[i].into() + e[i].into() + 4 * (b[i].into() + d[i].into()) + 6 * c[i].into();
+    }
+}
+
+/// A local maximum of the saddle map: its candidate and its row-major pixel index (ties in
+/// strength are taken in image order).
+#[derive(Clone, Copy)]
+struct Peak {
+    cand: Candidate,
+    pos: u32,
+}
+
+/// Strongest first, then in image order.
+fn by_strength(a: &Peak, b: &Peak) -> std::cmp::Ordering {
+    b.cand
+        .strength
+        .total_cmp(&a.cand.strength)
+        .then(a.pos.cmp(&b.pos))
 }
 
 /// Corner candidates of the working image: strict 3×3 maxima of the saddle response whose
@@ -200,35 +373,57 @@ fn saddle(blurred: &FloatImage) -> Vec<f32> {
 /// most `max_count`, none within `min_distance` pixels of a stronger one.
 /// Also returns the saddle response map (row-major, working pixels).
 pub fn candidates(
-    work: &FloatImage,
+    work: &Working<'_>,
     min_strength: f32,
     relative: f32,
     min_distance: f32,
     max_count: usize,
 ) -> (Vec<Candidate>, Vec<f32>) {
-    let (w, h) = (work.width, work.height);
+    let (w, h) = (work.img.width, work.img.height);
     if w < 7 || h < 7 {
         return (Vec::new(), Vec::new());
     }
-    let s = saddle(&blur(work));
-    let peak = s.par_iter().copied().reduce(|| 0.0f32, f32::max);
+    let (s, peak) = saddle(work);
     let floor = min_strength.max(relative * peak.max(0.0).sqrt());
     let t = floor * floor;
     if peak.is_nan() || peak <= t {
         return (Vec::new(), s);
     }
-    let rows: Vec<Vec<Candidate>> = (3..h - 3)
-        .into_par_iter()
-        .map(|y| {
+    let bands: Vec<Vec<Peak>> = (3..h - 3)
+        .collect::<Vec<usize>>()
+        .par_chunks(ROWS_PER_TASK)
+        .map(|ys| {
             let mut found = Vec::new();
-            let r = &s[y * w..(y + 1) * w];
-            for x in 3..w - 3 {
+            for &y in ys {
+                local_maxima(&s, w, y, t, &mut found);
+            }
+            found
+        })
+        .collect();
+    let mut all: Vec<Peak> = bands.into_iter().flatten().collect();
+    let kept = suppress(&mut all, w, h, min_distance, max_count);
+    (kept, s)
+}
+
+/// Appends the strict 3×3 maxima of row `y` (columns `3..w − 3`) at least `t` to `found`.
+fn local_maxima(s: &[f32], w: usize, y: usize, t: f32, found: &mut Vec<Peak>) {
+    let r = &s[y * w..(y + 1) * w];
+    let up = &s[(y - 1) * w..y * w];
+    let down = &s[(y + 1) * w..(y + 2) * w];
+    let mut x0 = 3;
+    while x0 < w - 3 {
+        let x1 = (x0 + 16).min(w - 3);
+        // Most pixels are below the threshold or not a maximum of their row: test 16 at a
+        // time.
+        let (l, c, rr) = (&r[x0 - 1..x1 - 1], &r[x0..x1], &r[x0 + 1..x1 + 1]);
+        if (0..x1 - x0).fold(false, |any, i| {
+            any | ((c[i] >= t) & (c[i] > l[i]) & (c[i] >= rr[i]))
+        }) {
+            for x in x0..x1 {
                 let v = r[x];
                 if v < t || v <= r[x - 1] || v < r[x + 1] {
                     continue;
                 }
-                let up = &s[(y - 1) * w..y * w];
-                let down = &s[(y + 1) * w..(y + 2) * w];
                 if v <= up[x - 1] || v <= up[x] || v <= up[x + 1] {
                     continue;
                 }
@@ -243,19 +438,18 @@ pub fn candidates(
                         0.0
                     }
                 };
-                found.push(Candidate {
-                    x: x as f32 + offset(r[x - 1], r[x + 1]),
-                    y: y as f32 + offset(up[x], down[x]),
-                    strength: v.sqrt(),
+                found.push(Peak {
+                    cand: Candidate {
+                        x: x as f32 + offset(r[x - 1], r[x + 1]),
+                        y: y as f32 + offset(up[x], down[x]),
+                        strength: v.sqrt(),
+                    },
+                    pos: (y * w + x) as u32,
                 });
             }
-            found
-        })
-        .collect();
-    let mut all: Vec<Candidate> = rows.into_iter().flatten().collect();
-    all.sort_by(|a, b| b.strength.total_cmp(&a.strength));
-    let kept = suppress(&all, w, h, min_distance, max_count);
-    (kept, s)
+        }
+        x0 = x1;
+    }
 }
 
 /// The strongest saddle response in the disc `(x, y, r)` as a candidate (sub-pixel peak),
@@ -308,10 +502,11 @@ pub fn peak_near(
     })
 }
 
-/// Greedy non-maximum suppression: strongest first, a candidate is dropped when a kept one
-/// lies within `radius` pixels; at most `max_count` kept.
+/// Greedy non-maximum suppression: strongest first (ties in image order), a candidate is
+/// dropped when a kept one lies within `radius` pixels; at most `max_count` kept. `peaks` is
+/// reordered: only as many of the strongest as needed are sorted, a chunk at a time.
 fn suppress(
-    sorted: &[Candidate],
+    peaks: &mut [Peak],
     w: usize,
     h: usize,
     radius: f32,
@@ -325,29 +520,42 @@ fn suppress(
     let mut grid = vec![u32::MAX; cols * rows];
     let mut kept: Vec<Candidate> = Vec::new();
     let r2 = radius * radius;
-    for c in sorted {
-        if kept.len() >= max_count {
-            break;
+    let mut rest = peaks;
+    let mut chunk = 2 * max_count.max(1);
+    while !rest.is_empty() && kept.len() < max_count {
+        let k = chunk.min(rest.len());
+        if k < rest.len() {
+            rest.select_nth_unstable_by(k - 1, by_strength);
         }
-        let cx = ((c.x / cell) as usize).min(cols - 1);
-        let cy = ((c.y / cell) as usize).min(rows - 1);
-        let mut clear = true;
-        'outer: for gy in cy.saturating_sub(2)..=(cy + 2).min(rows - 1) {
-            for gx in cx.saturating_sub(2)..=(cx + 2).min(cols - 1) {
-                let k = grid[gy * cols + gx];
-                if k != u32::MAX {
-                    let o = kept[k as usize];
-                    if (o.x - c.x).powi(2) + (o.y - c.y).powi(2) < r2 {
-                        clear = false;
-                        break 'outer;
+        let (head, tail) = rest.split_at_mut(k);
+        head.sort_unstable_by(by_strength);
+        for p in head.iter() {
+            if kept.len() >= max_count {
+                break;
+            }
+            let c = p.cand;
+            let cx = ((c.x / cell) as usize).min(cols - 1);
+            let cy = ((c.y / cell) as usize).min(rows - 1);
+            let mut clear = true;
+            'outer: for gy in cy.saturating_sub(2)..=(cy + 2).min(rows - 1) {
+                for gx in cx.saturating_sub(2)..=(cx + 2).min(cols - 1) {
+                    let k = grid[gy * cols + gx];
+                    if k != u32::MAX {
+                        let o = kept[k as usize];
+                        if (o.x - c.x).powi(2) + (o.y - c.y).powi(2) < r2 {
+                            clear = false;
+                            break 'outer;
+                        }
                     }
                 }
             }
+            if clear && grid[cy * cols + cx] == u32::MAX {
+                grid[cy * cols + cx] = kept.len() as u32;
+                kept.push(c);
+            }
         }
-        if clear && grid[cy * cols + cx] == u32::MAX {
-            grid[cy * cols + cx] = kept.len() as u32;
-            kept.push(*c);
-        }
+        rest = tail;
+        chunk *= 2;
     }
     kept
 }
@@ -426,15 +634,15 @@ pub fn is_x_corner(
     }
     let mid = 0.5 * (hi + lo);
     let band = 0.1 * contrast;
-    let mut classes = Vec::with_capacity(RING);
+    let mut classes = [false; RING];
+    let mut n = 0;
     for &s in &v {
-        if s > mid + band {
-            classes.push(true);
-        } else if s < mid - band {
-            classes.push(false);
+        if s > mid + band || s < mid - band {
+            classes[n] = s > mid + band;
+            n += 1;
         }
     }
-    let n = classes.len();
+    let classes = &classes[..n];
     if n < 4 {
         return false;
     }
@@ -464,7 +672,7 @@ mod tests {
     use super::*;
 
     fn to_float(g: &GrayImage) -> FloatImage {
-        working_image(g, 1)
+        working_image(g, 1).img
     }
 
     /// A 4-square checker crossing at (20, 20) (between pixels 19 and 20 would be 19.5).
@@ -476,7 +684,7 @@ mod tests {
 
     #[test]
     fn saddle_peaks_at_an_x_corner() {
-        let (c, _) = candidates(&to_float(&x_corner()), 1.0, 0.1, 4.0, 10);
+        let (c, _) = candidates(&working_image(&x_corner(), 1), 1.0, 0.1, 4.0, 10);
         assert!(!c.is_empty());
         assert!(
             (c[0].x - 19.5).abs() < 0.6 && (c[0].y - 19.5).abs() < 0.6,
@@ -511,14 +719,16 @@ mod tests {
 
     #[test]
     fn uniform_image_has_no_candidates() {
-        let u = to_float(&GrayImage::from_pixel(64, 64, image::Luma([128])));
-        assert!(candidates(&u, 1.0, 0.1, 4.0, 10).0.is_empty());
+        let u = GrayImage::from_pixel(64, 64, image::Luma([128]));
+        assert!(candidates(&working_image(&u, 1), 1.0, 0.1, 4.0, 10)
+            .0
+            .is_empty());
     }
 
     #[test]
     fn downsampling_averages_blocks() {
         let g = GrayImage::from_fn(4, 2, |x, _| image::Luma([if x < 2 { 10 } else { 30 }]));
-        let w = working_image(&g, 2);
+        let w = working_image(&g, 2).img;
         assert_eq!((w.width, w.height), (2, 1));
         assert_eq!(w.data, vec![10.0, 30.0]);
     }
