@@ -295,19 +295,13 @@ pub fn find_chessboard(
         params.min_distance,
         params.max_candidates,
     );
-    let cands: Vec<response::Candidate> = cands
-        .into_iter()
-        .filter(|c| {
-            response::is_x_corner(
-                work,
-                c.x,
-                c.y,
-                params.prefilter_radius,
-                params.min_contrast,
-                params.max_asymmetry,
-            )
-        })
-        .collect();
+    let cands = response::x_corners(
+        work,
+        &cands,
+        params.prefilter_radius,
+        params.min_contrast,
+        params.max_asymmetry,
+    );
     let n = board.corners();
     if cands.len() < n {
         return Ok(None);

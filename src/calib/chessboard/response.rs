@@ -22,6 +22,7 @@ pub struct FloatImage {
 
 impl FloatImage {
     /// Bilinear sample at `(x, y)` (pixel centres at integers), clamped to the image.
+    #[inline(always)]
     pub fn sample(&self, x: f32, y: f32) -> f32 {
         // Inside the image (the usual case) truncation is the floor and no clamp is needed;
         // the result is the same as below.
@@ -389,13 +390,22 @@ pub fn candidates(
     if peak.is_nan() || peak <= t {
         return (Vec::new(), s);
     }
+    #[cfg(target_arch = "x86_64")]
+    let avx2 = std::arch::is_x86_feature_detected!("avx2");
     let bands: Vec<Vec<Peak>> = (3..h - 3)
         .collect::<Vec<usize>>()
         .par_chunks(ROWS_PER_TASK)
         .map(|ys| {
             let mut found = Vec::new();
+            #[cfg(target_arch = "x86_64")]
+            if avx2 {
+                // SAFETY: the running CPU has AVX2 (checked above).
+                unsafe { maxima_avx2(&s, w, ys, t, &mut found) };
+                return found;
+            }
+            let mut flags = vec![0u8; w];
             for &y in ys {
-                local_maxima(&s, w, y, t, &mut found);
+                local_maxima(&s, w, y, t, &mut flags, &mut found);
             }
             found
         })
@@ -405,50 +415,72 @@ pub fn candidates(
     (kept, s)
 }
 
-/// Appends the strict 3×3 maxima of row `y` (columns `3..w − 3`) at least `t` to `found`.
-fn local_maxima(s: &[f32], w: usize, y: usize, t: f32, found: &mut Vec<Peak>) {
+/// [`local_maxima`] of rows `ys`, compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn maxima_avx2(s: &[f32], w: usize, ys: &[usize], t: f32, found: &mut Vec<Peak>) {
+    let mut flags = vec![0u8; w];
+    for &y in ys {
+        local_maxima(s, w, y, t, &mut flags, found);
+    }
+}
+
+/// Appends the strict 3×3 maxima of row `y` (columns `3..w − 3`) at least `t` to `found`, in
+/// column order (`flags`: `w` bytes of scratch).
+#[inline(always)]
+fn local_maxima(s: &[f32], w: usize, y: usize, t: f32, flags: &mut [u8], found: &mut Vec<Peak>) {
     let r = &s[y * w..(y + 1) * w];
     let up = &s[(y - 1) * w..y * w];
     let down = &s[(y + 1) * w..(y + 2) * w];
-    let mut x0 = 3;
-    while x0 < w - 3 {
-        let x1 = (x0 + 16).min(w - 3);
-        // Most pixels are below the threshold or not a maximum of their row: test 16 at a
-        // time.
-        let (l, c, rr) = (&r[x0 - 1..x1 - 1], &r[x0..x1], &r[x0 + 1..x1 + 1]);
-        if (0..x1 - x0).fold(false, |any, i| {
-            any | ((c[i] >= t) & (c[i] > l[i]) & (c[i] >= rr[i]))
-        }) {
-            for x in x0..x1 {
-                let v = r[x];
-                if v < t || v <= r[x - 1] || v < r[x + 1] {
-                    continue;
-                }
-                if v <= up[x - 1] || v <= up[x] || v <= up[x + 1] {
-                    continue;
-                }
-                if v < down[x - 1] || v < down[x] || v < down[x + 1] {
-                    continue;
-                }
-                let offset = |a: f32, c: f32| {
-                    let den = 2.0 * v - a - c;
-                    if den > 0.0 {
-                        (0.5 * (c - a) / den).clamp(-0.5, 0.5)
-                    } else {
-                        0.0
-                    }
-                };
-                found.push(Peak {
-                    cand: Candidate {
-                        x: x as f32 + offset(r[x - 1], r[x + 1]),
-                        y: y as f32 + offset(up[x], down[x]),
-                        strength: v.sqrt(),
-                    },
-                    pos: (y * w + x) as u32,
-                });
-            }
+    let mut push = |x: usize| {
+        let v = r[x];
+        if v <= up[x - 1] || v <= up[x] || v <= up[x + 1] {
+            return;
         }
-        x0 = x1;
+        if v < down[x - 1] || v < down[x] || v < down[x + 1] {
+            return;
+        }
+        let offset = |a: f32, c: f32| {
+            let den = 2.0 * v - a - c;
+            if den > 0.0 {
+                (0.5 * (c - a) / den).clamp(-0.5, 0.5)
+            } else {
+                0.0
+            }
+        };
+        found.push(Peak {
+            cand: Candidate {
+                x: x as f32 + offset(r[x - 1], r[x + 1]),
+                y: y as f32 + offset(up[x], down[x]),
+                strength: v.sqrt(),
+            },
+            pos: (y * w + x) as u32,
+        });
+    };
+    // Most pixels are below the threshold or not a maximum of their row: a flag per column
+    // (vectorised), then the column test where 8 flags at a time are not all clear.
+    let n = w - 6;
+    let (l, c, rr) = (&r[2..n + 2], &r[3..n + 3], &r[4..n + 4]);
+    let flags = &mut flags[..n];
+    for i in 0..n {
+        flags[i] = u8::from((c[i] >= t) & (c[i] > l[i]) & (c[i] >= rr[i]));
+    }
+    let chunks = flags.chunks_exact(8);
+    let tail = n - chunks.remainder().len();
+    for (k, f8) in chunks.enumerate() {
+        let mut bits = u64::from_le_bytes([f8[0], f8[1], f8[2], f8[3], f8[4], f8[5], f8[6], f8[7]]);
+        while bits != 0 {
+            push(3 + 8 * k + bits.trailing_zeros() as usize / 8);
+            bits &= bits - 1;
+        }
+    }
+    for (i, &f) in flags.iter().enumerate().skip(tail) {
+        if f != 0 {
+            push(3 + i);
+        }
     }
 }
 
@@ -471,16 +503,32 @@ pub fn peak_near(
     let y0 = ((y - r).floor().max(1.0) as usize).min(h - 2);
     let y1 = ((y + r).ceil().max(1.0) as usize).min(h - 2);
     let mut best: Option<(usize, usize, f32)> = None;
+    let inside = |xx: usize, dy: f32| {
+        let dx = xx as f32 - x;
+        dx * dx + dy * dy <= r * r
+    };
     for yy in y0..=y1 {
-        for xx in x0..=x1 {
-            let (dx, dy) = (xx as f32 - x, yy as f32 - y);
-            if dx * dx + dy * dy > r * r {
-                continue;
+        // The disc's span on this row (the test is monotone in |dx|), then its first maximum.
+        let dy = yy as f32 - y;
+        let (mut a, mut b) = (x0, x1);
+        while a <= b && !inside(a, dy) {
+            a += 1;
+        }
+        while b > a && !inside(b, dy) {
+            b -= 1;
+        }
+        if a > b {
+            continue;
+        }
+        let row = &s[yy * w + a..=yy * w + b];
+        let (mut bi, mut bv) = (0, row[0]);
+        for (i, &v) in row.iter().enumerate().skip(1) {
+            if v > bv {
+                (bi, bv) = (i, v);
             }
-            let v = s[yy * w + xx];
-            if best.is_none_or(|b| v > b.2) {
-                best = Some((xx, yy, v));
-            }
+        }
+        if best.is_none_or(|p| bv > p.2) {
+            best = Some((a + bi, yy, bv));
         }
     }
     let (bx, by, v) = best?;
@@ -584,6 +632,7 @@ const RING_DIRS: [(f32, f32); RING] = [
 ];
 
 /// Bilinear samples on the ring of `radius` around `(x, y)`.
+#[inline(always)]
 fn ring_samples(img: &FloatImage, x: f32, y: f32, radius: f32) -> [f32; RING] {
     let mut v = [0.0f32; RING];
     for (s, (c, si)) in v.iter_mut().zip(RING_DIRS) {
@@ -594,6 +643,7 @@ fn ring_samples(img: &FloatImage, x: f32, y: f32, radius: f32) -> [f32; RING] {
 
 /// The ring samples of radius `radius` around `(x, y)`, their minimum and maximum and their
 /// mean |I(θ) − I(θ+π)|, when the ring has at least `min_contrast` between its extremes.
+#[inline(always)]
 fn contrasted_ring(
     img: &FloatImage,
     x: f32,
@@ -618,6 +668,18 @@ fn contrasted_ring(
 /// agree (mean |I(θ) − I(θ+π)| at most `max_asymmetry` of the contrast: an X-junction is
 /// point-symmetric, an L-corner or an edge is not) and it must cross its mid level 4 times.
 pub fn is_x_corner(
+    img: &FloatImage,
+    x: f32,
+    y: f32,
+    radius: f32,
+    min_contrast: f32,
+    max_asymmetry: f32,
+) -> bool {
+    x_corner_test(img, x, y, radius, min_contrast, max_asymmetry)
+}
+
+#[inline(always)]
+fn x_corner_test(
     img: &FloatImage,
     x: f32,
     y: f32,
@@ -650,6 +712,53 @@ pub fn is_x_corner(
         .filter(|&k| classes[k] != classes[(k + 1) % n])
         .count();
     changes == 4
+}
+
+/// The candidates passing [`is_x_corner`] at `radius`, in order.
+pub fn x_corners(
+    img: &FloatImage,
+    cands: &[Candidate],
+    radius: f32,
+    min_contrast: f32,
+    max_asymmetry: f32,
+) -> Vec<Candidate> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the running CPU has AVX2 (checked above).
+        return unsafe { x_corners_avx2(img, cands, radius, min_contrast, max_asymmetry) };
+    }
+    x_corners_in(img, cands, radius, min_contrast, max_asymmetry)
+}
+
+/// [`x_corners_in`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn x_corners_avx2(
+    img: &FloatImage,
+    cands: &[Candidate],
+    radius: f32,
+    min_contrast: f32,
+    max_asymmetry: f32,
+) -> Vec<Candidate> {
+    x_corners_in(img, cands, radius, min_contrast, max_asymmetry)
+}
+
+#[inline(always)]
+fn x_corners_in(
+    img: &FloatImage,
+    cands: &[Candidate],
+    radius: f32,
+    min_contrast: f32,
+    max_asymmetry: f32,
+) -> Vec<Candidate> {
+    cands
+        .iter()
+        .filter(|c| x_corner_test(img, c.x, c.y, radius, min_contrast, max_asymmetry))
+        .copied()
+        .collect()
 }
 
 /// Point-symmetry test alone: on a ring of radius `radius` the mean |I(θ) − I(θ+π)| is at
