@@ -4,7 +4,7 @@
 //! Images (`detect`, `chessboard`, `undistort`, `localize --images`, `calibrate`): PNG and
 //! JPEG cut in half, corrupt bytes in the middle, zero-byte files, headers declaring
 //! 100000x100000 (PNG) and 65000x65000 (JPEG) and a 16384x16384 16-bit RGBA PNG (2 GiB) that
-//! the decoder limits (`MAX_IMAGE_SIDE_PX`, `MAX_DECODE_ALLOC_BYTES` in `src/cli/common.rs`)
+//! the decoder limits (`MAX_IMAGE_SIDE_PX`, `MAX_DECODE_ALLOC_BYTES` in `src/image_io.rs`)
 //! must refuse before allocating, text named `.png`, a folder named `.png` and a missing path.
 //! For each: the documented exit code (1: some inputs failed, the others processed), the bad
 //! file named on stderr with its problem ([`BadImage::message`]), no panic, an `error` JSON
