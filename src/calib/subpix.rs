@@ -121,8 +121,11 @@ fn rect_subpix(gray: &GrayImage, pw: usize, ph: usize, centre: Point2<f32>, out:
         let y = iy + r as i64;
         for c in 0..pw {
             let x = ix + c as i64;
-            out[r * pw + c] =
-                px(x, y) * a11 + px(x + 1, y) * a12 + px(x, y + 1) * a21 + px(x + 1, y + 1) * a22;
+            // Summed as two row pairs, the order of IPP's ippiCopySubpixIntersect_8u32f_C1R
+            // that cv2 calls (bit-exact on random patches; a left-to-right sum differs by
+            // an ulp, which cornerSubPix's 3x3 windows amplify to tenths of a pixel).
+            out[r * pw + c] = (px(x, y) * a11 + px(x + 1, y) * a12)
+                + (px(x, y + 1) * a21 + px(x + 1, y + 1) * a22);
         }
     }
 }
@@ -209,9 +212,9 @@ pub fn corner_subpix(
                 (f64::from(ci.x) + c * scale * bb1 - b * scale * bb2) as f32,
                 (f64::from(ci.y) - b * scale * bb1 + a * scale * bb2) as f32,
             );
-            let dx = f64::from(next.x - ci.x);
-            let dy = f64::from(next.y - ci.y);
-            let err = dx * dx + dy * dy;
+            // The squared step in f32 as OpenCV's float expression computes it.
+            let (dx, dy) = (next.x - ci.x, next.y - ci.y);
+            let err = f64::from(dx * dx + dy * dy);
             if !inside(next) {
                 break;
             }
@@ -254,6 +257,19 @@ mod tests {
             (c[0].x - 20.5).abs() < 0.1 && (c[0].y - 20.5).abs() < 0.1,
             "{c:?}"
         );
+    }
+
+    #[test]
+    fn patch_sample_is_bit_exact_with_cv2_get_rect_sub_pix() {
+        // 210 0 / 251 140 at (3, 3) on grey 50; cv2.getRectSubPix(img, (1, 1), (3.867, 3.129),
+        // patchType=CV_32F) gives 44.291428 (bits 1110518380); a left-to-right sum 44.29143.
+        let mut img = GrayImage::from_pixel(8, 8, image::Luma([50]));
+        for (x, y, v) in [(3, 3, 210), (4, 3, 0), (3, 4, 251), (4, 4, 140)] {
+            img.put_pixel(x, y, image::Luma([v]));
+        }
+        let mut out = [0.0f32];
+        rect_subpix(&img, 1, 1, Point2::new(3.867, 3.129), &mut out);
+        assert_eq!(out[0].to_bits(), 1110518380, "{}", out[0]);
     }
 
     #[test]
