@@ -4,6 +4,7 @@
 //!
 //! ```text
 //! cargo run --release --example render_views -- --out target/renders
+//! cargo run --release --example render_views -- --empty 200 --out target/renders/empty
 //! ```
 //!
 //! The sweep: [`MARKER_IMAGES`] images with 1 to 3 markers each (black square 20-300 px
@@ -13,6 +14,11 @@
 //! levels, blur σ 0-1.5 px, random lighting gradients and vignetting, five background
 //! textures; then [`EMPTY_IMAGES`] images without markers (clutter, wood, value noise,
 //! checker) for false positives.
+//!
+//! `--empty N` renders only N further marker-free views, of busy clutter (the texture whose
+//! dark frames can read as codes), with indices (seeds) after the main set's, so the main set
+//! is unchanged: `tests/detect_truth.rs` searches them with every dictionary for false
+//! positives.
 //!
 //! `truth.json` holds, per image: file name, width, height, dictionary (overcam's name and
 //! OpenCV's constant), distortion flag, noise and blur σ, background texture, and per marker
@@ -162,6 +168,7 @@ fn mean_side_px(c: &[Point2<f64>; 4]) -> f64 {
 
 fn main() -> anyhow::Result<()> {
     let mut out = PathBuf::from("target/renders");
+    let mut extra_empty: Option<usize> = None;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
@@ -171,7 +178,13 @@ fn main() -> anyhow::Result<()> {
                         .ok_or_else(|| anyhow::anyhow!("--out needs a path"))?,
                 )
             }
-            other => anyhow::bail!("unknown argument {other} (usage: --out DIR)"),
+            "--empty" => {
+                let n = args
+                    .next()
+                    .ok_or_else(|| anyhow::anyhow!("--empty needs a count"))?;
+                extra_empty = Some(n.parse()?);
+            }
+            other => anyhow::bail!("unknown argument {other} (usage: [--empty N] --out DIR)"),
         }
     }
     std::fs::create_dir_all(&out)?;
@@ -186,7 +199,12 @@ fn main() -> anyhow::Result<()> {
         camera(1920, 1080, 1400.0, true)?,
     ];
     let mut images: Vec<Value> = Vec::new();
-    for index in 0..MARKER_IMAGES + EMPTY_IMAGES {
+    let main_set = MARKER_IMAGES + EMPTY_IMAGES;
+    let indices = match extra_empty {
+        Some(n) => main_set..main_set + n,
+        None => 0..main_set,
+    };
+    for index in indices {
         let empty = index >= MARKER_IMAGES;
         let mut rng = SimRng::stream(0x0ce1_7a3e, index as u64);
         let cam_index = if index % 100 == 17 {
@@ -245,7 +263,9 @@ fn main() -> anyhow::Result<()> {
                 markers.push(marker);
             }
         }
-        let kind = if empty {
+        let kind = if index >= main_set {
+            4
+        } else if empty {
             1 + index % 4
         } else {
             (rng.next_u64() % 5) as usize
@@ -317,7 +337,11 @@ fn main() -> anyhow::Result<()> {
     println!(
         "render_views: {} images ({} without markers), {} markers, {:.1} s, wrote {}",
         images.len(),
-        EMPTY_IMAGES,
+        images.len()
+            - images
+                .iter()
+                .filter(|i| i["markers"].as_array().is_some_and(|m| !m.is_empty()))
+                .count(),
         n_markers,
         t0.elapsed().as_secs_f64(),
         out.display()

@@ -17,6 +17,11 @@
 //! (subpix) ≥ OpenCV's best; no overcam false positive on marker-free images; overcam subpix
 //! mean corner error ≤ OpenCV's best mean. The table is printed (`-- --nocapture`), written
 //! to `target/detect_truth.json`, and copied into `BENCHMARKS-detect-truth.md`.
+//!
+//! The 200 further marker-free clutter views (`render_views --empty 200`, in `empty/`) are
+//! searched with each of the five dictionaries: overcam with default parameters (its
+//! verification `aruco::verify` on) must find nothing, and overcam with
+//! `DetectorParameters::opencv_parity` exactly OpenCV's false positives (same ids, corners).
 
 mod common;
 
@@ -231,15 +236,176 @@ fn overcam_matches_or_beats_opencv_on_rendered_views() {
     compare_with_opencv(false);
 }
 
-/// Issue 3's strict targets: zero false positives on marker-free textures, and overcam's mean
-/// corner error with its default refinement (subpix) at most OpenCV's best. Not met yet (one
-/// clutter shape reads as aruco_original id 1023 for both detectors; subpix mean 0.4311 px vs
-/// OpenCV's 0.4310 px), so it is ignored rather than weakened: `cargo test --test detect_truth
-/// -- --ignored` shows the numbers.
+/// Issue 3's strict targets: zero false positives on marker-free textures (met by overcam's
+/// verification: the clutter frame that OpenCV reads as aruco_original id 1023 is rejected),
+/// and overcam's mean corner error with its default refinement (subpix) at most OpenCV's best
+/// (met: overcam's cornerSubPix is bit-exact with cv2's, so the means are equal).
 #[test]
-#[ignore = "issue 3 targets not met yet: 1 false positive (OpenCV has it too), subpix mean error 1e-4 px above OpenCV's"]
 fn issue3_strict_targets() {
     compare_with_opencv(true);
+}
+
+const EMPTY_DICTIONARIES: [(&str, &str); 5] = [
+    ("4x4_50", "DICT_4X4_50"),
+    ("5x5_100", "DICT_5X5_100"),
+    ("6x6_250", "DICT_6X6_250"),
+    ("apriltag_36h11", "DICT_APRILTAG_36h11"),
+    ("aruco_original", "DICT_ARUCO_ORIGINAL"),
+];
+
+/// The extra marker-free clutter views, every dictionary: overcam (default) finds nothing,
+/// overcam in OpenCV parity finds exactly OpenCV's false positives.
+#[test]
+fn no_false_positive_on_extra_marker_free_views() {
+    let Some(cv_dir) = common::opencv_dir("renders") else {
+        return;
+    };
+    let Some(dir) = renders_dir().map(|d| d.join("empty")) else {
+        return;
+    };
+    let truth_file = dir.join("truth.json");
+    let cv_file = cv_dir.join("empty_detections.json");
+    if !truth_file.is_file() || !cv_file.is_file() {
+        assert!(
+            !common::in_ci(),
+            "CI=true and {} or {} is missing (tests/run.sh renders and detects them)",
+            truth_file.display(),
+            cv_file.display()
+        );
+        eprintln!("SKIPPED (not in CI): extra marker-free views missing");
+        return;
+    }
+    let truth = common::read_json(&truth_file)["images"]
+        .as_array()
+        .expect("images")
+        .clone();
+    let cv = common::read_json(&cv_file)["images"]
+        .as_array()
+        .expect("images")
+        .clone();
+    assert_eq!(
+        truth.len(),
+        cv.len(),
+        "OpenCV fixture and views differ: rerun both"
+    );
+    assert!(truth
+        .iter()
+        .all(|i| i["markers"].as_array().is_some_and(|m| m.is_empty())));
+    // Per image and dictionary: (overcam default, overcam parity) detections.
+    let ours: Vec<Vec<(Vec<Det>, Vec<Det>)>> = truth
+        .par_iter()
+        .map(|image| {
+            let file = image["file"].as_str().expect("file");
+            let gray: GrayImage = image::open(dir.join(file))
+                .unwrap_or_else(|e| panic!("{file}: {e}"))
+                .to_luma8();
+            EMPTY_DICTIONARIES
+                .iter()
+                .map(|(name, _)| {
+                    let dict = Dictionary::predefined(name).expect("dictionary");
+                    let run = |params: DetectorParameters| -> Vec<Det> {
+                        Detector::new(dict.clone(), params)
+                            .expect("detector")
+                            .detect(&gray)
+                            .expect("detect")
+                            .markers
+                            .iter()
+                            .map(|m| Det {
+                                id: m.id as usize,
+                                corners: m.corners,
+                            })
+                            .collect()
+                    };
+                    (
+                        run(DetectorParameters::default()),
+                        run(DetectorParameters::default().opencv_parity()),
+                    )
+                })
+                .collect()
+        })
+        .collect();
+    let mut failures = Vec::new();
+    let mut table = format!(
+        "{} extra marker-free clutter views\n\n| dictionary | OpenCV false pos. | overcam parity | overcam default |\n|---|---|---|---|\n",
+        truth.len()
+    );
+    for (k, (name, cv_name)) in EMPTY_DICTIONARIES.iter().enumerate() {
+        let (mut n_cv, mut n_parity, mut n_default) = (0, 0, 0);
+        for ((image, entry), o) in truth.iter().zip(&cv).zip(&ours) {
+            let theirs = opencv_dets(entry, cv_name);
+            let (default, parity) = &o[k];
+            n_cv += theirs.len();
+            n_parity += parity.len();
+            n_default += default.len();
+            let same = theirs.len() == parity.len()
+                && theirs.iter().zip(parity).all(|(a, b)| {
+                    a.id == b.id && (0..4).all(|i| (a.corners[i] - b.corners[i]).norm() == 0.0)
+                });
+            if !same {
+                failures.push(format!(
+                    "{} {name}: parity ids {:?}, OpenCV ids {:?}",
+                    image["file"],
+                    parity.iter().map(|d| d.id).collect::<Vec<_>>(),
+                    theirs.iter().map(|d| d.id).collect::<Vec<_>>()
+                ));
+            }
+            for d in default {
+                failures.push(format!(
+                    "{} {name}: overcam (default) false positive id {} at {:?}",
+                    image["file"], d.id, d.corners
+                ));
+            }
+        }
+        table += &format!("| {name} | {n_cv} | {n_parity} | {n_default} |\n");
+    }
+    eprintln!("{table}");
+    assert!(failures.is_empty(), "{}\n{table}", failures.join("\n"));
+}
+
+/// The 575 views with overcam's verification off: the same table as before the check, the
+/// same false positive as OpenCV (a regression guard for `opencv_parity`).
+#[test]
+fn opencv_parity_keeps_opencvs_false_positive() {
+    let Some(cv_dir) = common::opencv_dir("renders") else {
+        return;
+    };
+    let Some(dir) = renders_dir() else {
+        return;
+    };
+    let truth = common::read_json(&dir.join("truth.json"))["images"]
+        .as_array()
+        .expect("images")
+        .clone();
+    let cv = common::read_json(&cv_dir.join("detections.json"))["images"]
+        .as_array()
+        .expect("images")
+        .clone();
+    let empty: Vec<usize> = (0..truth.len())
+        .filter(|&i| truth[i]["markers"].as_array().is_some_and(|m| m.is_empty()))
+        .collect();
+    let mismatches: Vec<String> = empty
+        .par_iter()
+        .filter_map(|&i| {
+            let file = truth[i]["file"].as_str().expect("file");
+            let gray: GrayImage = image::open(dir.join(file))
+                .unwrap_or_else(|e| panic!("{file}: {e}"))
+                .to_luma8();
+            let dict = Dictionary::predefined(truth[i]["dictionary"].as_str().expect("dict"))
+                .expect("dictionary");
+            let ours: Vec<usize> =
+                Detector::new(dict.clone(), DetectorParameters::default().opencv_parity())
+                    .expect("detector")
+                    .detect(&gray)
+                    .expect("detect")
+                    .markers
+                    .iter()
+                    .map(|m| m.id as usize)
+                    .collect();
+            let theirs: Vec<usize> = opencv_dets(&cv[i], "none").iter().map(|d| d.id).collect();
+            (ours != theirs).then(|| format!("{file}: parity {ours:?}, OpenCV {theirs:?}"))
+        })
+        .collect();
+    assert!(mismatches.is_empty(), "{}", mismatches.join("\n"));
 }
 
 fn compare_with_opencv(strict: bool) {

@@ -24,6 +24,7 @@ if [ ! -x "$PY" ] || ! "$PY" -m pip install -q --disable-pip-version-check -r te
 fi
 echo "== rendered ground-truth views (examples/render_views.rs, read by xc_renders.py)"
 cargo run --release --quiet --example render_views -- --out target/renders
+cargo run --release --quiet --example render_views -- --empty 200 --out target/renders/empty
 echo "== rendered calibration views (examples/render_chessboards.rs, read by xc_calibrate.py)"
 cargo run --release --quiet --example render_chessboards -- --out target/renders/calib
 echo "== rendered arena (examples/render_arena.rs, read by xc_localize.py and tests/localize_truth.rs)"

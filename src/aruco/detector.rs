@@ -9,7 +9,9 @@
 //! when its own level is processed, which can end the loop early; this is reproduced).
 //! Accepted markers come out in tree order with corners turned by the identified rotation
 //! (`correctCornerPosition`); every other group's representative corners go to `rejected`.
-//! Then the corners are refined by `corner_refinement_method`.
+//! overcam's own check ([`super::verify`], off in [`DetectorParameters::opencv_parity`]) moves
+//! a marker it does not trust to `rejected`. Then the corners are refined by
+//! `corner_refinement_method`.
 //!
 //! Every per-candidate result is written by index, so the output does not depend on the number
 //! of rayon threads.
@@ -23,6 +25,7 @@ use super::params::{CornerRefine, DetectorParameters};
 use super::refine::{refine_contour_lines, refine_subpix};
 use super::threshold::MAX_THRESHOLD_WINDOW;
 use super::types::{Candidate, CandidateGroup, Detection, Marker};
+use super::verify;
 use crate::calib::SubpixCriteria;
 use image::{GrayImage, RgbImage};
 use nalgebra::Point2;
@@ -310,6 +313,11 @@ impl Detector {
         let mut contours: Vec<&Candidate> = Vec::new();
         let mut corners32: Vec<[Point2<f32>; 4]> = Vec::new();
         for (g, r) in groups.iter().zip(&self.results) {
+            // overcam's verification (aruco::verify) after OpenCV's identification.
+            let r = r.as_ref().filter(|(dec, alternate)| {
+                let cand = alternate.map_or(&g.candidate, |a| &g.alternates[a]);
+                verify::accepts(dictionary, dec.identified.id, &cand.corners, params)
+            });
             match r {
                 Some((dec, alternate)) => {
                     let cand = alternate.map_or(&g.candidate, |a| &g.alternates[a]);

@@ -15,6 +15,7 @@ mod polygon;
 pub mod refine;
 mod threshold;
 mod types;
+pub mod verify;
 
 pub use candidates::{find_candidates, threshold_windows, CandidateScratch};
 pub use contours::{find_contours, for_each_contour, ContourScratch};

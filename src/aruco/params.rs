@@ -115,6 +115,11 @@ pub struct DetectorParameters {
     /// A cell counts as white when its white-pixel ratio ≥ 1 − this, black when ≤ this
     /// (default 0.49f, OpenCV 4.13+).
     pub valid_bit_id_threshold: f32,
+    /// overcam only, not in OpenCV: a marker whose code is one-dimensional (all rows or all
+    /// columns equal, e.g. aruco_original ids 0, 341, 682, 1023) is accepted only when its mean
+    /// cell is at least this many pixels, since rectangles and frames read as such codes
+    /// (`aruco::verify`; default 3 px, 0 turns it off as [`DetectorParameters::opencv_parity`]).
+    pub min_one_dimensional_module_px: f64,
 }
 
 impl Default for DetectorParameters {
@@ -156,6 +161,7 @@ impl Default for DetectorParameters {
             min_side_length_canonical_img: 32,
             min_marker_length_ratio_original_img: 0.0,
             valid_bit_id_threshold: 0.49,
+            min_one_dimensional_module_px: super::verify::DEFAULT_MIN_ONE_DIMENSIONAL_MODULE_PX,
         }
     }
 }

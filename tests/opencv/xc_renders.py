@@ -7,6 +7,11 @@ missing folder is an error, so the area fails loudly) and writes `detections.jso
 CORNER_REFINE_NONE), `subpix` (CORNER_REFINE_SUBPIX) and `contour` (CORNER_REFINE_CONTOUR),
 the detected ids and corners (pixels, OpenCV's order). `tests/detect_truth.rs` scores them
 against `truth.json` beside overcam's detections of the same PNG files.
+
+The extra marker-free views (`render_views -- --empty 200 --out target/renders/empty`, in
+`empty/` under the renders folder) are searched with every dictionary of the main set
+(default parameters): `empty_detections.json` holds per image and dictionary the ids and
+corners found, all of them false positives.
 """
 
 import json
@@ -15,6 +20,9 @@ import pathlib
 import time
 
 import cv2
+
+DICTIONARIES = ["DICT_4X4_50", "DICT_5X5_100", "DICT_6X6_250", "DICT_APRILTAG_36h11",
+                "DICT_ARUCO_ORIGINAL"]
 
 REFINEMENTS = {
     "none": cv2.aruco.CORNER_REFINE_NONE,
@@ -67,4 +75,33 @@ def generate(out: pathlib.Path, data: pathlib.Path) -> None:
         "opencv": cv2.__version__,
         "seconds": time.perf_counter() - t0,
         "images": results,
+    }))
+    empty = src / "empty"
+    if not (empty / "truth.json").is_file():
+        raise FileNotFoundError(
+            f"{empty}/truth.json is missing: run `cargo run --release --example render_views "
+            "-- --empty 200 --out target/renders/empty` first")
+    t0 = time.perf_counter()
+    plain = {name: cv2.aruco.ArucoDetector(
+        cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name)),
+        cv2.aruco.DetectorParameters()) for name in DICTIONARIES}
+    found = []
+    for image in json.loads((empty / "truth.json").read_text())["images"]:
+        gray = cv2.imread(str(empty / image["file"]), cv2.IMREAD_GRAYSCALE)
+        if gray is None:
+            raise FileNotFoundError(empty / image["file"])
+        entry = {"file": image["file"]}
+        for name, detector in plain.items():
+            corners, ids, _ = detector.detectMarkers(gray)
+            ids = [] if ids is None else [int(i) for i in ids.ravel()]
+            entry[name] = [
+                {"id": i, "corners": [[float(x), float(y)] for x, y in c.reshape(4, 2)]}
+                for i, c in zip(ids, corners)
+            ]
+        found.append(entry)
+    (out / "empty_detections.json").write_text(json.dumps({
+        "opencv": cv2.__version__,
+        "seconds": time.perf_counter() - t0,
+        "dictionaries": DICTIONARIES,
+        "images": found,
     }))
