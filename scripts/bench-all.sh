@@ -112,6 +112,9 @@ RENDERED=0
 if [ ! -f target/renders/truth.json ]; then
   step render_views cargo run --release --quiet --example render_views -- --out target/renders; RENDERED=1
 fi
+if [ ! -f target/renders/empty/truth.json ]; then
+  step render_views_empty cargo run --release --quiet --example render_views -- --empty 200 --out target/renders/empty; RENDERED=1
+fi
 if [ ! -f target/renders/calib/truth.json ]; then
   step render_chessboards cargo run --release --quiet --example render_chessboards -- --out target/renders/calib; RENDERED=1
 fi
@@ -120,7 +123,8 @@ if [ ! -f target/renders/arena/truth.json ]; then
 fi
 AREAS=()
 for a in renders ippe calibrate localize; do
-  if [ "$RENDERED" = 1 ] || [ ! -f "target/opencv/$a/done" ]; then AREAS+=("$a"); fi
+  if [ "$RENDERED" = 1 ] || [ ! -f "target/opencv/$a/done" ] \
+    || { [ "$a" = renders ] && [ ! -f target/opencv/renders/empty_detections.json ]; }; then AREAS+=("$a"); fi
 done
 if [ ${#AREAS[@]} -gt 0 ]; then
   step fixtures "$PY" tests/opencv/crosscheck.py --data "$OVERCAM_DATA" --out target/opencv "${AREAS[@]}"
