@@ -51,6 +51,11 @@ pub struct Args {
     /// Also detect white-on-black (inverted) markers.
     #[arg(long)]
     inverted: bool,
+    /// Return exactly OpenCV's detections: turns off overcam's one extra check, which rejects
+    /// the four one-dimensional aruco_original codes (ids 0, 341, 682, 1023) below 3 px per
+    /// cell, where clutter imitates them.
+    #[arg(long)]
+    opencv_parity: bool,
     /// Write an annotated PNG per image into this folder (outlines, ids, corner 0; axes with
     /// a pose).
     #[arg(long, value_name = "DIR")]
@@ -103,6 +108,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     }
     if args.inverted {
         params.detect_inverted_marker = true;
+    }
+    if args.opencv_parity {
+        params = params.opencv_parity();
     }
     let mut detector = Detector::new(dictionary, params).with_context(|| match &args.params {
         Some(path) => format!("{}: bad detector parameters", path.display()),
