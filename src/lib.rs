@@ -31,6 +31,8 @@
 pub mod aruco;
 pub mod calib;
 pub mod camera;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod localize;
 pub mod pose;
 pub mod sim;

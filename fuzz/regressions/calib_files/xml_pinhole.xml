@@ -1,0 +1,7 @@
+<?xml version="1.0"?>
+<opencv_storage>
+<camera_matrix type_id="opencv-matrix"><rows>3</rows><cols>3</cols><dt>d</dt>
+  <data>50. 0. 31.5 0. 50. 31.5 0. 0. 1.</data></camera_matrix>
+<distortion_coefficients type_id="opencv-matrix"><rows>1</rows><cols>5</cols><dt>d</dt>
+  <data>0. 0. 0. 0. 0.</data></distortion_coefficients>
+</opencv_storage>

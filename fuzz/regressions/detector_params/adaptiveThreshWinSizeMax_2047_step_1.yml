@@ -1,0 +1,4 @@
+%YAML:1.0
+---
+adaptiveThreshWinSizeMax: 2047
+adaptiveThreshWinSizeStep: 1

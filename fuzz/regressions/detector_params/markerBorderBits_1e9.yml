@@ -1,0 +1,3 @@
+%YAML:1.0
+---
+markerBorderBits: 1000000000

@@ -1,0 +1,3 @@
+%YAML:1.0
+---
+perspectiveRemovePixelPerCell: 1000000000

@@ -1,0 +1,7 @@
+%YAML:1.0
+---
+nmarkers: 18446744073709551615
+markersize: 3
+maxCorrectionBits: 0
+marker_0: "101010101"
+marker_1: "110011001"
