@@ -1,66 +1,91 @@
 #!/usr/bin/env bash
-# Runs each cargo-fuzz target of fuzz/ for a fixed time (default 60 s each; `scripts/fuzz.sh 300`
-# for 5 minutes), from a seed corpus generated here:
+# Runs cargo-fuzz targets of fuzz/ one after the other, each for SECONDS (default 60) on one
+# core: `scripts/fuzz.sh SECONDS [TARGET...]` (all targets when none is named).
 #
-# - image_detect: image bytes → decoder (with limits) → ArUco detection and chessboard search;
-#   seeds: a marker PNG drawn by overcam and the same image as JPEG;
-# - calib_files: text → calibration parsers (OpenCV YAML/XML, ROS YAML, JSON), dictionary YAML,
-#   detector-parameter YAML, floor-map JSON; seeds: the shipped calib/*.yaml and one file of
-#   each other kind;
-# - server_request: request lines → the server's request handler (no state, and one robot);
-#   seeds: odometry requests for a seen and an unseen robot, and a malformed one.
+# Each target is one line calling overcam::fuzzing::<target> (src/fuzzing.rs says what each
+# feeds and checks): image_detect, chessboard, calib_files, dictionary, detector_params,
+# floor_map, server_request. Seeds: the committed regression corpus fuzz/regressions/<target>/
+# (read, never written) and, for calib_files, the shipped calib/*.yaml; new inputs go to the
+# working corpus fuzz/corpus/<target>/ (not committed).
+#
+# Per target it prints the run time and libFuzzer's executions (stat::number_of_executed_units,
+# from -print_final_stats=1); the full log is fuzz/logs/<target>.log. A crash, timeout or
+# out-of-memory input is left in fuzz/artifacts/<target>/ and makes the script fail; minimize
+# it with `cd fuzz && cargo +nightly fuzz tmin <target> artifacts/<target>/<file>`, fix the
+# library, and add the minimized input to fuzz/regressions/<target>/ (tests/fuzz_regressions.rs
+# replays it on stable under `cargo test`).
 #
 # Needs cargo-fuzz (`cargo install cargo-fuzz --locked`) and a nightly toolchain (or
-# RUSTC_BOOTSTRAP=1 on stable). A crash leaves its input in fuzz/artifacts/<target>/ and makes
-# this script fail.
+# RUSTC_BOOTSTRAP=1 on stable).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SECONDS_EACH="${1:-60}"
+shift || true
+ALL=(image_detect chessboard calib_files dictionary detector_params floor_map server_request)
+if [ $# -gt 0 ]; then
+  TARGETS=("$@")
+else
+  TARGETS=("${ALL[@]}")
+fi
+for t in "${TARGETS[@]}"; do
+  if [ ! -f "fuzz/fuzz_targets/$t.rs" ]; then
+    echo "fuzz: no target '$t' (targets: ${ALL[*]})" >&2
+    exit 2
+  fi
+done
+
 TOOLCHAIN=+nightly
 if ! rustup toolchain list 2>/dev/null | grep -q '^nightly'; then
   TOOLCHAIN=
   export RUSTC_BOOTSTRAP=1
 fi
 
-cargo build --quiet --bin overcam
-OVERCAM=target/debug/overcam
-img=fuzz/corpus/image_detect
-cal=fuzz/corpus/calib_files
-mkdir -p "$img" "$cal"
-"$OVERCAM" marker --dict 4x4_50 --id 7 --pixels 64 -o "$img/marker.png" 2>/dev/null
-cat > "$cal/pinhole.json" <<'JSON'
-{"schema_version": 1, "image_size": {"width": 64, "height": 64},
- "camera_matrix": [[50.0, 0.0, 31.5], [0.0, 50.0, 31.5], [0.0, 0.0, 1.0]],
- "dist_coeffs": [0.0, 0.0, 0.0, 0.0, 0.0]}
-JSON
-"$OVERCAM" undistort --calib "$cal/pinhole.json" -o "$img/marker.jpg" "$img/marker.png" >/dev/null
-cp calib/*.yaml "$cal/"
-cat > "$cal/pinhole.xml" <<'XML'
-<?xml version="1.0"?>
-<opencv_storage>
-<camera_matrix type_id="opencv-matrix"><rows>3</rows><cols>3</cols><dt>d</dt>
-  <data>50. 0. 31.5 0. 50. 31.5 0. 0. 1.</data></camera_matrix>
-<distortion_coefficients type_id="opencv-matrix"><rows>1</rows><cols>5</cols><dt>d</dt>
-  <data>0. 0. 0. 0. 0.</data></distortion_coefficients>
-</opencv_storage>
-XML
-printf '%%YAML:1.0\n---\nnmarkers: 2\nmarkersize: 3\nmaxCorrectionBits: 0\nmarker_0: "101010101"\nmarker_1: "110011001"\n' > "$cal/dict.yml"
-printf '%%YAML:1.0\n---\nadaptiveThreshWinSizeMin: 3\nadaptiveThreshWinSizeMax: 23\nminMarkerPerimeterRate: 0.03\ncornerRefinementMethod: 1\n' > "$cal/params.yml"
+mkdir -p fuzz/logs
+for t in "${TARGETS[@]}"; do
+  mkdir -p "fuzz/corpus/$t"
+done
+if [ -d fuzz/corpus/calib_files ]; then
+  cp calib/*.yaml fuzz/corpus/calib_files/
+fi
 
-srv=fuzz/corpus/server_request
-mkdir -p "$srv"
-printf '{"robot": 1, "odom": {"x": 0.1, "y": 0.05, "yaw": 0.4}, "request_id": 9}' > "$srv/odom.json"
-printf '{"robot": 7, "odom": {"x": 0, "y": 0, "yaw": 0}}' > "$srv/unseen.json"
-printf '{"robot": 1, "odom": {"x": 1}}' > "$srv/short.json"
-printf '{"markers": [{"id": 0, "x": 0, "y": 0, "yaw": 0, "size": 0.05}]}' > "$cal/map.json"
+# Longest input tried, bytes: images up to 16 KiB, text up to 8 KiB (the long-line and deep
+# nesting regressions are longer: libFuzzer reads them truncated, the stable replay whole).
+max_len() {
+  case "$1" in
+    image_detect | chessboard) echo 16384 ;;
+    *) echo 8192 ;;
+  esac
+}
+
+# Build first (all targets in one cargo run) so that the times below are fuzzing only.
+(cd fuzz && cargo $TOOLCHAIN fuzz build)
 
 status=0
-for target in image_detect calib_files server_request; do
-  echo "== fuzz $target for ${SECONDS_EACH} s"
-  if ! (cd fuzz && cargo $TOOLCHAIN fuzz run "$target" "corpus/$target" -- \
-        -max_total_time="$SECONDS_EACH" -rss_limit_mb=2048 -timeout=10 -print_final_stats=1); then
-    echo "fuzz: $target found a failure (see fuzz/artifacts/$target/)" >&2
+summary=()
+for t in "${TARGETS[@]}"; do
+  log="fuzz/logs/$t.log"
+  echo "== fuzz $t for ${SECONDS_EACH} s (log: $log)"
+  start=$(date +%s)
+  result=ok
+  if ! (cd fuzz && cargo $TOOLCHAIN fuzz run "$t" "corpus/$t" "regressions/$t" -- \
+        -max_total_time="$SECONDS_EACH" -max_len="$(max_len "$t")" -rss_limit_mb=2048 \
+        -timeout=10 -print_final_stats=1) >"$log" 2>&1; then
+    result=FAILED
     status=1
   fi
+  elapsed=$(($(date +%s) - start))
+  execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -n 1)
+  corpus=$(find "fuzz/corpus/$t" -type f | wc -l)
+  line=$(printf '%-16s %5d s  %10s execs  %5d corpus files  %s' "$t" "$elapsed" "${execs:-?}" \
+    "$corpus" "$result")
+  echo "$line"
+  summary+=("$line")
+  if [ "$result" = FAILED ]; then
+    grep -E '^(==[0-9]+==ERROR|SUMMARY|thread .* panicked|artifact_prefix|Test unit written)' \
+      "$log" | head -n 8 >&2 || true
+    echo "fuzz: $t failed; the input is in fuzz/artifacts/$t/ (see $log)" >&2
+  fi
 done
+echo "== summary (${SECONDS_EACH} s each)"
+printf '%s\n' "${summary[@]}"
 exit $status

@@ -37,9 +37,12 @@ pub const MAX_DECODE_ALLOC_BYTES: u64 = 1 << 30;
 /// fuzzer's time goes to more inputs instead.
 pub const MAX_SEARCH_PIXELS: u64 = 4 << 20;
 
+/// The body of one fuzz target: bytes in, a panic on a bug.
+pub type Target = fn(&[u8]);
+
 /// Every target: its name (the folder under `fuzz/regressions/` and the fuzz binary) and its
 /// function.
-pub const TARGETS: &[(&str, fn(&[u8]))] = &[
+pub const TARGETS: &[(&str, Target)] = &[
     ("image_detect", image_detect),
     ("chessboard", chessboard),
     ("calib_files", calib_files),
@@ -50,7 +53,7 @@ pub const TARGETS: &[(&str, fn(&[u8]))] = &[
 ];
 
 /// The function of the target called `name`, if there is one.
-pub fn target(name: &str) -> Option<fn(&[u8])> {
+pub fn target(name: &str) -> Option<Target> {
     TARGETS.iter().find(|(n, _)| *n == name).map(|&(_, f)| f)
 }
 
