@@ -57,6 +57,16 @@ max_len() {
   esac
 }
 
+# Seconds one input may take before libFuzzer calls it a hang. detector_params accepts
+# legitimate but slow parameters (1021 threshold windows: 10-20 s under ASan on a loaded machine,
+# 2 s in the stable replay), so it gets more.
+unit_timeout() {
+  case "$1" in
+    detector_params) echo 60 ;;
+    *) echo 10 ;;
+  esac
+}
+
 # Build first (all targets in one cargo run) so that the times below are fuzzing only.
 (cd fuzz && cargo $TOOLCHAIN fuzz build)
 
@@ -69,7 +79,7 @@ for t in "${TARGETS[@]}"; do
   result=ok
   if ! (cd fuzz && cargo $TOOLCHAIN fuzz run "$t" "corpus/$t" "regressions/$t" -- \
         -max_total_time="$SECONDS_EACH" -max_len="$(max_len "$t")" -rss_limit_mb=2048 \
-        -timeout=10 -print_final_stats=1) >"$log" 2>&1; then
+        -timeout="$(unit_timeout "$t")" -print_final_stats=1) >"$log" 2>&1; then
     result=FAILED
     status=1
   fi
