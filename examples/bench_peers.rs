@@ -8,13 +8,15 @@
 //!     [--renders target/renders] [--opencv target/opencv] [--runs 5] [--seconds 0.5]
 //! ```
 //!
-//! Conventions (measured on the renders, printed with the results): kornia-apriltag reports
-//! corners clockwise in the image from the tag's top-right, `[TR, BR, BL, TL]`; OpenCV's order
-//! is clockwise from the top-left, so `opencv[i] = kornia[(i + 3) % 4]` ([`KORNIA_TO_OPENCV`]).
-//! Its coordinates are the AprilTag C library's, with pixel centres at +0.5; OpenCV's are at
-//! integers, so [`KORNIA_OFFSET_PX`] is subtracted. Both orders name the same physical corner
-//! of the same tag: OpenCV's `DICT_APRILTAG_36h11` and AprilTag's tag36h11 agree on ids and
-//! orientation.
+//! Conventions (measured on the renders, printed with the results): kornia-apriltag's
+//! `quad.corners` stay in quad-fitting order (clockwise in the image, first corner set by the
+//! image geometry, not by the tag), so they do not identify the tag's corners; its decoded
+//! rotation is in `quad.homography` (tag square [−1, 1]² → pixels). This example projects the
+//! tag-frame corners ([`TAG_FRAME_CORNERS`]) and maps them onto OpenCV's order (clockwise from
+//! the marker's top-left) with [`KORNIA_TO_OPENCV`]: `opencv[i] = tag[(i + 2) % 4]`, i.e.
+//! OpenCV's top-left is AprilTag's (+1, +1). Its coordinates are the AprilTag C library's, with
+//! pixel centres at +0.5; OpenCV's are at integers, so [`KORNIA_OFFSET_PX`] is subtracted.
+//! Ids agree: OpenCV's `DICT_APRILTAG_36h11` id k is AprilTag's tag36h11 id k.
 //!
 //! Timing: median of `--runs` calls per image (after one warm-up), then the median over
 //! images; overcam and kornia are timed interleaved image by image, in a rayon pool of 1
@@ -50,9 +52,14 @@ type Quad = [Point2<f64>; 4];
 /// order) is at most this fraction of the reference's mean side (as `tests/detect_truth.rs`).
 const MATCH_FRACTION: f64 = 0.25;
 
-/// kornia's corner order mapped onto OpenCV's (measured on the renders, see the module doc).
+/// The tag-frame points whose images are a kornia detection's corners, in the order this
+/// example reports them (kornia's homography maps the tag square [−1, 1]² to pixels).
+const TAG_FRAME_CORNERS: [(f32, f32); 4] = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)];
+
+/// Those corners mapped onto OpenCV's order, measured on the renders (every kornia detection on
+/// a truth marker wants this one map): AprilTag's tag frame is OpenCV's marker turned by 180°.
 const KORNIA_TO_OPENCV: CornerMap = CornerMap {
-    shift: 3,
+    shift: 2,
     reversed: false,
 };
 
@@ -281,14 +288,17 @@ impl Detectors {
         };
         let found = dec.decode(img)?;
         dec.clear();
+        // `quad.corners` keep the quad-fitting order (image-based, not the tag's orientation);
+        // the decoded rotation lives in `quad.homography` (tag frame → pixels). Projecting the
+        // tag-frame corners gives the tag's own order, as the AprilTag C library does.
         Ok(found
             .iter()
             .map(|d| Det {
                 id: u32::from(d.id),
-                corners: d
-                    .quad
-                    .corners
-                    .map(|c| Point2::new(f64::from(c.x), f64::from(c.y))),
+                corners: TAG_FRAME_CORNERS.map(|(x, y)| {
+                    let c = d.quad.homography_project(x, y);
+                    Point2::new(f64::from(c.x), f64::from(c.y))
+                }),
             })
             .collect())
     }
@@ -655,8 +665,13 @@ fn renders(
     // on a truth marker.
     let mut maps: BTreeMap<CornerMap, usize> = BTreeMap::new();
     let mut offsets = Vec::new();
-    let mut names = ["overcam", "overcam subpix", "kornia-apriltag", "kornia, no offset"]
-        .map(|_| Score::default());
+    let mut names = [
+        "overcam",
+        "overcam subpix",
+        "kornia-apriltag",
+        "kornia, no offset",
+    ]
+    .map(|_| Score::default());
     let mut cv_scores = [Score::default(), Score::default()];
     let mut empty_images = 0;
     for (r, t) in runs_out.iter().zip(&truths) {
@@ -720,7 +735,10 @@ fn renders(
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
     let row = |md: &mut String, name: &str, t: Option<usize>, s: &Score| {
         let (a, b) = match t {
-            Some(k) => (format!("{:.2}", tmed(k, 0)), format!("{:.2}", tmed(k, threads.len() - 1))),
+            Some(k) => (
+                format!("{:.2}", tmed(k, 0)),
+                format!("{:.2}", tmed(k, threads.len() - 1)),
+            ),
             None => ("-".into(), "-".into()),
         };
         let _ = writeln!(
@@ -739,7 +757,12 @@ fn renders(
     row(md, "overcam (refine none)", Some(0), &names[0]);
     row(md, "overcam subpix", Some(1), &names[1]);
     row(md, "kornia-apriltag (mapped, −0.5 px)", Some(2), &names[2]);
-    row(md, "kornia-apriltag (mapped, raw coordinates)", Some(2), &names[3]);
+    row(
+        md,
+        "kornia-apriltag (mapped, raw coordinates)",
+        Some(2),
+        &names[3],
+    );
     if !cv_by_file.is_empty() {
         row(md, "OpenCV 4.14 refine none (fixture)", None, &cv_scores[0]);
         row(md, "OpenCV 4.14 subpix (fixture)", None, &cv_scores[1]);
@@ -1069,9 +1092,10 @@ fn main() -> Result<()> {
          at the start: wall-clock numbers on a shared machine are indicative. overcam's \
          `Detector` uses dictionary apriltag_36h11 with OpenCV's default parameters (refine \
          none) and with subpix; kornia-apriltag uses `DecodeTagsConfig::new([Tag36H11])` \
-         (its defaults: decimation 2, edge refinement on). Corner conventions: kornia's \
-         `[TR, BR, BL, TL]` is mapped to OpenCV's TL, TR, BR, BL (`opencv[i] = kornia[(i + 3) \
-         % 4]`) and its +0.5 pixel-centre convention shifted by −{KORNIA_OFFSET_PX} px.\n",
+         (its defaults: decimation 2, edge refinement on). Corner conventions: kornia's `quad.corners` are in quad-fitting order (not the tag's), so \
+         its corners are taken as the tag-frame corners (−1,−1), (1,−1), (1,1), (−1,1) projected \
+         through its decoded homography, mapped to OpenCV's TL, TR, BR, BL by \
+         `opencv[i] = tag[(i + 2) % 4]`, and its +0.5 pixel-centre convention shifted by −{KORNIA_OFFSET_PX} px.\n",
         pools[1].current_num_threads()
     );
     let photos_json = photos(&data, &opencv, runs, &pools, &mut md)?;
