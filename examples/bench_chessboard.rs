@@ -126,8 +126,7 @@ fn main() -> Result<()> {
                     "subpix_ms": subpix_ms,
                 });
                 if with_corners {
-                    let xy: Vec<[f64; 2]> =
-                        found.iter().flatten().map(|p| [p.x, p.y]).collect();
+                    let xy: Vec<[f64; 2]> = found.iter().flatten().map(|p| [p.x, p.y]).collect();
                     entry["corners"] = json!(xy);
                 }
                 Ok(entry)
