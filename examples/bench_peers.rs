@@ -45,6 +45,9 @@ use std::hint::black_box;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+#[path = "common/pose_markers.rs"]
+mod pose_markers;
+
 /// Four corners in pixels.
 type Quad = [Point2<f64>; 4];
 
@@ -67,7 +70,7 @@ const KORNIA_TO_OPENCV: CornerMap = CornerMap {
 const KORNIA_OFFSET_PX: f64 = 0.5;
 
 /// Side of the pose-benchmark markers, metres (as `examples/bench_pose.rs`).
-const POSE_SIDE_M: f64 = 0.1;
+const POSE_SIDE_M: f64 = pose_markers::SIDE_M;
 
 /// Orthogonal-iteration steps of kornia's planar pose (what its in-tree callers pass).
 const PLANAR_ITERS: usize = 50;
@@ -798,14 +801,6 @@ fn renders(
     }))
 }
 
-/// The camera of `examples/bench_pose.rs` (a 1080p webcam with k1 = −0.30).
-fn pose_camera() -> Result<CameraModel> {
-    Ok(CameraModel::new(
-        Intrinsics::new(1400.0, 1395.0, 962.0, 541.0, 0.0)?,
-        Distortion::from_coeffs(&[-0.30, 0.11, 0.0008, -0.0005, -0.02])?,
-    )?)
-}
-
 /// One synthetic marker: corners (pixels) and the true pose (object → camera).
 struct PoseCase {
     corners: Vec<Vector2<f64>>,
@@ -813,37 +808,17 @@ struct PoseCase {
     tvec: Vector3<f64>,
 }
 
-/// The 1000 markers of `examples/bench_pose.rs` (same generator: side 10 cm at 0.5-2.5 m,
-/// tilted up to 50°, spread over the 1080p image), with their true poses.
-fn pose_cases(model: &CameraModel) -> Result<Vec<PoseCase>> {
-    let obj = marker_object_points(POSE_SIDE_M)?;
-    let mut out = Vec::new();
-    let mut k = 0u32;
-    while out.len() < 1000 {
-        k += 1;
-        let f = |a: u32, m: f64| ((k.wrapping_mul(a) % 1000) as f64 / 1000.0) * m;
-        let depth = 0.5 + f(7919, 2.0);
-        let tvec = Vector3::new(
-            (f(104_729, 1.6) - 0.8) * depth,
-            (f(1299, 0.9) - 0.45) * depth,
-            depth,
-        );
-        let tilt = f(31, 0.87);
-        let rvec = Vector3::new(std::f64::consts::PI + tilt * 0.6, tilt * 0.8, f(17, 0.5));
-        if let Ok(px) = project_points(model, &rvec, &tvec, &obj) {
-            if px
-                .iter()
-                .all(|p| p.x > 0.0 && p.x < 1919.0 && p.y > 0.0 && p.y < 1079.0)
-            {
-                out.push(PoseCase {
-                    corners: px,
-                    rotation: *Rotation3::new(rvec).matrix(),
-                    tvec,
-                });
-            }
-        }
-    }
-    Ok(out)
+/// The 1000 markers of `examples/bench_pose.rs` (`examples/common/pose_markers.rs`), with
+/// their true poses.
+fn pose_cases(model: &CameraModel) -> Vec<PoseCase> {
+    pose_markers::markers(model)
+        .into_iter()
+        .map(|(corners, rvec, tvec)| PoseCase {
+            corners,
+            rotation: *Rotation3::new(rvec).matrix(),
+            tvec,
+        })
+        .collect()
 }
 
 /// A pose method: corners (pixels) → rotation and translation (object → camera), if any.
@@ -861,8 +836,8 @@ fn normalised(model: &CameraModel, c: &[Vector2<f64>]) -> Option<Vec<Vector2<f64
 
 /// The pose part: µs per pose and error against the truth, corner noise 0 and 0.5 px.
 fn poses(seconds: f64, md: &mut String) -> Result<Value> {
-    let model = pose_camera()?;
-    let cases = pose_cases(&model)?;
+    let model = pose_markers::camera();
+    let cases = pose_cases(&model);
     let obj = marker_object_points(POSE_SIDE_M)?;
     let crit = RefineCriteria::default();
     let obj_f32: Vec<Vec3AF32> = obj

@@ -10,42 +10,8 @@ use overcam::pose::{marker_object_points, refine_pair, solve_square, RefineCrite
 use std::hint::black_box;
 use std::time::Instant;
 
-/// The camera `benches/opencv_pose.py` uses (a 1080p webcam with k1 = −0.30).
-fn camera() -> CameraModel {
-    CameraModel::new(
-        Intrinsics::new(1400.0, 1395.0, 962.0, 541.0, 0.0).expect("valid intrinsics"),
-        Distortion::from_coeffs(&[-0.30, 0.11, 0.0008, -0.0005, -0.02]).expect("valid distortion"),
-    )
-    .expect("valid camera")
-}
-
-/// 1000 markers (side 10 cm) at 0.5-2.5 m, tilted up to 50°, spread over the image.
-fn markers(model: &CameraModel) -> Vec<Vec<Vector2<f64>>> {
-    let obj = marker_object_points(0.1).expect("positive side");
-    let mut out = Vec::new();
-    let mut k = 0u32;
-    while out.len() < 1000 {
-        k += 1;
-        let f = |a: u32, m: f64| ((k.wrapping_mul(a) % 1000) as f64 / 1000.0) * m;
-        let depth = 0.5 + f(7919, 2.0);
-        let tvec = Vector3::new(
-            (f(104_729, 1.6) - 0.8) * depth,
-            (f(1299, 0.9) - 0.45) * depth,
-            depth,
-        );
-        let tilt = f(31, 0.87);
-        let rvec = Vector3::new(std::f64::consts::PI + tilt * 0.6, tilt * 0.8, f(17, 0.5));
-        if let Ok(px) = project_points(model, &rvec, &tvec, &obj) {
-            if px
-                .iter()
-                .all(|p| p.x > 0.0 && p.x < 1919.0 && p.y > 0.0 && p.y < 1079.0)
-            {
-                out.push(px);
-            }
-        }
-    }
-    out
-}
+#[path = "common/pose_markers.rs"]
+mod pose_markers;
 
 fn time<F: FnMut(&[Vector2<f64>])>(sets: &[Vec<Vector2<f64>>], seconds: f64, mut f: F) -> f64 {
     let start = Instant::now();
@@ -64,8 +30,11 @@ fn main() {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(1.0);
-    let model = camera();
-    let sets = markers(&model);
+    let model = pose_markers::camera();
+    let sets: Vec<Vec<Vector2<f64>>> = pose_markers::markers(&model)
+        .into_iter()
+        .map(|(px, _, _)| px)
+        .collect();
     let obj = marker_object_points(0.1).expect("positive side");
     let crit = RefineCriteria::default();
     let parity = time(&sets, seconds, |c| {

@@ -49,18 +49,8 @@ while [ $# -gt 0 ]; do
   shift
 done
 
-export OVERCAM_DATA="${OVERCAM_DATA:-$(pwd)/../shared/data}"
-if [ ! -f "$OVERCAM_DATA/README.md" ]; then
-  echo "bench-all.sh: shared data not found at $OVERCAM_DATA (set OVERCAM_DATA)" >&2
-  exit 1
-fi
-
-PY=.venv/bin/python
-if [ ! -x "$PY" ] || ! "$PY" -m pip install -q --disable-pip-version-check -r tests/opencv/requirements.txt; then
-  rm -rf .venv
-  python3 -m venv .venv
-  "$PY" -m pip install -q --disable-pip-version-check -r tests/opencv/requirements.txt
-fi
+# shellcheck source=scripts/setup-env.sh
+source scripts/setup-env.sh bench-all.sh
 
 RUN=target/bench-all
 rm -rf "$RUN"

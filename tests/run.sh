@@ -10,18 +10,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-export OVERCAM_DATA="${OVERCAM_DATA:-$(pwd)/../shared/data}"
-if [ ! -f "$OVERCAM_DATA/README.md" ]; then
-  echo "tests/run.sh: shared data not found at $OVERCAM_DATA (set OVERCAM_DATA)" >&2
-  exit 1
-fi
-
-PY=.venv/bin/python
-if [ ! -x "$PY" ] || ! "$PY" -m pip install -q --disable-pip-version-check -r tests/opencv/requirements.txt; then
-  rm -rf .venv
-  python3 -m venv .venv
-  "$PY" -m pip install -q --disable-pip-version-check -r tests/opencv/requirements.txt
-fi
+# shellcheck source=scripts/setup-env.sh
+source scripts/setup-env.sh tests/run.sh
 echo "== rendered ground-truth views (examples/render_views.rs, read by xc_renders.py)"
 cargo run --release --quiet --example render_views -- --out target/renders
 cargo run --release --quiet --example render_views -- --empty 200 --out target/renders/empty
