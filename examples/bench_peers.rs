@@ -33,9 +33,7 @@ use kornia_apriltag::family::TagFamilyKind;
 use kornia_apriltag::{AprilTagDecoder, DecodeTagsConfig};
 use nalgebra::{Matrix3, Point2, Rotation3, Vector2, Vector3};
 use overcam::aruco::{CornerRefine, Detector, DetectorParameters, Dictionary};
-use overcam::camera::{
-    project_points, undistort_points, CameraModel, Distortion, Intrinsics, UndistortMode,
-};
+use overcam::camera::{undistort_points, CameraModel, UndistortMode};
 use overcam::pose::{marker_object_points, refine_pair, solve_square, RefineCriteria};
 use overcam::sim::SimRng;
 use serde_json::{json, Value};
@@ -813,10 +811,10 @@ struct PoseCase {
 fn pose_cases(model: &CameraModel) -> Vec<PoseCase> {
     pose_markers::markers(model)
         .into_iter()
-        .map(|(corners, rvec, tvec)| PoseCase {
-            corners,
-            rotation: *Rotation3::new(rvec).matrix(),
-            tvec,
+        .map(|m| PoseCase {
+            corners: m.corners,
+            rotation: *Rotation3::new(m.rvec).matrix(),
+            tvec: m.tvec,
         })
         .collect()
 }

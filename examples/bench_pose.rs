@@ -4,8 +4,8 @@
 //!
 //! Usage: `cargo run --release --example bench_pose [-- SECONDS_PER_METHOD]`.
 
-use nalgebra::{Vector2, Vector3};
-use overcam::camera::{project_points, CameraModel, Distortion, Intrinsics, UndistortMode};
+use nalgebra::Vector2;
+use overcam::camera::UndistortMode;
 use overcam::pose::{marker_object_points, refine_pair, solve_square, RefineCriteria};
 use std::hint::black_box;
 use std::time::Instant;
@@ -33,7 +33,7 @@ fn main() {
     let model = pose_markers::camera();
     let sets: Vec<Vec<Vector2<f64>>> = pose_markers::markers(&model)
         .into_iter()
-        .map(|(px, _, _)| px)
+        .map(|m| m.corners)
         .collect();
     let obj = marker_object_points(0.1).expect("positive side");
     let crit = RefineCriteria::default();

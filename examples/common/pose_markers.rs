@@ -18,8 +18,18 @@ pub fn camera() -> CameraModel {
     .expect("valid camera")
 }
 
-/// The 1000 markers: corners (pixels, OpenCV's order), true rvec and tvec (object → camera).
-pub fn markers(model: &CameraModel) -> Vec<(Vec<Vector2<f64>>, Vector3<f64>, Vector3<f64>)> {
+/// One synthetic marker.
+pub struct Marker {
+    /// Corners, pixels, in OpenCV's order.
+    pub corners: Vec<Vector2<f64>>,
+    /// True rotation vector (object → camera).
+    pub rvec: Vector3<f64>,
+    /// True translation, metres.
+    pub tvec: Vector3<f64>,
+}
+
+/// The 1000 markers.
+pub fn markers(model: &CameraModel) -> Vec<Marker> {
     let obj = marker_object_points(SIDE_M).expect("positive side");
     let mut out = Vec::new();
     let mut k = 0u32;
@@ -39,7 +49,11 @@ pub fn markers(model: &CameraModel) -> Vec<(Vec<Vector2<f64>>, Vector3<f64>, Vec
                 .iter()
                 .all(|p| p.x > 0.0 && p.x < 1919.0 && p.y > 0.0 && p.y < 1079.0)
             {
-                out.push((px, rvec, tvec));
+                out.push(Marker {
+                    corners: px,
+                    rvec,
+                    tvec,
+                });
             }
         }
     }
