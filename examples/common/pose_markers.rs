@@ -2,6 +2,9 @@
 //! (`benches/opencv_pose.py` builds the same set in Python): a 1080p webcam with k1 = −0.30,
 //! 1000 markers of side 10 cm at 0.5-2.5 m, tilted up to 50°, spread over the image.
 
+// Included by two examples with `#[path]`; bench_pose reads only the corners.
+#![allow(dead_code)]
+
 use nalgebra::{Vector2, Vector3};
 use overcam::camera::{project_points, CameraModel, Distortion, Intrinsics};
 use overcam::pose::marker_object_points;
