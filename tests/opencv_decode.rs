@@ -3,8 +3,9 @@
 //!
 //! Tolerances:
 //! - canonical images, cell ratios, ids, rotations, accept/reject: bit-exact (deterministic).
-//! - `SUBPIX_TOL_PX` = 0.01 px: cornerSubPix on OpenCV's own corners; both sides run the same
-//!   float algorithm, only summation order and `getRectSubPix` rounding differ.
+//! - `SUBPIX_TOL_PX` = 0 px: cornerSubPix on OpenCV's own corners is bit-exact: both sides
+//!   sample the patch in IPP's order (cv2's `getRectSubPix` goes through IPP) and sum the same
+//!   float terms in the same order.
 //! - `SUBPIX_DETECT_TOL_PX` = 0.1 px: full detector with SUBPIX vs OpenCV's (issue target).
 //! - `MIN_WITHIN_1PX` = 95 %: markers whose corners are within 1 px of OpenCV's (issue target).
 //! - `CONTOUR_TOL_PX` = 0.05 px: contour line fits; OpenCV's `f32` normal equations on
@@ -22,8 +23,8 @@ use overcam::aruco::{DetectorParameters, Dictionary};
 use serde_json::Value;
 use std::path::Path;
 
-/// cornerSubPix on the same corners, same window: float summation order only.
-const SUBPIX_TOL_PX: f64 = 0.01;
+/// cornerSubPix on the same corners, same window: bit-exact.
+const SUBPIX_TOL_PX: f64 = 0.0;
 /// Full detector with SUBPIX vs OpenCV's SUBPIX detection: same corners in, same algorithm.
 const SUBPIX_DETECT_TOL_PX: f64 = 0.1;
 /// Issue target: share of markers whose 4 integer corners are within 1 px of OpenCV's.
