@@ -19,9 +19,12 @@
 //! cornerSubPix (it keeps the start when the refinement would move more than the window;
 //! in udacity calibration15 such a corner sits 19 px off, inside a square).
 //!
-//! Known differences, reported and allowed: on odd×odd boards (9x7) OpenCV's choice between
-//! the two 180°-related orders depends on its contour scan; ours puts row 0 on top. On a
-//! wrong, smaller size (8x6 on a 9x6 board) OpenCV sometimes returns a sub-board; we never do.
+//! The order is compared on every board, odd×odd (9x7) included: there OpenCV's choice
+//! between the two 180°-related orders comes from the order of its quad graph, which
+//! `order::odd_odd_start` replays.
+//!
+//! Known difference, reported and allowed: on a wrong, smaller size (8x6 on a 9x6 board)
+//! OpenCV sometimes returns a sub-board; we never do.
 
 mod common;
 
@@ -75,7 +78,6 @@ struct SetStats {
     found_agree: usize,
     found_both: usize,
     order_agree: usize,
-    order_180: usize,
     dists: Vec<f64>,
 }
 
@@ -139,23 +141,15 @@ fn chessboard_matches_opencv() {
         let spacing = min_spacing(&cv_raw, board);
         let tol = ORDER_TOL_SQUARES * spacing;
         let direct = median_dist(&ours, &cv_raw);
-        let odd_odd = board.cols % 2 == 1 && board.rows % 2 == 1;
         if direct > tol {
-            let turned: Vec<Point2<f64>> = ours.iter().rev().copied().collect();
-            if odd_odd && median_dist(&turned, &cv_raw) <= tol {
-                st.order_180 += 1;
-                ours = turned;
-            } else {
-                failures.push(format!(
-                    "{label}: order or position differs by {direct:.2} px (tolerance {tol:.2}); OpenCV corner 0 {:?}, \
-                     1 {:?}; overcam corner 0 {:?}, 1 {:?}",
-                    cv_raw[0], cv_raw[1], ours[0], ours[1]
-                ));
-                continue;
-            }
-        } else {
-            st.order_agree += 1;
+            failures.push(format!(
+                "{label}: order or position differs by {direct:.2} px (tolerance {tol:.2}); OpenCV corner 0 {:?}, \
+                 1 {:?}; overcam corner 0 {:?}, 1 {:?}",
+                cv_raw[0], cv_raw[1], ours[0], ours[1]
+            ));
+            continue;
         }
+        st.order_agree += 1;
         refine_corners(
             &gray,
             &mut ours,
@@ -175,15 +169,15 @@ fn chessboard_matches_opencv() {
     let mut all = Vec::new();
     println!(
         "set [kind]: images, found/not-found agreeing, found by both, same order, \
-         180° turned (odd×odd), subpix distance median / max (px)"
+         subpix distance median / max (px)"
     );
     for (key, st) in &mut stats {
         st.dists.sort_by(f64::total_cmp);
         let med = st.dists.get(st.dists.len() / 2).copied().unwrap_or(0.0);
         let max = st.dists.last().copied().unwrap_or(0.0);
         println!(
-            "{key}: {} images, {} agree, {} found, {} same order, {} turned, {med:.4} / {max:.4}",
-            st.images, st.found_agree, st.found_both, st.order_agree, st.order_180
+            "{key}: {} images, {} agree, {} found, {} same order, {med:.4} / {max:.4}",
+            st.images, st.found_agree, st.found_both, st.order_agree
         );
         all.extend_from_slice(&st.dists);
     }

@@ -10,10 +10,9 @@
 //!
 //! For odd×even boards the two black board corners give the same answer, so this is exact
 //! (9x6: every shared photo agrees). For even×even boards the 180° rule decides. For odd×odd
-//! boards (9x7) the two black corners give answers 180° apart and OpenCV's pick depends on
-//! the order its contour scan and quad graph meet the quads (not reproduced); here the
-//! even×even rule is applied instead, row 0 being the one nearer the top, which matches
-//! OpenCV on 9 of the 13 9x7 photos.
+//! boards (9x7) the two black board corners give answers 180° apart, and OpenCV takes the one
+//! its quad graph lists first; [`odd_odd_start`] replays that walk on our lattice (it matches
+//! OpenCV on the 13 shared 9x7 photos; see its doc for what it cannot see).
 
 use super::response::FloatImage;
 use super::BoardSize;
@@ -57,10 +56,15 @@ pub fn opencv_order(
         (rows - 1, 0, rows),
         (rows - 1, cols - 1, rows + cols),
     ];
-    let (rs, cs) = starts
-        .iter()
-        .find(|s| black(s.2))
-        .map_or((0, 0), |s| (s.0, s.1));
+    let odd_odd = cols % 2 == 1 && rows % 2 == 1;
+    let (rs, cs) = if odd_odd {
+        odd_odd_start(&m, even_black)
+    } else {
+        starts
+            .iter()
+            .find(|s| black(s.2))
+            .map_or((0, 0), |s| (s.0, s.1))
+    };
     let at = |r: usize, c: usize| {
         let rr = if rs == 0 { r } else { rows - 1 - r };
         let cc = if cs == 0 { c } else { cols - 1 - c };
@@ -85,10 +89,130 @@ pub fn opencv_order(
             }
         }
     }
-    if cols % 2 == rows % 2 && out[(rows - 1) * cols].y < out[0].y {
+    if cols % 2 == 0 && rows % 2 == 0 && out[(rows - 1) * cols].y < out[0].y {
         out.reverse();
     }
     out
+}
+
+/// The black board corner OpenCV starts from on an odd×odd board, as (row, column) of `m`
+/// (`rows × cols` inner corners, row-major); `even_black`: square (0, 0), the outer square at
+/// `m[0][0]`, is black.
+///
+/// OpenCV's quads are the black squares, in the raster order of their contours (the first
+/// pixel of each, top row first, then left to right; `generateQuads` reads the contour list
+/// backwards, which restores that order). Each quad's corners run clockwise on screen from
+/// the one `approxPolyDP` puts first, the topmost one (its start pixel, the farthest point
+/// from there and the farthest from that), and quad neighbour `k` is the quad across corner
+/// `k`. `findConnectedQuads` collects the group depth-first from the first quad: pop a quad,
+/// append its unlisted neighbours in corner order, go on from the last one appended.
+/// `checkQuadGroup` then lists the inner corners in that quad order, and its start is the
+/// first listed corner with two neighbour corners that belongs to a quad with a single
+/// neighbour: the inner corner of the black board-corner square whose square, or the square
+/// diagonally inside it, comes first in the group.
+///
+/// Replayed here from our corners: outer square corners extrapolated by one spacing, "first
+/// pixel" read as the smallest (y, x) of a square's topmost corner. What it cannot see: the
+/// pixel rounding that decides between two corners (or two squares) within about a pixel of
+/// the same height, quads OpenCV did not find or merged with the background, and the order of
+/// a square board (cols = rows), where the direction of the first row also counts.
+fn odd_odd_start(m: &[Vec<Point2<f32>>], even_black: bool) -> (usize, usize) {
+    let (rows, cols) = (m.len(), m[0].len());
+    // Corner lattice with the outer ring extrapolated: v[r + 1][c + 1] = m[r][c].
+    let mut v = vec![vec![Point2::origin(); cols + 2]; rows + 2];
+    for r in 0..rows {
+        v[r + 1][1..=cols].copy_from_slice(&m[r]);
+    }
+    for c in 1..=cols {
+        v[0][c] = v[1][c] + (v[1][c] - v[2][c]);
+        v[rows + 1][c] = v[rows][c] + (v[rows][c] - v[rows - 1][c]);
+    }
+    for row in &mut v {
+        row[0] = row[1] + (row[1] - row[2]);
+        row[cols + 1] = row[cols] + (row[cols] - row[cols - 1]);
+    }
+    // Squares (a, b), a in 0..=cols, b in 0..=rows; square (a, b) spans v[b..=b+1][a..=a+1].
+    let (nx, ny) = (cols + 1, rows + 1);
+    let black = |a: usize, b: usize| ((a + b) % 2 == 0) == even_black;
+    // Lattice order of a square's corners (v offsets) and of the squares across them.
+    let mut corner_off = [(0, 0), (1, 0), (1, 1), (0, 1)];
+    let mut across = [(-1, -1), (1, -1), (1, 1), (-1, 1)];
+    let outline = [
+        v[0][0],
+        v[0][cols + 1],
+        v[rows + 1][cols + 1],
+        v[rows + 1][0],
+    ];
+    let area2: f32 = (0..4)
+        .map(|i| {
+            let (p, q) = (outline[i], outline[(i + 1) % 4]);
+            p.x * q.y - q.x * p.y
+        })
+        .sum();
+    if area2 < 0.0 {
+        // Lattice order is counter-clockwise on screen (y down): reverse it.
+        corner_off.swap(1, 3);
+        across.swap(1, 3);
+    }
+    let id = |a: usize, b: usize| b * nx + a;
+    // Per black square: its neighbours in OpenCV's corner order, and its topmost corner.
+    let mut neighbours = vec![[None::<usize>; 4]; nx * ny];
+    let mut seed: Option<(usize, Point2<f32>)> = None;
+    let above = |p: Point2<f32>, q: Point2<f32>| p.y.total_cmp(&q.y).then(p.x.total_cmp(&q.x));
+    for b in 0..ny {
+        for a in 0..nx {
+            if !black(a, b) {
+                continue;
+            }
+            let corner = |k: usize| v[b + corner_off[k].1][a + corner_off[k].0];
+            let k0 = (1..4).fold(0, |best, k| {
+                if above(corner(k), corner(best)).is_lt() {
+                    k
+                } else {
+                    best
+                }
+            });
+            for k in 0..4 {
+                let (da, db) = across[(k0 + k) % 4];
+                let (na, nb) = (a as isize + da, b as isize + db);
+                if (0..nx as isize).contains(&na) && (0..ny as isize).contains(&nb) {
+                    neighbours[id(a, b)][k] = Some(id(na as usize, nb as usize));
+                }
+            }
+            let top = corner(k0);
+            if seed.map_or(true, |(_, t)| above(top, t).is_lt()) {
+                seed = Some((id(a, b), top));
+            }
+        }
+    }
+    // findConnectedQuads: rank of each square in the group.
+    let mut rank = vec![usize::MAX; nx * ny];
+    let mut stack = Vec::new();
+    if let Some((s, _)) = seed {
+        rank[s] = 0;
+        stack.push(s);
+    }
+    let mut next = 1;
+    while let Some(q) = stack.pop() {
+        for n in neighbours[q].into_iter().flatten() {
+            if rank[n] == usize::MAX {
+                rank[n] = next;
+                next += 1;
+                stack.push(n);
+            }
+        }
+    }
+    // Board-corner square, the square diagonally inside it, and its inner corner in `m`.
+    let ends = [
+        (id(0, 0), id(1, 1), (0, 0)),
+        (id(cols, 0), id(cols - 1, 1), (0, cols - 1)),
+        (id(0, rows), id(1, rows - 1), (rows - 1, 0)),
+        (id(cols, rows), id(cols - 1, rows - 1), (rows - 1, cols - 1)),
+    ];
+    ends.iter()
+        .filter(|e| black(e.0 % nx, e.0 / nx))
+        .min_by_key(|e| rank[e.0].min(rank[e.1]))
+        .map_or((0, 0), |e| e.2)
 }
 
 /// OpenCV's `checkBoardMonotony`: along every row and column, the inner corners project onto
