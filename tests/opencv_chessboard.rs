@@ -21,7 +21,14 @@
 //!
 //! The order is compared on every board, odd×odd (9x7) included: there OpenCV's choice
 //! between the two 180°-related orders comes from the order of its quad graph, which
-//! `order::odd_odd_start` replays.
+//! `order::odd_odd_start` replays. Exact on the shared photos. The fixture adds odd×odd
+//! views that probe the rule from every direction: kind `turned` (the 9x7 photos turned by
+//! 90°, 180°, 270° and mirrored; `transform` is applied here to the same grey pixels) and
+//! `rendered` (a 9x7 board drawn at 24 angles, both colour phases). There
+//! `ODD_ODD_ORDER_MISSES_MAX` = 3 of 139 may come out 180° turned: the replay reads OpenCV's
+//! pixel rows from our sub-pixel corners, and where two squares' top corners (or a square's
+//! two top corners) lie within about a pixel of the same height, OpenCV's choice comes from
+//! pixel rounding of its binarised, dilated squares that our corners cannot see.
 //!
 //! Known difference, reported and allowed: on a wrong, smaller size (8x6 on a 9x6 board)
 //! OpenCV sometimes returns a sub-board; we never do.
@@ -40,6 +47,25 @@ use std::collections::BTreeMap;
 const ORDER_TOL_SQUARES: f64 = 0.3;
 const SUBPIX_MEDIAN_TOL_PX: f64 = 0.05;
 const SUBPIX_MAX_TOL_PX: f64 = 0.2;
+const ODD_ODD_ORDER_MISSES_MAX: usize = 3;
+
+/// The fixture's `transform` (see `xc_chessboard.py`): exact turns and mirrors of the pixels.
+fn transformed(gray: GrayImage, transform: Option<&str>) -> GrayImage {
+    use image::imageops::{flip_horizontal, rotate180, rotate270, rotate90};
+    let Some(t) = transform else { return gray };
+    let g = if t.starts_with("flip") {
+        flip_horizontal(&gray)
+    } else {
+        gray
+    };
+    match t.trim_start_matches("flip").trim_start_matches('_') {
+        "" => g,
+        "rot90" => rotate90(&g),
+        "rot180" => rotate180(&g),
+        "rot270" => rotate270(&g),
+        other => panic!("unknown transform {other}"),
+    }
+}
 
 fn points(v: &Value) -> Vec<Point2<f64>> {
     v.as_array()
@@ -91,6 +117,7 @@ fn chessboard_matches_opencv() {
     let mut stats: BTreeMap<String, SetStats> = BTreeMap::new();
     let mut failures = Vec::new();
     let mut sub_boards = 0;
+    let mut odd_odd_misses = Vec::new();
     let mut unrefined = 0;
     let mut images: BTreeMap<String, GrayImage> = BTreeMap::new();
     for case in fixture["cases"].as_array().unwrap() {
@@ -104,6 +131,8 @@ fn chessboard_matches_opencv() {
             })
             .clone();
         let kind = case["kind"].as_str().unwrap();
+        let transform = case.get("transform").and_then(Value::as_str);
+        let gray = transformed(gray, transform);
         let pattern = &case["pattern"];
         let board = BoardSize {
             cols: pattern[0].as_u64().unwrap() as usize,
@@ -112,7 +141,7 @@ fn chessboard_matches_opencv() {
         let cv_found = case["found"].as_bool().unwrap();
         let ours =
             find_chessboard(&gray, board, &params).unwrap_or_else(|e| panic!("{png} {board}: {e}"));
-        let label = format!("{png} {board} ({kind})");
+        let label = format!("{png} {board} ({kind} {})", transform.unwrap_or(""));
         let key = format!("{} [{kind}]", case["set"].as_str().unwrap());
         let st = stats.entry(key).or_default();
         st.images += 1;
@@ -141,6 +170,13 @@ fn chessboard_matches_opencv() {
         let spacing = min_spacing(&cv_raw, board);
         let tol = ORDER_TOL_SQUARES * spacing;
         let direct = median_dist(&ours, &cv_raw);
+        if direct > tol && (kind == "turned" || kind == "rendered") {
+            let turned: Vec<Point2<f64>> = ours.iter().rev().copied().collect();
+            if median_dist(&turned, &cv_raw) <= tol {
+                odd_odd_misses.push(format!("{label} ({})", case["file"].as_str().unwrap()));
+                continue;
+            }
+        }
         if direct > tol {
             failures.push(format!(
                 "{label}: order or position differs by {direct:.2} px (tolerance {tol:.2}); OpenCV corner 0 {:?}, \
@@ -189,6 +225,16 @@ fn chessboard_matches_opencv() {
          returned a sub-board (we do not): {sub_boards}; OpenCV corners left unrefined \
          (integer quad corners, not compared): {unrefined}",
         all.len()
+    );
+    println!(
+        "odd×odd views in OpenCV's order turned by 180° (at most {ODD_ODD_ORDER_MISSES_MAX}): {}: {:?}",
+        odd_odd_misses.len(),
+        odd_odd_misses
+    );
+    assert!(
+        odd_odd_misses.len() <= ODD_ODD_ORDER_MISSES_MAX,
+        "{} odd×odd views 180° turned: {odd_odd_misses:?}",
+        odd_odd_misses.len()
     );
     assert!(
         failures.is_empty(),
