@@ -13,6 +13,68 @@ fn board_image(cols: usize, rows: usize, sq: f64, x0: f64, y0: f64, w: u32, h: u
     })
 }
 
+/// A `cols × rows` board (square side `sq` pixels, one white square of margin) turned by
+/// `angle` radians (clockwise on screen) about `(cx, cy)`; `black_first`: the board-corner
+/// square next to inner corner (0, 0) is black. Returns the image and a function giving the
+/// pixel position of inner corner (row, col).
+fn turned_board(
+    cols: usize,
+    rows: usize,
+    sq: f64,
+    (cx, cy): (f64, f64),
+    angle: f64,
+    black_first: bool,
+) -> (GrayImage, impl Fn(usize, usize) -> (f64, f64)) {
+    let (s, c) = angle.sin_cos();
+    let (hw, hh) = ((cols + 1) as f64 * sq * 0.5, (rows + 1) as f64 * sq * 0.5);
+    let img = GrayImage::from_fn(400, 300, move |x, y| {
+        // Board frame: (u, v) in squares from the board's top-left corner.
+        let (dx, dy) = (x as f64 - cx, y as f64 - cy);
+        let u = (c * dx + s * dy + hw) / sq;
+        let v = (-s * dx + c * dy + hh) / sq;
+        let inside = u >= 0.0 && v >= 0.0 && u < (cols + 1) as f64 && v < (rows + 1) as f64;
+        let even = (u.floor() as i64 + v.floor() as i64) % 2 == 0;
+        image::Luma([if inside && even == black_first {
+            25
+        } else {
+            225
+        }])
+    });
+    let corner = move |r: usize, k: usize| {
+        let (bx, by) = ((k + 1) as f64 * sq - hw, (r + 1) as f64 * sq - hh);
+        (cx + c * bx - s * by, cy + s * bx + c * by)
+    };
+    (img, corner)
+}
+
+#[test]
+fn odd_odd_board_starts_at_a_topmost_black_corner_square() {
+    // 9x7 turned so that one board-corner square is the topmost black square: OpenCV's quad
+    // graph starts there, so its inner corner comes first in checkQuadGroup; then row 0
+    // runs along the 9-corner side with positive handedness (else the row order is reversed).
+    // Turned clockwise with the top-left square black: the top-left inner corner is corner 0,
+    // row 0 the top side. Turned anticlockwise with the top-right square black: the walk
+    // from the top-right has negative handedness, so corner 0 is the bottom-right inner
+    // corner and row 0 runs right to left along the bottom side.
+    let b = BoardSize { cols: 9, rows: 7 };
+    for (angle, black_first, first, second) in
+        [(0.35, true, (0, 0), (0, 1)), (-0.35, false, (6, 8), (6, 7))]
+    {
+        let (img, corner) = turned_board(9, 7, 24.0, (200.3, 150.6), angle, black_first);
+        let c = find_chessboard(&img, b, &ChessboardParams::default())
+            .unwrap()
+            .expect("board found");
+        for (k, (r, col)) in [first, second].into_iter().enumerate() {
+            let (ex, ey) = corner(r, col);
+            assert!(
+                (c[k].x - ex).abs() < 0.5 && (c[k].y - ey).abs() < 0.5,
+                "angle {angle}: corner {k} {:?}, expected inner corner ({r}, {col}) at ({ex:.1}, {ey:.1})",
+                c[k]
+            );
+        }
+    }
+}
+
 #[test]
 fn board_size_parses_and_prints() {
     let b: BoardSize = "9x6".parse().unwrap();
