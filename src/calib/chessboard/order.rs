@@ -11,8 +11,9 @@
 //! For odd×even boards the two black board corners give the same answer, so this is exact
 //! (9x6: every shared photo agrees). For even×even boards the 180° rule decides. For odd×odd
 //! boards (9x7) the two black board corners give answers 180° apart, and OpenCV takes the one
-//! its quad graph lists first; [`odd_odd_start`] replays that walk on our lattice (it matches
-//! OpenCV on the 13 shared 9x7 photos; see its doc for what it cannot see).
+//! its quad graph lists first; [`odd_odd_start`] replays that walk on our lattice. It matches
+//! OpenCV on the 13 shared 9x7 photos and on 137 of 139 turned, mirrored and rendered 9x7
+//! views (`tests/opencv_chessboard.rs`); see its doc for what it cannot see.
 
 use super::response::FloatImage;
 use super::BoardSize;
@@ -99,23 +100,23 @@ pub fn opencv_order(
 /// (`rows × cols` inner corners, row-major); `even_black`: square (0, 0), the outer square at
 /// `m[0][0]`, is black.
 ///
-/// OpenCV's quads are the black squares, in the raster order of their contours (the first
-/// pixel of each, top row first, then left to right; `generateQuads` reads the contour list
-/// backwards, which restores that order). Each quad's corners run clockwise on screen from
-/// the one `approxPolyDP` puts first, the topmost one (its start pixel, the farthest point
-/// from there and the farthest from that), and quad neighbour `k` is the quad across corner
-/// `k`. `findConnectedQuads` collects the group depth-first from the first quad: pop a quad,
-/// append its unlisted neighbours in corner order, go on from the last one appended.
-/// `checkQuadGroup` then lists the inner corners in that quad order, and its start is the
-/// first listed corner with two neighbour corners that belongs to a quad with a single
-/// neighbour: the inner corner of the black board-corner square whose square, or the square
-/// diagonally inside it, comes first in the group.
+/// OpenCV's quads are the black squares, in the raster order of their contours' start pixels (top
+/// row first, then left to right: `findContours`' list read backwards, as `generateQuads` reads
+/// it). Each quad's corners run clockwise on screen from the one `approxPolyDP` puts first: the
+/// vertex farthest from the vertex farthest from the start pixel, i.e. the topmost corner (the left
+/// one when the top side is level within a pixel row). Quad neighbour `k` is the quad across corner
+/// `k`. `findConnectedQuads` collects the group depth-first from the first quad: pop a quad, append
+/// its unlisted neighbours in corner order, go on from the last one appended. `checkQuadGroup` then
+/// lists the inner corners in that quad order, and its start is the first listed corner with two
+/// neighbour corners that belongs to a quad with a single neighbour: the inner corner of the black
+/// board-corner square whose square, or the square diagonally inside it, comes first in the group.
 ///
-/// Replayed here from our corners: outer square corners extrapolated by one spacing, "first
-/// pixel" read as the smallest (y, x) of a square's topmost corner. What it cannot see: the
-/// pixel rounding that decides between two corners (or two squares) within about a pixel of
-/// the same height, quads OpenCV did not find or merged with the background, and the order of
-/// a square board (cols = rows), where the direction of the first row also counts.
+/// Replayed here from our corners: outer square corners extrapolated by one spacing, a square's
+/// first corner taken as its topmost one, and the raster order of the squares as the (y, x) order
+/// of those corners. What it cannot see: the pixel rounding that decides between two corners (or
+/// two squares) within about a pixel of the same height, quads OpenCV did not find or merged with
+/// the background, and the order of a square board (cols = rows), where the direction of the first
+/// row also counts.
 fn odd_odd_start(m: &[Vec<Point2<f32>>], even_black: bool) -> (usize, usize) {
     let (rows, cols) = (m.len(), m[0].len());
     // Corner lattice with the outer ring extrapolated: v[r + 1][c + 1] = m[r][c].
@@ -123,10 +124,12 @@ fn odd_odd_start(m: &[Vec<Point2<f32>>], even_black: bool) -> (usize, usize) {
     for r in 0..rows {
         v[r + 1][1..=cols].copy_from_slice(&m[r]);
     }
-    for c in 1..=cols {
-        v[0][c] = v[1][c] + (v[1][c] - v[2][c]);
-        v[rows + 1][c] = v[rows][c] + (v[rows][c] - v[rows - 1][c]);
-    }
+    // One spacing beyond `near`, away from `far` (the ends are redone below).
+    let beyond = |near: &[Point2<f32>], far: &[Point2<f32>]| -> Vec<Point2<f32>> {
+        near.iter().zip(far).map(|(p, q)| p + (p - q)).collect()
+    };
+    v[0] = beyond(&v[1], &v[2]);
+    v[rows + 1] = beyond(&v[rows], &v[rows - 1]);
     for row in &mut v {
         row[0] = row[1] + (row[1] - row[2]);
         row[cols + 1] = row[cols] + (row[cols] - row[cols - 1]);
@@ -180,7 +183,7 @@ fn odd_odd_start(m: &[Vec<Point2<f32>>], even_black: bool) -> (usize, usize) {
                 }
             }
             let top = corner(k0);
-            if seed.map_or(true, |(_, t)| above(top, t).is_lt()) {
+            if seed.is_none_or(|(_, t)| above(top, t).is_lt()) {
                 seed = Some((id(a, b), top));
             }
         }
