@@ -14,38 +14,43 @@
 //!   computed on identical input, side by side (the issue asks for 10 000 noisy poses side by
 //!   side; until 2026-12-14 the OpenCV side had 2000).
 //!
-//! The returned solution's statistics are dominated by the flip ambiguity (p95 ≈ 80°: a
+//! The returned solution's statistics are dominated by the flip ambiguity (p95 ≈ 87-90°: a
 //! small or far marker whose two IPPE poses fit the noisy corners almost equally) and by the
 //! corner noise; OpenCV's undistortion bias (its five fixed-point iterations, up to 1.3° of
-//! rotation on noise-free corners in the image corners) is small beside them. So the
-//! assertions are: parity mode equals OpenCV's solution 0 on every pose (`EXACT`; measured
-//! bit-identical on all 1996 solved poses); on the poses where that bias exceeds `BIAS_DEG`,
-//! accurate mode's nearer-solution rotation median and p95 are no worse than OpenCV's
-//! (`NO_WORSE`) and the translation ones within `T_TIE`; over all poses the nearer-solution
-//! statistics are within `TIE` of OpenCV's, and per pose accurate's nearer rotation is not
-//! worse on significantly more poses (sign test, `PAIRED_Z`); and accurate mode (plain and
-//! refined) flips no more often than OpenCV (plain and refined).
+//! rotation on noise-free corners in the image corners) is small beside them. The assertions:
+//! parity mode equals OpenCV's solution 0 on every pose it solves (`EXACT`; measured
+//! bit-identical on all 9979); accurate mode rejects no noisy corner set; its median and p95
+//! of rotation and translation error are no worse than OpenCV's (`NO_WORSE`) for the returned
+//! solution (plain against `IPPE_SQUARE`, after LM against `solvePnPRefineLM`), for the nearer
+//! solution, and for the nearer solution on the poses where OpenCV's undistortion bias
+//! exceeds `BIAS_DEG`; per pose accurate's nearer rotation is not worse on significantly more
+//! poses (sign test, `PAIRED_Z`); and accurate mode (plain and refined) flips no more often
+//! than OpenCV (plain and refined).
 //!
-//! Why `TIE` and not `NO_WORSE` over all poses: accurate mode is not better than OpenCV on
-//! every statistic. Over the 10 000 poses (nearer solution) accurate's rotation median is
-//! 1.1036° against 1.1038°, but its rotation p95 is 7.9089° against 7.9048° (1.0005), its
-//! translation median 9.304 against 9.303 mm and its p95 100.297 against 100.259 mm. Parity is
-//! bit-identical to OpenCV on every pose both solve, so these gaps are the exact undistortion
-//! plus overcam's 21 rejections of non-convex noisy corner sets, which count as 180° and |t|
-//! (OpenCV answers those 76-175° off). On the 9979 poses overcam solves, rotation is better or
-//! equal (median 1.0985° against 1.0991°, p95 7.7459° both) and translation is worse (median
-//! 9.271 against 9.260 mm, p95 98.420 against 98.131 mm; per pose worse on 5372, better on
-//! 4606, z = −7.7). Under corner noise IPPE puts the marker too near (mean depth error
-//! −0.14 %); OpenCV's five iterations under-correct the barrel distortion, so the marker
-//! looks slightly farther, which cancels a sliver of that bias. The rotation sign test is a
-//! coin toss (better on 4975, worse on 5004, z = −0.29).
+//! 21 of the 10 000 noisy corner sets are not convex after undistortion (noise folding a
+//! nearly edge-on marker): OpenCV's IPPE answers them 57-179° off, most with a corner behind
+//! the camera, and its RefineLM rescues only 6. Parity mode rejects them (they count as 180°
+//! and |t|); accurate mode fits them (`PosePair::non_convex`; returned-solution translation
+//! median 19.4 mm, p95 87.7 mm against OpenCV's 5355 and 6884 mm). Until they were fitted
+//! (2026-12-14), counting them as 180° and |t| made accurate mode lose to OpenCV on the
+//! translation p95 (100.622 against 100.581 mm; after LM 99.473 against 98.992 mm).
+//!
+//! What remains: on the 9979 convex corner sets (nearer solution) accurate's rotation is
+//! better or equal (median 1.0985° against 1.0991°, p95 7.7459° both) but its translation
+//! is slightly worse (median 9.271 against 9.260 mm, p95 98.420 against 98.131 mm; per pose
+//! worse on 5372, better on 4627 of all 10 000, z = −7.45, reported, not asserted). Under
+//! corner noise IPPE puts the marker too near; OpenCV's five iterations under-correct the
+//! barrel distortion, so the marker looks slightly farther, which cancels a sliver of that
+//! bias. After LM both sides minimise the same pixel error and reach the same minimum (equal
+//! on 9864 poses, within 1e-5 px on the other 6 that start on the same branch); they differ
+//! only where overcam refines both IPPE poses and keeps the lower pixel error while OpenCV
+//! refines its solution 0 (130 poses, translation nearer the truth 65 times each way).
 //!
 //! Tolerances (ratios ours / OpenCV unless stated): `EXACT` = 1e-9 rad and relative (the
-//! issue's requirement); `NO_WORSE` = 1.0; `TIE` = 1.001 (a statistical tie over 10 000 poses
-//! sharing the same noise: measured 1.0005 worst); `T_TIE` = 1.01 (translation is
-//! depth-noise limited, measured 1.0043 worst on the 1684 biased poses); `PAIRED_Z` = 2 (two
-//! standard deviations of the sign test); `BIAS_DEG` = 0.01°; `FLIP_DEG` = 20° (a larger
-//! rotation error is a flipped solution).
+//! issue's requirement); `NO_WORSE` = 1.0 (measured worst ratio 0.99967, the translation median
+//! after LM; the issue asks for "at least as good"); `PAIRED_Z` = 2 (two standard
+//! deviations of the sign test); `BIAS_DEG` = 0.01°; `FLIP_DEG` = 20° (a larger rotation error
+//! is a flipped solution).
 
 mod common;
 
@@ -61,9 +66,7 @@ const EXACT: f64 = 1e-9;
 const NO_WORSE: f64 = 1.0;
 const FLIP_DEG: f64 = 20.0;
 const BIAS_DEG: f64 = 0.01;
-const TIE: f64 = 1.001;
 const PAIRED_Z: f64 = 2.0;
-const T_TIE: f64 = 1.01;
 const SIZE: (f64, f64) = (1920.0, 1080.0);
 
 struct Rng(u64);
@@ -284,14 +287,19 @@ fn noisy_poses_against_opencv_on_the_same_corners() {
     // Nearer solution, OpenCV and accurate, where OpenCV's undistortion alone (noise-free
     // corners) moves the pose by more than BIAS_DEG.
     let mut biased: [Stats; 2] = Default::default();
-    // Nearer solution, OpenCV and accurate, on the poses overcam solves (its rejections of
-    // non-convex noisy corners left out, where OpenCV answers 76-175° off).
+    // Nearer solution, OpenCV and accurate, on the poses whose corners are convex after
+    // undistortion (IPPE on both sides).
     let mut both: [Stats; 2] = Default::default();
+    // Returned solution on the non-convex corner sets (noise on a nearly edge-on marker):
+    // OpenCV, OpenCV + RefineLM, accurate (fitted), accurate + LM.
+    let mut folded: [Stats; 4] = Default::default();
     let cases = header_json["cases"].as_array().unwrap();
-    let mut rejected = 0;
+    // Rejections by parity and accurate mode.
+    let mut rejected = [0usize; 2];
+    let mut non_convex = 0;
     let mut paired_z = Vec::new();
     let (mut parity_identical, mut parity_worst) = (0usize, 0.0f64);
-    // Signed relative depth error of the nearer solution (OpenCV, accurate).
+    // Signed relative depth error of the nearer solution (OpenCV, accurate), convex corners.
     let mut depth_bias: [Vec<f64>; 2] = Default::default();
     for c in cases {
         let o = c["offset"].as_u64().unwrap() as usize;
@@ -356,13 +364,15 @@ fn noisy_poses_against_opencv_on_the_same_corners() {
                     chosen[2 + m].push(&truth, &p.best);
                     nearest[1 + m].push(&truth, &near(&p));
                     if m == 1 {
-                        depth_bias[0].push(near_cv.1.z / truth.tvec.z - 1.0);
-                        depth_bias[1].push(near(&p).tvec.z / truth.tvec.z - 1.0);
+                        if !p.non_convex {
+                            depth_bias[0].push(near_cv.1.z / truth.tvec.z - 1.0);
+                            depth_bias[1].push(near(&p).tvec.z / truth.tvec.z - 1.0);
+                        }
                     }
                     if m == 1 && is_biased {
                         biased[1].push(&truth, &near(&p));
                     }
-                    if m == 1 {
+                    if m == 1 && !p.non_convex {
                         both[0].push_raw(&truth, &near_cv.0, &near_cv.1);
                         both[1].push(&truth, &near(&p));
                     }
@@ -370,10 +380,17 @@ fn noisy_poses_against_opencv_on_the_same_corners() {
                         let r = refine_pair(&model, &obj, &truth.corners, &p, &crit).unwrap();
                         chosen[4].push(&truth, &r.best);
                         nearest[3].push(&truth, &near(&r));
+                        if p.non_convex {
+                            non_convex += 1;
+                            folded[0].push_raw(&truth, &cv[0].0, &cv[0].1);
+                            folded[1].push_raw(&truth, &v3(&b[21..24]), &v3(&b[24..27]));
+                            folded[2].push(&truth, &p.best);
+                            folded[3].push(&truth, &r.best);
+                        }
                     }
                 }
                 Err(_) => {
-                    rejected += (m == 1) as usize;
+                    rejected[m] += 1;
                     failed(&mut chosen[2 + m]);
                     failed(&mut nearest[1 + m]);
                     if m == 1 && is_biased {
@@ -413,19 +430,27 @@ fn noisy_poses_against_opencv_on_the_same_corners() {
     println!("{}", biased[0].row(names[0]));
     println!("{}", biased[1].row(names[3]));
     header(&format!(
-        "the {} poses overcam solves (nearer solution)",
+        "the {} poses whose corners are convex after undistortion (nearer solution)",
         both[0].rot_deg.len()
     ));
     println!("{}", both[0].row(names[0]));
     println!("{}", both[1].row(names[3]));
+    header(&format!(
+        "the {non_convex} poses whose noisy corners are not convex after undistortion (accurate mode fits them): the solution each method returns"
+    ));
+    for (st, name) in folded.iter().zip([names[0], names[1], names[3], names[4]]) {
+        println!("{}", st.row(name));
+    }
     let flips = |st: &Stats| st.rot_deg.iter().filter(|&&e| e > FLIP_DEG).count();
     println!(
-        "flipped (rotation error > {FLIP_DEG}°): OpenCV {}, OpenCV + RefineLM {}, parity {}, accurate {}, accurate + LM {}; {rejected} corner sets rejected by overcam as degenerate (counted as 180° and |t|)",
+        "flipped (rotation error > {FLIP_DEG}°): OpenCV {}, OpenCV + RefineLM {}, parity {}, accurate {}, accurate + LM {}; corner sets rejected as degenerate (counted as 180° and |t|): parity {}, accurate {}; fitted as non-convex by accurate mode: {non_convex}",
         flips(&chosen[0]),
         flips(&chosen[1]),
         flips(&chosen[2]),
         flips(&chosen[3]),
-        flips(&chosen[4])
+        flips(&chosen[4]),
+        rejected[0],
+        rejected[1]
     );
     // Paired, per pose: accurate's nearer solution against OpenCV's on the same corners.
     for (what, a, b) in [
@@ -455,13 +480,13 @@ fn noisy_poses_against_opencv_on_the_same_corners() {
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     println!(
-        "mean signed depth error of the nearer solution (z/z_true − 1): OpenCV {:+.3e}, accurate {:+.3e}",
+        "mean signed depth error of the nearer solution on convex corners (z/z_true − 1): OpenCV {:+.3e}, accurate {:+.3e}",
         mean(&depth_bias[0]),
         mean(&depth_bias[1])
     );
     println!(
         "parity against OpenCV's solution 0: bit-identical on {parity_identical} of {} solved poses, max relative difference {parity_worst:e}",
-        cases.len() - rejected
+        cases.len() - rejected[0]
     );
     assert!(
         parity_worst <= EXACT,
@@ -472,24 +497,38 @@ fn noisy_poses_against_opencv_on_the_same_corners() {
         "accurate's nearer rotation is worse than OpenCV's on significantly more poses (z {})",
         paired_z[0]
     );
-    let (cv_near, acc_near) = (nearest[0].summary(), nearest[2].summary());
-    let (cv_b, acc_b) = (biased[0].summary(), biased[1].summary());
     assert!(biased[0].rot_deg.len() >= 100, "too few biased poses");
-    for k in 0..4 {
-        let slack = if k < 2 { NO_WORSE } else { T_TIE };
-        assert!(
-            acc_b[k] <= cv_b[k] * slack,
-            "where OpenCV's undistortion is biased, statistic {k} (rot med, rot p95, t med, t p95): accurate {} vs OpenCV {}",
-            acc_b[k],
-            cv_b[k]
-        );
-        assert!(
-            acc_near[k] <= cv_near[k] * TIE,
-            "nearer-solution statistic {k} (rot med, rot p95, t med, t p95): accurate {} vs OpenCV {}",
-            acc_near[k],
-            cv_near[k]
-        );
+    assert_eq!(rejected[1], 0, "accurate mode rejected noisy corner sets");
+    // (what, ours, OpenCV): every statistic of accurate mode no worse than OpenCV's.
+    let pairs = [
+        ("returned solution", &chosen[3], &chosen[0]),
+        ("returned solution after LM", &chosen[4], &chosen[1]),
+        ("nearer solution", &nearest[2], &nearest[0]),
+        (
+            "nearer solution where OpenCV is biased",
+            &biased[1],
+            &biased[0],
+        ),
+    ];
+    let mut worst = (0.0f64, "", 0);
+    for (what, ours, cv) in pairs {
+        let (o, c) = (ours.summary(), cv.summary());
+        for k in 0..4 {
+            if o[k] / c[k] > worst.0 {
+                worst = (o[k] / c[k], what, k);
+            }
+            assert!(
+                o[k] <= c[k] * NO_WORSE,
+                "{what}, statistic {k} (rot med °, rot p95 °, t med mm, t p95 mm): accurate {} vs OpenCV {}",
+                o[k],
+                c[k]
+            );
+        }
     }
+    println!(
+        "worst ratio accurate / OpenCV over the asserted statistics: {:.5} ({}, statistic {})",
+        worst.0, worst.1, worst.2
+    );
     assert!(flips(&chosen[3]) <= flips(&chosen[0]));
     assert!(flips(&chosen[4]) <= flips(&chosen[1]));
 }

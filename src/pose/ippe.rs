@@ -52,9 +52,23 @@
 //! # Degenerate input
 //! Every failure is a [`PoseError`]: fewer than 4 points, repeated or collinear points
 //! ([`REPEATED_REL`], [`COLLINEAR_RATIO`]), non-coplanar object points, a square seen edge-on
-//! or a crossed quadrilateral ([`EDGE_ON_AREA_REL`]), both poses behind the camera,
-//! non-finite input. No NaN reaches an output. A pose that puts an object point at or behind
-//! the camera is dropped (OpenCV returns it).
+//! ([`EDGE_ON_AREA_REL`]), both poses behind the camera, non-finite input. No NaN reaches an
+//! output. A pose that puts an object point at or behind the camera is dropped (OpenCV
+//! returns it).
+//!
+//! # Non-convex corners (accurate mode)
+//! A square in front of the camera always projects to a convex quadrilateral, but corner
+//! noise on a small, nearly edge-on marker can fold it (a crossed or concave quadrilateral).
+//! Its homography then puts the plane through the camera and IPPE's poses are meaningless:
+//! OpenCV returns them anyway (on 21 of 10 000 noisy truth poses, 76-179° off, most with a
+//! corner behind the camera). Parity mode rejects such corners
+//! ([`PoseError::DegenerateHomography`]). Accurate mode fits the pose instead: pixel
+//! reprojection error minimised by [`refine_pose_lm`](super::refine_pose_lm) from
+//! [`NON_CONVEX_STARTS`] nearly edge-on start poses along the corners' principal direction;
+//! the lowest error is the best solution, the lowest one whose rotation differs from it by more
+//! than [`MIRROR_MIN_RAD`] the second. The pair is marked [`PosePair::non_convex`] (trust it
+//! less: the marker is nearly edge-on), and corners that no pose fits within
+//! [`NON_CONVEX_FIT_PX`] are still rejected.
 
 use super::marker::{check_side, marker_object_points};
 use super::{rodrigues_from_rotation, rotation_from_rodrigues, PoseError, Se3};
@@ -75,6 +89,19 @@ pub const COLLINEAR_RATIO: f64 = 1e-6;
 /// A square's corner triangles must each have an area above this fraction of the squared
 /// extent of the corners; a smaller one means the marker is seen edge-on.
 pub const EDGE_ON_AREA_REL: f64 = 1e-9;
+
+/// Non-convex corners (accurate mode): the best fitted pose must reproject them within this
+/// RMSE (pixels, over the 2N coordinates); a worse fit is not corner noise on a convex
+/// quadrilateral (a detector's corners are good to about 1 px) and is rejected.
+pub const NON_CONVEX_FIT_PX: f64 = 2.0;
+
+/// Non-convex corners: the number of start poses of the fit (two edge-on normals × two tilts
+/// towards the camera × eight in-plane rotations).
+pub const NON_CONVEX_STARTS: usize = 32;
+
+/// Non-convex corners: a fitted pose whose rotation differs from the best by more than this
+/// (radians, 5°) is a different minimum, the mirror pose, reported as the second solution.
+pub const MIRROR_MIN_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
 
 /// In parity mode, below this sin θ (θ near π) the rotation vector comes from
 /// [`rodrigues_from_rotation`] instead of IPPE's formula, which divides by sin θ.
@@ -110,6 +137,10 @@ pub struct PosePair {
     pub best: PoseSolution,
     /// The mirror pose; `None` when it puts an object point behind the camera.
     pub second: Option<PoseSolution>,
+    /// True when the corners were not a convex quadrilateral (noise on a nearly edge-on
+    /// marker) and accurate mode fitted the poses by minimising the pixel reprojection
+    /// error instead of IPPE (see the module doc): a valid but less reliable pose.
+    pub non_convex: bool,
 }
 
 impl PosePair {
@@ -170,7 +201,8 @@ struct Candidate {
 /// # Errors
 /// [`PoseError::BadSideLength`], [`PoseError::TooFewPoints`] (or `PointCountMismatch` for
 /// more than 4), [`PoseError::NotFinite`], [`PoseError::RepeatedPoints`],
-/// [`PoseError::Collinear`], [`PoseError::DegenerateHomography`] (edge-on),
+/// [`PoseError::Collinear`], [`PoseError::DegenerateHomography`] (edge-on; in parity mode
+/// also corners that are not convex, which accurate mode fits: see the module doc),
 /// [`PoseError::BehindCamera`], [`PoseError::UndistortFailed`] (accurate mode),
 /// [`PoseError::Camera`].
 pub fn solve_square(
@@ -197,7 +229,13 @@ pub fn solve_square(
     let normalized = undistort(model, corners_px, mode)?;
     check_spread(&normalized, "image")?;
     let img: [Vector2<f64>; 4] = [normalized[0], normalized[1], normalized[2], normalized[3]];
-    check_square_quad(&img)?;
+    if !check_square_quad(&img)? {
+        return if matches!(mode, UndistortMode::OpenCvParity) {
+            Err(PoseError::DegenerateHomography { reason: NOT_CONVEX })
+        } else {
+            fit_non_convex(model, &object, corners_px, &img)
+        };
+    }
     let half = side_m / 2.0;
     let h = if matches!(mode, UndistortMode::OpenCvParity) {
         square_homography_cv(&img, half)?
@@ -346,9 +384,13 @@ fn cross2(a: &Vector2<f64>, b: &Vector2<f64>, c: &Vector2<f64>) -> f64 {
     (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x)
 }
 
+const NOT_CONVEX: &str = "corners do not form a convex quadrilateral";
+
 /// The four corners of a square seen from the front of the camera form a convex
 /// quadrilateral: every corner triangle has the same orientation and a non-vanishing area.
-fn check_square_quad(p: &[Vector2<f64>; 4]) -> Result<(), PoseError> {
+/// Errors when a triangle vanishes (edge-on); `Ok(false)` when the orientations differ
+/// (crossed or concave: see the module doc).
+fn check_square_quad(p: &[Vector2<f64>; 4]) -> Result<bool, PoseError> {
     let mut extent2: f64 = 0.0;
     for i in 0..4 {
         for j in i + 1..4 {
@@ -368,12 +410,91 @@ fn check_square_quad(p: &[Vector2<f64>; 4]) -> Result<(), PoseError> {
         });
     }
     let positive = areas[0] > 0.0;
-    if areas.iter().any(|&a| (a > 0.0) != positive) {
+    Ok(areas.iter().all(|&a| (a > 0.0) == positive))
+}
+
+/// Accurate mode's pose for non-convex corners (module doc): Levenberg–Marquardt on the pixel
+/// error from [`NON_CONVEX_STARTS`] nearly edge-on poses. `img` are the corners undistorted
+/// to normalized coordinates. The marker plane of each start contains the viewing ray of the
+/// corners' centroid and the 3-D direction whose image is their principal direction, tilted
+/// 10° or 30° towards the camera either way, spun in steps of 45°, at the depth where the
+/// side spans the corners' extent.
+fn fit_non_convex(
+    model: &CameraModel,
+    object: &[Vector3<f64>; 4],
+    corners_px: &[Vector2<f64>],
+    img: &[Vector2<f64>; 4],
+) -> Result<PosePair, PoseError> {
+    let side = (object[1] - object[0]).norm();
+    let centroid = img.iter().sum::<Vector2<f64>>() / 4.0;
+    let mut scatter = Matrix2::zeros();
+    let mut extent: f64 = 0.0;
+    for p in img {
+        let d = p - centroid;
+        scatter += d * d.transpose();
+        for q in img {
+            extent = extent.max((p - q).norm());
+        }
+    }
+    let eig = scatter.symmetric_eigen();
+    let e = eig.eigenvectors.column(eig.eigenvalues.imax()).into_owned();
+    let ray = Vector3::new(centroid.x, centroid.y, 1.0);
+    let dn = ray.normalize();
+    let e3 = Vector3::new(e.x, e.y, 0.0);
+    // In the plane perpendicular to the ray; |e3 − (e3·dn)dn| ≥ dn.z > 0.
+    let u = (e3 - dn * e3.dot(&dn)).normalize();
+    let edge_on = dn.cross(&u);
+    let tvec = ray * (side / extent);
+    let criteria = super::RefineCriteria {
+        max_iterations: 50,
+        ..Default::default()
+    };
+    let mut fits: Vec<PoseSolution> = Vec::with_capacity(NON_CONVEX_STARTS);
+    for sign in [1.0, -1.0] {
+        for tilt_deg in [10.0f64, 30.0] {
+            let (st, ct) = tilt_deg.to_radians().sin_cos();
+            let z = (edge_on * (sign * ct) - dn * st).normalize();
+            let w = z.cross(&u);
+            for k in 0..NON_CONVEX_STARTS / 4 {
+                let (sp, cp) = (k as f64 * std::f64::consts::FRAC_PI_4).sin_cos();
+                let x = u * cp + w * sp;
+                let r = Matrix3::from_columns(&[x, z.cross(&x), z]);
+                let Ok(rvec) = rodrigues_from_rotation(&r) else {
+                    continue;
+                };
+                if let Ok(f) =
+                    super::refine_pose_lm(model, object, corners_px, &rvec, &tvec, &criteria)
+                {
+                    let s = f.solution;
+                    if s.rvec.iter().chain(s.tvec.iter()).all(|v| v.is_finite())
+                        && s.reprojection_error_px.is_finite()
+                    {
+                        fits.push(s);
+                    }
+                }
+            }
+        }
+    }
+    fits.sort_by(|a, b| a.reprojection_error_px.total_cmp(&b.reprojection_error_px));
+    let Some(&best) = fits.first() else {
+        return Err(PoseError::DegenerateHomography { reason: NOT_CONVEX });
+    };
+    if best.reprojection_error_px > NON_CONVEX_FIT_PX {
         return Err(PoseError::DegenerateHomography {
-            reason: "corners do not form a convex quadrilateral",
+            reason: "corners do not form a convex quadrilateral and no pose fits them",
         });
     }
-    Ok(())
+    let rb = rotation_from_rodrigues(&best.rvec);
+    let second = fits.iter().copied().find(|s| {
+        let d = rotation_from_rodrigues(&s.rvec) - rb;
+        // ‖Ra − Rb‖_F = 2√2·sin(θ/2).
+        2.0 * (d.norm() / (2.0 * 2f64.sqrt())).min(1.0).asin() > MIRROR_MIN_RAD
+    });
+    Ok(PosePair {
+        best,
+        second,
+        non_convex: true,
+    })
 }
 
 /// Parity mode's homography (H₂₂ = 1) from the canonical square (−h, h), (h, h), (h, −h),
@@ -968,6 +1089,7 @@ fn finish(
         Some(best) => Ok(PosePair {
             best,
             second: it.next(),
+            non_convex: false,
         }),
         None => {
             let (index, depth_m) = first_behind.unwrap_or((0, 0.0));
@@ -1087,10 +1209,20 @@ mod tests {
             Err(PoseError::DegenerateHomography { .. })
         ));
         let crossed = [good[0], good[2], good[1], good[3]];
-        assert!(matches!(
-            solve_square(&model, 0.1, &crossed, m),
-            Err(PoseError::DegenerateHomography { .. })
-        ));
+        for mode in [m, UndistortMode::accurate()] {
+            assert!(matches!(
+                solve_square(&model, 0.1, &crossed, mode),
+                Err(PoseError::DegenerateHomography { .. })
+            ));
+            assert!(matches!(
+                solve_square(&model, 0.1, &edge, mode),
+                Err(PoseError::DegenerateHomography { .. })
+            ));
+            assert!(matches!(
+                solve_square(&model, 0.1, &line, mode),
+                Err(PoseError::Collinear { .. })
+            ));
+        }
         let obj3: Vec<Vector3<f64>> = (0..5)
             .map(|i| Vector3::new(i as f64, (i * i) as f64, (i * i * i) as f64 * 0.1))
             .collect();
@@ -1146,6 +1278,44 @@ mod tests {
     }
 
     #[test]
+    fn noisy_non_convex_corners_of_an_edge_on_marker_are_fitted_in_accurate_mode() {
+        // One of xc_ippe.py's truth poses (OpenCV's IPPE answer is 57° off; its RefineLM
+        // from there 0.52°, 7.6 mm): a 7 cm marker 1.5 m away, nearly edge-on, whose noisy
+        // corners (σ 0.71 px) form a crossed quadrilateral after undistortion.
+        let model = CameraModel::new(
+            Intrinsics::new(1400.0, 1395.0, 962.0, 541.0, 0.0).unwrap(),
+            Distortion::from_coeffs(&[-0.30, 0.11, 0.0008, -0.0005, -0.02]).unwrap(),
+        )
+        .unwrap();
+        let side = 0.07128;
+        let corners = [
+            Vector2::new(1632.287128030022, 124.646592853806),
+            Vector2::new(1640.0647195284216, 150.8355987280132),
+            Vector2::new(1654.6066666420495, 200.82739615133644),
+            Vector2::new(1647.6185656972943, 177.48334948379562),
+        ];
+        let truth_t = Vector3::new(0.809767961666663, -0.44929106870730384, 1.4921868328433145);
+        assert!(matches!(
+            solve_square(&model, side, &corners, UndistortMode::OpenCvParity),
+            Err(PoseError::DegenerateHomography { .. })
+        ));
+        let pair = solve_square(&model, side, &corners, UndistortMode::accurate()).unwrap();
+        assert!(pair.non_convex);
+        assert!(pair.best.reprojection_error_px <= NON_CONVEX_FIT_PX);
+        let second = pair.second.unwrap();
+        assert!(second.reprojection_error_px >= pair.best.reprojection_error_px);
+        // Independent check: both fits reproject the corners better than 1 px RMSE, and the
+        // best is within 2 cm of the true position (corner noise on a 12 px wide marker).
+        assert!(second.reprojection_error_px < 1.0, "{pair:?}");
+        assert!((pair.best.tvec - truth_t).norm() < 0.02, "{pair:?}");
+        // Refinement keeps the mark.
+        let obj = marker_object_points(side).unwrap();
+        let r =
+            crate::pose::refine_pair(&model, &obj, &corners, &pair, &Default::default()).unwrap();
+        assert!(r.non_convex);
+    }
+
+    #[test]
     fn ambiguity_is_at_least_one_and_never_nan() {
         let s = |e| PoseSolution {
             rvec: Vector3::zeros(),
@@ -1155,6 +1325,7 @@ mod tests {
         let pair = |a, b| PosePair {
             best: s(a),
             second: Some(s(b)),
+            non_convex: false,
         };
         assert_eq!(pair(0.0, 0.0).ambiguity(), 1.0);
         assert_eq!(pair(0.0, 1.0).ambiguity(), f64::INFINITY);

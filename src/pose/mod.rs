@@ -11,7 +11,8 @@ mod rotation;
 pub use error::PoseError;
 pub use ippe::{
     rotation_of, solve_planar, solve_square, PosePair, PoseSolution, COLLINEAR_RATIO,
-    EDGE_ON_AREA_REL, IPPE_SMALL, REPEATED_REL, ROT2VEC_MIN_SIN,
+    EDGE_ON_AREA_REL, IPPE_SMALL, MIRROR_MIN_RAD, NON_CONVEX_FIT_PX, NON_CONVEX_STARTS,
+    REPEATED_REL, ROT2VEC_MIN_SIN,
 };
 pub use marker::{marker_object_points, MarkerLengths};
 pub use refine::{refine_pair, refine_pose_lm, RefineCriteria, RefinedPose};

@@ -297,12 +297,18 @@ pub fn refine_pair(
     };
     let best = refine(&pair.best)?;
     let second = pair.second.as_ref().map(refine).transpose()?;
+    let non_convex = pair.non_convex;
     Ok(match second {
         Some(s) if s.reprojection_error_px < best.reprojection_error_px => PosePair {
             best: s,
             second: Some(best),
+            non_convex,
         },
-        _ => PosePair { best, second },
+        _ => PosePair {
+            best,
+            second,
+            non_convex,
+        },
     })
 }
 
