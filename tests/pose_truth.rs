@@ -363,11 +363,9 @@ fn noisy_poses_against_opencv_on_the_same_corners() {
                     }
                     chosen[2 + m].push(&truth, &p.best);
                     nearest[1 + m].push(&truth, &near(&p));
-                    if m == 1 {
-                        if !p.non_convex {
-                            depth_bias[0].push(near_cv.1.z / truth.tvec.z - 1.0);
-                            depth_bias[1].push(near(&p).tvec.z / truth.tvec.z - 1.0);
-                        }
+                    if m == 1 && !p.non_convex {
+                        depth_bias[0].push(near_cv.1.z / truth.tvec.z - 1.0);
+                        depth_bias[1].push(near(&p).tvec.z / truth.tvec.z - 1.0);
                     }
                     if m == 1 && is_biased {
                         biased[1].push(&truth, &near(&p));
