@@ -32,10 +32,11 @@ import sys
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 SPEED_GOAL = 2.0
 ACCURACY_GOAL = 1.0
-# The ties of tests/pose_truth.rs (TIE, T_TIE) and tests/calibrate_truth.rs
-# (CLOSENESS_SLACK_REL, CLOSENESS_SLACK_PX): within them the two sides reached the same answer.
-POSE_TIE = 1.001
-POSE_T_TIE = 1.01
+# The ties of tests/pose_truth.rs (none since 2026-12-14: NO_WORSE on every statistic) and
+# tests/calibrate_truth.rs (CLOSENESS_SLACK_REL, CLOSENESS_SLACK_PX): within them the two
+# sides reached the same answer.
+POSE_TIE = 1.0
+POSE_T_TIE = 1.0
 CAL_SLACK_REL = 1e-7
 CAL_SLACK_PX = 1e-3
 CRATES = ("image", "imageproc", "nalgebra", "rayon")
@@ -554,10 +555,9 @@ def sec_pose_truth(run, steps, summ):
     if flip_line:
         out += [from_key(flip_line, "flipped (rotation error"), ""]
     # Verdicts, with the tolerances of tests/pose_truth.rs: overcam accurate against OpenCV's
-    # IPPE_SQUARE on the same corners (and refined against refined). Returned solution and
-    # nearer solution: within POSE_TIE (1.001, a statistical tie over 2000 poses sharing the
-    # same noise); on the poses where OpenCV's undistortion is biased: rotation no worse,
-    # translation within 1.01; flips no more often.
+    # IPPE_SQUARE on the same corners (and refined against refined). Returned solution,
+    # nearer solution and the poses where OpenCV's undistortion is biased: no worse
+    # (POSE_TIE, POSE_T_TIE); flips no more often.
     checks = []
     names = ["rotation median", "rotation p95", "translation median", "translation p95"]
     for t, rows in tables:

@@ -441,14 +441,18 @@ fn noisy_poses_against_opencv_on_the_same_corners() {
     }
     let flips = |st: &Stats| st.rot_deg.iter().filter(|&&e| e > FLIP_DEG).count();
     println!(
-        "flipped (rotation error > {FLIP_DEG}°): OpenCV {}, OpenCV + RefineLM {}, parity {}, accurate {}, accurate + LM {}; corner sets rejected as degenerate (counted as 180° and |t|): parity {}, accurate {}; fitted as non-convex by accurate mode: {non_convex}",
+        "flipped (rotation error > {FLIP_DEG}°): OpenCV {}, OpenCV + RefineLM {}, parity {}, accurate {}, accurate + LM {}; {} poses in all",
         flips(&chosen[0]),
         flips(&chosen[1]),
         flips(&chosen[2]),
         flips(&chosen[3]),
         flips(&chosen[4]),
-        rejected[0],
-        rejected[1]
+        cases.len()
+    );
+    // A line of its own: benches/report.py reads "name count" pairs from the flip line.
+    println!(
+        "degenerate corner sets (counted as 180° and |t|): parity mode rejects {}, accurate mode {} (it fits the {non_convex} non-convex ones)",
+        rejected[0], rejected[1]
     );
     // Paired, per pose: accurate's nearer solution against OpenCV's on the same corners.
     for (what, a, b) in [
