@@ -10,11 +10,11 @@ subprocess; each side times every image --runs times after a warm-up and keeps t
 Prints a table per set (mean of the per-image medians, ms) and the found counts.
 
 --max-images N keeps the first N images of each set (a quick check of the script, not a
-measurement). With --json FILE the per-image medians also go to a JSON file
+measurement); --sets NAME... only the named chessboard sets (and no board-free frames). With --json FILE the per-image medians also go to a JSON file
 (benches/benchjson.py; read by benches/report.py).
 
 Usage: .venv/bin/python benches/opencv_chessboard.py [--data DIR] [--runs 5] [--no-build]
-       [--max-images N] [--json FILE]
+       [--max-images N] [--sets NAME...] [--json FILE]
 """
 
 import argparse
@@ -47,7 +47,7 @@ def median_ms(runs, fn):
     return statistics.median(t)
 
 
-def build_images(data, tmp, max_images=None):
+def build_images(data, tmp, max_images=None, sets=None):
     images = []
 
     def add(group, name, gray, board):
@@ -57,13 +57,15 @@ def build_images(data, tmp, max_images=None):
 
     for set_dir in sorted(p for p in data.iterdir() if (p / "set.json").is_file()):
         meta = json.loads((set_dir / "set.json").read_text())
-        if meta.get("kind") != "chessboard":
+        if meta.get("kind") != "chessboard" or (sets and set_dir.name not in sets):
             continue
         board = tuple(meta["pattern_size"])
         paths = sorted(p for p in set_dir.iterdir() if p.suffix.lower() in (".jpg", ".png"))
         for path in paths[:max_images]:
             gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
             add(set_dir.name, f"{set_dir.name}/{path.name}", gray, board)
+    if sets:
+        return images
     aruco = data / "kerbaljeb-webcam-aruco-4x4" / "aruco_near.jpg"
     gray = cv2.imread(str(aruco), cv2.IMREAD_GRAYSCALE)
     if gray is not None:
@@ -98,6 +100,7 @@ def main():
     ap.add_argument("--no-build", action="store_true")
     ap.add_argument("--max-images", type=int, help="only the first N images of each set (quick check)")
     ap.add_argument("--json", help="also write the numbers to this JSON file")
+    ap.add_argument("--sets", nargs="+", help="only these chessboard sets (no board-free frames)")
     args = ap.parse_args()
     begin = benchjson.start()
     data = pathlib.Path(args.data)
@@ -106,7 +109,7 @@ def main():
     load = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     with tempfile.TemporaryDirectory(prefix="overcam-chessboard-") as tmp_name:
         tmp = pathlib.Path(tmp_name)
-        images = build_images(data, tmp, args.max_images)
+        images = build_images(data, tmp, args.max_images, args.sets)
         manifest = tmp / "manifest.json"
         manifest.write_text(json.dumps({"images": [{"path": im["png"], "board": list(im["board"])}
                                                    for im in images]}))

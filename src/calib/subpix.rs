@@ -186,6 +186,71 @@ fn gradient_moments(patch: &[f32], mask: &[f64], (w, h): (usize, usize)) -> [f64
     [a, b, c, bb1, bb2]
 }
 
+/// One corner between iterations.
+#[derive(Clone, Copy)]
+struct Track {
+    start: Point2<f32>,
+    ci: Point2<f32>,
+    iter: u32,
+}
+
+/// The loop's fixed inputs.
+struct Stop {
+    max_iters: u32,
+    eps2: f64,
+    width: u32,
+    height: u32,
+}
+
+impl Stop {
+    fn inside(&self, p: Point2<f32>) -> bool {
+        p.x >= 0.0 && p.y >= 0.0 && p.x < self.width as f32 && p.y < self.height as f32
+    }
+}
+
+impl Track {
+    fn new(p: Point2<f32>) -> Self {
+        Self {
+            start: p,
+            ci: p,
+            iter: 0,
+        }
+    }
+
+    /// Applies one iteration's sums (see [`gradient_moments`]); `true` when the corner is done.
+    fn step(&mut self, [a, b, c, bb1, bb2]: [f64; 5], stop: &Stop) -> bool {
+        let det = a * c - b * b;
+        if det.abs() <= f64::EPSILON * f64::EPSILON {
+            return true;
+        }
+        let scale = 1.0 / det;
+        let ci = self.ci;
+        let next = Point2::new(
+            (f64::from(ci.x) + c * scale * bb1 - b * scale * bb2) as f32,
+            (f64::from(ci.y) - b * scale * bb1 + a * scale * bb2) as f32,
+        );
+        // The squared step in f32 as OpenCV's float expression computes it.
+        let (dx, dy) = (next.x - ci.x, next.y - ci.y);
+        let err = f64::from(dx * dx + dy * dy);
+        if !stop.inside(next) {
+            return true;
+        }
+        self.ci = next;
+        self.iter += 1;
+        self.iter >= stop.max_iters || err <= stop.eps2
+    }
+
+    /// The answer: the estimate, or the start when it moved beyond the half-window.
+    fn result(&self, (w, h): (usize, usize)) -> Point2<f32> {
+        let (ci, start) = (self.ci, self.start);
+        if (ci.x - start.x).abs() > w as f32 || (ci.y - start.y).abs() > h as f32 {
+            start
+        } else {
+            ci
+        }
+    }
+}
+
 /// OpenCV's `cornerSubPix(gray, corners, Size(half.0, half.1), zeroZone, criteria)`, refining
 /// `corners` in place (pixels, pixel centres at integers).
 pub fn corner_subpix(
@@ -216,8 +281,16 @@ pub fn corner_subpix(
             min_height: 2 * h + 5,
         });
     }
-    let inside = |p: Point2<f32>| p.x >= 0.0 && p.y >= 0.0 && p.x < iw as f32 && p.y < ih as f32;
-    if let Some((index, p)) = corners.iter().enumerate().find(|(_, p)| !inside(**p)) {
+    let stop = Stop {
+        max_iters: criteria.max_iterations.clamp(1, 100),
+        eps2: {
+            let eps = criteria.epsilon.max(0.0);
+            eps * eps
+        },
+        width: iw,
+        height: ih,
+    };
+    if let Some((index, p)) = corners.iter().enumerate().find(|(_, p)| !stop.inside(**p)) {
         return Err(SubpixError::CornerOutside {
             index,
             x: p.x,
@@ -226,50 +299,142 @@ pub fn corner_subpix(
             height: ih,
         });
     }
-    let max_iters = criteria.max_iterations.clamp(1, 100);
-    let eps = criteria.epsilon.max(0.0);
-    let eps2 = eps * eps;
-    let (ww, wh) = (2 * w + 1, 2 * h + 1);
-    let (pw, ph) = (ww + 2, wh + 2);
     let mask: Vec<f64> = window_mask(w, h, zero_zone)
         .into_iter()
         .map(f64::from)
         .collect();
+    #[cfg(target_arch = "x86_64")]
+    if corners.len() > 1 && std::arch::is_x86_feature_detected!("avx2") {
+        refine_lanes(gray, corners, (w, h), &mask, &stop);
+        return Ok(());
+    }
+    let (pw, ph) = (2 * w + 3, 2 * h + 3);
     let mut patch = vec![0.0f32; pw * ph];
     for corner in corners.iter_mut() {
-        let start = *corner;
-        let mut ci = start;
-        let mut iter = 0;
+        let mut t = Track::new(*corner);
         loop {
-            rect_subpix(gray, pw, ph, ci, &mut patch);
-            let [a, b, c, bb1, bb2] = gradient_moments(&patch, &mask, (w, h));
-            let det = a * c - b * b;
-            if det.abs() <= f64::EPSILON * f64::EPSILON {
-                break;
-            }
-            let scale = 1.0 / det;
-            let next = Point2::new(
-                (f64::from(ci.x) + c * scale * bb1 - b * scale * bb2) as f32,
-                (f64::from(ci.y) - b * scale * bb1 + a * scale * bb2) as f32,
-            );
-            // The squared step in f32 as OpenCV's float expression computes it.
-            let (dx, dy) = (next.x - ci.x, next.y - ci.y);
-            let err = f64::from(dx * dx + dy * dy);
-            if !inside(next) {
-                break;
-            }
-            ci = next;
-            iter += 1;
-            if iter >= max_iters || err <= eps2 {
+            rect_subpix(gray, pw, ph, t.ci, &mut patch);
+            if t.step(gradient_moments(&patch, &mask, (w, h)), &stop) {
                 break;
             }
         }
-        if (ci.x - start.x).abs() > w as f32 || (ci.y - start.y).abs() > h as f32 {
-            ci = start;
-        }
-        *corner = ci;
+        *corner = t.result((w, h));
     }
     Ok(())
+}
+
+/// Corners refined side by side on the AVX2 path, one per `f64` lane.
+#[cfg(target_arch = "x86_64")]
+const LANES: usize = 4;
+
+/// [`corner_subpix`]'s loop with [`LANES`] corners in flight: each iteration samples every
+/// corner's patch into one lane of an interleaved buffer and sums all lanes at once
+/// ([`gradient_moments_lanes`]); a finished corner's lane takes the next corner. Every corner
+/// sees the same arithmetic in the same order as the scalar loop, so the results are
+/// bit-identical.
+#[cfg(target_arch = "x86_64")]
+fn refine_lanes(
+    gray: &GrayImage,
+    corners: &mut [Point2<f32>],
+    (w, h): (usize, usize),
+    mask: &[f64],
+    stop: &Stop,
+) {
+    let (pw, ph) = (2 * w + 3, 2 * h + 3);
+    let mut patch = vec![0.0f32; pw * ph];
+    let mut lanes = vec![0.0f32; pw * ph * LANES];
+    let mut slots: [Option<(usize, Track)>; LANES] = [None; LANES];
+    let mut next = 0;
+    loop {
+        for s in slots.iter_mut() {
+            if s.is_none() && next < corners.len() {
+                *s = Some((next, Track::new(corners[next])));
+                next += 1;
+            }
+        }
+        if slots.iter().all(Option::is_none) {
+            return;
+        }
+        for (l, s) in slots.iter().enumerate() {
+            if let Some((_, t)) = s {
+                rect_subpix(gray, pw, ph, t.ci, &mut patch);
+                for (d, &v) in lanes[l..].iter_mut().step_by(LANES).zip(&patch) {
+                    *d = v;
+                }
+            }
+        }
+        // SAFETY: the caller checked that the CPU has AVX2.
+        let sums = unsafe { gradient_moments_lanes(&lanes, mask, (w, h)) };
+        for (s, m) in slots.iter_mut().zip(sums) {
+            if let Some((k, t)) = s {
+                if t.step(m, stop) {
+                    corners[*k] = t.result((w, h));
+                    *s = None;
+                }
+            }
+        }
+    }
+}
+
+/// [`gradient_moments`] of [`LANES`] patches at once: `lanes[k * LANES + l]` is sample `k` of
+/// lane `l`'s patch. Per lane the same `f32` differences and `f64` products and sums in the
+/// same order (no fused multiply-add), so each lane's sums equal the scalar ones bit for bit.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn gradient_moments_lanes(
+    lanes: &[f32],
+    mask: &[f64],
+    (w, h): (usize, usize),
+) -> [[f64; 5]; LANES] {
+    use std::arch::x86_64::*;
+    let (ww, wh) = (2 * w + 1, 2 * h + 1);
+    let pw = ww + 2;
+    assert!(lanes.len() >= pw * (wh + 2) * LANES && mask.len() >= ww * wh);
+    let load = |k: usize| {
+        let v = &lanes[k * LANES..k * LANES + LANES];
+        // SAFETY: `v` holds 4 floats.
+        unsafe { _mm_loadu_ps(v.as_ptr()) }
+    };
+    let mut acc = [_mm256_setzero_pd(); 5];
+    for i in 0..wh {
+        let py = _mm256_set1_pd(i as f64 - h as f64);
+        let (up, mid, down) = (i * pw, (i + 1) * pw, (i + 2) * pw);
+        for j in 0..ww {
+            let m = _mm256_set1_pd(mask[i * ww + j]);
+            let px = _mm256_set1_pd(j as f64 - w as f64);
+            let gx = _mm256_cvtps_pd(_mm_sub_ps(load(mid + j + 2), load(mid + j)));
+            let gy = _mm256_cvtps_pd(_mm_sub_ps(load(down + j + 1), load(up + j + 1)));
+            let gxx = _mm256_mul_pd(_mm256_mul_pd(gx, gx), m);
+            let gxy = _mm256_mul_pd(_mm256_mul_pd(gx, gy), m);
+            let gyy = _mm256_mul_pd(_mm256_mul_pd(gy, gy), m);
+            acc[0] = _mm256_add_pd(acc[0], gxx);
+            acc[1] = _mm256_add_pd(acc[1], gxy);
+            acc[2] = _mm256_add_pd(acc[2], gyy);
+            acc[3] = _mm256_add_pd(
+                acc[3],
+                _mm256_add_pd(_mm256_mul_pd(gxx, px), _mm256_mul_pd(gxy, py)),
+            );
+            acc[4] = _mm256_add_pd(
+                acc[4],
+                _mm256_add_pd(_mm256_mul_pd(gxy, px), _mm256_mul_pd(gyy, py)),
+            );
+        }
+    }
+    let mut sums = [[0.0f64; LANES]; 5];
+    for (s, a) in sums.iter_mut().zip(acc) {
+        // SAFETY: `s` holds 4 doubles.
+        unsafe { _mm256_storeu_pd(s.as_mut_ptr(), a) };
+    }
+    let mut out = [[0.0f64; 5]; LANES];
+    for (l, o) in out.iter_mut().enumerate() {
+        for (q, s) in o.iter_mut().zip(&sums) {
+            *q = s[l];
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -380,5 +545,42 @@ mod tests {
             corner_subpix(&tiny, &mut c, (3, 3), None, crit),
             Err(SubpixError::ImageTooSmall { .. })
         ));
+    }
+
+    #[test]
+    fn lane_refinement_is_bit_identical_to_the_scalar_loop() {
+        // A blurred checker with noise; many corners, some converging early, some late.
+        let img = GrayImage::from_fn(120, 90, |x, y| {
+            let (u, v) = (
+                x as f32 * 0.9 + y as f32 * 0.2,
+                y as f32 * 0.95 - x as f32 * 0.15,
+            );
+            let s = ((u / 14.0).sin() * (v / 13.0).sin()).tanh() * 4.0;
+            let noise = ((x * 7919 + y * 104_729) % 23) as f32;
+            image::Luma([(120.0 + 25.0 * s.clamp(-3.0, 3.0) + noise) as u8])
+        });
+        let start: Vec<Point2<f32>> = (0..37)
+            .map(|k| Point2::new(14.0 + (k % 7) as f32 * 13.3, 12.0 + (k / 7) as f32 * 12.7))
+            .collect();
+        let crit = SubpixCriteria {
+            max_iterations: 30,
+            epsilon: 0.001,
+        };
+        for half in [(2, 2), (5, 5), (11, 11), (4, 6)] {
+            let mut lanes = start.clone();
+            corner_subpix(&img, &mut lanes, half, None, crit).unwrap();
+            // One at a time takes the scalar loop.
+            for (k, &p) in start.iter().enumerate() {
+                let mut one = [p];
+                corner_subpix(&img, &mut one, half, None, crit).unwrap();
+                assert_eq!(
+                    (one[0].x.to_bits(), one[0].y.to_bits()),
+                    (lanes[k].x.to_bits(), lanes[k].y.to_bits()),
+                    "{half:?} corner {k}: scalar {:?} lanes {:?}",
+                    one[0],
+                    lanes[k]
+                );
+            }
+        }
     }
 }

@@ -187,6 +187,23 @@ const ACCEPT_RELATIVE: f32 = 0.35;
 
 const AXES: [(i32, i32); 4] = [(1, 0), (-1, 0), (0, 1), (0, -1)];
 
+/// The offsets from a position `q` of every cell its prediction reads (two steps back along
+/// each axis, and the diagonal neighbours of the parallelograms).
+const STENCIL: [(i32, i32); 12] = [
+    (1, 0),
+    (-1, 0),
+    (0, 1),
+    (0, -1),
+    (2, 0),
+    (-2, 0),
+    (0, 2),
+    (0, -2),
+    (1, 1),
+    (1, -1),
+    (-1, 1),
+    (-1, -1),
+];
+
 impl<'a> Grower<'a> {
     /// A grower over `cands`.
     pub fn new(
@@ -273,6 +290,7 @@ impl<'a> Grower<'a> {
             self.stamp[c] = round;
         }
         let mut bounds = (0, 1, 0, 1);
+        let mut failed: HashMap<(i32, i32), u8> = HashMap::default();
         loop {
             let mut added = false;
             let mut k = 0;
@@ -293,7 +311,17 @@ impl<'a> Grower<'a> {
                     if nb.1 - nb.0 + 1 > self.max_extent || nb.3 - nb.2 + 1 > self.max_extent {
                         continue;
                     }
+                    // A failed prediction fails again until a cell it reads is filled
+                    // (candidates are only ever taken, bounds only grow).
+                    let filled = STENCIL
+                        .iter()
+                        .filter(|d| cells.contains_key(&(q.0 + d.0, q.1 + d.1)))
+                        .count() as u8;
+                    if failed.get(&q) == Some(&filled) {
+                        continue;
+                    }
                     let Some(c) = self.predict_and_match(&cells, q, round) else {
+                        failed.insert(q, filled);
                         continue;
                     };
                     cells.insert(q, c);

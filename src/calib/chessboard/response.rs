@@ -267,6 +267,7 @@ unsafe fn saddle_band_avx2(
 fn saddle_band(job: &SaddleJob<'_>, y0: usize, out: &mut [std::mem::MaybeUninit<f32>]) -> f32 {
     let (w, h) = (job.w, job.h);
     let mut pad = vec![0u32; w + 4];
+    let mut pad16 = vec![0u16; w + 4];
     let mut ring = [vec![0i32; w], vec![0i32; w], vec![0i32; w]];
     let mut row = vec![0.0f32; w];
     let mut peak = 0.0f32;
@@ -279,7 +280,7 @@ fn saddle_band(job: &SaddleJob<'_>, y0: usize, out: &mut [std::mem::MaybeUninit<
             row[..2].fill(0.0);
             row[w - 2..].fill(0.0);
             while next <= y + 1 {
-                blur_row(job, next, &mut pad, &mut ring[next % 3]);
+                blur_row(job, next, (&mut pad, &mut pad16), &mut ring[next % 3]);
                 next += 1;
             }
             let (up, mid, down) = (&ring[(y - 1) % 3], &ring[y % 3], &ring[(y + 1) % 3]);
@@ -317,14 +318,21 @@ fn saddle_band(job: &SaddleJob<'_>, y0: usize, out: &mut [std::mem::MaybeUninit<
 
 /// Blurred working row `r` (×256, integer): the vertical `[1 4 6 4 1]` of rows `r − 2..=r + 2`
 /// (replicated past the edges) into `pad[2..w + 2]`, edges replicated, then the horizontal one.
+/// Grey levels of the photo itself take `u16` lanes (at most `16 · 16 · 255 = 65280`, twice as
+/// many lanes per instruction); block sums `u32`.
 #[inline(always)]
-fn blur_row(job: &SaddleJob<'_>, r: usize, pad: &mut [u32], out: &mut [i32]) {
+fn blur_row(
+    job: &SaddleJob<'_>,
+    r: usize,
+    (pad, pad16): (&mut [u32], &mut [u16]),
+    out: &mut [i32],
+) {
     let (w, h) = (job.w, job.h);
     let at = |d: isize| (r as isize + d).clamp(0, h as isize - 1) as usize * w;
     let rows = [at(-2), at(-1), at(0), at(1), at(2)];
     let mid = &mut pad[2..w + 2];
     match job.levels {
-        Levels::Gray(g) => vertical(rows.map(|o| &g[o..o + w]), mid),
+        Levels::Gray(g) => return blur_row_gray(rows.map(|o| &g[o..o + w]), pad16, &mut out[..w]),
         Levels::Sums(s) => vertical(rows.map(|o| &s[o..o + w]), mid),
     }
     let (first, last) = (pad[2], pad[w + 1]);
@@ -343,6 +351,31 @@ fn blur_row(job: &SaddleJob<'_>, r: usize, pad: &mut [u32], out: &mut [i32]) {
     }
 }
 
+/// [`blur_row`] of photo rows in `u16` (`pad`: `w + 4` of scratch, `w = out.len()`).
+#[inline(always)]
+fn blur_row_gray(rows: [&[u8]; 5], pad: &mut [u16], out: &mut [i32]) {
+    let w = out.len();
+    let [a, b, c, d, e] = rows.map(|r| &r[..w]);
+    let mid = &mut pad[2..w + 2];
+    for i in 0..w {
+        let [a, b, c, d, e] = [a[i], b[i], c[i], d[i], e[i]].map(u16::from);
+        mid[i] = a + e + 4 * (b + d) + 6 * c;
+    }
+    let (first, last) = (pad[2], pad[w + 1]);
+    pad[..2].fill(first);
+    pad[w + 2..w + 4].fill(last);
+    let (a, b, c, d, e) = (
+        &pad[..w],
+        &pad[1..w + 1],
+        &pad[2..w + 2],
+        &pad[3..w + 3],
+        &pad[4..w + 4],
+    );
+    for i in 0..w {
+        out[i] = i32::from(a[i] + e[i] + 4 * (b[i] + d[i]) + 6 * c[i]);
+    }
+}
+
 /// The vertical `[1 4 6 4 1]` of five rows.
 #[inline(always)]
 fn vertical<T: Copy + Into<u32>>(rows: [&[T]; 5], out: &mut [u32]) {
@@ -353,20 +386,19 @@ fn vertical<T: Copy + Into<u32>>(rows: [&[T]; 5], out: &mut [u32]) {
     }
 }
 
-/// A local maximum of the saddle map: its candidate and its row-major pixel index (ties in
-/// strength are taken in image order).
+/// A local maximum of the saddle map (found row by row, column by column: ties in strength
+/// are taken in that order).
 #[derive(Clone, Copy)]
 struct Peak {
     cand: Candidate,
-    pos: u32,
 }
 
-/// Strongest first, then in image order.
-fn by_strength(a: &Peak, b: &Peak) -> std::cmp::Ordering {
-    b.cand
-        .strength
-        .total_cmp(&a.cand.strength)
-        .then(a.pos.cmp(&b.pos))
+/// Sort key of peak `index` (in image order) of `strength`: ascending keys are strongest
+/// first (`f32::total_cmp`, inverted), then image order.
+fn strength_key(strength: f32, index: usize) -> u64 {
+    let b = strength.to_bits();
+    let total = b ^ ((((b as i32) >> 31) as u32) >> 1) ^ 0x8000_0000;
+    (u64::from(!total) << 32) | index as u64
 }
 
 /// Corner candidates of the working image: strict 3×3 maxima of the saddle response whose
@@ -410,8 +442,8 @@ pub fn candidates(
             found
         })
         .collect();
-    let mut all: Vec<Peak> = bands.into_iter().flatten().collect();
-    let kept = suppress(&mut all, w, h, min_distance, max_count);
+    let all: Vec<Peak> = bands.into_iter().flatten().collect();
+    let kept = suppress(&all, w, h, min_distance, max_count);
     (kept, s)
 }
 
@@ -437,12 +469,6 @@ fn local_maxima(s: &[f32], w: usize, y: usize, t: f32, flags: &mut [u8], found: 
     let down = &s[(y + 1) * w..(y + 2) * w];
     let mut push = |x: usize| {
         let v = r[x];
-        if v <= up[x - 1] || v <= up[x] || v <= up[x + 1] {
-            return;
-        }
-        if v < down[x - 1] || v < down[x] || v < down[x + 1] {
-            return;
-        }
         let offset = |a: f32, c: f32| {
             let den = 2.0 * v - a - c;
             if den > 0.0 {
@@ -457,16 +483,22 @@ fn local_maxima(s: &[f32], w: usize, y: usize, t: f32, flags: &mut [u8], found: 
                 y: y as f32 + offset(up[x], down[x]),
                 strength: v.sqrt(),
             },
-            pos: (y * w + x) as u32,
         });
     };
-    // Most pixels are below the threshold or not a maximum of their row: a flag per column
-    // (vectorised), then the column test where 8 flags at a time are not all clear.
+    // Most pixels are below the threshold or not a maximum: a flag per column for the whole
+    // 3×3 test (vectorised; above and left strictly greater, below and right at least equal),
+    // then a peak where 8 flags at a time are not all clear.
     let n = w - 6;
     let (l, c, rr) = (&r[2..n + 2], &r[3..n + 3], &r[4..n + 4]);
+    let (ul, uc, ur) = (&up[2..n + 2], &up[3..n + 3], &up[4..n + 4]);
+    let (dl, dc, dr) = (&down[2..n + 2], &down[3..n + 3], &down[4..n + 4]);
     let flags = &mut flags[..n];
     for i in 0..n {
-        flags[i] = u8::from((c[i] >= t) & (c[i] > l[i]) & (c[i] >= rr[i]));
+        let v = c[i];
+        let row = (v >= t) & (v > l[i]) & (v >= rr[i]);
+        let above = (v > ul[i]) & (v > uc[i]) & (v > ur[i]);
+        let below = (v >= dl[i]) & (v >= dc[i]) & (v >= dr[i]);
+        flags[i] = u8::from(row & above & below);
     }
     let chunks = flags.chunks_exact(8);
     let tail = n - chunks.remainder().len();
@@ -551,15 +583,9 @@ pub fn peak_near(
 }
 
 /// Greedy non-maximum suppression: strongest first (ties in image order), a candidate is
-/// dropped when a kept one lies within `radius` pixels; at most `max_count` kept. `peaks` is
-/// reordered: only as many of the strongest as needed are sorted, a chunk at a time.
-fn suppress(
-    peaks: &mut [Peak],
-    w: usize,
-    h: usize,
-    radius: f32,
-    max_count: usize,
-) -> Vec<Candidate> {
+/// dropped when a kept one lies within `radius` pixels; at most `max_count` kept. Only as many
+/// of the strongest as needed are sorted, a chunk at a time.
+fn suppress(peaks: &[Peak], w: usize, h: usize, radius: f32, max_count: usize) -> Vec<Candidate> {
     // Cells of side radius/√2 hold at most one kept candidate; neighbours within `radius`
     // lie in the 5×5 block of cells around.
     let cell = (radius * std::f32::consts::FRAC_1_SQRT_2).max(0.5);
@@ -568,20 +594,27 @@ fn suppress(
     let mut grid = vec![u32::MAX; cols * rows];
     let mut kept: Vec<Candidate> = Vec::new();
     let r2 = radius * radius;
-    let mut rest = peaks;
+    // Integer sort keys (faster to sort than the peaks with a two-level comparison).
+    let mut keys: Vec<u64> = peaks
+        .iter()
+        .enumerate()
+        .map(|(i, p)| strength_key(p.cand.strength, i))
+        .collect();
+    debug_assert!(peaks.len() <= u32::MAX as usize);
+    let mut rest = &mut keys[..];
     let mut chunk = 2 * max_count.max(1);
     while !rest.is_empty() && kept.len() < max_count {
         let k = chunk.min(rest.len());
         if k < rest.len() {
-            rest.select_nth_unstable_by(k - 1, by_strength);
+            rest.select_nth_unstable(k - 1);
         }
         let (head, tail) = rest.split_at_mut(k);
-        head.sort_unstable_by(by_strength);
-        for p in head.iter() {
+        head.sort_unstable();
+        for &key in head.iter() {
             if kept.len() >= max_count {
                 break;
             }
-            let c = p.cand;
+            let c = peaks[(key & 0xffff_ffff) as usize].cand;
             let cx = ((c.x / cell) as usize).min(cols - 1);
             let cy = ((c.y / cell) as usize).min(rows - 1);
             let mut clear = true;
@@ -651,7 +684,12 @@ fn contrasted_ring(
     radius: f32,
     min_contrast: f32,
 ) -> Option<([f32; RING], f32, f32, f32)> {
-    let v = ring_samples(img, x, y, radius);
+    ring_stats(ring_samples(img, x, y, radius), min_contrast)
+}
+
+/// [`contrasted_ring`] from the samples.
+#[inline(always)]
+fn ring_stats(v: [f32; RING], min_contrast: f32) -> Option<([f32; RING], f32, f32, f32)> {
     let (lo, hi) = v
         .iter()
         .fold((f32::MAX, f32::MIN), |(l, h), &s| (l.min(s), h.max(s)));
@@ -661,6 +699,80 @@ fn contrasted_ring(
     }
     let asym: f32 = (0..RING / 2).map(|k| (v[k] - v[k + RING / 2]).abs()).sum();
     Some((v, lo, hi, asym / (RING / 2) as f32))
+}
+
+/// [`ring_samples`] with AVX2 gathers, 8 samples at a time, when every sample takes
+/// [`FloatImage::sample`]'s inside branch (else the scalar samples): the same `f32`
+/// arithmetic in the same order, so the same values.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn ring_samples_avx2(img: &FloatImage, x: f32, y: f32, radius: f32) -> [f32; RING] {
+    use std::arch::x86_64::*;
+    let (w, h) = (img.width, img.height);
+    // Gathers take i32 indices; larger images (never a working image) take the scalar path.
+    if w < 2 || h < 2 || w >= 1 << 24 || h >= 1 << 24 || w * h > i32::MAX as usize / 2 {
+        return ring_samples(img, x, y, radius);
+    }
+    let (cos, sin): ([f32; RING], [f32; RING]) = (RING_DIRS.map(|d| d.0), RING_DIRS.map(|d| d.1));
+    let (vx, vy, vr) = (_mm256_set1_ps(x), _mm256_set1_ps(y), _mm256_set1_ps(radius));
+    let (xmax, ymax) = (
+        _mm256_set1_ps((w - 1) as f32),
+        _mm256_set1_ps((h - 1) as f32),
+    );
+    let zero = _mm256_setzero_ps();
+    let one = _mm256_set1_ps(1.0);
+    let vw = _mm256_set1_epi32(w as i32);
+    let mut out = [0.0f32; RING];
+    for half in 0..2 {
+        // SAFETY: 8 floats from offset 8·half of 16.
+        let (c, si) = unsafe {
+            (
+                _mm256_loadu_ps(cos.as_ptr().add(8 * half)),
+                _mm256_loadu_ps(sin.as_ptr().add(8 * half)),
+            )
+        };
+        let xs = _mm256_add_ps(vx, _mm256_mul_ps(vr, c));
+        let ys = _mm256_add_ps(vy, _mm256_mul_ps(vr, si));
+        // The inside branch: 0 ≤ x < w − 1 and 0 ≤ y < h − 1 (so x0 + 1 < w); NaN fails.
+        let ok = _mm256_and_ps(
+            _mm256_and_ps(
+                _mm256_cmp_ps::<_CMP_GE_OQ>(xs, zero),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(xs, xmax),
+            ),
+            _mm256_and_ps(
+                _mm256_cmp_ps::<_CMP_GE_OQ>(ys, zero),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(ys, ymax),
+            ),
+        );
+        if _mm256_movemask_ps(ok) != 0xff {
+            return ring_samples(img, x, y, radius);
+        }
+        let (xi, yi) = (_mm256_cvttps_epi32(xs), _mm256_cvttps_epi32(ys));
+        let ax = _mm256_sub_ps(xs, _mm256_cvtepi32_ps(xi));
+        let ay = _mm256_sub_ps(ys, _mm256_cvtepi32_ps(yi));
+        let i = _mm256_add_epi32(_mm256_mullo_epi32(yi, vw), xi);
+        let p = img.data.as_ptr();
+        // SAFETY: 0 ≤ x0 < w − 1 and 0 ≤ y0 < h − 1, so i, i + 1, i + w, i + w + 1 lie in
+        // `data` (w·h floats).
+        let (t0, t1, b0, b1) = unsafe {
+            (
+                _mm256_i32gather_ps::<4>(p, i),
+                _mm256_i32gather_ps::<4>(p.add(1), i),
+                _mm256_i32gather_ps::<4>(p.add(w), i),
+                _mm256_i32gather_ps::<4>(p.add(w + 1), i),
+            )
+        };
+        let (bx, by) = (_mm256_sub_ps(one, ax), _mm256_sub_ps(one, ay));
+        let top = _mm256_add_ps(_mm256_mul_ps(t0, bx), _mm256_mul_ps(t1, ax));
+        let bottom = _mm256_add_ps(_mm256_mul_ps(b0, bx), _mm256_mul_ps(b1, ax));
+        let v = _mm256_add_ps(_mm256_mul_ps(top, by), _mm256_mul_ps(bottom, ay));
+        // SAFETY: 8 floats at offset 8·half of 16.
+        unsafe { _mm256_storeu_ps(out.as_mut_ptr().add(8 * half), v) };
+    }
+    out
 }
 
 /// The X-corner test on a ring of radius `radius` (working pixels) around `(x, y)`: the ring
@@ -687,7 +799,13 @@ fn x_corner_test(
     min_contrast: f32,
     max_asymmetry: f32,
 ) -> bool {
-    let Some((v, lo, hi, asym)) = contrasted_ring(img, x, y, radius, min_contrast) else {
+    x_corner_of(ring_samples(img, x, y, radius), min_contrast, max_asymmetry)
+}
+
+/// [`is_x_corner`] from the ring samples.
+#[inline(always)]
+fn x_corner_of(samples: [f32; RING], min_contrast: f32, max_asymmetry: f32) -> bool {
+    let Some((v, lo, hi, asym)) = ring_stats(samples, min_contrast) else {
         return false;
     };
     let contrast = hi - lo;
@@ -743,7 +861,15 @@ unsafe fn x_corners_avx2(
     min_contrast: f32,
     max_asymmetry: f32,
 ) -> Vec<Candidate> {
-    x_corners_in(img, cands, radius, min_contrast, max_asymmetry)
+    cands
+        .iter()
+        .filter(|c| {
+            // SAFETY: the caller checked that the CPU has AVX2.
+            let v = unsafe { ring_samples_avx2(img, c.x, c.y, radius) };
+            x_corner_of(v, min_contrast, max_asymmetry)
+        })
+        .copied()
+        .collect()
 }
 
 #[inline(always)]
@@ -822,6 +948,57 @@ mod tests {
             assert!(
                 (c - a.cos()).abs() < 1e-6 && (s - a.sin()).abs() < 1e-6,
                 "{k}"
+            );
+        }
+    }
+
+    #[test]
+    fn strength_keys_sort_strongest_first_then_in_image_order() {
+        let s = [
+            3.0f32,
+            0.0,
+            -0.0,
+            7.5,
+            3.0,
+            f32::MIN_POSITIVE,
+            1e30,
+            7.5,
+            0.25,
+        ];
+        let mut by_key: Vec<usize> = (0..s.len()).collect();
+        by_key.sort_by_key(|&i| strength_key(s[i], i));
+        let mut want: Vec<usize> = (0..s.len()).collect();
+        want.sort_by(|&a, &b| s[b].total_cmp(&s[a]).then(a.cmp(&b)));
+        assert_eq!(by_key, want);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn gathered_ring_samples_equal_the_scalar_ones() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let g = GrayImage::from_fn(37, 29, |x, y| {
+            image::Luma([((x * 37 + y * 91) % 251) as u8])
+        });
+        let img = to_float(&g);
+        for (x, y, r) in [
+            (10.3f32, 9.7f32, 3.0f32),
+            (3.0, 3.0, 3.0),
+            (2.9, 14.2, 3.0),
+            (33.0, 25.0, 3.0),
+            (33.1, 24.9, 3.5),
+            (18.0, 14.0, 1.5),
+            (-1.0, 5.0, 3.0),
+            (f32::NAN, 5.0, 3.0),
+        ] {
+            // SAFETY: AVX2 checked above.
+            let got = unsafe { ring_samples_avx2(&img, x, y, r) };
+            let want = ring_samples(&img, x, y, r);
+            assert_eq!(
+                got.map(f32::to_bits),
+                want.map(f32::to_bits),
+                "({x}, {y}, {r})"
             );
         }
     }
