@@ -236,6 +236,11 @@ fn markers_json(detection: &Detection, poses: &[Option<Result<PosePair, String>>
                     } else {
                         Value::Null
                     };
+                    if pair.non_convex {
+                        // Fitted from a crossed (noisy, nearly edge-on) quadrilateral: valid
+                        // but less reliable, so say so.
+                        p["non_convex"] = json!(true);
+                    }
                     v["pose"] = p;
                 }
                 Some(Err(e)) => v["pose_error"] = json!(e),
