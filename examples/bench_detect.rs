@@ -19,8 +19,34 @@ use overcam::aruco::{
 };
 use serde::Deserialize;
 use serde_json::{json, Value};
+use std::alloc::{GlobalAlloc, Layout, System};
 use std::hint::black_box;
-use std::time::Instant;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+/// The system allocator, counting calls to `alloc`/`realloc` so a run can report how many
+/// allocations one `detect` call makes (a stream should make almost none).
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: every call is forwarded unchanged to the system allocator.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        System.alloc(layout)
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        System.dealloc(ptr, layout)
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        System.realloc(ptr, layout, new_size)
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
 
 #[derive(Deserialize)]
 struct Entry {
@@ -59,6 +85,47 @@ fn timings_ms(runs: usize, mut f: impl FnMut()) -> (f64, f64) {
     (median, t[0])
 }
 
+/// Busy-waits `us` microseconds (lets idle rayon workers fall asleep, as the sequential parts
+/// of a detection do).
+fn spin_us(us: u64) {
+    let end = Instant::now() + Duration::from_micros(us);
+    while Instant::now() < end {
+        std::hint::spin_loop();
+    }
+}
+
+/// The fixed cost of rayon from the calling thread (microseconds, medians of `runs`): an empty
+/// `rayon::join` and a 3-item `par_iter` (the detector's three windows), back to back and
+/// after a busy gap of `gap_us` (sleeping workers must be woken).
+fn rayon_overhead(runs: usize) -> Value {
+    use rayon::prelude::*;
+    let us = |gap: u64, f: &dyn Fn()| {
+        let mut t: Vec<f64> = (0..runs)
+            .map(|_| {
+                spin_us(gap);
+                let start = Instant::now();
+                f();
+                start.elapsed().as_secs_f64() * 1e6
+            })
+            .collect();
+        t.sort_by(f64::total_cmp);
+        t[t.len() / 2]
+    };
+    let join = || {
+        black_box(rayon::join(|| black_box(1), || black_box(2)));
+    };
+    let three = || {
+        let v: Vec<u32> = [1u32, 2, 3].par_iter().map(|&x| black_box(x)).collect();
+        black_box(v);
+    };
+    let mut out = json!({"on_worker_thread": rayon::current_thread_index().is_some()});
+    for gap in [0u64, 20, 200] {
+        out[format!("join_us_gap{gap}")] = json!(us(gap, &join));
+        out[format!("par3_us_gap{gap}")] = json!(us(gap, &three));
+    }
+    out
+}
+
 /// Times one image in the current rayon pool.
 fn time_image(
     gray: &GrayImage,
@@ -74,7 +141,13 @@ fn time_image(
     let (detect_ms, min_ms) = timings_ms(runs, || {
         black_box(detector.detect(black_box(gray)).ok());
     });
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    for _ in 0..runs {
+        black_box(detector.detect(black_box(gray)).ok());
+    }
+    let allocs = (ALLOCATIONS.load(Ordering::Relaxed) - before) as f64 / runs as f64;
     let mut out = json!({
+        "allocations_per_call": allocs,
         "median_ms": detect_ms,
         "min_ms": min_ms,
         "markers": ids.len(),
@@ -130,6 +203,7 @@ fn main() -> Result<()> {
     let mut threads = vec![1usize, 0];
     let mut runs = 10usize;
     let mut stages = false;
+    let mut overhead = false;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
@@ -149,6 +223,7 @@ fn main() -> Result<()> {
                     .context("--runs: a positive integer")?;
             }
             "--stages" => stages = true,
+            "--overhead" => overhead = true,
             _ if manifest_path.is_none() => manifest_path = Some(a),
             _ => bail!("unexpected argument {a:?}"),
         }
@@ -174,6 +249,9 @@ fn main() -> Result<()> {
     let mut configs = Vec::new();
     for &n in &threads {
         let run_all = || -> Result<Vec<Value>> {
+            if overhead {
+                return Ok(vec![rayon_overhead(runs)]);
+            }
             images
                 .iter()
                 .map(|(e, gray, dict)| {

@@ -35,6 +35,12 @@ use std::sync::Arc;
 /// Largest canonical image side overcam accepts (pixels): bounds the time per candidate.
 pub const MAX_CANONICAL_SIDE: usize = 1024;
 
+/// Depth levels with fewer groups are decoded on the calling thread. Measured (release,
+/// `bench_detect --overhead`/`--stages`): a parallel iterator of 2+ items started from a
+/// thread outside the rayon pool costs ≈ 10 µs (a round trip to a worker), decoding one group
+/// ≈ 6–7 µs; on 2 threads splitting n groups saves ≈ 3.5·n µs, so it pays from about 3.
+const PARALLEL_DECODE_MIN_GROUPS: usize = 4;
+
 /// An ArUco detector for one dictionary, owning its scratch buffers across frames.
 #[derive(Debug)]
 pub struct Detector {
@@ -44,6 +50,8 @@ pub struct Detector {
     results: Vec<Option<(Decoded, Option<usize>)>>,
     visited: Vec<bool>,
     levels: Vec<Vec<usize>>,
+    /// Cell-reading buffers for levels decoded on the calling thread.
+    bits: BitsScratch,
 }
 
 fn bad(name: &'static str, value: impl ToString, expected: &'static str) -> DetectError {
@@ -217,6 +225,7 @@ impl Detector {
             results: Vec::new(),
             visited: Vec::new(),
             levels: Vec::new(),
+            bits: BitsScratch::default(),
         })
     }
 
@@ -283,15 +292,23 @@ impl Detector {
         let mut depth = 0usize;
         while counter < n && depth < self.levels.len() {
             let level = &self.levels[depth];
-            let decoded: Vec<Option<(Decoded, Option<usize>)>> = level
-                .par_iter()
-                .map_init(BitsScratch::default, |scratch, &v| {
-                    decode_group(gray, &groups[v], dictionary, params, scratch)
-                })
-                .collect();
-            for (&v, d) in level.iter().zip(decoded) {
-                self.visited[v] = true;
-                self.results[v] = d;
+            if level.len() < PARALLEL_DECODE_MIN_GROUPS {
+                for &v in level {
+                    self.visited[v] = true;
+                    self.results[v] =
+                        decode_group(gray, &groups[v], dictionary, params, &mut self.bits);
+                }
+            } else {
+                let decoded: Vec<Option<(Decoded, Option<usize>)>> = level
+                    .par_iter()
+                    .map_init(BitsScratch::default, |scratch, &v| {
+                        decode_group(gray, &groups[v], dictionary, params, scratch)
+                    })
+                    .collect();
+                for (&v, d) in level.iter().zip(decoded) {
+                    self.visited[v] = true;
+                    self.results[v] = d;
+                }
             }
             for &v in level {
                 if self.results[v].is_some() {
