@@ -6,9 +6,12 @@
 //!
 //! With `--stages`, each image is also split into the candidate stage (`find_candidates`, with
 //! one adaptive threshold per window timed alone) and the decoding stage (`decode_groups`).
+//! Every image also reports `allocations_per_call` (a counting global allocator). With
+//! `--overhead`, no image is timed: instead the fixed cost of an empty `rayon::join` and of a
+//! 3-item `par_iter` from the calling thread (µs), per thread configuration.
 //!
 //! Usage: `cargo run --release --example bench_detect -- MANIFEST.json [--threads 1,0]
-//! [--runs N] [--stages]`, where thread count 0 is rayon's default pool. The manifest is
+//! [--runs N] [--stages] [--overhead]`, where thread count 0 is rayon's default pool. The manifest is
 //! `{"images": [{"path": "a.png", "dictionary": "DICT_4X4_50" | "/path/dict.yml"}]}`.
 
 use anyhow::{bail, Context, Result};
