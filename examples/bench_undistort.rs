@@ -2,8 +2,11 @@
 //! `benches/opencv_undistort.py`, which times OpenCV on the same image and machine).
 //!
 //! ```text
-//! cargo run --release --example bench_undistort -- IMAGE fx,fy,cx,cy d0,d1,... [REPS]
+//! cargo run --release --example bench_undistort -- IMAGE fx,fy,cx,cy d0,d1,... [REPS] [ONLY]
 //! ```
+//!
+//! With ONLY (`remap_gray` or `remap_rgb`) just that remap is timed, REPS times in each pool
+//! (for `valgrind --tool=callgrind` instruction counts of one kernel).
 //!
 //! Each figure is the median over REPS runs (default 30) in milliseconds, once in a rayon
 //! pool of one thread and once in the default pool (all cores):
@@ -60,6 +63,33 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let reps: usize = args.get(4).map(|s| s.parse()).transpose()?.unwrap_or(30);
     let size = ImageSize::new(rgb.width(), rgb.height())?;
     let new_k = model.intrinsics;
+    if let Some(only) = args.get(5) {
+        let und = Undistorter::new(&model, size, &new_k)?;
+        let mut g_out = gray.clone();
+        let mut c_out = rgb.clone();
+        let mut time = || -> Result<f64, overcam::camera::CameraError> {
+            let mut res = Ok(());
+            let t = match only.as_str() {
+                "remap_gray" => median_ms(reps, || {
+                    res = res.clone().and(und.undistort_gray_into(&gray, &mut g_out))
+                }),
+                _ => median_ms(reps, || {
+                    res = res.clone().and(und.undistort_rgb_into(&rgb, &mut c_out))
+                }),
+            };
+            res.map(|()| t)
+        };
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()?
+            .install(&mut time)?;
+        let all = time()?;
+        println!(
+            "{}",
+            serde_json::json!({ "only": only, "single_thread": one, "all_threads": all })
+        );
+        return Ok(());
+    }
 
     let run = || -> Result<serde_json::Value, overcam::camera::CameraError> {
         let und = Undistorter::new(&model, size, &new_k)?;

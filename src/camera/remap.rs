@@ -35,9 +35,12 @@
 //! a per-pixel SSSE3 kernel (two 8-byte loads per pixel, the three channels blended together)
 //! with a software prefetch of the source rows 128 pixels ahead, which halved its time on the
 //! benchmark machine; an RGB variant of the window kernel was no faster than this kernel
-//! without the prefetch. RGBA images and other CPUs use a scalar gather plus a vectorised
-//! blend. AVX2 gathers were tried and were slower than scalar loads on the AMD Zen 1 machine
-//! the benchmarks ran on.
+//! without the prefetch. The RGB kernel is bound by memory traffic, so it takes its source
+//! addresses from the grey windows (block base plus one `rel` byte per pixel: 3.5 table bytes
+//! per pixel instead of 6) and, for destinations larger than the last-level cache, writes with
+//! non-temporal stores (no read of the destination lines before they are overwritten). RGBA
+//! images and other CPUs use a scalar gather plus a vectorised blend. AVX2 gathers were tried
+//! and were slower than scalar loads on the AMD Zen 1 machine the benchmarks ran on.
 //!
 //! `unsafe` is confined to the inner loops (unchecked loads whose bounds the table
 //! construction guarantees, and the SIMD intrinsics); each block states its invariant.
@@ -125,6 +128,11 @@ const GRAY_BLOCK: usize = 8;
 /// Pixels ahead of the current one whose source rows the RGB kernel prefetches (64 to 256
 /// measured alike on the benchmark machine).
 const PREFETCH_AHEAD: usize = 128;
+/// Destination size (bytes) from which the RGB kernel writes with non-temporal stores: the
+/// source, table and destination of such an image exceed the last-level cache (8 MB on the
+/// benchmark machine), so reading the destination lines in before overwriting them (what a
+/// normal store does) is wasted memory traffic.
+const STREAM_MIN_BYTES: usize = 4 << 20;
 /// Block sentinel: the block's pixels are not all interior or do not share a window.
 const NO_WINDOW: u32 = u32::MAX;
 /// Flag on a block base: some top-left neighbours are one row below the window's first row.
@@ -513,14 +521,14 @@ impl RemapTable {
         let use_avx2 = std::arch::is_x86_feature_detected!("avx2");
         #[cfg(target_arch = "x86_64")]
         let use_ssse3 = std::arch::is_x86_feature_detected!("ssse3");
+        #[cfg(target_arch = "x86_64")]
+        let stream = row_len * self.dst_size.height as usize >= STREAM_MIN_BYTES;
         dst[..row_len * self.dst_size.height as usize]
             .par_chunks_mut(row_len * ROWS_PER_TASK)
             .enumerate()
             .for_each(|(band, rows)| {
-                let mut packed = match self.weights {
-                    Weights::Fixed(_) => vec![0u32; row_len],
-                    Weights::Float(_) => Vec::new(),
-                };
+                // Scratch of the portable fixed-point kernel, allocated only if it runs.
+                let mut packed = Vec::new();
                 for (k, row) in rows.chunks_exact_mut(row_len).enumerate() {
                     let y = band * ROWS_PER_TASK + k;
                     let range = y * width..(y + 1) * width;
@@ -536,11 +544,19 @@ impl RemapTable {
                                         width: src.width,
                                         height: src.height,
                                     };
-                                    // SAFETY: the CPU has SSSE3 (checked before the loop) and
-                                    // `ofs` comes from `classify` for this table's source
-                                    // size (checked against the image by `remap_image`), as
+                                    let win = self.windows.as_ref().map(|win| {
+                                        let blocks = width / GRAY_BLOCK;
+                                        (
+                                            &win.gray_base[y * blocks..(y + 1) * blocks],
+                                            &win.gray_rel[range.clone()],
+                                        )
+                                    });
+                                    // SAFETY: the CPU has SSSE3 (checked before the loop);
+                                    // `ofs` comes from `classify` and the windows from
+                                    // `fixed_from_rows` for this table's source size (checked
+                                    // against the image by `remap_image`), as
                                     // `ssse3::rgb_row` requires.
-                                    unsafe { ssse3::rgb_row(&src3, ofs, w, row) };
+                                    unsafe { ssse3::rgb_row(&src3, ofs, w, win, stream, row) };
                                     true
                                 }
                                 Some(win) if use_ssse3 && CN == 1 => {
@@ -567,12 +583,20 @@ impl RemapTable {
                             #[cfg(not(target_arch = "x86_64"))]
                             let done = false;
                             #[cfg(target_arch = "x86_64")]
+                            if !done && packed.len() < row_len {
+                                packed.resize(row_len, 0);
+                            }
+                            #[cfg(target_arch = "x86_64")]
                             if !done && use_avx2 {
                                 // SAFETY: `fixed_row_avx2` only requires AVX2, which the
                                 // running CPU has (checked before the loop).
                                 unsafe { fixed_row_avx2::<CN>(&src, ofs, w, row, &mut packed) };
                             } else if !done {
                                 fixed_row::<CN>(&src, ofs, w, row, &mut packed);
+                            }
+                            #[cfg(not(target_arch = "x86_64"))]
+                            if packed.len() < row_len {
+                                packed.resize(row_len, 0);
                             }
                             #[cfg(not(target_arch = "x86_64"))]
                             if !done {
@@ -912,29 +936,63 @@ mod ssse3 {
         }
     }
 
-    /// The interior pass of one RGB row pixel by pixel, without source windows: per pixel,
-    /// two 8-byte loads (the pixel and its right neighbour in the top and bottom source rows)
-    /// interleaved into vertical byte pairs (p00, p10), `pmaddubsw` with (32 - ay, ay) gives
-    /// the column blends, one `pshufb` pairs them per channel and `pmaddwd` with (32 - ax, ax)
-    /// gives OpenCV's sum `S` (the same integer in either order, bilinear weights being
-    /// products). Four pixels per step, twelve bytes stored.
-    ///
-    /// # Safety
-    /// The CPU must support SSSE3; every offset below `PARTIAL` in `ofs` must come from
-    /// `classify` for this source size: then `o + width + FAST_READ_SLACK <= width * height`
-    /// (pixels), so the 8-byte reads at bytes `3 o` and `3 o + 3 width` are inside `src.px`.
-    #[target_feature(enable = "ssse3")]
-    pub(super) unsafe fn rgb_row(src: &Source<3>, ofs: &[u32], frac: &[u16], row: &mut [u8]) {
-        let n = ofs.len().min(frac.len()).min(row.len() / 3);
-        let stride = src.width * 3;
-        let p = src.px.as_ptr();
-        let mut x = 0;
-        // SAFETY: SSSE3 is available (the caller's guarantee); the source reads are inside
-        // `src.px` by the function's contract (offsets >= PARTIAL take the scalar path); the
-        // `frac` read covers x..x + 4 <= n; stores are checked against `row.len()`.
+    /// Byte offsets from an RGB window start, indexed by a `rel` byte (column in the window
+    /// plus [`NEXT_ROW`]): `3 * column`, plus `stride` for the second row.
+    #[inline(always)]
+    fn rel_offsets(stride: usize) -> [usize; 256] {
+        let mut lut = [0usize; 256];
+        for (r, v) in lut.iter_mut().enumerate() {
+            let r = r as u8;
+            *v = 3 * (r & !NEXT_ROW) as usize + if r & NEXT_ROW != 0 { stride } else { 0 };
+        }
+        lut
+    }
+
+    /// Bilinear weights of eight pixels from their fraction indices `f` (eight `u16`): `wy`
+    /// holds per pixel the bytes (32 - ay, ay), `wx[h]` the word pairs (32 - ax, ax) of
+    /// pixels 4h..4h + 4.
+    struct Weights8 {
+        wy: __m128i,
+        wx: [__m128i; 2],
+    }
+
+    #[inline(always)]
+    unsafe fn weights8(f: __m128i) -> Weights8 {
+        // SAFETY: plain SSE2 arithmetic.
         unsafe {
             let m31 = _mm_set1_epi16(31);
             let c32 = _mm_set1_epi16(32);
+            let ax = _mm_and_si128(f, m31);
+            let ay = _mm_and_si128(_mm_srli_epi16::<5>(f), m31);
+            let nx = _mm_sub_epi16(c32, ax);
+            Weights8 {
+                wy: _mm_or_si128(_mm_sub_epi16(c32, ay), _mm_slli_epi16::<8>(ay)),
+                wx: [_mm_unpacklo_epi16(nx, ax), _mm_unpackhi_epi16(nx, ax)],
+            }
+        }
+    }
+
+    /// OpenCV's blend of four RGB pixels, pixels 4H..4H + 4 of the eight of `w`: per pixel
+    /// i, `p + a[i]` is its top-left neighbour (the 8 bytes there are the top-left and
+    /// top-right neighbours) and `p + a[i] + stride` its bottom-left one. The 8-byte loads
+    /// are interleaved into vertical byte pairs (p00, p10), `pmaddubsw` with (32 - ay, ay)
+    /// gives the column blends, `pshufb` pairs them per channel and `pmaddwd` with
+    /// (32 - ax, ax) gives OpenCV's sum `S` (the same integer in either order, bilinear
+    /// weights being products), then `(S + 2⁹) >> 10`. Returns the twelve result bytes in
+    /// pixel order; bytes 12..16 are zero.
+    ///
+    /// # Safety
+    /// SSSE3; the 8 bytes at `p + a[i]` and at `p + a[i] + stride` must be readable.
+    #[inline(always)]
+    unsafe fn rgb4<const H: usize>(
+        p: *const u8,
+        a: [usize; 4],
+        stride: usize,
+        w: &Weights8,
+    ) -> __m128i {
+        // SAFETY: the loads are readable by the caller's guarantee; the rest is SSSE3
+        // arithmetic, available by the caller's guarantee.
+        unsafe {
             let round = _mm_set1_epi32(512);
             // From words v0r v0g v0b v1r v1g v1b: the pairs (v0c, v1c) of the first k channels
             // at the start of a register (lo) or of the last k at its end (hi).
@@ -946,67 +1004,205 @@ mod ssse3 {
             let pair_lo1 =
                 _mm_setr_epi8(4, 5, 10, 11, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
             let pair_hi3 = _mm_setr_epi8(-1, -1, -1, -1, 0, 1, 6, 7, 2, 3, 8, 9, 4, 5, 10, 11);
-            while x + 4 <= n {
-                let o = [ofs[x], ofs[x + 1], ofs[x + 2], ofs[x + 3]];
-                if o[0].max(o[1]).max(o[2]).max(o[3]) >= PARTIAL {
-                    for k in x..x + 4 {
-                        pixel(src, ofs[k], frac[k], &mut row[k * 3..k * 3 + 3]);
+            // Column blends of pixel i: words v0r v0g v0b v1r v1g v1b (and two unused); the
+            // `pshufb` repeats pixel k's (32 - ay, ay) in every byte pair.
+            let cols = |i: usize| {
+                let k = (4 * H + i) as i16;
+                let wy = _mm_shuffle_epi8(w.wy, _mm_set1_epi16((2 * k) | (2 * k + 1) << 8));
+                let t = _mm_loadl_epi64(p.add(a[i]) as *const __m128i);
+                let b = _mm_loadl_epi64(p.add(a[i] + stride) as *const __m128i);
+                _mm_maddubs_epi16(_mm_unpacklo_epi8(t, b), wy)
+            };
+            let (va, vb, vc, vd) = (cols(0), cols(1), cols(2), cols(3));
+            // The twelve (v0, v1) pairs in output order, four per register, so that three
+            // `pmaddwd` give the sums of A.rgb B.r | B.gb C.rg | C.b D.rgb.
+            let sh = _mm_shuffle_epi8;
+            let r1 = _mm_or_si128(sh(va, pair_lo3), sh(vb, pair_hi1));
+            let r2 = _mm_or_si128(sh(vb, pair_lo2), sh(vc, pair_hi2));
+            let r3 = _mm_or_si128(sh(vc, pair_lo1), sh(vd, pair_hi3));
+            let sum = |r: __m128i, w: __m128i| {
+                _mm_srli_epi32::<10>(_mm_add_epi32(_mm_madd_epi16(r, w), round))
+            };
+            let wx = w.wx[H];
+            let s1 = sum(r1, _mm_shuffle_epi32::<0x40>(wx));
+            let s2 = sum(r2, _mm_shuffle_epi32::<0xa5>(wx));
+            let s3 = sum(r3, _mm_shuffle_epi32::<0xfe>(wx));
+            let s4 = _mm_setzero_si128();
+            _mm_packus_epi16(_mm_packs_epi32(s1, s2), _mm_packs_epi32(s3, s4))
+        }
+    }
+
+    /// Four pixels x..x + 4 from their table offsets (the scalar path for any that is not
+    /// interior), stored at `row[3 x..]` (16-byte store when it fits: bytes 12..16 land on
+    /// the next pixel, rewritten later).
+    ///
+    /// # Safety
+    /// As [`rgb_row`]; `x + 4 <= ofs.len(), frac.len(), row.len() / 3`.
+    #[inline(always)]
+    unsafe fn rgb4_ofs(src: &Source<3>, ofs: &[u32], frac: &[u16], row: &mut [u8], x: usize) {
+        let o = [ofs[x], ofs[x + 1], ofs[x + 2], ofs[x + 3]];
+        if o[0].max(o[1]).max(o[2]).max(o[3]) >= PARTIAL {
+            for k in x..x + 4 {
+                pixel(src, ofs[k], frac[k], &mut row[k * 3..k * 3 + 3]);
+            }
+            return;
+        }
+        let p = src.px.as_ptr();
+        let stride = src.width * 3;
+        // SAFETY: interior offsets (the caller's guarantee, see `rgb_row`), `frac` indices
+        // x..x + 4 are in range; the store is checked against `row.len()`.
+        unsafe {
+            // A prefetch is only a hint, any address is allowed.
+            if let Some(&q) = ofs.get(x + PREFETCH_AHEAD) {
+                if q < PARTIAL {
+                    let a = p.wrapping_add(q as usize * 3);
+                    _mm_prefetch::<_MM_HINT_T0>(a as *const i8);
+                    _mm_prefetch::<_MM_HINT_T0>(a.wrapping_add(stride) as *const i8);
+                }
+            }
+            let w = weights8(_mm_loadl_epi64(frac.as_ptr().add(x) as *const __m128i));
+            let out = rgb4::<0>(p, o.map(|o| o as usize * 3), stride, &w);
+            let dst = row.as_mut_ptr().add(x * 3);
+            if x * 3 + 16 <= row.len() {
+                _mm_storeu_si128(dst as *mut __m128i, out);
+            } else {
+                let mut tmp = [0u8; 16];
+                _mm_storeu_si128(tmp.as_mut_ptr() as *mut __m128i, out);
+                row[x * 3..x * 3 + 12].copy_from_slice(&tmp[..12]);
+            }
+        }
+    }
+
+    /// The interior pass of one RGB row. With the table's grey windows (`win`: this row's
+    /// block bases and `rel` bytes) the pixels of two blocks (16 pixels, 48 output bytes) are
+    /// done at a time, their source addresses taken from the window base and the `rel`
+    /// byte (3.5 table bytes per pixel instead of the 6 of offset plus fraction: the kernel is
+    /// bound by memory traffic); with `stream` and a 16-byte aligned row, those 48 bytes are
+    /// written with non-temporal stores, which skip reading the destination lines into the
+    /// cache first. Blocks without a window, the row's tail and tables without windows go
+    /// four pixels at a time through the offsets. Source rows are prefetched
+    /// [`PREFETCH_AHEAD`] pixels ahead: without it the loads wait on memory (measured: about
+    /// twice as slow).
+    ///
+    /// # Safety
+    /// The CPU must support SSSE3; every offset below `PARTIAL` in `ofs` must come from
+    /// `classify` for this source size: then `o + width + FAST_READ_SLACK <= width * height`
+    /// (pixels), so the 8-byte reads at bytes `3 o` and `3 o + 3 width` are inside `src.px`.
+    /// `win`, if given, must be this row's entries of the table's `Windows`: a block base
+    /// other than `NO_WINDOW` means all 8 pixels of the block are interior and, for each,
+    /// `(base & !TWO_ROWS) + (rel & !NEXT_ROW) + width * (rel has NEXT_ROW)` is its offset.
+    #[target_feature(enable = "ssse3")]
+    pub(super) unsafe fn rgb_row(
+        src: &Source<3>,
+        ofs: &[u32],
+        frac: &[u16],
+        win: Option<(&[u32], &[u8])>,
+        stream: bool,
+        row: &mut [u8],
+    ) {
+        let n = ofs.len().min(frac.len()).min(row.len() / 3);
+        let stride = src.width * 3;
+        let p = src.px.as_ptr();
+        let mut x = 0;
+        if let Some((base, rel)) = win {
+            let lut = rel_offsets(stride);
+            let group = 2 * GRAY_BLOCK;
+            let n16 = n.min(rel.len()).min(base.len() * GRAY_BLOCK);
+            let aligned = stream && (row.as_ptr() as usize) % 16 == 0;
+            while x + group <= n16 {
+                let j = x / GRAY_BLOCK;
+                let (b0, b1) = (base[j], base[j + 1]);
+                if b0 == NO_WINDOW || b1 == NO_WINDOW {
+                    for k in (x..x + group).step_by(4) {
+                        // SAFETY: as this function, k + 4 <= n.
+                        unsafe { rgb4_ofs(src, ofs, frac, row, k) };
                     }
-                    x += 4;
+                    x += group;
                     continue;
                 }
-                // Without it the loads wait on the source rows (measured: about twice as
-                // slow); a prefetch is only a hint, any address is allowed.
-                if let Some(&q) = ofs.get(x + PREFETCH_AHEAD) {
-                    if q < PARTIAL {
-                        let a = p.wrapping_add(q as usize * 3);
-                        _mm_prefetch::<_MM_HINT_T0>(a as *const i8);
-                        _mm_prefetch::<_MM_HINT_T0>(a.wrapping_add(stride) as *const i8);
+                // SAFETY: SSSE3 is available (the caller's guarantee). Windowed blocks hold
+                // interior pixels whose offsets are `base + lut[rel]` (the function's
+                // contract), so the loads are those `rgb4_ofs` would do; `frac` and `rel`
+                // reads cover x..x + 16 <= n16; the 48-byte store is at 3 x..3 x + 48 <=
+                // row.len(), aligned to 16 bytes when streamed (row start aligned, 3 x a
+                // multiple of 48).
+                unsafe {
+                    // A prefetch is only a hint, any address is allowed.
+                    if let Some(&q) = base.get(j + PREFETCH_AHEAD / GRAY_BLOCK) {
+                        if q != NO_WINDOW {
+                            let a = p.wrapping_add((q & !TWO_ROWS) as usize * 3);
+                            _mm_prefetch::<_MM_HINT_T0>(a as *const i8);
+                            _mm_prefetch::<_MM_HINT_T0>(a.wrapping_add(stride) as *const i8);
+                            if q & TWO_ROWS != 0 {
+                                let a2 = a.wrapping_add(2 * stride);
+                                _mm_prefetch::<_MM_HINT_T0>(a2 as *const i8);
+                            }
+                        }
+                    }
+                    let at = |b: u32, k: usize| {
+                        let a = (b & !TWO_ROWS) as usize * 3 + lut[*rel.get_unchecked(k) as usize];
+                        debug_assert_eq!(a, ofs[k] as usize * 3);
+                        a
+                    };
+                    let w0 = weights8(_mm_loadu_si128(frac.as_ptr().add(x) as *const __m128i));
+                    let w1 = weights8(_mm_loadu_si128(frac.as_ptr().add(x + 8) as *const __m128i));
+                    let q0 = rgb4::<0>(
+                        p,
+                        [at(b0, x), at(b0, x + 1), at(b0, x + 2), at(b0, x + 3)],
+                        stride,
+                        &w0,
+                    );
+                    let q1 = rgb4::<1>(
+                        p,
+                        [at(b0, x + 4), at(b0, x + 5), at(b0, x + 6), at(b0, x + 7)],
+                        stride,
+                        &w0,
+                    );
+                    let q2 = rgb4::<0>(
+                        p,
+                        [at(b1, x + 8), at(b1, x + 9), at(b1, x + 10), at(b1, x + 11)],
+                        stride,
+                        &w1,
+                    );
+                    let q3 = rgb4::<1>(
+                        p,
+                        [
+                            at(b1, x + 12),
+                            at(b1, x + 13),
+                            at(b1, x + 14),
+                            at(b1, x + 15),
+                        ],
+                        stride,
+                        &w1,
+                    );
+                    // Four 12-byte results into three 16-byte registers (their bytes 12..16
+                    // are zero).
+                    let o0 = _mm_or_si128(q0, _mm_slli_si128::<12>(q1));
+                    let o1 = _mm_or_si128(_mm_srli_si128::<4>(q1), _mm_slli_si128::<8>(q2));
+                    let o2 = _mm_or_si128(_mm_srli_si128::<8>(q2), _mm_slli_si128::<4>(q3));
+                    let dst = row.as_mut_ptr().add(x * 3) as *mut __m128i;
+                    if aligned {
+                        _mm_stream_si128(dst, o0);
+                        _mm_stream_si128(dst.add(1), o1);
+                        _mm_stream_si128(dst.add(2), o2);
+                    } else {
+                        _mm_storeu_si128(dst, o0);
+                        _mm_storeu_si128(dst.add(1), o1);
+                        _mm_storeu_si128(dst.add(2), o2);
                     }
                 }
-                let f = _mm_loadl_epi64(frac.as_ptr().add(x) as *const __m128i);
-                let ax = _mm_and_si128(f, m31);
-                let ay = _mm_and_si128(_mm_srli_epi16::<5>(f), m31);
-                // Dword k: bytes (32 - ay, ay) twice; words (32 - ax, ax).
-                let wy = _mm_or_si128(_mm_sub_epi16(c32, ay), _mm_slli_epi16::<8>(ay));
-                let wy = _mm_unpacklo_epi16(wy, wy);
-                let wx = _mm_unpacklo_epi16(_mm_sub_epi16(c32, ax), ax);
-                // Column blends of one pixel: words v0r v0g v0b v1r v1g v1b (and two unused).
-                let cols = |o: u32, wy: __m128i| {
-                    let a = p.add(o as usize * 3);
-                    let t = _mm_loadl_epi64(a as *const __m128i);
-                    let b = _mm_loadl_epi64(a.add(stride) as *const __m128i);
-                    _mm_maddubs_epi16(_mm_unpacklo_epi8(t, b), wy)
-                };
-                let va = cols(o[0], _mm_shuffle_epi32::<0x00>(wy));
-                let vb = cols(o[1], _mm_shuffle_epi32::<0x55>(wy));
-                let vc = cols(o[2], _mm_shuffle_epi32::<0xaa>(wy));
-                let vd = cols(o[3], _mm_shuffle_epi32::<0xff>(wy));
-                // The twelve (v0, v1) pairs in output order, four per register, so that three
-                // `pmaddwd` give the sums of A.rgb B.r | B.gb C.rg | C.b D.rgb.
-                let sh = _mm_shuffle_epi8;
-                let r1 = _mm_or_si128(sh(va, pair_lo3), sh(vb, pair_hi1));
-                let r2 = _mm_or_si128(sh(vb, pair_lo2), sh(vc, pair_hi2));
-                let r3 = _mm_or_si128(sh(vc, pair_lo1), sh(vd, pair_hi3));
-                let sum = |r: __m128i, w: __m128i| {
-                    _mm_srli_epi32::<10>(_mm_add_epi32(_mm_madd_epi16(r, w), round))
-                };
-                let s1 = sum(r1, _mm_shuffle_epi32::<0x40>(wx));
-                let s2 = sum(r2, _mm_shuffle_epi32::<0xa5>(wx));
-                let s3 = sum(r3, _mm_shuffle_epi32::<0xfe>(wx));
-                // Bytes 0..12 are the four pixels; 12..16 repeat 8..12.
-                let out = _mm_packus_epi16(_mm_packs_epi32(s1, s2), _mm_packs_epi32(s3, s3));
-                let dst = row.as_mut_ptr().add(x * 3);
-                if x * 3 + 16 <= row.len() {
-                    // Bytes 12..16 land on the next pixel, rewritten later.
-                    _mm_storeu_si128(dst as *mut __m128i, out);
-                } else {
-                    let mut tmp = [0u8; 16];
-                    _mm_storeu_si128(tmp.as_mut_ptr() as *mut __m128i, out);
-                    row[x * 3..x * 3 + 12].copy_from_slice(&tmp[..12]);
-                }
-                x += 4;
+                x += group;
             }
+            if aligned {
+                // Orders the streamed stores before the border pass and before the row is
+                // handed back to other threads.
+                _mm_sfence();
+            }
+        }
+        while x + 4 <= n {
+            // SAFETY: as this function, x + 4 <= n.
+            unsafe { rgb4_ofs(src, ofs, frac, row, x) };
+            x += 4;
         }
         for k in x..n {
             pixel(src, ofs[k], frac[k], &mut row[k * 3..k * 3 + 3]);
@@ -1300,6 +1496,36 @@ mod proptests {
             }
         }
         out
+    }
+
+    /// A destination of at least [`STREAM_MIN_BYTES`] takes the RGB kernel's streaming
+    /// stores (the proptest images are far smaller): still equal to the reference.
+    #[test]
+    fn large_rgb_remap_with_streaming_stores_equals_the_reference() {
+        let (w, h) = (1280usize, 1100usize);
+        assert!(w * h * 3 >= STREAM_MIN_BYTES);
+        let size = ImageSize::new(w as u32, h as u32).expect("size");
+        let (cx, cy) = (w as f32 / 2.0, h as f32 / 2.0);
+        let (mut mx, mut my) = (Vec::new(), Vec::new());
+        for y in 0..h {
+            for x in 0..w {
+                // Barrel distortion: curved source rows, borders on every side.
+                let (u, v) = ((x as f32 - cx) / cx, (y as f32 - cy) / cx);
+                let k = 1.0 + 0.12 * (u * u + v * v);
+                mx.push(cx + (x as f32 - cx) * k);
+                my.push(cy + (y as f32 - cy) * k);
+            }
+        }
+        let map = UndistortMap::from_planes(size, mx, my).expect("map");
+        let fixed = FixedPointMap::from_float(&map);
+        let table = RemapTable::from_fixed_point(&fixed, size).expect("table");
+        let rgb = RgbImage::from_fn(w as u32, h as u32, |x, y| {
+            image::Rgb([(x * 7 + y) as u8, (x ^ y) as u8, (x * y % 253) as u8])
+        });
+        let out = table.remap_rgb(&rgb).expect("remap").into_raw();
+        let want = reference(&fixed, rgb.as_raw(), w, h, 3);
+        let diff = out.iter().zip(&want).position(|(a, b)| a != b);
+        assert_eq!(diff, None, "first differing byte");
     }
 
     proptest! {
