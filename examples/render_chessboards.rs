@@ -5,7 +5,12 @@
 //!
 //! ```text
 //! cargo run --release --example render_chessboards -- --out target/renders/calib
+//! cargo run --release --example render_chessboards -- --views 100 --out target/renders/calib100
 //! ```
+//!
+//! `--views N` renders N image views instead of [`IMAGE_VIEWS`] (the 100-view 1080p set of
+//! `benches/opencv_calibrate.py`); the corner views and the first image views are the same
+//! for every N (one random stream, corner views first).
 //!
 //! Writes `truth.json`: the camera (K, D, image size), the board (cols, rows, square_m), and
 //! per view its true pose (rvec, tvec), its true corners (pixels, OpenCV's order) and
@@ -27,7 +32,7 @@ use std::path::PathBuf;
 
 /// Views with noisy corners.
 const CORNER_VIEWS: usize = 100;
-/// Views rendered as images.
+/// Views rendered as images by default.
 const IMAGE_VIEWS: usize = 20;
 /// Corner noise, pixels per coordinate.
 const NOISE_PX: f64 = 0.2;
@@ -88,9 +93,17 @@ fn pose(rng: &mut SimRng, model: &CameraModel, size: ImageSize) -> anyhow::Resul
 
 fn main() -> anyhow::Result<()> {
     let mut out = PathBuf::from("target/renders/calib");
+    let mut image_views = IMAGE_VIEWS;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
+            "--views" => {
+                image_views = args
+                    .next()
+                    .and_then(|n| n.parse().ok())
+                    .filter(|&n| n > 0)
+                    .ok_or_else(|| anyhow::anyhow!("--views needs a positive number"))?
+            }
             "--out" => {
                 out = PathBuf::from(
                     args.next()
@@ -106,7 +119,7 @@ fn main() -> anyhow::Result<()> {
     let renderer = Renderer::new(model, size, 2)?;
     let mut rng = SimRng::new(0xca1b);
     let mut views = Vec::new();
-    for i in 0..CORNER_VIEWS + IMAGE_VIEWS {
+    for i in 0..CORNER_VIEWS + image_views {
         let (rvec, tvec, px) = pose(&mut rng, &model, size)?;
         let mut view = json!({
             "rvec": rvec.as_slice(),
@@ -171,7 +184,7 @@ fn main() -> anyhow::Result<()> {
     eprintln!(
         "render_chessboards: {} corner views and {} images in {}",
         CORNER_VIEWS,
-        IMAGE_VIEWS,
+        image_views,
         out.display()
     );
     Ok(())
