@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
-"""Whole calibration, side by side: for each shared chessboard set (and the rendered 1080p views
-of examples/render_chessboards.rs) the time from image files to camera matrix:
+"""Whole calibration, side by side: for each shared chessboard set and the rendered 1080p views
+of examples/render_chessboards.rs (the default 20-view set in --renders, and the 100-view set of
+`render_chessboards --views 100` in --renders100, each when rendered) the time from image files
+to camera matrix:
 
 - OpenCV: cv2.imread (grey) + findChessboardCorners(ADAPTIVE_THRESH | NORMALIZE_IMAGE) +
   cornerSubPix((11,11), 30, 0.001) on every image, then calibrateCamera (flags 0) on the views
@@ -12,14 +14,19 @@ of examples/render_chessboards.rs) the time from image files to camera matrix:
 Each side runs --runs times per thread count; the median is reported (seconds), with the
 ratio OpenCV / overcam and both RMS values.
 
---rendered-runs N times the rendered set N times instead of --runs (OpenCV takes about 2 s per
-rendered image there, so one run of it costs as much as all the photo sets). --max-images N
+--rendered-runs N times the rendered sets N times instead of --runs (OpenCV takes about 2 s per
+rendered image there, so one run of the 20-view set costs as much as all the photo sets).
+--opencv-once-over N: on a set of more than N images OpenCV is timed once, with one thread, and
+that time also fills its default-threads column (the JSON says so: "opencv_default_is_1_thread");
+OpenCV's findChessboardCorners, which is nearly all of it there, gains nothing from its threads
+(20-view set: 39.0 s with 1 thread, 39.2 s with 2), and the 100-view set costs ~200 s per
+OpenCV run. --max-images N
 keeps the first N images of each set (a quick check of the script, not a
 measurement). With --json FILE the medians also go to a JSON file (benches/benchjson.py; read
 by benches/report.py).
 
 Usage: .venv/bin/python benches/opencv_calibrate.py [--data DIR] [--runs 3] [--renders DIR]
-       [--rendered-runs N] [--max-images N] [--json FILE]
+       [--renders100 DIR] [--rendered-runs N] [--opencv-once-over N] [--max-images N] [--json FILE]
 """
 
 import argparse
@@ -93,6 +100,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=pathlib.Path, default=ROOT.parent / "shared" / "data")
     ap.add_argument("--renders", type=pathlib.Path, default=ROOT / "target" / "renders" / "calib")
+    ap.add_argument("--renders100", type=pathlib.Path, default=ROOT / "target" / "renders" / "calib100",
+                    help="the 100-view set (render_chessboards --views 100)")
+    ap.add_argument("--opencv-once-over", type=int,
+                    help="on sets of more than N images, time OpenCV once with 1 thread (see above)")
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--rendered-runs", type=int, help="runs for the rendered set (default: --runs)")
     ap.add_argument("--max-images", type=int, help="only the first N images of each set (quick check)")
@@ -109,12 +120,12 @@ def main():
             if m.get("kind") == "chessboard":
                 cols, rows = m["pattern_size"]
                 sets.append((d.name, d, cols, rows, args.runs))
-    truth = args.renders / "truth.json"
-    if truth.is_file():
-        t = json.loads(truth.read_text())
-        b = t["board"]
-        sets.append(("rendered 1080p (render_chessboards)", args.renders, b["cols"], b["rows"],
-                     args.rendered_runs or args.runs))
+    for label, folder in (("rendered 1080p (render_chessboards)", args.renders),
+                          ("rendered 1080p, 100 views (render_chessboards --views 100)", args.renders100)):
+        truth = folder / "truth.json"
+        if truth.is_file():
+            b = json.loads(truth.read_text())["board"]
+            sets.append((label, folder, b["cols"], b["rows"], args.rendered_runs or args.runs))
     print(f"OpenCV {cv2.__version__}, nproc {os.cpu_count()}, load {os.getloadavg()[0]:.1f}, median of {args.runs} runs (s)")
     print()
     print("| set | images | OpenCV 1 thread | overcam 1 thread | ratio | OpenCV default threads | overcam 2 threads | ratio | RMS OpenCV / overcam |")
@@ -133,10 +144,12 @@ def main():
                     (folder / f.name).symlink_to(f.resolve())
                 files = images(folder)
             row = []
+            cv_once = args.opencv_once_over is not None and len(files) > args.opencv_once_over
             try:
                 for threads in (1, 2):
-                    cv2.setNumThreads(1 if threads == 1 else -1)
-                    cv_t, (cv_rms, cv_n) = timed(runs, lambda: opencv_run(files, cols, rows))
+                    if threads == 1 or not cv_once:
+                        cv2.setNumThreads(1 if threads == 1 else -1)
+                        cv_t, (cv_rms, cv_n) = timed(runs, lambda: opencv_run(files, cols, rows))
                     oc_t, (oc_rms, oc_n) = timed(runs, lambda: overcam_run(folder, f"{cols}x{rows}", threads, out))
                     row.append((cv_t, oc_t))
             except (SystemExit, cv2.error, IndexError) as e:
@@ -146,15 +159,17 @@ def main():
                 continue
             print(
                 f"| {name} | {len(files)} ({cv_n} / {oc_n} used) | {row[0][0]:.3f} | {row[0][1]:.3f} | {row[0][0] / row[0][1]:.2f} "
-                f"| {row[1][0]:.3f} | {row[1][1]:.3f} | {row[1][0] / row[1][1]:.2f} | {cv_rms:.4f} / {oc_rms:.4f} |",
+                f"| {row[1][0]:.3f}{' (1 thread, timed once)' if cv_once else ''} | {row[1][1]:.3f} "
+                f"| {row[1][0] / row[1][1]:.2f} | {cv_rms:.4f} / {oc_rms:.4f} |",
                 flush=True,
             )
             results.append({"label": name, "images": len(files), "runs": runs, "board": [cols, rows],
                             "used_opencv": cv_n, "used_overcam": oc_n, "rms_opencv": cv_rms, "rms_overcam": oc_rms,
                             "1": {"opencv_s": row[0][0], "overcam_s": row[0][1]},
-                            "default": {"opencv_s": row[1][0], "overcam_s": row[1][1]}})
+                            "default": {"opencv_s": row[1][0], "overcam_s": row[1][1]},
+                            "opencv_default_is_1_thread": cv_once})
     benchjson.write(args.json, "calibrate", begin, runs=args.runs, rendered_runs=args.rendered_runs,
-                    max_images=args.max_images,
+                    max_images=args.max_images, opencv_once_over=args.opencv_once_over,
                     opencv_default_threads=cv2.getNumThreads(), sets=results)
 
 

@@ -387,7 +387,9 @@ def sec_calibrate(run, steps, summ):
            f"{d.get('opencv_default_threads', '?')} threads). overcam: the whole "
            "`overcam calibrate --board B --square 1 --out FILE DIR` process (start-up, JPEG/PNG decoding, "
            "detection, sub-pixel, LM with standard deviations, writing the YAML), `RAYON_NUM_THREADS=1` or 2. "
-           "The rendered set is the 1080p images of `examples/render_chessboards.rs` (k1 = −0.38).", ""]
+           "The rendered sets are the 1080p images of `examples/render_chessboards.rs` (k1 = −0.38): its default "
+           "20 views, and 100 views (`--views 100`, the issue's 100-view set; its first 20 views are the 20-view "
+           "set's).", ""]
     if d.get("max_images"):
         out += [f"**Only the first {d['max_images']} images of each set (`--max-images`, a quick check).**", ""]
     out += ["| set | images (used OpenCV / overcam) | OpenCV 1 thread | overcam 1 thread | ratio | "
@@ -401,16 +403,23 @@ def sec_calibrate(run, steps, summ):
         a, b = s["1"], s["default"]
         r1 = summ.speed(title, f"{s['label']}, 1 thread", a["opencv_s"], a["overcam_s"])
         r2 = summ.speed(title, f"{s['label']}, 2 threads", b["opencv_s"], b["overcam_s"])
+        once = " †" if s.get("opencv_default_is_1_thread") else ""
         out.append(f"| {s['label']} | {s['images']} ({s['used_opencv']} / {s['used_overcam']}) | "
-                   f"{fmt(a['opencv_s'], 3)} | {fmt(a['overcam_s'], 3)} | {ratio_str(r1)} | {fmt(b['opencv_s'], 3)} | "
+                   f"{fmt(a['opencv_s'], 3)} | {fmt(a['overcam_s'], 3)} | {ratio_str(r1)} | {fmt(b['opencv_s'], 3)}{once} | "
                    f"{fmt(b['overcam_s'], 3)} | {ratio_str(r2)} | {s['rms_opencv']:.4f} / {s['rms_overcam']:.4f} | "
                    f"{verdict([('1 thread', r1), ('2 threads', r2)])} |")
-    out += ["",
-            "The single-thread time of the photo sets includes JPEG decoding (the `image` crate against OpenCV's "
-            "libjpeg-turbo) and process start-up; the calibration from fixed corners alone is the criterion bench "
+    out += [""]
+    if any(s.get("opencv_default_is_1_thread") for s in d["sets"]):
+        out += [f"† OpenCV timed once, with 1 thread, on sets of more than {d.get('opencv_once_over')} images "
+                "(`--opencv-once-over`): that time fills both OpenCV columns. On these 1080p renders nearly all of "
+                "OpenCV's time is `findChessboardCorners`, which gains nothing from its thread pool (the 20-view set "
+                "takes the same time with 1 and 2 threads), and one OpenCV run of the 100-view set takes minutes.", ""]
+    out += ["The single-thread time of the photo sets includes JPEG decoding (zune-jpeg straight to luma against "
+            "OpenCV's libjpeg-turbo) and process start-up; the calibration from fixed corners alone is the criterion bench "
             "`cargo bench --bench calibrate`.", "",
             f"Command: `.venv/bin/python benches/opencv_calibrate.py --data DATA --runs {d['runs']}"
             + (f" --rendered-runs {d['rendered_runs']}" if d.get("rendered_runs") else "")
+            + (f" --opencv-once-over {d['opencv_once_over']}" if d.get("opencv_once_over") else "")
             + (f" --max-images {d['max_images']}" if d.get("max_images") else "") + f"`. {measured_note(d)}", ""]
     return out
 

@@ -9,7 +9,9 @@
 # 2. creates .venv with the pinned OpenCV if it is missing (exactly as tests/run.sh does);
 # 3. builds the release binary and every bench example once, and the accuracy tests;
 # 4. renders the inputs that are missing (examples/render_views, render_chessboards,
-#    render_arena; the same commands as tests/run.sh) and the OpenCV fixtures the accuracy
+#    render_arena; the same commands as tests/run.sh; and, not in --quick, the 100-view 1080p
+#    calibration set `render_chessboards --views 100` into target/renders/calib100, read only by
+#    benches/opencv_calibrate.py) and the OpenCV fixtures the accuracy
 #    tests read (tests/opencv/crosscheck.py, areas renders, ippe, calibrate, localize);
 # 5. runs, in sequence, every side-by-side timing (benches/opencv_{undistort,detect,pose,
 #    chessboard,calibrate,localize}.py --json), the peer comparison if examples/bench_peers.rs
@@ -108,6 +110,10 @@ fi
 if [ ! -f target/renders/calib/truth.json ]; then
   step render_chessboards cargo run --release --quiet --example render_chessboards -- --out target/renders/calib; RENDERED=1
 fi
+# The 100-view 1080p set: only the whole-calibration timing reads it (no fixture).
+if [ "$QUICK" = 0 ] && [ ! -f target/renders/calib100/truth.json ]; then
+  step render_chessboards100 cargo run --release --quiet --example render_chessboards -- --views 100 --out target/renders/calib100
+fi
 if [ ! -f target/renders/arena/truth.json ]; then
   step render_arena cargo run --release --quiet --example render_arena -- --out target/renders/arena --frames 150 --stride 8; RENDERED=1
 fi
@@ -133,7 +139,7 @@ else
   DETECT=(--rounds 3 --runs 7 --upscale 3)
   POSE=(--seconds 1.0)
   CHESS=(--runs 5)
-  CALIB=(--runs 3 --rendered-runs 1)
+  CALIB=(--runs 3 --rendered-runs 1 --opencv-once-over 50)
   LOCALIZE=(--frames 20 --runs 5 --rounds 3)
   LOCALIZE_TRUTH_SKIP=()
 fi
