@@ -5,7 +5,10 @@
 //!
 //! Tolerances: [`FOCAL_REL`]: fx, fy within 0.5 % of `cv2.calibrateCamera` on OpenCV's own
 //! corners (fixture `calibrate`; the detectors differ, the corners agree to a few hundredths
-//! of a pixel); [`RMS_MAX_PX`]: the RMS below 0.5 px (OpenCV: 0.41 px).
+//! of a pixel); [`RMS_MAX_PX`]: the RMS below 0.5 px (OpenCV: 0.41 px). The webcam capture
+//! loop (`--camera-frames`, rendered frames of a known camera, 6 views kept): fx, fy within
+//! [`CAPTURE_FOCAL_REL`], cx, cy within [`CAPTURE_CENTRE_PX`], k1 within [`CAPTURE_K1_ABS`]
+//! of the truth.
 
 mod common;
 
@@ -18,6 +21,12 @@ use std::process::Command;
 const FOCAL_REL: f64 = 0.005;
 /// Largest acceptable RMS on this set, pixels.
 const RMS_MAX_PX: f64 = 0.5;
+/// Relative bound on fx, fy from 6 rendered views (grey noise 1, blur 0.7 px).
+const CAPTURE_FOCAL_REL: f64 = 0.01;
+/// Bound on cx, cy from those views, pixels.
+const CAPTURE_CENTRE_PX: f64 = 3.0;
+/// Bound on k1 from those views.
+const CAPTURE_K1_ABS: f64 = 0.02;
 
 fn overcam(args: &[&std::ffi::OsStr], cwd: &Path) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_overcam"))
@@ -229,4 +238,182 @@ fn camera_capture_without_the_feature_is_a_clear_error() {
     );
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("`camera` feature"));
+}
+
+/// The webcam capture loop of `--camera`, fed by the `--camera-frames DIR` test hook: ten
+/// rendered 640x480 frames of a 9x6 board (known camera) with a repeated pose, a pose seen
+/// again later, a frame of another size and a frame without a board, in this order:
+/// A, A (moved 2 px), B, C at 320x240, C, B, blank, D, E, F, G. With `--frames 6` the loop
+/// keeps A B C D E F, rejects the small frame for its size, and stops before G.
+#[test]
+fn the_webcam_capture_loop_keeps_new_views_of_the_first_size() {
+    use nalgebra::{Rotation3, Unit, Vector3};
+    use overcam::camera::{project_points, CameraModel, Distortion, ImageSize, Intrinsics};
+    use overcam::pose::Se3;
+    use overcam::sim::{Background, Lighting, Renderer, Scene, Texture};
+
+    let (cols, rows, square) = (9, 6, 0.03);
+    let model = |scale: f64| {
+        CameraModel::new(
+            Intrinsics::new(
+                600.0 * scale,
+                595.0 * scale,
+                322.0 * scale,
+                238.0 * scale,
+                0.0,
+            )
+            .unwrap(),
+            Distortion::from_coeffs(&[-0.12, 0.03, 0.0, 0.0, 0.0]).unwrap(),
+        )
+        .unwrap()
+    };
+    let truth = model(1.0);
+    let board = overcam::calib::board_object_points(cols, rows, square);
+    let centre = Vector3::new(4.0 * square, 2.5 * square, 0.0);
+    // (tilt axis angle, tilt, roll, board centre in the camera frame, metres).
+    let pose = |axis: f64, tilt: f64, roll: f64, target: [f64; 3]| {
+        let r = Rotation3::from_axis_angle(
+            &Unit::new_normalize(Vector3::new(axis.cos(), axis.sin(), 0.0)),
+            tilt,
+        ) * Rotation3::from_axis_angle(&Vector3::z_axis(), roll);
+        let t = Vector3::from(target) - r * centre;
+        (r.scaled_axis(), t)
+    };
+    let a = pose(0.0, 0.4, 0.0, [-0.06, -0.04, 0.55]);
+    let a_moved = (a.0, a.1 + Vector3::new(0.002, 0.0, 0.0));
+    let b = pose(1.57, 0.45, 0.1, [0.06, 0.04, 0.5]);
+    let c = pose(0.3, -0.45, 0.3, [0.04, -0.05, 0.6]);
+    let d = pose(0.8, 0.4, -0.2, [-0.05, 0.05, 0.5]);
+    let e = pose(1.9, -0.5, 0.0, [0.0, 0.0, 0.45]);
+    let f = pose(2.5, 0.35, -0.3, [-0.02, 0.02, 0.65]);
+    let g = pose(-0.7, 0.3, 0.5, [0.03, 0.0, 0.55]);
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("frames");
+    std::fs::create_dir(&frames).unwrap();
+    let render = |(rvec, tvec): (Vector3<f64>, Vector3<f64>), scale: f64, name: &str| {
+        let cam = model(scale);
+        let size = ImageSize::new((640.0 * scale) as u32, (480.0 * scale) as u32).unwrap();
+        let px = project_points(&cam, &rvec, &tvec, &board).unwrap();
+        assert!(
+            px.iter().all(|p| p.x > 30.0 * scale
+                && p.y > 30.0 * scale
+                && p.x < f64::from(size.width) - 30.0 * scale
+                && p.y < f64::from(size.height) - 30.0 * scale),
+            "{name}: board leaves the image"
+        );
+        let mut scene = Scene::new(
+            Background {
+                texture: Texture::Chessboard {
+                    cols: cols as u32,
+                    rows: rows as u32,
+                    square_m: square,
+                    margin_m: square,
+                    dark: 0.08,
+                    light: 0.85,
+                },
+                T_cam_plane: Se3::from_rvec_tvec(&rvec, &tvec).unwrap(),
+                outside: 0.5,
+            },
+            Vec::new(),
+        );
+        scene.lighting = Lighting::room();
+        scene.blur_sigma_px = 0.7;
+        scene.noise_sigma = 1.0;
+        let image = Renderer::new(cam, size, 2)
+            .unwrap()
+            .render(&scene)
+            .unwrap()
+            .image;
+        image.save(frames.join(name)).unwrap();
+    };
+    render(a, 1.0, "frame00.png");
+    render(a_moved, 1.0, "frame01.png");
+    render(b, 1.0, "frame02.png");
+    render(c, 0.5, "frame03.png");
+    render(c, 1.0, "frame04.png");
+    render(b, 1.0, "frame05.png");
+    image::GrayImage::from_pixel(640, 480, image::Luma([128]))
+        .save(frames.join("frame06.png"))
+        .unwrap();
+    render(d, 1.0, "frame07.png");
+    render(e, 1.0, "frame08.png");
+    render(f, 1.0, "frame09.png");
+    render(g, 1.0, "frame10.png");
+
+    let out = overcam(
+        &[
+            "calibrate".as_ref(),
+            "--board".as_ref(),
+            "9x6".as_ref(),
+            "--square".as_ref(),
+            "0.03".as_ref(),
+            "--fix-k3".as_ref(),
+            "--frames".as_ref(),
+            "6".as_ref(),
+            "--camera-frames".as_ref(),
+            frames.as_os_str(),
+        ],
+        dir.path(),
+    );
+    let summary = json_of(&out);
+    assert!(
+        out.status.success(),
+        "{summary}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    println!("{summary}");
+    let kept: Vec<String> = summary["per_view_rms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| {
+            let p = Path::new(v["image"].as_str().unwrap());
+            p.file_name().unwrap().to_string_lossy().into_owned()
+        })
+        .collect();
+    assert_eq!(
+        kept,
+        [
+            "frame00.png",
+            "frame02.png",
+            "frame04.png",
+            "frame07.png",
+            "frame08.png",
+            "frame09.png"
+        ],
+        "{summary}"
+    );
+    assert_eq!(summary["views_used"], 6);
+    assert_eq!(
+        summary["views_total"], 10,
+        "frame10 is never read: {summary}"
+    );
+    let rejected = summary["rejected"].as_array().unwrap();
+    assert_eq!(rejected.len(), 1, "{summary}");
+    assert!(reason_of(&summary, "frame03.png").contains("320x240 differs from 640x480"));
+    assert_eq!(summary["image_size"], serde_json::json!([640, 480]));
+    // The calibration from the kept views is the rendering camera's.
+    let k = &summary["camera_matrix"];
+    let got = [
+        k[0][0].as_f64().unwrap(),
+        k[1][1].as_f64().unwrap(),
+        k[0][2].as_f64().unwrap(),
+        k[1][2].as_f64().unwrap(),
+    ];
+    let want = [
+        truth.intrinsics.fx,
+        truth.intrinsics.fy,
+        truth.intrinsics.cx,
+        truth.intrinsics.cy,
+    ];
+    println!("fx fy cx cy {got:?}, truth {want:?}");
+    for (g, w) in got[..2].iter().zip(&want[..2]) {
+        assert!((g - w).abs() / w < CAPTURE_FOCAL_REL, "{got:?} vs {want:?}");
+    }
+    for (g, w) in got[2..].iter().zip(&want[2..]) {
+        assert!((g - w).abs() < CAPTURE_CENTRE_PX, "{got:?} vs {want:?}");
+    }
+    let k1 = summary["dist_coeffs"][0].as_f64().unwrap();
+    assert!((k1 + 0.12).abs() < CAPTURE_K1_ABS, "k1 {k1} vs -0.12");
+    assert!(summary["rms"].as_f64().unwrap() < RMS_MAX_PX, "{summary}");
 }

@@ -22,7 +22,14 @@
 //! kept when the board is found and its four outer corners have moved by at least
 //! [`NEW_VIEW_FRACTION`] of the image diagonal (the largest of the four displacements) from
 //! those of every view kept so far, so that the views differ in position, scale or tilt.
-//! Capture stops after N kept views (or [`MAX_CAMERA_FRAMES`] frames).
+//! Capture stops after N kept views (or [`MAX_CAMERA_FRAMES`] frames). The first frame
+//! fixes the size; a frame of another size is rejected with its reason. The loop
+//! ([`capture_views`]) takes any [`FrameSource`]: nokhwa only supplies the frames. The hidden
+//! option `--camera-frames DIR --frames N` is its test hook: the images of DIR, in natural
+//! name order, go through the same loop, with or without the `camera` feature
+//! (`tests/cli_calibrate.rs`).
+//!
+//! `--timings` prints the wall-clock milliseconds of each stage to stderr.
 
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -32,19 +39,20 @@ use overcam::calib::{
     CalibrationOptions, CalibrationResult, ChessboardParams, SubpixCriteria, View,
 };
 use overcam::camera::{read_calibration, write_calibration, CalibFormat, Calibration, ImageSize};
+use overcam::localize::{FrameSource, ImageFolder, SourceError};
 use rayon::prelude::*;
 use serde_json::{json, Value};
 use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
 
 /// A webcam frame is a new view when its board corners moved by this fraction of the image
 /// diagonal from every kept view.
-#[cfg_attr(not(feature = "camera"), allow(dead_code))]
 pub const NEW_VIEW_FRACTION: f64 = 0.05;
 /// Frames read from a webcam at most, kept or not.
-#[cfg_attr(not(feature = "camera"), allow(dead_code))]
 pub const MAX_CAMERA_FRAMES: usize = 10_000;
 /// cornerSubPix half-window for calibration (OpenCV's tutorial: winSize (11, 11)).
 const SUBPIX_HALF_WINDOW: usize = 11;
@@ -100,11 +108,62 @@ pub struct Args {
     #[arg(long, value_name = "INDEX", conflicts_with_all = ["inputs", "check"], requires = "frames")]
     camera: Option<u32>,
     /// Views to keep from the webcam.
-    #[arg(long, value_name = "N", requires = "camera")]
+    #[arg(long, value_name = "N")]
     frames: Option<usize>,
+    /// Test hook, hidden from --help: the images of DIR (natural name order) stand in for the
+    /// webcam's frames and go through the same capture loop as `--camera` (size check,
+    /// detection, new-view selection, --frames), without the `camera` feature.
+    #[arg(long, value_name = "DIR", hide = true, conflicts_with_all = ["inputs", "check", "camera"], requires = "frames")]
+    camera_frames: Option<PathBuf>,
     /// Photos or folders of photos.
-    #[arg(value_name = "IMAGE_OR_FOLDER", required_unless_present = "camera")]
+    #[arg(value_name = "IMAGE_OR_FOLDER", required_unless_present_any = ["camera", "camera_frames"])]
     inputs: Vec<PathBuf>,
+    /// Print the seconds spent in each stage to stderr (decoding, detection, sub-pixel,
+    /// calibration, writing; per-image stages summed over the threads).
+    #[arg(long)]
+    timings: bool,
+}
+
+/// Milliseconds spent per stage, summed over the threads (`--timings`): wall time, so only
+/// meaningful on a quiet machine (`benches/opencv_calibrate.py`'s conditions).
+#[derive(Debug)]
+struct Timings {
+    epoch: Instant,
+    enabled: bool,
+    decode_ns: AtomicU64,
+    detect_ns: AtomicU64,
+    subpix_ns: AtomicU64,
+}
+
+impl Timings {
+    fn new(enabled: bool) -> Self {
+        Self {
+            epoch: Instant::now(),
+            enabled,
+            decode_ns: AtomicU64::new(0),
+            detect_ns: AtomicU64::new(0),
+            subpix_ns: AtomicU64::new(0),
+        }
+    }
+
+    /// Nanoseconds since the start (0 when timings are off).
+    fn now(&self) -> u64 {
+        if !self.enabled {
+            return 0;
+        }
+        u64::try_from(self.epoch.elapsed().as_nanos()).unwrap_or(u64::MAX)
+    }
+
+    /// Adds the time since `since` to `slot`, returns now.
+    fn add(&self, slot: &AtomicU64, since: u64) -> u64 {
+        let now = self.now();
+        slot.fetch_add(now.saturating_sub(since), Ordering::Relaxed);
+        now
+    }
+
+    fn ms(slot: &AtomicU64) -> f64 {
+        slot.load(Ordering::Relaxed) as f64 * 1e-6
+    }
 }
 
 /// One photo's outcome.
@@ -143,9 +202,15 @@ fn collect_images(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
 }
 
 /// Board corners of a grey image, refined; `Ok(None)` when not found.
-fn detect(gray: &image::GrayImage, board: BoardSize) -> Result<Option<Vec<Vector2<f64>>>, String> {
+fn detect(
+    gray: &image::GrayImage,
+    board: BoardSize,
+    timings: &Timings,
+) -> Result<Option<Vec<Vector2<f64>>>, String> {
+    let start = timings.now();
     let found = find_chessboard(gray, board, &ChessboardParams::default())
         .map_err(|e| format!("chessboard detection failed: {e}"))?;
+    let start = timings.add(&timings.detect_ns, start);
     let Some(mut corners) = found else {
         return Ok(None);
     };
@@ -155,20 +220,24 @@ fn detect(gray: &image::GrayImage, board: BoardSize) -> Result<Option<Vec<Vector
     };
     refine_corners(gray, &mut corners, SUBPIX_HALF_WINDOW, criteria)
         .map_err(|e| format!("corner refinement failed: {e}"))?;
+    timings.add(&timings.subpix_ns, start);
     Ok(Some(
         corners.iter().map(|p| Vector2::new(p.x, p.y)).collect(),
     ))
 }
 
-fn process(path: &Path, board: BoardSize) -> Found {
-    let gray = match super::common::open_gray(path) {
+fn process(path: &Path, board: BoardSize, timings: &Timings) -> Found {
+    let start = timings.now();
+    let gray = super::common::open_gray(path);
+    timings.add(&timings.decode_ns, start);
+    let gray = match gray {
         Ok(g) => g,
         Err(e) => return Found::Rejected(format!("unreadable: {e:#}")),
     };
     let Ok(size) = ImageSize::new(gray.width(), gray.height()) else {
         return Found::Rejected("empty image".into());
     };
-    match detect(&gray, board) {
+    match detect(&gray, board, timings) {
         Ok(Some(c)) => Found::Corners(size, c),
         Ok(None) => Found::Rejected(format!("board {board} not found")),
         Err(e) => Found::Rejected(e),
@@ -192,6 +261,7 @@ fn detect_all(
     images: &[PathBuf],
     board: BoardSize,
     size: Option<ImageSize>,
+    timings: &Timings,
 ) -> (
     Vec<(PathBuf, Vec<Vector2<f64>>)>,
     Vec<(PathBuf, String)>,
@@ -201,7 +271,7 @@ fn detect_all(
     let found: Vec<Found> = images
         .par_iter()
         .map(|p| {
-            let f = process(p, board);
+            let f = process(p, board, timings);
             bar.inc(1);
             f
         })
@@ -273,7 +343,7 @@ fn default_name(args: &Args) -> String {
     if let Some(i) = args.camera {
         return format!("camera{i}");
     }
-    let first = args.inputs.first();
+    let first = args.camera_frames.as_ref().or(args.inputs.first());
     let folder = first.and_then(|p| {
         if p.is_dir() {
             p.file_name()
@@ -321,27 +391,46 @@ fn summary(
 }
 
 /// Runs `overcam calibrate`.
+///
+/// The whole command runs inside rayon's pool (one hand-over from the main thread), so that
+/// the calibration's parallel steps (two per LM iteration) do not each wake a pool thread and
+/// put the main thread to sleep; with one thread everything then runs on that thread.
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    rayon::scope(|_| run_in_pool(args))
+}
+
+fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
+    let timings = Timings::new(args.timings);
+    let begin = timings.now();
     if let Some(file) = &args.check {
-        return run_check(args, file);
+        return run_check(args, file, &timings);
     }
     let square = args.square.unwrap_or(1.0);
     if !(square.is_finite() && square > 0.0) {
         bail!("--square {square} must be a positive number of metres");
     }
-    let (used, rejected, size, total) = if let Some(index) = args.camera {
+    let capturing = args.camera.is_some() || args.camera_frames.is_some();
+    if args.frames.is_some() && !capturing {
+        bail!("--frames needs --camera");
+    }
+    let (used, rejected, size, total) = if capturing {
         let frames = args.frames.unwrap_or(0);
         if frames < 3 {
             bail!("--frames {frames}: a calibration needs at least 3 views");
         }
-        let (used, size) = capture(index, frames, args.board)?;
-        let n = used.len();
-        (used, Vec::new(), Some(size), n)
+        let c = if let Some(dir) = &args.camera_frames {
+            let mut source = ImageFolder::open(dir, None)?;
+            capture_views(&mut source, frames, args.board, "frames", &timings)?
+        } else {
+            capture(args.camera.unwrap_or(0), frames, args.board, &timings)?
+        };
+        (c.kept, c.rejected, c.size, c.frames_read)
     } else {
         let images = collect_images(&args.inputs)?;
-        let (used, rejected, size) = detect_all(&images, args.board, None);
+        let (used, rejected, size) = detect_all(&images, args.board, None, &timings);
         (used, rejected, size, images.len())
     };
+    let detected = timings.now();
     let fail = |msg: String| -> anyhow::Result<ExitCode> {
         print(&json!({
             "error": msg,
@@ -369,6 +458,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     spinner.set_message(format!("calibrating on {} views", views.len()));
     let result = calibrate(&views, size, &options);
     spinner.finish_and_clear();
+    let calibrated = timings.now();
     let result = match result {
         Ok(r) => r,
         Err(e) => return fail(format!("calibration failed: {e}")),
@@ -401,13 +491,30 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     };
     write_calibration(&file, &cal, format)?;
     print(&summary(&result, &used, &rejected, total, &file))?;
+    if args.timings {
+        let ms = |a: u64, b: u64| b.saturating_sub(a) as f64 * 1e-6;
+        let end = timings.now();
+        eprintln!(
+            "overcam: timings (ms, wall): decode {:.2}, find_chessboard {:.2}, subpix {:.2} \
+             (summed over {} threads); detection stage {:.2}, calibration {:.2}, writing {:.2}, \
+             run {:.2}",
+            Timings::ms(&timings.decode_ns),
+            Timings::ms(&timings.detect_ns),
+            Timings::ms(&timings.subpix_ns),
+            rayon::current_num_threads(),
+            ms(begin, detected),
+            ms(detected, calibrated),
+            ms(calibrated, end),
+            ms(begin, end),
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }
 
-fn run_check(args: &Args, file: &Path) -> anyhow::Result<ExitCode> {
+fn run_check(args: &Args, file: &Path, timings: &Timings) -> anyhow::Result<ExitCode> {
     let cal = read_calibration(file)?;
     let images = collect_images(&args.inputs)?;
-    let (used, rejected, _) = detect_all(&images, args.board, cal.image_size);
+    let (used, rejected, _) = detect_all(&images, args.board, cal.image_size, timings);
     if used.is_empty() {
         print(&json!({
             "error": "the board was found in no photo",
@@ -437,7 +544,6 @@ fn run_check(args: &Args, file: &Path) -> anyhow::Result<ExitCode> {
 }
 
 /// The largest displacement of the board's four outer corners between two detections.
-#[cfg_attr(not(feature = "camera"), allow(dead_code))]
 fn outer_corner_shift(a: &[Vector2<f64>], b: &[Vector2<f64>], board: BoardSize) -> f64 {
     let n = board.cols * board.rows;
     let idx = [0, board.cols - 1, n - board.cols, n - 1];
@@ -447,7 +553,6 @@ fn outer_corner_shift(a: &[Vector2<f64>], b: &[Vector2<f64>], board: BoardSize) 
 }
 
 /// True when `corners` differ enough from every kept view (see the module doc).
-#[cfg_attr(not(feature = "camera"), allow(dead_code))]
 fn is_new_view(
     kept: &[(PathBuf, Vec<Vector2<f64>>)],
     corners: &[Vector2<f64>],
@@ -459,56 +564,115 @@ fn is_new_view(
         .all(|(_, c)| outer_corner_shift(c, corners, board) >= NEW_VIEW_FRACTION * diag)
 }
 
-#[cfg(feature = "camera")]
-#[allow(clippy::type_complexity)]
-fn capture(
-    index: u32,
+/// What a capture kept.
+#[derive(Debug, Default)]
+struct Captured {
+    /// The kept views (frame name, refined corners), in capture order.
+    kept: Vec<(PathBuf, Vec<Vector2<f64>>)>,
+    /// Frames that could not be used for another reason than "no board" or "not a new
+    /// view": unreadable, or not of the first frame's size.
+    rejected: Vec<(PathBuf, String)>,
+    /// The first frame's size, which every kept view has.
+    size: Option<ImageSize>,
+    /// Frames read, kept or not.
+    frames_read: usize,
+}
+
+/// Consecutive device errors (a corrupt frame, a camera that drops out) tolerated before the
+/// capture gives up.
+const MAX_DEVICE_ERRORS: usize = 5;
+
+/// The webcam capture loop (see the module doc) over any frame source: the first frame fixes
+/// the size and frames of another size are rejected; a frame is kept when the board is found
+/// and [`is_new_view`]; the loop stops after `frames` kept views, at the end of the source,
+/// or after [`MAX_CAMERA_FRAMES`] frames. A frame without a path is named
+/// `<label>:frame<index>`.
+fn capture_views(
+    source: &mut dyn FrameSource,
     frames: usize,
     board: BoardSize,
-) -> anyhow::Result<(Vec<(PathBuf, Vec<Vector2<f64>>)>, ImageSize)> {
-    use nokhwa::pixel_format::LumaFormat;
-    use nokhwa::utils::{CameraIndex, RequestedFormat, RequestedFormatType};
-    let format = RequestedFormat::new::<LumaFormat>(RequestedFormatType::AbsoluteHighestResolution);
-    let mut cam = nokhwa::Camera::new(CameraIndex::Index(index), format)
-        .with_context(|| format!("cannot open camera {index}"))?;
-    cam.open_stream()
-        .context("cannot start the camera stream")?;
+    label: &str,
+    timings: &Timings,
+) -> anyhow::Result<Captured> {
     let bar = progress(frames, "capturing views");
-    let mut kept: Vec<(PathBuf, Vec<Vector2<f64>>)> = Vec::new();
-    let mut size = None;
-    for n in 0..MAX_CAMERA_FRAMES {
-        if kept.len() >= frames {
-            break;
-        }
-        let frame = cam.frame().context("cannot read a frame")?;
-        let gray: image::GrayImage = frame
-            .decode_image::<LumaFormat>()
-            .context("cannot decode a frame")?;
-        let s = ImageSize::new(gray.width(), gray.height())?;
-        if size.is_some_and(|z| z != s) {
+    let mut c = Captured::default();
+    let mut device_errors = 0;
+    while c.kept.len() < frames && c.frames_read < MAX_CAMERA_FRAMES {
+        let frame = match source.next_frame() {
+            Ok(Some(f)) => f,
+            Ok(None) => break,
+            Err(SourceError::Skipped { path, reason }) => {
+                c.frames_read += 1;
+                c.rejected.push((path, format!("unreadable: {reason}")));
+                continue;
+            }
+            Err(e) if e.is_retryable() && device_errors < MAX_DEVICE_ERRORS => {
+                device_errors += 1;
+                continue;
+            }
+            Err(e) => return Err(e).context("cannot read a frame"),
+        };
+        device_errors = 0;
+        c.frames_read += 1;
+        let name = frame
+            .path
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(format!("{label}:frame{}", frame.index)));
+        let Ok(s) = ImageSize::new(frame.image.width(), frame.image.height()) else {
+            c.rejected.push((name, "empty image".into()));
+            continue;
+        };
+        if let Some(z) = c.size.filter(|z| *z != s) {
+            c.rejected.push((
+                name,
+                format!("size {s} differs from {z} (the first frame's)"),
+            ));
             continue;
         }
-        size = Some(s);
-        if let Ok(Some(c)) = detect(&gray, board) {
-            if is_new_view(&kept, &c, board, s) {
-                kept.push((PathBuf::from(format!("camera{index}:frame{n}")), c));
+        c.size = Some(s);
+        if let Ok(Some(corners)) = detect(&frame.image, board, timings) {
+            if is_new_view(&c.kept, &corners, board, s) {
+                c.kept.push((name, corners));
                 bar.inc(1);
             }
         }
     }
     bar.finish_and_clear();
-    let _ = cam.stop_stream();
-    let size = size.context("the camera gave no frame")?;
-    Ok((kept, size))
+    Ok(c)
+}
+
+/// Captures from webcam `index` (nokhwa through [`overcam::localize::Webcam`], MJPEG decoded
+/// by overcam) with [`capture_views`].
+#[cfg(feature = "camera")]
+fn capture(
+    index: u32,
+    frames: usize,
+    board: BoardSize,
+    timings: &Timings,
+) -> anyhow::Result<Captured> {
+    use overcam::localize::source::{Webcam, WebcamConfig};
+    let mut cam = Webcam::new(WebcamConfig {
+        index,
+        resolution: None,
+        fps: None,
+        format: None,
+    });
+    cam.connect()
+        .with_context(|| format!("cannot open camera {index}"))?;
+    let captured = capture_views(&mut cam, frames, board, &format!("camera{index}"), timings)?;
+    if captured.size.is_none() {
+        bail!("the camera gave no frame");
+    }
+    Ok(captured)
 }
 
 #[cfg(not(feature = "camera"))]
-#[allow(clippy::type_complexity)]
 fn capture(
     _index: u32,
     _frames: usize,
     _board: BoardSize,
-) -> anyhow::Result<(Vec<(PathBuf, Vec<Vector2<f64>>)>, ImageSize)> {
+    _timings: &Timings,
+) -> anyhow::Result<Captured> {
     bail!(
         "--camera needs overcam built with the `camera` feature \
          (cargo build --features camera; needs libclang-dev)"
