@@ -361,17 +361,11 @@ fn view_block(
                 row[ni + 3 + c] = pj.tvec[(r, c)];
             }
         }
-        let (j0, j1) = (&j[0], &j[1]);
-        for a in 0..nt {
-            let (x0, x1) = (j0[a], j1[a]);
-            if x0 == 0.0 && x1 == 0.0 {
-                continue;
-            }
-            let row = &mut h[a];
-            for c in a..nt {
-                row[c] += x0 * j0[c] + x1 * j1[c];
-            }
-            g[a] += x0 * e.x + x1 * e.y;
+        // 5 coefficients: 15 slots; 8: 18 (the whole arrays; unused slots stay zero).
+        if nt == 4 + 5 + 6 {
+            accumulate::<{ 4 + 5 + 6 }>(&mut h, &mut g, &j, &e);
+        } else {
+            accumulate::<{ MAX_INTRINSICS + 6 }>(&mut h, &mut g, &j, &e);
         }
     }
     for (a, h_row) in h.iter().enumerate().take(nt) {
@@ -395,6 +389,29 @@ fn view_block(
         }
     }
     b.cost.is_finite().then_some(b)
+}
+
+/// Adds one point's JᵀJ (upper triangle) and Jᵀe to `h` and `g` over the first `NT` slots.
+/// `NT` is a constant so that the loops need no bounds checks and unroll.
+#[inline(always)]
+fn accumulate<const NT: usize>(
+    h: &mut [[f64; MAX_INTRINSICS + 6]; MAX_INTRINSICS + 6],
+    g: &mut [f64; MAX_INTRINSICS + 6],
+    j: &[[f64; MAX_INTRINSICS + 6]; 2],
+    e: &Vector2<f64>,
+) {
+    let (j0, j1) = (&j[0], &j[1]);
+    for a in 0..NT {
+        let (x0, x1) = (j0[a], j1[a]);
+        if x0 == 0.0 && x1 == 0.0 {
+            continue;
+        }
+        let row = &mut h[a];
+        for c in a..NT {
+            row[c] += x0 * j0[c] + x1 * j1[c];
+        }
+        g[a] += x0 * e.x + x1 * e.y;
+    }
 }
 
 /// The calibration's normal equations in blocks.
