@@ -110,6 +110,7 @@ def main():
     ap.add_argument("--json", help="also write the medians to this JSON file")
     args = ap.parse_args()
     begin = benchjson.start()
+    default_threads = cv2.getNumThreads()  # before any setNumThreads
     if not EXE.is_file():
         raise SystemExit(f"{EXE} missing: cargo build --release")
     sets = []
@@ -170,7 +171,7 @@ def main():
                             "opencv_default_is_1_thread": cv_once})
     benchjson.write(args.json, "calibrate", begin, runs=args.runs, rendered_runs=args.rendered_runs,
                     max_images=args.max_images, opencv_once_over=args.opencv_once_over,
-                    opencv_default_threads=cv2.getNumThreads(), sets=results)
+                    opencv_default_threads=default_threads, sets=results)
 
 
 if __name__ == "__main__":
