@@ -44,11 +44,15 @@
 
 #[cfg(test)]
 use super::map::fixed_from_coords;
-use super::map::{FixedPointMap, FixedRows, UndistortMap, INTER_BITS, INTER_TAB_SIZE};
+use super::map::{
+    assume_init_plane, uninit_plane, FixedPointMap, MapRows, Scratch, UndistortMap, INTER_BITS,
+    INTER_TAB_SIZE,
+};
 use super::{CameraError, CameraModel, ImageSize, Intrinsics};
 use image::{GrayImage, ImageBuffer, Pixel, RgbImage, RgbaImage};
 use nalgebra::Matrix3;
 use rayon::prelude::*;
+use std::mem::MaybeUninit;
 
 /// Rows per rayon task: 16 rows of 1080p (30k pixels) amortise the task overhead while
 /// leaving 68 tasks to balance across threads.
@@ -234,9 +238,14 @@ impl RemapTable {
     /// source images of `src_size`.
     pub fn from_fixed_point(map: &FixedPointMap, src_size: ImageSize) -> Result<Self, CameraError> {
         let width = map.size().width as usize;
-        Self::fixed_from_rows(src_size, map.size(), |i, _, _, xy, frac| {
-            xy.copy_from_slice(&map.xy()[i * width..(i + 1) * width]);
-            frac.copy_from_slice(&map.frac()[i * width..(i + 1) * width]);
+        Self::fixed_from_rows(src_size, map.size(), |i, _, xy, frac| {
+            let row = i * width..(i + 1) * width;
+            for (d, s) in xy.iter_mut().zip(&map.xy()[row.clone()]) {
+                d.write(*s);
+            }
+            for (d, s) in frac.iter_mut().zip(&map.frac()[row]) {
+                d.write(*s);
+            }
         })
     }
 
@@ -248,20 +257,19 @@ impl RemapTable {
         new_intrinsics: &Intrinsics,
         rectification: Option<&Matrix3<f64>>,
     ) -> Result<Self, CameraError> {
-        let rows = FixedRows::new(model, new_intrinsics, rectification)?;
         let size = ImageSize::new(size.width, size.height)?;
-        Self::fixed_from_rows(size, size, |i, us, vs, xy, frac| {
-            rows.row(i, us, vs, xy, frac)
-        })
+        let rows = MapRows::new(model, new_intrinsics, rectification, size.width as usize)?;
+        Self::fixed_from_rows(size, size, |i, s, xy, frac| rows.fixed_row(i, s, xy, frac))
     }
 
-    /// The fixed-point table, one destination row at a time (in parallel): `produce(i, us,
-    /// vs, xy, frac)` writes row i of the fixed-point map into `xy` and `frac` (`us`, `vs` are
-    /// `f64` scratch rows).
+    /// The fixed-point table, [`ROWS_PER_TASK`] destination rows per rayon task:
+    /// `produce(i, scratch, xy, frac)` writes row i of the fixed-point map into `xy` and
+    /// `frac` (every entry).
     fn fixed_from_rows(
         src_size: ImageSize,
         dst_size: ImageSize,
-        produce: impl Fn(usize, &mut [f64], &mut [f64], &mut [[i16; 2]], &mut [u16]) + Sync,
+        produce: impl Fn(usize, &mut Scratch, &mut [MaybeUninit<[i16; 2]>], &mut [MaybeUninit<u16>])
+            + Sync,
     ) -> Result<Self, CameraError> {
         check_size(src_size)?;
         check_size(dst_size)?;
@@ -271,55 +279,101 @@ impl RemapTable {
         let n = dst_size.area();
         let gpr = (width / GRAY_BLOCK).max(1);
         let height = dst_size.height as usize;
-        let mut ofs = vec![0u32; n];
-        let mut frac = vec![0u16; n];
-        let mut gray_base = vec![NO_WINDOW; gpr * height];
-        let mut gray_rel = vec![0u8; n];
-        let partials: Vec<Vec<Partial>> = ofs
-            .par_chunks_mut(width)
-            .zip(frac.par_chunks_mut(width))
-            .zip(gray_rel.par_chunks_mut(width))
-            .zip(gray_base.par_chunks_mut(gpr))
+        // Planes written whole below (no zeroing pass; large pages, see `uninit_plane`).
+        let mut ofs = uninit_plane::<u32>(n);
+        let mut frac = uninit_plane::<u16>(n);
+        let mut gray_base = uninit_plane::<u32>(gpr * height);
+        let mut gray_rel = uninit_plane::<u8>(n);
+        let rows = ROWS_PER_TASK;
+        let partials: Vec<(Vec<Partial>, Vec<u32>)> = ofs
+            .par_chunks_mut(width * rows)
+            .zip(frac.par_chunks_mut(width * rows))
+            .zip(gray_rel.par_chunks_mut(width * rows))
+            .zip(gray_base.par_chunks_mut(gpr * rows))
             .enumerate()
             .map_init(
-                || (vec![0.0; width], vec![0.0; width], vec![[0i16; 2]; width]),
-                |(us, vs, xy), (i, (((o, f), gr), gb))| {
-                    produce(i, us, vs, xy, f);
-                    // Two loops: the first has no branch and vectorises.
-                    for (o, p) in o.iter_mut().zip(xy.iter()) {
-                        *o = classify(p[0] as i32, p[1] as i32, w, h);
-                    }
+                || (Scratch::default(), vec![MaybeUninit::uninit(); width]),
+                |(s, xy), (c, (((o, f), gr), gb))| {
                     let mut part = Vec::new();
-                    for (x, (o, p)) in o.iter().zip(xy.iter()).enumerate() {
-                        if *o == PARTIAL {
-                            part.push(Partial {
-                                x: x as u32,
-                                ix: p[0] as i32,
-                                iy: p[1] as i32,
-                            });
+                    let mut counts = Vec::with_capacity(rows);
+                    for (r, (((o, f), gr), gb)) in o
+                        .chunks_mut(width)
+                        .zip(f.chunks_mut(width))
+                        .zip(gr.chunks_mut(width))
+                        .zip(gb.chunks_mut(gpr))
+                        .enumerate()
+                    {
+                        produce(c * rows + r, s, xy, f);
+                        // SAFETY: `produce` wrote every entry of the row.
+                        let xy: &[[i16; 2]] =
+                            unsafe { std::slice::from_raw_parts(xy.as_ptr().cast(), width) };
+                        // SAFETY: every entry is written here, without reading it first
+                        // (`MaybeUninit<u32>` has the layout of `u32`).
+                        let o: &mut [u32] = unsafe {
+                            for (o, p) in o.iter_mut().zip(xy.iter()) {
+                                o.write(classify(p[0] as i32, p[1] as i32, w, h));
+                            }
+                            std::slice::from_raw_parts_mut(o.as_mut_ptr().cast(), width)
+                        };
+                        let before = part.len();
+                        for (x, (o, p)) in o.iter().zip(xy.iter()).enumerate() {
+                            if *o == PARTIAL {
+                                part.push(Partial {
+                                    x: x as u32,
+                                    ix: p[0] as i32,
+                                    iy: p[1] as i32,
+                                });
+                            }
                         }
+                        counts.push((part.len() - before) as u32);
+                        // SAFETY: written whole before `row_windows` reads them.
+                        let (gb, gr): (&mut [u32], &mut [u8]) = unsafe {
+                            for b in gb.iter_mut() {
+                                b.write(NO_WINDOW);
+                            }
+                            for r in gr.iter_mut() {
+                                r.write(0);
+                            }
+                            (
+                                std::slice::from_raw_parts_mut(gb.as_mut_ptr().cast(), gb.len()),
+                                std::slice::from_raw_parts_mut(gr.as_mut_ptr().cast(), gr.len()),
+                            )
+                        };
+                        // Three source rows are loaded per block (16 bytes from each).
+                        row_windows::<GRAY_BLOCK>(
+                            o,
+                            xy,
+                            src_size.width,
+                            14,
+                            |b| b + 2 * sw + 16 <= area,
+                            gb,
+                            gr,
+                        );
                     }
-                    // Three source rows are loaded per block (16 bytes from each).
-                    row_windows::<GRAY_BLOCK>(
-                        o,
-                        xy,
-                        src_size.width,
-                        14,
-                        |b| b + 2 * sw + 16 <= area,
-                        gb,
-                        gr,
-                    );
-                    part
+                    (part, counts)
                 },
             )
             .collect();
         let mut partial_rows = Vec::with_capacity(height + 1);
         let mut partial = Vec::new();
-        for p in partials {
-            partial_rows.push(partial.len() as u32);
+        for (p, counts) in partials {
+            let mut start = partial.len() as u32;
+            for c in counts {
+                partial_rows.push(start);
+                start += c;
+            }
             partial.extend(p);
         }
         partial_rows.push(partial.len() as u32);
+        // SAFETY: every row of every plane was written above.
+        let (ofs, frac, gray_base, gray_rel) = unsafe {
+            (
+                assume_init_plane(ofs),
+                assume_init_plane(frac),
+                assume_init_plane(gray_base),
+                assume_init_plane(gray_rel),
+            )
+        };
         Ok(Self {
             src_size,
             dst_size,
