@@ -995,6 +995,9 @@ mod tests {
         Ok(())
     }
 
+    /// Float map x, y and fixed-point map xy, frac.
+    type Planes = (Vec<f32>, Vec<f32>, Vec<[i16; 2]>, Vec<u16>);
+
     /// Every row of both maps through the scalar kernel with fused multiply-adds (the
     /// reference the AVX2 kernel must equal bit for bit).
     fn scalar_maps(
@@ -1002,7 +1005,7 @@ mod tests {
         size: ImageSize,
         new_k: &Intrinsics,
         r: Option<&Matrix3<f64>>,
-    ) -> Result<(Vec<f32>, Vec<f32>, Vec<[i16; 2]>, Vec<u16>), CameraError> {
+    ) -> Result<Planes, CameraError> {
         let k = MapKernel::new(model, new_k, r)?;
         let (w, n) = (size.width as usize, size.area());
         let mut s = Scratch::default();
