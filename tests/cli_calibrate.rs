@@ -36,6 +36,18 @@ fn overcam(args: &[&std::ffi::OsStr], cwd: &Path) -> std::process::Output {
         .expect("run overcam")
 }
 
+/// The JSON summary of a run that must have succeeded (printed, for the test log).
+fn successful_summary(out: &std::process::Output) -> Value {
+    let summary = json_of(out);
+    assert!(
+        out.status.success(),
+        "{summary}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    println!("{summary}");
+    summary
+}
+
 fn json_of(out: &std::process::Output) -> Value {
     serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
         panic!(
@@ -94,13 +106,7 @@ fn calibrates_opencv_samples_left_and_rechecks_it() {
         ],
         dir.path(),
     );
-    let summary = json_of(&out);
-    assert!(
-        out.status.success(),
-        "{summary}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    println!("{summary}");
+    let summary = successful_summary(&out);
     assert_eq!(summary["views_total"], 15);
     assert!(reason_of(&summary, "zz_junk.png").starts_with("unreadable"));
     assert!(reason_of(&summary, "zz_small.png").contains("differs from 640x480"));
@@ -355,13 +361,7 @@ fn the_webcam_capture_loop_keeps_new_views_of_the_first_size() {
         ],
         dir.path(),
     );
-    let summary = json_of(&out);
-    assert!(
-        out.status.success(),
-        "{summary}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    println!("{summary}");
+    let summary = successful_summary(&out);
     let kept: Vec<String> = summary["per_view_rms"]
         .as_array()
         .unwrap()
