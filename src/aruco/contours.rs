@@ -45,12 +45,13 @@ const STEPS: [(i32, i32); 8] = [
     (1, 1),
 ];
 
-/// Reusable buffers for contour extraction (the padded label image, the step table and one
-/// contour).
+/// Reusable buffers for contour extraction (the padded label image, its neighbour masks, the
+/// step table and one contour).
 #[derive(Debug, Default, Clone)]
 pub struct ContourScratch {
-    /// The padded labels, plus [`LABEL_SLACK`] zero bytes at the end.
     labels: Vec<u8>,
+    /// Per padded pixel, which of its 8 neighbours are foreground (bit d for chain direction d).
+    masks: Vec<u8>,
     /// [`step_table`] for `table_stride`.
     table: Option<Box<[u64; TABLE_LEN]>>,
     table_stride: usize,
@@ -75,19 +76,17 @@ impl ContourScratch {
     /// rows are zero.
     pub(crate) fn label_rows(&mut self, w: usize, h: usize) -> &mut [u8] {
         let stride = w + 2;
-        let len = stride * (h + 2) + LABEL_SLACK;
+        let len = stride * (h + 2);
         if self.dims != (w, h) || self.labels.len() != len {
             self.labels.clear();
             self.labels.resize(len, BG);
+            self.masks.clear();
+            self.masks.resize(len, 0);
             self.dims = (w, h);
         }
         &mut self.labels[stride..stride * (h + 1)]
     }
 }
-
-/// Zero bytes after the padded labels: [`neighbour_mask`] reads 4 bytes from the last pixel's
-/// south-west neighbour, one byte past the last padding row.
-const LABEL_SLACK: usize = 4;
 
 /// Every contour of a binary image (non-zero = foreground), exactly as OpenCV's
 /// `findContours(RETR_LIST, CHAIN_APPROX_NONE)` returns them (points in pixels).
@@ -169,7 +168,8 @@ pub(crate) fn trace_labels<F: FnMut(&Border<'_>)>(scratch: &mut ContourScratch, 
         return;
     }
     let stride = w + 2;
-    if scratch.labels.len() != stride * (h + 2) + LABEL_SLACK {
+    let len = stride * (h + 2);
+    if scratch.labels.len() != len || scratch.masks.len() != len {
         return;
     }
     // Padding columns must be background (the follower relies on it to stay inside).
@@ -200,15 +200,16 @@ unsafe fn trace_avx2<F: FnMut(&Border<'_>)>(scratch: &mut ContourScratch, f: &mu
     trace_body::<true, F>(scratch, f)
 }
 
-/// The scan and the borders. `AVX2` selects the 32-position scan (only instantiated inside
-/// [`trace_avx2`]). The labels and table are laid out for the scratch's dims (checked by
-/// [`trace_labels`]).
+/// Neighbour masks, then the scan and the borders. `AVX2` selects the 32-position scan (only
+/// instantiated inside [`trace_avx2`]). The labels, masks and table are laid out for the
+/// scratch's dims (checked by [`trace_labels`]).
 #[inline(always)]
 fn trace_body<const AVX2: bool, F: FnMut(&Border<'_>)>(scratch: &mut ContourScratch, f: &mut F) {
     let (w, h) = scratch.dims;
     let stride = w + 2;
     let ContourScratch {
         labels,
+        masks,
         table,
         dirs,
         ..
@@ -216,7 +217,8 @@ fn trace_body<const AVX2: bool, F: FnMut(&Border<'_>)>(scratch: &mut ContourScra
     let Some(table) = table.as_deref() else {
         return;
     };
-    let labels = &mut labels[..];
+    neighbour_masks(labels, masks, w, h);
+    let (labels, masks) = (&mut labels[..], &masks[..]);
     let mut at = (1, 1);
     while let Some((y, xx)) = next_start::<AVX2>(labels, stride, h, at) {
         let row = y * stride;
@@ -226,7 +228,7 @@ fn trace_body<const AVX2: bool, F: FnMut(&Border<'_>)>(scratch: &mut ContourScra
         } else {
             (xx - 1, true)
         };
-        follow(labels, table, stride, row + sx, hole, dirs);
+        follow(labels, masks, table, stride, row + sx, hole, dirs);
         f(&Border {
             origin: Pixel {
                 x: sx as i32 - 1,
@@ -239,10 +241,7 @@ fn trace_body<const AVX2: bool, F: FnMut(&Border<'_>)>(scratch: &mut ContourScra
 }
 
 /// The first border start at or after `(y, x)` in raster order (rows 1..=h, positions
-/// 1..stride − 1), 16 or 32 positions per test. A start needs bit 0 (foreground) to differ
-/// from the left neighbour's, so pairs of blocks without any such change (most of a frame:
-/// flat background and blob interiors) are skipped by one cheaper test ([`quiet_at`]).
-/// `labels` holds at least `(h + 2)·stride` bytes.
+/// 1..stride − 1), 16 or 32 positions per test. `labels` holds `(h + 2)·stride` bytes.
 #[inline(always)]
 fn next_start<const AVX2: bool>(
     labels: &[u8],
@@ -255,14 +254,6 @@ fn next_start<const AVX2: bool>(
     while y <= h {
         let row = y * stride;
         while x < stride {
-            if x + 2 * width <= stride {
-                // SAFETY: 1 ≤ x and x + 2·width ≤ stride with y ≤ h, so the bytes from
-                // row + x − 1 to row + x + 2·width stay inside the (h + 2)·stride labels.
-                if unsafe { quiet_at::<AVX2>(labels, row + x, width) } {
-                    x += 2 * width;
-                    continue;
-                }
-            }
             let (m, span) = if x + width <= stride {
                 // SAFETY: 1 ≤ x and x + width ≤ stride with y ≤ h, so the bytes from
                 // row + x − 1 to row + x + width stay inside the (h + 2)·stride labels.
@@ -286,74 +277,6 @@ fn next_start<const AVX2: bool>(
         x = 1;
     }
     None
-}
-
-/// Whether no position of the `2·width` from `i` has a foreground bit different from its left
-/// neighbour's (then none is a start). `width` is 32 with `AVX2`, else 16.
-///
-/// # Safety
-/// `i ≥ 1` and `i + 2·width ≤ labels.len()`; `AVX2` only on a CPU with AVX2.
-#[inline(always)]
-unsafe fn quiet_at<const AVX2: bool>(labels: &[u8], i: usize, width: usize) -> bool {
-    debug_assert!(i >= 1 && i + 2 * width <= labels.len());
-    #[cfg(target_arch = "x86_64")]
-    {
-        let _ = width;
-        // SAFETY: the caller's bounds.
-        let window = unsafe { labels.as_ptr().add(i - 1) };
-        if AVX2 {
-            // SAFETY: the caller's bounds and CPU (only instantiated inside `trace_avx2`).
-            return unsafe { quiet64(window) };
-        }
-        // SAFETY: the caller's bounds.
-        unsafe { quiet32(window) }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        let _ = AVX2;
-        (i..i + 2 * width).all(|p| (labels[p] ^ labels[p - 1]) & 1 == 0)
-    }
-}
-
-/// [`quiet_at`] for 32 positions: bytes `window + 1 .. window + 33` against their left
-/// neighbours.
-///
-/// # Safety
-/// The 33 bytes from `window` must be readable.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-unsafe fn quiet32(window: *const u8) -> bool {
-    use std::arch::x86_64::*;
-    // SAFETY: loads of 16 bytes at offsets 0, 1, 16 and 17 (caller); SSE2 is part of x86-64.
-    unsafe {
-        let b0 = _mm_loadu_si128(window as *const __m128i);
-        let a0 = _mm_loadu_si128(window.add(1) as *const __m128i);
-        let b1 = _mm_loadu_si128(window.add(16) as *const __m128i);
-        let a1 = _mm_loadu_si128(window.add(17) as *const __m128i);
-        let d = _mm_or_si128(_mm_xor_si128(a0, b0), _mm_xor_si128(a1, b1));
-        // Bit 0 of every byte moved to its sign bit.
-        _mm_movemask_epi8(_mm_slli_epi16(d, 7)) == 0
-    }
-}
-
-/// [`quiet_at`] for 64 positions (65 bytes from `window`).
-///
-/// # Safety
-/// The CPU must support AVX2 and the 65 bytes from `window` must be readable.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn quiet64(window: *const u8) -> bool {
-    use std::arch::x86_64::*;
-    // SAFETY: loads of 32 bytes at offsets 0, 1, 32 and 33 (caller).
-    unsafe {
-        let b0 = _mm256_loadu_si256(window as *const __m256i);
-        let a0 = _mm256_loadu_si256(window.add(1) as *const __m256i);
-        let b1 = _mm256_loadu_si256(window.add(32) as *const __m256i);
-        let a1 = _mm256_loadu_si256(window.add(33) as *const __m256i);
-        let d = _mm256_or_si256(_mm256_xor_si256(a0, b0), _mm256_xor_si256(a1, b1));
-        _mm256_testz_si256(d, _mm256_set1_epi8(1)) != 0
-    }
 }
 
 /// OpenCV's border start test at one position (`prev` = left neighbour's label).
@@ -438,30 +361,34 @@ unsafe fn starts32(window: *const u8) -> u32 {
     }
 }
 
-/// Bit d set when the neighbour of padded index `i` in chain direction d is foreground (bit 0
-/// of its label): three 4-byte reads around `i`, bits gathered by shifts. Foreground-ness never
-/// changes while borders are followed (marks only set bits 1-2), and only border pixels ask.
-///
-/// # Safety
-/// `stride + 1 ≤ i` and `i + stride + 3 ≤` the length of the buffer behind `labels`.
+/// `masks[i]` = bit d set when the neighbour of pixel i in chain direction d is foreground
+/// (bit 0 of its label), for the interior pixels. Foreground-ness never changes while borders
+/// are followed (marks only set bits 1-2), so one vectorised pass serves every step.
 #[inline(always)]
-unsafe fn neighbour_mask(labels: *const u8, i: usize, stride: usize) -> u8 {
-    // SAFETY: the caller's bounds cover bytes i − stride − 1 ..= i + stride + 2.
-    let read = |p: usize| unsafe { u32::from_le_bytes(labels.add(p).cast::<[u8; 4]>().read()) };
-    // Bytes 0, 1, 2 of each read: NW N NE, W (self) E, SW S SE; bit 0 of each kept.
-    let up = read(i - stride - 1) & 0x01_01_01;
-    let mid = read(i - 1) & 0x01_00_01;
-    let dn = read(i + stride - 1) & 0x01_01_01;
-    // Directions: 0 E, 1 NE, 2 N, 3 NW, 4 W, 5 SW, 6 S, 7 SE (bits above 7 are dropped).
-    let m = (up << 3) // NW: bit 0 → 3
-        | (up >> 6) // N: bit 8 → 2
-        | (up >> 15) // NE: bit 16 → 1
-        | (mid << 4) // W: bit 0 → 4
-        | (mid >> 16) // E: bit 16 → 0
-        | (dn << 5) // SW: bit 0 → 5
-        | (dn >> 2) // S: bit 8 → 6
-        | (dn >> 9); // SE: bit 16 → 7
-    m as u8
+fn neighbour_masks(labels: &[u8], masks: &mut [u8], w: usize, h: usize) {
+    let stride = w + 2;
+    for y in 1..=h {
+        let (up, mid, dn) = (
+            &labels[(y - 1) * stride..y * stride],
+            &labels[y * stride..(y + 1) * stride],
+            &labels[(y + 1) * stride..(y + 2) * stride],
+        );
+        let out = &mut masks[y * stride + 1..y * stride + 1 + w];
+        let (nw, n, ne) = (&up[..w], &up[1..w + 1], &up[2..w + 2]);
+        let (wst, est) = (&mid[..w], &mid[2..w + 2]);
+        let (sw, s, se) = (&dn[..w], &dn[1..w + 1], &dn[2..w + 2]);
+        for x in 0..w {
+            // Horner on bytes (x + x never carries out of a byte): bit d = direction d.
+            let mut m = se[x] & 1;
+            m = m + m + (s[x] & 1);
+            m = m + m + (sw[x] & 1);
+            m = m + m + (wst[x] & 1);
+            m = m + m + (nw[x] & 1);
+            m = m + m + (n[x] & 1);
+            m = m + m + (ne[x] & 1);
+            out[x] = m + m + (est[x] & 1);
+        }
+    }
 }
 
 /// Entries of [`step_table`]: 8 search starts × 256 neighbour masks.
@@ -544,15 +471,16 @@ static FIRST: [u8; 512] = {
 };
 
 /// Follows one border from `i0` (index into the padded labels), writing the chain code of
-/// each step into `dirs` (cleared first). A step is one neighbour mask ([`neighbour_mask`])
-/// and one table look-up (no data-dependent branch per examined neighbour).
+/// each step into `dirs` (cleared first). A step is one mask read and one table look-up (no
+/// data-dependent branch per examined neighbour).
 ///
 /// Every index stays inside the labels: the walk only moves to neighbours whose mask bit is
 /// set, i.e. whose label has bit 0 set, and those are interior pixels (the padding rows and
-/// columns are zero).
+/// columns are zero, and [`neighbour_masks`] only computes interior masks).
 #[inline(never)]
 fn follow(
     labels: &mut [u8],
+    masks: &[u8],
     table: &[u64; TABLE_LEN],
     stride: usize,
     i0: usize,
@@ -560,11 +488,8 @@ fn follow(
     dirs: &mut Vec<u8>,
 ) {
     dirs.clear();
-    let len = labels.len();
-    // Interior pixels only (see above): the mask reads stay inside the labels and slack.
-    assert!(i0 > stride && i0 + stride + 3 <= len);
-    // SAFETY: just checked.
-    let mask0 = unsafe { neighbour_mask(labels.as_ptr(), i0, stride) };
+    let len = labels.len().min(masks.len());
+    let mask0 = masks[i0];
     if mask0 == 0 {
         // An isolated pixel: OpenCV's first search examines east last and finds nothing.
         labels[i0] = RIGHT_EDGE;
@@ -576,7 +501,7 @@ fn follow(
     let i1 = (i0 as isize + dx as isize + dy as isize * stride as isize) as usize;
     // The search of the first step from i0 starts after s (the direction of i1).
     let (mut i3, mut state, mut mask) = (i0, s << 8, mask0);
-    let labels = labels.as_mut_ptr();
+    let (labels, masks) = (labels.as_mut_ptr(), masks.as_ptr());
     loop {
         // Room for a block of steps, then steps without a capacity check.
         dirs.reserve(1024);
@@ -601,9 +526,9 @@ fn follow(
             }
             i3 = i4;
             state = e as usize & 0x700;
-            debug_assert!(i3 > stride && i3 + stride + 3 <= len);
-            // SAFETY: as above (mask bit d was set, so i4 is foreground, hence interior).
-            mask = unsafe { neighbour_mask(labels, i3, stride) };
+            debug_assert!(i3 < len);
+            // SAFETY: as above (mask bit d was set, so i4 is foreground).
+            mask = unsafe { *masks.add(i3) };
         }
         // SAFETY: the first n spare entries were written just above.
         unsafe { dirs.set_len(start + n) };
@@ -730,19 +655,6 @@ mod tests {
             let im = GrayImage::from_fn(w, h, |_, _| {
                 s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
                 image::Luma([if (s >> 60) < density { 255 } else { 0 }])
-            });
-            prop_assert_eq!(find_contours(&im), scalar_contours(&im));
-        }
-
-        #[test]
-        fn wide_sparse_rows_equal_the_reference(
-            w in 60u32..400, h in 1u32..12, density in 0u64..3, seed in any::<u64>()
-        ) {
-            // Mostly quiet rows (the skipped blocks) with a few starts, at every alignment.
-            let mut s = seed;
-            let im = GrayImage::from_fn(w, h, |_, _| {
-                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                image::Luma([if (s >> 58) < density { 255 } else { 0 }])
             });
             prop_assert_eq!(find_contours(&im), scalar_contours(&im));
         }
