@@ -50,8 +50,11 @@ const STEPS: [(i32, i32); 8] = [
 #[derive(Debug, Default, Clone)]
 pub struct ContourScratch {
     labels: Vec<u8>,
-    /// Per padded pixel, which of its 8 neighbours are foreground (bit d for chain direction d).
+    /// Per padded pixel, which of its 8 neighbours are foreground (bit d for chain direction d);
+    /// filled in one pass only when a trace finds the image dense ([`MaskMode`]).
     masks: Vec<u8>,
+    /// How traces get the neighbour masks (tests force each way).
+    mask_mode: MaskMode,
     /// [`step_table`] for `table_stride`.
     table: Option<Box<[u64; TABLE_LEN]>>,
     table_stride: usize,
@@ -210,6 +213,7 @@ fn trace_body<const AVX2: bool, F: FnMut(&Border<'_>)>(scratch: &mut ContourScra
     let ContourScratch {
         labels,
         masks,
+        mask_mode,
         table,
         dirs,
         ..
@@ -217,8 +221,26 @@ fn trace_body<const AVX2: bool, F: FnMut(&Border<'_>)>(scratch: &mut ContourScra
     let Some(table) = table.as_deref() else {
         return;
     };
-    neighbour_masks(labels, masks, w, h);
-    let (labels, masks) = (&mut labels[..], &masks[..]);
+    let (labels, masks) = (&mut labels[..], &mut masks[..]);
+    // Sparse frames (a flat floor: about 0.001 border steps per pixel) follow with masks
+    // computed per step, which skips the one-pass masks; dense ones (textured photos:
+    // 0.05-0.17 steps per pixel), where per-step masks are slower, get the pass first. The
+    // density is guessed from the foreground changes along every 16th row; a wrong guess only
+    // costs time: a sparse trace switches to the pass once its steps exceed 1/MASK_PASS_STEPS
+    // of the pixels. The borders are the same either way.
+    let budget = match mask_mode {
+        MaskMode::PerStep => usize::MAX,
+        _ => w * h / MASK_PASS_STEPS,
+    };
+    let mut steps = 0usize;
+    let mut precomputed = match mask_mode {
+        MaskMode::Guess => sampled_changes(labels, stride, h) * SPARSE_CHANGES > w * h.div_ceil(16),
+        MaskMode::PerStep => false,
+        MaskMode::OnePass => true,
+    };
+    if precomputed {
+        neighbour_masks(labels, masks, w, h);
+    }
     let mut at = (1, 1);
     while let Some((y, xx)) = next_start::<AVX2>(labels, stride, h, at) {
         let row = y * stride;
@@ -228,7 +250,16 @@ fn trace_body<const AVX2: bool, F: FnMut(&Border<'_>)>(scratch: &mut ContourScra
         } else {
             (xx - 1, true)
         };
-        follow(labels, masks, table, stride, row + sx, hole, dirs);
+        if precomputed {
+            follow::<true>(labels, masks, table, stride, row + sx, hole, dirs);
+        } else {
+            follow::<false>(labels, masks, table, stride, row + sx, hole, dirs);
+            steps += dirs.len();
+            if steps > budget {
+                neighbour_masks(labels, masks, w, h);
+                precomputed = true;
+            }
+        }
         f(&Border {
             origin: Pixel {
                 x: sx as i32 - 1,
@@ -361,6 +392,71 @@ unsafe fn starts32(window: *const u8) -> u32 {
     }
 }
 
+/// How a trace gets each border pixel's neighbour mask.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+enum MaskMode {
+    /// One pass first when every 16th row looks dense, else per step until the steps pass
+    /// 1/[`MASK_PASS_STEPS`] of the pixels, then one pass.
+    #[default]
+    Guess,
+    /// Per step throughout (tests).
+    #[cfg_attr(not(test), allow(dead_code))]
+    PerStep,
+    /// One pass before the first border (tests).
+    #[cfg_attr(not(test), allow(dead_code))]
+    OnePass,
+}
+
+/// Pixels per border step above which a trace fills the neighbour masks in one pass
+/// ([`trace_body`]).
+const MASK_PASS_STEPS: usize = 64;
+
+/// Sampled pixels per foreground change above which a trace starts with per-step masks
+/// ([`trace_body`]; the rendered arena has about 2000, textured photos 10-20).
+const SPARSE_CHANGES: usize = 256;
+
+/// Foreground changes (bit 0 differing from the left neighbour) along rows 1, 17, 33, ... of
+/// the padded labels.
+fn sampled_changes(labels: &[u8], stride: usize, h: usize) -> usize {
+    (1..=h)
+        .step_by(16)
+        .map(|y| {
+            let row = &labels[y * stride..(y + 1) * stride];
+            // Byte sums per 128 positions (at most 128 changes each, no overflow), then usize.
+            row[1..]
+                .chunks(128)
+                .zip(row[..stride - 1].chunks(128))
+                .map(|(a, b)| {
+                    let c: u8 = a.iter().zip(b).map(|(p, q)| (p ^ q) & 1).sum();
+                    usize::from(c)
+                })
+                .sum::<usize>()
+        })
+        .sum()
+}
+
+/// The [`neighbour_masks`] entry of padded index `i`, from the labels: one byte read per
+/// neighbour. (Wider reads would overlap the byte the follower has just marked, and a load
+/// that only partly overlaps a pending store waits for it: that stall made dense photos 10 %
+/// slower.)
+///
+/// # Safety
+/// `stride + 1 ≤ i` and `i + stride + 1 <` the length of the buffer behind `labels`.
+#[inline(always)]
+unsafe fn neighbour_mask(labels: *const u8, i: usize, stride: usize) -> u8 {
+    // SAFETY: the caller's bounds cover bytes i − stride − 1 ..= i + stride + 1.
+    let at = |p: usize| unsafe { *labels.add(p) } & 1;
+    // Directions: 0 E, 1 NE, 2 N, 3 NW, 4 W, 5 SW, 6 S, 7 SE.
+    at(i + 1)
+        | at(i - stride + 1) << 1
+        | at(i - stride) << 2
+        | at(i - stride - 1) << 3
+        | at(i - 1) << 4
+        | at(i + stride - 1) << 5
+        | at(i + stride) << 6
+        | at(i + stride + 1) << 7
+}
+
 /// `masks[i]` = bit d set when the neighbour of pixel i in chain direction d is foreground
 /// (bit 0 of its label), for the interior pixels. Foreground-ness never changes while borders
 /// are followed (marks only set bits 1-2), so one vectorised pass serves every step.
@@ -478,7 +574,7 @@ static FIRST: [u8; 512] = {
 /// set, i.e. whose label has bit 0 set, and those are interior pixels (the padding rows and
 /// columns are zero, and [`neighbour_masks`] only computes interior masks).
 #[inline(never)]
-fn follow(
+fn follow<const PRECOMPUTED: bool>(
     labels: &mut [u8],
     masks: &[u8],
     table: &[u64; TABLE_LEN],
@@ -488,8 +584,16 @@ fn follow(
     dirs: &mut Vec<u8>,
 ) {
     dirs.clear();
-    let len = labels.len().min(masks.len());
-    let mask0 = masks[i0];
+    // Interior pixels only (see above): in bounds of the masks, and the per-step mask reads
+    // (the 8 neighbours) stay inside the labels.
+    let len = masks.len();
+    assert!(i0 > stride && i0 + stride + 1 < labels.len() && i0 < len);
+    let mask0 = if PRECOMPUTED {
+        masks[i0]
+    } else {
+        // SAFETY: just checked.
+        unsafe { neighbour_mask(labels.as_ptr(), i0, stride) }
+    };
     if mask0 == 0 {
         // An isolated pixel: OpenCV's first search examines east last and finds nothing.
         labels[i0] = RIGHT_EDGE;
@@ -527,8 +631,13 @@ fn follow(
             i3 = i4;
             state = e as usize & 0x700;
             debug_assert!(i3 < len);
-            // SAFETY: as above (mask bit d was set, so i4 is foreground).
-            mask = unsafe { *masks.add(i3) };
+            mask = if PRECOMPUTED {
+                // SAFETY: as above (mask bit d was set, so i4 is foreground, hence interior).
+                unsafe { *masks.add(i3) }
+            } else {
+                // SAFETY: i3 is interior as above, so its 8 neighbours are inside the labels.
+                unsafe { neighbour_mask(labels, i3, stride) }
+            };
         }
         // SAFETY: the first n spare entries were written just above.
         unsafe { dirs.set_len(start + n) };
@@ -602,6 +711,22 @@ mod tests {
     }
 
     /// The scan one position at a time with the reference follower, as OpenCV writes it.
+    /// `find_contours` with the neighbour masks got each way (they must agree).
+    fn checked_contours(binary: &GrayImage) -> Vec<Vec<Pixel>> {
+        let guessed = find_contours(binary);
+        for mode in [MaskMode::PerStep, MaskMode::OnePass] {
+            let mut scratch = ContourScratch {
+                mask_mode: mode,
+                ..ContourScratch::default()
+            };
+            let mut all = Vec::new();
+            for_each_contour(binary, &mut scratch, |c| all.push(c.to_vec()));
+            all.reverse();
+            assert_eq!(all, guessed, "{mode:?}");
+        }
+        guessed
+    }
+
     fn scalar_contours(binary: &GrayImage) -> Vec<Vec<Pixel>> {
         let (w, h) = (binary.width() as usize, binary.height() as usize);
         let stride = w + 2;
@@ -656,7 +781,20 @@ mod tests {
                 s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
                 image::Luma([if (s >> 60) < density { 255 } else { 0 }])
             });
-            prop_assert_eq!(find_contours(&im), scalar_contours(&im));
+            prop_assert_eq!(checked_contours(&im), scalar_contours(&im));
+        }
+
+        #[test]
+        fn wide_sparse_rows_equal_the_reference(
+            w in 60u32..400, h in 1u32..12, density in 0u64..3, seed in any::<u64>()
+        ) {
+            // Mostly background rows with a few isolated pixels and short runs.
+            let mut s = seed;
+            let im = GrayImage::from_fn(w, h, |_, _| {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                image::Luma([if (s >> 58) < density { 255 } else { 0 }])
+            });
+            prop_assert_eq!(checked_contours(&im), scalar_contours(&im));
         }
 
         #[test]
@@ -673,8 +811,36 @@ mod tests {
                     }
                 }
             }
-            prop_assert_eq!(find_contours(&im), scalar_contours(&im));
+            prop_assert_eq!(checked_contours(&im), scalar_contours(&im));
         }
+    }
+
+    #[test]
+    fn a_wrong_sparse_guess_switches_to_one_pass_masks_mid_trace() {
+        // Noise only on rows the guess does not sample (image rows 16k + 4 .. 16k + 12), so
+        // the trace starts with per-step masks and switches once its steps pass the budget.
+        let (w, h) = (256u32, 128u32);
+        let mut s = 11u64;
+        let im = GrayImage::from_fn(w, h, |_, y| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            image::Luma([if (4..12).contains(&(y % 16)) && (s >> 61) < 3 {
+                255
+            } else {
+                0
+            }])
+        });
+        let mut labels = vec![BG; (w as usize + 2) * (h as usize + 2)];
+        for (y, row) in im.rows().enumerate() {
+            for (x, p) in row.enumerate() {
+                labels[(y + 1) * (w as usize + 2) + x + 1] = u8::from(p[0] != 0);
+            }
+        }
+        assert_eq!(sampled_changes(&labels, w as usize + 2, h as usize), 0);
+        let steps: usize = scalar_contours(&im).iter().map(Vec::len).sum();
+        assert!(steps > (w * h) as usize / MASK_PASS_STEPS, "{steps} steps");
+        assert_eq!(checked_contours(&im), scalar_contours(&im));
     }
 
     #[test]
