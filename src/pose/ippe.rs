@@ -1138,6 +1138,58 @@ mod tests {
     }
 
     #[test]
+    fn points_behind_the_camera_are_a_named_error() {
+        // A floor plane crossing the camera's z = 0 plane: the far points are in front, the
+        // near ones behind. Their pinhole pixels (x/z, y/z with z < 0 flips them) fit one
+        // homography, but every pose from it puts some of the points behind the camera.
+        let model = camera(&[]);
+        let rot = Rotation3::from_euler_angles(1.2, 0.1, 0.2);
+        let t = Vector3::new(0.1, -0.2, 0.3);
+        let obj: Vec<Vector3<f64>> = [
+            (-1.0, -1.0),
+            (1.0, -1.0),
+            (1.0, 1.0),
+            (-1.0, 1.0),
+            (0.3, -0.4),
+            (-0.5, 0.6),
+        ]
+        .iter()
+        .map(|&(x, y)| Vector3::new(x, y, 0.0))
+        .collect();
+        let cam: Vec<Vector3<f64>> = obj.iter().map(|p| rot * p + t).collect();
+        assert!(cam.iter().any(|p| p.z < 0.0) && cam.iter().any(|p| p.z > 0.0));
+        let px: Vec<Vector2<f64>> = cam
+            .iter()
+            .map(|p| Vector2::new(900.0 * p.x / p.z + 640.0, 905.0 * p.y / p.z + 360.0))
+            .collect();
+        // A 2 m square marker across the same plane (OpenCV's corner order: x right, y up).
+        let side = 2.0;
+        let square: Vec<Vector2<f64>> = [(-1.0, 1.0), (1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)]
+            .iter()
+            .map(|&(x, y)| {
+                let p = rot * Vector3::new(x, y, 0.0) + t;
+                Vector2::new(900.0 * p.x / p.z + 640.0, 905.0 * p.y / p.z + 360.0)
+            })
+            .collect();
+        for mode in [UndistortMode::OpenCvParity, UndistortMode::accurate()] {
+            let r = solve_planar(&model, &obj, &px, mode);
+            assert!(
+                matches!(r, Err(PoseError::BehindCamera { .. })),
+                "{mode:?}: {r:?}"
+            );
+            // Two corners behind flip across the image: a non-convex quadrilateral there.
+            let r = solve_square(&model, side, &square, mode);
+            assert!(
+                matches!(
+                    r,
+                    Err(PoseError::BehindCamera { .. } | PoseError::DegenerateHomography { .. })
+                ),
+                "square, {mode:?}: {r:?}"
+            );
+        }
+    }
+
+    #[test]
     fn planar_handles_an_off_origin_tilted_plane() {
         let model = camera(&[]);
         let rvec = Vector3::new(0.4, -2.5, 0.3);
