@@ -171,17 +171,17 @@ fn initial_candidates(
         );
     };
     let per_scale: Vec<Vec<Candidate>> = if w * h < SERIAL_PIXELS {
-        // Small images: one task per window, threshold and contours together (the threshold
-        // runs in one band there); with one thread, simply one window after another.
-        let one = |(s, &win): (&mut ScaleScratch, &u32)| {
-            threshold(s, win);
-            scale_candidates(&limits, s)
-        };
-        if rayon::current_num_threads() > 1 {
-            scales.par_iter_mut().zip(windows).map(one).collect()
-        } else {
-            scales.iter_mut().zip(windows).map(one).collect()
-        }
+        // Small images: one window after another on the calling thread, whatever the pool.
+        // (One task per window was slower on 2 threads than this on 1: 0.12-0.14 against
+        // 0.11 ms on a 140x174 crop; waking the pool costs more than a window's work.)
+        scales
+            .iter_mut()
+            .zip(windows)
+            .map(|(s, &win)| {
+                threshold(s, win);
+                scale_candidates(&limits, s)
+            })
+            .collect()
     } else {
         // Two phases, each parallel without nesting big tasks inside small ones: the
         // thresholds one after another, each split into row bands; then the contours of all
