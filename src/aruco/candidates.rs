@@ -2,7 +2,8 @@
 //! (`_detectInitialCandidates`, `_reorderCandidatesCorners`, `filterTooCloseCandidates` in
 //! `objdetect/src/aruco/aruco_detector.cpp`).
 //!
-//! Per threshold window win = min + i·step (made odd), in parallel over the windows:
+//! Per threshold window win = min + i·step (made odd), in parallel over the windows on images
+//! of 2^17 pixels or more (smaller ones run them one after another on the calling thread):
 //! [`adaptive_threshold_mean_inv`](super::adaptive_threshold_mean_inv), contours
 //! ([`find_contours`](super::find_contours)), and per contour of n points:
 //! - keep n in [⌊minMarkerPerimeterRate·max(W, H)⌋, ⌊maxMarkerPerimeterRate·max(W, H)⌋]

@@ -412,7 +412,8 @@ enum MaskMode {
 const MASK_PASS_STEPS: usize = 64;
 
 /// Sampled pixels per foreground change above which a trace starts with per-step masks
-/// ([`trace_body`]; the rendered arena has about 2000, textured photos 10-20).
+/// ([`trace_body`]; measured: the rendered arena 1300-1600, textured photos 9-11, the 1280x960
+/// ubiquity photos 24-143).
 const SPARSE_CHANGES: usize = 256;
 
 /// Foreground changes (bit 0 differing from the left neighbour) along rows 1, 17, 33, ... of
