@@ -712,6 +712,18 @@ mod tests {
     }
 
     /// The scan one position at a time with the reference follower, as OpenCV writes it.
+    /// Foreground with probability `density / out_of` per pixel (`out_of` a power of two).
+    fn noise(w: u32, h: u32, seed: u64, density: u64, out_of: u64) -> GrayImage {
+        let shift = 64 - out_of.trailing_zeros();
+        let mut s = seed;
+        GrayImage::from_fn(w, h, |_, _| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            image::Luma([if (s >> shift) < density { 255 } else { 0 }])
+        })
+    }
+
     /// `find_contours` with the neighbour masks got each way (they must agree).
     fn checked_contours(binary: &GrayImage) -> Vec<Vec<Pixel>> {
         let guessed = find_contours(binary);
@@ -777,11 +789,7 @@ mod tests {
         fn fast_scan_and_follower_equal_the_reference(
             w in 1u32..70, h in 1u32..24, density in 1u64..15, seed in any::<u64>()
         ) {
-            let mut s = seed;
-            let im = GrayImage::from_fn(w, h, |_, _| {
-                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                image::Luma([if (s >> 60) < density { 255 } else { 0 }])
-            });
+            let im = noise(w, h, seed, density, 16);
             prop_assert_eq!(checked_contours(&im), scalar_contours(&im));
         }
 
@@ -790,11 +798,7 @@ mod tests {
             w in 60u32..400, h in 1u32..12, density in 0u64..3, seed in any::<u64>()
         ) {
             // Mostly background rows with a few isolated pixels and short runs.
-            let mut s = seed;
-            let im = GrayImage::from_fn(w, h, |_, _| {
-                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                image::Luma([if (s >> 58) < density { 255 } else { 0 }])
-            });
+            let im = noise(w, h, seed, density, 64);
             prop_assert_eq!(checked_contours(&im), scalar_contours(&im));
         }
 
