@@ -335,20 +335,7 @@ fn blur_row(
         Levels::Gray(g) => return blur_row_gray(rows.map(|o| &g[o..o + w]), pad16, &mut out[..w]),
         Levels::Sums(s) => vertical(rows.map(|o| &s[o..o + w]), mid),
     }
-    let (first, last) = (pad[2], pad[w + 1]);
-    pad[..2].fill(first);
-    pad[w + 2..].fill(last);
-    let (a, b, c, d, e) = (
-        &pad[..w],
-        &pad[1..w + 1],
-        &pad[2..w + 2],
-        &pad[3..w + 3],
-        &pad[4..w + 4],
-    );
-    let out = &mut out[..w];
-    for i in 0..w {
-        out[i] = (a[i] + e[i] + 4 * (b[i] + d[i]) + 6 * c[i]) as i32;
-    }
+    horizontal(pad, &mut out[..w], |v| v as i32);
 }
 
 /// [`blur_row`] of photo rows in `u16` (`pad`: `w + 4` of scratch, `w = out.len()`).
@@ -361,6 +348,17 @@ fn blur_row_gray(rows: [&[u8]; 5], pad: &mut [u16], out: &mut [i32]) {
         let [a, b, c, d, e] = [a[i], b[i], c[i], d[i], e[i]].map(u16::from);
         mid[i] = a + e + 4 * (b + d) + 6 * c;
     }
+    horizontal(pad, out, i32::from);
+}
+
+/// The horizontal `[1 4 6 4 1]` of `pad[2..w + 2]` into `out` (`w = out.len()`), in `T`'s
+/// arithmetic, after replicating the edges into `pad[..2]` and `pad[w + 2..w + 4]`.
+#[inline(always)]
+fn horizontal<T>(pad: &mut [T], out: &mut [i32], to_i32: impl Fn(T) -> i32)
+where
+    T: Copy + From<u8> + std::ops::Add<Output = T> + std::ops::Mul<Output = T>,
+{
+    let w = out.len();
     let (first, last) = (pad[2], pad[w + 1]);
     pad[..2].fill(first);
     pad[w + 2..w + 4].fill(last);
@@ -371,8 +369,9 @@ fn blur_row_gray(rows: [&[u8]; 5], pad: &mut [u16], out: &mut [i32]) {
         &pad[3..w + 3],
         &pad[4..w + 4],
     );
+    let (four, six) = (T::from(4), T::from(6));
     for i in 0..w {
-        out[i] = i32::from(a[i] + e[i] + 4 * (b[i] + d[i]) + 6 * c[i]);
+        out[i] = to_i32(a[i] + e[i] + four * (b[i] + d[i]) + six * c[i]);
     }
 }
 
