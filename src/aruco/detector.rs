@@ -294,7 +294,6 @@ impl Detector {
             let level = &self.levels[depth];
             if level.len() < PARALLEL_DECODE_MIN_GROUPS {
                 for &v in level {
-                    self.visited[v] = true;
                     self.results[v] =
                         decode_group(gray, &groups[v], dictionary, params, &mut self.bits);
                 }
@@ -306,11 +305,12 @@ impl Detector {
                     })
                     .collect();
                 for (&v, d) in level.iter().zip(decoded) {
-                    self.visited[v] = true;
                     self.results[v] = d;
                 }
             }
+            // (A group's parents are at deeper levels, never in its own.)
             for &v in level {
+                self.visited[v] = true;
                 if self.results[v].is_some() {
                     let mut parent = groups[v].parent;
                     while let Some(p) = parent.filter(|&p| p < n) {
