@@ -174,7 +174,7 @@ const FILL_RELATIVE: f32 = 0.6;
 const WEAK_RELATIVE: f32 = 0.25;
 
 /// Ring radius of the point-symmetry test of lattice points, fraction of the local spacing.
-const SYMMETRY_RADIUS: f32 = 0.2;
+pub(super) const SYMMETRY_RADIUS: f32 = 0.2;
 
 /// Where the squares around a lattice point are sampled, fraction of a lattice step along
 /// both directions (short of the square centres: the outer squares of a board seen at an
@@ -449,7 +449,7 @@ fn patch(img: &FloatImage, x: f32, y: f32, e: (f32, f32), f: (f32, f32), spread:
 /// away along both directions, alternate dark / bright (diagonal squares alike, adjacent ones
 /// differing by at least `min_contrast`). Corners on the board's outline fail it (the
 /// squares beyond them are the white margin).
-fn squares_alternate(
+pub(super) fn squares_alternate(
     img: &FloatImage,
     p: (f32, f32),
     e: (f32, f32),

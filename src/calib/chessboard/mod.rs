@@ -19,6 +19,15 @@
 //! Early rejection: a flat working image, fewer candidates than corners, or fewer than a
 //! quarter of the interior corners' count of lattice-like candidates return `None` before
 //! any lattice is grown.
+//!
+//! Coarse first: when the working image would still be at least `coarse_min_side` pixels
+//! with twice the downsampling, the search runs there first (a quarter of the pixel work; the
+//! squares of most calibration photos are large). A board found there is kept only when the
+//! normal search could not answer otherwise: every corner passes the normal search's lattice
+//! tests on the normal working image, and beyond no side do a third of the next corners pass
+//! them (a larger or cut pattern). Otherwise, or when nothing is found, the normal search
+//! decides. Odd×odd boards skip the coarse search (their order replays pixel-level
+//! detail, see `order`).
 
 mod grid;
 mod order;
@@ -27,7 +36,7 @@ mod response;
 use crate::calib::subpix::{corner_subpix, SubpixCriteria, SubpixError};
 use grid::{Grower, RingTest, SpatialIndex};
 use image::GrayImage;
-use nalgebra::Point2;
+use nalgebra::{Point2, Vector2};
 use thiserror::Error;
 
 /// Inner-corner counts of a chessboard (OpenCV's patternSize: cols = corners per row).
@@ -148,6 +157,12 @@ pub struct ChessboardParams {
     /// Images whose larger side exceeds this are box-downsampled by `ceil(side / this)` for the
     /// search (pixels); corners are refined at full resolution.
     pub max_working_side: u32,
+    /// Search a working image of twice the downsampling first when its larger side is still at
+    /// least this many pixels (0 = never); see the module doc for when its answer is kept.
+    /// Boards with large squares (most calibration photos) then cost about half; boards too
+    /// small for the coarse image, and images without a board, cost more (a board-free 1080p
+    /// photo 2.9 ms instead of 2.1 ms).
+    pub coarse_min_side: u32,
     /// Smallest `sqrt` saddle response of a candidate, grey levels per pixel².
     pub min_strength: f32,
     /// Smallest saddle response relative to the strongest in the image.
@@ -183,6 +198,7 @@ impl Default for ChessboardParams {
     fn default() -> Self {
         Self {
             max_working_side: 1280,
+            coarse_min_side: 320,
             min_strength: 2.0,
             relative_strength: 0.06,
             min_distance: 5.0,
@@ -283,6 +299,33 @@ pub fn find_chessboard(
         });
     }
     let factor = w.max(h).div_ceil(params.max_working_side).max(1) as usize;
+    let coarse = 2 * factor;
+    // Odd×odd boards stay on the normal search: their order replays rounding-level detail of
+    // OpenCV's quads (see `order`), matched against the normal search's candidates.
+    let odd_odd = board.cols % 2 == 1 && board.rows % 2 == 1;
+    if params.coarse_min_side > 0
+        && !odd_odd
+        && (w.max(h) as usize) / coarse >= params.coarse_min_side as usize
+    {
+        if let Some(corners) = find_at(gray, board, params, coarse, Some(factor))? {
+            return Ok(Some(corners));
+        }
+    }
+    find_at(gray, board, params, factor, None)
+}
+
+/// [`find_chessboard`] on the working image of downsampling `factor`. With `verify_factor`
+/// (the coarse search, and the normal search's factor), a complete lattice is refined at full
+/// resolution first (OpenCV's order is then read from the refined corners: the coarse
+/// candidates are too rough for its tie rules), and the board is not found when the normal
+/// search might answer otherwise ([`doubtful`]).
+fn find_at(
+    gray: &GrayImage,
+    board: BoardSize,
+    params: &ChessboardParams,
+    factor: usize,
+    verify_factor: Option<usize>,
+) -> Result<Option<Vec<Point2<f64>>>, ChessboardError> {
     let working = response::working_image(gray, factor);
     if working.contrast() < params.min_contrast {
         return Ok(None);
@@ -393,6 +436,21 @@ pub fn find_chessboard(
                     .collect()
             })
             .collect();
+        let grid = match verify_factor {
+            Some(fine) => {
+                let Ok(full) = refined_grid(gray, factor, &grid, params) else {
+                    return Ok(None);
+                };
+                let fine_work = response::working_image(gray, fine);
+                if doubtful(gray, &fine_work.img, fine, &full, params) {
+                    return Ok(None);
+                }
+                full.iter()
+                    .map(|row| row.iter().map(|&p| to_working(p, factor)).collect())
+                    .collect()
+            }
+            None => grid,
+        };
         return finish(gray, work, factor, board, &grid, params);
     }
     Ok(None)
@@ -437,6 +495,212 @@ fn pick_axes(
         }
     }
     None
+}
+
+/// Working pixels from the edge within which no candidate is searched (the saddle map's 2-pixel
+/// border and the maxima's 3-pixel margin).
+const CANDIDATE_MARGIN: f32 = 3.0;
+
+/// Working pixels from the edge within which the lattice growth fills in no corner from the
+/// response map (its 2-pixel border of zeros).
+const FILL_MARGIN: f32 = 2.0;
+
+/// Stop rule of the refinement that locates a possible corner beyond a coarse lattice: a
+/// corner within the test's 0.35 spacing converges in a few steps, and a rough position will do.
+const LOCATE_CRITERIA: SubpixCriteria = SubpixCriteria {
+    max_iterations: 8,
+    epsilon: 0.05,
+};
+
+/// Full-resolution `p` in working pixels of downsampling `factor`.
+fn to_working(p: Point2<f32>, factor: usize) -> Point2<f32> {
+    let f = factor as f32;
+    let shift = (f - 1.0) * 0.5;
+    Point2::new((p.x - shift) / f, (p.y - shift) / f)
+}
+
+/// Whether the normal search (working image `fine` of downsampling `factor`) might answer
+/// otherwise than the coarse one that found the lattice `grid` (full-resolution pixels, refined,
+/// `grid[j][i]`):
+/// - some corner fails the tests a normal-search lattice point passes there (inside the
+///   candidate margin, the X-corner test at the candidates' radius, the four squares
+///   alternating, point symmetry at a fifth of the spacing): the normal search may lose it,
+///   as on a board cut by the image edge;
+/// - the lattice may go on: beyond a third of the corners of one side, one spacing further
+///   (extrapolated and refined), are points that pass those tests, so the board found
+///   may be part of a larger pattern (a board larger than asked for, which OpenCV finds as a
+///   sub-board or not at all).
+fn doubtful(
+    gray: &GrayImage,
+    fine: &response::FloatImage,
+    factor: usize,
+    grid: &[Vec<Point2<f32>>],
+    params: &ChessboardParams,
+) -> bool {
+    let (rows, cols) = (grid.len(), grid.first().map_or(0, Vec::len));
+    if rows < 2 || cols < 2 {
+        return true;
+    }
+    let f = factor as f32;
+    let (fw, fh) = (fine.width as f32, fine.height as f32);
+    // The cleaning's tests at full-resolution `p` with lattice vectors `e`, `g` (full pixels),
+    // at least `margin` working pixels inside, and with `prefilter` the candidates' X-corner
+    // test too (a corner filled in from the response map skips it).
+    let passes =
+        |p: Point2<f32>, e: Vector2<f32>, g: Vector2<f32>, margin: f32, prefilter: bool| {
+            let q = to_working(p, factor);
+            let (e, g) = (e / f, g / f);
+            let spacing = e.norm().min(g.norm());
+            q.x >= margin
+                && q.y >= margin
+                && q.x <= fw - 1.0 - margin
+                && q.y <= fh - 1.0 - margin
+                && (!prefilter
+                    || response::is_x_corner(
+                        fine,
+                        q.x,
+                        q.y,
+                        params.prefilter_radius,
+                        params.min_contrast,
+                        params.max_asymmetry,
+                    ))
+                && grid::squares_alternate(
+                    fine,
+                    (q.x, q.y),
+                    (e.x, e.y),
+                    (g.x, g.y),
+                    params.min_contrast,
+                )
+                && response::is_point_symmetric(
+                    fine,
+                    q.x,
+                    q.y,
+                    (grid::SYMMETRY_RADIUS * spacing).max(1.5),
+                    params.min_contrast,
+                    params.max_asymmetry,
+                )
+        };
+    // Lattice vectors at grid[j][i]: central differences, one-sided at the ends.
+    let step = |j: usize, i: usize, along_rows: bool| -> Vector2<f32> {
+        let at = |k: usize| if along_rows { grid[j][k] } else { grid[k][i] };
+        let (k, n) = if along_rows { (i, cols) } else { (j, rows) };
+        let (a, b) = (k.saturating_sub(1), (k + 1).min(n - 1));
+        (at(b) - at(a)) / (b - a) as f32
+    };
+    for (j, row) in grid.iter().enumerate() {
+        for (i, &p) in row.iter().enumerate() {
+            if !passes(
+                p,
+                step(j, i, true),
+                step(j, i, false),
+                CANDIDATE_MARGIN,
+                true,
+            ) {
+                return true;
+            }
+        }
+    }
+    let (w, h) = gray.dimensions();
+    let half = ((params.refine_window_fraction
+        * min_spacing(&grid.concat(), BoardSize { cols, rows }))
+    .round() as usize)
+        .clamp(2, params.refine_max_half_window);
+    // One spacing beyond outer corner `p` (inner neighbour `q`, `along` the side).
+    let continues = |p: Point2<f32>, q: Point2<f32>, along: Vector2<f32>| {
+        let out = p - q;
+        let e = p + out;
+        let reach = FILL_MARGIN * f - 0.15 * out.norm();
+        if e.x < reach
+            || e.y < reach
+            || e.x > w as f32 - 1.0 - reach
+            || e.y > h as f32 - 1.0 - reach
+        {
+            // No search looks there.
+            return false;
+        }
+        // The squares first (sampled well away from the point, so the prediction is close
+        // enough): beyond a board's outline they do not alternate.
+        let qe = to_working(e, factor);
+        let (eo, ea) = (out / f, along / f);
+        if !grid::squares_alternate(
+            fine,
+            (qe.x, qe.y),
+            (eo.x, eo.y),
+            (ea.x, ea.y),
+            params.min_contrast,
+        ) {
+            return false;
+        }
+        let mut c = [Point2::new(
+            e.x.clamp(0.0, w as f32 - 1.0),
+            e.y.clamp(0.0, h as f32 - 1.0),
+        )];
+        if corner_subpix(gray, &mut c, (half, half), None, LOCATE_CRITERIA).is_err() {
+            return true;
+        }
+        (c[0] - e).norm() <= 0.35 * out.norm().min(along.norm())
+            && passes(c[0], out, along, FILL_MARGIN, false)
+    };
+    // A side may go on when a third of the points beyond it pass: the normal search drops an
+    // outer row or column at most half filled (`grid::clean`, stray outline corners), and
+    // which points it fills in near the image edge is not replayed exactly here.
+    let side = |n: usize, at: &dyn Fn(usize) -> (Point2<f32>, Point2<f32>, Vector2<f32>)| {
+        let passing = (0..n)
+            .filter(|&k| {
+                let (p, q, along) = at(k);
+                continues(p, q, along)
+            })
+            .count();
+        3 * passing >= n
+    };
+    side(cols, &|i| (grid[0][i], grid[1][i], step(0, i, true)))
+        || side(cols, &|i| {
+            (
+                grid[rows - 1][i],
+                grid[rows - 2][i],
+                step(rows - 1, i, true),
+            )
+        })
+        || side(rows, &|j| (grid[j][0], grid[j][1], step(j, 0, false)))
+        || side(rows, &|j| {
+            (
+                grid[j][cols - 1],
+                grid[j][cols - 2],
+                step(j, cols - 1, false),
+            )
+        })
+}
+
+/// `grid` (working pixels of downsampling `factor`) in full-resolution pixels, refined: the
+/// refinement [`finish`] does, with the half-window from this grid's spacing.
+fn refined_grid(
+    gray: &GrayImage,
+    factor: usize,
+    grid: &[Vec<Point2<f32>>],
+    params: &ChessboardParams,
+) -> Result<Vec<Vec<Point2<f32>>>, ChessboardError> {
+    let f = factor as f32;
+    let shift = (f - 1.0) * 0.5;
+    let (w, h) = gray.dimensions();
+    let cols = grid.first().map_or(0, Vec::len);
+    let mut full: Vec<Point2<f32>> = grid
+        .iter()
+        .flatten()
+        .map(|p| {
+            Point2::new(
+                (p.x * f + shift).clamp(0.0, w as f32 - 1.0),
+                (p.y * f + shift).clamp(0.0, h as f32 - 1.0),
+            )
+        })
+        .collect();
+    let layout = BoardSize {
+        cols,
+        rows: grid.len(),
+    };
+    let half = ((params.refine_window_fraction * min_spacing(&full, layout)).round() as usize)
+        .clamp(2, params.refine_max_half_window);
+    corner_subpix(gray, &mut full, (half, half), None, params.refine_criteria)?;
+    Ok(full.chunks(cols.max(1)).map(<[_]>::to_vec).collect())
 }
 
 /// From a complete lattice to OpenCV's answer: full-resolution coordinates, sub-pixel

@@ -208,6 +208,153 @@ fn monotony_rejects_a_folded_row() {
     assert!(!order::monotone(&c, b));
 }
 
+/// A `cols × rows` board (square side `sq` pixels, white margin of half a square, grey
+/// surroundings) turned by `angle` radians about `(cx, cy)` in a `w × h` image, 2×2 samples
+/// per pixel.
+fn placed_board(
+    (cols, rows): (usize, usize),
+    sq: f64,
+    (cx, cy): (f64, f64),
+    angle: f64,
+    (w, h): (u32, u32),
+) -> GrayImage {
+    let (s, c) = angle.sin_cos();
+    let (hw, hh) = ((cols + 1) as f64 * sq * 0.5, (rows + 1) as f64 * sq * 0.5);
+    GrayImage::from_fn(w, h, move |x, y| {
+        let mut sum = 0.0;
+        for (ox, oy) in [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)] {
+            let (dx, dy) = (x as f64 + ox - cx, y as f64 + oy - cy);
+            let u = (c * dx + s * dy + hw) / sq;
+            let v = (-s * dx + c * dy + hh) / sq;
+            let board = u >= 0.0 && v >= 0.0 && u < (cols + 1) as f64 && v < (rows + 1) as f64;
+            let margin = u >= -0.5 && v >= -0.5 && u < cols as f64 + 1.5 && v < rows as f64 + 1.5;
+            sum += if board && (u.floor() as i64 + v.floor() as i64) % 2 == 0 {
+                30.0
+            } else if margin {
+                220.0
+            } else {
+                110.0
+            };
+        }
+        image::Luma([(sum / 4.0) as u8])
+    })
+}
+
+/// Whether the coarse search (factor 2, verified at factor 1) keeps a board on `img`; panics
+/// when it keeps one that the normal search (factor 1) does not find, or finds elsewhere.
+fn coarse_agrees(img: &GrayImage, b: BoardSize, label: &str) -> bool {
+    let params = ChessboardParams::default();
+    let normal = find_at(img, b, &params, 1, None).unwrap();
+    let Some(coarse) = find_at(img, b, &params, 2, Some(1)).unwrap() else {
+        return false;
+    };
+    let normal = normal.unwrap_or_else(|| panic!("{label} {b}: only the coarse search found it"));
+    let worst = coarse
+        .iter()
+        .zip(&normal)
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max);
+    assert!(worst < 0.05, "{label} {b}: corners {worst} px apart");
+    true
+}
+
+#[test]
+fn coarse_search_answers_as_the_normal_search_or_defers() {
+    // 720x540 images (coarse working image 360x270), 48-pixel squares. Whenever the coarse
+    // search keeps a board, the normal search finds the same one (`coarse_agrees`).
+    let (w, h) = (720u32, 540u32);
+    let sizes = [(9, 6), (8, 6), (9, 5), (10, 7)];
+    // Whole 9x6 boards well inside, at 3 angles: kept.
+    for angle in [0.0, 0.12, -0.3] {
+        for centre in [(360.3, 270.6), (300.0, 240.0), (420.0, 300.0)] {
+            let img = placed_board((9, 6), 48.0, centre, angle, (w, h));
+            let label = format!("9x6 at {centre:?} turned {angle}");
+            assert!(
+                coarse_agrees(&img, BoardSize { cols: 9, rows: 6 }, &label),
+                "{label}"
+            );
+            for (cols, rows) in &sizes[1..] {
+                coarse_agrees(
+                    &img,
+                    BoardSize {
+                        cols: *cols,
+                        rows: *rows,
+                    },
+                    &label,
+                );
+            }
+        }
+    }
+    // A 10x7 pattern running off each edge, its outer corners d pixels inside the image:
+    // where the coarse search cannot see them (d below about 7) but the normal one can, a
+    // 9x6 (or 9x7, 10x6) sub-board is all the coarse search finds; the normal search sees
+    // the larger pattern (or the corners inside OpenCV's border) and does not find it.
+    let (x_span, y_span) = (9.0 * 48.0, 6.0 * 48.0);
+    let mut kept = 0;
+    for d in [2.0, 4.0, 5.5, 7.0, 9.0, 14.0, 30.0] {
+        let (mx, my) = (w as f64 - 1.0 - d, h as f64 - 1.0 - d);
+        for (x0, y0) in [
+            (d, 120.0),
+            (mx - x_span, 120.0),
+            (140.0, d),
+            (140.0, my - y_span),
+            (d, d),
+        ] {
+            for angle in [0.0, 0.04] {
+                let centre = (x0 + x_span / 2.0, y0 + y_span / 2.0);
+                let img = placed_board((10, 7), 48.0, centre, angle, (w, h));
+                let label = format!("10x7 corner 0 at ({x0}, {y0}) turned {angle}");
+                for (cols, rows) in [(9, 6), (10, 6), (9, 7), (10, 7)] {
+                    kept += usize::from(coarse_agrees(&img, BoardSize { cols, rows }, &label));
+                }
+            }
+        }
+    }
+    assert!(kept > 0, "the coarse search kept no 10x7 board");
+    // Random placements (fixed seed): patterns of several sizes, squares 36-66 px, turned up to
+    // 0.6 rad, anywhere from well inside to across the edges.
+    let mut s: u64 = 0x9e37_79b9_7f4a_7c15;
+    let mut rnd = || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for case in 0..40 {
+        let pattern = [(9, 6), (10, 7), (11, 8), (9, 5)][(rnd() * 4.0) as usize % 4];
+        let sq = 36.0 + rnd() * 30.0;
+        let centre = (360.0 + (rnd() - 0.5) * 420.0, 270.0 + (rnd() - 0.5) * 320.0);
+        let angle = (rnd() - 0.5) * 1.2;
+        let img = placed_board(pattern, sq, centre, angle, (w, h));
+        let label =
+            format!("case {case}: {pattern:?}, {sq:.1} px squares at {centre:?} turned {angle:.2}");
+        for (cols, rows) in [(9, 6), (8, 6), (10, 7)] {
+            coarse_agrees(&img, BoardSize { cols, rows }, &label);
+        }
+    }
+}
+
+#[test]
+fn coarse_search_on_and_off_give_the_same_corners() {
+    // The same board found with and without the coarse search (0 turns it off).
+    let img = placed_board((9, 6), 48.0, (360.3, 270.6), 0.12, (720, 540));
+    let b = BoardSize { cols: 9, rows: 6 };
+    let off = ChessboardParams {
+        coarse_min_side: 0,
+        ..ChessboardParams::default()
+    };
+    let with = find_chessboard(&img, b, &ChessboardParams::default())
+        .unwrap()
+        .unwrap();
+    let without = find_chessboard(&img, b, &off).unwrap().unwrap();
+    let worst = with
+        .iter()
+        .zip(&without)
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max);
+    assert!(worst < 0.05, "{worst} px");
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
     #[test]
