@@ -601,10 +601,7 @@ fn doubtful(
         }
     }
     let (w, h) = gray.dimensions();
-    let half = ((params.refine_window_fraction
-        * min_spacing(&grid.concat(), BoardSize { cols, rows }))
-    .round() as usize)
-        .clamp(2, params.refine_max_half_window);
+    let half = refine_half_window(&grid.concat(), BoardSize { cols, rows }, params);
     // One spacing beyond outer corner `p` (inner neighbour `q`, `along` the side).
     let continues = |p: Point2<f32>, q: Point2<f32>, along: Vector2<f32>| {
         let out = p - q;
@@ -679,13 +676,28 @@ fn refined_grid(
     grid: &[Vec<Point2<f32>>],
     params: &ChessboardParams,
 ) -> Result<Vec<Vec<Point2<f32>>>, ChessboardError> {
+    let cols = grid.first().map_or(0, Vec::len);
+    let layout = BoardSize {
+        cols,
+        rows: grid.len(),
+    };
+    let full = refined_full(gray, factor, grid.iter().flatten(), layout, params)?;
+    Ok(full.chunks(cols.max(1)).map(<[_]>::to_vec).collect())
+}
+
+/// Working-pixel corners `points` (row-major, `layout`) at full resolution (clamped to the
+/// image), refined with cornerSubPix at a half-window of [`refine_half_window`].
+fn refined_full<'a>(
+    gray: &GrayImage,
+    factor: usize,
+    points: impl Iterator<Item = &'a Point2<f32>>,
+    layout: BoardSize,
+    params: &ChessboardParams,
+) -> Result<Vec<Point2<f32>>, ChessboardError> {
     let f = factor as f32;
     let shift = (f - 1.0) * 0.5;
     let (w, h) = gray.dimensions();
-    let cols = grid.first().map_or(0, Vec::len);
-    let mut full: Vec<Point2<f32>> = grid
-        .iter()
-        .flatten()
+    let mut full: Vec<Point2<f32>> = points
         .map(|p| {
             Point2::new(
                 (p.x * f + shift).clamp(0.0, w as f32 - 1.0),
@@ -693,14 +705,16 @@ fn refined_grid(
             )
         })
         .collect();
-    let layout = BoardSize {
-        cols,
-        rows: grid.len(),
-    };
-    let half = ((params.refine_window_fraction * min_spacing(&full, layout)).round() as usize)
-        .clamp(2, params.refine_max_half_window);
+    let half = refine_half_window(&full, layout, params);
     corner_subpix(gray, &mut full, (half, half), None, params.refine_criteria)?;
-    Ok(full.chunks(cols.max(1)).map(<[_]>::to_vec).collect())
+    Ok(full)
+}
+
+/// Half-window of the full-resolution refinement for corners `c` (row-major, `layout`): the
+/// `refine_window_fraction` of their smallest spacing, 2..=`refine_max_half_window` pixels.
+fn refine_half_window(c: &[Point2<f32>], layout: BoardSize, params: &ChessboardParams) -> usize {
+    ((params.refine_window_fraction * min_spacing(c, layout)).round() as usize)
+        .clamp(2, params.refine_max_half_window)
 }
 
 /// From a complete lattice to OpenCV's answer: full-resolution coordinates, sub-pixel
@@ -714,22 +728,8 @@ fn finish(
     params: &ChessboardParams,
 ) -> Result<Option<Vec<Point2<f64>>>, ChessboardError> {
     let ordered = order::opencv_order(work, grid, board);
-    let f = factor as f32;
-    let shift = (f - 1.0) * 0.5;
+    let full = refined_full(gray, factor, ordered.iter(), board, params)?;
     let (w, h) = gray.dimensions();
-    let mut full: Vec<Point2<f32>> = ordered
-        .iter()
-        .map(|p| {
-            Point2::new(
-                (p.x * f + shift).clamp(0.0, w as f32 - 1.0),
-                (p.y * f + shift).clamp(0.0, h as f32 - 1.0),
-            )
-        })
-        .collect();
-    let spacing = min_spacing(&full, board);
-    let half = ((params.refine_window_fraction * spacing).round() as usize)
-        .clamp(2, params.refine_max_half_window);
-    corner_subpix(gray, &mut full, (half, half), None, params.refine_criteria)?;
     let corners: Vec<Point2<f64>> = full
         .iter()
         .map(|p| Point2::new(f64::from(p.x), f64::from(p.y)))
