@@ -240,6 +240,14 @@ fn placed_board(
     })
 }
 
+/// Largest distance between corresponding corners, pixels.
+fn worst_distance(a: &[Point2<f64>], b: &[Point2<f64>]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p - q).norm())
+        .fold(0.0, f64::max)
+}
+
 /// Whether the coarse search (factor 2, verified at factor 1) keeps a board on `img`; panics
 /// when it keeps one that the normal search (factor 1) does not find, or finds elsewhere.
 fn coarse_agrees(img: &GrayImage, b: BoardSize, label: &str) -> bool {
@@ -249,11 +257,7 @@ fn coarse_agrees(img: &GrayImage, b: BoardSize, label: &str) -> bool {
         return false;
     };
     let normal = normal.unwrap_or_else(|| panic!("{label} {b}: only the coarse search found it"));
-    let worst = coarse
-        .iter()
-        .zip(&normal)
-        .map(|(a, b)| (a - b).norm())
-        .fold(0.0, f64::max);
+    let worst = worst_distance(&coarse, &normal);
     assert!(worst < 0.05, "{label} {b}: corners {worst} px apart");
     true
 }
@@ -347,11 +351,7 @@ fn coarse_search_on_and_off_give_the_same_corners() {
         .unwrap()
         .unwrap();
     let without = find_chessboard(&img, b, &off).unwrap().unwrap();
-    let worst = with
-        .iter()
-        .zip(&without)
-        .map(|(a, b)| (a - b).norm())
-        .fold(0.0, f64::max);
+    let worst = worst_distance(&with, &without);
     assert!(worst < 0.05, "{worst} px");
 }
 
