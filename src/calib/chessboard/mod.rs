@@ -161,7 +161,7 @@ pub struct ChessboardParams {
     /// least this many pixels (0 = never); see the module doc for when its answer is kept.
     /// Boards with large squares (most calibration photos) then cost about half; boards too
     /// small for the coarse image, and images without a board, cost more (a board-free 1080p
-    /// photo 2.9 ms instead of 2.1 ms).
+    /// photo about 2.6 ms instead of 2.1 ms). The coarse image is summed from the normal one.
     pub coarse_min_side: u32,
     /// Smallest `sqrt` saddle response of a candidate, grey levels per pixel².
     pub min_strength: f32,
@@ -299,6 +299,7 @@ pub fn find_chessboard(
         });
     }
     let factor = w.max(h).div_ceil(params.max_working_side).max(1) as usize;
+    let normal = response::working_image(gray, factor);
     let coarse = 2 * factor;
     // Odd×odd boards stay on the normal search: their order replays rounding-level detail of
     // OpenCV's quads (see `order`), matched against the normal search's candidates.
@@ -307,32 +308,36 @@ pub fn find_chessboard(
         && !odd_odd
         && (w.max(h) as usize) / coarse >= params.coarse_min_side as usize
     {
-        if let Some(corners) = find_at(gray, board, params, coarse, Some(factor))? {
+        let halved = normal
+            .halved(factor)
+            .unwrap_or_else(|| response::working_image(gray, coarse));
+        let verify = Some((factor, &normal));
+        if let Some(corners) = find_at(gray, &halved, board, params, coarse, verify)? {
             return Ok(Some(corners));
         }
     }
-    find_at(gray, board, params, factor, None)
+    find_at(gray, &normal, board, params, factor, None)
 }
 
-/// [`find_chessboard`] on the working image of downsampling `factor`. With `verify_factor`
-/// (the coarse search, and the normal search's factor), a complete lattice is refined at full
-/// resolution first (OpenCV's order is then read from the refined corners: the coarse
-/// candidates are too rough for its tie rules), and the board is not found when the normal
-/// search might answer otherwise ([`doubtful`]).
+/// [`find_chessboard`] on `working`, the working image of downsampling `factor`. With
+/// `verify` (the coarse search: the normal search's factor and working image), a complete
+/// lattice is refined at full resolution first (OpenCV's order is then read from the refined
+/// corners: the coarse candidates are too rough for its tie rules), and the board is not
+/// found when the normal search might answer otherwise ([`doubtful`]).
 fn find_at(
     gray: &GrayImage,
+    working: &response::Working<'_>,
     board: BoardSize,
     params: &ChessboardParams,
     factor: usize,
-    verify_factor: Option<usize>,
+    verify: Option<(usize, &response::Working<'_>)>,
 ) -> Result<Option<Vec<Point2<f64>>>, ChessboardError> {
-    let working = response::working_image(gray, factor);
     if working.contrast() < params.min_contrast {
         return Ok(None);
     }
     let work = &working.img;
     let (cands, saddle) = response::candidates(
-        &working,
+        working,
         params.min_strength,
         params.relative_strength,
         params.min_distance,
@@ -436,12 +441,11 @@ fn find_at(
                     .collect()
             })
             .collect();
-        let grid = match verify_factor {
-            Some(fine) => {
+        let grid = match verify {
+            Some((fine, fine_work)) => {
                 let Ok(full) = refined_grid(gray, factor, &grid, params) else {
                     return Ok(None);
                 };
-                let fine_work = response::working_image(gray, fine);
                 if doubtful(gray, &fine_work.img, fine, &full, params) {
                     return Ok(None);
                 }

@@ -163,6 +163,46 @@ pub fn working_image(gray: &GrayImage, factor: usize) -> Working<'_> {
     }
 }
 
+impl<'a> Working<'a> {
+    /// This working image (of downsampling `factor`) at twice the downsampling, from sums of
+    /// its 2×2 blocks: the same pixels as [`working_image`] at `2 · factor` computes from the
+    /// photo, at a quarter of the reading. `None` where that factor would store rounded means
+    /// instead of sums (above [`MAX_SUM_FACTOR`]).
+    pub fn halved(&self, factor: usize) -> Option<Working<'a>> {
+        let f = 2 * factor.max(1);
+        if f > MAX_SUM_FACTOR {
+            return None;
+        }
+        let (fw, fh) = (self.img.width, self.img.height);
+        let (w, h) = (fw / 2, fh / 2);
+        let mut sums = vec![0u16; w * h];
+        let at = |k: usize| -> u16 {
+            match &self.levels {
+                Levels::Gray(g) => u16::from(g[k]),
+                Levels::Sums(s) => s[k],
+            }
+        };
+        for (v, row) in sums.chunks_mut(w.max(1)).enumerate().take(h) {
+            let (top, bottom) = (2 * v * fw, (2 * v + 1) * fw);
+            for (u, o) in row.iter_mut().enumerate() {
+                let x = 2 * u;
+                // At most 16² · 255 = 65280: no overflow.
+                *o = at(top + x) + at(top + x + 1) + at(bottom + x) + at(bottom + x + 1);
+            }
+        }
+        let scale = 1.0 / (f * f) as f32;
+        Some(Working {
+            img: FloatImage {
+                width: w,
+                height: h,
+                data: sums.iter().map(|&s| f32::from(s) * scale).collect(),
+            },
+            levels: Levels::Sums(sums),
+            scale,
+        })
+    }
+}
+
 /// Working row `v`: column sums of the `f` photo rows into `col` (`w·f` columns), then sums of
 /// `f` adjacent columns (rounded means above [`MAX_SUM_FACTOR`]).
 fn block_row(src: &[u8], fw: usize, v: usize, f: usize, col: &mut [u32], out: &mut [u16]) {
@@ -914,6 +954,37 @@ mod tests {
         GrayImage::from_fn(41, 41, |x, y| {
             image::Luma([if (x < 20) == (y < 20) { 30 } else { 220 }])
         })
+    }
+
+    #[test]
+    fn halved_equals_the_working_image_at_twice_the_factor() {
+        // Odd sizes (truncated blocks), noise over the whole 0..255 range, factors whose
+        // doubles store sums (2, 4, 6, 8, 16), and 9, whose double (18) stores rounded means.
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let img = GrayImage::from_fn(203, 141, |_, _| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            image::Luma([(s >> 56) as u8])
+        });
+        for factor in [1, 2, 3, 4, 8] {
+            let halved = working_image(&img, factor).halved(factor).unwrap();
+            let direct = working_image(&img, 2 * factor);
+            assert_eq!(halved.img.data, direct.img.data, "factor {factor}");
+            assert_eq!(
+                (halved.img.width, halved.img.height),
+                (direct.img.width, direct.img.height)
+            );
+            let Levels::Sums(direct_sums) = &direct.levels else {
+                panic!("factor {}: sums expected", 2 * factor)
+            };
+            let Levels::Sums(halved_sums) = &halved.levels else {
+                panic!("halved: sums expected")
+            };
+            assert_eq!(halved_sums, direct_sums, "factor {factor}");
+            assert_eq!(halved.scale, direct.scale);
+        }
+        assert!(working_image(&img, 9).halved(9).is_none());
     }
 
     #[test]

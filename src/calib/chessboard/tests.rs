@@ -252,8 +252,10 @@ fn worst_distance(a: &[Point2<f64>], b: &[Point2<f64>]) -> f64 {
 /// when it keeps one that the normal search (factor 1) does not find, or finds elsewhere.
 fn coarse_agrees(img: &GrayImage, b: BoardSize, label: &str) -> bool {
     let params = ChessboardParams::default();
-    let normal = find_at(img, b, &params, 1, None).unwrap();
-    let Some(coarse) = find_at(img, b, &params, 2, Some(1)).unwrap() else {
+    let fine = response::working_image(img, 1);
+    let normal = find_at(img, &fine, b, &params, 1, None).unwrap();
+    let halved = fine.halved(1).unwrap();
+    let Some(coarse) = find_at(img, &halved, b, &params, 2, Some((1, &fine))).unwrap() else {
         return false;
     };
     let normal = normal.unwrap_or_else(|| panic!("{label} {b}: only the coarse search found it"));
