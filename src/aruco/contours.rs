@@ -711,7 +711,6 @@ mod tests {
         }
     }
 
-    /// The scan one position at a time with the reference follower, as OpenCV writes it.
     /// Foreground with probability `density / out_of` per pixel (`out_of` a power of two).
     fn noise(w: u32, h: u32, seed: u64, density: u64, out_of: u64) -> GrayImage {
         let shift = 64 - out_of.trailing_zeros();
@@ -740,6 +739,7 @@ mod tests {
         guessed
     }
 
+    /// The scan one position at a time with the reference follower, as OpenCV writes it.
     fn scalar_contours(binary: &GrayImage) -> Vec<Vec<Pixel>> {
         let (w, h) = (binary.width() as usize, binary.height() as usize);
         let stride = w + 2;
@@ -825,17 +825,12 @@ mod tests {
         // Noise only on rows the guess does not sample (image rows 16k + 4 .. 16k + 12), so
         // the trace starts with per-step masks and switches once its steps pass the budget.
         let (w, h) = (256u32, 128u32);
-        let mut s = 11u64;
-        let im = GrayImage::from_fn(w, h, |_, y| {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            image::Luma([if (4..12).contains(&(y % 16)) && (s >> 61) < 3 {
-                255
-            } else {
-                0
-            }])
-        });
+        let mut im = noise(w, h, 11, 3, 8);
+        for (_, y, p) in im.enumerate_pixels_mut() {
+            if !(4..12).contains(&(y % 16)) {
+                p[0] = 0;
+            }
+        }
         let mut labels = vec![BG; (w as usize + 2) * (h as usize + 2)];
         for (y, row) in im.rows().enumerate() {
             for (x, p) in row.enumerate() {

@@ -1158,18 +1158,14 @@ mod tests {
         .collect();
         let cam: Vec<Vector3<f64>> = obj.iter().map(|p| rot * p + t).collect();
         assert!(cam.iter().any(|p| p.z < 0.0) && cam.iter().any(|p| p.z > 0.0));
-        let px: Vec<Vector2<f64>> = cam
-            .iter()
-            .map(|p| Vector2::new(900.0 * p.x / p.z + 640.0, 905.0 * p.y / p.z + 360.0))
-            .collect();
+        let pinhole =
+            |p: Vector3<f64>| Vector2::new(900.0 * p.x / p.z + 640.0, 905.0 * p.y / p.z + 360.0);
+        let px: Vec<Vector2<f64>> = cam.iter().map(|&p| pinhole(p)).collect();
         // A 2 m square marker across the same plane (OpenCV's corner order: x right, y up).
         let side = 2.0;
         let square: Vec<Vector2<f64>> = [(-1.0, 1.0), (1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)]
             .iter()
-            .map(|&(x, y)| {
-                let p = rot * Vector3::new(x, y, 0.0) + t;
-                Vector2::new(900.0 * p.x / p.z + 640.0, 905.0 * p.y / p.z + 360.0)
-            })
+            .map(|&(x, y)| pinhole(rot * Vector3::new(x, y, 0.0) + t))
             .collect();
         for mode in [UndistortMode::OpenCvParity, UndistortMode::accurate()] {
             let r = solve_planar(&model, &obj, &px, mode);

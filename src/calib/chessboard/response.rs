@@ -147,20 +147,12 @@ pub fn working_image(gray: &GrayImage, factor: usize) -> Working<'_> {
                 },
             );
     }
-    let (scale, img_scale) = if f <= MAX_SUM_FACTOR {
-        (1.0 / (f * f) as f32, 1.0 / (f * f) as f32)
+    let scale = if f <= MAX_SUM_FACTOR {
+        1.0 / (f * f) as f32
     } else {
-        (1.0, 1.0)
+        1.0
     };
-    Working {
-        img: FloatImage {
-            width: w,
-            height: h,
-            data: sums.iter().map(|&s| f32::from(s) * img_scale).collect(),
-        },
-        levels: Levels::Sums(sums),
-        scale,
-    }
+    Working::from_sums(sums, w, h, scale)
 }
 
 impl<'a> Working<'a> {
@@ -190,8 +182,13 @@ impl<'a> Working<'a> {
                 *o = at(top + x) + at(top + x + 1) + at(bottom + x) + at(bottom + x + 1);
             }
         }
-        let scale = 1.0 / (f * f) as f32;
-        Some(Working {
+        Some(Working::from_sums(sums, w, h, 1.0 / (f * f) as f32))
+    }
+
+    /// A `w × h` working image of block sums (or rounded means, `scale` 1), grey levels
+    /// `sums[k] · scale`.
+    fn from_sums(sums: Vec<u16>, w: usize, h: usize, scale: f32) -> Working<'a> {
+        Working {
             img: FloatImage {
                 width: w,
                 height: h,
@@ -199,7 +196,7 @@ impl<'a> Working<'a> {
             },
             levels: Levels::Sums(sums),
             scale,
-        })
+        }
     }
 }
 
