@@ -20,7 +20,9 @@ pub fn data_dir() -> Option<PathBuf> {
         .map(PathBuf::from)
         .unwrap_or_else(|| root().join("../shared/data"));
     if dir.join("README.md").is_file() {
-        return Some(dir);
+        // Absolute, so that paths built from it (symlinks in temporary folders, arguments to
+        // the binary) do not depend on the working directory: OVERCAM_DATA may be relative.
+        return Some(dir.canonicalize().unwrap_or(dir));
     }
     missing(&format!("shared data folder {}", dir.display()))
 }
