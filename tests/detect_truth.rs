@@ -462,6 +462,22 @@ fn compare_with_opencv(strict: bool) {
         })
         .collect();
 
+    // Views where overcam returns exactly OpenCV's markers (ids, order, corners as f32).
+    let as_f32 = |d: &[Det]| -> Vec<(usize, [[f32; 2]; 4])> {
+        d.iter()
+            .map(|m| (m.id, m.corners.map(|p| [p.x as f32, p.y as f32])))
+            .collect()
+    };
+    let identical: Vec<usize> = REFINEMENTS
+        .iter()
+        .enumerate()
+        .map(|(i, (name, _))| {
+            ours.iter()
+                .zip(&cv)
+                .filter(|(o, e)| as_f32(&o[i]) == as_f32(&opencv_dets(e, name)))
+                .count()
+        })
+        .collect();
     let mut rows: Vec<(String, Score, BTreeMap<String, Score>)> = Vec::new();
     for (i, (name, _)) in REFINEMENTS.iter().enumerate() {
         let d: Vec<Vec<Det>> = ours.iter().map(|o| o[i].clone()).collect();
@@ -515,6 +531,14 @@ fn compare_with_opencv(strict: bool) {
         }
         table += "\n";
     }
+    table += &format!(
+        "\nViews where overcam returns exactly OpenCV's markers (ids, order, corners): none {}/{n}, \
+         subpix {}/{n}, contour {}/{n}\n",
+        identical[0],
+        identical[1],
+        identical[2],
+        n = truth.len()
+    );
     eprintln!("{table}");
     let report = json!({
         "methods": rows.iter().map(|(n, s, b)| json!({

@@ -8,8 +8,10 @@
 //!   float terms in the same order.
 //! - `SUBPIX_DETECT_TOL_PX` = 0.1 px: full detector with SUBPIX vs OpenCV's (issue target).
 //! - `MIN_WITHIN_1PX` = 95 %: markers whose corners are within 1 px of OpenCV's (issue target).
-//! - `CONTOUR_TOL_PX` = 0.05 px: contour line fits; OpenCV's `f32` normal equations on
-//!   1080p coordinates are ill-conditioned, overcam sums them in `f64` (measured worst 0.033 px).
+//! - `CONTOUR_TOL_PX` = 0 px: contour line fits are bit-exact. cv2's `solve(DECOMP_NORMAL)`
+//!   gets `Aᵀb` from OpenBLAS (the wheel's LAPACK HAL) for runs of 100 points or more, and
+//!   overcam sums in OpenBLAS's order there (`aruco::refine`); `large.json` has runs longer
+//!   than OpenBLAS's depth block, where the sums come in chunks.
 
 // Corner k of two quads is compared side by side.
 #![allow(clippy::needless_range_loop)]
@@ -29,8 +31,8 @@ const SUBPIX_TOL_PX: f64 = 0.0;
 const SUBPIX_DETECT_TOL_PX: f64 = 0.1;
 /// Issue target: share of markers whose 4 integer corners are within 1 px of OpenCV's.
 const MIN_WITHIN_1PX: f64 = 0.95;
-/// Contour-line refinement: OpenCV's `f32` sums lose ~0.02 px at 1080p; ours are `f64`.
-const CONTOUR_TOL_PX: f64 = 0.05;
+/// Contour-line refinement: the same `f32` sums in the same order.
+const CONTOUR_TOL_PX: f64 = 0.0;
 
 fn load_gray(dir: &Path, png: &str) -> GrayImage {
     image::open(dir.join(png))
@@ -841,6 +843,48 @@ fn detector_contour_and_synthetic_match_opencv() {
             failures.push(format!("{}: ids ours {ids:?}, OpenCV {theirs:?}", c["png"]));
         }
     }
-    eprintln!("CONTOUR detector worst {worst:.2e} px; {synthetic} synthetic images");
+    let large = common::read_json(&fx.dir.join("large.json"));
+    let mut longest = 0.0f64;
+    for c in large.as_array().unwrap() {
+        let d = Dictionary::predefined(c["dictionary"].as_str().unwrap())
+            .unwrap()
+            .clone();
+        let gray = load_gray(&fx.dir, c["png"].as_str().unwrap());
+        for (method, key) in [
+            (CornerRefine::None, "none"),
+            (CornerRefine::Contour, "contour"),
+        ] {
+            let p = DetectorParameters {
+                corner_refinement_method: method,
+                ..Default::default()
+            };
+            let ours = Detector::new(d.clone(), p).unwrap().detect(&gray).unwrap();
+            let theirs: Vec<[Point2<f32>; 4]> = c[key]["corners"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(quad)
+                .collect();
+            let our_corners: Vec<[Point2<f32>; 4]> = ours
+                .markers
+                .iter()
+                .map(|m| m.corners.map(|p| Point2::new(p.x as f32, p.y as f32)))
+                .collect();
+            if theirs.is_empty() || our_corners != theirs {
+                failures.push(format!(
+                    "{} {key}: ours {our_corners:?}, OpenCV {theirs:?}",
+                    c["png"]
+                ));
+            }
+            for q in &theirs {
+                for k in 0..4 {
+                    longest = longest.max(f64::from((q[k] - q[(k + 1) % 4]).norm()));
+                }
+            }
+        }
+    }
+    // Runs past 2 × 448 points exercise every chunk rule of the sums.
+    assert!(longest > 900.0, "longest side {longest:.0} px");
+    eprintln!("CONTOUR detector worst {worst:.2e} px; {synthetic} synthetic images; large markers up to {longest:.0} px a side");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -6,7 +6,8 @@
 //! - [`refine_contour_lines`]: `_refineCandidateLines`: the contour is split into the 4 runs
 //!   that start at each corner (points before the first corner join the last run), a line is
 //!   fitted to each run by least squares (y on x when the run is wider than tall, else x on y;
-//!   normal equations in `f32`), and each corner becomes the crossing of its two lines.
+//!   normal equations in `f32`, summed as OpenCV's pip wheel sums them, OpenBLAS included),
+//!   and each corner becomes the crossing of its two lines.
 
 use super::types::Pixel;
 use crate::calib::{corner_subpix, SubpixCriteria};
@@ -74,22 +75,66 @@ struct Line {
     c: f32,
 }
 
-/// Least squares `v = k·u + m` over `(u, v)` pairs through the normal equations (sums in
-/// `f64`, stored and solved in `f32` as OpenCV's float `solve(…, DECOMP_NORMAL)`); a singular
-/// system gives `(0, 0)` as OpenCV's failed solve does.
-fn fit(points: impl Iterator<Item = (f32, f32)> + Clone) -> (f32, f32) {
-    let (mut suu, mut su, mut n, mut suv, mut sv) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
-    for (u, v) in points {
-        let (u, v) = (f64::from(u), f64::from(v));
+/// Runs of at least this many points get `Aᵀb` from OpenBLAS in OpenCV's pip wheel: its
+/// LAPACK HAL (`lapack_gemm32f`) hands a product to `cblas_sgemm` once the first matrix has
+/// 100 rows, and computes smaller ones itself with `f64` sums.
+const BLAS_GEMM_MIN_ROWS: usize = 100;
+/// OpenBLAS's depth block for sgemm on the AVX-512 kernel (`SGEMM_DEFAULT_Q`) and its unroll
+/// (`SGEMM_DEFAULT_UNROLL_M`): a product deeper than the block is summed in `f32` chunks of
+/// its driver's sizes. Measured against `cv2.gemm` on random integer points, 100–5000 rows.
+const BLAS_GEMM_Q: usize = 448;
+const BLAS_GEMM_UNROLL: usize = 16;
+
+/// `Σ u·v` and `Σ v` as `cv2.gemm(A, b, GEMM_1_T)` gives them for A = [u 1], on OpenCV's
+/// pip wheel: exact `f64` sums rounded to `f32` below [`BLAS_GEMM_MIN_ROWS`] points; above,
+/// OpenBLAS's order: per depth chunk a sequential fused multiply-add from 0 in `f32`, the
+/// chunks added in order.
+fn blas_dot(points: &[(f32, f32)]) -> (f32, f32) {
+    if points.len() < BLAS_GEMM_MIN_ROWS {
+        let (uv, v) = points.iter().fold((0.0f64, 0.0f64), |(uv, sv), &(u, v)| {
+            (uv + f64::from(u) * f64::from(v), sv + f64::from(v))
+        });
+        return (uv as f32, v as f32);
+    }
+    let (mut total_uv, mut total_v) = (0.0f32, 0.0f32);
+    let mut start = 0;
+    while start < points.len() {
+        let rest = points.len() - start;
+        let len = if rest >= 2 * BLAS_GEMM_Q {
+            BLAS_GEMM_Q
+        } else if rest > BLAS_GEMM_Q {
+            (rest / 2).div_ceil(BLAS_GEMM_UNROLL) * BLAS_GEMM_UNROLL
+        } else {
+            rest
+        };
+        let (mut uv, mut sv) = (0.0f32, 0.0f32);
+        for &(u, v) in &points[start..start + len] {
+            uv = u.mul_add(v, uv);
+            sv += v;
+        }
+        total_uv += uv;
+        total_v += sv;
+        start += len;
+    }
+    (total_uv, total_v)
+}
+
+/// Least squares `v = k·u + m` over `(u, v)` pairs through the normal equations, as OpenCV's
+/// float `solve(…, DECOMP_NORMAL)` computes them: `AᵀA` from `mulTransposed` (exact `f64`
+/// sums rounded to `f32`), `Aᵀb` from [`blas_dot`], LU with partial pivoting in `f32`. A
+/// singular system gives `(0, 0)` as OpenCV's failed solve does.
+fn fit(points: &[(f32, f32)]) -> (f32, f32) {
+    let (mut suu, mut su) = (0.0f64, 0.0f64);
+    for &(u, _) in points {
+        let u = f64::from(u);
         suu += u * u;
         su += u;
-        n += 1.0;
-        suv += u * v;
-        sv += v;
     }
+    let n = points.len() as f64;
+    let (suv, sv) = blas_dot(points);
     // [suu su; su n] [k; m] = [suv; sv], LU with partial pivoting in f32.
     let mut a = [[suu as f32, su as f32], [su as f32, n as f32]];
-    let mut b = [suv as f32, sv as f32];
+    let mut b = [suv, sv];
     if a[1][0].abs() > a[0][0].abs() {
         a.swap(0, 1);
         b.swap(0, 1);
@@ -110,7 +155,7 @@ fn fit(points: impl Iterator<Item = (f32, f32)> + Clone) -> (f32, f32) {
     (k, m)
 }
 
-fn interpolate_line(points: &[Point2<f32>]) -> Line {
+fn interpolate_line(points: &[Point2<f32>], pairs: &mut Vec<(f32, f32)>) -> Line {
     let (mut min_x, mut max_x, mut min_y, mut max_y) =
         (points[0].x, points[0].x, points[0].y, points[0].y);
     for p in points {
@@ -120,14 +165,18 @@ fn interpolate_line(points: &[Point2<f32>]) -> Line {
         max_y = max_y.max(p.y);
     }
     if max_x - min_x > max_y - min_y {
-        let (k, m) = fit(points.iter().map(|p| (p.x, p.y)));
+        pairs.clear();
+        pairs.extend(points.iter().map(|p| (p.x, p.y)));
+        let (k, m) = fit(pairs);
         Line {
             a: k,
             b: -1.0,
             c: m,
         }
     } else {
-        let (k, m) = fit(points.iter().map(|p| (p.y, p.x)));
+        pairs.clear();
+        pairs.extend(points.iter().map(|p| (p.y, p.x)));
+        let (k, m) = fit(pairs);
         Line {
             a: -1.0,
             b: k,
@@ -180,7 +229,11 @@ pub fn refine_contour_lines(contour: &[Pixel], corners: &mut [Point2<f32>; 4]) -
     if runs[..4].iter().any(|r| r.len() < 2) {
         return false;
     }
-    let lines: Vec<Line> = runs[..4].iter().map(|r| interpolate_line(r)).collect();
+    let mut pairs = Vec::new();
+    let lines: Vec<Line> = runs[..4]
+        .iter()
+        .map(|r| interpolate_line(r, &mut pairs))
+        .collect();
     let mut out = *corners;
     for (i, o) in out.iter_mut().enumerate() {
         let other = if inc < 0 { (i + 1) % 4 } else { (i + 3) % 4 };

@@ -13,6 +13,9 @@ Writes into `out/`:
 - `synthetic/*.png` + `synthetic.json`: markers with 0..k flipped cells, padded with white and
   warped, with OpenCV's detection; white-on-black markers (and a normal one) detected with
   `detectInvertedMarker` (`"detect_inverted_marker": true`, `"inverted"` says which);
+- `large/*.png` + `large.json`: markers 450 to 1300 px across (contour runs longer than
+  OpenBLAS's depth block, which changes how cv2 sums the contour line fits), detected with
+  CORNER_REFINE_NONE (`none`) and CORNER_REFINE_CONTOUR (`contour`);
 - `params/*.yml` + `params.json`: detector-parameter files as cv2 writes them and the values cv2
   reads back from them.
 """
@@ -198,7 +201,36 @@ def generate(out: pathlib.Path, data: pathlib.Path) -> None:
     (out / "canon.json").write_text(json.dumps(canon_entries))
 
     synthetic(out, rng)
+    large(out, rng)
     params(out, data)
+
+
+def large(out: pathlib.Path, rng) -> None:
+    """Big markers in perspective on a grey canvas, for the contour refinement's long runs."""
+    (out / "large").mkdir()
+    cases = []
+    d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+    size = 1800
+    for k, side in enumerate((450, 620, 980, 1150, 1300)):
+        marker = cv2.aruco.generateImageMarker(d, k + 3, 600, borderBits=1)
+        src = np.float32([[0, 0], [600, 0], [600, 600], [0, 600]])
+        c = size / 2 + rng.uniform(-20, 20, 2)
+        a = rng.uniform(0, 2 * np.pi)
+        dst = []
+        for i in range(4):
+            ang = a + i * np.pi / 2
+            r = side / np.sqrt(2) * rng.uniform(0.95, 1.0)
+            dst.append([c[0] + r * np.cos(ang), c[1] + r * np.sin(ang)])
+        m = cv2.getPerspectiveTransform(src, np.float32(dst))
+        canvas = np.full((size, size), 200, np.uint8)
+        img = cv2.warpPerspective(marker, m, (size, size), dst=canvas, flags=cv2.INTER_LINEAR,
+                                  borderMode=cv2.BORDER_TRANSPARENT)
+        name = f"large/side_{side}.png"
+        cv2.imwrite(str(out / name), img)
+        cases.append({"png": name, "dictionary": "4x4_50", "side": side,
+                      "none": detect(img, d),
+                      "contour": detect(img, d, cv2.aruco.CORNER_REFINE_CONTOUR)})
+    (out / "large.json").write_text(json.dumps(cases))
 
 
 def synthetic(out: pathlib.Path, rng) -> None:
