@@ -8,10 +8,12 @@
 //! one adaptive threshold per window timed alone) and the decoding stage (`decode_groups`).
 //! Every image also reports `allocations_per_call` (a counting global allocator). With
 //! `--overhead`, no image is timed: instead the fixed cost of an empty `rayon::join` and of a
-//! 3-item `par_iter` from the calling thread (µs), per thread configuration.
+//! 3-item `par_iter` from the calling thread (µs), per thread configuration. With `--gap US`,
+//! the timed calls are `US` microseconds apart (a sleep, as a stream waits for its next
+//! frame) instead of back to back.
 //!
 //! Usage: `cargo run --release --example bench_detect -- MANIFEST.json [--threads 1,0]
-//! [--runs N] [--stages] [--overhead]`, where thread count 0 is rayon's default pool. The manifest is
+//! [--runs N] [--stages] [--overhead] [--gap US]`, where thread count 0 is rayon's default pool. The manifest is
 //! `{"images": [{"path": "a.png", "dictionary": "DICT_4X4_50" | "/path/dict.yml"}]}`.
 
 use anyhow::{bail, Context, Result};
@@ -67,12 +69,19 @@ fn median_ms(runs: usize, f: impl FnMut()) -> f64 {
     timings_ms(runs, f).0
 }
 
+/// Microseconds slept before each timed call (`--gap`).
+static GAP_US: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
 /// (median, minimum) of `runs` timings of `f` (milliseconds), after one untimed warm-up call.
 /// The minimum is the steadier figure on a machine shared with other jobs.
 fn timings_ms(runs: usize, mut f: impl FnMut()) -> (f64, f64) {
     f();
+    let gap = Duration::from_micros(GAP_US.load(Ordering::Relaxed));
     let mut t: Vec<f64> = (0..runs)
         .map(|_| {
+            if !gap.is_zero() {
+                std::thread::sleep(gap);
+            }
             let start = Instant::now();
             f();
             start.elapsed().as_secs_f64() * 1e3
@@ -224,6 +233,14 @@ fn main() -> Result<()> {
                     .context("--runs needs a number")?
                     .parse()
                     .context("--runs: a positive integer")?;
+            }
+            "--gap" => {
+                let us: u64 = args
+                    .next()
+                    .context("--gap needs microseconds")?
+                    .parse()
+                    .context("--gap: microseconds, a whole number")?;
+                GAP_US.store(us, Ordering::Relaxed);
             }
             "--stages" => stages = true,
             "--overhead" => overhead = true,

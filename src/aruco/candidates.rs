@@ -3,7 +3,8 @@
 //! `objdetect/src/aruco/aruco_detector.cpp`).
 //!
 //! Per threshold window win = min + i·step (made odd), in parallel over the windows on images
-//! of 2^17 pixels or more (smaller ones run them one after another on the calling thread):
+//! of 2^17 pixels or more (smaller ones share them between the calling thread and a spinning
+//! helper thread, [`super::pair`], or run them one after another on the calling thread):
 //! [`adaptive_threshold_mean_inv`](super::adaptive_threshold_mean_inv), contours
 //! ([`find_contours`](super::find_contours)), and per contour of n points:
 //! - keep n in [⌊minMarkerPerimeterRate·max(W, H)⌋, ⌊maxMarkerPerimeterRate·max(W, H)⌋]
@@ -35,6 +36,7 @@
 //! OpenCV's path with it off, where `detectMarkers` zeroes `minSideLengthCanonicalImg`.
 
 use super::contours::{trace_labels, ContourScratch};
+use super::pair::Pair;
 use super::params::DetectorParameters;
 use super::polygon::{approx_poly_dp_closed_into, is_contour_convex, ApproxScratch};
 use super::threshold::{
@@ -48,7 +50,7 @@ use rayon::prelude::*;
 /// Per-window buffers (running sums, contour labels that the threshold writes directly,
 /// polygon stack).
 #[derive(Debug, Default, Clone)]
-struct ScaleScratch {
+pub(super) struct ScaleScratch {
     threshold: ThresholdScratch,
     contours: ContourScratch,
     approx: ApproxScratch,
@@ -58,10 +60,22 @@ struct ScaleScratch {
 }
 
 /// Buffers reused across frames by [`find_candidates`], one set per threshold window, so a
-/// video stream allocates little per frame.
-#[derive(Debug, Default, Clone)]
+/// video stream allocates little per frame; on small images with 2+ threads, also the helper
+/// thread that shares the windows ([`super::pair`]).
+#[derive(Debug, Default)]
 pub struct CandidateScratch {
     scales: Vec<ScaleScratch>,
+    pair: Option<Pair>,
+}
+
+impl Clone for CandidateScratch {
+    /// The buffers; a clone starts its own helper thread when it needs one.
+    fn clone(&self) -> Self {
+        Self {
+            scales: self.scales.clone(),
+            pair: None,
+        }
+    }
 }
 
 impl CandidateScratch {
@@ -126,7 +140,8 @@ pub fn find_candidates(
 }
 
 /// Contour limits of `_findMarkerContours`, in points.
-struct Limits {
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Limits {
     min_len: usize,
     max_len: usize,
     accuracy: f64,
@@ -155,42 +170,44 @@ fn initial_candidates(
             .scales
             .resize_with(windows.len(), ScaleScratch::default);
     }
-    let scales = &mut scratch.scales[..windows.len()];
     let (w, h) = (gray.width() as usize, gray.height() as usize);
-    let threshold = |s: &mut ScaleScratch, win: u32| {
-        let rows = s.contours.label_rows(w, h);
-        // The contour labels are 0/1 with one pixel of padding: write the threshold there.
-        adaptive_threshold_into(
-            gray,
-            win,
-            params.adaptive_thresh_constant,
-            rows,
-            w + 2,
-            1,
-            1,
-            &mut s.threshold,
-        );
-    };
+    let c = params.adaptive_thresh_constant;
     let per_scale: Vec<Vec<Candidate>> = if w * h < SERIAL_PIXELS {
-        // Small images: one window after another on the calling thread, whatever the pool.
-        // (One task per window was slower on 2 threads than this on 1: 0.12-0.14 against
-        // 0.11 ms on a 140x174 crop; waking the pool costs more than a window's work.)
-        scales
-            .iter_mut()
-            .zip(windows)
-            .map(|(s, &win)| {
-                threshold(s, win);
-                scale_candidates(&limits, s)
-            })
-            .collect()
+        // Small images: waking rayon's workers costs more than a window's work, so the windows
+        // run on the calling thread, shared with a spinning helper when there are threads to
+        // spare and no outer parallel loop is using them.
+        let pair = if windows.len() >= 2
+            && rayon::current_num_threads() >= 2
+            && rayon::current_thread_index().is_none()
+        {
+            if scratch
+                .pair
+                .as_ref()
+                .is_none_or(|p| p.windows() < windows.len())
+            {
+                scratch.pair = Pair::new(windows.len());
+            }
+            scratch.pair.as_mut()
+        } else {
+            None
+        };
+        match pair.and_then(|p| p.run(gray, windows, c, &limits)) {
+            Some(found) => found,
+            None => scratch.scales[..windows.len()]
+                .iter_mut()
+                .zip(windows)
+                .map(|(s, &win)| scale_candidates_for(gray, win, c, &limits, s))
+                .collect(),
+        }
     } else {
+        let scales = &mut scratch.scales[..windows.len()];
         // Two phases, each parallel without nesting big tasks inside small ones: the
         // thresholds one after another, each split into row bands; then the contours of all
         // windows in parallel. (Running whole windows in parallel with banded thresholds
         // inside was slower on 2 threads than on 1: a thread waiting for its bands steals a
         // whole window.)
         for (s, &win) in scales.iter_mut().zip(windows) {
-            threshold(s, win);
+            threshold_scale(gray, win, c, s);
         }
         scales
             .par_iter_mut()
@@ -211,6 +228,26 @@ fn unsigned_cast(v: f64) -> usize {
     } else {
         v.min(f64::from(u32::MAX)) as u32 as usize
     }
+}
+
+/// The threshold of one window, written straight into the contour labels (0/1 with one pixel
+/// of padding).
+fn threshold_scale(gray: &GrayImage, win: u32, c: f64, s: &mut ScaleScratch) {
+    let (w, h) = (gray.width() as usize, gray.height() as usize);
+    let rows = s.contours.label_rows(w, h);
+    adaptive_threshold_into(gray, win, c, rows, w + 2, 1, 1, &mut s.threshold);
+}
+
+/// One window from the grey image to its candidates.
+pub(super) fn scale_candidates_for(
+    gray: &GrayImage,
+    win: u32,
+    c: f64,
+    limits: &Limits,
+    s: &mut ScaleScratch,
+) -> Vec<Candidate> {
+    threshold_scale(gray, win, c, s);
+    scale_candidates(limits, s)
 }
 
 /// One thresholded window: contours and the shape filters of `_findMarkerContours`.
@@ -555,6 +592,54 @@ mod tests {
             threshold_windows(&DetectorParameters::default()),
             Some(vec![3, 13, 23])
         );
+    }
+
+    /// Squares on a noisy background: plenty of contours in every window.
+    fn busy_image(w: u32, h: u32, seed: u64) -> GrayImage {
+        let mut state = seed;
+        let mut img = square_image(w, h, &[(w / 4, h / 4, w.min(h) / 3)]);
+        for p in img.pixels_mut() {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let noise = (state >> 58) as u8; // 0..63
+            p.0[0] = p.0[0].saturating_sub(noise);
+        }
+        img
+    }
+
+    #[test]
+    fn the_helper_thread_gives_the_windows_of_one_thread() {
+        let params = DetectorParameters::default();
+        let windows = threshold_windows(&params).unwrap();
+        let mut pair = Pair::new(windows.len()).expect("a helper thread");
+        // Back to back, then gaps between SPIN and 2·SPIN (a parked helper is woken), then
+        // gaps longer than 2·SPIN (the caller runs the frame alone).
+        let gaps_us = [0u64, 0, 0, 0, 300, 300, 300, 1000, 1000, 0, 0, 1000, 0];
+        for (k, &gap) in gaps_us.iter().cycle().take(40).enumerate() {
+            std::thread::sleep(std::time::Duration::from_micros(gap));
+            let (w, h) = (120 + 7 * (k as u32 % 5), 90 + 11 * (k as u32 % 3));
+            let gray = busy_image(w, h, k as u64);
+            let max_dim = w.max(h);
+            let limits = Limits {
+                min_len: unsigned_cast(params.min_marker_perimeter_rate * f64::from(max_dim)),
+                max_len: unsigned_cast(params.max_marker_perimeter_rate * f64::from(max_dim)),
+                accuracy: params.polygonal_approx_accuracy_rate,
+                min_corner_rate: params.min_corner_distance_rate,
+                max_dim: f64::from(max_dim),
+            };
+            let c = params.adaptive_thresh_constant;
+            let both = pair.run(&gray, &windows, c, &limits).expect("helper ran");
+            let alone: Vec<Vec<Candidate>> = windows
+                .iter()
+                .map(|&win| {
+                    scale_candidates_for(&gray, win, c, &limits, &mut ScaleScratch::default())
+                })
+                .collect();
+            assert!(alone.iter().map(Vec::len).sum::<usize>() > 0, "frame {k}");
+            assert_eq!(both, alone, "frame {k} ({w}x{h}, gap {gap} µs)");
+        }
+        drop(pair); // joins the helper thread
     }
 
     #[test]

@@ -10,6 +10,7 @@ mod dictionary;
 mod error;
 mod gray;
 mod marker_image;
+mod pair;
 mod params;
 mod polygon;
 pub mod refine;
