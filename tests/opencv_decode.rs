@@ -843,6 +843,15 @@ fn detector_contour_and_synthetic_match_opencv() {
             failures.push(format!("{}: ids ours {ids:?}, OpenCV {theirs:?}", c["png"]));
         }
     }
+    // How OpenBLAS sums on the machine that ran cv2, probed there, and overcam's model of it.
+    let probed = common::read_json(&fx.dir.join("openblas.json"))["block"].clone();
+    let model = overcam::aruco::refine::opencv_blas_block();
+    assert_eq!(
+        probed,
+        serde_json::json!([model.0, model.1]),
+        "cv2's OpenBLAS sums deep products in blocks {probed} on this CPU, overcam models \
+         {model:?}: contour runs longer than the block would not match"
+    );
     let large = common::read_json(&fx.dir.join("large.json"));
     let mut longest = 0.0f64;
     for c in large.as_array().unwrap() {

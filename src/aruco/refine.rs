@@ -79,11 +79,27 @@ struct Line {
 /// LAPACK HAL (`lapack_gemm32f`) hands a product to `cblas_sgemm` once the first matrix has
 /// 100 rows, and computes smaller ones itself with `f64` sums.
 const BLAS_GEMM_MIN_ROWS: usize = 100;
-/// OpenBLAS's depth block for sgemm on the AVX-512 kernel (`SGEMM_DEFAULT_Q`) and its unroll
-/// (`SGEMM_DEFAULT_UNROLL_M`): a product deeper than the block is summed in `f32` chunks of
-/// its driver's sizes. Measured against `cv2.gemm` on random integer points, 100–5000 rows.
-const BLAS_GEMM_Q: usize = 448;
-const BLAS_GEMM_UNROLL: usize = 16;
+/// The depth block (`SGEMM_DEFAULT_Q`) and unroll (`SGEMM_DEFAULT_UNROLL_M`) of the sgemm
+/// kernel that the pip wheel's OpenBLAS (0.3.15) picks at run time on this CPU: a product
+/// deeper than the block is summed in `f32` chunks of its driver's sizes. Measured against
+/// `cv2.gemm` on random integer points of 100–5000 rows, with `OPENBLAS_CORETYPE` forcing
+/// each kernel: SkylakeX (Intel with AVX-512) 448 and 16; Haswell and Zen (AMD CPUs, and
+/// Intel without AVX-512) 320 and 8. Other CPUs get the latter, unmeasured.
+pub fn opencv_blas_block() -> (usize, usize) {
+    static BLOCK: std::sync::OnceLock<(usize, usize)> = std::sync::OnceLock::new();
+    *BLOCK.get_or_init(|| {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let id = std::arch::x86_64::__cpuid(0);
+            // "GenuineIntel" in EBX, EDX, ECX.
+            let intel = (id.ebx, id.edx, id.ecx) == (0x756e_6547, 0x4965_6e69, 0x6c65_746e);
+            if intel && std::arch::is_x86_feature_detected!("avx512f") {
+                return (448, 16);
+            }
+        }
+        (320, 8)
+    })
+}
 
 /// `Σ u·v` and `Σ v` as `cv2.gemm(A, b, GEMM_1_T)` gives them for A = [u 1], on OpenCV's
 /// pip wheel: exact `f64` sums rounded to `f32` below [`BLAS_GEMM_MIN_ROWS`] points; above,
@@ -96,14 +112,15 @@ fn blas_dot(points: &[(f32, f32)]) -> (f32, f32) {
         });
         return (uv as f32, v as f32);
     }
+    let (q, unroll) = opencv_blas_block();
     let (mut total_uv, mut total_v) = (0.0f32, 0.0f32);
     let mut start = 0;
     while start < points.len() {
         let rest = points.len() - start;
-        let len = if rest >= 2 * BLAS_GEMM_Q {
-            BLAS_GEMM_Q
-        } else if rest > BLAS_GEMM_Q {
-            (rest / 2).div_ceil(BLAS_GEMM_UNROLL) * BLAS_GEMM_UNROLL
+        let len = if rest >= 2 * q {
+            q
+        } else if rest > q {
+            (rest / 2).div_ceil(unroll) * unroll
         } else {
             rest
         };

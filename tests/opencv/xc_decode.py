@@ -15,7 +15,8 @@ Writes into `out/`:
   `detectInvertedMarker` (`"detect_inverted_marker": true`, `"inverted"` says which);
 - `large/*.png` + `large.json`: markers 450 to 1300 px across (contour runs longer than
   OpenBLAS's depth block, which changes how cv2 sums the contour line fits), detected with
-  CORNER_REFINE_NONE (`none`) and CORNER_REFINE_CONTOUR (`contour`);
+  CORNER_REFINE_NONE (`none`) and CORNER_REFINE_CONTOUR (`contour`); `openblas.json`: the
+  depth block and unroll by which cv2's OpenBLAS sums deep products on this CPU;
 - `params/*.yml` + `params.json`: detector-parameter files as cv2 writes them and the values cv2
   reads back from them.
 """
@@ -205,9 +206,48 @@ def generate(out: pathlib.Path, data: pathlib.Path) -> None:
     params(out, data)
 
 
+def openblas_block(rng):
+    """The depth block and unroll by which cv2.gemm's OpenBLAS sums a deep f32 product on this
+    CPU: chunks of its driver's sizes, each a sequential f32 sum (None when no candidate fits)."""
+    def chunks(k, q, u):
+        ls, out = 0, []
+        while ls < k:
+            m = k - ls
+            if m >= 2 * q:
+                m = q
+            elif m > q:
+                m = ((m // 2 + u - 1) // u) * u
+            out.append((ls, ls + m))
+            ls += m
+        return out
+
+    def model(x, y, q, u):
+        total = np.float32(0)
+        for a, b in chunks(len(x), q, u):
+            acc = np.float32(0)
+            for xi, yi in zip(x[a:b], y[a:b]):
+                acc = np.float32(acc + xi * yi)
+            total = np.float32(total + acc)
+        return total
+
+    samples = []
+    for n in (450, 700, 1000, 1500, 2500):
+        for _ in range(3):
+            x = rng.integers(0, 4000, n).astype(np.float32)
+            y = rng.integers(0, 4000, n).astype(np.float32)
+            a = np.stack([x, np.ones(n, np.float32)], 1)
+            got = cv2.gemm(a, y.reshape(-1, 1), 1, None, 0, flags=cv2.GEMM_1_T)[0, 0]
+            samples.append((x, y, got))
+    for q, u in ((448, 16), (320, 8), (384, 8), (256, 8), (384, 16), (256, 16)):
+        if all(model(x, y, q, u) == got for x, y, got in samples):
+            return [q, u]
+    return None
+
+
 def large(out: pathlib.Path, rng) -> None:
     """Big markers in perspective on a grey canvas, for the contour refinement's long runs."""
     (out / "large").mkdir()
+    (out / "openblas.json").write_text(json.dumps({"block": openblas_block(rng)}))
     cases = []
     d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
     size = 1800
