@@ -2,9 +2,11 @@
 //! (`_detectInitialCandidates`, `_reorderCandidatesCorners`, `filterTooCloseCandidates` in
 //! `objdetect/src/aruco/aruco_detector.cpp`).
 //!
-//! Per threshold window win = min + i·step (made odd), in parallel over the windows on images
-//! of 2^17 pixels or more (smaller ones share them between the calling thread and a spinning
-//! helper thread, [`super::pair`], or run them one after another on the calling thread):
+//! Per threshold window win = min + i·step (made odd): on images of 2^19 pixels or more each
+//! threshold in row bands over rayon, then the windows' contours in parallel; from 2^17 one
+//! rayon task per window; smaller ones share the windows between the calling thread and a
+//! spinning helper thread ([`super::pair`]) or run them one after another on the calling
+//! thread:
 //! [`adaptive_threshold_mean_inv`](super::adaptive_threshold_mean_inv), contours
 //! ([`find_contours`](super::find_contours)), and per contour of n points:
 //! - keep n in [⌊minMarkerPerimeterRate·max(W, H)⌋, ⌊maxMarkerPerimeterRate·max(W, H)⌋]
@@ -40,7 +42,7 @@ use super::pair::Pair;
 use super::params::DetectorParameters;
 use super::polygon::{approx_poly_dp_closed_into, is_contour_convex, ApproxScratch};
 use super::threshold::{
-    adaptive_threshold_into, ThresholdScratch, MAX_THRESHOLD_WINDOW, SERIAL_PIXELS,
+    adaptive_threshold_into, one_band, ThresholdScratch, MAX_THRESHOLD_WINDOW, SERIAL_PIXELS,
 };
 use super::types::{Candidate, CandidateGroup, Pixel};
 use image::GrayImage;
@@ -139,6 +141,11 @@ pub fn find_candidates(
     group_candidates(found, (w, h), marker_size, params)
 }
 
+/// Images below this many pixels (and from [`SERIAL_PIXELS`]) run each window whole as one
+/// rayon task. Measured (bench_detect, 2 threads): 640x480 tutorial photos 2-5 % faster than
+/// banded thresholds then contours, the 799x533 AprilTag photos 3-7 % on 1 and 2 threads.
+const WHOLE_WINDOW_PIXELS: usize = 1 << 19;
+
 /// Contour limits of `_findMarkerContours`, in points.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Limits {
@@ -199,6 +206,19 @@ fn initial_candidates(
                 .map(|(s, &win)| scale_candidates_for(gray, win, c, &limits, s))
                 .collect(),
         }
+    } else if w * h < WHOLE_WINDOW_PIXELS {
+        // Mid-sized images (640x480, 800x533): one task per window, threshold and contours
+        // together (the labels are still in cache when they are traced), the largest window
+        // first so that the other thread takes the two smaller ones; the threshold in one
+        // band, so that no thread waits inside a window for bands another one took.
+        let mut found: Vec<Vec<Candidate>> = scratch.scales[..windows.len()]
+            .par_iter_mut()
+            .zip(windows.par_iter())
+            .rev()
+            .map(|(s, &win)| one_band(|| scale_candidates_for(gray, win, c, &limits, s)))
+            .collect();
+        found.reverse();
+        found
     } else {
         let scales = &mut scratch.scales[..windows.len()];
         // Two phases, each parallel without nesting big tasks inside small ones: the

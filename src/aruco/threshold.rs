@@ -39,6 +39,26 @@ const BANDS_PER_THREAD: usize = 4;
 /// task overhead than it saves (a 140×174 crop was slower on 2 threads than on 1).
 pub(crate) const SERIAL_PIXELS: usize = 1 << 17;
 
+thread_local! {
+    /// Set while a thread runs whole threshold windows as its own tasks ([`one_band`]).
+    static ONE_BAND: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f` with every threshold on this thread in one band, without rayon: for callers that
+/// run whole windows in parallel themselves (rayon bands inside them would let a thread that
+/// waits for its bands steal a whole window).
+pub(crate) fn one_band<R>(f: impl FnOnce() -> R) -> R {
+    /// Restores the flag even if `f` unwinds.
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            ONE_BAND.set(self.0);
+        }
+    }
+    let _restore = Restore(ONE_BAND.replace(true));
+    f()
+}
+
 /// Largest window side handled (pixels). Sums stay exact in `u32`/`i32` and allocation stays
 /// bounded; larger requests are clamped to it (OpenCV would accept them, but nothing useful
 /// needs a window wider than a 1080p image's height times two).
@@ -268,7 +288,11 @@ fn run<M: Fn(u32) -> i32 + Sync>(
     // Per band: padded column sums, then one row of box sums.
     let per_band = padded + w;
     let threads = rayon::current_num_threads().max(1);
-    let bands = (threads * BANDS_PER_THREAD).min(h).max(1);
+    let bands = if ONE_BAND.get() {
+        1
+    } else {
+        (threads * BANDS_PER_THREAD).min(h).max(1)
+    };
     let band_rows = h.div_ceil(bands);
     let bands = h.div_ceil(band_rows);
     scratch.cols.resize(bands * per_band, 0);
@@ -484,7 +508,7 @@ fn run_fast_lanes<L: Lane>(
     let threads = rayon::current_num_threads().max(1);
     // One thread or a small image: one band (no band re-summing its first window of rows,
     // no task overhead that would outweigh the work).
-    let bands = if threads == 1 || w * h < SERIAL_PIXELS {
+    let bands = if threads == 1 || w * h < SERIAL_PIXELS || ONE_BAND.get() {
         1
     } else {
         (threads * BANDS_PER_THREAD).min(h).max(1)
@@ -848,6 +872,25 @@ mod tests {
             assert!(one == many, "window {win}");
             assert!(one == reference(&img, win, 7.0), "window {win}");
         }
+    }
+
+    #[test]
+    fn one_band_on_a_large_image_equals_its_bands() {
+        // Above SERIAL_PIXELS, in a pool of 2: bands unless `one_band` says otherwise; the
+        // division path (a window the exact kernel does not take) as well.
+        let img = noise(700, 400, 9);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        for (win, c) in [(3, 7.0), (23, 7.0), (131, 7.0), (13, 2.5)] {
+            let mut banded = GrayImage::new(0, 0);
+            pool.install(|| adaptive_threshold_mean_inv(&img, win, c, &mut banded));
+            let mut one = GrayImage::new(0, 0);
+            pool.install(|| one_band(|| adaptive_threshold_mean_inv(&img, win, c, &mut one)));
+            assert!(one == banded, "window {win}");
+        }
+        assert!(!ONE_BAND.get(), "the flag is restored");
     }
 
     #[test]
