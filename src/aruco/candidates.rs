@@ -156,6 +156,19 @@ pub(super) struct Limits {
     max_dim: f64,
 }
 
+impl Limits {
+    /// The limits for an image whose larger side is `max_dim` pixels.
+    fn new(params: &DetectorParameters, max_dim: u32) -> Self {
+        Self {
+            min_len: unsigned_cast(params.min_marker_perimeter_rate * f64::from(max_dim)),
+            max_len: unsigned_cast(params.max_marker_perimeter_rate * f64::from(max_dim)),
+            accuracy: params.polygonal_approx_accuracy_rate,
+            min_corner_rate: params.min_corner_distance_rate,
+            max_dim: f64::from(max_dim),
+        }
+    }
+}
+
 /// Threshold + contours + polygon filters per window; concatenated in window order, corners
 /// made clockwise.
 fn initial_candidates(
@@ -164,14 +177,7 @@ fn initial_candidates(
     params: &DetectorParameters,
     scratch: &mut CandidateScratch,
 ) -> Vec<Candidate> {
-    let max_dim = gray.width().max(gray.height());
-    let limits = Limits {
-        min_len: unsigned_cast(params.min_marker_perimeter_rate * f64::from(max_dim)),
-        max_len: unsigned_cast(params.max_marker_perimeter_rate * f64::from(max_dim)),
-        accuracy: params.polygonal_approx_accuracy_rate,
-        min_corner_rate: params.min_corner_distance_rate,
-        max_dim: f64::from(max_dim),
-    };
+    let limits = Limits::new(params, gray.width().max(gray.height()));
     if scratch.scales.len() < windows.len() {
         scratch
             .scales
@@ -640,14 +646,7 @@ mod tests {
             std::thread::sleep(std::time::Duration::from_micros(gap));
             let (w, h) = (120 + 7 * (k as u32 % 5), 90 + 11 * (k as u32 % 3));
             let gray = busy_image(w, h, k as u64);
-            let max_dim = w.max(h);
-            let limits = Limits {
-                min_len: unsigned_cast(params.min_marker_perimeter_rate * f64::from(max_dim)),
-                max_len: unsigned_cast(params.max_marker_perimeter_rate * f64::from(max_dim)),
-                accuracy: params.polygonal_approx_accuracy_rate,
-                min_corner_rate: params.min_corner_distance_rate,
-                max_dim: f64::from(max_dim),
-            };
+            let limits = Limits::new(&params, w.max(h));
             let c = params.adaptive_thresh_constant;
             let both = pair.run(&gray, &windows, c, &limits).expect("helper ran");
             let alone: Vec<Vec<Candidate>> = windows
