@@ -146,6 +146,26 @@ impl Pair {
         if n > self.windows() {
             return None;
         }
+        let s = Arc::clone(&self.shared);
+        let recent = self.last_end.is_some_and(|t| t.elapsed() < 2 * SPIN);
+        if !recent && s.sleeping.load(SeqCst) {
+            // The helper parked, and frames are not coming fast (a stream at camera rate):
+            // waking it costs the caller a system call and the woken thread starts late on a
+            // cold core (measured slower than one thread), so this frame runs here alone.
+            let found = (0..n)
+                .rev()
+                .map(|i| {
+                    let mut slot = lock(&s.scales[i]);
+                    let (scratch, _) = &mut *slot;
+                    scale_candidates_for(gray, windows[i], c, limits, scratch)
+                })
+                .collect::<Vec<_>>()
+                .into_iter()
+                .rev()
+                .collect();
+            self.last_end = Some(Instant::now());
+            return Some(found);
+        }
         let mut frame = self.frame.take().filter(|f| Arc::strong_count(f) == 1);
         match frame.as_mut().and_then(Arc::get_mut) {
             Some(f) => {
@@ -169,27 +189,6 @@ impl Pair {
             }
         }
         let frame = frame?;
-        let s = &self.shared;
-        let recent = self.last_end.is_some_and(|t| t.elapsed() < 2 * SPIN);
-        if !recent && s.sleeping.load(SeqCst) {
-            // The helper parked, and frames are not coming fast (a stream at camera rate):
-            // waking it costs the caller a system call and the woken thread starts late on a
-            // cold core (measured slower than one thread), so this frame runs here alone.
-            let found = (0..n)
-                .rev()
-                .map(|i| {
-                    let mut slot = lock(&s.scales[i]);
-                    let (scratch, _) = &mut *slot;
-                    scale_candidates_for(gray, windows[i], c, limits, scratch)
-                })
-                .collect::<Vec<_>>()
-                .into_iter()
-                .rev()
-                .collect();
-            self.frame = Some(frame);
-            self.last_end = Some(Instant::now());
-            return Some(found);
-        }
         *lock(&s.frame) = Some(Arc::clone(&frame));
         self.generation = self.generation.wrapping_add(1);
         let gen = self.generation;
