@@ -58,6 +58,14 @@ fn quad(v: &Value) -> [Point2<f32>; 4] {
     [p(0), p(1), p(2), p(3)]
 }
 
+/// A detection's marker corners as the `f32` OpenCV returns.
+fn marker_quads(d: &overcam::aruco::Detection) -> Vec<[Point2<f32>; 4]> {
+    d.markers
+        .iter()
+        .map(|m| m.corners.map(|p| Point2::new(p.x as f32, p.y as f32)))
+        .collect()
+}
+
 fn rotate(q: &[Point2<f32>; 4], k: usize) -> [Point2<f32>; 4] {
     [q[k % 4], q[(k + 1) % 4], q[(k + 2) % 4], q[(k + 3) % 4]]
 }
@@ -821,11 +829,7 @@ fn detector_contour_and_synthetic_match_opencv() {
         let ids: Vec<u64> = ours.markers.iter().map(|m| u64::from(m.id)).collect();
         let corners: Vec<[Point2<f32>; 4]> =
             c["corners"].as_array().unwrap().iter().map(quad).collect();
-        let our_corners: Vec<[Point2<f32>; 4]> = ours
-            .markers
-            .iter()
-            .map(|m| m.corners.map(|p| Point2::new(p.x as f32, p.y as f32)))
-            .collect();
+        let our_corners = marker_quads(&ours);
         if corners != our_corners {
             failures.push(format!(
                 "{}: corners ours {our_corners:?}, OpenCV {corners:?}",
@@ -874,11 +878,7 @@ fn detector_contour_and_synthetic_match_opencv() {
                 .iter()
                 .map(quad)
                 .collect();
-            let our_corners: Vec<[Point2<f32>; 4]> = ours
-                .markers
-                .iter()
-                .map(|m| m.corners.map(|p| Point2::new(p.x as f32, p.y as f32)))
-                .collect();
+            let our_corners = marker_quads(&ours);
             if theirs.is_empty() || our_corners != theirs {
                 failures.push(format!(
                     "{} {key}: ours {our_corners:?}, OpenCV {theirs:?}",

@@ -133,8 +133,8 @@ impl Pair {
     }
 
     /// The candidates of every window of `gray`, in window order, computed by the caller and
-    /// the helper together. `None` when the helper failed (the caller then runs the windows
-    /// itself, which reports the failure where it happens).
+    /// the helper together. `None` when the helper has failed once (the caller then runs the
+    /// windows itself, which reports the failure where it happens).
     pub(crate) fn run(
         &mut self,
         gray: &GrayImage,
@@ -143,25 +143,19 @@ impl Pair {
         limits: &Limits,
     ) -> Option<Vec<Vec<Candidate>>> {
         let n = windows.len();
-        if n > self.windows() {
+        let s = &self.shared;
+        if n > s.scales.len() || s.failed.load(SeqCst) {
             return None;
         }
-        let s = Arc::clone(&self.shared);
         let recent = self.last_end.is_some_and(|t| t.elapsed() < 2 * SPIN);
         if !recent && s.sleeping.load(SeqCst) {
             // The helper parked, and frames are not coming fast (a stream at camera rate):
             // waking it costs the caller a system call and the woken thread starts late on a
             // cold core (measured slower than one thread), so this frame runs here alone.
-            let found = (0..n)
-                .rev()
-                .map(|i| {
-                    let mut slot = lock(&s.scales[i]);
-                    let (scratch, _) = &mut *slot;
-                    scale_candidates_for(gray, windows[i], c, limits, scratch)
-                })
-                .collect::<Vec<_>>()
-                .into_iter()
-                .rev()
+            let found = s.scales[..n]
+                .iter()
+                .zip(windows)
+                .map(|(m, &win)| scale_candidates_for(gray, win, c, limits, &mut lock(m).0))
                 .collect();
             self.last_end = Some(Instant::now());
             return Some(found);
