@@ -386,6 +386,19 @@ impl<'a> Solver<'a> {
                 break;
             }
         }
+        if res <= tol_px {
+            // Newton converges quadratically: one more full step from within the tolerance
+            // lands at the limit of f64 (a 1e-9 px residual had left pose errors of 1e-8 rad
+            // on foreshortened markers). Kept only if no worse.
+            if let Some(step) = solve2(&ev.jacobian, target - ev.distorted) {
+                if let Some(cev) = self.eval(p + step) {
+                    if self.eval_residual_px(&cev, pixel) <= res {
+                        p += step;
+                        ev = cev;
+                    }
+                }
+            }
+        }
         let det =
             ev.jacobian[(0, 0)] * ev.jacobian[(1, 1)] - ev.jacobian[(0, 1)] * ev.jacobian[(1, 0)];
         (p, det > 0.0)

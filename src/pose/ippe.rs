@@ -1282,6 +1282,25 @@ mod tests {
         ));
     }
 
+    #[test]
+    fn a_foreshortened_marker_is_recovered_to_the_limit_of_f64() {
+        // The case CI's random search found (stop 15): 78° from face-on, 17 px across one
+        // way. Undistortion that stopped at its 1e-9 px tolerance left one corner 7e-10 px
+        // off, and IPPE turned that into a 7.6e-9 rad rotation error.
+        let model = camera(&[-0.2, 0.05, 0.0, 0.0, 0.0]);
+        let rvec = Vector3::new(3.227564878003477, -0.6951696798121875, -2.107727124646422);
+        let tvec = Vector3::new(
+            -0.27514129013552224,
+            0.021939122663205562,
+            0.877651103944062,
+        );
+        let obj = marker_object_points(0.1).unwrap();
+        let px = project_points(&model, &rvec, &tvec, &obj).unwrap();
+        let pair = solve_square(&model, 0.1, &px, UndistortMode::accurate()).unwrap();
+        assert!((pair.best.tvec - tvec).norm() < 1e-12 * tvec.norm());
+        assert!(rot_angle(&pair.best.rvec, &rvec) < 1e-11);
+    }
+
     proptest::proptest! {
         #[test]
         fn arbitrary_corners_give_finite_poses_or_errors(
@@ -1303,17 +1322,20 @@ mod tests {
 
         #[test]
         fn random_visible_markers_are_recovered(
-            rx in 2.4f64..3.9, ry in -0.7f64..0.7, rz in -3.0f64..3.0,
+            tilt in 0.0f64..1.37, azimuth in -3.2f64..3.2, spin in -3.2f64..3.2,
             tx in -0.3f64..0.3, ty in -0.2f64..0.2, tz in 0.4f64..3.0,
         ) {
+            // Facing the camera (a half turn about x), spun in its plane, then tilted up to
+            // 78.5° about an axis in the image plane: every draw shows the marker's front.
+            let axis = nalgebra::Unit::new_normalize(Vector3::new(azimuth.cos(), azimuth.sin(), 0.0));
+            let r = nalgebra::Rotation3::from_axis_angle(&axis, tilt)
+                * nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+                * nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), spin);
+            let rvec = rodrigues_from_rotation(r.matrix()).unwrap();
             let model = camera(&[-0.2, 0.05, 0.0, 0.0, 0.0]);
-            let rvec = Vector3::new(rx, ry, rz);
             let tvec = Vector3::new(tx, ty, tz);
             let obj = marker_object_points(0.1).unwrap();
             let px = project_points(&model, &rvec, &tvec, &obj).unwrap();
-            // Skip markers seen from behind (their pose has the marker's back to the camera).
-            let normal_z = rotation_from_rodrigues(&rvec)[(2, 2)];
-            proptest::prop_assume!(normal_z < -0.2);
             let pair = solve_square(&model, 0.1, &px, UndistortMode::accurate()).unwrap();
             proptest::prop_assert!((pair.best.tvec - tvec).norm() < 1e-9 * tvec.norm());
             proptest::prop_assert!(rot_angle(&pair.best.rvec, &rvec) < 1e-9);
