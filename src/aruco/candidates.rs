@@ -345,6 +345,21 @@ fn perimeter(c: &[Point2<f32>; 4]) -> f32 {
     p
 }
 
+/// True when centroids this far apart prove `average_distance ≥ link` (pixels); false (not
+/// known) near the limit and for a NaN limit.
+fn too_far_to_link(a: (f64, f64), b: (f64, f64), link: f32) -> bool {
+    let (dx, dy) = (a.0 - b.0, a.1 - b.1);
+    let bound = f64::from(link) * 1.001 + 0.01;
+    dx * dx + dy * dy > bound * bound
+}
+
+/// Mean of the 4 corners (pixels).
+fn centroid(c: &[Point2<f32>; 4]) -> (f64, f64) {
+    let sx: f64 = c.iter().map(|p| f64::from(p.x)).sum();
+    let sy: f64 = c.iter().map(|p| f64::from(p.y)).sum();
+    (sx / 4.0, sy / 4.0)
+}
+
 /// `getAverageDistance`: sqrt of the smallest mean squared corner distance over the 4 cyclic
 /// alignments (f32).
 fn average_distance(a: &[Point2<f32>; 4], b: &[Point2<f32>; 4]) -> f32 {
@@ -423,8 +438,16 @@ fn group_candidates(
     let mut group_id: Vec<Option<usize>> = vec![None; n];
     let mut groups: Vec<Vec<usize>> = Vec::new();
     let mut unlinked = vec![true; n];
+    // The mean squared corner distance of any alignment is at least the squared distance of
+    // the centroids (the mean of |x|² is |mean x|² plus a variance), so pairs whose centroids
+    // are clearly farther apart than the link distance cannot link: skipped without the 16
+    // corner distances (the margin covers f32 rounding of the exact test many times over).
+    let centroids: Vec<(f64, f64)> = tree.iter().map(|(_, c)| centroid(&c.corners)).collect();
     for i in 0..n {
         for j in i + 1..n {
+            if too_far_to_link(centroids[i], centroids[j], tree[j].0 * rate) {
+                continue;
+            }
             let d = average_distance(&tree[i].1.corners, &tree[j].1.corners);
             if d < tree[j].0 * rate {
                 unlinked[i] = false;
@@ -532,6 +555,29 @@ mod tests {
             }
         }
         img
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_centroid_bound_never_skips_a_pair_that_links(
+            a in proptest::collection::vec(-50.0f32..50.0, 8),
+            b in proptest::collection::vec(-50.0f32..50.0, 8),
+            shift in 0.0f32..120.0,
+            scale in 0.9f32..1.1,
+        ) {
+            let quad = |v: &[f32], dx: f32| {
+                [0, 1, 2, 3].map(|i| Point2::new(1000.0 + v[2 * i] + dx, 700.0 + v[2 * i + 1]))
+            };
+            let (qa, qb) = (quad(&a, 0.0), quad(&b, shift));
+            let (ca, cb) = (centroid(&qa), centroid(&qb));
+            // Link limits around the centroid distance, where the bound is tightest.
+            let cd = (((ca.0 - cb.0).powi(2) + (ca.1 - cb.1).powi(2)).sqrt()) as f32;
+            for link in [cd * scale, cd * 0.999, cd, cd * 1.001, cd + 0.01] {
+                if too_far_to_link(ca, cb, link) {
+                    proptest::prop_assert!(average_distance(&qa, &qb) >= link);
+                }
+            }
+        }
     }
 
     #[test]
