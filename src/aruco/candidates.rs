@@ -41,6 +41,7 @@ use super::contours::{trace_labels, ContourScratch};
 use super::pair::Pair;
 use super::params::DetectorParameters;
 use super::polygon::{approx_poly_dp_closed_into, is_contour_convex, ApproxScratch};
+use super::split;
 use super::threshold::{
     adaptive_threshold_into, one_band, ThresholdScratch, MAX_THRESHOLD_WINDOW, SERIAL_PIXELS,
 };
@@ -141,9 +142,13 @@ pub fn find_candidates(
     group_candidates(found, (w, h), marker_size, params)
 }
 
-/// Images below this many pixels (and from [`SERIAL_PIXELS`]) run each window whole as one
-/// rayon task. Measured (bench_detect, 2 threads): 640x480 tutorial photos 2-5 % faster than
-/// banded thresholds then contours, the 799x533 AprilTag photos 3-7 % on 1 and 2 threads.
+/// Images below this many pixels (and from [`SERIAL_PIXELS`]) run each window's threshold in
+/// one band, as tasks of their own ([`split`] on 2+ threads). Measured (bench_detect, 2
+/// threads, 6 interleaved rounds): against whole windows as rayon tasks, 640x480 tutorial
+/// photos 9 % faster, custom-dictionary photos 14 %, 799x533 AprilTag photos 8 %; against
+/// banded thresholds then contours, whole windows had been 2-7 % faster. On 1080p photos
+/// the claimed tasks were faster on one photo and slower on two, so larger images keep the
+/// banded path.
 const WHOLE_WINDOW_PIXELS: usize = 1 << 19;
 
 /// Contour limits of `_findMarkerContours`, in points.
@@ -212,11 +217,21 @@ fn initial_candidates(
                 .map(|(s, &win)| scale_candidates_for(gray, win, c, &limits, s))
                 .collect(),
         }
+    } else if w * h < WHOLE_WINDOW_PIXELS && windows.len() >= 2 && rayon::current_num_threads() >= 2
+    {
+        // Mid-sized images (640x480, 800x533) on 2+ threads: thresholds and contours as
+        // separate claimed tasks, which balance where whole windows cannot.
+        split::claimed_windows(
+            gray,
+            windows,
+            c,
+            &limits,
+            &mut scratch.scales[..windows.len()],
+        )
     } else if w * h < WHOLE_WINDOW_PIXELS {
-        // Mid-sized images (640x480, 800x533): one task per window, threshold and contours
-        // together (the labels are still in cache when they are traced), the largest window
-        // first so that the other thread takes the two smaller ones; the threshold in one
-        // band, so that no thread waits inside a window for bands another one took.
+        // Mid-sized images on one thread (or one window): each window whole, threshold and
+        // contours together (the labels are still in cache when they are traced); the
+        // threshold in one band.
         let mut found: Vec<Vec<Candidate>> = scratch.scales[..windows.len()]
             .par_iter_mut()
             .zip(windows.par_iter())
@@ -258,7 +273,7 @@ fn unsigned_cast(v: f64) -> usize {
 
 /// The threshold of one window, written straight into the contour labels (0/1 with one pixel
 /// of padding).
-fn threshold_scale(gray: &GrayImage, win: u32, c: f64, s: &mut ScaleScratch) {
+pub(super) fn threshold_scale(gray: &GrayImage, win: u32, c: f64, s: &mut ScaleScratch) {
     let (w, h) = (gray.width() as usize, gray.height() as usize);
     let rows = s.contours.label_rows(w, h);
     adaptive_threshold_into(gray, win, c, rows, w + 2, 1, 1, &mut s.threshold);
@@ -277,7 +292,7 @@ pub(super) fn scale_candidates_for(
 }
 
 /// One thresholded window: contours and the shape filters of `_findMarkerContours`.
-fn scale_candidates(limits: &Limits, s: &mut ScaleScratch) -> Vec<Candidate> {
+pub(super) fn scale_candidates(limits: &Limits, s: &mut ScaleScratch) -> Vec<Candidate> {
     let mut out = Vec::new();
     let (approx, polygon, points) = (&mut s.approx, &mut s.polygon, &mut s.points);
     trace_labels(&mut s.contours, |border| {
@@ -705,6 +720,40 @@ mod tests {
             assert_eq!(both, alone, "frame {k} ({w}x{h}, gap {gap} µs)");
         }
         drop(pair); // joins the helper thread
+    }
+
+    #[test]
+    fn claimed_tasks_give_the_windows_of_one_thread() {
+        let params = DetectorParameters::default();
+        let c = params.adaptive_thresh_constant;
+        for threads in [2, 3, 5] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            // 2 to 6 windows, on mid-sized images of several shapes.
+            for (k, max_win) in [13, 23, 33, 53].into_iter().enumerate() {
+                let p = DetectorParameters {
+                    adaptive_thresh_win_size_max: max_win,
+                    ..params.clone()
+                };
+                let windows = threshold_windows(&p).unwrap();
+                let (w, h) = (640 - 37 * k as u32, 480 + 23 * k as u32);
+                let gray = busy_image(w, h, k as u64 + 7);
+                let limits = Limits::new(&p, w.max(h));
+                let mut scales = vec![ScaleScratch::default(); windows.len()];
+                let claimed = pool
+                    .install(|| split::claimed_windows(&gray, &windows, c, &limits, &mut scales));
+                let alone: Vec<Vec<Candidate>> = windows
+                    .iter()
+                    .map(|&win| {
+                        scale_candidates_for(&gray, win, c, &limits, &mut ScaleScratch::default())
+                    })
+                    .collect();
+                assert!(alone.iter().map(Vec::len).sum::<usize>() > 0);
+                assert_eq!(claimed, alone, "{threads} threads, {} windows", windows.len());
+            }
+        }
     }
 
     #[test]

@@ -14,6 +14,7 @@ mod pair;
 mod params;
 mod polygon;
 pub mod refine;
+mod split;
 mod threshold;
 mod types;
 pub mod verify;
