@@ -751,7 +751,12 @@ mod tests {
                     })
                     .collect();
                 assert!(alone.iter().map(Vec::len).sum::<usize>() > 0);
-                assert_eq!(claimed, alone, "{threads} threads, {} windows", windows.len());
+                assert_eq!(
+                    claimed,
+                    alone,
+                    "{threads} threads, {} windows",
+                    windows.len()
+                );
             }
         }
     }

@@ -13,7 +13,8 @@
 //!   against ground truth OpenCV (and so this mode) is off by up to 37 px at k1 = -0.4.
 //! - [`UndistortMode::Accurate`] solves K·distort(x) = pixel with damped Newton steps on the
 //!   analytic Jacobian of the distortion map, until the reprojection of the answer is within
-//!   `tolerance_px` of the input pixel. It uses the full model, skew included.
+//!   `tolerance_px` of the input pixel, then one more full step (kept if no worse), which
+//!   takes a converged point to the limit of f64. It uses the full model, skew included.
 //!
 //! Every point comes back with its reprojection residual (pixels) and a `converged` flag; the
 //! coordinates are never NaN. A point where the model cannot be inverted (outside the fold of
@@ -41,20 +42,22 @@ pub enum UndistortMode {
     /// Exactly `cv2.undistortPoints` with default criteria: five fixed-point iterations.
     /// `converged` is true when the residual is at most [`PARITY_CONVERGED_PX`].
     OpenCvParity,
-    /// Newton iteration to a reprojection residual of at most `tolerance_px`.
+    /// Newton iteration to a reprojection residual of at most `tolerance_px`, then one more
+    /// step.
     Accurate {
         /// Upper bound on Newton steps (each one evaluation of the model and its Jacobian);
         /// at least 1.
         max_iterations: u32,
-        /// Stop when the reprojected point is this close to the input pixel (pixels);
+        /// Converged when the reprojected point is this close to the input pixel (pixels);
         /// finite and positive.
         tolerance_px: f64,
     },
 }
 
 impl UndistortMode {
-    /// Accurate mode with settings that reach the inverse to about 1e-9 px on any invertible
-    /// point of a realistic camera (typically in 3 to 6 steps).
+    /// Accurate mode with settings that reach the inverse within 1e-9 px on any invertible
+    /// point of a realistic camera (typically in 3 to 6 steps), then to the limit of f64 with
+    /// one more.
     pub const fn accurate() -> Self {
         UndistortMode::Accurate {
             max_iterations: 30,
