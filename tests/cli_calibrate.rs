@@ -58,8 +58,8 @@ fn json_of(out: &std::process::Output) -> Value {
     })
 }
 
-/// A temporary folder with the set's photos (symlinked), an unreadable file and a photo of
-/// another size.
+/// A temporary folder with the set's photos (symlinked), an unreadable file, a dangling link
+/// and a photo of another size.
 fn photo_folder(set: &Path) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     let photos = dir.path().join("photos");
@@ -71,6 +71,8 @@ fn photo_folder(set: &Path) -> tempfile::TempDir {
         }
     }
     std::fs::write(photos.join("zz_junk.png"), b"not an image").unwrap();
+    std::os::unix::fs::symlink(dir.path().join("gone.jpg"), photos.join("zz_dangling.jpg"))
+        .unwrap();
     let small = image::open(set.join("left01.jpg")).unwrap().to_luma8();
     let small = image::imageops::resize(&small, 320, 240, image::imageops::FilterType::Triangle);
     small.save(photos.join("zz_small.png")).unwrap();
@@ -107,8 +109,9 @@ fn calibrates_opencv_samples_left_and_rechecks_it() {
         dir.path(),
     );
     let summary = successful_summary(&out);
-    assert_eq!(summary["views_total"], 15);
+    assert_eq!(summary["views_total"], 16);
     assert!(reason_of(&summary, "zz_junk.png").starts_with("unreadable"));
+    assert!(reason_of(&summary, "zz_dangling.jpg").starts_with("unreadable"));
     assert!(reason_of(&summary, "zz_small.png").contains("differs from 640x480"));
     let used = summary["views_used"].as_u64().unwrap();
     assert!(used >= 12, "only {used} views used: {summary}");

@@ -172,23 +172,29 @@ enum Found {
     Rejected(String),
 }
 
-/// Expands folders into their photos (sorted), keeps files as given.
+/// Expands folders into their photos (sorted), keeps files as given. Every non-folder entry
+/// with a photo's extension is kept, dangling links and unreadable files included: they are
+/// then rejected with the reason, not silently left out.
 fn collect_images(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for input in inputs {
         if input.is_dir() {
-            let mut files: Vec<PathBuf> = std::fs::read_dir(input)
+            let mut files = Vec::new();
+            for entry in std::fs::read_dir(input)
                 .with_context(|| format!("cannot list {}", input.display()))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| {
-                    p.is_file()
-                        && p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
-                            ["jpg", "jpeg", "png"]
-                                .iter()
-                                .any(|x| e.eq_ignore_ascii_case(x))
-                        })
-                })
-                .collect();
+            {
+                let p = entry
+                    .with_context(|| format!("cannot list {}", input.display()))?
+                    .path();
+                let photo = p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                    ["jpg", "jpeg", "png"]
+                        .iter()
+                        .any(|x| e.eq_ignore_ascii_case(x))
+                });
+                if photo && !p.is_dir() {
+                    files.push(p);
+                }
+            }
             files.sort();
             out.extend(files);
         } else {
