@@ -3,10 +3,11 @@
 //! `objdetect/src/aruco/aruco_detector.cpp`).
 //!
 //! Per threshold window win = min + i·step (made odd): on images of 2^19 pixels or more each
-//! threshold in row bands over rayon, then the windows' contours in parallel; from 2^17 one
-//! rayon task per window; smaller ones share the windows between the calling thread and a
-//! spinning helper thread ([`super::pair`]) or run them one after another on the calling
-//! thread:
+//! threshold in row bands over rayon, then the windows' contours in parallel; from 2^17, on
+//! 2+ threads, every window's threshold and its contours as separate claimed tasks
+//! ([`super::split`]); smaller ones share the windows between the calling thread and a
+//! spinning helper thread ([`super::pair`]); otherwise one window after another on the
+//! calling thread:
 //! [`adaptive_threshold_mean_inv`](super::adaptive_threshold_mean_inv), contours
 //! ([`find_contours`](super::find_contours)), and per contour of n points:
 //! - keep n in [⌊minMarkerPerimeterRate·max(W, H)⌋, ⌊maxMarkerPerimeterRate·max(W, H)⌋]
@@ -211,11 +212,7 @@ fn initial_candidates(
         };
         match pair.and_then(|p| p.run(gray, windows, c, &limits)) {
             Some(found) => found,
-            None => scratch.scales[..windows.len()]
-                .iter_mut()
-                .zip(windows)
-                .map(|(s, &win)| scale_candidates_for(gray, win, c, &limits, s))
-                .collect(),
+            None => each_window(gray, windows, c, &limits, &mut scratch.scales),
         }
     } else if w * h < WHOLE_WINDOW_PIXELS && windows.len() >= 2 && rayon::current_num_threads() >= 2
     {
@@ -229,17 +226,8 @@ fn initial_candidates(
             &mut scratch.scales[..windows.len()],
         )
     } else if w * h < WHOLE_WINDOW_PIXELS {
-        // Mid-sized images on one thread (or one window): each window whole, threshold and
-        // contours together (the labels are still in cache when they are traced); the
-        // threshold in one band.
-        let mut found: Vec<Vec<Candidate>> = scratch.scales[..windows.len()]
-            .par_iter_mut()
-            .zip(windows.par_iter())
-            .rev()
-            .map(|(s, &win)| one_band(|| scale_candidates_for(gray, win, c, &limits, s)))
-            .collect();
-        found.reverse();
-        found
+        // Mid-sized images on one thread (or one window): each threshold in one band.
+        one_band(|| each_window(gray, windows, c, &limits, &mut scratch.scales))
     } else {
         let scales = &mut scratch.scales[..windows.len()];
         // Two phases, each parallel without nesting big tasks inside small ones: the
@@ -277,6 +265,22 @@ pub(super) fn threshold_scale(gray: &GrayImage, win: u32, c: f64, s: &mut ScaleS
     let (w, h) = (gray.width() as usize, gray.height() as usize);
     let rows = s.contours.label_rows(w, h);
     adaptive_threshold_into(gray, win, c, rows, w + 2, 1, 1, &mut s.threshold);
+}
+
+/// Every window, one after another on this thread, threshold then contours (the labels are
+/// still in cache when they are traced).
+fn each_window(
+    gray: &GrayImage,
+    windows: &[u32],
+    c: f64,
+    limits: &Limits,
+    scales: &mut [ScaleScratch],
+) -> Vec<Vec<Candidate>> {
+    scales
+        .iter_mut()
+        .zip(windows)
+        .map(|(s, &win)| scale_candidates_for(gray, win, c, limits, s))
+        .collect()
 }
 
 /// One window from the grey image to its candidates.

@@ -11,6 +11,7 @@
 //! does not depend on which thread ran it.
 
 use super::candidates::{scale_candidates, threshold_scale, Limits, ScaleScratch};
+use super::pair::lock;
 use super::threshold::one_band;
 use super::types::Candidate;
 use image::GrayImage;
@@ -97,11 +98,6 @@ pub(super) fn claimed_windows(
         .into_iter()
         .map(|s| s.found.into_inner().unwrap_or_else(|e| e.into_inner()))
         .collect()
-}
-
-/// A lock that ignores poisoning (a panic already propagates through rayon).
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 #[cfg(test)]

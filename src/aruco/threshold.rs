@@ -45,8 +45,8 @@ thread_local! {
 }
 
 /// Runs `f` with every threshold on this thread in one band, without rayon: for callers that
-/// run whole windows in parallel themselves (rayon bands inside them would let a thread that
-/// waits for its bands steal a whole window).
+/// run windows or thresholds as parallel tasks themselves (rayon bands inside them would let
+/// a thread that waits for its bands steal another task).
 pub(crate) fn one_band<R>(f: impl FnOnce() -> R) -> R {
     /// Restores the flag even if `f` unwinds.
     struct Restore(bool);
@@ -890,6 +890,8 @@ mod tests {
             pool.install(|| one_band(|| adaptive_threshold_mean_inv(&img, win, c, &mut one)));
             assert!(one == banded, "window {win}");
         }
+        // On this thread: set inside, restored after.
+        assert!(one_band(|| ONE_BAND.get()));
         assert!(!ONE_BAND.get(), "the flag is restored");
     }
 
