@@ -98,6 +98,32 @@ pub enum CameraError {
         /// Its z coordinate in the camera frame (metres).
         depth: f64,
     },
+    /// Fisheye coefficients whose θ_d(θ) stops rising so close to the optical axis that they
+    /// cannot describe a lens (θ_d must grow with θ over the field).
+    #[error("fisheye coefficients k1..k4 = {k:?} make theta_d stop rising at {max_theta_deg:.1} degrees from the axis; a lens model must be monotonic over at least 20 degrees")]
+    FisheyeNotMonotonic {
+        /// k1, k2, k3, k4.
+        k: [f64; 4],
+        /// Where θ_d(θ) stops rising (degrees).
+        max_theta_deg: f64,
+    },
+    /// A fisheye camera given to a path that implements only the standard model.
+    #[error("{what} supports only the standard (pinhole) camera model, not fisheye")]
+    FisheyeUnsupported {
+        /// The operation.
+        what: &'static str,
+    },
+    /// An object point lies outside the field the fisheye model describes (its angle from the
+    /// optical axis is beyond where θ_d(θ) stops rising).
+    #[error("object point {index} is {theta_deg:.1} degrees from the optical axis, outside the fisheye model's field of {max_deg:.1} degrees")]
+    PointOutsideField {
+        /// Index of the point in the input.
+        index: usize,
+        /// Its angle from the optical axis (degrees).
+        theta_deg: f64,
+        /// The model's largest angle (degrees).
+        max_deg: f64,
+    },
     /// An object point projects to a non-finite pixel: a non-finite coordinate, a depth so
     /// small that the division overflows, or a rational-model denominator of zero.
     #[error("object point {index} projects to a non-finite pixel (non-finite coordinates, overflow at tiny depth, or a zero distortion denominator)")]

@@ -23,6 +23,10 @@
 //! pages on Linux (`uninit_plane`): on the benchmark machine the 4 KB page faults of a fresh
 //! 16 MB map cost about as much as computing it.
 //!
+//! A fisheye camera ([`LensModel::Fisheye`](super::LensModel)) gets
+//! `cv::fisheye::initUndistortRectifyMap`'s map instead (scalar, in `f64`): rays behind the new
+//! camera (w ≤ 0, where OpenCV writes ±∞) and beyond the lens's field are [`OUTSIDE_COORD`].
+//!
 //! Divergence from OpenCV: the skew entry K[0][1] of the *distorting* camera is used
 //! (u = fx x + skew y + cx, as [`CameraModel::pixel_from_normalized`]); OpenCV ignores it. Its
 //! calibration always yields skew 0, where both agree.
@@ -31,7 +35,7 @@
 //! [`OUTSIDE_COORD`], far outside every image, so NaN never reaches a map.
 
 use super::{CameraError, CameraModel, ImageSize, Intrinsics};
-use nalgebra::Matrix3;
+use nalgebra::{Matrix3, Vector2};
 use rayon::prelude::*;
 use std::mem::MaybeUninit;
 
@@ -77,6 +81,8 @@ struct MapKernel {
     tilt: Option<[f64; 9]>,
     /// True when w does not depend on the column (ir[6] == 0), so 1/w is one division per row.
     affine_rows: bool,
+    /// The fisheye model's k1..k4 and largest angle (radians) instead of the standard model.
+    fisheye: Option<([f64; 4], f64)>,
 }
 
 impl MapKernel {
@@ -132,6 +138,10 @@ impl MapKernel {
             prism: k[8..12].iter().any(|&c| c != 0.0),
             tilt,
             affine_rows: ir[6] == 0.0,
+            fisheye: model
+                .distortion
+                .fisheye_coeffs()
+                .map(|k| (k, model.distortion.fisheye_max_theta())),
         })
     }
 }
@@ -324,12 +334,44 @@ fn row_impl<
 /// loop is branch-free and vectorises).
 #[inline(always)]
 fn row_dispatch<const F: bool>(k: &MapKernel, i: usize, j0: usize, us: &mut [f64], vs: &mut [f64]) {
+    if let Some((coeffs, max_theta)) = &k.fisheye {
+        return fisheye_row(k, coeffs, *max_theta, i, j0, us, vs);
+    }
     match (k.rational, k.prism, k.tilt.is_some(), k.affine_rows) {
         (false, false, false, true) => row_impl::<false, false, false, false, F>(k, i, j0, us, vs),
         (true, false, false, true) => row_impl::<true, false, false, false, F>(k, i, j0, us, vs),
         (_, _, _, true) => row_impl::<true, true, true, false, F>(k, i, j0, us, vs),
         (false, false, false, false) => row_impl::<false, false, false, true, F>(k, i, j0, us, vs),
         (_, _, _, false) => row_impl::<true, true, true, true, F>(k, i, j0, us, vs),
+    }
+}
+
+/// Columns `j0..` of row `i` for the fisheye model (`cv::fisheye::initUndistortRectifyMap`):
+/// (x, y, w) = iR (j, i, 1); w ≤ 0 (a ray behind the new camera) and angles beyond the lens's
+/// field give NaN, which the entries turn into [`OUTSIDE_COORD`].
+fn fisheye_row(
+    k: &MapKernel,
+    coeffs: &[f64; 4],
+    max_theta: f64,
+    i: usize,
+    j0: usize,
+    us: &mut [f64],
+    vs: &mut [f64],
+) {
+    let ir = &k.ir;
+    let fi = i as f64;
+    for (n, (u, v)) in us.iter_mut().zip(vs.iter_mut()).enumerate() {
+        let fj = (j0 + n) as f64;
+        let xh = fj * ir[0] + fi * ir[1] + ir[2];
+        let yh = fj * ir[3] + fi * ir[4] + ir[5];
+        let w = fj * ir[6] + fi * ir[7] + ir[8];
+        if !(w > 0.0) {
+            (*u, *v) = (f64::NAN, f64::NAN);
+            continue;
+        }
+        let d = super::fisheye::distort_normalized(coeffs, max_theta, Vector2::new(xh / w, yh / w));
+        *u = k.fx * d.x + k.skew * d.y + k.cx;
+        *v = k.fy * d.y + k.cy;
     }
 }
 
@@ -499,6 +541,9 @@ mod simd {
         /// `None` on CPUs without AVX2 and FMA.
         pub(super) fn new(k: &MapKernel, width: usize) -> Option<Self> {
             if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+                return None;
+            }
+            if k.fisheye.is_some() {
                 return None;
             }
             let fast = !k.prism && k.tilt.is_none() && k.affine_rows;

@@ -6,6 +6,7 @@
 
 mod error;
 mod files;
+pub mod fisheye;
 mod map;
 mod model;
 mod optimal;
@@ -20,7 +21,7 @@ pub use files::{
     CalibFormat, Calibration, JSON_SCHEMA_VERSION, MAX_CALIBRATION_FILE_BYTES,
 };
 pub use map::{FixedPointMap, UndistortMap, INTER_BITS, INTER_TAB_SIZE, OUTSIDE_COORD};
-pub use model::{CameraModel, Distortion, ImageSize, Intrinsics};
+pub use model::{CameraModel, Distortion, ImageSize, Intrinsics, LensModel};
 pub use optimal::{optimal_new_camera_matrix, PixelRect};
 pub use project::{
     project_points, project_points_into, project_points_with_jacobian,

@@ -6,6 +6,10 @@
 //! x'' = x' radial + 2 p1 x'y' + p2 (r² + 2x'²) + s1 r² + s2 r⁴,
 //! y'' = y' radial + p1 (r² + 2y'²) + 2 p2 x'y' + s3 r² + s4 r⁴,
 //! then the tilt (τx, τy) as a projective map, then u = fx x''' + skew y''' + cx, v = fy y''' + cy.
+//!
+//! A [`Distortion`] can instead be OpenCV's `cv::fisheye` (Kannala-Brandt) model, whose four
+//! coefficients mean something else entirely: see [`LensModel::Fisheye`] and
+//! [`fisheye`](super::fisheye).
 
 use super::CameraError;
 use nalgebra::{Matrix3, Vector2, Vector3};
@@ -131,14 +135,51 @@ impl Intrinsics {
 /// The number of coefficients in OpenCV's longest distortion vector.
 pub const MAX_DISTORTION_COEFFS: usize = 14;
 
-/// OpenCV's distortion vector `k1 k2 p1 p2 [k3 [k4 k5 k6 [s1 s2 s3 s4 [τx τy]]]]`.
+/// Which lens model a [`Distortion`] is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum LensModel {
+    /// OpenCV's standard model (`calibrateCamera`, `projectPoints`): radial (polynomial or
+    /// rational), tangential, thin prism and tilt on the pinhole point (X/Z, Y/Z).
+    #[default]
+    Standard,
+    /// OpenCV's `cv::fisheye` (Kannala-Brandt, equidistant with a polynomial): the angle θ
+    /// from the optical axis becomes θ_d = θ (1 + k1 θ² + k2 θ⁴ + k3 θ⁶ + k4 θ⁸), and the
+    /// pixel lies θ_d focal lengths from the principal point. Valid beyond 90° here (OpenCV's
+    /// own functions stop short of it), up to [`Distortion::fisheye_max_theta`].
+    Fisheye,
+}
+
+impl LensModel {
+    /// The name used in files and the CLI (`standard`, `fisheye`).
+    pub fn name(self) -> &'static str {
+        match self {
+            LensModel::Standard => "standard",
+            LensModel::Fisheye => "fisheye",
+        }
+    }
+}
+
+impl fmt::Display for LensModel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// OpenCV's distortion vector `k1 k2 p1 p2 [k3 [k4 k5 k6 [s1 s2 s3 s4 [τx τy]]]]`, or the four
+/// coefficients `k1 k2 k3 k4` of the fisheye model ([`LensModel::Fisheye`]).
 ///
 /// The length given is kept (0, 4, 5, 8, 12 or 14) so that files are written back with the
-/// count they were read with; missing trailing coefficients are zero.
+/// count they were read with; missing trailing coefficients are zero. Code that reads the
+/// coefficients by position must check [`Distortion::lens`] first: a fisheye vector also has
+/// four numbers.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Distortion {
     coeffs: [f64; MAX_DISTORTION_COEFFS],
     len: usize,
+    lens: LensModel,
+    /// Fisheye only: the largest angle from the axis (radians) up to which θ_d(θ) rises.
+    max_theta: f64,
     /// The tilt map M_tilt (identity when τx = τy = 0) and its inverse, cached because every
     /// pixel of a map uses them.
     tilt: Option<(Matrix3<f64>, Matrix3<f64>)>,
@@ -175,8 +216,81 @@ impl Distortion {
         Self {
             coeffs: [0.0; MAX_DISTORTION_COEFFS],
             len: 0,
+            lens: LensModel::Standard,
+            max_theta: 0.0,
             tilt: None,
         }
+    }
+
+    /// OpenCV's fisheye model with `k = [k1, k2, k3, k4]` (`cv::fisheye`'s `D`).
+    ///
+    /// Every coefficient must be finite, and θ_d(θ) must rise at least up to
+    /// [`super::fisheye::MIN_FIELD_THETA`] (about 20° from the axis); beyond the angle where it
+    /// stops rising ([`Distortion::fisheye_max_theta`]) points cannot be projected or
+    /// undistorted and are reported as outside the lens's field.
+    pub fn fisheye(k: [f64; 4]) -> Result<Self, CameraError> {
+        const NAMES: [&str; 4] = ["k1", "k2", "k3", "k4"];
+        for (name, &v) in NAMES.iter().zip(&k) {
+            if !v.is_finite() {
+                return Err(CameraError::NotFinite {
+                    name: (*name).to_string(),
+                    value: v,
+                });
+            }
+        }
+        let max_theta = super::fisheye::max_theta(&k);
+        if max_theta < super::fisheye::MIN_FIELD_THETA {
+            return Err(CameraError::FisheyeNotMonotonic {
+                k,
+                max_theta_deg: max_theta.to_degrees(),
+            });
+        }
+        let mut coeffs = [0.0; MAX_DISTORTION_COEFFS];
+        coeffs[..4].copy_from_slice(&k);
+        Ok(Self {
+            coeffs,
+            len: 4,
+            lens: LensModel::Fisheye,
+            max_theta,
+            tilt: None,
+        })
+    }
+
+    /// Which model the coefficients belong to.
+    pub fn lens(&self) -> LensModel {
+        self.lens
+    }
+
+    /// True for the fisheye model.
+    pub fn is_fisheye(&self) -> bool {
+        self.lens == LensModel::Fisheye
+    }
+
+    /// The fisheye coefficients `[k1, k2, k3, k4]`, or `None` for the standard model.
+    pub fn fisheye_coeffs(&self) -> Option<[f64; 4]> {
+        self.is_fisheye().then(|| {
+            [
+                self.coeffs[0],
+                self.coeffs[1],
+                self.coeffs[2],
+                self.coeffs[3],
+            ]
+        })
+    }
+
+    /// Fisheye only: the angle from the optical axis (radians, at most π) up to which θ_d
+    /// rises with θ, i.e. the field the model can describe. 0 for the standard model.
+    pub fn fisheye_max_theta(&self) -> f64 {
+        self.max_theta
+    }
+
+    /// An error when this is the fisheye model, for a path that implements only the
+    /// standard one; `what` names that path.
+    pub fn require_standard(&self, what: &'static str) -> Result<(), CameraError> {
+        if self.is_fisheye() {
+            return Err(CameraError::FisheyeUnsupported { what });
+        }
+        Ok(())
     }
 
     /// From OpenCV's vector; the length must be 0, 4, 5, 8, 12 or 14 and every value finite.
@@ -212,11 +326,13 @@ impl Distortion {
         Ok(Self {
             coeffs,
             len: values.len(),
+            lens: LensModel::Standard,
+            max_theta: 0.0,
             tilt,
         })
     }
 
-    /// The coefficients as given (length 0, 4, 5, 8, 12 or 14).
+    /// The coefficients as given (length 0, 4, 5, 8, 12 or 14; 4 for fisheye).
     pub fn coeffs(&self) -> &[f64] {
         &self.coeffs[..self.len]
     }
@@ -226,9 +342,10 @@ impl Distortion {
         &self.coeffs
     }
 
-    /// True when every coefficient is zero (the model is the identity).
+    /// True when the model is the identity: the standard model with every coefficient zero.
+    /// The fisheye model never is (with k = 0 it is the equidistant projection).
     pub fn is_identity(&self) -> bool {
-        self.coeffs.iter().all(|&c| c == 0.0)
+        !self.is_fisheye() && self.coeffs.iter().all(|&c| c == 0.0)
     }
 
     /// The tilt matrix and its inverse, or `None` when τx = τy = 0.
@@ -237,9 +354,21 @@ impl Distortion {
     }
 
     /// Applies the forward model to a normalized point (x', y') = (X/Z, Y/Z), giving the
-    /// distorted normalized point (before the camera matrix).
+    /// distorted normalized point (before the camera matrix). For the fisheye model this is
+    /// `cv::fisheye::distortPoints`; a point beyond [`Distortion::fisheye_max_theta`] gives
+    /// non-finite coordinates (callers that can report it use
+    /// [`super::fisheye::distort_ray`]).
     #[inline]
     pub fn distort(&self, p: Vector2<f64>) -> Vector2<f64> {
+        if self.is_fisheye() {
+            let k = [
+                self.coeffs[0],
+                self.coeffs[1],
+                self.coeffs[2],
+                self.coeffs[3],
+            ];
+            return super::fisheye::distort_normalized(&k, self.max_theta, p);
+        }
         let c = &self.coeffs;
         let (x, y) = (p.x, p.y);
         let r2 = x * x + y * y;

@@ -114,6 +114,9 @@ pub fn optimal_new_camera_matrix(
     new_size: ImageSize,
     center_principal_point: bool,
 ) -> Result<(Intrinsics, PixelRect), CameraError> {
+    model.distortion.require_standard(
+        "optimal_new_camera_matrix (for a fisheye camera use fisheye::estimate_new_camera_matrix)",
+    )?;
     if !alpha.is_finite() {
         return Err(CameraError::BadParameter {
             name: "alpha",

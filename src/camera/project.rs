@@ -9,8 +9,12 @@
 //! (`tests/opencv_project.rs`). OpenCV ignores the camera matrix's skew entry; it is applied
 //! here because [`Intrinsics`](super::Intrinsics) keeps it.
 //!
+//! For a fisheye camera ([`LensModel::Fisheye`](super::LensModel)) the same functions apply
+//! `cv::fisheye`'s model instead ([`fisheye`](super::fisheye)): `cv2.fisheye.projectPoints`,
+//! with points beyond 90° from the axis projected where the lens images them.
+//!
 //! # Where this differs from OpenCV
-//! - A point with depth P.z ≤ 0 is an error ([`CameraError::PointBehindCamera`], naming the
+//! - A point with depth P.z ≤ 0 is an error (standard model only) ([`CameraError::PointBehindCamera`], naming the
 //!   point): OpenCV divides anyway (and by 1 when P.z = 0), returning mirrored or meaningless
 //!   pixels. A non-finite result is [`CameraError::ProjectionNotFinite`]; no NaN or ∞ is ever
 //!   returned. A calibration's Levenberg–Marquardt should treat either as a rejected step.
@@ -29,6 +33,7 @@
 //! allocating, for a solver that fills its own matrix. Derivatives with respect to skew are
 //! not provided (OpenCV's calibration keeps skew at 0).
 
+use super::fisheye::{pixel_jacobian, FisheyeProjection};
 use super::model::{coeff, CameraModel, MAX_DISTORTION_COEFFS};
 use super::CameraError;
 use crate::pose::{rodrigues_derivatives, rotation_from_rodrigues};
@@ -153,6 +158,8 @@ pub struct Projector {
     /// ∂M/∂τx, ∂M/∂τy at the model's τ (the Jacobian needs them even at τ = 0), computed once
     /// per pose instead of once per point.
     d_tau: (Matrix3<f64>, Matrix3<f64>),
+    /// The fisheye model instead of the standard one (`k` and `tilt` are then unused).
+    fisheye: Option<FisheyeProjection>,
 }
 
 /// Everything the forward model computes for one point that the Jacobian reuses.
@@ -221,7 +228,75 @@ impl Projector {
             n_dist: model.distortion.coeffs().len(),
             tilt,
             d_tau,
+            fisheye: model
+                .distortion
+                .fisheye_coeffs()
+                .map(|k| FisheyeProjection {
+                    k,
+                    max_theta: model.distortion.fisheye_max_theta(),
+                }),
         })
+    }
+
+    /// The camera-frame point of an object point.
+    #[inline]
+    fn camera_point(&self, point: &Vector3<f64>) -> Vector3<f64> {
+        let r = &self.rotation;
+        let t = &self.translation;
+        let (px, py, pz) = (point.x, point.y, point.z);
+        Vector3::new(
+            r[(0, 0)] * px + r[(0, 1)] * py + r[(0, 2)] * pz + t.x,
+            r[(1, 0)] * px + r[(1, 1)] * py + r[(1, 2)] * pz + t.y,
+            r[(2, 0)] * px + r[(2, 1)] * py + r[(2, 2)] * pz + t.z,
+        )
+    }
+
+    /// The fisheye model's pixel of a camera-frame point.
+    #[inline]
+    fn fisheye_pixel(
+        &self,
+        fe: &FisheyeProjection,
+        index: usize,
+        cam: &Vector3<f64>,
+    ) -> Result<(Vector2<f64>, Vector2<f64>), CameraError> {
+        let d = fe.distort(index, cam)?;
+        let pixel = Vector2::new(
+            d.x * self.fx + self.skew * d.y + self.cx,
+            d.y * self.fy + self.cy,
+        );
+        if !(pixel.x.is_finite() && pixel.y.is_finite()) {
+            return Err(CameraError::ProjectionNotFinite { index });
+        }
+        Ok((d, pixel))
+    }
+
+    /// [`Projector::project_with_jacobian`] for the fisheye model: k1..k4 fill distortion
+    /// columns 0-3 (the Jacobian has 14 columns, as `cv2.fisheye.projectPoints` has 15 with
+    /// its alpha).
+    fn fisheye_with_jacobian(
+        &self,
+        fe: &FisheyeProjection,
+        index: usize,
+        point: &Vector3<f64>,
+        jac: &mut PointJacobian,
+    ) -> Result<Vector2<f64>, CameraError> {
+        let cam = self.camera_point(point);
+        let (d, pixel) = self.fisheye_pixel(fe, index, &cam)?;
+        let (d_point, d_k) = fe.jacobian(&cam);
+        let a = pixel_jacobian(self.fx, self.fy, self.skew);
+        let d_camera = a * d_point;
+        jac.tvec = d_camera;
+        for i in 0..3 {
+            jac.rvec
+                .set_column(i, &(d_camera * (self.d_rotation[i] * point)));
+        }
+        jac.focal = Matrix2::new(d.x, 0.0, 0.0, d.y);
+        jac.principal = Matrix2::identity();
+        jac.distortion = SMatrix::zeros();
+        for (c, col) in d_k.iter().enumerate() {
+            jac.distortion.set_column(c, &(a * col));
+        }
+        Ok(pixel)
     }
 
     /// The number of Jacobian columns in OpenCV's layout (10 + distortion length).
@@ -316,6 +391,12 @@ impl Projector {
     /// for a non-finite result.
     #[inline]
     pub fn project(&self, index: usize, point: &Vector3<f64>) -> Result<Vector2<f64>, CameraError> {
+        if let Some(fe) = &self.fisheye {
+            if !point.iter().all(|v| v.is_finite()) {
+                return Err(CameraError::ProjectionNotFinite { index });
+            }
+            return Ok(self.fisheye_pixel(fe, index, &self.camera_point(point))?.1);
+        }
         Ok(self.forward(index, point)?.pixel)
     }
 
@@ -329,6 +410,12 @@ impl Projector {
         point: &Vector3<f64>,
         jac: &mut PointJacobian,
     ) -> Result<Vector2<f64>, CameraError> {
+        if let Some(fe) = &self.fisheye {
+            if !point.iter().all(|v| v.is_finite()) {
+                return Err(CameraError::ProjectionNotFinite { index });
+            }
+            return self.fisheye_with_jacobian(fe, index, point, jac);
+        }
         let f = self.forward(index, point)?;
         let k = &self.k;
         let (x, y, r2) = (f.x, f.y, f.r2);

@@ -16,11 +16,19 @@
 //!   `tolerance_px` of the input pixel, then one more full step (kept if no worse), which
 //!   takes a converged point to the limit of f64. It uses the full model, skew included.
 //!
+//! A fisheye camera ([`LensModel::Fisheye`](super::LensModel)) is inverted as
+//! `cv::fisheye::undistortPoints`: parity mode is OpenCV's Newton iteration on θ with its
+//! default criteria (10 steps, 1e-8), and a point where OpenCV returns its (−1e6, −1e6)
+//! sentinel comes back with `converged = false`; accurate mode solves θ_d(θ) = ‖pw‖ to the
+//! limit of f64 within the lens's field. A pixel 90° or more from the axis has no pinhole
+//! coordinate (`converged = false`; [`fisheye::ray_from_pixel`] gives its ray).
+//!
 //! Every point comes back with its reprojection residual (pixels) and a `converged` flag; the
 //! coordinates are never NaN. A point where the model cannot be inverted (outside the fold of
 //! a strong barrel polynomial, on a pole of the rational model) is reported with
 //! `converged = false` and the last finite estimate.
 
+use super::fisheye;
 use super::model::{coeff, CameraModel, MAX_DISTORTION_COEFFS};
 use super::CameraError;
 use nalgebra::{Matrix3, Vector2};
@@ -236,13 +244,37 @@ impl<'a> Solver<'a> {
     }
 
     fn point(&self, pixel: Vector2<f64>) -> UndistortedPoint {
-        let (normalized, ok) = match self.mode {
+        let (normalized, ok) = match (self.model.distortion.fisheye_coeffs(), self.mode) {
+            (Some(k), UndistortMode::OpenCvParity) => {
+                let intr = &self.model.intrinsics;
+                fisheye::undistort_opencv(
+                    &k,
+                    Vector2::new((pixel.x - intr.cx) / intr.fx, (pixel.y - intr.cy) / intr.fy),
+                )
+            }
+            (Some(k), UndistortMode::Accurate { .. }) => fisheye::undistort_accurate(
+                &k,
+                self.model.distortion.fisheye_max_theta(),
+                self.model.intrinsics.normalized_from_pixel(pixel),
+            ),
+            (None, _) => self.standard(pixel),
+        };
+        self.finish(pixel, normalized, ok)
+    }
+
+    /// The standard model's inversion of one pixel.
+    fn standard(&self, pixel: Vector2<f64>) -> (Vector2<f64>, bool) {
+        match self.mode {
             UndistortMode::OpenCvParity => self.parity(pixel),
             UndistortMode::Accurate {
                 max_iterations,
                 tolerance_px,
             } => self.accurate(pixel, max_iterations, tolerance_px),
-        };
+        }
+    }
+
+    /// Residual, convergence and output frame of an inverted point.
+    fn finish(&self, pixel: Vector2<f64>, normalized: Vector2<f64>, ok: bool) -> UndistortedPoint {
         let residual_px = self.residual_px(normalized, pixel);
         let mut converged = ok
             && match self.mode {
