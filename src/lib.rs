@@ -40,6 +40,8 @@ pub mod sim;
 
 mod bounded_read;
 mod error;
+#[cfg(test)]
+mod test_seed;
 
 pub use camera::{CameraModel, Distortion, Intrinsics};
 pub use error::Error;

@@ -577,6 +577,8 @@ mod tests {
     }
 
     proptest::proptest! {
+        #![proptest_config(crate::test_seed::config(256))]
+
         #[test]
         fn the_centroid_bound_never_skips_a_pair_that_links(
             a in proptest::collection::vec(-50.0f32..50.0, 8),

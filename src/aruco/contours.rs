@@ -785,6 +785,8 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(crate::test_seed::config(256))]
+
         #[test]
         fn fast_scan_and_follower_equal_the_reference(
             w in 1u32..70, h in 1u32..24, density in 1u64..15, seed in any::<u64>()

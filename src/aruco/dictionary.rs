@@ -913,6 +913,8 @@ mod tests {
     }
 
     proptest::proptest! {
+        #![proptest_config(crate::test_seed::config(256))]
+
         #[test]
         fn identify_matches_a_brute_force_search(cells in 0u64..(1 << 16), rate in 0.0f64..1.5) {
             let d = Dictionary::predefined("4x4_250").unwrap();

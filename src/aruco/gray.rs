@@ -78,6 +78,8 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(crate::test_seed::config(256))]
+
         #[test]
         fn grey_of_grey_pixel_is_itself(v in 0u8..=255) {
             prop_assert_eq!(gray_level(v, v, v), v);

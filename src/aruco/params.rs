@@ -566,6 +566,8 @@ mod tests {
     }
 
     proptest::proptest! {
+        #![proptest_config(crate::test_seed::config(256))]
+
         #[test]
         fn arbitrary_text_never_panics(text in "\\PC{0,200}") {
             let _ = DetectorParameters::from_opencv_yaml(&text, Path::new("x"));

@@ -599,6 +599,8 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(crate::test_seed::config(256))]
+
         #[test]
         fn fast_paths_equal_the_reference_on_walks(
             steps in prop::collection::vec((0u8..8, 1u8..12), 1..40),

@@ -947,6 +947,8 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(crate::test_seed::config(256))]
+
         #[test]
         fn strided_output_equals_the_image_output(
             w in 1u32..30, h in 1u32..20, win in 3u32..25, seed in any::<u64>()

@@ -597,11 +597,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig {
-            cases: 256,
-            rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha,
-            ..ProptestConfig::default()
-        })]
+        #![proptest_config(crate::test_seed::config(256))]
 
         #[test]
         fn jacobian_matches_central_differences(

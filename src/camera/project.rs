@@ -771,7 +771,7 @@ mod tests {
     }
 
     proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        #![proptest_config(crate::test_seed::config(64))]
         #[test]
         fn point_jacobian_matches_central_differences(
             r in proptest::array::uniform3(-2.0..2.0f64),

@@ -1583,6 +1583,8 @@ mod proptests {
     }
 
     proptest! {
+        #![proptest_config(crate::test_seed::config(256))]
+
         /// Smooth maps (an affine map plus a small curvature, as undistortion maps are) and
         /// random images: grey, RGB and RGBA remaps equal the reference, so the window, gather
         /// and border paths agree with the formula everywhere, including across source rows.

@@ -703,6 +703,8 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(crate::test_seed::config(256))]
+
         #[test]
         fn accurate_round_trip_moderate_distortion(
             k1 in -0.3f64..0.3, k2 in -0.1f64..0.1, p1 in -0.002f64..0.002,

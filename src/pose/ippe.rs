@@ -1302,6 +1302,8 @@ mod tests {
     }
 
     proptest::proptest! {
+        #![proptest_config(crate::test_seed::config(256))]
+
         #[test]
         fn arbitrary_corners_give_finite_poses_or_errors(
             c in proptest::collection::vec(-1e4f64..1e4, 8),

@@ -217,6 +217,8 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(crate::test_seed::config(256))]
+
         #[test]
         fn inverse_compose_is_identity(a in any_pose(), b in any_pose()) {
             let ab = a * b;

@@ -509,6 +509,8 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(crate::test_seed::config(256))]
+
         #[test]
         fn rodrigues_round_trip(axis in unit_axis(), theta in 0.0..PI) {
             let rvec = axis * theta;

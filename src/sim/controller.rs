@@ -805,7 +805,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(24))]
+        #![proptest_config(crate::test_seed::config(24))]
 
         #[test]
         fn any_course_is_completed_with_an_ideal_drive(
@@ -827,6 +827,8 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(crate::test_seed::config(256))]
+
         #[test]
         fn commands_stay_within_limits_from_any_pose(
             poses in proptest::collection::vec((-2.0..2.0f64, -2.0..2.0f64, -4.0..4.0f64), 1..60),

@@ -862,6 +862,8 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(crate::test_seed::config(256))]
+
         #[test]
         fn distance_is_symmetric_and_rigid(a in any_rect(), b in any_rect(), t in -PI..PI,
                                            dx in -2.0..2.0f64, dy in -2.0..2.0f64) {

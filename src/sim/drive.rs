@@ -591,6 +591,8 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(crate::test_seed::config(256))]
+
         #[test]
         fn step_size_does_not_change_an_ideal_arc(
             v in -0.2..0.2f64, w in -3.0..3.0f64, n in 1usize..50, yaw in -PI..PI,

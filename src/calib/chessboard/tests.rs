@@ -358,7 +358,7 @@ fn coarse_search_on_and_off_give_the_same_corners() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(crate::test_seed::config(64))]
     #[test]
     fn random_small_images_never_panic(w in 1u32..80, h in 1u32..80, seed in any::<u64>()) {
         let mut s = seed | 1;

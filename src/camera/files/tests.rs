@@ -742,7 +742,7 @@ fn same_bits(a: &Calibration, b: &Calibration) -> bool {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(300))]
+    #![proptest_config(crate::test_seed::config(300))]
 
     #[test]
     fn every_format_round_trips_bit_exactly(cal in calibration()) {
@@ -762,7 +762,7 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(500))]
+    #![proptest_config(crate::test_seed::config(500))]
 
     #[test]
     fn mangled_files_give_errors_not_panics(
