@@ -17,6 +17,19 @@
 //!    the intrinsic block of (JᵀJ)⁻¹ being S⁻¹ (exact, no full inverse needed); 0 for fixed
 //!    parameters.
 //!
+//! The fisheye model ([`CalibrationOptions::lens`] = [`LensModel::Fisheye`], `cv::fisheye`'s
+//! k1..k4 with the skew fixed at 0, OpenCV's recommended `RECOMPUTE_EXTRINSIC | FIX_SKEW`
+//! baseline) replaces step 1 by an equidistant start whose focal length is measured from the
+//! boards ([`fisheye_start`](super::fisheye_start)), then runs the same global LM on all
+//! parameters, poses included, which is what `cv2.fisheye.calibrate` approximates by
+//! re-initialising the poses after each intrinsic step.
+//!
+//! Views that cannot take part are set aside before the fit, each with its reason, and the
+//! rest calibrate ([`CalibrationResult::rejected`]): no homography (collinear or repeated
+//! points), a start pose that puts points behind the camera or outside the lens's field, or
+//! a pose Jacobian with cond(J) > [`MAX_POSE_CONDITION`] (OpenCV's `CALIB_CHECK_COND` test,
+//! which there aborts the whole calibration).
+//!
 //! Outlier rule: a view is listed in [`CalibrationResult::outliers`] when its RMS exceeds
 //! [`OUTLIER_MEDIAN_FACTOR`] × the median per-view RMS and [`OUTLIER_FLOOR_PX`]. The views
 //! are still used; the caller decides whether to drop them and calibrate again.
@@ -26,11 +39,12 @@
 //! exceeds max([`DRIFT_FLOOR_PX`], [`DRIFT_FACTOR`] × the calibration's own RMS).
 
 use super::error::CalibError;
+use super::fisheye_start::fisheye_start;
 use super::lm::{minimize, LmReport, LmSettings, NormalEquations};
 use super::zhang::{extrinsics_from_homography, find_homography, init_intrinsics};
 use crate::camera::{
-    CameraError, CameraModel, Distortion, ImageSize, Intrinsics, PointJacobian, Projector,
-    UndistortMode,
+    CameraError, CameraModel, Distortion, ImageSize, Intrinsics, LensModel, PointJacobian,
+    Projector, UndistortMode,
 };
 use crate::pose::{refine_pose_lm, solve_planar, RefineCriteria};
 use nalgebra::{DMatrix, DVector, Matrix6, SMatrix, Vector2, Vector3, Vector6};
@@ -64,6 +78,9 @@ pub const MIN_VIEWS: usize = 3;
 pub const MIN_POINTS: usize = 4;
 /// Largest |z| of an object point, metres, for the board to count as planar (OpenCV: 1e-5).
 pub const PLANAR_Z_M: f64 = 1e-5;
+/// A view is rejected when the condition number of its pose Jacobian at the start exceeds
+/// this (OpenCV's `CALIB_CHECK_COND` limit on cond(J)); such a view cannot fix its own pose.
+pub const MAX_POSE_CONDITION: f64 = 1e6;
 
 /// One view of a planar board: its points on the board (metres, z = 0) and where they were
 /// seen (pixels, OpenCV's pixel-centre convention).
@@ -90,6 +107,11 @@ pub struct CalibrationOptions {
     pub fix_principal_point: bool,
     /// `CALIB_RATIONAL_MODEL`: 8 coefficients, k4 k5 k6 free.
     pub rational: bool,
+    /// The lens model: [`LensModel::Standard`] (OpenCV's `calibrateCamera`) or
+    /// [`LensModel::Fisheye`] (`cv::fisheye`'s k1..k4, skew fixed at 0). The fisheye model
+    /// takes `fix_aspect_ratio` and `fix_principal_point`, not the standard model's
+    /// coefficient options.
+    pub lens: LensModel,
     /// Accepted LM iterations at most (OpenCV: 30; we stop earlier on convergence).
     pub max_iterations: usize,
 }
@@ -104,6 +126,7 @@ impl Default for CalibrationOptions {
             zero_tangent: false,
             fix_principal_point: false,
             rational: false,
+            lens: LensModel::Standard,
             max_iterations: 200,
         }
     }
@@ -121,24 +144,31 @@ pub struct StdDevs {
     pub cx: f64,
     /// σ(cy), pixels.
     pub cy: f64,
-    /// σ of each distortion coefficient, in the model's order (k1 k2 p1 p2 k3 [k4 k5 k6]).
+    /// σ of each distortion coefficient, in the model's order (k1 k2 p1 p2 k3 [k4 k5 k6];
+    /// fisheye k1 k2 k3 k4).
     pub distortion: Vec<f64>,
 }
 
 /// A calibration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CalibrationResult {
-    /// The camera (5 coefficients, 8 with the rational model).
+    /// The camera (5 coefficients, 8 with the rational model, 4 for the fisheye model).
     pub model: CameraModel,
     /// Image size the model belongs to.
     pub image_size: ImageSize,
     /// sqrt(Σ‖e‖² / N points), pixels (OpenCV's return value).
     pub rms: f64,
-    /// Per view sqrt(Σ‖e‖² / n), pixels (OpenCV's `perViewErrors`).
+    /// Indices (into the input) of the views the calibration used, in order; the per-view
+    /// fields below follow this list.
+    pub used_views: Vec<usize>,
+    /// Views set aside before the fit, with the reason (no homography, an ill-conditioned
+    /// pose, a board the start puts behind the camera).
+    pub rejected: Vec<RejectedView>,
+    /// Per used view sqrt(Σ‖e‖² / n), pixels (OpenCV's `perViewErrors`).
     pub per_view_rms: Vec<f64>,
     /// Standard deviations of the intrinsics.
     pub std_devs: StdDevs,
-    /// Pose of each view (rvec radians, tvec metres; board → camera).
+    /// Pose of each used view (rvec radians, tvec metres; board → camera).
     pub extrinsics: Vec<(Vector3<f64>, Vector3<f64>)>,
     /// Views whose RMS breaks the outlier rule (see the module doc), indices into the input.
     pub outliers: Vec<usize>,
@@ -146,6 +176,15 @@ pub struct CalibrationResult {
     pub iterations: usize,
     /// True when LM stopped on a tolerance rather than the iteration limit.
     pub converged: bool,
+}
+
+/// A view the calibration could not use, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RejectedView {
+    /// Index into the input.
+    pub view: usize,
+    /// What is wrong with it.
+    pub reason: String,
 }
 
 /// Board corners of a chessboard with `cols × rows` inner corners and `square_m` squares,
@@ -229,11 +268,20 @@ struct Layout {
     free: Vec<usize>,
     /// fx = ratio · fy when set.
     aspect: Option<f64>,
+    /// The fisheye model (4 coefficients k1..k4).
+    fisheye: bool,
 }
 
 impl Layout {
     fn new(options: &CalibrationOptions) -> Self {
-        let n_dist = if options.rational { 8 } else { 5 };
+        let fisheye = options.lens == LensModel::Fisheye;
+        let n_dist = if fisheye {
+            4
+        } else if options.rational {
+            8
+        } else {
+            5
+        };
         let n_intr = DIST + n_dist;
         let mut fixed = [false; MAX_INTRINSICS];
         if options.fix_aspect_ratio {
@@ -243,11 +291,11 @@ impl Layout {
             fixed[CX] = true;
             fixed[CY] = true;
         }
-        if options.zero_tangent {
+        if options.zero_tangent && !fisheye {
             fixed[DIST + 2] = true;
             fixed[DIST + 3] = true;
         }
-        if options.fix_k3 {
+        if options.fix_k3 && !fisheye {
             fixed[DIST + 4] = true;
         }
         let free = (0..n_intr).filter(|&i| !fixed[i]).collect();
@@ -256,6 +304,7 @@ impl Layout {
             n_dist,
             free,
             aspect: options.fix_aspect_ratio.then_some(options.aspect_ratio),
+            fisheye,
         }
     }
 
@@ -264,7 +313,12 @@ impl Layout {
         let fy = params[FY];
         let fx = self.aspect.map_or(params[FX], |a| a * fy);
         let k = Intrinsics::new(fx, fy, params[CX], params[CY], 0.0)?;
-        let d = Distortion::from_coeffs(&params[DIST..DIST + self.n_dist])?;
+        let d = if self.fisheye {
+            let c = &params[DIST..DIST + 4];
+            Distortion::fisheye([c[0], c[1], c[2], c[3]])?
+        } else {
+            Distortion::from_coeffs(&params[DIST..DIST + self.n_dist])?
+        };
         CameraModel::new(k, d)
     }
 }
@@ -585,44 +639,68 @@ pub fn calibrate(
             requirement: "at least 1",
         });
     }
-    let total = check_views(views, MIN_VIEWS)?;
-    let layout = Layout::new(options);
-    let n_free = layout.free.len() + 6 * views.len();
-    if n_free >= 2 * total {
-        return Err(CalibError::TooManyParameters {
-            free: n_free,
-            observations: 2 * total,
+    let fisheye = options.lens == LensModel::Fisheye;
+    if fisheye && (options.rational || options.fix_k3 || options.zero_tangent) {
+        return Err(CalibError::IncompatibleOptions {
+            reason: "the fisheye model has k1..k4 only: no rational model, fix_k3 or \
+                     zero_tangent",
         });
     }
+    check_views(views, MIN_VIEWS)?;
+    let layout = Layout::new(options);
 
-    // 1. Closed-form start.
-    let homographies = views
-        .par_iter()
-        .enumerate()
-        .map(|(i, v)| {
-            let obj: Vec<Vector2<f64>> = v.object_points.iter().map(|p| p.xy()).collect();
-            find_homography(&obj, &v.image_points, true)
-                .ok_or(CalibError::DegenerateHomography { view: i })
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    let k0 = init_intrinsics(&homographies, image_size, layout.aspect)?;
+    // 1. Start: intrinsics and a pose per view; views without one are set aside.
+    let (k0, start_poses) = if fisheye {
+        let s = fisheye_start(views, image_size, layout.aspect);
+        let fx = layout.aspect.map_or(s.f, |a| a * s.f);
+        let k0 = Intrinsics::new(fx, s.f, s.c.x, s.c.y, 0.0).map_err(|e| {
+            CalibError::DegenerateViews {
+                reason: format!("the fisheye start has no focal length: {e}"),
+            }
+        })?;
+        (k0, s.poses)
+    } else {
+        let homographies: Vec<Option<_>> = views
+            .par_iter()
+            .map(|v| {
+                let obj: Vec<Vector2<f64>> = v.object_points.iter().map(|p| p.xy()).collect();
+                find_homography(&obj, &v.image_points, true)
+            })
+            .collect();
+        let good: Vec<_> = homographies.iter().flatten().copied().collect();
+        if good.len() < MIN_VIEWS {
+            let first = homographies.iter().position(Option::is_none).unwrap_or(0);
+            return Err(CalibError::DegenerateHomography { view: first });
+        }
+        let k0 = init_intrinsics(&good, image_size, layout.aspect)?;
+        let poses = homographies
+            .iter()
+            .map(|h| {
+                let h =
+                    h.ok_or_else(|| "no homography (points collinear or repeated)".to_string())?;
+                extrinsics_from_homography(&k0, &h)
+                    .ok_or_else(|| "degenerate homography".to_string())
+            })
+            .collect();
+        (k0, poses)
+    };
     let eval_err = |view: usize, e: &dyn std::fmt::Display| CalibError::Evaluation {
         view,
         reason: e.to_string(),
     };
-    let start_model = CameraModel::new(
-        k0,
-        Distortion::from_coeffs(&[0.0; 5]).map_err(|e| eval_err(0, &e))?,
-    )
+    let start_distortion = if fisheye {
+        Distortion::fisheye([0.0; 4])
+    } else {
+        Distortion::from_coeffs(&[0.0; 5])
+    }
     .map_err(|e| eval_err(0, &e))?;
-    let poses = views
+    let start_model = CameraModel::new(k0, start_distortion).map_err(|e| eval_err(0, &e))?;
+    let checked: Vec<Result<(Vector3<f64>, Vector3<f64>), String>> = views
         .par_iter()
-        .zip(&homographies)
-        .enumerate()
-        .map(|(i, (v, h))| {
-            let (r, t) = extrinsics_from_homography(&k0, h)
-                .ok_or(CalibError::DegenerateHomography { view: i })?;
-            Ok(refine_pose_lm(
+        .zip(start_poses)
+        .map(|(v, pose)| {
+            let (r, t) = pose?;
+            let (r, t) = refine_pose_lm(
                 &start_model,
                 &v.object_points,
                 &v.image_points,
@@ -633,10 +711,44 @@ pub fn calibrate(
                     ..RefineCriteria::default()
                 },
             )
-            .map(|p| (p.solution.rvec, p.solution.tvec))
-            .unwrap_or((r, t)))
+            .map_or((r, t), |p| (p.solution.rvec, p.solution.tvec));
+            pose_condition(&start_model, v, &r, &t)?;
+            Ok((r, t))
         })
-        .collect::<Result<Vec<_>, CalibError>>()?;
+        .collect();
+    let mut used_views = Vec::new();
+    let mut rejected = Vec::new();
+    let mut poses = Vec::new();
+    for (i, c) in checked.into_iter().enumerate() {
+        match c {
+            Ok(p) => {
+                used_views.push(i);
+                poses.push(p);
+            }
+            Err(reason) => rejected.push(RejectedView { view: i, reason }),
+        }
+    }
+    if used_views.len() < MIN_VIEWS {
+        return Err(CalibError::TooFewUsableViews {
+            usable: used_views.len(),
+            required: MIN_VIEWS,
+            rejected: rejected
+                .iter()
+                .map(|r| format!("view {}: {}", r.view, r.reason))
+                .collect::<Vec<_>>()
+                .join("; "),
+        });
+    }
+    let used: Vec<View> = used_views.iter().map(|&i| views[i].clone()).collect();
+    let views = &used[..];
+    let total: usize = views.iter().map(|v| v.object_points.len()).sum();
+    let n_free = layout.free.len() + 6 * views.len();
+    if n_free >= 2 * total {
+        return Err(CalibError::TooManyParameters {
+            free: n_free,
+            observations: 2 * total,
+        });
+    }
 
     let mut params = vec![0.0; layout.n_intr + 6 * views.len()];
     params[FX] = k0.fx;
@@ -687,11 +799,16 @@ pub fn calibrate(
     }
     let rms = (sum_sq / total as f64).sqrt();
     let std_devs = std_devs(&problem, sum_sq, total, n_free);
-    let outliers = outliers(&per_view_rms);
+    let outliers = outliers(&per_view_rms)
+        .into_iter()
+        .map(|i| used_views[i])
+        .collect();
     Ok(CalibrationResult {
         model,
         image_size,
         rms,
+        used_views,
+        rejected,
         per_view_rms,
         std_devs,
         extrinsics,
@@ -699,6 +816,42 @@ pub fn calibrate(
         iterations: report.iterations,
         converged: report.converged,
     })
+}
+
+/// Rejects a view whose pose cannot be pinned down at the start: a point the start puts
+/// behind the camera or outside the lens's field, or a pose Jacobian with
+/// cond(J) > [`MAX_POSE_CONDITION`] (cond(J) = sqrt(cond(JᵀJ))).
+fn pose_condition(
+    model: &CameraModel,
+    view: &View,
+    rvec: &Vector3<f64>,
+    tvec: &Vector3<f64>,
+) -> Result<(), String> {
+    let proj = Projector::new(model, rvec, tvec).map_err(|e| format!("start pose: {e}"))?;
+    let mut pj = PointJacobian::default();
+    let mut jtj = Matrix6::<f64>::zeros();
+    for (i, m) in view.object_points.iter().enumerate() {
+        proj.project_with_jacobian(i, m, &mut pj)
+            .map_err(|e| format!("at the start pose: {e}"))?;
+        let mut j = nalgebra::Matrix2x6::<f64>::zeros();
+        j.fixed_view_mut::<2, 3>(0, 0).copy_from(&pj.rvec);
+        j.fixed_view_mut::<2, 3>(0, 3).copy_from(&pj.tvec);
+        jtj += j.transpose() * j;
+    }
+    let eig = jtj.symmetric_eigen().eigenvalues;
+    let (lo, hi) = (eig.min(), eig.max());
+    let cond = if lo > 0.0 {
+        (hi / lo).sqrt()
+    } else {
+        f64::INFINITY
+    };
+    if !(cond <= MAX_POSE_CONDITION) {
+        return Err(format!(
+            "ill-conditioned pose: cond(J) = {cond:.3e} > {MAX_POSE_CONDITION:.0e} (points \
+             nearly collinear, or the board edge-on)"
+        ));
+    }
+    Ok(())
 }
 
 /// OpenCV's standard deviations from the undamped Schur complement's inverse.
@@ -1145,5 +1298,237 @@ mod tests {
         let bad = check_calibration(&other, &vs, Some(0.25)).unwrap();
         assert!(bad.drifted && bad.rms > ok.rms, "{}", bad.rms);
         assert_eq!(bad.threshold_px, DRIFT_FLOOR_PX);
+    }
+
+    /// Views of a board spread over a fisheye's field: lateral offsets up to the image
+    /// edges, tilts up to ±0.7 rad; a view is kept only when every corner is inside the
+    /// image.
+    pub(super) fn fisheye_views(
+        model: &CameraModel,
+        size: ImageSize,
+        n: usize,
+        noise_px: f64,
+        seed: u64,
+    ) -> Vec<View> {
+        let board = board_object_points(9, 6, 0.04);
+        let mut rng = SimRng::new(seed);
+        let mut out = Vec::new();
+        while out.len() < n {
+            let z = rng.range(0.22, 0.45);
+            let rvec = Vector3::new(
+                rng.range(-0.7, 0.7),
+                rng.range(-0.7, 0.7),
+                rng.range(-0.5, 0.5),
+            );
+            let tvec = Vector3::new(rng.range(-1.6, 1.3) * z, rng.range(-1.5, 1.3) * z, z);
+            let Ok(pts) = project_points(model, &rvec, &tvec, &board) else {
+                continue;
+            };
+            let inside = pts.iter().all(|p| {
+                p.x >= 2.0
+                    && p.y >= 2.0
+                    && p.x <= f64::from(size.width) - 3.0
+                    && p.y <= f64::from(size.height) - 3.0
+            });
+            if !inside {
+                continue;
+            }
+            out.push(View {
+                object_points: board.clone(),
+                image_points: pts
+                    .into_iter()
+                    .map(|p| p + Vector2::new(rng.gaussian(), rng.gaussian()) * noise_px)
+                    .collect(),
+            });
+        }
+        out
+    }
+
+    /// Mean pixel distance between where the truth and the estimate put the same rays, over
+    /// a grid covering the image (the "recovered lens" measure of issue 17), up to the
+    /// largest distance from the principal point at which a board corner was seen: beyond
+    /// it, on a lens whose field outgrows the boards, the error is extrapolation, which no
+    /// calibration can vouch for.
+    fn lens_error_px(
+        truth: &CameraModel,
+        est: &CameraModel,
+        size: ImageSize,
+        views: &[View],
+    ) -> f64 {
+        use crate::camera::fisheye::ray_from_pixel;
+        let c = Vector2::new(truth.intrinsics.cx, truth.intrinsics.cy);
+        let seen = views
+            .iter()
+            .flat_map(|v| &v.image_points)
+            .map(|p| (p - c).norm())
+            .fold(0.0, f64::max);
+        let mut sum = 0.0;
+        let mut n = 0;
+        for y in (0..size.height).step_by(20) {
+            for x in (0..size.width).step_by(20) {
+                let p = Vector2::new(f64::from(x), f64::from(y));
+                if (p - c).norm() > seen {
+                    continue;
+                }
+                let Ok(ray) = ray_from_pixel(truth, p) else {
+                    continue;
+                };
+                let q =
+                    project_points(est, &Vector3::zeros(), &Vector3::zeros(), &[ray]).unwrap()[0];
+                sum += (q - p).norm();
+                n += 1;
+            }
+        }
+        sum / n as f64
+    }
+
+    fn fisheye_options() -> CalibrationOptions {
+        CalibrationOptions {
+            lens: LensModel::Fisheye,
+            ..CalibrationOptions::default()
+        }
+    }
+
+    fn t265() -> CameraModel {
+        CameraModel::new(
+            Intrinsics::new(286.2, 286.9, 421.3, 402.8, 0.0).unwrap(),
+            Distortion::fisheye([-0.0045, 0.038, -0.036, 0.0061]).unwrap(),
+        )
+        .unwrap()
+    }
+
+    /// A T265-class lens (about 165 degrees across), 30 views with 0.03 px corner noise (what
+    /// cornerSubPix gives on a sharp rendered board): the lens is recovered to well under
+    /// 0.1 px mean over the part of the image the boards cover.
+    #[test]
+    fn fisheye_lens_is_recovered_from_views() {
+        let size = ImageSize::new(848, 800).unwrap();
+        let truth = t265();
+        let vs = fisheye_views(&truth, size, 30, 0.03, 21);
+        let r = calibrate(&vs, size, &fisheye_options()).unwrap();
+        assert!(r.model.distortion.is_fisheye());
+        assert!(r.rejected.is_empty(), "{:?}", r.rejected);
+        let e = lens_error_px(&truth, &r.model, size, &vs);
+        assert!(e < 0.1, "lens error {e} px");
+    }
+
+    /// With 0.2 px noise the estimate is within 3 of its own standard deviations of the
+    /// truth (so the reported σ are honest), and the RMS is the noise's.
+    #[test]
+    fn fisheye_noise_is_covered_by_the_std_devs() {
+        let size = ImageSize::new(848, 800).unwrap();
+        let truth = t265();
+        let vs = fisheye_views(&truth, size, 20, 0.2, 21);
+        let r = calibrate(&vs, size, &fisheye_options()).unwrap();
+        // sqrt(Σ‖e‖²/N) of 0.2 px per coordinate is 0.2·√2 ≈ 0.283 px.
+        assert!(r.rms < 0.3 && r.rms > 0.25, "rms {}", r.rms);
+        let (k, t, sd) = (r.model.intrinsics, truth.intrinsics, &r.std_devs);
+        for (name, est, true_v, s) in [
+            ("fx", k.fx, t.fx, sd.fx),
+            ("fy", k.fy, t.fy, sd.fy),
+            ("cx", k.cx, t.cx, sd.cx),
+            ("cy", k.cy, t.cy, sd.cy),
+        ] {
+            assert!(
+                s > 0.0 && (est - true_v).abs() < 3.0 * s,
+                "{name}: {est} vs {true_v}, σ {s}"
+            );
+        }
+        let kt = truth.distortion.fisheye_coeffs().unwrap();
+        let ke = r.model.distortion.fisheye_coeffs().unwrap();
+        assert_eq!(sd.distortion.len(), 4);
+        for i in 0..4 {
+            let s = sd.distortion[i];
+            assert!(
+                s > 0.0 && (ke[i] - kt[i]).abs() < 3.0 * s,
+                "k{}: {} vs {}, σ {s}",
+                i + 1,
+                ke[i],
+                kt[i]
+            );
+        }
+    }
+
+    /// OpenCV's failure case (opencv-notes §9.5): a wide lens on a 1280² sensor, true
+    /// f = 330, where `cv2.fisheye.calibrate`'s start f = 640 leads to the `norm_u1` assert.
+    /// The equidistant start converges.
+    #[test]
+    fn wide_lens_on_a_square_sensor_converges() {
+        let size = ImageSize::new(1280, 1280).unwrap();
+        let truth = CameraModel::new(
+            Intrinsics::new(330.0, 330.0, 639.5, 639.5, 0.0).unwrap(),
+            Distortion::fisheye([0.02, -0.01, 0.004, -0.001]).unwrap(),
+        )
+        .unwrap();
+        let vs = fisheye_views(&truth, size, 20, 0.03, 5);
+        let r = calibrate(&vs, size, &fisheye_options()).unwrap();
+        assert!(r.converged);
+        assert!(
+            (r.model.intrinsics.fx / 330.0 - 1.0).abs() < 0.002,
+            "{:?}",
+            r.model.intrinsics
+        );
+        let e = lens_error_px(&truth, &r.model, size, &vs);
+        assert!(e < 0.1, "lens error {e} px, {:?}", r.model);
+    }
+
+    /// A view whose corners are collinear is set aside with its reason; the rest calibrate.
+    #[test]
+    fn a_degenerate_fisheye_view_is_rejected_not_fatal() {
+        let size = ImageSize::new(848, 800).unwrap();
+        let truth = CameraModel::new(
+            Intrinsics::new(286.0, 286.0, 424.0, 400.0, 0.0).unwrap(),
+            Distortion::fisheye([0.0, 0.03, -0.03, 0.005]).unwrap(),
+        )
+        .unwrap();
+        let mut vs = fisheye_views(&truth, size, 8, 0.1, 8);
+        let line: Vec<Vector3<f64>> = (0..9)
+            .map(|i| Vector3::new(0.04 * f64::from(i), 0.0, 0.0))
+            .collect();
+        let pts = project_points(
+            &truth,
+            &Vector3::zeros(),
+            &Vector3::new(-0.1, 0.0, 0.4),
+            &line,
+        )
+        .unwrap();
+        vs.insert(
+            3,
+            View {
+                object_points: line,
+                image_points: pts,
+            },
+        );
+        let r = calibrate(&vs, size, &fisheye_options()).unwrap();
+        assert_eq!(r.rejected.len(), 1);
+        assert_eq!(r.rejected[0].view, 3);
+        assert!(
+            r.rejected[0].reason.contains("homography"),
+            "{}",
+            r.rejected[0].reason
+        );
+        assert_eq!(r.used_views, vec![0, 1, 2, 4, 5, 6, 7, 8]);
+        assert_eq!(r.per_view_rms.len(), 8);
+        assert!((r.model.intrinsics.fx / 286.0 - 1.0).abs() < 0.005);
+    }
+
+    #[test]
+    fn fisheye_rejects_standard_coefficient_options() {
+        let size = ImageSize::new(848, 800).unwrap();
+        let truth = CameraModel::new(
+            Intrinsics::new(286.0, 286.0, 424.0, 400.0, 0.0).unwrap(),
+            Distortion::fisheye([0.0; 4]).unwrap(),
+        )
+        .unwrap();
+        let vs = fisheye_views(&truth, size, 4, 0.0, 2);
+        let options = CalibrationOptions {
+            rational: true,
+            ..fisheye_options()
+        };
+        let err = calibrate(&vs, size, &options).unwrap_err();
+        assert!(
+            matches!(err, CalibError::IncompatibleOptions { .. }),
+            "{err}"
+        );
     }
 }

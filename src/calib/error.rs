@@ -66,6 +66,22 @@ pub enum CalibError {
         /// What is wrong.
         reason: String,
     },
+    /// Too few views are left once the unusable ones are set aside.
+    #[error("only {usable} usable views, {required} required; rejected: {rejected}")]
+    TooFewUsableViews {
+        /// Views left.
+        usable: usize,
+        /// Views required.
+        required: usize,
+        /// Each rejected view's index and reason, joined.
+        rejected: String,
+    },
+    /// Options that do not go together (e.g. the rational model with the fisheye lens).
+    #[error("options do not go together: {reason}")]
+    IncompatibleOptions {
+        /// Which and why.
+        reason: &'static str,
+    },
     /// More free parameters than observations.
     #[error("{free} free parameters but only {observations} observations (2 per point)")]
     TooManyParameters {

@@ -7,13 +7,14 @@
 pub mod calibrate;
 pub mod chessboard;
 mod error;
+pub mod fisheye_start;
 pub mod lm;
 pub mod subpix;
 pub mod zhang;
 
 pub use calibrate::{
     board_object_points, calibrate, check_calibration, CalibrationOptions, CalibrationResult,
-    CheckResult, StdDevs, View,
+    CheckResult, RejectedView, StdDevs, View, MAX_POSE_CONDITION,
 };
 pub use chessboard::{
     find_chessboard, refine_corners, BoardSize, ChessboardError, ChessboardParams,
