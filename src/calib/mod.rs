@@ -9,6 +9,7 @@ pub mod chessboard;
 mod error;
 pub mod fisheye_start;
 pub mod lm;
+pub mod select;
 pub mod subpix;
 pub mod zhang;
 
@@ -21,4 +22,5 @@ pub use chessboard::{
     CALIB_SUBPIX_CRITERIA, CALIB_SUBPIX_HALF_WINDOW,
 };
 pub use error::CalibError;
+pub use select::{select_model, CalibModel, ModelScore, Selection};
 pub use subpix::{corner_subpix, SubpixCriteria, SubpixError};
