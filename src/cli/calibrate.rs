@@ -6,9 +6,15 @@
 //! as OpenCV's tutorial). A photo is rejected, with its reason, when it cannot be read, its
 //! size differs from the majority size of the readable photos (the calibration is made at one
 //! size), or the board is not found. A progress bar goes to stderr; the JSON summary to stdout:
-//! `{"rms", "image_size", "camera_matrix", "dist_coeffs", "std_devs", "views_used",
+//! `{"model", "rms", "image_size", "camera_matrix", "dist_coeffs", "std_devs", "views_used",
 //! "views_total", "per_view_rms": [{"image", "rms"}], "outliers", "rejected": [{"image",
-//! "reason"}], "iterations", "file"}`. The calibration is written as OpenCV YAML by default
+//! "reason"}], "iterations", "file"}`; "model" is standard, rational or fisheye
+//! (`--model`), and `dist_coeffs` holds 5, 8 or 4 numbers. With `--model auto` each model is
+//! fitted and scored on views it was not fitted to ([`overcam::calib::select_model`], 5-fold);
+//! the summary gains `"model_selection": {"chosen", "reason", "folds", "candidates":
+//! [{"model", "rms", "holdout_rms", "failures"}]}` and the reason also goes to stderr. Views
+//! the calibration sets aside (no homography, ill-conditioned pose) are listed in "rejected"
+//! with a reason starting "calibration:". The calibration is written as OpenCV YAML by default
 //! to `calib/<name>.yaml` (name: `--name`, else the folder of the first input, else
 //! `camera<INDEX>`). Exit code 2 when no calibration could be made (the summary then has
 //! `"error"`).
@@ -35,8 +41,9 @@ use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::Vector2;
 use overcam::calib::{
-    board_object_points, calibrate, check_calibration, find_chessboard, refine_corners, BoardSize,
-    CalibrationOptions, CalibrationResult, ChessboardParams, SubpixCriteria, View,
+    board_object_points, calibrate, check_calibration, find_chessboard, refine_corners,
+    select_model, BoardSize, CalibModel, CalibrationOptions, CalibrationResult, ChessboardParams,
+    Selection, SubpixCriteria, View,
 };
 use overcam::camera::{read_calibration, write_calibration, CalibFormat, Calibration, ImageSize};
 use overcam::localize::{FrameSource, ImageFolder, SourceError};
@@ -56,6 +63,22 @@ pub const NEW_VIEW_FRACTION: f64 = 0.05;
 pub const MAX_CAMERA_FRAMES: usize = 10_000;
 /// cornerSubPix half-window for calibration (OpenCV's tutorial: winSize (11, 11)).
 const SUBPIX_HALF_WINDOW: usize = 11;
+
+/// Folds of the held-out comparison of `--model auto`.
+const AUTO_FOLDS: usize = 5;
+
+/// Lens model of `--model`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ModelArg {
+    /// k1 k2 p1 p2 k3 (OpenCV's calibrateCamera).
+    Standard,
+    /// k1 k2 p1 p2 k3 k4 k5 k6 (CALIB_RATIONAL_MODEL).
+    Rational,
+    /// Kannala-Brandt k1..k4 (cv::fisheye), for wide and fisheye lenses.
+    Fisheye,
+    /// Fit all three and keep the one with the lowest held-out reprojection error.
+    Auto,
+}
 
 /// Output format of the calibration file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -89,7 +112,11 @@ pub struct Args {
     /// Fix k3 = 0 (CALIB_FIX_K3; advisable for ordinary lenses).
     #[arg(long)]
     fix_k3: bool,
-    /// 8-coefficient rational model (CALIB_RATIONAL_MODEL).
+    /// Lens model: standard, rational, fisheye, or auto (fits each and keeps the one that
+    /// best predicts views it was not fitted to, 5-fold).
+    #[arg(long, value_enum, default_value = "standard")]
+    model: ModelArg,
+    /// Same as --model rational (CALIB_RATIONAL_MODEL).
     #[arg(long)]
     rational: bool,
     /// Keep fx = fy (CALIB_FIX_ASPECT_RATIO with ratio 1).
@@ -364,13 +391,24 @@ fn default_name(args: &Args) -> String {
 
 fn summary(
     result: &CalibrationResult,
+    selection: Option<&Selection>,
     used: &[(PathBuf, Vec<Vector2<f64>>)],
     rejected: &[(PathBuf, String)],
     total: usize,
     file: &Path,
 ) -> Value {
     let k = result.model.intrinsics;
-    let names = ["k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"];
+    let fisheye = result.model.distortion.is_fisheye();
+    let names: &[&str] = if fisheye {
+        &["k1", "k2", "k3", "k4"]
+    } else {
+        &["k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"]
+    };
+    let model = match (fisheye, result.model.distortion.coeffs().len()) {
+        (true, _) => "fisheye",
+        (false, 8) => "rational",
+        _ => "standard",
+    };
     let mut std = serde_json::Map::new();
     std.insert("fx".into(), json!(result.std_devs.fx));
     std.insert("fy".into(), json!(result.std_devs.fy));
@@ -379,21 +417,43 @@ fn summary(
     for (n, v) in names.iter().zip(&result.std_devs.distortion) {
         std.insert((*n).into(), json!(v));
     }
-    json!({
+    // Views the calibration itself set aside join the photos rejected before it.
+    let mut rejected = rejected_json(rejected);
+    rejected.extend(
+        result.rejected.iter().map(
+            |r| json!({"image": used[r.view].0, "reason": format!("calibration: {}", r.reason)}),
+        ),
+    );
+    let mut out = json!({
+        "model": model,
         "rms": result.rms,
         "image_size": [result.image_size.width, result.image_size.height],
         "camera_matrix": [[k.fx, 0.0, k.cx], [0.0, k.fy, k.cy], [0.0, 0.0, 1.0]],
         "dist_coeffs": result.model.distortion.coeffs(),
         "std_devs": std,
-        "views_used": used.len(),
+        "views_used": result.used_views.len(),
         "views_total": total,
-        "per_view_rms": used.iter().zip(&result.per_view_rms)
-            .map(|((p, _), r)| json!({"image": p, "rms": r})).collect::<Vec<_>>(),
+        "per_view_rms": result.used_views.iter().zip(&result.per_view_rms)
+            .map(|(&i, r)| json!({"image": used[i].0, "rms": r})).collect::<Vec<_>>(),
         "outliers": result.outliers.iter().map(|&i| json!(used[i].0)).collect::<Vec<_>>(),
-        "rejected": rejected_json(rejected),
+        "rejected": rejected,
         "iterations": result.iterations,
         "file": file,
-    })
+    });
+    if let Some(s) = selection {
+        out["model_selection"] = json!({
+            "chosen": s.chosen.name(),
+            "reason": s.reason,
+            "folds": s.folds,
+            "candidates": s.scores.iter().map(|c| json!({
+                "model": c.model.name(),
+                "rms": c.rms,
+                "holdout_rms": c.holdout_rms,
+                "failures": c.failures,
+            })).collect::<Vec<_>>(),
+        });
+    }
+    out
 }
 
 /// Runs `overcam calibrate`.
@@ -450,9 +510,17 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
     let Some(size) = size else {
         return fail("no readable image".into());
     };
+    let model = match (args.model, args.rational) {
+        (ModelArg::Standard | ModelArg::Rational, true) => ModelArg::Rational,
+        (m, false) => m,
+        (_, true) => bail!("--rational conflicts with --model fisheye and --model auto"),
+    };
+    if matches!(model, ModelArg::Fisheye) && (args.fix_k3 || args.zero_tangent) {
+        bail!("--fix-k3 and --zero-tangent belong to the standard model, not --model fisheye");
+    }
     let options = CalibrationOptions {
         fix_k3: args.fix_k3,
-        rational: args.rational,
+        rational: false,
         fix_aspect_ratio: args.fix_aspect,
         aspect_ratio: 1.0,
         zero_tangent: args.zero_tangent,
@@ -462,13 +530,28 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
     let views = views_from(&used, args.board, square);
     let spinner = ProgressBar::new_spinner();
     spinner.set_message(format!("calibrating on {} views", views.len()));
-    let result = calibrate(&views, size, &options);
+    let fitted = match model {
+        ModelArg::Auto => select_model(&views, size, &options, &CalibModel::ALL, AUTO_FOLDS)
+            .map(|s| (s.result.clone(), Some(s))),
+        ModelArg::Standard => {
+            calibrate(&views, size, &CalibModel::Standard.options(&options)).map(|r| (r, None))
+        }
+        ModelArg::Rational => {
+            calibrate(&views, size, &CalibModel::Rational.options(&options)).map(|r| (r, None))
+        }
+        ModelArg::Fisheye => {
+            calibrate(&views, size, &CalibModel::Fisheye.options(&options)).map(|r| (r, None))
+        }
+    };
     spinner.finish_and_clear();
     let calibrated = timings.now();
-    let result = match result {
+    let (result, selection) = match fitted {
         Ok(r) => r,
         Err(e) => return fail(format!("calibration failed: {e}")),
     };
+    if let Some(s) = &selection {
+        eprintln!("overcam: model {}", s.reason);
+    }
     let name = default_name(args);
     let format = match args.format {
         Format::Opencv => CalibFormat::OpenCvYaml,
@@ -496,7 +579,14 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
         camera_name: Some(name),
     };
     write_calibration(&file, &cal, format)?;
-    print(&summary(&result, &used, &rejected, total, &file))?;
+    print(&summary(
+        &result,
+        selection.as_ref(),
+        &used,
+        &rejected,
+        total,
+        &file,
+    ))?;
     if args.timings {
         let ms = |a: u64, b: u64| b.saturating_sub(a) as f64 * 1e-6;
         let end = timings.now();
