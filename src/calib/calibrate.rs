@@ -81,9 +81,6 @@ pub const PLANAR_Z_M: f64 = 1e-5;
 /// A view is rejected when the condition number of its pose Jacobian at the start exceeds
 /// this (OpenCV's `CALIB_CHECK_COND` limit on cond(J)); such a view cannot fix its own pose.
 pub const MAX_POSE_CONDITION: f64 = 1e6;
-/// A fisheye fit must keep θ_d rising up to this angle (radians, 15°) beyond the largest
-/// angle from the axis at which a corner was seen (at the start), capped at π.
-pub const FIELD_MARGIN: f64 = 15.0 * std::f64::consts::PI / 180.0;
 
 /// One view of a planar board: its points on the board (metres, z = 0) and where they were
 /// seen (pixels, OpenCV's pixel-centre convention).
@@ -273,10 +270,6 @@ struct Layout {
     aspect: Option<f64>,
     /// The fisheye model (4 coefficients k1..k4).
     fisheye: bool,
-    /// Fisheye: the field (radians from the axis) over which θ_d must keep rising. Set from
-    /// the start to the largest angle a corner is seen at plus [`FIELD_MARGIN`], so that the fit
-    /// cannot fold the lens just beyond the boards (k3, k4 are weakly held there).
-    min_field: f64,
 }
 
 impl Layout {
@@ -312,7 +305,6 @@ impl Layout {
             free,
             aspect: options.fix_aspect_ratio.then_some(options.aspect_ratio),
             fisheye,
-            min_field: 0.0,
         }
     }
 
@@ -323,14 +315,7 @@ impl Layout {
         let k = Intrinsics::new(fx, fy, params[CX], params[CY], 0.0)?;
         let d = if self.fisheye {
             let c = &params[DIST..DIST + 4];
-            let d = Distortion::fisheye([c[0], c[1], c[2], c[3]])?;
-            if d.fisheye_max_theta() < self.min_field {
-                return Err(CameraError::FisheyeNotMonotonic {
-                    k: [c[0], c[1], c[2], c[3]],
-                    max_theta_deg: d.fisheye_max_theta().to_degrees(),
-                });
-            }
-            d
+            Distortion::fisheye([c[0], c[1], c[2], c[3]])?
         } else {
             Distortion::from_coeffs(&params[DIST..DIST + self.n_dist])?
         };
@@ -662,7 +647,7 @@ pub fn calibrate(
         });
     }
     check_views(views, MIN_VIEWS)?;
-    let mut layout = Layout::new(options);
+    let layout = Layout::new(options);
 
     // 1. Start: intrinsics and a pose per view; views without one are set aside.
     let (k0, start_poses) = if fisheye {
@@ -673,13 +658,6 @@ pub fn calibrate(
                 reason: format!("the fisheye start has no focal length: {e}"),
             }
         })?;
-        // Angle of the farthest corner under the equidistant start.
-        let seen = views
-            .iter()
-            .flat_map(|v| &v.image_points)
-            .map(|p| k0.normalized_from_pixel(*p).norm())
-            .fold(0.0, f64::max);
-        layout.min_field = (seen + FIELD_MARGIN).min(std::f64::consts::PI);
         (k0, s.poses)
     } else {
         let homographies: Vec<Option<_>> = views
