@@ -826,8 +826,9 @@ fn calib_cases() -> Vec<FileCase> {
         // ROS
         (
             "ros_model.yaml",
+            // Five coefficients are not the fisheye model's k1..k4.
             text(&CALIB_ROS.replace("plumb_bob", "fisheye")),
-            "distortion_model `fisheye`",
+            "fisheye model (distortion_model: fisheye) has exactly 4",
         ),
         (
             "ros_d_short.yaml",

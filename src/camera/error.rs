@@ -328,6 +328,30 @@ pub enum CalibFileError {
         /// The limit in bytes.
         limit: u64,
     },
+    /// A fisheye calibration whose distortion is not the four coefficients k1..k4 (read as
+    /// the standard model's k1 k2 p1 p2 they would give a different camera).
+    #[error("{path}: `{field}` has {count} values, but the fisheye model ({declared_by}) has exactly 4: k1 k2 k3 k4")]
+    FisheyeCoefficients {
+        /// The file.
+        path: PathBuf,
+        /// The distortion field.
+        field: String,
+        /// Values found.
+        count: usize,
+        /// What in the file declares the fisheye model, e.g. `fisheye_model: 1`.
+        declared_by: String,
+    },
+    /// A calibration the chosen format cannot hold without changing the camera (Kalibr's
+    /// pinhole camera has no skew and at most k1 k2 p1 p2).
+    #[error("{path}: {format} cannot hold this calibration: {reason}")]
+    NotRepresentable {
+        /// The file.
+        path: PathBuf,
+        /// The format asked for.
+        format: String,
+        /// What it cannot hold.
+        reason: String,
+    },
 }
 
 /// The tail of a missing-field message when the file has a near miss.

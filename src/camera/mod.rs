@@ -17,8 +17,8 @@ mod undistorter;
 
 pub use error::{CalibFileError, CameraError};
 pub use files::{
-    detect_format, format_calibration, parse_calibration, read_calibration, write_calibration,
-    CalibFormat, Calibration, JSON_SCHEMA_VERSION, MAX_CALIBRATION_FILE_BYTES,
+    detect_format, format_calibration, format_limitation, parse_calibration, read_calibration,
+    write_calibration, CalibFormat, Calibration, JSON_SCHEMA_VERSION, MAX_CALIBRATION_FILE_BYTES,
 };
 pub use map::{FixedPointMap, UndistortMap, INTER_BITS, INTER_TAB_SIZE, OUTSIDE_COORD};
 pub use model::{CameraModel, Distortion, ImageSize, Intrinsics, LensModel};

@@ -11,10 +11,15 @@
 //! }
 //! ```
 //! - `schema_version` (required): 1.
+//! - `model` (optional, may be null): `"standard"` (OpenCV's `calibrateCamera` model, the
+//!   default) or `"fisheye"` (`cv::fisheye`, Kannala-Brandt). Written only for a fisheye
+//!   camera, so that standard files stay readable by builds that predate the field (which
+//!   reject unknown fields, and so also refuse a fisheye file rather than misread it).
 //! - `camera_matrix` (required): K as 3 rows of 3 numbers, `[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`
 //!   in pixels.
-//! - `dist_coeffs` (required): OpenCV's vector, 0, 4, 5, 8, 12 or 14 numbers
-//!   (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1 s2 s3 s4 [tau_x tau_y]]]]).
+//! - `dist_coeffs` (required): for the standard model OpenCV's vector, 0, 4, 5, 8, 12 or 14
+//!   numbers (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1 s2 s3 s4 [tau_x tau_y]]]]); for the fisheye model
+//!   exactly 4 (k1 k2 k3 k4).
 //! - `image_size` (optional, may be null): pixels.
 //! - `rms_px` (optional, may be null): RMS reprojection error of the calibration, pixels.
 //! - `camera_name` (optional, may be null).
@@ -24,15 +29,16 @@
 //! same f64.
 
 use super::node::{closest, parse_tree, Ctx, Node};
-use super::{camera_from_k, rms, shortest_float, Calibration};
-use crate::camera::{CalibFileError, ImageSize};
+use super::{camera_from_k, rms, shortest_float, Calibration, DeclaredLens};
+use crate::camera::{CalibFileError, ImageSize, LensModel};
 use std::fmt::Write;
 
 /// The `schema_version` this build reads and writes.
 pub const JSON_SCHEMA_VERSION: u32 = 1;
 
-const FIELDS: [&str; 6] = [
+const FIELDS: [&str; 7] = [
     "schema_version",
+    "model",
     "image_size",
     "camera_matrix",
     "dist_coeffs",
@@ -110,7 +116,19 @@ pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileEr
             .collect::<Result<Vec<f64>, _>>()?,
         other => return Err(ctx.err_type("dist_coeffs", "a list of numbers", other)),
     };
-    let model = camera_from_k(ctx, &k, "camera_matrix", &d, "dist_coeffs")?;
+    let lens = match tree.get("model") {
+        None | Some(Node::Null) => DeclaredLens::standard("no \"model\" field"),
+        Some(Node::Str(s)) if s == LensModel::Standard.name() => {
+            DeclaredLens::standard("\"model\": \"standard\"")
+        }
+        Some(Node::Str(s)) if s == LensModel::Fisheye.name() => {
+            DeclaredLens::fisheye("\"model\": \"fisheye\"")
+        }
+        Some(other) => {
+            return Err(ctx.err_type("model", "\"standard\" or \"fisheye\"", other));
+        }
+    };
+    let model = camera_from_k(ctx, &k, "camera_matrix", &d, "dist_coeffs", &lens)?;
 
     let image_size = match tree.get("image_size") {
         None | Some(Node::Null) => None,
@@ -169,6 +187,9 @@ fn number(v: f64) -> String {
 pub(crate) fn format(cal: &Calibration) -> String {
     let mut out = String::from("{\n");
     let _ = writeln!(out, "  \"schema_version\": {JSON_SCHEMA_VERSION},");
+    if cal.model.distortion.is_fisheye() {
+        let _ = writeln!(out, "  \"model\": \"{}\",", LensModel::Fisheye.name());
+    }
     if let Some(size) = cal.image_size {
         let _ = writeln!(
             out,

@@ -1,5 +1,11 @@
-//! Calibration files: OpenCV FileStorage YAML, ROS `camera_info` YAML and overcam's JSON
-//! (read and write), and OpenCV FileStorage XML (read only).
+//! Calibration files: OpenCV FileStorage YAML, ROS `camera_info` YAML, Kalibr camchain YAML
+//! and overcam's JSON (read and write), and OpenCV FileStorage XML (read only).
+//!
+//! Every format carries the lens model ([`LensModel`]): the fisheye model's four coefficients
+//! k1..k4 would otherwise read back as the standard model's k1 k2 p1 p2, a different camera.
+//! OpenCV files mark it with `fisheye_model: 1` (as OpenCV's calibration tutorial writes it),
+//! ROS files with `distortion_model: equidistant`, Kalibr with `distortion_model: equidistant`
+//! and overcam's JSON with `"model": "fisheye"`; a file without a marker is the standard model.
 //!
 //! [`read_calibration`] detects the format (see [`detect_format`]); every reader checks the
 //! values as strictly as [`CameraModel`] does and names the file, the field and the problem in
@@ -13,12 +19,15 @@
 //! every coefficient count and checks against `cv2.FileStorage` in both directions.
 
 mod json;
+mod kalibr;
 mod node;
 mod opencv;
 mod ros;
 mod xml;
 
-use super::{CalibFileError, CameraError, CameraModel, Distortion, ImageSize, Intrinsics};
+use super::{
+    CalibFileError, CameraError, CameraModel, Distortion, ImageSize, Intrinsics, LensModel,
+};
 use node::{Ctx, Node};
 use std::fmt;
 use std::io::Write;
@@ -75,11 +84,16 @@ pub enum CalibFormat {
     /// sample and `cv2.FileStorage` write it. Also what [`parse_calibration`] reports for
     /// OpenCV FileStorage XML, which overcam reads but writes as YAML.
     OpenCvYaml,
-    /// ROS `camera_info` YAML (camera_calibration_parsers): `plumb_bob` or
-    /// `rational_polynomial`.
+    /// ROS `camera_info` YAML (camera_calibration_parsers): `plumb_bob`,
+    /// `rational_polynomial`, or `equidistant` (the fisheye model).
     RosYaml,
     /// overcam's own JSON (see [`JSON_SCHEMA_VERSION`] for the schema).
     Json,
+    /// Kalibr's camchain YAML (`cam0:` with `camera_model: pinhole`, `intrinsics`,
+    /// `distortion_model` radtan / equidistant / none, `distortion_coeffs`, `resolution`).
+    /// The first camera of the chain is read. Kalibr has no skew, no k3 and no RMS field:
+    /// [`write_calibration`] refuses a camera it cannot hold.
+    Kalibr,
 }
 
 impl CalibFormat {
@@ -99,6 +113,7 @@ impl fmt::Display for CalibFormat {
             CalibFormat::OpenCvYaml => "OpenCV FileStorage YAML",
             CalibFormat::RosYaml => "ROS camera_info YAML",
             CalibFormat::Json => "overcam JSON",
+            CalibFormat::Kalibr => "Kalibr camchain YAML",
         })
     }
 }
@@ -107,7 +122,7 @@ impl fmt::Display for CalibFormat {
 /// `image_points` for 100 views of a 20x20 board is well under 2 MB.
 pub const MAX_CALIBRATION_FILE_BYTES: u64 = 64 << 20;
 
-/// Reads a calibration file in any of the three formats (detected from the content, not the
+/// Reads a calibration file in any of the formats (detected from the content, not the
 /// extension).
 pub fn read_calibration(path: &Path) -> Result<Calibration, CalibFileError> {
     let io = |source| CalibFileError::Io {
@@ -182,6 +197,7 @@ pub fn parse_calibration(
         CalibFormat::OpenCvYaml if text.trim_start().starts_with('<') => xml::parse(text, ctx)?,
         CalibFormat::OpenCvYaml => opencv::parse(text, ctx)?,
         CalibFormat::RosYaml => ros::parse(text, ctx)?,
+        CalibFormat::Kalibr => kalibr::parse(text, ctx)?,
     };
     Ok((cal, format))
 }
@@ -190,6 +206,8 @@ pub fn parse_calibration(
 /// - JSON when the text is a JSON object;
 /// - OpenCV YAML when it starts with OpenCV's `%YAML:` header or has an `!!opencv-matrix` tag;
 ///   also OpenCV FileStorage XML, when the text starts with `<`;
+/// - Kalibr when the YAML map has no `camera_matrix` and has `cam0:`-style camera entries
+///   (or, for a single camera, `intrinsics` at the top level);
 /// - ROS YAML when the YAML map has `distortion_model` or `projection_matrix`, or a
 ///   `camera_matrix` without OpenCV's tag;
 /// - otherwise a [`CalibFileError::NotCalibration`] (or the YAML syntax error) naming the file.
@@ -230,6 +248,9 @@ pub fn detect_format(text: &str, path: &Path) -> Result<CalibFormat, CalibFileEr
     if tree.get("schema_version").is_some() || tree.get("dist_coeffs").is_some() {
         // Our JSON schema with something JSON cannot hold (NaN): the JSON reader names it.
         return Ok(CalibFormat::Json);
+    }
+    if kalibr::looks_like(&tree) {
+        return Ok(CalibFormat::Kalibr);
     }
     if tree.get("distortion_model").is_some()
         || tree.get("projection_matrix").is_some()
@@ -275,12 +296,26 @@ fn not_calibration(ctx: Ctx<'_>, tree: &Node) -> CalibFileError {
 }
 
 /// The calibration as text in `format`. Values are written as given; [`write_calibration`]
-/// validates first (NaN would come out as `.Nan` in OpenCV YAML and `null` in JSON).
+/// validates first (NaN would come out as `.Nan` in OpenCV YAML and `null` in JSON), and
+/// checks with [`format_limitation`] that the format can hold the camera (Kalibr cannot hold
+/// a skew or more than four standard coefficients; this function leaves them out).
 pub fn format_calibration(cal: &Calibration, format: CalibFormat) -> String {
     match format {
         CalibFormat::OpenCvYaml => opencv::format(cal),
         CalibFormat::RosYaml => ros::format(cal),
         CalibFormat::Json => json::format(cal),
+        CalibFormat::Kalibr => kalibr::format(cal),
+    }
+}
+
+/// Why `format` cannot hold `cal` without changing the camera, or `None` when it can. Only
+/// Kalibr has such limits (no skew, radtan's four coefficients, a required resolution); the
+/// other formats hold every valid calibration (ROS drops only the RMS error, which is not part
+/// of the camera).
+pub fn format_limitation(cal: &Calibration, format: CalibFormat) -> Option<String> {
+    match format {
+        CalibFormat::Kalibr => kalibr::limitation(cal),
+        CalibFormat::OpenCvYaml | CalibFormat::RosYaml | CalibFormat::Json => None,
     }
 }
 
@@ -295,6 +330,13 @@ pub fn write_calibration(
         path: path.to_path_buf(),
         source,
     })?;
+    if let Some(reason) = format_limitation(cal, format) {
+        return Err(CalibFileError::NotRepresentable {
+            path: path.to_path_buf(),
+            format: format.to_string(),
+            reason,
+        });
+    }
     if path.is_dir() {
         return Err(CalibFileError::IsDirectory {
             path: path.to_path_buf(),
@@ -485,15 +527,42 @@ pub(crate) fn read_mat(ctx: Ctx<'_>, node: &Node, field: &str) -> Result<Mat, Ca
     })
 }
 
+/// The lens model a file declares, with the text that declared it, for error messages
+/// (`fisheye_model: 1`, `distortion_model: equidistant`, ...).
+#[derive(Debug, Clone)]
+pub(crate) struct DeclaredLens {
+    pub(crate) model: LensModel,
+    pub(crate) declared_by: String,
+}
+
+impl DeclaredLens {
+    /// The standard model, declared by `declared_by` (or by the absence of a marker).
+    pub(crate) fn standard(declared_by: impl Into<String>) -> Self {
+        Self {
+            model: LensModel::Standard,
+            declared_by: declared_by.into(),
+        }
+    }
+
+    /// The fisheye model, declared by `declared_by`.
+    pub(crate) fn fisheye(declared_by: impl Into<String>) -> Self {
+        Self {
+            model: LensModel::Fisheye,
+            declared_by: declared_by.into(),
+        }
+    }
+}
+
 /// The camera model from a camera matrix and a distortion vector (both already read), with
-/// OpenCV's checks: K is 3x3 `[[fx s cx] [0 fy cy] [0 0 1]]`, the distortion is 1xN or Nx1
-/// with N in {0, 4, 5, 8, 12, 14}.
+/// OpenCV's checks: K is 3x3 `[[fx s cx] [0 fy cy] [0 0 1]]`; the distortion is 1xN or Nx1
+/// with N in {0, 4, 5, 8, 12, 14} for the standard model, exactly k1..k4 for the fisheye one.
 pub(crate) fn camera_from(
     ctx: Ctx<'_>,
     k: &Mat,
     k_field: &str,
     d: &[f64],
     d_field: &str,
+    lens: &DeclaredLens,
 ) -> Result<CameraModel, CalibFileError> {
     if (k.rows, k.cols) != (3, 3) {
         return Err(CalibFileError::BadShape {
@@ -504,7 +573,7 @@ pub(crate) fn camera_from(
             expected: "a camera matrix is 3x3".to_string(),
         });
     }
-    camera_from_k(ctx, &k.data, k_field, d, d_field)
+    camera_from_k(ctx, &k.data, k_field, d, d_field, lens)
 }
 
 /// As [`camera_from`] with K given as 9 row-major values.
@@ -514,6 +583,7 @@ pub(crate) fn camera_from_k(
     k_field: &str,
     d: &[f64],
     d_field: &str,
+    lens: &DeclaredLens,
 ) -> Result<CameraModel, CalibFileError> {
     for (i, expected) in [(3usize, 0.0), (6, 0.0), (7, 0.0), (8, 1.0)] {
         if k[i] != expected {
@@ -533,16 +603,42 @@ pub(crate) fn camera_from_k(
             source,
         }
     })?;
-    let distortion = Distortion::from_coeffs(d).map_err(|source| CalibFileError::InvalidField {
-        path: ctx.path.to_path_buf(),
-        field: d_field.to_string(),
-        source,
-    })?;
+    let distortion = distortion_from(ctx, d, d_field, lens)?;
     CameraModel::new(intrinsics, distortion).map_err(|source| CalibFileError::InvalidField {
         path: ctx.path.to_path_buf(),
         field: k_field.to_string(),
         source,
     })
+}
+
+/// The distortion of the declared lens model from its coefficients: the standard model takes
+/// OpenCV's counts, the fisheye model exactly k1..k4 whose θ_d(θ) rises over the field
+/// ([`Distortion::fisheye`]).
+pub(crate) fn distortion_from(
+    ctx: Ctx<'_>,
+    d: &[f64],
+    d_field: &str,
+    lens: &DeclaredLens,
+) -> Result<Distortion, CalibFileError> {
+    let invalid = |source| CalibFileError::InvalidField {
+        path: ctx.path.to_path_buf(),
+        field: d_field.to_string(),
+        source,
+    };
+    match lens.model {
+        LensModel::Standard => Distortion::from_coeffs(d).map_err(invalid),
+        LensModel::Fisheye => {
+            let k: [f64; 4] = d
+                .try_into()
+                .map_err(|_| CalibFileError::FisheyeCoefficients {
+                    path: ctx.path.to_path_buf(),
+                    field: d_field.to_string(),
+                    count: d.len(),
+                    declared_by: lens.declared_by.clone(),
+                })?;
+            Distortion::fisheye(k).map_err(invalid)
+        }
+    }
 }
 
 /// The distortion vector of a matrix node, which must be a row or a column.

@@ -7,26 +7,38 @@
 //! for their `dt` as OpenCV does (a `dt: f` value is rounded to f32), so the f64 values equal
 //! what `cv2.FileStorage(...).getNode(...).mat()` gives.
 //!
+//! The lens model: OpenCV's calibration tutorial (`camera_calibration.cpp`) writes
+//! `fisheye_model: 1` for a `cv::fisheye` calibration, and nothing else tells its four
+//! coefficients k1..k4 from the standard model's k1 k2 p1 p2, so `fisheye_model` is read
+//! before the distortion. Some users write a `distortion_model` name instead (`fisheye`,
+//! `equidistant`, `kannala_brandt`; or `standard`, `plumb_bob`, `rational_polynomial`); when
+//! both are present they must agree. Neither means the standard model, as for OpenCV's own
+//! calibration sample, which writes no marker.
+//!
 //! Writing reproduces OpenCV 4.14's emitter (`persistence_yml.cpp`, `doubleToString`): a
 //! double that is an integer in i32 range is written `N.`, any other as C's `%.17g`; flow
 //! sequences wrap when a line would pass column 71, continuing at the indent of the sequence.
 //! The one deliberate difference: OpenCV writes `-0.0` as `0.`, overcam writes `-0.` (which
 //! OpenCV reads back as `-0.0`), so that every f64 round-trips. `tests/calib_files.rs` compares
-//! the written text byte for byte with `cv2.FileStorage`'s.
+//! the written text byte for byte with `cv2.FileStorage`'s. A fisheye camera is written as the
+//! tutorial writes it: `fisheye_model: 1` before `camera_matrix`, and the distortion as the
+//! 4x1 column `cv::fisheye::calibrate` returns; the standard model's text has no marker.
 
 use super::node::{parse_tree, Ctx, Node};
-use super::{camera_from, distortion_values, image_size, read_mat, rms, Calibration};
-use crate::camera::CalibFileError;
+use super::{camera_from, distortion_values, image_size, read_mat, rms, Calibration, DeclaredLens};
+use crate::camera::{CalibFileError, LensModel};
 use std::fmt::Write;
 
 /// The top-level fields this reader uses (excluded from "did you mean" suggestions).
-const KNOWN: [&str; 6] = [
+const KNOWN: [&str; 8] = [
     "image_width",
     "image_height",
     "camera_matrix",
     "distortion_coefficients",
     "avg_reprojection_error",
     "camera_name",
+    "fisheye_model",
+    "distortion_model",
 ];
 
 /// OpenCV's YAML line wrap margin (`FileStorage::Impl::wrap_margin`).
@@ -59,7 +71,15 @@ pub(crate) fn parse_tree_opencv(tree: &Node, ctx: Ctx<'_>) -> Result<Calibration
         read_mat(ctx, d_node, "distortion_coefficients")?,
         "distortion_coefficients",
     )?;
-    let model = camera_from(ctx, &k, "camera_matrix", &d, "distortion_coefficients")?;
+    let lens = declared_lens(ctx, tree)?;
+    let model = camera_from(
+        ctx,
+        &k,
+        "camera_matrix",
+        &d,
+        "distortion_coefficients",
+        &lens,
+    )?;
     let camera_name = match tree.get("camera_name") {
         Some(n) => Some(ctx.string(n, "camera_name")?),
         None => None,
@@ -74,6 +94,72 @@ pub(crate) fn parse_tree_opencv(tree: &Node, ctx: Ctx<'_>) -> Result<Calibration
         )?,
         camera_name,
     })
+}
+
+/// The lens model an OpenCV file declares with `fisheye_model` (0 or 1) and/or a
+/// `distortion_model` name; neither means the standard model.
+fn declared_lens(ctx: Ctx<'_>, tree: &Node) -> Result<DeclaredLens, CalibFileError> {
+    let by_flag = match tree.get("fisheye_model") {
+        None | Some(Node::Null) => None,
+        Some(node) => {
+            let value = match node {
+                Node::Bool(b) => Some(u64::from(*b)),
+                other => ctx.count(other, "fisheye_model").ok(),
+            };
+            Some(match value {
+                Some(0) => DeclaredLens::standard("fisheye_model: 0"),
+                Some(1) => DeclaredLens::fisheye("fisheye_model: 1"),
+                _ => {
+                    return Err(ctx.err_type(
+                        "fisheye_model",
+                        "0 (the standard model) or 1 (the cv::fisheye model)",
+                        node,
+                    ))
+                }
+            })
+        }
+    };
+    let by_name = match tree.get("distortion_model") {
+        None | Some(Node::Null) => None,
+        Some(node) => {
+            let name = ctx.string(node, "distortion_model")?;
+            let declared_by = format!("distortion_model: {name}");
+            let lens = match name.trim().to_ascii_lowercase().replace('-', "_").as_str() {
+                "fisheye" | "equidistant" | "kannala_brandt" => DeclaredLens::fisheye(declared_by),
+                "standard" | "pinhole" | "plumb_bob" | "rational_polynomial" => {
+                    DeclaredLens::standard(declared_by)
+                }
+                _ => {
+                    return Err(CalibFileError::DistortionModel {
+                        path: ctx.path.to_path_buf(),
+                        model: name,
+                        reason: "unknown model; overcam reads fisheye, equidistant or \
+                                 kannala_brandt (the cv::fisheye model) and standard, plumb_bob \
+                                 or rational_polynomial (OpenCV's standard model)"
+                            .to_string(),
+                    })
+                }
+            };
+            Some((name, lens))
+        }
+    };
+    match (by_flag, by_name) {
+        (Some(flag), Some((name, lens))) if flag.model != lens.model => {
+            Err(CalibFileError::DistortionModel {
+                path: ctx.path.to_path_buf(),
+                model: name,
+                reason: format!(
+                    "the file also has `{}`, which declares the {} model",
+                    flag.declared_by, flag.model
+                ),
+            })
+        }
+        (Some(flag), _) => Ok(flag),
+        (None, Some((_, lens))) => Ok(lens),
+        (None, None) => Ok(DeclaredLens::standard(
+            "no fisheye_model or distortion_model field",
+        )),
+    }
 }
 
 /// OpenCV escapes `'` as `\'` inside double-quoted strings, which YAML does not allow: turn
@@ -253,7 +339,9 @@ fn matrix(out: &mut String, key: &str, rows: usize, cols: usize, data: &[f64]) {
 
 /// The file as OpenCV's calibration sample writes it: header, image size, camera matrix,
 /// distortion as a 1xN row, `avg_reprojection_error`. `camera_name` (not an OpenCV field) is
-/// written after the image size when present.
+/// written after the image size when present. A fisheye camera is written as OpenCV's
+/// calibration tutorial writes one: `fisheye_model: 1` before the camera matrix and the
+/// distortion as a 4x1 column.
 pub(crate) fn format(cal: &Calibration) -> String {
     let mut out = String::from("%YAML:1.0\n---\n");
     if let Some(size) = cal.image_size {
@@ -263,10 +351,16 @@ pub(crate) fn format(cal: &Calibration) -> String {
     if let Some(name) = &cal.camera_name {
         let _ = writeln!(out, "camera_name: {}", opencv_string(name));
     }
+    if cal.model.distortion.is_fisheye() {
+        out.push_str("fisheye_model: 1\n");
+    }
     let k_data = cal.model.intrinsics.matrix_row_major();
     matrix(&mut out, "camera_matrix", 3, 3, &k_data);
     let d = cal.model.distortion.coeffs();
-    matrix(&mut out, "distortion_coefficients", 1, d.len(), d);
+    match cal.model.distortion.lens() {
+        LensModel::Standard => matrix(&mut out, "distortion_coefficients", 1, d.len(), d),
+        LensModel::Fisheye => matrix(&mut out, "distortion_coefficients", d.len(), 1, d),
+    }
     if let Some(rms) = cal.rms_px {
         let _ = writeln!(out, "avg_reprojection_error: {}", double_to_string(rms));
     }

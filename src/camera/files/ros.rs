@@ -4,7 +4,9 @@
 //! or flow); `camera_name` is optional; a missing `distortion_model` means `plumb_bob`.
 //! `plumb_bob` takes 4 or 5 coefficients (k1 k2 p1 p2 [k3]) and `rational_polynomial` 8, 12 or
 //! 14 (OpenCV's longer vectors, which ROS's image_geometry hands to OpenCV unchanged); an empty
-//! vector means no distortion. `equidistant` (fisheye) and other models are rejected.
+//! vector means no distortion. `equidistant` is the fisheye model (`cv::fisheye`, which ROS's
+//! image_geometry uses for it) and takes exactly k1 k2 k3 k4; `fisheye` is read as a synonym.
+//! Other models are rejected.
 //! `rectification_matrix` and `projection_matrix` are not read (a monocular camera has R = I).
 //! A `sensor_msgs/CameraInfo` message saved with `rostopic echo` / `ros2 topic echo` (flat `K`
 //! and `D` lists, `k` and `d` in ROS 2, `width`/`height`) is read too.
@@ -12,15 +14,16 @@
 //! Writing uses the key order of camera_calibration_parsers, with `rectification_matrix` = I
 //! and `projection_matrix` = [K | 0] (the unrectified monocular camera; ROS's calibrator
 //! would put its `getOptimalNewCameraMatrix` there instead). The model name is `plumb_bob` for
-//! up to 5 coefficients and `rational_polynomial` otherwise. `image_width`/`image_height` and
+//! up to 5 coefficients, `rational_polynomial` for more, and `equidistant` for a fisheye camera. `image_width`/`image_height` and
 //! `camera_name` are left out when unknown; ROS has no field for the calibration's RMS error,
 //! so `rms_px` is not written. Numbers are the shortest text that reads back to the same f64.
 
 use super::node::{parse_tree, Ctx, Node};
 use super::{
-    camera_from, distortion_values, image_size, read_mat, shortest_float, Calibration, Mat,
+    camera_from, distortion_values, image_size, read_mat, shortest_float, Calibration,
+    DeclaredLens, Mat,
 };
-use crate::camera::{CalibFileError, ImageSize};
+use crate::camera::{CalibFileError, ImageSize, LensModel};
 use std::fmt::Write;
 
 /// The top-level fields of a ROS file (excluded from "did you mean" suggestions).
@@ -44,23 +47,18 @@ pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileEr
         Some(n) => ctx.string(n, "distortion_model")?,
         None => "plumb_bob".to_string(),
     };
-    let allowed: &[usize] = match model_name.as_str() {
-        "plumb_bob" => &[0, 4, 5],
-        "rational_polynomial" => &[0, 8, 12, 14],
-        "equidistant" | "fisheye" => {
-            return Err(CalibFileError::DistortionModel {
-                path: ctx.path.to_path_buf(),
-                model: model_name,
-                reason: "the fisheye (equidistant) model is not OpenCV's pinhole model; \
-                         overcam supports plumb_bob and rational_polynomial"
-                    .to_string(),
-            })
-        }
+    let declared_by = format!("distortion_model: {model_name}");
+    let (allowed, lens): (&[usize], DeclaredLens) = match model_name.as_str() {
+        "plumb_bob" => (&[0, 4, 5], DeclaredLens::standard(declared_by)),
+        "rational_polynomial" => (&[0, 8, 12, 14], DeclaredLens::standard(declared_by)),
+        // The count is checked with the fisheye model's own message.
+        "equidistant" | "fisheye" => (&[], DeclaredLens::fisheye(declared_by)),
         _ => {
             return Err(CalibFileError::DistortionModel {
                 path: ctx.path.to_path_buf(),
                 model: model_name,
-                reason: "unknown model; overcam supports plumb_bob and rational_polynomial"
+                reason: "unknown model; overcam supports plumb_bob, rational_polynomial and \
+                         equidistant (fisheye)"
                     .to_string(),
             })
         }
@@ -86,7 +84,10 @@ pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileEr
     };
     // A count OpenCV does not know is reported by camera_from with the full list; a count
     // OpenCV knows but the model does not take is a model mismatch.
-    if matches!(d.len(), 0 | 4 | 5 | 8 | 12 | 14) && !allowed.contains(&d.len()) {
+    if lens.model == LensModel::Standard
+        && matches!(d.len(), 0 | 4 | 5 | 8 | 12 | 14)
+        && !allowed.contains(&d.len())
+    {
         return Err(CalibFileError::DistortionModel {
             path: ctx.path.to_path_buf(),
             model: model_name.clone(),
@@ -101,7 +102,7 @@ pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileEr
             ),
         });
     }
-    let model = camera_from(ctx, &k, k_field, &d, d_field)?;
+    let model = camera_from(ctx, &k, k_field, &d, d_field, &lens)?;
     let camera_name = match tree.get("camera_name") {
         Some(n) => Some(ctx.string(n, "camera_name")?),
         None => None,
@@ -212,7 +213,9 @@ pub(crate) fn format(cal: &Calibration) -> String {
     let k_data = cal.model.intrinsics.matrix_row_major();
     matrix(&mut out, "camera_matrix", 3, 3, &k_data);
     let d = cal.model.distortion.coeffs();
-    let model = if d.len() <= 5 {
+    let model = if cal.model.distortion.is_fisheye() {
+        "equidistant"
+    } else if d.len() <= 5 {
         "plumb_bob"
     } else {
         "rational_polynomial"

@@ -1,5 +1,6 @@
-//! Unit tests of the three formats: every bad input gives an error that names the file and the
-//! problem; in-memory round trips are bit-exact (proptest).
+//! Unit tests of the formats: every bad input gives an error that names the file and the
+//! problem; in-memory round trips are bit-exact (proptest), for the standard and the fisheye
+//! model.
 // Expected values are the files' own digits, written as OpenCV wrote them (17 significant).
 #![allow(clippy::excessive_precision)]
 
@@ -58,6 +59,121 @@ const JSON: &str = r#"{
   "rms_px": 0.25,
   "camera_name": "overhead"
 }"#;
+
+/// A `cv::fisheye` calibration in the layout of OpenCV's calibration tutorial
+/// (`camera_calibration.cpp`, `saveCameraParams`), as `cv2.FileStorage` 4.14 writes it:
+/// `flags` 10 = fisheye::CALIB_FIX_SKEW | CALIB_RECOMPUTE_EXTRINSIC, `fisheye_model: 1`, and
+/// the distortion as the 4x1 column `cv2.fisheye.calibrate` returns.
+const OPENCV_FISHEYE: &str = "%YAML:1.0
+---
+calibration_time: \"Sat 13 Dec 2025 10:00:00 AM UTC\"
+nr_of_frames: 25
+image_width: 848
+image_height: 800
+board_width: 9
+board_height: 6
+square_size: 25.
+# flags: +fix_skew +recompute_extrinsic
+flags: 10
+fisheye_model: 1
+camera_matrix: !!opencv-matrix
+   rows: 3
+   cols: 3
+   dt: d
+   data: [ 286.18000000000001, 0., 421.37, 0., 286.48000000000002,
+       403.92000000000002, 0., 0., 1. ]
+distortion_coefficients: !!opencv-matrix
+   rows: 4
+   cols: 1
+   dt: d
+   data: [ -0.0112, 0.049799999999999997, -0.047100000000000003,
+       0.0092999999999999992 ]
+avg_reprojection_error: 0.27450000000000002
+";
+
+/// The same calibration as `cv2.FileStorage` 4.14 writes it in XML.
+const XML_FISHEYE: &str = r#"<?xml version="1.0"?>
+<opencv_storage>
+<calibration_time>"Sat 13 Dec 2025 10:00:00 AM UTC"</calibration_time>
+<nr_of_frames>25</nr_of_frames>
+<image_width>848</image_width>
+<image_height>800</image_height>
+<board_width>9</board_width>
+<board_height>6</board_height>
+<square_size>25.</square_size>
+<!-- flags: +fix_skew +recompute_extrinsic -->
+<flags>10</flags>
+<fisheye_model>1</fisheye_model>
+<camera_matrix type_id="opencv-matrix">
+  <rows>3</rows>
+  <cols>3</cols>
+  <dt>d</dt>
+  <data>
+    286.18000000000001 0. 421.37 0. 286.48000000000002
+    403.92000000000002 0. 0. 1.</data></camera_matrix>
+<distortion_coefficients type_id="opencv-matrix">
+  <rows>4</rows>
+  <cols>1</cols>
+  <dt>d</dt>
+  <data>
+    -0.0112 0.049799999999999997 -0.047100000000000003
+    0.0092999999999999992</data></distortion_coefficients>
+<avg_reprojection_error>0.27450000000000002</avg_reprojection_error>
+</opencv_storage>
+"#;
+
+/// The fisheye coefficients of [`OPENCV_FISHEYE`], as the file's text gives them.
+const FISHEYE_K: [f64; 4] = [-0.0112, 0.0498, -0.0471, 0.0093];
+
+/// A ROS `camera_info` file of a fisheye camera (camera_calibration_parsers' layout,
+/// `distortion_model: equidistant`, D = k1 k2 k3 k4).
+const ROS_FISHEYE: &str = "image_width: 848
+image_height: 800
+camera_name: t265_fisheye1
+camera_matrix:
+  rows: 3
+  cols: 3
+  data: [286.18, 0, 421.37, 0, 286.48, 403.92, 0, 0, 1]
+distortion_model: equidistant
+distortion_coefficients:
+  rows: 1
+  cols: 4
+  data: [-0.0112, 0.0498, -0.0471, 0.0093]
+rectification_matrix:
+  rows: 3
+  cols: 3
+  data: [1, 0, 0, 0, 1, 0, 0, 0, 1]
+projection_matrix:
+  rows: 3
+  cols: 4
+  data: [286.18, 0, 421.37, 0, 0, 286.48, 403.92, 0, 0, 0, 1, 0]
+";
+
+/// A Kalibr camchain of two cameras in the layout of Kalibr's documentation (`cam0` a
+/// `pinhole-equi` fisheye, `cam1` a `pinhole-radtan` camera with its baseline), cam1 first to
+/// show that the chain's first camera, not the file's, is read.
+const KALIBR: &str = "cam1:
+  T_cn_cnm1:
+  - [0.9999, 0.0004, 0.0123, -0.0640]
+  - [-0.0004, 1.0, -0.0001, 0.0001]
+  - [-0.0123, 0.0001, 0.9999, 0.0004]
+  - [0.0, 0.0, 0.0, 1.0]
+  cam_overlaps: [0]
+  camera_model: pinhole
+  distortion_coeffs: [-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05]
+  distortion_model: radtan
+  intrinsics: [458.654, 457.296, 367.215, 248.375]
+  resolution: [752, 480]
+  rostopic: /cam1/image_raw
+cam0:
+  cam_overlaps: [1]
+  camera_model: pinhole
+  distortion_coeffs: [-0.0112, 0.0498, -0.0471, 0.0093]
+  distortion_model: equidistant
+  intrinsics: [286.18, 286.48, 421.37, 403.92]
+  resolution: [848, 800]
+  rostopic: /cam0/image_raw
+";
 
 fn parse(text: &str) -> Result<(Calibration, CalibFormat), CalibFileError> {
     parse_calibration(text, Path::new(PATH))
@@ -463,15 +579,21 @@ fn empty_and_broken_text_is_rejected() {
 
 #[test]
 fn ros_bad_models_and_counts_are_rejected() {
+    // Five values are not the fisheye model's k1..k4.
     error_says(
         &ROS.replace("plumb_bob", "equidistant"),
-        &["distortion_model `equidistant`", "fisheye"],
+        &[
+            "`distortion_coefficients` has 5 values",
+            "fisheye model (distortion_model: equidistant)",
+            "exactly 4",
+        ],
     );
     error_says(
         &ROS.replace("plumb_bob", "kannala"),
         &[
             "distortion_model `kannala`",
-            "plumb_bob and rational_polynomial",
+            "unknown model",
+            "plumb_bob, rational_polynomial and equidistant",
         ],
     );
     error_says(
@@ -579,6 +701,486 @@ fn json_and_ros_non_finite_and_non_pinhole_values_are_named() {
         "{camera_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}}",
         &["missing field `distortion_coefficients`"],
     );
+}
+
+// ---- the lens model ----
+
+/// The fisheye coefficients read, failing when the model read is the standard one.
+#[track_caller]
+fn fisheye_of(cal: &Calibration) -> [f64; 4] {
+    cal.model
+        .distortion
+        .fisheye_coeffs()
+        .unwrap_or_else(|| panic!("read as the standard model: {cal:?}"))
+}
+
+#[test]
+fn opencv_tutorial_fisheye_file_reads_as_fisheye() {
+    for text in [OPENCV_FISHEYE, XML_FISHEYE] {
+        let (cal, format) = parse(text).unwrap();
+        assert_eq!(format, CalibFormat::OpenCvYaml);
+        assert_eq!(fisheye_of(&cal), FISHEYE_K);
+        let k = cal.model.intrinsics;
+        assert_eq!(
+            (k.fx, k.fy, k.cx, k.cy, k.skew),
+            (286.18, 286.48, 421.37, 403.92, 0.0)
+        );
+        assert_eq!(cal.image_size, Some(ImageSize::new(848, 800).unwrap()));
+        assert_eq!(cal.rms_px, Some(0.2745));
+    }
+    // As a 1x4 row too.
+    let row = OPENCV_FISHEYE.replace("rows: 4\n   cols: 1", "rows: 1\n   cols: 4");
+    assert_eq!(fisheye_of(&parse(&row).unwrap().0), FISHEYE_K);
+}
+
+#[test]
+fn opencv_four_coefficients_without_the_marker_are_the_standard_model() {
+    // OpenCV's calibration sample writes no marker, and the tutorial writes fisheye_model: 0:
+    // both are k1 k2 p1 p2.
+    for text in [
+        OPENCV_FISHEYE.replace("fisheye_model: 1\n", ""),
+        OPENCV_FISHEYE.replace("fisheye_model: 1", "fisheye_model: 0"),
+    ] {
+        let (cal, _) = parse(&text).unwrap();
+        assert!(!cal.model.distortion.is_fisheye());
+        assert_eq!(cal.model.distortion.coeffs(), &FISHEYE_K);
+    }
+}
+
+#[test]
+fn opencv_distortion_model_names_declare_the_model() {
+    let unmarked = OPENCV_FISHEYE.replace("fisheye_model: 1\n", "");
+    let with_name = |name: &str| {
+        unmarked.replace(
+            "flags: 10\n",
+            &format!("flags: 10\ndistortion_model: {name}\n"),
+        )
+    };
+    for name in [
+        "fisheye",
+        "equidistant",
+        "kannala_brandt",
+        "Kannala-Brandt",
+        "FISHEYE",
+    ] {
+        let (cal, _) = parse(&with_name(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(fisheye_of(&cal), FISHEYE_K, "{name}");
+    }
+    for name in ["standard", "plumb_bob", "rational_polynomial", "pinhole"] {
+        let (cal, _) = parse(&with_name(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(!cal.model.distortion.is_fisheye(), "{name}");
+    }
+    // With both markers, they must agree.
+    let both = |flag: u8, name: &str| {
+        OPENCV_FISHEYE.replace(
+            "fisheye_model: 1\n",
+            &format!("fisheye_model: {flag}\ndistortion_model: {name}\n"),
+        )
+    };
+    assert_eq!(
+        fisheye_of(&parse(&both(1, "equidistant")).unwrap().0),
+        FISHEYE_K
+    );
+    assert!(!parse(&both(0, "plumb_bob"))
+        .unwrap()
+        .0
+        .model
+        .distortion
+        .is_fisheye());
+    error_says(
+        &both(0, "fisheye"),
+        &[
+            "distortion_model `fisheye`",
+            "fisheye_model: 0",
+            "standard model",
+        ],
+    );
+    error_says(
+        &both(1, "plumb_bob"),
+        &[
+            "distortion_model `plumb_bob`",
+            "fisheye_model: 1",
+            "fisheye model",
+        ],
+    );
+    error_says(
+        &with_name("omnidir"),
+        &[
+            "distortion_model `omnidir`",
+            "unknown model",
+            "kannala_brandt",
+        ],
+    );
+}
+
+#[test]
+fn opencv_fisheye_model_must_be_0_or_1() {
+    for bad in ["2", "-1", "yes please", "0.5"] {
+        error_says(
+            &OPENCV_FISHEYE.replace("fisheye_model: 1", &format!("fisheye_model: {bad}")),
+            &["`fisheye_model` must be 0 (the standard model) or 1"],
+        );
+    }
+    // A YAML boolean is read as 0/1.
+    let t = OPENCV_FISHEYE.replace("fisheye_model: 1", "fisheye_model: true");
+    assert_eq!(fisheye_of(&parse(&t).unwrap().0), FISHEYE_K);
+}
+
+/// `text` with its 4 fisheye coefficients replaced by `data` (a flow list's items).
+fn opencv_fisheye_with(data: &str, n: usize) -> String {
+    OPENCV_FISHEYE
+        .replace("rows: 4\n   cols: 1", &format!("rows: {n}\n   cols: 1"))
+        .replace(
+            "[ -0.0112, 0.049799999999999997, -0.047100000000000003,\n       0.0092999999999999992 ]",
+            &format!("[ {data} ]"),
+        )
+}
+
+#[test]
+fn a_fisheye_file_needs_exactly_four_coefficients() {
+    for (data, n) in [
+        ("-0.0112, 0.0498, -0.0471, 0.0093, 0.001", 5usize),
+        ("-0.0112, 0.0498, -0.0471", 3),
+        ("-0.0112, 0.0498, -0.0471, 0.0093, 0., 0., 0., 0.", 8),
+    ] {
+        error_says(
+            &opencv_fisheye_with(data, n),
+            &[
+                &format!("`distortion_coefficients` has {n} values"),
+                "fisheye model (fisheye_model: 1)",
+                "exactly 4: k1 k2 k3 k4",
+            ],
+        );
+    }
+    let empty = OPENCV_FISHEYE
+        .replace("rows: 4\n   cols: 1", "rows: 0\n   cols: 0")
+        .replace(
+            "[ -0.0112, 0.049799999999999997, -0.047100000000000003,\n       0.0092999999999999992 ]",
+            "[]",
+        );
+    error_says(&empty, &["has 0 values", "exactly 4"]);
+    error_says(
+        &ROS_FISHEYE.replace(
+            "cols: 4\n  data: [-0.0112, 0.0498, -0.0471, 0.0093]",
+            "cols: 5\n  data: [-0.0112, 0.0498, -0.0471, 0.0093, 0]",
+        ),
+        &[
+            "`distortion_coefficients` has 5 values",
+            "distortion_model: equidistant",
+        ],
+    );
+    error_says(
+        &json_fisheye().replace("0.0093]", "0.0093, 0.0]"),
+        &["`dist_coeffs` has 5 values", "\"model\": \"fisheye\""],
+    );
+    error_says(
+        &KALIBR.replace("0.0093]", "0.0093, 0.001]"),
+        &[
+            "`cam0.distortion_coeffs` has 5 values",
+            "distortion_model: equidistant",
+        ],
+    );
+}
+
+#[test]
+fn non_monotonic_fisheye_coefficients_are_rejected_with_the_file_named() {
+    // θ_d = θ - 3θ³ stops rising where 1 - 9θ² = 0, at θ = 1/3 rad = 19.1°, short of the 20°
+    // a lens model must cover.
+    let bad = "-3., 0., 0., 0.";
+    for text in [
+        opencv_fisheye_with(bad, 4),
+        ROS_FISHEYE.replace("-0.0112, 0.0498, -0.0471, 0.0093", bad),
+        json_fisheye().replace("-0.0112, 0.0498, -0.0471, 0.0093", bad),
+        KALIBR.replace("-0.0112, 0.0498, -0.0471, 0.0093", bad),
+    ] {
+        error_says(
+            &text,
+            &[
+                "fisheye coefficients",
+                "stop rising at 19.1 degrees",
+                "monotonic",
+            ],
+        );
+    }
+    // The same numbers are a valid standard (k1 k2 p1 p2) camera.
+    let standard = opencv_fisheye_with(bad, 4).replace("fisheye_model: 1", "fisheye_model: 0");
+    assert!(parse(&standard).is_ok());
+}
+
+#[test]
+fn ros_equidistant_reads_as_fisheye() {
+    let (cal, format) = parse(ROS_FISHEYE).unwrap();
+    assert_eq!(format, CalibFormat::RosYaml);
+    assert_eq!(fisheye_of(&cal), FISHEYE_K);
+    assert_eq!(cal.camera_name.as_deref(), Some("t265_fisheye1"));
+    assert_eq!(cal.model.intrinsics.cy, 403.92);
+    // As a camera_info message (ROS 2 `ros2 topic echo`).
+    let message = "height: 800
+width: 848
+distortion_model: equidistant
+d: [-0.0112, 0.0498, -0.0471, 0.0093]
+k: [286.18, 0.0, 421.37, 0.0, 286.48, 403.92, 0.0, 0.0, 1.0]
+";
+    assert_eq!(fisheye_of(&parse(message).unwrap().0), FISHEYE_K);
+    // `fisheye` is read as a synonym.
+    let synonym = ROS_FISHEYE.replace("equidistant", "fisheye");
+    assert_eq!(fisheye_of(&parse(&synonym).unwrap().0), FISHEYE_K);
+}
+
+fn json_fisheye() -> String {
+    r#"{
+  "schema_version": 1,
+  "model": "fisheye",
+  "image_size": { "width": 848, "height": 800 },
+  "camera_matrix": [[286.18, 0, 421.37], [0, 286.48, 403.92], [0, 0, 1]],
+  "dist_coeffs": [-0.0112, 0.0498, -0.0471, 0.0093]
+}"#
+    .to_string()
+}
+
+#[test]
+fn json_model_field_declares_the_model() {
+    let (cal, format) = parse(&json_fisheye()).unwrap();
+    assert_eq!(format, CalibFormat::Json);
+    assert_eq!(fisheye_of(&cal), FISHEYE_K);
+    // Absent, null or "standard": the standard model (files from before the field read).
+    for text in [
+        json_fisheye().replace("  \"model\": \"fisheye\",\n", ""),
+        json_fisheye().replace("\"fisheye\"", "null"),
+        json_fisheye().replace("\"fisheye\"", "\"standard\""),
+    ] {
+        let (cal, _) = parse(&text).unwrap();
+        assert!(!cal.model.distortion.is_fisheye(), "{text}");
+        assert_eq!(cal.model.distortion.coeffs(), &FISHEYE_K);
+    }
+    assert!(!parse(JSON).unwrap().0.model.distortion.is_fisheye());
+    for bad in ["\"Fisheye\"", "\"equidistant\"", "1", "true"] {
+        error_says(
+            &json_fisheye().replace("\"fisheye\"", bad),
+            &["`model` must be \"standard\" or \"fisheye\""],
+        );
+    }
+    error_says(
+        &json_fisheye().replace("\"model\"", "\"modle\""),
+        &["unknown field `modle`", "did you mean `model`"],
+    );
+}
+
+#[test]
+fn kalibr_camchain_reads_its_first_camera() {
+    let (cal, format) = parse(KALIBR).unwrap();
+    assert_eq!(format, CalibFormat::Kalibr);
+    assert_eq!(fisheye_of(&cal), FISHEYE_K);
+    let k = cal.model.intrinsics;
+    assert_eq!(
+        (k.fx, k.fy, k.cx, k.cy, k.skew),
+        (286.18, 286.48, 421.37, 403.92, 0.0)
+    );
+    assert_eq!(cal.image_size, Some(ImageSize::new(848, 800).unwrap()));
+    assert_eq!((cal.rms_px, cal.camera_name), (None, None));
+
+    // cam1 alone: pinhole-radtan is the standard model's k1 k2 p1 p2.
+    let cam1 = KALIBR.split("cam0:").next().unwrap();
+    let (cal, format) = parse(cam1).unwrap();
+    assert_eq!(format, CalibFormat::Kalibr);
+    assert!(!cal.model.distortion.is_fisheye());
+    assert_eq!(
+        cal.model.distortion.coeffs(),
+        &[-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05]
+    );
+    assert_eq!(cal.model.intrinsics.fx, 458.654);
+
+    // A single camera with its fields at the top level, and Kalibr's CLI model names.
+    let single = "camera_model: pinhole-equi
+intrinsics: [286.18, 286.48, 421.37, 403.92]
+distortion_coeffs: [-0.0112, 0.0498, -0.0471, 0.0093]
+resolution: [848, 800]
+";
+    let (cal, format) = parse(single).unwrap();
+    assert_eq!(format, CalibFormat::Kalibr);
+    assert_eq!(fisheye_of(&cal), FISHEYE_K);
+    let none = "cam0:
+  camera_model: pinhole
+  distortion_model: none
+  distortion_coeffs: []
+  intrinsics: [500, 500, 320, 240]
+";
+    let (cal, _) = parse(none).unwrap();
+    assert!(cal.model.distortion.is_identity());
+    assert_eq!(cal.image_size, None);
+    let radtan = KALIBR
+        .replace(
+            "camera_model: pinhole\n  distortion_coeffs: [-0.0112",
+            "camera_model: pinhole-radtan\n  distortion_coeffs: [-0.0112",
+        )
+        .replace("  distortion_model: equidistant\n", "");
+    let (cal, _) = parse(&radtan).unwrap();
+    assert!(!cal.model.distortion.is_fisheye());
+}
+
+#[test]
+fn kalibr_bad_inputs_are_named() {
+    error_says(
+        &KALIBR.replace(
+            "camera_model: pinhole\n  distortion_coeffs: [-0.0112",
+            "camera_model: omni\n  distortion_coeffs: [-0.0112",
+        ),
+        &["`cam0.camera_model` must be pinhole", "\"omni\""],
+    );
+    error_says(
+        &KALIBR.replace("distortion_model: equidistant", "distortion_model: fov"),
+        &["distortion_model `fov`", "not one of OpenCV's"],
+    );
+    error_says(
+        &KALIBR.replace("distortion_model: equidistant", "distortion_model: kb4"),
+        &[
+            "distortion_model `kb4`",
+            "unknown model",
+            "radtan, equidistant and none",
+        ],
+    );
+    error_says(
+        &KALIBR
+            .replace("distortion_model: equidistant", "distortion_model: radtan")
+            .replace("0.0093]", "0.0093, 0.001]"),
+        &[
+            "distortion_model `radtan`",
+            "`cam0.distortion_coeffs` has 5 values",
+            "4 (k1 k2 p1 p2)",
+        ],
+    );
+    error_says(
+        &KALIBR.replace(
+            "camera_model: pinhole\n  distortion_coeffs: [-0.0112",
+            "camera_model: pinhole-radtan\n  distortion_coeffs: [-0.0112",
+        ),
+        &[
+            "distortion_model `equidistant`",
+            "pinhole-radtan, which means radtan",
+        ],
+    );
+    error_says(
+        &KALIBR.replace(
+            "[286.18, 286.48, 421.37, 403.92]",
+            "[286.18, 286.48, 421.37]",
+        ),
+        &["`cam0.intrinsics` is 1x3", "[fu, fv, pu, pv]"],
+    );
+    error_says(
+        &KALIBR.replace(
+            "[286.18, 286.48, 421.37, 403.92]",
+            "[0.0, 286.48, 421.37, 403.92]",
+        ),
+        &["`cam0.intrinsics`", "fx = 0"],
+    );
+    error_says(
+        &KALIBR.replace("[286.18, 286.48", "[.nan, 286.48"),
+        &["`cam0.intrinsics[0]`", "not a finite number"],
+    );
+    error_says(
+        &KALIBR.replace("resolution: [848, 800]", "resolution: [848]"),
+        &["`cam0.resolution` must be [width, height]"],
+    );
+    error_says(
+        &KALIBR.replace("resolution: [848, 800]", "resolution: [848, 0]"),
+        &["`cam0.resolution`", "zero side"],
+    );
+    error_says(
+        &KALIBR.replace("  distortion_model: equidistant\n", ""),
+        &["missing field `cam0.distortion_model`"],
+    );
+    error_says(
+        &KALIBR.replace(
+            "  distortion_coeffs: [-0.0112, 0.0498, -0.0471, 0.0093]\n",
+            "",
+        ),
+        &["missing field `cam0.distortion_coeffs`"],
+    );
+    error_says(
+        &KALIBR.replace("  intrinsics: [286.18", "  intrinsic: [286.18"),
+        &["missing field `cam0.intrinsics`", "intrinsic"],
+    );
+    error_says(
+        "cam0: 5\ncam1:\n  intrinsics: [1, 1, 1, 1]\n",
+        &["`cam0` must be a Kalibr camera"],
+    );
+}
+
+#[test]
+fn writers_mark_the_fisheye_model_as_each_tool_does() {
+    let (fisheye, _) = parse(OPENCV_FISHEYE).unwrap();
+    let opencv = format_calibration(&fisheye, CalibFormat::OpenCvYaml);
+    assert!(
+        opencv.contains("fisheye_model: 1\ncamera_matrix:"),
+        "{opencv}"
+    );
+    assert!(
+        opencv.contains(
+            "distortion_coefficients: !!opencv-matrix\n   rows: 4\n   cols: 1\n   dt: d\n"
+        ),
+        "{opencv}"
+    );
+    let ros = format_calibration(&fisheye, CalibFormat::RosYaml);
+    assert!(
+        ros.contains(
+            "distortion_model: equidistant\ndistortion_coefficients:\n  rows: 1\n  cols: 4\n"
+        ),
+        "{ros}"
+    );
+    let json = format_calibration(&fisheye, CalibFormat::Json);
+    assert!(json.contains("\n  \"model\": \"fisheye\",\n"), "{json}");
+    let kalibr = format_calibration(&fisheye, CalibFormat::Kalibr);
+    assert_eq!(
+        kalibr,
+        "cam0:
+  cam_overlaps: []
+  camera_model: pinhole
+  distortion_coeffs: [-0.0112, 0.0498, -0.0471, 0.0093]
+  distortion_model: equidistant
+  intrinsics: [286.18, 286.48, 421.37, 403.92]
+  resolution: [848, 800]
+"
+    );
+    // The standard model's text has no marker (and reads in builds without the field).
+    let (standard, _) = parse(OPENCV).unwrap();
+    assert!(!format_calibration(&standard, CalibFormat::OpenCvYaml).contains("fisheye_model"));
+    assert!(!format_calibration(&standard, CalibFormat::Json).contains("\"model\""));
+    assert!(format_calibration(&standard, CalibFormat::RosYaml)
+        .contains("distortion_model: plumb_bob\n"));
+}
+
+#[test]
+fn kalibr_refuses_what_it_cannot_hold() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("camchain.yaml");
+    let (cal, _) = parse(OPENCV).unwrap(); // 5 coefficients, k3 = -0.024
+    let refuse = |cal: &Calibration, needle: &str| {
+        let err = write_calibration(&path, cal, CalibFormat::Kalibr).unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains(&path.display().to_string())
+                && msg.contains("Kalibr camchain YAML cannot hold this calibration")
+                && msg.contains(needle),
+            "{msg}"
+        );
+        assert!(!path.exists());
+    };
+    refuse(&cal, "5 standard coefficients");
+    let mut skewed = parse(OPENCV_FISHEYE).unwrap().0;
+    skewed.model.intrinsics.skew = 0.5;
+    refuse(&skewed, "no skew");
+    let mut sizeless = parse(OPENCV_FISHEYE).unwrap().0;
+    sizeless.image_size = None;
+    refuse(&sizeless, "no image size");
+    // k3 fixed at zero is radtan's camera.
+    let mut k3_zero = cal;
+    let mut d = k3_zero.model.distortion.coeffs().to_vec();
+    d[4] = 0.0;
+    k3_zero.model.distortion = Distortion::from_coeffs(&d).unwrap();
+    write_calibration(&path, &k3_zero, CalibFormat::Kalibr).unwrap();
+    let back = read_calibration(&path).unwrap();
+    assert_eq!(back.model.distortion.coeffs(), &d[..4]);
+    assert_eq!(format_limitation(&k3_zero, CalibFormat::OpenCvYaml), None);
 }
 
 // ---- files ----
@@ -701,21 +1303,45 @@ fn positive() -> impl Strategy<Value = f64> {
     POSITIVE | NORMAL | SUBNORMAL
 }
 
+/// A fisheye coefficient: any sign and mantissa (so every digit of its text matters), scaled
+/// into [0.5, 1) · 2^-shift, or an exact zero of either sign. |k| < 1 keeps θ_d rising well
+/// past the 20° that [`Distortion::fisheye`] requires (the slope at 20° is at least 0.54).
+fn fisheye_coeff() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        4 => (any::<u64>(), 0u64..60).prop_map(|(bits, shift)| {
+            let sign_and_mantissa = bits & (1 << 63 | ((1 << 52) - 1));
+            f64::from_bits(sign_and_mantissa | (1022 - shift) << 52)
+        }),
+        1 => prop::sample::select(vec![0.0, -0.0, 5e-324]),
+    ]
+}
+
+/// A distortion of either model: the standard one with any OpenCV count and arbitrary finite
+/// values, or the fisheye one with four coefficients.
+fn distortion() -> impl Strategy<Value = Option<Distortion>> {
+    prop_oneof![
+        (
+            prop::sample::select(vec![0usize, 4, 5, 8, 12, 14]),
+            prop::collection::vec(finite(), 14),
+        )
+            // A huge tilt can make the tilt matrix singular: such a vector is not a camera.
+            .prop_map(|(n, coeffs)| Distortion::from_coeffs(&coeffs[..n]).ok()),
+        prop::array::uniform4(fisheye_coeff()).prop_map(|k| Distortion::fisheye(k).ok()),
+    ]
+}
+
 prop_compose! {
     fn calibration()(
         fx in positive(), fy in positive(), cx in finite(), cy in finite(),
         skew in prop_oneof![Just(0.0), finite()],
-        n in prop::sample::select(vec![0usize, 4, 5, 8, 12, 14]),
-        coeffs in prop::collection::vec(finite(), 14),
+        distortion in distortion(),
         size in prop::option::of((1u32.., 1u32..)),
         rms in prop::option::of(positive()),
         name in prop::option::of("[ -~]{0,20}"),
     ) -> Option<Calibration> {
         let intrinsics = Intrinsics::new(fx, fy, cx, cy, skew).ok()?;
-        // A huge tilt can make the tilt matrix singular: such a vector is not a camera.
-        let distortion = Distortion::from_coeffs(&coeffs[..n]).ok()?;
         Some(Calibration {
-            model: CameraModel::new(intrinsics, distortion).ok()?,
+            model: CameraModel::new(intrinsics, distortion?).ok()?,
             image_size: size.map(|(w, h)| ImageSize::new(w, h).unwrap()),
             rms_px: rms,
             camera_name: name,
@@ -723,7 +1349,7 @@ prop_compose! {
     }
 }
 
-/// Bit-level equality, so that -0.0 and 0.0 differ.
+/// Bit-level equality, so that -0.0 and 0.0 differ; the lens model must match too.
 fn same_bits(a: &Calibration, b: &Calibration) -> bool {
     let bits = |c: &Calibration| {
         let k = c.model.intrinsics;
@@ -735,29 +1361,106 @@ fn same_bits(a: &Calibration, b: &Calibration) -> bool {
         v.push(c.model.distortion.coeffs().len() as u64);
         v
     };
-    bits(a) == bits(b)
+    a.model.distortion.lens() == b.model.distortion.lens()
+        && bits(a) == bits(b)
         && a.image_size == b.image_size
         && a.rms_px.map(f64::to_bits) == b.rms_px.map(f64::to_bits)
         && a.camera_name == b.camera_name
 }
 
+/// What a Kalibr file holds of `cal` (which Kalibr can hold): no skew (a -0.0 skew reads back
+/// as 0.0), the standard model's k1 k2 p1 p2 without its zero tail, no RMS, no name.
+fn as_kalibr_holds_it(cal: &Calibration) -> Calibration {
+    let mut out = cal.clone();
+    out.model.intrinsics.skew = 0.0;
+    let d = cal.model.distortion;
+    if !d.is_fisheye() && d.coeffs().len() > 4 {
+        out.model.distortion = Distortion::from_coeffs(&d.coeffs()[..4]).unwrap();
+    }
+    out.rms_px = None;
+    out.camera_name = None;
+    out
+}
+
+const ALL_FORMATS: [CalibFormat; 4] = [
+    CalibFormat::OpenCvYaml,
+    CalibFormat::RosYaml,
+    CalibFormat::Json,
+    CalibFormat::Kalibr,
+];
+
+/// Writes `cal` in `format` and checks it reads back bit for bit, with its lens model.
+fn check_round_trip(cal: &Calibration, format: CalibFormat) -> Result<(), TestCaseError> {
+    let text = format_calibration(cal, format);
+    let (back, detected) =
+        parse(&text).map_err(|e| TestCaseError::fail(format!("{format}: {e}\n{text}")))?;
+    prop_assert_eq!(detected, format);
+    let expected = match format {
+        CalibFormat::RosYaml => Calibration {
+            rms_px: None, // ROS files have no RMS field
+            ..cal.clone()
+        },
+        CalibFormat::Kalibr => as_kalibr_holds_it(cal),
+        CalibFormat::OpenCvYaml | CalibFormat::Json => cal.clone(),
+    };
+    prop_assert!(
+        same_bits(&back, &expected),
+        "{}:\n{}\n{:?}\n{:?}",
+        format,
+        text,
+        back,
+        expected
+    );
+    Ok(())
+}
+
 proptest! {
-    #![proptest_config(crate::test_seed::config(300))]
+    #![proptest_config(crate::test_seed::config(400))]
 
     #[test]
     fn every_format_round_trips_bit_exactly(cal in calibration()) {
         let Some(cal) = cal else { return Ok(()) };
-        for format in [CalibFormat::OpenCvYaml, CalibFormat::RosYaml, CalibFormat::Json] {
-            let text = format_calibration(&cal, format);
-            let (back, detected) = parse(&text)
-                .map_err(|e| TestCaseError::fail(format!("{format}: {e}\n{text}")))?;
-            prop_assert_eq!(detected, format);
-            let mut expected = cal.clone();
-            if format == CalibFormat::RosYaml {
-                expected.rms_px = None; // ROS files have no RMS field
+        for format in ALL_FORMATS {
+            if format_limitation(&cal, format).is_some() {
+                // Refused by write_calibration (see kalibr_refuses_what_it_cannot_hold).
+                prop_assert_eq!(format, CalibFormat::Kalibr);
+                continue;
             }
-            prop_assert!(same_bits(&back, &expected), "{}:\n{}\n{:?}\n{:?}", format, text, back, expected);
+            check_round_trip(&cal, format)?;
         }
+    }
+
+    /// Cameras Kalibr can hold (no skew, radtan or fisheye, an image size), which the test
+    /// above draws only now and then.
+    #[test]
+    fn kalibr_round_trips_bit_exactly(
+        fx in positive(), fy in positive(), cx in finite(), cy in finite(),
+        negative_zero_skew in any::<bool>(),
+        fisheye in prop::array::uniform4(fisheye_coeff()),
+        radtan in prop::collection::vec(finite(), 4),
+        tail in prop::sample::select(vec![None, Some(0.0), Some(-0.0)]),
+        which in 0usize..3,
+        size in (1u32.., 1u32..),
+    ) {
+        let skew = if negative_zero_skew { -0.0 } else { 0.0 };
+        let distortion = match which {
+            0 => Distortion::fisheye(fisheye).unwrap(),
+            1 => {
+                let mut d = radtan.clone();
+                d.extend(tail); // OpenCV's 5-vector with k3 fixed at zero
+                Distortion::from_coeffs(&d).unwrap()
+            }
+            _ => Distortion::none(),
+        };
+        let cal = Calibration {
+            model: CameraModel::new(Intrinsics::new(fx, fy, cx, cy, skew).unwrap(), distortion)
+                .unwrap(),
+            image_size: Some(ImageSize::new(size.0, size.1).unwrap()),
+            rms_px: Some(0.5),
+            camera_name: Some("cam".into()),
+        };
+        prop_assert_eq!(format_limitation(&cal, CalibFormat::Kalibr), None);
+        check_round_trip(&cal, CalibFormat::Kalibr)?;
     }
 }
 
@@ -766,10 +1469,13 @@ proptest! {
 
     #[test]
     fn mangled_files_give_errors_not_panics(
-        which in 0usize..4,
+        which in 0usize..8,
         cuts in prop::collection::vec((0.0f64..1.0, 0usize..8, "[ -~\n]{0,3}"), 1..4),
     ) {
-        let mut text = [OPENCV, ROS, JSON, XML_SAMPLE][which].to_string();
+        let mut text = [
+            OPENCV, ROS, JSON, XML_SAMPLE, OPENCV_FISHEYE, XML_FISHEYE, ROS_FISHEYE, KALIBR,
+        ][which]
+            .to_string();
         for (at, len, insert) in cuts {
             let mut start = ((text.len() as f64) * at) as usize;
             while !text.is_char_boundary(start) {
