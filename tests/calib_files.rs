@@ -13,21 +13,85 @@
 //! - overcam → OpenCV: files written by `write_calibration(OpenCvYaml)` read by cv2.FileStorage
 //!   (run through `.venv/bin/python`) to the same f64 values, and cv2.FileStorage's own output
 //!   for those values is byte-identical to ours (except for -0.0, which OpenCV writes as `0.`).
+//!
+//! The same for `cv::fisheye` calibrations (`fisheye_model: 1`, as OpenCV's calibration
+//! tutorial writes them): files written by cv2.FileStorage, one of them an actual
+//! `cv2.fisheye.calibrate` result, read as the fisheye model with OpenCV's values, and ours read
+//! by cv2.FileStorage. Both directions also project points through the camera read from the
+//! file and compare with `cv2.fisheye.projectPoints` (within 1e-6 px, the only tolerance here:
+//! the projection's arithmetic, not the file, differs in the last bits), which checks that the
+//! four numbers are read as the k1..k4 that cv::fisheye means.
 
 mod common;
 
+use nalgebra::Vector2;
 use overcam::camera::{
-    format_calibration, read_calibration, write_calibration, CalibFormat, Calibration, CameraModel,
-    Distortion, ImageSize, Intrinsics,
+    format_calibration, format_limitation, read_calibration, write_calibration, CalibFileError,
+    CalibFormat, Calibration, CameraModel, Distortion, ImageSize, Intrinsics,
 };
+use proptest::prelude::*;
+use proptest::test_runner::{Config as ProptestConfig, RngAlgorithm, RngSeed};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
-const FORMATS: [CalibFormat; 3] = [
+const FORMATS: [CalibFormat; 4] = [
     CalibFormat::OpenCvYaml,
     CalibFormat::RosYaml,
     CalibFormat::Json,
+    CalibFormat::Kalibr,
 ];
+
+/// The largest distance (pixels) between overcam's and cv2.fisheye's projection of a point.
+const PROJECTION_TOLERANCE_PX: f64 = 1e-6;
+
+/// A fixture of the `files` area that fixtures generated before the fisheye cases lack:
+/// skipped outside CI (with how to regenerate), a failure under CI.
+fn area_fixture(name: &str) -> Option<PathBuf> {
+    let path = common::opencv_dir("files")?.join(name);
+    if path.is_file() {
+        return Some(path);
+    }
+    if common::in_ci() {
+        panic!("CI=true and the fixture {} is missing", path.display());
+    }
+    eprintln!(
+        "SKIPPED (not in CI): {} is missing; regenerate it with \
+         `.venv/bin/python tests/opencv/crosscheck.py --data ../shared/data --out target/opencv files`",
+        path.display()
+    );
+    None
+}
+
+/// Checks that `cal` (a fisheye camera) projects each fixture point (a camera-frame point,
+/// `{"point": [x, y, z], "pixel": [u, v]}` with repr strings) where cv2.fisheye.projectPoints
+/// put it, and returns how many points were compared. A point beyond the angle where the
+/// lens's θ_d(θ) stops rising (a calibrated polynomial can fold past the field its boards
+/// covered) is where overcam deliberately differs: OpenCV projects it onto the folded part,
+/// overcam reports it outside the field (a non-finite pixel here).
+#[track_caller]
+fn assert_projects_as_cv2_fisheye(cal: &Calibration, projection: &Value, what: &str) -> usize {
+    let entries = projection.as_array().expect("projection is a list");
+    let mut compared = 0;
+    for e in entries {
+        let p = reprs(&e["point"], what);
+        let px = reprs(&e["pixel"], what);
+        let ours = cal
+            .model
+            .pixel_from_normalized(Vector2::new(p[0] / p[2], p[1] / p[2]));
+        let theta = (p[0].hypot(p[1])).atan2(p[2]);
+        if theta > cal.model.distortion.fisheye_max_theta() {
+            assert!(!ours.x.is_finite(), "{what}: {p:?} is beyond the field");
+            continue;
+        }
+        compared += 1;
+        let d = (ours - Vector2::new(px[0], px[1])).norm();
+        assert!(
+            d <= PROJECTION_TOLERANCE_PX,
+            "{what}: point {p:?} projects to {ours:?} in overcam, {px:?} in cv2.fisheye ({d} px)"
+        );
+    }
+    compared
+}
 
 /// A fixture's list of Python repr strings as f64.
 fn reprs(v: &Value, what: &str) -> Vec<f64> {
@@ -225,6 +289,83 @@ fn our_opencv_text_is_byte_identical_to_cv2_filestorage() {
     assert!(compared >= 25, "only {compared} files compared");
 }
 
+#[test]
+fn fisheye_files_written_by_opencv_read_as_fisheye_bit_exactly() {
+    let Some(manifest) = area_fixture("fisheye.json") else {
+        return;
+    };
+    let dir = manifest.parent().unwrap();
+    let manifest = common::read_json(&manifest);
+    let entries = manifest.as_array().expect("fisheye.json is a list");
+    let mut kinds = std::collections::BTreeSet::new();
+    let mut projected = 0;
+    for e in entries {
+        let file = e["file"].as_str().expect("file");
+        // What cv2.FileStorage read back from the file it wrote: the tutorial's fisheye marker
+        // and the 4x1 column of cv2.fisheye.calibrate.
+        assert_eq!(e["fisheye_model"], 1, "{file}");
+        assert_eq!(e["distortion_shape"], serde_json::json!([4, 1]), "{file}");
+        let cal = read_calibration(&dir.join(file)).unwrap_or_else(|err| panic!("{err}"));
+        let k = cal
+            .model
+            .distortion
+            .fisheye_coeffs()
+            .unwrap_or_else(|| panic!("{file}: read as the standard model"));
+        assert_bits(&k_values(&cal), &reprs(&e["camera_matrix"], file), file);
+        assert_bits(&k, &reprs(&e["distortion"], file), file);
+        let rms: f64 = e["rms"].as_str().unwrap().parse().unwrap();
+        assert_eq!(cal.rms_px.map(f64::to_bits), Some(rms.to_bits()), "{file}");
+        let s = &e["image_size"];
+        assert_eq!(
+            cal.image_size,
+            Some(
+                ImageSize::new(s[0].as_u64().unwrap() as u32, s[1].as_u64().unwrap() as u32)
+                    .unwrap()
+            ),
+            "{file}"
+        );
+        // The fixture's lenses (like calibrated ones) fold at 65 to 180 degrees: the points up
+        // to 65 degrees are always compared.
+        let compared = assert_projects_as_cv2_fisheye(&cal, &e["projection"], file);
+        assert!(compared >= 6, "{file}: only {compared} points in the field");
+        projected += compared;
+        kinds.insert((
+            e["layout"].as_str().unwrap().to_string(),
+            file.ends_with(".xml"),
+        ));
+    }
+    // The tutorial's layout in YAML and XML, and overcam's field order in YAML.
+    assert_eq!(kinds.len(), 3, "{kinds:?}");
+    assert!(entries.len() >= 20, "{} fixtures", entries.len());
+    assert!(projected > 6 * entries.len(), "{projected} points");
+}
+
+#[test]
+fn our_fisheye_opencv_text_is_byte_identical_to_cv2_filestorage() {
+    let Some(manifest) = area_fixture("fisheye.json") else {
+        return;
+    };
+    let dir = manifest.parent().unwrap();
+    let mut compared = 0;
+    for e in common::read_json(&manifest).as_array().expect("list") {
+        if e["layout"] != "ours" {
+            continue;
+        }
+        let path = dir.join(e["file"].as_str().unwrap());
+        let opencv_text = std::fs::read_to_string(&path).unwrap();
+        let cal = read_calibration(&path).unwrap();
+        let ours = format_calibration(&cal, CalibFormat::OpenCvYaml);
+        assert_eq!(
+            ours,
+            opencv_text,
+            "{}: overcam's text (left) differs from cv2.FileStorage's (right)",
+            path.display()
+        );
+        compared += 1;
+    }
+    assert!(compared >= 10, "only {compared} files compared");
+}
+
 /// Values whose decimal forms are long or awkward: thirds, powers, subnormals, and -0.0 when
 /// `negative_zero` (any zero is +0.0 otherwise).
 fn nasty_calibration(n: usize, seed: u64, negative_zero: bool) -> Calibration {
@@ -270,6 +411,16 @@ fn nasty_calibration(n: usize, seed: u64, negative_zero: bool) -> Calibration {
     }
 }
 
+/// As [`nasty_calibration`] with the fisheye model: the same awkward values as k1..k4 (all
+/// below 1 in magnitude, so θ_d rises far beyond 90°).
+fn nasty_fisheye(seed: u64, negative_zero: bool) -> Calibration {
+    let mut cal = nasty_calibration(4, seed, negative_zero);
+    let c = cal.model.distortion.coeffs();
+    let k = [c[0], c[1], c[2], c[3]];
+    cal.model.distortion = Distortion::fisheye(k).expect("monotonic fisheye coefficients");
+    cal
+}
+
 fn bits(cal: &Calibration) -> (Vec<u64>, Vec<u64>) {
     (
         k_values(cal).iter().map(|x| x.to_bits()).collect(),
@@ -282,6 +433,37 @@ fn bits(cal: &Calibration) -> (Vec<u64>, Vec<u64>) {
     )
 }
 
+/// Writes `cal` in `format` to `path`, reads it back and checks it bit for bit, with its lens
+/// model (ROS drops the RMS error; Kalibr the RMS error and the name).
+#[track_caller]
+fn check_file_round_trip(path: &Path, cal: &Calibration, format: CalibFormat) {
+    write_calibration(path, cal, format).unwrap_or_else(|e| panic!("{format}: {e}"));
+    let back = read_calibration(path).unwrap_or_else(|e| panic!("{format}: {e}"));
+    assert_eq!(
+        back.model.distortion.lens(),
+        cal.model.distortion.lens(),
+        "{format}"
+    );
+    assert_eq!(
+        bits(&back),
+        bits(cal),
+        "{format}, {:?}",
+        cal.model.distortion
+    );
+    assert_eq!(back.image_size, cal.image_size);
+    let (rms, name) = match format {
+        CalibFormat::RosYaml => (None, cal.camera_name.clone()),
+        CalibFormat::Kalibr => (None, None),
+        _ => (cal.rms_px, cal.camera_name.clone()),
+    };
+    assert_eq!(back.camera_name, name, "{format}");
+    assert_eq!(
+        back.rms_px.map(f64::to_bits),
+        rms.map(f64::to_bits),
+        "{format}"
+    );
+}
+
 #[test]
 fn write_then_read_is_bit_exact_for_every_format_and_count() {
     let dir = tempfile::tempdir().unwrap();
@@ -289,24 +471,122 @@ fn write_then_read_is_bit_exact_for_every_format_and_count() {
         let cal = nasty_calibration(n, n as u64, true);
         for format in FORMATS {
             let path = dir.path().join(format!("cal_{n}_{format:?}.txt"));
-            write_calibration(&path, &cal, format).unwrap();
-            let back = read_calibration(&path).unwrap_or_else(|e| panic!("{format}: {e}"));
-            assert_eq!(bits(&back), bits(&cal), "{format}, {n} coefficients");
-            assert_eq!(back.image_size, cal.image_size);
-            assert_eq!(back.camera_name, cal.camera_name, "{format}");
-            let rms = if format == CalibFormat::RosYaml {
-                None
-            } else {
-                cal.rms_px
-            };
-            assert_eq!(
-                back.rms_px.map(f64::to_bits),
-                rms.map(f64::to_bits),
-                "{format}"
-            );
+            if format == CalibFormat::Kalibr && n > 4 {
+                // Kalibr's radtan is k1 k2 p1 p2: a nonzero k3... is refused, not dropped.
+                let err = write_calibration(&path, &cal, format).unwrap_err();
+                assert!(
+                    matches!(err, CalibFileError::NotRepresentable { .. }),
+                    "{n}: {err}"
+                );
+                assert!(!path.exists());
+                continue;
+            }
+            check_file_round_trip(&path, &cal, format);
         }
     }
 }
+
+#[test]
+fn fisheye_write_then_read_is_bit_exact_in_every_format() {
+    let dir = tempfile::tempdir().unwrap();
+    for (i, negative_zero) in [false, true].into_iter().enumerate() {
+        let cal = nasty_fisheye(100 + i as u64, negative_zero);
+        for format in FORMATS {
+            let path = dir.path().join(format!("fisheye_{i}_{format:?}.txt"));
+            check_file_round_trip(&path, &cal, format);
+        }
+    }
+}
+
+/// proptest's configuration for this file: `cases` cases from a fixed seed with the ChaCha
+/// generator, so every run and machine draws the same cases (the library's tests use the same
+/// seed through `test_seed::config`).
+fn seeded(cases: u32) -> ProptestConfig {
+    ProptestConfig {
+        cases,
+        rng_algorithm: RngAlgorithm::ChaCha,
+        rng_seed: RngSeed::Fixed(0x006f_7665_7263_616d),
+        ..ProptestConfig::default()
+    }
+}
+
+proptest! {
+    #![proptest_config(seeded(48))]
+
+    /// Fisheye cameras through the files on disk (write_calibration's atomic write, then
+    /// read_calibration's detection) in every format, from any f64 bit patterns of k1..k4
+    /// scaled below 1.
+    #[test]
+    fn fisheye_files_round_trip_through_disk(
+        bits in prop::array::uniform4(any::<u64>()),
+        shifts in prop::array::uniform4(0u64..40),
+        f in 50.0f64..3000.0,
+        c in (0.0f64..4000.0, 0.0f64..3000.0),
+    ) {
+        let mut k = [0.0; 4];
+        for ((k, b), s) in k.iter_mut().zip(bits).zip(shifts) {
+            *k = f64::from_bits((b & (1 << 63 | ((1 << 52) - 1))) | (1022 - s) << 52);
+        }
+        let cal = Calibration {
+            model: CameraModel::new(
+                Intrinsics::new(f, f * 1.001, c.0, c.1, 0.0).unwrap(),
+                Distortion::fisheye(k).unwrap(),
+            )
+            .unwrap(),
+            image_size: Some(ImageSize::new(1280, 960).unwrap()),
+            rms_px: Some(0.25),
+            camera_name: Some("fisheye".into()),
+        };
+        let dir = tempfile::tempdir().unwrap();
+        for format in FORMATS {
+            prop_assert_eq!(format_limitation(&cal, format), None);
+            check_file_round_trip(&dir.path().join("cal.yaml"), &cal, format);
+        }
+    }
+}
+
+/// Reads each fisheye file with cv2.FileStorage as OpenCV's calibration tutorial reads its
+/// output (fisheye_model, then the 4x1 distortion) and prints, per file, the values (repr
+/// strings), the text cv2.FileStorage writes for those values in overcam's field order, and
+/// cv2.fisheye.projectPoints of fixed camera-frame points (0 to 85 degrees off the axis)
+/// through the camera read.
+const CV2_READ_FISHEYE_SCRIPT: &str = r#"
+import json, sys
+import cv2
+import numpy as np
+pts = []
+for t, a in [(0, 0.0), (10, 0.5), (30, 1.5), (45, 2.5), (60, 3.5), (75, 4.5), (85, 5.5)]:
+    t = np.radians(t)
+    pts.append([np.sin(t) * np.cos(a), np.sin(t) * np.sin(a), np.cos(t)])
+pts = np.array(pts).reshape(-1, 1, 3)
+out = []
+for p in sys.argv[1:]:
+    fs = cv2.FileStorage(p, cv2.FILE_STORAGE_READ)
+    fisheye = int(fs.getNode("fisheye_model").real())
+    k = fs.getNode("camera_matrix").mat()
+    d = fs.getNode("distortion_coefficients").mat()
+    w = int(fs.getNode("image_width").real())
+    h = int(fs.getNode("image_height").real())
+    rms = fs.getNode("avg_reprojection_error").real()
+    fs.release()
+    img, _ = cv2.fisheye.projectPoints(pts, np.zeros(3), np.zeros(3), k, d)
+    ws = cv2.FileStorage(".yml", cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY)
+    ws.write("image_width", w)
+    ws.write("image_height", h)
+    ws.write("fisheye_model", fisheye)
+    ws.write("camera_matrix", k)
+    ws.write("distortion_coefficients", d)
+    ws.write("avg_reprojection_error", rms)
+    out.append({"fisheye_model": fisheye,
+                "camera_matrix": [repr(float(x)) for x in k.ravel()],
+                "distortion": [repr(float(x)) for x in d.ravel()],
+                "shape": list(d.shape), "size": [w, h], "rms": repr(rms),
+                "projection": [{"point": [repr(float(x)) for x in a.ravel()],
+                                "pixel": [repr(float(x)) for x in b.ravel()]}
+                               for a, b in zip(pts, img)],
+                "text": ws.releaseAndGetString()})
+print(json.dumps(out))
+"#;
 
 /// Reads each file with cv2.FileStorage and prints, per file, the values (repr strings) and
 /// the text cv2.FileStorage writes for those same values in overcam's field order.
@@ -414,5 +694,74 @@ fn cv2_filestorage_reads_our_files_bit_exactly() {
         }
     }
     // Half the files have no -0.0 and must match cv2.FileStorage's text exactly.
+    assert_eq!(identical, cals.len() / 2);
+}
+
+#[test]
+fn cv2_reads_our_fisheye_files_as_the_tutorial_reads_its_own() {
+    let Some(python) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let mut cals = Vec::new();
+    let mut paths = Vec::new();
+    for i in 0..8 {
+        let mut cal = nasty_fisheye(2000 + i as u64, i % 2 == 0);
+        cal.camera_name = None; // not an OpenCV field: keep the text comparable
+        let path = dir.path().join(format!("fisheye_{i:02}.yml"));
+        write_calibration(&path, &cal, CalibFormat::OpenCvYaml).unwrap();
+        cals.push(cal);
+        paths.push(path);
+    }
+    let output = std::process::Command::new(&python)
+        .arg("-c")
+        .arg(CV2_READ_FISHEYE_SCRIPT)
+        .args(&paths)
+        .output()
+        .expect("running python");
+    assert!(
+        output.status.success(),
+        "cv2 script failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let results: Value = serde_json::from_slice(&output.stdout).expect("JSON from the script");
+    let results = results.as_array().expect("a list");
+    assert_eq!(results.len(), cals.len());
+    let mut identical = 0;
+    for ((cal, path), r) in cals.iter().zip(&paths).zip(results) {
+        let what = path.display().to_string();
+        assert_eq!(r["fisheye_model"], 1, "{what}");
+        assert_eq!(r["shape"], serde_json::json!([4, 1]), "{what}");
+        assert_bits(&k_values(cal), &reprs(&r["camera_matrix"], &what), &what);
+        assert_bits(
+            &cal.model.distortion.fisheye_coeffs().unwrap(),
+            &reprs(&r["distortion"], &what),
+            &what,
+        );
+        let rms: f64 = r["rms"].as_str().unwrap().parse().unwrap();
+        assert_eq!(Some(rms.to_bits()), cal.rms_px.map(f64::to_bits), "{what}");
+        assert_eq!(r["size"], serde_json::json!([1920, 1080]));
+        assert_projects_as_cv2_fisheye(cal, &r["projection"], &what);
+        let ours = std::fs::read_to_string(path).unwrap();
+        let theirs = r["text"].as_str().unwrap();
+        if cal
+            .model
+            .distortion
+            .coeffs()
+            .iter()
+            .any(|c| *c == 0.0 && c.is_sign_negative())
+        {
+            // OpenCV writes -0.0 as "0." (losing the sign); overcam writes "-0.".
+            assert_eq!(
+                ours.replace("-0.,", "0.,").replace("-0. ]", "0. ]"),
+                theirs,
+                "{what}"
+            );
+        } else {
+            assert_eq!(
+                ours, theirs,
+                "{what}: overcam (left) vs cv2.FileStorage (right)"
+            );
+            identical += 1;
+        }
+    }
     assert_eq!(identical, cals.len() / 2);
 }

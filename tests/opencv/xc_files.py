@@ -12,7 +12,22 @@ Writes into the fixture folder:
 - `shared.json`: for every `.yml`/`.yaml` file of the shared data (`*/meta/`,
   `*/author_calibration/`), what cv2.FileStorage reads: camera_matrix and
   distortion_coefficients (repr of each element as a double), image size, or
-  `"calibration": false` when the file has no camera_matrix node.
+  `"calibration": false` when the file has no camera_matrix node;
+- `fisheye/`: `cv::fisheye` calibrations written by cv2.FileStorage, YAML and XML:
+  - `tutorial_NN`: in the layout of OpenCV's calibration tutorial (`camera_calibration.cpp`,
+    `saveCameraParams` with the fisheye option): calibration_time, nr_of_frames, image size,
+    board, square_size, the flags comment and `flags`, `fisheye_model: 1`, camera_matrix,
+    distortion_coefficients as the 4x1 column cv2.fisheye.calibrate returns,
+    avg_reprojection_error, per_view_reprojection_errors, extrinsic_parameters. tutorial_00 is
+    an actual cv2.fisheye.calibrate run (tutorial flags FIX_SKEW | RECOMPUTE_EXTRINSIC) on a
+    board projected through a known fisheye lens with cv2.fisheye.projectPoints;
+  - `ours_NN.yml`: random fisheye calibrations in overcam's field order (image_width,
+    image_height, fisheye_model, camera_matrix, distortion 4x1, avg_reprojection_error), so that
+    the Rust side can compare its text byte for byte;
+- `fisheye.json`: for each of those files what cv2.FileStorage reads back (values as repr,
+  fisheye_model, the distortion's shape) and, as a check that the four numbers mean what
+  cv::fisheye means by them, cv2.fisheye.projectPoints of fixed camera-frame points (up to 85
+  degrees off the axis) through the camera read back from the file.
 """
 
 import json
@@ -119,6 +134,141 @@ def read_shared(data: pathlib.Path):
     return out
 
 
+# Camera-frame points (rvec = tvec = 0) at 0 to 85 degrees from the optical axis, in several
+# directions: what the Rust side projects through the camera it reads from each fisheye file.
+FISHEYE_POINTS = [
+    [np.sin(np.radians(t)) * np.cos(a), np.sin(np.radians(t)) * np.sin(a), np.cos(np.radians(t))]
+    for t, a in [(0, 0.0), (5, 0.3), (20, 1.1), (35, 2.0), (50, 2.9), (65, 3.7), (75, 4.6), (85, 5.5)]
+]
+# Typical magnitudes of k1..k4 for real fisheye lenses (cv2.fisheye.calibrate results).
+FISHEYE_SCALES = [0.05, 0.05, 0.03, 0.01]
+
+
+def fisheye_projection(k: np.ndarray, d: np.ndarray):
+    pts = np.array(FISHEYE_POINTS, dtype=np.float64).reshape(-1, 1, 3)
+    zero = np.zeros(3)
+    img, _ = cv2.fisheye.projectPoints(pts, zero, zero, k, d)
+    return [
+        {"point": [r(x) for x in p], "pixel": [r(q[0]), r(q[1])]}
+        for p, q in zip(pts.reshape(-1, 3), img.reshape(-1, 2))
+    ]
+
+
+def fisheye_calibration_run(rng):
+    """cv2.fisheye.calibrate, with the tutorial's flags, on a 9x6 board seen in 15 poses through
+    a known lens: a calibration as the tutorial would save it."""
+    size = (1280, 960)
+    k_true = np.array([[420.0, 0.0, 641.3], [0.0, 419.2, 478.9], [0.0, 0.0, 1.0]])
+    d_true = np.array([[0.031], [-0.012], [0.004], [-0.0007]])
+    board = np.array([[x * 0.03, y * 0.03, 0.0] for y in range(6) for x in range(9)])
+    board -= board.mean(axis=0)
+    obj, img = [], []
+    while len(obj) < 15:
+        rvec = rng.normal(0, 0.5, 3)
+        tvec = np.array([rng.uniform(-0.15, 0.15), rng.uniform(-0.1, 0.1), rng.uniform(0.25, 0.5)])
+        px, _ = cv2.fisheye.projectPoints(board.reshape(-1, 1, 3), rvec, tvec, k_true, d_true)
+        px = px.reshape(-1, 2)
+        if not ((px > 5).all() and (px[:, 0] < size[0] - 5).all() and (px[:, 1] < size[1] - 5).all()):
+            continue
+        obj.append(board.reshape(-1, 1, 3).copy())
+        img.append((px + rng.normal(0, 0.1, px.shape)).reshape(-1, 1, 2))
+    flags = cv2.fisheye.CALIB_FIX_SKEW | cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
+    rms, k, d, rvecs, tvecs = cv2.fisheye.calibrate(obj, img, size, None, None, flags=flags, criteria=criteria)
+    per_view = []
+    for o, i, rv, tv in zip(obj, img, rvecs, tvecs):
+        p, _ = cv2.fisheye.projectPoints(o, rv, tv, k, d)
+        per_view.append(np.sqrt(np.mean(np.sum((p - i) ** 2, axis=2))))
+    extrinsics = np.hstack([np.array(rvecs).reshape(-1, 3), np.array(tvecs).reshape(-1, 3)])
+    return size, k, d, rms, flags, np.array(per_view, dtype=np.float32).reshape(-1, 1), extrinsics
+
+
+def write_tutorial(path: pathlib.Path, size, k, d, rms, flags, per_view, extrinsics) -> None:
+    """saveCameraParams of camera_calibration.cpp with the fisheye option."""
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("calibration_time", "Sat 13 Dec 2025 10:00:00 AM UTC")
+    fs.write("nr_of_frames", int(len(per_view)))
+    fs.write("image_width", int(size[0]))
+    fs.write("image_height", int(size[1]))
+    fs.write("board_width", 9)
+    fs.write("board_height", 6)
+    fs.write("square_size", 30.0)
+    names = [
+        (cv2.fisheye.CALIB_FIX_SKEW, " +fix_skew"),
+        (cv2.fisheye.CALIB_FIX_K1, " +fix_k1"),
+        (cv2.fisheye.CALIB_FIX_K2, " +fix_k2"),
+        (cv2.fisheye.CALIB_FIX_K3, " +fix_k3"),
+        (cv2.fisheye.CALIB_FIX_K4, " +fix_k4"),
+        (cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC, " +recompute_extrinsic"),
+    ]
+    fs.writeComment("flags:" + "".join(n for bit, n in names if flags & bit))
+    fs.write("flags", int(flags))
+    fs.write("fisheye_model", 1)
+    fs.write("camera_matrix", k)
+    fs.write("distortion_coefficients", d)
+    fs.write("avg_reprojection_error", float(rms))
+    fs.write("per_view_reprojection_errors", per_view)
+    fs.write("extrinsic_parameters", extrinsics)
+    fs.release()
+
+
+def write_ours_order(path: pathlib.Path, size, k, d, rms) -> None:
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("image_width", int(size[0]))
+    fs.write("image_height", int(size[1]))
+    fs.write("fisheye_model", 1)
+    fs.write("camera_matrix", k)
+    fs.write("distortion_coefficients", d)
+    fs.write("avg_reprojection_error", float(rms))
+    fs.release()
+
+
+def read_back(path: pathlib.Path):
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    k = fs.getNode("camera_matrix").mat()
+    d = fs.getNode("distortion_coefficients").mat()
+    entry = {
+        "fisheye_model": int(fs.getNode("fisheye_model").real()),
+        "camera_matrix": [r(x) for x in k.ravel()],
+        "distortion": [r(x) for x in d.ravel()],
+        "distortion_shape": list(d.shape),
+        "image_size": [int(fs.getNode("image_width").real()), int(fs.getNode("image_height").real())],
+        "rms": r(fs.getNode("avg_reprojection_error").real()),
+        "projection": fisheye_projection(k, d),
+    }
+    fs.release()
+    return entry
+
+
+def generate_fisheye(out: pathlib.Path, rng) -> list:
+    folder = out / "fisheye"
+    folder.mkdir()
+    manifest = []
+    size, k, d, rms, flags, per_view, extrinsics = fisheye_calibration_run(rng)
+    tutorial = [(size, k, d, rms, flags, per_view, extrinsics)]
+    for i in range(3):  # more tutorial files with random lenses, as the tutorial would save them
+        fx = rng.uniform(200.0, 900.0)
+        ki = np.array([[fx, 0.0, rng.uniform(300, 700)], [0.0, fx * rng.uniform(0.99, 1.01), rng.uniform(200, 500)], [0, 0, 1.0]])
+        di = (rng.normal(size=4) * FISHEYE_SCALES).reshape(4, 1)
+        tutorial.append((SIZES[i], ki, di, rng.uniform(0.1, 1.0), flags, per_view, extrinsics))
+    for i, (size, k, d, rms, flags, per_view, extrinsics) in enumerate(tutorial):
+        for ext in ("yml", "xml"):
+            name = f"fisheye/tutorial_{i:02d}.{ext}"
+            write_tutorial(out / name, size, k, d, rms, flags, per_view, extrinsics)
+            manifest.append({"file": name, "layout": "tutorial", **read_back(out / name)})
+    for i in range(12):
+        size = SIZES[i % len(SIZES)]
+        fx = rng.uniform(150.0, 1500.0)
+        k = np.array([[fx, 0.0, size[0] / 2 + rng.normal(0, 10)], [0.0, fx * rng.uniform(0.98, 1.02), size[1] / 2 + rng.normal(0, 10)], [0, 0, 1.0]])
+        d = (rng.normal(size=4) * FISHEYE_SCALES).reshape(4, 1)
+        if i == 5:
+            d[2, 0] = 0.0  # an exactly-zero coefficient, as with CALIB_FIX_K3
+        name = f"fisheye/ours_{i:02d}.yml"
+        write_ours_order(out / name, size, k, d, rng.uniform(0.05, 2.0))
+        manifest.append({"file": name, "layout": "ours", **read_back(out / name)})
+    return manifest
+
+
 def generate(out: pathlib.Path, data: pathlib.Path) -> None:
     rng = np.random.default_rng(SEED)
     written = out / "written"
@@ -134,3 +284,6 @@ def generate(out: pathlib.Path, data: pathlib.Path) -> None:
             manifest.append(record(f"written/{xml}", size, k, d, rms, column))
     (out / "written.json").write_text(json.dumps(manifest, indent=1))
     (out / "shared.json").write_text(json.dumps(read_shared(data), indent=1))
+    # A separate generator, so that the standard-model fixtures above keep their values.
+    fisheye = generate_fisheye(out, np.random.default_rng(SEED + 1))
+    (out / "fisheye.json").write_text(json.dumps(fisheye, indent=1))
