@@ -74,7 +74,7 @@ pub fn max_theta(k: &[f64; 4]) -> f64 {
     for i in 1..=MAX_THETA_SAMPLES {
         let theta = pi * i as f64 / MAX_THETA_SAMPLES as f64;
         let slope = theta_d_slope(k, theta);
-        if !(slope > 0.0) {
+        if slope.is_nan() || slope <= 0.0 {
             // The slope is positive at `prev` and not at `theta`: bisect between them.
             let (mut lo, mut hi) = (prev, theta);
             for _ in 0..64 {
@@ -119,7 +119,7 @@ fn distort_point(k: &[f64; 4], max_theta: f64, p: &Vector3<f64>) -> Option<Vecto
     }
     let rho = p.x.hypot(p.y);
     let theta = rho.atan2(p.z);
-    if theta > max_theta || !(rho > 0.0) {
+    if theta > max_theta || rho.is_nan() || rho <= 0.0 {
         return None;
     }
     let s = theta_d(k, theta) / rho;
@@ -132,7 +132,7 @@ fn distort_point_jacobian(k: &[f64; 4], p: &Vector3<f64>) -> (Matrix2x3<f64>, [V
     let rho2 = p.x * p.x + p.y * p.y;
     let rho = rho2.sqrt();
     let n2 = rho2 + p.z * p.z;
-    if !(rho > 1e-300) {
+    if rho.is_nan() || rho <= 1e-300 {
         // On the axis (in front): the limit of the general form, c = 1/Z, ∂c/∂X = ∂c/∂Y = 0.
         let iz = 1.0 / p.z;
         let d = Matrix2x3::new(iz, 0.0, 0.0, 0.0, iz, 0.0);
@@ -204,7 +204,7 @@ impl FisheyeProjection {
 /// θ with θ_d(θ) = `target` on [0, `max_theta`]: Newton's method kept inside a shrinking
 /// bracket (bisection when a step leaves it), to the limit of f64. `None` beyond the field.
 pub(crate) fn invert_theta_d(k: &[f64; 4], max_theta: f64, target: f64) -> Option<f64> {
-    if !(target >= 0.0) {
+    if target.is_nan() || target < 0.0 {
         return None;
     }
     if target == 0.0 {

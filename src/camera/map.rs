@@ -365,7 +365,7 @@ fn fisheye_row(
         let xh = fj * ir[0] + fi * ir[1] + ir[2];
         let yh = fj * ir[3] + fi * ir[4] + ir[5];
         let w = fj * ir[6] + fi * ir[7] + ir[8];
-        if !(w > 0.0) {
+        if w.is_nan() || w <= 0.0 {
             (*u, *v) = (f64::NAN, f64::NAN);
             continue;
         }
