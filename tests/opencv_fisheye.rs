@@ -26,8 +26,11 @@
 //! Documented divergences checked here (expected values still OpenCV's): a point behind the
 //! camera projects where OpenCV projects its mirror image (−X, −Y, −Z) only in OpenCV; beyond
 //! the angle where θ_d stops rising our map holds `OUTSIDE_COORD` where OpenCV's folds; where
-//! an edge midpoint returns OpenCV's sentinel, `estimate_new_camera_matrix` is an error
-//! (OpenCV averages the sentinel into the matrix or returns NaN).
+//! an edge midpoint returns OpenCV's sentinel, or an answer that OpenCV's own `distortPoints`
+//! does not take back to it (θ_d clamped to π/2, a root past 90° returned mirrored: the side
+//! midpoints of the T265), `estimate_new_camera_matrix` is an error (OpenCV averages them
+//! into a meaningless matrix or returns NaN); rays behind the new camera are far outside in
+//! our fixed-point map, where OpenCV's `CV_16SC2` map wraps ±inf to source pixel (0, 0).
 
 mod common;
 
@@ -661,6 +664,7 @@ fn undistort_rectify_maps_match_opencv() {
 fn estimate_new_camera_matrix_matches_opencv() {
     let Some(fx) = fixture() else { return };
     let (mut n, mut exact, mut refused, mut worst) = (0usize, 0usize, 0usize, 0.0f64);
+    let mut no_solution = 0usize;
     for cam in &fx.cameras {
         let model = fx.model(cam, 0.0);
         let size = size_of(&cam["size"]);
@@ -699,6 +703,29 @@ fn estimate_new_camera_matrix_matches_opencv() {
                 refused += 1;
                 continue;
             }
+            // How far OpenCV's own forward model puts its undistorted midpoints from the
+            // midpoints: beyond 0.01 px its answer is no solution (θ_d clamped to π/2, or a
+            // root past 90° returned mirrored) and the matrix built on it is meaningless.
+            let miss = fx
+                .points(&e["midpoints_reproj"])
+                .iter()
+                .zip(fx.points(&e["midpoints_px"]))
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0f64, f64::max);
+            if miss > 10.0 * PARITY_CONVERGED_PX {
+                assert!(
+                    matches!(got, Err(CameraError::BadParameter { .. })),
+                    "{what}: OpenCV's undistorted midpoints reproject {miss:e} px away (it gave \
+                     {theirs}), ours {got:?}"
+                );
+                no_solution += 1;
+                continue;
+            }
+            assert!(
+                miss < 0.1 * PARITY_CONVERGED_PX,
+                "{what}: fixture midpoint {miss:e} px from OpenCV's reprojection, too close to \
+                 the threshold to judge"
+            );
             let ours = got.unwrap_or_else(|e| panic!("{what}: {e}; OpenCV {theirs}"));
             let ours = ours.matrix();
             for (a, b) in ours.iter().zip(theirs.iter()) {
@@ -714,10 +741,14 @@ fn estimate_new_camera_matrix_matches_opencv() {
         }
     }
     assert!(refused > 0, "the fixture must exercise a sentinel midpoint");
+    assert!(
+        no_solution > 0,
+        "the fixture must exercise a midpoint past 90 degrees"
+    );
     println!(
         "fisheye.estimateNewCameraMatrixForUndistortRectify: {n} calls match ({exact} \
-         bit-exact), max relative difference {worst:e}; {refused} with a sentinel midpoint are \
-         errors here"
+         bit-exact), max relative difference {worst:e}; errors here: {refused} with a sentinel \
+         midpoint, {no_solution} with a midpoint that OpenCV's answer does not reproject to"
     );
 }
 

@@ -24,7 +24,7 @@
 //! [`OUTSIDE_COORD`]: super::OUTSIDE_COORD
 
 use super::model::CameraModel;
-use super::undistort_points::UndistortMode;
+use super::undistort_points::{UndistortMode, PARITY_CONVERGED_PX};
 use super::{CameraError, ImageSize, Intrinsics};
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
 
@@ -358,7 +358,11 @@ pub fn ray_from_pixel(
 /// out; ≤ 0 is ignored, as OpenCV does). `balance` is clamped to [0, 1].
 ///
 /// Errors: the standard model, non-finite arguments, and a midpoint that does not undistort
-/// (beyond 90° or beyond the lens's field), where OpenCV returns NaN.
+/// (beyond 90° or beyond the lens's field). There OpenCV returns NaN (every midpoint is its
+/// sentinel) or a meaningless matrix (a sentinel, a mirrored root past 90° or a clamped θ_d
+/// averaged in); in parity mode a midpoint counts as undistorted when OpenCV's answer
+/// reprojects to it within [`PARITY_CONVERGED_PX`], as `converged` in
+/// [`undistort_points`](super::undistort_points).
 pub fn estimate_new_camera_matrix(
     model: &CameraModel,
     image_size: ImageSize,
@@ -403,10 +407,17 @@ pub fn estimate_new_camera_matrix(
     let mut pts = [Vector2::zeros(); 4];
     for (i, &(u, v)) in mids.iter().enumerate() {
         let (pu, ok) = match mode {
-            UndistortMode::OpenCvParity => undistort_opencv(
-                &k,
-                Vector2::new((u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy),
-            ),
+            UndistortMode::OpenCvParity => {
+                let pw = Vector2::new((u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy);
+                let (pu, ok) = undistort_opencv(&k, pw);
+                // OpenCV's answer is a solution only where the model takes it back to the
+                // midpoint: not where θ_d was clamped to π/2 or the root lies past 90° (it
+                // comes back mirrored, e.g. the side midpoints of a T265), which OpenCV
+                // averages into a meaningless matrix.
+                let back = distort_normalized(&k, max_theta, pu);
+                let miss = ((back.x - pw.x) * intr.fx).hypot((back.y - pw.y) * intr.fy);
+                (pu, ok && miss <= PARITY_CONVERGED_PX)
+            }
             UndistortMode::Accurate { .. } => undistort_accurate(
                 &k,
                 max_theta,
@@ -582,6 +593,43 @@ mod tests {
             Err(CameraError::FisheyeUnsupported { .. })
         ));
         assert!(!Distortion::fisheye([0.0; 4])?.is_identity());
+        Ok(())
+    }
+
+    #[test]
+    fn new_camera_matrix_refuses_midpoints_past_ninety_degrees() -> Result<(), CameraError> {
+        // A T265: the side midpoints of 848x800 are ~95° off axis. OpenCV's Newton returns
+        // them mirrored and builds f = 154 with the principal point above the image.
+        let m = CameraModel::new(
+            Intrinsics::new(285.72, 286.83, 424.86, 399.51, 0.0)?,
+            Distortion::fisheye([-0.00403, 0.03961, -0.03774, 0.00618])?,
+        )?;
+        let size = ImageSize::new(848, 800)?;
+        for mode in [UndistortMode::OpenCvParity, UndistortMode::accurate()] {
+            let got = estimate_new_camera_matrix(&m, size, None, 0.0, None, 1.0, mode);
+            assert!(
+                matches!(got, Err(CameraError::BadParameter { .. })),
+                "{mode:?}: {got:?}"
+            );
+        }
+        // Cropped to 640x480 around the centre, every midpoint is inside 90°.
+        let m = CameraModel::new(
+            Intrinsics::new(285.72, 286.83, 320.0, 240.0, 0.0)?,
+            m.distortion,
+        )?;
+        let size = ImageSize::new(640, 480)?;
+        let a = estimate_new_camera_matrix(
+            &m,
+            size,
+            None,
+            0.5,
+            None,
+            1.0,
+            UndistortMode::OpenCvParity,
+        )?;
+        let b =
+            estimate_new_camera_matrix(&m, size, None, 0.5, None, 1.0, UndistortMode::accurate())?;
+        assert!((a.fx - b.fx).abs() < 1e-6 * b.fx, "{a:?} {b:?}");
         Ok(())
     }
 

@@ -36,8 +36,10 @@ values):
   column/row) as `map_x`, `map_y` (row-major over the grid, f32 values widened to f64,
   +-inf kept).
 - `estimate`: estimateNewCameraMatrixForUndistortRectify for balance {0, 0.5, 1}, fov_scale
-  {1, 1.3}, R none or `r`, new_size none or (1.25 w, 0.9 h) (`matrix`), plus OpenCV's
-  undistortPoints of the four edge midpoints with that R (`midpoints`, to see sentinels).
+  {1, 1.3}, R none or `r`, new_size none or (1.25 w, 0.9 h) (`matrix`), plus the four edge
+  midpoints (`midpoints_px`), OpenCV's undistortPoints of them with that R (`midpoints`, to
+  see sentinels) and OpenCV's distortPoints of their undistortion without R
+  (`midpoints_reproj`: where it misses the midpoint, OpenCV's answer is no solution).
 - `pnp`: planar 9x6 targets (2.5 cm), each `obj`, `img` (noise-free or 0.3 px noise), and
   `cv2.fisheye.solvePnP(..., flags=SOLVEPNP_IPPE)` (`rvec`, `tvec`).
 """
@@ -298,6 +300,10 @@ def map_cases(rng, blob, k, d, size, big_turn, fixed):
 def estimate_cases(blob, k, d, size, r):
     w, h = size
     mids = np.array([[w // 2, 0], [w, h // 2], [w // 2, h], [0, h // 2]], dtype=float)
+    # OpenCV's own forward model of its undistorted midpoints (before R): where this misses
+    # a midpoint, OpenCV's answer there is no solution (theta_d clamped, a mirrored root
+    # past 90 degrees, or the sentinel).
+    mid_reproj = cv2.fisheye.distortPoints(und(mids, k, d).reshape(-1, 1, 2), K=k, D=d).reshape(-1, 2)
     out = []
     for rot_name, rr in (("none", None), ("r", r)):
         mid_und = und(mids, k, d, r=rr)
@@ -318,6 +324,8 @@ def estimate_cases(blob, k, d, size, r):
                             "new_size": list(new) if new else None,
                             "matrix": blob.put(m),
                             "midpoints": blob.put(mid_und),
+                            "midpoints_px": blob.put(mids),
+                            "midpoints_reproj": blob.put(mid_reproj),
                         }
                     )
     return out
