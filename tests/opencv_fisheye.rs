@@ -444,6 +444,7 @@ fn parity_undistort_points_matches_opencv() {
 fn accurate_undistort_points_against_opencv_and_truth() {
     let Some(fx) = fixture() else { return };
     let (mut worst_cv, mut worst_truth, mut worst_cv_truth) = (0.0f64, 0.0f64, 0.0f64);
+    let mut worst_cv_rel = 0.0f64;
     let (mut n_cv, mut n_truth, mut skipped, mut n_skew) = (0usize, 0usize, 0usize, 0usize);
     for cam in &fx.cameras {
         let model = fx.model(cam, 0.0);
@@ -481,6 +482,7 @@ fn accurate_undistort_points_against_opencv_and_truth() {
                 o.normalized
             );
             worst_cv = worst_cv.max(e);
+            worst_cv_rel = worst_cv_rel.max(e / magnitude_px(&model, *t, false).max(1.0));
             n_cv += 1;
         }
         let truth = fx.points(&u["truth_norm"]);
@@ -523,7 +525,8 @@ fn accurate_undistort_points_against_opencv_and_truth() {
         }
     }
     println!(
-        "accurate mode: {n_cv} pixels vs OpenCV (max {worst_cv:e} px; {skipped} skipped where \
+        "accurate mode: {n_cv} pixels vs OpenCV (max {worst_cv:e} px, relative \
+         {worst_cv_rel:e}; {skipped} skipped where \
          OpenCV gave a sentinel, a mirror or a folded angle), {n_truth} ground-truth points \
          and {n_skew} more with skew (max {worst_truth:e} px; OpenCV's own max \
          {worst_cv_truth:e} px, where θ_d > π/2 below 90° is clamped)"

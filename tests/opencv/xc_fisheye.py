@@ -16,25 +16,30 @@ beside OpenCV's answers, so both sides see the same numbers):
 Per camera (`cameras[i]` in `cases.json`; every array is `[offset, count]` in float64 units
 into `data.bin`, raw little-endian float64; K is row-major 3x3 with K[0,1] = 0, D is 4
 values):
-- `project`: poses, each with `alpha`, `rvec`, `tvec`, object points `obj` (n x 3, in front
-  of the camera up to the lens's usable field, a few within a degree of 90), OpenCV's `img`
-  (n x 2) and its Jacobian `jac` (2n x 15: fx fy cx cy k1..k4 r1..r3 t1..t3 alpha).
+- `project`: POSES random poses and one with rvec = 0, each with `alpha` (the camera's for
+  the last two), `rvec`, `tvec`, object points `obj` (n x 3, in front of the camera up to
+  89.5 degrees or just inside the fold, a few at that limit, and in the first pose three on
+  or next to the axis), OpenCV's `img` (n x 2) and its Jacobian `jac` (2n x 15: fx fy cx cy
+  k1..k4 r1..r3 t1..t3 alpha).
 - `behind`: object points behind the camera (camera frame, R = I, t = 0) and OpenCV's
   projectPoints of them (mirrored: no test of the sign of Z).
 - `distort`: normalized points `norm` and `cv2.fisheye.distortPoints` of them with alpha
   (`distorted`, keyword arguments only: four positional arguments bind the output).
 - `undistort`: `pixels` (uniform over the image, the corners and edge midpoints, the
   principal point and a point 1e-7 px from it, a radial sweep up to and beyond the lens's
-  field), OpenCV's undistortPoints without R/P (`und`), with P only (`und_p`, P = the
-  balance-0.5 new camera matrix `p`), with R and P (`und_rp`, rotation `r`, matrix `p_r`).
-  Ground truth: normalized points `truth_norm` inside the field, their pixels `truth_px`
-  (distortPoints) and OpenCV's undistortPoints of those (`truth_und`).
+  field), OpenCV's undistortPoints without R/P (`und`) and its own distortPoints of that
+  (`und_reproj`), with P only (`und_p`, P = the balance-0.5 new camera matrix `p`, or K where
+  that is NaN), with R and P (`und_rp`, rotation `r`, matrix `p_r`). Ground truth:
+  normalized points `truth_norm` inside the field, their pixels `truth_px` (distortPoints)
+  and OpenCV's undistortPoints of those (`truth_und`), and their pixels with the camera's
+  skew `alpha` (`truth_px_alpha`).
 - `maps`: initUndistortRectifyMap(K, D, R, P, size, CV_32FC1) for (R, P) pairs (the
   balance-0.5 matrix with a rotation, K, K with half the focal length, the balance-1 matrix
   for a new size, and for the T265 a 100-degree turn); the maps are
   stored on a deterministic grid (`cols`, `rows`: every MAP_STRIDE-th pixel plus the last
   column/row) as `map_x`, `map_y` (row-major over the grid, f32 values widened to f64,
-  +-inf kept).
+  +-inf kept); for the FIXED_MAPS cameras also the CV_16SC2 map on the same grid
+  (`fixed_xy`, 2 per entry, and `fixed_frac`). A matrix that is NaN gives no map.
 - `estimate`: estimateNewCameraMatrixForUndistortRectify for balance {0, 0.5, 1}, fov_scale
   {1, 1.3}, R none or `r`, new_size none or (1.25 w, 0.9 h) (`matrix`), plus the four edge
   midpoints (`midpoints_px`), OpenCV's undistortPoints of them with that R (`midpoints`, to
@@ -159,9 +164,11 @@ def directions(rng, n, tmax):
 def project_cases(rng, blob, k, d, alpha_cam):
     tmax = min(usable(d) * 0.995, math.radians(89.5))
     out = []
-    for pose in range(POSES):
+    for pose in range(POSES + 1):
         rvec = rng.normal(size=3)
         rvec *= rng.uniform(0, math.pi) / np.linalg.norm(rvec)
+        if pose == POSES:
+            rvec = np.zeros(3)  # the Rodrigues derivative at the identity
         tvec = rng.uniform([-0.5, -0.5, 0.2], [0.5, 0.5, 3.0])
         r = cv2.Rodrigues(rvec)[0]
         rays = directions(rng, POINTS_PER_POSE, tmax)
@@ -171,7 +178,7 @@ def project_cases(rng, blob, k, d, alpha_cam):
                 rays[-1 - i] = [math.sin(t) * 0.6, math.sin(t) * 0.8, math.cos(t)]
         cam_pts = rays * rng.uniform(0.3, 5.0, (POINTS_PER_POSE, 1))
         obj = (cam_pts - tvec) @ r  # R^T (P - t), row-wise
-        alpha = alpha_cam if pose == POSES - 1 else 0.0
+        alpha = alpha_cam if pose >= POSES - 1 else 0.0
         img, jac = cv2.fisheye.projectPoints(obj.reshape(-1, 1, 3), rvec, tvec, k, d, alpha=alpha)
         out.append(
             {
