@@ -251,6 +251,7 @@ fn project_points_and_jacobian_match_opencv() {
             }
         }
     }
+    assert!(n_points > 0, "no projection cases");
     println!(
         "fisheye.projectPoints: {n_points} points, max |ours − OpenCV| = {worst_px:e} px; \
          Jacobian max diff / row scale = {worst_jac:e} ({worst_jac_at})"
@@ -297,6 +298,7 @@ fn points_behind_the_camera_are_mirrored_by_opencv_only() {
             n += 1;
         }
     }
+    assert!(n > 0, "no behind-the-camera cases");
     println!("behind the camera: {n} points, OpenCV = ours of the mirror within {worst:e} px");
 }
 
@@ -321,6 +323,7 @@ fn distort_points_match_opencv() {
             n += 1;
         }
     }
+    assert!(n > 0, "no distortPoints cases");
     println!("fisheye.distortPoints: {n} points, max |ours − OpenCV| = {worst:e} px");
 }
 
@@ -430,6 +433,10 @@ fn parity_undistort_points_matches_opencv() {
         }
     }
     assert!(sentinels > 0, "the fixture must exercise OpenCV's sentinel");
+    assert!(
+        n > 0 && unconverged > 0,
+        "the fixture must exercise answers past 90 degrees"
+    );
     println!(
         "parity vs cv2.fisheye.undistortPoints: {n} points compared ({exact} bit-exact), \
          {sentinels} OpenCV sentinels reported as not converged; without R/P {unconverged} \
@@ -524,6 +531,10 @@ fn accurate_undistort_points_against_opencv_and_truth() {
             }
         }
     }
+    assert!(
+        n_cv > 0 && n_truth > 0 && n_skew > 0,
+        "no accurate-mode cases"
+    );
     println!(
         "accurate mode: {n_cv} pixels vs OpenCV (max {worst_cv:e} px, relative \
          {worst_cv_rel:e}; {skipped} skipped where \
@@ -658,6 +669,10 @@ fn undistort_rectify_maps_match_opencv() {
          outside"
     );
     assert!(
+        n > 0 && inf > 0 && folded > 0 && fixed_exact > 0 && fixed_inf > 0,
+        "the fixture must exercise finite, behind-the-camera and folded entries"
+    );
+    assert!(
         fixed_step * 1000 <= fixed_exact,
         "more than 0.1 % of the fixed-point entries differ by a step"
     );
@@ -743,7 +758,10 @@ fn estimate_new_camera_matrix_matches_opencv() {
             n += 1;
         }
     }
-    assert!(refused > 0, "the fixture must exercise a sentinel midpoint");
+    assert!(
+        n > 0 && refused > 0,
+        "the fixture must exercise a sentinel midpoint"
+    );
     assert!(
         no_solution > 0,
         "the fixture must exercise a midpoint past 90 degrees"
@@ -782,6 +800,7 @@ fn fisheye_solve_pnp_ippe_matches_opencv() {
             n += 1;
         }
     }
+    assert!(n > 0, "no solvePnP cases");
     println!(
         "fisheye.solvePnP(IPPE) vs solve_planar (parity): {n} poses, max relative rvec \
          {worst_r:e}, tvec {worst_t:e}"

@@ -27,7 +27,7 @@ values):
   (`distorted`, keyword arguments only: four positional arguments bind the output).
 - `undistort`: `pixels` (uniform over the image, the corners and edge midpoints, the
   principal point and a point 1e-7 px from it, a radial sweep up to and beyond the lens's
-  field), OpenCV's undistortPoints without R/P (`und`) and its own distortPoints of that
+  field, and radii where OpenCV's Newton takes 8, 9, 10 and more than 10 steps), OpenCV's undistortPoints without R/P (`und`) and its own distortPoints of that
   (`und_reproj`), with P only (`und_p`, P = the balance-0.5 new camera matrix `p`, or K where
   that is NaN), with R and P (`und_rp`, rotation `r`, matrix `p_r`). Ground truth:
   normalized points `truth_norm` inside the field, their pixels `truth_px` (distortPoints)
@@ -112,6 +112,34 @@ def invert(k, td, limit):
         else:
             hi = mid
     return 0.5 * (lo + hi)
+
+
+def newton_steps(k, td):
+    """How many Newton steps OpenCV's undistortPoints takes (default criteria: stop when a
+    step is below 1e-8; more than 10 means its sentinel). Only used to choose inputs."""
+    td = min(td, math.pi / 2)
+    th = td
+    for j in range(1, 40):
+        t2 = th * th
+        a, b, c, e = k[0] * t2, k[1] * t2**2, k[2] * t2**3, k[3] * t2**4
+        fix = (th * (1 + a + b + c + e) - td) / (1 + 3 * a + 5 * b + 7 * c + 9 * e)
+        th -= fix
+        if abs(fix) < 1e-8:
+            return j
+    return 99
+
+
+def slow_radii(k):
+    """Distorted radii (normalized) where OpenCV's Newton needs 8, 9, 10 and more than 10
+    steps: near a fold or near the pi/2 clamp, where a wrong iteration count changes the
+    answer or the sentinel."""
+    top = min(theta_d(k, min(field_limit(k), math.pi)) * 1.02, math.pi / 2)
+    out = {}
+    for td in np.linspace(0.01, top, 100000):
+        n = newton_steps(k, td)
+        if n >= 8 and min(n, 11) not in out:
+            out[min(n, 11)] = td
+    return [out[c] for c in sorted(out)]
 
 
 def rotation(rng, sigma):
@@ -211,6 +239,9 @@ def undistort_case(rng, blob, k, d, size, alpha):
         radii = [theta_d(d, t) for t in (0.9 * usable(d), 0.99 * usable(d), 0.9999 * usable(d))]
         radii += [theta_d(d, min(lim, math.pi / 2) * 1.02), td_lim * 1.05, math.pi / 2 * 1.1, 3.0]
         sweep += [u * rr for rr in radii]
+    for td in slow_radii(d):
+        phi = rng.uniform(-math.pi, math.pi)
+        sweep.append(np.array([math.cos(phi), math.sin(phi)]) * td)
     sweep = np.array(sweep) * [fx, fy] + [cx, cy]
     pixels = np.vstack(
         [
