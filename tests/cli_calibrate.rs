@@ -420,3 +420,119 @@ fn the_webcam_capture_loop_keeps_new_views_of_the_first_size() {
     assert!((k1 + 0.12).abs() < CAPTURE_K1_ABS, "k1 {k1} vs -0.12");
     assert!(summary["rms"].as_f64().unwrap() < RMS_MAX_PX, "{summary}");
 }
+
+/// `--model fisheye` on the T265 set (a 163-degree lens where `cv2.fisheye.calibrate`'s
+/// baseline asserts, fixture `fisheye_calib`): the summary says fisheye with 4 coefficients,
+/// the OpenCV YAML carries `fisheye_model: 1` and reads back as fisheye, and `--check` with
+/// that file on the same photos finds no drift. `--model auto` picks fisheye and says why.
+#[test]
+fn fisheye_model_calibrates_the_t265_set_and_auto_picks_it() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let set = data.join("pattylo-t265-fisheye");
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("t265.yaml");
+    let out = overcam(
+        &[
+            "calibrate".as_ref(),
+            "--board".as_ref(),
+            "9x6".as_ref(),
+            "--square".as_ref(),
+            "0.025".as_ref(),
+            "--model".as_ref(),
+            "fisheye".as_ref(),
+            "--out".as_ref(),
+            file.as_os_str(),
+            set.as_os_str(),
+        ],
+        dir.path(),
+    );
+    let s = successful_summary(&out);
+    assert_eq!(s["model"], "fisheye");
+    assert_eq!(s["dist_coeffs"].as_array().unwrap().len(), 4);
+    assert!(s["std_devs"]["k4"].as_f64().unwrap() > 0.0);
+    assert!(s["std_devs"].get("p1").is_none());
+    let rms = s["rms"].as_f64().unwrap();
+    assert!(rms < 0.7, "rms {rms}");
+    // A 163-degree lens seen at 848x800: fx about 290 px (the equidistant f·θ over the field).
+    let fx = s["camera_matrix"][0][0].as_f64().unwrap();
+    assert!((270.0..310.0).contains(&fx), "fx {fx}");
+    let text = std::fs::read_to_string(&file).unwrap();
+    assert!(text.contains("fisheye_model: 1"), "{text}");
+    let cal = read_calibration(&file).unwrap();
+    assert!(cal.model.distortion.is_fisheye());
+
+    let check = overcam(
+        &[
+            "calibrate".as_ref(),
+            "--board".as_ref(),
+            "9x6".as_ref(),
+            "--square".as_ref(),
+            "0.025".as_ref(),
+            "--check".as_ref(),
+            file.as_os_str(),
+            set.as_os_str(),
+        ],
+        dir.path(),
+    );
+    let c = json_of(&check);
+    assert!(check.status.success(), "{c}");
+    assert_eq!(c["verdict"], "ok", "{c}");
+
+    let auto = overcam(
+        &[
+            "calibrate".as_ref(),
+            "--board".as_ref(),
+            "9x6".as_ref(),
+            "--square".as_ref(),
+            "0.025".as_ref(),
+            "--model".as_ref(),
+            "auto".as_ref(),
+            "--out".as_ref(),
+            dir.path().join("auto.json").as_os_str(),
+            "--format".as_ref(),
+            "json".as_ref(),
+            set.as_os_str(),
+        ],
+        dir.path(),
+    );
+    let a = successful_summary(&auto);
+    assert_eq!(a["model"], "fisheye");
+    let sel = &a["model_selection"];
+    assert_eq!(sel["chosen"], "fisheye");
+    assert!(
+        sel["reason"]
+            .as_str()
+            .unwrap()
+            .starts_with("fisheye: held-out RMS"),
+        "{sel}"
+    );
+    assert_eq!(sel["candidates"].as_array().unwrap().len(), 3);
+    let json_file = std::fs::read_to_string(dir.path().join("auto.json")).unwrap();
+    assert!(json_file.contains("\"fisheye\""), "{json_file}");
+}
+
+/// Options of one model given with another are usage errors, not silently ignored.
+#[test]
+fn model_options_that_do_not_fit_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    for (args, needle) in [
+        (&["--model", "fisheye", "--fix-k3"][..], "--fix-k3"),
+        (&["--model", "fisheye", "--rational"][..], "--rational"),
+    ] {
+        let mut full: Vec<&std::ffi::OsStr> = vec![
+            "calibrate".as_ref(),
+            "--board".as_ref(),
+            "9x6".as_ref(),
+            "--square".as_ref(),
+            "0.025".as_ref(),
+        ];
+        full.extend(args.iter().map(|a| std::ffi::OsStr::new(*a)));
+        full.push(dir.path().as_os_str());
+        let out = overcam(&full, dir.path());
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{err}");
+    }
+}

@@ -163,3 +163,102 @@ fn alpha_out_of_range_is_rejected() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("alpha"));
 }
+
+/// A cv::fisheye calibration as the OpenCV tutorial writes it (fisheye_model: 1, 4x1 D).
+const FISHEYE_CALIB: &str = "%YAML:1.0
+---
+image_width: 64
+image_height: 48
+fisheye_model: 1
+camera_matrix: !!opencv-matrix
+   rows: 3
+   cols: 3
+   dt: d
+   data: [ 30., 0., 31.5, 0., 30., 23.5, 0., 0., 1. ]
+distortion_coefficients: !!opencv-matrix
+   rows: 4
+   cols: 1
+   dt: d
+   data: [ -0.01, 0.03, -0.02, 0.004 ]
+";
+
+/// A fisheye file goes through the fisheye maps: with the calibration's matrix, with
+/// --balance (estimateNewCameraMatrixForUndistortRectify) and with --fov-scale alone; the
+/// standard model's --alpha is refused with the reason, as are --balance on a standard file
+/// and a balance outside [0, 1].
+#[test]
+fn fisheye_calibrations_undistort_with_their_own_options() {
+    use overcam::camera::fisheye::estimate_new_camera_matrix;
+    use overcam::camera::{Intrinsics, UndistortMode};
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let fish = dir.path().join("fish.yaml");
+    std::fs::write(&fish, FISHEYE_CALIB).unwrap();
+    let cal = read_calibration(&fish).unwrap();
+    assert!(cal.model.distortion.is_fisheye());
+    let size = cal.image_size.unwrap();
+    let run = |extra: &[&str], out: &Path| {
+        let mut args: Vec<&std::ffi::OsStr> =
+            vec!["undistort".as_ref(), "--calib".as_ref(), fish.as_os_str()];
+        args.extend(extra.iter().map(|a| std::ffi::OsStr::new(*a)));
+        args.push(dir.path().join("a.png").into_os_string().leak());
+        args.push("-o".as_ref());
+        args.push(out.as_os_str());
+        overcam(&args)
+    };
+    let balance = estimate_new_camera_matrix(
+        &cal.model,
+        size,
+        None,
+        0.5,
+        None,
+        1.0,
+        UndistortMode::Accurate {
+            max_iterations: 50,
+            tolerance_px: 1e-9,
+        },
+    )
+    .unwrap();
+    let k = cal.model.intrinsics;
+    for (extra, new_k) in [
+        (&[][..], k),
+        (&["--balance", "0.5"][..], balance),
+        (
+            &["--fov-scale", "2"][..],
+            Intrinsics::new(k.fx / 2.0, k.fy / 2.0, k.cx, k.cy, 0.0).unwrap(),
+        ),
+    ] {
+        let out_path = dir.path().join("fish_out.png");
+        let out = run(extra, &out_path);
+        assert!(
+            out.status.success(),
+            "{extra:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let und = Undistorter::new(&cal.model, size, &new_k).unwrap();
+        let expected = und.undistort_gray(&test_image(64, 48)).unwrap();
+        assert_eq!(
+            image::open(&out_path).unwrap().to_luma8(),
+            expected,
+            "{extra:?}"
+        );
+    }
+    let out = run(&["--alpha", "0.5"], &dir.path().join("x.png"));
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--balance"));
+    let out = run(&["--balance", "1.5"], &dir.path().join("x.png"));
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("outside [0, 1]"));
+    let standard = overcam(&[
+        "undistort".as_ref(),
+        "--calib".as_ref(),
+        dir.path().join("cam.yaml").as_os_str(),
+        "--balance".as_ref(),
+        "0.5".as_ref(),
+        dir.path().join("a.png").as_os_str(),
+        "-o".as_ref(),
+        dir.path().join("y.png").as_os_str(),
+    ]);
+    assert!(!standard.status.success());
+    assert!(String::from_utf8_lossy(&standard.stderr).contains("--alpha"));
+}

@@ -475,6 +475,14 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
     if !(square.is_finite() && square > 0.0) {
         bail!("--square {square} must be a positive number of metres");
     }
+    let model = match (args.model, args.rational) {
+        (ModelArg::Standard | ModelArg::Rational, true) => ModelArg::Rational,
+        (m, false) => m,
+        (_, true) => bail!("--rational conflicts with --model fisheye and --model auto"),
+    };
+    if matches!(model, ModelArg::Fisheye) && (args.fix_k3 || args.zero_tangent) {
+        bail!("--fix-k3 and --zero-tangent belong to the standard model, not --model fisheye");
+    }
     let capturing = args.camera.is_some() || args.camera_frames.is_some();
     if args.frames.is_some() && !capturing {
         bail!("--frames needs --camera");
@@ -510,14 +518,6 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
     let Some(size) = size else {
         return fail("no readable image".into());
     };
-    let model = match (args.model, args.rational) {
-        (ModelArg::Standard | ModelArg::Rational, true) => ModelArg::Rational,
-        (m, false) => m,
-        (_, true) => bail!("--rational conflicts with --model fisheye and --model auto"),
-    };
-    if matches!(model, ModelArg::Fisheye) && (args.fix_k3 || args.zero_tangent) {
-        bail!("--fix-k3 and --zero-tangent belong to the standard model, not --model fisheye");
-    }
     let options = CalibrationOptions {
         fix_k3: args.fix_k3,
         rational: false,

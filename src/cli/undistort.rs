@@ -1,14 +1,20 @@
 //! `overcam undistort`: removes lens distortion from photos with a calibration file.
 //!
+//! Standard and fisheye calibrations alike: the output is a pinhole view. Its camera matrix
+//! is the calibration's own (as `cv2.undistort`, and `cv2.fisheye.undistortImage` with
+//! Knew = K), or for the standard model `--alpha` (getOptimalNewCameraMatrix), for the
+//! fisheye model `--balance` / `--fov-scale` (estimateNewCameraMatrixForUndistortRectify).
+//!
 //! One JSON line per input on stdout (`{"image", "output", "width", "height", "roi"}` or
 //! `{"image", "error"}`); a bad input is reported and the others are still processed.
 
 use super::common::{open_image, Failures};
 use anyhow::{bail, Context};
 use image::DynamicImage;
+use overcam::camera::fisheye::estimate_new_camera_matrix;
 use overcam::camera::{
     optimal_new_camera_matrix, read_calibration, Calibration, ImageSize, Intrinsics, PixelRect,
-    Undistorter,
+    UndistortMode, Undistorter,
 };
 use std::collections::hash_map::Entry;
 use std::collections::HashMap;
@@ -25,8 +31,18 @@ pub struct Args {
     /// Free scaling, as getOptimalNewCameraMatrix: 0 keeps only valid pixels, 1 keeps every
     /// source pixel. Without it the output uses the calibration's own camera matrix, as
     /// cv2.undistort does.
-    #[arg(long, value_name = "A")]
+    #[arg(long, value_name = "A", conflicts_with_all = ["balance", "fov_scale"])]
     alpha: Option<f64>,
+    /// Fisheye calibrations: the new focal length between filling the view (0) and keeping
+    /// the four edge midpoints in view (1), as estimateNewCameraMatrixForUndistortRectify.
+    #[arg(long, value_name = "B")]
+    balance: Option<f64>,
+    /// Fisheye calibrations: divide the new focal length by this (> 1 shows more of the
+    /// field). With --balance it is estimateNewCameraMatrixForUndistortRectify's fov_scale;
+    /// alone it scales the calibration's own focal lengths, principal point kept, which works
+    /// for lenses whose edges are 90 degrees or more off axis.
+    #[arg(long, value_name = "S")]
+    fov_scale: Option<f64>,
     /// Images to undistort (PNG or JPEG; grey stays grey, colour stays colour).
     #[arg(required = true, value_name = "INPUT")]
     inputs: Vec<PathBuf>,
@@ -43,7 +59,32 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             bail!("--alpha {alpha} is outside [0, 1]");
         }
     }
+    if let Some(b) = args.balance {
+        if !(0.0..=1.0).contains(&b) {
+            bail!("--balance {b} is outside [0, 1]");
+        }
+    }
+    if let Some(s) = args.fov_scale {
+        if !(s.is_finite() && s > 0.0) {
+            bail!("--fov-scale {s} must be a positive number");
+        }
+    }
     let calib = read_calibration(&args.calib)?;
+    let fisheye = calib.model.distortion.is_fisheye();
+    if fisheye && args.alpha.is_some() {
+        bail!(
+            "--alpha is for the standard lens model and {} is a fisheye calibration: use \
+             --balance (and --fov-scale)",
+            args.calib.display()
+        );
+    }
+    if !fisheye && (args.balance.is_some() || args.fov_scale.is_some()) {
+        bail!(
+            "--balance and --fov-scale are for fisheye calibrations and {} is a standard one: \
+             use --alpha",
+            args.calib.display()
+        );
+    }
     let out_is_dir = args.inputs.len() > 1 || args.out.is_dir();
     let out_dir = if out_is_dir {
         args.out.as_path()
@@ -110,8 +151,43 @@ fn undistort_one(
     let (und, roi) = match undistorters.entry(size) {
         Entry::Occupied(entry) => entry.into_mut(),
         Entry::Vacant(entry) => {
+            let full = PixelRect {
+                x: 0,
+                y: 0,
+                width: size.width as i32,
+                height: size.height as i32,
+            };
             let (new_k, roi): (Intrinsics, PixelRect) = match args.alpha {
                 Some(alpha) => optimal_new_camera_matrix(&calib.model, size, alpha, size, false)?,
+                None if args.balance.is_none() && args.fov_scale.is_some() => {
+                    let s = args.fov_scale.unwrap_or(1.0);
+                    let k = calib.model.intrinsics;
+                    let k = Intrinsics::new(k.fx / s, k.fy / s, k.cx, k.cy, k.skew / s)?;
+                    (k, full)
+                }
+                None if args.balance.is_some() => {
+                    let k = estimate_new_camera_matrix(
+                        &calib.model,
+                        size,
+                        None,
+                        args.balance.unwrap_or(0.0),
+                        None,
+                        args.fov_scale.unwrap_or(1.0),
+                        UndistortMode::Accurate {
+                            max_iterations: 50,
+                            tolerance_px: 1e-9,
+                        },
+                    )
+                    .with_context(|| {
+                        format!(
+                            "no pinhole view for --balance/--fov-scale with {} (an edge \
+                             midpoint 90 degrees or more off axis cannot be shown; leave \
+                             them out to use the calibration's camera matrix)",
+                            args.calib.display()
+                        )
+                    })?;
+                    (k, full)
+                }
                 None => (
                     calib.model.intrinsics,
                     PixelRect {
