@@ -12,6 +12,7 @@
 //!   intrinsics fixed) within [`HELD_OUT_RATIO`] × its own RMS plus [`HELD_OUT_FLOOR_PX`].
 //! - The synthetic wide lens, where the truth is known: intrinsics within [`TRUTH_REL`] and
 //!   the lens within [`LENS_PX`] mean over the image area the boards cover.
+//!
 //! The seconds of both sides are printed (the ratio is in BENCHMARKS.md, not asserted).
 
 mod common;

@@ -39,7 +39,7 @@
 //! exceeds max([`DRIFT_FLOOR_PX`], [`DRIFT_FACTOR`] × the calibration's own RMS).
 
 use super::error::CalibError;
-use super::fisheye_start::fisheye_start;
+use super::fisheye_start::{fisheye_start, StartPose};
 use super::lm::{minimize, LmReport, LmSettings, NormalEquations};
 use super::zhang::{extrinsics_from_homography, find_homography, init_intrinsics};
 use crate::camera::{
@@ -695,7 +695,7 @@ pub fn calibrate(
     }
     .map_err(|e| eval_err(0, &e))?;
     let start_model = CameraModel::new(k0, start_distortion).map_err(|e| eval_err(0, &e))?;
-    let checked: Vec<Result<(Vector3<f64>, Vector3<f64>), String>> = views
+    let checked: Vec<StartPose> = views
         .par_iter()
         .zip(start_poses)
         .map(|(v, pose)| {
@@ -845,7 +845,7 @@ fn pose_condition(
     } else {
         f64::INFINITY
     };
-    if !(cond <= MAX_POSE_CONDITION) {
+    if cond.is_nan() || cond > MAX_POSE_CONDITION {
         return Err(format!(
             "ill-conditioned pose: cond(J) = {cond:.3e} > {MAX_POSE_CONDITION:.0e} (points \
              nearly collinear, or the board edge-on)"

@@ -31,6 +31,9 @@ const GOLDEN_STEPS: usize = 40;
 /// about 28° across; narrower lenses do not need the fisheye model).
 const LONGEST_FOCAL_SIDES: f64 = 4.0;
 
+/// A view's start pose (rvec radians, tvec metres; board → camera), or why it has none.
+pub type StartPose = Result<(Vector3<f64>, Vector3<f64>), String>;
+
 /// The equidistant start: one focal length (pixels), the principal point at the image
 /// centre, and each view's pose or the reason it has none.
 #[derive(Debug, Clone)]
@@ -40,7 +43,7 @@ pub struct FisheyeStart {
     /// Principal point ((w − 1)/2, (h − 1)/2), pixels.
     pub c: Vector2<f64>,
     /// Per view: (rvec, tvec) board → camera, or why no pose could be found.
-    pub poses: Vec<Result<(Vector3<f64>, Vector3<f64>), String>>,
+    pub poses: Vec<StartPose>,
 }
 
 /// Pinhole-normalised coordinates of `p` under the equidistant lens (f·aspect, f, c), or
@@ -78,7 +81,7 @@ fn fit_view(view: &View, f: f64, aspect: f64, c: &Vector2<f64>) -> Option<(Matri
     let mut sum = 0.0;
     for (m, p) in obj.iter().zip(&view.image_points) {
         let q = h * Vector3::new(m.x, m.y, 1.0);
-        if !(q.z.abs() > f64::MIN_POSITIVE) {
+        if q.z.is_nan() || q.z.abs() <= f64::MIN_POSITIVE {
             return None;
         }
         // A point the homography puts behind the camera projects through the mirrored

@@ -129,6 +129,7 @@ fn score(
     }
     let (mut sum_sq, mut points) = (0.0, 0usize);
     for fold in 0..folds {
+        #[allow(clippy::type_complexity)]
         let (held, train): (Vec<(usize, &View)>, Vec<(usize, &View)>) = views
             .iter()
             .enumerate()
