@@ -4,21 +4,29 @@
 //!   `opencv.seconds` is `cv2.calibrateCameraExtended`'s time on the same corners); when the
 //!   fixture is missing, 100 views generated here with the same camera;
 //! - `calibrate_13_views_vga`: the 13 views of opencv-samples-left (OpenCV's corners), when
-//!   the fixture exists.
+//!   the fixture exists;
+//! - `fisheye_<set>`: the fisheye model on each shared fisheye set (OpenCV's corners,
+//!   fixture `target/opencv/fisheye_calib/<set>.json`, whose `opencv.baseline.seconds` is
+//!   `cv2.fisheye.calibrate`'s time, RECOMPUTE_EXTRINSIC | FIX_SKEW, on the same corners).
 //!
 //! rayon uses every core (views are accumulated in parallel).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Vector2, Vector3};
 use overcam::calib::{board_object_points, calibrate, CalibrationOptions, View};
-use overcam::camera::{project_points, CameraModel, Distortion, ImageSize, Intrinsics};
+use overcam::camera::{project_points, CameraModel, Distortion, ImageSize, Intrinsics, LensModel};
 use overcam::sim::SimRng;
 use std::hint::black_box;
 use std::path::PathBuf;
 
 fn fixture(name: &str) -> Option<serde_json::Value> {
+    fixture_in("calibrate", name)
+}
+
+fn fixture_in(area: &str, name: &str) -> Option<serde_json::Value> {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("target/opencv/calibrate")
+        .join("target/opencv")
+        .join(area)
         .join(name);
     serde_json::from_str(&std::fs::read_to_string(p).ok()?).ok()
 }
@@ -125,6 +133,29 @@ fn bench(c: &mut Criterion) {
         let (views, size) = views_of(&f);
         group.bench_function("calibrate_13_views_vga", |b| {
             b.iter(|| calibrate(black_box(&views), size, &options).expect("calibrates"))
+        });
+    }
+    let fisheye = CalibrationOptions {
+        lens: LensModel::Fisheye,
+        ..CalibrationOptions::default()
+    };
+    let sets = fixture_in("fisheye_calib", "sets.json");
+    for set in sets.iter().flat_map(|s| s.as_array().into_iter().flatten()) {
+        let Some(name) = set.as_str() else { continue };
+        let Some(f) = fixture_in("fisheye_calib", &format!("{name}.json")) else {
+            continue;
+        };
+        let o = &f["opencv"]["baseline"];
+        match o["seconds"].as_f64() {
+            Some(s) => println!(
+                "cv2.fisheye.calibrate on {name}: {:.1} ms (fixture)",
+                s * 1e3
+            ),
+            None => println!("cv2.fisheye.calibrate on {name}: failed ({})", o["error"]),
+        }
+        let (views, size) = views_of(&f);
+        group.bench_function(format!("fisheye_{name}"), |b| {
+            b.iter(|| calibrate(black_box(&views), size, &fisheye).expect("calibrates"))
         });
     }
     group.finish();

@@ -8,14 +8,23 @@
 //!   expected).
 //! - `RMS_RATIO` = 1.01: the file's RMS at most 1.01 × OpenCV's (issue 5's bound).
 //! - `IMAGE_SIZE`: exact.
+//!
+//! Fisheye sets (fixture `tests/opencv/xc_fisheye_calib.py`) ship fisheye calibrations
+//! (`--model fisheye`). Where `cv2.fisheye.calibrate` (RECOMPUTE_EXTRINSIC | FIX_SKEW)
+//! converges, the same bounds apply against it. Where it fails (the T265 set), the file must
+//! still explain OpenCV's own corners on those photos: re-scored with its intrinsics fixed
+//! (poses re-estimated), the RMS at most [`FISHEYE_RESCORE_RATIO`] × the file's RMS.
 
 mod common;
 
+use overcam::calib::{board_object_points, check_calibration, View};
 use overcam::camera::read_calibration;
 use std::path::PathBuf;
 
 const INTRINSICS_REL: f64 = 0.005;
 const RMS_RATIO: f64 = 1.01;
+/// Re-scoring OpenCV's corners with a shipped fisheye file: RMS at most this × the file's.
+const FISHEYE_RESCORE_RATIO: f64 = 1.1;
 
 #[test]
 fn shipped_calibrations_agree_with_opencv_on_the_same_photos() {
@@ -26,7 +35,91 @@ fn shipped_calibrations_agree_with_opencv_on_the_same_photos() {
         serde_json::from_value(common::read_json(&fixtures.join("sets.json"))).unwrap();
     assert!(sets.len() >= 5, "{sets:?}");
     let calib_dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calib");
-    for set in &sets {
+    let Some(fish_dir) = common::opencv_dir("fisheye_calib") else {
+        return;
+    };
+    let fisheye_sets: Vec<String> =
+        serde_json::from_value(common::read_json(&fish_dir.join("sets.json"))).unwrap();
+    for set in &fisheye_sets {
+        let path = calib_dir.join(format!("{set}.yaml"));
+        let ours = read_calibration(&path)
+            .unwrap_or_else(|e| panic!("calib/{set}.yaml is not shipped or unreadable: {e}"));
+        assert!(
+            ours.model.distortion.is_fisheye(),
+            "calib/{set}.yaml: not a fisheye model"
+        );
+        let fixture = common::read_json(&fish_dir.join(format!("{set}.json")));
+        let cv = &fixture["opencv"]["baseline"];
+        let rms = ours.rms_px.expect("the file records the RMS");
+        if cv["ok"].as_bool().unwrap() {
+            let k = |r: usize, c: usize| cv["camera_matrix"][r][c].as_f64().unwrap();
+            let i = &ours.model.intrinsics;
+            for (name, a, b) in [
+                ("fx", i.fx, k(0, 0)),
+                ("fy", i.fy, k(1, 1)),
+                ("cx", i.cx, k(0, 2)),
+                ("cy", i.cy, k(1, 2)),
+            ] {
+                let rel = (a - b).abs() / b.abs();
+                println!("{set} {name}: calib/ {a:.4}, cv2.fisheye {b:.4}, relative {rel:.2e}");
+                assert!(rel <= INTRINSICS_REL, "{set} {name}: ours {a}, OpenCV {b}");
+            }
+            let cv_rms = cv["rms"].as_f64().unwrap();
+            println!("{set} rms: calib/ {rms:.4}, cv2.fisheye {cv_rms:.4}");
+            assert!(
+                rms <= RMS_RATIO * cv_rms,
+                "{set}: RMS {rms} vs OpenCV {cv_rms}"
+            );
+        } else {
+            let cols = fixture["board"]["cols"].as_u64().unwrap() as usize;
+            let rows = fixture["board"]["rows"].as_u64().unwrap() as usize;
+            let square = fixture["board"]["square"].as_f64().unwrap();
+            let object = board_object_points(cols, rows, square);
+            let views: Vec<View> = fixture["views"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| View {
+                    object_points: object.clone(),
+                    image_points: common::points2(&v["corners"]),
+                })
+                .collect();
+            // A view with a corner beyond the field the file's model describes (a board
+            // OpenCV found that ours did not, reaching past the calibrated field) cannot be
+            // scored: it is counted, and must stay a minority.
+            let (mut sum_sq, mut n, mut beyond) = (0.0, 0usize, 0);
+            for v in &views {
+                match check_calibration(&ours.model, std::slice::from_ref(v), Some(rms)) {
+                    Ok(c) => {
+                        sum_sq += c.rms * c.rms * v.object_points.len() as f64;
+                        n += v.object_points.len();
+                    }
+                    Err(e)
+                        if e.to_string().contains("model folds")
+                            || e.to_string().contains("outside the fisheye model's field") =>
+                    {
+                        beyond += 1
+                    }
+                    Err(e) => panic!("{set}: {e}"),
+                }
+            }
+            assert!(
+                2 * beyond < views.len(),
+                "{set}: {beyond} views beyond the field"
+            );
+            let rescored = (sum_sq / n as f64).sqrt();
+            println!(
+                "{set}: cv2.fisheye.calibrate fails; OpenCV's corners re-scored with calib/: \
+                 {rescored:.4} px (file {rms:.4}; {beyond} of {} views beyond its field)",
+                views.len()
+            );
+            assert!(
+                rescored <= FISHEYE_RESCORE_RATIO * rms,
+                "{set}: OpenCV's corners re-score at {rescored} px, the file says {rms}"
+            );
+        }
+    }
+    for set in sets.iter().filter(|s| !fisheye_sets.contains(s)) {
         let path = calib_dir.join(format!("{set}.yaml"));
         let ours = read_calibration(&path)
             .unwrap_or_else(|e| panic!("calib/{set}.yaml is not shipped or unreadable: {e}"));

@@ -80,6 +80,11 @@ fn model_of(k: &Value, d: &Value) -> CameraModel {
     .unwrap()
 }
 
+/// A re-scoring error that says a corner lies beyond the field the model can describe.
+fn beyond_field(message: &str) -> bool {
+    message.contains("outside the fisheye model's field") || message.contains("model folds")
+}
+
 /// Calibrated on the even views, re-scored on the odd ones: (training RMS, held-out RMS,
 /// held-out views left out). A held-out view with a corner beyond the field the fit can
 /// describe (its θ_d stops rising past the training boards: extrapolation, which no
@@ -99,7 +104,7 @@ fn held_out(views: &[View], size: ImageSize) -> (f64, f64, usize) {
                 sum_sq += c.rms * c.rms * v.object_points.len() as f64;
                 n += v.object_points.len();
             }
-            Err(e) if e.to_string().contains("outside the fisheye model's field") => left_out += 1,
+            Err(e) if beyond_field(&e.to_string()) => left_out += 1,
             Err(e) => panic!("held-out view: {e}"),
         }
     }

@@ -818,6 +818,43 @@ pub fn calibrate(
     })
 }
 
+/// The undistortion of a re-check's start pose: OpenCV's for the standard model; for the
+/// fisheye model the accurate inversion, since OpenCV's gives up towards 90°.
+fn start_mode(model: &CameraModel) -> UndistortMode {
+    if model.distortion.is_fisheye() {
+        UndistortMode::Accurate {
+            max_iterations: 50,
+            tolerance_px: 1e-9,
+        }
+    } else {
+        UndistortMode::OpenCvParity
+    }
+}
+
+/// Fisheye views whose board reaches 90° from the axis have no IPPE start on all points (the
+/// pinhole-normalised points run to infinity there): start from the corners within
+/// [`CENTRAL_SUBSET_DEG`] instead; LM then fits every point.
+fn central_subset_pose(model: &CameraModel, view: &View) -> Option<crate::pose::PosePair> {
+    use crate::camera::fisheye::ray_from_pixel;
+    model.distortion.fisheye_coeffs()?;
+    let limit = CENTRAL_SUBSET_DEG.to_radians().cos();
+    let (obj, img): (Vec<_>, Vec<_>) = view
+        .object_points
+        .iter()
+        .zip(&view.image_points)
+        .filter(|(_, p)| ray_from_pixel(model, **p).is_ok_and(|r| r.z > limit))
+        .map(|(o, p)| (*o, *p))
+        .unzip();
+    if obj.len() < MIN_POINTS {
+        return None;
+    }
+    solve_planar(model, &obj, &img, start_mode(model)).ok()
+}
+
+/// Angle from the axis (degrees) within which a fisheye view's corners start its pose when
+/// the whole board does not.
+pub const CENTRAL_SUBSET_DEG: f64 = 85.0;
+
 /// Rejects a view whose pose cannot be pinned down at the start: a point the start puts
 /// behind the camera or outside the lens's field, or a pose Jacobian with
 /// cond(J) > [`MAX_POSE_CONDITION`] (cond(J) = sqrt(cond(JᵀJ))).
@@ -934,16 +971,16 @@ pub fn check_calibration(
         .par_iter()
         .enumerate()
         .map(|(i, v)| {
-            let pair = solve_planar(
-                model,
-                &v.object_points,
-                &v.image_points,
-                UndistortMode::OpenCvParity,
-            )
-            .map_err(|e| CalibError::Evaluation {
-                view: i,
-                reason: e.to_string(),
-            })?;
+            let pair =
+                match solve_planar(model, &v.object_points, &v.image_points, start_mode(model)) {
+                    Ok(p) => p,
+                    Err(e) => {
+                        central_subset_pose(model, v).ok_or_else(|| CalibError::Evaluation {
+                            view: i,
+                            reason: e.to_string(),
+                        })?
+                    }
+                };
             let criteria = RefineCriteria {
                 max_iterations: 50,
                 ..RefineCriteria::default()

@@ -266,7 +266,8 @@ pub fn init_intrinsics(
     if !(f0 > 0.0 && f1 > 0.0) {
         return Err(degenerate(format!(
             "no positive focal length fits the views (1/fx² = {f0:.3e}, 1/fy² = {f1:.3e}): \
-             the boards are (nearly) parallel to the image plane; tilt the board in some views"
+             the boards are (nearly) parallel to the image plane (tilt the board in some views), \
+             or the lens is too wide for the pinhole model (use the fisheye model)"
         )));
     }
     let (mut fx, mut fy) = ((1.0 / f0).sqrt(), (1.0 / f1).sqrt());

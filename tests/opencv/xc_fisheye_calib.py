@@ -1,7 +1,10 @@
 """Area `fisheye_calib`: `cv2.fisheye.calibrate` on the shared fisheye chessboard sets and on
 a synthetic wide lens where it is known to fail.
 
-Per shared set whose `set.json` has `"camera_model": "fisheye"`:
+The sets are those of the `--data` folder, then those of the repository's own `tests/data/`
+(if it exists; `REPO_DATA`), whose `set.json` has `"kind": "chessboard"` and
+`"camera_model": "fisheye"`. A `tests/data` set whose folder name is already taken by a `--data`
+set is written as `tests-data-<name>`, so every name in `sets.json` is unique. Per set:
 - the corners of xc_calibrate.find_corners (findChessboardCorners ADAPTIVE_THRESH |
   NORMALIZE_IMAGE, then cornerSubPix 11x11, 30 iterations, 0.001) are written, so overcam
   calibrates on the same points;
@@ -16,6 +19,7 @@ corners and OpenCV's outcome are written.
 """
 
 import json
+import pathlib
 import time
 
 import cv2
@@ -30,6 +34,8 @@ FLAGS = {
     "flags0": 0,
 }
 CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, np.finfo(float).eps)
+# The repository's own test sets, read as well as those of `--data`.
+REPO_DATA = pathlib.Path(__file__).resolve().parents[2] / "tests/data"
 
 
 def fisheye_calibrate(obj, img, size, flags, repeats=1):
@@ -56,7 +62,9 @@ def fisheye_calibrate(obj, img, size, flags, repeats=1):
     }
 
 
-def shared_set(d, out):
+def shared_set(d, out, name=None):
+    """Writes `<name>.json` (the folder's name unless given) and returns the name."""
+    name = name or d.name
     meta = json.loads((d / "set.json").read_text())
     cols, rows = meta["pattern_size"]
     square = float(meta.get("square_size", 1.0))
@@ -78,15 +86,15 @@ def shared_set(d, out):
     imgs = [np.array(v["corners"], np.float64) for v in views]
     results = {k: fisheye_calibrate([obj] * len(imgs), imgs, size, f, 3 if k == "baseline" else 1)
                for k, f in FLAGS.items()}
-    (out / f"{d.name}.json").write_text(json.dumps({
-        "set": d.name,
+    (out / f"{name}.json").write_text(json.dumps({
+        "set": name,
         "board": {"cols": cols, "rows": rows, "square": square},
         "image_size": list(size),
         "views": views,
         "rejected": rejected,
         "opencv": results,
     }))
-    return d.name
+    return name
 
 
 def synthetic_wide(out):
@@ -121,15 +129,27 @@ def synthetic_wide(out):
     }))
 
 
-def generate(out, data):
-    sets = []
+def fisheye_sets(data):
+    """The folders of `data` (sorted) whose set.json describes a fisheye chessboard set."""
+    found = []
     for d in sorted(data.iterdir()):
         f = d / "set.json"
         if f.is_file():
             meta = json.loads(f.read_text())
             if meta.get("kind") == "chessboard" and meta.get("camera_model") == "fisheye":
-                sets.append(shared_set(d, out))
+                found.append(d)
+    return found
+
+
+def generate(out, data):
+    sets = [shared_set(d, out) for d in fisheye_sets(data)]
+    if REPO_DATA.is_dir() and REPO_DATA.resolve() != data.resolve():
+        for d in fisheye_sets(REPO_DATA):
+            name = d.name
+            while name in sets:
+                name = f"tests-data-{name}"
+            sets.append(shared_set(d, out, name))
     if not sets:
-        raise FileNotFoundError(f"no fisheye chessboard set in {data}")
+        raise FileNotFoundError(f"no fisheye chessboard set in {data} or {REPO_DATA}")
     (out / "sets.json").write_text(json.dumps(sets))
     synthetic_wide(out)
