@@ -2161,6 +2161,118 @@ mod tests {
         }
     }
 
+    /// FNV-1a of a rendered image and its truth (corner bits and visibility).
+    fn digest(r: &RenderedScene) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |b: u8| {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        };
+        r.image.as_raw().iter().for_each(|&b| eat(b));
+        for t in &r.truth {
+            for c in t.corners.iter().flatten() {
+                c.x.to_bits().to_le_bytes().into_iter().for_each(&mut eat);
+                c.y.to_bits().to_le_bytes().into_iter().for_each(&mut eat);
+            }
+            eat(t.visibility as u8);
+        }
+        h
+    }
+
+    /// Scenes for the standard-model regression digests: markers (one tilted, one crossing
+    /// the image border), a block, a chessboard background, room lighting, blur and noise.
+    fn regression_scene(moving: bool) -> Result<Scene, SimError> {
+        let dict = Dictionary::predefined("4x4_50")?;
+        let down = nalgebra::Rotation3::from_matrix_unchecked(Matrix3::from_diagonal(
+            &Vector3::new(1.0, -1.0, -1.0),
+        ));
+        let tilt = nalgebra::Rotation3::from_euler_angles(0.5, 0.2, 0.3);
+        let mut markers = vec![
+            PlacedMarker::new(
+                &dict,
+                3,
+                0.2,
+                Se3::new(down, Vector3::new(-0.1, 0.05, 1.2))?,
+            )?,
+            PlacedMarker::new(
+                &dict,
+                9,
+                0.25,
+                Se3::new(down * tilt, Vector3::new(0.35, -0.2, 1.4))?,
+            )?,
+        ];
+        if moving {
+            markers.push(PlacedMarker::new(
+                &dict,
+                11,
+                0.15,
+                Se3::new(down, Vector3::new(0.05, 0.25, 1.0))?,
+            )?);
+        }
+        let blocks = vec![Block {
+            T_cam_block: Se3::new(down, Vector3::new(-0.35, -0.25, 1.8))?,
+            length_m: 0.3,
+            width_m: 0.2,
+            height_m: 0.25,
+            reflectance: 0.7,
+            side_shade: 0.6,
+        }];
+        let texture = Texture::Chessboard {
+            cols: 9,
+            rows: 6,
+            square_m: 0.12,
+            margin_m: 0.1,
+            dark: 0.1,
+            light: 0.8,
+        };
+        let background = Background {
+            texture,
+            T_cam_plane: Se3::new(down, Vector3::new(-0.5, 0.3, 2.0))?,
+            outside: 0.4,
+        };
+        let mut scene = Scene::new(background, markers);
+        scene.blocks = blocks;
+        scene.lighting = Lighting::room();
+        scene.blur_sigma_px = 0.7;
+        scene.noise_sigma = 2.0;
+        scene.seed = 17;
+        Ok(scene)
+    }
+
+    /// The standard model's output is bit-identical to what the renderer gave before the
+    /// fisheye path existed (digests recorded at main ef98064 with this test's scenes): the
+    /// strongly distorted camera with its ray map, a pinhole camera without one, and the
+    /// cached path.
+    #[test]
+    fn standard_renders_are_unchanged() -> Result<(), SimError> {
+        let pinhole = CameraModel::new(
+            Intrinsics::new(260.0, 260.0, 160.0, 120.0, 0.0)?,
+            Distortion::none(),
+        )?;
+        let mut digests = Vec::new();
+        for (camera, ss) in [(strong_camera(), 3), (pinhole, 2)] {
+            let r = Renderer::new(camera, ImageSize::new(320, 240)?, ss)?;
+            let still = regression_scene(false)?;
+            let moving = regression_scene(true)?;
+            let seen = r.truth(&moving)?;
+            assert!(seen.iter().filter(|t| t.visible()).count() >= 2, "{seen:?}");
+            digests.push(digest(&r.render(&still)?));
+            digests.push(digest(&r.render(&moving)?));
+            let cache = r.cache(&still)?;
+            digests.push(digest(&r.render_over(&cache, &moving)?));
+        }
+        let expected: [u64; 6] = [
+            7373199344929743092,
+            10722129248683524902,
+            10722129248683524902,
+            11051606021719279287,
+            16395116467134788692,
+            16395116467134788692,
+        ];
+        assert_eq!(digests, expected);
+        Ok(())
+    }
+
     #[test]
     fn block_ray_enters_through_the_face_it_meets_first() -> Result<(), SimError> {
         let r = Renderer::new(strong_camera(), ImageSize::new(32, 24)?, 1)?;
