@@ -13,6 +13,18 @@
 //!    needs no map. Sub-samples where the model cannot be inverted (beyond the fold
 //!    of a strong barrel polynomial) see the background's `outside` reflectance and are
 //!    counted by [`Renderer::unmapped_samples`].
+//!
+//!    A fisheye camera ([`Distortion::is_fisheye`]) has no pinhole coordinate past 90° from
+//!    the axis, so its map keeps the unit ray of every sub-sample instead, from
+//!    [`ray_from_pixel`] (exact, any angle within the lens's field), as three `f32` (12 bytes
+//!    per sub-sample; the rounding is under 1e-7 rad, 3e-5 px at f = 330 px). Sub-samples
+//!    beyond the lens's field (the model's [`Distortion::fisheye_max_theta`], or the narrower
+//!    field stop of [`Renderer::with_field_stop`]) receive no light: they add nothing to the
+//!    pixel's reflectance nor to its black level, so a pixel wholly outside the image circle
+//!    is 0 before noise, as the black border of a circular fisheye, and a pixel on the rim is
+//!    lit in proportion to its sub-samples inside. Every surface test below takes rays in any
+//!    direction (depths are then distances along the unit ray), so boards and markers beside
+//!    or behind the camera plane are seen where the lens sees them.
 //! 2. **Surfaces.** A ray hits every front-facing marker plane (the camera on the marker's +z
 //!    side); the hit nearest the camera that falls inside a marker's drawn area (its black
 //!    square plus the white quiet zone) wins, and its cell gives the reflectance: 0 in the
@@ -62,6 +74,7 @@ use super::error::{non_negative, positive, reflectance, SimError};
 use super::rng::SimRng;
 use super::texture::{floor_fast, CompiledTexture, Texture};
 use crate::aruco::{Dictionary, MarkerBits};
+use crate::camera::fisheye::ray_from_pixel;
 use crate::camera::{
     project_points, undistort_point, undistort_points, CameraError, CameraModel, ImageSize,
     Projector, UndistortMode,
@@ -79,6 +92,9 @@ pub const MAX_BLUR_SIGMA_PX: f64 = 64.0;
 
 /// Largest ray map, in sub-samples (8 bytes each: 1 GiB).
 pub const MAX_RAY_SAMPLES: u64 = 1 << 27;
+
+/// Largest fisheye ray map, in sub-samples (12 bytes each: the same 1 GiB).
+const MAX_FISHEYE_RAY_SAMPLES: u64 = MAX_RAY_SAMPLES / 3 * 2;
 
 /// Points per side of a marker's drawn outline used to bound it in the image. The outline is
 /// a curve under distortion; 32 points and [`BOUND_PAD_PX`] keep the bound conservative for
@@ -425,6 +441,9 @@ pub enum Visibility {
     /// Another marker (or its quiet zone) or a block nearer the camera covers part of this
     /// one's drawn area, as rendered.
     Occluded,
+    /// Fisheye: some corner lies beyond the lens's field (the model's, or the renderer's
+    /// field stop), where the image is black.
+    OutsideField,
 }
 
 /// The ground truth of one marker.
@@ -433,9 +452,11 @@ pub struct MarkerTruth {
     /// The marker's id.
     pub id: usize,
     /// The projected outer corners of the black square (pixels, OpenCV's order, see the
-    /// module doc); `None` when a corner is behind the camera.
+    /// module doc); `None` when a corner is behind the camera (standard model) or beyond the
+    /// fisheye model's field.
     pub corners: Option<[Point2<f64>; 4]>,
-    /// The projected marker centre (pixels); `None` when it is behind the camera.
+    /// The projected marker centre (pixels); `None` when it cannot be projected (as
+    /// `corners`).
     pub centre: Option<Point2<f64>>,
     /// Whether a detector should find it.
     pub visibility: Visibility,
@@ -589,9 +610,23 @@ pub struct Renderer {
     supersampling: u32,
     /// Per sub-sample (pixel-major, then sub-row, then sub-column): undistorted normalized
     /// ray minus the pinhole one; NaN where the lens cannot be inverted. `None` without
-    /// distortion.
+    /// distortion and for a fisheye camera.
     deltas: Option<Vec<[f32; 2]>>,
+    /// The fisheye camera's unit rays (replaces `deltas`).
+    fisheye: Option<FisheyeMap>,
     unmapped: u64,
+}
+
+/// The ray map of a fisheye camera.
+#[derive(Debug, Clone)]
+struct FisheyeMap {
+    /// Per sub-sample (the order of `Renderer::deltas`): the unit ray, NaN beyond the field.
+    rays: Vec<[f32; 3]>,
+    /// Per pixel: the fraction of its sub-samples within the field; `None` when every
+    /// sub-sample of the image is.
+    coverage: Option<Vec<f32>>,
+    /// The field's half-angle from the optical axis, radians.
+    max_theta: f64,
 }
 
 /// A marker prepared for ray casting.
@@ -793,6 +828,50 @@ impl Renderer {
     /// [`SimError::BadSupersampling`], [`SimError::TooManySamples`], or the camera's
     /// validation errors.
     pub fn new(camera: CameraModel, size: ImageSize, supersampling: u32) -> Result<Self, SimError> {
+        Self::build(camera, size, supersampling, None)
+    }
+
+    /// A fisheye renderer whose lens sees `field_of_view_deg` degrees across (a field stop, as
+    /// the circular image of a real fisheye): sub-samples more than half of it from the
+    /// optical axis are black. Without it the field is the model's
+    /// ([`Distortion::fisheye_max_theta`]), which for a fitted polynomial can reach well past
+    /// the lens's real one.
+    ///
+    /// # Errors
+    /// As [`Renderer::new`]; [`SimError::BadParameter`] for a standard camera, or a field
+    /// that is not positive or wider than the model's.
+    pub fn with_field_stop(
+        camera: CameraModel,
+        size: ImageSize,
+        supersampling: u32,
+        field_of_view_deg: f64,
+    ) -> Result<Self, SimError> {
+        if !camera.distortion.is_fisheye() {
+            return Err(SimError::BadParameter {
+                name: "field_of_view_deg",
+                value: field_of_view_deg,
+                requirement: "used with a fisheye camera only",
+            });
+        }
+        let half = 0.5 * field_of_view_deg.to_radians();
+        let model = camera.distortion.fisheye_max_theta();
+        if !(half > 0.0 && half <= model) {
+            return Err(SimError::BadParameter {
+                name: "field_of_view_deg",
+                value: field_of_view_deg,
+                requirement: "positive and at most twice the fisheye model's field \
+                              (Distortion::fisheye_max_theta)",
+            });
+        }
+        Self::build(camera, size, supersampling, Some(half))
+    }
+
+    fn build(
+        camera: CameraModel,
+        size: ImageSize,
+        supersampling: u32,
+        field_stop: Option<f64>,
+    ) -> Result<Self, SimError> {
         camera.intrinsics.validate()?;
         ImageSize::new(size.width, size.height)?;
         if !(1..=MAX_SUPERSAMPLING).contains(&supersampling) {
@@ -803,13 +882,19 @@ impl Renderer {
         }
         let ss = u64::from(supersampling);
         let samples = size.area() as u64 * ss * ss;
-        if samples > MAX_RAY_SAMPLES {
+        let fisheye = camera.distortion.is_fisheye();
+        let max_samples = if fisheye {
+            MAX_FISHEYE_RAY_SAMPLES
+        } else {
+            MAX_RAY_SAMPLES
+        };
+        if samples > max_samples {
             return Err(SimError::TooManySamples {
                 width: size.width,
                 height: size.height,
                 supersampling,
                 samples,
-                max_samples: MAX_RAY_SAMPLES,
+                max_samples,
             });
         }
         let mut renderer = Self {
@@ -817,12 +902,67 @@ impl Renderer {
             size,
             supersampling,
             deltas: None,
+            fisheye: None,
             unmapped: 0,
         };
-        if !camera.distortion.is_identity() {
+        if fisheye {
+            let max_theta = field_stop.unwrap_or(camera.distortion.fisheye_max_theta());
+            renderer.build_fisheye_map(max_theta)?;
+        } else if !camera.distortion.is_identity() {
             renderer.build_ray_map()?;
         }
         Ok(renderer)
+    }
+
+    /// Fills the fisheye ray map: [`ray_from_pixel`] of every sub-sample (a 1-D inversion of
+    /// θ_d(θ), exact to f64), NaN beyond `max_theta` radians from the axis, and the per-pixel
+    /// coverage of the field.
+    fn build_fisheye_map(&mut self, max_theta: f64) -> Result<(), SimError> {
+        let (w, h) = (self.size.width as usize, self.size.height as usize);
+        let ss = self.supersampling as usize;
+        let per_pixel = ss * ss;
+        let camera = self.camera;
+        let offsets = self.offsets();
+        let mut rays = vec![[0f32; 3]; w * h * per_pixel];
+        let mut coverage = vec![0f32; w * h];
+        rays.par_chunks_mut(w * per_pixel)
+            .zip(coverage.par_chunks_mut(w))
+            .enumerate()
+            .for_each(|(y, (row, cov))| {
+                for (x, (pixel, c)) in row.chunks_mut(per_pixel).zip(cov.iter_mut()).enumerate() {
+                    let mut inside = 0usize;
+                    let mut slots = pixel.iter_mut();
+                    for oy in &offsets {
+                        for ox in &offsets {
+                            let target = Vector2::new(x as f64 + ox, y as f64 + oy);
+                            let ray = ray_from_pixel(&camera, target)
+                                .ok()
+                                .filter(|r| r.x.hypot(r.y).atan2(r.z) <= max_theta);
+                            if let Some(slot) = slots.next() {
+                                *slot = match ray {
+                                    Some(r) => {
+                                        inside += 1;
+                                        [r.x as f32, r.y as f32, r.z as f32]
+                                    }
+                                    None => [f32::NAN; 3],
+                                };
+                            }
+                        }
+                    }
+                    *c = (inside as f64 / per_pixel as f64) as f32;
+                }
+            });
+        let full = coverage.iter().all(|&c| c == 1.0);
+        self.unmapped = coverage
+            .iter()
+            .map(|&c| per_pixel as u64 - (f64::from(c) * per_pixel as f64).round() as u64)
+            .sum();
+        self.fisheye = Some(FisheyeMap {
+            rays,
+            coverage: (!full).then_some(coverage),
+            max_theta,
+        });
+        Ok(())
     }
 
     /// Fills the ray map. The distortion is inverted exactly ([`UndistortMode::accurate`])
@@ -923,9 +1063,16 @@ impl Renderer {
     }
 
     /// Sub-samples where the distortion could not be inverted (they see the background's
-    /// `outside` reflectance). 0 for any well-behaved calibration.
+    /// `outside` reflectance). 0 for any well-behaved calibration. For a fisheye camera: the
+    /// sub-samples beyond the lens's field (black).
     pub fn unmapped_samples(&self) -> u64 {
         self.unmapped
+    }
+
+    /// Fisheye: the half-angle of the rendered field from the optical axis, radians (the
+    /// field stop, or the model's field); `None` for a standard camera.
+    pub fn field_max_theta(&self) -> Option<f64> {
+        self.fisheye.as_ref().map(|f| f.max_theta)
     }
 
     /// The ground truth of `scene` without rendering it.
@@ -946,7 +1093,9 @@ impl Renderer {
         let (rvec, tvec) = m.T_cam_marker.to_rvec_tvec();
         let project = |pts: &[Vector3<f64>]| match project_points(&self.camera, &rvec, &tvec, pts) {
             Ok(p) => Ok(Some(p)),
-            Err(CameraError::PointBehindCamera { .. }) => Ok(None),
+            Err(CameraError::PointBehindCamera { .. } | CameraError::PointOutsideField { .. }) => {
+                Ok(None)
+            }
             Err(e) => Err(SimError::from(e)),
         };
         let corners = project(&m.object_corners())?
@@ -954,9 +1103,18 @@ impl Renderer {
         let centre = project(&[Vector3::zeros()])?.map(|p| Point2::new(p[0].x, p[0].y));
         let (_, _, _, _, nt) = plane_frame(&m.T_cam_marker);
         let (w, h) = (f64::from(self.size.width), f64::from(self.size.height));
+        let outside_field = self.fisheye.as_ref().is_some_and(|f| {
+            m.object_corners().iter().any(|c| {
+                let p = m.T_cam_marker.apply(c);
+                let theta = p.x.hypot(p.y).atan2(p.z);
+                theta.is_nan() || theta > f.max_theta
+            })
+        });
         let visibility = match corners {
+            None if outside_field => Visibility::OutsideField,
             None => Visibility::BehindCamera,
             Some(_) if nt >= 0.0 => Visibility::BackFacing,
+            Some(_) if outside_field => Visibility::OutsideField,
             Some(c)
                 if !c
                     .iter()
@@ -1051,8 +1209,12 @@ impl Renderer {
         let r = block.T_cam_block.rotation_matrix();
         let t = block.T_cam_block.translation();
         let corners = block.corners();
-        // Rays only see depths z > 0: a box with every corner at z ≤ 0 cannot be hit.
-        if corners.iter().all(|c| (r * c + t).z <= 0.0) {
+        // Rays only see depths z > 0 (but a fisheye's may look past 90°): a box with every
+        // corner at z ≤ 0 cannot be hit.
+        let behind_seen = self
+            .field_max_theta()
+            .is_some_and(|m| m > std::f64::consts::FRAC_PI_2);
+        if !behind_seen && corners.iter().all(|c| (r * c + t).z <= 0.0) {
             return Ok(None);
         }
         let (rvec, tvec) = block.T_cam_block.to_rvec_tvec();
@@ -1483,6 +1645,11 @@ impl Renderer {
         let mut here: Vec<(usize, &MarkerCaster)> = Vec::with_capacity(row_markers.len());
         let mut here_blocks: Vec<&BlockCaster> = Vec::with_capacity(row_blocks.len());
         let mut rays: Vec<Option<Vector3<f64>>> = Vec::with_capacity(ss * ss);
+        let unmapped_value = if self.fisheye.is_some() {
+            0.0
+        } else {
+            plane.outside
+        };
         let w = self.size.width as usize;
         debug_assert_eq!(span.len(), x1 - x0);
         for (x, out) in (x0..x1).zip(span.iter_mut()) {
@@ -1502,20 +1669,30 @@ impl Renderer {
             let base = (y * w + x) * ss * ss;
             rays.clear();
             let mut mapped = true;
-            for (j, oy) in offsets.iter().enumerate() {
-                let yn = (y as f64 + oy - k.cy) * inv_fy;
-                for (i, ox) in offsets.iter().enumerate() {
-                    let xn = (x as f64 + ox - k.cx - k.skew * yn) * inv_fx;
-                    let ray = match &self.deltas {
-                        None => Some(Vector3::new(xn, yn, 1.0)),
-                        Some(d) => {
-                            let [dx, dy] = d[base + j * ss + i];
-                            (!dx.is_nan())
-                                .then(|| Vector3::new(xn + f64::from(dx), yn + f64::from(dy), 1.0))
-                        }
-                    };
+            if let Some(f) = &self.fisheye {
+                for &[rx, ry, rz] in &f.rays[base..base + ss * ss] {
+                    let ray = (!rx.is_nan())
+                        .then(|| Vector3::new(f64::from(rx), f64::from(ry), f64::from(rz)));
                     mapped &= ray.is_some();
                     rays.push(ray);
+                }
+            } else {
+                for (j, oy) in offsets.iter().enumerate() {
+                    let yn = (y as f64 + oy - k.cy) * inv_fy;
+                    for (i, ox) in offsets.iter().enumerate() {
+                        let xn = (x as f64 + ox - k.cx - k.skew * yn) * inv_fx;
+                        let ray = match &self.deltas {
+                            None => Some(Vector3::new(xn, yn, 1.0)),
+                            Some(d) => {
+                                let [dx, dy] = d[base + j * ss + i];
+                                (!dx.is_nan()).then(|| {
+                                    Vector3::new(xn + f64::from(dx), yn + f64::from(dy), 1.0)
+                                })
+                            }
+                        };
+                        mapped &= ray.is_some();
+                        rays.push(ray);
+                    }
                 }
             }
             // Fast path: a pixel that only sees a texture smooth at its scale is sampled once,
@@ -1530,7 +1707,9 @@ impl Renderer {
             let mut sum = 0.0;
             for ray in &rays {
                 let Some(r) = ray else {
-                    sum += plane.outside;
+                    // Beyond a fisheye's field no light arrives; elsewhere the lens model
+                    // could not be inverted.
+                    sum += unmapped_value;
                     continue;
                 };
                 let mut best: Option<(f64, f64, usize)> = None;
@@ -1583,11 +1762,24 @@ impl Renderer {
         let centre = Vector2::new((w as f64 - 1.0) * 0.5, (h as f64 - 1.0) * 0.5);
         let half_diag = (0.5 * (w as f64).hypot(h as f64)).max(1.0);
         let l = *lighting;
-        for (x, v) in (x0..).zip(row.iter_mut()) {
+        // A fisheye's pixels on and beyond the image circle: only the sub-samples inside it
+        // receive light, so only they add the black level.
+        let coverage = self
+            .fisheye
+            .as_ref()
+            .and_then(|f| f.coverage.as_ref())
+            .map(|c| &c[y * w + x0..y * w + x0 + row.len()]);
+        for (i, (x, v)) in (x0..).zip(row.iter_mut()).enumerate() {
             let d = (Vector2::new(x as f64, y as f64) - centre) / half_diag;
             let gain = (1.0 + l.gradient.dot(&d)).max(0.0)
                 * (1.0 - l.vignetting * d.norm_squared()).max(0.0);
-            let grey = l.black_level + (l.white_level - l.black_level) * f64::from(*v);
+            let grey = match coverage {
+                None => l.black_level + (l.white_level - l.black_level) * f64::from(*v),
+                Some(c) => {
+                    f64::from(c[i]) * l.black_level
+                        + (l.white_level - l.black_level) * f64::from(*v)
+                }
+            };
             *v = (gain * grey) as f32;
         }
     }
@@ -2188,14 +2380,9 @@ mod tests {
         ));
         let tilt = nalgebra::Rotation3::from_euler_angles(0.5, 0.2, 0.3);
         let mut markers = vec![
+            PlacedMarker::new(dict, 3, 0.2, Se3::new(down, Vector3::new(-0.1, 0.05, 1.2))?)?,
             PlacedMarker::new(
-                &dict,
-                3,
-                0.2,
-                Se3::new(down, Vector3::new(-0.1, 0.05, 1.2))?,
-            )?,
-            PlacedMarker::new(
-                &dict,
+                dict,
                 9,
                 0.25,
                 Se3::new(down * tilt, Vector3::new(0.35, -0.2, 1.4))?,
@@ -2203,7 +2390,7 @@ mod tests {
         ];
         if moving {
             markers.push(PlacedMarker::new(
-                &dict,
+                dict,
                 11,
                 0.15,
                 Se3::new(down, Vector3::new(0.05, 0.25, 1.0))?,
@@ -2270,6 +2457,202 @@ mod tests {
             16395116467134788692,
         ];
         assert_eq!(digests, expected);
+        Ok(())
+    }
+
+    /// A small fisheye that sees far past 90°: T265's coefficients (θ_d rises up to 180°),
+    /// f = 45 px on 200×160.
+    fn wide_fisheye() -> CameraModel {
+        let k = Intrinsics::new(45.0, 46.0, 99.3, 80.2, 0.0).unwrap();
+        let d = Distortion::fisheye([-0.0045, 0.038, -0.036, 0.0061]).unwrap();
+        CameraModel::new(k, d).unwrap()
+    }
+
+    /// Every stored fisheye ray projects (the forward model, `project_points`, an independent
+    /// code path) back onto its sub-sample, past 90° included; the rays that are missing are
+    /// exactly the sub-samples beyond the field stop.
+    #[test]
+    fn fisheye_ray_map_reprojects_past_ninety_degrees() -> Result<(), SimError> {
+        let cam = wide_fisheye();
+        let (w, h, ss) = (200usize, 160usize, 3usize);
+        let stop_deg = 210.0;
+        let r = Renderer::with_field_stop(
+            cam,
+            ImageSize::new(w as u32, h as u32)?,
+            ss as u32,
+            stop_deg,
+        )?;
+        let map = r.fisheye.as_ref().ok_or(SimError::CacheMismatch)?;
+        let offsets = r.offsets();
+        let kd = cam
+            .distortion
+            .fisheye_coeffs()
+            .ok_or(SimError::CacheMismatch)?;
+        // The image circle: normalized distorted radius θ_d(stop).
+        let rim = crate::camera::fisheye::theta_d(&kd, (0.5 * stop_deg).to_radians());
+        let (mut worst, mut behind, mut missing) = (0.0f64, 0usize, 0u64);
+        for y in 0..h {
+            for x in 0..w {
+                for (j, oy) in offsets.iter().enumerate() {
+                    for (i, ox) in offsets.iter().enumerate() {
+                        let target = Vector2::new(x as f64 + ox, y as f64 + oy);
+                        let [rx, ry, rz] = map.rays[(y * w + x) * ss * ss + j * ss + i];
+                        let radius = cam.intrinsics.normalized_from_pixel(target).norm();
+                        if rx.is_nan() {
+                            missing += 1;
+                            assert!(radius > rim * (1.0 - 1e-12), "{target:?}");
+                            continue;
+                        }
+                        assert!(radius <= rim * (1.0 + 1e-12), "{target:?}");
+                        let ray = Vector3::new(f64::from(rx), f64::from(ry), f64::from(rz));
+                        behind += usize::from(ray.z < 0.0);
+                        let p = project_points(&cam, &Vector3::zeros(), &Vector3::zeros(), &[ray])?;
+                        worst = worst.max((p[0] - target).norm());
+                    }
+                }
+            }
+        }
+        assert_eq!(missing, r.unmapped_samples());
+        assert!(
+            missing > 0 && behind > 1000,
+            "missing {missing}, behind {behind}"
+        );
+        // f32 rays: direction error ≲ 1e-7 rad, times the image scale (≈ 50 px/rad).
+        assert!(worst < 1e-4, "worst reprojection {worst} px");
+        Ok(())
+    }
+
+    /// Beyond the image circle a fisheye image is black (0 before noise, whatever the
+    /// lighting's black level); inside it is lit; on the rim in between.
+    #[test]
+    fn fisheye_pixels_outside_the_field_are_black() -> Result<(), SimError> {
+        let cam = wide_fisheye();
+        let (w, h, ss) = (200u32, 160u32, 2u32);
+        let stop_deg = 190.0;
+        let r = Renderer::with_field_stop(cam, ImageSize::new(w, h)?, ss, stop_deg)?;
+        let mut scene = Scene::new(Background::uniform(0.6), Vec::new());
+        scene.lighting = Lighting::room();
+        let img = r.render(&scene)?.image;
+        let kd = cam
+            .distortion
+            .fisheye_coeffs()
+            .ok_or(SimError::CacheMismatch)?;
+        let rim = crate::camera::fisheye::theta_d(&kd, (0.5 * stop_deg).to_radians());
+        let offsets = r.offsets();
+        let (mut dark, mut lit) = (0, 0);
+        for y in 0..h {
+            for x in 0..w {
+                let radii: Vec<f64> = offsets
+                    .iter()
+                    .flat_map(|oy| offsets.iter().map(move |ox| (ox, oy)))
+                    .map(|(ox, oy)| {
+                        let p = Vector2::new(f64::from(x) + ox, f64::from(y) + oy);
+                        cam.intrinsics.normalized_from_pixel(p).norm()
+                    })
+                    .collect();
+                let v = img.get_pixel(x, y)[0];
+                if radii.iter().all(|&q| q > rim) {
+                    assert_eq!(v, 0, "({x}, {y}) outside the field");
+                    dark += 1;
+                } else if radii.iter().all(|&q| q < rim) {
+                    // Room lighting's darkest gain (vignetting 0.3, gradient) on 0.6 paper.
+                    assert!(v > 60, "({x}, {y}) inside the field: {v}");
+                    lit += 1;
+                }
+            }
+        }
+        assert!(dark > 1000 && lit > 10_000, "dark {dark}, lit {lit}");
+        Ok(())
+    }
+
+    /// A board past 90° from the axis (beside and partly behind the camera) is drawn where
+    /// the forward model puts it: each square's centre, projected, lands on a pixel of the
+    /// square's colour. (There the lens compresses radially about 5:1, θ_d′ = 0.32 against
+    /// θ_d / sin θ = 1.5, so the squares are narrow: f = 120 px.)
+    #[test]
+    fn fisheye_sees_a_board_behind_the_camera_plane() -> Result<(), SimError> {
+        let cam = CameraModel::new(
+            Intrinsics::new(120.0, 121.0, 239.3, 200.2, 0.0)?,
+            Distortion::fisheye([-0.0045, 0.038, -0.036, 0.0061])?,
+        )?;
+        let r = Renderer::with_field_stop(cam, ImageSize::new(480, 400)?, 2, 240.0)?;
+        // The board's centre 95° from the axis, to the right; it nearly faces the camera.
+        let t = (95.0f64).to_radians();
+        let dir = Vector3::new(t.sin(), 0.0, t.cos());
+        let px = project_points(&cam, &Vector3::zeros(), &Vector3::zeros(), &[dir])?[0];
+        let (cols, rows, sq) = (3u32, 4u32, 0.08);
+        let centre_pose = crate::sim::View::facing(0.6, Point2::new(px.x, px.y))
+            .tilted(10.0, 30.0)
+            .pose(&cam)?;
+        let centre = Vector3::new(
+            f64::from(cols - 1) * sq / 2.0,
+            f64::from(rows - 1) * sq / 2.0,
+            0.0,
+        );
+        let pose = centre_pose.compose(&Se3::new(nalgebra::Rotation3::identity(), -centre)?);
+        let texture = Texture::Chessboard {
+            cols,
+            rows,
+            square_m: sq,
+            margin_m: sq,
+            dark: 0.05,
+            light: 0.95,
+        };
+        let scene = Scene::new(
+            Background {
+                texture,
+                T_cam_plane: pose,
+                outside: 0.5,
+            },
+            Vec::new(),
+        );
+        let img = r.render(&scene)?.image;
+        let (rvec, tvec) = pose.to_rvec_tvec();
+        let (mut checked, mut behind) = (0, 0);
+        // Squares (i, j) span [(i − 1)s, i·s] × [(j − 1)s, j·s]; (0, 0) is dark.
+        for j in 0..=rows {
+            for i in 0..=cols {
+                let c = Vector3::new((f64::from(i) - 0.5) * sq, (f64::from(j) - 0.5) * sq, 0.0);
+                behind += usize::from(pose.apply(&c).z < 0.0);
+                let p = project_points(&cam, &rvec, &tvec, &[c])?[0];
+                let v = f64::from(img.get_pixel(p.x.round() as u32, p.y.round() as u32)[0]);
+                let dark = (i + j) % 2 == 0;
+                assert!(
+                    if dark { v < 60.0 } else { v > 190.0 },
+                    "square ({i}, {j}) at {p:?}: {v}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(
+            checked == 20 && behind >= 10,
+            "{checked} squares, {behind} behind"
+        );
+        Ok(())
+    }
+
+    /// A marker reaching beyond the field stop is reported outside the field, one inside it
+    /// visible; `with_field_stop` refuses a standard camera and a field wider than the model.
+    #[test]
+    fn fisheye_truth_knows_the_field() -> Result<(), SimError> {
+        let cam = wide_fisheye();
+        let size = ImageSize::new(200, 160)?;
+        let r = Renderer::with_field_stop(cam, size, 1, 160.0)?;
+        let dict = Dictionary::predefined("4x4_50")?;
+        let at = |deg: f64| -> Result<PlacedMarker, SimError> {
+            let t = deg.to_radians();
+            let dir = Vector3::new(0.0, t.sin(), t.cos());
+            let px = project_points(&cam, &Vector3::zeros(), &Vector3::zeros(), &[dir])?[0];
+            let pose = crate::sim::View::facing(0.4, Point2::new(px.x, px.y)).pose(&cam)?;
+            PlacedMarker::new(dict, 1, 0.1, pose)
+        };
+        let scene = Scene::new(Background::uniform(0.5), vec![at(30.0)?, at(78.0)?]);
+        let truth = r.render(&scene)?.truth;
+        assert_eq!(truth[0].visibility, Visibility::Visible);
+        assert_eq!(truth[1].visibility, Visibility::OutsideField);
+        assert!(Renderer::with_field_stop(strong_camera(), size, 1, 100.0).is_err());
+        assert!(Renderer::with_field_stop(cam, size, 1, 361.0).is_err());
+        assert!(Renderer::with_field_stop(cam, size, 1, 0.0).is_err());
         Ok(())
     }
 

@@ -1,6 +1,7 @@
 //! Marker poses for test sweeps: "a marker at this pixel, this far away, tilted so much".
 
 use super::error::{non_negative, positive, SimError};
+use crate::camera::fisheye::ray_from_pixel;
 use crate::camera::{undistort_point, CameraModel, UndistortMode};
 use crate::pose::Se3;
 use nalgebra::{Matrix3, Point2, Rotation3, Unit, Vector2, Vector3};
@@ -70,7 +71,8 @@ impl View {
     ///
     /// # Errors
     /// [`SimError::BadParameter`] for a non-positive distance, a tilt outside `[0, 90)` or
-    /// non-finite angles; [`SimError::Camera`] when `pixel` cannot be undistorted.
+    /// non-finite angles; [`SimError::Camera`] when `pixel` cannot be undistorted (a fisheye
+    /// camera's pixel beyond its field).
     #[allow(non_snake_case)]
     pub fn pose(&self, camera: &CameraModel) -> Result<Se3, SimError> {
         positive("view distance_m", self.distance_m)?;
@@ -94,27 +96,35 @@ impl View {
                 });
             }
         }
-        let solved = undistort_point(
-            camera,
-            Vector2::new(self.pixel.x, self.pixel.y),
-            UndistortMode::accurate(),
-        )?;
-        if !solved.converged {
-            return Err(SimError::BadParameter {
-                name: "view pixel (the lens model cannot be inverted there)",
-                value: solved.residual_px,
-                requirement: "a pixel the distortion maps a ray to",
-            });
-        }
-        let ray = Vector3::new(solved.normalized.x, solved.normalized.y, 1.0).normalize();
+        let pixel = Vector2::new(self.pixel.x, self.pixel.y);
+        // A fisheye pixel can look past 90° from the axis, where no pinhole coordinate exists.
+        let ray = if camera.distortion.is_fisheye() {
+            ray_from_pixel(camera, pixel)?
+        } else {
+            let solved = undistort_point(camera, pixel, UndistortMode::accurate())?;
+            if !solved.converged {
+                return Err(SimError::BadParameter {
+                    name: "view pixel (the lens model cannot be inverted there)",
+                    value: solved.residual_px,
+                    requirement: "a pixel the distortion maps a ray to",
+                });
+            }
+            Vector3::new(solved.normalized.x, solved.normalized.y, 1.0).normalize()
+        };
         let z = match self.reference {
             TiltReference::ViewingRay => -ray,
             TiltReference::OpticalAxis => Vector3::new(0.0, 0.0, -1.0),
         };
-        // Marker x: the camera's x made orthogonal to the normal (the ray is never along x
-        // since it points forward).
+        // Marker x: the camera's x made orthogonal to the normal. A fisheye ray can lie along
+        // the camera's ±x (90° to the side); marker x is then the limit of nearby rays,
+        // ∓ the camera's z, so that marker y stays up in the image.
         let cam_x = Vector3::x();
-        let x = (cam_x - z * z.dot(&cam_x)).normalize();
+        let along = cam_x - z * z.dot(&cam_x);
+        let x = if along.norm() > 1e-9 {
+            along.normalize()
+        } else {
+            Vector3::new(0.0, 0.0, -ray.x.signum())
+        };
         let y = z.cross(&x);
         let face = Matrix3::from_columns(&[x, y, z]);
         let axis = Unit::new_normalize(Vector3::new(
@@ -180,6 +190,52 @@ mod tests {
         let to_camera = -t.translation().normalize();
         let angle = normal.dot(&to_camera).acos().to_degrees();
         assert!((angle - 45.0).abs() < 1e-9, "{angle}");
+        Ok(())
+    }
+
+    /// Through a fisheye, a pixel seeing past 90° from the axis (and one seeing exactly along
+    /// the camera's ±x) gets a pose whose centre projects back onto it, tilted as asked.
+    #[test]
+    fn fisheye_views_reach_past_ninety_degrees() -> Result<(), SimError> {
+        let cam = CameraModel::new(
+            Intrinsics::new(286.0, 286.0, 424.0, 400.0, 0.0)?,
+            Distortion::fisheye([-0.0045, 0.038, -0.036, 0.0061])?,
+        )?;
+        let along_x = |sign: f64| -> Result<Point2<f64>, SimError> {
+            let p = project_points(
+                &cam,
+                &Vector3::zeros(),
+                &Vector3::zeros(),
+                &[Vector3::new(sign, 0.0, 0.0)],
+            )?;
+            Ok(Point2::new(p[0].x, p[0].y))
+        };
+        for pixel in [Point2::new(840.0, 700.0), along_x(1.0)?, along_x(-1.0)?] {
+            let t = View::facing(0.7, pixel)
+                .tilted(40.0, 25.0)
+                .rolled(-15.0)
+                .pose(&cam)?;
+            let (rvec, tvec) = t.to_rvec_tvec();
+            let p = project_points(&cam, &rvec, &tvec, &[Vector3::zeros()])?;
+            assert!(
+                (p[0].x - pixel.x).abs() < 1e-7 && (p[0].y - pixel.y).abs() < 1e-7,
+                "{p:?} vs {pixel:?}"
+            );
+            let normal = t.rotation_matrix().column(2).into_owned();
+            let angle = normal
+                .dot(&-t.translation().normalize())
+                .acos()
+                .to_degrees();
+            assert!((angle - 40.0).abs() < 1e-9, "{angle}");
+        }
+        let ray = View::facing(1.0, Point2::new(840.0, 700.0))
+            .pose(&cam)?
+            .translation()
+            .normalize();
+        assert!(
+            ray.z < 0.0,
+            "the corner pixel looks behind the camera plane: {ray:?}"
+        );
         Ok(())
     }
 
