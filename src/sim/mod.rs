@@ -8,6 +8,10 @@
 //! - [`Scene`]: [`PlacedMarker`]s (any dictionary, any pose) on a [`Background`] (a
 //!   [`Texture`] on a plane), [`Lighting`], blur and noise.
 //! - [`View`]: marker poses for sweeps (distance, tilt, roll, image position).
+//! - Wide and fisheye cameras: a fisheye [`CameraModel`](crate::camera::CameraModel) renders
+//!   its whole field, past 90° from the axis included, black beyond the lens's field
+//!   ([`Renderer::with_field_stop`]); [`FisheyeLens`] are the lenses of the experiments and
+//!   [`spread_board_views`] / [`chessboard_scene`] the calibration boards over their field.
 //! - [`arena`]: an overhead camera above a floor with a world marker and robots driving
 //!   known paths, rendered frame by frame with the floor cached ([`Renderer::cache`]).
 //! - The experiment of the original study, run end to end: [`drive`] (differential-drive
@@ -49,6 +53,7 @@
 //! 2 cores: uniform 0.41 s, noise 0.77 s, clutter 1.36 s, wood 1.95 s, ray map 1.86 s).
 
 pub mod arena;
+mod boards;
 pub mod controller;
 pub mod course;
 pub mod drive;
@@ -60,6 +65,9 @@ mod rng;
 mod texture;
 mod view;
 
+pub use boards::{
+    chessboard_scene, spread_board_views, BoardPoseOptions, BoardView, Chessboard, FisheyeLens,
+};
 pub use error::SimError;
 pub use render::{
     render, Background, Block, Lighting, MarkerTruth, PlacedMarker, RadianceCache, RenderedScene,
