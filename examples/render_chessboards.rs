@@ -20,13 +20,35 @@
 //!   (supersampled, blurred, grey noise) in `file`, for findChessboardCorners + cornerSubPix.
 //!
 //! Every view keeps all corners at least [`MARGIN_PX`] inside the image.
+//!
+//! # Fisheye sets
+//! ```text
+//! cargo run --release --example render_chessboards -- --fisheye --out target/renders/calib-fisheye
+//! cargo run --release --example render_chessboards -- --fisheye --lens t265 --views 30 --blur 1.2 --noise 4
+//! ```
+//!
+//! `--fisheye` renders [`FISHEYE_VIEWS`] images (`--views N` for N) of the same 9×6 board
+//! through a simulated 190° fisheye ([`overcam::sim::FisheyeLens`]: `--lens wide`, the
+//! default, 1280×960, f = 330 px, k = [0.02, −0.01, 0.004, −0.001]; `--lens t265`, 848×800,
+//! f = 286, k = [−0.0045, 0.038, −0.036, 0.0061]), black beyond the image circle, boards
+//! spread over the field by [`overcam::sim::spread_board_views`] (a quarter of them reaching
+//! the edge of the image or of the image circle, tilts up to 60°, corners 8 px inside the
+//! image and 3° inside the circle), room lighting, blur σ `--blur` px (0.8) and grey noise
+//! σ `--noise` (2.0); `--dim` renders them in low light (ink 8, paper 70 grey levels, 40 %
+//! vignetting). Its `truth.json` has `"model": "fisheye"`, the 4 coefficients in
+//! `dist_coeffs`, `field_of_view_deg`, and per view the pose, the true corners, the tilt,
+//! the angles of the board's centre and outermost corner from the axis, and `reach` (how far
+//! towards the edge of the seen area the outermost corner lies, 0..1). No noisy-corner views.
 
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
 use nalgebra::Vector3;
 use overcam::calib::board_object_points;
 use overcam::camera::{project_points, CameraModel, Distortion, ImageSize, Intrinsics};
 use overcam::pose::Se3;
-use overcam::sim::{Background, Lighting, Renderer, Scene, SimRng, Texture};
+use overcam::sim::{
+    chessboard_scene, spread_board_views, Background, BoardPoseOptions, Chessboard, FisheyeLens,
+    Lighting, Renderer, Scene, SimRng, Texture,
+};
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -34,6 +56,8 @@ use std::path::PathBuf;
 const CORNER_VIEWS: usize = 100;
 /// Views rendered as images by default.
 const IMAGE_VIEWS: usize = 20;
+/// Fisheye views rendered by default.
+const FISHEYE_VIEWS: usize = 24;
 /// Corner noise, pixels per coordinate.
 const NOISE_PX: f64 = 0.2;
 /// Corners stay this far inside the image (cornerSubPix's 11 px half-window + slack).
@@ -91,28 +115,160 @@ fn pose(rng: &mut SimRng, model: &CameraModel, size: ImageSize) -> anyhow::Resul
     }
 }
 
+/// Writes a grey image as a fast-compressed PNG.
+fn write_png(image: &image::GrayImage, path: &std::path::Path) -> anyhow::Result<()> {
+    let file = std::fs::File::create(path)?;
+    let encoder = PngEncoder::new_with_quality(
+        std::io::BufWriter::new(file),
+        CompressionType::Fast,
+        FilterType::Adaptive,
+    );
+    image.write_with_encoder(encoder)?;
+    Ok(())
+}
+
+/// The fisheye options of the command line.
+struct FisheyeArgs {
+    lens: FisheyeLens,
+    views: usize,
+    blur_px: f64,
+    noise: f64,
+    dim: bool,
+}
+
+/// Renders a fisheye calibration set (see the module doc).
+fn render_fisheye(out: &std::path::Path, a: &FisheyeArgs) -> anyhow::Result<()> {
+    let renderer = a.lens.renderer(2)?;
+    let model = *renderer.camera();
+    let size = renderer.size();
+    let board = Chessboard::new(COLS, ROWS, SQUARE_M)?;
+    let mut rng = SimRng::new(0xf15e);
+    let poses = spread_board_views(
+        &renderer,
+        &board,
+        a.views,
+        &BoardPoseOptions::default(),
+        &mut rng,
+    )?;
+    let mut views = Vec::new();
+    for (i, v) in poses.iter().enumerate() {
+        let mut scene = chessboard_scene(&board, v);
+        scene.lighting = if a.dim {
+            Lighting {
+                black_level: 8.0,
+                white_level: 70.0,
+                gradient: nalgebra::Vector2::new(0.3, -0.1),
+                vignetting: 0.4,
+            }
+        } else {
+            Lighting::room()
+        };
+        scene.blur_sigma_px = a.blur_px;
+        scene.noise_sigma = a.noise;
+        scene.seed = i as u64;
+        let rendered = renderer.render(&scene)?;
+        let name = format!("fisheye_{i:03}.png");
+        write_png(&rendered.image, &out.join(&name))?;
+        let (rvec, tvec) = v.T_cam_board.to_rvec_tvec();
+        views.push(json!({
+            "file": name,
+            "rvec": rvec.as_slice(),
+            "tvec": tvec.as_slice(),
+            "corners": v.corners.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>(),
+            "tilt_deg": v.tilt_deg,
+            "centre_theta_deg": v.centre_theta_deg,
+            "max_theta_deg": v.max_theta_deg,
+            "reach": v.reach,
+        }));
+    }
+    let k = model.intrinsics;
+    let truth = json!({
+        "model": "fisheye",
+        "lens": a.lens.name(),
+        "image_size": [size.width, size.height],
+        "camera_matrix": [[k.fx, 0.0, k.cx], [0.0, k.fy, k.cy], [0.0, 0.0, 1.0]],
+        "dist_coeffs": model.distortion.coeffs(),
+        "field_of_view_deg": a.lens.field_of_view_deg(),
+        "board": {"cols": COLS, "rows": ROWS, "square_m": SQUARE_M},
+        "blur_sigma_px": a.blur_px,
+        "noise_sigma": a.noise,
+        "dim": a.dim,
+        "views": views,
+    });
+    std::fs::write(out.join("truth.json"), serde_json::to_string(&truth)?)?;
+    eprintln!(
+        "render_chessboards: {} fisheye images ({}, {}x{}) in {}",
+        poses.len(),
+        a.lens.name(),
+        size.width,
+        size.height,
+        out.display()
+    );
+    Ok(())
+}
+
+/// The next argument parsed as a non-negative finite number.
+fn number(args: &mut impl Iterator<Item = String>, flag: &str) -> anyhow::Result<f64> {
+    args.next()
+        .and_then(|n| n.parse::<f64>().ok())
+        .filter(|v| v.is_finite() && *v >= 0.0)
+        .ok_or_else(|| anyhow::anyhow!("{flag} needs a non-negative number"))
+}
+
 fn main() -> anyhow::Result<()> {
-    let mut out = PathBuf::from("target/renders/calib");
-    let mut image_views = IMAGE_VIEWS;
+    let mut out = None;
+    let mut image_views = None;
+    let mut fisheye = false;
+    let mut lens = FisheyeLens::Wide;
+    let (mut blur_px, mut noise, mut dim) = (0.8, 2.0, false);
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--views" => {
-                image_views = args
-                    .next()
-                    .and_then(|n| n.parse().ok())
-                    .filter(|&n| n > 0)
-                    .ok_or_else(|| anyhow::anyhow!("--views needs a positive number"))?
-            }
-            "--out" => {
-                out = PathBuf::from(
+                image_views = Some(
                     args.next()
-                        .ok_or_else(|| anyhow::anyhow!("--out needs a folder"))?,
+                        .and_then(|n| n.parse().ok())
+                        .filter(|&n| n > 0)
+                        .ok_or_else(|| anyhow::anyhow!("--views needs a positive number"))?,
                 )
             }
+            "--out" => {
+                out = Some(PathBuf::from(
+                    args.next()
+                        .ok_or_else(|| anyhow::anyhow!("--out needs a folder"))?,
+                ))
+            }
+            "--fisheye" => fisheye = true,
+            "--lens" => {
+                lens = match args.next().as_deref() {
+                    Some("wide") => FisheyeLens::Wide,
+                    Some("t265") => FisheyeLens::T265,
+                    _ => anyhow::bail!("--lens needs wide or t265"),
+                }
+            }
+            "--blur" => blur_px = number(&mut args, "--blur")?,
+            "--noise" => noise = number(&mut args, "--noise")?,
+            "--dim" => dim = true,
             other => anyhow::bail!("unknown argument {other}"),
         }
     }
+    if fisheye {
+        let out = out.unwrap_or_else(|| PathBuf::from("target/renders/calib-fisheye"));
+        std::fs::create_dir_all(&out)?;
+        let a = FisheyeArgs {
+            lens,
+            views: image_views.unwrap_or(FISHEYE_VIEWS),
+            blur_px,
+            noise,
+            dim,
+        };
+        return render_fisheye(&out, &a);
+    }
+    if dim || lens != FisheyeLens::Wide || blur_px != 0.8 || noise != 2.0 {
+        anyhow::bail!("--lens, --blur, --noise and --dim apply to --fisheye sets only");
+    }
+    let out = out.unwrap_or_else(|| PathBuf::from("target/renders/calib"));
+    let image_views = image_views.unwrap_or(IMAGE_VIEWS);
     std::fs::create_dir_all(&out)?;
     let model = camera()?;
     let size = ImageSize::new(1920, 1080)?;
@@ -160,19 +316,14 @@ fn main() -> anyhow::Result<()> {
             scene.seed = i as u64;
             let rendered = renderer.render(&scene)?;
             let name = format!("board_{i:03}.png");
-            let file = std::fs::File::create(out.join(&name))?;
-            let encoder = PngEncoder::new_with_quality(
-                std::io::BufWriter::new(file),
-                CompressionType::Fast,
-                FilterType::Adaptive,
-            );
-            rendered.image.write_with_encoder(encoder)?;
+            write_png(&rendered.image, &out.join(&name))?;
             view["file"] = json!(name);
         }
         views.push(view);
     }
     let k = model.intrinsics;
     let truth = json!({
+        "model": "standard",
         "image_size": [size.width, size.height],
         "camera_matrix": [[k.fx, 0.0, k.cx], [0.0, k.fy, k.cy], [0.0, 0.0, 1.0]],
         "dist_coeffs": model.distortion.coeffs(),
