@@ -33,9 +33,9 @@
 //! f = 286, k = [−0.0045, 0.038, −0.036, 0.0061]), black beyond the image circle, boards
 //! spread over the field by [`overcam::sim::spread_board_views`] (a quarter of them reaching
 //! the edge of the image or of the image circle, tilts up to 60°, corners 8 px inside the
-//! image and 3° inside the circle), room lighting, blur σ `--blur` px (0.8) and grey noise
-//! σ `--noise` (2.0); `--dim` renders them in low light (ink 8, paper 70 grey levels, 40 %
-//! vignetting). Its `truth.json` has `"model": "fisheye"`, the 4 coefficients in
+//! image and 3° inside the circle), 3×3 supersampling, room lighting, blur σ `--blur` px
+//! (0.8) and grey noise σ `--noise` (2.0); `--dim` renders them in low light (ink 8, paper 70
+//! grey levels, 40 % vignetting). Its `truth.json` has `"model": "fisheye"`, the 4 coefficients in
 //! `dist_coeffs`, `field_of_view_deg`, and per view the pose, the true corners, the tilt,
 //! the angles of the board's centre and outermost corner from the axis, and `reach` (how far
 //! towards the edge of the seen area the outermost corner lies, 0..1). No noisy-corner views.
@@ -138,7 +138,9 @@ struct FisheyeArgs {
 
 /// Renders a fisheye calibration set (see the module doc).
 fn render_fisheye(out: &std::path::Path, a: &FisheyeArgs) -> anyhow::Result<()> {
-    let renderer = a.lens.renderer(2)?;
+    // 3×3: the squares shrink to about 10 px near the image circle, where 2×2's aliasing
+    // moves corners by 0.1 px.
+    let renderer = a.lens.renderer(3)?;
     let model = *renderer.camera();
     let size = renderer.size();
     let board = Chessboard::new(COLS, ROWS, SQUARE_M)?;
@@ -219,8 +221,8 @@ fn main() -> anyhow::Result<()> {
     let mut out = None;
     let mut image_views = None;
     let mut fisheye = false;
-    let mut lens = FisheyeLens::Wide;
-    let (mut blur_px, mut noise, mut dim) = (0.8, 2.0, false);
+    // Fisheye-only options (None: not given).
+    let (mut lens, mut blur_px, mut noise, mut dim) = (None, None, None, false);
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
@@ -240,14 +242,14 @@ fn main() -> anyhow::Result<()> {
             }
             "--fisheye" => fisheye = true,
             "--lens" => {
-                lens = match args.next().as_deref() {
+                lens = Some(match args.next().as_deref() {
                     Some("wide") => FisheyeLens::Wide,
                     Some("t265") => FisheyeLens::T265,
                     _ => anyhow::bail!("--lens needs wide or t265"),
-                }
+                })
             }
-            "--blur" => blur_px = number(&mut args, "--blur")?,
-            "--noise" => noise = number(&mut args, "--noise")?,
+            "--blur" => blur_px = Some(number(&mut args, "--blur")?),
+            "--noise" => noise = Some(number(&mut args, "--noise")?),
             "--dim" => dim = true,
             other => anyhow::bail!("unknown argument {other}"),
         }
@@ -256,15 +258,15 @@ fn main() -> anyhow::Result<()> {
         let out = out.unwrap_or_else(|| PathBuf::from("target/renders/calib-fisheye"));
         std::fs::create_dir_all(&out)?;
         let a = FisheyeArgs {
-            lens,
+            lens: lens.unwrap_or(FisheyeLens::Wide),
             views: image_views.unwrap_or(FISHEYE_VIEWS),
-            blur_px,
-            noise,
+            blur_px: blur_px.unwrap_or(0.8),
+            noise: noise.unwrap_or(2.0),
             dim,
         };
         return render_fisheye(&out, &a);
     }
-    if dim || lens != FisheyeLens::Wide || blur_px != 0.8 || noise != 2.0 {
+    if dim || lens.is_some() || blur_px.is_some() || noise.is_some() {
         anyhow::bail!("--lens, --blur, --noise and --dim apply to --fisheye sets only");
     }
     let out = out.unwrap_or_else(|| PathBuf::from("target/renders/calib"));

@@ -4,12 +4,15 @@
 //! sees that far, tilted up to a bound) and the scene that renders one ([`chessboard_scene`]).
 //!
 //! ```
-//! use overcam::sim::{chessboard_scene, spread_board_views, BoardPoseOptions, Chessboard, FisheyeLens, SimRng};
+//! use overcam::sim::{
+//!     chessboard_scene, spread_board_views, BoardPoseOptions, Chessboard, FisheyeLens, SimRng,
+//! };
 //!
 //! let lens = FisheyeLens::T265;
 //! let renderer = lens.renderer(1)?;
 //! let board = Chessboard::new(9, 6, 0.04)?;
-//! let views = spread_board_views(&renderer, &board, 2, &BoardPoseOptions::default(), &mut SimRng::new(3))?;
+//! let options = BoardPoseOptions::default();
+//! let views = spread_board_views(&renderer, &board, 2, &options, &mut SimRng::new(3))?;
 //! let rendered = renderer.render(&chessboard_scene(&board, &views[0]))?;
 //! assert_eq!(views[0].corners.len(), 54);
 //! assert_eq!(rendered.image.dimensions(), (848, 800));
@@ -213,7 +216,7 @@ pub struct BoardView {
 ///
 /// # Errors
 /// [`SimError::BadParameter`] for bad options or when a band cannot be filled in
-/// [`MAX_POSE_TRIES`] draws (a board too large for the lens); projection errors.
+/// 20 000 draws (a board too large for the lens); projection errors.
 pub fn spread_board_views(
     renderer: &Renderer,
     board: &Chessboard,

@@ -68,7 +68,14 @@
 //! the marker towards the camera, so the order is OpenCV's top-left, top-right, bottom-right,
 //! bottom-left of the marker as `generateImageMarker` draws it. The renderer never reads
 //! these numbers: it goes the other way (pixel → ray through the inverted distortion), so the
-//! tests in `tests/sim_render.rs` compare two independent code paths.
+//! tests in `tests/sim_render.rs` compare two independent code paths. Through a fisheye,
+//! `project_points` projects corners past 90° from the axis too (by atan2), and a marker with
+//! a corner beyond the rendered field is [`Visibility::OutsideField`]; the fisheye tests in
+//! this module and in `boards.rs` check the ray map and rendered boards against that forward
+//! model.
+//!
+//! [`Distortion::is_fisheye`]: crate::camera::Distortion::is_fisheye
+//! [`Distortion::fisheye_max_theta`]: crate::camera::Distortion::fisheye_max_theta
 
 use super::error::{non_negative, positive, reflectance, SimError};
 use super::rng::SimRng;
@@ -823,6 +830,10 @@ fn plane_frame(t: &Se3) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f6
 impl Renderer {
     /// Prepares `camera` at `size` with `supersampling` sub-samples per pixel side
     /// (`1..=MAX_SUPERSAMPLING`); inverts the distortion once per sub-sample (in parallel).
+    /// A fisheye camera sees its model's whole field ([`Distortion::fisheye_max_theta`]);
+    /// [`Renderer::with_field_stop`] narrows it to a real lens's image circle.
+    ///
+    /// [`Distortion::fisheye_max_theta`]: crate::camera::Distortion::fisheye_max_theta
     ///
     /// # Errors
     /// [`SimError::BadSupersampling`], [`SimError::TooManySamples`], or the camera's
@@ -836,6 +847,8 @@ impl Renderer {
     /// optical axis are black. Without it the field is the model's
     /// ([`Distortion::fisheye_max_theta`]), which for a fitted polynomial can reach well past
     /// the lens's real one.
+    ///
+    /// [`Distortion::fisheye_max_theta`]: crate::camera::Distortion::fisheye_max_theta
     ///
     /// # Errors
     /// As [`Renderer::new`]; [`SimError::BadParameter`] for a standard camera, or a field
@@ -2628,6 +2641,30 @@ mod tests {
             checked == 20 && behind >= 10,
             "{checked} squares, {behind} behind"
         );
+        Ok(())
+    }
+
+    /// The cached path gives the full render's image for a fisheye too (the rim's partial
+    /// coverage is lit the same way in both), with a marker moving past 90° from the axis.
+    #[test]
+    fn fisheye_render_over_equals_render() -> Result<(), SimError> {
+        let cam = wide_fisheye();
+        let r = Renderer::with_field_stop(cam, ImageSize::new(200, 160)?, 2, 220.0)?;
+        let dict = Dictionary::predefined("4x4_50")?;
+        let mut still = regression_scene(false)?;
+        still.markers.truncate(1);
+        let mut moving = still.clone();
+        let t = (97.0f64).to_radians();
+        let dir = Vector3::new(-t.sin(), 0.0, t.cos());
+        let px = project_points(&cam, &Vector3::zeros(), &Vector3::zeros(), &[dir])?[0];
+        let pose = crate::sim::View::facing(0.5, Point2::new(px.x, px.y)).pose(&cam)?;
+        moving.markers.push(PlacedMarker::new(dict, 5, 0.15, pose)?);
+        let full = r.render(&moving)?;
+        let cache = r.cache(&still)?;
+        let over = r.render_over(&cache, &moving)?;
+        assert_eq!(full.image, over.image);
+        assert_eq!(full.truth, over.truth);
+        assert_eq!(full.truth[1].visibility, Visibility::Visible);
         Ok(())
     }
 
