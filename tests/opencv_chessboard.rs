@@ -38,7 +38,8 @@
 //!
 //! Known misses, listed by name in [`KNOWN_MISSES`] (issue 17, chessboard detection under
 //! strong distortion, still open): boards OpenCV finds and we do not on the fisheye sets.
-//! The list must match exactly: a listed board we now find, or a new miss, fails the test.
+//! The list must match exactly: a listed board we now find, or a new miss, fails the test
+//! (listed boards of a set absent from the shared data are not checked).
 //!
 //! Known difference, reported and allowed: on a wrong, smaller size (8x6 on a 9x6 board)
 //! OpenCV sometimes returns a sub-board; we never do.
@@ -141,6 +142,13 @@ fn chessboard_matches_opencv() {
     let mut missed_known: BTreeSet<String> = BTreeSet::new();
     let mut crowded_dists: Vec<f64> = Vec::new();
     let mut images: BTreeMap<String, GrayImage> = BTreeMap::new();
+    let fixture_pngs: BTreeSet<&str> = fixture["cases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| c["kind"] == "board")
+        .filter_map(|c| c["png"].as_str())
+        .collect();
     for case in fixture["cases"].as_array().unwrap() {
         let png = case["png"].as_str().unwrap();
         let gray = images
@@ -276,15 +284,17 @@ fn chessboard_matches_opencv() {
         "{} odd×odd views 180° turned: {odd_odd_misses:?}",
         odd_odd_misses.len()
     );
-    let listed: BTreeSet<String> = KNOWN_MISSES.iter().map(|s| s.to_string()).collect();
-    // Under CI every shared set is present, so every listed miss must still be seen (a board
-    // found now is progress: take it off the list). Locally a set may be missing.
-    if common::in_ci() {
-        assert_eq!(
-            missed_known, listed,
-            "KNOWN_MISSES is stale: listed boards that were not missed, or missing ones"
-        );
-    }
+    // Every listed board that is in the fixture must still be missed (a board found now is
+    // progress: take it off the list); a set absent from the shared data is not checked.
+    let listed: BTreeSet<String> = KNOWN_MISSES
+        .iter()
+        .filter(|p| fixture_pngs.contains(**p))
+        .map(|s| s.to_string())
+        .collect();
+    assert_eq!(
+        missed_known, listed,
+        "KNOWN_MISSES is stale: listed boards that were not missed"
+    );
     assert!(
         failures.is_empty(),
         "{} failures:\n{}",
