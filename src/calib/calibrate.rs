@@ -1021,6 +1021,63 @@ pub fn check_calibration(
     })
 }
 
+/// Where [`spread_views`] puts a 9x6 board (4 cm squares): depth (metres), rotation vector
+/// components up to ± these (radians), and lateral offsets as multiples of the depth.
+#[cfg(test)]
+pub(crate) struct Spread {
+    pub depth_m: (f64, f64),
+    pub rotation_rad: [f64; 3],
+    pub x_per_depth: (f64, f64),
+    pub y_per_depth: (f64, f64),
+}
+
+/// `n` views of a 9x6 board drawn from `seed` within `spread`, each kept only when every
+/// corner is at least 2 px inside the image, with Gaussian noise of `noise_px` per
+/// coordinate (test data shared by the calibration and model-selection tests).
+#[cfg(test)]
+pub(crate) fn spread_views(
+    model: &CameraModel,
+    size: ImageSize,
+    n: usize,
+    noise_px: f64,
+    seed: u64,
+    spread: &Spread,
+) -> Vec<View> {
+    use crate::camera::project_points;
+    let board = board_object_points(9, 6, 0.04);
+    let mut rng = crate::sim::SimRng::new(seed);
+    let mut out = Vec::new();
+    let [rx, ry, rz] = spread.rotation_rad;
+    while out.len() < n {
+        let z = rng.range(spread.depth_m.0, spread.depth_m.1);
+        let rvec = Vector3::new(rng.range(-rx, rx), rng.range(-ry, ry), rng.range(-rz, rz));
+        let tvec = Vector3::new(
+            rng.range(spread.x_per_depth.0, spread.x_per_depth.1) * z,
+            rng.range(spread.y_per_depth.0, spread.y_per_depth.1) * z,
+            z,
+        );
+        let Ok(pts) = project_points(model, &rvec, &tvec, &board) else {
+            continue;
+        };
+        let inside = pts.iter().all(|p| {
+            p.x >= 2.0
+                && p.y >= 2.0
+                && p.x <= f64::from(size.width) - 3.0
+                && p.y <= f64::from(size.height) - 3.0
+        });
+        if inside {
+            out.push(View {
+                object_points: board.clone(),
+                image_points: pts
+                    .into_iter()
+                    .map(|p| p + Vector2::new(rng.gaussian(), rng.gaussian()) * noise_px)
+                    .collect(),
+            });
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1347,38 +1404,13 @@ mod tests {
         noise_px: f64,
         seed: u64,
     ) -> Vec<View> {
-        let board = board_object_points(9, 6, 0.04);
-        let mut rng = SimRng::new(seed);
-        let mut out = Vec::new();
-        while out.len() < n {
-            let z = rng.range(0.22, 0.45);
-            let rvec = Vector3::new(
-                rng.range(-0.7, 0.7),
-                rng.range(-0.7, 0.7),
-                rng.range(-0.5, 0.5),
-            );
-            let tvec = Vector3::new(rng.range(-1.6, 1.3) * z, rng.range(-1.5, 1.3) * z, z);
-            let Ok(pts) = project_points(model, &rvec, &tvec, &board) else {
-                continue;
-            };
-            let inside = pts.iter().all(|p| {
-                p.x >= 2.0
-                    && p.y >= 2.0
-                    && p.x <= f64::from(size.width) - 3.0
-                    && p.y <= f64::from(size.height) - 3.0
-            });
-            if !inside {
-                continue;
-            }
-            out.push(View {
-                object_points: board.clone(),
-                image_points: pts
-                    .into_iter()
-                    .map(|p| p + Vector2::new(rng.gaussian(), rng.gaussian()) * noise_px)
-                    .collect(),
-            });
-        }
-        out
+        let spread = Spread {
+            depth_m: (0.22, 0.45),
+            rotation_rad: [0.7, 0.7, 0.5],
+            x_per_depth: (-1.6, 1.3),
+            y_per_depth: (-1.5, 1.3),
+        };
+        spread_views(model, size, n, noise_px, seed, &spread)
     }
 
     /// Mean pixel distance between where the truth and the estimate put the same rays, over

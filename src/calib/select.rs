@@ -291,43 +291,17 @@ pub fn select_model(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calib::board_object_points;
-    use crate::camera::{project_points, CameraModel, Distortion, Intrinsics};
-    use crate::sim::SimRng;
-    use nalgebra::{Vector2, Vector3};
+    use crate::calib::calibrate::{spread_views, Spread};
+    use crate::camera::{CameraModel, Distortion, Intrinsics};
 
     fn views(model: &CameraModel, size: ImageSize, n: usize, seed: u64) -> Vec<View> {
-        let board = board_object_points(9, 6, 0.04);
-        let mut rng = SimRng::new(seed);
-        let mut out = Vec::new();
-        while out.len() < n {
-            let z = rng.range(0.3, 0.6);
-            let rvec = Vector3::new(
-                rng.range(-0.6, 0.6),
-                rng.range(-0.6, 0.6),
-                rng.range(-0.4, 0.4),
-            );
-            let tvec = Vector3::new(rng.range(-1.2, 0.9) * z, rng.range(-1.1, 0.9) * z, z);
-            let Ok(pts) = project_points(model, &rvec, &tvec, &board) else {
-                continue;
-            };
-            let inside = pts.iter().all(|p| {
-                p.x >= 2.0
-                    && p.y >= 2.0
-                    && p.x <= f64::from(size.width) - 3.0
-                    && p.y <= f64::from(size.height) - 3.0
-            });
-            if inside {
-                out.push(View {
-                    object_points: board.clone(),
-                    image_points: pts
-                        .into_iter()
-                        .map(|p| p + Vector2::new(rng.gaussian(), rng.gaussian()) * 0.1)
-                        .collect(),
-                });
-            }
-        }
-        out
+        let spread = Spread {
+            depth_m: (0.3, 0.6),
+            rotation_rad: [0.6, 0.6, 0.4],
+            x_per_depth: (-1.2, 0.9),
+            y_per_depth: (-1.1, 0.9),
+        };
+        spread_views(model, size, n, 0.1, seed, &spread)
     }
 
     /// A fisheye lens is recognised as one: the pinhole models cannot follow it out to the
