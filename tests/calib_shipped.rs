@@ -17,7 +17,7 @@
 
 mod common;
 
-use overcam::calib::{board_object_points, check_calibration, View};
+use overcam::calib::check_calibration;
 use overcam::camera::read_calibration;
 use std::path::PathBuf;
 
@@ -25,6 +25,33 @@ const INTRINSICS_REL: f64 = 0.005;
 const RMS_RATIO: f64 = 1.01;
 /// Re-scoring OpenCV's corners with a shipped fisheye file: RMS at most this × the file's.
 const FISHEYE_RESCORE_RATIO: f64 = 1.1;
+
+/// The shipped file of `set`; a missing or unreadable one fails the test.
+fn read_shipped(calib_dir: &std::path::Path, set: &str) -> overcam::camera::Calibration {
+    read_calibration(&calib_dir.join(format!("{set}.yaml")))
+        .unwrap_or_else(|e| panic!("calib/{set}.yaml is not shipped or unreadable: {e}"))
+}
+
+/// fx, fy, cx, cy of a shipped file within [`INTRINSICS_REL`] of OpenCV's answer `cv`
+/// (`who` names OpenCV's function in the log).
+fn assert_intrinsics_match(
+    set: &str,
+    i: &overcam::camera::Intrinsics,
+    cv: &serde_json::Value,
+    who: &str,
+) {
+    let k = |r: usize, c: usize| cv["camera_matrix"][r][c].as_f64().unwrap();
+    for (name, a, b) in [
+        ("fx", i.fx, k(0, 0)),
+        ("fy", i.fy, k(1, 1)),
+        ("cx", i.cx, k(0, 2)),
+        ("cy", i.cy, k(1, 2)),
+    ] {
+        let rel = (a - b).abs() / b.abs();
+        println!("{set} {name}: calib/ {a:.4}, {who} {b:.4}, relative {rel:.2e}");
+        assert!(rel <= INTRINSICS_REL, "{set} {name}: ours {a}, OpenCV {b}");
+    }
+}
 
 #[test]
 fn shipped_calibrations_agree_with_opencv_on_the_same_photos() {
@@ -41,9 +68,7 @@ fn shipped_calibrations_agree_with_opencv_on_the_same_photos() {
     let fisheye_sets: Vec<String> =
         serde_json::from_value(common::read_json(&fish_dir.join("sets.json"))).unwrap();
     for set in &fisheye_sets {
-        let path = calib_dir.join(format!("{set}.yaml"));
-        let ours = read_calibration(&path)
-            .unwrap_or_else(|e| panic!("calib/{set}.yaml is not shipped or unreadable: {e}"));
+        let ours = read_shipped(&calib_dir, set);
         assert!(
             ours.model.distortion.is_fisheye(),
             "calib/{set}.yaml: not a fisheye model"
@@ -52,18 +77,7 @@ fn shipped_calibrations_agree_with_opencv_on_the_same_photos() {
         let cv = &fixture["opencv"]["baseline"];
         let rms = ours.rms_px.expect("the file records the RMS");
         if cv["ok"].as_bool().unwrap() {
-            let k = |r: usize, c: usize| cv["camera_matrix"][r][c].as_f64().unwrap();
-            let i = &ours.model.intrinsics;
-            for (name, a, b) in [
-                ("fx", i.fx, k(0, 0)),
-                ("fy", i.fy, k(1, 1)),
-                ("cx", i.cx, k(0, 2)),
-                ("cy", i.cy, k(1, 2)),
-            ] {
-                let rel = (a - b).abs() / b.abs();
-                println!("{set} {name}: calib/ {a:.4}, cv2.fisheye {b:.4}, relative {rel:.2e}");
-                assert!(rel <= INTRINSICS_REL, "{set} {name}: ours {a}, OpenCV {b}");
-            }
+            assert_intrinsics_match(set, &ours.model.intrinsics, cv, "cv2.fisheye");
             let cv_rms = cv["rms"].as_f64().unwrap();
             println!("{set} rms: calib/ {rms:.4}, cv2.fisheye {cv_rms:.4}");
             assert!(
@@ -71,19 +85,7 @@ fn shipped_calibrations_agree_with_opencv_on_the_same_photos() {
                 "{set}: RMS {rms} vs OpenCV {cv_rms}"
             );
         } else {
-            let cols = fixture["board"]["cols"].as_u64().unwrap() as usize;
-            let rows = fixture["board"]["rows"].as_u64().unwrap() as usize;
-            let square = fixture["board"]["square"].as_f64().unwrap();
-            let object = board_object_points(cols, rows, square);
-            let views: Vec<View> = fixture["views"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|v| View {
-                    object_points: object.clone(),
-                    image_points: common::points2(&v["corners"]),
-                })
-                .collect();
+            let views = common::board_views(&fixture);
             // A view with a corner beyond the field the file's model describes (a board
             // OpenCV found that ours did not, reaching past the calibrated field) cannot be
             // scored: it is counted, and must stay a minority.
@@ -120,23 +122,10 @@ fn shipped_calibrations_agree_with_opencv_on_the_same_photos() {
         }
     }
     for set in sets.iter().filter(|s| !fisheye_sets.contains(s)) {
-        let path = calib_dir.join(format!("{set}.yaml"));
-        let ours = read_calibration(&path)
-            .unwrap_or_else(|e| panic!("calib/{set}.yaml is not shipped or unreadable: {e}"));
+        let ours = read_shipped(&calib_dir, set);
         let fixture = common::read_json(&fixtures.join(format!("{set}.json")));
         let cv = &fixture["opencv"]["default"];
-        let k = |r: usize, c: usize| cv["camera_matrix"][r][c].as_f64().unwrap();
-        let i = &ours.model.intrinsics;
-        for (name, a, b) in [
-            ("fx", i.fx, k(0, 0)),
-            ("fy", i.fy, k(1, 1)),
-            ("cx", i.cx, k(0, 2)),
-            ("cy", i.cy, k(1, 2)),
-        ] {
-            let rel = (a - b).abs() / b.abs();
-            println!("{set} {name}: calib/ {a:.4}, OpenCV {b:.4}, relative {rel:.2e}");
-            assert!(rel <= INTRINSICS_REL, "{set} {name}: ours {a}, OpenCV {b}");
-        }
+        assert_intrinsics_match(set, &ours.model.intrinsics, cv, "OpenCV");
         let size = ours.image_size.expect("the file records the image size");
         assert_eq!(
             [u64::from(size.width), u64::from(size.height)],

@@ -29,7 +29,7 @@
 mod common;
 
 use nalgebra::Vector2;
-use overcam::calib::{board_object_points, calibrate, CalibrationOptions, CalibrationResult, View};
+use overcam::calib::{calibrate, CalibrationOptions, CalibrationResult};
 use overcam::camera::{
     undistort_point, CameraModel, Distortion, ImageSize, Intrinsics, UndistortMode,
 };
@@ -51,31 +51,6 @@ const SAME_MINIMUM: f64 = 1.01;
 const MAX_SKIPPED_SHARE: f64 = 0.05;
 /// Grid over the image for the model comparison, per axis.
 const GRID: usize = 24;
-
-fn views_of(fixture: &Value) -> Vec<View> {
-    let b = &fixture["board"];
-    let cols = b["cols"].as_u64().unwrap() as usize;
-    let rows = b["rows"].as_u64().unwrap() as usize;
-    let square = b["square"]
-        .as_f64()
-        .or_else(|| b["square_m"].as_f64())
-        .unwrap();
-    let object = board_object_points(cols, rows, square);
-    fixture["views"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| View {
-            object_points: object.clone(),
-            image_points: common::points2(&v["corners"]),
-        })
-        .collect()
-}
-
-fn size_of(fixture: &Value) -> ImageSize {
-    let s = &fixture["image_size"];
-    ImageSize::new(s[0].as_u64().unwrap() as u32, s[1].as_u64().unwrap() as u32).unwrap()
-}
 
 /// OpenCV's model from its answer.
 pub fn opencv_model(o: &Value) -> CameraModel {
@@ -258,8 +233,8 @@ fn calibration_matches_opencv_on_every_shared_set() {
     for set in sets.as_array().unwrap() {
         let set = set.as_str().unwrap();
         let fixture = common::read_json(&dir.join(format!("{set}.json")));
-        let views = views_of(&fixture);
-        let size = size_of(&fixture);
+        let views = common::board_views(&fixture);
+        let size = common::image_size(&fixture);
         for flag in ["default", "fix_k3", "rational"] {
             let start = Instant::now();
             let fisheye_lens = is_fisheye_set(set);

@@ -18,7 +18,7 @@
 mod common;
 
 use nalgebra::{Vector2, Vector3};
-use overcam::calib::{board_object_points, calibrate, check_calibration, CalibrationOptions, View};
+use overcam::calib::{calibrate, check_calibration, CalibrationOptions, View};
 use overcam::camera::fisheye::ray_from_pixel;
 use overcam::camera::{project_points, CameraModel, Distortion, ImageSize, Intrinsics, LensModel};
 use serde_json::Value;
@@ -36,27 +36,6 @@ const HELD_OUT_FLOOR_PX: f64 = 0.1;
 const TRUTH_REL: f64 = 0.002;
 /// Mean lens error against the truth, pixels.
 const LENS_PX: f64 = 0.1;
-
-fn views_of(fixture: &Value) -> Vec<View> {
-    let b = &fixture["board"];
-    let cols = b["cols"].as_u64().unwrap() as usize;
-    let rows = b["rows"].as_u64().unwrap() as usize;
-    let object = board_object_points(cols, rows, b["square"].as_f64().unwrap());
-    fixture["views"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| View {
-            object_points: object.clone(),
-            image_points: common::points2(&v["corners"]),
-        })
-        .collect()
-}
-
-fn size_of(fixture: &Value) -> ImageSize {
-    let s = &fixture["image_size"];
-    ImageSize::new(s[0].as_u64().unwrap() as u32, s[1].as_u64().unwrap() as u32).unwrap()
-}
 
 fn fisheye() -> CalibrationOptions {
     CalibrationOptions {
@@ -126,8 +105,8 @@ fn fisheye_calibration_matches_or_beats_opencv_on_the_shared_sets() {
     for set in sets.as_array().unwrap() {
         let set = set.as_str().unwrap();
         let fixture = common::read_json(&dir.join(format!("{set}.json")));
-        let views = views_of(&fixture);
-        let size = size_of(&fixture);
+        let views = common::board_views(&fixture);
+        let size = common::image_size(&fixture);
         let start = Instant::now();
         let ours = match calibrate(&views, size, &fisheye()) {
             Ok(r) => r,
@@ -212,8 +191,8 @@ fn the_wide_lens_opencv_cannot_start_is_recovered() {
         &fixture["truth"]["camera_matrix"],
         &fixture["truth"]["dist_coeffs"],
     );
-    let views = views_of(&fixture);
-    let size = size_of(&fixture);
+    let views = common::board_views(&fixture);
+    let size = common::image_size(&fixture);
     let ours = calibrate(&views, size, &fisheye()).unwrap();
     assert!(ours.converged && ours.rejected.is_empty());
     let (a, b) = (ours.model.intrinsics, truth.intrinsics);

@@ -110,3 +110,32 @@ distortion_coefficients: !!opencv-matrix
    dt: d
    data: [ 0., 0., 0., 0., 0. ]
 ";
+
+/// The views of a calibration fixture: its board (`cols`, `rows`, `square` or `square_m`)
+/// at every view's `corners` (pixels).
+pub fn board_views(fixture: &serde_json::Value) -> Vec<overcam::calib::View> {
+    let b = &fixture["board"];
+    let cols = b["cols"].as_u64().unwrap() as usize;
+    let rows = b["rows"].as_u64().unwrap() as usize;
+    let square = b["square"]
+        .as_f64()
+        .or_else(|| b["square_m"].as_f64())
+        .unwrap();
+    let object = overcam::calib::board_object_points(cols, rows, square);
+    fixture["views"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| overcam::calib::View {
+            object_points: object.clone(),
+            image_points: points2(&v["corners"]),
+        })
+        .collect()
+}
+
+/// The `image_size` of a fixture.
+pub fn image_size(fixture: &serde_json::Value) -> overcam::camera::ImageSize {
+    let s = &fixture["image_size"];
+    overcam::camera::ImageSize::new(s[0].as_u64().unwrap() as u32, s[1].as_u64().unwrap() as u32)
+        .unwrap()
+}
