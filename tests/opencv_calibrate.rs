@@ -106,16 +106,6 @@ fn options(flag: &str) -> CalibrationOptions {
 }
 
 /// Compares one result with OpenCV's; returns failure lines.
-/// True when the shared set is a fisheye lens (its set.json says so).
-fn is_fisheye_set(set: &str) -> bool {
-    common::data_dir().is_some_and(|d| {
-        std::fs::read_to_string(d.join(set).join("set.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<Value>(&t).ok())
-            .is_some_and(|v| v["camera_model"] == "fisheye")
-    })
-}
-
 fn compare(
     name: &str,
     ours: &CalibrationResult,
@@ -237,7 +227,8 @@ fn calibration_matches_opencv_on_every_shared_set() {
         let size = common::image_size(&fixture);
         for flag in ["default", "fix_k3", "rational"] {
             let start = Instant::now();
-            let fisheye_lens = is_fisheye_set(set);
+            // The set's set.json says so (the fixture copies its `camera_model`).
+            let fisheye_lens = fixture["camera_model"] == "fisheye";
             let ours = match calibrate(&views, size, &options(flag)) {
                 Ok(r) => r,
                 // The pinhole start on a fisheye lens: the distortion bends the homographies

@@ -1,7 +1,7 @@
 """Area `chessboard`: OpenCV's findChessboardCorners and the calibration cornerSubPix on the
 shared chessboard photos, for `tests/opencv_chessboard.rs`.
 
-For every set whose `set.json` says `"kind": "chessboard"` (board from `pattern_size`), every
+For every set (the shared data and `tests/data`, `xc_sets.py`) whose `set.json` says `"kind": "chessboard"` (board from `pattern_size`), every
 image is read with `cv2.imread(IMREAD_GRAYSCALE)` and written as `images/<set>__<stem>.png`,
 so the Rust side sees the grey pixels OpenCV saw. `cases.json` lists, per case:
 - `png`, `set`, `file`, `size` [W, H], `pattern` [cols, rows];
@@ -26,6 +26,8 @@ import time
 
 import cv2
 import numpy as np
+
+from xc_sets import photo_sets
 
 FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
 SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.001)
@@ -96,21 +98,18 @@ def generate(out: pathlib.Path, data: pathlib.Path) -> None:
         return {"png": png, "set": set_name, "file": path.name,
                 "size": [int(gray.shape[1]), int(gray.shape[0])]}
 
-    for set_dir in sorted(p for p in data.iterdir() if (p / "set.json").is_file()):
-        meta = json.loads((set_dir / "set.json").read_text())
-        if meta.get("kind") != "chessboard":
-            continue
+    for set_name, set_dir, meta in photo_sets(data, kind="chessboard"):
         pattern = tuple(meta["pattern_size"])
         files = sorted(p for p in set_dir.iterdir() if p.suffix.lower() in (".jpg", ".png"))
         for k, path in enumerate(files):
             gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-            base = add_image(set_dir.name, path, gray)
+            base = add_image(set_name, path, gray)
             cases.append({**base, "kind": "board", **detect(gray, pattern)})
-            if set_dir.name in TURNED_SETS:
+            if set_name in TURNED_SETS:
                 for name, turn in TRANSFORMS.items():
                     cases.append({**base, "kind": "turned", "transform": name,
                                   **detect(turn(gray), pattern)})
-            if k < WRONG_SETS.get(set_dir.name, 0):
+            if k < WRONG_SETS.get(set_name, 0):
                 cases.append({**base, "kind": "transposed", **detect(gray, pattern[::-1])})
                 for wrong in WRONG:
                     c = {**base, "kind": "wrong", **detect(gray, wrong)}

@@ -1,12 +1,11 @@
 """Area `fisheye_calib`: `cv2.fisheye.calibrate` on the shared fisheye chessboard sets and on
 a synthetic wide lens where it is known to fail.
 
-The sets are those of the `--data` folder, then those of the repository's own `tests/data/`
-(if it exists; `REPO_DATA`), whose `set.json` has `"kind": "chessboard"` and
-`"camera_model": "fisheye"`. A `tests/data` set whose folder name is already taken by a `--data`
-set is written as `tests-data-<name>`, so every name in `sets.json` is unique. Per set:
+The sets are those of the `--data` folder and of the repository's own `tests/data/`
+(`xc_sets.py`) whose `set.json` has `"kind": "chessboard"` and `"camera_model": "fisheye"`.
+Per set (`dir` is its folder):
 - the corners of xc_calibrate.find_corners (findChessboardCorners ADAPTIVE_THRESH |
-  NORMALIZE_IMAGE, then cornerSubPix 11x11, 30 iterations, 0.001) are written, so overcam
+  NORMALIZE_IMAGE, then cornerSubPix with per-corner windows, 30 iterations, 0.001) are written, so overcam
   calibrates on the same points;
 - cv2.fisheye.calibrate with RECOMPUTE_EXTRINSIC | FIX_SKEW (OpenCV's tutorial baseline,
   opencv-notes §9.5), with the same plus CHECK_COND, and with flags 0: K, D, rms, or the error
@@ -26,6 +25,7 @@ import cv2
 import numpy as np
 
 import xc_calibrate
+from xc_sets import REPO_DATA, photo_sets
 
 BASELINE = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
 FLAGS = {
@@ -34,8 +34,6 @@ FLAGS = {
     "flags0": 0,
 }
 CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, np.finfo(float).eps)
-# The repository's own test sets, read as well as those of `--data`.
-REPO_DATA = pathlib.Path(__file__).resolve().parents[2] / "tests/data"
 
 
 def fisheye_calibrate(obj, img, size, flags, repeats=1):
@@ -62,10 +60,8 @@ def fisheye_calibrate(obj, img, size, flags, repeats=1):
     }
 
 
-def shared_set(d, out, name=None):
-    """Writes `<name>.json` (the folder's name unless given) and returns the name."""
-    name = name or d.name
-    meta = json.loads((d / "set.json").read_text())
+def shared_set(name, d, meta, out):
+    """Writes `<name>.json` and returns the name."""
     cols, rows = meta["pattern_size"]
     square = float(meta.get("square_size", 1.0))
     files = sorted(p for p in d.iterdir() if p.suffix.lower() in (".jpg", ".jpeg", ".png"))
@@ -88,6 +84,7 @@ def shared_set(d, out, name=None):
                for k, f in FLAGS.items()}
     (out / f"{name}.json").write_text(json.dumps({
         "set": name,
+        "dir": str(d.resolve()),
         "board": {"cols": cols, "rows": rows, "square": square},
         "image_size": list(size),
         "views": views,
@@ -129,26 +126,9 @@ def synthetic_wide(out):
     }))
 
 
-def fisheye_sets(data):
-    """The folders of `data` (sorted) whose set.json describes a fisheye chessboard set."""
-    found = []
-    for d in sorted(data.iterdir()):
-        f = d / "set.json"
-        if f.is_file():
-            meta = json.loads(f.read_text())
-            if meta.get("kind") == "chessboard" and meta.get("camera_model") == "fisheye":
-                found.append(d)
-    return found
-
-
 def generate(out, data):
-    sets = [shared_set(d, out) for d in fisheye_sets(data)]
-    if REPO_DATA.is_dir() and REPO_DATA.resolve() != data.resolve():
-        for d in fisheye_sets(REPO_DATA):
-            name = d.name
-            while name in sets:
-                name = f"tests-data-{name}"
-            sets.append(shared_set(d, out, name))
+    sets = [shared_set(name, d, meta, out)
+            for name, d, meta in photo_sets(data, kind="chessboard", camera_model="fisheye")]
     if not sets:
         raise FileNotFoundError(f"no fisheye chessboard set in {data} or {REPO_DATA}")
     (out / "sets.json").write_text(json.dumps(sets))
