@@ -4,10 +4,10 @@
 //! the field by `spread_board_views` (a quarter reaching 90 % or more of the way to the image
 //! border or circle, outermost corners up to 91° from the axis, tilts up to 60°), 3×3
 //! supersampling, room lighting, blur σ = 0.8 px, grey noise σ = 2. Our detector
-//! (`find_chessboard`), then `refine_corners` with a half-window of a third of the view's
-//! smallest corner spacing (2..=11 px: the squares shrink to 9 px near the rim, where the
-//! usual 11×11 or 23×23 window reaches the neighbouring corners and biases them; see
-//! [`refine_half_window`]), then `calibrate` with the fisheye model.
+//! (`find_chessboard`), then `refine_corners_adaptive` (the calibration refinement of
+//! `overcam calibrate`: per-corner half-windows of a quarter of the distance to the nearest
+//! corner, 4..=11 px; the squares shrink to 9 px near the rim, where the usual 23×23 window reaches
+//! the neighbouring corners and biases them), then `calibrate` with the fisheye model.
 //!
 //! Checks against the truth:
 //! - [`FOCAL_REL`]: fx and fy within 0.5 % (issue 17's bound);
@@ -20,18 +20,19 @@
 //!   corners lie within [`CORNER_MEAN_PX`] mean of the truth (either order: the board's
 //!   half-turn symmetry).
 //!
-//! Measured when written, this seed: 20 of 20 found, corners 0.04–0.11 px mean per view, fx
-//! +0.005 %, fy −0.002 %, lens error 0.065 px; about 2 s in the dev profile. Over seeds 1–8
-//! (same settings): 18–20 of 20 found (the 8 misses are all tilted 43–58°, 6 of them with
-//! the outermost corner at 85–98 % of the way to the image circle), focal within 0.032 %, lens
-//! error 0.017–0.074 px. With 12 views the principal point is loose enough (σ ≈ 0.1 px) that
+//! Measured when written, this seed: 20 of 20 found, corners 0.031–0.091 px mean per view,
+//! fx −0.018 %, fy −0.021 %, lens error 0.075 px; about 2 s in the dev profile. Over seeds
+//! 1–8 (same settings): 18–20 of 20 found (the misses are all tilted 43–58°, most with the
+//! outermost corner at 85–98 % of the way to the image circle), focal within 0.04 %, lens
+//! error 0.015–0.077 px. With 12 views the principal point is loose enough (σ ≈ 0.1 px) that
 //! the lens error reaches 0.17–0.22 px on some seeds; with a fixed 11×11 refinement window it
-//! reaches 0.38 px on this seed (corners biased 0.19 px mean on the 91° view).
+//! reaches 0.38 px on this seed (corners biased 0.19 px mean on the 91° view), with a third
+//! of the corner distance instead of a quarter 0.114 px on seed 5.
 
 use nalgebra::{Point2, Vector2, Vector3};
 use overcam::calib::{
-    calibrate, find_chessboard, refine_corners, BoardSize, CalibrationOptions, ChessboardParams,
-    SubpixCriteria, View,
+    calibrate, find_chessboard, refine_corners_adaptive, BoardSize, CalibrationOptions,
+    ChessboardParams, SubpixCriteria, View,
 };
 use overcam::camera::fisheye::ray_from_pixel;
 use overcam::camera::{project_points, CameraModel, ImageSize, LensModel};
@@ -74,22 +75,6 @@ fn corner_error(found: &[Point2<f64>], truth: &[Point2<f64>]) -> f64 {
             / truth.len() as f64
     };
     mean(false).min(mean(true))
-}
-
-/// The refinement's half-window for corners `c` of a `cols`-wide board: a third of the
-/// smallest distance between neighbouring corners, 2..=11 px (cornerSubPix's window must stay
-/// clear of the neighbouring corners, whose edges bias it).
-fn refine_half_window(c: &[Point2<f64>], cols: usize) -> usize {
-    let mut spacing = f64::INFINITY;
-    for (i, p) in c.iter().enumerate() {
-        if (i + 1) % cols != 0 {
-            spacing = spacing.min((c[i + 1] - p).norm());
-        }
-        if let Some(q) = c.get(i + cols) {
-            spacing = spacing.min((q - p).norm());
-        }
-    }
-    ((spacing / 3.0) as usize).clamp(2, 11)
 }
 
 /// The mean lens error (see the module doc), and the number of grid pixels it covers.
@@ -168,11 +153,12 @@ fn fisheye_set_calibrates_to_the_truth() -> Result<(), Box<dyn std::error::Error
             missed.push(describe);
             continue;
         };
-        let half = refine_half_window(&corners, pattern.cols);
-        refine_corners(&image, &mut corners, half, criteria)?;
+        let halves = refine_corners_adaptive(&image, &mut corners, pattern, criteria)?;
         let error = corner_error(&corners, &pose.corners);
         eprintln!(
-            "{describe}: found (half-window {half}), corners {error:.3} px mean from the truth"
+            "{describe}: found (half-windows {}..={}), corners {error:.3} px mean from the truth",
+            halves.iter().min().unwrap_or(&0),
+            halves.iter().max().unwrap_or(&0)
         );
         assert!(
             error < CORNER_MEAN_PX,

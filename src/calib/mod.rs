@@ -18,8 +18,9 @@ pub use calibrate::{
     CheckResult, RejectedView, StdDevs, View, MAX_POSE_CONDITION,
 };
 pub use chessboard::{
-    find_chessboard, refine_corners, BoardSize, ChessboardError, ChessboardParams,
-    CALIB_SUBPIX_CRITERIA, CALIB_SUBPIX_HALF_WINDOW,
+    adaptive_half_windows, find_chessboard, refine_corners, refine_corners_adaptive, BoardSize,
+    ChessboardError, ChessboardParams, CALIB_SUBPIX_CRITERIA, CALIB_SUBPIX_HALF_WINDOW,
+    MIN_SUBPIX_HALF_WINDOW,
 };
 pub use error::CalibError;
 pub use select::{select_model, CalibModel, ModelScore, Selection};

@@ -2,8 +2,9 @@
 //! or re-checks an existing calibration on new photos (`--check FILE`).
 //!
 //! Photos (files, or folders of .jpg/.jpeg/.png) are processed in parallel: grey
-//! conversion, [`find_chessboard`], `cornerSubPix` (half-window 11, 30 iterations, 0.001 px,
-//! as OpenCV's tutorial). A photo is rejected, with its reason, when it cannot be read, its
+//! conversion, [`find_chessboard`], `cornerSubPix` (30 iterations, 0.001 px as OpenCV's
+//! tutorial; each corner's half-window a quarter of the distance to its nearest corner,
+//! 4..=11 px, [`refine_corners_adaptive`]: the tutorial's fixed 11 biases small squares). A photo is rejected, with its reason, when it cannot be read, its
 //! size differs from the majority size of the readable photos (the calibration is made at one
 //! size), or the board is not found. A progress bar goes to stderr; the JSON summary to stdout:
 //! `{"model", "rms", "image_size", "camera_matrix", "dist_coeffs", "std_devs", "views_used",
@@ -41,7 +42,7 @@ use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::Vector2;
 use overcam::calib::{
-    board_object_points, calibrate, check_calibration, find_chessboard, refine_corners,
+    board_object_points, calibrate, check_calibration, find_chessboard, refine_corners_adaptive,
     select_model, BoardSize, CalibModel, CalibrationOptions, CalibrationResult, ChessboardParams,
     Selection, SubpixCriteria, View,
 };
@@ -61,8 +62,6 @@ use std::time::Instant;
 pub const NEW_VIEW_FRACTION: f64 = 0.05;
 /// Frames read from a webcam at most, kept or not.
 pub const MAX_CAMERA_FRAMES: usize = 10_000;
-/// cornerSubPix half-window for calibration (OpenCV's tutorial: winSize (11, 11)).
-const SUBPIX_HALF_WINDOW: usize = 11;
 
 /// Folds of the held-out comparison of `--model auto`.
 const AUTO_FOLDS: usize = 5;
@@ -251,7 +250,7 @@ fn detect(
         max_iterations: 30,
         epsilon: 0.001,
     };
-    refine_corners(gray, &mut corners, SUBPIX_HALF_WINDOW, criteria)
+    refine_corners_adaptive(gray, &mut corners, board, criteria)
         .map_err(|e| format!("corner refinement failed: {e}"))?;
     timings.add(&timings.subpix_ns, start);
     Ok(Some(

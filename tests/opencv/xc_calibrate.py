@@ -1,11 +1,13 @@
 """Area `calibrate`: OpenCV's chessboard calibration on the shared photos and on overcam's
 ground-truth renders.
 
-Per shared set with `"kind": "chessboard"` (`<set>.json`):
+Per set with `"kind": "chessboard"` (`<set>.json`; the shared data and `tests/data`, see
+`xc_sets.py`; `dir` is the set's folder, `camera_model` its set.json's, default "standard"):
 - every image is read in grey; images whose size differs from the set's majority size are
   skipped (recorded in `rejected` with the reason), like udacity's two 1281x721 photos;
 - findChessboardCorners(flags ADAPTIVE_THRESH | NORMALIZE_IMAGE), then
-  cornerSubPix((11, 11), (-1, -1), (EPS + MAX_ITER, 30, 0.001)); the corners (float64) of each
+  cornerSubPix((h, h), (-1, -1), (EPS + MAX_ITER, 30, 0.001)) with overcam's per-corner h
+  (`half_windows`, 4..11 px); the corners (float64) of each
   image where the board was found are written, so overcam calibrates on the same points;
 - object points (c·s, r·s, 0) with s = the set's square_size;
 - calibrateCameraExtended with flags 0, CALIB_FIX_K3 and CALIB_RATIONAL_MODEL: K, D, rms,
@@ -29,6 +31,8 @@ import time
 
 import cv2
 import numpy as np
+
+from xc_sets import photo_sets
 
 CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.001)
 FLAGS = {
@@ -71,17 +75,45 @@ def calibrate(obj, img, size, flags, repeats=3):
     }
 
 
+def half_windows(c, cols, rows):
+    """overcam's calibration half-windows (`adaptive_half_windows`): a quarter of each corner's
+    distance to its nearest row, column or (divided by sqrt 2) diagonal neighbour, rounded,
+    clamped to 4..11 px."""
+    p = c.reshape(rows, cols, 2).astype(np.float64)
+    near = np.full((rows, cols), np.inf)
+
+    def link(a, b, d):
+        near[a] = np.minimum(near[a], d)
+        near[b] = np.minimum(near[b], d)
+
+    s = np.s_
+    link(s[:, :-1], s[:, 1:], np.linalg.norm(p[:, 1:] - p[:, :-1], axis=2))
+    link(s[:-1, :], s[1:, :], np.linalg.norm(p[1:, :] - p[:-1, :], axis=2))
+    link(s[:-1, :-1], s[1:, 1:], np.linalg.norm(p[1:, 1:] - p[:-1, :-1], axis=2) / np.sqrt(2))
+    link(s[:-1, 1:], s[1:, :-1], np.linalg.norm(p[1:, :-1] - p[:-1, 1:], axis=2) / np.sqrt(2))
+    # np.round is half-to-even, Rust's f64::round half-away: use floor(x + 0.5) (x >= 0).
+    return np.clip(np.floor(near / 4.0 + 0.5), 4, 11).astype(int).ravel()
+
+
 def find_corners(gray, cols, rows):
+    """findChessboardCorners, then cornerSubPix with overcam's per-corner half-windows
+    (`half_windows`; the tutorial's fixed (11, 11) pulls corners of small squares towards their
+    neighbours, even onto them), corners of one window size in one call."""
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
     ok, c = cv2.findChessboardCorners(gray, (cols, rows), flags=flags)
     if not ok:
         return None
-    c = cv2.cornerSubPix(gray, c, (11, 11), (-1, -1), CRITERIA)
-    return c.reshape(-1, 2).astype(np.float64)
+    c = c.reshape(-1, 2)
+    halves = half_windows(c, cols, rows)
+    out = c.copy()
+    for h in np.unique(halves):
+        m = halves == h
+        out[m] = cv2.cornerSubPix(gray, c[m].reshape(-1, 1, 2).copy(), (int(h), int(h)), (-1, -1),
+                                  CRITERIA).reshape(-1, 2)
+    return out.astype(np.float64)
 
 
-def shared_set(d: pathlib.Path, out: pathlib.Path):
-    meta = json.loads((d / "set.json").read_text())
+def shared_set(set_name: str, d: pathlib.Path, meta: dict, out: pathlib.Path):
     cols, rows = meta["pattern_size"]
     square = float(meta.get("square_size", 1.0))
     files = sorted(p for p in d.iterdir() if p.suffix.lower() in (".jpg", ".jpeg", ".png"))
@@ -109,14 +141,16 @@ def shared_set(d: pathlib.Path, out: pathlib.Path):
     imgs = [np.array(v["corners"], np.float32).reshape(-1, 1, 2) for v in views]
     results = {k: calibrate(objs, imgs, size, f, 3 if f == 0 else 1) for k, f in FLAGS.items()}
     fixture = {
-        "set": d.name,
+        "set": set_name,
+        "dir": str(d.resolve()),
+        "camera_model": meta.get("camera_model", "standard"),
         "board": {"cols": cols, "rows": rows, "square": square},
         "image_size": list(size),
         "views": views,
         "rejected": rejected,
         "opencv": results,
     }
-    (out / f"{d.name}.json").write_text(json.dumps(fixture))
+    (out / f"{set_name}.json").write_text(json.dumps(fixture))
 
 
 def renders_dir() -> pathlib.Path:
@@ -176,10 +210,8 @@ def synthetic(out: pathlib.Path):
 
 def generate(out: pathlib.Path, data: pathlib.Path) -> None:
     sets = []
-    for d in sorted(data.iterdir()):
-        f = d / "set.json"
-        if f.is_file() and json.loads(f.read_text()).get("kind") == "chessboard":
-            shared_set(d, out)
-            sets.append(d.name)
+    for name, d, meta in photo_sets(data, kind="chessboard"):
+        shared_set(name, d, meta, out)
+        sets.append(name)
     (out / "sets.json").write_text(json.dumps(sets))
     synthetic(out)

@@ -145,6 +145,11 @@ pub const OPENCV_BORDER_PX: f64 = 8.0;
 /// pixels: a 23×23 window.
 pub const CALIB_SUBPIX_HALF_WINDOW: usize = 11;
 
+/// Smallest half-window of [`adaptive_half_windows`], pixels: below 4 (a 9×9 window) a
+/// start that is 2-3 px off, as findChessboardCorners' can be on a fisheye rim, may wander to
+/// a wrong corner (up to 3.5 px off on the rendered T265-like set with 2 and 3).
+pub const MIN_SUBPIX_HALF_WINDOW: usize = 4;
+
 /// Stop rule of the usual calibration refinement: 30 iterations or 0.001 px.
 pub const CALIB_SUBPIX_CRITERIA: SubpixCriteria = SubpixCriteria {
     max_iterations: 30,
@@ -790,6 +795,91 @@ pub fn refine_corners(
         *o = Point2::new(f64::from(p.x), f64::from(p.y));
     }
     Ok(())
+}
+
+/// Per-corner cornerSubPix half-windows for calibration, pixels: a quarter of the distance from
+/// each corner to its nearest neighbour (row and column neighbours, and diagonal neighbours
+/// divided by √2, which come closer on sheared fisheye squares), rounded, clamped to
+/// [`MIN_SUBPIX_HALF_WINDOW`]..=[`CALIB_SUBPIX_HALF_WINDOW`].
+///
+/// Why: the tutorial's fixed 11 px half-window reaches the next grid lines once squares are
+/// under ~23 px (small or far boards, the rim of a fisheye image), and their gradients pull
+/// the corner off, sometimes onto its neighbour; and the larger the window, the more a curved
+/// (distorted) grid line biases it. On rendered fisheye sets (OpenCV's findChessboardCorners
+/// then cornerSubPix, `render_chessboards --fisheye`) the mean distance to the true corners
+/// goes from 0.27 to 0.051 px (190° lens, 1280×960) and from 0.39 to 0.075 px (T265-like
+/// lens), the worst corner from 9.4 to 0.25 px and from 13.6 to 0.38 px. A third of the
+/// distance scatters a little less (0.049 and 0.065 px mean) but its bias shows in the
+/// calibration: over 8 seeds of `tests/fisheye_truth.rs` the lens error reached 0.114 px with
+/// a third and 0.077 px with a quarter. Boards whose corners are all 42 px or more apart keep
+/// 11 everywhere.
+///
+/// `corners` are row-major (`board.cols` per row); a count that is not `cols × rows` gets
+/// [`CALIB_SUBPIX_HALF_WINDOW`] for every corner.
+pub fn adaptive_half_windows(corners: &[Point2<f64>], board: BoardSize) -> Vec<usize> {
+    let (cols, rows) = (board.cols, board.rows);
+    if corners.len() != cols * rows {
+        return vec![CALIB_SUBPIX_HALF_WINDOW; corners.len()];
+    }
+    let mut near = vec![f64::INFINITY; corners.len()];
+    let mut link = |a: usize, b: usize, scale: f64| {
+        let d = (corners[a] - corners[b]).norm() * scale;
+        near[a] = near[a].min(d);
+        near[b] = near[b].min(d);
+    };
+    let diag = std::f64::consts::FRAC_1_SQRT_2;
+    for r in 0..rows {
+        for k in 0..cols {
+            let i = r * cols + k;
+            if k + 1 < cols {
+                link(i, i + 1, 1.0);
+            }
+            if r + 1 < rows {
+                link(i, i + cols, 1.0);
+                if k + 1 < cols {
+                    link(i, i + cols + 1, diag);
+                }
+                if k > 0 {
+                    link(i, i + cols - 1, diag);
+                }
+            }
+        }
+    }
+    near.iter()
+        .map(|&d| {
+            // NaN and infinite distances (no usable neighbour) keep the tutorial window.
+            let half = (d / 4.0).round();
+            if half.is_finite() {
+                (half.max(0.0) as usize).clamp(MIN_SUBPIX_HALF_WINDOW, CALIB_SUBPIX_HALF_WINDOW)
+            } else {
+                CALIB_SUBPIX_HALF_WINDOW
+            }
+        })
+        .collect()
+}
+
+/// The calibration refinement with [`adaptive_half_windows`]: each corner refined by
+/// cornerSubPix with its own window (corners of one window size in one call), in place.
+/// Returns the half-windows used, pixels.
+pub fn refine_corners_adaptive(
+    gray: &GrayImage,
+    corners: &mut [Point2<f64>],
+    board: BoardSize,
+    criteria: SubpixCriteria,
+) -> Result<Vec<usize>, ChessboardError> {
+    let halves = adaptive_half_windows(corners, board);
+    let mut sizes = halves.clone();
+    sizes.sort_unstable();
+    sizes.dedup();
+    for half in sizes {
+        let idx: Vec<usize> = (0..corners.len()).filter(|&i| halves[i] == half).collect();
+        let mut group: Vec<Point2<f64>> = idx.iter().map(|&i| corners[i]).collect();
+        refine_corners(gray, &mut group, half, criteria)?;
+        for (&i, p) in idx.iter().zip(group) {
+            corners[i] = p;
+        }
+    }
+    Ok(halves)
 }
 
 #[cfg(test)]

@@ -373,3 +373,110 @@ proptest! {
         }
     }
 }
+
+/// Row-major corners of a `cols`×`rows` grid with spacing `dx`, `dy` (pixels), sheared by
+/// `shear` px of x per row.
+fn grid_corners(cols: usize, rows: usize, dx: f64, dy: f64, shear: f64) -> Vec<Point2<f64>> {
+    (0..rows)
+        .flat_map(|r| {
+            (0..cols).map(move |k| {
+                Point2::new(
+                    50.0 + k as f64 * dx + r as f64 * shear,
+                    40.0 + r as f64 * dy,
+                )
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn adaptive_windows_keep_the_tutorial_window_on_large_squares() {
+    let board = BoardSize { cols: 9, rows: 6 };
+    let w = adaptive_half_windows(&grid_corners(9, 6, 60.0, 45.0, 0.0), board);
+    assert_eq!(w, vec![CALIB_SUBPIX_HALF_WINDOW; 54]);
+}
+
+#[test]
+fn adaptive_windows_are_a_quarter_of_the_nearest_corner_distance() {
+    let board = BoardSize { cols: 4, rows: 3 };
+    // 24 px squares: a quarter is 6 px; 10 px squares: 2.5, clamped to the 4 px floor.
+    assert_eq!(
+        adaptive_half_windows(&grid_corners(4, 3, 24.0, 24.0, 0.0), board),
+        vec![6; 12]
+    );
+    assert_eq!(
+        adaptive_half_windows(&grid_corners(4, 3, 10.0, 10.0, 0.0), board),
+        vec![MIN_SUBPIX_HALF_WINDOW; 12]
+    );
+    // Rows 30 px apart, columns 20 px: the nearer neighbour sets it (20 / 4 = 5).
+    assert_eq!(
+        adaptive_half_windows(&grid_corners(4, 3, 20.0, 30.0, 0.0), board),
+        vec![5; 12]
+    );
+}
+
+#[test]
+fn adaptive_windows_see_diagonal_neighbours_on_sheared_squares() {
+    let board = BoardSize { cols: 4, rows: 3 };
+    // 40 px rows and columns, but each row shifted 36 px: the corner one row down and one
+    // column left is sqrt(4² + 40²) ≈ 40.2 px away, 28.4 after the 1/√2 scaling → 7.
+    let w = adaptive_half_windows(&grid_corners(4, 3, 40.0, 40.0, 36.0), board);
+    assert_eq!(w[0], 10, "corner 0 has no down-left neighbour");
+    assert_eq!(w[1], 7);
+    assert_eq!(w[5], 7);
+}
+
+#[test]
+fn adaptive_windows_of_a_wrong_count_or_nan_keep_the_tutorial_window() {
+    let board = BoardSize { cols: 4, rows: 3 };
+    let mut c = grid_corners(4, 3, 10.0, 10.0, 0.0);
+    c.pop();
+    assert_eq!(adaptive_half_windows(&c, board), vec![11; 11]);
+    let mut c = grid_corners(4, 3, 10.0, 10.0, 0.0);
+    for p in &mut c {
+        p.x = f64::NAN;
+    }
+    assert_eq!(adaptive_half_windows(&c, board), vec![11; 12]);
+}
+
+#[test]
+fn adaptive_refinement_is_closer_than_the_tutorial_window_on_small_squares() {
+    // 14 px squares, blurred: the 11 px window reaches the next grid lines. The edges lie
+    // half-way between pixel centres (x0, y0 at .5), so the true corners are exact.
+    let (cols, rows, sq, x0, y0) = (6usize, 5usize, 14.0, 30.5, 25.5);
+    let img = board_image(cols, rows, sq, x0, y0, 150, 130);
+    let img = imageproc::filter::gaussian_blur_f32(&img, 1.0);
+    let board = BoardSize { cols, rows };
+    let truth: Vec<Point2<f64>> = (0..rows)
+        .flat_map(|r| (0..cols).map(move |k| Point2::new(x0 + k as f64 * sq, y0 + r as f64 * sq)))
+        .collect();
+    let start: Vec<Point2<f64>> = truth
+        .iter()
+        .map(|p| p + nalgebra::Vector2::new(0.7, -0.6))
+        .collect();
+    let err = |c: &[Point2<f64>]| {
+        c.iter()
+            .zip(&truth)
+            .map(|(a, b)| (a - b).norm())
+            .sum::<f64>()
+            / c.len() as f64
+    };
+    let mut fixed = start.clone();
+    refine_corners(
+        &img,
+        &mut fixed,
+        CALIB_SUBPIX_HALF_WINDOW,
+        CALIB_SUBPIX_CRITERIA,
+    )
+    .unwrap();
+    let mut adaptive = start.clone();
+    let halves =
+        refine_corners_adaptive(&img, &mut adaptive, board, CALIB_SUBPIX_CRITERIA).unwrap();
+    assert!(halves.iter().all(|&h| h == 4), "{halves:?}");
+    let (e_fixed, e_adaptive) = (err(&fixed), err(&adaptive));
+    assert!(e_adaptive < 0.05, "adaptive {e_adaptive} px");
+    assert!(
+        e_adaptive < e_fixed,
+        "adaptive {e_adaptive} px, fixed {e_fixed} px"
+    );
+}
