@@ -5,11 +5,18 @@ of examples/render_chessboards.rs (the default 20-view set in --renders, and the
 to camera matrix:
 
 - OpenCV: cv2.imread (grey) + findChessboardCorners(ADAPTIVE_THRESH | NORMALIZE_IMAGE) +
-  cornerSubPix((11,11), 30, 0.001) on every image, then calibrateCamera (flags 0) on the views
-  of the majority size, in this process, with cv2.setNumThreads(1) or OpenCV's default;
+  cornerSubPix(30, 0.001) on every image, with overcam calibrate's per-corner windows (a
+  quarter of the distance to the nearest corner, 4..11 px, tests/opencv/xc_calibrate.py
+  `half_windows`: the same work on both sides; the tutorial's fixed 11 biases small squares),
+  then calibrateCamera (flags 0) on the views of the majority size, in this process, with
+  cv2.setNumThreads(1) or OpenCV's default; on a set whose set.json says
+  `"camera_model": "fisheye"`, cv2.fisheye.calibrate (RECOMPUTE_EXTRINSIC | FIX_SKEW, OpenCV's
+  tutorial baseline) instead, and where it raises (InitExtrinsics' assert) the row says so;
 - overcam: the release binary `overcam calibrate --board B --square 1 --out TMP DIR`, the whole
   process (start-up, decoding, detection, sub-pixel, calibration with standard deviations,
-  writing the YAML), with RAYON_NUM_THREADS=1 or 2.
+  writing the YAML), with RAYON_NUM_THREADS=1 or 2; `--model fisheye` on fisheye sets.
+
+The sets are those of --data and of the repository's tests/data (tests/opencv/xc_sets.py).
 
 Each side runs --runs times per thread count; the median is reported (seconds), with the
 ratio OpenCV / overcam and both RMS values.
@@ -35,6 +42,7 @@ import os
 import pathlib
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 from collections import Counter
@@ -45,6 +53,10 @@ import numpy as np
 import benchjson
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests" / "opencv"))
+import xc_calibrate  # noqa: E402  (the fixture's refinement windows)
+from xc_sets import photo_sets  # noqa: E402
+
 EXE = ROOT / "target" / "release" / "overcam"
 FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
 SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.001)
@@ -55,7 +67,11 @@ def images(folder):
     return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_EXT)
 
 
-def opencv_run(files, cols, rows):
+FISHEYE_FLAGS = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
+FISHEYE_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, np.finfo(float).eps)
+
+
+def opencv_run(files, cols, rows, fisheye):
     objp = np.zeros((cols * rows, 3), np.float32)
     objp[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2)
     views = []
@@ -65,18 +81,30 @@ def opencv_run(files, cols, rows):
             continue
         ok, corners = cv2.findChessboardCorners(g, (cols, rows), flags=FLAGS)
         if ok:
-            corners = cv2.cornerSubPix(g, corners, (11, 11), (-1, -1), SUBPIX)
-            views.append(((g.shape[1], g.shape[0]), corners))
+            c = corners.reshape(-1, 2)
+            halves = xc_calibrate.half_windows(c, cols, rows)
+            for h in np.unique(halves):
+                m = halves == h
+                c[m] = cv2.cornerSubPix(g, c[m].reshape(-1, 1, 2).copy(), (int(h), int(h)), (-1, -1),
+                                        SUBPIX).reshape(-1, 2)
+            views.append(((g.shape[1], g.shape[0]), c.reshape(-1, 1, 2)))
     size = Counter(s for s, _ in views).most_common(1)[0][0]
     img = [c for s, c in views if s == size]
-    rms, *_ = cv2.calibrateCamera([objp] * len(img), img, size, None, None)
+    if fisheye:
+        obj = objp.reshape(-1, 1, 3).astype(np.float64)
+        rms, *_ = cv2.fisheye.calibrate([obj] * len(img), [c.astype(np.float64) for c in img], size,
+                                        np.eye(3), np.zeros(4), flags=FISHEYE_FLAGS,
+                                        criteria=FISHEYE_CRITERIA)
+    else:
+        rms, *_ = cv2.calibrateCamera([objp] * len(img), img, size, None, None)
     return rms, len(img)
 
 
-def overcam_run(folder, board, threads, out):
+def overcam_run(folder, board, threads, out, fisheye):
     env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
+    model = ["--model", "fisheye"] if fisheye else []
     p = subprocess.run(
-        [str(EXE), "calibrate", "--board", board, "--square", "1", "--out", str(out), str(folder)],
+        [str(EXE), "calibrate", "--board", board, "--square", "1", *model, "--out", str(out), str(folder)],
         env=env,
         capture_output=True,
         text=True,
@@ -114,19 +142,16 @@ def main():
     if not EXE.is_file():
         raise SystemExit(f"{EXE} missing: cargo build --release")
     sets = []
-    for d in sorted(args.data.iterdir()):
-        meta = d / "set.json"
-        if meta.is_file():
-            m = json.loads(meta.read_text())
-            if m.get("kind") == "chessboard":
-                cols, rows = m["pattern_size"]
-                sets.append((d.name, d, cols, rows, args.runs))
+    for name, d, m in photo_sets(args.data, kind="chessboard"):
+        cols, rows = m["pattern_size"]
+        fisheye = m.get("camera_model") == "fisheye"
+        sets.append((name + (" (fisheye)" if fisheye else ""), d, cols, rows, args.runs, fisheye))
     for label, folder in (("rendered 1080p (render_chessboards)", args.renders),
                           ("rendered 1080p, 100 views (render_chessboards --views 100)", args.renders100)):
         truth = folder / "truth.json"
         if truth.is_file():
             b = json.loads(truth.read_text())["board"]
-            sets.append((label, folder, b["cols"], b["rows"], args.rendered_runs or args.runs))
+            sets.append((label, folder, b["cols"], b["rows"], args.rendered_runs or args.runs, False))
     print(f"OpenCV {cv2.__version__}, nproc {os.cpu_count()}, load {os.getloadavg()[0]:.1f}, median of {args.runs} runs (s)")
     print()
     print("| set | images | OpenCV 1 thread | overcam 1 thread | ratio | OpenCV default threads | overcam 2 threads | ratio | RMS OpenCV / overcam |")
@@ -134,7 +159,7 @@ def main():
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         out = pathlib.Path(tmp) / "cal.yaml"
-        for name, folder, cols, rows, runs in sets:
+        for name, folder, cols, rows, runs, fisheye in sets:
             files = images(folder)
             if args.max_images:
                 # overcam reads a folder: give it one with only the kept images.
@@ -147,12 +172,28 @@ def main():
             row = []
             cv_once = args.opencv_once_over is not None and len(files) > args.opencv_once_over
             try:
+                cv_error = None
                 for threads in (1, 2):
-                    if threads == 1 or not cv_once:
+                    if cv_error is None and (threads == 1 or not cv_once):
                         cv2.setNumThreads(1 if threads == 1 else -1)
-                        cv_t, (cv_rms, cv_n) = timed(runs, lambda: opencv_run(files, cols, rows))
-                    oc_t, (oc_rms, oc_n) = timed(runs, lambda: overcam_run(folder, f"{cols}x{rows}", threads, out))
-                    row.append((cv_t, oc_t))
+                        try:
+                            cv_t, (cv_rms, cv_n) = timed(runs, lambda: opencv_run(files, cols, rows, fisheye))
+                        except cv2.error as e:
+                            if not fisheye:
+                                raise
+                            # cv2.fisheye.calibrate's assert: overcam is still timed.
+                            cv_error = str(e).strip().splitlines()[-1]
+                    oc_t, (oc_rms, oc_n) = timed(
+                        runs, lambda: overcam_run(folder, f"{cols}x{rows}", threads, out, fisheye))
+                    row.append((None if cv_error else cv_t, oc_t))
+                if cv_error:
+                    print(f"| {name} | {len(files)} | OpenCV failed: {cv_error} | {row[0][1]:.3f} | | | {row[1][1]:.3f} "
+                          f"| | - / {oc_rms:.4f} |", flush=True)
+                    results.append({"label": name, "images": len(files), "runs": runs, "board": [cols, rows],
+                                    "model": "fisheye", "opencv_error": cv_error, "used_overcam": oc_n,
+                                    "rms_overcam": oc_rms, "1": {"overcam_s": row[0][1]},
+                                    "default": {"overcam_s": row[1][1]}})
+                    continue
             except (SystemExit, cv2.error, IndexError) as e:
                 # One set that cannot be calibrated (too few boards found) does not end the run.
                 print(f"| {name} | {len(files)} | failed: {str(e).strip()} |", flush=True)
@@ -165,7 +206,7 @@ def main():
                 flush=True,
             )
             results.append({"label": name, "images": len(files), "runs": runs, "board": [cols, rows],
-                            "used_opencv": cv_n, "used_overcam": oc_n, "rms_opencv": cv_rms, "rms_overcam": oc_rms,
+                            "model": "fisheye" if fisheye else "standard", "used_opencv": cv_n, "used_overcam": oc_n, "rms_opencv": cv_rms, "rms_overcam": oc_rms,
                             "1": {"opencv_s": row[0][0], "overcam_s": row[0][1]},
                             "default": {"opencv_s": row[1][0], "overcam_s": row[1][1]},
                             "opencv_default_is_1_thread": cv_once})

@@ -382,9 +382,11 @@ def sec_calibrate(run, steps, summ):
     out = [f"## {title}", "",
            "Seconds from image files to camera matrix, median of "
            f"{d['runs']} run(s)" + "".join(f" ({x['label']}: {x['runs']} run(s))" for x in d["sets"]
-                                          if x.get("runs", d["runs"]) != d["runs"]) + ". OpenCV: `cv2.imread` (grey) + `findChessboardCorners` + `cornerSubPix((11,11), 30, "
-           "0.001)` per image, then `calibrateCamera` (flags 0) on the views of the majority size, in the Python "
-           "process (`cv2.setNumThreads(1)`, or OpenCV's default pool of "
+                                          if x.get("runs", d["runs"]) != d["runs"]) + ". OpenCV: `cv2.imread` (grey) + `findChessboardCorners` + `cornerSubPix(30, 0.001)` per "
+           "image with overcam calibrate's per-corner windows (a quarter of the distance to the nearest corner, "
+           "4..11 px: the same work on both sides), then `calibrateCamera` (flags 0) on the views of the majority "
+           "size, or on the fisheye sets `cv2.fisheye.calibrate` (RECOMPUTE_EXTRINSIC | FIX_SKEW) against "
+           "`overcam calibrate --model fisheye`, in the Python process (`cv2.setNumThreads(1)`, or OpenCV's default pool of "
            f"{d.get('opencv_default_threads', '?')} threads). overcam: the whole "
            "`overcam calibrate --board B --square 1 --out FILE DIR` process (start-up, JPEG/PNG decoding, "
            "detection, sub-pixel, LM with standard deviations, writing the YAML), `RAYON_NUM_THREADS=1` or 2. "
@@ -401,6 +403,13 @@ def sec_calibrate(run, steps, summ):
             summ.boolean(title, f"{s['label']}: calibrated by both", False, s["error"])
             out.append(f"| {s['label']} | {s['images']} | **failed**: {s['error']} | | | | | | | |")
             continue
+        if "opencv_error" in s:
+            # OpenCV cannot calibrate this set: overcam's time alone, no ratio, the reason.
+            out.append(f"| {s['label']} | {s['images']} (- / {s['used_overcam']}) | OpenCV fails: "
+                       f"{s['opencv_error']} | {fmt(s['1']['overcam_s'], 3)} | - | - | "
+                       f"{fmt(s['default']['overcam_s'], 3)} | - | - / {s['rms_overcam']:.4f} | "
+                       "OpenCV cannot |")
+            continue
         a, b = s["1"], s["default"]
         r1 = summ.speed(title, f"{s['label']}, 1 thread", a["opencv_s"], a["overcam_s"])
         r2 = summ.speed(title, f"{s['label']}, 2 threads", b["opencv_s"], b["overcam_s"])
@@ -408,7 +417,9 @@ def sec_calibrate(run, steps, summ):
         out.append(f"| {s['label']} | {s['images']} ({s['used_opencv']} / {s['used_overcam']}) | "
                    f"{fmt(a['opencv_s'], 3)} | {fmt(a['overcam_s'], 3)} | {ratio_str(r1)} | {fmt(b['opencv_s'], 3)}{once} | "
                    f"{fmt(b['overcam_s'], 3)} | {ratio_str(r2)} | {s['rms_opencv']:.4f} / {s['rms_overcam']:.4f} | "
-                   f"{verdict([('1 thread', r1), ('2 threads', r2)])} |")
+                   f"{verdict([('1 thread', r1), ('2 threads', r2)])}"
+                   + (" (OpenCV's answer diverged: its RMS is over 10x overcam's)"
+                      if s["rms_opencv"] > 10 * s["rms_overcam"] else "") + " |")
     out += [""]
     if any(s.get("opencv_default_is_1_thread") for s in d["sets"]):
         out += [f"† OpenCV timed once, with 1 thread, on sets of more than {d.get('opencv_once_over')} images "
