@@ -422,7 +422,7 @@ fn the_webcam_capture_loop_keeps_new_views_of_the_first_size() {
 }
 
 /// `--model fisheye` on the T265 set (a 163-degree lens where `cv2.fisheye.calibrate`'s
-/// baseline asserts, fixture `fisheye_calib`): the summary says fisheye with 4 coefficients,
+/// baseline asserts on corners refined with the tutorial's fixed 11 px window): the summary says fisheye with 4 coefficients,
 /// the OpenCV YAML carries `fisheye_model: 1` and reads back as fisheye, and `--check` with
 /// that file on the same photos finds no drift. `--model auto` picks fisheye and says why.
 #[test]
