@@ -3,7 +3,8 @@
 NORMALIZE_IMAGE, + cornerSubPix 11x11/30/0.001 when found) against overcam's find_chessboard
 (+ refine_corners), on the same grey pixels (decoded by cv2, written as PNG to a temporary
 folder that `examples/bench_chessboard.rs`, release, reads), plus a board-free 1080p photo and a
-uniform 1080p frame.
+uniform 1080p frame. The sets are those of --data and of the repository's tests/data
+(tests/opencv/xc_sets.py).
 
 Per thread count (1 and 2) OpenCV runs in this process (cv2.setNumThreads) and overcam in a
 subprocess; each side times every image --runs times after a warm-up and keeps the median.
@@ -23,6 +24,7 @@ import os
 import pathlib
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 
@@ -32,6 +34,9 @@ import numpy as np
 import benchjson
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests" / "opencv"))
+from xc_sets import photo_sets  # noqa: E402  (the shared data, then tests/data)
+
 EXE = ROOT / "target" / "release" / "examples" / "bench_chessboard"
 FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
 SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.001)
@@ -55,15 +60,14 @@ def build_images(data, tmp, max_images=None, sets=None):
         cv2.imwrite(str(png), gray)
         images.append({"group": group, "name": name, "png": str(png), "gray": gray, "board": board})
 
-    for set_dir in sorted(p for p in data.iterdir() if (p / "set.json").is_file()):
-        meta = json.loads((set_dir / "set.json").read_text())
-        if meta.get("kind") != "chessboard" or (sets and set_dir.name not in sets):
+    for set_name, set_dir, meta in photo_sets(data, kind="chessboard"):
+        if sets and set_name not in sets:
             continue
         board = tuple(meta["pattern_size"])
         paths = sorted(p for p in set_dir.iterdir() if p.suffix.lower() in (".jpg", ".png"))
         for path in paths[:max_images]:
             gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-            add(set_dir.name, f"{set_dir.name}/{path.name}", gray, board)
+            add(set_name, f"{set_name}/{path.name}", gray, board)
     if sets:
         return images
     aruco = data / "kerbaljeb-webcam-aruco-4x4" / "aruco_near.jpg"
