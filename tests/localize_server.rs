@@ -353,3 +353,172 @@ fn non_loopback_addresses_are_refused_unless_allowed() {
     ));
     assert!(ServerConfig::new("localhost:0").resolve().is_ok());
 }
+
+/// A source that never delivers a frame (the tracker publishes nothing), until stopped.
+struct Silent {
+    stop: Arc<AtomicBool>,
+}
+
+impl FrameSource for Silent {
+    fn next_frame(&mut self) -> Result<Option<Frame>, SourceError> {
+        while !self.stop.load(Ordering::SeqCst) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        Ok(None)
+    }
+}
+
+/// A server on a tracker that publishes nothing: clients are idle unless they talk.
+fn silent_rig(config: ServerConfig) -> Rig {
+    let stop = Arc::new(AtomicBool::new(false));
+    let source = Silent { stop: stop.clone() };
+    let tracker = Tracker::start(source, localizer(), TrackerConfig::default()).unwrap();
+    let server = Server::start(tracker.handle(), config).unwrap();
+    Rig {
+        server,
+        tracker,
+        stop,
+    }
+}
+
+/// Every line until the server closes the connection.
+fn read_to_eof(c: &mut Conn) -> Vec<Value> {
+    let mut out = Vec::new();
+    loop {
+        let mut l = String::new();
+        if c.reader.read_line(&mut l).expect("read in time") == 0 {
+            return out;
+        }
+        out.push(serde_json::from_str(&l).unwrap_or_else(|e| panic!("not JSON: {l}: {e}")));
+    }
+}
+
+#[test]
+fn a_half_closed_client_gets_every_reply_then_eof() {
+    let rig = scene_rig();
+    let mut c = Conn::open(rig.server.local_addr());
+    let _ = c.line(); // robot 1 seen
+    let mut requests = String::new();
+    for k in 0..20 {
+        requests.push_str(&format!(
+            "{{\"robot\": 1, \"odom\": {{\"x\": 0.1, \"y\": 0, \"yaw\": 0}}, \"request_id\": {k}}}"
+        ));
+        // The last request has no newline: the end of input ends it.
+        if k < 19 {
+            requests.push('\n');
+        }
+    }
+    c.send(&requests);
+    c.writer.shutdown(Shutdown::Write).unwrap();
+    let replies: Vec<Value> = read_to_eof(&mut c)
+        .into_iter()
+        .filter(|v| v.get("request_id").is_some())
+        .collect();
+    let ids: Vec<u64> = replies
+        .iter()
+        .map(|v| v["request_id"].as_u64().unwrap())
+        .collect();
+    assert_eq!(ids, (0..20).collect::<Vec<u64>>(), "{replies:?}");
+    assert!(replies.iter().all(|v| v["reply"] == "odom"), "{replies:?}");
+}
+
+#[test]
+fn idle_clients_time_out_and_give_their_place_when_the_server_is_full() {
+    let mut config = ServerConfig::new("127.0.0.1:0");
+    config.max_clients = 3;
+    config.idle_timeout = None;
+    config.evict_idle_after = Duration::from_millis(300);
+    let rig = silent_rig(config);
+    let addr = rig.server.local_addr();
+    let idle: Vec<TcpStream> = (0..3).map(|_| TcpStream::connect(addr).unwrap()).collect();
+    // All three fresh: a newcomer is refused.
+    let mut early = Conn::open(addr);
+    let refused = early.line();
+    assert!(
+        refused["error"]
+            .as_str()
+            .unwrap()
+            .contains("too many clients"),
+        "{refused}"
+    );
+    std::thread::sleep(Duration::from_millis(600));
+    // Now the longest-idle client gives its place; the newcomer is served.
+    let mut late = Conn::open(addr);
+    late.send("{\"robot\": 1, \"odom\": {\"x\": 0, \"y\": 0, \"yaw\": 0}}\n");
+    let v = late.reply();
+    assert!(
+        v["error"].as_str().unwrap().contains("not currently seen"),
+        "served: {v}"
+    );
+    assert_eq!(rig.server.stats().idle_closed, 1);
+    drop(idle);
+
+    // With a timeout, an idle client is closed; one that talks stays.
+    let mut config = ServerConfig::new("127.0.0.1:0");
+    config.idle_timeout = Some(Duration::from_millis(300));
+    let rig = silent_rig(config);
+    let addr = rig.server.local_addr();
+    let mut quiet = Conn::open(addr);
+    let mut talker = Conn::open(addr);
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_millis(900) {
+        talker.send("{\"robot\": 1, \"odom\": {\"x\": 0, \"y\": 0, \"yaw\": 0}}\n");
+        let _ = talker.reply();
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(read_to_eof(&mut quiet).is_empty(), "closed without a line");
+    assert!(t0.elapsed() < Duration::from_secs(5));
+    talker.send("{\"robot\": 1, \"odom\": {\"x\": 0, \"y\": 0, \"yaw\": 0}}\n");
+    assert!(talker.reply().get("error").is_some(), "still served");
+    assert_eq!(rig.server.stats().idle_closed, 1);
+}
+
+#[test]
+fn clients_that_send_long_ids_and_never_read_hold_a_bounded_memory() {
+    const BUDGET: usize = 64 * 1024;
+    const ID_BYTES: usize = 50_000;
+    const CLIENTS: usize = 4;
+    let mut config = ServerConfig::new("127.0.0.1:0");
+    config.client_output_bytes = BUDGET;
+    let rig = rig(None, scene(), Duration::from_millis(20), config);
+    let addr = rig.server.local_addr();
+    let id = "x".repeat(ID_BYTES);
+    let line =
+        format!("{{\"robot\": 1, \"odom\": {{\"x\": 0, \"y\": 0, \"yaw\": 0}}, \"request_id\": \"{id}\"}}\n");
+    let streams: Vec<TcpStream> = (0..CLIENTS)
+        .map(|_| {
+            let s = TcpStream::connect(addr).unwrap();
+            s.set_write_timeout(Some(Duration::from_secs(3))).unwrap();
+            s
+        })
+        .collect();
+    let writers: Vec<_> = streams
+        .iter()
+        .map(|s| {
+            let mut s = s.try_clone().unwrap();
+            let line = line.clone();
+            std::thread::spawn(move || {
+                for _ in 0..200 {
+                    if s.write_all(line.as_bytes()).is_err() {
+                        return;
+                    }
+                }
+            })
+        })
+        .collect();
+    for w in writers {
+        w.join().unwrap();
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let stats = rig.server.stats();
+    // Each queue holds at most its budget plus the one line always accepted.
+    let bound = CLIENTS * (BUDGET + ID_BYTES + 1024);
+    println!("{stats:?}, bound {bound}");
+    assert!(
+        stats.queued_bytes <= bound,
+        "{} bytes queued, bound {bound}",
+        stats.queued_bytes
+    );
+    assert!(stats.requests > CLIENTS as u64, "{stats:?}");
+    drop(streams);
+}

@@ -13,11 +13,17 @@
 //! - anything else → `{"error": "..."}`; a robot that is not currently seen (never, or stale)
 //!   → `{"error": "robot 7 is not currently seen ...", "robot": 7}`. The connection stays up.
 //!
-//! Replies come in request order, and every request is answered. Each client has a bounded
-//! outgoing queue: when a client does not read, the oldest queued update lines are dropped (and
-//! counted), and once the queue is full of replies the server stops reading that client's
-//! requests until it reads its replies (TCP then holds back its sender). A slow client never
-//! stalls the others or the tracker, and its memory stays bounded. A request line longer than
+//! Replies come in request order, and every request is answered, also when the client
+//! half-closes (`shutdown(SHUT_WR)` after its last request, newline or not): the replies are
+//! sent, then the server closes. Each client has a bounded outgoing queue, in lines
+//! ([`ServerConfig::client_queue`]) and in bytes ([`ServerConfig::client_output_bytes`]): when
+//! a client does not read, the oldest queued update lines are dropped (and counted), and once
+//! the queue is full of replies the server stops reading that client's requests until it reads
+//! its replies (TCP then holds back its sender). A slow client never stalls the others or the
+//! tracker, and its memory stays bounded. A client that neither sends nor accepts a byte for
+//! [`ServerConfig::idle_timeout`] is closed; when [`ServerConfig::max_clients`] are connected,
+//! a newcomer takes the place of the client idle the longest if it has been idle for
+//! [`ServerConfig::evict_idle_after`]. A request line longer than
 //! [`ServerConfig::max_line_bytes`] is answered with an error and skipped up to its newline
 //! without being buffered. Only loopback addresses are served unless `allow_remote` is set.
 
@@ -30,7 +36,7 @@ use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream, ToSocketAddrs};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use thiserror::Error;
 
 /// Default request line limit, bytes.
@@ -39,6 +45,15 @@ pub const DEFAULT_MAX_LINE_BYTES: usize = 64 * 1024;
 pub const DEFAULT_CLIENT_QUEUE: usize = 64;
 /// Default limit on simultaneous clients.
 pub const DEFAULT_MAX_CLIENTS: usize = 64;
+/// Default outgoing budget per client, bytes (about 1000 update lines of a few robots).
+pub const DEFAULT_CLIENT_OUTPUT_BYTES: usize = 1 << 20;
+/// Default idle timeout: a client silent both ways this long is closed.
+pub const DEFAULT_IDLE_TIMEOUT: Duration = Duration::from_secs(60);
+/// Default idle time after which a client gives its place to a newcomer when the server is
+/// full.
+pub const DEFAULT_EVICT_IDLE_AFTER: Duration = Duration::from_secs(5);
+/// How often the accept loop looks for idle clients.
+const IDLE_CHECK_EVERY: Duration = Duration::from_millis(100);
 
 /// How the server runs.
 #[derive(Debug, Clone, PartialEq)]
@@ -51,8 +66,19 @@ pub struct ServerConfig {
     pub client_queue: usize,
     /// Longest accepted request line, bytes.
     pub max_line_bytes: usize,
-    /// Most simultaneous clients; further connections get an error line and are closed.
+    /// Most simultaneous clients; further connections get an error line and are closed
+    /// (unless one of the connected clients is idle, see `evict_idle_after`).
     pub max_clients: usize,
+    /// Outgoing budget per client, bytes of queued lines (at least one line is always
+    /// queued): bounds the memory a client that does not read can hold, whatever the length
+    /// of its request ids.
+    pub client_output_bytes: usize,
+    /// A client that has neither sent a byte nor accepted one for this long is closed
+    /// (`None`: never). A client reading a live stream is never idle.
+    pub idle_timeout: Option<Duration>,
+    /// When `max_clients` are connected, a new connection replaces the client idle the
+    /// longest if it has been idle at least this long; otherwise the newcomer is refused.
+    pub evict_idle_after: Duration,
 }
 
 impl ServerConfig {
@@ -64,6 +90,9 @@ impl ServerConfig {
             client_queue: DEFAULT_CLIENT_QUEUE,
             max_line_bytes: DEFAULT_MAX_LINE_BYTES,
             max_clients: DEFAULT_MAX_CLIENTS,
+            client_output_bytes: DEFAULT_CLIENT_OUTPUT_BYTES,
+            idle_timeout: Some(DEFAULT_IDLE_TIMEOUT),
+            evict_idle_after: DEFAULT_EVICT_IDLE_AFTER,
         }
     }
 
@@ -138,6 +167,10 @@ pub struct ServerStats {
     pub dropped_lines: u64,
     /// Requests answered (replies and errors).
     pub requests: u64,
+    /// Clients closed for being idle (timed out or replaced by a newcomer).
+    pub idle_closed: u64,
+    /// Bytes queued for the connected clients now.
+    pub queued_bytes: usize,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -147,7 +180,23 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 struct Outgoing {
     /// (is a reply, line with its newline)
     lines: VecDeque<(bool, String)>,
+    /// Bytes of `lines`, and of its replies.
+    bytes: usize,
+    reply_bytes: usize,
+    /// The client half-closed: send the queued replies, then close; no more updates.
+    finishing: bool,
     closed: bool,
+}
+
+impl Outgoing {
+    fn remove(&mut self, i: usize) {
+        if let Some((reply, line)) = self.lines.remove(i) {
+            self.bytes -= line.len();
+            if reply {
+                self.reply_bytes -= line.len();
+            }
+        }
+    }
 }
 
 struct Client {
@@ -155,43 +204,51 @@ struct Client {
     cond: Condvar,
     stream: TcpStream,
     capacity: usize,
+    budget: usize,
+    /// Milliseconds since the server's epoch of the last byte received or sent.
+    last_activity_ms: AtomicU64,
 }
 
 impl Client {
-    /// Queues a line; when full, drops the oldest update line, or, with only replies queued,
-    /// the new update itself: a reply is never dropped (the reader waits for room first, see
-    /// [`Client::wait_for_reply_room`]). Returns whether a line was dropped.
+    /// Queues a line; when full (lines or bytes), drops the oldest update lines, or, with only
+    /// replies queued, the new update itself: a reply is never dropped (the reader waits for
+    /// room first, see [`Client::wait_for_reply_room`]). Returns whether a line was dropped.
     fn push(&self, reply: bool, line: String) -> bool {
         let mut g = lock(&self.outgoing);
-        if g.closed {
+        if g.closed || (g.finishing && !reply) {
             return false;
         }
         let mut dropped = false;
-        if g.lines.len() >= self.capacity {
+        while !g.lines.is_empty()
+            && (g.lines.len() >= self.capacity || g.bytes + line.len() > self.budget)
+        {
             match g.lines.iter().position(|(r, _)| !r) {
-                Some(i) => {
-                    g.lines.remove(i);
-                }
+                Some(i) => g.remove(i),
                 None if !reply => return true,
-                None => {}
+                None => break,
             }
             dropped = true;
+        }
+        g.bytes += line.len();
+        if reply {
+            g.reply_bytes += line.len();
         }
         g.lines.push_back((reply, line));
         self.cond.notify_all();
         dropped
     }
 
-    /// Waits until fewer than `capacity` replies are queued (the writer has sent some), so
-    /// that a client that does not read has at most `capacity` replies waiting. False when the
-    /// client is closed or the server stops.
+    /// Waits until fewer than `capacity` replies, and fewer than `budget` bytes of replies,
+    /// are queued (the writer has sent some), so that a client that does not read has a
+    /// bounded amount of replies waiting. False when the client is closed or the server stops.
     fn wait_for_reply_room(&self, stop: &AtomicBool) -> bool {
         let mut g = lock(&self.outgoing);
         loop {
             if g.closed || stop.load(Ordering::SeqCst) {
                 return false;
             }
-            if g.lines.iter().filter(|(r, _)| *r).count() < self.capacity {
+            let replies = g.lines.iter().filter(|(r, _)| *r).count();
+            if replies == 0 || (replies < self.capacity && g.reply_bytes < self.budget) {
                 return true;
             }
             g = match self.cond.wait_timeout(g, Duration::from_millis(100)) {
@@ -199,6 +256,17 @@ impl Client {
                 Err(e) => e.into_inner().0,
             };
         }
+    }
+
+    /// The client will send no more: drop the queued updates, let the writer send the
+    /// replies and close.
+    fn finish(&self) {
+        let mut g = lock(&self.outgoing);
+        g.finishing = true;
+        while let Some(i) = g.lines.iter().position(|(r, _)| !r) {
+            g.remove(i);
+        }
+        self.cond.notify_all();
     }
 
     fn close(&self) {
@@ -210,6 +278,22 @@ impl Client {
     fn is_closed(&self) -> bool {
         lock(&self.outgoing).closed
     }
+
+    fn queued_bytes(&self) -> usize {
+        lock(&self.outgoing).bytes
+    }
+
+    fn touch(&self, shared: &Shared) {
+        self.last_activity_ms
+            .store(shared.now_ms(), Ordering::Relaxed);
+    }
+
+    /// Time since the last byte either way, milliseconds.
+    fn idle_ms(&self, shared: &Shared) -> u64 {
+        shared
+            .now_ms()
+            .saturating_sub(self.last_activity_ms.load(Ordering::Relaxed))
+    }
 }
 
 struct Shared {
@@ -220,7 +304,29 @@ struct Shared {
     accepted: AtomicU64,
     dropped: AtomicU64,
     requests: AtomicU64,
+    idle_closed: AtomicU64,
     threads: Mutex<Vec<JoinHandle<()>>>,
+    epoch: Instant,
+}
+
+impl Shared {
+    fn now_ms(&self) -> u64 {
+        u64::try_from(self.epoch.elapsed().as_millis()).unwrap_or(u64::MAX)
+    }
+
+    /// Closes the clients idle for longer than the idle timeout.
+    fn close_idle(&self) {
+        let Some(limit) = self.config.idle_timeout else {
+            return;
+        };
+        let limit_ms = u64::try_from(limit.as_millis()).unwrap_or(u64::MAX);
+        for c in lock(&self.clients).iter() {
+            if !c.is_closed() && c.idle_ms(self) >= limit_ms {
+                c.close();
+                self.idle_closed.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
 }
 
 /// A running pose server. Dropping it stops it and closes every connection.
@@ -262,7 +368,9 @@ impl Server {
             accepted: AtomicU64::new(0),
             dropped: AtomicU64::new(0),
             requests: AtomicU64::new(0),
+            idle_closed: AtomicU64::new(0),
             threads: Mutex::new(Vec::new()),
+            epoch: Instant::now(),
         });
         // Subscribe before returning so no state published after start is missed.
         let subscription = shared.tracker.subscribe(shared.config.client_queue.max(1));
@@ -305,15 +413,17 @@ impl Server {
 
     /// Counters so far.
     pub fn stats(&self) -> ServerStats {
-        let clients = lock(&self.shared.clients)
+        let (clients, queued_bytes) = lock(&self.shared.clients)
             .iter()
             .filter(|c| !c.is_closed())
-            .count();
+            .fold((0, 0), |(n, b), c| (n + 1, b + c.queued_bytes()));
         ServerStats {
             clients,
             accepted: self.shared.accepted.load(Ordering::Relaxed),
             dropped_lines: self.shared.dropped.load(Ordering::Relaxed),
             requests: self.shared.requests.load(Ordering::Relaxed),
+            idle_closed: self.shared.idle_closed.load(Ordering::Relaxed),
+            queued_bytes,
         }
     }
 
@@ -351,7 +461,12 @@ fn broadcast_state(shared: &Shared, state: &State) {
 }
 
 fn accept_loop(shared: &Arc<Shared>, listener: TcpListener) {
+    let mut last_check = Instant::now();
     while !shared.stop.load(Ordering::SeqCst) {
+        if last_check.elapsed() >= IDLE_CHECK_EVERY {
+            shared.close_idle();
+            last_check = Instant::now();
+        }
         match listener.accept() {
             Ok((stream, _peer)) => {
                 shared.accepted.fetch_add(1, Ordering::Relaxed);
@@ -373,6 +488,20 @@ fn add_client(shared: &Arc<Shared>, stream: TcpStream) -> std::io::Result<()> {
     let live = {
         let mut clients = lock(&shared.clients);
         clients.retain(|c| !c.is_closed());
+        if clients.len() >= shared.config.max_clients {
+            // Full: the client idle the longest gives its place, if idle long enough.
+            let evict_ms =
+                u64::try_from(shared.config.evict_idle_after.as_millis()).unwrap_or(u64::MAX);
+            if let Some(c) = clients
+                .iter()
+                .max_by_key(|c| c.idle_ms(shared))
+                .filter(|c| c.idle_ms(shared) >= evict_ms)
+            {
+                c.close();
+                shared.idle_closed.fetch_add(1, Ordering::Relaxed);
+            }
+            clients.retain(|c| !c.is_closed());
+        }
         clients.len()
     };
     if live >= shared.config.max_clients {
@@ -384,24 +513,31 @@ fn add_client(shared: &Arc<Shared>, stream: TcpStream) -> std::io::Result<()> {
         return Ok(());
     }
     stream.set_read_timeout(Some(Duration::from_millis(200)))?;
+    // The writer wakes up from a client that does not read, to notice a close.
+    stream.set_write_timeout(Some(Duration::from_millis(200)))?;
     let client = Arc::new(Client {
         outgoing: Mutex::new(Outgoing {
             lines: VecDeque::new(),
+            bytes: 0,
+            reply_bytes: 0,
+            finishing: false,
             closed: false,
         }),
         cond: Condvar::new(),
         stream: stream.try_clone()?,
         capacity: shared.config.client_queue.max(1),
+        budget: shared.config.client_output_bytes.max(1),
+        last_activity_ms: AtomicU64::new(shared.now_ms()),
     });
     let writer_stream = stream.try_clone()?;
     let (c, s) = (client.clone(), shared.clone());
     let reader = std::thread::Builder::new()
         .name("overcam-serve-read".into())
         .spawn(move || read_loop(&s, &c, stream))?;
-    let c = client.clone();
+    let (c, s) = (client.clone(), shared.clone());
     let writer = std::thread::Builder::new()
         .name("overcam-serve-write".into())
-        .spawn(move || write_loop(&c, writer_stream));
+        .spawn(move || write_loop(&s, &c, writer_stream));
     let writer = match writer {
         Ok(w) => w,
         Err(e) => {
@@ -418,7 +554,7 @@ fn add_client(shared: &Arc<Shared>, stream: TcpStream) -> std::io::Result<()> {
     Ok(())
 }
 
-fn write_loop(client: &Client, mut stream: TcpStream) {
+fn write_loop(shared: &Shared, client: &Client, mut stream: TcpStream) {
     loop {
         let line = {
             let mut g = lock(&client.outgoing);
@@ -426,10 +562,20 @@ fn write_loop(client: &Client, mut stream: TcpStream) {
                 if g.closed {
                     return;
                 }
-                if let Some((_, line)) = g.lines.pop_front() {
+                if let Some((reply, line)) = g.lines.pop_front() {
+                    g.bytes -= line.len();
+                    if reply {
+                        g.reply_bytes -= line.len();
+                    }
                     // The reader may be waiting for room for a reply.
                     client.cond.notify_all();
                     break line;
+                }
+                if g.finishing {
+                    // Every reply sent: end the connection cleanly (the client reads EOF).
+                    drop(g);
+                    let _ = stream.flush();
+                    return client.close();
                 }
                 g = match client.cond.wait(g) {
                     Ok(g) => g,
@@ -437,9 +583,26 @@ fn write_loop(client: &Client, mut stream: TcpStream) {
                 };
             }
         };
-        if stream.write_all(line.as_bytes()).is_err() {
-            client.close();
-            return;
+        let mut rest = line.as_bytes();
+        while !rest.is_empty() {
+            match stream.write(rest) {
+                Ok(0) => return client.close(),
+                Ok(n) => {
+                    rest = &rest[n..];
+                    client.touch(shared);
+                }
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                    ) =>
+                {
+                    if client.is_closed() {
+                        return;
+                    }
+                }
+                Err(_) => return client.close(),
+            }
         }
     }
 }
@@ -449,9 +612,21 @@ fn read_loop(shared: &Shared, client: &Client, mut stream: TcpStream) {
     let mut pending: Vec<u8> = Vec::new();
     let mut discarding = false;
     let mut buf = [0u8; 4096];
+    // Answers one request line (or the over-long line's error); false when the client is gone.
+    let respond = |reply: Value| -> bool {
+        if !client.wait_for_reply_room(&shared.stop) {
+            client.close();
+            return false;
+        }
+        shared.requests.fetch_add(1, Ordering::Relaxed);
+        if client.push(true, format!("{reply}\n")) {
+            shared.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+        true
+    };
     loop {
         if shared.stop.load(Ordering::SeqCst) || client.is_closed() {
-            break;
+            return client.close();
         }
         let n = match stream.read(&mut buf) {
             Ok(0) => break,
@@ -464,8 +639,10 @@ fn read_loop(shared: &Shared, client: &Client, mut stream: TcpStream) {
             {
                 continue
             }
-            Err(_) => break,
+            // A reset: nobody is left to read replies.
+            Err(_) => return client.close(),
         };
+        client.touch(shared);
         let mut chunk = &buf[..n];
         while !chunk.is_empty() {
             match chunk.iter().position(|&b| b == b'\n') {
@@ -474,13 +651,8 @@ fn read_loop(shared: &Shared, client: &Client, mut stream: TcpStream) {
                         discarding = false;
                     } else {
                         pending.extend_from_slice(&chunk[..i]);
-                        if !client.wait_for_reply_room(&shared.stop) {
-                            return client.close();
-                        }
-                        let reply = answer(shared, &pending);
-                        shared.requests.fetch_add(1, Ordering::Relaxed);
-                        if client.push(true, format!("{reply}\n")) {
-                            shared.dropped.fetch_add(1, Ordering::Relaxed);
+                        if !respond(answer(shared, &pending)) {
+                            return;
                         }
                     }
                     pending.clear();
@@ -492,15 +664,11 @@ fn read_loop(shared: &Shared, client: &Client, mut stream: TcpStream) {
                         if pending.len() > limit {
                             pending.clear();
                             discarding = true;
-                            if !client.wait_for_reply_room(&shared.stop) {
-                                return client.close();
-                            }
                             let reply = json!({
                                 "error": format!("request line longer than {limit} bytes (skipped up to its newline)")
                             });
-                            shared.requests.fetch_add(1, Ordering::Relaxed);
-                            if client.push(true, format!("{reply}\n")) {
-                                shared.dropped.fetch_add(1, Ordering::Relaxed);
+                            if !respond(reply) {
+                                return;
                             }
                         }
                     }
@@ -509,8 +677,15 @@ fn read_loop(shared: &Shared, client: &Client, mut stream: TcpStream) {
             }
         }
     }
-    // A partial line left by a client that went away is simply discarded.
-    client.close();
+    // End of the client's input (a half-close, or the whole connection closed): a last line
+    // without its newline is a request too; then the replies are sent and the writer closes.
+    if !discarding
+        && !pending.iter().all(u8::is_ascii_whitespace)
+        && !respond(answer(shared, &pending))
+    {
+        return;
+    }
+    client.finish();
 }
 
 fn answer(shared: &Shared, line: &[u8]) -> Value {
