@@ -284,3 +284,72 @@ fn ctrl_c_stops_cleanly_with_exit_0() {
     }
     assert!(stderr(&out).contains("processed"), "{}", stderr(&out));
 }
+
+/// `--map FILE` (the README's floor map): frames in which the world marker is covered, seen
+/// only through the three other floor markers of the map, give the robot in the world frame;
+/// without the map the same frames have no world frame. A malformed map is refused by name.
+#[test]
+fn a_floor_map_gives_the_world_when_the_world_marker_is_covered() {
+    use overcam::sim::arena::ArenaConfig;
+    let cfg = ArenaConfig::default_1080p().unwrap().with_floor_map();
+    let map = cfg.world_map();
+    let arena = Arena::new(cfg).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let frames_dir = dir.path().join("frames");
+    std::fs::create_dir(&frames_dir).unwrap();
+    let mut truths = Vec::new();
+    for (k, i) in [605u64, 615, 625].into_iter().enumerate() {
+        assert!(arena.world_hidden(i));
+        let frame = arena.frame(i).unwrap();
+        frame
+            .image
+            .save(frames_dir.join(format!("f{k}.png")))
+            .unwrap();
+        truths.push(frame.robots[0].pose);
+    }
+    let calib = dir.path().join("calib.json");
+    write_calibration(
+        &calib,
+        &Calibration::new(*arena.camera()),
+        CalibFormat::Json,
+    )
+    .unwrap();
+    let map_file = dir.path().join("map.json");
+    std::fs::write(&map_file, serde_json::to_string(&map).unwrap()).unwrap();
+    let base = [
+        "--calib",
+        calib.to_str().unwrap(),
+        "--marker-length",
+        "0.05",
+        "--robot",
+        "1:0.06",
+        "--images",
+        frames_dir.to_str().unwrap(),
+    ];
+    let with_map = overcam(&[&base[..], &["--map", map_file.to_str().unwrap()]].concat());
+    assert_eq!(with_map.status.code(), Some(0), "{}", stderr(&with_map));
+    let got = lines(&with_map);
+    assert_eq!(got.len(), 3);
+    for (k, (line, t)) in got.iter().zip(&truths).enumerate() {
+        assert_eq!(line["world_visible"], true, "{line}");
+        let r = &line["robots"][0];
+        assert_near(r, (t.x, t.y, t.yaw), &format!("frame {k} with the map"));
+    }
+    let without = overcam(&base);
+    let got = lines(&without);
+    assert!(
+        got.iter().all(|l| l["world_visible"] == false),
+        "no world marker, no map: {got:?}"
+    );
+
+    std::fs::write(
+        &map_file,
+        b"{\"markers\": [{\"id\": 0, \"x\": 0}, {\"id\": 0, \"x\": 1}]}",
+    )
+    .unwrap();
+    let bad = overcam(&[&base[..], &["--map", map_file.to_str().unwrap()]].concat());
+    let err = stderr(&bad);
+    assert_eq!(bad.status.code(), Some(2), "{err}");
+    assert!(err.contains("map.json"), "names the file: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+}

@@ -16,6 +16,7 @@ use overcam::localize::server::{Server, ServerConfig};
 use overcam::localize::tracker::{RecvError, Smoothing, Status};
 use overcam::localize::{
     ImageFolder, Localizer, LocalizerConfig, RobotSpec, SyntheticArena, Tracker, TrackerConfig,
+    WorldMap,
 };
 use overcam::pose::MarkerLengths;
 use overcam::sim::arena::Arena;
@@ -57,6 +58,12 @@ pub struct Args {
     /// Id of the floor marker that defines the world frame [default: 0, or the arena's].
     #[arg(long, value_name = "ID")]
     world_marker: Option<u32>,
+    /// Floor map JSON: several floor markers at known world poses that define the world frame
+    /// together, so that covering one does not lose it (`{"markers": [{"id": 0, "x": 0, "y": 0,
+    /// "yaw": 0, "size": 0.05}, ...]}`, metres and radians; `size` defaults to
+    /// --marker-length) [default: the --world-marker alone at the origin].
+    #[arg(long, value_name = "FILE", conflicts_with = "world_marker")]
+    map: Option<PathBuf>,
     /// A robot to track: its marker id and the marker's height above the floor in metres
     /// (default 0) (repeat) [default with --synthetic: the arena's robots].
     #[arg(long = "robot", value_name = "ID[:HEIGHT_M]")]
@@ -234,6 +241,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     } else {
         None
     };
+    let map = args.map.as_deref().map(WorldMap::load).transpose()?;
     let s = setup(args, robots, arena.as_ref())?;
     let dictionary = Dictionary::load(&args.dict)?;
     let params = DetectorParameters {
@@ -241,7 +249,8 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         ..DetectorParameters::default()
     };
     let detector = Detector::new(dictionary, params)?;
-    let config = LocalizerConfig::new(s.world_marker, s.robots, s.lengths);
+    let mut config = LocalizerConfig::new(s.world_marker, s.robots, s.lengths);
+    config.map = map;
     let localizer = Localizer::new(s.camera, detector, config)?;
     let tracker_config = TrackerConfig {
         stale_after: Duration::from_millis(args.stale_ms),
