@@ -325,6 +325,7 @@ fn fuzz_state() -> State {
         latency_ms: 4.0,
         image: None,
         world_visible: true,
+        world_jump: Default::default(),
         robots: vec![
             RobotState {
                 id: 1,

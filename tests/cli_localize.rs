@@ -11,7 +11,7 @@
 use overcam::camera::{write_calibration, CalibFormat, Calibration};
 use overcam::localize::odometry::wrap_angle;
 use overcam::sim::arena::Arena;
-use serde_json::Value;
+use serde_json::{json, Value};
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -352,4 +352,96 @@ fn a_floor_map_gives_the_world_when_the_world_marker_is_covered() {
     assert_eq!(bad.status.code(), Some(2), "{err}");
     assert!(err.contains("map.json"), "names the file: {err}");
     assert!(!err.contains("panicked"), "{err}");
+}
+
+/// Stills taken from two camera positions (the camera moved 12 cm and turned 6° between the
+/// second and third photo): `--images` re-anchors the world frame at the first moved photo and
+/// says so (`"world_jump": "reanchored"`), so every robot pose stays right; asked to hold the
+/// old world for 3 frames (`--jump-frames 3`), the moved photos say `"held"` and their poses
+/// are visibly off.
+#[test]
+fn a_moved_camera_is_detected_and_re_anchored() {
+    use nalgebra::{Rotation3, Vector3};
+    use overcam::sim::arena::ArenaConfig;
+    let dir = tempfile::tempdir().unwrap();
+    let frames_dir = dir.path().join("frames");
+    std::fs::create_dir(&frames_dir).unwrap();
+    let a = ArenaConfig::default_1080p().unwrap();
+    let mut b = a.clone();
+    let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), 6f64.to_radians());
+    b.T_world_cam = overcam::pose::Se3::new(
+        turn * a.T_world_cam.rotation(),
+        a.T_world_cam.translation() + Vector3::new(0.12, -0.05, 0.0),
+    )
+    .unwrap();
+    let calib = dir.path().join("calib.json");
+    write_calibration(&calib, &Calibration::new(a.camera), CalibFormat::Json).unwrap();
+    let mut truths = Vec::new();
+    for (k, (cfg, i)) in [(&a, 0u64), (&a, 40), (&b, 80), (&b, 120)]
+        .into_iter()
+        .enumerate()
+    {
+        let arena = Arena::new(cfg.clone()).unwrap();
+        let frame = arena.frame(i).unwrap();
+        assert!(frame.robots[0].visible && frame.world_visible, "photo {k}");
+        frame
+            .image
+            .save(frames_dir.join(format!("p{k}.png")))
+            .unwrap();
+        truths.push(frame.robots[0].pose);
+    }
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "--calib",
+            calib.to_str().unwrap(),
+            "--marker-length",
+            "0.05",
+            "--robot",
+            "1:0.06",
+            "--images",
+            frames_dir.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let out = overcam(&args);
+        assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+        lines(&out)
+    };
+    let got = run(&[]);
+    let jumps: Vec<&Value> = got.iter().map(|l| &l["world_jump"]).collect();
+    assert_eq!(
+        jumps,
+        [
+            &Value::Null,
+            &Value::Null,
+            &json!("reanchored"),
+            &Value::Null
+        ],
+        "{got:?}"
+    );
+    for (k, (line, t)) in got.iter().zip(&truths).enumerate() {
+        assert_near(&line["robots"][0], (t.x, t.y, t.yaw), &format!("photo {k}"));
+        assert!(
+            (f(&line["robots"][0], "z") - 0.06).abs() < Z_TOL_M,
+            "{line}"
+        );
+    }
+
+    let held = run(&["--jump-frames", "3"]);
+    assert_eq!(held[2]["world_jump"], "held", "{held:?}");
+    assert_eq!(held[3]["world_jump"], "held", "{held:?}");
+    let r = &held[2]["robots"][0];
+    let off = (f(r, "x") - truths[2].x).hypot(f(r, "y") - truths[2].y);
+    assert!(off > 0.05, "the held world is {off} m off only");
+
+    for (bad, msg) in [
+        (&["--jump-px", "0"][..], "--jump-px"),
+        (&["--jump-px", "nan"][..], "--jump-px"),
+        (&["--jump-frames", "0"][..], "--jump-frames"),
+    ] {
+        let mut args = vec!["--synthetic", "--frames", "1"];
+        args.extend_from_slice(bad);
+        let out = overcam(&args);
+        assert_eq!(out.status.code(), Some(2), "{bad:?}");
+        assert!(stderr(&out).contains(msg), "{bad:?}: {}", stderr(&out));
+    }
 }

@@ -106,6 +106,15 @@ pub struct Args {
     /// Smooth x, y and yaw with a constant-velocity filter (flagged `"smoothed": true`).
     #[arg(long)]
     smooth: bool,
+    /// A floor marker whose corners move more than this from their running average is a
+    /// jump (a moved camera; the line says `"world_jump"`), pixels RMS.
+    #[arg(long, value_name = "PX", default_value_t = overcam::localize::DEFAULT_JUMP_PX)]
+    jump_px: f64,
+    /// Jumping frames in a row that re-anchor the world frame (`"world_jump": "reanchored"`;
+    /// before that the frame keeps the old world, `"held"`) [default: 3, and 1 with --images,
+    /// whose stills may each be taken from another place].
+    #[arg(long, value_name = "N")]
+    jump_frames: Option<u32>,
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -218,6 +227,15 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     if args.frames == Some(0) {
         bail!("--frames must be at least 1");
     }
+    if !(args.jump_px.is_finite() && args.jump_px > 0.0 && args.jump_px <= 1e6) {
+        bail!(
+            "--jump-px {} must be a positive number of pixels (at most 1e6)",
+            args.jump_px
+        );
+    }
+    if args.jump_frames == Some(0) {
+        bail!("--jump-frames must be at least 1");
+    }
     #[cfg(not(feature = "camera"))]
     if args.camera.is_some() {
         bail!("--camera needs overcam built with the `camera` feature (cargo build --features camera)");
@@ -251,6 +269,12 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let detector = Detector::new(dictionary, params)?;
     let mut config = LocalizerConfig::new(s.world_marker, s.robots, s.lengths);
     config.map = map;
+    config.jump_px = args.jump_px;
+    config.jump_frames = args.jump_frames.unwrap_or(if args.images.is_some() {
+        1
+    } else {
+        overcam::localize::DEFAULT_JUMP_FRAMES
+    });
     let localizer = Localizer::new(s.camera, detector, config)?;
     let tracker_config = TrackerConfig {
         stale_after: Duration::from_millis(args.stale_ms),

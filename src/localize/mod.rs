@@ -30,7 +30,7 @@ pub use odometry::{OdometryConversion, Pose2};
 pub use source::{Frame, FrameSource, ImageFolder, SourceError, SyntheticArena};
 pub use tracker::{State, Tracker, TrackerConfig, TrackerHandle};
 pub use world::{
-    Estimator, FrameEstimate, Localizer, LocalizerConfig, RobotEstimate, RobotSpec, WorldPose,
-    WorldSource, DEFAULT_FUSION_WINDOW, DEFAULT_JUMP_FRAMES, DEFAULT_JUMP_PX, DEFAULT_WORLD_MARKER,
-    WORLD_AMBIGUITY_RATIO,
+    Estimator, FrameEstimate, Localizer, LocalizerConfig, RobotEstimate, RobotSpec, WorldJump,
+    WorldPose, WorldSource, DEFAULT_FUSION_WINDOW, DEFAULT_JUMP_FRAMES, DEFAULT_JUMP_PX,
+    DEFAULT_WORLD_MARKER, WORLD_AMBIGUITY_RATIO,
 };

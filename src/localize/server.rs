@@ -777,6 +777,7 @@ mod tests {
             latency_ms: 1.0,
             image: None,
             world_visible: true,
+            world_jump: Default::default(),
             robots: vec![RobotState {
                 id: 1,
                 pose: WorldPose {

@@ -14,7 +14,7 @@
 //! consumer never slows capture or processing).
 
 use super::source::{Frame, FrameSource, SourceError};
-use super::{Localizer, Pose2, WorldPose};
+use super::{Localizer, Pose2, WorldJump, WorldPose};
 use nalgebra::Matrix3;
 use serde_json::{json, Value};
 use std::collections::VecDeque;
@@ -158,6 +158,9 @@ pub struct State {
     pub image: Option<PathBuf>,
     /// Whether the world marker was found in that frame.
     pub world_visible: bool,
+    /// Whether the floor markers jumped against the fused world in that frame (a moved
+    /// camera): `"world_jump": "held"` or `"reanchored"` in the line.
+    pub world_jump: WorldJump,
     /// Robots seen at least once, by marker id.
     pub robots: Vec<RobotState>,
     /// Whether poses are smoothed.
@@ -190,7 +193,8 @@ impl State {
 
     /// The state as one JSON object, the line `overcam localize` prints and the server sends:
     /// `{"frame", "t", "image"?, "world_visible", "robots": [{"id", "x", "y", "z", "yaw",
-    /// "age_ms", "stale", "seen", "cov"?, "truth"?}], "latency_ms", "smoothed"?, ...}`;
+    /// "age_ms", "stale", "seen", "cov"?, "truth"?}], "latency_ms", "smoothed"?,
+    /// "world_jump"?, ...}`;
     /// notices add `"skipped"`/`"reason"`, `"source_error"`/`"attempt"`/`"retry_in_ms"`,
     /// `"failed"` or `"error"`. Non-finite numbers become `null`.
     pub fn to_json(&self) -> Value {
@@ -231,6 +235,9 @@ impl State {
         }
         if self.smoothed {
             v["smoothed"] = json!(true);
+        }
+        if let Some(jump) = self.world_jump.name() {
+            v["world_jump"] = json!(jump);
         }
         match &self.status {
             Status::Ok => {}
@@ -920,6 +927,7 @@ fn empty_state(seq: u64) -> State {
         latency_ms: 0.0,
         image: None,
         world_visible: false,
+        world_jump: WorldJump::None,
         robots: Vec::new(),
         smoothed: false,
         status: Status::Ok,
@@ -946,16 +954,18 @@ fn process_loop(shared: &Shared, mut localizer: Localizer) {
         match item {
             Item::Frame(frame) => {
                 let lossless = shared.mailbox.lossless.load(Ordering::SeqCst);
-                let (world_visible, status, seen) = match localizer.process(&frame.image) {
-                    Ok(est) => (est.world_visible(), Status::Ok, est.robots),
-                    Err(e) => (
-                        false,
-                        Status::FrameError {
-                            reason: e.to_string(),
-                        },
-                        Vec::new(),
-                    ),
-                };
+                let (world_visible, world_jump, status, seen) =
+                    match localizer.process(&frame.image) {
+                        Ok(est) => (est.world_visible(), est.world_jump, Status::Ok, est.robots),
+                        Err(e) => (
+                            false,
+                            WorldJump::None,
+                            Status::FrameError {
+                                reason: e.to_string(),
+                            },
+                            Vec::new(),
+                        ),
+                    };
                 c.processed.fetch_add(1, Ordering::Relaxed);
                 for est in &seen {
                     if let Err(at) = tracks.binary_search_by_key(&est.id, |t| t.id) {
@@ -1029,6 +1039,7 @@ fn process_loop(shared: &Shared, mut localizer: Localizer) {
                             * 1e3,
                         image: frame.path.clone(),
                         world_visible,
+                        world_jump,
                         robots,
                         smoothed: smoothing.is_some(),
                         status,

@@ -108,6 +108,31 @@ pub enum WorldSource {
     Unknown,
 }
 
+/// Whether this frame's floor markers moved against the fused world (see
+/// [`LocalizerConfig::jump_px`]): a moved or bumped camera.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WorldJump {
+    /// No floor marker moved (or no fusion).
+    #[default]
+    None,
+    /// Floor markers moved but fewer than `jump_frames` frames in a row: the frame keeps the
+    /// fused world, so its poses may be wrong if the camera really moved.
+    Held,
+    /// The fused world restarted from this frame's view.
+    Reanchored,
+}
+
+impl WorldJump {
+    /// `held` / `reanchored` (the output line's `"world_jump"`); `None` for no jump.
+    pub fn name(self) -> Option<&'static str> {
+        match self {
+            WorldJump::None => None,
+            WorldJump::Held => Some("held"),
+            WorldJump::Reanchored => Some("reanchored"),
+        }
+    }
+}
+
 /// What the localizer needs besides the camera and the detector.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LocalizerConfig {
@@ -311,6 +336,8 @@ pub struct FrameEstimate {
     pub T_cam_world: Option<Se3>,
     /// Where `T_cam_world` came from.
     pub world_source: WorldSource,
+    /// Whether the floor markers jumped against the fused world in this frame.
+    pub world_jump: WorldJump,
     /// Floor markers seen in this frame (ids).
     pub floor_markers_seen: Vec<u32>,
     /// Robots seen in this frame (only when a world is known), in configuration order.
@@ -439,7 +466,7 @@ impl Localizer {
             })
             .collect();
         let floor_markers_seen = obs.iter().map(|o| o.0).collect();
-        let (world, world_source) = self.update_world(&obs);
+        let (world, world_source, world_jump) = self.update_world(&obs);
         let mut robots = Vec::new();
         if let Some(t_cam_world) = world {
             for spec in &self.config.robots {
@@ -453,30 +480,32 @@ impl Localizer {
         FrameEstimate {
             T_cam_world: world,
             world_source,
+            world_jump,
             floor_markers_seen,
             robots,
             detection,
         }
     }
 
-    /// This frame's world frame and where it came from; updates the fusion.
-    fn update_world(&mut self, obs: &[FloorObs]) -> (Option<Se3>, WorldSource) {
+    /// This frame's world frame, where it came from and whether the floor jumped; updates
+    /// the fusion.
+    fn update_world(&mut self, obs: &[FloorObs]) -> (Option<Se3>, WorldSource, WorldJump) {
         if obs.is_empty() {
             let source = if self.world.is_some() {
                 WorldSource::Remembered
             } else {
                 WorldSource::Unknown
             };
-            return (self.world, source);
+            return (self.world, source, WorldJump::None);
         }
         if !self.config.fuse_world {
             let frame = self.solve_world(obs, self.world.as_ref());
             return match frame {
                 Some(w) => {
                     self.world = Some(w);
-                    (Some(w), WorldSource::Seen)
+                    (Some(w), WorldSource::Seen, WorldJump::None)
                 }
-                None => (self.world, self.remembered()),
+                None => (self.world, self.remembered(), WorldJump::None),
             };
         }
         // Jump test against the running averages.
@@ -488,15 +517,17 @@ impl Localizer {
                 }
             })
         });
+        let mut world_jump = WorldJump::None;
         if jump {
             self.fusion.jumping += 1;
             if self.fusion.jumping < self.config.jump_frames {
                 if self.world.is_some() {
-                    return (self.world, WorldSource::Seen);
+                    return (self.world, WorldSource::Seen, WorldJump::Held);
                 }
             } else {
                 self.fusion = Fusion::default();
                 self.world = None;
+                world_jump = WorldJump::Reanchored;
             }
         } else {
             self.fusion.jumping = 0;
@@ -532,9 +563,9 @@ impl Localizer {
         {
             Some(w) => {
                 self.world = Some(w);
-                (Some(w), WorldSource::Seen)
+                (Some(w), WorldSource::Seen, world_jump)
             }
-            None => (self.world, self.remembered()),
+            None => (self.world, self.remembered(), world_jump),
         }
     }
 
@@ -786,10 +817,14 @@ mod tests {
             assert_eq!(est.world_source, WorldSource::Seen);
             if k < DEFAULT_JUMP_FRAMES {
                 assert!(near(est.T_cam_world, &a), "frame {k} keeps the fused world");
+                assert_eq!(est.world_jump, WorldJump::Held);
             } else {
                 assert!(near(est.T_cam_world, &b), "frame {k} re-anchors");
+                assert_eq!(est.world_jump, WorldJump::Reanchored);
             }
         }
+        let settled = loc.estimate(detection(vec![marker(0, corners(&b))]));
+        assert_eq!(settled.world_jump, WorldJump::None);
     }
 
     #[test]
