@@ -831,12 +831,7 @@ fn draw_arena_legend(
     let small = (FONT_FAMILY, 16).into_font().color(&BLACK);
     for c in Condition::ALL {
         if let Some(r) = find_run(results, seed, c) {
-            let line = format!(
-                "{}: end {:.0} mm, {:.1}° off",
-                c.name(),
-                r.final_position_error_m * 1e3,
-                r.final_heading_error_rad.to_degrees()
-            );
+            let line = end_caption(c, seed, r);
             area.draw(&Text::new(line, (x, y), small.clone()))
                 .map_err(de)?;
             y += 24;
@@ -849,6 +844,17 @@ fn draw_arena_legend(
     ))
     .map_err(de)?;
     Ok(())
+}
+
+/// The arena plot's caption line of one run, at the demo table's precision (0.1 mm, 0.01°),
+/// so that a one-seed table and the plot show the same numbers.
+fn end_caption(c: Condition, seed: u64, r: &RunResult) -> String {
+    format!(
+        "{}, seed {seed}: end {:.1} mm, {:.2}° off",
+        c.name(),
+        r.final_position_error_m * 1e3,
+        r.final_heading_error_rad.to_degrees()
+    )
 }
 
 /// A run's errors against time: (t, mm) and (t, degrees), finite samples only, clamped to
@@ -1065,6 +1071,17 @@ mod tests {
     fn assert_not_uniform(img: &RgbImage) {
         let first = img.get_pixel(0, 0);
         assert!(img.pixels().any(|p| p != first), "uniform image");
+    }
+
+    #[test]
+    fn the_end_caption_has_the_tables_precision() {
+        // The demo table prints 0.3 mm and 0.12°; the caption once rounded them to "0 mm".
+        let mut r = run(4, Condition::Camera, 0.0003);
+        r.final_heading_error_rad = 0.12f64.to_radians();
+        assert_eq!(
+            end_caption(Condition::Camera, 4, &r),
+            "camera, seed 4: end 0.3 mm, 0.12° off"
+        );
     }
 
     #[test]
