@@ -581,7 +581,11 @@ fn calibrate_rejects_each_bad_photo_by_reason_and_calibrates_on_the_others() {
     assert_no_panic(&out, "calibrate");
     let summary: Value =
         serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {}", stderr(&out)));
-    assert_eq!(out.status.code(), Some(0), "{summary}\n{}", stderr(&out));
+    // Calibrated, but some photos could not be read: exit code 1, as the README's table says,
+    // each unreadable photo named on stderr with its reason.
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{summary}\n{err}");
+    assert!(dir.path().join("cam.yaml").is_file());
     assert_eq!(summary["views_used"], 6, "{summary}");
     let reason = |name: &str| -> String {
         summary["rejected"]
@@ -599,9 +603,17 @@ fn calibrate_rejects_each_bad_photo_by_reason_and_calibrates_on_the_others() {
         let r = reason(b.name);
         if let Some(fragment) = b.message {
             assert!(r.contains(fragment), "{}: {r}", b.name);
+            assert!(r.starts_with("unreadable"), "{}: {r}", b.name);
+            let line = error_line_of(&err, b.name).to_lowercase();
+            assert!(line.contains(fragment), "{}: {line}", b.name);
         }
     }
     assert!(reason("missing.png").contains("cannot open"));
+    assert!(error_line_of(&err, "missing.png").contains("No such file"));
+    // Photos read but without the board are not failures: not named on stderr.
+    for name in &odd {
+        assert!(!err.contains(name), "{name}: {err}");
+    }
     for name in &odd {
         let r = reason(name);
         assert!(

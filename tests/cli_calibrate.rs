@@ -108,7 +108,18 @@ fn calibrates_opencv_samples_left_and_rechecks_it() {
         ],
         dir.path(),
     );
-    let summary = successful_summary(&out);
+    // Calibrated, but two photos are unreadable: exit code 1 (README: some inputs failed),
+    // each named on stderr; the photo of another size is only rejected.
+    let summary = json_of(&out);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{summary}\n{err}");
+    for name in ["zz_junk.png", "zz_dangling.jpg"] {
+        assert!(
+            err.lines().any(|l| l.contains(name) && l.contains("unreadable")),
+            "{name}: {err}"
+        );
+    }
+    assert!(!err.contains("zz_small.png"), "{err}");
     assert_eq!(summary["views_total"], 16);
     assert!(reason_of(&summary, "zz_junk.png").starts_with("unreadable"));
     assert!(reason_of(&summary, "zz_dangling.jpg").starts_with("unreadable"));
@@ -157,8 +168,9 @@ fn calibrates_opencv_samples_left_and_rechecks_it() {
         ],
         dir.path(),
     );
+    // No drift, but the same two photos are unreadable: exit code 1 again.
     let check = json_of(&out);
-    assert!(out.status.success(), "{check}");
+    assert_eq!(out.status.code(), Some(1), "{check}");
     assert_eq!(check["verdict"], "ok", "{check}");
     assert!(check["rms"].as_f64().unwrap() <= rms * 1.05, "{check}");
 }

@@ -17,12 +17,14 @@
 //! with a reason starting "calibration:". The calibration is written as OpenCV YAML by default
 //! to `calib/<name>.yaml` (name: `--name`, else the folder of the first input, else
 //! `camera<INDEX>`). Exit code 2 when no calibration could be made (the summary then has
-//! `"error"`).
+//! `"error"`); 1 when it was made but some photos could not be read (each is named on
+//! stderr, as for the other commands: a failed input); 0 otherwise. A photo that was read but
+//! shows no board, or is of another size, is only rejected.
 //!
 //! `--check FILE IMAGE...`: the intrinsics of FILE are kept, each photo's pose is estimated,
 //! and the JSON `{"calibration", "rms", "threshold_px", "drifted", "verdict", "per_view_rms",
 //! "rejected"}` is printed (rule in [`overcam::calib::check_calibration`]); exit code 1 on
-//! drift.
+//! drift or when some photos could not be read.
 //!
 //! `--camera INDEX --frames N` (cargo feature `camera`): frames are streamed and a frame is
 //! kept when the board is found and its four outer corners have moved by at least
@@ -37,6 +39,7 @@
 //!
 //! `--timings` prints the wall-clock milliseconds of each stage to stderr.
 
+use super::common::Failures;
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::Vector2;
@@ -196,7 +199,10 @@ impl Timings {
 /// One photo's outcome.
 enum Found {
     Corners(ImageSize, Vec<Vector2<f64>>),
+    /// Read, but not usable (no board, too small for one).
     Rejected(String),
+    /// Could not be read: a failed input (exit code 1), named on stderr.
+    Unreadable(String),
 }
 
 /// Expands folders into their photos (sorted), keeps files as given. Every non-folder entry
@@ -265,7 +271,7 @@ fn process(path: &Path, board: BoardSize, timings: &Timings) -> Found {
     timings.add(&timings.decode_ns, start);
     let gray = match gray {
         Ok(g) => g,
-        Err(e) => return Found::Rejected(format!("unreadable: {e:#}")),
+        Err(e) => return Found::Unreadable(format!("{e:#}")),
     };
     let Ok(size) = ImageSize::new(gray.width(), gray.height()) else {
         return Found::Rejected("empty image".into());
@@ -288,13 +294,15 @@ fn progress(len: usize, what: &str) -> ProgressBar {
 
 /// Detects the board in every photo in parallel, then rejects photos not of `size` (or of
 /// the majority size when `size` is `None`). Returns the accepted (path, corners), the
-/// rejected (path, reason) and the size.
+/// rejected (path, reason) and the size; unreadable photos are rejected and also reported
+/// to `failures`.
 #[allow(clippy::type_complexity)]
 fn detect_all(
     images: &[PathBuf],
     board: BoardSize,
     size: Option<ImageSize>,
     timings: &Timings,
+    failures: &mut Failures,
 ) -> (
     Vec<(PathBuf, Vec<Vector2<f64>>)>,
     Vec<(PathBuf, String)>,
@@ -319,7 +327,7 @@ fn detect_all(
         }
         // Photos where the board was not found also vote: re-read their size cheaply.
         for (p, f) in images.iter().zip(&found) {
-            if let Found::Rejected(_) = f {
+            if let Found::Rejected(_) | Found::Unreadable(_) = f {
                 if let Ok((w, h)) = image::image_dimensions(p) {
                     if let Ok(s) = ImageSize::new(w, h) {
                         *counts.entry(s).or_default() += 1;
@@ -341,6 +349,11 @@ fn detect_all(
                 rejected.push((p.clone(), format!("size {s} differs from {want}")));
             }
             Found::Rejected(r) => rejected.push((p.clone(), r)),
+            Found::Unreadable(r) => {
+                let reason = format!("unreadable: {r}");
+                failures.report(p, &reason);
+                rejected.push((p.clone(), reason));
+            }
         }
     }
     (used, rejected, size)
@@ -487,6 +500,7 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
     if args.frames.is_some() && !capturing {
         bail!("--frames needs --camera");
     }
+    let mut failures = Failures::default();
     let (used, rejected, size, total) = if capturing {
         let frames = args.frames.unwrap_or(0);
         if frames < 3 {
@@ -494,14 +508,28 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
         }
         let c = if let Some(dir) = &args.camera_frames {
             let mut source = ImageFolder::open(dir, None)?;
-            capture_views(&mut source, frames, args.board, "frames", &timings)?
+            capture_views(
+                &mut source,
+                frames,
+                args.board,
+                "frames",
+                &timings,
+                &mut failures,
+            )?
         } else {
-            capture(args.camera.unwrap_or(0), frames, args.board, &timings)?
+            capture(
+                args.camera.unwrap_or(0),
+                frames,
+                args.board,
+                &timings,
+                &mut failures,
+            )?
         };
         (c.kept, c.rejected, c.size, c.frames_read)
     } else {
         let images = collect_images(&args.inputs)?;
-        let (used, rejected, size) = detect_all(&images, args.board, None, &timings);
+        let (used, rejected, size) =
+            detect_all(&images, args.board, None, &timings, &mut failures);
         (used, rejected, size, images.len())
     };
     let detected = timings.now();
@@ -604,13 +632,20 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
             ms(begin, end),
         );
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(failures.exit_code())
 }
 
 fn run_check(args: &Args, file: &Path, timings: &Timings) -> anyhow::Result<ExitCode> {
     let cal = read_calibration(file)?;
     let images = collect_images(&args.inputs)?;
-    let (used, rejected, _) = detect_all(&images, args.board, cal.image_size, timings);
+    let mut failures = Failures::default();
+    let (used, rejected, _) = detect_all(
+        &images,
+        args.board,
+        cal.image_size,
+        timings,
+        &mut failures,
+    );
     if used.is_empty() {
         print(&json!({
             "error": "the board was found in no photo",
@@ -632,10 +667,11 @@ fn run_check(args: &Args, file: &Path, timings: &Timings) -> anyhow::Result<Exit
             .map(|((p, _), r)| json!({"image": p, "rms": r})).collect::<Vec<_>>(),
         "rejected": rejected_json(&rejected),
     }))?;
+    // Drift and unreadable photos are both exit code 1.
     Ok(if check.drifted {
         ExitCode::from(1)
     } else {
-        ExitCode::SUCCESS
+        failures.exit_code()
     })
 }
 
@@ -689,6 +725,7 @@ fn capture_views(
     board: BoardSize,
     label: &str,
     timings: &Timings,
+    failures: &mut Failures,
 ) -> anyhow::Result<Captured> {
     let bar = progress(frames, "capturing views");
     let mut c = Captured::default();
@@ -699,7 +736,9 @@ fn capture_views(
             Ok(None) => break,
             Err(SourceError::Skipped { path, reason }) => {
                 c.frames_read += 1;
-                c.rejected.push((path, format!("unreadable: {reason}")));
+                let reason = format!("unreadable: {reason}");
+                failures.report(&path, &reason);
+                c.rejected.push((path, reason));
                 continue;
             }
             Err(e) if e.is_retryable() && device_errors < MAX_DEVICE_ERRORS => {
@@ -745,6 +784,7 @@ fn capture(
     frames: usize,
     board: BoardSize,
     timings: &Timings,
+    failures: &mut Failures,
 ) -> anyhow::Result<Captured> {
     use overcam::localize::source::{Webcam, WebcamConfig};
     let mut cam = Webcam::new(WebcamConfig {
@@ -755,7 +795,14 @@ fn capture(
     });
     cam.connect()
         .with_context(|| format!("cannot open camera {index}"))?;
-    let captured = capture_views(&mut cam, frames, board, &format!("camera{index}"), timings)?;
+    let captured = capture_views(
+        &mut cam,
+        frames,
+        board,
+        &format!("camera{index}"),
+        timings,
+        failures,
+    )?;
     if captured.size.is_none() {
         bail!("the camera gave no frame");
     }
@@ -768,6 +815,7 @@ fn capture(
     _frames: usize,
     _board: BoardSize,
     _timings: &Timings,
+    _failures: &mut Failures,
 ) -> anyhow::Result<Captured> {
     bail!(
         "--camera needs overcam built with the `camera` feature \
