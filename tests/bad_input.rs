@@ -517,9 +517,10 @@ fn localize_images_reports_each_bad_frame_and_processes_the_others() {
     let got = lines(&out);
     let images: Vec<&str> = got.iter().filter_map(|l| l["image"].as_str()).collect();
     for b in &bad {
-        // The folder is listed by extension: a folder named .png is not a frame.
+        // A folder named .png is not a frame: left out, and said so.
         if b.name == "folder.png" {
-            assert!(!err.contains("folder.png"), "{err}");
+            let line = error_line_of(&err, "folder.png");
+            assert!(line.contains("skipped: a folder"), "{line}");
             continue;
         }
         let reported = err.lines().find(|l| l.contains(b.name));
@@ -644,6 +645,88 @@ fn calibrate_rejects_each_bad_photo_by_reason_and_calibrates_on_the_others() {
         err.contains("0 view(s) given, a calibration needs at least 3"),
         "{err}"
     );
+}
+
+/// Folder entries that are not frames or photos are left out and each is named on stderr: a
+/// subfolder (not searched), a folder named `.png`, a pipe named `.png` (reading it would
+/// block); a dangling link named `.png` is read, fails and is reported as unreadable (exit
+/// code 1). Files without an image extension are left out silently.
+#[test]
+fn localize_and_calibrate_name_each_folder_entry_they_skip() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("frames");
+    std::fs::create_dir_all(frames.join("sub")).unwrap();
+    std::fs::create_dir(frames.join("folder.png")).unwrap();
+    let good = scene(&[(0, 100, 30, 40), (1, 80, 250, 150)]);
+    good.save(frames.join("a_good.png")).unwrap();
+    good.save(frames.join("sub").join("b_inner.png")).unwrap();
+    std::os::unix::fs::symlink(dir.path().join("nowhere.png"), frames.join("gone.png")).unwrap();
+    let fifo = Command::new("mkfifo")
+        .arg(frames.join("pipe.png"))
+        .status()
+        .expect("mkfifo");
+    assert!(fifo.success());
+    std::fs::write(frames.join("notes.txt"), "not a frame").unwrap();
+    std::fs::write(dir.path().join("cam.yaml"), CALIB).unwrap();
+    let check = |out: &Output, what: &str| {
+        assert_no_panic(out, what);
+        let err = stderr(out);
+        assert_eq!(out.status.code(), Some(1), "{what}: {err}");
+        for name in ["sub", "folder.png"] {
+            let line = error_line_of(&err, &format!("{name}:"));
+            assert!(line.contains("skipped: a folder"), "{what}: {line}");
+        }
+        let line = error_line_of(&err, "pipe.png");
+        assert!(line.contains("skipped: not a regular file"), "{what}: {line}");
+        let line = error_line_of(&err, "gone.png");
+        assert!(line.contains("No such file"), "{what}: {line}");
+        assert!(!err.contains("notes.txt"), "{what}: {err}");
+        assert!(!err.contains("b_inner.png"), "{what}: {err}");
+    };
+    let start = std::time::Instant::now();
+    let out = overcam(&[
+        "localize",
+        "--calib",
+        s(&dir.path().join("cam.yaml")),
+        "--marker-length",
+        "0.05",
+        "--robot",
+        "1",
+        "--images",
+        s(&frames),
+    ]);
+    check(&out, "localize");
+    let got = lines(&out);
+    assert_eq!(got.len(), 1, "{}", stderr(&out));
+    assert!(got[0]["image"].as_str().unwrap().ends_with("a_good.png"));
+
+    // calibrate lists a folder the same way (no board in these frames: exit 2 for that, the
+    // entries are still named).
+    let out = overcam(&[
+        "calibrate",
+        "--board",
+        "9x6",
+        "--square",
+        "0.025",
+        "--out",
+        s(&dir.path().join("c.yaml")),
+        s(&frames),
+    ]);
+    assert_no_panic(&out, "calibrate");
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    for (name, says) in [
+        ("sub:", "skipped: a folder"),
+        ("folder.png:", "skipped: a folder"),
+        ("pipe.png", "skipped: not a regular file"),
+        ("gone.png", "No such file"),
+    ] {
+        let line = error_line_of(&err, name);
+        assert!(line.contains(says), "calibrate: {line}");
+    }
+    assert!(!err.contains("notes.txt"), "{err}");
+    // Nothing blocked on the pipe.
+    assert!(start.elapsed() < std::time::Duration::from_secs(60));
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -205,9 +205,11 @@ enum Found {
     Unreadable(String),
 }
 
-/// Expands folders into their photos (sorted), keeps files as given. Every non-folder entry
-/// with a photo's extension is kept, dangling links and unreadable files included: they are
-/// then rejected with the reason, not silently left out.
+/// Expands folders into their photos (sorted), keeps files as given. Every regular file with
+/// a photo's extension is kept, and so is a dangling link or an unreadable file: they are then
+/// rejected with the reason, not silently left out. Subfolders (not searched) and other
+/// entries that are not files (a pipe would block the read) are left out, each named on
+/// stderr.
 fn collect_images(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for input in inputs {
@@ -224,8 +226,26 @@ fn collect_images(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
                         .iter()
                         .any(|x| e.eq_ignore_ascii_case(x))
                 });
-                if photo && !p.is_dir() {
-                    files.push(p);
+                match std::fs::metadata(&p) {
+                    Ok(m) if m.is_dir() => eprintln!(
+                        "overcam: {}: skipped: a folder (calibrate does not look into subfolders)",
+                        p.display()
+                    ),
+                    Ok(m) if !m.is_file() => {
+                        if photo {
+                            eprintln!(
+                                "overcam: {}: skipped: not a regular file (a device, pipe or \
+                                 socket)",
+                                p.display()
+                            );
+                        }
+                    }
+                    // A file, or a dangling link: rejected later with the reason.
+                    _ => {
+                        if photo {
+                            files.push(p);
+                        }
+                    }
                 }
             }
             files.sort();

@@ -255,6 +255,10 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         tracker.run(SyntheticArena::new(arena, args.frames, args.fps), localizer)?;
     } else if let Some(path) = &args.images {
         let folder = ImageFolder::open(path, args.fps)?;
+        // Entries that are not frames (subfolders, pipes) are left out: say which.
+        for (entry, reason) in folder.ignored() {
+            eprintln!("overcam: {}: {reason}", entry.display());
+        }
         let mut files = folder.files().to_vec();
         if let Some(n) = args.frames {
             files.truncate(usize::try_from(n).unwrap_or(usize::MAX));

@@ -134,10 +134,14 @@ pub const IMAGE_EXTENSIONS: &[&str] = &["png", "jpg", "jpeg", "bmp", "pgm", "ppm
 
 /// Images from a folder, a glob (`frames/*.png`; wildcards `*` and `?` in the file name
 /// only) or a single file, in natural name order (`f2` before `f10`). Every frame is
-/// processed. Unreadable files are skipped with [`SourceError::Skipped`] and counted.
+/// processed. Unreadable files (a dangling link among them) are skipped with
+/// [`SourceError::Skipped`] and counted. Entries that are not frames at all (subfolders,
+/// which are not searched, devices, pipes) are left out and listed by [`ImageFolder::ignored`],
+/// so that the caller can say so.
 #[derive(Debug)]
 pub struct ImageFolder {
     files: Vec<PathBuf>,
+    ignored: Vec<(PathBuf, String)>,
     next: usize,
     pacer: Pacer,
     started: Option<Instant>,
@@ -150,19 +154,23 @@ impl ImageFolder {
     /// # Errors
     /// [`SourceError::Fatal`] when the folder cannot be listed or nothing matches.
     pub fn open(spec: &Path, fps: Option<f64>) -> Result<Self, SourceError> {
-        let files = list_images(spec)?;
+        let (files, ignored) = list_images(spec)?;
         if files.is_empty() {
             return Err(SourceError::Fatal {
                 reason: format!("no images in {}", spec.display()),
             });
         }
-        Ok(Self::from_files(files, fps))
+        Ok(Self {
+            ignored,
+            ..Self::from_files(files, fps)
+        })
     }
 
     /// A source over exactly these files, in this order.
     pub fn from_files(files: Vec<PathBuf>, fps: Option<f64>) -> Self {
         Self {
             files,
+            ignored: Vec::new(),
             next: 0,
             pacer: Pacer::new(fps),
             started: None,
@@ -173,6 +181,12 @@ impl ImageFolder {
     /// The files, in the order they are read.
     pub fn files(&self) -> &[PathBuf] {
         &self.files
+    }
+
+    /// The entries of the folder (or matches of the glob) left out as not frames, with the
+    /// reason: subfolders, devices, pipes, entries that could not be listed.
+    pub fn ignored(&self) -> &[(PathBuf, String)] {
+        &self.ignored
     }
 
     /// How many files could not be read so far.
@@ -224,8 +238,12 @@ fn has_wildcard(s: &str) -> bool {
     s.contains(['*', '?'])
 }
 
-/// The files of a folder (image extensions only), a glob or a single file, natural order.
-fn list_images(spec: &Path) -> Result<Vec<PathBuf>, SourceError> {
+/// The files of a folder (image extensions only), a glob or a single file, natural order, and
+/// the entries left out as not frames, with the reason. A dangling link with an image's name
+/// is kept, so that reading it fails and it is reported; a subfolder is left out (not
+/// searched), and so is anything else that is not a regular file (a pipe would block).
+#[allow(clippy::type_complexity)]
+fn list_images(spec: &Path) -> Result<(Vec<PathBuf>, Vec<(PathBuf, String)>), SourceError> {
     let fatal = |reason: String| SourceError::Fatal { reason };
     let name = spec
         .file_name()
@@ -240,36 +258,68 @@ fn list_images(spec: &Path) -> Result<Vec<PathBuf>, SourceError> {
                 spec.display()
             )));
         }
-        (dir, Some(name))
+        (dir, spec.file_name().map(|n| n.as_encoded_bytes().to_vec()))
     } else if spec.is_dir() {
         (spec.to_path_buf(), None)
     } else if spec.is_file() {
-        return Ok(vec![spec.to_path_buf()]);
+        return Ok((vec![spec.to_path_buf()], Vec::new()));
     } else {
         return Err(fatal(format!("{}: no such file or folder", spec.display())));
     };
     let entries = std::fs::read_dir(&dir)
         .map_err(|e| fatal(format!("cannot list {}: {e}", dir.display())))?;
-    let mut files: Vec<PathBuf> = entries
-        .filter_map(|e| e.ok())
-        .map(|e| e.path())
-        .filter(|p| p.is_file())
-        .filter(|p| {
-            let file = p
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default();
-            match &pattern {
-                Some(pat) => glob_match(pat.as_bytes(), file.as_bytes()),
-                None => p
-                    .extension()
-                    .map(|e| e.to_string_lossy().to_ascii_lowercase())
-                    .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.as_str())),
+    let wanted = |p: &Path| {
+        let file = p.file_name().unwrap_or_default();
+        match &pattern {
+            // Bytes of the name, so that a name that is not UTF-8 matches as it is.
+            Some(pat) => glob_match(pat, file.as_encoded_bytes()),
+            None => p
+                .extension()
+                .map(|e| e.to_string_lossy().to_ascii_lowercase())
+                .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.as_str())),
+        }
+    };
+    let (mut files, mut ignored) = (Vec::new(), Vec::new());
+    for entry in entries {
+        let p = match entry {
+            Ok(e) => e.path(),
+            Err(e) => {
+                ignored.push((dir.clone(), format!("an entry could not be listed: {e}")));
+                continue;
             }
-        })
-        .collect();
+        };
+        match std::fs::metadata(&p) {
+            Ok(m) if m.is_dir() => {
+                // Every subfolder in a folder listing (frames there are not read), a
+                // matching one for a glob.
+                if pattern.is_none() || wanted(&p) {
+                    let reason = "skipped: a folder (--images does not look into subfolders)";
+                    ignored.push((p, reason.to_string()));
+                }
+            }
+            Ok(m) if m.is_file() => {
+                if wanted(&p) {
+                    files.push(p);
+                }
+            }
+            Ok(_) => {
+                if wanted(&p) {
+                    let reason = "skipped: not a regular file (a device, pipe or socket)";
+                    ignored.push((p, reason.to_string()));
+                }
+            }
+            // A dangling link (or an entry gone since the listing): kept, so that reading it
+            // fails and says why.
+            Err(_) => {
+                if wanted(&p) {
+                    files.push(p);
+                }
+            }
+        }
+    }
     files.sort_by(|a, b| natural_cmp(&a.to_string_lossy(), &b.to_string_lossy()));
-    Ok(files)
+    ignored.sort_by(|a, b| natural_cmp(&a.0.to_string_lossy(), &b.0.to_string_lossy()));
+    Ok((files, ignored))
 }
 
 /// Shell-style match of `*` (any run) and `?` (one byte).
