@@ -730,6 +730,263 @@ fn localize_and_calibrate_name_each_folder_entry_they_skip() {
 }
 
 // ---------------------------------------------------------------------------------------------
+// File names that are not UTF-8
+// ---------------------------------------------------------------------------------------------
+
+/// `dir/<stem>\xFF<ext>`: a file name that is not UTF-8 (Linux allows any byte but `/` and NUL).
+fn non_utf8(dir: &Path, stem: &str, ext: &str) -> PathBuf {
+    use std::os::unix::ffi::OsStringExt;
+    let mut name = stem.as_bytes().to_vec();
+    name.push(0xFF);
+    name.extend_from_slice(ext.as_bytes());
+    dir.join(std::ffi::OsString::from_vec(name))
+}
+
+/// A non-UTF-8 path in a JSON object: shown with U+FFFD for the bad byte, and flagged.
+fn assert_lossy(obj: &Value, key: &str, path: &Path, what: &str) {
+    assert_eq!(
+        obj[key].as_str(),
+        Some(path.to_string_lossy().as_ref()),
+        "{what}: {obj}"
+    );
+    assert_eq!(obj["path_lossy"], true, "{what}: {obj}");
+}
+
+/// `detect` (with a custom dictionary and `--annotate`), `chessboard` and `undistort` (with a
+/// calibration) on a good image, a copy of it under a non-UTF-8 name and a missing non-UTF-8
+/// name, with non-UTF-8 names for the dictionary, calibration and output folders: no panic,
+/// exit code 1 (the missing file), the copy processed like the good image, the missing file
+/// named on stderr; the JSON shows those names lossily with `"path_lossy": true`, and the files
+/// written keep the exact bytes of the name.
+#[test]
+fn file_names_that_are_not_utf8_are_processed_and_shown_lossily() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let dict = non_utf8(d, "dict", ".yml");
+    std::fs::write(
+        &dict,
+        "%YAML:1.0\n---\nnmarkers: 2\nmarkersize: 3\nmaxCorrectionBits: 0\n\
+         marker_0: \"101010101\"\nmarker_1: \"110011001\"\n",
+    )
+    .unwrap();
+    let calib = non_utf8(d, "cam", ".json");
+    std::fs::write(&calib, CALIB_JSON).unwrap();
+    let ann = non_utf8(d, "ann", "");
+    let und = non_utf8(d, "und", "");
+    std::fs::create_dir(&ann).unwrap();
+    std::fs::create_dir(&und).unwrap();
+    let runs: [(&str, GrayImage, Vec<std::ffi::OsString>); 4] = [
+        ("detect", scene(&[(7, 120, 40, 60)]), vec!["detect".into()]),
+        (
+            "detect --dict --annotate",
+            scene(&[(7, 120, 40, 60)]),
+            vec![
+                "detect".into(),
+                "--dict".into(),
+                dict.clone().into(),
+                "--annotate".into(),
+                ann.clone().into(),
+            ],
+        ),
+        (
+            "chessboard",
+            board(),
+            vec!["chessboard".into(), "--board".into(), "9x6".into()],
+        ),
+        (
+            "undistort",
+            scene(&[(7, 120, 40, 60)]),
+            vec![
+                "undistort".into(),
+                "--calib".into(),
+                calib.clone().into(),
+                "-o".into(),
+                und.clone().into(),
+            ],
+        ),
+    ];
+    for (what, img, args) in runs {
+        let sub = d.join(what.replace(' ', "_"));
+        std::fs::create_dir(&sub).unwrap();
+        let good = sub.join("good.png");
+        img.save(&good).unwrap();
+        let odd = non_utf8(&sub, "odd", ".png");
+        std::fs::copy(&good, &odd).unwrap();
+        let missing = non_utf8(&sub, "missing", ".png");
+        let mut full = args.clone();
+        full.extend([good.clone().into(), odd.clone().into(), missing.clone().into()]);
+        let out = overcam(&full);
+        assert_no_panic(&out, what);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{what}: {err}");
+        let got = lines(&out);
+        assert_eq!(got.len(), 3, "{what}: {err}");
+        assert!(got[0].get("error").is_none(), "{what}: {}", got[0]);
+        if what == "undistort" {
+            // Written into the non-UTF-8 folder: the output path is the lossy one.
+            assert_lossy(&got[0], "output", &und.join("good.png"), what);
+            assert_eq!(got[0]["image"].as_str(), good.to_str());
+        } else {
+            assert!(got[0].get("path_lossy").is_none(), "{what}: {}", got[0]);
+        }
+        assert!(got[1].get("error").is_none(), "{what}: {}", got[1]);
+        assert_lossy(&got[1], "image", &odd, what);
+        assert_lossy(&got[2], "image", &missing, what);
+        assert!(got[2]["error"].as_str().unwrap().contains("cannot open"));
+        let missing_shown = missing.to_string_lossy();
+        assert!(
+            err.lines()
+                .any(|l| l.contains(missing_shown.as_ref()) && l.contains("No such file")),
+            "{what}: {err}"
+        );
+        // The same result for the copy as for the good image.
+        let strip = |v: &Value| {
+            let mut v = v.clone();
+            for k in ["image", "path_lossy", "detect_ms", "output"] {
+                v.as_object_mut().unwrap().remove(k);
+            }
+            v
+        };
+        assert_eq!(strip(&got[0]), strip(&got[1]), "{what}");
+        if what == "chessboard" {
+            assert_eq!(got[1]["found"], true, "{}", got[1]);
+        } else if what.starts_with("detect") && !what.contains("--dict") {
+            assert_eq!(got[1]["markers"][0]["id"], 7, "{}", got[1]);
+        }
+    }
+    // The files written keep the bytes of the names.
+    assert!(non_utf8(&ann, "odd", ".png").is_file());
+    assert!(non_utf8(&und, "odd", ".png").is_file());
+}
+
+/// `localize --images` on a folder with a good frame, a copy under a non-UTF-8 name and a
+/// dangling link with a non-UTF-8 name: no panic, both frames tracked, the copy's line
+/// flagged `"path_lossy": true`, the dangling link named on stderr, exit code 1.
+#[test]
+fn localize_reads_frames_whose_names_are_not_utf8() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("frames");
+    std::fs::create_dir(&frames).unwrap();
+    let good = frames.join("a_good.png");
+    scene(&[(0, 100, 30, 40), (1, 80, 250, 150)])
+        .save(&good)
+        .unwrap();
+    let odd = non_utf8(&frames, "b_odd", ".png");
+    std::fs::copy(&good, &odd).unwrap();
+    let dangling = non_utf8(&frames, "c_gone", ".png");
+    std::os::unix::fs::symlink(dir.path().join("nowhere.png"), &dangling).unwrap();
+    let calib = non_utf8(dir.path(), "cam", ".yaml");
+    std::fs::write(&calib, CALIB).unwrap();
+    let out = overcam(&[
+        std::ffi::OsStr::new("localize"),
+        "--calib".as_ref(),
+        calib.as_os_str(),
+        "--marker-length".as_ref(),
+        "0.05".as_ref(),
+        "--robot".as_ref(),
+        "1".as_ref(),
+        "--images".as_ref(),
+        frames.as_os_str(),
+    ]);
+    assert_no_panic(&out, "localize");
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    let got = lines(&out);
+    assert_eq!(got.len(), 2, "{err}");
+    assert!(got[0].get("path_lossy").is_none(), "{}", got[0]);
+    assert_lossy(&got[1], "image", &odd, "localize");
+    for line in &got {
+        assert_eq!(line["robots"][0]["seen"], true, "{line}");
+    }
+    let shown = dangling.to_string_lossy();
+    assert!(
+        err.lines().any(|l| l.contains(shown.as_ref())),
+        "{shown}: {err}"
+    );
+}
+
+/// `calibrate` and `calibrate --check` with a photo linked under a non-UTF-8 name, a missing
+/// non-UTF-8 photo and a non-UTF-8 output file: no panic, the photo used, exit code 1 (the
+/// missing photo, named on stderr), the file written under its exact name, every path in the
+/// summary shown lossily in an object flagged `"path_lossy": true`.
+#[test]
+fn calibrate_takes_photos_and_files_whose_names_are_not_utf8() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let set = data.join("opencv-samples-left");
+    let dir = tempfile::tempdir().unwrap();
+    let photos = dir.path().join("photos");
+    std::fs::create_dir(&photos).unwrap();
+    for n in ["left01", "left02", "left03", "left04", "left05"] {
+        std::os::unix::fs::symlink(
+            set.join(format!("{n}.jpg")),
+            photos.join(format!("{n}.jpg")),
+        )
+        .unwrap();
+    }
+    let odd = non_utf8(&photos, "left06", ".jpg");
+    std::os::unix::fs::symlink(set.join("left06.jpg"), &odd).unwrap();
+    let missing = non_utf8(dir.path(), "missing", ".jpg");
+    let file = non_utf8(dir.path(), "cam", ".yaml");
+    let out = overcam(&[
+        std::ffi::OsStr::new("calibrate"),
+        "--board".as_ref(),
+        "9x6".as_ref(),
+        "--square".as_ref(),
+        "0.025".as_ref(),
+        "--out".as_ref(),
+        file.as_os_str(),
+        photos.as_os_str(),
+        missing.as_os_str(),
+    ]);
+    assert_no_panic(&out, "calibrate");
+    let err = stderr(&out);
+    let summary: Value =
+        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {err}"));
+    assert_eq!(out.status.code(), Some(1), "{summary}\n{err}");
+    assert_eq!(summary["views_used"], 6, "{summary}");
+    assert!(file.is_file());
+    assert_lossy(&summary, "file", &file, "calibrate");
+    let per_view = summary["per_view_rms"].as_array().unwrap();
+    let odd_view = per_view
+        .iter()
+        .find(|v| v.get("path_lossy").is_some())
+        .unwrap_or_else(|| panic!("{summary}"));
+    assert_lossy(odd_view, "image", &odd, "calibrate");
+    assert_eq!(
+        per_view.iter().filter(|v| v.get("path_lossy").is_some()).count(),
+        1
+    );
+    let rejected = &summary["rejected"][0];
+    assert_lossy(rejected, "image", &missing, "calibrate");
+    assert!(err.contains(missing.to_string_lossy().as_ref()), "{err}");
+
+    let out = overcam(&[
+        std::ffi::OsStr::new("calibrate"),
+        "--board".as_ref(),
+        "9x6".as_ref(),
+        "--check".as_ref(),
+        file.as_os_str(),
+        photos.as_os_str(),
+        missing.as_os_str(),
+    ]);
+    assert_no_panic(&out, "calibrate --check");
+    let err = stderr(&out);
+    let check: Value =
+        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {err}"));
+    assert_eq!(out.status.code(), Some(1), "{check}\n{err}");
+    assert_eq!(check["verdict"], "ok", "{check}");
+    assert_lossy(&check, "calibration", &file, "calibrate --check");
+    assert!(check["per_view_rms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|v| v["path_lossy"] == true));
+    assert_lossy(&check["rejected"][0], "image", &missing, "calibrate --check");
+}
+
+// ---------------------------------------------------------------------------------------------
 // Calibration, dictionary and detector-parameter files
 // ---------------------------------------------------------------------------------------------
 

@@ -327,22 +327,32 @@ impl Dictionary {
             || lower.ends_with(".yml")
             || lower.ends_with(".yaml")
         {
-            let io = |source| DictionaryError::Io {
-                path: path.to_path_buf(),
-                source,
-            };
-            use crate::bounded_read::{read_text, BoundedReadError};
-            let text = read_text(path, MAX_DICTIONARY_FILE_BYTES).map_err(|e| match e {
-                BoundedReadError::Io(e) => io(e),
-                BoundedReadError::TooLarge { .. } => io(std::io::Error::new(
-                    std::io::ErrorKind::InvalidData,
-                    format!("more than the {MAX_DICTIONARY_FILE_BYTES}-byte limit for a dictionary file"),
-                )),
-            })?;
-            Self::from_opencv_yaml(&text, path)
+            Self::load_file(path)
         } else {
             Self::predefined(name_or_path).cloned()
         }
+    }
+
+    /// A dictionary YAML file (at most [`MAX_DICTIONARY_FILE_BYTES`]), by path: also for a
+    /// name that is not UTF-8, which [`Dictionary::load`] cannot take.
+    ///
+    /// # Errors
+    /// [`DictionaryError::Io`] when the file cannot be read or is too large, else as
+    /// [`Dictionary::from_opencv_yaml`].
+    pub fn load_file(path: &Path) -> Result<Dictionary, DictionaryError> {
+        let io = |source| DictionaryError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        use crate::bounded_read::{read_text, BoundedReadError};
+        let text = read_text(path, MAX_DICTIONARY_FILE_BYTES).map_err(|e| match e {
+            BoundedReadError::Io(e) => io(e),
+            BoundedReadError::TooLarge { .. } => io(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!("more than the {MAX_DICTIONARY_FILE_BYTES}-byte limit for a dictionary file"),
+            )),
+        })?;
+        Self::from_opencv_yaml(&text, path)
     }
 
     /// Reads a custom dictionary in the YAML that OpenCV's `Dictionary::writeDictionary` writes

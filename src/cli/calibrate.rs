@@ -50,6 +50,7 @@ use overcam::calib::{
 };
 use overcam::camera::{read_calibration, write_calibration, CalibFormat, Calibration, ImageSize};
 use overcam::localize::{FrameSource, ImageFolder, SourceError};
+use overcam::path_json::{self, with as with_path};
 use rayon::prelude::*;
 use serde_json::{json, Value};
 use std::collections::HashMap;
@@ -382,7 +383,7 @@ fn detect_all(
 fn rejected_json(rejected: &[(PathBuf, String)]) -> Vec<Value> {
     rejected
         .iter()
-        .map(|(p, r)| json!({"image": p, "reason": r}))
+        .map(|(p, r)| with_path(json!({"reason": r}), "image", p))
         .collect()
 }
 
@@ -454,7 +455,7 @@ fn summary(
     let mut rejected = rejected_json(rejected);
     rejected.extend(
         result.rejected.iter().map(
-            |r| json!({"image": used[r.view].0, "reason": format!("calibration: {}", r.reason)}),
+            |r| with_path(json!({"reason": format!("calibration: {}", r.reason)}), "image", &used[r.view].0),
         ),
     );
     let mut out = json!({
@@ -467,12 +468,12 @@ fn summary(
         "views_used": result.used_views.len(),
         "views_total": total,
         "per_view_rms": result.used_views.iter().zip(&result.per_view_rms)
-            .map(|(&i, r)| json!({"image": used[i].0, "rms": r})).collect::<Vec<_>>(),
-        "outliers": result.outliers.iter().map(|&i| json!(used[i].0)).collect::<Vec<_>>(),
+            .map(|(&i, r)| with_path(json!({"rms": r}), "image", &used[i].0)).collect::<Vec<_>>(),
+        "outliers": result.outliers.iter().map(|&i| path_json::to_json(&used[i].0)).collect::<Vec<_>>(),
         "rejected": rejected,
         "iterations": result.iterations,
-        "file": file,
     });
+    path_json::insert(&mut out, "file", file);
     if let Some(s) = selection {
         out["model_selection"] = json!({
             "chosen": s.chosen.name(),
@@ -667,26 +668,28 @@ fn run_check(args: &Args, file: &Path, timings: &Timings) -> anyhow::Result<Exit
         &mut failures,
     );
     if used.is_empty() {
-        print(&json!({
-            "error": "the board was found in no photo",
-            "calibration": file,
-            "rejected": rejected_json(&rejected),
-        }))?;
+        print(&with_path(
+            json!({
+                "error": "the board was found in no photo",
+                "rejected": rejected_json(&rejected),
+            }),
+            "calibration",
+            file,
+        ))?;
         bail!("the board was found in no photo");
     }
     let views = views_from(&used, args.board, args.square.unwrap_or(1.0));
     let check = check_calibration(&cal.model, &views, cal.rms_px)?;
-    print(&json!({
-        "calibration": file,
+    print(&with_path(json!({
         "reference_rms": cal.rms_px,
         "rms": check.rms,
         "threshold_px": check.threshold_px,
         "drifted": check.drifted,
         "verdict": if check.drifted { "drift" } else { "ok" },
         "per_view_rms": used.iter().zip(&check.per_view_rms)
-            .map(|((p, _), r)| json!({"image": p, "rms": r})).collect::<Vec<_>>(),
+            .map(|((p, _), r)| with_path(json!({"rms": r}), "image", p)).collect::<Vec<_>>(),
         "rejected": rejected_json(&rejected),
-    }))?;
+    }), "calibration", file))?;
     // Drift and unreadable photos are both exit code 1.
     Ok(if check.drifted {
         ExitCode::from(1)

@@ -11,6 +11,7 @@ use overcam::calib::{
     find_chessboard, refine_corners, BoardSize, ChessboardParams, CALIB_SUBPIX_CRITERIA,
     CALIB_SUBPIX_HALF_WINDOW,
 };
+use overcam::path_json::with as with_path;
 use rayon::prelude::*;
 use serde_json::{json, Value};
 use std::io::Write;
@@ -68,14 +69,17 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
 fn find_one(path: &Path, args: &Args, params: &ChessboardParams) -> anyhow::Result<Value> {
     let gray = super::common::open_gray(path)?;
     let Some(mut corners) = find_chessboard(&gray, args.board, params)? else {
-        return Ok(json!({ "image": path, "found": false }));
+        return Ok(with_path(json!({ "found": false }), "image", path));
     };
     if !args.no_subpix {
         refine_corners(&gray, &mut corners, args.subpix, CALIB_SUBPIX_CRITERIA)?;
     }
-    Ok(json!({
-        "image": path,
-        "found": true,
-        "corners": corners.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>(),
-    }))
+    Ok(with_path(
+        json!({
+            "found": true,
+            "corners": corners.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>(),
+        }),
+        "image",
+        path,
+    ))
 }

@@ -3,6 +3,7 @@
 
 use anyhow::Context;
 use image::{DynamicImage, GrayImage};
+use overcam::aruco::Dictionary;
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -53,7 +54,11 @@ impl Failures {
     ) -> serde_json::Value {
         result.unwrap_or_else(|err| {
             self.report(input, &err);
-            serde_json::json!({ "image": input, "error": format!("{err:#}") })
+            overcam::path_json::with(
+                serde_json::json!({ "error": format!("{err:#}") }),
+                "image",
+                input,
+            )
         })
     }
 
@@ -65,6 +70,15 @@ impl Failures {
             ExitCode::from(1)
         }
     }
+}
+
+/// The `--dict` argument: a predefined name or a dictionary file ([`Dictionary::load`]); a
+/// path that is not UTF-8 can only be a file.
+pub fn load_dictionary(arg: &std::ffi::OsStr) -> anyhow::Result<Dictionary> {
+    Ok(match arg.to_str() {
+        Some(name_or_path) => Dictionary::load(name_or_path)?,
+        None => Dictionary::load_file(Path::new(arg))?,
+    })
 }
 
 /// Opens and decodes an image, keeping its colour ([`overcam::image_io::open`]: decoder

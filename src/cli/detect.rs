@@ -6,9 +6,10 @@ use super::common::{open_image, Failures};
 use anyhow::{bail, Context};
 use image::DynamicImage;
 use nalgebra::Vector2;
-use overcam::aruco::{CornerRefine, Detection, Detector, DetectorParameters, Dictionary};
+use overcam::aruco::{CornerRefine, Detection, Detector, DetectorParameters};
 use overcam::camera::{read_calibration, CameraModel, UndistortMode};
 use overcam::pose::{solve_square, MarkerLengths, PosePair, PoseSolution};
+use overcam::path_json::with as with_path;
 use serde_json::{json, Value};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -41,7 +42,7 @@ pub struct Args {
     /// Dictionary: OpenCV's name without DICT_, lower case (4x4_50, 6x6_250, aruco_original,
     /// apriltag_36h11), or the path of a custom dictionary YAML.
     #[arg(long, default_value = "4x4_50")]
-    dict: String,
+    dict: std::ffi::OsString,
     /// Corner refinement [default: subpix, or the --params file's method].
     #[arg(long, value_enum)]
     refine: Option<RefineArg>,
@@ -91,7 +92,7 @@ struct PoseSetup {
 /// Runs `overcam detect`.
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     super::common::thread_pool(args.threads)?;
-    let dictionary = Dictionary::load(&args.dict)?;
+    let dictionary = super::common::load_dictionary(&args.dict)?;
     let mut params = match &args.params {
         Some(path) => DetectorParameters::load(path)?,
         None => DetectorParameters {
@@ -175,11 +176,10 @@ fn detect_one(
         .collect();
 
     if let Some(dir) = &args.annotate {
-        let name = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "image".into());
-        let out = dir.join(format!("{name}.png"));
+        // The stem's own bytes, so that a name that is not UTF-8 is kept as it is.
+        let mut name = path.file_stem().unwrap_or("image".as_ref()).to_os_string();
+        name.push(".png");
+        let out = dir.join(name);
         let side_and_model = |i: usize| -> Option<(&CameraModel, f64, &PoseSolution)> {
             let setup = pose?;
             let pair = poses[i].as_ref()?.as_ref().ok()?;
@@ -194,14 +194,13 @@ fn detect_one(
             .with_context(|| format!("cannot write {}", out.display()))?;
     }
 
-    Ok(json!({
-        "image": path,
+    Ok(with_path(json!({
         "width": width,
         "height": height,
         "detect_ms": (detect_ms * 1000.0).round() / 1000.0,
         "markers": markers_json(&detection, &poses),
         "rejected": detection.rejected.len(),
-    }))
+    }), "image", path))
 }
 
 fn solution_json(s: &PoseSolution) -> Value {

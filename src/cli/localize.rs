@@ -10,7 +10,7 @@
 
 use super::common::is_broken_pipe;
 use anyhow::{bail, Context};
-use overcam::aruco::{CornerRefine, Detector, DetectorParameters, Dictionary};
+use overcam::aruco::{CornerRefine, Detector, DetectorParameters};
 use overcam::camera::{read_calibration, CameraModel};
 use overcam::localize::server::{Server, ServerConfig};
 use overcam::localize::tracker::{RecvError, Smoothing, Status};
@@ -63,7 +63,7 @@ pub struct Args {
     robots: Vec<String>,
     /// Dictionary (OpenCV's name without DICT_, lower case, or a custom dictionary YAML).
     #[arg(long, default_value = "4x4_50")]
-    dict: String,
+    dict: std::ffi::OsString,
     /// Webcam index (as `overcam cameras` lists them; feature `camera`).
     #[arg(long, value_name = "INDEX")]
     camera: Option<u32>,
@@ -235,7 +235,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         None
     };
     let s = setup(args, robots, arena.as_ref())?;
-    let dictionary = Dictionary::load(&args.dict)?;
+    let dictionary = super::common::load_dictionary(&args.dict)?;
     let params = DetectorParameters {
         corner_refinement_method: CornerRefine::Subpix,
         ..DetectorParameters::default()

@@ -21,7 +21,7 @@ pub struct Args {
     /// Dictionary: a predefined name (4x4_50 or DICT_4X4_50, case-insensitive; see --list) or a
     /// dictionary YAML file as OpenCV's writeDictionary writes it.
     #[arg(short, long, default_value = "4x4_50", value_name = "NAME|FILE")]
-    dict: String,
+    dict: std::ffi::OsString,
 
     /// Marker id, 0 to the dictionary's size minus one.
     #[arg(short, long, required_unless_present = "list")]
@@ -65,7 +65,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let (Some(id), Some(output)) = (args.id, args.output.as_deref()) else {
         bail!("--id and --output are required (or --list)");
     };
-    let dict = Dictionary::load(&args.dict)?;
+    let dict = super::common::load_dictionary(&args.dict)?;
     let is_svg = args.svg
         || output
             .extension()

@@ -16,6 +16,7 @@ use overcam::camera::{
     optimal_new_camera_matrix, read_calibration, Calibration, ImageSize, Intrinsics, PixelRect,
     UndistortMode, Undistorter,
 };
+use overcam::path_json::with as with_path;
 use std::collections::hash_map::Entry;
 use std::collections::HashMap;
 use std::io::Write;
@@ -114,17 +115,15 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             args.out.clone()
         };
         let line = match undistort_one(args, &calib, input, &output, &mut undistorters) {
-            Ok((size, roi)) => serde_json::json!({
-                "image": input,
-                "output": output,
-                "width": size.width,
-                "height": size.height,
-                "roi": [roi.x, roi.y, roi.width, roi.height],
-            }),
-            Err(err) => {
-                failures.report(input, &err);
-                serde_json::json!({ "image": input, "error": format!("{err:#}") })
+            Ok((size, roi)) => {
+                let v = serde_json::json!({
+                    "width": size.width,
+                    "height": size.height,
+                    "roi": [roi.x, roi.y, roi.width, roi.height],
+                });
+                with_path(with_path(v, "image", input), "output", &output)
             }
+            Err(err) => failures.json_line(input, Err(err)),
         };
         writeln!(stdout, "{line}")?;
     }

@@ -192,7 +192,8 @@ impl State {
     /// `{"frame", "t", "image"?, "world_visible", "robots": [{"id", "x", "y", "z", "yaw",
     /// "age_ms", "stale", "seen", "cov"?, "truth"?}], "latency_ms", "smoothed"?, ...}`;
     /// notices add `"skipped"`/`"reason"`, `"source_error"`/`"attempt"`/`"retry_in_ms"`,
-    /// `"failed"` or `"error"`. Non-finite numbers become `null`.
+    /// `"failed"` or `"error"`. Non-finite numbers become `null`; a file name that is not UTF-8
+    /// is shown lossily with `"path_lossy": true` ([`crate::path_json`]).
     pub fn to_json(&self) -> Value {
         let robots: Vec<Value> = self
             .robots
@@ -227,7 +228,7 @@ impl State {
             "latency_ms": num((self.latency_ms * 1000.0).round() / 1000.0),
         });
         if let Some(p) = &self.image {
-            v["image"] = json!(p);
+            crate::path_json::insert(&mut v, "image", p);
         }
         if self.smoothed {
             v["smoothed"] = json!(true);
@@ -236,7 +237,7 @@ impl State {
             Status::Ok => {}
             Status::FrameError { reason } => v["error"] = json!(reason),
             Status::Skipped { path, reason } => {
-                v["skipped"] = json!(path);
+                crate::path_json::insert(&mut v, "skipped", path);
                 v["reason"] = json!(reason);
             }
             Status::Retrying {
