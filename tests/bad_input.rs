@@ -13,7 +13,8 @@
 //!
 //! Files (`--calib`, `--dict`, `--params`, and `/dev/zero` for each): one row per defect with
 //! the message fragment the error must contain; the command exits 2, names the file, does not
-//! panic and prints no result line. Floor-map JSON, which no subcommand reads yet, through
+//! panic, says nothing twice (an error chain whose cause is already quoted) and prints no
+//! result line. Floor-map JSON, which no subcommand reads yet, through
 //! `WorldMap::load`.
 //!
 //! No tolerances: every check is exact (messages, exit codes, ids).
@@ -101,6 +102,19 @@ fn assert_no_panic(out: &Output, what: &str) {
         "{what}: killed: {:?}\n{err}",
         out.status
     );
+}
+
+/// Fails when a message repeats one of its `: `-separated parts (an error chain printed with
+/// a cause that the message above it already quotes: "x.yaml: No such file or directory (os
+/// error 2): No such file or directory (os error 2)").
+fn assert_no_repeated_part(message: &str, what: &str) {
+    let parts: Vec<&str> = message.split(": ").map(str::trim).collect();
+    for (i, a) in parts.iter().enumerate() {
+        assert!(
+            a.len() < 8 || !parts[i + 1..].contains(a),
+            "{what}: {a:?} printed twice in {message:?}"
+        );
+    }
 }
 
 fn s(p: &Path) -> &str {
@@ -309,6 +323,8 @@ fn check_lines(
             Some(b) => {
                 if let Some(e) = line["error"].as_str() {
                     let reported = error_line_of(&err, &name);
+                    assert_no_repeated_part(reported, what);
+                    assert_no_repeated_part(e, what);
                     assert!(reported.contains(e), "{what}: {reported} vs {e}");
                     if let Some(fragment) = b.message {
                         assert!(
@@ -324,6 +340,7 @@ fn check_lines(
                 let e = line["error"].as_str().unwrap_or_else(|| panic!("{line}"));
                 assert!(e.contains("cannot open"), "{what}: {e}");
                 assert!(error_line_of(&err, &name).contains("No such file"));
+                assert_no_repeated_part(error_line_of(&err, &name), what);
             }
             None => {}
         }
@@ -1247,6 +1264,7 @@ fn check_file_cases(cases: &[(PathBuf, &'static str)], args: &[&str], what: &str
         let err = stderr(&out);
         eprintln!("{what} {name}: {}", err.trim_end());
         let first = err.lines().next().unwrap_or("");
+        assert_no_repeated_part(first, &format!("{what} {name}"));
         if out.status.code() != Some(2)
             || !first.contains(name)
             || !first.to_lowercase().contains(&fragment.to_lowercase())

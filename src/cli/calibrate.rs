@@ -292,7 +292,7 @@ fn process(path: &Path, board: BoardSize, timings: &Timings) -> Found {
     timings.add(&timings.decode_ns, start);
     let gray = match gray {
         Ok(g) => g,
-        Err(e) => return Found::Unreadable(format!("{e:#}")),
+        Err(e) => return Found::Unreadable(super::common::error_text(&e)),
     };
     let Ok(size) = ImageSize::new(gray.width(), gray.height()) else {
         return Found::Rejected("empty image".into());

@@ -32,6 +32,24 @@ pub fn is_broken_pipe(err: &anyhow::Error) -> bool {
     })
 }
 
+/// The error and its causes on one line, `outer: cause: ...`, leaving out a cause whose text
+/// the line already holds. Several library errors quote their source in their own message
+/// (`"{path}: {source}"`) and also return it as `source()`, so `{:#}` would print it twice
+/// ("x.yaml: Permission denied (os error 13): Permission denied (os error 13)").
+pub fn error_text(err: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in err.chain() {
+        let part = cause.to_string();
+        if text.is_empty() {
+            text = part;
+        } else if !part.is_empty() && !text.contains(&part) {
+            text.push_str(": ");
+            text.push_str(&part);
+        }
+    }
+    text
+}
+
 /// Collects per-input failures so that one bad input is reported and the rest still run.
 #[derive(Debug, Default)]
 pub struct Failures {
@@ -40,8 +58,8 @@ pub struct Failures {
 
 impl Failures {
     /// Reports one failed input on stderr, naming it.
-    pub fn report(&mut self, input: &Path, err: &dyn std::fmt::Display) {
-        eprintln!("overcam: {}: {err:#}", input.display());
+    pub fn report(&mut self, input: &Path, message: &str) {
+        eprintln!("overcam: {}: {message}", input.display());
         self.count += 1;
     }
 
@@ -53,12 +71,9 @@ impl Failures {
         result: anyhow::Result<serde_json::Value>,
     ) -> serde_json::Value {
         result.unwrap_or_else(|err| {
-            self.report(input, &err);
-            overcam::path_json::with(
-                serde_json::json!({ "error": format!("{err:#}") }),
-                "image",
-                input,
-            )
+            let message = error_text(&err);
+            self.report(input, &message);
+            overcam::path_json::with(serde_json::json!({ "error": message }), "image", input)
         })
     }
 

@@ -66,7 +66,7 @@ pub fn main() -> ExitCode {
         Ok(code) => code,
         Err(err) if common::is_broken_pipe(&err) => ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("overcam: {err:#}");
+            eprintln!("overcam: {}", common::error_text(&err));
             ExitCode::from(2)
         }
     }

@@ -107,7 +107,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             match input.file_name() {
                 Some(name) => args.out.join(name),
                 None => {
-                    failures.report(input, &"not a file name");
+                    failures.report(input, "not a file name");
                     continue;
                 }
             }
