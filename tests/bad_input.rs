@@ -1004,6 +1004,219 @@ fn calibrate_takes_photos_and_files_whose_names_are_not_utf8() {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Numeric arguments
+// ---------------------------------------------------------------------------------------------
+
+/// Runs overcam, killing it after `limit` (a hang is an `Err`, not a stuck test).
+fn overcam_within(
+    args: &[&str],
+    limit: std::time::Duration,
+) -> Result<(Output, std::time::Duration), String> {
+    let start = std::time::Instant::now();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_overcam"))
+        .args(args)
+        .env_remove("RUST_BACKTRACE")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run overcam");
+    while child.try_wait().expect("wait").is_none() {
+        if start.elapsed() > limit {
+            child.kill().ok();
+            let out = child.wait_with_output().expect("wait");
+            return Err(format!(
+                "{args:?}: still running after {limit:?}, killed:\n{}",
+                String::from_utf8_lossy(&out.stderr)
+            ));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    Ok((child.wait_with_output().expect("wait"), start.elapsed()))
+}
+
+/// Every numeric option of every subcommand, out of its documented range (README, `--help`):
+/// exit code 2, a message naming the option, no panic, nothing on stdout, no file written, and
+/// within seconds (before the fix `localize --fps 1e-20` panicked, `--fps 1e-19` panicked a
+/// thread and hung, `--threads 5000` took 35 s, `marker --pixels 4000000000` aborted on a
+/// 32 GB allocation and `--pixels 100000` ran for minutes).
+#[test]
+fn out_of_range_numbers_are_refused_by_name_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let img_path = d.join("good.png");
+    scene(&[(0, 100, 30, 40)]).save(&img_path).unwrap();
+    std::fs::write(d.join("cam.yaml"), CALIB).unwrap();
+    let (img, cam) = (s(&img_path), d.join("cam.yaml"));
+    let cam = s(&cam);
+    let out_png = d.join("out.png");
+    let o = s(&out_png);
+    let demo_dir = d.join("demo");
+    let demo = s(&demo_dir);
+    let ud = |opt: &'static str, v: &'static str| -> Vec<&str> {
+        vec!["undistort", "--calib", cam, opt, v, "-o", o, img]
+    };
+    let mk = |extra: &[&'static str]| -> Vec<&str> {
+        let mut v = vec!["marker", "--id", "1", "-o", o];
+        v.extend_from_slice(extra);
+        v
+    };
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["localize", "--synthetic", "--fps", "1e-20"], "--fps"),
+        (vec!["localize", "--synthetic", "--fps", "1e-19"], "--fps"),
+        (vec!["localize", "--synthetic", "--fps", "1e9"], "--fps"),
+        (vec!["localize", "--synthetic", "--fps", "nan"], "--fps"),
+        (vec!["localize", "--synthetic", "--fps", "-5"], "--fps"),
+        (vec!["localize", "--synthetic", "--frames", "0"], "--frames"),
+        (vec!["localize", "--synthetic", "--stale-ms", "0"], "--stale-ms"),
+        (
+            vec!["localize", "--synthetic", "--stale-ms", "99999999999999"],
+            "--stale-ms",
+        ),
+        (vec!["localize", "--synthetic", "--robot", "1:1e300"], "--robot"),
+        (vec!["localize", "--synthetic", "--robot", "1:nan"], "--robot"),
+        (
+            vec!["localize", "--synthetic", "--marker-length", "1e300"],
+            "--marker-length",
+        ),
+        (vec!["localize", "--synthetic", "--camera", "100000"], "--camera"),
+        (
+            vec!["localize", "--synthetic", "--world-marker", "60"],
+            "--world-marker",
+        ),
+        (vec!["localize", "--synthetic", "--robot", "4000"], "--robot"),
+        (
+            vec!["localize", "--camera", "0", "--resolution", "0x0", "--synthetic"],
+            "--resolution",
+        ),
+        (
+            vec![
+                "localize",
+                "--camera",
+                "0",
+                "--resolution",
+                "100000x100000",
+                "--synthetic",
+            ],
+            "--resolution",
+        ),
+        (vec!["detect", "--threads", "5000", img], "--threads"),
+        (vec!["detect", "--threads", "0", img], "--threads"),
+        (
+            vec!["detect", "--calib", cam, "--marker-length", "1e300", img],
+            "--marker-length",
+        ),
+        (
+            vec!["detect", "--calib", cam, "--marker-length", "7=0", img],
+            "--marker-length",
+        ),
+        (
+            vec!["chessboard", "--board", "9x6", "--threads", "5000", img],
+            "--threads",
+        ),
+        (
+            vec!["chessboard", "--board", "9x6", "--subpix", "0", img],
+            "--subpix",
+        ),
+        (
+            vec!["chessboard", "--board", "9x6", "--subpix", "1000000000000", img],
+            "--subpix",
+        ),
+        (ud("--alpha", "1.5"), "--alpha"),
+        (ud("--alpha", "nan"), "--alpha"),
+        (ud("--balance", "-0.1"), "--balance"),
+        (ud("--fov-scale", "0"), "--fov-scale"),
+        (ud("--fov-scale", "1e300"), "--fov-scale"),
+        (ud("--fov-scale", "inf"), "--fov-scale"),
+        (
+            vec!["calibrate", "--board", "9x6", "--square", "0", img],
+            "--square",
+        ),
+        (
+            vec!["calibrate", "--board", "9x6", "--square", "1e300", img],
+            "--square",
+        ),
+        (
+            vec!["calibrate", "--board", "9x6", "--square", "nan", img],
+            "--square",
+        ),
+        (
+            vec![
+                "calibrate", "--board", "9x6", "--square", "0.025", "--camera", "0", "--frames",
+                "2",
+            ],
+            "--frames",
+        ),
+        (
+            vec![
+                "calibrate",
+                "--board",
+                "9x6",
+                "--square",
+                "0.025",
+                "--camera",
+                "0",
+                "--frames",
+                "100000000",
+            ],
+            "--frames",
+        ),
+        (
+            vec![
+                "calibrate", "--board", "9x6", "--square", "0.025", "--camera", "70000",
+                "--frames", "5",
+            ],
+            "--camera",
+        ),
+        (mk(&["--pixels", "4000000000"]), "--pixels"),
+        (mk(&["--pixels", "100000"]), "--pixels"),
+        (mk(&["--pixels", "0"]), "--pixels"),
+        (mk(&["--border-bits", "4000000000"]), "--border-bits"),
+        (mk(&["--border-bits", "0"]), "--border-bits"),
+        (mk(&["--svg", "--size-mm", "1e308"]), "--size-mm"),
+        (mk(&["--svg", "--size-mm", "0"]), "--size-mm"),
+        (mk(&["--svg", "--quiet-zone", "4000000000"]), "--quiet-zone"),
+        (vec!["demo", "--seeds", "100000", "--out", demo], "--seeds"),
+        (vec!["demo", "--seeds", "0", "--out", demo], "--seeds"),
+        (vec!["demo", "--camera-fps", "1e-20", "--out", demo], "--camera-fps"),
+        (vec!["demo", "--camera-fps", "1e20", "--out", demo], "--camera-fps"),
+        (vec!["demo", "--threads", "5000", "--out", demo], "--threads"),
+    ];
+    let mut failures = Vec::new();
+    for (args, option) in &cases {
+        let (out, took) = match overcam_within(args, std::time::Duration::from_secs(30)) {
+            Ok(done) => done,
+            Err(hang) => {
+                failures.push(hang);
+                continue;
+            }
+        };
+        let err = stderr(&out);
+        // (A panic or an abort is a failure of this row, reported with the others.)
+        if err.contains("panicked")
+            || err.contains("RUST_BACKTRACE")
+            || out.status.code() != Some(2)
+            || !err.contains(option)
+            || !out.stdout.is_empty()
+            || took > std::time::Duration::from_secs(10)
+        {
+            failures.push(format!(
+                "{args:?}: exit {:?} after {took:?}, want 2 naming {option}:\n{err}",
+                out.status.code()
+            ));
+        }
+        if out_png.exists() {
+            failures.push(format!("{args:?} wrote {o}"));
+            std::fs::remove_file(&out_png).unwrap();
+        }
+        if demo_dir.exists() {
+            failures.push(format!("{args:?} created {demo}"));
+            std::fs::remove_dir_all(&demo_dir).unwrap();
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+// ---------------------------------------------------------------------------------------------
 // Calibration, dictionary and detector-parameter files
 // ---------------------------------------------------------------------------------------------
 

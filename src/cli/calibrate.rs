@@ -68,6 +68,14 @@ pub const MAX_CAMERA_FRAMES: usize = 10_000;
 /// cornerSubPix half-window for calibration (OpenCV's tutorial: winSize (11, 11)).
 const SUBPIX_HALF_WINDOW: usize = 11;
 
+/// Smallest and largest `--square`, metres: a 0.1 mm square is below what a camera resolves
+/// on a printed board, a 10 m one beyond any room.
+const MIN_SQUARE_M: f64 = 1e-4;
+/// See [`MIN_SQUARE_M`].
+const MAX_SQUARE_M: f64 = 10.0;
+/// Most views `--frames` keeps: far more than a calibration gains from (tens suffice).
+const MAX_VIEWS: u64 = 1000;
+
 /// Folds of the held-out comparison of `--model auto`.
 const AUTO_FOLDS: usize = 5;
 
@@ -101,8 +109,14 @@ pub struct Args {
     /// Inner corners of the chessboard, COLSxROWS (e.g. 9x6).
     #[arg(long, value_name = "COLSxROWS")]
     board: BoardSize,
-    /// Side of one square, metres.
-    #[arg(long, value_name = "METRES", required_unless_present = "check")]
+    /// Side of one square, metres, 0.0001 to 10.
+    #[arg(
+        long,
+        value_name = "METRES",
+        required_unless_present = "check",
+        allow_negative_numbers = true,
+        value_parser = super::common::number_in(MIN_SQUARE_M, MAX_SQUARE_M, "metres")
+    )]
     square: Option<f64>,
     /// Calibration file to write (default calib/<name>.yaml, or .json with --format json).
     #[arg(long, value_name = "FILE", conflicts_with = "check")]
@@ -135,11 +149,21 @@ pub struct Args {
     /// Re-score this existing calibration on the photos instead of calibrating.
     #[arg(long, value_name = "FILE")]
     check: Option<PathBuf>,
-    /// Webcam index to capture from (feature `camera`).
-    #[arg(long, value_name = "INDEX", conflicts_with_all = ["inputs", "check"], requires = "frames")]
+    /// Webcam index to capture from, 0 to 255 (feature `camera`).
+    #[arg(
+        long,
+        value_name = "INDEX",
+        conflicts_with_all = ["inputs", "check"],
+        requires = "frames",
+        value_parser = clap::value_parser!(u32).range(0..=255)
+    )]
     camera: Option<u32>,
-    /// Views to keep from the webcam.
-    #[arg(long, value_name = "N")]
+    /// Views to keep from the webcam, 3 to 1000.
+    #[arg(
+        long,
+        value_name = "N",
+        value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(3..=MAX_VIEWS)
+    )]
     frames: Option<usize>,
     /// Test hook, hidden from --help: the images of DIR (natural name order) stand in for the
     /// webcam's frames and go through the same capture loop as `--camera` (size check,
@@ -505,10 +529,8 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
     if let Some(file) = &args.check {
         return run_check(args, file, &timings);
     }
+    // (Required without --check, and its range checked, by the parser.)
     let square = args.square.unwrap_or(1.0);
-    if !(square.is_finite() && square > 0.0) {
-        bail!("--square {square} must be a positive number of metres");
-    }
     let model = match (args.model, args.rational) {
         (ModelArg::Standard | ModelArg::Rational, true) => ModelArg::Rational,
         (m, false) => m,

@@ -6,7 +6,7 @@
 //! detector's own corners (already refined with a small window).
 
 use super::common::Failures;
-use anyhow::{bail, Context};
+use anyhow::Context;
 use overcam::calib::{
     find_chessboard, refine_corners, BoardSize, ChessboardParams, CALIB_SUBPIX_CRITERIA,
     CALIB_SUBPIX_HALF_WINDOW,
@@ -18,17 +18,26 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+/// Largest `--subpix` half-window, pixels: a 201x201 window already spans several squares of
+/// any board that fits a camera frame.
+const MAX_SUBPIX_HALF_WINDOW: u64 = 100;
+
 /// Arguments of `overcam chessboard`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Inner corners per row x rows of inner corners (OpenCV's patternSize), e.g. 9x6.
     #[arg(long, value_name = "COLSxROWS")]
     board: BoardSize,
-    /// Worker threads (default: all cores).
-    #[arg(long, value_name = "N")]
+    /// Worker threads, 1 to 256 (default: all cores).
+    #[arg(long, value_name = "N", value_parser = super::common::threads_parser())]
     threads: Option<usize>,
-    /// Half-window of the calibration cornerSubPix, pixels (OpenCV tutorial: 11).
-    #[arg(long, value_name = "HALF", default_value_t = CALIB_SUBPIX_HALF_WINDOW)]
+    /// Half-window of the calibration cornerSubPix, pixels, 1 to 100 (OpenCV tutorial: 11).
+    #[arg(
+        long,
+        value_name = "HALF",
+        default_value_t = CALIB_SUBPIX_HALF_WINDOW,
+        value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_SUBPIX_HALF_WINDOW)
+    )]
     subpix: usize,
     /// Print the detector's corners without the calibration cornerSubPix.
     #[arg(long, conflicts_with = "subpix")]
@@ -40,12 +49,6 @@ pub struct Args {
 
 /// Runs `overcam chessboard`.
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
-    if args.subpix == 0 {
-        bail!("--subpix must be at least 1");
-    }
-    if args.threads == Some(0) {
-        bail!("--threads must be at least 1");
-    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()

@@ -4,16 +4,68 @@
 use anyhow::Context;
 use image::{DynamicImage, GrayImage};
 use overcam::aruco::Dictionary;
+use overcam::pose::MarkerLengths;
 use std::path::Path;
 use std::process::ExitCode;
 
-/// Sizes rayon's global pool from `--threads` (all cores when not given).
+/// Most worker threads `--threads` accepts: beyond the cores of any machine overcam runs on.
+/// Every thread costs a stack and start-up time (5000 threads took 35 s on one small image).
+pub const MAX_THREADS: u64 = 256;
+
+/// Value parser of `--threads`: 1 to [`MAX_THREADS`].
+pub fn threads_parser() -> clap::builder::RangedU64ValueParser<usize> {
+    clap::builder::RangedU64ValueParser::new().range(1..=MAX_THREADS)
+}
+
+/// A value parser for a number in `[min, max]` (so finite); the message gives the range and
+/// `unit`, and clap adds the option's name. Checked when the arguments are parsed, before any
+/// work: a value out of range is exit code 2, never a panic or a hang deep inside (an `--fps`
+/// of 1e-20 made a frame period that no `Duration` holds).
+pub fn number_in(
+    min: f64,
+    max: f64,
+    unit: &'static str,
+) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
+    move |text: &str| {
+        let v: f64 = text
+            .trim()
+            .parse()
+            .map_err(|_| format!("'{text}' is not a number"))?;
+        if (min..=max).contains(&v) {
+            Ok(v)
+        } else {
+            Err(format!("the value is outside [{min}, {max}] ({unit})"))
+        }
+    }
+}
+
+/// Shortest and longest marker side `--marker-length` takes, metres (0.1 mm to 100 m).
+pub const MARKER_LENGTH_RANGE_M: (f64, f64) = (1e-4, 100.0);
+
+/// Value parser of one `--marker-length METRES|ID=METRES`: the syntax of
+/// [`MarkerLengths::parse`] and a side within [`MARKER_LENGTH_RANGE_M`]; the text is kept for
+/// [`MarkerLengths::parse`] to combine the repeats.
+pub fn marker_length_spec(text: &str) -> Result<String, String> {
+    let parsed = MarkerLengths::parse(&[text]).map_err(|e| e.to_string())?;
+    let (min, max) = MARKER_LENGTH_RANGE_M;
+    if let Some(v) = parsed
+        .all
+        .iter()
+        .chain(parsed.per_id.values())
+        .find(|v| !(min..=max).contains(*v))
+    {
+        return Err(format!("side {v:e} m is outside [{min}, {max}] (metres)"));
+    }
+    Ok(text.to_string())
+}
+
+/// Sizes rayon's global pool from `--threads` (all cores when not given; the range is
+/// checked by [`threads_parser`]).
 ///
 /// # Errors
-/// `--threads 0`, or a pool that cannot start.
+/// A pool that cannot start.
 pub fn thread_pool(threads: Option<usize>) -> anyhow::Result<()> {
     if let Some(n) = threads {
-        anyhow::ensure!(n > 0, "--threads must be at least 1");
         rayon::ThreadPoolBuilder::new()
             .num_threads(n)
             .build_global()

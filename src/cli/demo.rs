@@ -7,6 +7,7 @@ use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use overcam::sim::experiment::{
     run_experiment, Condition, ConditionSummary, ExperimentConfig, ExperimentResults,
+    DEFAULT_CONTROL_HZ,
 };
 use overcam::sim::plot::{arena_plot, error_plot, typical_seed};
 use std::fmt::Write as _;
@@ -18,7 +19,9 @@ use std::time::{Duration, Instant};
 /// Seeds of the demo by default (runs per condition).
 const DEFAULT_SEEDS: usize = 5;
 /// Most seeds accepted: each one is two full runs, the camera run rendering every frame.
-const MAX_SEEDS: usize = 10_000;
+const MAX_SEEDS: u64 = 10_000;
+/// Slowest `--camera-fps`, hertz: one frame every 10 s, the course takes about a minute.
+const MIN_CAMERA_FPS: f64 = 0.1;
 
 /// Arguments of `overcam demo`.
 #[derive(Debug, clap::Args)]
@@ -30,28 +33,33 @@ pub struct Args {
     /// Folder for results.json, arena.png and errors.png (created when missing).
     #[arg(long, default_value = "overcam-demo", value_name = "DIR")]
     out: PathBuf,
-    /// Seeds 1 to N: each seed is one run per condition.
-    #[arg(long, default_value_t = DEFAULT_SEEDS, value_name = "N")]
+    /// Seeds 1 to N, N from 1 to 10000: each seed is one run per condition.
+    #[arg(
+        long,
+        default_value_t = DEFAULT_SEEDS,
+        value_name = "N",
+        value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_SEEDS)
+    )]
     seeds: usize,
-    /// Camera frame rate, hertz (default: the demo's, see results.json's camera_fps).
-    #[arg(long, value_name = "HZ")]
+    /// Camera frame rate, hertz, 0.1 to 50 (the control rate) (default: the demo's, see
+    /// results.json's camera_fps).
+    #[arg(
+        long,
+        value_name = "HZ",
+        allow_negative_numbers = true,
+        value_parser = super::common::number_in(MIN_CAMERA_FPS, DEFAULT_CONTROL_HZ, "hertz, at most the control rate")
+    )]
     camera_fps: Option<f64>,
-    /// Worker threads for rendering and detection (default: all cores).
-    #[arg(long, value_name = "N")]
+    /// Worker threads for rendering and detection, 1 to 256 (default: all cores).
+    #[arg(long, value_name = "N", value_parser = super::common::threads_parser())]
     threads: Option<usize>,
 }
 
 /// Runs `overcam demo`.
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
-    if args.seeds == 0 || args.seeds > MAX_SEEDS {
-        bail!("--seeds must be between 1 and {MAX_SEEDS}");
-    }
     super::common::thread_pool(args.threads)?;
     let mut config = ExperimentConfig::default_demo(args.seeds)?;
     if let Some(fps) = args.camera_fps {
-        if !(fps.is_finite() && fps > 0.0) {
-            bail!("--camera-fps must be a positive number of frames per second");
-        }
         config.camera_fps = fps;
     }
     // Fail on an unusable folder now, not after the runs.

@@ -61,18 +61,20 @@ pub struct Args {
     /// a pose).
     #[arg(long, value_name = "DIR")]
     annotate: Option<PathBuf>,
-    /// Worker threads (default: all cores).
-    #[arg(long, value_name = "N")]
+    /// Worker threads, 1 to 256 (default: all cores).
+    #[arg(long, value_name = "N", value_parser = super::common::threads_parser())]
     threads: Option<usize>,
     /// Calibration file (OpenCV YAML, ROS YAML or JSON): adds each marker's pose.
     #[arg(long, value_name = "FILE", requires = "marker_length")]
     calib: Option<PathBuf>,
-    /// Marker side in metres (the black square), for all ids, or ID=METRES per id (repeat).
+    /// Marker side in metres (the black square, 0.0001 to 100), for all ids, or ID=METRES per
+    /// id (repeat).
     #[arg(
         long = "marker-length",
         value_name = "METRES|ID=METRES",
         requires = "calib",
-        allow_negative_numbers = true
+        allow_negative_numbers = true,
+        value_parser = super::common::marker_length_spec
     )]
     marker_length: Vec<String>,
     /// Corner undistortion for the pose.

@@ -10,7 +10,7 @@
 
 use super::common::is_broken_pipe;
 use anyhow::{bail, Context};
-use overcam::aruco::{CornerRefine, Detector, DetectorParameters};
+use overcam::aruco::{CornerRefine, Detector, DetectorParameters, Dictionary};
 use overcam::camera::{read_calibration, CameraModel};
 use overcam::localize::server::{Server, ServerConfig};
 use overcam::localize::tracker::{RecvError, Smoothing, Status};
@@ -46,30 +46,38 @@ pub struct Args {
     /// arena's camera].
     #[arg(long, value_name = "FILE")]
     calib: Option<PathBuf>,
-    /// Marker side in metres (the black square), for all ids, or ID=METRES per id (repeat)
-    /// [default with --synthetic: the arena's markers].
+    /// Marker side in metres (the black square, 0.0001 to 100), for all ids, or ID=METRES per
+    /// id (repeat) [default with --synthetic: the arena's markers].
     #[arg(
         long = "marker-length",
         value_name = "METRES|ID=METRES",
-        allow_negative_numbers = true
+        allow_negative_numbers = true,
+        value_parser = super::common::marker_length_spec
     )]
     marker_length: Vec<String>,
-    /// Id of the floor marker that defines the world frame [default: 0, or the arena's].
+    /// Id of the floor marker that defines the world frame, an id of --dict [default: 0, or
+    /// the arena's].
     #[arg(long, value_name = "ID")]
     world_marker: Option<u32>,
-    /// A robot to track: its marker id and the marker's height above the floor in metres
-    /// (default 0) (repeat) [default with --synthetic: the arena's robots].
-    #[arg(long = "robot", value_name = "ID[:HEIGHT_M]")]
-    robots: Vec<String>,
+    /// A robot to track: its marker id (an id of --dict) and the marker's height above the
+    /// floor in metres, -10 to 10 (default 0) (repeat) [default with --synthetic: the arena's
+    /// robots].
+    #[arg(
+        long = "robot",
+        value_name = "ID[:HEIGHT_M]",
+        allow_negative_numbers = true,
+        value_parser = parse_robot
+    )]
+    robots: Vec<RobotSpec>,
     /// Dictionary (OpenCV's name without DICT_, lower case, or a custom dictionary YAML).
     #[arg(long, default_value = "4x4_50")]
     dict: std::ffi::OsString,
-    /// Webcam index (as `overcam cameras` lists them; feature `camera`).
-    #[arg(long, value_name = "INDEX")]
+    /// Webcam index, 0 to 255 (as `overcam cameras` lists them; feature `camera`).
+    #[arg(long, value_name = "INDEX", value_parser = clap::value_parser!(u32).range(0..=255))]
     camera: Option<u32>,
-    /// Webcam resolution, WIDTHxHEIGHT.
-    #[arg(long, value_name = "WxH", requires = "camera")]
-    resolution: Option<String>,
+    /// Webcam resolution, WIDTHxHEIGHT, each 1 to 16384 pixels.
+    #[arg(long, value_name = "WxH", requires = "camera", value_parser = parse_resolution)]
+    resolution: Option<(u32, u32)>,
     /// Webcam pixel format.
     #[arg(long, value_enum, requires = "camera")]
     pixel_format: Option<PixelFormatArg>,
@@ -86,20 +94,44 @@ pub struct Args {
     /// Allow --serve on an address that is not loopback.
     #[arg(long, requires = "serve")]
     allow_remote: bool,
-    /// Frames per second: paces --images and --synthetic (default: as fast as possible),
-    /// requested of --camera.
-    #[arg(long, value_name = "F")]
+    /// Frames per second, 0.001 to 1000: paces --images and --synthetic (default: as fast as
+    /// possible), requested of --camera.
+    #[arg(
+        long,
+        value_name = "F",
+        allow_negative_numbers = true,
+        value_parser = super::common::number_in(MIN_FPS, MAX_FPS, "frames per second")
+    )]
     fps: Option<f64>,
-    /// Stop after N frames.
-    #[arg(long, value_name = "N")]
+    /// Stop after N frames (at least 1).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
     frames: Option<u64>,
-    /// A robot not seen for longer than this is reported stale, milliseconds.
-    #[arg(long, value_name = "MS", default_value_t = overcam::localize::tracker::DEFAULT_STALE_MS)]
+    /// A robot not seen for longer than this is reported stale, milliseconds (1 to 86400000,
+    /// a day).
+    #[arg(
+        long,
+        value_name = "MS",
+        default_value_t = overcam::localize::tracker::DEFAULT_STALE_MS,
+        value_parser = clap::value_parser!(u64).range(1..=MAX_STALE_MS)
+    )]
     stale_ms: u64,
     /// Smooth x, y and yaw with a constant-velocity filter (flagged `"smoothed": true`).
     #[arg(long)]
     smooth: bool,
 }
+
+/// Slowest `--fps`: one frame every 1000 s (a time-lapse); slower paces overflow nothing but
+/// look like a hang.
+const MIN_FPS: f64 = 0.001;
+/// Fastest `--fps`: beyond any camera; a faster pace is "as fast as possible" anyway.
+const MAX_FPS: f64 = 1000.0;
+/// Longest `--stale-ms`: a day.
+const MAX_STALE_MS: u64 = 86_400_000;
+/// Largest |height| of `--robot ID:HEIGHT_M`, metres: a marker far above the floor is above
+/// any overhead camera.
+const MAX_ROBOT_HEIGHT_M: f64 = 10.0;
+/// Largest side of `--resolution`, pixels (the decoder's limit).
+const MAX_RESOLUTION_PX: u32 = overcam::image_io::MAX_IMAGE_SIDE_PX;
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
@@ -125,8 +157,8 @@ fn install_interrupt_handler() {
 #[cfg(not(unix))]
 fn install_interrupt_handler() {}
 
-/// `ID[:HEIGHT_M]`.
-fn parse_robot(spec: &str) -> anyhow::Result<RobotSpec> {
+/// `--robot ID[:HEIGHT_M]`, checked when the arguments are parsed.
+fn parse_robot(spec: &str) -> Result<RobotSpec, String> {
     let (id, height) = match spec.split_once(':') {
         Some((id, h)) => (id, Some(h)),
         None => (spec, None),
@@ -134,21 +166,53 @@ fn parse_robot(spec: &str) -> anyhow::Result<RobotSpec> {
     let id: u32 = id
         .trim()
         .parse()
-        .with_context(|| format!("--robot {spec}: '{id}' is not a marker id"))?;
+        .map_err(|_| format!("'{id}' is not a marker id"))?;
     let height_m = match height {
         Some(h) => {
             let v: f64 = h
                 .trim()
                 .parse()
-                .with_context(|| format!("--robot {spec}: '{h}' is not a height in metres"))?;
-            if !v.is_finite() {
-                bail!("--robot {spec}: the height must be finite");
+                .map_err(|_| format!("'{h}' is not a height in metres"))?;
+            if !(-MAX_ROBOT_HEIGHT_M..=MAX_ROBOT_HEIGHT_M).contains(&v) {
+                return Err(format!(
+                    "height {v} is outside [-{MAX_ROBOT_HEIGHT_M}, {MAX_ROBOT_HEIGHT_M}] (metres)"
+                ));
             }
             v
         }
         None => 0.0,
     };
     Ok(RobotSpec::new(id, height_m))
+}
+
+/// `--resolution WIDTHxHEIGHT`, each side 1 to [`MAX_RESOLUTION_PX`].
+fn parse_resolution(text: &str) -> Result<(u32, u32), String> {
+    let parsed: Option<(u32, u32)> = text
+        .split_once(['x', 'X'])
+        .and_then(|(w, h)| Some((w.trim().parse().ok()?, h.trim().parse().ok()?)));
+    match parsed {
+        Some((w, h))
+            if (1..=MAX_RESOLUTION_PX).contains(&w) && (1..=MAX_RESOLUTION_PX).contains(&h) =>
+        {
+            Ok((w, h))
+        }
+        Some(_) => Err(format!(
+            "each side must be 1 to {MAX_RESOLUTION_PX} pixels"
+        )),
+        None => Err("expected WIDTHxHEIGHT, e.g. 1920x1080".into()),
+    }
+}
+
+/// Fails unless `id` is one of the dictionary's markers.
+fn check_id(dictionary: &Dictionary, option: &str, id: u32) -> anyhow::Result<()> {
+    if (id as usize) >= dictionary.len() {
+        bail!(
+            "{option} {id} is not a marker of {} (ids 0 to {})",
+            dictionary.label(),
+            dictionary.len() - 1
+        );
+    }
+    Ok(())
 }
 
 struct Setup {
@@ -203,26 +267,18 @@ fn setup(args: &Args, robots: Vec<RobotSpec>, arena: Option<&Arena>) -> anyhow::
 
 /// Runs `overcam localize`.
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
-    if let Some(f) = args.fps {
-        if !(f.is_finite() && f > 0.0) {
-            bail!("--fps {f} must be a positive number of frames per second");
-        }
-    }
-    if args.frames == Some(0) {
-        bail!("--frames must be at least 1");
-    }
     #[cfg(not(feature = "camera"))]
     if args.camera.is_some() {
         bail!("--camera needs overcam built with the `camera` feature (cargo build --features camera)");
     }
     // Everything that can be checked cheaply is checked before the arena is built.
-    let robots: Vec<RobotSpec> = args
-        .robots
-        .iter()
-        .map(|s| parse_robot(s))
-        .collect::<anyhow::Result<_>>()?;
-    if !args.marker_length.is_empty() {
-        MarkerLengths::parse(&args.marker_length)?;
+    let robots: Vec<RobotSpec> = args.robots.clone();
+    let dictionary = super::common::load_dictionary(&args.dict)?;
+    if let Some(id) = args.world_marker {
+        check_id(&dictionary, "--world-marker", id)?;
+    }
+    for r in &robots {
+        check_id(&dictionary, "--robot", r.id)?;
     }
     if let Some(addr) = &args.serve {
         let mut config = ServerConfig::new(addr.clone());
@@ -235,7 +291,6 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         None
     };
     let s = setup(args, robots, arena.as_ref())?;
-    let dictionary = super::common::load_dictionary(&args.dict)?;
     let params = DetectorParameters {
         corner_refinement_method: CornerRefine::Subpix,
         ..DetectorParameters::default()
@@ -382,21 +437,9 @@ fn run_camera(args: &Args, tracker: &mut Tracker, localizer: Localizer) -> anyho
     let Some(index) = args.camera else {
         bail!("give one of --camera INDEX, --images PATH or --synthetic");
     };
-    let resolution = match &args.resolution {
-        Some(r) => {
-            let parsed = r
-                .split_once(['x', 'X'])
-                .and_then(|(w, h)| Some((w.trim().parse().ok()?, h.trim().parse().ok()?)));
-            match parsed {
-                Some((w, h)) if w > 0 && h > 0 => Some((w, h)),
-                _ => bail!("--resolution {r}: expected WIDTHxHEIGHT, e.g. 1920x1080"),
-            }
-        }
-        None => None,
-    };
     let config = WebcamConfig {
         index,
-        resolution,
+        resolution: args.resolution,
         fps: args.fps.map(|f| f.round().max(1.0) as u32),
         format: args.pixel_format.map(|p| match p {
             PixelFormatArg::Mjpeg => PixelFormat::Mjpeg,

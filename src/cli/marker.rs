@@ -31,24 +31,48 @@ pub struct Args {
     #[arg(short, long, required_unless_present = "list", value_name = "FILE")]
     output: Option<PathBuf>,
 
-    /// PNG side in pixels, including the black border (as OpenCV's sidePixels).
-    #[arg(short, long, default_value_t = 200, value_name = "PX")]
+    /// PNG side in pixels, including the black border (as OpenCV's sidePixels), 1 to 16384.
+    #[arg(
+        short,
+        long,
+        default_value_t = 200,
+        value_name = "PX",
+        value_parser = clap::value_parser!(u32).range(1..=i64::from(overcam::image_io::MAX_IMAGE_SIDE_PX))
+    )]
     pixels: u32,
 
     /// Write SVG instead of PNG (also chosen by an output name ending in .svg).
     #[arg(long)]
     svg: bool,
 
-    /// SVG: side of the black square (data cells plus black border) when printed at 100 %, mm.
-    #[arg(long, default_value_t = 50.0, value_name = "MM")]
+    /// SVG: side of the black square (data cells plus black border) when printed at 100 %, mm,
+    /// 0.1 to 10000.
+    #[arg(
+        long,
+        default_value_t = 50.0,
+        value_name = "MM",
+        allow_negative_numbers = true,
+        value_parser = super::common::number_in(0.1, 10_000.0, "millimetres")
+    )]
     size_mm: f64,
 
-    /// Width of the black border, cells (OpenCV's borderBits).
-    #[arg(short, long, default_value_t = 1, value_name = "CELLS")]
+    /// Width of the black border, cells (OpenCV's borderBits), 1 to 16.
+    #[arg(
+        short,
+        long,
+        default_value_t = 1,
+        value_name = "CELLS",
+        value_parser = clap::value_parser!(u32).range(1..=16)
+    )]
     border_bits: u32,
 
-    /// SVG: white margin around the black border, cells.
-    #[arg(long, default_value_t = DEFAULT_QUIET_ZONE_CELLS, value_name = "CELLS")]
+    /// SVG: white margin around the black border, cells, 0 to 64.
+    #[arg(
+        long,
+        default_value_t = DEFAULT_QUIET_ZONE_CELLS,
+        value_name = "CELLS",
+        value_parser = clap::value_parser!(u32).range(0..=64)
+    )]
     quiet_zone: u32,
 
     /// List the predefined dictionaries (name, cells per side, markers, correctable bits).

@@ -29,20 +29,36 @@ pub struct Args {
     /// Calibration file: OpenCV YAML, ROS camera_info YAML or overcam JSON (detected).
     #[arg(long, value_name = "FILE")]
     calib: PathBuf,
-    /// Free scaling, as getOptimalNewCameraMatrix: 0 keeps only valid pixels, 1 keeps every
-    /// source pixel. Without it the output uses the calibration's own camera matrix, as
+    /// Free scaling, 0 to 1, as getOptimalNewCameraMatrix: 0 keeps only valid pixels, 1 keeps
+    /// every source pixel. Without it the output uses the calibration's own camera matrix, as
     /// cv2.undistort does.
-    #[arg(long, value_name = "A", conflicts_with_all = ["balance", "fov_scale"])]
+    #[arg(
+        long,
+        value_name = "A",
+        conflicts_with_all = ["balance", "fov_scale"],
+        allow_negative_numbers = true,
+        value_parser = super::common::number_in(0.0, 1.0, "0 keeps only valid pixels, 1 every source pixel")
+    )]
     alpha: Option<f64>,
     /// Fisheye calibrations: the new focal length between filling the view (0) and keeping
     /// the four edge midpoints in view (1), as estimateNewCameraMatrixForUndistortRectify.
-    #[arg(long, value_name = "B")]
+    #[arg(
+        long,
+        value_name = "B",
+        allow_negative_numbers = true,
+        value_parser = super::common::number_in(0.0, 1.0, "0 fills the view, 1 keeps the edge midpoints")
+    )]
     balance: Option<f64>,
-    /// Fisheye calibrations: divide the new focal length by this (> 1 shows more of the
-    /// field). With --balance it is estimateNewCameraMatrixForUndistortRectify's fov_scale;
-    /// alone it scales the calibration's own focal lengths, principal point kept, which works
-    /// for lenses whose edges are 90 degrees or more off axis.
-    #[arg(long, value_name = "S")]
+    /// Fisheye calibrations: divide the new focal length by this, 0.01 to 100 (> 1 shows more
+    /// of the field). With --balance it is estimateNewCameraMatrixForUndistortRectify's
+    /// fov_scale; alone it scales the calibration's own focal lengths, principal point kept,
+    /// which works for lenses whose edges are 90 degrees or more off axis.
+    #[arg(
+        long,
+        value_name = "S",
+        allow_negative_numbers = true,
+        value_parser = super::common::number_in(0.01, 100.0, "a factor on the field of view")
+    )]
     fov_scale: Option<f64>,
     /// Images to undistort (PNG or JPEG; grey stays grey, colour stays colour).
     #[arg(required = true, value_name = "INPUT")]
@@ -55,21 +71,6 @@ pub struct Args {
 
 /// Runs `overcam undistort`.
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
-    if let Some(alpha) = args.alpha {
-        if !(0.0..=1.0).contains(&alpha) {
-            bail!("--alpha {alpha} is outside [0, 1]");
-        }
-    }
-    if let Some(b) = args.balance {
-        if !(0.0..=1.0).contains(&b) {
-            bail!("--balance {b} is outside [0, 1]");
-        }
-    }
-    if let Some(s) = args.fov_scale {
-        if !(s.is_finite() && s > 0.0) {
-            bail!("--fov-scale {s} must be a positive number");
-        }
-    }
     let calib = read_calibration(&args.calib)?;
     let fisheye = calib.model.distortion.is_fisheye();
     if fisheye && args.alpha.is_some() {

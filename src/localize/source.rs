@@ -99,13 +99,18 @@ pub struct Pacer {
     start: Option<Instant>,
 }
 
+/// Slowest pace a [`Pacer`] keeps, frames per second (one frame in about 11.6 days): a slower
+/// rate is paced at this one, so that no frame period or due time overflows a `Duration` or an
+/// `Instant` (`1e-20` made a period that no `Duration` holds, a panic).
+pub const MIN_PACED_FPS: f64 = 1e-6;
+
 impl Pacer {
-    /// A pacer at `fps` frames per second, or unpaced (as fast as possible) for `None` or a
-    /// non-positive or non-finite rate.
+    /// A pacer at `fps` frames per second (at least [`MIN_PACED_FPS`]), or unpaced (as fast
+    /// as possible) for `None` or a non-positive or non-finite rate.
     pub fn new(fps: Option<f64>) -> Self {
         let period = fps
             .filter(|f| f.is_finite() && *f > 0.0)
-            .map(|f| Duration::from_secs_f64(1.0 / f));
+            .map(|f| Duration::from_secs_f64(1.0 / f.max(MIN_PACED_FPS)));
         Self {
             period,
             start: None,
@@ -121,10 +126,16 @@ impl Pacer {
     pub fn wait(&mut self, n: u64) {
         let Some(period) = self.period else { return };
         let start = *self.start.get_or_insert_with(Instant::now);
-        let due = start + period.mul_f64(n as f64);
+        // Checked: frame n of a slow pace can lie beyond what an Instant holds; it is then
+        // released one period from now, never by a panic.
+        let due = Duration::try_from_secs_f64(period.as_secs_f64() * n as f64)
+            .ok()
+            .and_then(|offset| start.checked_add(offset));
         let now = Instant::now();
-        if due > now {
-            std::thread::sleep(due - now);
+        match due {
+            Some(due) if due > now => std::thread::sleep(due - now),
+            Some(_) => {}
+            None => std::thread::sleep(period),
         }
     }
 }
@@ -650,6 +661,16 @@ mod tests {
             [dir.path().join("f1.png"), dir.path().join("f10.png")]
         );
         assert!(ImageFolder::open(&dir.path().join("none*.png"), None).is_err());
+    }
+
+    #[test]
+    fn pacer_of_an_absurdly_slow_rate_does_not_panic() {
+        // 1e-20 frames per second: a period no Duration holds (it panicked).
+        let mut p = Pacer::new(Some(1e-20));
+        assert!(p.is_paced());
+        let t0 = Instant::now();
+        p.wait(0);
+        assert!(t0.elapsed() < Duration::from_secs(1));
     }
 
     #[test]
