@@ -35,6 +35,7 @@ pub mod camera;
 pub mod fuzzing;
 pub mod image_io;
 pub mod localize;
+pub mod output_file;
 pub mod path_json;
 pub mod pose;
 pub mod sim;

@@ -1217,6 +1217,273 @@ fn out_of_range_numbers_are_refused_by_name_before_any_work() {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Outputs
+// ---------------------------------------------------------------------------------------------
+
+/// The outputs of one run never overwrite an input (compared as resolved files: through a
+/// symlinked folder too) nor each other (two inputs, one output name): the run is refused
+/// before any work with exit code 2, naming the files, and nothing is written. The same input
+/// given twice is not a collision.
+#[test]
+fn outputs_never_overwrite_inputs_or_each_other() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for sub in ["a", "b", "out", "ann"] {
+        std::fs::create_dir(d.join(sub)).unwrap();
+    }
+    let img = scene(&[(7, 120, 40, 60)]);
+    let (ax, bx) = (d.join("a/x.png"), d.join("b/x.png"));
+    img.save(&ax).unwrap();
+    img.save(&bx).unwrap();
+    std::fs::write(d.join("a/x.jpg"), jpeg_bytes(&img)).unwrap();
+    std::os::unix::fs::symlink(d.join("a"), d.join("a_link")).unwrap();
+    std::fs::write(d.join("cam.json"), CALIB_JSON).unwrap();
+    let original = std::fs::read(&ax).unwrap();
+    let cam = d.join("cam.json");
+    let und = |out: &Path, inputs: &[&Path]| -> Vec<String> {
+        let mut v: Vec<String> = ["undistort", "--calib", s(&cam), "-o", s(out)]
+            .map(String::from)
+            .to_vec();
+        v.extend(inputs.iter().map(|p| s(p).to_string()));
+        v
+    };
+    let dict = d.join("dict.yml");
+    let dict_text = "%YAML:1.0\n---\nnmarkers: 2\nmarkersize: 3\nmaxCorrectionBits: 0\n\
+                     marker_0: \"101010101\"\nmarker_1: \"110011001\"\n";
+    std::fs::write(&dict, dict_text).unwrap();
+    let refused: Vec<(Vec<String>, Vec<&str>)> = vec![
+        // Two inputs, one output name.
+        (und(&d.join("out"), &[&ax, &bx]), vec!["a/x.png", "b/x.png", "out/x.png"]),
+        // The output folder is the input's folder: the original would be replaced.
+        (und(&d.join("a"), &[&ax]), vec!["a/x.png", "input"]),
+        (und(&d.join("a/"), &[&ax, &bx]), vec!["a/x.png", "input"]),
+        (und(&d.join("a_link"), &[&ax]), vec!["x.png", "input"]),
+        (und(&ax, &[&ax]), vec!["a/x.png", "input"]),
+        // The calibration file is an input too.
+        (und(&cam, &[&ax]), vec!["cam.json", "input"]),
+        // x.jpg and x.png are both annotated as x.png.
+        (
+            ["detect", "--annotate", s(&d.join("ann")), s(&d.join("a/x.jpg")), s(&ax)]
+                .map(String::from)
+                .to_vec(),
+            vec!["a/x.jpg", "a/x.png", "ann/x.png"],
+        ),
+        (
+            ["detect", "--annotate", s(&d.join("a")), s(&ax)]
+                .map(String::from)
+                .to_vec(),
+            vec!["a/x.png", "input"],
+        ),
+        (
+            ["calibrate", "--board", "9x6", "--square", "0.025", "--out", s(&ax), s(&ax)]
+                .map(String::from)
+                .to_vec(),
+            vec!["a/x.png", "input"],
+        ),
+        (
+            ["marker", "--dict", s(&dict), "--id", "0", "-o", s(&dict)]
+                .map(String::from)
+                .to_vec(),
+            vec!["dict.yml", "input"],
+        ),
+    ];
+    let mut failures = Vec::new();
+    for (args, says) in &refused {
+        let out = overcam(args);
+        assert_no_panic(&out, &format!("{args:?}"));
+        let err = stderr(&out);
+        if out.status.code() != Some(2) || !says.iter().all(|w| err.contains(w)) {
+            failures.push(format!(
+                "{args:?}: exit {:?}, want 2 and {says:?}:\n{err}",
+                out.status.code()
+            ));
+        }
+        if d.join("out/x.png").exists() || d.join("ann/x.png").exists() {
+            failures.push(format!("{args:?}: wrote an output"));
+            let _ = std::fs::remove_file(d.join("out/x.png"));
+            let _ = std::fs::remove_file(d.join("ann/x.png"));
+        }
+        // An input replaced is a failure of the row; put it back for the next.
+        for (path, bytes) in [
+            (&ax, &original[..]),
+            (&dict, dict_text.as_bytes()),
+            (&cam, CALIB_JSON.as_bytes()),
+        ] {
+            if std::fs::read(path).ok().as_deref() != Some(bytes) {
+                failures.push(format!("{args:?}: replaced the input {}", path.display()));
+                std::fs::write(path, bytes).unwrap();
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+
+    // The same input twice is written twice, to the same file: not a collision.
+    let out = overcam(&und(&d.join("out"), &[&ax, &ax]));
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(d.join("out/x.png").is_file());
+}
+
+/// An output name ending in `/` is a folder, created when missing (`undistort -o und/` wrote
+/// nothing and failed: "cannot write und/"); without the slash a missing folder is refused
+/// with a hint. A command whose output is a file refuses a folder name.
+#[test]
+fn a_trailing_slash_names_an_output_folder_which_is_created() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let img = d.join("x.png");
+    scene(&[(7, 120, 40, 60)]).save(&img).unwrap();
+    scene(&[(3, 100, 40, 60)]).save(d.join("y.png")).unwrap();
+    std::fs::write(d.join("cam.json"), CALIB_JSON).unwrap();
+    std::fs::write(d.join("plain"), "a file").unwrap();
+    let cam = d.join("cam.json");
+    let with_slash = |p: &Path| format!("{}/", p.display());
+
+    let und = d.join("und");
+    let out = overcam(&["undistort", "--calib", s(&cam), "-o", &with_slash(&und), s(&img)]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(und.join("x.png").is_file());
+    assert_eq!(lines(&out)[0]["output"].as_str(), und.join("x.png").to_str());
+
+    let deep = d.join("new/deeper");
+    let y = d.join("y.png");
+    let out = overcam(&[
+        "undistort",
+        "--calib",
+        s(&cam),
+        "-o",
+        &with_slash(&deep),
+        s(&img),
+        s(&y),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(deep.join("x.png").is_file() && deep.join("y.png").is_file());
+
+    // Several inputs into a missing folder without the slash: refused, with the hint.
+    let out = overcam(&["undistort", "--calib", s(&cam), "-o", s(&d.join("nope")), s(&img), s(&y)]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("end it with /"), "{}", stderr(&out));
+    assert!(!d.join("nope").exists());
+
+    let ann = d.join("ann");
+    let out = overcam(&["detect", "--annotate", &with_slash(&ann), s(&img)]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(ann.join("x.png").is_file());
+
+    // A trailing slash on a file, or a file as a folder: refused by name.
+    for args in [
+        vec!["undistort", "--calib", s(&cam), "-o", "PLAIN/", s(&img)],
+        vec!["detect", "--annotate", "PLAIN/", s(&img)],
+        vec!["marker", "--id", "1", "-o", "MDIR/"],
+    ] {
+        let plain = with_slash(&d.join("plain"));
+        let mdir = with_slash(&d.join("mdir"));
+        let args: Vec<&str> = args
+            .iter()
+            .map(|a| match *a {
+                "PLAIN/" => plain.as_str(),
+                "MDIR/" => mdir.as_str(),
+                a => a,
+            })
+            .collect();
+        let out = overcam(&args);
+        assert_no_panic(&out, &format!("{args:?}"));
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("plain") || err.contains("mdir"), "{args:?}: {err}");
+        assert!(err.contains("folder"), "{args:?}: {err}");
+    }
+    assert!(!d.join("mdir").exists());
+
+    // calibrate --out DIR/: the default file name inside the created folder.
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let cdir = d.join("cals");
+    let out = overcam(&[
+        "calibrate",
+        "--board",
+        "9x6",
+        "--square",
+        "0.025",
+        "--name",
+        "left",
+        "--out",
+        &with_slash(&cdir),
+        s(&data.join("opencv-samples-left")),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(cdir.join("left.yaml").is_file());
+}
+
+/// Outputs that cannot be written: a full disk (`/dev/full`, reached through a symlink so
+/// that a regression cannot replace the device node: a rename over the link replaces only the
+/// link), a path under a regular file, an unsupported format. Each is a clear error naming the
+/// file and exits non-zero, without a panic; a good file already at the output is never
+/// truncated (a failed `save` left 0 bytes there).
+#[test]
+fn unwritable_outputs_are_clear_errors_and_never_truncate_a_good_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let img = d.join("x.png");
+    scene(&[(7, 120, 40, 60)]).save(&img).unwrap();
+    std::fs::write(d.join("cam.json"), CALIB_JSON).unwrap();
+    let cam = d.join("cam.json");
+    let full = d.join("full.png");
+    std::os::unix::fs::symlink("/dev/full", &full).unwrap();
+    let full_yaml = d.join("full.yaml");
+    std::os::unix::fs::symlink("/dev/full", &full_yaml).unwrap();
+    std::fs::write(d.join("plain"), "a file").unwrap();
+    let under_file = d.join("plain/out.png");
+    let keep = d.join("keep.bmp");
+    std::fs::write(&keep, "a good file").unwrap();
+    let still_a_device = || {
+        use std::os::unix::fs::FileTypeExt;
+        let meta = std::fs::metadata("/dev/full").unwrap();
+        assert!(meta.file_type().is_char_device(), "/dev/full replaced");
+        assert!(std::fs::symlink_metadata(&full).unwrap().file_type().is_symlink());
+    };
+
+    // Per-input write failures of undistort and detect --annotate: exit code 1, the input
+    // named with the output and the reason.
+    for (out_path, says) in [
+        (&full, "No space left on device"),
+        (&keep, "not supported"),
+    ] {
+        let out = overcam(&["undistort", "--calib", s(&cam), "-o", s(out_path), s(&img)]);
+        assert_no_panic(&out, "undistort");
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        let line = error_line_of(&err, "x.png");
+        assert!(line.contains(s(out_path)) && line.contains(says), "{line}");
+        assert_no_repeated_part(line, "undistort");
+        still_a_device();
+    }
+    assert_eq!(std::fs::read_to_string(&keep).unwrap(), "a good file");
+
+    // Whole-command outputs: exit code 2 with the file and the reason.
+    for (args, says) in [
+        (
+            vec!["undistort", "--calib", s(&cam), "-o", s(&under_file), s(&img)],
+            "plain",
+        ),
+        (vec!["marker", "--id", "1", "-o", s(&full)], "No space left on device"),
+        (vec!["marker", "--id", "1", "-o", s(&under_file)], "plain"),
+        (
+            vec!["demo", "--seeds", "1", "--out", s(&d.join("plain/demo"))],
+            "plain",
+        ),
+    ] {
+        let out = overcam(&args);
+        assert_no_panic(&out, &format!("{args:?}"));
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert_no_repeated_part(err.lines().next().unwrap_or(""), "write");
+        still_a_device();
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
 // Calibration, dictionary and detector-parameter files
 // ---------------------------------------------------------------------------------------------
 

@@ -16,7 +16,7 @@
 //! the calibration sets aside (no homography, ill-conditioned pose) are listed in "rejected"
 //! with a reason starting "calibration:". The calibration is written as OpenCV YAML by default
 //! to `calib/<name>.yaml` (name: `--name`, else the folder of the first input, else
-//! `camera<INDEX>`). Exit code 2 when no calibration could be made (the summary then has
+//! `camera<INDEX>`), atomically. Exit code 2 when no calibration could be made (the summary then has
 //! `"error"`); 1 when it was made but some photos could not be read (each is named on
 //! stderr, as for the other commands: a failed input); 0 otherwise. A photo that was read but
 //! shows no board, or is of another size, is only rejected.
@@ -118,7 +118,9 @@ pub struct Args {
         value_parser = super::common::number_in(MIN_SQUARE_M, MAX_SQUARE_M, "metres")
     )]
     square: Option<f64>,
-    /// Calibration file to write (default calib/<name>.yaml, or .json with --format json).
+    /// Calibration file to write (default calib/<name>.yaml, or .json with --format json); a
+    /// folder (ending in /, created, or existing) gets the default name inside. Never written
+    /// over a photo.
     #[arg(long, value_name = "FILE", conflicts_with = "check")]
     out: Option<PathBuf>,
     /// Name of the default output file and the ROS camera_name.
@@ -447,6 +449,37 @@ fn default_name(args: &Args) -> String {
         .map_or_else(|| "camera".to_string(), str::to_string)
 }
 
+/// The calibration file: `--out FILE`, the default name inside `--out DIR/` (a trailing / or
+/// an existing folder), or `calib/<name>.yaml` (`.json` with `--format json`).
+fn output_file(args: &Args, name: &str, format: CalibFormat) -> PathBuf {
+    let ext = if format == CalibFormat::Json {
+        "json"
+    } else {
+        "yaml"
+    };
+    let default = format!("{name}.{ext}");
+    match &args.out {
+        Some(out) if super::common::names_folder(out) || out.is_dir() => out.join(default),
+        Some(out) => out.clone(),
+        None => PathBuf::from("calib").join(default),
+    }
+}
+
+/// Writes the calibration file, creating its folder.
+fn save(file: &Path, cal: &Calibration, format: CalibFormat) -> anyhow::Result<()> {
+    if let Some(dir) = file.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| {
+            format!(
+                "cannot write {}: cannot create its folder {}",
+                file.display(),
+                dir.display()
+            )
+        })?;
+    }
+    write_calibration(file, cal, format)?;
+    Ok(())
+}
+
 fn summary(
     result: &CalibrationResult,
     selection: Option<&Selection>,
@@ -540,6 +573,14 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
         bail!("--fix-k3 and --zero-tangent belong to the standard model, not --model fisheye");
     }
     let capturing = args.camera.is_some() || args.camera_frames.is_some();
+    // The output file is known before any work, so that it can be checked against the photos.
+    let name = default_name(args);
+    let format = match args.format {
+        Format::Opencv => CalibFormat::OpenCvYaml,
+        Format::Ros => CalibFormat::RosYaml,
+        Format::Json => CalibFormat::Json,
+    };
+    let file = output_file(args, &name, format);
     if args.frames.is_some() && !capturing {
         bail!("--frames needs --camera");
     }
@@ -571,6 +612,8 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
         (c.kept, c.rejected, c.size, c.frames_read)
     } else {
         let images = collect_images(&args.inputs)?;
+        let read: Vec<&Path> = images.iter().map(PathBuf::as_path).collect();
+        super::common::check_not_an_input(&file, &read)?;
         let (used, rejected, size) =
             detect_all(&images, args.board, None, &timings, &mut failures);
         (used, rejected, size, images.len())
@@ -623,33 +666,13 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
     if let Some(s) = &selection {
         eprintln!("overcam: model {}", s.reason);
     }
-    let name = default_name(args);
-    let format = match args.format {
-        Format::Opencv => CalibFormat::OpenCvYaml,
-        Format::Ros => CalibFormat::RosYaml,
-        Format::Json => CalibFormat::Json,
-    };
-    let file = args.out.clone().unwrap_or_else(|| {
-        let ext = if format == CalibFormat::Json {
-            "json"
-        } else {
-            "yaml"
-        };
-        PathBuf::from("calib").join(format!("{name}.{ext}"))
-    });
-    if let Some(dir) = file.parent() {
-        if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("cannot create {}", dir.display()))?;
-        }
-    }
     let cal = Calibration {
         model: result.model,
         image_size: Some(size),
         rms_px: Some(result.rms),
         camera_name: Some(name),
     };
-    write_calibration(&file, &cal, format)?;
+    save(&file, &cal, format)?;
     print(&summary(
         &result,
         selection.as_ref(),

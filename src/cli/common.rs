@@ -1,8 +1,14 @@
 //! Helpers shared by the subcommands: image loading (through `overcam::image_io`), per-input
-//! error reports and exit codes.
+//! error reports and exit codes, argument ranges, and output files.
+//!
+//! Outputs: a name ending in `/` is a folder, created when missing ([`output_folder`]);
+//! outputs never replace an input nor each other ([`check_outputs`], files compared as
+//! resolved paths, and on Unix by device and inode); every file is written through a
+//! temporary file and a rename ([`write_output`], [`write_image`]).
 
-use anyhow::Context;
+use anyhow::{bail, Context};
 use image::{DynamicImage, GrayImage};
+use std::collections::HashMap;
 use overcam::aruco::Dictionary;
 use overcam::pose::MarkerLengths;
 use std::path::Path;
@@ -137,6 +143,154 @@ impl Failures {
             ExitCode::from(1)
         }
     }
+}
+
+/// True when `path` ends in a path separator: `out/` names a folder, never a file.
+pub fn names_folder(path: &Path) -> bool {
+    path.as_os_str()
+        .as_encoded_bytes()
+        .last()
+        .is_some_and(|&b| std::path::is_separator(char::from(b)))
+}
+
+/// Makes sure the output folder `dir` (of option `option`) exists: an existing folder is used,
+/// a name ending in `/` is created with its parents, a missing one without the slash is
+/// refused (a typo should not create a folder), and so is a file.
+pub fn output_folder(dir: &Path, option: &str) -> anyhow::Result<()> {
+    if dir.is_dir() {
+        return Ok(());
+    }
+    if dir.symlink_metadata().is_ok() {
+        bail!(
+            "{option} {}: not a folder (a file of that name exists)",
+            dir.display()
+        );
+    }
+    if names_folder(dir) {
+        return std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create the {option} folder {}", dir.display()));
+    }
+    bail!(
+        "{option} folder {} does not exist (create it first, or end it with / to have it \
+         created)",
+        dir.display()
+    )
+}
+
+/// Makes sure the folder of the output file `file` (of option `option`) exists.
+pub fn output_parent(file: &Path, option: &str) -> anyhow::Result<()> {
+    let Some(parent) = file.parent().filter(|p| !p.as_os_str().is_empty()) else {
+        return Ok(());
+    };
+    if parent.is_dir() {
+        Ok(())
+    } else if parent.symlink_metadata().is_ok() {
+        bail!(
+            "cannot write {} ({option}): {} is a file, not a folder",
+            file.display(),
+            parent.display()
+        )
+    } else {
+        bail!(
+            "cannot write {} ({option}): output folder {} does not exist",
+            file.display(),
+            parent.display()
+        )
+    }
+}
+
+/// What a path refers to, to compare files: the device and inode of an existing file on
+/// Unix (hard links, symlinks, `a/../a`), else the resolved absolute path.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+enum FileId {
+    #[cfg(unix)]
+    Inode(u64, u64),
+    Path(std::path::PathBuf),
+}
+
+fn file_id(path: &Path) -> FileId {
+    #[cfg(unix)]
+    if let Ok(meta) = std::fs::metadata(path) {
+        use std::os::unix::fs::MetadataExt;
+        return FileId::Inode(meta.dev(), meta.ino());
+    }
+    FileId::Path(resolved(path))
+}
+
+/// `path` made absolute with its links resolved, also when the file does not exist yet (its
+/// folder is resolved instead).
+fn resolved(path: &Path) -> std::path::PathBuf {
+    if let Ok(p) = std::fs::canonicalize(path) {
+        return p;
+    }
+    let absolute = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    match (absolute.parent(), absolute.file_name()) {
+        (Some(dir), Some(name)) => std::fs::canonicalize(dir)
+            .map(|d| d.join(name))
+            .unwrap_or(absolute.clone()),
+        _ => absolute,
+    }
+}
+
+/// Refuses an output that is one of `inputs` (any file the command reads).
+pub fn check_not_an_input(output: &Path, inputs: &[&Path]) -> anyhow::Result<()> {
+    let id = file_id(output);
+    if let Some(input) = inputs.iter().find(|i| file_id(i) == id) {
+        bail!(
+            "refusing to write {}: it is the input {} (outputs never replace inputs; choose \
+             another output)",
+            output.display(),
+            input.display()
+        );
+    }
+    Ok(())
+}
+
+/// Refuses a run whose outputs would replace one of `inputs` (every file the command reads)
+/// or each other. `plan` pairs each output with the input it is made from; the same input
+/// listed twice may give the same output (the same content twice).
+pub fn check_outputs(inputs: &[&Path], plan: &[(&Path, &Path)]) -> anyhow::Result<()> {
+    let mut seen: HashMap<FileId, (FileId, &Path)> = HashMap::new();
+    for &(input, output) in plan {
+        check_not_an_input(output, inputs)?;
+        let (out_id, in_id) = (file_id(output), file_id(input));
+        match seen.get(&out_id) {
+            Some((other_id, other)) if *other_id != in_id => bail!(
+                "{} and {} would both be written to {}: refusing to overwrite one with the \
+                 other (rename one, or run them separately)",
+                other.display(),
+                input.display(),
+                output.display()
+            ),
+            Some(_) => {}
+            None => {
+                seen.insert(out_id, (in_id, input));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Writes an output file atomically ([`overcam::output_file::write_atomically`]: a temporary
+/// file and a rename, a device written directly), naming it in the error.
+pub fn write_output(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    overcam::output_file::write_atomically(path, bytes)
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Encodes `img` in the format of `path`'s extension, in memory (so that an encoding error
+/// touches no file), and writes it with [`write_output`].
+pub fn write_image(img: &DynamicImage, path: &Path) -> anyhow::Result<()> {
+    let format = image::ImageFormat::from_path(path).map_err(|_| {
+        anyhow::anyhow!(
+            "cannot write {}: its extension names no image format (use .png or .jpg)",
+            path.display()
+        )
+    })?;
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut bytes, format)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    write_output(path, bytes.get_ref())
 }
 
 /// The `--dict` argument: a predefined name or a dictionary file ([`Dictionary::load`]); a

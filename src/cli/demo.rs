@@ -9,7 +9,9 @@ use overcam::sim::experiment::{
     run_experiment, Condition, ConditionSummary, ExperimentConfig, ExperimentResults,
     DEFAULT_CONTROL_HZ,
 };
-use overcam::sim::plot::{arena_plot, error_plot, typical_seed};
+use super::common::{write_image, write_output};
+use image::DynamicImage;
+use overcam::sim::plot::{arena_image, error_image, typical_seed};
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -112,29 +114,28 @@ fn prepare_out_dir(dir: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Writes `results.json`, `arena.png` (the typical seed) and `errors.png` into `dir`; returns
-/// one line per file for the user.
+/// Writes `results.json`, `arena.png` (the typical seed) and `errors.png` into `dir`, each
+/// through a temporary file ([`write_output`]); returns one line per file for the user.
 fn write_outputs(results: &ExperimentResults, dir: &Path) -> anyhow::Result<Vec<String>> {
     let mut written = Vec::new();
     let json_path = dir.join("results.json");
     let json =
         serde_json::to_string_pretty(&results.to_json()).context("cannot serialize the results")?;
-    std::fs::write(&json_path, json + "\n")
-        .with_context(|| format!("cannot write {}", json_path.display()))?;
+    write_output(&json_path, (json + "\n").as_bytes())?;
     written.push(format!(
         "{} (statistics per condition and every run)",
         json_path.display()
     ));
     if let Some(seed) = typical_seed(results) {
         let arena = dir.join("arena.png");
-        arena_plot(results, seed, &arena)?;
+        write_image(&DynamicImage::ImageRgb8(arena_image(results, seed)?), &arena)?;
         written.push(format!(
             "{} (paths of seed {seed}, the median odometry run)",
             arena.display()
         ));
     }
     let errors = dir.join("errors.png");
-    error_plot(results, &errors)?;
+    write_image(&DynamicImage::ImageRgb8(error_image(results)?), &errors)?;
     written.push(format!(
         "{} (position and heading error against time)",
         errors.display()

@@ -2,8 +2,8 @@
 //! `--marker-length`, each marker's IPPE pose (both solutions and their ambiguity).
 
 use super::annotate;
-use super::common::{open_image, Failures};
-use anyhow::{bail, Context};
+use super::common::{check_outputs, open_image, output_folder, write_image, Failures};
+use anyhow::Context;
 use image::DynamicImage;
 use nalgebra::Vector2;
 use overcam::aruco::{CornerRefine, Detection, Detector, DetectorParameters};
@@ -57,8 +57,9 @@ pub struct Args {
     /// cell, where clutter imitates them.
     #[arg(long)]
     opencv_parity: bool,
-    /// Write an annotated PNG per image into this folder (outlines, ids, corner 0; axes with
-    /// a pose).
+    /// Write an annotated PNG per image into this folder, named after the image
+    /// (`x.jpg` → `x.png`; outlines, ids, corner 0; axes with a pose). A name ending in / is
+    /// created; an annotation never replaces an input, and two images of one name are refused.
     #[arg(long, value_name = "DIR")]
     annotate: Option<PathBuf>,
     /// Worker threads, 1 to 256 (default: all cores).
@@ -131,12 +132,23 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         None => None,
     };
     if let Some(dir) = &args.annotate {
-        if !dir.is_dir() {
-            bail!(
-                "--annotate folder {} does not exist (create it first)",
-                dir.display()
-            );
-        }
+        output_folder(dir, "--annotate")?;
+        let annotations: Vec<PathBuf> = args
+            .images
+            .iter()
+            .map(|p| annotation_path(dir, p))
+            .collect();
+        let mut read: Vec<&Path> = args.images.iter().map(PathBuf::as_path).collect();
+        read.extend(args.calib.as_deref());
+        read.extend(args.params.as_deref());
+        read.push(Path::new(&args.dict));
+        let plan: Vec<(&Path, &Path)> = args
+            .images
+            .iter()
+            .map(PathBuf::as_path)
+            .zip(annotations.iter().map(PathBuf::as_path))
+            .collect();
+        check_outputs(&read, &plan)?;
     }
 
     let mut failures = Failures::default();
@@ -178,10 +190,7 @@ fn detect_one(
         .collect();
 
     if let Some(dir) = &args.annotate {
-        // The stem's own bytes, so that a name that is not UTF-8 is kept as it is.
-        let mut name = path.file_stem().unwrap_or("image".as_ref()).to_os_string();
-        name.push(".png");
-        let out = dir.join(name);
+        let out = annotation_path(dir, path);
         let side_and_model = |i: usize| -> Option<(&CameraModel, f64, &PoseSolution)> {
             let setup = pose?;
             let pair = poses[i].as_ref()?.as_ref().ok()?;
@@ -191,9 +200,8 @@ fn detect_one(
                 &pair.best,
             ))
         };
-        annotate::draw_detection(&img, &detection, &side_and_model)
-            .save(&out)
-            .with_context(|| format!("cannot write {}", out.display()))?;
+        let drawn = annotate::draw_detection(&img, &detection, &side_and_model);
+        write_image(&DynamicImage::ImageRgb8(drawn), &out)?;
     }
 
     Ok(with_path(json!({
@@ -203,6 +211,14 @@ fn detect_one(
         "markers": markers_json(&detection, &poses),
         "rejected": detection.rejected.len(),
     }), "image", path))
+}
+
+/// The annotation of `image` in `dir`: its stem (its own bytes, so that a name that is not
+/// UTF-8 is kept as it is) with `.png`.
+fn annotation_path(dir: &Path, image: &Path) -> PathBuf {
+    let mut name = image.file_stem().unwrap_or("image".as_ref()).to_os_string();
+    name.push(".png");
+    dir.join(name)
 }
 
 fn solution_json(s: &PoseSolution) -> Value {

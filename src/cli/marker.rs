@@ -90,6 +90,17 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         bail!("--id and --output are required (or --list)");
     };
     let dict = super::common::load_dictionary(&args.dict)?;
+    if output != Path::new("-") {
+        if super::common::names_folder(output) || output.is_dir() {
+            bail!(
+                "cannot write {}: that names a folder; give a file name (e.g. {})",
+                output.display(),
+                output.join(format!("marker{id}.png")).display()
+            );
+        }
+        super::common::output_parent(output, "-o")?;
+        super::common::check_not_an_input(output, &[Path::new(&args.dict)])?;
+    }
     let is_svg = args.svg
         || output
             .extension()
@@ -125,7 +136,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// Writes the file, naming a missing folder or an unwritable path.
+/// Writes the file (atomically, [`super::common::write_output`]) or standard output for `-`.
 fn write_output(output: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     if output == Path::new("-") {
         let mut out = std::io::stdout().lock();
@@ -133,16 +144,7 @@ fn write_output(output: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         out.flush()?;
         return Ok(());
     }
-    if let Some(parent) = output.parent().filter(|p| !p.as_os_str().is_empty()) {
-        if !parent.is_dir() {
-            bail!(
-                "cannot write {}: output folder {} does not exist",
-                output.display(),
-                parent.display()
-            );
-        }
-    }
-    std::fs::write(output, bytes).with_context(|| format!("cannot write {}", output.display()))
+    super::common::write_output(output, bytes)
 }
 
 fn list() -> anyhow::Result<()> {

@@ -8,7 +8,9 @@
 //! One JSON line per input on stdout (`{"image", "output", "width", "height", "roi"}` or
 //! `{"image", "error"}`); a bad input is reported and the others are still processed.
 
-use super::common::{open_image, Failures};
+use super::common::{
+    check_outputs, names_folder, open_image, output_folder, output_parent, write_image, Failures,
+};
 use anyhow::{bail, Context};
 use image::DynamicImage;
 use overcam::camera::fisheye::estimate_new_camera_matrix;
@@ -63,8 +65,9 @@ pub struct Args {
     /// Images to undistort (PNG or JPEG; grey stays grey, colour stays colour).
     #[arg(required = true, value_name = "INPUT")]
     inputs: Vec<PathBuf>,
-    /// Output file (one input) or folder (several inputs, or an existing folder). Outputs keep
-    /// the input's file name; the extension chooses the format.
+    /// Output file (one input) or folder (several inputs, an existing folder, or a name ending
+    /// in / which is created). Outputs keep the input's file name; the extension chooses the
+    /// format. An output never replaces an input, and two inputs of the same name are refused.
     #[arg(short, long, value_name = "OUT")]
     out: PathBuf,
 }
@@ -87,33 +90,43 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             args.calib.display()
         );
     }
-    let out_is_dir = args.inputs.len() > 1 || args.out.is_dir();
-    let out_dir = if out_is_dir {
-        args.out.as_path()
+    // A folder when named so (a trailing /), when it is one, or for several inputs.
+    let out_is_dir = names_folder(&args.out) || args.out.is_dir() || args.inputs.len() > 1;
+    if out_is_dir {
+        output_folder(&args.out, "-o")?;
     } else {
-        args.out.parent().unwrap_or(Path::new(""))
-    };
-    if !out_dir.as_os_str().is_empty() && !out_dir.is_dir() {
-        bail!(
-            "output folder {} does not exist (create it first)",
-            out_dir.display()
-        );
+        output_parent(&args.out, "-o")?;
     }
+    // Every output is known before any work: none may replace an input or another output.
+    let outputs: Vec<Option<PathBuf>> = args
+        .inputs
+        .iter()
+        .map(|input| {
+            if out_is_dir {
+                input.file_name().map(|name| args.out.join(name))
+            } else {
+                Some(args.out.clone())
+            }
+        })
+        .collect();
+    let mut read: Vec<&Path> = args.inputs.iter().map(PathBuf::as_path).collect();
+    read.push(&args.calib);
+    let plan: Vec<(&Path, &Path)> = args
+        .inputs
+        .iter()
+        .zip(&outputs)
+        .filter_map(|(i, o)| Some((i.as_path(), o.as_deref()?)))
+        .collect();
+    check_outputs(&read, &plan)?;
 
     let mut undistorters: HashMap<ImageSize, (Undistorter, PixelRect)> = HashMap::new();
     let mut failures = Failures::default();
     let mut stdout = std::io::stdout().lock();
-    for input in &args.inputs {
-        let output = if out_is_dir {
-            match input.file_name() {
-                Some(name) => args.out.join(name),
-                None => {
-                    failures.report(input, "not a file name");
-                    continue;
-                }
-            }
-        } else {
-            args.out.clone()
+    for (input, output) in args.inputs.iter().zip(outputs) {
+        let Some(output) = output else {
+            let line = failures.json_line(input, Err(anyhow::anyhow!("not a file name")));
+            writeln!(stdout, "{line}")?;
+            continue;
         };
         let line = match undistort_one(args, &calib, input, &output, &mut undistorters) {
             Ok((size, roi)) => {
@@ -205,8 +218,6 @@ fn undistort_one(
         DynamicImage::ImageLuma8(grey) => DynamicImage::ImageLuma8(und.undistort_gray(&grey)?),
         other => DynamicImage::ImageRgb8(und.undistort_rgb(&other.to_rgb8())?),
     };
-    result
-        .save(output)
-        .with_context(|| format!("cannot write {}", output.display()))?;
+    write_image(&result, output)?;
     Ok((size, *roi))
 }

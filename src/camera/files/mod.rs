@@ -30,8 +30,7 @@ use super::{
 };
 use node::{Ctx, Node};
 use std::fmt;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 pub use json::JSON_SCHEMA_VERSION;
 
@@ -319,8 +318,9 @@ pub fn format_limitation(cal: &Calibration, format: CalibFormat) -> Option<Strin
     }
 }
 
-/// Writes a calibration file atomically: the text goes to a temporary file in the same folder,
-/// which is then renamed over `path`. The calibration is validated first.
+/// Writes a calibration file atomically ([`crate::output_file::write_atomically`]: a
+/// temporary file in the same folder, renamed over `path`; a device such as `/dev/full` is
+/// written directly, never replaced). The calibration is validated first.
 pub fn write_calibration(
     path: &Path,
     cal: &Calibration,
@@ -347,53 +347,7 @@ pub fn write_calibration(
         path: path.to_path_buf(),
         source,
     };
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path.file_name().ok_or_else(|| {
-        io(std::io::Error::new(
-            std::io::ErrorKind::InvalidInput,
-            "the path has no file name",
-        ))
-    })?;
-    let (tmp_path, mut file) = create_temp(&dir, name).map_err(io)?;
-    let result = file
-        .write_all(text.as_bytes())
-        .and_then(|()| file.sync_all())
-        .and_then(|()| {
-            drop(file);
-            std::fs::rename(&tmp_path, path)
-        });
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp_path);
-        return Err(io(e));
-    }
-    Ok(())
-}
-
-/// A new, exclusively created temporary file `.<name>.<pid>.<n>.tmp` in `dir`.
-fn create_temp(dir: &Path, name: &std::ffi::OsStr) -> std::io::Result<(PathBuf, std::fs::File)> {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let mut last_err = None;
-    for _ in 0..100 {
-        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let mut tmp_name = std::ffi::OsString::from(".");
-        tmp_name.push(name);
-        tmp_name.push(format!(".{}.{n}.tmp", std::process::id()));
-        let tmp = dir.join(tmp_name);
-        match std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&tmp)
-        {
-            Ok(f) => return Ok((tmp, f)),
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => last_err = Some(e),
-            Err(e) => return Err(e),
-        }
-    }
-    Err(last_err.unwrap_or_else(|| std::io::Error::other("cannot create a temporary file")))
+    crate::output_file::write_atomically(path, text.as_bytes()).map_err(io)
 }
 
 /// A matrix node as both YAML formats store it: `rows`, `cols`, optional OpenCV `dt`, `data`.
