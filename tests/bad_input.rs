@@ -1419,7 +1419,7 @@ fn a_trailing_slash_names_an_output_folder_which_is_created() {
 /// that a regression cannot replace the device node: a rename over the link replaces only the
 /// link), a path under a regular file, an unsupported format. Each is a clear error naming the
 /// file and exits non-zero, without a panic; a good file already at the output is never
-/// truncated (a failed `save` left 0 bytes there).
+/// truncated (a failed `save` left 0 bytes there); `calibrate` still prints its summary.
 #[test]
 fn unwritable_outputs_are_clear_errors_and_never_truncate_a_good_file() {
     let dir = tempfile::tempdir().unwrap();
@@ -1479,6 +1479,35 @@ fn unwritable_outputs_are_clear_errors_and_never_truncate_a_good_file() {
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(says), "{args:?}: {err}");
         assert_no_repeated_part(err.lines().next().unwrap_or(""), "write");
+        still_a_device();
+    }
+
+    // calibrate: the summary is printed even though --out cannot be written, then the write
+    // error, exit code 2 (it lost its result before: nothing on stdout).
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    for target in [&full_yaml, &d.join("plain/cam.yaml")] {
+        let out = overcam(&[
+            "calibrate",
+            "--board",
+            "9x6",
+            "--square",
+            "0.025",
+            "--out",
+            s(target),
+            s(&data.join("opencv-samples-left")),
+        ]);
+        assert_no_panic(&out, "calibrate");
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        let summary: Value =
+            serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {err}"));
+        assert!(summary["camera_matrix"].is_array(), "{summary}");
+        assert_eq!(summary["file"], Value::Null, "{summary}");
+        let e = summary["write_error"].as_str().unwrap_or_else(|| panic!("{summary}"));
+        assert!(e.contains(s(target)), "{e}");
+        assert!(err.contains(e), "{err}");
         still_a_device();
     }
 }

@@ -16,7 +16,8 @@
 //! the calibration sets aside (no homography, ill-conditioned pose) are listed in "rejected"
 //! with a reason starting "calibration:". The calibration is written as OpenCV YAML by default
 //! to `calib/<name>.yaml` (name: `--name`, else the folder of the first input, else
-//! `camera<INDEX>`), atomically. Exit code 2 when no calibration could be made (the summary then has
+//! `camera<INDEX>`), atomically. When it cannot be written, the summary is printed anyway with
+//! `"file": null` and `"write_error"`, then the command fails with that error (exit code 2). Exit code 2 when no calibration could be made (the summary then has
 //! `"error"`); 1 when it was made but some photos could not be read (each is named on
 //! stderr, as for the other commands: a failed input); 0 otherwise. A photo that was read but
 //! shows no board, or is of another size, is only rejected.
@@ -120,7 +121,8 @@ pub struct Args {
     square: Option<f64>,
     /// Calibration file to write (default calib/<name>.yaml, or .json with --format json); a
     /// folder (ending in /, created, or existing) gets the default name inside. Never written
-    /// over a photo.
+    /// over a photo; when it cannot be written the summary is still printed, with "file": null
+    /// and "write_error", and the exit code is 2.
     #[arg(long, value_name = "FILE", conflicts_with = "check")]
     out: Option<PathBuf>,
     /// Name of the default output file and the ROS camera_name.
@@ -486,7 +488,7 @@ fn summary(
     used: &[(PathBuf, Vec<Vector2<f64>>)],
     rejected: &[(PathBuf, String)],
     total: usize,
-    file: &Path,
+    file: Option<&Path>,
 ) -> Value {
     let k = result.model.intrinsics;
     let fisheye = result.model.distortion.is_fisheye();
@@ -530,7 +532,10 @@ fn summary(
         "rejected": rejected,
         "iterations": result.iterations,
     });
-    path_json::insert(&mut out, "file", file);
+    match file {
+        Some(f) => path_json::insert(&mut out, "file", f),
+        None => out["file"] = Value::Null,
+    }
     if let Some(s) = selection {
         out["model_selection"] = json!({
             "chosen": s.chosen.name(),
@@ -672,15 +677,23 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
         rms_px: Some(result.rms),
         camera_name: Some(name),
     };
-    save(&file, &cal, format)?;
-    print(&summary(
+    // The result is printed whether or not the file can be written: a full disk or a bad
+    // --out must not lose a calibration that took minutes (the summary says why the file is
+    // missing, then the command fails with the write error).
+    let written = save(&file, &cal, format);
+    let mut out = summary(
         &result,
         selection.as_ref(),
         &used,
         &rejected,
         total,
-        &file,
-    ))?;
+        written.is_ok().then_some(file.as_path()),
+    );
+    if let Err(e) = &written {
+        out["write_error"] = json!(super::common::error_text(e));
+    }
+    print(&out)?;
+    written?;
     if args.timings {
         let ms = |a: u64, b: u64| b.saturating_sub(a) as f64 * 1e-6;
         let end = timings.now();
