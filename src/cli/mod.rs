@@ -4,7 +4,6 @@
 
 mod annotate;
 mod calibrate;
-#[cfg(feature = "camera")]
 mod cameras;
 mod chessboard;
 mod common;
@@ -43,8 +42,7 @@ enum Command {
     /// Run the experiment on the built-in course (odometry alone against camera-corrected,
     /// several seeds): prints the table, writes results.json and PNG plots.
     Demo(demo::Args),
-    /// List the webcams nokhwa can open (feature `camera`).
-    #[cfg(feature = "camera")]
+    /// List the webcams nokhwa can open (needs a build with --features camera).
     Cameras(cameras::Args),
 }
 
@@ -59,7 +57,6 @@ pub fn main() -> ExitCode {
         Command::Localize(args) => localize::run(args),
         Command::Marker(args) => marker::run(args),
         Command::Demo(args) => demo::run(args),
-        #[cfg(feature = "camera")]
         Command::Cameras(args) => cameras::run(args),
     };
     match result {
