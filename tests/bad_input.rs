@@ -746,6 +746,46 @@ fn localize_and_calibrate_name_each_folder_entry_they_skip() {
     assert!(start.elapsed() < std::time::Duration::from_secs(60));
 }
 
+/// `calibrate --check` with photos of another size than the calibration says so (it said "the
+/// board was found in no photo", though the board was in every photo), in the JSON and on
+/// stderr, exit code 2; photos of both sizes: the others are rejected by size and the check
+/// runs.
+#[test]
+fn calibrate_check_with_photos_of_another_size_says_the_size() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for n in ["a", "b"] {
+        board().save(d.join(format!("{n}.png"))).unwrap();
+    }
+    let cal = d.join("cam640.yaml");
+    std::fs::write(
+        &cal,
+        CALIB
+            .replace("image_width: 400", "image_width: 640")
+            .replace("image_height: 300", "image_height: 480"),
+    )
+    .unwrap();
+    let out = overcam(&[
+        "calibrate",
+        "--board",
+        "9x6",
+        "--check",
+        s(&cal),
+        s(&d.join("a.png")),
+        s(&d.join("b.png")),
+    ]);
+    assert_no_panic(&out, "calibrate --check");
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    let summary: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {err}"));
+    let e = summary["error"].as_str().unwrap_or_else(|| panic!("{summary}"));
+    for needle in ["640x480", "400x300", "cam640.yaml", "2 photo"] {
+        assert!(e.contains(needle), "{needle}: {e}");
+    }
+    assert!(!e.contains("found in no photo"), "{e}");
+    assert!(err.contains(e), "{err}");
+}
+
 // ---------------------------------------------------------------------------------------------
 // File names that are not UTF-8
 // ---------------------------------------------------------------------------------------------

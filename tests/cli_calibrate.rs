@@ -239,6 +239,37 @@ fn usage_errors_are_clear() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--square"));
 }
 
+/// `--help` says which options are required: `--square` (except with `--check`) and the
+/// photos (except with `--camera`) were shown as optional.
+#[test]
+fn help_says_square_and_the_photos_are_required() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = overcam(&["calibrate".as_ref(), "--help".as_ref()], dir.path());
+    assert!(out.status.success());
+    let help = String::from_utf8_lossy(&out.stdout);
+    // The description of an option: its line and the lines up to the next option.
+    let entry = |name: &str| -> String {
+        let start = help
+            .find(name)
+            .unwrap_or_else(|| panic!("{name} not in:\n{help}"));
+        let rest = &help[start..];
+        let end = rest[name.len()..]
+            .find("\n\n")
+            .map_or(rest.len(), |e| e + name.len());
+        rest[..end].to_string()
+    };
+    let square = entry("--square <METRES>");
+    assert!(
+        square.contains("required") && square.contains("--check"),
+        "{square}"
+    );
+    let photos = entry("[IMAGE_OR_FOLDER]...\n");
+    assert!(
+        photos.contains("required") && photos.contains("--camera"),
+        "{photos}"
+    );
+}
+
 #[cfg(not(feature = "camera"))]
 #[test]
 fn camera_capture_without_the_feature_is_a_clear_error() {

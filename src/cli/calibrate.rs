@@ -110,7 +110,8 @@ pub struct Args {
     /// Inner corners of the chessboard, COLSxROWS (e.g. 9x6).
     #[arg(long, value_name = "COLSxROWS")]
     board: BoardSize,
-    /// Side of one square, metres, 0.0001 to 10.
+    /// Side of one square, metres, 0.0001 to 10 (required, except with --check, whose
+    /// reprojection error does not depend on the scale).
     #[arg(
         long,
         value_name = "METRES",
@@ -174,7 +175,7 @@ pub struct Args {
     /// detection, new-view selection, --frames), without the `camera` feature.
     #[arg(long, value_name = "DIR", hide = true, conflicts_with_all = ["inputs", "check", "camera"], requires = "frames")]
     camera_frames: Option<PathBuf>,
-    /// Photos or folders of photos.
+    /// Photos or folders of photos (required, except with --camera).
     #[arg(value_name = "IMAGE_OR_FOLDER", required_unless_present_any = ["camera", "camera_frames"])]
     inputs: Vec<PathBuf>,
     /// Print the seconds spent in each stage to stderr (decoding, detection, sub-pixel,
@@ -343,8 +344,9 @@ fn progress(len: usize, what: &str) -> ProgressBar {
 
 /// Detects the board in every photo in parallel, then rejects photos not of `size` (or of
 /// the majority size when `size` is `None`). Returns the accepted (path, corners), the
-/// rejected (path, reason) and the size; unreadable photos are rejected and also reported
-/// to `failures`.
+/// rejected (path, reason), the size, and the sizes of the readable photos not of that size
+/// (board found or not, one entry per photo); unreadable photos are rejected and also
+/// reported to `failures`.
 #[allow(clippy::type_complexity)]
 fn detect_all(
     images: &[PathBuf],
@@ -356,6 +358,7 @@ fn detect_all(
     Vec<(PathBuf, Vec<Vector2<f64>>)>,
     Vec<(PathBuf, String)>,
     Option<ImageSize>,
+    Vec<ImageSize>,
 ) {
     let bar = progress(images.len(), "detecting the chessboard");
     let found: Vec<Found> = images
@@ -367,28 +370,33 @@ fn detect_all(
         })
         .collect();
     bar.finish_and_clear();
+    // Every photo's size; where the board was not found, re-read cheaply from the header.
+    let sizes: Vec<Option<ImageSize>> = images
+        .iter()
+        .zip(&found)
+        .map(|(p, f)| match f {
+            Found::Corners(s, _) => Some(*s),
+            Found::Rejected(_) | Found::Unreadable(_) => image::image_dimensions(p)
+                .ok()
+                .and_then(|(w, h)| ImageSize::new(w, h).ok()),
+        })
+        .collect();
     let size = size.or_else(|| {
         let mut counts: HashMap<ImageSize, usize> = HashMap::new();
-        for f in &found {
-            if let Found::Corners(s, _) = f {
-                *counts.entry(*s).or_default() += 1;
-            }
-        }
-        // Photos where the board was not found also vote: re-read their size cheaply.
-        for (p, f) in images.iter().zip(&found) {
-            if let Found::Rejected(_) | Found::Unreadable(_) = f {
-                if let Ok((w, h)) = image::image_dimensions(p) {
-                    if let Ok(s) = ImageSize::new(w, h) {
-                        *counts.entry(s).or_default() += 1;
-                    }
-                }
-            }
+        for s in sizes.iter().flatten() {
+            *counts.entry(*s).or_default() += 1;
         }
         counts
             .into_iter()
             .max_by_key(|(s, n)| (*n, s.width, s.height))
             .map(|(s, _)| s)
     });
+    let other_sizes: Vec<ImageSize> = sizes
+        .iter()
+        .zip(&found)
+        .filter(|(_, f)| !matches!(f, Found::Unreadable(_)))
+        .filter_map(|(s, _)| s.filter(|s| Some(*s) != size))
+        .collect();
     let (mut used, mut rejected) = (Vec::new(), Vec::new());
     for (p, f) in images.iter().zip(found) {
         match f {
@@ -405,7 +413,7 @@ fn detect_all(
             }
         }
     }
-    (used, rejected, size)
+    (used, rejected, size, other_sizes)
 }
 
 fn rejected_json(rejected: &[(PathBuf, String)]) -> Vec<Value> {
@@ -619,7 +627,7 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
         let images = collect_images(&args.inputs)?;
         let read: Vec<&Path> = images.iter().map(PathBuf::as_path).collect();
         super::common::check_not_an_input(&file, &read)?;
-        let (used, rejected, size) =
+        let (used, rejected, size, _) =
             detect_all(&images, args.board, None, &timings, &mut failures);
         (used, rejected, size, images.len())
     };
@@ -718,7 +726,7 @@ fn run_check(args: &Args, file: &Path, timings: &Timings) -> anyhow::Result<Exit
     let cal = read_calibration(file)?;
     let images = collect_images(&args.inputs)?;
     let mut failures = Failures::default();
-    let (used, rejected, _) = detect_all(
+    let (used, rejected, _, other_sizes) = detect_all(
         &images,
         args.board,
         cal.image_size,
@@ -726,15 +734,21 @@ fn run_check(args: &Args, file: &Path, timings: &Timings) -> anyhow::Result<Exit
         &mut failures,
     );
     if used.is_empty() {
+        let error = match cal.image_size {
+            // Photos of another size are rejected before the board is looked at: say that,
+            // not "no board".
+            Some(want) if !other_sizes.is_empty() => no_photo_of_size(file, want, &other_sizes),
+            _ => "the board was found in no photo".to_string(),
+        };
         print(&with_path(
             json!({
-                "error": "the board was found in no photo",
+                "error": error,
                 "rejected": rejected_json(&rejected),
             }),
             "calibration",
             file,
         ))?;
-        bail!("the board was found in no photo");
+        bail!("{error}");
     }
     let views = views_from(&used, args.board, args.square.unwrap_or(1.0));
     let check = check_calibration(&cal.model, &views, cal.rms_px)?;
@@ -754,6 +768,28 @@ fn run_check(args: &Args, file: &Path, timings: &Timings) -> anyhow::Result<Exit
     } else {
         failures.exit_code()
     })
+}
+
+/// Why `--check` had no photo to use when some are not of the calibration's size `want`:
+/// "... is for 640x480, and 2 photo(s) are 400x300".
+fn no_photo_of_size(file: &Path, want: ImageSize, other_sizes: &[ImageSize]) -> String {
+    let mut counts: Vec<(ImageSize, usize)> = Vec::new();
+    for s in other_sizes {
+        match counts.iter_mut().find(|(z, _)| z == s) {
+            Some((_, n)) => *n += 1,
+            None => counts.push((*s, 1)),
+        }
+    }
+    let sizes: Vec<String> = counts
+        .iter()
+        .map(|(s, n)| format!("{n} photo(s) are {s}"))
+        .collect();
+    format!(
+        "no photo could be checked: the calibration {} is for {want} images, and {} (photos \
+         of another size cannot be checked against it)",
+        file.display(),
+        sizes.join(", ")
+    )
 }
 
 /// The largest displacement of the board's four outer corners between two detections.
