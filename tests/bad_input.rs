@@ -694,7 +694,10 @@ fn localize_and_calibrate_name_each_folder_entry_they_skip() {
             assert!(line.contains("skipped: a folder"), "{what}: {line}");
         }
         let line = error_line_of(&err, "pipe.png");
-        assert!(line.contains("skipped: not a regular file"), "{what}: {line}");
+        assert!(
+            line.contains("skipped: not a regular file"),
+            "{what}: {line}"
+        );
         let line = error_line_of(&err, "gone.png");
         assert!(line.contains("No such file"), "{what}: {line}");
         assert!(!err.contains("notes.txt"), "{what}: {err}");
@@ -777,8 +780,11 @@ fn calibrate_check_with_photos_of_another_size_says_the_size() {
     assert_no_panic(&out, "calibrate --check");
     let err = stderr(&out);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    let summary: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {err}"));
-    let e = summary["error"].as_str().unwrap_or_else(|| panic!("{summary}"));
+    let summary: Value =
+        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {err}"));
+    let e = summary["error"]
+        .as_str()
+        .unwrap_or_else(|| panic!("{summary}"));
     for needle in ["640x480", "400x300", "cam640.yaml", "2 photo"] {
         assert!(e.contains(needle), "{needle}: {e}");
     }
@@ -871,7 +877,11 @@ fn file_names_that_are_not_utf8_are_processed_and_shown_lossily() {
         std::fs::copy(&good, &odd).unwrap();
         let missing = non_utf8(&sub, "missing", ".png");
         let mut full = args.clone();
-        full.extend([good.clone().into(), odd.clone().into(), missing.clone().into()]);
+        full.extend([
+            good.clone().into(),
+            odd.clone().into(),
+            missing.clone().into(),
+        ]);
         let out = overcam(&full);
         assert_no_panic(&out, what);
         let err = stderr(&out);
@@ -1012,7 +1022,10 @@ fn calibrate_takes_photos_and_files_whose_names_are_not_utf8() {
         .unwrap_or_else(|| panic!("{summary}"));
     assert_lossy(odd_view, "image", &odd, "calibrate");
     assert_eq!(
-        per_view.iter().filter(|v| v.get("path_lossy").is_some()).count(),
+        per_view
+            .iter()
+            .filter(|v| v.get("path_lossy").is_some())
+            .count(),
         1
     );
     let rejected = &summary["rejected"][0];
@@ -1030,8 +1043,7 @@ fn calibrate_takes_photos_and_files_whose_names_are_not_utf8() {
     ]);
     assert_no_panic(&out, "calibrate --check");
     let err = stderr(&out);
-    let check: Value =
-        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {err}"));
+    let check: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {err}"));
     assert_eq!(out.status.code(), Some(1), "{check}\n{err}");
     assert_eq!(check["verdict"], "ok", "{check}");
     assert_lossy(&check, "calibration", &file, "calibrate --check");
@@ -1040,7 +1052,12 @@ fn calibrate_takes_photos_and_files_whose_names_are_not_utf8() {
         .unwrap()
         .iter()
         .any(|v| v["path_lossy"] == true));
-    assert_lossy(&check["rejected"][0], "image", &missing, "calibrate --check");
+    assert_lossy(
+        &check["rejected"][0],
+        "image",
+        &missing,
+        "calibrate --check",
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1107,25 +1124,47 @@ fn out_of_range_numbers_are_refused_by_name_before_any_work() {
         (vec!["localize", "--synthetic", "--fps", "nan"], "--fps"),
         (vec!["localize", "--synthetic", "--fps", "-5"], "--fps"),
         (vec!["localize", "--synthetic", "--frames", "0"], "--frames"),
-        (vec!["localize", "--synthetic", "--stale-ms", "0"], "--stale-ms"),
+        (
+            vec!["localize", "--synthetic", "--stale-ms", "0"],
+            "--stale-ms",
+        ),
         (
             vec!["localize", "--synthetic", "--stale-ms", "99999999999999"],
             "--stale-ms",
         ),
-        (vec!["localize", "--synthetic", "--robot", "1:1e300"], "--robot"),
-        (vec!["localize", "--synthetic", "--robot", "1:nan"], "--robot"),
+        (
+            vec!["localize", "--synthetic", "--robot", "1:1e300"],
+            "--robot",
+        ),
+        (
+            vec!["localize", "--synthetic", "--robot", "1:nan"],
+            "--robot",
+        ),
         (
             vec!["localize", "--synthetic", "--marker-length", "1e300"],
             "--marker-length",
         ),
-        (vec!["localize", "--synthetic", "--camera", "100000"], "--camera"),
+        (
+            vec!["localize", "--synthetic", "--camera", "100000"],
+            "--camera",
+        ),
         (
             vec!["localize", "--synthetic", "--world-marker", "60"],
             "--world-marker",
         ),
-        (vec!["localize", "--synthetic", "--robot", "4000"], "--robot"),
         (
-            vec!["localize", "--camera", "0", "--resolution", "0x0", "--synthetic"],
+            vec!["localize", "--synthetic", "--robot", "4000"],
+            "--robot",
+        ),
+        (
+            vec![
+                "localize",
+                "--camera",
+                "0",
+                "--resolution",
+                "0x0",
+                "--synthetic",
+            ],
             "--resolution",
         ),
         (
@@ -1158,7 +1197,14 @@ fn out_of_range_numbers_are_refused_by_name_before_any_work() {
             "--subpix",
         ),
         (
-            vec!["chessboard", "--board", "9x6", "--subpix", "1000000000000", img],
+            vec![
+                "chessboard",
+                "--board",
+                "9x6",
+                "--subpix",
+                "1000000000000",
+                img,
+            ],
             "--subpix",
         ),
         (ud("--alpha", "1.5"), "--alpha"),
@@ -1181,7 +1227,14 @@ fn out_of_range_numbers_are_refused_by_name_before_any_work() {
         ),
         (
             vec![
-                "calibrate", "--board", "9x6", "--square", "0.025", "--camera", "0", "--frames",
+                "calibrate",
+                "--board",
+                "9x6",
+                "--square",
+                "0.025",
+                "--camera",
+                "0",
+                "--frames",
                 "2",
             ],
             "--frames",
@@ -1202,8 +1255,15 @@ fn out_of_range_numbers_are_refused_by_name_before_any_work() {
         ),
         (
             vec![
-                "calibrate", "--board", "9x6", "--square", "0.025", "--camera", "70000",
-                "--frames", "5",
+                "calibrate",
+                "--board",
+                "9x6",
+                "--square",
+                "0.025",
+                "--camera",
+                "70000",
+                "--frames",
+                "5",
             ],
             "--camera",
         ),
@@ -1217,9 +1277,18 @@ fn out_of_range_numbers_are_refused_by_name_before_any_work() {
         (mk(&["--svg", "--quiet-zone", "4000000000"]), "--quiet-zone"),
         (vec!["demo", "--seeds", "100000", "--out", demo], "--seeds"),
         (vec!["demo", "--seeds", "0", "--out", demo], "--seeds"),
-        (vec!["demo", "--camera-fps", "1e-20", "--out", demo], "--camera-fps"),
-        (vec!["demo", "--camera-fps", "1e20", "--out", demo], "--camera-fps"),
-        (vec!["demo", "--threads", "5000", "--out", demo], "--threads"),
+        (
+            vec!["demo", "--camera-fps", "1e-20", "--out", demo],
+            "--camera-fps",
+        ),
+        (
+            vec!["demo", "--camera-fps", "1e20", "--out", demo],
+            "--camera-fps",
+        ),
+        (
+            vec!["demo", "--threads", "5000", "--out", demo],
+            "--threads",
+        ),
     ];
     let mut failures = Vec::new();
     for (args, option) in &cases {
@@ -1293,7 +1362,10 @@ fn outputs_never_overwrite_inputs_or_each_other() {
     std::fs::write(&dict, dict_text).unwrap();
     let refused: Vec<(Vec<String>, Vec<&str>)> = vec![
         // Two inputs, one output name.
-        (und(&d.join("out"), &[&ax, &bx]), vec!["a/x.png", "b/x.png", "out/x.png"]),
+        (
+            und(&d.join("out"), &[&ax, &bx]),
+            vec!["a/x.png", "b/x.png", "out/x.png"],
+        ),
         // The output folder is the input's folder: the original would be replaced.
         (und(&d.join("a"), &[&ax]), vec!["a/x.png", "input"]),
         (und(&d.join("a/"), &[&ax, &bx]), vec!["a/x.png", "input"]),
@@ -1303,9 +1375,15 @@ fn outputs_never_overwrite_inputs_or_each_other() {
         (und(&cam, &[&ax]), vec!["cam.json", "input"]),
         // x.jpg and x.png are both annotated as x.png.
         (
-            ["detect", "--annotate", s(&d.join("ann")), s(&d.join("a/x.jpg")), s(&ax)]
-                .map(String::from)
-                .to_vec(),
+            [
+                "detect",
+                "--annotate",
+                s(&d.join("ann")),
+                s(&d.join("a/x.jpg")),
+                s(&ax),
+            ]
+            .map(String::from)
+            .to_vec(),
             vec!["a/x.jpg", "a/x.png", "ann/x.png"],
         ),
         (
@@ -1315,9 +1393,18 @@ fn outputs_never_overwrite_inputs_or_each_other() {
             vec!["a/x.png", "input"],
         ),
         (
-            ["calibrate", "--board", "9x6", "--square", "0.025", "--out", s(&ax), s(&ax)]
-                .map(String::from)
-                .to_vec(),
+            [
+                "calibrate",
+                "--board",
+                "9x6",
+                "--square",
+                "0.025",
+                "--out",
+                s(&ax),
+                s(&ax),
+            ]
+            .map(String::from)
+            .to_vec(),
             vec!["a/x.png", "input"],
         ),
         (
@@ -1379,10 +1466,20 @@ fn a_trailing_slash_names_an_output_folder_which_is_created() {
     let with_slash = |p: &Path| format!("{}/", p.display());
 
     let und = d.join("und");
-    let out = overcam(&["undistort", "--calib", s(&cam), "-o", &with_slash(&und), s(&img)]);
+    let out = overcam(&[
+        "undistort",
+        "--calib",
+        s(&cam),
+        "-o",
+        &with_slash(&und),
+        s(&img),
+    ]);
     assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
     assert!(und.join("x.png").is_file());
-    assert_eq!(lines(&out)[0]["output"].as_str(), und.join("x.png").to_str());
+    assert_eq!(
+        lines(&out)[0]["output"].as_str(),
+        und.join("x.png").to_str()
+    );
 
     let deep = d.join("new/deeper");
     let y = d.join("y.png");
@@ -1399,7 +1496,15 @@ fn a_trailing_slash_names_an_output_folder_which_is_created() {
     assert!(deep.join("x.png").is_file() && deep.join("y.png").is_file());
 
     // Several inputs into a missing folder without the slash: refused, with the hint.
-    let out = overcam(&["undistort", "--calib", s(&cam), "-o", s(&d.join("nope")), s(&img), s(&y)]);
+    let out = overcam(&[
+        "undistort",
+        "--calib",
+        s(&cam),
+        "-o",
+        s(&d.join("nope")),
+        s(&img),
+        s(&y),
+    ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("end it with /"), "{}", stderr(&out));
     assert!(!d.join("nope").exists());
@@ -1429,7 +1534,10 @@ fn a_trailing_slash_names_an_output_folder_which_is_created() {
         assert_no_panic(&out, &format!("{args:?}"));
         let err = stderr(&out);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains("plain") || err.contains("mdir"), "{args:?}: {err}");
+        assert!(
+            err.contains("plain") || err.contains("mdir"),
+            "{args:?}: {err}"
+        );
         assert!(err.contains("folder"), "{args:?}: {err}");
     }
     assert!(!d.join("mdir").exists());
@@ -1480,15 +1588,15 @@ fn unwritable_outputs_are_clear_errors_and_never_truncate_a_good_file() {
         use std::os::unix::fs::FileTypeExt;
         let meta = std::fs::metadata("/dev/full").unwrap();
         assert!(meta.file_type().is_char_device(), "/dev/full replaced");
-        assert!(std::fs::symlink_metadata(&full).unwrap().file_type().is_symlink());
+        assert!(std::fs::symlink_metadata(&full)
+            .unwrap()
+            .file_type()
+            .is_symlink());
     };
 
     // Per-input write failures of undistort and detect --annotate: exit code 1, the input
     // named with the output and the reason.
-    for (out_path, says) in [
-        (&full, "No space left on device"),
-        (&keep, "not supported"),
-    ] {
+    for (out_path, says) in [(&full, "No space left on device"), (&keep, "not supported")] {
         let out = overcam(&["undistort", "--calib", s(&cam), "-o", s(out_path), s(&img)]);
         assert_no_panic(&out, "undistort");
         let err = stderr(&out);
@@ -1503,10 +1611,20 @@ fn unwritable_outputs_are_clear_errors_and_never_truncate_a_good_file() {
     // Whole-command outputs: exit code 2 with the file and the reason.
     for (args, says) in [
         (
-            vec!["undistort", "--calib", s(&cam), "-o", s(&under_file), s(&img)],
+            vec![
+                "undistort",
+                "--calib",
+                s(&cam),
+                "-o",
+                s(&under_file),
+                s(&img),
+            ],
             "plain",
         ),
-        (vec!["marker", "--id", "1", "-o", s(&full)], "No space left on device"),
+        (
+            vec!["marker", "--id", "1", "-o", s(&full)],
+            "No space left on device",
+        ),
         (vec!["marker", "--id", "1", "-o", s(&under_file)], "plain"),
         (
             vec!["demo", "--seeds", "1", "--out", s(&d.join("plain/demo"))],
@@ -1545,7 +1663,9 @@ fn unwritable_outputs_are_clear_errors_and_never_truncate_a_good_file() {
             serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {err}"));
         assert!(summary["camera_matrix"].is_array(), "{summary}");
         assert_eq!(summary["file"], Value::Null, "{summary}");
-        let e = summary["write_error"].as_str().unwrap_or_else(|| panic!("{summary}"));
+        let e = summary["write_error"]
+            .as_str()
+            .unwrap_or_else(|| panic!("{summary}"));
         assert!(e.contains(s(target)), "{e}");
         assert!(err.contains(e), "{err}");
         still_a_device();

@@ -115,7 +115,8 @@ fn calibrates_opencv_samples_left_and_rechecks_it() {
     assert_eq!(out.status.code(), Some(1), "{summary}\n{err}");
     for name in ["zz_junk.png", "zz_dangling.jpg"] {
         assert!(
-            err.lines().any(|l| l.contains(name) && l.contains("unreadable")),
+            err.lines()
+                .any(|l| l.contains(name) && l.contains("unreadable")),
             "{name}: {err}"
         );
     }

@@ -349,7 +349,9 @@ impl Dictionary {
             BoundedReadError::Io(e) => io(e),
             BoundedReadError::TooLarge { .. } => io(std::io::Error::new(
                 std::io::ErrorKind::InvalidData,
-                format!("more than the {MAX_DICTIONARY_FILE_BYTES}-byte limit for a dictionary file"),
+                format!(
+                    "more than the {MAX_DICTIONARY_FILE_BYTES}-byte limit for a dictionary file"
+                ),
             )),
         })?;
         Self::from_opencv_yaml(&text, path)

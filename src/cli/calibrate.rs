@@ -520,11 +520,13 @@ fn summary(
     }
     // Views the calibration itself set aside join the photos rejected before it.
     let mut rejected = rejected_json(rejected);
-    rejected.extend(
-        result.rejected.iter().map(
-            |r| with_path(json!({"reason": format!("calibration: {}", r.reason)}), "image", &used[r.view].0),
-        ),
-    );
+    rejected.extend(result.rejected.iter().map(|r| {
+        with_path(
+            json!({"reason": format!("calibration: {}", r.reason)}),
+            "image",
+            &used[r.view].0,
+        )
+    }));
     let mut out = json!({
         "model": model,
         "rms": result.rms,
@@ -726,13 +728,8 @@ fn run_check(args: &Args, file: &Path, timings: &Timings) -> anyhow::Result<Exit
     let cal = read_calibration(file)?;
     let images = collect_images(&args.inputs)?;
     let mut failures = Failures::default();
-    let (used, rejected, _, other_sizes) = detect_all(
-        &images,
-        args.board,
-        cal.image_size,
-        timings,
-        &mut failures,
-    );
+    let (used, rejected, _, other_sizes) =
+        detect_all(&images, args.board, cal.image_size, timings, &mut failures);
     if used.is_empty() {
         let error = match cal.image_size {
             // Photos of another size are rejected before the board is looked at: say that,
@@ -752,16 +749,20 @@ fn run_check(args: &Args, file: &Path, timings: &Timings) -> anyhow::Result<Exit
     }
     let views = views_from(&used, args.board, args.square.unwrap_or(1.0));
     let check = check_calibration(&cal.model, &views, cal.rms_px)?;
-    print(&with_path(json!({
-        "reference_rms": cal.rms_px,
-        "rms": check.rms,
-        "threshold_px": check.threshold_px,
-        "drifted": check.drifted,
-        "verdict": if check.drifted { "drift" } else { "ok" },
-        "per_view_rms": used.iter().zip(&check.per_view_rms)
-            .map(|((p, _), r)| with_path(json!({"rms": r}), "image", p)).collect::<Vec<_>>(),
-        "rejected": rejected_json(&rejected),
-    }), "calibration", file))?;
+    print(&with_path(
+        json!({
+            "reference_rms": cal.rms_px,
+            "rms": check.rms,
+            "threshold_px": check.threshold_px,
+            "drifted": check.drifted,
+            "verdict": if check.drifted { "drift" } else { "ok" },
+            "per_view_rms": used.iter().zip(&check.per_view_rms)
+                .map(|((p, _), r)| with_path(json!({"rms": r}), "image", p)).collect::<Vec<_>>(),
+            "rejected": rejected_json(&rejected),
+        }),
+        "calibration",
+        file,
+    ))?;
     // Drift and unreadable photos are both exit code 1.
     Ok(if check.drifted {
         ExitCode::from(1)

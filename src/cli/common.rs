@@ -8,9 +8,9 @@
 
 use anyhow::{bail, Context};
 use image::{DynamicImage, GrayImage};
-use std::collections::HashMap;
 use overcam::aruco::Dictionary;
 use overcam::pose::MarkerLengths;
+use std::collections::HashMap;
 use std::path::Path;
 use std::process::ExitCode;
 

@@ -3,14 +3,14 @@
 //! overhead camera, over several seeds; prints the table of results and writes
 //! `results.json`, `arena.png` and `errors.png`.
 
+use super::common::{write_image, write_output};
 use anyhow::{bail, Context};
+use image::DynamicImage;
 use indicatif::{ProgressBar, ProgressStyle};
 use overcam::sim::experiment::{
     run_experiment, Condition, ConditionSummary, ExperimentConfig, ExperimentResults,
     DEFAULT_CONTROL_HZ,
 };
-use super::common::{write_image, write_output};
-use image::DynamicImage;
 use overcam::sim::plot::{arena_image, error_image, typical_seed};
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -128,7 +128,10 @@ fn write_outputs(results: &ExperimentResults, dir: &Path) -> anyhow::Result<Vec<
     ));
     if let Some(seed) = typical_seed(results) {
         let arena = dir.join("arena.png");
-        write_image(&DynamicImage::ImageRgb8(arena_image(results, seed)?), &arena)?;
+        write_image(
+            &DynamicImage::ImageRgb8(arena_image(results, seed)?),
+            &arena,
+        )?;
         written.push(format!(
             "{} (paths of seed {seed}, the median odometry run)",
             arena.display()

@@ -8,8 +8,8 @@ use image::DynamicImage;
 use nalgebra::Vector2;
 use overcam::aruco::{CornerRefine, Detection, Detector, DetectorParameters};
 use overcam::camera::{read_calibration, CameraModel, UndistortMode};
-use overcam::pose::{solve_square, MarkerLengths, PosePair, PoseSolution};
 use overcam::path_json::with as with_path;
+use overcam::pose::{solve_square, MarkerLengths, PosePair, PoseSolution};
 use serde_json::{json, Value};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -204,13 +204,17 @@ fn detect_one(
         write_image(&DynamicImage::ImageRgb8(drawn), &out)?;
     }
 
-    Ok(with_path(json!({
-        "width": width,
-        "height": height,
-        "detect_ms": (detect_ms * 1000.0).round() / 1000.0,
-        "markers": markers_json(&detection, &poses),
-        "rejected": detection.rejected.len(),
-    }), "image", path))
+    Ok(with_path(
+        json!({
+            "width": width,
+            "height": height,
+            "detect_ms": (detect_ms * 1000.0).round() / 1000.0,
+            "markers": markers_json(&detection, &poses),
+            "rejected": detection.rejected.len(),
+        }),
+        "image",
+        path,
+    ))
 }
 
 /// The annotation of `image` in `dir`: its stem (its own bytes, so that a name that is not

@@ -196,9 +196,7 @@ fn parse_resolution(text: &str) -> Result<(u32, u32), String> {
         {
             Ok((w, h))
         }
-        Some(_) => Err(format!(
-            "each side must be 1 to {MAX_RESOLUTION_PX} pixels"
-        )),
+        Some(_) => Err(format!("each side must be 1 to {MAX_RESOLUTION_PX} pixels")),
         None => Err("expected WIDTHxHEIGHT, e.g. 1920x1080".into()),
     }
 }
