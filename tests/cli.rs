@@ -15,10 +15,10 @@ fn help_lists_subcommands() {
     let out = overcam(&["--help"]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
-    for cmd in ["undistort", "marker"] {
+    // `cameras` too without the `camera` feature: it then says which build it needs.
+    for cmd in ["undistort", "marker", "cameras"] {
         assert!(text.contains(cmd), "--help does not list {cmd}:\n{text}");
     }
-    assert_eq!(text.contains("cameras"), cfg!(feature = "camera"), "{text}");
 }
 
 #[test]
