@@ -17,6 +17,15 @@
 //! result line. Floor-map JSON, which no subcommand reads yet, through
 //! `WorldMap::load`.
 //!
+//! Folder listings: entries that are not frames (subfolders, pipes) are named on stderr.
+//! File names that are not UTF-8, for every image command: processed, shown lossily in the
+//! JSON with `"path_lossy": true`. Numeric options out of range: exit code 2 at parse time,
+//! naming the option, within seconds (a subprocess that hangs is killed and reported).
+//! Outputs: never over an input or each other, a trailing `/` creates the folder, a full disk
+//! (`/dev/full`, only through a symlink so that a regression cannot replace the device), a
+//! path under a file and an unsupported format are clear errors that truncate nothing, and
+//! `calibrate` keeps its summary when `--out` fails.
+//!
 //! No tolerances: every check is exact (messages, exit codes, ids).
 
 mod common;
