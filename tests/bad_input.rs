@@ -13,8 +13,18 @@
 //!
 //! Files (`--calib`, `--dict`, `--params`, and `/dev/zero` for each): one row per defect with
 //! the message fragment the error must contain; the command exits 2, names the file, does not
-//! panic and prints no result line. Floor-map JSON, which no subcommand reads yet, through
+//! panic, says nothing twice (an error chain whose cause is already quoted) and prints no
+//! result line. Floor-map JSON, which no subcommand reads yet, through
 //! `WorldMap::load`.
+//!
+//! Folder listings: entries that are not frames (subfolders, pipes) are named on stderr.
+//! File names that are not UTF-8, for every image command: processed, shown lossily in the
+//! JSON with `"path_lossy": true`. Numeric options out of range: exit code 2 at parse time,
+//! naming the option, within seconds (a subprocess that hangs is killed and reported).
+//! Outputs: never over an input or each other, a trailing `/` creates the folder, a full disk
+//! (`/dev/full`, only through a symlink so that a regression cannot replace the device), a
+//! path under a file and an unsupported format are clear errors that truncate nothing, and
+//! `calibrate` keeps its summary when `--out` fails.
 //!
 //! No tolerances: every check is exact (messages, exit codes, ids).
 
@@ -101,6 +111,19 @@ fn assert_no_panic(out: &Output, what: &str) {
         "{what}: killed: {:?}\n{err}",
         out.status
     );
+}
+
+/// Fails when a message repeats one of its `: `-separated parts (an error chain printed with
+/// a cause that the message above it already quotes: "x.yaml: No such file or directory (os
+/// error 2): No such file or directory (os error 2)").
+fn assert_no_repeated_part(message: &str, what: &str) {
+    let parts: Vec<&str> = message.split(": ").map(str::trim).collect();
+    for (i, a) in parts.iter().enumerate() {
+        assert!(
+            a.len() < 8 || !parts[i + 1..].contains(a),
+            "{what}: {a:?} printed twice in {message:?}"
+        );
+    }
 }
 
 fn s(p: &Path) -> &str {
@@ -309,6 +332,8 @@ fn check_lines(
             Some(b) => {
                 if let Some(e) = line["error"].as_str() {
                     let reported = error_line_of(&err, &name);
+                    assert_no_repeated_part(reported, what);
+                    assert_no_repeated_part(e, what);
                     assert!(reported.contains(e), "{what}: {reported} vs {e}");
                     if let Some(fragment) = b.message {
                         assert!(
@@ -324,6 +349,7 @@ fn check_lines(
                 let e = line["error"].as_str().unwrap_or_else(|| panic!("{line}"));
                 assert!(e.contains("cannot open"), "{what}: {e}");
                 assert!(error_line_of(&err, &name).contains("No such file"));
+                assert_no_repeated_part(error_line_of(&err, &name), what);
             }
             None => {}
         }
@@ -517,9 +543,10 @@ fn localize_images_reports_each_bad_frame_and_processes_the_others() {
     let got = lines(&out);
     let images: Vec<&str> = got.iter().filter_map(|l| l["image"].as_str()).collect();
     for b in &bad {
-        // The folder is listed by extension: a folder named .png is not a frame.
+        // A folder named .png is not a frame: left out, and said so.
         if b.name == "folder.png" {
-            assert!(!err.contains("folder.png"), "{err}");
+            let line = error_line_of(&err, "folder.png");
+            assert!(line.contains("skipped: a folder"), "{line}");
             continue;
         }
         let reported = err.lines().find(|l| l.contains(b.name));
@@ -581,7 +608,11 @@ fn calibrate_rejects_each_bad_photo_by_reason_and_calibrates_on_the_others() {
     assert_no_panic(&out, "calibrate");
     let summary: Value =
         serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {}", stderr(&out)));
-    assert_eq!(out.status.code(), Some(0), "{summary}\n{}", stderr(&out));
+    // Calibrated, but some photos could not be read: exit code 1, as the README's table says,
+    // each unreadable photo named on stderr with its reason.
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{summary}\n{err}");
+    assert!(dir.path().join("cam.yaml").is_file());
     assert_eq!(summary["views_used"], 6, "{summary}");
     let reason = |name: &str| -> String {
         summary["rejected"]
@@ -599,9 +630,17 @@ fn calibrate_rejects_each_bad_photo_by_reason_and_calibrates_on_the_others() {
         let r = reason(b.name);
         if let Some(fragment) = b.message {
             assert!(r.contains(fragment), "{}: {r}", b.name);
+            assert!(r.starts_with("unreadable"), "{}: {r}", b.name);
+            let line = error_line_of(&err, b.name).to_lowercase();
+            assert!(line.contains(fragment), "{}: {line}", b.name);
         }
     }
     assert!(reason("missing.png").contains("cannot open"));
+    assert!(error_line_of(&err, "missing.png").contains("No such file"));
+    // Photos read but without the board are not failures: not named on stderr.
+    for name in &odd {
+        assert!(!err.contains(name), "{name}: {err}");
+    }
     for name in &odd {
         let r = reason(name);
         assert!(
@@ -632,6 +671,1014 @@ fn calibrate_rejects_each_bad_photo_by_reason_and_calibrates_on_the_others() {
         err.contains("0 view(s) given, a calibration needs at least 3"),
         "{err}"
     );
+}
+
+/// Folder entries that are not frames or photos are left out and each is named on stderr: a
+/// subfolder (not searched), a folder named `.png`, a pipe named `.png` (reading it would
+/// block); a dangling link named `.png` is read, fails and is reported as unreadable (exit
+/// code 1). Files without an image extension are left out silently.
+#[test]
+fn localize_and_calibrate_name_each_folder_entry_they_skip() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("frames");
+    std::fs::create_dir_all(frames.join("sub")).unwrap();
+    std::fs::create_dir(frames.join("folder.png")).unwrap();
+    let good = scene(&[(0, 100, 30, 40), (1, 80, 250, 150)]);
+    good.save(frames.join("a_good.png")).unwrap();
+    good.save(frames.join("sub").join("b_inner.png")).unwrap();
+    std::os::unix::fs::symlink(dir.path().join("nowhere.png"), frames.join("gone.png")).unwrap();
+    let fifo = Command::new("mkfifo")
+        .arg(frames.join("pipe.png"))
+        .status()
+        .expect("mkfifo");
+    assert!(fifo.success());
+    std::fs::write(frames.join("notes.txt"), "not a frame").unwrap();
+    std::fs::write(dir.path().join("cam.yaml"), CALIB).unwrap();
+    let check = |out: &Output, what: &str| {
+        assert_no_panic(out, what);
+        let err = stderr(out);
+        assert_eq!(out.status.code(), Some(1), "{what}: {err}");
+        for name in ["sub", "folder.png"] {
+            let line = error_line_of(&err, &format!("{name}:"));
+            assert!(line.contains("skipped: a folder"), "{what}: {line}");
+        }
+        let line = error_line_of(&err, "pipe.png");
+        assert!(
+            line.contains("skipped: not a regular file"),
+            "{what}: {line}"
+        );
+        let line = error_line_of(&err, "gone.png");
+        assert!(line.contains("No such file"), "{what}: {line}");
+        assert!(!err.contains("notes.txt"), "{what}: {err}");
+        assert!(!err.contains("b_inner.png"), "{what}: {err}");
+    };
+    let start = std::time::Instant::now();
+    let out = overcam(&[
+        "localize",
+        "--calib",
+        s(&dir.path().join("cam.yaml")),
+        "--marker-length",
+        "0.05",
+        "--robot",
+        "1",
+        "--images",
+        s(&frames),
+    ]);
+    check(&out, "localize");
+    let got = lines(&out);
+    assert_eq!(got.len(), 1, "{}", stderr(&out));
+    assert!(got[0]["image"].as_str().unwrap().ends_with("a_good.png"));
+
+    // calibrate lists a folder the same way (no board in these frames: exit 2 for that, the
+    // entries are still named).
+    let out = overcam(&[
+        "calibrate",
+        "--board",
+        "9x6",
+        "--square",
+        "0.025",
+        "--out",
+        s(&dir.path().join("c.yaml")),
+        s(&frames),
+    ]);
+    assert_no_panic(&out, "calibrate");
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    for (name, says) in [
+        ("sub:", "skipped: a folder"),
+        ("folder.png:", "skipped: a folder"),
+        ("pipe.png", "skipped: not a regular file"),
+        ("gone.png", "No such file"),
+    ] {
+        let line = error_line_of(&err, name);
+        assert!(line.contains(says), "calibrate: {line}");
+    }
+    assert!(!err.contains("notes.txt"), "{err}");
+    // Nothing blocked on the pipe.
+    assert!(start.elapsed() < std::time::Duration::from_secs(60));
+}
+
+/// `calibrate --check` with photos of another size than the calibration says so (it said "the
+/// board was found in no photo", though the board was in every photo), in the JSON and on
+/// stderr, exit code 2; photos of both sizes: the others are rejected by size and the check
+/// runs.
+#[test]
+fn calibrate_check_with_photos_of_another_size_says_the_size() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for n in ["a", "b"] {
+        board().save(d.join(format!("{n}.png"))).unwrap();
+    }
+    let cal = d.join("cam640.yaml");
+    std::fs::write(
+        &cal,
+        CALIB
+            .replace("image_width: 400", "image_width: 640")
+            .replace("image_height: 300", "image_height: 480"),
+    )
+    .unwrap();
+    let out = overcam(&[
+        "calibrate",
+        "--board",
+        "9x6",
+        "--check",
+        s(&cal),
+        s(&d.join("a.png")),
+        s(&d.join("b.png")),
+    ]);
+    assert_no_panic(&out, "calibrate --check");
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    let summary: Value =
+        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {err}"));
+    let e = summary["error"]
+        .as_str()
+        .unwrap_or_else(|| panic!("{summary}"));
+    for needle in ["640x480", "400x300", "cam640.yaml", "2 photo"] {
+        assert!(e.contains(needle), "{needle}: {e}");
+    }
+    assert!(!e.contains("found in no photo"), "{e}");
+    assert!(err.contains(e), "{err}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// File names that are not UTF-8
+// ---------------------------------------------------------------------------------------------
+
+/// `dir/<stem>\xFF<ext>`: a file name that is not UTF-8 (Linux allows any byte but `/` and NUL).
+fn non_utf8(dir: &Path, stem: &str, ext: &str) -> PathBuf {
+    use std::os::unix::ffi::OsStringExt;
+    let mut name = stem.as_bytes().to_vec();
+    name.push(0xFF);
+    name.extend_from_slice(ext.as_bytes());
+    dir.join(std::ffi::OsString::from_vec(name))
+}
+
+/// A non-UTF-8 path in a JSON object: shown with U+FFFD for the bad byte, and flagged.
+fn assert_lossy(obj: &Value, key: &str, path: &Path, what: &str) {
+    assert_eq!(
+        obj[key].as_str(),
+        Some(path.to_string_lossy().as_ref()),
+        "{what}: {obj}"
+    );
+    assert_eq!(obj["path_lossy"], true, "{what}: {obj}");
+}
+
+/// `detect` (with a custom dictionary and `--annotate`), `chessboard` and `undistort` (with a
+/// calibration) on a good image, a copy of it under a non-UTF-8 name and a missing non-UTF-8
+/// name, with non-UTF-8 names for the dictionary, calibration and output folders: no panic,
+/// exit code 1 (the missing file), the copy processed like the good image, the missing file
+/// named on stderr; the JSON shows those names lossily with `"path_lossy": true`, and the files
+/// written keep the exact bytes of the name.
+#[test]
+fn file_names_that_are_not_utf8_are_processed_and_shown_lossily() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let dict = non_utf8(d, "dict", ".yml");
+    std::fs::write(
+        &dict,
+        "%YAML:1.0\n---\nnmarkers: 2\nmarkersize: 3\nmaxCorrectionBits: 0\n\
+         marker_0: \"101010101\"\nmarker_1: \"110011001\"\n",
+    )
+    .unwrap();
+    let calib = non_utf8(d, "cam", ".json");
+    std::fs::write(&calib, CALIB_JSON).unwrap();
+    let ann = non_utf8(d, "ann", "");
+    let und = non_utf8(d, "und", "");
+    std::fs::create_dir(&ann).unwrap();
+    std::fs::create_dir(&und).unwrap();
+    let runs: [(&str, GrayImage, Vec<std::ffi::OsString>); 4] = [
+        ("detect", scene(&[(7, 120, 40, 60)]), vec!["detect".into()]),
+        (
+            "detect --dict --annotate",
+            scene(&[(7, 120, 40, 60)]),
+            vec![
+                "detect".into(),
+                "--dict".into(),
+                dict.clone().into(),
+                "--annotate".into(),
+                ann.clone().into(),
+            ],
+        ),
+        (
+            "chessboard",
+            board(),
+            vec!["chessboard".into(), "--board".into(), "9x6".into()],
+        ),
+        (
+            "undistort",
+            scene(&[(7, 120, 40, 60)]),
+            vec![
+                "undistort".into(),
+                "--calib".into(),
+                calib.clone().into(),
+                "-o".into(),
+                und.clone().into(),
+            ],
+        ),
+    ];
+    for (what, img, args) in runs {
+        let sub = d.join(what.replace(' ', "_"));
+        std::fs::create_dir(&sub).unwrap();
+        let good = sub.join("good.png");
+        img.save(&good).unwrap();
+        let odd = non_utf8(&sub, "odd", ".png");
+        std::fs::copy(&good, &odd).unwrap();
+        let missing = non_utf8(&sub, "missing", ".png");
+        let mut full = args.clone();
+        full.extend([
+            good.clone().into(),
+            odd.clone().into(),
+            missing.clone().into(),
+        ]);
+        let out = overcam(&full);
+        assert_no_panic(&out, what);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{what}: {err}");
+        let got = lines(&out);
+        assert_eq!(got.len(), 3, "{what}: {err}");
+        assert!(got[0].get("error").is_none(), "{what}: {}", got[0]);
+        if what == "undistort" {
+            // Written into the non-UTF-8 folder: the output path is the lossy one.
+            assert_lossy(&got[0], "output", &und.join("good.png"), what);
+            assert_eq!(got[0]["image"].as_str(), good.to_str());
+        } else {
+            assert!(got[0].get("path_lossy").is_none(), "{what}: {}", got[0]);
+        }
+        assert!(got[1].get("error").is_none(), "{what}: {}", got[1]);
+        assert_lossy(&got[1], "image", &odd, what);
+        assert_lossy(&got[2], "image", &missing, what);
+        assert!(got[2]["error"].as_str().unwrap().contains("cannot open"));
+        let missing_shown = missing.to_string_lossy();
+        assert!(
+            err.lines()
+                .any(|l| l.contains(missing_shown.as_ref()) && l.contains("No such file")),
+            "{what}: {err}"
+        );
+        // The same result for the copy as for the good image.
+        let strip = |v: &Value| {
+            let mut v = v.clone();
+            for k in ["image", "path_lossy", "detect_ms", "output"] {
+                v.as_object_mut().unwrap().remove(k);
+            }
+            v
+        };
+        assert_eq!(strip(&got[0]), strip(&got[1]), "{what}");
+        if what == "chessboard" {
+            assert_eq!(got[1]["found"], true, "{}", got[1]);
+        } else if what.starts_with("detect") && !what.contains("--dict") {
+            assert_eq!(got[1]["markers"][0]["id"], 7, "{}", got[1]);
+        }
+    }
+    // The files written keep the bytes of the names.
+    assert!(non_utf8(&ann, "odd", ".png").is_file());
+    assert!(non_utf8(&und, "odd", ".png").is_file());
+}
+
+/// `localize --images` on a folder with a good frame, a copy under a non-UTF-8 name and a
+/// dangling link with a non-UTF-8 name: no panic, both frames tracked, the copy's line
+/// flagged `"path_lossy": true`, the dangling link named on stderr, exit code 1.
+#[test]
+fn localize_reads_frames_whose_names_are_not_utf8() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("frames");
+    std::fs::create_dir(&frames).unwrap();
+    let good = frames.join("a_good.png");
+    scene(&[(0, 100, 30, 40), (1, 80, 250, 150)])
+        .save(&good)
+        .unwrap();
+    let odd = non_utf8(&frames, "b_odd", ".png");
+    std::fs::copy(&good, &odd).unwrap();
+    let dangling = non_utf8(&frames, "c_gone", ".png");
+    std::os::unix::fs::symlink(dir.path().join("nowhere.png"), &dangling).unwrap();
+    let calib = non_utf8(dir.path(), "cam", ".yaml");
+    std::fs::write(&calib, CALIB).unwrap();
+    let out = overcam(&[
+        std::ffi::OsStr::new("localize"),
+        "--calib".as_ref(),
+        calib.as_os_str(),
+        "--marker-length".as_ref(),
+        "0.05".as_ref(),
+        "--robot".as_ref(),
+        "1".as_ref(),
+        "--images".as_ref(),
+        frames.as_os_str(),
+    ]);
+    assert_no_panic(&out, "localize");
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    let got = lines(&out);
+    assert_eq!(got.len(), 2, "{err}");
+    assert!(got[0].get("path_lossy").is_none(), "{}", got[0]);
+    assert_lossy(&got[1], "image", &odd, "localize");
+    for line in &got {
+        assert_eq!(line["robots"][0]["seen"], true, "{line}");
+    }
+    let shown = dangling.to_string_lossy();
+    assert!(
+        err.lines().any(|l| l.contains(shown.as_ref())),
+        "{shown}: {err}"
+    );
+}
+
+/// `calibrate` and `calibrate --check` with a photo linked under a non-UTF-8 name, a missing
+/// non-UTF-8 photo and a non-UTF-8 output file: no panic, the photo used, exit code 1 (the
+/// missing photo, named on stderr), the file written under its exact name, every path in the
+/// summary shown lossily in an object flagged `"path_lossy": true`.
+#[test]
+fn calibrate_takes_photos_and_files_whose_names_are_not_utf8() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let set = data.join("opencv-samples-left");
+    let dir = tempfile::tempdir().unwrap();
+    let photos = dir.path().join("photos");
+    std::fs::create_dir(&photos).unwrap();
+    for n in ["left01", "left02", "left03", "left04", "left05"] {
+        std::os::unix::fs::symlink(
+            set.join(format!("{n}.jpg")),
+            photos.join(format!("{n}.jpg")),
+        )
+        .unwrap();
+    }
+    let odd = non_utf8(&photos, "left06", ".jpg");
+    std::os::unix::fs::symlink(set.join("left06.jpg"), &odd).unwrap();
+    let missing = non_utf8(dir.path(), "missing", ".jpg");
+    let file = non_utf8(dir.path(), "cam", ".yaml");
+    let out = overcam(&[
+        std::ffi::OsStr::new("calibrate"),
+        "--board".as_ref(),
+        "9x6".as_ref(),
+        "--square".as_ref(),
+        "0.025".as_ref(),
+        "--out".as_ref(),
+        file.as_os_str(),
+        photos.as_os_str(),
+        missing.as_os_str(),
+    ]);
+    assert_no_panic(&out, "calibrate");
+    let err = stderr(&out);
+    let summary: Value =
+        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {err}"));
+    assert_eq!(out.status.code(), Some(1), "{summary}\n{err}");
+    assert_eq!(summary["views_used"], 6, "{summary}");
+    assert!(file.is_file());
+    assert_lossy(&summary, "file", &file, "calibrate");
+    let per_view = summary["per_view_rms"].as_array().unwrap();
+    let odd_view = per_view
+        .iter()
+        .find(|v| v.get("path_lossy").is_some())
+        .unwrap_or_else(|| panic!("{summary}"));
+    assert_lossy(odd_view, "image", &odd, "calibrate");
+    assert_eq!(
+        per_view
+            .iter()
+            .filter(|v| v.get("path_lossy").is_some())
+            .count(),
+        1
+    );
+    let rejected = &summary["rejected"][0];
+    assert_lossy(rejected, "image", &missing, "calibrate");
+    assert!(err.contains(missing.to_string_lossy().as_ref()), "{err}");
+
+    let out = overcam(&[
+        std::ffi::OsStr::new("calibrate"),
+        "--board".as_ref(),
+        "9x6".as_ref(),
+        "--check".as_ref(),
+        file.as_os_str(),
+        photos.as_os_str(),
+        missing.as_os_str(),
+    ]);
+    assert_no_panic(&out, "calibrate --check");
+    let err = stderr(&out);
+    let check: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {err}"));
+    assert_eq!(out.status.code(), Some(1), "{check}\n{err}");
+    assert_eq!(check["verdict"], "ok", "{check}");
+    assert_lossy(&check, "calibration", &file, "calibrate --check");
+    assert!(check["per_view_rms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|v| v["path_lossy"] == true));
+    assert_lossy(
+        &check["rejected"][0],
+        "image",
+        &missing,
+        "calibrate --check",
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Numeric arguments
+// ---------------------------------------------------------------------------------------------
+
+/// Runs overcam, killing it after `limit` (a hang is an `Err`, not a stuck test).
+fn overcam_within(
+    args: &[&str],
+    limit: std::time::Duration,
+) -> Result<(Output, std::time::Duration), String> {
+    let start = std::time::Instant::now();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_overcam"))
+        .args(args)
+        .env_remove("RUST_BACKTRACE")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run overcam");
+    while child.try_wait().expect("wait").is_none() {
+        if start.elapsed() > limit {
+            child.kill().ok();
+            let out = child.wait_with_output().expect("wait");
+            return Err(format!(
+                "{args:?}: still running after {limit:?}, killed:\n{}",
+                String::from_utf8_lossy(&out.stderr)
+            ));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    Ok((child.wait_with_output().expect("wait"), start.elapsed()))
+}
+
+/// Every numeric option of every subcommand, out of its documented range (README, `--help`):
+/// exit code 2, a message naming the option, no panic, nothing on stdout, no file written, and
+/// within seconds (before the fix `localize --fps 1e-20` panicked, `--fps 1e-19` panicked a
+/// thread and hung, `--threads 5000` took 35 s, `marker --pixels 4000000000` aborted on a
+/// 32 GB allocation and `--pixels 100000` ran for minutes).
+#[test]
+fn out_of_range_numbers_are_refused_by_name_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let img_path = d.join("good.png");
+    scene(&[(0, 100, 30, 40)]).save(&img_path).unwrap();
+    std::fs::write(d.join("cam.yaml"), CALIB).unwrap();
+    let (img, cam) = (s(&img_path), d.join("cam.yaml"));
+    let cam = s(&cam);
+    let out_png = d.join("out.png");
+    let o = s(&out_png);
+    let demo_dir = d.join("demo");
+    let demo = s(&demo_dir);
+    let ud = |opt: &'static str, v: &'static str| -> Vec<&str> {
+        vec!["undistort", "--calib", cam, opt, v, "-o", o, img]
+    };
+    let mk = |extra: &[&'static str]| -> Vec<&str> {
+        let mut v = vec!["marker", "--id", "1", "-o", o];
+        v.extend_from_slice(extra);
+        v
+    };
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["localize", "--synthetic", "--fps", "1e-20"], "--fps"),
+        (vec!["localize", "--synthetic", "--fps", "1e-19"], "--fps"),
+        (vec!["localize", "--synthetic", "--fps", "1e9"], "--fps"),
+        (vec!["localize", "--synthetic", "--fps", "nan"], "--fps"),
+        (vec!["localize", "--synthetic", "--fps", "-5"], "--fps"),
+        (vec!["localize", "--synthetic", "--frames", "0"], "--frames"),
+        (
+            vec!["localize", "--synthetic", "--stale-ms", "0"],
+            "--stale-ms",
+        ),
+        (
+            vec!["localize", "--synthetic", "--stale-ms", "99999999999999"],
+            "--stale-ms",
+        ),
+        (
+            vec!["localize", "--synthetic", "--robot", "1:1e300"],
+            "--robot",
+        ),
+        (
+            vec!["localize", "--synthetic", "--robot", "1:nan"],
+            "--robot",
+        ),
+        (
+            vec!["localize", "--synthetic", "--marker-length", "1e300"],
+            "--marker-length",
+        ),
+        (
+            vec!["localize", "--synthetic", "--camera", "100000"],
+            "--camera",
+        ),
+        (
+            vec!["localize", "--synthetic", "--world-marker", "60"],
+            "--world-marker",
+        ),
+        (
+            vec!["localize", "--synthetic", "--robot", "4000"],
+            "--robot",
+        ),
+        (
+            vec![
+                "localize",
+                "--camera",
+                "0",
+                "--resolution",
+                "0x0",
+                "--synthetic",
+            ],
+            "--resolution",
+        ),
+        (
+            vec![
+                "localize",
+                "--camera",
+                "0",
+                "--resolution",
+                "100000x100000",
+                "--synthetic",
+            ],
+            "--resolution",
+        ),
+        (vec!["detect", "--threads", "5000", img], "--threads"),
+        (vec!["detect", "--threads", "0", img], "--threads"),
+        (
+            vec!["detect", "--calib", cam, "--marker-length", "1e300", img],
+            "--marker-length",
+        ),
+        (
+            vec!["detect", "--calib", cam, "--marker-length", "7=0", img],
+            "--marker-length",
+        ),
+        (
+            vec!["chessboard", "--board", "9x6", "--threads", "5000", img],
+            "--threads",
+        ),
+        (
+            vec!["chessboard", "--board", "9x6", "--subpix", "0", img],
+            "--subpix",
+        ),
+        (
+            vec![
+                "chessboard",
+                "--board",
+                "9x6",
+                "--subpix",
+                "1000000000000",
+                img,
+            ],
+            "--subpix",
+        ),
+        (ud("--alpha", "1.5"), "--alpha"),
+        (ud("--alpha", "nan"), "--alpha"),
+        (ud("--balance", "-0.1"), "--balance"),
+        (ud("--fov-scale", "0"), "--fov-scale"),
+        (ud("--fov-scale", "1e300"), "--fov-scale"),
+        (ud("--fov-scale", "inf"), "--fov-scale"),
+        (
+            vec!["calibrate", "--board", "9x6", "--square", "0", img],
+            "--square",
+        ),
+        (
+            vec!["calibrate", "--board", "9x6", "--square", "1e300", img],
+            "--square",
+        ),
+        (
+            vec!["calibrate", "--board", "9x6", "--square", "nan", img],
+            "--square",
+        ),
+        (
+            vec![
+                "calibrate",
+                "--board",
+                "9x6",
+                "--square",
+                "0.025",
+                "--camera",
+                "0",
+                "--frames",
+                "2",
+            ],
+            "--frames",
+        ),
+        (
+            vec![
+                "calibrate",
+                "--board",
+                "9x6",
+                "--square",
+                "0.025",
+                "--camera",
+                "0",
+                "--frames",
+                "100000000",
+            ],
+            "--frames",
+        ),
+        (
+            vec![
+                "calibrate",
+                "--board",
+                "9x6",
+                "--square",
+                "0.025",
+                "--camera",
+                "70000",
+                "--frames",
+                "5",
+            ],
+            "--camera",
+        ),
+        (mk(&["--pixels", "4000000000"]), "--pixels"),
+        (mk(&["--pixels", "100000"]), "--pixels"),
+        (mk(&["--pixels", "0"]), "--pixels"),
+        (mk(&["--border-bits", "4000000000"]), "--border-bits"),
+        (mk(&["--border-bits", "0"]), "--border-bits"),
+        (mk(&["--svg", "--size-mm", "1e308"]), "--size-mm"),
+        (mk(&["--svg", "--size-mm", "0"]), "--size-mm"),
+        (mk(&["--svg", "--quiet-zone", "4000000000"]), "--quiet-zone"),
+        (vec!["demo", "--seeds", "100000", "--out", demo], "--seeds"),
+        (vec!["demo", "--seeds", "0", "--out", demo], "--seeds"),
+        (
+            vec!["demo", "--camera-fps", "1e-20", "--out", demo],
+            "--camera-fps",
+        ),
+        (
+            vec!["demo", "--camera-fps", "1e20", "--out", demo],
+            "--camera-fps",
+        ),
+        (
+            vec!["demo", "--threads", "5000", "--out", demo],
+            "--threads",
+        ),
+    ];
+    let mut failures = Vec::new();
+    for (args, option) in &cases {
+        let (out, took) = match overcam_within(args, std::time::Duration::from_secs(30)) {
+            Ok(done) => done,
+            Err(hang) => {
+                failures.push(hang);
+                continue;
+            }
+        };
+        let err = stderr(&out);
+        // (A panic or an abort is a failure of this row, reported with the others.)
+        if err.contains("panicked")
+            || err.contains("RUST_BACKTRACE")
+            || out.status.code() != Some(2)
+            || !err.contains(option)
+            || !out.stdout.is_empty()
+            || took > std::time::Duration::from_secs(10)
+        {
+            failures.push(format!(
+                "{args:?}: exit {:?} after {took:?}, want 2 naming {option}:\n{err}",
+                out.status.code()
+            ));
+        }
+        if out_png.exists() {
+            failures.push(format!("{args:?} wrote {o}"));
+            std::fs::remove_file(&out_png).unwrap();
+        }
+        if demo_dir.exists() {
+            failures.push(format!("{args:?} created {demo}"));
+            std::fs::remove_dir_all(&demo_dir).unwrap();
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Outputs
+// ---------------------------------------------------------------------------------------------
+
+/// The outputs of one run never overwrite an input (compared as resolved files: through a
+/// symlinked folder too) nor each other (two inputs, one output name): the run is refused
+/// before any work with exit code 2, naming the files, and nothing is written. The same input
+/// given twice is not a collision.
+#[test]
+fn outputs_never_overwrite_inputs_or_each_other() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for sub in ["a", "b", "out", "ann"] {
+        std::fs::create_dir(d.join(sub)).unwrap();
+    }
+    let img = scene(&[(7, 120, 40, 60)]);
+    let (ax, bx) = (d.join("a/x.png"), d.join("b/x.png"));
+    img.save(&ax).unwrap();
+    img.save(&bx).unwrap();
+    std::fs::write(d.join("a/x.jpg"), jpeg_bytes(&img)).unwrap();
+    std::os::unix::fs::symlink(d.join("a"), d.join("a_link")).unwrap();
+    std::fs::write(d.join("cam.json"), CALIB_JSON).unwrap();
+    let original = std::fs::read(&ax).unwrap();
+    let cam = d.join("cam.json");
+    let und = |out: &Path, inputs: &[&Path]| -> Vec<String> {
+        let mut v: Vec<String> = ["undistort", "--calib", s(&cam), "-o", s(out)]
+            .map(String::from)
+            .to_vec();
+        v.extend(inputs.iter().map(|p| s(p).to_string()));
+        v
+    };
+    let dict = d.join("dict.yml");
+    let dict_text = "%YAML:1.0\n---\nnmarkers: 2\nmarkersize: 3\nmaxCorrectionBits: 0\n\
+                     marker_0: \"101010101\"\nmarker_1: \"110011001\"\n";
+    std::fs::write(&dict, dict_text).unwrap();
+    let refused: Vec<(Vec<String>, Vec<&str>)> = vec![
+        // Two inputs, one output name.
+        (
+            und(&d.join("out"), &[&ax, &bx]),
+            vec!["a/x.png", "b/x.png", "out/x.png"],
+        ),
+        // The output folder is the input's folder: the original would be replaced.
+        (und(&d.join("a"), &[&ax]), vec!["a/x.png", "input"]),
+        (und(&d.join("a/"), &[&ax, &bx]), vec!["a/x.png", "input"]),
+        (und(&d.join("a_link"), &[&ax]), vec!["x.png", "input"]),
+        (und(&ax, &[&ax]), vec!["a/x.png", "input"]),
+        // The calibration file is an input too.
+        (und(&cam, &[&ax]), vec!["cam.json", "input"]),
+        // x.jpg and x.png are both annotated as x.png.
+        (
+            [
+                "detect",
+                "--annotate",
+                s(&d.join("ann")),
+                s(&d.join("a/x.jpg")),
+                s(&ax),
+            ]
+            .map(String::from)
+            .to_vec(),
+            vec!["a/x.jpg", "a/x.png", "ann/x.png"],
+        ),
+        (
+            ["detect", "--annotate", s(&d.join("a")), s(&ax)]
+                .map(String::from)
+                .to_vec(),
+            vec!["a/x.png", "input"],
+        ),
+        (
+            [
+                "calibrate",
+                "--board",
+                "9x6",
+                "--square",
+                "0.025",
+                "--out",
+                s(&ax),
+                s(&ax),
+            ]
+            .map(String::from)
+            .to_vec(),
+            vec!["a/x.png", "input"],
+        ),
+        (
+            ["marker", "--dict", s(&dict), "--id", "0", "-o", s(&dict)]
+                .map(String::from)
+                .to_vec(),
+            vec!["dict.yml", "input"],
+        ),
+    ];
+    let mut failures = Vec::new();
+    for (args, says) in &refused {
+        let out = overcam(args);
+        assert_no_panic(&out, &format!("{args:?}"));
+        let err = stderr(&out);
+        if out.status.code() != Some(2) || !says.iter().all(|w| err.contains(w)) {
+            failures.push(format!(
+                "{args:?}: exit {:?}, want 2 and {says:?}:\n{err}",
+                out.status.code()
+            ));
+        }
+        if d.join("out/x.png").exists() || d.join("ann/x.png").exists() {
+            failures.push(format!("{args:?}: wrote an output"));
+            let _ = std::fs::remove_file(d.join("out/x.png"));
+            let _ = std::fs::remove_file(d.join("ann/x.png"));
+        }
+        // An input replaced is a failure of the row; put it back for the next.
+        for (path, bytes) in [
+            (&ax, &original[..]),
+            (&dict, dict_text.as_bytes()),
+            (&cam, CALIB_JSON.as_bytes()),
+        ] {
+            if std::fs::read(path).ok().as_deref() != Some(bytes) {
+                failures.push(format!("{args:?}: replaced the input {}", path.display()));
+                std::fs::write(path, bytes).unwrap();
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+
+    // The same input twice is written twice, to the same file: not a collision.
+    let out = overcam(&und(&d.join("out"), &[&ax, &ax]));
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(d.join("out/x.png").is_file());
+}
+
+/// An output name ending in `/` is a folder, created when missing (`undistort -o und/` wrote
+/// nothing and failed: "cannot write und/"); without the slash a missing folder is refused
+/// with a hint. A command whose output is a file refuses a folder name.
+#[test]
+fn a_trailing_slash_names_an_output_folder_which_is_created() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let img = d.join("x.png");
+    scene(&[(7, 120, 40, 60)]).save(&img).unwrap();
+    scene(&[(3, 100, 40, 60)]).save(d.join("y.png")).unwrap();
+    std::fs::write(d.join("cam.json"), CALIB_JSON).unwrap();
+    std::fs::write(d.join("plain"), "a file").unwrap();
+    let cam = d.join("cam.json");
+    let with_slash = |p: &Path| format!("{}/", p.display());
+
+    let und = d.join("und");
+    let out = overcam(&[
+        "undistort",
+        "--calib",
+        s(&cam),
+        "-o",
+        &with_slash(&und),
+        s(&img),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(und.join("x.png").is_file());
+    assert_eq!(
+        lines(&out)[0]["output"].as_str(),
+        und.join("x.png").to_str()
+    );
+
+    let deep = d.join("new/deeper");
+    let y = d.join("y.png");
+    let out = overcam(&[
+        "undistort",
+        "--calib",
+        s(&cam),
+        "-o",
+        &with_slash(&deep),
+        s(&img),
+        s(&y),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(deep.join("x.png").is_file() && deep.join("y.png").is_file());
+
+    // Several inputs into a missing folder without the slash: refused, with the hint.
+    let out = overcam(&[
+        "undistort",
+        "--calib",
+        s(&cam),
+        "-o",
+        s(&d.join("nope")),
+        s(&img),
+        s(&y),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("end it with /"), "{}", stderr(&out));
+    assert!(!d.join("nope").exists());
+
+    let ann = d.join("ann");
+    let out = overcam(&["detect", "--annotate", &with_slash(&ann), s(&img)]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(ann.join("x.png").is_file());
+
+    // A trailing slash on a file, or a file as a folder: refused by name.
+    for args in [
+        vec!["undistort", "--calib", s(&cam), "-o", "PLAIN/", s(&img)],
+        vec!["detect", "--annotate", "PLAIN/", s(&img)],
+        vec!["marker", "--id", "1", "-o", "MDIR/"],
+    ] {
+        let plain = with_slash(&d.join("plain"));
+        let mdir = with_slash(&d.join("mdir"));
+        let args: Vec<&str> = args
+            .iter()
+            .map(|a| match *a {
+                "PLAIN/" => plain.as_str(),
+                "MDIR/" => mdir.as_str(),
+                a => a,
+            })
+            .collect();
+        let out = overcam(&args);
+        assert_no_panic(&out, &format!("{args:?}"));
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("plain") || err.contains("mdir"),
+            "{args:?}: {err}"
+        );
+        assert!(err.contains("folder"), "{args:?}: {err}");
+    }
+    assert!(!d.join("mdir").exists());
+
+    // calibrate --out DIR/: the default file name inside the created folder.
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let cdir = d.join("cals");
+    let out = overcam(&[
+        "calibrate",
+        "--board",
+        "9x6",
+        "--square",
+        "0.025",
+        "--name",
+        "left",
+        "--out",
+        &with_slash(&cdir),
+        s(&data.join("opencv-samples-left")),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(cdir.join("left.yaml").is_file());
+}
+
+/// Outputs that cannot be written: a full disk (`/dev/full`, reached through a symlink so
+/// that a regression cannot replace the device node: a rename over the link replaces only the
+/// link), a path under a regular file, an unsupported format. Each is a clear error naming the
+/// file and exits non-zero, without a panic; a good file already at the output is never
+/// truncated (a failed `save` left 0 bytes there); `calibrate` still prints its summary.
+#[test]
+fn unwritable_outputs_are_clear_errors_and_never_truncate_a_good_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let img = d.join("x.png");
+    scene(&[(7, 120, 40, 60)]).save(&img).unwrap();
+    std::fs::write(d.join("cam.json"), CALIB_JSON).unwrap();
+    let cam = d.join("cam.json");
+    let full = d.join("full.png");
+    std::os::unix::fs::symlink("/dev/full", &full).unwrap();
+    let full_yaml = d.join("full.yaml");
+    std::os::unix::fs::symlink("/dev/full", &full_yaml).unwrap();
+    std::fs::write(d.join("plain"), "a file").unwrap();
+    let under_file = d.join("plain/out.png");
+    let keep = d.join("keep.bmp");
+    std::fs::write(&keep, "a good file").unwrap();
+    let still_a_device = || {
+        use std::os::unix::fs::FileTypeExt;
+        let meta = std::fs::metadata("/dev/full").unwrap();
+        assert!(meta.file_type().is_char_device(), "/dev/full replaced");
+        assert!(std::fs::symlink_metadata(&full)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+    };
+
+    // Per-input write failures of undistort and detect --annotate: exit code 1, the input
+    // named with the output and the reason.
+    for (out_path, says) in [(&full, "No space left on device"), (&keep, "not supported")] {
+        let out = overcam(&["undistort", "--calib", s(&cam), "-o", s(out_path), s(&img)]);
+        assert_no_panic(&out, "undistort");
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        let line = error_line_of(&err, "x.png");
+        assert!(line.contains(s(out_path)) && line.contains(says), "{line}");
+        assert_no_repeated_part(line, "undistort");
+        still_a_device();
+    }
+    assert_eq!(std::fs::read_to_string(&keep).unwrap(), "a good file");
+
+    // Whole-command outputs: exit code 2 with the file and the reason.
+    for (args, says) in [
+        (
+            vec![
+                "undistort",
+                "--calib",
+                s(&cam),
+                "-o",
+                s(&under_file),
+                s(&img),
+            ],
+            "plain",
+        ),
+        (
+            vec!["marker", "--id", "1", "-o", s(&full)],
+            "No space left on device",
+        ),
+        (vec!["marker", "--id", "1", "-o", s(&under_file)], "plain"),
+        (
+            vec!["demo", "--seeds", "1", "--out", s(&d.join("plain/demo"))],
+            "plain",
+        ),
+    ] {
+        let out = overcam(&args);
+        assert_no_panic(&out, &format!("{args:?}"));
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert_no_repeated_part(err.lines().next().unwrap_or(""), "write");
+        still_a_device();
+    }
+
+    // calibrate: the summary is printed even though --out cannot be written, then the write
+    // error, exit code 2 (it lost its result before: nothing on stdout).
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    for target in [&full_yaml, &d.join("plain/cam.yaml")] {
+        let out = overcam(&[
+            "calibrate",
+            "--board",
+            "9x6",
+            "--square",
+            "0.025",
+            "--out",
+            s(target),
+            s(&data.join("opencv-samples-left")),
+        ]);
+        assert_no_panic(&out, "calibrate");
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        let summary: Value =
+            serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {err}"));
+        assert!(summary["camera_matrix"].is_array(), "{summary}");
+        assert_eq!(summary["file"], Value::Null, "{summary}");
+        let e = summary["write_error"]
+            .as_str()
+            .unwrap_or_else(|| panic!("{summary}"));
+        assert!(e.contains(s(target)), "{e}");
+        assert!(err.contains(e), "{err}");
+        still_a_device();
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -895,6 +1942,7 @@ fn check_file_cases(cases: &[(PathBuf, &'static str)], args: &[&str], what: &str
         let err = stderr(&out);
         eprintln!("{what} {name}: {}", err.trim_end());
         let first = err.lines().next().unwrap_or("");
+        assert_no_repeated_part(first, &format!("{what} {name}"));
         if out.status.code() != Some(2)
             || !first.contains(name)
             || !first.to_lowercase().contains(&fragment.to_lowercase())

@@ -108,7 +108,19 @@ fn calibrates_opencv_samples_left_and_rechecks_it() {
         ],
         dir.path(),
     );
-    let summary = successful_summary(&out);
+    // Calibrated, but two photos are unreadable: exit code 1 (README: some inputs failed),
+    // each named on stderr; the photo of another size is only rejected.
+    let summary = json_of(&out);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{summary}\n{err}");
+    for name in ["zz_junk.png", "zz_dangling.jpg"] {
+        assert!(
+            err.lines()
+                .any(|l| l.contains(name) && l.contains("unreadable")),
+            "{name}: {err}"
+        );
+    }
+    assert!(!err.contains("zz_small.png"), "{err}");
     assert_eq!(summary["views_total"], 16);
     assert!(reason_of(&summary, "zz_junk.png").starts_with("unreadable"));
     assert!(reason_of(&summary, "zz_dangling.jpg").starts_with("unreadable"));
@@ -157,8 +169,9 @@ fn calibrates_opencv_samples_left_and_rechecks_it() {
         ],
         dir.path(),
     );
+    // No drift, but the same two photos are unreadable: exit code 1 again.
     let check = json_of(&out);
-    assert!(out.status.success(), "{check}");
+    assert_eq!(out.status.code(), Some(1), "{check}");
     assert_eq!(check["verdict"], "ok", "{check}");
     assert!(check["rms"].as_f64().unwrap() <= rms * 1.05, "{check}");
 }
@@ -225,6 +238,37 @@ fn usage_errors_are_clear() {
     );
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--square"));
+}
+
+/// `--help` says which options are required: `--square` (except with `--check`) and the
+/// photos (except with `--camera`) were shown as optional.
+#[test]
+fn help_says_square_and_the_photos_are_required() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = overcam(&["calibrate".as_ref(), "--help".as_ref()], dir.path());
+    assert!(out.status.success());
+    let help = String::from_utf8_lossy(&out.stdout);
+    // The description of an option: its line and the lines up to the next option.
+    let entry = |name: &str| -> String {
+        let start = help
+            .find(name)
+            .unwrap_or_else(|| panic!("{name} not in:\n{help}"));
+        let rest = &help[start..];
+        let end = rest[name.len()..]
+            .find("\n\n")
+            .map_or(rest.len(), |e| e + name.len());
+        rest[..end].to_string()
+    };
+    let square = entry("--square <METRES>");
+    assert!(
+        square.contains("required") && square.contains("--check"),
+        "{square}"
+    );
+    let photos = entry("[IMAGE_OR_FOLDER]...\n");
+    assert!(
+        photos.contains("required") && photos.contains("--camera"),
+        "{photos}"
+    );
 }
 
 #[cfg(not(feature = "camera"))]

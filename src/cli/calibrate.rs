@@ -17,13 +17,16 @@
 //! the calibration sets aside (no homography, ill-conditioned pose) are listed in "rejected"
 //! with a reason starting "calibration:". The calibration is written as OpenCV YAML by default
 //! to `calib/<name>.yaml` (name: `--name`, else the folder of the first input, else
-//! `camera<INDEX>`). Exit code 2 when no calibration could be made (the summary then has
-//! `"error"`).
+//! `camera<INDEX>`), atomically. When it cannot be written, the summary is printed anyway with
+//! `"file": null` and `"write_error"`, then the command fails with that error (exit code 2). Exit code 2 when no calibration could be made (the summary then has
+//! `"error"`); 1 when it was made but some photos could not be read (each is named on
+//! stderr, as for the other commands: a failed input); 0 otherwise. A photo that was read but
+//! shows no board, or is of another size, is only rejected.
 //!
 //! `--check FILE IMAGE...`: the intrinsics of FILE are kept, each photo's pose is estimated,
 //! and the JSON `{"calibration", "rms", "threshold_px", "drifted", "verdict", "per_view_rms",
 //! "rejected"}` is printed (rule in [`overcam::calib::check_calibration`]); exit code 1 on
-//! drift.
+//! drift or when some photos could not be read.
 //!
 //! `--camera INDEX --frames N` (cargo feature `camera`): frames are streamed and a frame is
 //! kept when the board is found and its four outer corners have moved by at least
@@ -38,6 +41,7 @@
 //!
 //! `--timings` prints the wall-clock milliseconds of each stage to stderr.
 
+use super::common::Failures;
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::Vector2;
@@ -48,6 +52,7 @@ use overcam::calib::{
 };
 use overcam::camera::{read_calibration, write_calibration, CalibFormat, Calibration, ImageSize};
 use overcam::localize::{FrameSource, ImageFolder, SourceError};
+use overcam::path_json::{self, with as with_path};
 use rayon::prelude::*;
 use serde_json::{json, Value};
 use std::collections::HashMap;
@@ -62,6 +67,14 @@ use std::time::Instant;
 pub const NEW_VIEW_FRACTION: f64 = 0.05;
 /// Frames read from a webcam at most, kept or not.
 pub const MAX_CAMERA_FRAMES: usize = 10_000;
+
+/// Smallest and largest `--square`, metres: a 0.1 mm square is below what a camera resolves
+/// on a printed board, a 10 m one beyond any room.
+const MIN_SQUARE_M: f64 = 1e-4;
+/// See [`MIN_SQUARE_M`].
+const MAX_SQUARE_M: f64 = 10.0;
+/// Most views `--frames` keeps: far more than a calibration gains from (tens suffice).
+const MAX_VIEWS: u64 = 1000;
 
 /// Folds of the held-out comparison of `--model auto`.
 const AUTO_FOLDS: usize = 5;
@@ -96,10 +109,20 @@ pub struct Args {
     /// Inner corners of the chessboard, COLSxROWS (e.g. 9x6).
     #[arg(long, value_name = "COLSxROWS")]
     board: BoardSize,
-    /// Side of one square, metres.
-    #[arg(long, value_name = "METRES", required_unless_present = "check")]
+    /// Side of one square, metres, 0.0001 to 10 (required, except with --check, whose
+    /// reprojection error does not depend on the scale).
+    #[arg(
+        long,
+        value_name = "METRES",
+        required_unless_present = "check",
+        allow_negative_numbers = true,
+        value_parser = super::common::number_in(MIN_SQUARE_M, MAX_SQUARE_M, "metres")
+    )]
     square: Option<f64>,
-    /// Calibration file to write (default calib/<name>.yaml, or .json with --format json).
+    /// Calibration file to write (default calib/<name>.yaml, or .json with --format json); a
+    /// folder (ending in /, created, or existing) gets the default name inside. Never written
+    /// over a photo; when it cannot be written the summary is still printed, with "file": null
+    /// and "write_error", and the exit code is 2.
     #[arg(long, value_name = "FILE", conflicts_with = "check")]
     out: Option<PathBuf>,
     /// Name of the default output file and the ROS camera_name.
@@ -130,18 +153,28 @@ pub struct Args {
     /// Re-score this existing calibration on the photos instead of calibrating.
     #[arg(long, value_name = "FILE")]
     check: Option<PathBuf>,
-    /// Webcam index to capture from (feature `camera`).
-    #[arg(long, value_name = "INDEX", conflicts_with_all = ["inputs", "check"], requires = "frames")]
+    /// Webcam index to capture from, 0 to 255 (feature `camera`).
+    #[arg(
+        long,
+        value_name = "INDEX",
+        conflicts_with_all = ["inputs", "check"],
+        requires = "frames",
+        value_parser = clap::value_parser!(u32).range(0..=255)
+    )]
     camera: Option<u32>,
-    /// Views to keep from the webcam.
-    #[arg(long, value_name = "N")]
+    /// Views to keep from the webcam, 3 to 1000.
+    #[arg(
+        long,
+        value_name = "N",
+        value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(3..=MAX_VIEWS)
+    )]
     frames: Option<usize>,
     /// Test hook, hidden from --help: the images of DIR (natural name order) stand in for the
     /// webcam's frames and go through the same capture loop as `--camera` (size check,
     /// detection, new-view selection, --frames), without the `camera` feature.
     #[arg(long, value_name = "DIR", hide = true, conflicts_with_all = ["inputs", "check", "camera"], requires = "frames")]
     camera_frames: Option<PathBuf>,
-    /// Photos or folders of photos.
+    /// Photos or folders of photos (required, except with --camera).
     #[arg(value_name = "IMAGE_OR_FOLDER", required_unless_present_any = ["camera", "camera_frames"])]
     inputs: Vec<PathBuf>,
     /// Print the seconds spent in each stage to stderr (decoding, detection, sub-pixel,
@@ -195,12 +228,17 @@ impl Timings {
 /// One photo's outcome.
 enum Found {
     Corners(ImageSize, Vec<Vector2<f64>>),
+    /// Read, but not usable (no board, too small for one).
     Rejected(String),
+    /// Could not be read: a failed input (exit code 1), named on stderr.
+    Unreadable(String),
 }
 
-/// Expands folders into their photos (sorted), keeps files as given. Every non-folder entry
-/// with a photo's extension is kept, dangling links and unreadable files included: they are
-/// then rejected with the reason, not silently left out.
+/// Expands folders into their photos (sorted), keeps files as given. Every regular file with
+/// a photo's extension is kept, and so is a dangling link or an unreadable file: they are then
+/// rejected with the reason, not silently left out. Subfolders (not searched) and other
+/// entries that are not files (a pipe would block the read) are left out, each named on
+/// stderr.
 fn collect_images(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for input in inputs {
@@ -217,8 +255,26 @@ fn collect_images(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
                         .iter()
                         .any(|x| e.eq_ignore_ascii_case(x))
                 });
-                if photo && !p.is_dir() {
-                    files.push(p);
+                match std::fs::metadata(&p) {
+                    Ok(m) if m.is_dir() => eprintln!(
+                        "overcam: {}: skipped: a folder (calibrate does not look into subfolders)",
+                        p.display()
+                    ),
+                    Ok(m) if !m.is_file() => {
+                        if photo {
+                            eprintln!(
+                                "overcam: {}: skipped: not a regular file (a device, pipe or \
+                                 socket)",
+                                p.display()
+                            );
+                        }
+                    }
+                    // A file, or a dangling link: rejected later with the reason.
+                    _ => {
+                        if photo {
+                            files.push(p);
+                        }
+                    }
                 }
             }
             files.sort();
@@ -264,7 +320,7 @@ fn process(path: &Path, board: BoardSize, timings: &Timings) -> Found {
     timings.add(&timings.decode_ns, start);
     let gray = match gray {
         Ok(g) => g,
-        Err(e) => return Found::Rejected(format!("unreadable: {e:#}")),
+        Err(e) => return Found::Unreadable(super::common::error_text(&e)),
     };
     let Ok(size) = ImageSize::new(gray.width(), gray.height()) else {
         return Found::Rejected("empty image".into());
@@ -287,17 +343,21 @@ fn progress(len: usize, what: &str) -> ProgressBar {
 
 /// Detects the board in every photo in parallel, then rejects photos not of `size` (or of
 /// the majority size when `size` is `None`). Returns the accepted (path, corners), the
-/// rejected (path, reason) and the size.
+/// rejected (path, reason), the size, and the sizes of the readable photos not of that size
+/// (board found or not, one entry per photo); unreadable photos are rejected and also
+/// reported to `failures`.
 #[allow(clippy::type_complexity)]
 fn detect_all(
     images: &[PathBuf],
     board: BoardSize,
     size: Option<ImageSize>,
     timings: &Timings,
+    failures: &mut Failures,
 ) -> (
     Vec<(PathBuf, Vec<Vector2<f64>>)>,
     Vec<(PathBuf, String)>,
     Option<ImageSize>,
+    Vec<ImageSize>,
 ) {
     let bar = progress(images.len(), "detecting the chessboard");
     let found: Vec<Found> = images
@@ -309,28 +369,33 @@ fn detect_all(
         })
         .collect();
     bar.finish_and_clear();
+    // Every photo's size; where the board was not found, re-read cheaply from the header.
+    let sizes: Vec<Option<ImageSize>> = images
+        .iter()
+        .zip(&found)
+        .map(|(p, f)| match f {
+            Found::Corners(s, _) => Some(*s),
+            Found::Rejected(_) | Found::Unreadable(_) => image::image_dimensions(p)
+                .ok()
+                .and_then(|(w, h)| ImageSize::new(w, h).ok()),
+        })
+        .collect();
     let size = size.or_else(|| {
         let mut counts: HashMap<ImageSize, usize> = HashMap::new();
-        for f in &found {
-            if let Found::Corners(s, _) = f {
-                *counts.entry(*s).or_default() += 1;
-            }
-        }
-        // Photos where the board was not found also vote: re-read their size cheaply.
-        for (p, f) in images.iter().zip(&found) {
-            if let Found::Rejected(_) = f {
-                if let Ok((w, h)) = image::image_dimensions(p) {
-                    if let Ok(s) = ImageSize::new(w, h) {
-                        *counts.entry(s).or_default() += 1;
-                    }
-                }
-            }
+        for s in sizes.iter().flatten() {
+            *counts.entry(*s).or_default() += 1;
         }
         counts
             .into_iter()
             .max_by_key(|(s, n)| (*n, s.width, s.height))
             .map(|(s, _)| s)
     });
+    let other_sizes: Vec<ImageSize> = sizes
+        .iter()
+        .zip(&found)
+        .filter(|(_, f)| !matches!(f, Found::Unreadable(_)))
+        .filter_map(|(s, _)| s.filter(|s| Some(*s) != size))
+        .collect();
     let (mut used, mut rejected) = (Vec::new(), Vec::new());
     for (p, f) in images.iter().zip(found) {
         match f {
@@ -340,15 +405,20 @@ fn detect_all(
                 rejected.push((p.clone(), format!("size {s} differs from {want}")));
             }
             Found::Rejected(r) => rejected.push((p.clone(), r)),
+            Found::Unreadable(r) => {
+                let reason = format!("unreadable: {r}");
+                failures.report(p, &reason);
+                rejected.push((p.clone(), reason));
+            }
         }
     }
-    (used, rejected, size)
+    (used, rejected, size, other_sizes)
 }
 
 fn rejected_json(rejected: &[(PathBuf, String)]) -> Vec<Value> {
     rejected
         .iter()
-        .map(|(p, r)| json!({"image": p, "reason": r}))
+        .map(|(p, r)| with_path(json!({"reason": r}), "image", p))
         .collect()
 }
 
@@ -388,13 +458,44 @@ fn default_name(args: &Args) -> String {
         .map_or_else(|| "camera".to_string(), str::to_string)
 }
 
+/// The calibration file: `--out FILE`, the default name inside `--out DIR/` (a trailing / or
+/// an existing folder), or `calib/<name>.yaml` (`.json` with `--format json`).
+fn output_file(args: &Args, name: &str, format: CalibFormat) -> PathBuf {
+    let ext = if format == CalibFormat::Json {
+        "json"
+    } else {
+        "yaml"
+    };
+    let default = format!("{name}.{ext}");
+    match &args.out {
+        Some(out) if super::common::names_folder(out) || out.is_dir() => out.join(default),
+        Some(out) => out.clone(),
+        None => PathBuf::from("calib").join(default),
+    }
+}
+
+/// Writes the calibration file, creating its folder.
+fn save(file: &Path, cal: &Calibration, format: CalibFormat) -> anyhow::Result<()> {
+    if let Some(dir) = file.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| {
+            format!(
+                "cannot write {}: cannot create its folder {}",
+                file.display(),
+                dir.display()
+            )
+        })?;
+    }
+    write_calibration(file, cal, format)?;
+    Ok(())
+}
+
 fn summary(
     result: &CalibrationResult,
     selection: Option<&Selection>,
     used: &[(PathBuf, Vec<Vector2<f64>>)],
     rejected: &[(PathBuf, String)],
     total: usize,
-    file: &Path,
+    file: Option<&Path>,
 ) -> Value {
     let k = result.model.intrinsics;
     let fisheye = result.model.distortion.is_fisheye();
@@ -418,11 +519,13 @@ fn summary(
     }
     // Views the calibration itself set aside join the photos rejected before it.
     let mut rejected = rejected_json(rejected);
-    rejected.extend(
-        result.rejected.iter().map(
-            |r| json!({"image": used[r.view].0, "reason": format!("calibration: {}", r.reason)}),
-        ),
-    );
+    rejected.extend(result.rejected.iter().map(|r| {
+        with_path(
+            json!({"reason": format!("calibration: {}", r.reason)}),
+            "image",
+            &used[r.view].0,
+        )
+    }));
     let mut out = json!({
         "model": model,
         "rms": result.rms,
@@ -433,12 +536,15 @@ fn summary(
         "views_used": result.used_views.len(),
         "views_total": total,
         "per_view_rms": result.used_views.iter().zip(&result.per_view_rms)
-            .map(|(&i, r)| json!({"image": used[i].0, "rms": r})).collect::<Vec<_>>(),
-        "outliers": result.outliers.iter().map(|&i| json!(used[i].0)).collect::<Vec<_>>(),
+            .map(|(&i, r)| with_path(json!({"rms": r}), "image", &used[i].0)).collect::<Vec<_>>(),
+        "outliers": result.outliers.iter().map(|&i| path_json::to_json(&used[i].0)).collect::<Vec<_>>(),
         "rejected": rejected,
         "iterations": result.iterations,
-        "file": file,
     });
+    match file {
+        Some(f) => path_json::insert(&mut out, "file", f),
+        None => out["file"] = Value::Null,
+    }
     if let Some(s) = selection {
         out["model_selection"] = json!({
             "chosen": s.chosen.name(),
@@ -470,10 +576,8 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
     if let Some(file) = &args.check {
         return run_check(args, file, &timings);
     }
+    // (Required without --check, and its range checked, by the parser.)
     let square = args.square.unwrap_or(1.0);
-    if !(square.is_finite() && square > 0.0) {
-        bail!("--square {square} must be a positive number of metres");
-    }
     let model = match (args.model, args.rational) {
         (ModelArg::Standard | ModelArg::Rational, true) => ModelArg::Rational,
         (m, false) => m,
@@ -483,9 +587,18 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
         bail!("--fix-k3 and --zero-tangent belong to the standard model, not --model fisheye");
     }
     let capturing = args.camera.is_some() || args.camera_frames.is_some();
+    // The output file is known before any work, so that it can be checked against the photos.
+    let name = default_name(args);
+    let format = match args.format {
+        Format::Opencv => CalibFormat::OpenCvYaml,
+        Format::Ros => CalibFormat::RosYaml,
+        Format::Json => CalibFormat::Json,
+    };
+    let file = output_file(args, &name, format);
     if args.frames.is_some() && !capturing {
         bail!("--frames needs --camera");
     }
+    let mut failures = Failures::default();
     let (used, rejected, size, total) = if capturing {
         let frames = args.frames.unwrap_or(0);
         if frames < 3 {
@@ -493,14 +606,30 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
         }
         let c = if let Some(dir) = &args.camera_frames {
             let mut source = ImageFolder::open(dir, None)?;
-            capture_views(&mut source, frames, args.board, "frames", &timings)?
+            capture_views(
+                &mut source,
+                frames,
+                args.board,
+                "frames",
+                &timings,
+                &mut failures,
+            )?
         } else {
-            capture(args.camera.unwrap_or(0), frames, args.board, &timings)?
+            capture(
+                args.camera.unwrap_or(0),
+                frames,
+                args.board,
+                &timings,
+                &mut failures,
+            )?
         };
         (c.kept, c.rejected, c.size, c.frames_read)
     } else {
         let images = collect_images(&args.inputs)?;
-        let (used, rejected, size) = detect_all(&images, args.board, None, &timings);
+        let read: Vec<&Path> = images.iter().map(PathBuf::as_path).collect();
+        super::common::check_not_an_input(&file, &read)?;
+        let (used, rejected, size, _) =
+            detect_all(&images, args.board, None, &timings, &mut failures);
         (used, rejected, size, images.len())
     };
     let detected = timings.now();
@@ -551,41 +680,29 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
     if let Some(s) = &selection {
         eprintln!("overcam: model {}", s.reason);
     }
-    let name = default_name(args);
-    let format = match args.format {
-        Format::Opencv => CalibFormat::OpenCvYaml,
-        Format::Ros => CalibFormat::RosYaml,
-        Format::Json => CalibFormat::Json,
-    };
-    let file = args.out.clone().unwrap_or_else(|| {
-        let ext = if format == CalibFormat::Json {
-            "json"
-        } else {
-            "yaml"
-        };
-        PathBuf::from("calib").join(format!("{name}.{ext}"))
-    });
-    if let Some(dir) = file.parent() {
-        if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("cannot create {}", dir.display()))?;
-        }
-    }
     let cal = Calibration {
         model: result.model,
         image_size: Some(size),
         rms_px: Some(result.rms),
         camera_name: Some(name),
     };
-    write_calibration(&file, &cal, format)?;
-    print(&summary(
+    // The result is printed whether or not the file can be written: a full disk or a bad
+    // --out must not lose a calibration that took minutes (the summary says why the file is
+    // missing, then the command fails with the write error).
+    let written = save(&file, &cal, format);
+    let mut out = summary(
         &result,
         selection.as_ref(),
         &used,
         &rejected,
         total,
-        &file,
-    ))?;
+        written.is_ok().then_some(file.as_path()),
+    );
+    if let Err(e) = &written {
+        out["write_error"] = json!(super::common::error_text(e));
+    }
+    print(&out)?;
+    written?;
     if args.timings {
         let ms = |a: u64, b: u64| b.saturating_sub(a) as f64 * 1e-6;
         let end = timings.now();
@@ -603,39 +720,76 @@ fn run_in_pool(args: &Args) -> anyhow::Result<ExitCode> {
             ms(begin, end),
         );
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(failures.exit_code())
 }
 
 fn run_check(args: &Args, file: &Path, timings: &Timings) -> anyhow::Result<ExitCode> {
     let cal = read_calibration(file)?;
     let images = collect_images(&args.inputs)?;
-    let (used, rejected, _) = detect_all(&images, args.board, cal.image_size, timings);
+    let mut failures = Failures::default();
+    let (used, rejected, _, other_sizes) =
+        detect_all(&images, args.board, cal.image_size, timings, &mut failures);
     if used.is_empty() {
-        print(&json!({
-            "error": "the board was found in no photo",
-            "calibration": file,
-            "rejected": rejected_json(&rejected),
-        }))?;
-        bail!("the board was found in no photo");
+        let error = match cal.image_size {
+            // Photos of another size are rejected before the board is looked at: say that,
+            // not "no board".
+            Some(want) if !other_sizes.is_empty() => no_photo_of_size(file, want, &other_sizes),
+            _ => "the board was found in no photo".to_string(),
+        };
+        print(&with_path(
+            json!({
+                "error": error,
+                "rejected": rejected_json(&rejected),
+            }),
+            "calibration",
+            file,
+        ))?;
+        bail!("{error}");
     }
     let views = views_from(&used, args.board, args.square.unwrap_or(1.0));
     let check = check_calibration(&cal.model, &views, cal.rms_px)?;
-    print(&json!({
-        "calibration": file,
-        "reference_rms": cal.rms_px,
-        "rms": check.rms,
-        "threshold_px": check.threshold_px,
-        "drifted": check.drifted,
-        "verdict": if check.drifted { "drift" } else { "ok" },
-        "per_view_rms": used.iter().zip(&check.per_view_rms)
-            .map(|((p, _), r)| json!({"image": p, "rms": r})).collect::<Vec<_>>(),
-        "rejected": rejected_json(&rejected),
-    }))?;
+    print(&with_path(
+        json!({
+            "reference_rms": cal.rms_px,
+            "rms": check.rms,
+            "threshold_px": check.threshold_px,
+            "drifted": check.drifted,
+            "verdict": if check.drifted { "drift" } else { "ok" },
+            "per_view_rms": used.iter().zip(&check.per_view_rms)
+                .map(|((p, _), r)| with_path(json!({"rms": r}), "image", p)).collect::<Vec<_>>(),
+            "rejected": rejected_json(&rejected),
+        }),
+        "calibration",
+        file,
+    ))?;
+    // Drift and unreadable photos are both exit code 1.
     Ok(if check.drifted {
         ExitCode::from(1)
     } else {
-        ExitCode::SUCCESS
+        failures.exit_code()
     })
+}
+
+/// Why `--check` had no photo to use when some are not of the calibration's size `want`:
+/// "... is for 640x480, and 2 photo(s) are 400x300".
+fn no_photo_of_size(file: &Path, want: ImageSize, other_sizes: &[ImageSize]) -> String {
+    let mut counts: Vec<(ImageSize, usize)> = Vec::new();
+    for s in other_sizes {
+        match counts.iter_mut().find(|(z, _)| z == s) {
+            Some((_, n)) => *n += 1,
+            None => counts.push((*s, 1)),
+        }
+    }
+    let sizes: Vec<String> = counts
+        .iter()
+        .map(|(s, n)| format!("{n} photo(s) are {s}"))
+        .collect();
+    format!(
+        "no photo could be checked: the calibration {} is for {want} images, and {} (photos \
+         of another size cannot be checked against it)",
+        file.display(),
+        sizes.join(", ")
+    )
 }
 
 /// The largest displacement of the board's four outer corners between two detections.
@@ -688,6 +842,7 @@ fn capture_views(
     board: BoardSize,
     label: &str,
     timings: &Timings,
+    failures: &mut Failures,
 ) -> anyhow::Result<Captured> {
     let bar = progress(frames, "capturing views");
     let mut c = Captured::default();
@@ -698,7 +853,9 @@ fn capture_views(
             Ok(None) => break,
             Err(SourceError::Skipped { path, reason }) => {
                 c.frames_read += 1;
-                c.rejected.push((path, format!("unreadable: {reason}")));
+                let reason = format!("unreadable: {reason}");
+                failures.report(&path, &reason);
+                c.rejected.push((path, reason));
                 continue;
             }
             Err(e) if e.is_retryable() && device_errors < MAX_DEVICE_ERRORS => {
@@ -744,6 +901,7 @@ fn capture(
     frames: usize,
     board: BoardSize,
     timings: &Timings,
+    failures: &mut Failures,
 ) -> anyhow::Result<Captured> {
     use overcam::localize::source::{Webcam, WebcamConfig};
     let mut cam = Webcam::new(WebcamConfig {
@@ -754,7 +912,14 @@ fn capture(
     });
     cam.connect()
         .with_context(|| format!("cannot open camera {index}"))?;
-    let captured = capture_views(&mut cam, frames, board, &format!("camera{index}"), timings)?;
+    let captured = capture_views(
+        &mut cam,
+        frames,
+        board,
+        &format!("camera{index}"),
+        timings,
+        failures,
+    )?;
     if captured.size.is_none() {
         bail!("the camera gave no frame");
     }
@@ -767,6 +932,7 @@ fn capture(
     _frames: usize,
     _board: BoardSize,
     _timings: &Timings,
+    _failures: &mut Failures,
 ) -> anyhow::Result<Captured> {
     bail!(
         "--camera needs overcam built with the `camera` feature \

@@ -3,12 +3,15 @@
 //! overhead camera, over several seeds; prints the table of results and writes
 //! `results.json`, `arena.png` and `errors.png`.
 
+use super::common::{write_image, write_output};
 use anyhow::{bail, Context};
+use image::DynamicImage;
 use indicatif::{ProgressBar, ProgressStyle};
 use overcam::sim::experiment::{
     run_experiment, Condition, ConditionSummary, ExperimentConfig, ExperimentResults,
+    DEFAULT_CONTROL_HZ,
 };
-use overcam::sim::plot::{arena_plot, error_plot, typical_seed};
+use overcam::sim::plot::{arena_image, error_image, typical_seed};
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -18,7 +21,9 @@ use std::time::{Duration, Instant};
 /// Seeds of the demo by default (runs per condition).
 const DEFAULT_SEEDS: usize = 5;
 /// Most seeds accepted: each one is two full runs, the camera run rendering every frame.
-const MAX_SEEDS: usize = 10_000;
+const MAX_SEEDS: u64 = 10_000;
+/// Slowest `--camera-fps`, hertz: one frame every 10 s, the course takes about a minute.
+const MIN_CAMERA_FPS: f64 = 0.1;
 
 /// Arguments of `overcam demo`.
 #[derive(Debug, clap::Args)]
@@ -30,28 +35,33 @@ pub struct Args {
     /// Folder for results.json, arena.png and errors.png (created when missing).
     #[arg(long, default_value = "overcam-demo", value_name = "DIR")]
     out: PathBuf,
-    /// Seeds 1 to N: each seed is one run per condition.
-    #[arg(long, default_value_t = DEFAULT_SEEDS, value_name = "N")]
+    /// Seeds 1 to N, N from 1 to 10000: each seed is one run per condition.
+    #[arg(
+        long,
+        default_value_t = DEFAULT_SEEDS,
+        value_name = "N",
+        value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_SEEDS)
+    )]
     seeds: usize,
-    /// Camera frame rate, hertz (default: the demo's, see results.json's camera_fps).
-    #[arg(long, value_name = "HZ")]
+    /// Camera frame rate, hertz, 0.1 to 50 (the control rate) (default: the demo's, see
+    /// results.json's camera_fps).
+    #[arg(
+        long,
+        value_name = "HZ",
+        allow_negative_numbers = true,
+        value_parser = super::common::number_in(MIN_CAMERA_FPS, DEFAULT_CONTROL_HZ, "hertz, at most the control rate")
+    )]
     camera_fps: Option<f64>,
-    /// Worker threads for rendering and detection (default: all cores).
-    #[arg(long, value_name = "N")]
+    /// Worker threads for rendering and detection, 1 to 256 (default: all cores).
+    #[arg(long, value_name = "N", value_parser = super::common::threads_parser())]
     threads: Option<usize>,
 }
 
 /// Runs `overcam demo`.
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
-    if args.seeds == 0 || args.seeds > MAX_SEEDS {
-        bail!("--seeds must be between 1 and {MAX_SEEDS}");
-    }
     super::common::thread_pool(args.threads)?;
     let mut config = ExperimentConfig::default_demo(args.seeds)?;
     if let Some(fps) = args.camera_fps {
-        if !(fps.is_finite() && fps > 0.0) {
-            bail!("--camera-fps must be a positive number of frames per second");
-        }
         config.camera_fps = fps;
     }
     // Fail on an unusable folder now, not after the runs.
@@ -104,29 +114,31 @@ fn prepare_out_dir(dir: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Writes `results.json`, `arena.png` (the typical seed) and `errors.png` into `dir`; returns
-/// one line per file for the user.
+/// Writes `results.json`, `arena.png` (the typical seed) and `errors.png` into `dir`, each
+/// through a temporary file ([`write_output`]); returns one line per file for the user.
 fn write_outputs(results: &ExperimentResults, dir: &Path) -> anyhow::Result<Vec<String>> {
     let mut written = Vec::new();
     let json_path = dir.join("results.json");
     let json =
         serde_json::to_string_pretty(&results.to_json()).context("cannot serialize the results")?;
-    std::fs::write(&json_path, json + "\n")
-        .with_context(|| format!("cannot write {}", json_path.display()))?;
+    write_output(&json_path, (json + "\n").as_bytes())?;
     written.push(format!(
         "{} (statistics per condition and every run)",
         json_path.display()
     ));
     if let Some(seed) = typical_seed(results) {
         let arena = dir.join("arena.png");
-        arena_plot(results, seed, &arena)?;
+        write_image(
+            &DynamicImage::ImageRgb8(arena_image(results, seed)?),
+            &arena,
+        )?;
         written.push(format!(
             "{} (paths of seed {seed}, the median odometry run)",
             arena.display()
         ));
     }
     let errors = dir.join("errors.png");
-    error_plot(results, &errors)?;
+    write_image(&DynamicImage::ImageRgb8(error_image(results)?), &errors)?;
     written.push(format!(
         "{} (position and heading error against time)",
         errors.display()

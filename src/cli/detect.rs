@@ -2,12 +2,13 @@
 //! `--marker-length`, each marker's IPPE pose (both solutions and their ambiguity).
 
 use super::annotate;
-use super::common::{open_image, Failures};
-use anyhow::{bail, Context};
+use super::common::{check_outputs, open_image, output_folder, write_image, Failures};
+use anyhow::Context;
 use image::DynamicImage;
 use nalgebra::Vector2;
-use overcam::aruco::{CornerRefine, Detection, Detector, DetectorParameters, Dictionary};
+use overcam::aruco::{CornerRefine, Detection, Detector, DetectorParameters};
 use overcam::camera::{read_calibration, CameraModel, UndistortMode};
+use overcam::path_json::with as with_path;
 use overcam::pose::{solve_square, MarkerLengths, PosePair, PoseSolution};
 use serde_json::{json, Value};
 use std::io::Write;
@@ -41,7 +42,7 @@ pub struct Args {
     /// Dictionary: OpenCV's name without DICT_, lower case (4x4_50, 6x6_250, aruco_original,
     /// apriltag_36h11), or the path of a custom dictionary YAML.
     #[arg(long, default_value = "4x4_50")]
-    dict: String,
+    dict: std::ffi::OsString,
     /// Corner refinement [default: subpix, or the --params file's method].
     #[arg(long, value_enum)]
     refine: Option<RefineArg>,
@@ -56,22 +57,25 @@ pub struct Args {
     /// cell, where clutter imitates them.
     #[arg(long)]
     opencv_parity: bool,
-    /// Write an annotated PNG per image into this folder (outlines, ids, corner 0; axes with
-    /// a pose).
+    /// Write an annotated PNG per image into this folder, named after the image
+    /// (`x.jpg` → `x.png`; outlines, ids, corner 0; axes with a pose). A name ending in / is
+    /// created; an annotation never replaces an input, and two images of one name are refused.
     #[arg(long, value_name = "DIR")]
     annotate: Option<PathBuf>,
-    /// Worker threads (default: all cores).
-    #[arg(long, value_name = "N")]
+    /// Worker threads, 1 to 256 (default: all cores).
+    #[arg(long, value_name = "N", value_parser = super::common::threads_parser())]
     threads: Option<usize>,
     /// Calibration file (OpenCV YAML, ROS YAML or JSON): adds each marker's pose.
     #[arg(long, value_name = "FILE", requires = "marker_length")]
     calib: Option<PathBuf>,
-    /// Marker side in metres (the black square), for all ids, or ID=METRES per id (repeat).
+    /// Marker side in metres (the black square, 0.0001 to 100), for all ids, or ID=METRES per
+    /// id (repeat).
     #[arg(
         long = "marker-length",
         value_name = "METRES|ID=METRES",
         requires = "calib",
-        allow_negative_numbers = true
+        allow_negative_numbers = true,
+        value_parser = super::common::marker_length_spec
     )]
     marker_length: Vec<String>,
     /// Corner undistortion for the pose.
@@ -91,7 +95,7 @@ struct PoseSetup {
 /// Runs `overcam detect`.
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     super::common::thread_pool(args.threads)?;
-    let dictionary = Dictionary::load(&args.dict)?;
+    let dictionary = super::common::load_dictionary(&args.dict)?;
     let mut params = match &args.params {
         Some(path) => DetectorParameters::load(path)?,
         None => DetectorParameters {
@@ -128,12 +132,23 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         None => None,
     };
     if let Some(dir) = &args.annotate {
-        if !dir.is_dir() {
-            bail!(
-                "--annotate folder {} does not exist (create it first)",
-                dir.display()
-            );
-        }
+        output_folder(dir, "--annotate")?;
+        let annotations: Vec<PathBuf> = args
+            .images
+            .iter()
+            .map(|p| annotation_path(dir, p))
+            .collect();
+        let mut read: Vec<&Path> = args.images.iter().map(PathBuf::as_path).collect();
+        read.extend(args.calib.as_deref());
+        read.extend(args.params.as_deref());
+        read.push(Path::new(&args.dict));
+        let plan: Vec<(&Path, &Path)> = args
+            .images
+            .iter()
+            .map(PathBuf::as_path)
+            .zip(annotations.iter().map(PathBuf::as_path))
+            .collect();
+        check_outputs(&read, &plan)?;
     }
 
     let mut failures = Failures::default();
@@ -175,11 +190,7 @@ fn detect_one(
         .collect();
 
     if let Some(dir) = &args.annotate {
-        let name = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "image".into());
-        let out = dir.join(format!("{name}.png"));
+        let out = annotation_path(dir, path);
         let side_and_model = |i: usize| -> Option<(&CameraModel, f64, &PoseSolution)> {
             let setup = pose?;
             let pair = poses[i].as_ref()?.as_ref().ok()?;
@@ -189,19 +200,29 @@ fn detect_one(
                 &pair.best,
             ))
         };
-        annotate::draw_detection(&img, &detection, &side_and_model)
-            .save(&out)
-            .with_context(|| format!("cannot write {}", out.display()))?;
+        let drawn = annotate::draw_detection(&img, &detection, &side_and_model);
+        write_image(&DynamicImage::ImageRgb8(drawn), &out)?;
     }
 
-    Ok(json!({
-        "image": path,
-        "width": width,
-        "height": height,
-        "detect_ms": (detect_ms * 1000.0).round() / 1000.0,
-        "markers": markers_json(&detection, &poses),
-        "rejected": detection.rejected.len(),
-    }))
+    Ok(with_path(
+        json!({
+            "width": width,
+            "height": height,
+            "detect_ms": (detect_ms * 1000.0).round() / 1000.0,
+            "markers": markers_json(&detection, &poses),
+            "rejected": detection.rejected.len(),
+        }),
+        "image",
+        path,
+    ))
+}
+
+/// The annotation of `image` in `dir`: its stem (its own bytes, so that a name that is not
+/// UTF-8 is kept as it is) with `.png`.
+fn annotation_path(dir: &Path, image: &Path) -> PathBuf {
+    let mut name = image.file_stem().unwrap_or("image".as_ref()).to_os_string();
+    name.push(".png");
+    dir.join(name)
 }
 
 fn solution_json(s: &PoseSolution) -> Value {

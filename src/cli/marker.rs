@@ -21,7 +21,7 @@ pub struct Args {
     /// Dictionary: a predefined name (4x4_50 or DICT_4X4_50, case-insensitive; see --list) or a
     /// dictionary YAML file as OpenCV's writeDictionary writes it.
     #[arg(short, long, default_value = "4x4_50", value_name = "NAME|FILE")]
-    dict: String,
+    dict: std::ffi::OsString,
 
     /// Marker id, 0 to the dictionary's size minus one.
     #[arg(short, long, required_unless_present = "list")]
@@ -31,24 +31,48 @@ pub struct Args {
     #[arg(short, long, required_unless_present = "list", value_name = "FILE")]
     output: Option<PathBuf>,
 
-    /// PNG side in pixels, including the black border (as OpenCV's sidePixels).
-    #[arg(short, long, default_value_t = 200, value_name = "PX")]
+    /// PNG side in pixels, including the black border (as OpenCV's sidePixels), 1 to 16384.
+    #[arg(
+        short,
+        long,
+        default_value_t = 200,
+        value_name = "PX",
+        value_parser = clap::value_parser!(u32).range(1..=i64::from(overcam::image_io::MAX_IMAGE_SIDE_PX))
+    )]
     pixels: u32,
 
     /// Write SVG instead of PNG (also chosen by an output name ending in .svg).
     #[arg(long)]
     svg: bool,
 
-    /// SVG: side of the black square (data cells plus black border) when printed at 100 %, mm.
-    #[arg(long, default_value_t = 50.0, value_name = "MM")]
+    /// SVG: side of the black square (data cells plus black border) when printed at 100 %, mm,
+    /// 0.1 to 10000.
+    #[arg(
+        long,
+        default_value_t = 50.0,
+        value_name = "MM",
+        allow_negative_numbers = true,
+        value_parser = super::common::number_in(0.1, 10_000.0, "millimetres")
+    )]
     size_mm: f64,
 
-    /// Width of the black border, cells (OpenCV's borderBits).
-    #[arg(short, long, default_value_t = 1, value_name = "CELLS")]
+    /// Width of the black border, cells (OpenCV's borderBits), 1 to 16.
+    #[arg(
+        short,
+        long,
+        default_value_t = 1,
+        value_name = "CELLS",
+        value_parser = clap::value_parser!(u32).range(1..=16)
+    )]
     border_bits: u32,
 
-    /// SVG: white margin around the black border, cells.
-    #[arg(long, default_value_t = DEFAULT_QUIET_ZONE_CELLS, value_name = "CELLS")]
+    /// SVG: white margin around the black border, cells, 0 to 64.
+    #[arg(
+        long,
+        default_value_t = DEFAULT_QUIET_ZONE_CELLS,
+        value_name = "CELLS",
+        value_parser = clap::value_parser!(u32).range(0..=64)
+    )]
     quiet_zone: u32,
 
     /// List the predefined dictionaries (name, cells per side, markers, correctable bits).
@@ -65,7 +89,18 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let (Some(id), Some(output)) = (args.id, args.output.as_deref()) else {
         bail!("--id and --output are required (or --list)");
     };
-    let dict = Dictionary::load(&args.dict)?;
+    let dict = super::common::load_dictionary(&args.dict)?;
+    if output != Path::new("-") {
+        if super::common::names_folder(output) || output.is_dir() {
+            bail!(
+                "cannot write {}: that names a folder; give a file name (e.g. {})",
+                output.display(),
+                output.join(format!("marker{id}.png")).display()
+            );
+        }
+        super::common::output_parent(output, "-o")?;
+        super::common::check_not_an_input(output, &[Path::new(&args.dict)])?;
+    }
     let is_svg = args.svg
         || output
             .extension()
@@ -101,7 +136,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// Writes the file, naming a missing folder or an unwritable path.
+/// Writes the file (atomically, [`super::common::write_output`]) or standard output for `-`.
 fn write_output(output: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     if output == Path::new("-") {
         let mut out = std::io::stdout().lock();
@@ -109,16 +144,7 @@ fn write_output(output: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         out.flush()?;
         return Ok(());
     }
-    if let Some(parent) = output.parent().filter(|p| !p.as_os_str().is_empty()) {
-        if !parent.is_dir() {
-            bail!(
-                "cannot write {}: output folder {} does not exist",
-                output.display(),
-                parent.display()
-            );
-        }
-    }
-    std::fs::write(output, bytes).with_context(|| format!("cannot write {}", output.display()))
+    super::common::write_output(output, bytes)
 }
 
 fn list() -> anyhow::Result<()> {

@@ -8,7 +8,9 @@
 //! One JSON line per input on stdout (`{"image", "output", "width", "height", "roi"}` or
 //! `{"image", "error"}`); a bad input is reported and the others are still processed.
 
-use super::common::{open_image, Failures};
+use super::common::{
+    check_outputs, names_folder, open_image, output_folder, output_parent, write_image, Failures,
+};
 use anyhow::{bail, Context};
 use image::DynamicImage;
 use overcam::camera::fisheye::estimate_new_camera_matrix;
@@ -16,6 +18,7 @@ use overcam::camera::{
     optimal_new_camera_matrix, read_calibration, Calibration, ImageSize, Intrinsics, PixelRect,
     UndistortMode, Undistorter,
 };
+use overcam::path_json::with as with_path;
 use std::collections::hash_map::Entry;
 use std::collections::HashMap;
 use std::io::Write;
@@ -28,47 +31,49 @@ pub struct Args {
     /// Calibration file: OpenCV YAML, ROS camera_info YAML or overcam JSON (detected).
     #[arg(long, value_name = "FILE")]
     calib: PathBuf,
-    /// Free scaling, as getOptimalNewCameraMatrix: 0 keeps only valid pixels, 1 keeps every
-    /// source pixel. Without it the output uses the calibration's own camera matrix, as
+    /// Free scaling, 0 to 1, as getOptimalNewCameraMatrix: 0 keeps only valid pixels, 1 keeps
+    /// every source pixel. Without it the output uses the calibration's own camera matrix, as
     /// cv2.undistort does.
-    #[arg(long, value_name = "A", conflicts_with_all = ["balance", "fov_scale"])]
+    #[arg(
+        long,
+        value_name = "A",
+        conflicts_with_all = ["balance", "fov_scale"],
+        allow_negative_numbers = true,
+        value_parser = super::common::number_in(0.0, 1.0, "0 keeps only valid pixels, 1 every source pixel")
+    )]
     alpha: Option<f64>,
     /// Fisheye calibrations: the new focal length between filling the view (0) and keeping
     /// the four edge midpoints in view (1), as estimateNewCameraMatrixForUndistortRectify.
-    #[arg(long, value_name = "B")]
+    #[arg(
+        long,
+        value_name = "B",
+        allow_negative_numbers = true,
+        value_parser = super::common::number_in(0.0, 1.0, "0 fills the view, 1 keeps the edge midpoints")
+    )]
     balance: Option<f64>,
-    /// Fisheye calibrations: divide the new focal length by this (> 1 shows more of the
-    /// field). With --balance it is estimateNewCameraMatrixForUndistortRectify's fov_scale;
-    /// alone it scales the calibration's own focal lengths, principal point kept, which works
-    /// for lenses whose edges are 90 degrees or more off axis.
-    #[arg(long, value_name = "S")]
+    /// Fisheye calibrations: divide the new focal length by this, 0.01 to 100 (> 1 shows more
+    /// of the field). With --balance it is estimateNewCameraMatrixForUndistortRectify's
+    /// fov_scale; alone it scales the calibration's own focal lengths, principal point kept,
+    /// which works for lenses whose edges are 90 degrees or more off axis.
+    #[arg(
+        long,
+        value_name = "S",
+        allow_negative_numbers = true,
+        value_parser = super::common::number_in(0.01, 100.0, "a factor on the field of view")
+    )]
     fov_scale: Option<f64>,
     /// Images to undistort (PNG or JPEG; grey stays grey, colour stays colour).
     #[arg(required = true, value_name = "INPUT")]
     inputs: Vec<PathBuf>,
-    /// Output file (one input) or folder (several inputs, or an existing folder). Outputs keep
-    /// the input's file name; the extension chooses the format.
+    /// Output file (one input) or folder (several inputs, an existing folder, or a name ending
+    /// in / which is created). Outputs keep the input's file name; the extension chooses the
+    /// format. An output never replaces an input, and two inputs of the same name are refused.
     #[arg(short, long, value_name = "OUT")]
     out: PathBuf,
 }
 
 /// Runs `overcam undistort`.
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
-    if let Some(alpha) = args.alpha {
-        if !(0.0..=1.0).contains(&alpha) {
-            bail!("--alpha {alpha} is outside [0, 1]");
-        }
-    }
-    if let Some(b) = args.balance {
-        if !(0.0..=1.0).contains(&b) {
-            bail!("--balance {b} is outside [0, 1]");
-        }
-    }
-    if let Some(s) = args.fov_scale {
-        if !(s.is_finite() && s > 0.0) {
-            bail!("--fov-scale {s} must be a positive number");
-        }
-    }
     let calib = read_calibration(&args.calib)?;
     let fisheye = calib.model.distortion.is_fisheye();
     if fisheye && args.alpha.is_some() {
@@ -85,46 +90,54 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             args.calib.display()
         );
     }
-    let out_is_dir = args.inputs.len() > 1 || args.out.is_dir();
-    let out_dir = if out_is_dir {
-        args.out.as_path()
+    // A folder when named so (a trailing /), when it is one, or for several inputs.
+    let out_is_dir = names_folder(&args.out) || args.out.is_dir() || args.inputs.len() > 1;
+    if out_is_dir {
+        output_folder(&args.out, "-o")?;
     } else {
-        args.out.parent().unwrap_or(Path::new(""))
-    };
-    if !out_dir.as_os_str().is_empty() && !out_dir.is_dir() {
-        bail!(
-            "output folder {} does not exist (create it first)",
-            out_dir.display()
-        );
+        output_parent(&args.out, "-o")?;
     }
+    // Every output is known before any work: none may replace an input or another output.
+    let outputs: Vec<Option<PathBuf>> = args
+        .inputs
+        .iter()
+        .map(|input| {
+            if out_is_dir {
+                input.file_name().map(|name| args.out.join(name))
+            } else {
+                Some(args.out.clone())
+            }
+        })
+        .collect();
+    let mut read: Vec<&Path> = args.inputs.iter().map(PathBuf::as_path).collect();
+    read.push(&args.calib);
+    let plan: Vec<(&Path, &Path)> = args
+        .inputs
+        .iter()
+        .zip(&outputs)
+        .filter_map(|(i, o)| Some((i.as_path(), o.as_deref()?)))
+        .collect();
+    check_outputs(&read, &plan)?;
 
     let mut undistorters: HashMap<ImageSize, (Undistorter, PixelRect)> = HashMap::new();
     let mut failures = Failures::default();
     let mut stdout = std::io::stdout().lock();
-    for input in &args.inputs {
-        let output = if out_is_dir {
-            match input.file_name() {
-                Some(name) => args.out.join(name),
-                None => {
-                    failures.report(input, &"not a file name");
-                    continue;
-                }
-            }
-        } else {
-            args.out.clone()
+    for (input, output) in args.inputs.iter().zip(outputs) {
+        let Some(output) = output else {
+            let line = failures.json_line(input, Err(anyhow::anyhow!("not a file name")));
+            writeln!(stdout, "{line}")?;
+            continue;
         };
         let line = match undistort_one(args, &calib, input, &output, &mut undistorters) {
-            Ok((size, roi)) => serde_json::json!({
-                "image": input,
-                "output": output,
-                "width": size.width,
-                "height": size.height,
-                "roi": [roi.x, roi.y, roi.width, roi.height],
-            }),
-            Err(err) => {
-                failures.report(input, &err);
-                serde_json::json!({ "image": input, "error": format!("{err:#}") })
+            Ok((size, roi)) => {
+                let v = serde_json::json!({
+                    "width": size.width,
+                    "height": size.height,
+                    "roi": [roi.x, roi.y, roi.width, roi.height],
+                });
+                with_path(with_path(v, "image", input), "output", &output)
             }
+            Err(err) => failures.json_line(input, Err(err)),
         };
         writeln!(stdout, "{line}")?;
     }
@@ -205,8 +218,6 @@ fn undistort_one(
         DynamicImage::ImageLuma8(grey) => DynamicImage::ImageLuma8(und.undistort_gray(&grey)?),
         other => DynamicImage::ImageRgb8(und.undistort_rgb(&other.to_rgb8())?),
     };
-    result
-        .save(output)
-        .with_context(|| format!("cannot write {}", output.display()))?;
+    write_image(&result, output)?;
     Ok((size, *roi))
 }
