@@ -8,8 +8,12 @@
 //! [`decode`] keep the colour for the commands that need it (`detect` converts colour itself
 //! as `cvtColor(BGR2GRAY)`, `undistort` writes colour).
 //!
-//! Every decode is bounded by [`MAX_IMAGE_SIDE_PX`] and [`MAX_DECODE_ALLOC_BYTES`], so a
-//! forged header cannot make the decoder allocate gigabytes; errors are one line.
+//! Every decode is bounded by a pixel budget ([`ImageLimits::max_pixels`], by default
+//! [`DEFAULT_MAX_PIXELS`]), checked from the header before anything is decoded, and by
+//! [`MAX_IMAGE_SIDE_PX`] and [`MAX_DECODE_ALLOC_BYTES`], so neither a forged header nor a small
+//! file of a huge uniform picture (a 249 KB PNG can hold 16000x16000 pixels) can make a command
+//! allocate gigabytes; errors are one line. The `*_with` functions take the budget as a value;
+//! the others use the default.
 
 use crate::aruco::gray_from_rgb;
 use image::{DynamicImage, GrayImage};
@@ -27,6 +31,65 @@ pub const MAX_IMAGE_SIDE_PX: u32 = 16384;
 /// Most memory one image decode may allocate, bytes (a 16384x16384 grey image is 256 MiB);
 /// also the largest JPEG file read (JPEG is decoded from memory).
 pub const MAX_DECODE_ALLOC_BYTES: u64 = 1 << 30;
+
+/// The default pixel budget of one image (width x height), pixels: 64 megapixels. Above an 8K
+/// frame (7680x4320, 33 MP) and the largest full-frame camera sensors (61 MP), so that a photo
+/// from any current camera or webcam passes, while a decode stays near half a gigabyte (the
+/// commands hold a few bytes per pixel: the colour image, grey, thresholded copies; 256 MP took
+/// 1.8 GB in `detect`). Raise it with [`ImageLimits::max_pixels`] (`--max-pixels` on the
+/// command line) for larger images.
+pub const DEFAULT_MAX_PIXELS: u64 = 64_000_000;
+
+/// The most bytes one decoded pixel may take (16-bit RGBA): with a pixel budget raised above
+/// the default, the decoder's allocation limit grows to `max_pixels` times this.
+const MAX_BYTES_PER_PIXEL: u64 = 8;
+
+/// The limits of one image decode, given to the `*_with` functions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ImageLimits {
+    /// The most pixels (width x height) an image may have; a larger one is refused from its
+    /// header with [`ImageReadError::TooManyPixels`], before anything is allocated.
+    pub max_pixels: u64,
+}
+
+impl Default for ImageLimits {
+    /// [`DEFAULT_MAX_PIXELS`].
+    fn default() -> Self {
+        Self {
+            max_pixels: DEFAULT_MAX_PIXELS,
+        }
+    }
+}
+
+impl ImageLimits {
+    /// Limits with a pixel budget of `max_pixels` (width x height).
+    pub fn with_max_pixels(max_pixels: u64) -> Self {
+        Self { max_pixels }
+    }
+
+    /// The most bytes one decode may allocate: [`MAX_DECODE_ALLOC_BYTES`], or more when the
+    /// pixel budget needs it (8 bytes per pixel).
+    fn max_alloc_bytes(&self) -> u64 {
+        MAX_DECODE_ALLOC_BYTES.max(self.max_pixels.saturating_mul(MAX_BYTES_PER_PIXEL))
+    }
+
+    /// Refuses a `width` x `height` header beyond the pixel budget.
+    fn check(&self, width: u32, height: u32) -> Result<(), ImageReadError> {
+        if u64::from(width) * u64::from(height) > self.max_pixels {
+            return Err(ImageReadError::TooManyPixels {
+                width,
+                height,
+                max_pixels: self.max_pixels,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Pixels as megapixels for messages: `256.0`, `64.0`, `0.3`.
+fn megapixels(pixels: u64) -> String {
+    format!("{:.1}", pixels as f64 / 1e6)
+}
 
 /// The bytes every JPEG starts with (SOI marker, then the next marker's `FF`).
 const JPEG_MAGIC: [u8; 3] = [0xFF, 0xD8, 0xFF];
@@ -56,6 +119,25 @@ pub enum ImageReadError {
         /// The limit, pixels.
         max_side_px: u32,
     },
+    /// The header declares more pixels than the pixel budget ([`ImageLimits::max_pixels`];
+    /// nothing was allocated).
+    /// The message names the flag that raises the budget, as other errors of this library
+    /// name the command-line flag that fixes them.
+    #[error(
+        "not decoded: {width}x{height} is {} megapixels, over the limit of {} megapixels per \
+         image (raise it with --max-pixels {})",
+        megapixels(u64::from(*width) * u64::from(*height)),
+        megapixels(*max_pixels),
+        u64::from(*width) * u64::from(*height)
+    )]
+    TooManyPixels {
+        /// Declared width, pixels.
+        width: u32,
+        /// Declared height, pixels.
+        height: u32,
+        /// The budget, pixels.
+        max_pixels: u64,
+    },
     /// A JPEG file larger than [`MAX_DECODE_ALLOC_BYTES`].
     #[error("not a readable image: JPEG file larger than the limit of {limit_bytes} bytes")]
     FileTooLarge {
@@ -76,23 +158,43 @@ fn one_line(message: &str) -> String {
 }
 
 /// The decoder limits as the `image` crate takes them.
-fn limits() -> image::Limits {
-    let mut limits = image::Limits::default();
-    limits.max_image_width = Some(MAX_IMAGE_SIDE_PX);
-    limits.max_image_height = Some(MAX_IMAGE_SIDE_PX);
-    limits.max_alloc = Some(MAX_DECODE_ALLOC_BYTES);
-    limits
+fn image_crate_limits(limits: &ImageLimits) -> image::Limits {
+    let mut out = image::Limits::default();
+    out.max_image_width = Some(MAX_IMAGE_SIDE_PX);
+    out.max_image_height = Some(MAX_IMAGE_SIDE_PX);
+    out.max_alloc = Some(limits.max_alloc_bytes());
+    out
 }
 
-/// Decodes with the `image` crate (format from the content), limits applied.
-fn decode_reader<R: BufRead + std::io::Seek>(reader: R) -> Result<DynamicImage, ImageReadError> {
+/// Decodes with the `image` crate (format from the content), limits applied: the header is
+/// read first and checked against the pixel budget before the pixels are decoded.
+fn decode_reader<R: BufRead + std::io::Seek>(
+    reader: R,
+    limits: &ImageLimits,
+) -> Result<DynamicImage, ImageReadError> {
+    use image::ImageDecoder;
+    let decode_error = |e: image::ImageError| ImageReadError::Decode {
+        message: one_line(&e.to_string()),
+    };
     let mut reader = image::ImageReader::new(reader)
         .with_guessed_format()
         .map_err(|reason| ImageReadError::Read { reason })?;
-    reader.limits(limits());
-    reader.decode().map_err(|e| ImageReadError::Decode {
-        message: one_line(&e.to_string()),
-    })
+    reader.limits(image_crate_limits(limits));
+    let decoder = reader.into_decoder().map_err(decode_error)?;
+    let (width, height) = decoder.dimensions();
+    limits.check(width, height)?;
+    // What `ImageReader::decode` checks before decoding (`from_decoder` does not).
+    let needed = decoder.total_bytes();
+    if needed > limits.max_alloc_bytes() {
+        return Err(ImageReadError::Decode {
+            message: format!(
+                "{width}x{height} needs {needed} bytes decoded, over the decoder's memory \
+                 limit of {} bytes",
+                limits.max_alloc_bytes()
+            ),
+        });
+    }
+    DynamicImage::from_decoder(decoder).map_err(decode_error)
 }
 
 /// Grey from a decoded image: grey kept as is, colour weighted as `COLOR_BGR2GRAY`.
@@ -105,7 +207,7 @@ fn to_gray(img: DynamicImage) -> GrayImage {
 
 /// A JPEG's luma channel, or `None` when its colour space has no luma channel to take (CMYK,
 /// YCCK, RGB-coded: those go through the `image` crate's colour decode).
-fn jpeg_luma(bytes: &[u8]) -> Result<Option<GrayImage>, ImageReadError> {
+fn jpeg_luma(bytes: &[u8], limits: &ImageLimits) -> Result<Option<GrayImage>, ImageReadError> {
     let decode_error = |e: zune_jpeg::errors::DecodeErrors| ImageReadError::Decode {
         message: one_line(&format!("Format error decoding Jpeg: {e}")),
     };
@@ -130,6 +232,7 @@ fn jpeg_luma(bytes: &[u8]) -> Result<Option<GrayImage>, ImageReadError> {
             max_side_px: MAX_IMAGE_SIDE_PX,
         });
     }
+    limits.check(width, height)?;
     if !matches!(
         decoder.input_colorspace(),
         Some(ColorSpace::YCbCr | ColorSpace::Luma)
@@ -148,44 +251,80 @@ fn jpeg_luma(bytes: &[u8]) -> Result<Option<GrayImage>, ImageReadError> {
 /// JPEG's luma channel, or the decoded image with colour weighted as `COLOR_BGR2GRAY`. The
 /// format is guessed from the content.
 ///
+/// The default pixel budget applies ([`decode_gray_with`] takes another).
+///
 /// # Errors
-/// [`ImageReadError::TooLarge`] beyond [`MAX_IMAGE_SIDE_PX`], [`ImageReadError::Decode`]
-/// for data the decoders refuse.
+/// [`ImageReadError::TooLarge`] beyond [`MAX_IMAGE_SIDE_PX`],
+/// [`ImageReadError::TooManyPixels`] beyond the pixel budget, [`ImageReadError::Decode`] for
+/// data the decoders refuse.
 pub fn decode_gray(bytes: &[u8]) -> Result<GrayImage, ImageReadError> {
+    decode_gray_with(bytes, &ImageLimits::default())
+}
+
+/// [`decode_gray`] with the given limits.
+///
+/// # Errors
+/// As [`decode_gray`].
+pub fn decode_gray_with(bytes: &[u8], limits: &ImageLimits) -> Result<GrayImage, ImageReadError> {
     if bytes.starts_with(&JPEG_MAGIC) {
-        if let Some(gray) = jpeg_luma(bytes)? {
+        if let Some(gray) = jpeg_luma(bytes, limits)? {
             return Ok(gray);
         }
     }
-    decode(bytes).map(to_gray)
+    decode_with(bytes, limits).map(to_gray)
 }
 
-/// Decodes an image held in memory, keeping its colour (format guessed from the content).
+/// Decodes an image held in memory, keeping its colour (format guessed from the content),
+/// with the default pixel budget.
 ///
 /// # Errors
 /// As [`decode_gray`].
 pub fn decode(bytes: &[u8]) -> Result<DynamicImage, ImageReadError> {
-    decode_reader(std::io::Cursor::new(bytes))
+    decode_with(bytes, &ImageLimits::default())
+}
+
+/// [`decode`] with the given limits.
+///
+/// # Errors
+/// As [`decode_gray`].
+pub fn decode_with(bytes: &[u8], limits: &ImageLimits) -> Result<DynamicImage, ImageReadError> {
+    decode_reader(std::io::Cursor::new(bytes), limits)
 }
 
 /// Opens and decodes an image file, keeping its colour (format guessed from the content, not
-/// the extension), with the decoder limits.
+/// the extension), with the decoder limits and the default pixel budget.
 ///
 /// # Errors
 /// [`ImageReadError::Open`], [`ImageReadError::Read`], or as [`decode_gray`].
 pub fn open(path: &Path) -> Result<DynamicImage, ImageReadError> {
-    let file = std::fs::File::open(path).map_err(|reason| ImageReadError::Open { reason })?;
-    decode_reader(BufReader::new(file))
+    open_with(path, &ImageLimits::default())
 }
 
-/// Opens and decodes an image file as grey (see [`decode_gray`]), with the decoder limits.
-/// Only a JPEG is read whole into memory (at most [`MAX_DECODE_ALLOC_BYTES`]); other formats
-/// are decoded as they are read.
+/// [`open`] with the given limits.
+///
+/// # Errors
+/// As [`open`].
+pub fn open_with(path: &Path, limits: &ImageLimits) -> Result<DynamicImage, ImageReadError> {
+    let file = std::fs::File::open(path).map_err(|reason| ImageReadError::Open { reason })?;
+    decode_reader(BufReader::new(file), limits)
+}
+
+/// Opens and decodes an image file as grey (see [`decode_gray`]), with the decoder limits and
+/// the default pixel budget. Only a JPEG is read whole into memory (at most
+/// [`MAX_DECODE_ALLOC_BYTES`]); other formats are decoded as they are read.
 ///
 /// # Errors
 /// [`ImageReadError::Open`], [`ImageReadError::Read`], [`ImageReadError::FileTooLarge`], or
 /// as [`decode_gray`].
 pub fn open_gray(path: &Path) -> Result<GrayImage, ImageReadError> {
+    open_gray_with(path, &ImageLimits::default())
+}
+
+/// [`open_gray`] with the given limits.
+///
+/// # Errors
+/// As [`open_gray`].
+pub fn open_gray_with(path: &Path, limits: &ImageLimits) -> Result<GrayImage, ImageReadError> {
     let file = std::fs::File::open(path).map_err(|reason| ImageReadError::Open { reason })?;
     let mut reader = BufReader::new(file);
     let read_error = |reason| ImageReadError::Read { reason };
@@ -194,7 +333,7 @@ pub fn open_gray(path: &Path) -> Result<GrayImage, ImageReadError> {
         .map_err(read_error)?
         .starts_with(&JPEG_MAGIC)
     {
-        return decode_reader(reader).map(to_gray);
+        return decode_reader(reader, limits).map(to_gray);
     }
     let mut bytes = Vec::new();
     reader
@@ -206,7 +345,7 @@ pub fn open_gray(path: &Path) -> Result<GrayImage, ImageReadError> {
             limit_bytes: MAX_DECODE_ALLOC_BYTES,
         });
     }
-    decode_gray(&bytes)
+    decode_gray_with(&bytes, limits)
 }
 
 #[cfg(test)]
@@ -293,6 +432,43 @@ mod tests {
             "{err}"
         );
         assert!(err.to_string().contains("limit"), "{err}");
+    }
+
+    #[test]
+    fn the_pixel_budget_is_checked_from_the_header_for_png_and_jpeg() {
+        let grey = GrayImage::from_fn(100, 60, |x, y| image::Luma([(x ^ y) as u8]));
+        let mut png = Vec::new();
+        image::codecs::png::PngEncoder::new(&mut png)
+            .write_image(grey.as_raw(), 100, 60, image::ColorType::L8.into())
+            .unwrap();
+        let jpg = jpeg(&RgbImage::from_fn(100, 60, |x, _| Rgb([x as u8, 9, 200])));
+        for bytes in [&png, &jpg] {
+            let tight = ImageLimits::with_max_pixels(5999);
+            let err = decode_gray_with(bytes, &tight).unwrap_err();
+            assert!(
+                matches!(
+                    err,
+                    ImageReadError::TooManyPixels {
+                        width: 100,
+                        height: 60,
+                        max_pixels: 5999
+                    }
+                ),
+                "{err}"
+            );
+            let message = err.to_string();
+            assert!(message.contains("100x60 is 0.0 megapixels"), "{message}");
+            assert!(message.contains("limit of 0.0 megapixels"), "{message}");
+            assert!(message.contains("--max-pixels 6000"), "{message}");
+            assert!(decode_with(bytes, &tight).is_err());
+            let exact = ImageLimits::with_max_pixels(6000);
+            assert_eq!(
+                decode_gray_with(bytes, &exact).unwrap().dimensions(),
+                (100, 60)
+            );
+            assert_eq!(decode_with(bytes, &exact).unwrap().width(), 100);
+        }
+        assert_eq!(ImageLimits::default().max_pixels, DEFAULT_MAX_PIXELS);
     }
 
     #[test]

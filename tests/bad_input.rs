@@ -6,6 +6,8 @@
 //! 100000x100000 (PNG) and 65000x65000 (JPEG) and a 16384x16384 16-bit RGBA PNG (2 GiB) that
 //! the decoder limits (`MAX_IMAGE_SIDE_PX`, `MAX_DECODE_ALLOC_BYTES` in `src/image_io.rs`)
 //! must refuse before allocating, text named `.png`, a folder named `.png` and a missing path.
+//! A complete 16000x16000 PNG of 250 KB and one just over the 64-megapixel budget are refused
+//! from their header by every image command, and `--max-pixels` lets the latter through.
 //! For each: the documented exit code (1: some inputs failed, the others processed), the bad
 //! file named on stderr with its problem ([`BadImage::message`]), no panic, an `error` JSON
 //! line in its place, and the good image's output present and right. Degenerate but valid
@@ -187,6 +189,38 @@ fn png_with_header(width: u32, height: u32, bit_depth: u8, colour_type: u8) -> V
     png[ihdr + 13] = colour_type;
     let crc = crc32(&png[ihdr..ihdr + 4 + 13]);
     png[ihdr + 17..ihdr + 21].copy_from_slice(&crc.to_be_bytes());
+    png
+}
+
+/// A PNG chunk: length, type, data, CRC.
+fn png_chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
+    out.extend_from_slice(&(data.len() as u32).to_be_bytes());
+    let start = out.len();
+    out.extend_from_slice(kind);
+    out.extend_from_slice(data);
+    let crc = crc32(&out[start..]);
+    out.extend_from_slice(&crc.to_be_bytes());
+}
+
+/// A complete, valid 8-bit grey PNG of `width` x `height` black pixels, written row by row
+/// through zlib so that the test never holds the image: 16000x16000 is 256 MB of pixels and
+/// about 250 KB on disk, the "small file that takes gigabytes".
+fn uniform_png(width: u32, height: u32) -> Vec<u8> {
+    use std::io::Write;
+    let mut zlib = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::best());
+    let row = vec![0u8; width as usize + 1]; // filter byte 0, then the pixels
+    for _ in 0..height {
+        zlib.write_all(&row).unwrap();
+    }
+    let idat = zlib.finish().unwrap();
+    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+    let mut ihdr = Vec::new();
+    ihdr.extend_from_slice(&width.to_be_bytes());
+    ihdr.extend_from_slice(&height.to_be_bytes());
+    ihdr.extend_from_slice(&[8, 0, 0, 0, 0]); // depth 8, grey, deflate, no filter, no interlace
+    png_chunk(&mut png, b"IHDR", &ihdr);
+    png_chunk(&mut png, b"IDAT", &idat);
+    png_chunk(&mut png, b"IEND", &[]);
     png
 }
 
@@ -389,6 +423,112 @@ fn detect_reports_each_bad_image_and_processes_the_others() {
         good_line["markers"][0]["pose"]["tvec"].is_array(),
         "{good_line}"
     );
+}
+
+/// The default pixel budget (`overcam::image_io::DEFAULT_MAX_PIXELS`), written out so that a
+/// change of the default shows here.
+const DEFAULT_BUDGET_PX: u64 = 64_000_000;
+
+#[test]
+fn images_beyond_the_pixel_budget_are_refused_from_the_header_and_the_budget_can_be_raised() {
+    assert_eq!(overcam::image_io::DEFAULT_MAX_PIXELS, DEFAULT_BUDGET_PX);
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    scene(&[(7, 120, 40, 60)]).save(d.join("good.png")).unwrap();
+    let giant = uniform_png(16_000, 16_000);
+    assert!(giant.len() < 400_000, "{} bytes", giant.len());
+    std::fs::write(d.join("giant.png"), &giant).unwrap();
+    // One row more than the default budget allows: 8001 x 8000 = 64.008 MP.
+    std::fs::write(d.join("over.png"), uniform_png(8_001, 8_000)).unwrap();
+    let (good, giant, over) = (d.join("good.png"), d.join("giant.png"), d.join("over.png"));
+
+    // Refused from the header: the whole run takes well under the seconds (and gigabytes) a
+    // decode of 256 MP takes.
+    let start = std::time::Instant::now();
+    let out = overcam(&["detect", s(&good), s(&giant), s(&over), s(&good)]);
+    let elapsed = start.elapsed();
+    assert_no_panic(&out, "detect");
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(elapsed.as_secs_f64() < 3.0, "took {elapsed:?}");
+    let got = lines(&out);
+    assert_eq!(got.len(), 4, "{err}");
+    for i in [0, 3] {
+        assert_eq!(got[i]["markers"][0]["id"], 7, "{}", got[i]);
+    }
+    for (line, name, dims, needed) in [
+        (
+            &got[1],
+            "giant.png",
+            "16000x16000 is 256.0 megapixels",
+            256_000_000u64,
+        ),
+        (
+            &got[2],
+            "over.png",
+            "8001x8000 is 64.0 megapixels",
+            64_008_000,
+        ),
+    ] {
+        let e = line["error"].as_str().unwrap_or_else(|| panic!("{line}"));
+        assert!(e.contains(dims), "{e}");
+        assert!(e.contains("over the limit of 64.0 megapixels"), "{e}");
+        assert!(e.contains(&format!("--max-pixels {needed}")), "{e}");
+        assert!(error_line_of(&err, name).contains(e), "{err}");
+    }
+
+    // Every image command reads through the same budget.
+    for cmd in [
+        vec!["undistort", "--calib", "CALIB", "--out", "OUT"],
+        vec!["chessboard", "--board", "9x6"],
+        vec!["localize", "--images"],
+    ] {
+        std::fs::write(d.join("cam.yaml"), CALIB).unwrap();
+        let mut args: Vec<String> = cmd
+            .iter()
+            .map(|a| match *a {
+                "CALIB" => s(&d.join("cam.yaml")).to_string(),
+                "OUT" => s(&d.join("out")).to_string(),
+                a => a.to_string(),
+            })
+            .collect();
+        if cmd[0] == "localize" {
+            args.extend([
+                s(&giant).to_string(),
+                "--calib".into(),
+                s(&d.join("cam.yaml")).to_string(),
+                "--marker-length".into(),
+                "0.05".into(),
+                "--robot".into(),
+                "1".into(),
+            ]);
+        } else {
+            args.push(s(&giant).to_string());
+        }
+        let out = overcam(&args);
+        assert_no_panic(&out, cmd[0]);
+        let err = stderr(&out);
+        assert!(
+            err.contains("16000x16000 is 256.0 megapixels")
+                && err.contains("--max-pixels 256000000"),
+            "{}: {err}",
+            cmd[0]
+        );
+    }
+
+    // Raised just enough, the image one row over the default is decoded and processed.
+    let out = overcam(&["--max-pixels", "64008000", "detect", s(&over), s(&good)]);
+    assert_no_panic(&out, "detect --max-pixels");
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let got = lines(&out);
+    assert_eq!(got[0]["markers"], serde_json::json!([]), "{}", got[0]);
+    assert_eq!(got[1]["markers"][0]["id"], 7, "{}", got[1]);
+    // The flag goes after the command too; 0 is refused.
+    let out = overcam(&["detect", "--max-pixels", "64007999", s(&over)]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    let out = overcam(&["detect", "--max-pixels", "0", s(&good)]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("--max-pixels must be at least 1"));
 }
 
 #[test]

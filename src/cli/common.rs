@@ -3,8 +3,33 @@
 
 use anyhow::Context;
 use image::{DynamicImage, GrayImage};
+use overcam::image_io::ImageLimits;
 use std::path::Path;
 use std::process::ExitCode;
+use std::sync::OnceLock;
+
+/// The image limits of this run (`--max-pixels`), set once by `main` before any command runs.
+static IMAGE_LIMITS: OnceLock<ImageLimits> = OnceLock::new();
+
+/// Sets the pixel budget of every image this run decodes from `--max-pixels` (the default
+/// budget when not given).
+///
+/// # Errors
+/// `--max-pixels 0`.
+pub fn set_image_limits(max_pixels: Option<u64>) -> anyhow::Result<()> {
+    let limits = match max_pixels {
+        Some(0) => anyhow::bail!("--max-pixels must be at least 1"),
+        Some(n) => ImageLimits::with_max_pixels(n),
+        None => ImageLimits::default(),
+    };
+    let _ = IMAGE_LIMITS.set(limits);
+    Ok(())
+}
+
+/// The image limits of this run (see [`set_image_limits`]).
+pub fn image_limits() -> ImageLimits {
+    IMAGE_LIMITS.get().copied().unwrap_or_default()
+}
 
 /// Sizes rayon's global pool from `--threads` (all cores when not given).
 ///
@@ -67,14 +92,15 @@ impl Failures {
     }
 }
 
-/// Opens and decodes an image, keeping its colour ([`overcam::image_io::open`]: decoder
-/// limits, format guessed from the content, one-line errors).
+/// Opens and decodes an image, keeping its colour ([`overcam::image_io::open_with`]: decoder
+/// limits and this run's pixel budget, format guessed from the content, one-line errors).
 pub fn open_image(path: &Path) -> anyhow::Result<DynamicImage> {
-    Ok(overcam::image_io::open(path)?)
+    Ok(overcam::image_io::open_with(path, &image_limits())?)
 }
 
 /// Opens and decodes an image as grey, as OpenCV's `imread(IMREAD_GRAYSCALE)`
-/// ([`overcam::image_io::open_gray`]: a JPEG's luma channel, decoder limits).
+/// ([`overcam::image_io::open_gray_with`]: a JPEG's luma channel, decoder limits, this run's
+/// pixel budget).
 pub fn open_gray(path: &Path) -> anyhow::Result<GrayImage> {
-    Ok(overcam::image_io::open_gray(path)?)
+    Ok(overcam::image_io::open_gray_with(path, &image_limits())?)
 }

@@ -259,7 +259,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         if let Some(n) = args.frames {
             files.truncate(usize::try_from(n).unwrap_or(usize::MAX));
         }
-        tracker.run(ImageFolder::from_files(files, args.fps), localizer)?;
+        let folder =
+            ImageFolder::from_files(files, args.fps).with_limits(super::common::image_limits());
+        tracker.run(folder, localizer)?;
     } else {
         run_camera(args, &mut tracker, localizer)?;
     }

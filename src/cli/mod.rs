@@ -23,6 +23,10 @@ use std::process::ExitCode;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Largest image decoded, in pixels (width x height); larger images are refused from
+    /// their header [default: 64000000, 64 megapixels].
+    #[arg(long, global = true, value_name = "PIXELS")]
+    max_pixels: Option<u64>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -51,6 +55,10 @@ enum Command {
 /// Parses the command line, runs the subcommand and turns its result into an exit code.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Err(err) = common::set_image_limits(cli.max_pixels) {
+        eprintln!("overcam: {err:#}");
+        return ExitCode::from(2);
+    }
     let result = match &cli.command {
         Command::Calibrate(args) => calibrate::run(args),
         Command::Detect(args) => detect::run(args),

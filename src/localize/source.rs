@@ -134,7 +134,8 @@ pub const IMAGE_EXTENSIONS: &[&str] = &["png", "jpg", "jpeg", "bmp", "pgm", "ppm
 
 /// Images from a folder, a glob (`frames/*.png`; wildcards `*` and `?` in the file name
 /// only) or a single file, in natural name order (`f2` before `f10`). Every frame is
-/// processed. Unreadable files are skipped with [`SourceError::Skipped`] and counted.
+/// processed. Unreadable files (and images beyond the pixel budget, see
+/// [`ImageFolder::with_limits`]) are skipped with [`SourceError::Skipped`] and counted.
 #[derive(Debug)]
 pub struct ImageFolder {
     files: Vec<PathBuf>,
@@ -142,6 +143,7 @@ pub struct ImageFolder {
     pacer: Pacer,
     started: Option<Instant>,
     skipped: usize,
+    limits: crate::image_io::ImageLimits,
 }
 
 impl ImageFolder {
@@ -167,7 +169,15 @@ impl ImageFolder {
             pacer: Pacer::new(fps),
             started: None,
             skipped: 0,
+            limits: crate::image_io::ImageLimits::default(),
         }
+    }
+
+    /// The same source decoding with `limits` (the pixel budget of each image; by default
+    /// [`crate::image_io::DEFAULT_MAX_PIXELS`]).
+    pub fn with_limits(mut self, limits: crate::image_io::ImageLimits) -> Self {
+        self.limits = limits;
+        self
     }
 
     /// The files, in the order they are read.
@@ -189,7 +199,7 @@ impl FrameSource for ImageFolder {
         let index = self.next as u64;
         self.next += 1;
         self.pacer.wait(index);
-        match read_gray(&path) {
+        match read_gray(&path, &self.limits) {
             Ok(image) => {
                 let captured_at = Instant::now();
                 let start = *self.started.get_or_insert(captured_at);
@@ -214,10 +224,10 @@ impl FrameSource for ImageFolder {
     }
 }
 
-/// Reads an image file as grey ([`crate::image_io::open_gray`]: a JPEG's luma channel as
+/// Reads an image file as grey ([`crate::image_io::open_gray_with`]: a JPEG's luma channel as
 /// OpenCV's `imread(IMREAD_GRAYSCALE)`, decoder limits), the error as one line.
-fn read_gray(path: &Path) -> Result<GrayImage, String> {
-    crate::image_io::open_gray(path).map_err(|e| e.to_string())
+fn read_gray(path: &Path, limits: &crate::image_io::ImageLimits) -> Result<GrayImage, String> {
+    crate::image_io::open_gray_with(path, limits).map_err(|e| e.to_string())
 }
 
 fn has_wildcard(s: &str) -> bool {
