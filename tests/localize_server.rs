@@ -3,7 +3,7 @@
 //!
 //! Checked: broadcast reaches every client; odometry replies against the conversion computed
 //! here independently (`r = θw − θc`, `Vd = Vw − R(r)·Vc`) and against
-//! `OdometryConversion`; malformed, unknown-robot and over-long lines get error lines and the
+//! `OdometryConversion`; malformed, absurd-odometry, unknown-robot and over-long lines get error lines and the
 //! connection stays up; a client that never reads does not stall a fast one (its queue drops
 //! instead); a client leaving mid-line does no harm; non-loopback addresses are refused.
 //!
@@ -258,6 +258,22 @@ fn bad_requests_get_error_lines_and_the_connection_stays_up() {
             v["error"].as_str().unwrap().contains("malformed"),
             "{bad}: {v}"
         );
+    }
+    // Absurd odometry: an error naming the field, not a wrong answer.
+    for (odom, fragment) in [
+        (
+            r#"{"x": 1e308, "y": 0, "yaw": 0}"#,
+            "odometry pose x = 1e308",
+        ),
+        (
+            r#"{"x": 0, "y": 0, "yaw": 1e300}"#,
+            "odometry pose yaw = 1e300",
+        ),
+    ] {
+        c.send(&format!("{{\"robot\": 1, \"odom\": {odom}}}\n"));
+        let v = c.reply();
+        let e = v["error"].as_str().unwrap_or_else(|| panic!("{odom}: {v}"));
+        assert!(e.contains(&format!("bad odometry: {fragment}")), "{e}");
     }
     c.send("{\"robot\": 9, \"odom\": {\"x\": 0, \"y\": 0, \"yaw\": 0}}\n");
     let v = c.reply();

@@ -85,6 +85,19 @@ class ClientTest(unittest.TestCase):
         self.cam.wait_for_robot(ROBOT)
         self.assertEqual(self.cam.send_odometry(ROBOT, 0.0, 0.0, 0.0)["reply"], "odom")
 
+    def test_absurd_odometry_is_refused_by_name(self):
+        # Beyond 1e6 m or 1e6 rad the conversion's answer would be meaningless: an error, not
+        # a reply.
+        for (x, y, yaw), fragment in [
+            ((1e308, 0.0, 0.0), "odometry pose x = 1e308"),
+            ((0.0, 0.0, 1e300), "odometry pose yaw = 1e300"),
+        ]:
+            self.cam.wait_for_robot(ROBOT)
+            with self.assertRaises(OvercamError) as ctx:
+                self.cam.send_odometry(ROBOT, x, y, yaw)
+            self.assertIn("bad odometry: " + fragment, str(ctx.exception))
+        self.assertEqual(self.cam.send_odometry(ROBOT, 0.0, 0.0, 0.0)["reply"], "odom")
+
 
 if __name__ == "__main__":
     if len(sys.argv) > 1 and ":" in sys.argv[1]:

@@ -4,6 +4,15 @@ use crate::aruco::DetectError;
 use crate::pose::PoseError;
 use thiserror::Error;
 
+/// A number for a message: exponent form when large or tiny (`1e308`, not 309 digits).
+fn short_number(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-3..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 /// A localizer that cannot be built or a frame that cannot be processed.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum LocalizeError {
@@ -43,5 +52,27 @@ pub enum LocalizeError {
     NotFinite {
         /// Which input.
         what: &'static str,
+    },
+    /// A pose given to the odometry conversion is NaN, infinite or beyond the bounds of
+    /// [`crate::localize::odometry`] ([`crate::localize::odometry::MAX_POSITION_M`],
+    /// [`crate::localize::odometry::MAX_YAW_RAD`]), where the conversion's answer would be
+    /// meaningless.
+    #[error(
+        "{pose} {field} = {} is not usable: it must be finite and at most {} {unit} in \
+         magnitude",
+        short_number(*value),
+        short_number(*limit)
+    )]
+    PoseOutOfRange {
+        /// Which pose ("odometry pose", "world pose").
+        pose: &'static str,
+        /// Which field: x, y or yaw.
+        field: &'static str,
+        /// The value given.
+        value: f64,
+        /// The bound on its magnitude.
+        limit: f64,
+        /// The unit of the value and the bound: m or rad.
+        unit: &'static str,
     },
 }

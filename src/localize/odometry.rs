@@ -14,11 +14,27 @@
 //! so positions and headings agree. The paper's own worked example (the vector
 //! `[1/√2, 1/√2]` is `[0, 1]` in a frame rotated by 45°) holds with this choice, as the tests
 //! check.
+//!
+//! **Bounds.** Every pose given to the conversion must be finite with |x|, |y| at most
+//! [`MAX_POSITION_M`] (1000 km) and |yaw| at most [`MAX_YAW_RAD`] (10⁶ rad, about 159 000
+//! turns, for odometry that reports its heading unwrapped); anything else is refused with
+//! [`LocalizeError::PoseOutOfRange`]. Within them an f64 still resolves 10⁻¹⁰ m and 10⁻¹⁰ rad,
+//! so no answer loses precision that matters; beyond them the answer is wrong without looking
+//! wrong: a yaw of 10³⁰⁰ wraps to an arbitrary angle (its f64 spacing is 10²⁸⁴ rad), and an x of
+//! 10³⁰⁸ overflows to infinity in the rotation.
 
 use super::LocalizeError;
 use nalgebra::{Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
+
+/// The largest |x| or |y| of a pose the conversion accepts, metres (1000 km: beyond any floor
+/// or any odometry drift, and where an f64 still resolves 10⁻¹⁰ m).
+pub const MAX_POSITION_M: f64 = 1e6;
+
+/// The largest |yaw| of a pose the conversion accepts, radians (about 159 000 turns of
+/// unwrapped heading; an f64 still resolves 10⁻¹⁰ rad there).
+pub const MAX_YAW_RAD: f64 = 1e6;
 
 /// A planar pose: position (metres) and heading (radians, counter-clockwise positive).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -42,12 +58,25 @@ impl Pose2 {
         Vector2::new(self.x, self.y)
     }
 
-    fn check(&self, what: &'static str) -> Result<(), LocalizeError> {
-        if self.x.is_finite() && self.y.is_finite() && self.yaw.is_finite() {
-            Ok(())
-        } else {
-            Err(LocalizeError::NotFinite { what })
+    /// Refuses a NaN, infinite or out-of-bounds field (see the module doc), naming it.
+    fn check(&self, pose: &'static str) -> Result<(), LocalizeError> {
+        for (field, value, limit, unit) in [
+            ("x", self.x, MAX_POSITION_M, "m"),
+            ("y", self.y, MAX_POSITION_M, "m"),
+            ("yaw", self.yaw, MAX_YAW_RAD, "rad"),
+        ] {
+            // `!(<=)` is also true for NaN.
+            if !(value.abs() <= limit) {
+                return Err(LocalizeError::PoseOutOfRange {
+                    pose,
+                    field,
+                    value,
+                    limit,
+                    unit,
+                });
+            }
         }
+        Ok(())
     }
 }
 
@@ -76,7 +105,8 @@ impl OdometryConversion {
     /// instant.
     ///
     /// # Errors
-    /// [`LocalizeError::NotFinite`] for a NaN or infinite input.
+    /// [`LocalizeError::PoseOutOfRange`] for a NaN, infinite or out-of-bounds field of either
+    /// pose (see the module doc).
     pub fn from_pair(world: Pose2, odom: Pose2) -> Result<Self, LocalizeError> {
         world.check("world pose")?;
         odom.check("odometry pose")?;
@@ -106,15 +136,37 @@ impl OdometryConversion {
     }
 
     /// An odometry pose in the world frame: `S(C→W)·odom + Vd`, `θw = θc + r`.
-    pub fn to_world(&self, odom: Pose2) -> Pose2 {
+    ///
+    /// # Errors
+    /// [`LocalizeError::PoseOutOfRange`] for an odometry pose out of bounds (see the module
+    /// doc), [`LocalizeError::NotFinite`] for a conversion with a NaN or infinite field.
+    pub fn to_world(&self, odom: Pose2) -> Result<Pose2, LocalizeError> {
+        self.check()?;
+        odom.check("odometry pose")?;
         let p = rotation2(self.r) * odom.position() + self.vd;
-        Pose2::new(p.x, p.y, wrap_angle(odom.yaw + self.r))
+        Ok(Pose2::new(p.x, p.y, wrap_angle(odom.yaw + self.r)))
     }
 
     /// A world pose in the odometry frame: `S(W→C)·(world − Vd)`, `θc = θw − r`.
-    pub fn to_odom(&self, world: Pose2) -> Pose2 {
+    ///
+    /// # Errors
+    /// As [`Self::to_world`], for the world pose.
+    pub fn to_odom(&self, world: Pose2) -> Result<Pose2, LocalizeError> {
+        self.check()?;
+        world.check("world pose")?;
         let p = rotation2(self.r).transpose() * (world.position() - self.vd);
-        Pose2::new(p.x, p.y, wrap_angle(world.yaw - self.r))
+        Ok(Pose2::new(p.x, p.y, wrap_angle(world.yaw - self.r)))
+    }
+
+    /// Refuses a conversion built by hand with a NaN or infinite `r` or `Vd`.
+    fn check(&self) -> Result<(), LocalizeError> {
+        if self.r.is_finite() && self.vd.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(LocalizeError::NotFinite {
+                what: "the conversion (r, Vd)",
+            })
+        }
     }
 
     /// A direction (unit-free vector) in odometry coordinates expressed in world coordinates.
@@ -152,10 +204,10 @@ mod tests {
         let world = Pose2::new(0.31, -0.12, 2.9);
         let odom = Pose2::new(-0.05, 0.4, -1.7);
         let conv = OdometryConversion::from_pair(world, odom).unwrap();
-        let w = conv.to_world(odom);
+        let w = conv.to_world(odom).unwrap();
         assert!((w.x - world.x).abs() < EPS && (w.y - world.y).abs() < EPS);
         assert!(wrap_angle(w.yaw - world.yaw).abs() < EPS);
-        let o = conv.to_odom(world);
+        let o = conv.to_odom(world).unwrap();
         assert!((o.x - odom.x).abs() < EPS && (o.y - odom.y).abs() < EPS);
         assert!(wrap_angle(o.yaw - odom.yaw).abs() < EPS);
     }
@@ -174,7 +226,7 @@ mod tests {
                 start.y + d * start.yaw.sin(),
                 start.yaw,
             );
-            let (a, b) = (conv.to_world(start), conv.to_world(moved));
+            let (a, b) = (conv.to_world(start).unwrap(), conv.to_world(moved).unwrap());
             let dir = (b.position() - a.position()) / d;
             let heading = Vector2::new(a.yaw.cos(), a.yaw.sin());
             assert!((dir - heading).norm() < EPS, "{dir} vs {heading}");
@@ -213,10 +265,10 @@ mod tests {
             )
             .unwrap();
             let p = Pose2::new(next() * 5.0, next() * 5.0, next() * PI);
-            let q = conv.to_odom(conv.to_world(p));
+            let q = conv.to_odom(conv.to_world(p).unwrap()).unwrap();
             assert!((q.position() - p.position()).norm() < 1e-12);
             assert!(wrap_angle(q.yaw - p.yaw).abs() < 1e-12);
-            let q = conv.to_world(conv.to_odom(p));
+            let q = conv.to_world(conv.to_odom(p).unwrap()).unwrap();
             assert!((q.position() - p.position()).norm() < 1e-12);
             assert!(wrap_angle(q.yaw - p.yaw).abs() < 1e-12);
         }
@@ -237,5 +289,56 @@ mod tests {
             Pose2::new(0.0, f64::INFINITY, 0.0)
         )
         .is_err());
+    }
+
+    #[test]
+    fn absurd_poses_are_refused_by_name_in_every_call() {
+        let conv =
+            OdometryConversion::from_pair(Pose2::new(1.0, 2.0, 0.5), Pose2::default()).unwrap();
+        let absurd = [
+            (Pose2::new(1e308, 0.0, 0.0), "x", "m"),
+            (Pose2::new(0.0, -1e7, 0.0), "y", "m"),
+            (Pose2::new(0.0, 0.0, 1e300), "yaw", "rad"),
+            (Pose2::new(0.0, 0.0, f64::NAN), "yaw", "rad"),
+            (Pose2::new(f64::NEG_INFINITY, 0.0, 0.0), "x", "m"),
+        ];
+        for (pose, field, unit) in absurd {
+            let errors = [
+                OdometryConversion::from_pair(Pose2::default(), pose).map(|c| c.r),
+                OdometryConversion::from_pair(pose, Pose2::default()).map(|c| c.r),
+                conv.to_world(pose).map(|p| p.x),
+                conv.to_odom(pose).map(|p| p.x),
+            ];
+            for result in errors {
+                match result {
+                    Err(LocalizeError::PoseOutOfRange {
+                        field: f, unit: u, ..
+                    }) => assert_eq!((f, u), (field, unit), "{pose:?}"),
+                    other => panic!("{pose:?}: {other:?}"),
+                }
+            }
+        }
+        let message = conv.to_world(absurd[0].0).unwrap_err().to_string();
+        assert_eq!(
+            message,
+            "odometry pose x = 1e308 is not usable: it must be finite and at most 1e6 m in \
+             magnitude"
+        );
+        // The bounds themselves are accepted, and so is an unwrapped heading of many turns.
+        let edge = Pose2::new(MAX_POSITION_M, -MAX_POSITION_M, -MAX_YAW_RAD);
+        assert!(conv.to_world(edge).is_ok() && conv.to_odom(edge).is_ok());
+        let turned = conv
+            .to_world(Pose2::new(0.0, 0.0, 0.3 + 2000.0 * PI))
+            .unwrap();
+        assert!((turned.yaw - 0.8).abs() < 1e-9, "{turned:?}");
+        // A conversion made by hand with a NaN is refused too.
+        let bad = OdometryConversion {
+            r: f64::NAN,
+            vd: Vector2::zeros(),
+        };
+        assert!(matches!(
+            bad.to_world(Pose2::default()),
+            Err(LocalizeError::NotFinite { .. })
+        ));
     }
 }

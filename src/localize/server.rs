@@ -10,6 +10,9 @@
 //!   "truth"?}`: the robot's current world pose, the odometry ↔ world conversion computed from
 //!   that pair ([`OdometryConversion::from_pair`]) and the odometry pose converted back to the
 //!   world with it.
+//!   Odometry that is NaN, infinite or out of bounds (|x|, |y| over 10⁶ m, |yaw| over
+//!   10⁶ rad: see [`super::odometry`]) → `{"error": "bad odometry: odometry pose x = 1e308 is
+//!   not usable: ...", "robot"}`.
 //! - anything else → `{"error": "..."}`; a robot that is not currently seen (never, or stale)
 //!   → `{"error": "robot 7 is not currently seen ...", "robot": 7}`. The connection stays up.
 //!
@@ -562,11 +565,14 @@ pub fn handle_request(line: &str, state: Option<&State>) -> Value {
         }));
     };
     let world = r.pose.pose2();
-    let conv = match OdometryConversion::from_pair(world, odom) {
+    // Out-of-bounds or non-finite odometry (x = 1e308, yaw = 1e300) is refused by name: the
+    // conversion's answer would be meaningless.
+    let converted = OdometryConversion::from_pair(world, odom)
+        .and_then(|conv| conv.to_world(odom).map(|back| (conv, back)));
+    let (conv, back) = match converted {
         Ok(c) => c,
         Err(e) => return with_id(json!({"error": format!("bad odometry: {e}"), "robot": robot})),
     };
-    let back = conv.to_world(odom);
     let pose = |p: Pose2| json!({"x": p.x, "y": p.y, "yaw": p.yaw});
     let mut v = json!({
         "reply": "odom",
@@ -642,6 +648,31 @@ mod tests {
         assert!((v["vd"][0].as_f64().unwrap() - vd[0]).abs() < 1e-12);
         assert!((v["vd"][1].as_f64().unwrap() - vd[1]).abs() < 1e-12);
         assert!((v["odom_in_world"]["x"].as_f64().unwrap() - 0.3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn absurd_odometry_gets_an_error_naming_the_field_not_an_answer() {
+        let s = state(false);
+        for (odom, fragment) in [
+            (
+                r#"{"x": 1e308, "y": 0, "yaw": 0}"#,
+                "odometry pose x = 1e308",
+            ),
+            (
+                r#"{"x": 0, "y": 0, "yaw": 1e300}"#,
+                "odometry pose yaw = 1e300",
+            ),
+            (r#"{"x": 0, "y": -2e6, "yaw": 0}"#, "odometry pose y = -2e6"),
+        ] {
+            let v = handle_request(&format!(r#"{{"robot": 1, "odom": {odom}}}"#), Some(&s));
+            let e = v["error"].as_str().unwrap_or_else(|| panic!("{odom}: {v}"));
+            assert!(
+                e.starts_with("bad odometry: ") && e.contains(fragment),
+                "{e}"
+            );
+            assert!(v.get("reply").is_none(), "{v}");
+            assert_eq!(v["robot"], 1);
+        }
     }
 
     #[test]

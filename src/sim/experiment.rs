@@ -765,7 +765,7 @@ fn run_with(
                 }
             }
         }
-        let believed = conversion.to_world(odom);
+        let believed = conversion.to_world(odom)?;
         let clearance_m = course.clearance_m(truth, carrying);
         min_clearance = min_clearance.min(clearance_m);
         let contact = clearance_m <= 0.0;
@@ -778,7 +778,7 @@ fn run_with(
                 t_s: t,
                 truth,
                 believed,
-                odometry: start_conversion.to_world(odom),
+                odometry: start_conversion.to_world(odom)?,
                 seen: false,
                 clearance_m,
                 cube,
