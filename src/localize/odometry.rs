@@ -65,8 +65,7 @@ impl Pose2 {
             ("y", self.y, MAX_POSITION_M, "m"),
             ("yaw", self.yaw, MAX_YAW_RAD, "rad"),
         ] {
-            // `!(<=)` is also true for NaN.
-            if !(value.abs() <= limit) {
+            if !value.is_finite() || value.abs() > limit {
                 return Err(LocalizeError::PoseOutOfRange {
                     pose,
                     field,
