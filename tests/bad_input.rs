@@ -819,6 +819,31 @@ fn calib_cases() -> Vec<FileCase> {
             "missing field `camera_matrix`",
         ),
         (
+            "two_names.yaml",
+            text(&format!(
+                "{CALIB}K: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   {k}\n"
+            )),
+            "both `camera_matrix` and `K` are given",
+        ),
+        (
+            "two_cameras.yaml",
+            text(&format!(
+                "{}---\n{}",
+                CALIB_ROS,
+                CALIB_ROS.replace("500.0, 0.0, 199.5", "510.0, 0.0, 199.5")
+            )),
+            "2 YAML documents (separated by `---`), and document 2 is a different calibration",
+        ),
+        (
+            "corrupt.yaml.gz",
+            {
+                let mut gz = vec![0x1f, 0x8b, 8, 0, 0, 0, 0, 0, 0, 3];
+                gz.extend_from_slice(b"not deflate data at all");
+                gz
+            },
+            "gzip-compressed, but it does not decompress",
+        ),
+        (
             "no_dist.yaml",
             text(CALIB.split("distortion_coefficients").next().unwrap()),
             "distortion_coefficients",
@@ -1044,6 +1069,11 @@ fn check_file_cases(cases: &[(PathBuf, &'static str)], args: &[&str], what: &str
                 "{name}: exit {:?}, want 2 and a message with the file name and {fragment:?}:\n{err}stdout: {}",
                 out.status.code(),
                 String::from_utf8_lossy(&out.stdout)
+            ));
+        }
+        if let Some(word) = RUST_WORDS.iter().find(|w| err.contains(*w)) {
+            failures.push(format!(
+                "{name}: the message names the Rust API ({word}):\n{err}"
             ));
         }
     }
@@ -1400,6 +1430,21 @@ fn every_world_map_defect_is_refused_with_the_file_and_the_problem() {
         ),
         ("no_markers.json", text("{}"), "missing field `markers`"),
         (
+            "a_string.json",
+            text("\"markers\""),
+            "expected a map {\"markers\"",
+        ),
+        (
+            "marker_string.json",
+            text(r#"{"markers": ["zero"]}"#),
+            "expected a marker {\"id\"",
+        ),
+        (
+            "size_text.json",
+            text(&good.replace("\"size\": 0.05", "\"size\": \"5 cm\"")),
+            "expected a number (metres or radians)",
+        ),
+        (
             "markers_object.json",
             text(r#"{"markers": {}}"#),
             "invalid type",
@@ -1418,7 +1463,7 @@ fn every_world_map_defect_is_refused_with_the_file_and_the_problem() {
         (
             "id_negative.json",
             text(&good.replace("\"id\": 3", "\"id\": -3")),
-            "invalid value",
+            "expected a marker id (an integer from 0)",
         ),
         (
             "id_text.json",
@@ -1469,8 +1514,18 @@ fn every_world_map_defect_is_refused_with_the_file_and_the_problem() {
                 if !e.contains(name) || !e.to_lowercase().contains(&fragment.to_lowercase()) {
                     failures.push(format!("{name}: {e:?} lacks the name or {fragment:?}"));
                 }
+                // The JSON reader's Rust type names are not for the person whose file it is.
+                if let Some(word) = RUST_WORDS.iter().find(|w| e.contains(*w)) {
+                    failures.push(format!("{name}: {e:?} names the Rust API ({word})"));
+                }
             }
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// Words of a Rust programmer's that no error message may show a user: type and function
+/// names that serde and the YAML reader put in their messages.
+const RUST_WORDS: [&str; 9] = [
+    "struct ", "u32", "u64", "f64", "i64", "Option<", "String", "from_str", "::",
+];

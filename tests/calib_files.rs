@@ -21,6 +21,14 @@
 //! file and compare with `cv2.fisheye.projectPoints` (within 1e-6 px, the only tolerance here:
 //! the projection's arithmetic, not the file, differs in the last bits), which checks that the
 //! four numbers are read as the k1..k4 that cv::fisheye means.
+//!
+//! The other ways OpenCV users save a calibration, all written by cv2.FileStorage: FileStorage
+//! JSON, gzip-compressed YAML/JSON/XML, and the matrices named `K`/`D`, `cameraMatrix`/
+//! `distCoeffs` or `camera_matrix`/`dist_coeffs` (one K as float32), read bit-exactly and
+//! round-tripped through every format, plain and gzip; our `.yml.gz` read by cv2. ROS files'
+//! `projection_matrix` against `cv2.getOptimalNewCameraMatrix(K, D, size, 0)` (what ROS's
+//! calibrator writes; relative 1e-12, the same arithmetic), and `rostopic echo` /
+//! `ros2 topic echo` output with its `---` separators.
 
 mod common;
 
@@ -764,4 +772,371 @@ fn cv2_reads_our_fisheye_files_as_the_tutorial_reads_its_own() {
         }
     }
     assert_eq!(identical, cals.len() / 2);
+}
+
+/// The camera matrix values of a ROS file's `projection_matrix` (12 values, row-major), read
+/// from the text as YAML.
+fn ros_projection_of(text: &str) -> Vec<f64> {
+    let lines: Vec<&str> = text.lines().collect();
+    let at = lines
+        .iter()
+        .position(|l| *l == "projection_matrix:")
+        .expect("a projection_matrix");
+    let data = lines[at + 3]
+        .strip_prefix("  data: [")
+        .and_then(|l| l.strip_suffix(']'))
+        .unwrap_or_else(|| panic!("data line: {}", lines[at + 3]));
+    data.split(", ").map(|v| v.parse().unwrap()).collect()
+}
+
+/// `getOptimalNewCameraMatrix` entries, relative: the blend of parity-undistorted border
+/// points is the same arithmetic as OpenCV's, so only ulps may differ (as in
+/// `tests/opencv_undistort_points.rs`).
+const NEW_CAMERA_REL_TOL: f64 = 1e-12;
+
+#[test]
+fn ros_projection_matrix_is_what_ros_calibrator_writes() {
+    let Some(path) = area_fixture("ros_projection.json") else {
+        return;
+    };
+    let cases = common::read_json(&path);
+    let cases = cases.as_array().expect("a list");
+    assert!(cases.len() >= 40, "{} cases", cases.len());
+    let (mut worst, mut degenerate) = (0.0f64, 0usize);
+    for (i, case) in cases.iter().enumerate() {
+        let what = format!("ros_projection case {i}");
+        let k = reprs(&case["camera_matrix"], &what);
+        let d = reprs(&case["distortion"], &what);
+        let size = ImageSize::new(
+            case["image_size"][0].as_u64().unwrap() as u32,
+            case["image_size"][1].as_u64().unwrap() as u32,
+        )
+        .unwrap();
+        let intrinsics = Intrinsics::new(k[0], k[4], k[2], k[5], k[1]).unwrap();
+        let model = CameraModel::new(intrinsics, Distortion::from_coeffs(&d).unwrap()).unwrap();
+        let mut cal = Calibration::new(model);
+        cal.image_size = Some(size);
+        let text = format_calibration(&cal, CalibFormat::RosYaml);
+        let p = ros_projection_of(&text);
+        let opencv = reprs(&case["new_camera_matrix"], &what);
+        if !(opencv.iter().all(|v| v.is_finite()) && opencv[0] > 0.0 && opencv[4] > 0.0) {
+            // A distortion that folds inside the image: OpenCV's matrix is degenerate (what
+            // ROS would write is unusable), overcam writes the unrectified [K | 0].
+            let expect: Vec<f64> = (0..3)
+                .flat_map(|r| [k[3 * r], k[3 * r + 1], k[3 * r + 2], 0.0])
+                .collect();
+            assert_eq!(p, expect, "{what}: OpenCV degenerate {opencv:?}");
+            degenerate += 1;
+            continue;
+        }
+        for r in 0..3 {
+            for c in 0..3 {
+                let (ours, theirs) = (p[4 * r + c], opencv[3 * r + c]);
+                let rel = (ours - theirs).abs() / theirs.abs().max(1.0);
+                assert!(
+                    rel <= NEW_CAMERA_REL_TOL,
+                    "{what}: P[{r}][{c}] = {ours}, cv2.getOptimalNewCameraMatrix {theirs}\n{text}"
+                );
+                worst = worst.max(rel);
+            }
+            assert_eq!(p[4 * r + 3].to_bits(), 0.0f64.to_bits(), "{what}: Tx/Ty");
+        }
+        // The camera itself (K and D) reads back unchanged: P is not read.
+        let (back, _) = overcam::camera::parse_calibration(&text, Path::new("ros.yaml")).unwrap();
+        assert_eq!(bits(&back), bits(&cal), "{what}");
+    }
+    assert!(
+        degenerate <= cases.len() / 4,
+        "{degenerate} degenerate cases"
+    );
+    println!(
+        "ros projection: {} cameras match cv2.getOptimalNewCameraMatrix(alpha 0), worst \
+         relative difference {worst:e}; {degenerate} degenerate in OpenCV written as [K | 0]",
+        cases.len() - degenerate
+    );
+
+    // Without an image size there is no new camera matrix: the unrectified [K | 0]. For a
+    // fisheye camera ROS's calibrator writes K with fx, fy divided by 1 + alpha: K at alpha 0.
+    let mut plain = nasty_calibration(5, 7, false);
+    plain.image_size = None;
+    let fisheye = nasty_fisheye(8, false);
+    assert!(fisheye.image_size.is_some());
+    for cal in [&plain, &fisheye] {
+        let p = ros_projection_of(&format_calibration(cal, CalibFormat::RosYaml));
+        let k = k_values(cal);
+        let expect: Vec<f64> = (0..3)
+            .flat_map(|r| [k[3 * r], k[3 * r + 1], k[3 * r + 2], 0.0])
+            .collect();
+        assert_eq!(p, expect, "{:?}", cal.model.distortion.lens());
+    }
+}
+
+#[test]
+fn opencv_json_gzip_and_other_names_written_by_cv2_read_bit_exactly() {
+    let (Some(manifest), Some(fixtures)) =
+        (area_fixture("variants.json"), common::opencv_dir("files"))
+    else {
+        return;
+    };
+    let manifest = common::read_json(&manifest);
+    let entries = manifest.as_array().expect("a list");
+    assert!(entries.len() >= 50, "{} fixtures", entries.len());
+    let dir = tempfile::tempdir().unwrap();
+    let (mut json, mut gz, mut named, mut float32) = (0, 0, 0, 0);
+    for (i, e) in entries.iter().enumerate() {
+        let file = e["file"].as_str().unwrap();
+        let cal = read_calibration(&fixtures.join(file)).unwrap_or_else(|err| panic!("{err}"));
+        assert_bits(&k_values(&cal), &reprs(&e["camera_matrix"], file), file);
+        assert_bits(
+            cal.model.distortion.coeffs(),
+            &reprs(&e["distortion"], file),
+            file,
+        );
+        let lens = if e["fisheye"].as_bool().unwrap() {
+            overcam::camera::LensModel::Fisheye
+        } else {
+            overcam::camera::LensModel::Standard
+        };
+        assert_eq!(cal.model.distortion.lens(), lens, "{file}");
+        let size = &e["image_size"];
+        assert_eq!(
+            cal.image_size,
+            Some(
+                ImageSize::new(
+                    size[0].as_u64().unwrap() as u32,
+                    size[1].as_u64().unwrap() as u32
+                )
+                .unwrap()
+            ),
+            "{file}"
+        );
+        let rms: f64 = e["rms"].as_str().unwrap().parse().unwrap();
+        assert_eq!(cal.rms_px.map(f64::to_bits), Some(rms.to_bits()), "{file}");
+        json += usize::from(file.ends_with(".json"));
+        gz += usize::from(file.ends_with(".gz"));
+        named +=
+            usize::from(e["k_name"] != "camera_matrix" || e["d_name"] != "distortion_coefficients");
+        float32 += usize::from(e["camera_matrix_dtype"] == "float32");
+        // Round trip through every format, plain and gzip-compressed.
+        for format in FORMATS {
+            if format_limitation(&cal, format).is_some() {
+                continue;
+            }
+            for ext in ["txt", "txt.gz"] {
+                check_file_round_trip(&dir.path().join(format!("rt_{i}.{ext}")), &cal, format);
+            }
+        }
+    }
+    assert!(
+        json >= 20 && gz >= 15 && named >= 20 && float32 == 2,
+        "{json} {gz} {named} {float32}"
+    );
+}
+
+#[test]
+fn cv2_filestorage_reads_our_gzip_files() {
+    let Some(python) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let mut cals = Vec::new();
+    let mut paths = Vec::new();
+    for (i, n) in [4, 5, 8, 14].iter().enumerate() {
+        let mut cal = nasty_calibration(*n, 3000 + i as u64, false);
+        cal.camera_name = None;
+        let path = dir.path().join(format!("ours_{i:02}.yml.gz"));
+        write_calibration(&path, &cal, CalibFormat::OpenCvYaml).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(&bytes[..2], &[0x1f, 0x8b], "gzip magic");
+        cals.push(cal);
+        paths.push(path);
+    }
+    let output = std::process::Command::new(&python)
+        .arg("-c")
+        .arg(CV2_READ_SCRIPT)
+        .args(&paths)
+        .output()
+        .expect("running python");
+    assert!(
+        output.status.success(),
+        "cv2 script failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let results: Value = serde_json::from_slice(&output.stdout).expect("JSON from the script");
+    let results = results.as_array().expect("a list");
+    assert_eq!(results.len(), cals.len());
+    for ((cal, path), r) in cals.iter().zip(&paths).zip(results) {
+        let what = path.display().to_string();
+        assert_bits(&k_values(cal), &reprs(&r["camera_matrix"], &what), &what);
+        assert_bits(
+            cal.model.distortion.coeffs(),
+            &reprs(&r["distortion"], &what),
+            &what,
+        );
+        // What cv2 writes for the values is our text, decompressed.
+        let ours = format_calibration(cal, CalibFormat::OpenCvYaml);
+        assert_eq!(ours, r["text"].as_str().unwrap(), "{what}");
+    }
+}
+
+/// One `sensor_msgs/msg/CameraInfo` message as `ros2 topic echo /camera_info` prints it.
+///
+/// Where the shape comes from: ros2cli's `ros2topic/verb/echo.py` prints, for each message,
+/// `message_to_yaml(msg, ...) + '---'`; rosidl_runtime_py's `message_to_yaml`
+/// (`convert.py`) is `yaml.dump(message_to_ordereddict(msg), allow_unicode=True,
+/// width=sys.maxsize, default_flow_style=False)`, the fields in the order of
+/// `sensor_msgs/msg/CameraInfo.msg` (header, height, width, distortion_model, d, k, r, p,
+/// binning_x, binning_y, roi), arrays as PyYAML's indentless block lists and floats as
+/// Python's `repr`. The values are the EuRoC MAV `cam0` calibration (752x480, plumb_bob), as a
+/// driver publishing it would send them.
+fn ros2_echo_message(sec: u64, k0: &str) -> String {
+    format!(
+        "header:
+  stamp:
+    sec: {sec}
+    nanosec: 763555527
+  frame_id: cam0
+height: 480
+width: 752
+distortion_model: plumb_bob
+d:
+- -0.28340811
+- 0.07395907
+- 0.00019359
+- 1.76187114e-05
+- 0.0
+k:
+- {k0}
+- 0.0
+- 367.215
+- 0.0
+- 457.296
+- 248.375
+- 0.0
+- 0.0
+- 1.0
+r:
+- 1.0
+- 0.0
+- 0.0
+- 0.0
+- 1.0
+- 0.0
+- 0.0
+- 0.0
+- 1.0
+p:
+- 381.3415
+- 0.0
+- 370.8624
+- 0.0
+- 0.0
+- 397.3951
+- 247.7802
+- 0.0
+- 0.0
+- 0.0
+- 1.0
+- 0.0
+binning_x: 0
+binning_y: 0
+roi:
+  x_offset: 0
+  y_offset: 0
+  height: 0
+  width: 0
+  do_rectify: false
+---
+"
+    )
+}
+
+/// The EuRoC `cam0` camera the echo messages carry.
+fn euroc_cam0(fx: f64) -> (Vec<u64>, Vec<u64>) {
+    let k = [fx, 0.0, 367.215, 0.0, 457.296, 248.375, 0.0, 0.0, 1.0];
+    let d = [-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05, 0.0];
+    (
+        k.iter().map(|v: &f64| v.to_bits()).collect(),
+        d.iter().map(|v: &f64| v.to_bits()).collect(),
+    )
+}
+
+#[test]
+fn ros_topic_echo_output_reads_as_the_camera_it_carries() {
+    let dir = tempfile::tempdir().unwrap();
+    let read = |name: &str, text: &str| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        read_calibration(&path)
+    };
+    let size = Some(ImageSize::new(752, 480).unwrap());
+
+    // `ros2 topic echo --once /camera_info > cam.yaml`: one message and its `---`.
+    let once = ros2_echo_message(1403636579, "458.654");
+    let cal = read("once.yaml", &once).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(bits(&cal), euroc_cam0(458.654));
+    assert_eq!(cal.image_size, size);
+    // A leading `---` too.
+    let cal = read("lead.yaml", &format!("---\n{once}")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(bits(&cal), euroc_cam0(458.654));
+
+    // Without --once, until Ctrl-C: the same camera in every message (stamps differ).
+    let stream: String = (0..5)
+        .map(|i| ros2_echo_message(1403636579 + i, "458.654"))
+        .collect();
+    let cal = read("stream.yaml", &stream).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(bits(&cal), euroc_cam0(458.654));
+
+    // Messages that disagree: refused, naming the count and the first that differs.
+    let changed = format!(
+        "{}{}{}",
+        ros2_echo_message(1, "458.654"),
+        ros2_echo_message(2, "458.654"),
+        ros2_echo_message(3, "460.0")
+    );
+    let err = read("changed.yaml", &changed).unwrap_err().to_string();
+    assert!(err.contains("changed.yaml: 3 YAML documents"), "{err}");
+    assert!(
+        err.contains("document 3 is a different calibration"),
+        "{err}"
+    );
+    assert!(err.contains("ros2 topic echo --once"), "{err}");
+    // A later message that is not a camera at all: named as well.
+    let broken = format!("{once}{}", once.replace("k:\n", "kk:\n"));
+    let err = read("broken.yaml", &broken).unwrap_err().to_string();
+    assert!(err.contains("document 2 cannot be read"), "{err}");
+    assert!(!err.contains("from_str"), "{err}");
+
+    // `ros2 topic echo --flow-style`: the same message on one line.
+    let flow = "{header: {stamp: {sec: 1403636579, nanosec: 763555527}, frame_id: cam0}, \
+                height: 480, width: 752, distortion_model: plumb_bob, d: [-0.28340811, \
+                0.07395907, 0.00019359, 1.76187114e-05, 0.0], k: [458.654, 0.0, 367.215, 0.0, \
+                457.296, 248.375, 0.0, 0.0, 1.0], r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, \
+                1.0], p: [381.3415, 0.0, 370.8624, 0.0, 0.0, 397.3951, 247.7802, 0.0, 0.0, 0.0, \
+                1.0, 0.0], binning_x: 0, binning_y: 0, roi: {x_offset: 0, y_offset: 0, height: \
+                0, width: 0, do_rectify: false}}\n---\n";
+    let cal = read("flow.yaml", flow).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(bits(&cal), euroc_cam0(458.654));
+
+    // ROS 1 `rostopic echo -n 1 /camera_info`: genpy's text (`K`/`D`, `seq`, quoted strings,
+    // "key: " before a nested map).
+    let ros1 = "header: \n  seq: 42\n  stamp: \n    secs: 1403636579\n    nsecs: 763555527\n  \
+                frame_id: \"cam0\"\nheight: 480\nwidth: 752\ndistortion_model: \"plumb_bob\"\n\
+                D: [-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05, 0.0]\n\
+                K: [458.654, 0.0, 367.215, 0.0, 457.296, 248.375, 0.0, 0.0, 1.0]\n\
+                R: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]\n\
+                P: [381.3415, 0.0, 370.8624, 0.0, 0.0, 397.3951, 247.7802, 0.0, 0.0, 0.0, 1.0, 0.0]\n\
+                binning_x: 0\nbinning_y: 0\nroi: \n  x_offset: 0\n  y_offset: 0\n  height: 0\n  \
+                width: 0\n  do_rectify: False\n---\n";
+    let cal = read("ros1.yaml", ros1).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(bits(&cal), euroc_cam0(458.654));
+    assert_eq!(cal.image_size, size);
+
+    // A fisheye camera_info (`equidistant`, k1..k4).
+    let fisheye = once
+        .replace(
+            "distortion_model: plumb_bob",
+            "distortion_model: equidistant",
+        )
+        .replace("- 1.76187114e-05\n- 0.0\nk:", "- 1.76187114e-05\nk:");
+    let cal = read("fisheye.yaml", &fisheye).unwrap_or_else(|e| panic!("{e}"));
+    assert!(cal.model.distortion.is_fisheye());
 }

@@ -341,6 +341,37 @@ pub enum CalibFileError {
         /// What in the file declares the fisheye model, e.g. `fisheye_model: 1`.
         declared_by: String,
     },
+    /// A YAML stream of several documents (`---` between them, as `ros2 topic echo` writes a
+    /// message after message) whose documents are not all the same calibration.
+    #[error("{path}: {count} YAML documents (separated by `---`), and {reason}; keep one (`ros2 topic echo --once` writes one message)")]
+    Documents {
+        /// The file.
+        path: PathBuf,
+        /// How many non-empty documents it has.
+        count: usize,
+        /// Which document differs from the first, and how.
+        reason: String,
+    },
+    /// The same matrix under two of its accepted names (`K` and `camera_matrix`).
+    #[error("{path}: both `{first}` and `{second}` are given, which are two names for the same {what}; keep one")]
+    DuplicateField {
+        /// The file.
+        path: PathBuf,
+        /// The first name found.
+        first: String,
+        /// The second.
+        second: String,
+        /// What both name ("camera matrix", "distortion vector").
+        what: String,
+    },
+    /// A gzip-compressed file that does not decompress.
+    #[error("{path}: gzip-compressed, but {reason}")]
+    Gzip {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong (corrupt data, more than the size limit decompressed).
+        reason: String,
+    },
     /// A calibration the chosen format cannot hold without changing the camera (Kalibr's
     /// pinhole camera has no skew and at most k1 k2 p1 p2).
     #[error("{path}: {format} cannot hold this calibration: {reason}")]

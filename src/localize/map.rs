@@ -39,6 +39,24 @@ impl MapMarker {
     }
 }
 
+/// The JSON reader's message with the Rust type names it gives for the fields
+/// (`expected u32`, `expected struct MapMarker`) in the file's own terms.
+fn plain_json_message(e: &serde_json::Error) -> String {
+    let mut message = e.to_string();
+    for (rust, plain) in [
+        ("struct WorldMap", "a map {\"markers\": [...]}"),
+        (
+            "struct MapMarker",
+            "a marker {\"id\", \"x\", \"y\", \"yaw\", \"size\"}",
+        ),
+        ("u32", "a marker id (an integer from 0)"),
+        ("f64", "a number (metres or radians)"),
+    ] {
+        message = message.replace(rust, plain);
+    }
+    message
+}
+
 /// Floor markers at known poses (world frame, z = 0).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct WorldMap {
@@ -67,7 +85,7 @@ impl WorldMap {
     /// non-positive size.
     pub fn from_json(text: &str) -> Result<Self, LocalizeError> {
         let map: WorldMap = serde_json::from_str(text).map_err(|e| LocalizeError::BadMap {
-            reason: e.to_string(),
+            reason: plain_json_message(&e),
         })?;
         map.validate()?;
         Ok(map)

@@ -27,7 +27,19 @@ Writes into the fixture folder:
 - `fisheye.json`: for each of those files what cv2.FileStorage reads back (values as repr,
   fisheye_model, the distortion's shape) and, as a check that the four numbers mean what
   cv::fisheye means by them, cv2.fisheye.projectPoints of fixed camera-frame points (up to 85
-  degrees off the axis) through the camera read back from the file.
+  degrees off the axis) through the camera read back from the file;
+- `variants/`: calibrations written by cv2.FileStorage the other ways people write them:
+  FileStorage JSON (`cvjson_NN.json`), gzip-compressed YAML, JSON and XML (`gz_NN.yml.gz`,
+  `.json.gz`, `.xml.gz`: FileStorage compresses a name ending in `.gz`), and the camera matrix
+  and distortion under other names (`K`/`D`, `cameraMatrix`/`distCoeffs`,
+  `camera_matrix`/`dist_coeffs`; `names_NN_*.yml` and `.json`), one of them with K as float32
+  (`dt: f`);
+- `variants.json`: for each of those files the names used and what cv2.FileStorage reads back
+  under them (values as repr), the lens model, the image size and the RMS error;
+- `ros_projection.json`: for random standard-model cameras (4 to 14 coefficients, strong
+  barrel and pincushion, a skew), `cv2.getOptimalNewCameraMatrix(K, D, size, 0)`, which ROS's
+  calibrator (`camera_calibration/calibrator.py`, `set_alpha(0.0)`) writes into the
+  projection matrix of a monocular camera.
 """
 
 import json
@@ -269,6 +281,93 @@ def generate_fisheye(out: pathlib.Path, rng) -> list:
     return manifest
 
 
+# The names the camera matrix and the distortion vector are written under besides OpenCV's
+# samples' camera_matrix / distortion_coefficients.
+OTHER_NAMES = [("K", "D"), ("cameraMatrix", "distCoeffs"), ("camera_matrix", "dist_coeffs")]
+
+
+def write_named(path: pathlib.Path, size, k, d, rms, fisheye, k_name, d_name) -> None:
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("image_width", int(size[0]))
+    fs.write("image_height", int(size[1]))
+    if fisheye:
+        fs.write("fisheye_model", 1)
+    fs.write(k_name, k)
+    fs.write(d_name, d)
+    fs.write("avg_reprojection_error", float(rms))
+    fs.release()
+
+
+def read_named(path: pathlib.Path, k_name, d_name, fisheye):
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    k = fs.getNode(k_name).mat()
+    d = fs.getNode(d_name).mat()
+    entry = {
+        "k_name": k_name,
+        "d_name": d_name,
+        "fisheye": bool(fisheye),
+        "camera_matrix": [r(x) for x in k.ravel()],
+        "camera_matrix_dtype": str(k.dtype),
+        "distortion": [r(x) for x in d.ravel()],
+        "image_size": [int(fs.getNode("image_width").real()), int(fs.getNode("image_height").real())],
+        "rms": r(fs.getNode("avg_reprojection_error").real()),
+    }
+    fs.release()
+    return entry
+
+
+def generate_variants(out: pathlib.Path, rng) -> list:
+    folder = out / "variants"
+    folder.mkdir()
+    cases = []
+    for i, n in enumerate([5, 8, 14, 4, 5]):
+        size = SIZES[i % len(SIZES)]
+        fx = rng.uniform(300.0, 2500.0)
+        k = np.array([[fx, 0.0, size[0] / 2 + rng.normal(0, 15)], [0.0, fx * rng.uniform(0.97, 1.03), size[1] / 2 + rng.normal(0, 15)], [0.0, 0.0, 1.0]])
+        fisheye = i == 3
+        if fisheye:
+            d = (rng.normal(size=4) * FISHEYE_SCALES).reshape(4, 1)
+        else:
+            d = (rng.normal(size=n) * np.array(SCALES[:n])).reshape(1, n)
+        cases.append((size, k, d, rng.uniform(0.1, 1.5), fisheye))
+    manifest = []
+    for i, (size, k, d, rms, fisheye) in enumerate(cases):
+        files = [(f"variants/cvjson_{i:02d}.json", "camera_matrix", "distortion_coefficients", k)]
+        files += [(f"variants/gz_{i:02d}.{ext}", "camera_matrix", "distortion_coefficients", k) for ext in ("yml.gz", "json.gz", "xml.gz")]
+        for j, (k_name, d_name) in enumerate(OTHER_NAMES):
+            # Case 1 stores K as float32 (dt f), as a script that built it with np.float32 would.
+            kk = k.astype(np.float32) if (i == 1 and j == 0) else k
+            for ext in ("yml", "json"):
+                files.append((f"variants/names_{i:02d}_{k_name}.{ext}", k_name, d_name, kk))
+        for name, k_name, d_name, kk in files:
+            write_named(out / name, size, kk, d, rms, fisheye, k_name, d_name)
+            manifest.append({"file": name, **read_named(out / name, k_name, d_name, fisheye)})
+    return manifest
+
+
+def ros_projection_cases(rng) -> list:
+    out = []
+    for i in range(40):
+        n = COUNTS[i % len(COUNTS)]
+        size = SIZES[i % len(SIZES)]
+        fx = rng.uniform(250.0, 3000.0)
+        skew = 1.5 if i == 7 else 0.0
+        k = np.array([[fx, skew, size[0] / 2 + rng.normal(0, 20)], [0.0, fx * rng.uniform(0.95, 1.05), size[1] / 2 + rng.normal(0, 20)], [0.0, 0.0, 1.0]])
+        d = rng.normal(size=n) * np.array(SCALES[:n])
+        if i % 4 == 1:
+            d[0] = -abs(d[0]) - 0.2  # strong barrel
+        elif i % 4 == 2:
+            d[0] = abs(d[0]) + 0.1  # pincushion
+        m, _ = cv2.getOptimalNewCameraMatrix(k, d, size, 0.0)
+        out.append({
+            "image_size": [int(size[0]), int(size[1])],
+            "camera_matrix": [r(x) for x in k.ravel()],
+            "distortion": [r(x) for x in d],
+            "new_camera_matrix": [r(x) for x in np.asarray(m).ravel()],
+        })
+    return out
+
+
 def generate(out: pathlib.Path, data: pathlib.Path) -> None:
     rng = np.random.default_rng(SEED)
     written = out / "written"
@@ -287,3 +386,8 @@ def generate(out: pathlib.Path, data: pathlib.Path) -> None:
     # A separate generator, so that the standard-model fixtures above keep their values.
     fisheye = generate_fisheye(out, np.random.default_rng(SEED + 1))
     (out / "fisheye.json").write_text(json.dumps(fisheye, indent=1))
+    # Separate generators again, so that the fixtures above keep their values.
+    variants = generate_variants(out, np.random.default_rng(SEED + 2))
+    (out / "variants.json").write_text(json.dumps(variants, indent=1))
+    ros = ros_projection_cases(np.random.default_rng(SEED + 3))
+    (out / "ros_projection.json").write_text(json.dumps(ros, indent=1))

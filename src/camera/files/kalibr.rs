@@ -32,7 +32,7 @@
 //! [`limitation`] before anything is written. Numbers are the shortest text that reads back to
 //! the same f64, with a `.` so that YAML 1.1 readers (PyYAML) take them as floats.
 
-use super::node::{parse_tree, Ctx, Node};
+use super::node::{parse_documents, Ctx, Node};
 use super::{camera_from_k, shortest_float, Calibration, DeclaredLens};
 use crate::camera::{CalibFileError, ImageSize, LensModel};
 use std::fmt::Write;
@@ -89,9 +89,13 @@ pub(crate) fn looks_like(tree: &Node) -> bool {
 }
 
 pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileError> {
-    let tree = parse_tree(text, ctx.path, "Kalibr camchain YAML")?;
-    let Node::Map(entries) = &tree else {
-        return Err(super::not_calibration(ctx, &tree));
+    let docs = parse_documents(text, ctx.path, "Kalibr camchain YAML")?;
+    super::one_calibration(ctx, &docs, |tree| parse_node(tree, ctx))
+}
+
+fn parse_node(tree: &Node, ctx: Ctx<'_>) -> Result<Calibration, CalibFileError> {
+    let Node::Map(entries) = tree else {
+        return Err(super::not_calibration(ctx, tree));
     };
     let first = entries
         .iter()
@@ -108,8 +112,8 @@ pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileEr
             }
             (format!("{key}."), node)
         }
-        None if tree.get("intrinsics").is_some() => (String::new(), &tree),
-        None => return Err(super::not_calibration(ctx, &tree)),
+        None if tree.get("intrinsics").is_some() => (String::new(), tree),
+        None => return Err(super::not_calibration(ctx, tree)),
     };
     read_camera(ctx, camera, &prefix)
 }

@@ -1,5 +1,7 @@
 //! Calibration files: OpenCV FileStorage YAML, ROS `camera_info` YAML, Kalibr camchain YAML
-//! and overcam's JSON (read and write), and OpenCV FileStorage XML (read only).
+//! and overcam's JSON (read and write), and OpenCV FileStorage XML and JSON (read only), each
+//! also gzip-compressed (`.yml.gz`, read by content; written for a name ending in `.gz`, as
+//! `cv2.FileStorage` does).
 //!
 //! Every format carries the lens model ([`LensModel`]): the fisheye model's four coefficients
 //! k1..k4 would otherwise read back as the standard model's k1 k2 p1 p2, a different camera.
@@ -9,7 +11,9 @@
 //!
 //! [`read_calibration`] detects the format (see [`detect_format`]); every reader checks the
 //! values as strictly as [`CameraModel`] does and names the file, the field and the problem in
-//! its [`CalibFileError`], with a "did you mean" hint for a misspelt field.
+//! its [`CalibFileError`], with a "did you mean" hint for a misspelt field, and never with the
+//! YAML or JSON parser's Rust names (`node::parser_message`). A YAML file of several
+//! documents is one calibration when they all agree ([`one_calibration`]).
 //! [`write_calibration`] writes atomically (a temporary file in the same folder, then a rename),
 //! so a reader never sees half a file.
 //!
@@ -82,7 +86,7 @@ impl Calibration {
 pub enum CalibFormat {
     /// OpenCV FileStorage YAML (`%YAML:1.0`, `!!opencv-matrix`), as OpenCV's calibration
     /// sample and `cv2.FileStorage` write it. Also what [`parse_calibration`] reports for
-    /// OpenCV FileStorage XML, which overcam reads but writes as YAML.
+    /// OpenCV FileStorage XML and JSON, which overcam reads but writes as YAML.
     OpenCvYaml,
     /// ROS `camera_info` YAML (camera_calibration_parsers): `plumb_bob`,
     /// `rational_polynomial`, or `equidistant` (the fisheye model).
@@ -97,9 +101,14 @@ pub enum CalibFormat {
 }
 
 impl CalibFormat {
-    /// The format a file name suggests for writing: `.json` is JSON, anything else is OpenCV
-    /// YAML (ROS files are `.yaml` too, so ROS must be asked for explicitly).
+    /// The format a file name suggests for writing: `.json` (or `.json.gz`) is JSON, anything
+    /// else is OpenCV YAML (ROS files are `.yaml` too, so ROS must be asked for explicitly).
     pub fn from_extension(path: &Path) -> Self {
+        let path = if is_gzip_name(path) {
+            Path::new(path.file_stem().unwrap_or_default())
+        } else {
+            path
+        };
         match path.extension().and_then(|e| e.to_str()) {
             Some(e) if e.eq_ignore_ascii_case("json") => CalibFormat::Json,
             _ => CalibFormat::OpenCvYaml,
@@ -122,8 +131,43 @@ impl fmt::Display for CalibFormat {
 /// `image_points` for 100 views of a 20x20 board is well under 2 MB.
 pub const MAX_CALIBRATION_FILE_BYTES: u64 = 64 << 20;
 
+/// True when a file name ends in `.gz`: [`write_calibration`] compresses it, as
+/// `cv2.FileStorage` does.
+fn is_gzip_name(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("gz"))
+}
+
+/// The bytes every gzip stream starts with.
+const GZIP_MAGIC: [u8; 2] = [0x1f, 0x8b];
+
+/// The content of gzip-compressed bytes, at most [`MAX_CALIBRATION_FILE_BYTES`] of it.
+fn gunzip(bytes: &[u8], path: &Path) -> Result<Vec<u8>, CalibFileError> {
+    use std::io::Read;
+    let mut out = Vec::new();
+    flate2::read::MultiGzDecoder::new(bytes)
+        .take(MAX_CALIBRATION_FILE_BYTES + 1)
+        .read_to_end(&mut out)
+        .map_err(|e| CalibFileError::Gzip {
+            path: path.to_path_buf(),
+            reason: format!("it does not decompress ({e})"),
+        })?;
+    if out.len() as u64 > MAX_CALIBRATION_FILE_BYTES {
+        return Err(CalibFileError::Gzip {
+            path: path.to_path_buf(),
+            reason: format!(
+                "it decompresses to more than the {MAX_CALIBRATION_FILE_BYTES}-byte limit for a \
+                 calibration file"
+            ),
+        });
+    }
+    Ok(out)
+}
+
 /// Reads a calibration file in any of the formats (detected from the content, not the
-/// extension).
+/// extension). A gzip-compressed file (`.yml.gz`, `.json.gz`, `.xml.gz`, as `cv2.FileStorage`
+/// writes them for a name ending in `.gz`) is decompressed first, by its content too.
 pub fn read_calibration(path: &Path) -> Result<Calibration, CalibFileError> {
     let io = |source| CalibFileError::Io {
         path: path.to_path_buf(),
@@ -151,6 +195,11 @@ pub fn read_calibration(path: &Path) -> Result<Calibration, CalibFileError> {
                 limit: MAX_CALIBRATION_FILE_BYTES,
             },
         })?;
+    let bytes = if bytes.starts_with(&GZIP_MAGIC) {
+        gunzip(&bytes, path)?
+    } else {
+        bytes
+    };
     let text = text_from_bytes(&bytes, path)?;
     parse_calibration(text, path).map(|(cal, _)| cal)
 }
@@ -195,6 +244,9 @@ pub fn parse_calibration(
     let cal = match format {
         CalibFormat::Json => json::parse(text, ctx)?,
         CalibFormat::OpenCvYaml if text.trim_start().starts_with('<') => xml::parse(text, ctx)?,
+        CalibFormat::OpenCvYaml if text.trim_start().starts_with('{') => {
+            opencv::parse_json(text, ctx)?
+        }
         CalibFormat::OpenCvYaml => opencv::parse(text, ctx)?,
         CalibFormat::RosYaml => ros::parse(text, ctx)?,
         CalibFormat::Kalibr => kalibr::parse(text, ctx)?,
@@ -203,13 +255,17 @@ pub fn parse_calibration(
 }
 
 /// Decides the format of calibration text:
-/// - JSON when the text is a JSON object;
-/// - OpenCV YAML when it starts with OpenCV's `%YAML:` header or has an `!!opencv-matrix` tag;
+/// - OpenCV FileStorage JSON (reported as [`CalibFormat::OpenCvYaml`]) when the text is a JSON
+///   object with an `"type_id": "opencv-matrix"` matrix, as `cv2.FileStorage` writes `.json`;
+/// - overcam JSON when it is any other JSON object;
+/// - OpenCV YAML when it starts with OpenCV's `%YAML:` header or has an `!!opencv-matrix` tag,
+///   or has a matrix map under one of OpenCV users' other names (`K`, `cameraMatrix`);
 ///   also OpenCV FileStorage XML, when the text starts with `<`;
 /// - Kalibr when the YAML map has no `camera_matrix` and has `cam0:`-style camera entries
 ///   (or, for a single camera, `intrinsics` at the top level);
 /// - ROS YAML when the YAML map has `distortion_model` or `projection_matrix`, or a
-///   `camera_matrix` without OpenCV's tag;
+///   `camera_matrix` without OpenCV's tag, or the flat `k`/`K` list of an echoed
+///   `sensor_msgs/CameraInfo` message;
 /// - otherwise a [`CalibFileError::NotCalibration`] (or the YAML syntax error) naming the file.
 pub fn detect_format(text: &str, path: &Path) -> Result<CalibFormat, CalibFileError> {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
@@ -222,7 +278,16 @@ pub fn detect_format(text: &str, path: &Path) -> Result<CalibFormat, CalibFileEr
     let mut json_error = None;
     if trimmed.starts_with('{') {
         match serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(text) {
-            Ok(_) => return Ok(CalibFormat::Json),
+            Ok(map) => {
+                let opencv_matrix = map.values().any(|v| {
+                    v.get("type_id").and_then(serde_json::Value::as_str) == Some("opencv-matrix")
+                });
+                return Ok(if opencv_matrix {
+                    CalibFormat::OpenCvYaml
+                } else {
+                    CalibFormat::Json
+                });
+            }
             // Maybe a YAML flow map (a ROS file), or our JSON with a NaN: decided below.
             Err(e) => json_error = Some(e),
         }
@@ -245,6 +310,11 @@ pub fn detect_format(text: &str, path: &Path) -> Result<CalibFormat, CalibFileEr
         }
         (Err(e), None) => return Err(e),
     };
+    if opencv::has_other_matrix_names(&tree)
+        || matches!(tree.get("dist_coeffs"), Some(Node::Map(_)))
+    {
+        return Ok(CalibFormat::OpenCvYaml);
+    }
     if tree.get("schema_version").is_some() || tree.get("dist_coeffs").is_some() {
         // Our JSON schema with something JSON cannot hold (NaN): the JSON reader names it.
         return Ok(CalibFormat::Json);
@@ -252,13 +322,61 @@ pub fn detect_format(text: &str, path: &Path) -> Result<CalibFormat, CalibFileEr
     if kalibr::looks_like(&tree) {
         return Ok(CalibFormat::Kalibr);
     }
+    let message_k = ["k", "K"]
+        .iter()
+        .any(|k| matches!(tree.get(k), Some(Node::Seq(_))));
     if tree.get("distortion_model").is_some()
         || tree.get("projection_matrix").is_some()
         || tree.get("camera_matrix").is_some()
+        || message_k
     {
         return Ok(CalibFormat::RosYaml);
     }
     Err(not_calibration(Ctx { path }, &tree))
+}
+
+/// The one calibration of a YAML stream's documents (empty ones already left out), each read
+/// with `read`: a single document, or several that are all the same calibration (what
+/// `ros2 topic echo /camera_info > cam.yaml` writes while it runs: the same message again and
+/// again, each followed by `---`). Several documents that differ are refused, naming the count
+/// and the first that differs, rather than one being picked silently.
+pub(crate) fn one_calibration(
+    ctx: Ctx<'_>,
+    docs: &[Node],
+    read: impl Fn(&Node) -> Result<Calibration, CalibFileError>,
+) -> Result<Calibration, CalibFileError> {
+    let Some((first, rest)) = docs.split_first() else {
+        return Err(CalibFileError::Empty {
+            path: ctx.path.to_path_buf(),
+        });
+    };
+    let cal = read(first)?;
+    for (i, doc) in rest.iter().enumerate() {
+        let number = i + 2;
+        let documents = |reason: String| CalibFileError::Documents {
+            path: ctx.path.to_path_buf(),
+            count: docs.len(),
+            reason,
+        };
+        match read(doc) {
+            Ok(other) if other == cal => {}
+            Ok(_) => {
+                return Err(documents(format!(
+                    "document {number} is a different calibration from document 1"
+                )))
+            }
+            Err(e) => {
+                // The inner message without its leading path, which the outer one has.
+                let text = e.to_string();
+                let prefix = format!("{}: ", ctx.path.display());
+                let detail = text.strip_prefix(&prefix).unwrap_or(&text);
+                return Err(documents(format!(
+                    "document {number} cannot be read: {detail}"
+                )));
+            }
+        }
+    }
+    Ok(cal)
 }
 
 /// The error for a document that has none of the calibration fields, saying what it looks
@@ -320,7 +438,8 @@ pub fn format_limitation(cal: &Calibration, format: CalibFormat) -> Option<Strin
 }
 
 /// Writes a calibration file atomically: the text goes to a temporary file in the same folder,
-/// which is then renamed over `path`. The calibration is validated first.
+/// which is then renamed over `path`. The calibration is validated first. A name ending in
+/// `.gz` is written gzip-compressed, as `cv2.FileStorage` writes it (and reads it back).
 pub fn write_calibration(
     path: &Path,
     cal: &Calibration,
@@ -343,6 +462,11 @@ pub fn write_calibration(
         });
     }
     let text = format_calibration(cal, format);
+    let bytes = if is_gzip_name(path) {
+        gzip(text.as_bytes())
+    } else {
+        text.into_bytes()
+    };
     let io = |source| CalibFileError::Io {
         path: path.to_path_buf(),
         source,
@@ -359,7 +483,7 @@ pub fn write_calibration(
     })?;
     let (tmp_path, mut file) = create_temp(&dir, name).map_err(io)?;
     let result = file
-        .write_all(text.as_bytes())
+        .write_all(&bytes)
         .and_then(|()| file.sync_all())
         .and_then(|()| {
             drop(file);
@@ -370,6 +494,14 @@ pub fn write_calibration(
         return Err(io(e));
     }
     Ok(())
+}
+
+/// `bytes` gzip-compressed (in memory, so it cannot fail).
+fn gzip(bytes: &[u8]) -> Vec<u8> {
+    let mut encoder = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+    // Writing to a Vec cannot fail.
+    let _ = encoder.write_all(bytes);
+    encoder.finish().unwrap_or_default()
 }
 
 /// A new, exclusively created temporary file `.<name>.<pid>.<n>.tmp` in `dir`.

@@ -135,10 +135,25 @@ impl<'de> Visitor<'de> for NodeVisitor {
     }
 }
 
-/// Parses YAML (or JSON) text into a [`Node`] tree. `.nan`/`.inf` become floats so that the
-/// readers can name the field that holds them; OpenCV's `.Nan` spelling stays a string and is
-/// recognised by [`Ctx::number`].
+/// Parses YAML (or JSON) text into a [`Node`] tree: the first of its documents (see
+/// [`parse_documents`]), or null when it has none.
 pub(crate) fn parse_tree(text: &str, path: &Path, what: &str) -> Result<Node, CalibFileError> {
+    Ok(parse_documents(text, path, what)?
+        .into_iter()
+        .next()
+        .unwrap_or(Node::Null))
+}
+
+/// Parses YAML (or JSON) text into the [`Node`] trees of its documents, empty ones (a lone
+/// `---`, as `ros2 topic echo` ends every message with) left out. `.nan`/`.inf` become floats
+/// so that the readers can name the field that holds them; OpenCV's `.Nan` spelling stays a
+/// string and is recognised by [`Ctx::number`]. Errors name the line and column and never the
+/// parser's own API (see [`parser_message`]).
+pub(crate) fn parse_documents(
+    text: &str,
+    path: &Path,
+    what: &str,
+) -> Result<Vec<Node>, CalibFileError> {
     let options = serde_saphyr::options! {
         non_finite_float_policy: serde_saphyr::NonFiniteFloatPolicy::PassThrough,
         with_snippet: false,
@@ -155,18 +170,124 @@ pub(crate) fn parse_tree(text: &str, path: &Path, what: &str) -> Result<Node, Ca
         }
         None => std::borrow::Cow::Borrowed(text),
     };
-    serde_saphyr::from_str_with_options::<Node>(&text, options).map_err(|e| {
+    let docs = serde_saphyr::from_multiple_with_options::<Node>(&text, options).map_err(|e| {
         let location = e
             .location()
             .map(|l| format!(" at line {} column {}", l.line(), l.column()))
             .unwrap_or_default();
-        let message = e.to_string();
-        let message = message.lines().next().unwrap_or("").trim().to_string();
         CalibFileError::Parse {
             path: path.to_path_buf(),
-            message: format!("not valid {what}{location}: {message}"),
+            message: format!("not valid {what}{location}: {}", parser_message(&e)),
         }
-    })
+    })?;
+    // A document that is only `~` or `null` is empty too.
+    Ok(docs.into_iter().filter(|d| *d != Node::Null).collect())
+}
+
+/// Words that belong to a Rust programmer, not to someone whose file was refused: the YAML
+/// parser's function, type and option names in its hints ("use from_str_multiple",
+/// "use Option<String>", "set DuplicateKeyPolicy in Options") and Rust's number types.
+const API_WORDS: [&str; 24] = [
+    "from_str",
+    "from_slice",
+    "from_reader",
+    "from_multiple",
+    "Option<",
+    "String",
+    "Cow<",
+    "&str",
+    "Options",
+    "Policy",
+    "serde",
+    "saphyr",
+    "::",
+    "deserialize",
+    "struct",
+    "u128",
+    "i128",
+    "u64",
+    "i64",
+    "u32",
+    "i32",
+    "f64",
+    "f32",
+    "usize",
+];
+
+/// The YAML parser's message for a user, without its location (the caller gives it): its own
+/// words for the errors whose message is Rust debug output (`budget breached: Nodes { .. }`)
+/// or names a Rust type (`invalid u128`), else the parser's first line with any clause that
+/// names its API (see [`API_WORDS`]) left out.
+pub(crate) fn parser_message(e: &serde_saphyr::Error) -> String {
+    use serde_saphyr::Error as E;
+    match e {
+        E::AliasError { error, .. } | E::WithSnippet { error, .. } => parser_message(error),
+        E::Budget { .. } => {
+            "the document is larger or more deeply nested than the YAML reader allows".to_string()
+        }
+        E::AliasReplayCounterOverflow { .. }
+        | E::AliasReplayLimitExceeded { .. }
+        | E::AliasExpansionLimitExceeded { .. }
+        | E::AliasReplayStackDepthExceeded { .. } => {
+            "too many alias (*name) expansions".to_string()
+        }
+        E::DuplicateMappingKey { key: Some(key), .. } => {
+            format!("the key `{key}` appears twice in one map")
+        }
+        E::DuplicateMappingKey { key: None, .. } => "a key appears twice in one map".to_string(),
+        E::BinaryNotUtf8 { .. } => "a !!binary value that is not UTF-8 text".to_string(),
+        E::InvalidScalar { ty, .. } => {
+            let what = match ty.as_bytes().first() {
+                Some(b'u' | b'i') => "integer",
+                Some(b'f') => "number",
+                Some(b'b') => "boolean",
+                _ => "value",
+            };
+            format!("not a valid {what}")
+        }
+        _ => {
+            let message = e.to_string();
+            let line = message.lines().next().unwrap_or("").trim();
+            without_api_words(without_location(line))
+        }
+    }
+}
+
+/// `message` without a trailing ` at line N, column M`.
+fn without_location(message: &str) -> &str {
+    match message.rfind(" at line ") {
+        Some(i) if message[i + 9..].starts_with(|c: char| c.is_ascii_digit()) => &message[..i],
+        _ => message,
+    }
+}
+
+/// `message` without its clauses (split at `; `, `, ` and `. `) that contain an [`API_WORDS`]
+/// word; "the YAML reader refused the document" when nothing is left.
+pub(crate) fn without_api_words(message: &str) -> String {
+    let mut kept = Vec::new();
+    for sentence in message.split("; ").flat_map(|part| part.split(". ")) {
+        let clauses: Vec<&str> = sentence.split(", ").collect();
+        if let Some(bad) = clauses
+            .iter()
+            .position(|c| API_WORDS.iter().any(|w| c.contains(w)))
+        {
+            // The clauses before the first that names the API still read as a sentence.
+            kept.extend(
+                clauses[..bad]
+                    .iter()
+                    .map(|c| c.trim())
+                    .filter(|c| !c.is_empty()),
+            );
+        } else {
+            kept.push(sentence.trim());
+        }
+    }
+    kept.retain(|c| !c.is_empty());
+    if kept.is_empty() {
+        "the YAML reader refused the document".to_string()
+    } else {
+        kept.join("; ")
+    }
 }
 
 /// OpenCV's and YAML's spellings of NaN and infinity, which may arrive as strings.
@@ -342,6 +463,67 @@ mod tests {
             closest("camera_matrix", ["Camera_Matrix"]),
             Some("Camera_Matrix".into())
         );
+    }
+
+    #[test]
+    fn parser_messages_never_name_the_parsers_api() {
+        let deep = format!("{}1{}", "[".repeat(3000), "]".repeat(3000));
+        let bomb = "a: &a [x, x, x, x, x, x, x, x, x, x]\n\
+                    b: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a, *a]\n\
+                    c: &c [*b, *b, *b, *b, *b, *b, *b, *b, *b, *b]\n\
+                    d: &d [*c, *c, *c, *c, *c, *c, *c, *c, *c, *c]\n\
+                    e: &e [*d, *d, *d, *d, *d, *d, *d, *d, *d, *d]\n\
+                    f: &f [*e, *e, *e, *e, *e, *e, *e, *e, *e, *e]\n\
+                    g: &g [*f, *f, *f, *f, *f, *f, *f, *f, *f, *f]\n";
+        let inputs = [
+            "a: [1, 2\n",
+            "a: 1\n a: 2\n",
+            "a: 1\na: 2\n",
+            "a: *nothing\n",
+            "a: !!binary gIA=\n",
+            "a: !!int x\n",
+            "key: \"unterminated\n",
+            "- a\nb: c\n",
+            "a: |\nb\n",
+            "{a: 1}}\n",
+            "a: @x\n",
+            "\t- a\n",
+            &deep,
+            bomb,
+        ];
+        let mut refused = 0;
+        for text in inputs {
+            let Err(e) = parse_documents(text, Path::new("t.yml"), "YAML") else {
+                continue;
+            };
+            refused += 1;
+            let message = e.to_string();
+            assert!(!message.contains('\n'), "{text:?}: {message}");
+            for word in API_WORDS.iter().chain(&["If you", "budget", "{"]) {
+                assert!(!message.contains(word), "{text:?}: {message}");
+            }
+        }
+        assert!(refused >= 10, "only {refused} inputs refused");
+        // The clause filter: the message is kept, the hint dropped.
+        assert_eq!(
+            without_api_words("multiple YAML documents detected; use from_str_multiple"),
+            "multiple YAML documents detected"
+        );
+        assert_eq!(
+            without_api_words("cannot deserialize null into string; use Option<String>"),
+            "the YAML reader refused the document"
+        );
+    }
+
+    #[test]
+    fn documents_are_split_and_empty_ones_dropped() {
+        let docs =
+            parse_documents("---\na: 1\n---\n---\nb: 2\n---\n", Path::new("t"), "YAML").unwrap();
+        assert_eq!(docs.len(), 2);
+        assert_eq!(docs[1].get("b"), Some(&Node::Int(2)));
+        assert!(parse_documents("---\n", Path::new("t"), "YAML")
+            .unwrap()
+            .is_empty());
     }
 
     #[test]

@@ -1,11 +1,15 @@
 //! OpenCV FileStorage YAML, as OpenCV's calibration samples and `cv2.FileStorage` write it.
 //!
 //! Reading takes `camera_matrix` and `distortion_coefficients` (`!!opencv-matrix` nodes with
-//! rows, cols, dt, data), `image_width`/`image_height` and `avg_reprojection_error` when present,
+//! rows, cols, dt, data; also under the names people give them with `fs.write`: `K`/`D`,
+//! `cameraMatrix`/`distCoeffs`, `dist_coeffs`, one name each), `image_width`/`image_height`
+//! and `avg_reprojection_error` when present,
 //! and ignores every other field OpenCV writes (calibration_time, nr_of_frames, flags,
 //! per_view_reprojection_errors, extrinsic_parameters, image_points, ...). Values are converted
 //! for their `dt` as OpenCV does (a `dt: f` value is rounded to f32), so the f64 values equal
-//! what `cv2.FileStorage(...).getNode(...).mat()` gives.
+//! what `cv2.FileStorage(...).getNode(...).mat()` gives. The same fields are read from
+//! FileStorage JSON (`{"type_id": "opencv-matrix", "rows", "cols", "dt", "data"}` objects, what
+//! `cv2.FileStorage("x.json", FILE_STORAGE_WRITE)` writes) and XML (`xml.rs`).
 //!
 //! The lens model: OpenCV's calibration tutorial (`camera_calibration.cpp`) writes
 //! `fisheye_model: 1` for a `cv::fisheye` calibration, and nothing else tells its four
@@ -24,22 +28,82 @@
 //! tutorial writes it: `fisheye_model: 1` before `camera_matrix`, and the distortion as the
 //! 4x1 column `cv::fisheye::calibrate` returns; the standard model's text has no marker.
 
-use super::node::{parse_tree, Ctx, Node};
+use super::node::{parse_documents, parse_tree, Ctx, Node};
 use super::{camera_from, distortion_values, image_size, read_mat, rms, Calibration, DeclaredLens};
 use crate::camera::{CalibFileError, LensModel};
 use std::fmt::Write;
 
+/// The names the camera matrix goes by in files written with `cv2.FileStorage`: OpenCV's
+/// samples' (first), OpenCV's API argument name, and the textbook `K`.
+const K_NAMES: [&str; 3] = ["camera_matrix", "cameraMatrix", "K"];
+
+/// The names of the distortion vector, likewise (`dist_coeffs` is also overcam JSON's name).
+const D_NAMES: [&str; 4] = ["distortion_coefficients", "distCoeffs", "dist_coeffs", "D"];
+
 /// The top-level fields this reader uses (excluded from "did you mean" suggestions).
-const KNOWN: [&str; 8] = [
+const KNOWN: [&str; 13] = [
     "image_width",
     "image_height",
     "camera_matrix",
+    "cameraMatrix",
+    "K",
     "distortion_coefficients",
+    "distCoeffs",
+    "dist_coeffs",
+    "D",
     "avg_reprojection_error",
     "camera_name",
     "fisheye_model",
     "distortion_model",
 ];
+
+/// True when a YAML map holds a matrix map under one of the camera matrix's other names
+/// (`K`, `cameraMatrix`): an OpenCV file even without the `!!opencv-matrix` tag. (A flat `K`
+/// list is an echoed ROS `CameraInfo` message instead.)
+pub(crate) fn has_other_matrix_names(tree: &Node) -> bool {
+    K_NAMES[1..]
+        .iter()
+        .any(|k| matches!(tree.get(k), Some(Node::Map(_))))
+}
+
+/// The field of `tree` under one of `names`: `None` when there is none, an error when two
+/// are given (which one is the camera?).
+fn by_names<'n>(
+    ctx: Ctx<'_>,
+    tree: &'n Node,
+    names: &[&'static str],
+    what: &str,
+) -> Result<Option<(&'static str, &'n Node)>, CalibFileError> {
+    let mut found = names
+        .iter()
+        .filter_map(|&name| tree.get(name).map(|node| (name, node)));
+    let first = found.next();
+    if let (Some((a, _)), Some((b, _))) = (first, found.next()) {
+        return Err(CalibFileError::DuplicateField {
+            path: ctx.path.to_path_buf(),
+            first: a.to_string(),
+            second: b.to_string(),
+            what: what.to_string(),
+        });
+    }
+    Ok(first)
+}
+
+/// The field under one of `names`, or the missing-field error for the first name (with a
+/// "did you mean" for a misspelling).
+fn required_by_names<'n>(
+    ctx: Ctx<'_>,
+    tree: &'n Node,
+    names: &[&'static str],
+    what: &str,
+) -> Result<(&'static str, &'n Node), CalibFileError> {
+    match by_names(ctx, tree, names, what)? {
+        Some(found) => Ok(found),
+        None => ctx
+            .required(tree, "", names[0], &KNOWN)
+            .map(|node| (names[0], node)),
+    }
+}
 
 /// OpenCV's YAML line wrap margin (`FileStorage::Impl::wrap_margin`).
 const WRAP_MARGIN: usize = 71;
@@ -48,38 +112,34 @@ const INDENT: usize = 3;
 
 pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileError> {
     let text = unescape_single_quotes(text);
-    let tree = parse_tree(&text, ctx.path, "OpenCV FileStorage YAML")?;
+    let docs = parse_documents(&text, ctx.path, "OpenCV FileStorage YAML")?;
+    super::one_calibration(ctx, &docs, |tree| parse_tree_opencv(tree, ctx))
+}
+
+/// OpenCV FileStorage JSON, as `cv2.FileStorage("x.json", FILE_STORAGE_WRITE)` writes it:
+/// the same fields as the YAML, matrices as `{"type_id": "opencv-matrix", "rows", "cols",
+/// "dt", "data"}` objects.
+pub(crate) fn parse_json(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileError> {
+    let tree = parse_tree(text, ctx.path, "OpenCV FileStorage JSON")?;
     parse_tree_opencv(&tree, ctx)
 }
 
 pub(crate) fn parse_tree_opencv(tree: &Node, ctx: Ctx<'_>) -> Result<Calibration, CalibFileError> {
     if !matches!(tree, Node::Map(_))
-        || (tree.get("camera_matrix").is_none()
-            && tree.get("distortion_coefficients").is_none()
+        || (K_NAMES
+            .iter()
+            .chain(&D_NAMES)
+            .all(|k| tree.get(k).is_none())
             && super::node::closest("camera_matrix", tree.keys()).is_none())
     {
         return Err(super::not_calibration(ctx, tree));
     }
-    let k = read_mat(
-        ctx,
-        ctx.required(tree, "", "camera_matrix", &KNOWN)?,
-        "camera_matrix",
-    )?;
-    let d_node = ctx.required(tree, "", "distortion_coefficients", &KNOWN)?;
-    let d = distortion_values(
-        ctx,
-        read_mat(ctx, d_node, "distortion_coefficients")?,
-        "distortion_coefficients",
-    )?;
+    let (k_field, k_node) = required_by_names(ctx, tree, &K_NAMES, "camera matrix")?;
+    let k = read_mat(ctx, k_node, k_field)?;
+    let (d_field, d_node) = required_by_names(ctx, tree, &D_NAMES, "distortion vector")?;
+    let d = distortion_values(ctx, read_mat(ctx, d_node, d_field)?, d_field)?;
     let lens = declared_lens(ctx, tree)?;
-    let model = camera_from(
-        ctx,
-        &k,
-        "camera_matrix",
-        &d,
-        "distortion_coefficients",
-        &lens,
-    )?;
+    let model = camera_from(ctx, &k, k_field, &d, d_field, &lens)?;
     let camera_name = match tree.get("camera_name") {
         Some(n) => Some(ctx.string(n, "camera_name")?),
         None => None,

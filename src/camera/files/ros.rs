@@ -8,22 +8,40 @@
 //! image_geometry uses for it) and takes exactly k1 k2 k3 k4; `fisheye` is read as a synonym.
 //! Other models are rejected.
 //! `rectification_matrix` and `projection_matrix` are not read (a monocular camera has R = I).
-//! A `sensor_msgs/CameraInfo` message saved with `rostopic echo` / `ros2 topic echo` (flat `K`
-//! and `D` lists, `k` and `d` in ROS 2, `width`/`height`) is read too.
+//! A `sensor_msgs/CameraInfo` message saved with `rostopic echo` / `ros2 topic echo` is read
+//! too: the message's fields `height`, `width`, `distortion_model` and the flat lists `D`, `K`
+//! (ROS 1) or `d`, `k` (ROS 2's lower-case names); `header`, `r`, `p`, `binning_*` and `roi`
+//! are ignored, and a width and height of 0 mean unknown. `ros2 topic echo` ends every message
+//! with `---`, so a file holds one YAML document per message: the file is read when its
+//! documents are all the same calibration (`--once`, or a driver's repeated message), and
+//! refused, naming the count, when they differ ([`super::one_calibration`]).
 //!
 //! Writing uses the key order of camera_calibration_parsers, with `rectification_matrix` = I
-//! and `projection_matrix` = [K | 0] (the unrectified monocular camera; ROS's calibrator
-//! would put its `getOptimalNewCameraMatrix` there instead). The model name is `plumb_bob` for
-//! up to 5 coefficients, `rational_polynomial` for more, and `equidistant` for a fisheye camera. `image_width`/`image_height` and
-//! `camera_name` are left out when unknown; ROS has no field for the calibration's RMS error,
-//! so `rms_px` is not written. Numbers are the shortest text that reads back to the same f64.
+//! and `projection_matrix` = [K′ | 0] as ROS's calibrator (`camera_calibration`'s
+//! `calibrator.py`, `set_alpha(0.0)` after calibrating, in every ROS 1 and ROS 2 branch) writes
+//! it, because `image_proc` rectifies into P, so [K | 0] would give rectified images with black
+//! borders and a different camera than ROS's own file:
+//! - the standard model: K′ = [`crate::camera::optimal_new_camera_matrix`] with alpha 0 at the
+//!   calibration's image size (`cv2.getOptimalNewCameraMatrix(K, D, size, 0)`: only valid
+//!   pixels);
+//! - the fisheye model: K′ = K; ROS's fisheye branch does not call
+//!   `estimateNewCameraMatrixForUndistortRectify` (its comment says it gave improper results)
+//!   but divides fx and fy by (1 + alpha), which is K itself at alpha 0;
+//! - without an image size (or when the distortion has no valid new camera matrix), K′ = K:
+//!   the unrectified monocular camera.
+//!
+//! `projection_matrix` is not read: K and D are the camera. The model name is `plumb_bob` for
+//! up to 5 coefficients, `rational_polynomial` for more, and `equidistant` for a fisheye
+//! camera. `image_width`/`image_height` and `camera_name` are left out when unknown; ROS has no
+//! field for the calibration's RMS error, so `rms_px` is not written. Numbers are the shortest
+//! text that reads back to the same f64.
 
-use super::node::{parse_tree, Ctx, Node};
+use super::node::{parse_documents, Ctx, Node};
 use super::{
     camera_from, distortion_values, image_size, read_mat, shortest_float, Calibration,
     DeclaredLens, Mat,
 };
-use crate::camera::{CalibFileError, ImageSize, LensModel};
+use crate::camera::{optimal_new_camera_matrix, CalibFileError, ImageSize, LensModel};
 use std::fmt::Write;
 
 /// The top-level fields of a ROS file (excluded from "did you mean" suggestions).
@@ -39,9 +57,14 @@ const KNOWN: [&str; 8] = [
 ];
 
 pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileError> {
-    let tree = parse_tree(text, ctx.path, "ROS camera_info YAML")?;
+    let docs = parse_documents(text, ctx.path, "ROS camera_info YAML")?;
+    super::one_calibration(ctx, &docs, |tree| parse_node(tree, ctx))
+}
+
+/// One document: a camera_calibration_parsers file or an echoed `CameraInfo` message.
+fn parse_node(tree: &Node, ctx: Ctx<'_>) -> Result<Calibration, CalibFileError> {
     if !matches!(tree, Node::Map(_)) {
-        return Err(super::not_calibration(ctx, &tree));
+        return Err(super::not_calibration(ctx, tree));
     }
     let model_name = match tree.get("distortion_model") {
         Some(n) => ctx.string(n, "distortion_model")?,
@@ -65,20 +88,20 @@ pub(crate) fn parse(text: &str, ctx: Ctx<'_>) -> Result<Calibration, CalibFileEr
     };
     let message_k = ["k", "K"].into_iter().find(|f| tree.get(f).is_some());
     let (k, k_field, d, d_field, size) = match message_k {
-        Some(k_field) if tree.get("camera_matrix").is_none() => message_form(ctx, &tree, k_field)?,
+        Some(k_field) if tree.get("camera_matrix").is_none() => message_form(ctx, tree, k_field)?,
         _ => {
             let k = read_mat(
                 ctx,
-                ctx.required(&tree, "", "camera_matrix", &KNOWN)?,
+                ctx.required(tree, "", "camera_matrix", &KNOWN)?,
                 "camera_matrix",
             )?;
-            let d_node = ctx.required(&tree, "", "distortion_coefficients", &KNOWN)?;
+            let d_node = ctx.required(tree, "", "distortion_coefficients", &KNOWN)?;
             let d = distortion_values(
                 ctx,
                 read_mat(ctx, d_node, "distortion_coefficients")?,
                 "distortion_coefficients",
             )?;
-            let size = image_size(ctx, &tree, &KNOWN)?;
+            let size = image_size(ctx, tree, &KNOWN)?;
             (k, "camera_matrix", d, "distortion_coefficients", size)
         }
     };
@@ -224,11 +247,24 @@ pub(crate) fn format(cal: &Calibration) -> String {
     matrix(&mut out, "distortion_coefficients", 1, d.len(), d);
     let identity = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
     matrix(&mut out, "rectification_matrix", 3, 3, &identity);
-    let mut p = Vec::with_capacity(12);
-    for r in 0..3 {
-        p.extend_from_slice(&k_data[3 * r..3 * r + 3]);
-        p.push(0.0);
-    }
-    matrix(&mut out, "projection_matrix", 3, 4, &p);
+    matrix(&mut out, "projection_matrix", 3, 4, &projection(cal));
     out
+}
+
+/// The projection matrix P = [K′ | 0] (3x4, row-major, pixels) that ROS's calibrator writes
+/// for a monocular camera (see the module doc for K′).
+pub(crate) fn projection(cal: &Calibration) -> [f64; 12] {
+    let k = match (cal.model.distortion.lens(), cal.image_size) {
+        (LensModel::Standard, Some(size)) => {
+            optimal_new_camera_matrix(&cal.model, size, 0.0, size, false)
+                .map_or(cal.model.intrinsics, |(k, _)| k)
+        }
+        _ => cal.model.intrinsics,
+    };
+    let k = k.matrix_row_major();
+    let mut p = [0.0; 12];
+    for r in 0..3 {
+        p[4 * r..4 * r + 3].copy_from_slice(&k[3 * r..3 * r + 3]);
+    }
+    p
 }
