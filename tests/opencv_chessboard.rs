@@ -55,14 +55,11 @@ use overcam::calib::{
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet};
 
-/// Fixture images (`<set>__<file>.png`) whose board OpenCV finds and ours does not: fisheye
-/// boards near the rim of the image circle, where the squares are far from parallelograms.
-const KNOWN_MISSES: [&str; 4] = [
-    "boofcv-fisheye-chessboard__21.png",
-    "boofcv-fisheye-chessboard__22.png",
-    "boofcv-fisheye-chessboard__26.png",
-    "pattylo-t265-fisheye__big_fisheye_10.png",
-];
+/// Fixture images (`<set>__<file>.png`) whose board OpenCV finds and ours does not.
+/// `big_fisheye_10`: a 9x6 board under strong horizontal motion blur (6-10 px on 24 px
+/// squares); at full resolution the saddle response of a blurred corner is a ridge along the
+/// blur, its maxima 1.5-4 px off the corner, and the corners are not point-symmetric.
+const KNOWN_MISSES: [&str; 1] = ["pattylo-t265-fisheye__big_fisheye_10.png"];
 
 const ORDER_TOL_SQUARES: f64 = 0.3;
 const SUBPIX_MEDIAN_TOL_PX: f64 = 0.05;

@@ -1,8 +1,15 @@
 //! Lattice growing: from a seed candidate and two neighbours, predict each next lattice
-//! position from the ones already found (linear extrapolation along a row or column, or the
+//! position from the ones already found (extrapolation along a row or column, or the
 //! parallelogram of three neighbours), accept the nearest unused candidate at least a third as
 //! strong as its predictors (or the strongest saddle response there), and repeat until
 //! nothing more can be added; then [`clean`] the lattice.
+//!
+//! Extrapolation along a row or column is local and follows its bending: with three corners
+//! behind, the next step is the last one turned and scaled as the step before it was turned
+//! and scaled into it ([`turned_step`]); with two, the last step repeated. A fisheye image
+//! bends a board's rows into arcs and shrinks its squares towards the rim (steps shrinking by
+//! a third from one square to the next on the boofcv set's domes), where repeating the last
+//! step lands a quarter of a spacing or more off and then on the corner after the next.
 
 use super::response::{is_point_symmetric, is_x_corner, peak_near, Candidate, FloatImage};
 use std::collections::HashMap as StdHashMap;
@@ -341,7 +348,15 @@ impl<'a> Grower<'a> {
     }
 
     /// Predicts lattice position `q` from its filled neighbours and returns the nearest
-    /// unused candidate near the prediction that passes the ring test.
+    /// unused candidate near the prediction that passes the ring test, else the strongest
+    /// response there (see [`Self::take_peak`]).
+    ///
+    /// Two predictions, the mean of every extrapolation and parallelogram: `bent`, with
+    /// [`turned_step`] along the rows and columns that have three corners behind `q`, and
+    /// `straight`, with the last step repeated. Where they differ, the bent one is searched
+    /// first and the straight one next (candidates near either, then the response map near
+    /// either): on a fisheye dome the steps shrink towards the rim, where the straight
+    /// prediction overshoots, but grow up to the dome's top, where the bent one does.
     fn predict_and_match(
         &mut self,
         cells: &HashMap<(i32, i32), usize>,
@@ -349,7 +364,8 @@ impl<'a> Grower<'a> {
         round: u32,
     ) -> Option<usize> {
         let get = |p: (i32, i32)| cells.get(&p).map(|&c| self.pos(c));
-        let (mut px, mut py, mut n) = (0.0f32, 0.0f32, 0usize);
+        // Sums of the bent and the straight predictions (x, y), and their count.
+        let (mut bent, mut straight, mut n) = ((0.0f32, 0.0f32), (0.0f32, 0.0f32), 0usize);
         let mut spacing = f32::MAX;
         let strength = |p: (i32, i32)| cells.get(&p).map_or(f32::MAX, |&c| self.point(c).strength);
         let mut weakest = f32::MAX;
@@ -357,8 +373,15 @@ impl<'a> Grower<'a> {
             if let (Some(a), Some(b)) =
                 (get((q.0 - di, q.1 - dj)), get((q.0 - 2 * di, q.1 - 2 * dj)))
             {
-                px += 2.0 * a.0 - b.0;
-                py += 2.0 * a.1 - b.1;
+                let last = (a.0 - b.0, a.1 - b.1);
+                let turned = match get((q.0 - 3 * di, q.1 - 3 * dj)) {
+                    Some(c) => turned_step(last, (b.0 - c.0, b.1 - c.1)),
+                    None => last,
+                };
+                bent.0 += a.0 + turned.0;
+                bent.1 += a.1 + turned.1;
+                straight.0 += a.0 + last.0;
+                straight.1 += a.1 + last.1;
                 n += 1;
                 weakest = weakest.min(strength((q.0 - di, q.1 - dj)));
                 spacing = spacing.min(dist(a, b));
@@ -370,8 +393,10 @@ impl<'a> Grower<'a> {
                 get((q.0, q.1 - dj)),
                 get((q.0 - di, q.1 - dj)),
             ) {
-                px += a.0 + b.0 - c.0;
-                py += a.1 + b.1 - c.1;
+                for sum in [&mut bent, &mut straight] {
+                    sum.0 += a.0 + b.0 - c.0;
+                    sum.1 += a.1 + b.1 - c.1;
+                }
                 n += 1;
                 weakest = weakest
                     .min(strength((q.0 - di, q.1)))
@@ -382,8 +407,36 @@ impl<'a> Grower<'a> {
         if n == 0 || spacing.is_nan() || spacing <= 1.0 {
             return None;
         }
-        let (px, py) = (px / n as f32, py / n as f32);
+        let k = 1.0 / n as f32;
+        let bent = (bent.0 * k, bent.1 * k);
+        let straight = (straight.0 * k, straight.1 * k);
         let r = self.search_fraction * spacing;
+        // The straight prediction too, where it is not the bent one's search disc.
+        let both = dist(bent, straight) > 0.5 * r;
+        let predictions: &[(f32, f32)] = if both { &[bent, straight] } else { &[bent] };
+        for &p in predictions {
+            if let Some(found) =
+                self.candidate_near(p, r, ACCEPT_RELATIVE * weakest, spacing, round)
+            {
+                return Some(found);
+            }
+        }
+        let min_fill = self.fill_strength.max(FILL_RELATIVE * weakest);
+        predictions
+            .iter()
+            .find_map(|&p| self.take_peak(p, r, min_fill, spacing, round))
+    }
+
+    /// The nearest unused candidate within `r` of `p` at least `min_strength` strong that
+    /// passes the ring test (at `spacing`).
+    fn candidate_near(
+        &self,
+        (px, py): (f32, f32),
+        r: f32,
+        min_strength: f32,
+        spacing: f32,
+        round: u32,
+    ) -> Option<usize> {
         let mut near: Vec<(usize, f32)> = Vec::new();
         self.index.for_each_near(px, py, r, |i| {
             if self.stamp[i] == round {
@@ -395,17 +448,24 @@ impl<'a> Grower<'a> {
             }
         });
         near.sort_by(|a, b| a.1.total_cmp(&b.1));
-        let min_strength = ACCEPT_RELATIVE * weakest;
-        let found = near.into_iter().map(|(i, _)| i).find(|&i| {
+        near.into_iter().map(|(i, _)| i).find(|&i| {
             self.cands[i].strength >= min_strength
                 && (self.ring.radius_fraction <= 0.0
                     || self.ring.passes(self.img, &self.cands[i], spacing))
-        });
-        if found.is_some() {
-            return found;
-        }
-        // No candidate: the strongest response near the prediction, if it is not a corner
-        // already in the lattice.
+        })
+    }
+
+    /// No candidate near `p`: the strongest response within `r` of it, at least `min_strength`
+    /// strong and not within half a `spacing` of a corner already in the lattice, as a new
+    /// point (index `cands.len() + k`).
+    fn take_peak(
+        &mut self,
+        (px, py): (f32, f32),
+        r: f32,
+        min_strength: f32,
+        spacing: f32,
+        round: u32,
+    ) -> Option<usize> {
         let c = peak_near(
             self.saddle,
             self.img.width,
@@ -413,7 +473,7 @@ impl<'a> Grower<'a> {
             px,
             py,
             r,
-            self.fill_strength.max(FILL_RELATIVE * weakest),
+            min_strength,
         )?;
         let mut taken = false;
         self.index.for_each_near(c.x, c.y, 0.5 * spacing, |i| {
@@ -427,6 +487,28 @@ impl<'a> Grower<'a> {
         self.extra.push(c);
         Some(self.cands.len() + self.extra.len() - 1)
     }
+}
+
+/// Largest change of length between two steps along a row or column that [`turned_step`]
+/// carries on (a factor): beyond it a step is more likely a wrong corner than the lattice.
+const MAX_STEP_RATIO: f32 = 3.0;
+
+/// The step along a row or column after `last`, which followed `before`: `last` turned and
+/// scaled as `before` was into it (the complex ratio `last² / before`: the angle between the
+/// steps carried on, their length ratio repeated). `last` itself when the two lengths differ
+/// by more than [`MAX_STEP_RATIO`] (or `before` is empty).
+pub(super) fn turned_step(last: (f32, f32), before: (f32, f32)) -> (f32, f32) {
+    let nb = before.0 * before.0 + before.1 * before.1;
+    let nl = last.0 * last.0 + last.1 * last.1;
+    let limit = MAX_STEP_RATIO * MAX_STEP_RATIO;
+    // Also false for NaN.
+    if !(nb > 0.0 && nl <= limit * nb && nb <= limit * nl) {
+        return last;
+    }
+    // r = last / before, as complex numbers.
+    let rx = (last.0 * before.0 + last.1 * before.1) / nb;
+    let ry = (last.1 * before.0 - last.0 * before.1) / nb;
+    (last.0 * rx - last.1 * ry, last.0 * ry + last.1 * rx)
 }
 
 fn dist(a: (f32, f32), b: (f32, f32)) -> f32 {

@@ -480,3 +480,24 @@ fn adaptive_refinement_is_closer_than_the_tutorial_window_on_small_squares() {
         "adaptive {e_adaptive} px, fixed {e_fixed} px"
     );
 }
+
+#[test]
+fn turned_step_follows_arcs_and_shrinking_steps() {
+    let close = |a: (f32, f32), b: (f32, f32)| (a.0 - b.0).abs() < 1e-3 && (a.1 - b.1).abs() < 1e-3;
+    // Equal steps along a circle: the next step is turned by the same angle again.
+    let p = |k: f32| (100.0 * (0.3 * k).cos(), 100.0 * (0.3 * k).sin());
+    let step = |k: f32| (p(k + 1.0).0 - p(k).0, p(k + 1.0).1 - p(k).1);
+    assert!(close(grid::turned_step(step(1.0), step(0.0)), step(2.0)));
+    // Steps shrinking geometrically along a line (a tilted board): the ratio carries on.
+    assert!(close(grid::turned_step((6.0, 0.0), (9.0, 0.0)), (4.0, 0.0)));
+    // Both at once: turned by 90° and halved.
+    assert!(close(
+        grid::turned_step((0.0, 4.0), (8.0, 0.0)),
+        (-2.0, 0.0)
+    ));
+    // A length ratio beyond 3, or no step before: the last step repeated.
+    assert_eq!(grid::turned_step((10.0, 0.0), (3.0, 0.0)), (10.0, 0.0));
+    assert_eq!(grid::turned_step((3.0, 0.0), (10.0, 0.0)), (3.0, 0.0));
+    assert_eq!(grid::turned_step((3.0, 1.0), (0.0, 0.0)), (3.0, 1.0));
+    assert_eq!(grid::turned_step((3.0, 1.0), (f32::NAN, 0.0)), (3.0, 1.0));
+}
