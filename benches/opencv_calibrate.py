@@ -16,7 +16,7 @@ to camera matrix:
   process (start-up, decoding, detection, sub-pixel, calibration with standard deviations,
   writing the YAML), with RAYON_NUM_THREADS=1 or 2; `--model fisheye` on fisheye sets.
 
-The sets are those of --data and of the repository's tests/data (tests/opencv/xc_sets.py).
+The sets are those of --data and of the repository's tests/data (tests/opencv/photo_sets.py).
 
 Each side runs --runs times per thread count; the median is reported (seconds), with the
 ratio OpenCV / overcam and both RMS values.
@@ -55,7 +55,7 @@ import benchjson
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests" / "opencv"))
 import xc_calibrate  # noqa: E402  (the fixture's refinement windows)
-from xc_sets import photo_sets  # noqa: E402
+from photo_sets import photo_sets  # noqa: E402
 
 EXE = ROOT / "target" / "release" / "overcam"
 FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE

@@ -4,7 +4,7 @@ NORMALIZE_IMAGE, + cornerSubPix 11x11/30/0.001 when found) against overcam's fin
 (+ refine_corners), on the same grey pixels (decoded by cv2, written as PNG to a temporary
 folder that `examples/bench_chessboard.rs`, release, reads), plus a board-free 1080p photo and a
 uniform 1080p frame. The sets are those of --data and of the repository's tests/data
-(tests/opencv/xc_sets.py).
+(tests/opencv/photo_sets.py).
 
 Per thread count (1 and 2) OpenCV runs in this process (cv2.setNumThreads) and overcam in a
 subprocess; each side times every image --runs times after a warm-up and keeps the median.
@@ -35,7 +35,7 @@ import benchjson
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests" / "opencv"))
-from xc_sets import photo_sets  # noqa: E402  (the shared data, then tests/data)
+from photo_sets import photo_sets  # noqa: E402  (the shared data, then tests/data)
 
 EXE = ROOT / "target" / "release" / "examples" / "bench_chessboard"
 FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE

@@ -2,7 +2,7 @@
 ground-truth renders.
 
 Per set with `"kind": "chessboard"` (`<set>.json`; the shared data and `tests/data`, see
-`xc_sets.py`; `dir` is the set's folder, `camera_model` its set.json's, default "standard"):
+`photo_sets.py`; `dir` is the set's folder, `camera_model` its set.json's, default "standard"):
 - every image is read in grey; images whose size differs from the set's majority size are
   skipped (recorded in `rejected` with the reason), like udacity's two 1281x721 photos;
 - findChessboardCorners(flags ADAPTIVE_THRESH | NORMALIZE_IMAGE), then
@@ -32,7 +32,7 @@ import time
 import cv2
 import numpy as np
 
-from xc_sets import photo_sets
+from photo_sets import photo_sets
 
 CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.001)
 FLAGS = {

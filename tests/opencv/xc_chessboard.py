@@ -1,7 +1,7 @@
 """Area `chessboard`: OpenCV's findChessboardCorners and the calibration cornerSubPix on the
 shared chessboard photos, for `tests/opencv_chessboard.rs`.
 
-For every set (the shared data and `tests/data`, `xc_sets.py`) whose `set.json` says `"kind": "chessboard"` (board from `pattern_size`), every
+For every set (the shared data and `tests/data`, `photo_sets.py`) whose `set.json` says `"kind": "chessboard"` (board from `pattern_size`), every
 image is read with `cv2.imread(IMREAD_GRAYSCALE)` and written as `images/<set>__<stem>.png`,
 so the Rust side sees the grey pixels OpenCV saw. `cases.json` lists, per case:
 - `png`, `set`, `file`, `size` [W, H], `pattern` [cols, rows];
@@ -27,7 +27,7 @@ import time
 import cv2
 import numpy as np
 
-from xc_sets import photo_sets
+from photo_sets import photo_sets
 
 FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
 SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.001)

@@ -2,7 +2,7 @@
 a synthetic wide lens where it is known to fail.
 
 The sets are those of the `--data` folder and of the repository's own `tests/data/`
-(`xc_sets.py`) whose `set.json` has `"kind": "chessboard"` and `"camera_model": "fisheye"`.
+(`photo_sets.py`) whose `set.json` has `"kind": "chessboard"` and `"camera_model": "fisheye"`.
 Per set (`dir` is its folder):
 - the corners of xc_calibrate.find_corners (findChessboardCorners ADAPTIVE_THRESH |
   NORMALIZE_IMAGE, then cornerSubPix with per-corner windows, 30 iterations, 0.001) are written, so overcam
@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 
 import xc_calibrate
-from xc_sets import REPO_DATA, photo_sets
+from photo_sets import REPO_DATA, photo_sets
 
 BASELINE = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
 FLAGS = {
