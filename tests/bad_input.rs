@@ -16,8 +16,7 @@
 //! Files (`--calib`, `--dict`, `--params`, and `/dev/zero` for each): one row per defect with
 //! the message fragment the error must contain; the command exits 2, names the file, does not
 //! panic, says nothing twice (an error chain whose cause is already quoted) and prints no
-//! result line. Floor-map JSON, which no subcommand reads yet, through
-//! `WorldMap::load`.
+//! result line. Floor-map JSON (`localize --map`) through `WorldMap::load`.
 //!
 //! Folder listings: entries that are not frames (subfolders, pipes) are named on stderr.
 //! File names that are not UTF-8, for every image command: processed, shown lossily in the

@@ -27,10 +27,16 @@ fn help(args: &[&str]) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr)
 }
 
+/// `--name`: two dashes and a letter (`---`, a YAML document separator, is not a flag).
+fn is_flag(w: &str) -> bool {
+    w.strip_prefix("--")
+        .is_some_and(|rest| rest.starts_with(|c: char| c.is_ascii_alphabetic()))
+}
+
 /// The long flags of a help text (`--name` as a word).
 fn flags_of(text: &str) -> BTreeSet<String> {
     text.split(|c: char| !(c.is_ascii_alphanumeric() || c == '-' || c == '_'))
-        .filter(|w| w.starts_with("--") && w.len() > 2)
+        .filter(|w| is_flag(w))
         .map(str::to_owned)
         .collect()
 }
@@ -126,11 +132,11 @@ fn every_flag_the_readme_shows_is_accepted() {
             }
         } else if words.first().is_some_and(|w| subs.iter().any(|s| s == w)) {
             0
-        } else if words.first().is_some_and(|w| w.starts_with("--")) {
+        } else if words.first().is_some_and(|w| is_flag(w)) {
             // Prose flags alone: some subcommand must have each.
             for w in &words {
                 let flag = w.split('=').next().unwrap_or(w);
-                if flag.starts_with("--") && flag.len() > 2 {
+                if is_flag(flag) {
                     checked += 1;
                     let foreign = FOREIGN.iter().any(|(f, _)| *f == flag);
                     if !foreign && !all.contains(&flag.to_owned()) {
@@ -154,7 +160,7 @@ fn every_flag_the_readme_shows_is_accepted() {
                 .split('=')
                 .next()
                 .unwrap_or(w);
-            if flag.starts_with("--") && flag.len() > 2 {
+            if is_flag(flag) {
                 checked += 1;
                 if !helps[*sub].contains(flag) {
                     bad.push(format!("`{command}`: overcam {sub} has no {flag}"));
