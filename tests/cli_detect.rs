@@ -360,3 +360,151 @@ fn degenerate_huge_and_busy_images_are_reported_or_processed_without_panic() {
     let huge = l[0]["error"].as_str().unwrap();
     assert!(huge.contains("limit"), "huge header: {huge}");
 }
+
+/// Markers `(id, side, x0, y0)` of `dictionary` on a white 400x300 image, as [`scene`].
+fn scene_of(dictionary: &str, markers: &[(u32, u32, u32, u32)]) -> GrayImage {
+    let dict = Dictionary::predefined(dictionary).unwrap();
+    let mut img = GrayImage::from_pixel(400, 300, Luma([255]));
+    for &(id, side, x0, y0) in markers {
+        let m = marker_image(dict, id as usize, side, 1).unwrap();
+        image::imageops::replace(&mut img, &m, x0 as i64, y0 as i64);
+    }
+    img
+}
+
+fn stderr_of(out: &std::process::Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// A 6x6 marker seen with the 4x4 default dictionary is a rejected candidate whose corners are
+/// the pasted square's (as a set: OpenCV does not orient what it cannot decode).
+#[test]
+fn rejected_candidates_give_their_corners_on_request() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("six.png");
+    scene_of("6x6_250", &[(30, 120, 50, 70)]).save(&p).unwrap();
+    let plain = lines(&overcam(&[
+        "detect".as_ref(),
+        "--refine".as_ref(),
+        "none".as_ref(),
+        p.as_os_str(),
+    ]));
+    assert_eq!(plain[0]["markers"].as_array().unwrap().len(), 0);
+    assert!(
+        plain[0]["rejected"].as_u64().unwrap() >= 1,
+        "{:?}",
+        plain[0]
+    );
+    assert!(plain[0].get("rejected_corners").is_none());
+
+    let out = overcam(&[
+        "detect".as_ref(),
+        "--refine".as_ref(),
+        "none".as_ref(),
+        "--rejected".as_ref(),
+        p.as_os_str(),
+    ]);
+    let l = &lines(&out)[0];
+    let quads = l["rejected_corners"].as_array().unwrap();
+    assert_eq!(quads.len() as u64, l["rejected"].as_u64().unwrap());
+    let mut outer: Vec<(f64, f64)> =
+        vec![(50.0, 70.0), (169.0, 70.0), (169.0, 189.0), (50.0, 189.0)];
+    outer.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let found = quads.iter().any(|q| {
+        let mut c: Vec<(f64, f64)> = q
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| (p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
+            .collect();
+        c.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        c == outer
+    });
+    assert!(found, "the pasted square is not among {quads:?}");
+}
+
+#[test]
+fn dict_auto_names_the_dictionary_that_explains_the_markers() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.png");
+    let b = dir.path().join("b.png");
+    scene_of("6x6_250", &[(3, 100, 30, 40), (120, 100, 220, 120)])
+        .save(&a)
+        .unwrap();
+    scene_of("6x6_250", &[(7, 110, 150, 90)]).save(&b).unwrap();
+    let out = overcam(&[
+        "detect".as_ref(),
+        "--dict".as_ref(),
+        "auto".as_ref(),
+        a.as_os_str(),
+        b.as_os_str(),
+    ]);
+    assert!(out.status.success(), "{}", stderr_of(&out));
+    // Id 120 needs 6x6_250; 6x6_1000 explains the markers too, but is larger.
+    assert!(
+        stderr_of(&out).contains("--dict auto chose 6x6_250: 3 markers"),
+        "{}",
+        stderr_of(&out)
+    );
+    let l = lines(&out);
+    let ids = |v: &Value| -> Vec<u64> {
+        let mut ids: Vec<u64> = v["markers"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| m["id"].as_u64().unwrap())
+            .collect();
+        ids.sort();
+        ids
+    };
+    assert_eq!((ids(&l[0]), ids(&l[1])), (vec![3, 120], vec![7]));
+    assert!(l.iter().all(|v| v["dictionary"] == "6x6_250"), "{l:?}");
+
+    // Nothing to explain: said, and the default used.
+    let e = dir.path().join("e.png");
+    GrayImage::from_pixel(64, 64, Luma([255])).save(&e).unwrap();
+    let out = overcam(&[
+        "detect".as_ref(),
+        "--dict".as_ref(),
+        "auto".as_ref(),
+        e.as_os_str(),
+    ]);
+    assert!(out.status.success());
+    assert!(
+        stderr_of(&out).contains("no predefined dictionary identifies a marker"),
+        "{}",
+        stderr_of(&out)
+    );
+    assert_eq!(lines(&out)[0]["dictionary"], "4x4_50");
+}
+
+#[test]
+fn the_default_dictionary_warns_when_another_explains_the_photo() {
+    let dir = tempfile::tempdir().unwrap();
+    let six = dir.path().join("six.png");
+    scene_of("6x6_250", &[(3, 100, 30, 40), (120, 100, 220, 120)])
+        .save(&six)
+        .unwrap();
+    let out = overcam(&["detect".as_ref(), six.as_os_str()]);
+    assert!(out.status.success());
+    let err = stderr_of(&out);
+    assert!(
+        err.contains("warning: no --dict was given, so 4x4_50 was used")
+            && err.contains("6x6_250 identifies 2 marker(s) where 4x4_50 identifies 0")
+            && err.contains("--dict 6x6_250"),
+        "{err}"
+    );
+    assert_eq!(lines(&out)[0]["dictionary"], "4x4_50");
+
+    // Right dictionary (given or the default): no warning.
+    let out = overcam(&[
+        "detect".as_ref(),
+        "--dict".as_ref(),
+        "6x6_250".as_ref(),
+        six.as_os_str(),
+    ]);
+    assert!(!stderr_of(&out).contains("warning"), "{}", stderr_of(&out));
+    setup(dir.path());
+    let out = overcam(&["detect".as_ref(), dir.path().join("two.png").as_os_str()]);
+    assert!(!stderr_of(&out).contains("warning"), "{}", stderr_of(&out));
+}

@@ -7,6 +7,7 @@ mod candidates;
 mod contours;
 mod detector;
 mod dictionary;
+mod dictionary_search;
 mod error;
 mod gray;
 mod marker_image;
@@ -25,6 +26,7 @@ pub use detector::{validate as validate_parameters, Detector, MAX_CANONICAL_SIDE
 pub use dictionary::{
     Dictionary, Identified, MarkerBits, MAX_DICTIONARY_FILE_BYTES, MAX_MARKER_SIZE, MIN_MARKER_SIZE,
 };
+pub use dictionary_search::{DictionarySearch, DictionarySearchError, DictionaryTally};
 pub use error::{DetectError, DictionaryError};
 pub use gray::gray_from_rgb;
 pub use marker_image::{marker_image, marker_svg, DEFAULT_QUIET_ZONE_CELLS};

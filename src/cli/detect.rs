@@ -2,11 +2,13 @@
 //! `--marker-length`, each marker's IPPE pose (both solutions and their ambiguity).
 
 use super::annotate;
-use super::common::{check_outputs, open_image, output_folder, write_image, Failures};
+use super::common::{check_outputs, open_gray, open_image, output_folder, write_image, Failures};
 use anyhow::Context;
 use image::DynamicImage;
 use nalgebra::Vector2;
-use overcam::aruco::{CornerRefine, Detection, Detector, DetectorParameters};
+use overcam::aruco::{
+    CornerRefine, Detection, Detector, DetectorParameters, Dictionary, DictionarySearch,
+};
 use overcam::camera::{read_calibration, CameraModel, UndistortMode};
 use overcam::path_json::with as with_path;
 use overcam::pose::{solve_square, MarkerLengths, PosePair, PoseSolution};
@@ -40,9 +42,17 @@ pub enum UndistortArg {
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Dictionary: OpenCV's name without DICT_, lower case (4x4_50, 6x6_250, aruco_original,
-    /// apriltag_36h11), or the path of a custom dictionary YAML.
-    #[arg(long, default_value = "4x4_50")]
-    dict: std::ffi::OsString,
+    /// apriltag_36h11), the path of a custom dictionary YAML, or `auto`: every predefined
+    /// dictionary is tried on the images and the one that explains their markers is used
+    /// (named on stderr and in each line; a dictionary file named `auto` is `./auto`)
+    /// [default: 4x4_50, with a warning on stderr when another dictionary explains the photos
+    /// better].
+    #[arg(long, value_name = "NAME|FILE|auto")]
+    dict: Option<std::ffi::OsString>,
+    /// Also list the corners of each rejected candidate (`"rejected_corners"`, pixels,
+    /// clockwise, as OpenCV's rejectedImgPoints), not only their count.
+    #[arg(long)]
+    rejected: bool,
     /// Corner refinement [default: subpix, or the --params file's method].
     #[arg(long, value_enum)]
     refine: Option<RefineArg>,
@@ -95,7 +105,6 @@ struct PoseSetup {
 /// Runs `overcam detect`.
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     super::common::thread_pool(args.threads)?;
-    let dictionary = super::common::load_dictionary(&args.dict)?;
     let mut params = match &args.params {
         Some(path) => DetectorParameters::load(path)?,
         None => DetectorParameters {
@@ -116,6 +125,17 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     if args.opencv_parity {
         params = params.opencv_parity();
     }
+    let choice = match args.dict.as_deref() {
+        Some(d) if d == "auto" => Choice::Auto,
+        Some(d) => Choice::Given(super::common::load_dictionary(d)?),
+        None => Choice::Default,
+    };
+    let search_params = params.clone();
+    let dictionary = match choice {
+        Choice::Given(d) => d,
+        Choice::Auto => auto_dictionary(&search_params, &args.images)?,
+        Choice::Default => Dictionary::predefined(DEFAULT_DICTIONARY)?.clone(),
+    };
     let mut detector = Detector::new(dictionary, params).with_context(|| match &args.params {
         Some(path) => format!("{}: bad detector parameters", path.display()),
         None => "bad detector parameters".to_string(),
@@ -141,7 +161,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         let mut read: Vec<&Path> = args.images.iter().map(PathBuf::as_path).collect();
         read.extend(args.calib.as_deref());
         read.extend(args.params.as_deref());
-        read.push(Path::new(&args.dict));
+        read.extend(args.dict.as_deref().filter(|d| *d != "auto").map(Path::new));
         let plan: Vec<(&Path, &Path)> = args
             .images
             .iter()
@@ -153,11 +173,145 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
 
     let mut failures = Failures::default();
     let mut stdout = std::io::stdout().lock();
+    let mut doubtful: Vec<&Path> = Vec::new();
     for path in &args.images {
-        let line = failures.json_line(path, detect_one(&mut detector, pose.as_ref(), args, path));
+        let result = detect_one(&mut detector, pose.as_ref(), args, path);
+        if args.dict.is_none() {
+            if let Ok(line) = &result {
+                if implausible(line, path) {
+                    doubtful.push(path);
+                }
+            }
+        }
+        let line = failures.json_line(path, result);
         writeln!(stdout, "{line}")?;
     }
+    drop(stdout);
+    if !doubtful.is_empty() {
+        check_default(&search_params, &doubtful);
+    }
     Ok(failures.exit_code())
+}
+
+/// The dictionary `detect` uses when `--dict` is not given (OpenCV's tutorials' too).
+const DEFAULT_DICTIONARY: &str = "4x4_50";
+
+/// Images of doubtful default reads searched with every dictionary, at most: the check costs
+/// about 22 decodings of each, so a long run of photos is not slowed by it.
+const MAX_CHECKED_IMAGES: usize = 3;
+
+/// How `--dict` was given.
+enum Choice {
+    Given(Dictionary),
+    Auto,
+    Default,
+}
+
+/// `--dict auto`: the predefined dictionary that best explains the markers of all `images`
+/// together (unreadable ones are left to the detection pass to report), said on stderr; the
+/// default dictionary, so said, when none identifies a marker.
+fn auto_dictionary(params: &DetectorParameters, images: &[PathBuf]) -> anyhow::Result<Dictionary> {
+    let mut search = DictionarySearch::new(params.clone())?;
+    for path in images {
+        if let Ok(gray) = open_gray(path) {
+            // A 0-pixel image adds nothing; the detection pass reports it.
+            let _ = search.add(&gray);
+        }
+    }
+    let Some(best) = search.best() else {
+        eprintln!(
+            "detect: --dict auto: no predefined dictionary identifies a marker in {} image(s); \
+             using {DEFAULT_DICTIONARY}",
+            search.images()
+        );
+        return Ok(Dictionary::predefined(DEFAULT_DICTIONARY)?.clone());
+    };
+    let ranking = search.ranking();
+    let runner_up = ranking
+        .iter()
+        .find(|t| family(t.name) != family(best.name))
+        .map(|t| {
+            format!(
+                "; next best of another kind: {} ({} markers)",
+                t.name, t.markers
+            )
+        })
+        .unwrap_or_default();
+    eprintln!(
+        "detect: --dict auto chose {}: {} markers ({} read without correction, ids up to {}) in \
+         {} of {} image(s){runner_up}",
+        best.name,
+        best.markers,
+        best.exact,
+        best.max_id.unwrap_or(0),
+        best.images,
+        search.images()
+    );
+    Ok(Dictionary::predefined(best.name)?.clone())
+}
+
+/// The kind of a predefined dictionary: `4x4` for `4x4_50` … `4x4_1000` (which share codes),
+/// the name itself for the others.
+fn family(name: &str) -> &str {
+    match name.split_once('_') {
+        Some((size, _)) if size.contains('x') => size,
+        _ => name,
+    }
+}
+
+/// A default-dictionary read that may come from another dictionary: no marker among
+/// candidates, a marker read with corrected bits, or one id twice (each said on stderr).
+fn implausible(line: &Value, path: &Path) -> bool {
+    let markers = line["markers"].as_array().map_or(&[][..], Vec::as_slice);
+    let rejected = line["rejected"].as_u64().unwrap_or(0);
+    let mut ids: Vec<u64> = markers.iter().filter_map(|m| m["id"].as_u64()).collect();
+    ids.sort_unstable();
+    let mut twice: Vec<u64> = ids
+        .windows(2)
+        .filter(|w| w[0] == w[1])
+        .map(|w| w[0])
+        .collect();
+    twice.dedup();
+    if !twice.is_empty() {
+        eprintln!(
+            "detect: {}: id(s) {twice:?} found more than once with the default dictionary \
+             {DEFAULT_DICTIONARY}",
+            path.display()
+        );
+    }
+    let corrected = markers.iter().any(|m| m["hamming"].as_u64() != Some(0));
+    !twice.is_empty() || corrected || (markers.is_empty() && rejected > 0)
+}
+
+/// With no `--dict`: searches up to [`MAX_CHECKED_IMAGES`] of the `doubtful` images with every
+/// dictionary and warns when one explains more markers than the default.
+fn check_default(params: &DetectorParameters, doubtful: &[&Path]) {
+    let Ok(mut search) = DictionarySearch::new(params.clone()) else {
+        return;
+    };
+    let checked: Vec<&Path> = doubtful.iter().copied().take(MAX_CHECKED_IMAGES).collect();
+    for path in &checked {
+        if let Ok(gray) = open_gray(path) {
+            let _ = search.add(&gray);
+        }
+    }
+    let (Some(best), Some(default)) = (search.best(), search.tally(DEFAULT_DICTIONARY)) else {
+        return;
+    };
+    if best.name == DEFAULT_DICTIONARY || best.exact <= default.exact {
+        return;
+    }
+    let names: Vec<String> = checked.iter().map(|p| p.display().to_string()).collect();
+    eprintln!(
+        "detect: warning: no --dict was given, so {DEFAULT_DICTIONARY} was used, but in {} \
+         {} identifies {} marker(s) where {DEFAULT_DICTIONARY} identifies {}: pass --dict {} \
+         (or --dict auto)",
+        names.join(", "),
+        best.name,
+        best.exact,
+        default.exact,
+        best.name
+    );
 }
 
 fn detect_one(
@@ -204,17 +358,26 @@ fn detect_one(
         write_image(&DynamicImage::ImageRgb8(drawn), &out)?;
     }
 
-    Ok(with_path(
+    let mut line = with_path(
         json!({
             "width": width,
             "height": height,
             "detect_ms": (detect_ms * 1000.0).round() / 1000.0,
             "markers": markers_json(&detection, &poses),
             "rejected": detection.rejected.len(),
+            "dictionary": detector.dictionary().name(),
         }),
         "image",
         path,
-    ))
+    );
+    if args.rejected {
+        line["rejected_corners"] = json!(detection
+            .rejected
+            .iter()
+            .map(|c| c.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>())
+            .collect::<Vec<_>>());
+    }
+    Ok(line)
 }
 
 /// The annotation of `image` in `dir`: its stem (its own bytes, so that a name that is not
