@@ -2,6 +2,11 @@
 //! NORMALIZE_IMAGE)` on every shared chessboard photo (fixtures from
 //! `tests/opencv/xc_chessboard.py`, on the grey pixels OpenCV saw).
 //!
+//! Boards of the set's own pattern are also given to `findChessboardCornersSB` (NORMALIZE_IMAGE
+//! | EXHAUSTIVE): a board either OpenCV detector finds must be found. Where only SB finds it
+//! (classic OpenCV does not), ours is compared with SB's corners as point sets (SB may start
+//! at another corner), within the order tolerance.
+//!
 //! Checked per image: the same found / not-found; the same order (corner by corner, OpenCV's
 //! raw corners against ours); after the calibration refinement (`cornerSubPix` 11×11, 30
 //! iterations, 0.001 px) on both sides, the distance between the two corner sets.
@@ -55,11 +60,14 @@ use overcam::calib::{
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet};
 
-/// Fixture images (`<set>__<file>.png`) whose board OpenCV finds and ours does not.
-/// `big_fisheye_10`: a 9x6 board under strong horizontal motion blur (6-10 px on 24 px
-/// squares); at full resolution the saddle response of a blurred corner is a ridge along the
-/// blur, its maxima 1.5-4 px off the corner, and the corners are not point-symmetric.
-const KNOWN_MISSES: [&str; 1] = ["pattylo-t265-fisheye__big_fisheye_10.png"];
+/// Fixture images (`<set>__<file>.png`) whose board OpenCV (classic or SB) finds and ours
+/// does not.
+/// `calibration4`: a 9x6 board whose top row of squares is cut by the image edge, its top
+/// corners 8.6 px from it; only SB finds it. Our lattice tests sample the squares around a
+/// corner 0.35 spacing away along both axes (about 35 px) and its point symmetry on a ring of a fifth of a
+/// spacing (14 px), both beyond the image there, so the top row is dropped (a grey band
+/// added above does not help: the cut squares are 8 px tall).
+const KNOWN_MISSES: [&str; 1] = ["udacity-carnd-camera-cal__calibration4.png"];
 
 const ORDER_TOL_SQUARES: f64 = 0.3;
 const SUBPIX_MEDIAN_TOL_PX: f64 = 0.05;
@@ -138,6 +146,8 @@ fn chessboard_matches_opencv() {
     let mut unrefined = 0;
     let mut missed_known: BTreeSet<String> = BTreeSet::new();
     let mut crowded_dists: Vec<f64> = Vec::new();
+    let mut sb_boards = 0;
+    let mut sb_only: Vec<String> = Vec::new();
     let mut images: BTreeMap<String, GrayImage> = BTreeMap::new();
     let fixture_pngs: BTreeSet<&str> = fixture["cases"]
         .as_array()
@@ -181,9 +191,44 @@ fn chessboard_matches_opencv() {
             }
             continue;
         }
-        if cv_found && ours.is_none() && KNOWN_MISSES.contains(&png) && kind == "board" {
+        let sb_found = kind == "board"
+            && case["sb_found"]
+                .as_bool()
+                .unwrap_or_else(|| panic!("{png}: the fixture has no sb_found (regenerate it)"));
+        if sb_found {
+            sb_boards += 1;
+        }
+        if (cv_found || sb_found)
+            && ours.is_none()
+            && KNOWN_MISSES.contains(&png)
+            && kind == "board"
+        {
             println!("{label}: known miss (issue 17)");
             missed_known.insert(png.to_string());
+            continue;
+        }
+        if sb_found && !cv_found {
+            // Only SB finds it: ours must too, on SB's corners.
+            let Some(ours) = &ours else {
+                failures.push(format!(
+                    "{label}: findChessboardCornersSB finds it, overcam does not"
+                ));
+                continue;
+            };
+            let sb = points(&case["sb_corners"]);
+            let tol = ORDER_TOL_SQUARES * min_spacing(&sb, board);
+            let mut nearest: Vec<f64> = ours
+                .iter()
+                .map(|p| sb.iter().map(|q| (p - q).norm()).fold(f64::MAX, f64::min))
+                .collect();
+            nearest.sort_by(f64::total_cmp);
+            let med = nearest[nearest.len() / 2];
+            if med > tol {
+                failures.push(format!(
+                    "{label}: found where only SB finds it, {med:.2} px from SB's corners (tolerance {tol:.2})"
+                ));
+            }
+            sb_only.push(format!("{png} ({med:.3} px)"));
             continue;
         }
         if ours.is_some() != cv_found {
@@ -270,6 +315,10 @@ fn chessboard_matches_opencv() {
          returned a sub-board (we do not): {sub_boards}; OpenCV corners left unrefined \
          (integer quad corners, not compared): {unrefined}",
         all.len()
+    );
+    println!(
+        "findChessboardCornersSB found {sb_boards} of the boards; {} found by SB and not by the classic detector, found by overcam (median distance to SB's corners): {sb_only:?}",
+        sb_only.len()
     );
     println!(
         "odd×odd views in OpenCV's order turned by 180° (at most {ODD_ODD_ORDER_MISSES_MAX}): {}: {:?}",

@@ -9,6 +9,10 @@ so the Rust side sees the grey pixels OpenCV saw. `cases.json` lists, per case:
   NORMALIZE_IMAGE)` (row by row, pixels), `ms` its time (perf_counter, one call);
 - `subpix`: those corners after `cornerSubPix(gray, c, (11, 11), (-1, -1), (EPS + MAX_ITER,
   30, 0.001))` (the calibration refinement);
+- for the set's own pattern (`kind` `board`) also `sb_found`, `sb_corners` and `sb_ms` of
+  `findChessboardCornersSB(gray, pattern, CALIB_CB_NORMALIZE_IMAGE | CALIB_CB_EXHAUSTIVE)`,
+  the sector-based detector searching its hardest (`CALIB_CB_ACCURACY` only refines, and
+  triples the time): a board either detector finds must be found;
 - `kind`: `board` (the set's pattern), `transposed` (rows x cols, OpenCV finds the same board
   with rows of the other length), `wrong` (another size: 8x6, 10x7, 9x5; OpenCV's answer is
   recorded; it finds a sub-board of a larger board now and then) or `empty` (photos of the
@@ -67,6 +71,18 @@ def detect(gray, pattern):
     return case
 
 
+SB_FLAGS = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE
+
+
+def detect_sb(gray, pattern):
+    start = time.perf_counter()
+    found, corners = cv2.findChessboardCornersSB(gray, pattern, flags=SB_FLAGS)
+    case = {"sb_found": bool(found), "sb_ms": (time.perf_counter() - start) * 1e3}
+    if found:
+        case["sb_corners"] = corners.reshape(-1, 2).astype(float).tolist()
+    return case
+
+
 def render_board(angle_deg, first_black, cols=9, rows=7, sq=28, size=(640, 480)):
     """A board of (cols + 1) x (rows + 1) squares with a one-square white margin, turned by
     `angle_deg` about the image centre with a little perspective, blurred (sigma 0.8 px)."""
@@ -104,7 +120,7 @@ def generate(out: pathlib.Path, data: pathlib.Path) -> None:
         for k, path in enumerate(files):
             gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
             base = add_image(set_name, path, gray)
-            cases.append({**base, "kind": "board", **detect(gray, pattern)})
+            cases.append({**base, "kind": "board", **detect(gray, pattern), **detect_sb(gray, pattern)})
             if set_name in TURNED_SETS:
                 for name, turn in TRANSFORMS.items():
                     cases.append({**base, "kind": "turned", "transform": name,

@@ -317,11 +317,17 @@ pub fn find_chessboard(
             .halved(factor)
             .unwrap_or_else(|| response::working_image(gray, coarse));
         let verify = Some((factor, &normal));
-        if let Some(corners) = find_at(gray, &halved, board, params, coarse, verify)? {
-            return Ok(Some(corners));
+        match find_at(gray, &halved, board, params, coarse, verify)? {
+            Answer::Board(corners) => return Ok(Some(corners)),
+            Answer::Unseen(corners) => {
+                return Ok(find_at(gray, &normal, board, params, factor, None)?
+                    .corners()
+                    .or(Some(corners)))
+            }
+            Answer::None => {}
         }
     }
-    find_at(gray, &normal, board, params, factor, None)
+    Ok(find_at(gray, &normal, board, params, factor, None)?.corners())
 }
 
 /// [`find_chessboard`] on `working`, the working image of downsampling `factor`. With
@@ -336,9 +342,9 @@ fn find_at(
     params: &ChessboardParams,
     factor: usize,
     verify: Option<(usize, &response::Working<'_>)>,
-) -> Result<Option<Vec<Point2<f64>>>, ChessboardError> {
+) -> Result<Answer, ChessboardError> {
     if working.contrast() < params.min_contrast {
-        return Ok(None);
+        return Ok(Answer::None);
     }
     let work = &working.img;
     let (cands, saddle) = response::candidates(
@@ -357,7 +363,7 @@ fn find_at(
     );
     let n = board.corners();
     if cands.len() < n {
-        return Ok(None);
+        return Ok(Answer::None);
     }
     let index = SpatialIndex::new(&cands, work.width, work.height, 32.0);
     let ring = RingTest {
@@ -401,7 +407,7 @@ fn find_at(
     // neighbour pairs; fewer than a quarter of that many lattice-like candidates means no board.
     let lattice_like = pairs.iter().filter(|&&p| p >= 2).count();
     if lattice_like * 4 < (board.cols - 2) * (board.rows - 2) {
-        return Ok(None);
+        return Ok(Answer::None);
     }
     let mut attempts = 0;
     for seed in order {
@@ -446,23 +452,58 @@ fn find_at(
                     .collect()
             })
             .collect();
-        let grid = match verify {
+        let (grid, doubt) = match verify {
             Some((fine, fine_work)) => {
                 let Ok(full) = refined_grid(gray, factor, &grid, params) else {
-                    return Ok(None);
+                    return Ok(Answer::None);
                 };
-                if doubtful(gray, &fine_work.img, fine, &full, params) {
-                    return Ok(None);
+                let doubt = doubtful(gray, &fine_work.img, work, fine, &full, params);
+                if doubt == Doubt::Defer {
+                    return Ok(Answer::None);
                 }
-                full.iter()
+                let grid = full
+                    .iter()
                     .map(|row| row.iter().map(|&p| to_working(p, factor)).collect())
-                    .collect()
+                    .collect();
+                (grid, doubt)
             }
-            None => grid,
+            None => (grid, Doubt::None),
         };
-        return finish(gray, work, factor, board, &grid, params);
+        // A blurred board (unseen at the normal resolution) is refined with twice the window:
+        // the blur spreads each corner wider than the normal window sees.
+        let scale = if doubt == Doubt::Unseen { 2 } else { 1 };
+        return Ok(
+            match finish(gray, work, factor, board, &grid, params, scale)? {
+                None => Answer::None,
+                Some(c) if doubt == Doubt::None => Answer::Board(c),
+                Some(c) => Answer::Unseen(c),
+            },
+        );
     }
-    Ok(None)
+    Ok(Answer::None)
+}
+
+/// What [`find_at`] found.
+#[derive(Debug, Clone, PartialEq)]
+enum Answer {
+    /// No board.
+    None,
+    /// A board (the normal search's, or the coarse search's where the normal search would
+    /// find the same).
+    Board(Vec<Point2<f64>>),
+    /// The coarse search's board, most of whose corners fail the normal search's tests at the
+    /// normal resolution ([`Doubt::Unseen`]): the answer where the normal search finds none.
+    Unseen(Vec<Point2<f64>>),
+}
+
+impl Answer {
+    /// The corners of a board found, either kind.
+    fn corners(self) -> Option<Vec<Point2<f64>>> {
+        match self {
+            Answer::None => None,
+            Answer::Board(c) | Answer::Unseen(c) => Some(c),
+        }
+    }
 }
 
 /// How many pairs of `near` lie on opposite sides of candidate `i` (`a + b ≈ 2i`, within a
@@ -528,89 +569,147 @@ fn to_working(p: Point2<f32>, factor: usize) -> Point2<f32> {
     Point2::new((p.x - shift) / f, (p.y - shift) / f)
 }
 
+/// Whether the normal search would answer as the coarse search that found a lattice
+/// ([`doubtful`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Doubt {
+    /// It would find the same board.
+    None,
+    /// It cannot see the board: most corners fail its tests at the normal resolution (motion
+    /// blur or defocus wider than its filters), and the lattice goes on at neither resolution.
+    Unseen,
+    /// It might answer otherwise, and decides: some corners fail its tests (as on a board cut
+    /// by the image edge, or partly hidden), or the lattice may go on beyond a side (part of
+    /// a larger pattern).
+    Defer,
+}
+
+/// The cleaning's tests of a lattice point at full-resolution `p` with lattice vectors `e`,
+/// `g` (full pixels) on `img`, the working image of downsampling `factor`: at least `margin`
+/// working pixels inside, the four squares alternating, point symmetry at a fifth of the
+/// spacing, and with `prefilter` the candidates' X-corner test (a corner filled in from the
+/// response map skips it).
+#[allow(clippy::too_many_arguments)]
+fn lattice_point_passes(
+    img: &response::FloatImage,
+    factor: usize,
+    p: Point2<f32>,
+    e: Vector2<f32>,
+    g: Vector2<f32>,
+    margin: f32,
+    prefilter: bool,
+    params: &ChessboardParams,
+) -> bool {
+    let f = factor as f32;
+    let (fw, fh) = (img.width as f32, img.height as f32);
+    let q = to_working(p, factor);
+    let (e, g) = (e / f, g / f);
+    let spacing = e.norm().min(g.norm());
+    q.x >= margin
+        && q.y >= margin
+        && q.x <= fw - 1.0 - margin
+        && q.y <= fh - 1.0 - margin
+        && (!prefilter
+            || response::is_x_corner(
+                img,
+                q.x,
+                q.y,
+                params.prefilter_radius,
+                params.min_contrast,
+                params.max_asymmetry,
+            ))
+        && grid::squares_alternate(img, (q.x, q.y), (e.x, e.y), (g.x, g.y), params.min_contrast)
+        && response::is_point_symmetric(
+            img,
+            q.x,
+            q.y,
+            (grid::SYMMETRY_RADIUS * spacing).max(1.5),
+            params.min_contrast,
+            params.max_asymmetry,
+        )
+}
+
+/// Lattice vectors at `grid[j][i]` (full-resolution pixels, `grid[j][i]`): central
+/// differences, one-sided at the ends; along a row (`along_rows`) or a column.
+fn lattice_step(grid: &[Vec<Point2<f32>>], j: usize, i: usize, along_rows: bool) -> Vector2<f32> {
+    let (rows, cols) = (grid.len(), grid[0].len());
+    let at = |k: usize| if along_rows { grid[j][k] } else { grid[k][i] };
+    let (k, n) = if along_rows { (i, cols) } else { (j, rows) };
+    let (a, b) = (k.saturating_sub(1), (k + 1).min(n - 1));
+    (at(b) - at(a)) / (b - a) as f32
+}
+
 /// Whether the normal search (working image `fine` of downsampling `factor`) might answer
-/// otherwise than the coarse one that found the lattice `grid` (full-resolution pixels, refined,
-/// `grid[j][i]`):
-/// - some corner fails the tests a normal-search lattice point passes there (inside the
-///   candidate margin, the X-corner test at the candidates' radius, the four squares
-///   alternating, point symmetry at a fifth of the spacing): the normal search may lose it,
-///   as on a board cut by the image edge;
-/// - the lattice may go on: beyond a third of the corners of one side, one spacing further
-///   (extrapolated and refined), are points that pass those tests, so the board found
-///   may be part of a larger pattern (a board larger than asked for, which OpenCV finds as a
-///   sub-board or not at all).
+/// otherwise than the coarse one (working image `coarse`, twice the downsampling) that found
+/// the lattice `grid` (full-resolution pixels, refined, `grid[j][i]`). A corner fails when it
+/// fails the tests a normal-search lattice point passes there (inside the candidate margin,
+/// the X-corner test at the candidates' radius, the four squares alternating, point symmetry
+/// at a fifth of the spacing):
+/// - no corner fails and the lattice does not go on ([`may_continue`]): [`Doubt::None`];
+/// - at least half the corners fail and the lattice goes on at neither resolution: the board
+///   is blurred beyond the normal filters, [`Doubt::Unseen`];
+/// - otherwise (a few corners fail, as on a board cut by the image edge, or the lattice may
+///   be part of a larger pattern): [`Doubt::Defer`].
 fn doubtful(
     gray: &GrayImage,
     fine: &response::FloatImage,
+    coarse: &response::FloatImage,
+    factor: usize,
+    grid: &[Vec<Point2<f32>>],
+    params: &ChessboardParams,
+) -> Doubt {
+    let (rows, cols) = (grid.len(), grid.first().map_or(0, Vec::len));
+    if rows < 2 || cols < 2 {
+        return Doubt::Defer;
+    }
+    let failing = (0..rows)
+        .flat_map(|j| (0..cols).map(move |i| (j, i)))
+        .filter(|&(j, i)| {
+            !lattice_point_passes(
+                fine,
+                factor,
+                grid[j][i],
+                lattice_step(grid, j, i, true),
+                lattice_step(grid, j, i, false),
+                CANDIDATE_MARGIN,
+                true,
+                params,
+            )
+        })
+        .count();
+    if failing == 0 {
+        if may_continue(gray, fine, factor, grid, params) {
+            Doubt::Defer
+        } else {
+            Doubt::None
+        }
+    } else if 2 * failing >= rows * cols
+        && !may_continue(gray, fine, factor, grid, params)
+        && !may_continue(gray, coarse, 2 * factor, grid, params)
+    {
+        Doubt::Unseen
+    } else {
+        Doubt::Defer
+    }
+}
+
+/// Whether the lattice `grid` (full-resolution pixels, refined, `grid[j][i]`, at least 2×2) may
+/// go on, as seen on `img`, the working image of downsampling `factor`: beyond a third of the
+/// corners of one side, one spacing further (extrapolated and refined), are points that pass
+/// the lattice tests ([`lattice_point_passes`]), so the board found may be part of a larger
+/// pattern (a board larger than asked for, which OpenCV finds as a sub-board or not at all).
+fn may_continue(
+    gray: &GrayImage,
+    img: &response::FloatImage,
     factor: usize,
     grid: &[Vec<Point2<f32>>],
     params: &ChessboardParams,
 ) -> bool {
-    let (rows, cols) = (grid.len(), grid.first().map_or(0, Vec::len));
-    if rows < 2 || cols < 2 {
-        return true;
-    }
+    let (rows, cols) = (grid.len(), grid[0].len());
     let f = factor as f32;
-    let (fw, fh) = (fine.width as f32, fine.height as f32);
-    // The cleaning's tests at full-resolution `p` with lattice vectors `e`, `g` (full pixels),
-    // at least `margin` working pixels inside, and with `prefilter` the candidates' X-corner
-    // test too (a corner filled in from the response map skips it).
-    let passes =
-        |p: Point2<f32>, e: Vector2<f32>, g: Vector2<f32>, margin: f32, prefilter: bool| {
-            let q = to_working(p, factor);
-            let (e, g) = (e / f, g / f);
-            let spacing = e.norm().min(g.norm());
-            q.x >= margin
-                && q.y >= margin
-                && q.x <= fw - 1.0 - margin
-                && q.y <= fh - 1.0 - margin
-                && (!prefilter
-                    || response::is_x_corner(
-                        fine,
-                        q.x,
-                        q.y,
-                        params.prefilter_radius,
-                        params.min_contrast,
-                        params.max_asymmetry,
-                    ))
-                && grid::squares_alternate(
-                    fine,
-                    (q.x, q.y),
-                    (e.x, e.y),
-                    (g.x, g.y),
-                    params.min_contrast,
-                )
-                && response::is_point_symmetric(
-                    fine,
-                    q.x,
-                    q.y,
-                    (grid::SYMMETRY_RADIUS * spacing).max(1.5),
-                    params.min_contrast,
-                    params.max_asymmetry,
-                )
-        };
-    // Lattice vectors at grid[j][i]: central differences, one-sided at the ends.
-    let step = |j: usize, i: usize, along_rows: bool| -> Vector2<f32> {
-        let at = |k: usize| if along_rows { grid[j][k] } else { grid[k][i] };
-        let (k, n) = if along_rows { (i, cols) } else { (j, rows) };
-        let (a, b) = (k.saturating_sub(1), (k + 1).min(n - 1));
-        (at(b) - at(a)) / (b - a) as f32
-    };
-    for (j, row) in grid.iter().enumerate() {
-        for (i, &p) in row.iter().enumerate() {
-            if !passes(
-                p,
-                step(j, i, true),
-                step(j, i, false),
-                CANDIDATE_MARGIN,
-                true,
-            ) {
-                return true;
-            }
-        }
-    }
     let (w, h) = gray.dimensions();
     let half = refine_half_window(&grid.concat(), BoardSize { cols, rows }, params);
+    let step = |j: usize, i: usize, along_rows: bool| lattice_step(grid, j, i, along_rows);
     // One spacing beyond outer corner `p` (inner neighbour `q`, `along` the side).
     let continues = |p: Point2<f32>, q: Point2<f32>, along: Vector2<f32>| {
         let out = p - q;
@@ -629,7 +728,7 @@ fn doubtful(
         let qe = to_working(e, factor);
         let (eo, ea) = (out / f, along / f);
         if !grid::squares_alternate(
-            fine,
+            img,
             (qe.x, qe.y),
             (eo.x, eo.y),
             (ea.x, ea.y),
@@ -645,7 +744,7 @@ fn doubtful(
             return true;
         }
         (c[0] - e).norm() <= 0.35 * out.norm().min(along.norm())
-            && passes(c[0], out, along, FILL_MARGIN, false)
+            && lattice_point_passes(img, factor, c[0], out, along, FILL_MARGIN, false, params)
     };
     // A side may go on when a third of the points beyond it pass: the normal search drops an
     // outer row or column at most half filled (`grid::clean`, stray outline corners), and
@@ -690,7 +789,7 @@ fn refined_grid(
         cols,
         rows: grid.len(),
     };
-    let full = refined_full(gray, factor, grid.iter().flatten(), layout, params)?;
+    let full = refined_full(gray, factor, grid.iter().flatten(), layout, params, 1)?;
     Ok(full.chunks(cols.max(1)).map(<[_]>::to_vec).collect())
 }
 
@@ -702,6 +801,7 @@ fn refined_full<'a>(
     points: impl Iterator<Item = &'a Point2<f32>>,
     layout: BoardSize,
     params: &ChessboardParams,
+    window_scale: usize,
 ) -> Result<Vec<Point2<f32>>, ChessboardError> {
     let f = factor as f32;
     let shift = (f - 1.0) * 0.5;
@@ -714,7 +814,7 @@ fn refined_full<'a>(
             )
         })
         .collect();
-    let half = refine_half_window(&full, layout, params);
+    let half = window_scale * refine_half_window(&full, layout, params);
     corner_subpix(gray, &mut full, (half, half), None, params.refine_criteria)?;
     Ok(full)
 }
@@ -735,9 +835,10 @@ fn finish(
     board: BoardSize,
     grid: &[Vec<Point2<f32>>],
     params: &ChessboardParams,
+    window_scale: usize,
 ) -> Result<Option<Vec<Point2<f64>>>, ChessboardError> {
     let ordered = order::opencv_order(work, grid, board);
-    let full = refined_full(gray, factor, ordered.iter(), board, params)?;
+    let full = refined_full(gray, factor, ordered.iter(), board, params, window_scale)?;
     let (w, h) = gray.dimensions();
     let corners: Vec<Point2<f64>> = full
         .iter()

@@ -253,9 +253,10 @@ fn worst_distance(a: &[Point2<f64>], b: &[Point2<f64>]) -> f64 {
 fn coarse_agrees(img: &GrayImage, b: BoardSize, label: &str) -> bool {
     let params = ChessboardParams::default();
     let fine = response::working_image(img, 1);
-    let normal = find_at(img, &fine, b, &params, 1, None).unwrap();
+    let normal = find_at(img, &fine, b, &params, 1, None).unwrap().corners();
     let halved = fine.halved(1).unwrap();
-    let Some(coarse) = find_at(img, &halved, b, &params, 2, Some((1, &fine))).unwrap() else {
+    let Answer::Board(coarse) = find_at(img, &halved, b, &params, 2, Some((1, &fine))).unwrap()
+    else {
         return false;
     };
     let normal = normal.unwrap_or_else(|| panic!("{label} {b}: only the coarse search found it"));
@@ -500,4 +501,61 @@ fn turned_step_follows_arcs_and_shrinking_steps() {
     assert_eq!(grid::turned_step((3.0, 0.0), (10.0, 0.0)), (3.0, 0.0));
     assert_eq!(grid::turned_step((3.0, 1.0), (0.0, 0.0)), (3.0, 1.0));
     assert_eq!(grid::turned_step((3.0, 1.0), (f32::NAN, 0.0)), (3.0, 1.0));
+}
+
+/// `img` blurred along x by a box of `len` pixels (a horizontal camera motion).
+fn motion_blurred(img: &GrayImage, len: u32) -> GrayImage {
+    let (w, h) = img.dimensions();
+    let half = len as i64 / 2;
+    GrayImage::from_fn(w, h, |x, y| {
+        let (mut sum, mut n) = (0u32, 0u32);
+        for dx in -half..=half {
+            let xx = (x as i64 + dx).clamp(0, w as i64 - 1) as u32;
+            sum += u32::from(img.get_pixel(xx, y)[0]);
+            n += 1;
+        }
+        image::Luma([(sum / n) as u8])
+    })
+}
+
+/// A board smeared by motion over about a third of its square (as the T265 set's
+/// `big_fisheye_10`, which OpenCV finds): the coarse search sees it, the normal resolution's
+/// corner tests do not, and the board is returned, near the true corners, rather than lost.
+#[test]
+fn a_motion_blurred_board_is_found() {
+    let (cols, rows, sq) = (9usize, 6usize, 36.0);
+    let (cx, cy) = (640.0, 480.0);
+    let sharp = placed_board((cols, rows), sq, (cx, cy), 0.0, (1280, 960));
+    let (hw, hh) = ((cols + 1) as f64 * sq * 0.5, (rows + 1) as f64 * sq * 0.5);
+    let truth: Vec<Point2<f64>> = (0..rows)
+        .flat_map(|r| {
+            (0..cols).map(move |k| {
+                Point2::new(cx + (k + 1) as f64 * sq - hw, cy + (r + 1) as f64 * sq - hh)
+            })
+        })
+        .collect();
+    let board = BoardSize { cols, rows };
+    let params = ChessboardParams::default();
+    // 17 px (half a square): the normal resolution's tests fail on most corners; without the
+    // coarse answer this board was lost.
+    for len in [9, 13, 17, 25] {
+        let img = motion_blurred(&sharp, len);
+        let found = find_chessboard(&img, board, &params)
+            .unwrap()
+            .unwrap_or_else(|| panic!("blur {len} px: board not found"));
+        // The corner order may start at either end of the symmetric board; match as sets.
+        let worst = found
+            .iter()
+            .map(|p| {
+                truth
+                    .iter()
+                    .map(|t| (p - t).norm())
+                    .fold(f64::MAX, f64::min)
+            })
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 1.0,
+            "blur {len} px: a corner {worst} px from the truth"
+        );
+    }
 }
