@@ -25,7 +25,8 @@
 //! Outputs: never over an input or each other, a trailing `/` creates the folder, a full disk
 //! (`/dev/full`, only through a symlink so that a regression cannot replace the device), a
 //! path under a file and an unsupported format are clear errors that truncate nothing, and
-//! `calibrate` keeps its summary when `--out` fails.
+//! `calibrate` keeps its summary when `--out` fails. The pose server of `localize --serve`:
+//! a client that half-closes gets every reply, then EOF.
 //!
 //! No tolerances: every check is exact (messages, exit codes, ids).
 
@@ -2576,3 +2577,68 @@ fn every_world_map_defect_is_refused_with_the_file_and_the_problem() {
 const RUST_WORDS: [&str; 9] = [
     "struct ", "u32", "u64", "f64", "i64", "Option<", "String", "from_str", "::",
 ];
+
+/// A client that sends its requests, half-closes (`shutdown(SHUT_WR)`) and reads to EOF gets a
+/// reply to every request, the last one without a newline included, from the real binary's
+/// server (the library-level test is in `tests/localize_server.rs`).
+#[test]
+fn a_half_closed_client_of_the_binary_gets_every_reply() {
+    use std::io::{BufRead, BufReader, Read, Write};
+    use std::net::{Shutdown, TcpStream};
+    use std::time::Duration;
+    struct Killed(std::process::Child);
+    impl Drop for Killed {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let mut child = Command::new(env!("CARGO_BIN_EXE_overcam"))
+        .args([
+            "localize",
+            "--synthetic",
+            "--serve",
+            "127.0.0.1:0",
+            "--fps",
+            "10",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start overcam localize");
+    let stderr_pipe = child.stderr.take().unwrap();
+    let _child = Killed(child);
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr_pipe).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let addr = loop {
+        let line = rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("overcam reports `listening on ADDR` on stderr");
+        if let Some(a) = line.strip_prefix("overcam: listening on ") {
+            break a.trim().to_string();
+        }
+    };
+    let mut conn = TcpStream::connect(&addr).unwrap();
+    conn.set_read_timeout(Some(Duration::from_secs(30)))
+        .unwrap();
+    let requests: Vec<String> = (0..20)
+        .map(|k| {
+            format!(r#"{{"robot": 1, "odom": {{"x": 0.1, "y": 0, "yaw": 0}}, "request_id": {k}}}"#)
+        })
+        .collect();
+    conn.write_all(requests.join("\n").as_bytes()).unwrap();
+    conn.shutdown(Shutdown::Write).unwrap();
+    let mut text = String::new();
+    conn.read_to_string(&mut text)
+        .expect("EOF after the replies");
+    let ids: Vec<u64> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter_map(|v| v.get("request_id").and_then(Value::as_u64))
+        .collect();
+    assert_eq!(ids, (0..20).collect::<Vec<u64>>(), "{text}");
+}
