@@ -62,12 +62,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 /// Fixture images (`<set>__<file>.png`) whose board OpenCV (classic or SB) finds and ours
 /// does not.
-/// `calibration4`: a 9x6 board whose top row of squares is cut by the image edge, its top
-/// corners 8.6 px from it; only SB finds it. Our lattice tests sample the squares around a
-/// corner 0.35 spacing away along both axes (about 35 px) and its point symmetry on a ring of a fifth of a
-/// spacing (14 px), both beyond the image there, so the top row is dropped (a grey band
-/// added above does not help: the cut squares are 8 px tall).
-const KNOWN_MISSES: [&str; 1] = ["udacity-carnd-camera-cal__calibration4.png"];
+const KNOWN_MISSES: [&str; 0] = [];
 
 const ORDER_TOL_SQUARES: f64 = 0.3;
 const SUBPIX_MEDIAN_TOL_PX: f64 = 0.05;

@@ -5,7 +5,8 @@ Per set with `"kind": "chessboard"` (`<set>.json`; the shared data and `tests/da
 `photo_sets.py`; `dir` is the set's folder, `camera_model` its set.json's, default "standard"):
 - every image is read in grey; images whose size differs from the set's majority size are
   skipped (recorded in `rejected` with the reason), like udacity's two 1281x721 photos;
-- findChessboardCorners(flags ADAPTIVE_THRESH | NORMALIZE_IMAGE), then
+- findChessboardCorners(flags ADAPTIVE_THRESH | NORMALIZE_IMAGE), or where it finds nothing
+  findChessboardCornersSB (NORMALIZE_IMAGE | EXHAUSTIVE; the view's `detector` says which), then
   cornerSubPix((h, h), (-1, -1), (EPS + MAX_ITER, 30, 0.001)) with overcam's per-corner h
   (`half_windows`, 4..11 px); the corners (float64) of each
   image where the board was found are written, so overcam calibrates on the same points;
@@ -96,21 +97,34 @@ def half_windows(c, cols, rows):
 
 
 def find_corners(gray, cols, rows):
-    """findChessboardCorners, then cornerSubPix with overcam's per-corner half-windows
-    (`half_windows`; the tutorial's fixed (11, 11) pulls corners of small squares towards their
-    neighbours, even onto them), corners of one window size in one call."""
+    """The corners of `find_corners_by`, without the detector's name."""
+    found = find_corners_by(gray, cols, rows)
+    return None if found is None else found[0]
+
+
+def find_corners_by(gray, cols, rows):
+    """findChessboardCorners, or where it finds no board findChessboardCornersSB
+    (NORMALIZE_IMAGE | EXHAUSTIVE: a board either OpenCV detector finds is a view, as overcam
+    must find it too), then cornerSubPix with overcam's per-corner half-windows (`half_windows`;
+    the tutorial's fixed (11, 11) pulls corners of small squares towards their neighbours, even
+    onto them), corners of one window size in one call. Returns (corners, "classic" | "sb")."""
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
     ok, c = cv2.findChessboardCorners(gray, (cols, rows), flags=flags)
+    detector = "classic"
+    if not ok:
+        sb_flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE
+        ok, c = cv2.findChessboardCornersSB(gray, (cols, rows), flags=sb_flags)
+        detector = "sb"
     if not ok:
         return None
-    c = c.reshape(-1, 2)
+    c = c.reshape(-1, 2).astype(np.float32)
     halves = half_windows(c, cols, rows)
     out = c.copy()
     for h in np.unique(halves):
         m = halves == h
         out[m] = cv2.cornerSubPix(gray, c[m].reshape(-1, 1, 2).copy(), (int(h), int(h)), (-1, -1),
                                   CRITERIA).reshape(-1, 2)
-    return out.astype(np.float64)
+    return out.astype(np.float64), detector
 
 
 def shared_set(set_name: str, d: pathlib.Path, meta: dict, out: pathlib.Path):
@@ -131,11 +145,11 @@ def shared_set(set_name: str, d: pathlib.Path, meta: dict, out: pathlib.Path):
         if (g.shape[1], g.shape[0]) != size:
             rejected.append({"image": name, "reason": f"size {g.shape[1]}x{g.shape[0]} differs from {size[0]}x{size[1]}"})
             continue
-        c = find_corners(g, cols, rows)
-        if c is None:
+        found = find_corners_by(g, cols, rows)
+        if found is None:
             rejected.append({"image": name, "reason": "board not found"})
             continue
-        views.append({"image": name, "corners": c.tolist()})
+        views.append({"image": name, "corners": found[0].tolist(), "detector": found[1]})
     obj = object_points(cols, rows, square)
     objs = [obj] * len(views)
     imgs = [np.array(v["corners"], np.float32).reshape(-1, 1, 2) for v in views]

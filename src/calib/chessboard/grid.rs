@@ -538,6 +538,63 @@ pub(super) fn squares_alternate(
     f: (f32, f32),
     min_contrast: f32,
 ) -> bool {
+    squares_alternate_scaled(img, p, e, f, 1.0, min_contrast)
+}
+
+/// Pixels a sample of the lattice tests keeps from the image edge (bilinear support).
+const EDGE_KEEP: f32 = 1.0;
+
+/// Fewest pixels the squares' samples of [`squares_alternate_near_edge`] may lie from the
+/// corner (diagonally): closer, the blur of the working image mixes the squares.
+const MIN_SQUARE_REACH_PX: f32 = 3.0;
+
+/// Free pixels around `p` in `img`: its distance to the nearest edge, less [`EDGE_KEEP`].
+fn room(img: &FloatImage, p: (f32, f32)) -> f32 {
+    let (w, h) = (img.width as f32, img.height as f32);
+    p.0.min(p.1).min(w - 1.0 - p.0).min(h - 1.0 - p.1) - EDGE_KEEP
+}
+
+/// [`squares_alternate`] (so every corner it passes still passes), or, for a corner near the
+/// image edge (a board whose squares the edge cuts), the same test with the squares sampled
+/// nearer the corner, scaled down so that every sample stays in the image (down to
+/// [`MIN_SQUARE_REACH_PX`]) instead of reading the clamped edge row.
+fn squares_alternate_near_edge(
+    img: &FloatImage,
+    p: (f32, f32),
+    e: (f32, f32),
+    f: (f32, f32),
+    min_contrast: f32,
+) -> bool {
+    if squares_alternate(img, p, e, f, min_contrast) {
+        return true;
+    }
+    // Farthest sample from p along x or y: a square's centre plus its patch spread.
+    let reach =
+        |a: f32, b: f32| SQUARE_OFFSET * (a.abs() + b.abs()) + PATCH_SPREAD * a.abs().max(b.abs());
+    let needed = reach(e.0, f.0).max(reach(e.1, f.1));
+    let free = room(img, p);
+    if needed <= free {
+        return false;
+    }
+    let scale = free / needed;
+    let diagonal =
+        SQUARE_OFFSET * scale * ((e.0 + f.0).hypot(e.1 + f.1)).min((e.0 - f.0).hypot(e.1 - f.1));
+    diagonal >= MIN_SQUARE_REACH_PX && squares_alternate_scaled(img, p, e, f, scale, min_contrast)
+}
+
+/// Patch spread of the square samples, a fraction of the lattice step.
+const PATCH_SPREAD: f32 = 0.08;
+
+/// [`squares_alternate`] with the sample offsets and spreads scaled by `scale` (≤ 1).
+fn squares_alternate_scaled(
+    img: &FloatImage,
+    p: (f32, f32),
+    e: (f32, f32),
+    f: (f32, f32),
+    scale: f32,
+    min_contrast: f32,
+) -> bool {
+    let (e, f) = ((scale * e.0, scale * e.1), (scale * f.0, scale * f.1));
     let at = |si: f32, sj: f32| {
         patch(
             img,
@@ -545,7 +602,7 @@ pub(super) fn squares_alternate(
             p.1 + SQUARE_OFFSET * (si * e.1 + sj * f.1),
             e,
             f,
-            0.08,
+            PATCH_SPREAD,
         )
     };
     let (a, b, c, d) = (at(1.0, 1.0), at(-1.0, 1.0), at(-1.0, -1.0), at(1.0, -1.0));
@@ -590,9 +647,15 @@ pub fn clean(lattice: &mut Lattice, grower: &Grower<'_>, min_contrast: f32) {
             let spacing = (e.0 * e.0 + e.1 * e.1)
                 .sqrt()
                 .min((f.0 * f.0 + f.1 * f.1).sqrt());
+            // Near the image edge (a board cut by it) both tests look closer to the corner,
+            // within the image.
             let r = (SYMMETRY_RADIUS * spacing).max(grower.ring.min_radius);
-            !squares_alternate(img, p, e, f, min_contrast)
-                || !is_point_symmetric(img, p.0, p.1, r, min_contrast, grower.ring.max_asymmetry)
+            let r_inside = r.min(room(img, p)).max(grower.ring.min_radius);
+            let asym = grower.ring.max_asymmetry;
+            !squares_alternate_near_edge(img, p, e, f, min_contrast)
+                || !(is_point_symmetric(img, p.0, p.1, r, min_contrast, asym)
+                    || (r_inside < r
+                        && is_point_symmetric(img, p.0, p.1, r_inside, min_contrast, asym)))
         })
         .collect();
     for q in bad {
