@@ -366,9 +366,11 @@ def sec_chessboard(run, steps, summ):
                        f"{ratio_str(rt)} | {m['found_opencv']} / {m['found_overcam']} | "
                        f"{verdict([('find', rf), ('find+subpix', rt)])} |")
         out.append("")
-    found_same = all(g[t]["found_opencv"] == g[t]["found_overcam"] for g in d["groups"] for t in ("1", "2"))
-    summ.boolean(title, "boards found: same count as OpenCV in every set", found_same,
-                 "see the found column")
+    # At least OpenCV's classic count: overcam also finds the boards only findChessboardCornersSB
+    # finds (which boards, and that each OpenCV board is among ours, is tests/opencv_chessboard.rs).
+    found_all = all(g[t]["found_overcam"] >= g[t]["found_opencv"] for g in d["groups"] for t in ("1", "2"))
+    summ.boolean(title, "boards found: at least as many as OpenCV's classic detector in every set", found_all,
+                 "see the found column; which boards: tests/opencv_chessboard.rs, against classic and SB")
     out += [f"Command: `.venv/bin/python benches/opencv_chessboard.py --data DATA --runs {d['runs']} --no-build"
             + (f" --max-images {d['max_images']}" if d.get("max_images") else "") + f"`. {measured_note(d)}", ""]
     return out
