@@ -25,7 +25,7 @@ use std::path::PathBuf;
 /// Views one of OpenCV's detectors finds and ours does not.
 /// `fisheye_009.png`: the board tilted 56°, 51° off the axis; only SB finds it (the classic
 /// detector does not).
-const KNOWN_MISSES: [&str; 1] = ["fisheye_009.png"];
+const KNOWN_MISSES: [&str; 0] = [];
 
 /// Mean distance of refined corners to the truth, pixels (as `tests/fisheye_truth.rs`).
 const CORNER_MEAN_PX: f64 = 0.15;

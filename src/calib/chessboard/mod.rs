@@ -399,13 +399,14 @@ fn find_at(
         })
         .collect();
     let mut order: Vec<usize> = (0..cands.len()).collect();
-    let pairs: Vec<usize> = (0..cands.len())
+    let pairs: Vec<(usize, usize)> = (0..cands.len())
         .map(|i| opposite_pairs(&cands, i, &nearest[i]))
         .collect();
-    order.sort_by_key(|&i| std::cmp::Reverse(pairs[i].min(2)));
+    order.sort_by_key(|&i| std::cmp::Reverse(pairs[i].0.min(2)));
     // Early rejection: a board has (cols − 2)·(rows − 2) interior corners with two opposite
     // neighbour pairs; fewer than a quarter of that many lattice-like candidates means no board.
-    let lattice_like = pairs.iter().filter(|&&p| p >= 2).count();
+    // Either kind of pair counts (a steeply tilted board has few symmetric ones).
+    let lattice_like = pairs.iter().filter(|p| p.0.max(p.1) >= 2).count();
     if lattice_like * 4 < (board.cols - 2) * (board.rows - 2) {
         return Ok(Answer::None);
     }
@@ -506,17 +507,36 @@ impl Answer {
     }
 }
 
-/// How many pairs of `near` lie on opposite sides of candidate `i` (`a + b ≈ 2i`, within a
-/// fifth of their distance).
-fn opposite_pairs(cands: &[response::Candidate], i: usize, near: &[(usize, f32)]) -> usize {
+/// Opposite neighbours on a foreshortened board (steep tilt, a fisheye rim): the squares
+/// shrink along a row, so the two neighbours of a corner lie on a line through it (within
+/// this cosine, 10°) at distances up to [`OPPOSITE_RATIO`] apart.
+const OPPOSITE_COS: f32 = 0.985;
+
+/// Largest ratio of the two distances of [`OPPOSITE_COS`]'s opposite neighbours.
+const OPPOSITE_RATIO: f32 = 1.6;
+
+/// How many pairs of `near` lie on opposite sides of candidate `i`: (`a + b ≈ 2i` within a
+/// fifth of their distance, which orders the seeds; on a line through it at distances within
+/// [`OPPOSITE_RATIO`], which also counts foreshortened corners for the early rejection).
+fn opposite_pairs(
+    cands: &[response::Candidate],
+    i: usize,
+    near: &[(usize, f32)],
+) -> (usize, usize) {
     let s = cands[i];
-    let mut n = 0;
+    let mut n = (0, 0);
     for (k, &(a, da)) in near.iter().enumerate() {
         for &(b, db) in &near[k + 1..] {
             let ex = cands[a].x + cands[b].x - 2.0 * s.x;
             let ey = cands[a].y + cands[b].y - 2.0 * s.y;
+            let (ax, ay) = (cands[a].x - s.x, cands[a].y - s.y);
+            let (bx, by) = (cands[b].x - s.x, cands[b].y - s.y);
+            let cos = (ax * bx + ay * by) / (da * db);
             if (ex * ex + ey * ey).sqrt() < 0.2 * da.min(db) {
-                n += 1;
+                n.0 += 1;
+            }
+            if cos < -OPPOSITE_COS && da.max(db) < OPPOSITE_RATIO * da.min(db) {
+                n.1 += 1;
             }
         }
     }
