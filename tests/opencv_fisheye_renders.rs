@@ -22,9 +22,8 @@ use serde_json::Value;
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 
-/// Views one of OpenCV's detectors finds and ours does not.
-/// `fisheye_009.png`: the board tilted 56°, 51° off the axis; only SB finds it (the classic
-/// detector does not).
+/// Views one of OpenCV's detectors finds and ours does not (none now; `fisheye_009.png`, tilted
+/// 56° and found by SB only, was one until the early rejection counted foreshortened pairs).
 const KNOWN_MISSES: [&str; 0] = [];
 
 /// Mean distance of refined corners to the truth, pixels (as `tests/fisheye_truth.rs`).
