@@ -2583,45 +2583,13 @@ const RUST_WORDS: [&str; 9] = [
 /// server (the library-level test is in `tests/localize_server.rs`).
 #[test]
 fn a_half_closed_client_of_the_binary_gets_every_reply() {
-    use std::io::{BufRead, BufReader, Read, Write};
+    use std::io::{Read, Write};
     use std::net::{Shutdown, TcpStream};
     use std::time::Duration;
-    struct Killed(std::process::Child);
-    impl Drop for Killed {
-        fn drop(&mut self) {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
-    let mut child = Command::new(env!("CARGO_BIN_EXE_overcam"))
-        .args([
-            "localize",
-            "--synthetic",
-            "--serve",
-            "127.0.0.1:0",
-            "--fps",
-            "10",
-        ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("start overcam localize");
-    let stderr_pipe = child.stderr.take().unwrap();
-    let _child = Killed(child);
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr_pipe).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
-    let addr = loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(60))
-            .expect("overcam reports `listening on ADDR` on stderr");
-        if let Some(a) = line.strip_prefix("overcam: listening on ") {
-            break a.trim().to_string();
-        }
-    };
+    let (_server, addr) = common::start_pose_server(
+        env!("CARGO_BIN_EXE_overcam"),
+        &["--synthetic", "--fps", "10"],
+    );
     let mut conn = TcpStream::connect(&addr).unwrap();
     conn.set_read_timeout(Some(Duration::from_secs(30)))
         .unwrap();

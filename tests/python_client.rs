@@ -8,20 +8,8 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
-use std::time::Duration;
-
-struct Killed(Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+use std::process::Command;
 
 fn python() -> Option<PathBuf> {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
@@ -46,12 +34,10 @@ fn python() -> Option<PathBuf> {
 #[test]
 fn python_client_checks_poses_and_conversions_against_the_server() {
     let Some(python) = python() else { return };
-    let mut child = Command::new(env!("CARGO_BIN_EXE_overcam"))
-        .args([
-            "localize",
+    let (child, addr) = common::start_pose_server(
+        env!("CARGO_BIN_EXE_overcam"),
+        &[
             "--synthetic",
-            "--serve",
-            "127.0.0.1:0",
             // Paced slowly, the client sees the first few seconds of the arena (frames < 45),
             // where the current localizer stays within 5.2 mm and 1.6° of the truth.
             "--fps",
@@ -59,27 +45,8 @@ fn python_client_checks_poses_and_conversions_against_the_server() {
             // Debug builds on a loaded machine take a few hundred ms per frame.
             "--stale-ms",
             "10000",
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start overcam localize");
-    let stderr = child.stderr.take().unwrap();
-    let child = Killed(child);
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
-    let addr = loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(60))
-            .expect("overcam reports `listening on ADDR` on stderr");
-        if let Some(a) = line.strip_prefix("overcam: listening on ") {
-            break a.trim().to_string();
-        }
-    };
+        ],
+    );
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/python/test_client.py");
     let out = Command::new(&python)
         .arg(&script)

@@ -139,3 +139,46 @@ pub fn image_size(fixture: &serde_json::Value) -> overcam::camera::ImageSize {
     overcam::camera::ImageSize::new(s[0].as_u64().unwrap() as u32, s[1].as_u64().unwrap() as u32)
         .unwrap()
 }
+
+/// A child process killed (and reaped) when dropped, so that a failing test leaves no server.
+pub struct Killed(pub std::process::Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts `overcam localize ARGS --serve 127.0.0.1:0` and returns it with the address it
+/// reports on stderr (`overcam: listening on ADDR`, within 60 s); stdout is discarded.
+pub fn start_pose_server(overcam: &str, args: &[&str]) -> (Killed, String) {
+    use std::io::BufRead;
+    let mut child = std::process::Command::new(overcam)
+        .arg("localize")
+        .args(args)
+        .args(["--serve", "127.0.0.1:0"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start overcam localize");
+    let stderr = child.stderr.take().expect("piped stderr");
+    let child = Killed(child);
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stderr)
+            .lines()
+            .map_while(Result::ok)
+        {
+            let _ = tx.send(line);
+        }
+    });
+    loop {
+        let line = rx
+            .recv_timeout(std::time::Duration::from_secs(60))
+            .expect("overcam reports `listening on ADDR` on stderr");
+        if let Some(a) = line.strip_prefix("overcam: listening on ") {
+            return (child, a.trim().to_string());
+        }
+    }
+}
