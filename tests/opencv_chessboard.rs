@@ -87,14 +87,6 @@ fn transformed(gray: GrayImage, transform: Option<&str>) -> GrayImage {
     }
 }
 
-fn points(v: &Value) -> Vec<Point2<f64>> {
-    v.as_array()
-        .expect("corner list")
-        .iter()
-        .map(|p| Point2::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
-        .collect()
-}
-
 /// Median corner-to-corner distance: a wrong order moves most corners by a square, while a
 /// single bad OpenCV corner (see `unrefined`) moves one.
 fn median_dist(a: &[Point2<f64>], b: &[Point2<f64>]) -> f64 {
@@ -210,7 +202,7 @@ fn chessboard_matches_opencv() {
                 ));
                 continue;
             };
-            let sb = points(&case["sb_corners"]);
+            let sb = common::points(&case["sb_corners"]);
             let tol = ORDER_TOL_SQUARES * min_spacing(&sb, board);
             let mut nearest: Vec<f64> = ours
                 .iter()
@@ -236,8 +228,8 @@ fn chessboard_matches_opencv() {
         st.found_agree += 1;
         let Some(mut ours) = ours else { continue };
         st.found_both += 1;
-        let cv_raw = points(&case["corners"]);
-        let cv_sub = points(&case["subpix"]);
+        let cv_raw = common::points(&case["corners"]);
+        let cv_sub = common::points(&case["subpix"]);
         let spacing = min_spacing(&cv_raw, board);
         let tol = ORDER_TOL_SQUARES * spacing;
         let direct = median_dist(&ours, &cv_raw);

@@ -18,7 +18,6 @@ use nalgebra::Point2;
 use overcam::calib::{
     find_chessboard, refine_corners_adaptive, BoardSize, ChessboardParams, CALIB_SUBPIX_CRITERIA,
 };
-use serde_json::Value;
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 
@@ -28,14 +27,6 @@ const KNOWN_MISSES: [&str; 0] = [];
 
 /// Mean distance of refined corners to the truth, pixels (as `tests/fisheye_truth.rs`).
 const CORNER_MEAN_PX: f64 = 0.15;
-
-fn points(v: &Value) -> Vec<Point2<f64>> {
-    v.as_array()
-        .expect("corner list")
-        .iter()
-        .map(|p| Point2::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
-        .collect()
-}
 
 /// Mean corner distance, in the order that fits better (the board is symmetric under a half
 /// turn).
@@ -97,7 +88,7 @@ fn every_fisheye_view_opencv_finds_is_found_at_the_truth() {
             only_ours.push(file.to_string());
         }
         refine_corners_adaptive(&gray, &mut corners, board, CALIB_SUBPIX_CRITERIA).unwrap();
-        let error = mean_error(&corners, &points(&view["corners"]));
+        let error = mean_error(&corners, &common::points(&view["corners"]));
         worst = worst.max(error);
         if error > CORNER_MEAN_PX {
             failures.push(format!("{file}: corners {error:.3} px mean from the truth"));

@@ -51,6 +51,8 @@ pub struct DictionarySearch {
     /// One detector per predefined dictionary, in OpenCV's enum order.
     detectors: Vec<Detector>,
     tallies: Vec<DictionaryTally>,
+    /// The marker sizes of the dictionaries, each once (candidates are found per size).
+    sizes: Vec<usize>,
     scratch: CandidateScratch,
     images: usize,
 }
@@ -74,10 +76,17 @@ impl DictionarySearch {
                 max_id: None,
             });
         }
+        let mut sizes: Vec<usize> = detectors
+            .iter()
+            .map(|d| d.dictionary().marker_size())
+            .collect();
+        sizes.sort_unstable();
+        sizes.dedup();
         Ok(Self {
             params,
             detectors,
             tallies,
+            sizes,
             scratch: CandidateScratch::new(),
             images: 0,
         })
@@ -94,14 +103,7 @@ impl DictionarySearch {
                 height: gray.height(),
             });
         }
-        let mut sizes: Vec<usize> = self
-            .detectors
-            .iter()
-            .map(|d| d.dictionary().marker_size())
-            .collect();
-        sizes.sort_unstable();
-        sizes.dedup();
-        for size in sizes {
+        for &size in &self.sizes {
             let groups = find_candidates(gray, size, &self.params, &mut self.scratch);
             for (detector, tally) in self.detectors.iter_mut().zip(&mut self.tallies) {
                 if detector.dictionary().marker_size() != size {

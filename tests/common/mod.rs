@@ -182,3 +182,12 @@ pub fn start_pose_server(overcam: &str, args: &[&str]) -> (Killed, String) {
         }
     }
 }
+
+/// A fixture's corner list (`[[x, y], ...]`, pixels) as points.
+pub fn points(v: &serde_json::Value) -> Vec<nalgebra::Point2<f64>> {
+    v.as_array()
+        .expect("corner list")
+        .iter()
+        .map(|p| nalgebra::Point2::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
+        .collect()
+}
