@@ -1,5 +1,5 @@
 //! `overcam calibrate` end to end on the shared photo set `opencv-samples-left` (9x6 inner
-//! corners): the summary JSON, the written OpenCV YAML file, per-photo rejections (an
+//! corners) and on the GoPro wide set in `tests/data`: the summary JSON, the written OpenCV YAML file, per-photo rejections (an
 //! unreadable file, a photo of another size, a wrong board size), `--check` on the same
 //! photos, and the usage errors.
 //!
@@ -555,6 +555,68 @@ fn fisheye_model_calibrates_the_t265_set_and_auto_picks_it() {
     assert_eq!(sel["candidates"].as_array().unwrap().len(), 3);
     let json_file = std::fs::read_to_string(dir.path().join("auto.json")).unwrap();
     assert!(json_file.contains("\"fisheye\""), "{json_file}");
+}
+
+/// Issue 17's GoPro-class case: the real GoPro HERO4 wide set in `tests/data` (1280x960, 8x6,
+/// boards filling the frame). Every view OpenCV's detectors accept is used (29 of 30; both miss
+/// the board cut by the edge, `GOPR0055`), and fx, fy land within [`FOCAL_REL`] of
+/// `cv2.calibrateCamera` (standard model) and of `cv2.fisheye.calibrate` (fisheye model) on
+/// OpenCV's own corners.
+#[test]
+fn calibrates_the_gopro_wide_set_as_opencv_does() {
+    let set = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/udacity-gopro-wide");
+    let (Some(standard), Some(fisheye)) = (
+        common::opencv_dir("calibrate"),
+        common::opencv_dir("fisheye_calib"),
+    ) else {
+        return;
+    };
+    let cv_standard = common::read_json(&standard.join("udacity-gopro-wide.json"));
+    let cv_fisheye = common::read_json(&fisheye.join("udacity-gopro-wide.json"));
+    let opencv_views = cv_standard["views"].as_array().unwrap().len() as u64;
+    assert_eq!(opencv_views, 29, "the fixture's views");
+    let dir = tempfile::tempdir().unwrap();
+    for (model, want) in [
+        (
+            "standard",
+            &cv_standard["opencv"]["default"]["camera_matrix"],
+        ),
+        (
+            "fisheye",
+            &cv_fisheye["opencv"]["baseline"]["camera_matrix"],
+        ),
+    ] {
+        let out = overcam(
+            &[
+                "calibrate".as_ref(),
+                "--board".as_ref(),
+                "8x6".as_ref(),
+                "--square".as_ref(),
+                "1".as_ref(),
+                "--model".as_ref(),
+                model.as_ref(),
+                "--out".as_ref(),
+                dir.path().join(format!("{model}.yaml")).as_os_str(),
+                set.as_os_str(),
+            ],
+            dir.path(),
+        );
+        let s = successful_summary(&out);
+        assert_eq!(s["views_used"], opencv_views, "{model}: {s}");
+        assert!(
+            reason_of(&s, "GOPR0055.jpg").contains("not found"),
+            "{model}: {s}"
+        );
+        let k = &s["camera_matrix"];
+        for (i, name) in [(0, "fx"), (1, "fy")] {
+            let (ours, cv) = (k[i][i].as_f64().unwrap(), want[i][i].as_f64().unwrap());
+            println!("{model} {name} {ours} vs OpenCV {cv}");
+            assert!(
+                (ours - cv).abs() / cv < FOCAL_REL,
+                "{model} {name} {ours} vs OpenCV {cv}"
+            );
+        }
+    }
 }
 
 /// Options of one model given with another are usage errors, not silently ignored.

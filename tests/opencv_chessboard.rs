@@ -41,6 +41,11 @@
 //! two top corners) lie within about a pixel of the same height, OpenCV's choice comes from
 //! pixel rounding of its binarised, dilated squares that our corners cannot see.
 //!
+//! Even×even boards (4x6, 8x6): OpenCV turns the order by 180° when the first corner of the
+//! last row lies above corner 0. Where those two are within `EVEN_EVEN_TIE_PX` = 1 px of the
+//! same height (a dome-shaped fisheye board: BoofCV `04`, 0.09 px), its unrefined quad corners
+//! decide; there either order is accepted, and the boards are printed.
+//!
 //! Known misses, listed by name in [`KNOWN_MISSES`] (issue 17, chessboard detection under
 //! strong distortion, still open): boards OpenCV finds and we do not on the fisheye sets.
 //! The list must match exactly: a listed board we now find, or a new miss, fails the test
@@ -68,6 +73,9 @@ const ORDER_TOL_SQUARES: f64 = 0.3;
 const SUBPIX_MEDIAN_TOL_PX: f64 = 0.05;
 const SUBPIX_MAX_TOL_PX: f64 = 0.2;
 const ODD_ODD_ORDER_MISSES_MAX: usize = 3;
+/// How close to level (pixels) OpenCV's 180° test of an even×even board may be for either
+/// of the two turned orders to count as OpenCV's.
+const EVEN_EVEN_TIE_PX: f64 = 1.0;
 
 /// The fixture's `transform` (see `xc_chessboard.py`): exact turns and mirrors of the pixels.
 fn transformed(gray: GrayImage, transform: Option<&str>) -> GrayImage {
@@ -130,6 +138,7 @@ fn chessboard_matches_opencv() {
     let mut failures = Vec::new();
     let mut sub_boards = 0;
     let mut odd_odd_misses = Vec::new();
+    let mut even_even_ties = Vec::new();
     let mut unrefined = 0;
     let mut missed_known: BTreeSet<String> = BTreeSet::new();
     let mut crowded_dists: Vec<f64> = Vec::new();
@@ -240,6 +249,17 @@ fn chessboard_matches_opencv() {
                 continue;
             }
         }
+        if direct > tol && board.cols % 2 == 0 && board.rows % 2 == 0 {
+            // OpenCV turns an even×even board by 180° when the first corner of its last row
+            // is above corner 0 (`order::opencv_order`); within EVEN_EVEN_TIE_PX of level,
+            // its raw quad corners decide, which ours cannot see.
+            let level = (cv_raw[(board.rows - 1) * board.cols].y - cv_raw[0].y).abs();
+            let turned: Vec<Point2<f64>> = ours.iter().rev().copied().collect();
+            if level < EVEN_EVEN_TIE_PX && median_dist(&turned, &cv_raw) <= tol {
+                even_even_ties.push(format!("{label} ({level:.2} px from level)"));
+                continue;
+            }
+        }
         if direct > tol {
             failures.push(format!(
                 "{label}: order or position differs by {direct:.2} px (tolerance {tol:.2}); OpenCV corner 0 {:?}, \
@@ -311,6 +331,11 @@ fn chessboard_matches_opencv() {
         "odd×odd views in OpenCV's order turned by 180° (at most {ODD_ODD_ORDER_MISSES_MAX}): {}: {:?}",
         odd_odd_misses.len(),
         odd_odd_misses
+    );
+    println!(
+        "even×even boards 180° turned where OpenCV's test is within {EVEN_EVEN_TIE_PX} px of level: {}: {:?}",
+        even_even_ties.len(),
+        even_even_ties
     );
     assert!(
         odd_odd_misses.len() <= ODD_ODD_ORDER_MISSES_MAX,

@@ -615,6 +615,13 @@ fn squares_alternate_scaled(
     gap >= min_contrast
 }
 
+/// Scale of the squares' sample offsets and of the symmetry radius in [`clean`]'s second try
+/// at a corner on the lattice's outline. On the real GoPro HERO4 set (1280x960, 8x6 boards
+/// filling the frame) the outer squares are up to half the inner steps: 2 of 30 boards lost
+/// outline corners with the inner steps alone; 0.5 to 0.7 find both, and change no other
+/// decision on the shared photos and the renders.
+const OUTLINE_SCALE: f32 = 0.6;
+
 /// Drops lattice points that fail [`squares_alternate`] (with lattice vectors from their
 /// neighbours), then keeps the 4-connected part holding the most points.
 pub fn clean(lattice: &mut Lattice, grower: &Grower<'_>, min_contrast: f32) {
@@ -652,10 +659,23 @@ pub fn clean(lattice: &mut Lattice, grower: &Grower<'_>, min_contrast: f32) {
             let r = (SYMMETRY_RADIUS * spacing).max(grower.ring.min_radius);
             let r_inside = r.min(room(img, p)).max(grower.ring.min_radius);
             let asym = grower.ring.max_asymmetry;
-            !squares_alternate_near_edge(img, p, e, f, min_contrast)
+            // On the lattice's outline (a neighbour missing along a row or column) both tests
+            // also look closer to the corner: there a wide lens shrinks and bends the outer
+            // squares, so samples placed by the inner steps miss them.
+            let inner = |d: (i32, i32)| {
+                lattice.cells.contains_key(&(q.0 + d.0, q.1 + d.1))
+                    && lattice.cells.contains_key(&(q.0 - d.0, q.1 - d.1))
+            };
+            let outline = !(inner((1, 0)) && inner((0, 1)));
+            let r_outline = (OUTLINE_SCALE * r).max(grower.ring.min_radius);
+            let squares = squares_alternate_near_edge(img, p, e, f, min_contrast)
+                || (outline && squares_alternate_scaled(img, p, e, f, OUTLINE_SCALE, min_contrast));
+            !squares
                 || !(is_point_symmetric(img, p.0, p.1, r, min_contrast, asym)
                     || (r_inside < r
-                        && is_point_symmetric(img, p.0, p.1, r_inside, min_contrast, asym)))
+                        && is_point_symmetric(img, p.0, p.1, r_inside, min_contrast, asym))
+                    || (outline
+                        && is_point_symmetric(img, p.0, p.1, r_outline, min_contrast, asym)))
         })
         .collect();
     for q in bad {
