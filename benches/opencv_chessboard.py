@@ -2,8 +2,8 @@
 """Chessboard timing, side by side: OpenCV's findChessboardCorners (ADAPTIVE_THRESH |
 NORMALIZE_IMAGE, + cornerSubPix 11x11/30/0.001 when found) against overcam's find_chessboard
 (+ refine_corners), on the same grey pixels (decoded by cv2, written as PNG to a temporary
-folder that `examples/bench_chessboard.rs`, release, reads), plus a board-free 1080p photo and a
-uniform 1080p frame. The sets are those of --data and of the repository's tests/data
+folder that `examples/bench_chessboard.rs`, release, reads), plus board-free 1080p and 1280x960
+photos and a uniform 1080p frame. The sets are those of --data and of the repository's tests/data
 (tests/opencv/photo_sets.py).
 
 Per thread count (1 and 2) OpenCV runs in this process (cv2.setNumThreads) and overcam in a
@@ -74,6 +74,12 @@ def build_images(data, tmp, max_images=None, sets=None):
     gray = cv2.imread(str(aruco), cv2.IMREAD_GRAYSCALE)
     if gray is not None:
         add("board-free 1080p photo (9x6)", str(aruco.name), gray, (9, 6))
+    # 1280x960, the size of the wide-angle sets, with markers and clutter: issue 17's rejection
+    # goal (under 5 ms) is stated for this size.
+    clutter = data / "ubiquity-fiducials-5x5" / "403.jpg"
+    gray = cv2.imread(str(clutter), cv2.IMREAD_GRAYSCALE)
+    if gray is not None:
+        add("board-free 1280x960 photo (9x6)", str(clutter.name), gray, (9, 6))
     add("uniform 1080p frame (9x6)", "uniform", np.full((1080, 1920), 128, np.uint8), (9, 6))
     return images
 

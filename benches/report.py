@@ -347,8 +347,10 @@ def sec_chessboard(run, steps, summ):
            "`find_chessboard` (+ `refine_corners`, 11 px half-window, the same criteria; "
            "`examples/bench_chessboard.rs`, release), on the same grey pixels (decoded by cv2, passed as PNG). "
            f"ms per image: per image the median of {d['runs']} calls after a warm-up, then the mean over the set. "
-           "The board-free photo is `kerbaljeb-webcam-aruco-4x4/aruco_near.jpg` (1080p, markers and texture) "
-           "searched for a 9x6 board; the uniform frame is grey 128 (rejection cost).", ""]
+           "The board-free photos are `kerbaljeb-webcam-aruco-4x4/aruco_near.jpg` (1080p, markers and texture) "
+           "and `ubiquity-fiducials-5x5/403.jpg` (1280x960, markers and clutter; issue 17 asks for a "
+           "rejection under 5 ms at this size), searched for a 9x6 board; the uniform frame is grey 128 "
+           "(rejection cost).", ""]
     if d.get("max_images"):
         out += [f"**Only the first {d['max_images']} images of each set (`--max-images`, a quick check).**", ""]
     for threads, head in (("1", "1 thread"), ("2", "2 threads (OpenCV's `setNumThreads(2)`, a rayon pool of 2)")):
