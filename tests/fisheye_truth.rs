@@ -3,7 +3,8 @@
 //! 0.0061], a 190° image circle), [`VIEWS`] views of a 9×6 board of 40 mm squares spread over
 //! the field by `spread_board_views` (a quarter reaching 90 % or more of the way to the image
 //! border or circle, outermost corners up to 91° from the axis, tilts up to 60°), 3×3
-//! supersampling, room lighting, blur σ = 0.8 px, grey noise σ = 2. Our detector
+//! supersampling, room lighting (and again in low light), blur σ = 0.8 px, grey noise σ = 2.
+//! Our detector
 //! (`find_chessboard`), then `refine_corners_adaptive` (the calibration refinement of
 //! `overcam calibrate`: per-corner half-windows of a quarter of the distance to the nearest
 //! corner, 4..=11 px; the squares shrink to 9 px near the rim, where the usual 23×23 window reaches
@@ -27,7 +28,8 @@
 //! error 0.015–0.077 px. With 12 views the principal point is loose enough (σ ≈ 0.1 px) that
 //! the lens error reaches 0.17–0.22 px on some seeds; with a fixed 11×11 refinement window it
 //! reaches 0.38 px on this seed (corners biased 0.19 px mean on the 91° view), with a third
-//! of the corner distance instead of a quarter 0.114 px on seed 5.
+//! of the corner distance instead of a quarter 0.114 px on seed 5. In low light (same seed):
+//! 19 of 20 found, fx −0.031 %, fy −0.037 %, lens error 0.081 px.
 
 use nalgebra::{Point2, Vector2, Vector3};
 use overcam::calib::{
@@ -115,6 +117,22 @@ fn lens_error_px(
 
 #[test]
 fn fisheye_set_calibrates_to_the_truth() -> Result<(), Box<dyn std::error::Error>> {
+    calibrates_to_the_truth(Lighting::room())
+}
+
+/// The same views in low light: ink 8 and paper 70 grey levels (a fifth of the room's
+/// contrast), a lighting gradient and vignetting, as `render_chessboards --dim`.
+#[test]
+fn low_light_fisheye_set_calibrates_to_the_truth() -> Result<(), Box<dyn std::error::Error>> {
+    calibrates_to_the_truth(Lighting {
+        black_level: 8.0,
+        white_level: 70.0,
+        gradient: Vector2::new(0.3, -0.1),
+        vignetting: 0.4,
+    })
+}
+
+fn calibrates_to_the_truth(lighting: Lighting) -> Result<(), Box<dyn std::error::Error>> {
     let lens = FisheyeLens::T265;
     let renderer = lens.renderer(SUPERSAMPLING)?;
     let truth = *renderer.camera();
@@ -137,7 +155,7 @@ fn fisheye_set_calibrates_to_the_truth() -> Result<(), Box<dyn std::error::Error
     let mut missed = Vec::new();
     for (i, pose) in poses.iter().enumerate() {
         let mut scene = chessboard_scene(&board, pose);
-        scene.lighting = Lighting::room();
+        scene.lighting = lighting;
         scene.blur_sigma_px = 0.8;
         scene.noise_sigma = 2.0;
         scene.seed = i as u64;

@@ -1,7 +1,8 @@
 //! `find_chessboard` against OpenCV's two detectors on rendered fisheye views whose corners are
 //! known (fixtures from `tests/opencv/xc_fisheye_renders.py`, area `fisheye_renders`; the 40
 //! T265-like views of `render_chessboards --fisheye --lens t265 --views 40`, boards spread to
-//! the 190° image circle and tilted up to 60°).
+//! the 190° image circle and tilted up to 60°, and the same 40 poses in low light, `--dim`:
+//! ink 8 and paper 70 grey levels with a gradient and vignetting).
 //!
 //! Checked (issue 17: every view OpenCV finds is found):
 //! - every view `findChessboardCorners` (ADAPTIVE_THRESH | NORMALIZE_IMAGE) or
@@ -25,6 +26,9 @@ use std::path::PathBuf;
 /// 56° and found by SB only, was one until the early rejection counted foreshortened pairs).
 const KNOWN_MISSES: [&str; 0] = [];
 
+/// The same for the low-light views (`--dim`): none.
+const KNOWN_MISSES_DIM: [&str; 0] = [];
+
 /// Mean distance of refined corners to the truth, pixels (as `tests/fisheye_truth.rs`).
 const CORNER_MEAN_PX: f64 = 0.15;
 
@@ -40,10 +44,21 @@ fn mean_error(ours: &[Point2<f64>], truth: &[Point2<f64>]) -> f64 {
 
 #[test]
 fn every_fisheye_view_opencv_finds_is_found_at_the_truth() {
+    check_renders("cases.json", &KNOWN_MISSES);
+}
+
+#[test]
+fn every_low_light_fisheye_view_opencv_finds_is_found_at_the_truth() {
+    check_renders("cases-dim.json", &KNOWN_MISSES_DIM);
+}
+
+/// The checks of the module doc on one fixture file of area `fisheye_renders`; `known_misses`
+/// must be exactly the views OpenCV finds and ours does not.
+fn check_renders(fixture_file: &str, known_misses: &[&str]) {
     let Some(dir) = common::opencv_dir("fisheye_renders") else {
         return;
     };
-    let fixture = common::read_json(&dir.join("cases.json"));
+    let fixture = common::read_json(&dir.join(fixture_file));
     let renders = PathBuf::from(fixture["renders"].as_str().unwrap());
     let truth = common::read_json(&renders.join("truth.json"));
     let board = BoardSize {
@@ -75,7 +90,7 @@ fn every_fisheye_view_opencv_finds_is_found_at_the_truth() {
         let Some(mut corners) = ours else {
             if c || s {
                 missed.insert(file.to_string());
-                if !KNOWN_MISSES.contains(&file) {
+                if !known_misses.contains(&file) {
                     failures.push(format!(
                         "{file}: OpenCV finds it (classic {c}, SB {s}), overcam does not"
                     ));
@@ -96,11 +111,11 @@ fn every_fisheye_view_opencv_finds_is_found_at_the_truth() {
     }
     let n = fixture["cases"].as_array().unwrap().len();
     println!(
-        "{n} views: OpenCV classic {classic}, SB {sb}, either {either}; overcam {ours_found} \
+        "{fixture_file}: {n} views: OpenCV classic {classic}, SB {sb}, either {either}; overcam {ours_found} \
          (worst mean corner error {worst:.3} px); found only by overcam: {only_ours:?}; \
          missed: {missed:?}"
     );
-    let listed: BTreeSet<String> = KNOWN_MISSES.iter().map(|s| s.to_string()).collect();
+    let listed: BTreeSet<String> = known_misses.iter().map(|s| s.to_string()).collect();
     assert_eq!(missed, listed, "KNOWN_MISSES is stale");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

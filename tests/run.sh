@@ -19,6 +19,7 @@ echo "== rendered calibration views (examples/render_chessboards.rs, read by xc_
 cargo run --release --quiet --example render_chessboards -- --out target/renders/calib
 echo "== rendered fisheye calibration views (render_chessboards --fisheye, read by xc_fisheye_renders.py)"
 cargo run --release --quiet --example render_chessboards -- --fisheye --lens t265 --views 40 --out target/renders/calib-fisheye
+cargo run --release --quiet --example render_chessboards -- --fisheye --lens t265 --views 40 --dim --out target/renders/calib-fisheye-dim
 echo "== rendered arena (examples/render_arena.rs, read by xc_localize.py and tests/localize_truth.rs)"
 cargo run --release --quiet --example render_arena -- --out target/renders/arena --frames 150 --stride 8
 echo "== OpenCV fixtures ($("$PY" -c 'import cv2; print(cv2.__version__)'))"
