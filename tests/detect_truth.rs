@@ -427,7 +427,7 @@ fn compare_with_opencv(strict: bool) {
     assert!(truth.len() >= 500, "only {} rendered views", truth.len());
 
     // overcam on every image, the candidate stage once for all three refinements.
-    let ours: Vec<[Vec<Det>; 3]> = truth
+    let ours_and_parity: Vec<([Vec<Det>; 3], Vec<Det>)> = truth
         .par_iter()
         .map(|image| {
             let file = image["file"].as_str().expect("file");
@@ -443,11 +443,7 @@ fn compare_with_opencv(strict: bool) {
                 &base,
                 &mut CandidateScratch::new(),
             );
-            REFINEMENTS.map(|(_, r)| {
-                let params = DetectorParameters {
-                    corner_refinement_method: r,
-                    ..DetectorParameters::default()
-                };
+            let run = |params: DetectorParameters| -> Vec<Det> {
                 let mut det = Detector::new(dict.clone(), params).expect("detector");
                 det.decode_groups(&gray, &groups)
                     .expect("detect")
@@ -458,9 +454,23 @@ fn compare_with_opencv(strict: bool) {
                         corners: m.corners,
                     })
                     .collect()
-            })
+            };
+            let refined = REFINEMENTS.map(|(_, r)| {
+                run(DetectorParameters {
+                    corner_refinement_method: r,
+                    ..DetectorParameters::default()
+                })
+            });
+            // CONTOUR with OpenCV's arithmetic (parity mode), which must be bit-exact.
+            let parity = run(DetectorParameters {
+                corner_refinement_method: CornerRefine::Contour,
+                opencv_arithmetic: true,
+                ..DetectorParameters::default()
+            });
+            (refined, parity)
         })
         .collect();
+    let (ours, parity): (Vec<[Vec<Det>; 3]>, Vec<Vec<Det>>) = ours_and_parity.into_iter().unzip();
 
     // Views where overcam returns exactly OpenCV's markers (ids, order, corners as f32).
     let as_f32 = |d: &[Det]| -> Vec<(usize, [[f32; 2]; 4])> {
@@ -478,6 +488,11 @@ fn compare_with_opencv(strict: bool) {
                 .count()
         })
         .collect();
+    let identical_parity = parity
+        .iter()
+        .zip(&cv)
+        .filter(|(o, e)| as_f32(o) == as_f32(&opencv_dets(e, "contour")))
+        .count();
     let mut rows: Vec<(String, Score, BTreeMap<String, Score>)> = Vec::new();
     for (i, (name, _)) in REFINEMENTS.iter().enumerate() {
         let d: Vec<Vec<Det>> = ours.iter().map(|o| o[i].clone()).collect();
@@ -533,7 +548,8 @@ fn compare_with_opencv(strict: bool) {
     }
     table += &format!(
         "\nViews where overcam returns exactly OpenCV's markers (ids, order, corners): none {}/{n}, \
-         subpix {}/{n}, contour {}/{n}\n",
+         subpix {}/{n}, contour {}/{n} (parity mode {identical_parity}/{n}; the default fits \
+         the contour lines in f64)\n",
         identical[0],
         identical[1],
         identical[2],
@@ -552,6 +568,12 @@ fn compare_with_opencv(strict: bool) {
     std::fs::write(&out, serde_json::to_string_pretty(&report).expect("json")).expect("write");
 
     let mut failures = Vec::new();
+    if identical_parity < identical[0] {
+        failures.push(format!(
+            "contour in parity mode matches OpenCV on {identical_parity} views, unrefined on {}",
+            identical[0]
+        ));
+    }
     let mut targets = Vec::new();
     for i in 0..3 {
         let (o, c) = (&rows[i], &rows[i + 3]);

@@ -11,7 +11,9 @@
 //! - `CONTOUR_TOL_PX` = 0 px: contour line fits are bit-exact. cv2's `solve(DECOMP_NORMAL)`
 //!   gets `Aᵀb` from OpenBLAS (the wheel's LAPACK HAL) for runs of 100 points or more, and
 //!   overcam sums in OpenBLAS's order there (`aruco::refine`); `large.json` has runs longer
-//!   than OpenBLAS's depth block, where the sums come in chunks.
+//!   than OpenBLAS's depth block, where the sums come in chunks. That is parity mode
+//!   (`DetectorParameters::opencv_arithmetic`, `LineFit::OpenCvParity`); the default fits in
+//!   `f64` (the same on every CPU) and stays within `ACCURATE_CONTOUR_TOL_PX` of OpenCV.
 
 // Corner k of two quads is compared side by side.
 #![allow(clippy::needless_range_loop)]
@@ -33,6 +35,9 @@ const SUBPIX_DETECT_TOL_PX: f64 = 0.1;
 const MIN_WITHIN_1PX: f64 = 0.95;
 /// Contour-line refinement: the same `f32` sums in the same order.
 const CONTOUR_TOL_PX: f64 = 0.0;
+/// Contour-line refinement in the default mode (`LineFit::Accurate`, `f64`) against OpenCV's
+/// `f32` normal equations.
+const ACCURATE_CONTOUR_TOL_PX: f64 = 0.05;
 
 fn load_gray(dir: &Path, png: &str) -> GrayImage {
     image::open(dir.join(png))
@@ -363,6 +368,14 @@ fn aruco_subpix_rule_matches_opencv_subpix_detection() {
 
 #[test]
 fn contour_refinement_matches_opencv() {
+    use overcam::aruco::refine::LineFit;
+    // Parity mode: bit-exact. The default (f64 least squares, the same on every CPU) within
+    // ACCURATE_CONTOUR_TOL_PX of OpenCV's f32 answer.
+    contour_refinement_against_opencv(LineFit::opencv(), CONTOUR_TOL_PX);
+    contour_refinement_against_opencv(LineFit::Accurate, ACCURATE_CONTOUR_TOL_PX);
+}
+
+fn contour_refinement_against_opencv(fit: overcam::aruco::refine::LineFit, tol_px: f64) {
     use overcam::aruco::refine::refine_contour_lines;
     use overcam::aruco::Pixel;
     let Some(fx) = fixture() else { return };
@@ -391,7 +404,7 @@ fn contour_refinement_matches_opencv() {
                 .collect();
             let mut ours = quad(c);
             assert!(
-                refine_contour_lines(&contour, &mut ours),
+                refine_contour_lines(&contour, &mut ours, fit),
                 "{} marker {m}",
                 e["name"]
             );
@@ -400,7 +413,7 @@ fn contour_refinement_matches_opencv() {
                 let d = f64::from((ours[k] - theirs[k]).norm());
                 worst = worst.max(d);
                 count += 1;
-                if d > CONTOUR_TOL_PX {
+                if d > tol_px {
                     failures.push(format!(
                         "{} marker {m} corner {k}: ours {:?}, OpenCV {:?}",
                         e["name"], ours[k], theirs[k]
@@ -409,7 +422,7 @@ fn contour_refinement_matches_opencv() {
             }
         }
     }
-    eprintln!("CONTOUR: {count} corners, worst difference {worst:.2e} px, {skipped} markers without a matching contour");
+    eprintln!("CONTOUR ({fit:?}): {count} corners, worst difference {worst:.2e} px, {skipped} markers without a matching contour");
     assert!(
         failures.is_empty(),
         "{} of {count}:\n{}",
@@ -786,6 +799,7 @@ fn detector_contour_and_synthetic_match_opencv() {
         let gray = load_gray(&fx.dir, e["png"].as_str().unwrap());
         let p = DetectorParameters {
             corner_refinement_method: CornerRefine::Contour,
+            opencv_arithmetic: true,
             ..Default::default()
         };
         let ours = Detector::new(d, p).unwrap().detect(&gray).unwrap();
@@ -869,6 +883,7 @@ fn detector_contour_and_synthetic_match_opencv() {
         ] {
             let p = DetectorParameters {
                 corner_refinement_method: method,
+                opencv_arithmetic: true,
                 ..Default::default()
             };
             let ours = Detector::new(d.clone(), p).unwrap().detect(&gray).unwrap();

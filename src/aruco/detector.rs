@@ -22,7 +22,7 @@ use super::dictionary::Dictionary;
 use super::error::DetectError;
 use super::gray::gray_from_rgb;
 use super::params::{CornerRefine, DetectorParameters};
-use super::refine::{refine_contour_lines, refine_subpix};
+use super::refine::{refine_contour_lines, refine_subpix, LineFit};
 use super::threshold::MAX_THRESHOLD_WINDOW;
 use super::types::{Candidate, CandidateGroup, Detection, Marker};
 use super::verify;
@@ -372,11 +372,16 @@ impl Detector {
                 });
             }
             CornerRefine::Contour => {
+                let fit = if params.opencv_arithmetic {
+                    LineFit::opencv()
+                } else {
+                    LineFit::Accurate
+                };
                 corners32
                     .par_iter_mut()
                     .zip(contours.par_iter())
                     .for_each(|(c, cand)| {
-                        refine_contour_lines(&cand.contour, c);
+                        refine_contour_lines(&cand.contour, c, fit);
                     });
             }
         }

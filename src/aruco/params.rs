@@ -120,6 +120,12 @@ pub struct DetectorParameters {
     /// cell is at least this many pixels, since rectangles and frames read as such codes
     /// (`aruco::verify`; default 3 px, 0 turns it off as [`DetectorParameters::opencv_parity`]).
     pub min_one_dimensional_module_px: f64,
+    /// overcam only: reproduce the float arithmetic of OpenCV's pip wheel where it is not
+    /// plain `f64` (CORNER_REFINE_CONTOUR's line fit: `f32` normal equations summed in the
+    /// order of the CPU's OpenBLAS kernel, [`super::refine::LineFit::OpenCvParity`]). Off by
+    /// default, so that the output is the same on every CPU; on in
+    /// [`DetectorParameters::opencv_parity`].
+    pub opencv_arithmetic: bool,
 }
 
 impl Default for DetectorParameters {
@@ -162,6 +168,7 @@ impl Default for DetectorParameters {
             min_marker_length_ratio_original_img: 0.0,
             valid_bit_id_threshold: 0.49,
             min_one_dimensional_module_px: super::verify::DEFAULT_MIN_ONE_DIMENSIONAL_MODULE_PX,
+            opencv_arithmetic: false,
         }
     }
 }

@@ -5,9 +5,11 @@
 //!   [`crate::calib::corner_subpix`].
 //! - [`refine_contour_lines`]: `_refineCandidateLines`: the contour is split into the 4 runs
 //!   that start at each corner (points before the first corner join the last run), a line is
-//!   fitted to each run by least squares (y on x when the run is wider than tall, else x on y;
-//!   normal equations in `f32`, summed as OpenCV's pip wheel sums them, OpenBLAS included),
-//!   and each corner becomes the crossing of its two lines.
+//!   fitted to each run by least squares (y on x when the run is wider than tall, else x on y),
+//!   and each corner becomes the crossing of its two lines. [`LineFit::Accurate`] (the
+//!   default) fits and crosses in `f64` about the run's mean, the same on every CPU;
+//!   [`LineFit::OpenCvParity`] solves the normal equations in `f32`, summed as OpenCV's pip
+//!   wheel sums them, OpenBLAS included, whose order depends on the CPU's sgemm kernel.
 
 use super::types::Pixel;
 use crate::calib::{corner_subpix, SubpixCriteria};
@@ -75,10 +77,36 @@ struct Line {
     c: f32,
 }
 
+/// How [`refine_contour_lines`] fits and crosses the lines.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LineFit {
+    /// Least squares in `f64` about the run's mean, lines crossed in `f64`: the same answer on
+    /// every CPU, and the better-conditioned one (the normal equations of pixel coordinates
+    /// in `f32` lose about 7 of their 24 bits to the squared coordinates).
+    Accurate,
+    /// OpenCV 4.14's pip-wheel arithmetic: `f32` normal equations, `Aᵀb` of runs of
+    /// [`BLAS_GEMM_MIN_ROWS`] points or more summed in OpenBLAS's depth blocks `(q, unroll)`
+    /// ([`opencv_blas_block`] for this CPU's), `f32` Cramer crossing. Bit-exact with cv2 where
+    /// the block is the one its OpenBLAS picked.
+    OpenCvParity {
+        /// OpenBLAS's `SGEMM_DEFAULT_Q` and `SGEMM_DEFAULT_UNROLL_M` on the machine compared.
+        block: (usize, usize),
+    },
+}
+
+impl LineFit {
+    /// Parity with cv2 on this CPU (the block its OpenBLAS picks here).
+    pub fn opencv() -> Self {
+        LineFit::OpenCvParity {
+            block: opencv_blas_block(),
+        }
+    }
+}
+
 /// Runs of at least this many points get `Aᵀb` from OpenBLAS in OpenCV's pip wheel: its
 /// LAPACK HAL (`lapack_gemm32f`) hands a product to `cblas_sgemm` once the first matrix has
 /// 100 rows, and computes smaller ones itself with `f64` sums.
-const BLAS_GEMM_MIN_ROWS: usize = 100;
+pub const BLAS_GEMM_MIN_ROWS: usize = 100;
 /// The depth block (`SGEMM_DEFAULT_Q`) and unroll (`SGEMM_DEFAULT_UNROLL_M`) of the sgemm
 /// kernel that the pip wheel's OpenBLAS (0.3.15) picks at run time on this CPU: a product
 /// deeper than the block is summed in `f32` chunks of its driver's sizes. Measured against
@@ -105,14 +133,13 @@ pub fn opencv_blas_block() -> (usize, usize) {
 /// pip wheel: exact `f64` sums rounded to `f32` below [`BLAS_GEMM_MIN_ROWS`] points; above,
 /// OpenBLAS's order: per depth chunk a sequential fused multiply-add from 0 in `f32`, the
 /// chunks added in order.
-fn blas_dot(points: &[(f32, f32)]) -> (f32, f32) {
+fn blas_dot(points: &[(f32, f32)], (q, unroll): (usize, usize)) -> (f32, f32) {
     if points.len() < BLAS_GEMM_MIN_ROWS {
         let (uv, v) = points.iter().fold((0.0f64, 0.0f64), |(uv, sv), &(u, v)| {
             (uv + f64::from(u) * f64::from(v), sv + f64::from(v))
         });
         return (uv as f32, v as f32);
     }
-    let (q, unroll) = opencv_blas_block();
     let (mut total_uv, mut total_v) = (0.0f32, 0.0f32);
     let mut start = 0;
     while start < points.len() {
@@ -140,7 +167,7 @@ fn blas_dot(points: &[(f32, f32)]) -> (f32, f32) {
 /// float `solve(…, DECOMP_NORMAL)` computes them: `AᵀA` from `mulTransposed` (exact `f64`
 /// sums rounded to `f32`), `Aᵀb` from [`blas_dot`], LU with partial pivoting in `f32`. A
 /// singular system gives `(0, 0)` as OpenCV's failed solve does.
-fn fit(points: &[(f32, f32)]) -> (f32, f32) {
+fn fit(points: &[(f32, f32)], block: (usize, usize)) -> (f32, f32) {
     let (mut suu, mut su) = (0.0f64, 0.0f64);
     for &(u, _) in points {
         let u = f64::from(u);
@@ -148,7 +175,7 @@ fn fit(points: &[(f32, f32)]) -> (f32, f32) {
         su += u;
     }
     let n = points.len() as f64;
-    let (suv, sv) = blas_dot(points);
+    let (suv, sv) = blas_dot(points, block);
     // [suu su; su n] [k; m] = [suv; sv], LU with partial pivoting in f32.
     let mut a = [[suu as f32, su as f32], [su as f32, n as f32]];
     let mut b = [suv, sv];
@@ -172,7 +199,83 @@ fn fit(points: &[(f32, f32)]) -> (f32, f32) {
     (k, m)
 }
 
-fn interpolate_line(points: &[Point2<f32>], pairs: &mut Vec<(f32, f32)>) -> Line {
+/// `v = k·u + m` by least squares in `f64` about the mean; `None` when every `u` is the same
+/// (OpenCV's solve fails there too) or a sum overflows.
+fn fit_accurate(points: &[(f32, f32)]) -> Option<(f64, f64)> {
+    let n = points.len() as f64;
+    let (mu, mv) = points.iter().fold((0.0f64, 0.0f64), |(a, b), &(u, v)| {
+        (a + f64::from(u), b + f64::from(v))
+    });
+    let (mu, mv) = (mu / n, mv / n);
+    let (mut suu, mut suv) = (0.0f64, 0.0f64);
+    for &(u, v) in points {
+        let (du, dv) = (f64::from(u) - mu, f64::from(v) - mv);
+        suu += du * du;
+        suv += du * dv;
+    }
+    let k = suv / suu;
+    let m = mv - k * mu;
+    (suu > 0.0 && k.is_finite() && m.is_finite()).then_some((k, m))
+}
+
+/// A line `a·x + b·y + c = 0` in `f64` ([`LineFit::Accurate`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Line64 {
+    a: f64,
+    b: f64,
+    c: f64,
+}
+
+/// [`interpolate_line`] in `f64` ([`LineFit::Accurate`]); `None` for a degenerate run.
+fn interpolate_line_accurate(
+    points: &[Point2<f32>],
+    pairs: &mut Vec<(f32, f32)>,
+) -> Option<Line64> {
+    let (mut min_x, mut max_x, mut min_y, mut max_y) =
+        (points[0].x, points[0].x, points[0].y, points[0].y);
+    for p in points {
+        min_x = min_x.min(p.x);
+        max_x = max_x.max(p.x);
+        min_y = min_y.min(p.y);
+        max_y = max_y.max(p.y);
+    }
+    pairs.clear();
+    if max_x - min_x > max_y - min_y {
+        pairs.extend(points.iter().map(|p| (p.x, p.y)));
+        let (k, m) = fit_accurate(pairs)?;
+        Some(Line64 {
+            a: k,
+            b: -1.0,
+            c: m,
+        })
+    } else {
+        pairs.extend(points.iter().map(|p| (p.y, p.x)));
+        let (k, m) = fit_accurate(pairs)?;
+        Some(Line64 {
+            a: -1.0,
+            b: k,
+            c: m,
+        })
+    }
+}
+
+/// The crossing of two `f64` lines, rounded to `f32`; `None` when parallel.
+fn cross_accurate(l1: Line64, l2: Line64) -> Option<Point2<f32>> {
+    let det = l1.a * l2.b - l1.b * l2.a;
+    if det == 0.0 || !det.is_finite() {
+        return None;
+    }
+    let x = (-l1.c * l2.b + l2.c * l1.b) / det;
+    let y = (-l2.c * l1.a + l1.c * l2.a) / det;
+    let p = Point2::new(x as f32, y as f32);
+    (p.x.is_finite() && p.y.is_finite()).then_some(p)
+}
+
+fn interpolate_line(
+    points: &[Point2<f32>],
+    pairs: &mut Vec<(f32, f32)>,
+    block: (usize, usize),
+) -> Line {
     let (mut min_x, mut max_x, mut min_y, mut max_y) =
         (points[0].x, points[0].x, points[0].y, points[0].y);
     for p in points {
@@ -184,7 +287,7 @@ fn interpolate_line(points: &[Point2<f32>], pairs: &mut Vec<(f32, f32)>) -> Line
     if max_x - min_x > max_y - min_y {
         pairs.clear();
         pairs.extend(points.iter().map(|p| (p.x, p.y)));
-        let (k, m) = fit(pairs);
+        let (k, m) = fit(pairs, block);
         Line {
             a: k,
             b: -1.0,
@@ -193,7 +296,7 @@ fn interpolate_line(points: &[Point2<f32>], pairs: &mut Vec<(f32, f32)>) -> Line
     } else {
         pairs.clear();
         pairs.extend(points.iter().map(|p| (p.y, p.x)));
-        let (k, m) = fit(pairs);
+        let (k, m) = fit(pairs, block);
         Line {
             a: -1.0,
             b: k,
@@ -214,10 +317,16 @@ fn cross(l1: Line, l2: Line) -> Option<Point2<f32>> {
     (p.x.is_finite() && p.y.is_finite()).then_some(p)
 }
 
-/// OpenCV's `_refineCandidateLines` on a marker's contour and corners (output order). Returns
-/// `false` and leaves the corners unchanged where OpenCV would assert (a corner is not a
-/// contour pixel, a run has fewer than 2 points) or would return (0, 0) (parallel lines).
-pub fn refine_contour_lines(contour: &[Pixel], corners: &mut [Point2<f32>; 4]) -> bool {
+/// OpenCV's `_refineCandidateLines` on a marker's contour and corners (output order), with
+/// the arithmetic of `fit`. Returns `false` and leaves the corners unchanged where OpenCV
+/// would assert (a corner is not a contour pixel, a run has fewer than 2 points) or would
+/// return (0, 0) (parallel lines; in [`LineFit::Accurate`] also a run whose fit is
+/// degenerate, where OpenCV's failed solve gives a line through the origin).
+pub fn refine_contour_lines(
+    contour: &[Pixel],
+    corners: &mut [Point2<f32>; 4],
+    fit: LineFit,
+) -> bool {
     let mut runs: [Vec<Point2<f32>>; 5] = Default::default();
     let mut corner_index = [None::<usize>; 4];
     let mut group = 4;
@@ -247,16 +356,39 @@ pub fn refine_contour_lines(contour: &[Pixel], corners: &mut [Point2<f32>; 4]) -
         return false;
     }
     let mut pairs = Vec::new();
-    let lines: Vec<Line> = runs[..4]
-        .iter()
-        .map(|r| interpolate_line(r, &mut pairs))
-        .collect();
+    let other = |i: usize| if inc < 0 { (i + 1) % 4 } else { (i + 3) % 4 };
     let mut out = *corners;
-    for (i, o) in out.iter_mut().enumerate() {
-        let other = if inc < 0 { (i + 1) % 4 } else { (i + 3) % 4 };
-        match cross(lines[i], lines[other]) {
-            Some(p) => *o = p,
-            None => return false,
+    match fit {
+        LineFit::Accurate => {
+            let mut lines = [Line64 {
+                a: 0.0,
+                b: 0.0,
+                c: 0.0,
+            }; 4];
+            for (l, r) in lines.iter_mut().zip(&runs[..4]) {
+                match interpolate_line_accurate(r, &mut pairs) {
+                    Some(line) => *l = line,
+                    None => return false,
+                }
+            }
+            for (i, o) in out.iter_mut().enumerate() {
+                match cross_accurate(lines[i], lines[other(i)]) {
+                    Some(p) => *o = p,
+                    None => return false,
+                }
+            }
+        }
+        LineFit::OpenCvParity { block } => {
+            let lines: Vec<Line> = runs[..4]
+                .iter()
+                .map(|r| interpolate_line(r, &mut pairs, block))
+                .collect();
+            for (i, o) in out.iter_mut().enumerate() {
+                match cross(lines[i], lines[other(i)]) {
+                    Some(p) => *o = p,
+                    None => return false,
+                }
+            }
         }
     }
     *corners = out;
@@ -287,16 +419,19 @@ mod tests {
     #[test]
     fn axis_aligned_square_keeps_its_corners() {
         let contour = square_contour(10, 20, 30);
-        let mut corners = [
+        let corners = [
             Point2::new(10.0f32, 20.0),
             Point2::new(40.0, 20.0),
             Point2::new(40.0, 50.0),
             Point2::new(10.0, 50.0),
         ];
         let before = corners;
-        assert!(refine_contour_lines(&contour, &mut corners));
-        for (a, b) in corners.iter().zip(&before) {
-            assert!((a - b).norm() < 1e-3, "{corners:?}");
+        for fit in [LineFit::Accurate, LineFit::opencv()] {
+            let mut c = corners;
+            assert!(refine_contour_lines(&contour, &mut c, fit));
+            for (a, b) in c.iter().zip(&before) {
+                assert!((a - b).norm() < 1e-3, "{fit:?}: {c:?}");
+            }
         }
     }
 
@@ -310,9 +445,60 @@ mod tests {
             Point2::new(0.0, 10.0),
         ];
         let before = corners;
-        assert!(!refine_contour_lines(&contour, &mut corners));
-        assert_eq!(corners, before);
-        assert!(!refine_contour_lines(&[], &mut corners));
+        for fit in [LineFit::Accurate, LineFit::opencv()] {
+            assert!(!refine_contour_lines(&contour, &mut corners, fit));
+            assert_eq!(corners, before);
+            assert!(!refine_contour_lines(&[], &mut corners, fit));
+        }
+    }
+
+    /// A long, slightly tilted run of integer pixels (v ≈ 0.013·u + 700), as a 1000-pixel
+    /// marker side gives.
+    fn long_run() -> Vec<(f32, f32)> {
+        (0..1000)
+            .map(|i| {
+                let u = 300.0 + i as f32;
+                (
+                    u,
+                    (0.013 * u + 700.0 + 0.4 * ((i * 7919) % 13) as f32 / 13.0).round(),
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn accurate_fit_is_the_least_squares_line() {
+        let run = long_run();
+        let (k, m) = fit_accurate(&run).unwrap();
+        // Independent reference: the least-squares solution of [u 1]·[k m]ᵀ = v by SVD.
+        let a = nalgebra::DMatrix::from_fn(run.len(), 2, |r, c| {
+            if c == 0 {
+                f64::from(run[r].0)
+            } else {
+                1.0
+            }
+        });
+        let b = nalgebra::DVector::from_iterator(run.len(), run.iter().map(|p| f64::from(p.1)));
+        let x = a.svd(true, true).solve(&b, 1e-12).unwrap();
+        assert!(
+            (k - x[0]).abs() < 1e-12 && (m - x[1]).abs() < 1e-9,
+            "{k} {m} vs {x}"
+        );
+        assert_eq!(fit_accurate(&[(3.0, 1.0), (3.0, 2.0)]), None);
+    }
+
+    #[test]
+    fn parity_sums_depend_on_the_blas_block_and_accurate_has_none() {
+        // OpenBLAS's two measured kernels sum a 1000-point run in different chunks, so
+        // parity answers depend on the CPU; the accurate fit takes no block at all.
+        let run = long_run();
+        let intel = blas_dot(&run, (448, 16));
+        let amd = blas_dot(&run, (320, 8));
+        assert_ne!(intel, amd);
+        let exact: f64 = run.iter().map(|&(u, v)| f64::from(u) * f64::from(v)).sum();
+        for (uv, _) in [intel, amd] {
+            assert!((f64::from(uv) - exact).abs() / exact < 1e-5);
+        }
     }
 
     #[test]

@@ -28,11 +28,13 @@ use nalgebra::Point2;
 pub const DEFAULT_MIN_ONE_DIMENSIONAL_MODULE_PX: f64 = 3.0;
 
 impl DetectorParameters {
-    /// These parameters with overcam's own verification off, so the detector returns exactly
-    /// what OpenCV's `detectMarkers` returns.
+    /// These parameters with overcam's own verification off and OpenCV's float arithmetic on
+    /// ([`DetectorParameters::opencv_arithmetic`]), so the detector returns exactly what
+    /// OpenCV's `detectMarkers` returns.
     pub fn opencv_parity(self) -> Self {
         Self {
             min_one_dimensional_module_px: 0.0,
+            opencv_arithmetic: true,
             ..self
         }
     }

@@ -64,7 +64,8 @@ pub struct Args {
     inverted: bool,
     /// Return exactly OpenCV's detections: turns off overcam's one extra check, which rejects
     /// the four one-dimensional aruco_original codes (ids 0, 341, 682, 1023) below 3 px per
-    /// cell, where clutter imitates them.
+    /// cell, where clutter imitates them, and fits `--refine contour` lines in OpenCV's `f32`
+    /// arithmetic (CPU-dependent, as its OpenBLAS is).
     #[arg(long)]
     opencv_parity: bool,
     /// Write an annotated PNG per image into this folder, named after the image
