@@ -1,5 +1,5 @@
 //! Planar calibration (Zhang start + global LM, flags 0) from fixed corners:
-//! - `calibrate_100_views_1080p`: the 100 noisy views of `examples/render_chessboards.rs`
+//! - `calibrate_100_views_1080p`: the 100 noisy views of `crates/overcam-tools/src/bin/render_chessboards.rs`
 //!   as OpenCV got them (fixture `target/opencv/calibrate/synthetic_corners.json`, whose
 //!   `opencv.seconds` is `cv2.calibrateCameraExtended`'s time on the same corners); when the
 //!   fixture is missing, 100 views generated here with the same camera;
@@ -15,7 +15,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Vector2, Vector3};
 use overcam::calib::{board_object_points, calibrate, CalibrationOptions, View};
 use overcam::camera::{project_points, CameraModel, Distortion, ImageSize, Intrinsics, LensModel};
-use overcam::sim::SimRng;
+use overcam_sim::SimRng;
 use std::hint::black_box;
 use std::path::PathBuf;
 

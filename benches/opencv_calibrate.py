@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Whole calibration, side by side: for each shared chessboard set and the rendered 1080p views
-of examples/render_chessboards.rs (the default 20-view set in --renders, and the 100-view set of
+of crates/overcam-tools/src/bin/render_chessboards.rs (the default 20-view set in --renders, and the 100-view set of
 `render_chessboards --views 100` in --renders100, each when rendered) the time from image files
 to camera matrix:
 

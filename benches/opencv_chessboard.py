@@ -2,7 +2,7 @@
 """Chessboard timing, side by side: OpenCV's findChessboardCorners (ADAPTIVE_THRESH |
 NORMALIZE_IMAGE, + cornerSubPix 11x11/30/0.001 when found) against overcam's find_chessboard
 (+ refine_corners), on the same grey pixels (decoded by cv2, written as PNG to a temporary
-folder that `examples/bench_chessboard.rs`, release, reads), plus a board-free 1080p photo and a
+folder that `crates/overcam-tools/src/bin/bench_chessboard.rs`, release, reads), plus a board-free 1080p photo and a
 uniform 1080p frame. The sets are those of --data and of the repository's tests/data
 (tests/opencv/photo_sets.py).
 
@@ -109,7 +109,7 @@ def main():
     begin = benchjson.start()
     data = pathlib.Path(args.data)
     if not args.no_build:
-        subprocess.run(["cargo", "build", "--release", "--example", "bench_chessboard"], cwd=ROOT, check=True)
+        subprocess.run(["cargo", "build", "--release", "-p", "overcam-tools", "--bin", "bench_chessboard"], cwd=ROOT, check=True)
     load = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     with tempfile.TemporaryDirectory(prefix="overcam-chessboard-") as tmp_name:
         tmp = pathlib.Path(tmp_name)

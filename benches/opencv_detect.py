@@ -2,7 +2,7 @@
 """Marker detection timing, side by side: OpenCV's ArucoDetector against overcam's Detector.
 
 Both sides get the same grey pixels: the photos are decoded by cv2 (IMREAD_GRAYSCALE) and
-written as PNG into a temporary folder, which `examples/bench_detect.rs` (release) reads. 4K
+written as PNG into a temporary folder, which `crates/overcam-tools/src/bin/bench_detect.rs` (release) reads. 4K
 frames are 1080p photos upscaled with cv2.resize(INTER_LINEAR) and written the same way.
 
 Per configuration (1 thread; OpenCV's default thread count against rayon's default pool) and
@@ -157,7 +157,7 @@ def main():
     data = pathlib.Path(args.data)
     default_threads = cv2.getNumThreads()
     if not args.no_build:
-        subprocess.run(["cargo", "build", "--release", "--example", "bench_detect"], cwd=ROOT, check=True)
+        subprocess.run(["cargo", "build", "--release", "-p", "overcam-tools", "--bin", "bench_detect"], cwd=ROOT, check=True)
     load_before = uptime()
     started = time.time()
 
@@ -230,7 +230,7 @@ def main():
         "",
         f"OpenCV {cv2.__version__} (`cv2.aruco.ArucoDetector(dict, DetectorParameters()).detectMarkers(gray)`, "
         f"called from Python) against overcam (`Detector::new(dict, DetectorParameters::default()).detect(&gray)`, "
-        f"`examples/bench_detect.rs`, release). Default parameters on both sides (CORNER_REFINE_NONE). "
+        f"`crates/overcam-tools/src/bin/bench_detect.rs`, release). Default parameters on both sides (CORNER_REFINE_NONE). "
         f"Identical grey pixels (decoded by cv2, passed as PNG). Times are ms per image: per image the median "
         f"of {args.runs} calls after a warm-up, the median of that over {args.rounds} interleaved rounds, "
         f"then the mean over the images of the group. Ratio = OpenCV / overcam (goal ≥ 2).",
@@ -291,7 +291,7 @@ def main():
         f"{cpu_model()}, shared with other jobs. Load before: `{load_before}`; after: `{load_after}` "
         f"(run took {elapsed:.0f} s).",
         "",
-        f"Command: `cargo build --release --example bench_detect && .venv/bin/python benches/opencv_detect.py "
+        f"Command: `cargo build --release -p overcam-tools --bin bench_detect && .venv/bin/python benches/opencv_detect.py "
         f"--data {args.data} --rounds {args.rounds} --runs {args.runs} --upscale {args.upscale} --no-build`",
         "",
     ]

@@ -2,10 +2,10 @@
 """End-to-end localization timing, side by side: the OpenCV pipeline against overcam's
 Localizer, per 1080p arena frame.
 
-Both sides decode the same PNG bytes (the frames of `examples/render_arena.rs`, default
+Both sides decode the same PNG bytes (the frames of `crates/overcam-tools/src/bin/render_arena.rs`, default
 target/renders/arena) held in memory. OpenCV: cv2.imdecode(IMREAD_GRAYSCALE) +
 ArucoDetector(DICT_4X4_50, CORNER_REFINE_SUBPIX) + solvePnP(IPPE_SQUARE) for the world marker
-and the robot + the rigid transform (numpy). overcam: `examples/bench_localize.rs` (release):
+and the robot + the rigid transform (numpy). overcam: `crates/overcam-tools/src/bin/bench_localize.rs` (release):
 image::load_from_memory + Localizer::process (detection with subpix, edge refinement, fused
 world, planar robot fit, covariance). Per configuration (1 thread; 2 threads = cv2's default
 against rayon's default pool on this machine) and round, the sides alternate order; each
@@ -104,7 +104,7 @@ def main():
     files = [f["file"] for f in truth["frames"]][: args.frames]
     blobs = [np.frombuffer((directory / f).read_bytes(), dtype=np.uint8) for f in files]
     if not args.no_build:
-        subprocess.run(["cargo", "build", "--release", "--example", "bench_localize"], cwd=ROOT, check=True)
+        subprocess.run(["cargo", "build", "--release", "-p", "overcam-tools", "--bin", "bench_localize"], cwd=ROOT, check=True)
     default_threads = cv2.getNumThreads()
     load = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     configs = {"1 thread": (1, 1), f"default ({default_threads} cv2 threads, rayon pool)": (default_threads, 0)}

@@ -4,7 +4,7 @@
 OpenCV: cv2.solvePnP(..., flags=SOLVEPNP_IPPE_SQUARE) called in a Python loop over 1000
 marker corner sets (what a Python tracking script pays per marker, call overhead included),
 cv2.solvePnPGeneric (both solutions and their errors, what overcam's solve_square returns),
-and solvePnP followed by solvePnPRefineLM. overcam: `examples/bench_pose.rs` in release mode,
+and solvePnP followed by solvePnPRefineLM. overcam: `crates/overcam-tools/src/bin/bench_pose.rs` in release mode,
 which prints JSON; it uses the same camera and the same marker generator.
 
 Writes the table to BENCHMARKS-pose.md (section "Marker pose (issue 4)") unless --no-write;
@@ -39,7 +39,7 @@ def square_points(side):
 
 
 def markers():
-    """The generator of examples/bench_pose.rs, step for step."""
+    """The generator of crates/overcam-tools/src/bin/bench_pose.rs, step for step."""
     obj = square_points(SIDE)
     out = []
     k = 0
@@ -93,7 +93,7 @@ def main():
         "refined": rate(sets, args.seconds, refined),
     }
     if not args.no_build:
-        subprocess.run(["cargo", "build", "--release", "--example", "bench_pose"], cwd=ROOT, check=True)
+        subprocess.run(["cargo", "build", "--release", "-p", "overcam-tools", "--bin", "bench_pose"], cwd=ROOT, check=True)
     exe = ROOT / "target" / "release" / "examples" / "bench_pose"
     ours = json.loads(subprocess.run([str(exe), str(args.seconds)], check=True, capture_output=True, text=True).stdout)
 
@@ -107,7 +107,7 @@ def main():
         f"Single thread, 1000 square markers (10 cm, 0.5-2.5 m, tilted up to 50°, over the whole "
         f"image) seen by a 1080p camera with k1 = -0.30; OpenCV {cv2.__version__} called from Python "
         f"(`cv2.setNumThreads(1)`, call overhead included: that is what a Python tracker pays), "
-        f"overcam from Rust (`examples/bench_pose.rs`, release).",
+        f"overcam from Rust (`crates/overcam-tools/src/bin/bench_pose.rs`, release).",
         "",
         "| OpenCV call | poses/s | µs/pose | overcam call | poses/s | µs/pose | speed-up |",
         "|---|---|---|---|---|---|---|",

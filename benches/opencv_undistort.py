@@ -5,7 +5,7 @@ Times, on one 1920x1080 photo and the webcam calibration it was taken with:
 - OpenCV: initUndistortRectifyMap (CV_32FC1 and CV_16SC2), remap (INTER_LINEAR,
   BORDER_CONSTANT) of the grey and the colour image with both map types, and undistort (which
   rebuilds its map on every call), with cv2.setNumThreads(1) and with the default thread count;
-- overcam: `examples/bench_undistort.rs` (release build), which prints JSON medians for the same
+- overcam: `crates/overcam-tools/src/bin/bench_undistort.rs` (release build), which prints JSON medians for the same
   operations in a rayon pool of one thread and in the default pool.
 
 The whole comparison is repeated --runs times (alternating OpenCV and overcam, so that load
@@ -113,8 +113,8 @@ def main():
     gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
 
     if not args.no_build:
-        subprocess.run(["cargo", "build", "--release", "--quiet", "--example", "bench_undistort"], cwd=ROOT, check=True)
-    exe = ROOT / "target/release/examples/bench_undistort"
+        subprocess.run(["cargo", "build", "--release", "--quiet", "-p", "overcam-tools", "--bin", "bench_undistort"], cwd=ROOT, check=True)
+    exe = ROOT / "target/release/bench_undistort"
 
     runs_cv, runs_oc = [], []
     for r in range(args.runs):

@@ -209,7 +209,7 @@ def sec_undistort(run, steps, summ):
            f"One {d['size'][0]}x{d['size'][1]} photo (`kerbaljeb-webcam-aruco-4x4/aruco_near.jpg`) and the "
            "webcam calibration it was taken with (5 coefficients, strong barrel distortion), newK = K. "
            "OpenCV is called from Python (`cv2.setNumThreads(1)`, then the default); overcam is the release "
-           "build of `examples/bench_undistort.rs` (a rayon pool of one thread, then the default pool). Both run "
+           "build of `crates/overcam-tools/src/bin/bench_undistort.rs` (a rayon pool of one thread, then the default pool). Both run "
            "alternating in one script; each figure is the median over "
            f"{d['runs']} runs of the median of {d['reps']} calls (ms).", "",
            f"| operation | OpenCV 1 thread | overcam 1 thread | ratio | OpenCV {n} threads | overcam {n} threads "
@@ -248,7 +248,7 @@ def sec_detect(run, steps, summ):
     out = [f"## {title}", "",
            f"OpenCV {d['opencv']} (`cv2.aruco.ArucoDetector(dict, DetectorParameters()).detectMarkers(gray)`, called "
            "from Python) against overcam (`Detector::new(dict, DetectorParameters::default()).detect(&gray)`, "
-           "`examples/bench_detect.rs`, release). Default parameters on both sides (CORNER_REFINE_NONE), identical "
+           "`crates/overcam-tools/src/bin/bench_detect.rs`, release). Default parameters on both sides (CORNER_REFINE_NONE), identical "
            "grey pixels (decoded by cv2, passed as PNG); 4K frames are 1080p photos upscaled by "
            "`cv2.resize(INTER_LINEAR)`. Per image: the median of "
            f"{d['runs']} calls after a warm-up, then the median over {d['rounds']} rounds (OpenCV and overcam "
@@ -319,7 +319,7 @@ def sec_pose(run, steps, summ):
            f"Single thread, {d['markers']} square markers (10 cm, 0.5-2.5 m, tilted up to 50°, over the whole "
            "image) seen by a 1080p camera with k1 = -0.30; OpenCV called from Python in a loop "
            "(`cv2.setNumThreads(1)`, call overhead included: that is what a Python tracker pays), overcam from "
-           f"Rust (`examples/bench_pose.rs`, release). Each rate is measured over {d['seconds']:g} s of repeated "
+           f"Rust (`crates/overcam-tools/src/bin/bench_pose.rs`, release). Each rate is measured over {d['seconds']:g} s of repeated "
            "passes over the markers; ratio = overcam poses/s / OpenCV poses/s.", "",
            "| OpenCV call | poses/s | µs/pose | overcam call | poses/s | µs/pose | ratio | goal ≥ 2x |",
            "|---|---:|---:|---|---:|---:|---:|---|"]
@@ -345,7 +345,7 @@ def sec_chessboard(run, steps, summ):
            f"OpenCV {d['opencv']} `findChessboardCorners(gray, size, ADAPTIVE_THRESH | NORMALIZE_IMAGE)` (+ "
            "`cornerSubPix((11,11), (-1,-1), (EPS+MAX_ITER, 30, 0.001))` when found) against overcam's "
            "`find_chessboard` (+ `refine_corners`, 11 px half-window, the same criteria; "
-           "`examples/bench_chessboard.rs`, release), on the same grey pixels (decoded by cv2, passed as PNG). "
+           "`crates/overcam-tools/src/bin/bench_chessboard.rs`, release), on the same grey pixels (decoded by cv2, passed as PNG). "
            f"ms per image: per image the median of {d['runs']} calls after a warm-up, then the mean over the set. "
            "The board-free photo is `kerbaljeb-webcam-aruco-4x4/aruco_near.jpg` (1080p, markers and texture) "
            "searched for a 9x6 board; the uniform frame is grey 128 (rejection cost).", ""]
@@ -392,7 +392,7 @@ def sec_calibrate(run, steps, summ):
            f"{d.get('opencv_default_threads', '?')} threads). overcam: the whole "
            "`overcam calibrate --board B --square 1 --out FILE DIR` process (start-up, JPEG/PNG decoding, "
            "detection, sub-pixel, LM with standard deviations, writing the YAML), `RAYON_NUM_THREADS=1` or 2. "
-           "The rendered sets are the 1080p images of `examples/render_chessboards.rs` (k1 = −0.38): its default "
+           "The rendered sets are the 1080p images of `crates/overcam-tools/src/bin/render_chessboards.rs` (k1 = −0.38): its default "
            "20 views, and 100 views (`--views 100`, the issue's 100-view set; its first 20 views are the 20-view "
            "set's).", ""]
     if d.get("max_images"):
@@ -444,12 +444,12 @@ def sec_localize(run, steps, summ):
     if d is None:
         return missing(title, "localize", steps, summ)
     out = [f"## {title}", "",
-           f"Per 1080p frame of the rendered arena ({d['frames']} PNG frames of `examples/render_arena.rs`, "
+           f"Per 1080p frame of the rendered arena ({d['frames']} PNG frames of `crates/overcam-tools/src/bin/render_arena.rs`, "
            f"{d['runs']} runs, {d['rounds']} rounds, median). OpenCV's pipeline: `cv2.imdecode` (the PNG bytes in "
            "memory, both sides) + `ArucoDetector` (CORNER_REFINE_SUBPIX) + `solvePnP(IPPE_SQUARE)` for the world and "
            "robot markers + the rigid transform; overcam's: PNG decode + `Localizer::process` (detection, edge "
            "refinement, floor-plane flip choice, planar fit, world fusion, covariance; "
-           "`examples/bench_localize.rs`, release).", "",
+           "`crates/overcam-tools/src/bin/bench_localize.rs`, release).", "",
            "| config | OpenCV threads | overcam threads | OpenCV ms (PNG decode part) | overcam ms (PNG decode part) "
            "| overcam detector alone ms | ratio | ratio without decode | goal ≥ 2x |",
            "|---|---:|---:|---|---|---:|---:|---:|---|"]
@@ -484,7 +484,7 @@ def sec_detect_truth(run, steps, summ):
         return missing(title, "test_detect_truth", steps, summ)
     out = [f"## {title}", "",
            "`cargo test --test detect_truth -- --nocapture` (test profile; " + test_status(steps, "test_detect_truth")
-           + "). The views of `examples/render_views.rs` (1-3 markers each, 20-300 px, tilt 0-70°; 4x4_50, "
+           + "). The views of `crates/overcam-tools/src/bin/render_views.rs` (1-3 markers each, 20-300 px, tilt 0-70°; 4x4_50, "
            "5x5_100, 6x6_250, apriltag_36h11, aruco_original; 640x480 / 800x600 / 1920x1080, barrel distortion "
            "on half of them; noise, blur, lighting gradients, vignetting; plus marker-free images of clutter, "
            "wood, value noise and checkers), OpenCV's detections from `tests/opencv/xc_renders.py` on the same "
@@ -663,7 +663,7 @@ def sec_localize_truth(run, steps, summ, quick):
     rows = parse_localize_rows(text)
     out = [f"## {title}", "",
            "`cargo test --test localize_truth -- --nocapture` (" + test_status(steps, "test_localize_truth") + "). "
-           "The default arena of `src/sim/arena.rs`: 1920x1080, f = 1400 px, k1 = −0.12, k2 = 0.08, 1.5 m above "
+           "The default arena of `crates/overcam-sim/src/arena.rs`: 1920x1080, f = 1400 px, k1 = −0.12, k2 = 0.08, 1.5 m above "
            "the floor, tilted 8° and turned 20° against the world marker, 5 cm DICT_4X4_50 markers, the robot's "
            "6 cm above the floor on a figure of eight, room lighting, blur, noise; the world marker is covered in "
            "frames 600-629. Errors in the floor plane (mm) and of the heading (degrees). The side-by-side rows "
@@ -719,7 +719,7 @@ def sec_calibrate_truth(run, steps, summ):
            "`cargo test --test calibrate_truth -- --nocapture` (" + test_status(steps, "test_calibrate_truth") + "). "
            "A known 1920x1080 camera (k1 = −0.38) calibrated by overcam and by `cv2.calibrateCameraExtended` "
            "(`tests/opencv/xc_calibrate.py`) on the same corners: `synthetic_corners` is 100 views of true corners "
-           "+ Gaussian noise σ = 0.2 px, `synthetic_images` the rendered images of `examples/render_chessboards.rs` "
+           "+ Gaussian noise σ = 0.2 px, `synthetic_images` the rendered images of `crates/overcam-tools/src/bin/render_chessboards.rs` "
            "through OpenCV's cornerSubPix. Relative errors of fx, fy, cx, cy to the truth, and the lens model's "
            "largest pixel error to the truth at the observed corners.", "",
            "| corners | parameter | truth | overcam (rel. error) | OpenCV (rel. error) | goal |", "|---|---|---:|---|---|---|"]
@@ -757,12 +757,12 @@ def sec_peers(run, steps):
     p = run / "peers.md"
     st = steps.get("peers")
     if st is None:
-        return ["## Peers (kornia)", "", "Not run: `examples/bench_peers.rs` does not exist in this tree.", ""]
+        return ["## Peers (kornia)", "", "Not run: `crates/overcam-peers/src/main.rs` does not exist in this tree.", ""]
     if st[1] != 0 or not p.is_file():
         return ["## Peers (kornia)", "", f"**`bench_peers` failed** (exit {st[1]}; see `peers.log`).", ""]
     text = p.read_text().strip()
     out = [] if text.lstrip().startswith("#") else ["## Peers (kornia)", ""]
-    return out + [text, "", "Command: `cargo run --release --example bench_peers -- --data DATA --json FILE`.", ""]
+    return out + [text, "", "Command: `cargo run --release -p overcam-peers -- --data DATA --json FILE`.", ""]
 
 
 # ---------------------------------------------------------------------------------------------

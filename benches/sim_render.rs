@@ -7,8 +7,8 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use nalgebra::Point2;
 use overcam::aruco::Dictionary;
 use overcam::camera::{CameraModel, Distortion, ImageSize, Intrinsics};
-use overcam::sim::arena::Arena;
-use overcam::sim::{Background, Lighting, PlacedMarker, Renderer, Scene, Texture, View};
+use overcam_sim::arena::Arena;
+use overcam_sim::{Background, Lighting, PlacedMarker, Renderer, Scene, Texture, View};
 use std::hint::black_box;
 use std::time::Duration;
 

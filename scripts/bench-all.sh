@@ -7,15 +7,16 @@
 #    memory, kernel, rustc/cargo, the overcam commit (and whether the tree is dirty), Python,
 #    numpy, cv2, and the main crates' versions from Cargo.lock;
 # 2. creates .venv with the pinned OpenCV if it is missing (exactly as tests/run.sh does);
-# 3. builds the release binary and every bench example once, and the accuracy tests;
-# 4. renders the inputs that are missing (examples/render_views, render_chessboards,
+# 3. builds the release binary and every bench driver and renderer (overcam-tools) once, and
+#    the accuracy tests;
+# 4. renders the inputs that are missing (overcam-tools' render_views, render_chessboards,
 #    render_arena; the same commands as tests/run.sh; and, not in --quick, the 100-view 1080p
 #    calibration set `render_chessboards --views 100` into target/renders/calib100, read only by
 #    benches/opencv_calibrate.py) and the OpenCV fixtures the accuracy
 #    tests read (tests/opencv/crosscheck.py, areas renders, ippe, calibrate, localize);
 # 5. runs, in sequence, every side-by-side timing (benches/opencv_{undistort,detect,pose,
-#    chessboard,calibrate,localize}.py --json), the peer comparison if examples/bench_peers.rs
-#    exists, and the accuracy tables of tests/{detect,pose,calibrate,localize}_truth.rs;
+#    chessboard,calibrate,localize}.py --json), the peer comparison if
+#    crates/overcam-peers/src/main.rs exists, and the accuracy tables of tests/{detect,pose,calibrate,localize}_truth.rs;
 # 6. writes FILE (default BENCHMARKS.md) entirely from this run (benches/report.py render):
 #    ratios and verdicts against the goal are computed, not written by hand.
 #
@@ -81,41 +82,43 @@ step() {
 }
 
 PEERS=0
-[ -f examples/bench_peers.rs ] && PEERS=1
-EXAMPLES=(bench_undistort bench_detect bench_pose bench_chessboard bench_localize
+[ -f crates/overcam-peers/src/main.rs ] && PEERS=1
+BINS=(bench_undistort bench_detect bench_pose bench_chessboard bench_localize
           render_views render_chessboards render_arena)
-[ "$PEERS" = 1 ] && EXAMPLES+=(bench_peers)
-EXAMPLE_ARGS=()
-for e in "${EXAMPLES[@]}"; do EXAMPLE_ARGS+=(--example "$e"); done
+BIN_ARGS=()
+for e in "${BINS[@]}"; do BIN_ARGS+=(--bin "$e"); done
 TESTS=(detect_truth pose_truth calibrate_truth localize_truth)
 TEST_ARGS=()
 for t in "${TESTS[@]}"; do TEST_ARGS+=(--test "$t"); done
 
 # Builds must work: without them nothing below means anything.
-echo "== build: release binary and examples, accuracy tests"
+echo "== build: release binary, renderers and bench drivers (overcam-tools), accuracy tests"
 t0=$(date +%s)
-cargo build --release --quiet --bin overcam "${EXAMPLE_ARGS[@]}"
-cargo test --quiet --no-run "${TEST_ARGS[@]}"
+cargo build --release --quiet -p overcam-cli --bin overcam
+cargo build --release --quiet -p overcam-tools "${BIN_ARGS[@]}"
+# A build of its own: kornia changes the features of the library's dependencies.
+[ "$PEERS" = 1 ] && cargo build --release --quiet -p overcam-peers
+cargo test -p overcam --quiet --no-run "${TEST_ARGS[@]}"
 printf 'build\t%d\t0\n' "$(( $(date +%s) - t0 ))" >> "$STEPS"
 
-EX=target/release/examples
+EX=target/release
 # Inputs: rendered only when missing; fixtures regenerated when missing or when their renders were.
 RENDERED=0
 if [ ! -f target/renders/truth.json ]; then
-  step render_views cargo run --release --quiet --example render_views -- --out target/renders; RENDERED=1
+  step render_views cargo run --release --quiet -p overcam-tools --bin render_views -- --out target/renders; RENDERED=1
 fi
 if [ ! -f target/renders/empty/truth.json ]; then
-  step render_views_empty cargo run --release --quiet --example render_views -- --empty 200 --out target/renders/empty; RENDERED=1
+  step render_views_empty cargo run --release --quiet -p overcam-tools --bin render_views -- --empty 200 --out target/renders/empty; RENDERED=1
 fi
 if [ ! -f target/renders/calib/truth.json ]; then
-  step render_chessboards cargo run --release --quiet --example render_chessboards -- --out target/renders/calib; RENDERED=1
+  step render_chessboards cargo run --release --quiet -p overcam-tools --bin render_chessboards -- --out target/renders/calib; RENDERED=1
 fi
 # The 100-view 1080p set: only the whole-calibration timing reads it (no fixture).
 if [ "$QUICK" = 0 ] && [ ! -f target/renders/calib100/truth.json ]; then
-  step render_chessboards100 cargo run --release --quiet --example render_chessboards -- --views 100 --out target/renders/calib100
+  step render_chessboards100 cargo run --release --quiet -p overcam-tools --bin render_chessboards -- --views 100 --out target/renders/calib100
 fi
 if [ ! -f target/renders/arena/truth.json ]; then
-  step render_arena cargo run --release --quiet --example render_arena -- --out target/renders/arena --frames 150 --stride 8; RENDERED=1
+  step render_arena cargo run --release --quiet -p overcam-tools --bin render_arena -- --out target/renders/arena --frames 150 --stride 8; RENDERED=1
 fi
 AREAS=()
 for a in renders ippe calibrate localize; do
@@ -155,17 +158,17 @@ if [ "$PEERS" = 1 ]; then
   step peers bash -c '"$1" --data "$2" --json "$3" > "$4"; rc=$?; cat "$4"; exit $rc' _ \
     "$EX/bench_peers" "$OVERCAM_DATA" "$RUN/peers.json" "$RUN/peers.md"
 else
-  echo "== peers: skipped, examples/bench_peers.rs does not exist"
+  echo "== peers: skipped, crates/overcam-peers/src/main.rs does not exist"
 fi
 
 # Accuracy against OpenCV and the truth (test profile, as CI runs them). CI=true: a missing
 # fixture fails instead of skipping.
 export CI=true
 rm -f target/detect_truth.json
-step test_detect_truth cargo test --quiet --test detect_truth -- --nocapture --test-threads=1
+step test_detect_truth cargo test -p overcam --quiet --test detect_truth -- --nocapture --test-threads=1
 [ -f target/detect_truth.json ] && cp target/detect_truth.json "$RUN/"
-step test_pose_truth cargo test --quiet --test pose_truth -- --nocapture --test-threads=1
-step test_calibrate_truth cargo test --quiet --test calibrate_truth -- --nocapture --test-threads=1
-step test_localize_truth cargo test --quiet --test localize_truth -- --nocapture --test-threads=1 "${LOCALIZE_TRUTH_SKIP[@]}"
+step test_pose_truth cargo test -p overcam --quiet --test pose_truth -- --nocapture --test-threads=1
+step test_calibrate_truth cargo test -p overcam --quiet --test calibrate_truth -- --nocapture --test-threads=1
+step test_localize_truth cargo test -p overcam --quiet --test localize_truth -- --nocapture --test-threads=1 "${LOCALIZE_TRUTH_SKIP[@]}"
 
 "$PY" benches/report.py render --dir "$RUN" --out "$OUT"

@@ -23,7 +23,7 @@ OUT=target/static/overcam
 
 start=$(date +%s)
 # --target keeps the flag away from build scripts and proc macros (they stay dynamic host tools).
-RUSTFLAGS='-C target-feature=+crt-static' cargo build --release --locked --target "$TARGET" --features camera
+RUSTFLAGS='-C target-feature=+crt-static' cargo build --release --locked --target "$TARGET" -p overcam-cli --features camera
 echo "static-build: built in $(( $(date +%s) - start )) s"
 
 ldd_out=$(ldd "$BIN" 2>&1 || true)

@@ -26,9 +26,6 @@ pub enum Error {
     /// A chessboard detection problem.
     #[error(transparent)]
     Chessboard(#[from] crate::calib::ChessboardError),
-    /// A scene renderer problem.
-    #[error(transparent)]
-    Sim(#[from] crate::sim::SimError),
     /// A frame source failed (unreadable image, camera error).
     #[error(transparent)]
     Source(#[from] crate::localize::SourceError),

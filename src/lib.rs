@@ -15,7 +15,11 @@
 //!   closed form, Levenberg–Marquardt calibration and its re-check on new photos.
 //! - [`localize`]: robots in the world frame of floor markers, odometry ↔ world conversion,
 //!   frame sources, the tracker thread and the TCP pose server.
-//! - [`sim`]: the scene renderer with exact ground truth, and the synthetic arena.
+//!
+//! The scene renderer with exact ground truth, the synthetic arena and the experiment are the
+//! separate crate `overcam-sim` (with its plots), the command line `overcam` is
+//! `overcam-cli`: both are built on this library, which depends on neither (no plotting, font
+//! or command-line crate is compiled for a library user).
 //!
 //! # Conventions
 //! - Pixels: x to the right, y down; integer coordinates are pixel **centres** (OpenCV's
@@ -38,7 +42,6 @@ pub mod localize;
 pub mod output_file;
 pub mod path_json;
 pub mod pose;
-pub mod sim;
 
 mod bounded_read;
 mod error;

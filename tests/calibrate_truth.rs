@@ -1,4 +1,4 @@
-//! Calibration against ground truth: the views of `examples/render_chessboards.rs` (a known
+//! Calibration against ground truth: the views of `crates/overcam-tools/src/bin/render_chessboards.rs` (a known
 //! 1920×1080 camera with strong distortion, k1 = −0.38), calibrated by overcam and by
 //! `cv2.calibrateCameraExtended` (fixture `calibrate`, `tests/opencv/xc_calibrate.py`) on the
 //! same corners:

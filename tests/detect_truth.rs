@@ -1,5 +1,5 @@
 //! Issue 3's ground-truth test: overcam's ArUco detector against OpenCV 4.14's on the rendered
-//! views of `examples/render_views.rs` (≥ 500 views with exact corners, plus marker-free
+//! views of `crates/overcam-tools/src/bin/render_views.rs` (≥ 500 views with exact corners, plus marker-free
 //! images), each with corner refinement none, subpix (overcam's default) and contour.
 //!
 //! Scoring, per method: a detection matches a truth marker when its mean corner distance to it

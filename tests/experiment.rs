@@ -14,7 +14,7 @@
 //!   track: no frame sees it, and the run is the odometry run (same final errors, clearance,
 //!   contacts, duration and true trajectory), so corrections only ever come from detection.
 
-use overcam::sim::experiment::{
+use overcam_sim::experiment::{
     run_experiment, run_once, Condition, ExperimentConfig, ExperimentResults, RunResult,
 };
 

@@ -1,5 +1,5 @@
 //! Fisheye calibration against ground truth, rendered in-process: a T265-like lens
-//! (`overcam::sim::FisheyeLens::T265`, 848×800, f ≈ 286 px, k = [−0.0045, 0.038, −0.036,
+//! (`overcam_sim::FisheyeLens::T265`, 848×800, f ≈ 286 px, k = [−0.0045, 0.038, −0.036,
 //! 0.0061], a 190° image circle), [`VIEWS`] views of a 9×6 board of 40 mm squares spread over
 //! the field by `spread_board_views` (a quarter reaching 90 % or more of the way to the image
 //! border or circle, outermost corners up to 91° from the axis, tilts up to 60°), 3×3
@@ -36,7 +36,7 @@ use overcam::calib::{
 };
 use overcam::camera::fisheye::ray_from_pixel;
 use overcam::camera::{project_points, CameraModel, ImageSize, LensModel};
-use overcam::sim::{
+use overcam_sim::{
     chessboard_scene, spread_board_views, BoardPoseOptions, Chessboard, FisheyeLens, Lighting,
     SimRng,
 };

@@ -1,5 +1,5 @@
 //! Issue 6 (part 1): robot poses in the world frame against the exact truth of the rendered
-//! arena (`overcam::sim::arena`: 1920x1080 with distortion, camera 1.5 m up, tilted 8° and
+//! arena (`overcam_sim::arena`: 1920x1080 with distortion, camera 1.5 m up, tilted 8° and
 //! turned 20°, 5 cm DICT_4X4_50 markers, world marker id 0 at the origin, robot id 1 with its
 //! marker 6 cm up driving a figure of eight, world marker covered in frames 600-629).
 //!
@@ -23,7 +23,7 @@
 //!   prints the same ratio on 48 renders of a still robot, not asserted: the residual σ
 //!   over-predicts the frame-to-frame spread there by 3-5x (measured 0.20-0.39), because the
 //!   edge-refined corners' residuals are mostly systematic, not noise.
-//! - `overcam_is_at_least_as_accurate_as_opencv`: the frames of `examples/render_arena.rs`
+//! - `overcam_is_at_least_as_accurate_as_opencv`: the frames of `crates/overcam-tools/src/bin/render_arena.rs`
 //!   (target/renders/arena) against `tests/opencv/xc_localize.py`'s OpenCV pipelines on the
 //!   same PNGs.
 //!
@@ -47,7 +47,7 @@ use overcam::localize::{
     RobotSpec, WorldSource,
 };
 use overcam::pose::{euler_from_rotation, MarkerLengths, Se3};
-use overcam::sim::arena::{
+use overcam_sim::arena::{
     Arena, ArenaConfig, ArenaFrame, RobotPath, ARENA_MARKER_SIDE_M, ARENA_ROBOT_HEIGHT_M,
     ARENA_ROBOT_ID, ARENA_WORLD_ID,
 };
@@ -299,7 +299,7 @@ fn default_arena_meets_the_targets() {
 fn floor_map_keeps_the_world_when_the_world_marker_is_hidden() {
     let mut cfg = ArenaConfig::default_1080p().unwrap().with_floor_map();
     // A second robot parked far outside the view: never reported.
-    cfg.robots.push(overcam::sim::arena::ArenaRobot {
+    cfg.robots.push(overcam_sim::arena::ArenaRobot {
         id: 9,
         height_m: ARENA_ROBOT_HEIGHT_M,
         side_m: ARENA_MARKER_SIDE_M,

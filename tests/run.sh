@@ -3,7 +3,7 @@
 #
 # 1. creates .venv with the pinned OpenCV (tests/opencv/requirements.txt), if it is not there;
 # 2. runs tests/opencv/crosscheck.py, which writes OpenCV's answers to target/opencv/;
-# 3. checks formatting and clippy, then runs every Rust test;
+# 3. checks formatting and clippy, then runs every Rust test of the workspace;
 # 4. under CI, builds and checks the fully static binary (scripts/static-build.sh).
 # With libclang available (CI installs it) the webcam feature `camera` is built and tested too.
 # OVERCAM_DATA points at the shared photographs (default ../shared/data).
@@ -12,15 +12,15 @@ cd "$(dirname "$0")/.."
 
 # shellcheck source=scripts/setup-env.sh
 source scripts/setup-env.sh tests/run.sh
-echo "== rendered ground-truth views (examples/render_views.rs, read by xc_renders.py)"
-cargo run --release --quiet --example render_views -- --out target/renders
-cargo run --release --quiet --example render_views -- --empty 200 --out target/renders/empty
-echo "== rendered calibration views (examples/render_chessboards.rs, read by xc_calibrate.py)"
-cargo run --release --quiet --example render_chessboards -- --out target/renders/calib
+echo "== rendered ground-truth views (crates/overcam-tools/src/bin/render_views.rs, read by xc_renders.py)"
+cargo run --release --quiet -p overcam-tools --bin render_views -- --out target/renders
+cargo run --release --quiet -p overcam-tools --bin render_views -- --empty 200 --out target/renders/empty
+echo "== rendered calibration views (crates/overcam-tools/src/bin/render_chessboards.rs, read by xc_calibrate.py)"
+cargo run --release --quiet -p overcam-tools --bin render_chessboards -- --out target/renders/calib
 echo "== rendered fisheye calibration views (render_chessboards --fisheye, read by xc_fisheye_renders.py)"
-cargo run --release --quiet --example render_chessboards -- --fisheye --lens t265 --views 40 --out target/renders/calib-fisheye
-echo "== rendered arena (examples/render_arena.rs, read by xc_localize.py and tests/localize_truth.rs)"
-cargo run --release --quiet --example render_arena -- --out target/renders/arena --frames 150 --stride 8
+cargo run --release --quiet -p overcam-tools --bin render_chessboards -- --fisheye --lens t265 --views 40 --out target/renders/calib-fisheye
+echo "== rendered arena (crates/overcam-tools/src/bin/render_arena.rs, read by xc_localize.py and tests/localize_truth.rs)"
+cargo run --release --quiet -p overcam-tools --bin render_arena -- --out target/renders/arena --frames 150 --stride 8
 echo "== OpenCV fixtures ($("$PY" -c 'import cv2; print(cv2.__version__)'))"
 "$PY" tests/opencv/crosscheck.py --data "$OVERCAM_DATA" --out target/opencv
 
@@ -38,13 +38,15 @@ fi
 
 echo "== cargo fmt / clippy"
 cargo fmt --all -- --check
-cargo clippy --all-targets "${FEATURES[@]}" -- -D warnings
+cargo clippy --workspace --all-targets "${FEATURES[@]}" -- -D warnings
 if [ ${#FEATURES[@]} -gt 0 ]; then
   echo "== the default build (no features) must build on its own too"
-  cargo clippy --all-targets -- -D warnings
+  cargo clippy --workspace --all-targets -- -D warnings
 fi
-echo "== cargo test ${FEATURES[*]}"
-cargo test "${FEATURES[@]}"
+echo "== cargo test --workspace ${FEATURES[*]}"
+# --workspace: the library, the simulator, the command line (its binary tests) and the tools;
+# plain `cargo test` would leave out overcam-sim and overcam-tools (not default members).
+cargo test --workspace "${FEATURES[@]}"
 
 # A second release build (measured on the shared 2-core machine: 24 minutes from scratch,
 # 3 minutes when only overcam changed):

@@ -37,7 +37,7 @@ use nalgebra::{Matrix2, Matrix3, Point2, Rotation3, Vector2, Vector3};
 use overcam::aruco::{CornerRefine, Detector, DetectorParameters, Dictionary, MarkerBits};
 use overcam::camera::{project_points, CameraModel, Distortion, ImageSize, Intrinsics};
 use overcam::pose::Se3;
-use overcam::sim::{
+use overcam_sim::{
     Background, Block, Lighting, PlacedMarker, RenderedScene, Renderer, Scene, Texture, View,
     Visibility,
 };
@@ -1160,7 +1160,7 @@ fn render_over_with_moving_blocks_equals_a_full_render() -> TestResult {
     );
     assert_eq!(full.truth[1].visibility, Visibility::Visible);
     assert_eq!(full.truth[2].visibility, Visibility::PartlyOutside);
-    let check = |scene: &Scene, cache: &overcam::sim::RadianceCache, what: &str| -> TestResult {
+    let check = |scene: &Scene, cache: &overcam_sim::RadianceCache, what: &str| -> TestResult {
         let over = renderer.render_over(cache, scene)?;
         let full = renderer.render(scene)?;
         let differing = over

@@ -1045,7 +1045,7 @@ pub(crate) fn spread_views(
 ) -> Vec<View> {
     use crate::camera::project_points;
     let board = board_object_points(9, 6, 0.04);
-    let mut rng = crate::sim::SimRng::new(seed);
+    let mut rng = crate::test_seed::TestRng::new(seed);
     let mut out = Vec::new();
     let [rx, ry, rz] = spread.rotation_rad;
     while out.len() < n {
@@ -1082,7 +1082,7 @@ pub(crate) fn spread_views(
 mod tests {
     use super::*;
     use crate::camera::project_points;
-    use crate::sim::SimRng;
+    use crate::test_seed::TestRng;
 
     fn truth() -> CameraModel {
         CameraModel::new(
@@ -1094,7 +1094,7 @@ mod tests {
 
     fn views(model: &CameraModel, n: usize, noise_px: f64, seed: u64) -> Vec<View> {
         let board = board_object_points(9, 6, 0.03);
-        let mut rng = SimRng::new(seed);
+        let mut rng = TestRng::new(seed);
         (0..n)
             .map(|_| {
                 let rvec = Vector3::new(
@@ -1140,7 +1140,7 @@ mod tests {
         let k = t.intrinsics;
         params[..4].copy_from_slice(&[k.fx * 1.01, k.fy * 0.99, k.cx + 3.0, k.cy - 2.0]);
         params[DIST] = -0.2;
-        let mut rng = SimRng::new(10);
+        let mut rng = TestRng::new(10);
         let board = board_object_points(9, 6, 0.03);
         for (i, v) in vs.iter().enumerate() {
             let pair =

@@ -27,7 +27,7 @@ pub use edges::{refine_corners_by_edges, EDGE_SPAN, MAX_SHIFT_PX, MIN_CONTRAST};
 pub use error::LocalizeError;
 pub use map::{MapMarker, WorldMap};
 pub use odometry::{OdometryConversion, Pose2};
-pub use source::{Frame, FrameSource, ImageFolder, SourceError, SyntheticArena};
+pub use source::{Frame, FrameSource, ImageFolder, SourceError};
 pub use tracker::{State, Tracker, TrackerConfig, TrackerHandle};
 pub use world::{
     Estimator, FrameEstimate, Localizer, LocalizerConfig, RobotEstimate, RobotSpec, WorldJump,

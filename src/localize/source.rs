@@ -1,13 +1,12 @@
-//! Frame sources for the tracker: a folder or glob of images, the synthetic arena, and (cargo
-//! feature `camera`) a webcam through nokhwa.
+//! Frame sources for the tracker: a folder or glob of images and (cargo feature `camera`) a
+//! webcam through nokhwa. Any other source implements [`FrameSource`] (the synthetic arena of
+//! `overcam-sim` does).
 //!
 //! A source hands out grey frames one at a time. It may fail and later succeed (a camera
 //! unplugged and plugged back in): the tracker retries a failing source with exponential
 //! backoff, so sources need no retry logic of their own, only the ability to reopen.
 
 use super::Pose2;
-use crate::sim::arena::Arena;
-use crate::sim::SimError;
 use image::GrayImage;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -55,9 +54,10 @@ pub enum SourceError {
         /// What went wrong.
         reason: String,
     },
-    /// The synthetic arena could not render a frame.
+    /// A failure of another kind of source, with its own error (the synthetic arena of
+    /// `overcam-sim` could not render a frame); retrying would not help.
     #[error(transparent)]
-    Sim(#[from] SimError),
+    Other(Box<dyn std::error::Error + Send + Sync + 'static>),
 }
 
 impl SourceError {
@@ -399,58 +399,6 @@ fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
         }
     }
     (a.len() - i).cmp(&(b.len() - j))
-}
-
-/// The synthetic arena ([`crate::sim::arena::Arena`]): its robots drive their paths; every frame
-/// carries the true poses. Unpaced, every frame is processed (rendering is not real time);
-/// paced at `fps`, it behaves as a live camera (the tracker keeps the newest frame).
-#[derive(Debug)]
-pub struct SyntheticArena {
-    arena: Arena,
-    next: u64,
-    limit: Option<u64>,
-    pacer: Pacer,
-}
-
-impl SyntheticArena {
-    /// Frames of `arena` from frame 0, at most `frames` of them, paced at `fps`.
-    pub fn new(arena: Arena, frames: Option<u64>, fps: Option<f64>) -> Self {
-        Self {
-            arena,
-            next: 0,
-            limit: frames,
-            pacer: Pacer::new(fps),
-        }
-    }
-
-    /// The arena.
-    pub fn arena(&self) -> &Arena {
-        &self.arena
-    }
-}
-
-impl FrameSource for SyntheticArena {
-    fn next_frame(&mut self) -> Result<Option<Frame>, SourceError> {
-        if self.limit.is_some_and(|n| self.next >= n) {
-            return Ok(None);
-        }
-        let index = self.next;
-        self.next += 1;
-        self.pacer.wait(index);
-        let frame = self.arena.frame(index)?;
-        Ok(Some(Frame {
-            index,
-            captured_at: Instant::now(),
-            t_s: frame.time_s,
-            image: frame.image,
-            path: None,
-            truth: Some(frame.robots.iter().map(|r| (r.id, r.pose)).collect()),
-        }))
-    }
-
-    fn every_frame(&self) -> bool {
-        !self.pacer.is_paced()
-    }
 }
 
 #[cfg(feature = "camera")]

@@ -9,8 +9,14 @@ pub fn in_ci() -> bool {
     std::env::var("CI").map(|v| v == "true").unwrap_or(false)
 }
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+/// The workspace root (the folder of `Cargo.lock`): the tests of the library and of the
+/// member crates under `crates/` (which include this module by path) read the same files.
+pub fn root() -> PathBuf {
+    let manifest = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    manifest
+        .ancestors()
+        .find(|dir| dir.join("Cargo.lock").is_file())
+        .map_or_else(|| manifest.clone(), PathBuf::from)
 }
 
 /// The shared photographs (`OVERCAM_DATA`, default `../shared/data`). `None` means skip the

@@ -16,7 +16,7 @@ Per set with `"kind": "chessboard"` (`<set>.json`; the shared data and `tests/da
   calibrateCameraExtended (`seconds`) and of plain calibrateCamera (`seconds_plain`).
 
 From `target/renders/calib/truth.json` (`OVERCAM_RENDERS`, written by
-`cargo run --release --example render_chessboards -- --out target/renders/calib`):
+`cargo run --release -p overcam-tools --bin render_chessboards -- --out target/renders/calib`):
 - `synthetic_corners.json`: calibrateCameraExtended (flags 0) on the noisy true corners;
 - `synthetic_images.json`: cornerSubPix on the rendered images (started from the true corners
   moved by up to 1.5 px: findChessboardCorners is too slow on these 1080p renders), then
@@ -180,7 +180,7 @@ def synthetic(out: pathlib.Path):
     truth_file = src / "truth.json"
     if not truth_file.is_file():
         raise FileNotFoundError(
-            f"{truth_file} missing: run `cargo run --release --example render_chessboards -- "
+            f"{truth_file} missing: run `cargo run --release -p overcam-tools --bin render_chessboards -- "
             "--out target/renders/calib` first")
     truth = json.loads(truth_file.read_text())
     b = truth["board"]

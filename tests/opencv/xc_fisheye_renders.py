@@ -2,7 +2,7 @@
 corners, for `tests/opencv_fisheye_renders.rs`.
 
 Reads `<renders>/calib-fisheye/truth.json` (`OVERCAM_RENDERS`, default `target/renders`; written
-by `cargo run --release --example render_chessboards -- --fisheye --lens t265 --views 40 --out
+by `cargo run --release -p overcam-tools --bin render_chessboards -- --fisheye --lens t265 --views 40 --out
 target/renders/calib-fisheye`, which `tests/run.sh` runs): 40 views of a 9x6 board through a
 T265-like 190-degree lens, spread to the image circle and tilted up to 60 degrees, 3x3
 supersampled, blurred and noisy. Per view, `cases.json` records whether

@@ -1,6 +1,6 @@
 """Area `localize`: the OpenCV localization pipelines on the rendered arena frames.
 
-Reads the frames that `cargo run --release --example render_arena -- --out
+Reads the frames that `cargo run --release -p overcam-tools --bin render_arena -- --out
 target/renders/arena` wrote (folder `OVERCAM_ARENA`, default `target/renders/arena`, relative
 to the crate root; missing is an error) and writes `poses.json`: per frame, the robot poses
 (x, y metres, yaw radians, world frame) of two pipelines that share one detection:
@@ -34,7 +34,7 @@ def arena_dir() -> pathlib.Path:
         d = root / d
     if not (d / "truth.json").is_file():
         raise FileNotFoundError(
-            f"{d}/truth.json is missing: run `cargo run --release --example render_arena -- "
+            f"{d}/truth.json is missing: run `cargo run --release -p overcam-tools --bin render_arena -- "
             "--out target/renders/arena` first")
     return d
 

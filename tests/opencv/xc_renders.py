@@ -1,6 +1,6 @@
 """Area `renders`: OpenCV's ArUco detector on the rendered ground-truth views.
 
-Reads the views that `cargo run --release --example render_views -- --out target/renders`
+Reads the views that `cargo run --release -p overcam-tools --bin render_views -- --out target/renders`
 wrote (folder `OVERCAM_RENDERS`, default `target/renders`, relative to the crate root; a
 missing folder is an error, so the area fails loudly) and writes `detections.json` into
 `out/`: per image its file name and, for each of `none` (default parameters,
@@ -39,7 +39,7 @@ def renders_dir() -> pathlib.Path:
     if not (d / "truth.json").is_file():
         raise FileNotFoundError(
             f"{d}/truth.json is missing: run "
-            "`cargo run --release --example render_views -- --out target/renders` first")
+            "`cargo run --release -p overcam-tools --bin render_views -- --out target/renders` first")
     return d
 
 
@@ -79,7 +79,7 @@ def generate(out: pathlib.Path, data: pathlib.Path) -> None:
     empty = src / "empty"
     if not (empty / "truth.json").is_file():
         raise FileNotFoundError(
-            f"{empty}/truth.json is missing: run `cargo run --release --example render_views "
+            f"{empty}/truth.json is missing: run `cargo run --release -p overcam-tools --bin render_views "
             "-- --empty 200 --out target/renders/empty` first")
     t0 = time.perf_counter()
     plain = {name: cv2.aruco.ArucoDetector(
