@@ -2,9 +2,9 @@
 """Chessboard timing, side by side: OpenCV's findChessboardCorners (ADAPTIVE_THRESH |
 NORMALIZE_IMAGE, + cornerSubPix 11x11/30/0.001 when found) against overcam's find_chessboard
 (+ refine_corners), on the same grey pixels (decoded by cv2, written as PNG to a temporary
-folder that `examples/bench_chessboard.rs`, release, reads), plus board-free 1080p and 1280x960
-photos and a uniform 1080p frame. The sets are those of --data and of the repository's tests/data
-(tests/opencv/photo_sets.py).
+folder that `crates/overcam-tools/src/bin/bench_chessboard.rs`, release, reads), plus board-free
+1080p and 1280x960 photos and a uniform 1080p frame. The sets are those of --data and of the
+repository's tests/data (tests/opencv/photo_sets.py).
 
 Per thread count (1 and 2) OpenCV runs in this process (cv2.setNumThreads) and overcam in a
 subprocess; each side times every image --runs times after a warm-up and keeps the median.
@@ -115,7 +115,7 @@ def main():
     begin = benchjson.start()
     data = pathlib.Path(args.data)
     if not args.no_build:
-        subprocess.run(["cargo", "build", "--release", "--example", "bench_chessboard"], cwd=ROOT, check=True)
+        subprocess.run(["cargo", "build", "--release", "-p", "overcam-tools", "--bin", "bench_chessboard"], cwd=ROOT, check=True)
     load = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     with tempfile.TemporaryDirectory(prefix="overcam-chessboard-") as tmp_name:
         tmp = pathlib.Path(tmp_name)

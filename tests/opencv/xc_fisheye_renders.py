@@ -2,12 +2,12 @@
 corners, for `tests/opencv_fisheye_renders.rs`.
 
 Reads `<renders>/calib-fisheye/truth.json` and `<renders>/calib-fisheye-dim/truth.json`
-(`OVERCAM_RENDERS`, default `target/renders`; written by `cargo run --release --example
-render_chessboards -- --fisheye --lens t265 --views 40 [--dim] --out ...`, which `tests/run.sh`
-runs): 40 views of a 9x6 board through a T265-like 190-degree lens, spread to the image circle
-and tilted up to 60 degrees, 3x3 supersampled, blurred and noisy; the second set in low light
-(ink 8, paper 70 grey levels, a lighting gradient and vignetting). Per view, `cases.json`
-(`cases-dim.json` for the low-light set) records whether
+(`OVERCAM_RENDERS`, default `target/renders`; written by `cargo run --release -p overcam-tools
+--bin render_chessboards -- --fisheye --lens t265 --views 40 [--dim] --out ...`, which
+`tests/run.sh` runs): 40 views of a 9x6 board through a T265-like 190-degree lens, spread to the
+image circle and tilted up to 60 degrees, 3x3 supersampled, blurred and noisy; the second set in
+low light (ink 8, paper 70 grey levels, a lighting gradient and vignetting). Per view,
+`cases.json` (`cases-dim.json` for the low-light set) records whether
 `findChessboardCorners(gray, pattern, ADAPTIVE_THRESH | NORMALIZE_IMAGE)` (`classic`) and
 `findChessboardCornersSB(gray, pattern, NORMALIZE_IMAGE | EXHAUSTIVE)` (`sb`) find the board,
 with their corners, and the folder of the renders so that the Rust side reads the same PNGs.
