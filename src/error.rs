@@ -17,6 +17,9 @@ pub enum Error {
     /// A rotation or pose problem.
     #[error(transparent)]
     Pose(#[from] crate::pose::PoseError),
+    /// A rotation or rigid transform could not be computed.
+    #[error(transparent)]
+    Geometry(#[from] crate::geometry::GeometryError),
     /// A localization problem.
     #[error(transparent)]
     Localize(#[from] crate::localize::LocalizeError),

@@ -4,7 +4,7 @@
 //! Grey follows OpenCV's `imread(IMREAD_GRAYSCALE)`: a JPEG is decoded straight to its luma
 //! (Y) channel, as libjpeg does for `JCS_GRAYSCALE` output (no chroma IDCT, no upsampling, no
 //! colour conversion, which is also the fast path); other formats are decoded and colour is
-//! weighted as OpenCV's `COLOR_BGR2GRAY` ([`crate::aruco::gray_from_rgb`]). [`open`] and
+//! weighted as OpenCV's `COLOR_BGR2GRAY` ([`crate::imgproc::gray_from_rgb`]). [`open`] and
 //! [`decode`] keep the colour for the commands that need it (`detect` converts colour itself
 //! as `cvtColor(BGR2GRAY)`, `undistort` writes colour).
 //!
@@ -15,7 +15,7 @@
 //! allocate gigabytes; errors are one line. The `*_with` functions take the budget as a value;
 //! the others use the default.
 
-use crate::aruco::gray_from_rgb;
+use crate::imgproc::gray_from_rgb;
 use image::{DynamicImage, GrayImage};
 use std::io::{BufRead, BufReader, Read};
 use std::path::Path;

@@ -8,7 +8,9 @@
 //! # Entry points
 //! - [`camera`]: [`CameraModel`] (intrinsics and OpenCV's distortion vector), point projection,
 //!   point undistortion, undistortion maps and [`camera::Undistorter`], calibration files.
-//! - [`pose`]: Rodrigues rotations, Euler angles, rigid transforms.
+//! - [`geometry`]: Rodrigues rotations (OpenCV's, both ways, with the Jacobian), Euler angles,
+//!   rigid transforms; also re-exported from [`pose`].
+//! - [`pose`]: IPPE for squares and planar targets, Levenberg–Marquardt refinement.
 //! - [`aruco`]: marker dictionaries (every OpenCV predefined one, and custom YAML), Hamming
 //!   identification, printable marker images, the marker detector ([`aruco::Detector`]).
 //! - [`calib`]: OpenCV's cornerSubPix (shared with the detector), chessboard corners, Zhang's
@@ -37,7 +39,9 @@ pub mod calib;
 pub mod camera;
 #[doc(hidden)]
 pub mod fuzzing;
+pub mod geometry;
 pub mod image_io;
+pub mod imgproc;
 pub mod localize;
 pub mod output_file;
 pub mod path_json;

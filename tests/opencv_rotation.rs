@@ -21,7 +21,7 @@ mod common;
 use nalgebra::{Matrix3, Vector3};
 use overcam::pose::{
     rodrigues_from_rotation, rotation_from_rodrigues, rotation_from_rodrigues_with_jacobian,
-    PoseError,
+    GeometryError,
 };
 use std::path::Path;
 
@@ -296,9 +296,9 @@ fn inputs_opencv_maps_to_garbage_are_errors() {
         let m = Matrix3::from_row_slice(&values);
         let got = rodrigues_from_rotation(&m);
         let variant = match &got {
-            Err(PoseError::EntryOutOfRange { .. }) => "EntryOutOfRange",
-            Err(PoseError::NotFinite { .. }) => "NotFinite",
-            Err(PoseError::NotARotation { .. }) => "NotARotation",
+            Err(GeometryError::EntryOutOfRange { .. }) => "EntryOutOfRange",
+            Err(GeometryError::NotFinite { .. }) => "NotFinite",
+            Err(GeometryError::NotARotation { .. }) => "NotARotation",
             _ => "other",
         };
         assert_eq!(

@@ -26,7 +26,7 @@ use super::refine::{refine_contour_lines, refine_subpix, LineFit};
 use super::threshold::MAX_THRESHOLD_WINDOW;
 use super::types::{Candidate, CandidateGroup, Detection, Marker};
 use super::verify;
-use crate::calib::SubpixCriteria;
+use crate::imgproc::SubpixCriteria;
 use image::{GrayImage, RgbImage};
 use nalgebra::Point2;
 use rayon::prelude::*;

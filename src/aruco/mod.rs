@@ -4,16 +4,13 @@
 
 pub mod bits;
 mod candidates;
-mod contours;
 mod detector;
 mod dictionary;
 mod dictionary_search;
 mod error;
-mod gray;
 mod marker_image;
 mod pair;
 mod params;
-mod polygon;
 pub mod refine;
 mod split;
 mod threshold;
@@ -21,21 +18,23 @@ mod types;
 pub mod verify;
 
 pub use candidates::{find_candidates, threshold_windows, CandidateScratch};
-pub use contours::{find_contours, for_each_contour, ContourScratch};
 pub use detector::{validate as validate_parameters, Detector, MAX_CANONICAL_SIDE};
 pub use dictionary::{
     Dictionary, Identified, MarkerBits, MAX_DICTIONARY_FILE_BYTES, MAX_MARKER_SIZE, MIN_MARKER_SIZE,
 };
 pub use dictionary_search::{DictionarySearch, DictionarySearchError, DictionaryTally};
 pub use error::{DetectError, DictionaryError};
-pub use gray::gray_from_rgb;
 pub use marker_image::{marker_image, marker_svg, DEFAULT_QUIET_ZONE_CELLS};
 pub use params::{CornerRefine, DetectorParameters, ParamsFileError, MAX_PARAMS_FILE_BYTES};
-pub use polygon::{
-    approx_poly_dp_closed, approx_poly_dp_closed_into, is_contour_convex, ApproxScratch,
-};
 pub use threshold::{
     adaptive_threshold_mean_inv, adaptive_threshold_mean_inv_with, effective_window,
     ThresholdScratch, MAX_THRESHOLD_WINDOW,
 };
-pub use types::{Candidate, CandidateGroup, Detection, Marker, Pixel};
+pub use types::{Candidate, CandidateGroup, Detection, Marker};
+// The generic image operations the detector is built on live in `imgproc`; re-exported here,
+// where detector users and the parity tests look for them.
+pub use crate::imgproc::{
+    approx_poly_dp_closed, approx_poly_dp_closed_into, find_contours, for_each_contour,
+    gray_from_rgb, is_contour_convex, ApproxScratch, ContourScratch, Pixel,
+};
+use crate::imgproc::{contours, gray, polygon};

@@ -2,7 +2,7 @@
 //!
 //! - [`subpix_half_window`]: the 4.9+ rule `min(cornerRefinementWinSize, max(1,
 //!   round(relativeCornerRefinmentWinSize · moduleSize)))`, all in `f32` like OpenCV, then
-//!   [`crate::calib::corner_subpix`].
+//!   [`crate::imgproc::corner_subpix`].
 //! - [`refine_contour_lines`]: `_refineCandidateLines`: the contour is split into the 4 runs
 //!   that start at each corner (points before the first corner join the last run), a line is
 //!   fitted to each run by least squares (y on x when the run is wider than tall, else x on y),
@@ -12,7 +12,7 @@
 //!   wheel sums them, OpenBLAS included, whose order depends on the CPU's sgemm kernel.
 
 use super::types::Pixel;
-use crate::calib::{corner_subpix, SubpixCriteria};
+use crate::imgproc::{corner_subpix, SubpixCriteria};
 use image::GrayImage;
 use nalgebra::Point2;
 

@@ -1,16 +1,8 @@
 //! The data that flows between the detector's stages: candidates (quads from the threshold
 //! images) and identified markers.
 
+pub use crate::imgproc::Pixel;
 use nalgebra::Point2;
-
-/// A contour pixel (integer pixel coordinates, pixel centres).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
-pub struct Pixel {
-    /// Column.
-    pub x: i32,
-    /// Row.
-    pub y: i32,
-}
 
 /// A quadrilateral candidate: four corners clockwise in the image (y down) with an arbitrary
 /// first corner, and the contour it was approximated from.

@@ -10,7 +10,8 @@ mod error;
 pub mod fisheye_start;
 pub mod lm;
 pub mod select;
-pub mod subpix;
+// cornerSubPix lives in `imgproc` (the marker detector uses it too); re-exported here.
+pub use crate::imgproc::subpix;
 pub mod zhang;
 
 pub use calibrate::{

@@ -19,7 +19,7 @@
 //!   pixels. A non-finite result is [`CameraError::ProjectionNotFinite`]; no NaN or ∞ is ever
 //!   returned. A calibration's Levenberg–Marquardt should treat either as a rejected step.
 //! - The rotation part of the Jacobian uses the accurate ∂R/∂r of
-//!   [`pose`](crate::pose) (OpenCV's is off by up to 4e-9 near θ ≈ 1e-8).
+//!   [`geometry`](crate::geometry) (OpenCV's is off by up to 4e-9 near θ ≈ 1e-8).
 //! - With no distortion coefficients OpenCV's Python binding still returns five (zero-)
 //!   coefficient columns (15 in all); here the Jacobian has the model's 10 columns, and
 //!   [`PointJacobian::distortion`] has the derivatives for every coefficient.
@@ -36,7 +36,7 @@
 use super::fisheye::{pixel_jacobian, FisheyeProjection};
 use super::model::{coeff, CameraModel, MAX_DISTORTION_COEFFS};
 use super::CameraError;
-use crate::pose::{rodrigues_derivatives, rotation_from_rodrigues};
+use crate::geometry::{rodrigues_derivatives, rotation_from_rodrigues};
 use nalgebra::{DMatrix, Matrix2, Matrix2x3, Matrix3, SMatrix, Vector2, Vector3};
 
 /// First Jacobian column of ∂/∂rvec (3 columns, pixels per radian).

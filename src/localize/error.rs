@@ -22,6 +22,9 @@ pub enum LocalizeError {
     /// A pose could not be computed.
     #[error(transparent)]
     Pose(#[from] PoseError),
+    /// A rotation or rigid transform could not be computed.
+    #[error(transparent)]
+    Geometry(#[from] crate::geometry::GeometryError),
     /// A marker the configuration uses has no side length.
     #[error(
         "no marker length for id {id} (give --marker-length {id}=METRES or one length for all)"

@@ -126,7 +126,7 @@ impl PoseSolution {
     /// # Errors
     /// Never for a solution returned by this module (its vectors are finite).
     pub fn se3(&self) -> Result<Se3, PoseError> {
-        Se3::from_rvec_tvec(&self.rvec, &self.tvec)
+        Ok(Se3::from_rvec_tvec(&self.rvec, &self.tvec)?)
     }
 }
 
@@ -978,7 +978,7 @@ fn rot2vec(r: &Matrix3<f64>) -> Result<Vector3<f64>, PoseError> {
     }
     let s = theta.sin();
     if s < ROT2VEC_MIN_SIN {
-        return rodrigues_from_rotation(r);
+        return Ok(rodrigues_from_rotation(r)?);
     }
     let d = 1.0 / (2.0 * s) * theta;
     Ok(Vector3::new(

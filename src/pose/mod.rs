@@ -1,12 +1,10 @@
-//! Rotations (Rodrigues, Euler angles), rigid transforms, and marker pose (IPPE with
+//! Marker and planar-target pose (IPPE with
 //! Levenberg–Marquardt refinement).
 
 mod error;
 mod ippe;
 mod marker;
 mod refine;
-mod rigid;
-mod rotation;
 
 pub use error::PoseError;
 pub use ippe::{
@@ -16,10 +14,10 @@ pub use ippe::{
 };
 pub use marker::{marker_object_points, MarkerLengths};
 pub use refine::{refine_pair, refine_pose_lm, RefineCriteria, RefinedPose};
-pub use rigid::Se3;
-pub(crate) use rotation::rodrigues_derivatives;
-pub use rotation::{
+// The rotations and rigid transforms live in `geometry` (below `camera`, which needs them);
+// re-exported here, where pose users look for them.
+pub use crate::geometry::{
     euler_from_rotation, rodrigues_from_rotation, rotation_from_euler, rotation_from_rodrigues,
-    rotation_from_rodrigues_with_jacobian, try_rotation_from_rodrigues, EulerAngles,
-    RodriguesJacobian, GIMBAL_LOCK_COS, ROTATION_ENTRY_LIMIT, SERIES_THETA,
+    rotation_from_rodrigues_with_jacobian, try_rotation_from_rodrigues, EulerAngles, GeometryError,
+    RodriguesJacobian, Se3, GIMBAL_LOCK_COS, ROTATION_ENTRY_LIMIT, SERIES_THETA,
 };

@@ -18,6 +18,9 @@ pub enum SimError {
     /// A pose could not be built.
     #[error(transparent)]
     Pose(#[from] PoseError),
+    /// A rotation or rigid transform could not be computed.
+    #[error(transparent)]
+    Geometry(#[from] overcam::geometry::GeometryError),
     /// The localizer of the experiment cannot be built or a conversion failed.
     #[error(transparent)]
     Localize(#[from] LocalizeError),

@@ -33,7 +33,7 @@ mod grid;
 mod order;
 mod response;
 
-use crate::calib::subpix::{corner_subpix, SubpixCriteria, SubpixError};
+use crate::imgproc::{corner_subpix, SubpixCriteria, SubpixError};
 use grid::{Grower, RingTest, SpatialIndex};
 use image::GrayImage;
 use nalgebra::{Point2, Vector2};

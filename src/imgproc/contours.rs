@@ -18,7 +18,7 @@
 //!
 //! The contour length OpenCV's detector filters on is the number of points written here.
 
-use super::types::Pixel;
+use super::Pixel;
 use image::GrayImage;
 
 /// Background.

@@ -8,7 +8,7 @@
 //! T_cam_marker.inverse()`.
 
 use super::rotation::{rodrigues_from_orthonormal, rotation_from_rodrigues};
-use super::PoseError;
+use super::GeometryError;
 use nalgebra::{Matrix3, Matrix4, Rotation3, Vector3};
 use std::ops::Mul;
 
@@ -53,12 +53,12 @@ impl Se3 {
     }
 
     /// From a rotation and a translation (metres); rejects non-finite values.
-    pub fn new(rotation: Rotation3<f64>, translation: Vector3<f64>) -> Result<Self, PoseError> {
+    pub fn new(rotation: Rotation3<f64>, translation: Vector3<f64>) -> Result<Self, GeometryError> {
         if !rotation.matrix().iter().all(|v| v.is_finite()) {
-            return Err(PoseError::NotFinite { what: "rotation" });
+            return Err(GeometryError::NotFinite { what: "rotation" });
         }
         if !translation.iter().all(|v| v.is_finite()) {
-            return Err(PoseError::NotFinite {
+            return Err(GeometryError::NotFinite {
                 what: "translation",
             });
         }
@@ -70,12 +70,12 @@ impl Se3 {
 
     /// From OpenCV's rvec (Rodrigues, radians) and tvec (metres), e.g. `T_cam_marker` from
     /// `solvePnP`; the rotation matrix is `cv::Rodrigues(rvec)` bit for bit.
-    pub fn from_rvec_tvec(rvec: &Vector3<f64>, tvec: &Vector3<f64>) -> Result<Self, PoseError> {
+    pub fn from_rvec_tvec(rvec: &Vector3<f64>, tvec: &Vector3<f64>) -> Result<Self, GeometryError> {
         if !rvec.iter().all(|v| v.is_finite()) {
-            return Err(PoseError::NotFinite { what: "rvec" });
+            return Err(GeometryError::NotFinite { what: "rvec" });
         }
         if !tvec.iter().all(|v| v.is_finite()) {
-            return Err(PoseError::NotFinite { what: "tvec" });
+            return Err(GeometryError::NotFinite { what: "tvec" });
         }
         Ok(Self {
             rotation: Rotation3::from_matrix_unchecked(rotation_from_rodrigues(rvec)),
@@ -161,12 +161,12 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    fn pose(r: [f64; 3], t: [f64; 3]) -> Result<Se3, PoseError> {
+    fn pose(r: [f64; 3], t: [f64; 3]) -> Result<Se3, GeometryError> {
         Se3::from_rvec_tvec(&Vector3::from(r), &Vector3::from(t))
     }
 
     #[test]
-    fn apply_is_opencvs_rvec_tvec_convention() -> Result<(), PoseError> {
+    fn apply_is_opencvs_rvec_tvec_convention() -> Result<(), GeometryError> {
         let t = pose([0.0, 0.0, std::f64::consts::FRAC_PI_2], [1.0, 2.0, 3.0])?;
         let p = t.apply(&Vector3::new(1.0, 0.0, 0.0));
         assert!((p - Vector3::new(1.0, 3.0, 3.0)).norm() < 1e-15, "{p}");
@@ -174,7 +174,7 @@ mod tests {
     }
 
     #[test]
-    fn compose_applies_right_operand_first() -> Result<(), PoseError> {
+    fn compose_applies_right_operand_first() -> Result<(), GeometryError> {
         let a = pose([0.1, 0.2, 0.3], [1.0, 0.0, 0.0])?;
         let b = pose([-0.3, 0.5, 0.0], [0.0, 2.0, -1.0])?;
         let p = Vector3::new(0.3, -0.7, 2.0);
@@ -184,7 +184,7 @@ mod tests {
     }
 
     #[test]
-    fn rvec_tvec_round_trip() -> Result<(), PoseError> {
+    fn rvec_tvec_round_trip() -> Result<(), GeometryError> {
         let rvec = Vector3::new(0.4, -0.1, 2.0);
         let tvec = Vector3::new(0.1, 0.2, 1.5);
         let (r, t) = Se3::from_rvec_tvec(&rvec, &tvec)?.to_rvec_tvec();
@@ -194,7 +194,7 @@ mod tests {
     }
 
     #[test]
-    fn homogeneous_matrix_applies_the_same() -> Result<(), PoseError> {
+    fn homogeneous_matrix_applies_the_same() -> Result<(), GeometryError> {
         let a = pose([0.1, 0.2, 0.3], [1.0, -2.0, 0.5])?;
         let p = Vector3::new(0.3, -0.7, 2.0);
         let h = a.to_homogeneous() * p.push(1.0);

@@ -27,14 +27,14 @@
 //!   same rotation); the first component that is not negligible is made positive, as close to
 //!   OpenCV's choice (x ≥ 0) as possible.
 //! - OpenCV returns a zero vector for entries outside [−100, 100] and an arbitrary vector for
-//!   a reflection or NaN; here those are errors ([`PoseError::EntryOutOfRange`],
-//!   [`PoseError::NotARotation`], [`PoseError::NotFinite`]).
+//!   a reflection or NaN; here those are errors ([`GeometryError::EntryOutOfRange`],
+//!   [`GeometryError::NotARotation`], [`GeometryError::NotFinite`]).
 //!
 //! # Euler angles
 //! [`EulerAngles`] is roll about x, pitch about y, yaw about z (radians), composed as
 //! R = Rz(yaw)·Ry(pitch)·Rx(roll), the convention of the Python script overcam replaces.
 
-use super::PoseError;
+use super::GeometryError;
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
 /// Below this angle (radians) the Jacobian's coefficient functions use Taylor series: their
@@ -92,9 +92,9 @@ pub fn rotation_from_rodrigues(rvec: &Vector3<f64>) -> Matrix3<f64> {
 }
 
 /// [`rotation_from_rodrigues`] for untrusted input: rejects a non-finite vector.
-pub fn try_rotation_from_rodrigues(rvec: &Vector3<f64>) -> Result<Matrix3<f64>, PoseError> {
+pub fn try_rotation_from_rodrigues(rvec: &Vector3<f64>) -> Result<Matrix3<f64>, GeometryError> {
     if !rvec.iter().all(|v| v.is_finite()) {
-        return Err(PoseError::NotFinite { what: "rvec" });
+        return Err(GeometryError::NotFinite { what: "rvec" });
     }
     Ok(rotation_from_rodrigues(rvec))
 }
@@ -159,12 +159,12 @@ pub(crate) fn rodrigues_derivatives(rvec: &Vector3<f64>) -> [Matrix3<f64>; 3] {
 /// A slightly non-orthogonal matrix is first replaced by the nearest rotation (SVD, R ← UVᵀ).
 ///
 /// # Errors
-/// [`PoseError::NotFinite`] for NaN/∞, [`PoseError::EntryOutOfRange`] for an entry outside
-/// [−100, 100] (OpenCV returns zeros), [`PoseError::NotARotation`] for det ≤ 0 (OpenCV returns
-/// an arbitrary vector), [`PoseError::SvdNoConvergence`] if the projection fails.
-pub fn rodrigues_from_rotation(r: &Matrix3<f64>) -> Result<Vector3<f64>, PoseError> {
+/// [`GeometryError::NotFinite`] for NaN/∞, [`GeometryError::EntryOutOfRange`] for an entry outside
+/// [−100, 100] (OpenCV returns zeros), [`GeometryError::NotARotation`] for det ≤ 0 (OpenCV returns
+/// an arbitrary vector), [`GeometryError::SvdNoConvergence`] if the projection fails.
+pub fn rodrigues_from_rotation(r: &Matrix3<f64>) -> Result<Vector3<f64>, GeometryError> {
     if !r.iter().all(|v| v.is_finite()) {
-        return Err(PoseError::NotFinite {
+        return Err(GeometryError::NotFinite {
             what: "rotation matrix",
         });
     }
@@ -172,7 +172,7 @@ pub fn rodrigues_from_rotation(r: &Matrix3<f64>) -> Result<Vector3<f64>, PoseErr
         for col in 0..3 {
             let value = r[(row, col)];
             if value.abs() > ROTATION_ENTRY_LIMIT {
-                return Err(PoseError::EntryOutOfRange {
+                return Err(GeometryError::EntryOutOfRange {
                     row,
                     col,
                     value,
@@ -183,7 +183,7 @@ pub fn rodrigues_from_rotation(r: &Matrix3<f64>) -> Result<Vector3<f64>, PoseErr
     }
     let determinant = r.determinant();
     if determinant.is_nan() || determinant <= 0.0 {
-        return Err(PoseError::NotARotation { determinant });
+        return Err(GeometryError::NotARotation { determinant });
     }
     let orthonormality = (r.transpose() * r - Matrix3::identity()).amax();
     if orthonormality <= ORTHONORMAL_TOLERANCE {
@@ -191,18 +191,18 @@ pub fn rodrigues_from_rotation(r: &Matrix3<f64>) -> Result<Vector3<f64>, PoseErr
     }
     let svd = r
         .try_svd(true, true, f64::EPSILON, SVD_MAX_ITERATIONS)
-        .ok_or(PoseError::SvdNoConvergence {
+        .ok_or(GeometryError::SvdNoConvergence {
             iterations: SVD_MAX_ITERATIONS,
         })?;
     let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
-        return Err(PoseError::SvdNoConvergence {
+        return Err(GeometryError::SvdNoConvergence {
             iterations: SVD_MAX_ITERATIONS,
         });
     };
     let projected = u * v_t;
     let det = projected.determinant();
     if det.is_nan() || det <= 0.0 {
-        return Err(PoseError::NotARotation { determinant });
+        return Err(GeometryError::NotARotation { determinant });
     }
     Ok(rodrigues_from_orthonormal(&projected))
 }
@@ -402,7 +402,7 @@ mod tests {
     }
 
     #[test]
-    fn small_rotation_keeps_its_angle() -> Result<(), PoseError> {
+    fn small_rotation_keeps_its_angle() -> Result<(), GeometryError> {
         // OpenCV returns 0 here (sin θ < 1e-5).
         let rvec = Vector3::new(3e-7, -1e-6, 2e-6);
         let back = rodrigues_from_rotation(&rotation_from_rodrigues(&rvec))?;
@@ -411,7 +411,7 @@ mod tests {
     }
 
     #[test]
-    fn half_turn_axis_is_exact_and_canonical() -> Result<(), PoseError> {
+    fn half_turn_axis_is_exact_and_canonical() -> Result<(), GeometryError> {
         let axis = Vector3::new(-2.0, 3.0, 6.0) / 7.0;
         let r = rotation_from_rodrigues(&(axis * PI));
         let back = rodrigues_from_rotation(&r)?;
@@ -421,7 +421,7 @@ mod tests {
     }
 
     #[test]
-    fn near_half_turn_keeps_its_sign() -> Result<(), PoseError> {
+    fn near_half_turn_keeps_its_sign() -> Result<(), GeometryError> {
         let axis = Vector3::new(-2.0, 3.0, 6.0) / 7.0;
         for delta in [1e-3, 1e-6, 1e-9] {
             let rvec = axis * (PI - delta);
@@ -432,7 +432,7 @@ mod tests {
     }
 
     #[test]
-    fn non_orthogonal_matrix_is_projected() -> Result<(), PoseError> {
+    fn non_orthogonal_matrix_is_projected() -> Result<(), GeometryError> {
         let rvec = Vector3::new(0.2, 0.1, -0.4);
         let mut r = rotation_from_rodrigues(&rvec);
         r[(0, 1)] += 1e-4;
@@ -445,22 +445,22 @@ mod tests {
     fn bad_matrices_are_errors() {
         assert!(matches!(
             rodrigues_from_rotation(&Matrix3::from_element(f64::NAN)),
-            Err(PoseError::NotFinite { .. })
+            Err(GeometryError::NotFinite { .. })
         ));
         let mut big = Matrix3::identity();
         big[(1, 2)] = 101.0;
         assert!(matches!(
             rodrigues_from_rotation(&big),
-            Err(PoseError::EntryOutOfRange { row: 1, col: 2, .. })
+            Err(GeometryError::EntryOutOfRange { row: 1, col: 2, .. })
         ));
         let reflection = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, -1.0));
         assert!(matches!(
             rodrigues_from_rotation(&reflection),
-            Err(PoseError::NotARotation { .. })
+            Err(GeometryError::NotARotation { .. })
         ));
         assert!(matches!(
             rodrigues_from_rotation(&Matrix3::zeros()),
-            Err(PoseError::NotARotation { .. })
+            Err(GeometryError::NotARotation { .. })
         ));
         assert!(try_rotation_from_rodrigues(&Vector3::new(f64::INFINITY, 0.0, 0.0)).is_err());
     }

@@ -19,7 +19,7 @@
 //!
 //! All arithmetic is in f64 on integer inputs, as OpenCV does, so results are exact.
 
-use super::types::Pixel;
+use super::Pixel;
 
 /// Largest ε OpenCV accepts (`approxPolyDP` raises for ε ≥ 1e30).
 const MAX_EPSILON: f64 = 1e30;
