@@ -15,6 +15,8 @@
 //!   closed form, Levenberg–Marquardt calibration and its re-check on new photos.
 //! - [`localize`]: robots in the world frame of floor markers, odometry ↔ world conversion,
 //!   frame sources, the tracker thread and the TCP pose server.
+//! - [`schedule`]: how the algorithms spread over threads ([`schedule::Execution`],
+//!   [`schedule::Plan`]), chosen once per call and passed down.
 //! - [`sim`]: the scene renderer with exact ground truth, and the synthetic arena.
 //!
 //! # Conventions
@@ -38,6 +40,7 @@ pub mod localize;
 pub mod output_file;
 pub mod path_json;
 pub mod pose;
+pub mod schedule;
 pub mod sim;
 
 mod bounded_read;

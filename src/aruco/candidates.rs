@@ -2,12 +2,10 @@
 //! (`_detectInitialCandidates`, `_reorderCandidatesCorners`, `filterTooCloseCandidates` in
 //! `objdetect/src/aruco/aruco_detector.cpp`).
 //!
-//! Per threshold window win = min + i·step (made odd): on images of 2^19 pixels or more each
-//! threshold in row bands over rayon, then the windows' contours in parallel; from 2^17, on
-//! 2+ threads, every window's threshold and its contours as separate claimed tasks
-//! ([`super::split`]); smaller ones share the windows between the calling thread and a
-//! spinning helper thread ([`super::pair`]); otherwise one window after another on the
-//! calling thread:
+//! Per threshold window win = min + i·step (made odd), spread over threads as the
+//! [`Plan`] of [`Execution::plan_for`] says (one window after another, shared with a helper
+//! thread ([`super::pair`]), as claimed tasks ([`super::split`]), or each threshold in row
+//! bands; the same output whichever):
 //! [`adaptive_threshold_mean_inv`](super::adaptive_threshold_mean_inv), contours
 //! ([`find_contours`](super::find_contours)), and per contour of n points:
 //! - keep n in [⌊minMarkerPerimeterRate·max(W, H)⌋, ⌊maxMarkerPerimeterRate·max(W, H)⌋]
@@ -43,10 +41,9 @@ use super::pair::Pair;
 use super::params::DetectorParameters;
 use super::polygon::{approx_poly_dp_closed_into, is_contour_convex, ApproxScratch};
 use super::split;
-use super::threshold::{
-    adaptive_threshold_into, one_band, ThresholdScratch, MAX_THRESHOLD_WINDOW, SERIAL_PIXELS,
-};
+use super::threshold::{adaptive_threshold_into, ThresholdScratch, MAX_THRESHOLD_WINDOW};
 use super::types::{Candidate, CandidateGroup, Pixel};
+use crate::schedule::{Execution, Plan};
 use image::GrayImage;
 use nalgebra::Point2;
 use rayon::prelude::*;
@@ -64,8 +61,8 @@ pub(super) struct ScaleScratch {
 }
 
 /// Buffers reused across frames by [`find_candidates`], one set per threshold window, so a
-/// video stream allocates little per frame; on small images with 2+ threads, also the helper
-/// thread that shares the windows ([`super::pair`]).
+/// video stream allocates little per frame; under [`Plan::Paired`], also the helper thread
+/// that shares the windows ([`super::pair`]).
 #[derive(Debug, Default)]
 pub struct CandidateScratch {
     scales: Vec<ScaleScratch>,
@@ -121,12 +118,25 @@ pub fn threshold_windows(params: &DetectorParameters) -> Option<Vec<u32>> {
 /// `marker_size` is the dictionary's cells per side (for the module size). Parameters OpenCV
 /// asserts on (threshold windows, see [`threshold_windows`]; a negative
 /// minMarkerDistanceRate or minDistanceToBorder) give no candidates: the detector validates
-/// them first. An empty image gives no candidates.
+/// them first. An empty image gives no candidates. Runs as [`Execution::current`] plans it;
+/// see [`find_candidates_with`].
 pub fn find_candidates(
     gray: &GrayImage,
     marker_size: usize,
     params: &DetectorParameters,
     scratch: &mut CandidateScratch,
+) -> Vec<CandidateGroup> {
+    find_candidates_with(gray, marker_size, params, scratch, &Execution::current())
+}
+
+/// [`find_candidates`] spread over threads as `execution` plans it for this image
+/// ([`Execution::plan_for`]); every plan gives the same groups, bit for bit.
+pub fn find_candidates_with(
+    gray: &GrayImage,
+    marker_size: usize,
+    params: &DetectorParameters,
+    scratch: &mut CandidateScratch,
+    execution: &Execution,
 ) -> Vec<CandidateGroup> {
     let (w, h) = gray.dimensions();
     if w == 0
@@ -139,18 +149,10 @@ pub fn find_candidates(
     let Some(windows) = threshold_windows(params) else {
         return Vec::new();
     };
-    let found = initial_candidates(gray, &windows, params, scratch);
+    let plan = execution.plan_for(w, h, windows.len());
+    let found = initial_candidates(gray, &windows, params, scratch, plan);
     group_candidates(found, (w, h), marker_size, params)
 }
-
-/// Images below this many pixels (and from [`SERIAL_PIXELS`]) run each window's threshold in
-/// one band, as tasks of their own ([`split`] on 2+ threads). Measured (bench_detect, 2
-/// threads, 6 interleaved rounds): against whole windows as rayon tasks, 640x480 tutorial
-/// photos 9 % faster, custom-dictionary photos 14 %, 799x533 AprilTag photos 8 %; against
-/// banded thresholds then contours, whole windows had been 2-7 % faster. On 1080p photos
-/// the claimed tasks were faster on one photo and slower on two, so larger images keep the
-/// banded path.
-const WHOLE_WINDOW_PIXELS: usize = 1 << 19;
 
 /// Contour limits of `_findMarkerContours`, in points.
 #[derive(Debug, Clone, Copy)]
@@ -175,13 +177,14 @@ impl Limits {
     }
 }
 
-/// Threshold + contours + polygon filters per window; concatenated in window order, corners
-/// made clockwise.
+/// Threshold + contours + polygon filters per window, run as `plan` says; concatenated in
+/// window order, corners made clockwise.
 fn initial_candidates(
     gray: &GrayImage,
     windows: &[u32],
     params: &DetectorParameters,
     scratch: &mut CandidateScratch,
+    plan: Plan,
 ) -> Vec<Candidate> {
     let limits = Limits::new(params, gray.width().max(gray.height()));
     if scratch.scales.len() < windows.len() {
@@ -189,16 +192,11 @@ fn initial_candidates(
             .scales
             .resize_with(windows.len(), ScaleScratch::default);
     }
-    let (w, h) = (gray.width() as usize, gray.height() as usize);
     let c = params.adaptive_thresh_constant;
-    let per_scale: Vec<Vec<Candidate>> = if w * h < SERIAL_PIXELS {
-        // Small images: waking rayon's workers costs more than a window's work, so the windows
-        // run on the calling thread, shared with a spinning helper when there are threads to
-        // spare and no outer parallel loop is using them.
-        let pair = if windows.len() >= 2
-            && rayon::current_num_threads() >= 2
-            && rayon::current_thread_index().is_none()
-        {
+    let scales = &mut scratch.scales[..windows.len()];
+    let per_scale: Vec<Vec<Candidate>> = match plan {
+        Plan::Serial => each_window(gray, windows, c, &limits, scales),
+        Plan::Paired => {
             if scratch
                 .pair
                 .as_ref()
@@ -206,42 +204,34 @@ fn initial_candidates(
             {
                 scratch.pair = Pair::new(windows.len());
             }
-            scratch.pair.as_mut()
-        } else {
-            None
-        };
-        match pair.and_then(|p| p.run(gray, windows, c, &limits)) {
-            Some(found) => found,
-            None => each_window(gray, windows, c, &limits, &mut scratch.scales),
+            // Without a helper (none could be started, or it failed once), the windows run
+            // here.
+            match scratch
+                .pair
+                .as_mut()
+                .and_then(|p| p.run(gray, windows, c, &limits))
+            {
+                Some(found) => found,
+                None => each_window(gray, windows, c, &limits, scales),
+            }
         }
-    } else if w * h < WHOLE_WINDOW_PIXELS && windows.len() >= 2 && rayon::current_num_threads() >= 2
-    {
-        // Mid-sized images (640x480, 800x533) on 2+ threads: thresholds and contours as
-        // separate claimed tasks, which balance where whole windows cannot.
-        split::claimed_windows(
-            gray,
-            windows,
-            c,
-            &limits,
-            &mut scratch.scales[..windows.len()],
-        )
-    } else if w * h < WHOLE_WINDOW_PIXELS {
-        // Mid-sized images on one thread (or one window): each threshold in one band.
-        one_band(|| each_window(gray, windows, c, &limits, &mut scratch.scales))
-    } else {
-        let scales = &mut scratch.scales[..windows.len()];
-        // Two phases, each parallel without nesting big tasks inside small ones: the
-        // thresholds one after another, each split into row bands; then the contours of all
-        // windows in parallel. (Running whole windows in parallel with banded thresholds
-        // inside was slower on 2 threads than on 1: a thread waiting for its bands steals a
-        // whole window.)
-        for (s, &win) in scales.iter_mut().zip(windows) {
-            threshold_scale(gray, win, c, s);
+        Plan::PerWindow { workers } => {
+            split::claimed_windows(gray, windows, c, &limits, scales, workers)
         }
-        scales
-            .par_iter_mut()
-            .map(|s| scale_candidates(&limits, s))
-            .collect()
+        Plan::Banded { bands } => {
+            // Two phases, each parallel without nesting big tasks inside small ones: the
+            // thresholds one after another, each split into row bands; then the contours of
+            // all windows in parallel. (Running whole windows in parallel with banded
+            // thresholds inside was slower on 2 threads than on 1: a thread waiting for its
+            // bands steals a whole window.)
+            for (s, &win) in scales.iter_mut().zip(windows) {
+                threshold_scale(gray, win, c, bands, s);
+            }
+            scales
+                .par_iter_mut()
+                .map(|s| scale_candidates(&limits, s))
+                .collect()
+        }
     };
     let mut all: Vec<Candidate> = per_scale.into_iter().flatten().collect();
     for c in &mut all {
@@ -259,16 +249,22 @@ fn unsigned_cast(v: f64) -> usize {
     }
 }
 
-/// The threshold of one window, written straight into the contour labels (0/1 with one pixel
-/// of padding).
-pub(super) fn threshold_scale(gray: &GrayImage, win: u32, c: f64, s: &mut ScaleScratch) {
+/// The threshold of one window in `bands` row bands, written straight into the contour labels
+/// (0/1 with one pixel of padding).
+pub(super) fn threshold_scale(
+    gray: &GrayImage,
+    win: u32,
+    c: f64,
+    bands: usize,
+    s: &mut ScaleScratch,
+) {
     let (w, h) = (gray.width() as usize, gray.height() as usize);
     let rows = s.contours.label_rows(w, h);
-    adaptive_threshold_into(gray, win, c, rows, w + 2, 1, 1, &mut s.threshold);
+    adaptive_threshold_into(gray, win, c, rows, w + 2, 1, 1, bands, &mut s.threshold);
 }
 
-/// Every window, one after another on this thread, threshold then contours (the labels are
-/// still in cache when they are traced).
+/// Every window, one after another on this thread, threshold (one band) then contours (the
+/// labels are still in cache when they are traced).
 fn each_window(
     gray: &GrayImage,
     windows: &[u32],
@@ -283,7 +279,7 @@ fn each_window(
         .collect()
 }
 
-/// One window from the grey image to its candidates.
+/// One window from the grey image to its candidates, on this thread.
 pub(super) fn scale_candidates_for(
     gray: &GrayImage,
     win: u32,
@@ -291,7 +287,7 @@ pub(super) fn scale_candidates_for(
     limits: &Limits,
     s: &mut ScaleScratch,
 ) -> Vec<Candidate> {
-    threshold_scale(gray, win, c, s);
+    threshold_scale(gray, win, c, 1, s);
     scale_candidates(limits, s)
 }
 
@@ -748,8 +744,9 @@ mod tests {
                 let gray = busy_image(w, h, k as u64 + 7);
                 let limits = Limits::new(&p, w.max(h));
                 let mut scales = vec![ScaleScratch::default(); windows.len()];
-                let claimed = pool
-                    .install(|| split::claimed_windows(&gray, &windows, c, &limits, &mut scales));
+                let claimed = pool.install(|| {
+                    split::claimed_windows(&gray, &windows, c, &limits, &mut scales, threads)
+                });
                 let alone: Vec<Vec<Candidate>> = windows
                     .iter()
                     .map(|&win| {

@@ -14,10 +14,11 @@
 //! `corner_refinement_method`.
 //!
 //! Every per-candidate result is written by index, so the output does not depend on the number
-//! of rayon threads.
+//! of rayon threads. How the stages spread over threads is an [`Execution`], chosen once per
+//! image ([`Detector::detect_with`]; [`Detector::detect`] takes the calling thread's pool).
 
 use super::bits::{decode_candidate, BitsScratch, CellReader, Decoded};
-use super::candidates::{find_candidates, CandidateScratch};
+use super::candidates::{find_candidates_with, CandidateScratch};
 use super::dictionary::Dictionary;
 use super::error::DetectError;
 use super::gray::gray_from_rgb;
@@ -27,6 +28,7 @@ use super::threshold::MAX_THRESHOLD_WINDOW;
 use super::types::{Candidate, CandidateGroup, Detection, Marker};
 use super::verify;
 use crate::calib::SubpixCriteria;
+use crate::schedule::Execution;
 use image::{GrayImage, RgbImage};
 use nalgebra::Point2;
 use rayon::prelude::*;
@@ -34,12 +36,6 @@ use std::sync::Arc;
 
 /// Largest canonical image side overcam accepts (pixels): bounds the time per candidate.
 pub const MAX_CANONICAL_SIDE: usize = 1024;
-
-/// Depth levels with fewer groups are decoded on the calling thread. Measured (release,
-/// `bench_detect --overhead`/`--stages`): a parallel iterator of 2+ items started from a
-/// thread outside the rayon pool costs ≈ 10 µs (a round trip to a worker), decoding one group
-/// ≈ 6–7 µs; on 2 threads splitting n groups saves ≈ 3.5·n µs, so it pays from about 3.
-const PARALLEL_DECODE_MIN_GROUPS: usize = 4;
 
 /// An ArUco detector for one dictionary, owning its scratch buffers across frames.
 #[derive(Debug)]
@@ -240,21 +236,33 @@ impl Detector {
     }
 
     /// Detects the markers in a grey image (OpenCV's `detectMarkers`): candidates, decoding,
-    /// refinement. A 0-pixel image is an error, as in OpenCV.
+    /// refinement. A 0-pixel image is an error, as in OpenCV. Spread over the calling
+    /// thread's rayon pool ([`Execution::current`]); see [`Detector::detect_with`].
     pub fn detect(&mut self, gray: &GrayImage) -> Result<Detection, DetectError> {
+        self.detect_with(gray, &Execution::current())
+    }
+
+    /// [`Detector::detect`] spread over threads as `execution` plans it for this image; every
+    /// plan gives the same detection, bit for bit.
+    pub fn detect_with(
+        &mut self,
+        gray: &GrayImage,
+        execution: &Execution,
+    ) -> Result<Detection, DetectError> {
         if gray.width() == 0 || gray.height() == 0 {
             return Err(DetectError::EmptyImage {
                 width: gray.width(),
                 height: gray.height(),
             });
         }
-        let groups = find_candidates(
+        let groups = find_candidates_with(
             gray,
             self.dictionary.marker_size(),
             &self.params,
             &mut self.candidates,
+            execution,
         );
-        self.decode_groups(gray, &groups)
+        self.decode_groups_with(gray, &groups, execution)
     }
 
     /// [`Detector::detect`] on a colour image, converted to grey as OpenCV's `cvtColor` does.
@@ -263,11 +271,23 @@ impl Detector {
     }
 
     /// The decoding and refinement stages on candidate groups from the candidate stage (tree
-    /// order, parents and depths as OpenCV's `filterTooCloseCandidates` builds them).
+    /// order, parents and depths as OpenCV's `filterTooCloseCandidates` builds them), on the
+    /// calling thread's pool ([`Execution::current`]).
     pub fn decode_groups(
         &mut self,
         gray: &GrayImage,
         groups: &[CandidateGroup],
+    ) -> Result<Detection, DetectError> {
+        self.decode_groups_with(gray, groups, &Execution::current())
+    }
+
+    /// [`Detector::decode_groups`] as `execution` says: a depth level of groups, and the
+    /// markers to refine, go to rayon when [`Execution::parallel_items`] says so.
+    pub fn decode_groups_with(
+        &mut self,
+        gray: &GrayImage,
+        groups: &[CandidateGroup],
+        execution: &Execution,
     ) -> Result<Detection, DetectError> {
         if gray.width() == 0 || gray.height() == 0 {
             return Err(DetectError::EmptyImage {
@@ -292,7 +312,7 @@ impl Detector {
         let mut depth = 0usize;
         while counter < n && depth < self.levels.len() {
             let level = &self.levels[depth];
-            if level.len() < PARALLEL_DECODE_MIN_GROUPS {
+            if !execution.parallel_items(level.len()) {
                 for &v in level {
                     self.results[v] =
                         decode_group(gray, &groups[v], dictionary, params, &mut self.bits);
@@ -351,6 +371,7 @@ impl Detector {
                 None => detection.rejected.push(to_f64(&g.candidate.corners)),
             }
         }
+        let parallel = execution.parallel_items(corners32.len());
         match params.corner_refinement_method {
             CornerRefine::None => {}
             CornerRefine::Subpix => {
@@ -359,7 +380,7 @@ impl Detector {
                     epsilon: params.corner_refinement_min_accuracy,
                 };
                 let reader = CellReader::new(dictionary.marker_size(), params);
-                corners32.par_iter_mut().for_each(|c| {
+                let refine = |c: &mut [Point2<f32>; 4]| {
                     refine_subpix(
                         gray,
                         c,
@@ -369,15 +390,25 @@ impl Detector {
                         params.corner_refinement_win_size,
                         criteria,
                     )
-                });
+                };
+                if parallel {
+                    corners32.par_iter_mut().for_each(refine);
+                } else {
+                    corners32.iter_mut().for_each(refine);
+                }
             }
             CornerRefine::Contour => {
-                corners32
-                    .par_iter_mut()
-                    .zip(contours.par_iter())
-                    .for_each(|(c, cand)| {
-                        refine_contour_lines(&cand.contour, c);
-                    });
+                let refine = |(c, cand): (&mut [Point2<f32>; 4], &&Candidate)| {
+                    refine_contour_lines(&cand.contour, c);
+                };
+                if parallel {
+                    corners32
+                        .par_iter_mut()
+                        .zip(contours.par_iter())
+                        .for_each(refine);
+                } else {
+                    corners32.iter_mut().zip(&contours).for_each(refine);
+                }
             }
         }
         for (m, c) in detection.markers.iter_mut().zip(&corners32) {

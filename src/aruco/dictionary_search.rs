@@ -11,11 +11,12 @@
 //! one, with its larger error-correction budget and fewer codes to mistake clutter for, is the
 //! answer.
 
-use super::candidates::{find_candidates, CandidateScratch};
+use super::candidates::{find_candidates_with, CandidateScratch};
 use super::detector::Detector;
 use super::dictionary::Dictionary;
 use super::error::{DetectError, DictionaryError};
 use super::params::DetectorParameters;
+use crate::schedule::Execution;
 use image::GrayImage;
 
 /// Why a [`DictionarySearch`] cannot be built.
@@ -103,13 +104,15 @@ impl DictionarySearch {
                 height: gray.height(),
             });
         }
+        let execution = Execution::current();
         for &size in &self.sizes {
-            let groups = find_candidates(gray, size, &self.params, &mut self.scratch);
+            let groups =
+                find_candidates_with(gray, size, &self.params, &mut self.scratch, &execution);
             for (detector, tally) in self.detectors.iter_mut().zip(&mut self.tallies) {
                 if detector.dictionary().marker_size() != size {
                     continue;
                 }
-                let found = detector.decode_groups(gray, &groups)?;
+                let found = detector.decode_groups_with(gray, &groups, &execution)?;
                 tally.markers += found.markers.len();
                 tally.exact += found.markers.iter().filter(|m| m.hamming == 0).count();
                 tally.images += usize::from(!found.markers.is_empty());

@@ -20,7 +20,7 @@ mod threshold;
 mod types;
 pub mod verify;
 
-pub use candidates::{find_candidates, threshold_windows, CandidateScratch};
+pub use candidates::{find_candidates, find_candidates_with, threshold_windows, CandidateScratch};
 pub use contours::{find_contours, for_each_contour, ContourScratch};
 pub use detector::{validate as validate_parameters, Detector, MAX_CANONICAL_SIDE};
 pub use dictionary::{

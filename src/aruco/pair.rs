@@ -1,5 +1,7 @@
-//! Small images on two threads: the calling thread and one helper thread that spins between
-//! frames.
+//! [`Plan::Paired`](crate::schedule::Plan): the calling thread and one helper thread that
+//! spins between frames share the threshold windows. The scheduling module chooses it for
+//! small images on 2+ threads, when the caller is not one of the rayon pool's threads and the
+//! [`Execution`](crate::schedule::Execution) allows the helper.
 //!
 //! On an image of a few tens of thousands of pixels each threshold window takes 20–50 µs.
 //! rayon's workers fall asleep between such frames, and waking one costs what it would save

@@ -1,6 +1,7 @@
-//! The candidate stage of mid-sized images on 2+ threads, as claimed tasks: each window's
-//! threshold and its contours are separate tasks, claimed in a fixed order by every thread
-//! of the pool. Whole windows as tasks cannot balance three windows on two threads (one
+//! The candidate stage as claimed tasks ([`Plan::PerWindow`](crate::schedule::Plan), chosen
+//! for mid-sized images on 2+ threads): each window's threshold (in one band) and its
+//! contours are separate tasks, claimed in a fixed order by the plan's workers, rayon tasks
+//! of the caller's pool. Whole windows as tasks cannot balance three windows on two threads (one
 //! thread runs two of them while the other idles); with thresholds and contours apart, one
 //! thread starts the smallest window's contours (the noisiest, the most work) while the
 //! other runs the remaining thresholds.
@@ -12,7 +13,6 @@
 
 use super::candidates::{scale_candidates, threshold_scale, Limits, ScaleScratch};
 use super::pair::lock;
-use super::threshold::one_band;
 use super::types::Candidate;
 use image::GrayImage;
 use rayon::prelude::*;
@@ -47,13 +47,14 @@ pub(super) fn task(k: usize, n: usize) -> (usize, bool) {
     }
 }
 
-/// Every window's candidates (in window order), computed by the pool's threads together.
+/// Every window's candidates (in window order), computed by `workers` rayon tasks together.
 pub(super) fn claimed_windows(
     gray: &GrayImage,
     windows: &[u32],
     c: f64,
     limits: &Limits,
     scales: &mut [ScaleScratch],
+    workers: usize,
 ) -> Vec<Vec<Candidate>> {
     let n = windows.len();
     let slots: Vec<Slot<'_>> = scales[..n]
@@ -68,7 +69,7 @@ pub(super) fn claimed_windows(
     let failed = AtomicBool::new(false);
     let work = || {
         let _guard = FailOnUnwind(&failed);
-        one_band(|| loop {
+        loop {
             let k = next.fetch_add(1, Ordering::Relaxed);
             if k >= 2 * n {
                 return;
@@ -77,7 +78,7 @@ pub(super) fn claimed_windows(
             let slot = &slots[i];
             if is_threshold {
                 let mut s = lock(&slot.scratch);
-                threshold_scale(gray, windows[i], c, &mut s);
+                threshold_scale(gray, windows[i], c, 1, &mut s);
                 drop(s);
                 slot.thresholded.store(true, Ordering::Release);
             } else {
@@ -90,10 +91,11 @@ pub(super) fn claimed_windows(
                 let found = scale_candidates(limits, &mut lock(&slot.scratch));
                 *lock(&slot.found) = found;
             }
-        })
+        }
     };
-    let threads = rayon::current_num_threads().min(n).max(1);
-    (0..threads).into_par_iter().for_each(|_| work());
+    (0..workers.clamp(1, n.max(1)))
+        .into_par_iter()
+        .for_each(|_| work());
     slots
         .into_iter()
         .map(|s| s.found.into_inner().unwrap_or_else(|e| e.into_inner()))

@@ -21,9 +21,14 @@
 //! add and one subtract per pixel; per row, the horizontal box sum is built by doubling (sums
 //! of 1, 2, 4, … adjacent columns, picked at consecutive offsets), in 16-bit lanes when the
 //! whole sum fits (windows 3 and 13) and 32-bit for the final sums otherwise. Every loop is an
-//! element-wise zip the compiler vectorises; an AVX2 copy is picked at run time. Bands run in
-//! parallel with rayon. Other windows use OpenCV's division rules on running sums.
+//! element-wise zip the compiler vectorises; an AVX2 copy is picked at run time. Other windows
+//! use OpenCV's division rules on running sums.
+//!
+//! The number of row bands is the caller's (a [`Plan`](crate::schedule::Plan) of the
+//! scheduling module): one band runs on the calling thread, more run in parallel with rayon,
+//! and the output does not depend on it.
 
+use crate::schedule::Execution;
 use image::GrayImage;
 use rayon::prelude::*;
 
@@ -31,34 +36,6 @@ use rayon::prelude::*;
 const DIV_SHIFT: u32 = 23;
 /// Largest window area OpenCV sums in 16 bits (and divides in fixed point).
 const MAX_U16_AREA: u64 = 256;
-/// Bands per rayon thread: enough to balance load, few enough that re-summing the first row
-/// of each band (win rows) stays small against the band's running updates.
-const BANDS_PER_THREAD: usize = 4;
-
-/// Images with fewer pixels run the exact kernel in one band: splitting them costs more in
-/// task overhead than it saves (a 140×174 crop was slower on 2 threads than on 1).
-pub(crate) const SERIAL_PIXELS: usize = 1 << 17;
-
-thread_local! {
-    /// Set while a thread runs whole threshold windows as its own tasks ([`one_band`]).
-    static ONE_BAND: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-/// Runs `f` with every threshold on this thread in one band, without rayon: for callers that
-/// run windows or thresholds as parallel tasks themselves (rayon bands inside them would let
-/// a thread that waits for its bands steal another task).
-pub(crate) fn one_band<R>(f: impl FnOnce() -> R) -> R {
-    /// Restores the flag even if `f` unwinds.
-    struct Restore(bool);
-    impl Drop for Restore {
-        fn drop(&mut self) {
-            ONE_BAND.set(self.0);
-        }
-    }
-    let _restore = Restore(ONE_BAND.replace(true));
-    f()
-}
-
 /// Largest window side handled (pixels). Sums stay exact in `u32`/`i32` and allocation stays
 /// bounded; larger requests are clamped to it (OpenCV would accept them, but nothing useful
 /// needs a window wider than a 1080p image's height times two).
@@ -115,7 +92,8 @@ pub fn adaptive_threshold_mean_inv(src: &GrayImage, win: u32, c: f64, dst: &mut 
     adaptive_threshold_mean_inv_with(src, win, c, dst, &mut scratch);
 }
 
-/// [`adaptive_threshold_mean_inv`] with caller-owned buffers.
+/// [`adaptive_threshold_mean_inv`] with caller-owned buffers. Split into row bands as
+/// [`Execution::threshold_bands`] chooses for the calling thread's pool.
 pub fn adaptive_threshold_mean_inv_with(
     src: &GrayImage,
     win: u32,
@@ -133,13 +111,15 @@ pub fn adaptive_threshold_mean_inv_with(
         x_off: 0,
         on: 255,
     };
-    dispatch(src, win, c, out, scratch);
+    let bands = Execution::current().threshold_bands(w, h);
+    dispatch(src, win, c, out, bands, scratch);
 }
 
 /// The threshold written as 0/`on` into `rows` (the image's rows at `stride` bytes each,
 /// starting `x_off` bytes into each row): how the detector fills the padded contour labels
-/// directly, without an intermediate image. `rows` must hold `height · stride` bytes.
-#[allow(clippy::too_many_arguments)] // the public function's five plus the output layout
+/// directly, without an intermediate image. `rows` must hold `height · stride` bytes. `bands`
+/// row bands (1: on this thread; more: over rayon), as the caller's plan says.
+#[allow(clippy::too_many_arguments)] // the public function's five plus the output layout and bands
 pub(crate) fn adaptive_threshold_into(
     src: &GrayImage,
     win: u32,
@@ -148,6 +128,7 @@ pub(crate) fn adaptive_threshold_into(
     stride: usize,
     x_off: usize,
     on: u8,
+    bands: usize,
     scratch: &mut ThresholdScratch,
 ) {
     let out = Output {
@@ -156,7 +137,7 @@ pub(crate) fn adaptive_threshold_into(
         x_off,
         on,
     };
-    dispatch(src, win, c, out, scratch);
+    dispatch(src, win, c, out, bands, scratch);
 }
 
 /// Where and how the threshold is written.
@@ -171,8 +152,16 @@ struct Output<'a> {
 }
 
 /// Picks the exact integer kernel when it applies (every window the detector uses by
-/// default), else OpenCV's division rule for the window area, then runs the banded filter.
-fn dispatch(src: &GrayImage, win: u32, c: f64, out: Output<'_>, scratch: &mut ThresholdScratch) {
+/// default), else OpenCV's division rule for the window area, then runs the filter in `bands`
+/// row bands.
+fn dispatch(
+    src: &GrayImage,
+    win: u32,
+    c: f64,
+    out: Output<'_>,
+    bands: usize,
+    scratch: &mut ThresholdScratch,
+) {
     let (w, h) = src.dimensions();
     if w == 0
         || h == 0
@@ -184,10 +173,10 @@ fn dispatch(src: &GrayImage, win: u32, c: f64, out: Output<'_>, scratch: &mut Th
     let win = effective_window(win);
     let delta = integer_delta(c);
     if let Some(fast) = FastTest::new(win, delta) {
-        run_fast(src, &fast, out, scratch);
+        run_fast(src, &fast, out, bands, scratch);
         return;
     }
-    run_division(src, win, delta, out, scratch);
+    run_division(src, win, delta, out, bands, scratch);
 }
 
 /// OpenCV's own division rules (fixed point for areas ≤ 256, f32 above) applied to running
@@ -197,13 +186,14 @@ fn run_division(
     win: u32,
     delta: i32,
     out: Output<'_>,
+    bands: usize,
     scratch: &mut ThresholdScratch,
 ) {
     match MeanRule::new(win) {
-        MeanRule::Fixed { dd, ds } => run(src, win, delta, out, scratch, move |s: u32| {
+        MeanRule::Fixed { dd, ds } => run(src, win, delta, out, bands, scratch, move |s: u32| {
             ((s + dd).wrapping_mul(ds) >> DIV_SHIFT) as i32
         }),
-        MeanRule::Float { scale } => run(src, win, delta, out, scratch, move |s: u32| {
+        MeanRule::Float { scale } => run(src, win, delta, out, bands, scratch, move |s: u32| {
             // s ≤ 255·area fits i32; signed conversion is one instruction.
             round_half_even((s as i32) as f32 * scale)
         }),
@@ -267,12 +257,14 @@ fn round_half_even(v: f32) -> i32 {
     (v + ROUND_MAGIC).to_bits() as i32 - ROUND_MAGIC.to_bits() as i32
 }
 
-/// The banded running-sum box filter plus the threshold, generic over the mean rule.
+/// The running-sum box filter plus the threshold in `bands` row bands, generic over the mean
+/// rule.
 fn run<M: Fn(u32) -> i32 + Sync>(
     src: &GrayImage,
     win: u32,
     delta: i32,
     out: Output<'_>,
+    bands: usize,
     scratch: &mut ThresholdScratch,
     mean: M,
 ) {
@@ -287,13 +279,7 @@ fn run<M: Fn(u32) -> i32 + Sync>(
     let padded = w + 2 * k;
     // Per band: padded column sums, then one row of box sums.
     let per_band = padded + w;
-    let threads = rayon::current_num_threads().max(1);
-    let bands = if ONE_BAND.get() {
-        1
-    } else {
-        (threads * BANDS_PER_THREAD).min(h).max(1)
-    };
-    let band_rows = h.div_ceil(bands);
+    let band_rows = h.div_ceil(bands.clamp(1, h));
     let bands = h.div_ceil(band_rows);
     scratch.cols.resize(bands * per_band, 0);
     let src_raw: &[u8] = src.as_raw();
@@ -302,37 +288,42 @@ fn run<M: Fn(u32) -> i32 + Sync>(
         &src_raw[y * w..(y + 1) * w]
     };
     let win_len = win as usize;
-    buf[..h * stride]
-        .par_chunks_mut(band_rows * stride)
-        .zip(scratch.cols.par_chunks_mut(per_band))
-        .enumerate()
-        .for_each(|(band, (out, buf))| {
-            let (cols, sums) = buf.split_at_mut(padded);
-            let y0 = band * band_rows;
-            // cols[k..k + w] are the column sums; k replicated entries pad each side.
-            let mid = &mut cols[k..k + w];
-            mid.fill(0);
-            for dy in -(k as isize)..=(k as isize) {
-                for (c, &p) in mid.iter_mut().zip(row(y0 as isize + dy)) {
-                    *c += u32::from(p);
+    let work = |(band, (out, buf)): (usize, (&mut [u8], &mut [u32]))| {
+        let (cols, sums) = buf.split_at_mut(padded);
+        let y0 = band * band_rows;
+        // cols[k..k + w] are the column sums; k replicated entries pad each side.
+        let mid = &mut cols[k..k + w];
+        mid.fill(0);
+        for dy in -(k as isize)..=(k as isize) {
+            for (c, &p) in mid.iter_mut().zip(row(y0 as isize + dy)) {
+                *c += u32::from(p);
+            }
+        }
+        for (yi, out_row) in out.chunks_mut(stride).enumerate() {
+            let out_row = &mut out_row[x_off..x_off + w];
+            let y = (y0 + yi) as isize;
+            if yi > 0 {
+                let add = row(y + k as isize);
+                let sub = row(y - k as isize - 1);
+                for ((c, &a), &s) in cols[k..k + w].iter_mut().zip(add).zip(sub) {
+                    *c = *c + u32::from(a) - u32::from(s);
                 }
             }
-            for (yi, out_row) in out.chunks_mut(stride).enumerate() {
-                let out_row = &mut out_row[x_off..x_off + w];
-                let y = (y0 + yi) as isize;
-                if yi > 0 {
-                    let add = row(y + k as isize);
-                    let sub = row(y - k as isize - 1);
-                    for ((c, &a), &s) in cols[k..k + w].iter_mut().zip(add).zip(sub) {
-                        *c = *c + u32::from(a) - u32::from(s);
-                    }
-                }
-                let (first, last) = (cols[k], cols[k + w - 1]);
-                cols[..k].fill(first);
-                cols[k + w..].fill(last);
-                horizontal(cols, win_len, sums, row(y), out_row, delta, on, &mean);
-            }
-        });
+            let (first, last) = (cols[k], cols[k + w - 1]);
+            cols[..k].fill(first);
+            cols[k + w..].fill(last);
+            horizontal(cols, win_len, sums, row(y), out_row, delta, on, &mean);
+        }
+    };
+    if bands == 1 {
+        work((0, (&mut buf[..h * stride], &mut scratch.cols[..per_band])));
+    } else {
+        buf[..h * stride]
+            .par_chunks_mut(band_rows * stride)
+            .zip(scratch.cols.par_chunks_mut(per_band))
+            .enumerate()
+            .for_each(work);
+    }
 }
 
 /// One output row: the horizontal running sum over the padded column sums (serial), then the
@@ -477,12 +468,19 @@ impl Lane for u32 {
     }
 }
 
-/// The exact kernel over row bands in parallel, in 16- or 32-bit lanes.
-fn run_fast(src: &GrayImage, test: &FastTest, out: Output<'_>, scratch: &mut ThresholdScratch) {
+/// The exact kernel in `bands` row bands, in 16- or 32-bit lanes.
+fn run_fast(
+    src: &GrayImage,
+    test: &FastTest,
+    out: Output<'_>,
+    bands: usize,
+    scratch: &mut ThresholdScratch,
+) {
+    let levels = &mut scratch.levels;
     if test.narrow {
-        run_fast_lanes::<u16>(src, test, out, &mut scratch.levels, &mut scratch.narrow);
+        run_fast_lanes::<u16>(src, test, out, bands, levels, &mut scratch.narrow);
     } else {
-        run_fast_lanes::<u32>(src, test, out, &mut scratch.levels, &mut scratch.wide);
+        run_fast_lanes::<u32>(src, test, out, bands, levels, &mut scratch.wide);
     }
 }
 
@@ -492,6 +490,7 @@ fn run_fast_lanes<L: Lane>(
     src: &GrayImage,
     test: &FastTest,
     out: Output<'_>,
+    bands: usize,
     levels: &mut Vec<u16>,
     sums: &mut Vec<L>,
 ) {
@@ -505,45 +504,45 @@ fn run_fast_lanes<L: Lane>(
     let k = (test.win / 2) as usize;
     let padded = w + 2 * k;
     let per_band = 3 * padded;
-    let threads = rayon::current_num_threads().max(1);
-    // One thread or a small image: one band (no band re-summing its first window of rows,
-    // no task overhead that would outweigh the work).
-    let bands = if threads == 1 || w * h < SERIAL_PIXELS || ONE_BAND.get() {
-        1
-    } else {
-        (threads * BANDS_PER_THREAD).min(h).max(1)
-    };
-    let band_rows = h.div_ceil(bands);
+    let band_rows = h.div_ceil(bands.clamp(1, h));
     let bands = h.div_ceil(band_rows);
     levels.resize(bands * per_band, 0);
     sums.resize(bands * w, L::default());
     #[cfg(target_arch = "x86_64")]
     let avx2 = std::arch::is_x86_feature_detected!("avx2");
     let src_raw: &[u8] = src.as_raw();
-    buf[..h * stride]
-        .par_chunks_mut(band_rows * stride)
-        .zip(levels.par_chunks_mut(per_band).zip(sums.par_chunks_mut(w)))
-        .enumerate()
-        .for_each(|(band, (out, (tmp, acc)))| {
-            let job = Band {
-                src: src_raw,
-                w,
-                h,
-                y0: band * band_rows,
-                k,
-                test,
-                stride,
-                x_off,
-                on,
-            };
-            #[cfg(target_arch = "x86_64")]
-            if avx2 {
-                // SAFETY: the running CPU has AVX2 (checked above).
-                unsafe { band_avx2(&job, out, tmp, acc) };
-                return;
-            }
-            band_fast(&job, out, tmp, acc);
-        });
+    let work = |(band, (out, (tmp, acc))): (usize, (&mut [u8], (&mut [u16], &mut [L])))| {
+        let job = Band {
+            src: src_raw,
+            w,
+            h,
+            y0: band * band_rows,
+            k,
+            test,
+            stride,
+            x_off,
+            on,
+        };
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            // SAFETY: the running CPU has AVX2 (checked above).
+            unsafe { band_avx2(&job, out, tmp, acc) };
+            return;
+        }
+        band_fast(&job, out, tmp, acc);
+    };
+    if bands == 1 {
+        work((
+            0,
+            (&mut buf[..h * stride], (&mut levels[..], &mut sums[..])),
+        ));
+    } else {
+        buf[..h * stride]
+            .par_chunks_mut(band_rows * stride)
+            .zip(levels.par_chunks_mut(per_band).zip(sums.par_chunks_mut(w)))
+            .enumerate()
+            .for_each(work);
+    }
 }
 
 /// One band's inputs.
@@ -834,6 +833,7 @@ mod tests {
             effective_window(win),
             integer_delta(c),
             out,
+            1,
             &mut ThresholdScratch::new(),
         );
         dst
@@ -858,7 +858,7 @@ mod tests {
     }
 
     #[test]
-    fn one_band_equals_many_bands() {
+    fn the_public_threshold_is_the_same_in_a_pool_of_one() {
         let img = noise(203, 151, 5);
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(1)
@@ -874,25 +874,39 @@ mod tests {
         }
     }
 
+    /// The threshold of `img` in `bands` row bands, as the detector writes it (padded rows).
+    fn in_bands(img: &GrayImage, win: u32, c: f64, bands: usize) -> Vec<u8> {
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        let mut rows = vec![0u8; (w + 2) * h];
+        let mut scratch = ThresholdScratch::new();
+        adaptive_threshold_into(img, win, c, &mut rows, w + 2, 1, 1, bands, &mut scratch);
+        rows
+    }
+
     #[test]
-    fn one_band_on_a_large_image_equals_its_bands() {
-        // Above SERIAL_PIXELS, in a pool of 2: bands unless `one_band` says otherwise; the
-        // division path (a window the exact kernel does not take) as well.
-        let img = noise(700, 400, 9);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap();
-        for (win, c) in [(3, 7.0), (23, 7.0), (131, 7.0), (13, 2.5)] {
-            let mut banded = GrayImage::new(0, 0);
-            pool.install(|| adaptive_threshold_mean_inv(&img, win, c, &mut banded));
-            let mut one = GrayImage::new(0, 0);
-            pool.install(|| one_band(|| adaptive_threshold_mean_inv(&img, win, c, &mut one)));
-            assert!(one == banded, "window {win}");
+    fn every_band_count_equals_one_band_in_pools_of_2_and_4() {
+        // The exact kernel (16- and 32-bit lanes) and the division path (a window or a
+        // constant the exact kernel does not take), on a small and a large image, with more
+        // bands than rows too.
+        for threads in [2, 4] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            for (img, seed) in [(noise(203, 151, 5), 5), (noise(700, 400, 9), 9)] {
+                let h = img.height() as usize;
+                for (win, c) in [(3, 7.0), (23, 7.0), (131, 7.0), (13, 2.5)] {
+                    let one = in_bands(&img, win, c, 1);
+                    for bands in [2, 3, 8, 16, h, h + 5] {
+                        let banded = pool.install(|| in_bands(&img, win, c, bands));
+                        assert!(
+                            banded == one,
+                            "image {seed}, window {win}, c {c}, {bands} bands, {threads} threads"
+                        );
+                    }
+                }
+            }
         }
-        // On this thread: set inside, restored after.
-        assert!(one_band(|| ONE_BAND.get()));
-        assert!(!ONE_BAND.get(), "the flag is restored");
     }
 
     #[test]
@@ -951,14 +965,14 @@ mod tests {
 
         #[test]
         fn strided_output_equals_the_image_output(
-            w in 1u32..30, h in 1u32..20, win in 3u32..25, seed in any::<u64>()
+            w in 1u32..30, h in 1u32..20, win in 3u32..25, bands in 1usize..8, seed in any::<u64>()
         ) {
             let img = noise(w, h, seed);
             let mut dst = GrayImage::new(0, 0);
             adaptive_threshold_mean_inv(&img, win, 7.0, &mut dst);
             let stride = w as usize + 2;
             let mut rows = vec![9u8; stride * h as usize];
-            adaptive_threshold_into(&img, win, 7.0, &mut rows, stride, 1, 1, &mut ThresholdScratch::new());
+            adaptive_threshold_into(&img, win, 7.0, &mut rows, stride, 1, 1, bands, &mut ThresholdScratch::new());
             for (y, row) in rows.chunks_exact(stride).enumerate() {
                 prop_assert_eq!(row[0], 9);
                 prop_assert_eq!(row[stride - 1], 9);
@@ -970,13 +984,21 @@ mod tests {
 
         #[test]
         fn banded_running_sums_equal_the_direct_box_mean(
-            w in 1u32..40, h in 1u32..40, win in 0u32..30, c in -10.0f64..20.0, seed in any::<u64>()
+            w in 1u32..40, h in 1u32..40, win in 0u32..30, c in -10.0f64..20.0,
+            bands in 1usize..12, seed in any::<u64>()
         ) {
             let img = noise(w, h, seed);
             let mut dst = GrayImage::new(0, 0);
             let mut scratch = ThresholdScratch::new();
             adaptive_threshold_mean_inv_with(&img, win, c, &mut dst, &mut scratch);
-            prop_assert_eq!(dst, reference(&img, win, c));
+            let want = reference(&img, win, c);
+            prop_assert_eq!(&dst, &want);
+            let banded = in_bands(&img, win, c, bands);
+            for (y, row) in banded.chunks_exact(w as usize + 2).enumerate() {
+                for x in 0..w as usize {
+                    prop_assert_eq!(row[x + 1] * 255, want.get_pixel(x as u32, y as u32)[0]);
+                }
+            }
         }
     }
 }
