@@ -10,18 +10,22 @@
 //! `--overhead`, no image is timed: instead the fixed cost of an empty `rayon::join` and of a
 //! 3-item `par_iter` from the calling thread (µs), per thread configuration. With `--gap US`,
 //! the timed calls are `US` microseconds apart (a sleep, as a stream waits for its next
-//! frame) instead of back to back.
+//! frame) instead of back to back. With `--plan NAME`, every image runs the candidate stage's
+//! plan NAME (`overcam::schedule::Plan`): `serial`, `paired`, `per-window` (one worker per
+//! thread), `banded` (4 bands per thread), or `no-helper` (the pool's own choice without the
+//! spinning helper thread); the default, `auto`, is the pool's own choice.
 //!
 //! Usage: `cargo run --release --example bench_detect -- MANIFEST.json [--threads 1,0]
-//! [--runs N] [--stages] [--overhead] [--gap US]`, where thread count 0 is rayon's default pool. The manifest is
+//! [--runs N] [--stages] [--overhead] [--gap US] [--plan NAME]`, where thread count 0 is rayon's default pool. The manifest is
 //! `{"images": [{"path": "a.png", "dictionary": "DICT_4X4_50" | "/path/dict.yml"}]}`.
 
 use anyhow::{bail, Context, Result};
 use image::GrayImage;
 use overcam::aruco::{
-    adaptive_threshold_mean_inv_with, find_candidates, threshold_windows, CandidateScratch,
+    adaptive_threshold_mean_inv_with, find_candidates_with, threshold_windows, CandidateScratch,
     Detector, DetectorParameters, Dictionary, ThresholdScratch,
 };
+use overcam::schedule::{Execution, Plan, BANDS_PER_THREAD};
 use serde::Deserialize;
 use serde_json::{json, Value};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -138,24 +142,44 @@ fn rayon_overhead(runs: usize) -> Value {
     out
 }
 
+/// The execution `--plan NAME` asks for, in the current rayon pool.
+fn execution(plan: &str) -> Result<Execution> {
+    let current = Execution::current();
+    let threads = current.threads();
+    Ok(match plan {
+        "auto" => current,
+        "no-helper" => current.spinning_helper(false),
+        "serial" => current.forced(Plan::Serial),
+        "paired" => current.forced(Plan::Paired),
+        "per-window" => current.forced(Plan::PerWindow { workers: threads }),
+        "banded" => current.forced(Plan::Banded {
+            bands: threads * BANDS_PER_THREAD,
+        }),
+        _ => bail!("--plan: auto, no-helper, serial, paired, per-window or banded, not {plan:?}"),
+    })
+}
+
 /// Times one image in the current rayon pool.
 fn time_image(
     gray: &GrayImage,
     dictionary: &Dictionary,
     runs: usize,
     stages: bool,
+    plan: &str,
 ) -> Result<Value> {
     let params = DetectorParameters::default();
+    let execution = execution(plan)?;
+    let windows = threshold_windows(&params).map_or(0, |w| w.len());
     let mut detector = Detector::new(dictionary.clone(), params.clone())?;
-    let detection = detector.detect(gray)?;
+    let detection = detector.detect_with(gray, &execution)?;
     let mut ids: Vec<u32> = detection.markers.iter().map(|m| m.id).collect();
     ids.sort_unstable();
     let (detect_ms, min_ms) = timings_ms(runs, || {
-        black_box(detector.detect(black_box(gray)).ok());
+        black_box(detector.detect_with(black_box(gray), &execution).ok());
     });
     let before = ALLOCATIONS.load(Ordering::Relaxed);
     for _ in 0..runs {
-        black_box(detector.detect(black_box(gray)).ok());
+        black_box(detector.detect_with(black_box(gray), &execution).ok());
     }
     let allocs = (ALLOCATIONS.load(Ordering::Relaxed) - before) as f64 / runs as f64;
     let mut out = json!({
@@ -165,21 +189,27 @@ fn time_image(
         "markers": ids.len(),
         "ids": ids,
         "threads": rayon::current_num_threads(),
+        "plan": format!("{:?}", execution.plan_for(gray.width(), gray.height(), windows)),
     });
     if stages {
         let size = dictionary.marker_size();
         let mut scratch = CandidateScratch::new();
-        let groups = find_candidates(gray, size, &params, &mut scratch);
+        let groups = find_candidates_with(gray, size, &params, &mut scratch, &execution);
         let candidates_ms = median_ms(runs, || {
-            black_box(find_candidates(
+            black_box(find_candidates_with(
                 black_box(gray),
                 size,
                 &params,
                 &mut scratch,
+                &execution,
             ));
         });
         let decode_ms = median_ms(runs, || {
-            black_box(detector.decode_groups(black_box(gray), &groups).ok());
+            black_box(
+                detector
+                    .decode_groups_with(black_box(gray), &groups, &execution)
+                    .ok(),
+            );
         });
         let mut dst = GrayImage::new(gray.width(), gray.height());
         let mut th = ThresholdScratch::new();
@@ -216,6 +246,7 @@ fn main() -> Result<()> {
     let mut runs = 10usize;
     let mut stages = false;
     let mut overhead = false;
+    let mut plan = String::from("auto");
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
@@ -242,6 +273,7 @@ fn main() -> Result<()> {
                     .context("--gap: microseconds, a whole number")?;
                 GAP_US.store(us, Ordering::Relaxed);
             }
+            "--plan" => plan = args.next().context("--plan needs a name")?,
             "--stages" => stages = true,
             "--overhead" => overhead = true,
             _ if manifest_path.is_none() => manifest_path = Some(a),
@@ -275,7 +307,7 @@ fn main() -> Result<()> {
             images
                 .iter()
                 .map(|(e, gray, dict)| {
-                    let mut v = time_image(gray, dict, runs, stages)?;
+                    let mut v = time_image(gray, dict, runs, stages, &plan)?;
                     v["path"] = json!(e.path);
                     v["size"] = json!([gray.width(), gray.height()]);
                     Ok(v)
