@@ -288,7 +288,7 @@ fn run<M: Fn(u32) -> i32 + Sync>(
         &src_raw[y * w..(y + 1) * w]
     };
     let win_len = win as usize;
-    let work = |(band, (out, buf)): (usize, (&mut [u8], &mut [u32]))| {
+    let work = |band: usize, out: &mut [u8], buf: &mut [u32]| {
         let (cols, sums) = buf.split_at_mut(padded);
         let y0 = band * band_rows;
         // cols[k..k + w] are the column sums; k replicated entries pad each side.
@@ -316,13 +316,13 @@ fn run<M: Fn(u32) -> i32 + Sync>(
         }
     };
     if bands == 1 {
-        work((0, (&mut buf[..h * stride], &mut scratch.cols[..per_band])));
+        work(0, &mut buf[..h * stride], &mut scratch.cols[..per_band]);
     } else {
         buf[..h * stride]
             .par_chunks_mut(band_rows * stride)
             .zip(scratch.cols.par_chunks_mut(per_band))
             .enumerate()
-            .for_each(work);
+            .for_each(|(band, (out, buf))| work(band, out, buf));
     }
 }
 
@@ -511,7 +511,7 @@ fn run_fast_lanes<L: Lane>(
     #[cfg(target_arch = "x86_64")]
     let avx2 = std::arch::is_x86_feature_detected!("avx2");
     let src_raw: &[u8] = src.as_raw();
-    let work = |(band, (out, (tmp, acc))): (usize, (&mut [u8], (&mut [u16], &mut [L])))| {
+    let work = |band: usize, out: &mut [u8], tmp: &mut [u16], acc: &mut [L]| {
         let job = Band {
             src: src_raw,
             w,
@@ -532,16 +532,18 @@ fn run_fast_lanes<L: Lane>(
         band_fast(&job, out, tmp, acc);
     };
     if bands == 1 {
-        work((
+        work(
             0,
-            (&mut buf[..h * stride], (&mut levels[..], &mut sums[..])),
-        ));
+            &mut buf[..h * stride],
+            &mut levels[..per_band],
+            &mut sums[..w],
+        );
     } else {
         buf[..h * stride]
             .par_chunks_mut(band_rows * stride)
             .zip(levels.par_chunks_mut(per_band).zip(sums.par_chunks_mut(w)))
             .enumerate()
-            .for_each(work);
+            .for_each(|(band, (out, (tmp, acc)))| work(band, out, tmp, acc));
     }
 }
 
