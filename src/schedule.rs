@@ -1,5 +1,5 @@
 //! Execution strategy: every decision of how an algorithm spreads over threads (row bands,
-//! threshold windows as tasks, a helper thread, parallel decoding) is made here, once per call
+//! threshold windows as tasks, a helper thread, parallel decoding, point batches) is made here, once per call
 //! from the image size and an [`Execution`] value, and handed down to the algorithm as a
 //! [`Plan`]. No algorithm reads the pool, a global or a thread-local to choose for itself.
 //!
@@ -37,6 +37,9 @@ pub const BANDS_PER_THREAD: usize = 4;
 /// decoding one group ≈ 6–7 µs; on 2 threads splitting n groups saves ≈ 3.5·n µs, so it pays
 /// from about 3.
 pub const PARALLEL_DECODE_MIN_GROUPS: usize = 4;
+
+/// Batches of points (`camera::undistort_points`) at least this long are split over rayon.
+pub const PARALLEL_MIN_POINTS: usize = 1024;
 
 /// How the candidate stage of one image runs its threshold windows (and how a threshold is
 /// split). Every plan gives the same output, bit for bit.
@@ -205,6 +208,13 @@ impl Execution {
         self.threads >= 2 && items >= PARALLEL_DECODE_MIN_GROUPS && self.plan != Some(Plan::Serial)
     }
 
+    /// Whether a batch of `points` independent points (`camera::undistort_points`) goes to
+    /// rayon: on 2+ threads, from [`PARALLEL_MIN_POINTS`]; never under a forced
+    /// [`Plan::Serial`].
+    pub fn parallel_points(&self, points: usize) -> bool {
+        self.threads >= 2 && points >= PARALLEL_MIN_POINTS && self.plan != Some(Plan::Serial)
+    }
+
     fn banded(&self, height: u32) -> Plan {
         Plan::Banded {
             bands: (self.threads * BANDS_PER_THREAD)
@@ -265,6 +275,9 @@ mod tests {
         assert_eq!(four.threshold_bands(140, 174), 1);
         assert!(four.parallel_items(PARALLEL_DECODE_MIN_GROUPS));
         assert!(!four.parallel_items(PARALLEL_DECODE_MIN_GROUPS - 1));
+        assert!(four.parallel_points(PARALLEL_MIN_POINTS));
+        assert!(!four.parallel_points(PARALLEL_MIN_POINTS - 1));
+        assert!(!Execution::with_threads(1).parallel_points(1 << 20));
     }
 
     #[test]

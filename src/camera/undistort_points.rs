@@ -31,6 +31,7 @@
 use super::fisheye;
 use super::model::{coeff, CameraModel, MAX_DISTORTION_COEFFS};
 use super::CameraError;
+use crate::schedule::Execution;
 use nalgebra::{Matrix3, Vector2};
 use rayon::prelude::*;
 
@@ -40,9 +41,6 @@ pub const OPENCV_ITERATIONS: usize = 5;
 /// Reprojection residual (pixels) below which a parity-mode point counts as converged. It is
 /// the epsilon of OpenCV's default criteria, which OpenCV itself never tests (`MAX_ITER` only).
 pub const PARITY_CONVERGED_PX: f64 = 0.01;
-
-/// Batches at least this long are undistorted in parallel.
-const PARALLEL_MIN_POINTS: usize = 1024;
 
 /// How to invert the distortion.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -188,7 +186,7 @@ pub fn undistort_points_to(
         }
     }
     let solver = Solver::new(model, mode, frame);
-    let out = if pixels.len() >= PARALLEL_MIN_POINTS {
+    let out = if Execution::current().parallel_points(pixels.len()) {
         pixels.par_iter().map(|&p| solver.point(p)).collect()
     } else {
         pixels.iter().map(|&p| solver.point(p)).collect()
