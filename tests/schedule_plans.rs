@@ -107,6 +107,12 @@ fn check_image(name: &str, gray: &GrayImage, dictionary: &Dictionary, params: &D
         );
     };
     let all = detectors.len();
+    // The plan the calling thread's pool chooses itself.
+    let check_own = |place: String, detectors: &mut [Detector]| {
+        let own = Execution::current();
+        let plan = own.plan_for(gray.width(), gray.height(), windows);
+        check(format!("{place}'s own plan {plan:?}"), &own, detectors, all);
+    };
     for threads in [2, 4] {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -127,14 +133,7 @@ fn check_image(name: &str, gray: &GrayImage, dictionary: &Dictionary, params: &D
                     n,
                 );
             }
-            let own = Execution::current();
-            let plan = own.plan_for(gray.width(), gray.height(), windows);
-            check(
-                format!("the pool of {threads}'s own plan {plan:?}"),
-                &own,
-                &mut detectors,
-                all,
-            );
+            check_own(format!("the pool of {threads}"), &mut detectors);
             // The default entry points choose the same way.
             assert!(
                 detectors[0].detect(gray).unwrap() == want[0],
@@ -142,14 +141,7 @@ fn check_image(name: &str, gray: &GrayImage, dictionary: &Dictionary, params: &D
             );
         });
     }
-    let own = Execution::current();
-    let plan = own.plan_for(gray.width(), gray.height(), windows);
-    check(
-        format!("the calling thread's plan {plan:?}"),
-        &own,
-        &mut detectors,
-        all,
-    );
+    check_own("the calling thread".into(), &mut detectors);
     // A stream: the same detector (its scratch and helper thread kept) frame after frame.
     let paired = Execution::with_threads(2).forced(Plan::Paired);
     for frame in 0..3 {
