@@ -125,8 +125,12 @@ impl Execution {
     }
 
     /// The same, with the spinning helper thread ([`Plan::Paired`]) allowed or not.
-    /// Measured (bench_detect, 2 threads, frames back to back): the 140x174 crop takes 0.066 ms
-    /// with the helper against 0.108 ms on one thread; rayon's workers gain nothing there.
+    /// Measured (bench_detect `--plan`, the 140x174 crop photo, 2 threads, frames back to back,
+    /// 12 interleaved rounds of 300 calls, quiet machine): 0.076 ms median with the helper,
+    /// 0.082 ms as claimed rayon tasks ([`Plan::PerWindow`]), 0.114 ms serial; with 1 ms
+    /// between frames the helper has parked and the caller runs alone, while rayon tasks were
+    /// slower than serial (0.155 against 0.141 ms). With the second core busy with other work
+    /// the helper gains nothing (0.087 against 0.085 ms serial).
     pub fn spinning_helper(self, allowed: bool) -> Self {
         Self {
             helper: allowed,
