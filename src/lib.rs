@@ -22,6 +22,8 @@
 //! separate crate `overcam-sim` (with its plots), the command line `overcam` is
 //! `overcam-cli`: both are built on this library, which depends on neither (no plotting, font
 //! or command-line crate is compiled for a library user).
+//! - [`schedule`]: how the algorithms spread over threads ([`schedule::Execution`],
+//!   [`schedule::Plan`]), chosen once per call and passed down.
 //!
 //! # Conventions
 //! - Pixels: x to the right, y down; integer coordinates are pixel **centres** (OpenCV's
@@ -46,6 +48,7 @@ pub mod localize;
 pub mod output_file;
 pub mod path_json;
 pub mod pose;
+pub mod schedule;
 
 mod bounded_read;
 mod error;
