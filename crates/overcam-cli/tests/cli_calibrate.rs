@@ -565,7 +565,7 @@ fn fisheye_model_calibrates_the_t265_set_and_auto_picks_it() {
 /// OpenCV's own corners.
 #[test]
 fn calibrates_the_gopro_wide_set_as_opencv_does() {
-    let set = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/udacity-gopro-wide");
+    let set = common::root().join("tests/data/udacity-gopro-wide");
     let (Some(standard), Some(fisheye)) = (
         common::opencv_dir("calibrate"),
         common::opencv_dir("fisheye_calib"),
