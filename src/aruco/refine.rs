@@ -199,6 +199,19 @@ fn fit(points: &[(f32, f32)], block: (usize, usize)) -> (f32, f32) {
     (k, m)
 }
 
+/// Whether the run spans more columns than rows (OpenCV then fits y on x, else x on y).
+fn wider_than_tall(points: &[Point2<f32>]) -> bool {
+    let (mut min_x, mut max_x, mut min_y, mut max_y) =
+        (points[0].x, points[0].x, points[0].y, points[0].y);
+    for p in points {
+        min_x = min_x.min(p.x);
+        max_x = max_x.max(p.x);
+        min_y = min_y.min(p.y);
+        max_y = max_y.max(p.y);
+    }
+    max_x - min_x > max_y - min_y
+}
+
 /// `v = k·u + m` by least squares in `f64` about the mean; `None` when every `u` is the same
 /// (OpenCV's solve fails there too) or a sum overflows.
 fn fit_accurate(points: &[(f32, f32)]) -> Option<(f64, f64)> {
@@ -231,16 +244,8 @@ fn interpolate_line_accurate(
     points: &[Point2<f32>],
     pairs: &mut Vec<(f32, f32)>,
 ) -> Option<Line64> {
-    let (mut min_x, mut max_x, mut min_y, mut max_y) =
-        (points[0].x, points[0].x, points[0].y, points[0].y);
-    for p in points {
-        min_x = min_x.min(p.x);
-        max_x = max_x.max(p.x);
-        min_y = min_y.min(p.y);
-        max_y = max_y.max(p.y);
-    }
     pairs.clear();
-    if max_x - min_x > max_y - min_y {
+    if wider_than_tall(points) {
         pairs.extend(points.iter().map(|p| (p.x, p.y)));
         let (k, m) = fit_accurate(pairs)?;
         Some(Line64 {
@@ -276,15 +281,7 @@ fn interpolate_line(
     pairs: &mut Vec<(f32, f32)>,
     block: (usize, usize),
 ) -> Line {
-    let (mut min_x, mut max_x, mut min_y, mut max_y) =
-        (points[0].x, points[0].x, points[0].y, points[0].y);
-    for p in points {
-        min_x = min_x.min(p.x);
-        max_x = max_x.max(p.x);
-        min_y = min_y.min(p.y);
-        max_y = max_y.max(p.y);
-    }
-    if max_x - min_x > max_y - min_y {
+    if wider_than_tall(points) {
         pairs.clear();
         pairs.extend(points.iter().map(|p| (p.x, p.y)));
         let (k, m) = fit(pairs, block);
