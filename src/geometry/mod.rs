@@ -1,13 +1,16 @@
 //! Rotations and rigid transforms, the geometry every stage above shares: Rodrigues vectors
-//! (OpenCV's `Rodrigues`, both ways, with the Jacobian), Euler angles, and [`Se3`].
+//! (OpenCV's `Rodrigues`, both ways, with the Jacobian), Euler angles, [`Se3`], and the floor's
+//! planar poses ([`Pose2`], [`wrap_angle`]).
 //!
 //! The bottom layer with `imgproc`: it names no other module of the crate.
 
 mod error;
+mod planar;
 mod rigid;
 mod rotation;
 
 pub use error::GeometryError;
+pub use planar::{wrap_angle, Pose2};
 pub use rigid::Se3;
 pub(crate) use rotation::rodrigues_derivatives;
 pub use rotation::{

@@ -24,9 +24,8 @@
 //! 10³⁰⁸ overflows to infinity in the rotation.
 
 use super::LocalizeError;
+pub use crate::geometry::{wrap_angle, Pose2};
 use nalgebra::{Matrix3, Vector2, Vector3};
-use serde::{Deserialize, Serialize};
-use std::f64::consts::PI;
 
 /// The largest |x| or |y| of a pose the conversion accepts, metres (1000 km: beyond any floor
 /// or any odometry drift, and where an f64 still resolves 10⁻¹⁰ m).
@@ -36,57 +35,24 @@ pub const MAX_POSITION_M: f64 = 1e6;
 /// unwrapped heading; an f64 still resolves 10⁻¹⁰ rad there).
 pub const MAX_YAW_RAD: f64 = 1e6;
 
-/// A planar pose: position (metres) and heading (radians, counter-clockwise positive).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct Pose2 {
-    /// x, metres.
-    pub x: f64,
-    /// y, metres.
-    pub y: f64,
-    /// Heading, radians.
-    pub yaw: f64,
-}
-
-impl Pose2 {
-    /// A pose from its parts (metres, metres, radians).
-    pub fn new(x: f64, y: f64, yaw: f64) -> Self {
-        Self { x, y, yaw }
-    }
-
-    /// The position as a vector (metres).
-    pub fn position(&self) -> Vector2<f64> {
-        Vector2::new(self.x, self.y)
-    }
-
-    /// Refuses a NaN, infinite or out-of-bounds field (see the module doc), naming it.
-    fn check(&self, pose: &'static str) -> Result<(), LocalizeError> {
-        for (field, value, limit, unit) in [
-            ("x", self.x, MAX_POSITION_M, "m"),
-            ("y", self.y, MAX_POSITION_M, "m"),
-            ("yaw", self.yaw, MAX_YAW_RAD, "rad"),
-        ] {
-            if !value.is_finite() || value.abs() > limit {
-                return Err(LocalizeError::PoseOutOfRange {
-                    pose,
-                    field,
-                    value,
-                    limit,
-                    unit,
-                });
-            }
+/// Refuses a NaN, infinite or out-of-bounds field of `p` (see the module doc), naming it.
+fn check(p: &Pose2, pose: &'static str) -> Result<(), LocalizeError> {
+    for (field, value, limit, unit) in [
+        ("x", p.x, MAX_POSITION_M, "m"),
+        ("y", p.y, MAX_POSITION_M, "m"),
+        ("yaw", p.yaw, MAX_YAW_RAD, "rad"),
+    ] {
+        if !value.is_finite() || value.abs() > limit {
+            return Err(LocalizeError::PoseOutOfRange {
+                pose,
+                field,
+                value,
+                limit,
+                unit,
+            });
         }
-        Ok(())
     }
-}
-
-/// Wraps an angle to `(−π, π]` (radians).
-pub fn wrap_angle(a: f64) -> f64 {
-    let w = a.rem_euclid(2.0 * PI);
-    if w > PI {
-        w - 2.0 * PI
-    } else {
-        w
-    }
+    Ok(())
 }
 
 /// The odometry ↔ world conversion computed from one simultaneous pose pair.
@@ -107,8 +73,8 @@ impl OdometryConversion {
     /// [`LocalizeError::PoseOutOfRange`] for a NaN, infinite or out-of-bounds field of either
     /// pose (see the module doc).
     pub fn from_pair(world: Pose2, odom: Pose2) -> Result<Self, LocalizeError> {
-        world.check("world pose")?;
-        odom.check("odometry pose")?;
+        check(&world, "world pose")?;
+        check(&odom, "odometry pose")?;
         let r = wrap_angle(world.yaw - odom.yaw);
         let s = rotation2(r);
         Ok(Self {
@@ -141,7 +107,7 @@ impl OdometryConversion {
     /// doc), [`LocalizeError::NotFinite`] for a conversion with a NaN or infinite field.
     pub fn to_world(&self, odom: Pose2) -> Result<Pose2, LocalizeError> {
         self.check()?;
-        odom.check("odometry pose")?;
+        check(&odom, "odometry pose")?;
         let p = rotation2(self.r) * odom.position() + self.vd;
         Ok(Pose2::new(p.x, p.y, wrap_angle(odom.yaw + self.r)))
     }
@@ -152,7 +118,7 @@ impl OdometryConversion {
     /// As [`Self::to_world`], for the world pose.
     pub fn to_odom(&self, world: Pose2) -> Result<Pose2, LocalizeError> {
         self.check()?;
-        world.check("world pose")?;
+        check(&world, "world pose")?;
         let p = rotation2(self.r).transpose() * (world.position() - self.vd);
         Ok(Pose2::new(p.x, p.y, wrap_angle(world.yaw - self.r)))
     }
@@ -182,7 +148,7 @@ fn rotation2(r: f64) -> nalgebra::Matrix2<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::f64::consts::{FRAC_1_SQRT_2, FRAC_PI_4};
+    use std::f64::consts::{FRAC_1_SQRT_2, FRAC_PI_4, PI};
 
     const EPS: f64 = 1e-12;
 
