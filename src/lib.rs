@@ -54,6 +54,8 @@ mod bounded_read;
 mod error;
 #[cfg(test)]
 mod test_seed;
+#[cfg(test)]
+mod test_strategies;
 
 pub use camera::{CameraModel, Distortion, Intrinsics};
 pub use error::Error;

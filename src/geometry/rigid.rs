@@ -208,11 +208,10 @@ mod tests {
         assert!(pose([0.0; 3], [0.0, f64::INFINITY, 0.0]).is_err());
     }
 
+    use crate::test_strategies::vector3;
+
     fn any_pose() -> impl Strategy<Value = Se3> {
-        (
-            proptest::array::uniform3(-2.0..2.0f64),
-            proptest::array::uniform3(-5.0..5.0f64),
-        )
+        (vector3(-2.0..2.0), vector3(-5.0..5.0))
             .prop_filter_map("finite pose", |(r, t)| pose(r, t).ok())
     }
 

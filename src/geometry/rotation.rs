@@ -501,12 +501,7 @@ mod tests {
         assert!((rotation_from_euler(&e) - r).amax() < 1e-15, "{e:?}");
     }
 
-    fn unit_axis() -> impl Strategy<Value = Vector3<f64>> {
-        (-1.0..1.0f64, 0.0..(2.0 * PI)).prop_map(|(z, phi)| {
-            let rho = (1.0 - z * z).sqrt();
-            Vector3::new(rho * phi.cos(), rho * phi.sin(), z)
-        })
-    }
+    use crate::test_strategies::unit_axis;
 
     proptest! {
         #![proptest_config(crate::test_seed::config(256))]

@@ -1293,25 +1293,13 @@ fn awkward_camera_names_round_trip_in_every_format() {
 
 // ---- round trips ----
 
-fn finite() -> impl Strategy<Value = f64> {
-    use proptest::num::f64::{NEGATIVE, NORMAL, POSITIVE, SUBNORMAL, ZERO};
-    POSITIVE | NEGATIVE | NORMAL | SUBNORMAL | ZERO
-}
+use crate::test_strategies::{finite, kb_coefficient, positive};
 
-fn positive() -> impl Strategy<Value = f64> {
-    use proptest::num::f64::{NORMAL, POSITIVE, SUBNORMAL};
-    POSITIVE | NORMAL | SUBNORMAL
-}
-
-/// A fisheye coefficient: any sign and mantissa (so every digit of its text matters), scaled
-/// into [0.5, 1) · 2^-shift, or an exact zero of either sign. |k| < 1 keeps θ_d rising well
-/// past the 20° that [`Distortion::fisheye`] requires (the slope at 20° is at least 0.54).
+/// A fisheye coefficient: [`kb_coefficient`], or an exact zero of either sign, or the smallest
+/// subnormal.
 fn fisheye_coeff() -> impl Strategy<Value = f64> {
     prop_oneof![
-        4 => (any::<u64>(), 0u64..60).prop_map(|(bits, shift)| {
-            let sign_and_mantissa = bits & (1 << 63 | ((1 << 52) - 1));
-            f64::from_bits(sign_and_mantissa | (1022 - shift) << 52)
-        }),
+        4 => kb_coefficient(0..60),
         1 => prop::sample::select(vec![0.0, -0.0, 5e-324]),
     ]
 }
