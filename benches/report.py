@@ -485,7 +485,7 @@ def sec_detect_truth(run, steps, summ):
     if d is None:
         return missing(title, "test_detect_truth", steps, summ)
     out = [f"## {title}", "",
-           "`cargo test --test detect_truth -- --nocapture` (test profile; " + test_status(steps, "test_detect_truth")
+           "`cargo test -p overcam-tests --test truth -- detect_truth:: --nocapture` (test profile; " + test_status(steps, "test_detect_truth")
            + "). The views of `crates/overcam-tools/src/bin/render_views.rs` (1-3 markers each, 20-300 px, tilt 0-70°; 4x4_50, "
            "5x5_100, 6x6_250, apriltag_36h11, aruco_original; 640x480 / 800x600 / 1920x1080, barrel distortion "
            "on half of them; noise, blur, lighting gradients, vignetting; plus marker-free images of clutter, "
@@ -562,7 +562,7 @@ def sec_pose_truth(run, steps, summ):
     text = p.read_text()
     tables = parse_pose_tables(text)
     out = [f"## {title}", "",
-           "`cargo test --test pose_truth -- --nocapture` (" + test_status(steps, "test_pose_truth") + "). Synthetic "
+           "`cargo test -p overcam-tests --test truth -- pose_truth:: --nocapture` (" + test_status(steps, "test_pose_truth") + "). Synthetic "
            "square markers (3-20 cm, 0.3-4 m, tilts up to 70°, anywhere in the image) seen by a distorted 1080p "
            "camera (k1 = −0.30), corner noise σ 0.1-1 px; the poses of `tests/opencv/xc_ippe.py` come with "
            "OpenCV's `solvePnPGeneric(IPPE_SQUARE)` and `solvePnPRefineLM` answers on the same corners. "
@@ -664,7 +664,7 @@ def sec_localize_truth(run, steps, summ, quick):
     text = p.read_text()
     rows = parse_localize_rows(text)
     out = [f"## {title}", "",
-           "`cargo test --test localize_truth -- --nocapture` (" + test_status(steps, "test_localize_truth") + "). "
+           "`cargo test -p overcam-tests --test truth -- localize_truth:: --nocapture` (" + test_status(steps, "test_localize_truth") + "). "
            "The default arena of `crates/overcam-sim/src/arena.rs`: 1920x1080, f = 1400 px, k1 = −0.12, k2 = 0.08, 1.5 m above "
            "the floor, tilted 8° and turned 20° against the world marker, 5 cm DICT_4X4_50 markers, the robot's "
            "6 cm above the floor on a figure of eight, room lighting, blur, noise; the world marker is covered in "
@@ -718,7 +718,7 @@ def sec_calibrate_truth(run, steps, summ):
         return missing(title, "test_calibrate_truth", steps, summ)
     text = p.read_text()
     out = [f"## {title}", "",
-           "`cargo test --test calibrate_truth -- --nocapture` (" + test_status(steps, "test_calibrate_truth") + "). "
+           "`cargo test -p overcam-tests --test truth -- calibrate_truth:: --nocapture` (" + test_status(steps, "test_calibrate_truth") + "). "
            "A known 1920x1080 camera (k1 = −0.38) calibrated by overcam and by `cv2.calibrateCameraExtended` "
            "(`tests/opencv/xc_calibrate.py`) on the same corners: `synthetic_corners` is 100 views of true corners "
            "+ Gaussian noise σ = 0.2 px, `synthetic_images` the rendered images of `crates/overcam-tools/src/bin/render_chessboards.rs` "

@@ -87,9 +87,6 @@ BINS=(bench_undistort bench_detect bench_pose bench_chessboard bench_localize
           render_views render_chessboards render_arena)
 BIN_ARGS=()
 for e in "${BINS[@]}"; do BIN_ARGS+=(--bin "$e"); done
-TESTS=(detect_truth pose_truth calibrate_truth localize_truth)
-TEST_ARGS=()
-for t in "${TESTS[@]}"; do TEST_ARGS+=(--test "$t"); done
 
 # Builds must work: without them nothing below means anything.
 echo "== build: release binary, renderers and bench drivers (overcam-tools), accuracy tests"
@@ -98,7 +95,7 @@ cargo build --release --quiet -p overcam-cli --bin overcam
 cargo build --release --quiet -p overcam-tools "${BIN_ARGS[@]}"
 # A build of its own: kornia changes the features of the library's dependencies.
 [ "$PEERS" = 1 ] && cargo build --release --quiet -p overcam-peers
-cargo test -p overcam --quiet --no-run "${TEST_ARGS[@]}"
+cargo test -p overcam-tests --quiet --no-run --test truth
 printf 'build\t%d\t0\n' "$(( $(date +%s) - t0 ))" >> "$STEPS"
 
 EX=target/release
@@ -165,10 +162,10 @@ fi
 # fixture fails instead of skipping.
 export CI=true
 rm -f target/detect_truth.json
-step test_detect_truth cargo test -p overcam --quiet --test detect_truth -- --nocapture --test-threads=1
+step test_detect_truth cargo test -p overcam-tests --quiet --test truth -- detect_truth:: --nocapture --test-threads=1
 [ -f target/detect_truth.json ] && cp target/detect_truth.json "$RUN/"
-step test_pose_truth cargo test -p overcam --quiet --test pose_truth -- --nocapture --test-threads=1
-step test_calibrate_truth cargo test -p overcam --quiet --test calibrate_truth -- --nocapture --test-threads=1
-step test_localize_truth cargo test -p overcam --quiet --test localize_truth -- --nocapture --test-threads=1 "${LOCALIZE_TRUTH_SKIP[@]}"
+step test_pose_truth cargo test -p overcam-tests --quiet --test truth -- pose_truth:: --nocapture --test-threads=1
+step test_calibrate_truth cargo test -p overcam-tests --quiet --test truth -- calibrate_truth:: --nocapture --test-threads=1
+step test_localize_truth cargo test -p overcam-tests --quiet --test truth -- localize_truth:: --nocapture --test-threads=1 "${LOCALIZE_TRUTH_SKIP[@]}"
 
 "$PY" benches/report.py render --dir "$RUN" --out "$OUT"

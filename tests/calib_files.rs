@@ -30,7 +30,7 @@
 //! calibrator writes; relative 1e-12, the same arithmetic), and `rostopic echo` /
 //! `ros2 topic echo` output with its `---` separators.
 
-mod common;
+use crate::common;
 
 use nalgebra::Vector2;
 use overcam::camera::{
@@ -38,7 +38,6 @@ use overcam::camera::{
     CalibFormat, Calibration, CameraModel, Distortion, ImageSize, Intrinsics,
 };
 use proptest::prelude::*;
-use proptest::test_runner::{Config as ProptestConfig, RngAlgorithm, RngSeed};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
@@ -129,6 +128,10 @@ fn assert_bits(ours: &[f64], opencv: &[f64], what: &str) {
     assert_eq!(a, b, "{what}: overcam {ours:?} vs OpenCV {opencv:?}");
 }
 
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:files"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/files: bash tests/run.sh"
+)]
 #[test]
 fn every_shared_calibration_loads_as_opencv_reads_it() {
     let (Some(data), Some(fixtures)) = (common::data_dir(), common::opencv_dir("files")) else {
@@ -178,6 +181,10 @@ fn every_shared_calibration_loads_as_opencv_reads_it() {
     assert_eq!((calibrations, rejected), (4, 2), "{entries:?}");
 }
 
+#[cfg_attr(
+    overcam_missing = "data",
+    ignore = "needs the shared photographs (OVERCAM_DATA): bash tests/run.sh"
+)]
 #[test]
 fn every_shared_metadata_file_loads_or_is_rejected_by_name() {
     // Without the OpenCV fixtures: calibrations load, everything else (ArUco dictionary,
@@ -234,6 +241,10 @@ fn every_shared_metadata_file_loads_or_is_rejected_by_name() {
     );
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:files",
+    ignore = "needs target/opencv/files: bash tests/run.sh"
+)]
 #[test]
 fn files_written_by_opencv_read_bit_exactly() {
     let Some(fixtures) = common::opencv_dir("files") else {
@@ -269,6 +280,10 @@ fn files_written_by_opencv_read_bit_exactly() {
     assert_eq!(counts.len(), 20, "{counts:?}");
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:files",
+    ignore = "needs target/opencv/files: bash tests/run.sh"
+)]
 #[test]
 fn our_opencv_text_is_byte_identical_to_cv2_filestorage() {
     let Some(fixtures) = common::opencv_dir("files") else {
@@ -297,6 +312,10 @@ fn our_opencv_text_is_byte_identical_to_cv2_filestorage() {
     assert!(compared >= 25, "only {compared} files compared");
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:files",
+    ignore = "needs target/opencv/files: bash tests/run.sh"
+)]
 #[test]
 fn fisheye_files_written_by_opencv_read_as_fisheye_bit_exactly() {
     let Some(manifest) = area_fixture("fisheye.json") else {
@@ -348,6 +367,10 @@ fn fisheye_files_written_by_opencv_read_as_fisheye_bit_exactly() {
     assert!(projected > 6 * entries.len(), "{projected} points");
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:files",
+    ignore = "needs target/opencv/files: bash tests/run.sh"
+)]
 #[test]
 fn our_fisheye_opencv_text_is_byte_identical_to_cv2_filestorage() {
     let Some(manifest) = area_fixture("fisheye.json") else {
@@ -506,35 +529,18 @@ fn fisheye_write_then_read_is_bit_exact_in_every_format() {
     }
 }
 
-/// proptest's configuration for this file: `cases` cases from a fixed seed with the ChaCha
-/// generator, so every run and machine draws the same cases (the library's tests use the same
-/// seed through `test_seed::config`).
-fn seeded(cases: u32) -> ProptestConfig {
-    ProptestConfig {
-        cases,
-        rng_algorithm: RngAlgorithm::ChaCha,
-        rng_seed: RngSeed::Fixed(0x006f_7665_7263_616d),
-        ..ProptestConfig::default()
-    }
-}
-
 proptest! {
-    #![proptest_config(seeded(48))]
+    #![proptest_config(common::test_seed::config(48))]
 
     /// Fisheye cameras through the files on disk (write_calibration's atomic write, then
     /// read_calibration's detection) in every format, from any f64 bit patterns of k1..k4
     /// scaled below 1.
     #[test]
     fn fisheye_files_round_trip_through_disk(
-        bits in prop::array::uniform4(any::<u64>()),
-        shifts in prop::array::uniform4(0u64..40),
+        k in prop::array::uniform4(common::test_strategies::kb_coefficient(0..40)),
         f in 50.0f64..3000.0,
         c in (0.0f64..4000.0, 0.0f64..3000.0),
     ) {
-        let mut k = [0.0; 4];
-        for ((k, b), s) in k.iter_mut().zip(bits).zip(shifts) {
-            *k = f64::from_bits((b & (1 << 63 | ((1 << 52) - 1))) | (1022 - s) << 52);
-        }
         let cal = Calibration {
             model: CameraModel::new(
                 Intrinsics::new(f, f * 1.001, c.0, c.1, 0.0).unwrap(),
@@ -623,24 +629,15 @@ for p in sys.argv[1:]:
 print(json.dumps(out))
 "#;
 
-fn python() -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
-    if p.is_file() {
-        return Some(p);
-    }
-    if common::in_ci() {
-        panic!(
-            "CI=true and {} is missing: the cv2 cross-check may not be skipped",
-            p.display()
-        );
-    }
-    eprintln!("SKIPPED (not in CI): {} is missing", p.display());
-    None
-}
-
+#[cfg_attr(
+    overcam_missing = "venv",
+    ignore = "needs .venv with OpenCV: bash tests/run.sh"
+)]
 #[test]
 fn cv2_filestorage_reads_our_files_bit_exactly() {
-    let Some(python) = python() else { return };
+    let Some(python) = common::venv_python() else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let mut cals = Vec::new();
     let mut paths = Vec::new();
@@ -705,9 +702,15 @@ fn cv2_filestorage_reads_our_files_bit_exactly() {
     assert_eq!(identical, cals.len() / 2);
 }
 
+#[cfg_attr(
+    overcam_missing = "venv",
+    ignore = "needs .venv with OpenCV: bash tests/run.sh"
+)]
 #[test]
 fn cv2_reads_our_fisheye_files_as_the_tutorial_reads_its_own() {
-    let Some(python) = python() else { return };
+    let Some(python) = common::venv_python() else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let mut cals = Vec::new();
     let mut paths = Vec::new();
@@ -794,6 +797,10 @@ fn ros_projection_of(text: &str) -> Vec<f64> {
 /// `tests/opencv_undistort_points.rs`).
 const NEW_CAMERA_REL_TOL: f64 = 1e-12;
 
+#[cfg_attr(
+    overcam_missing = "opencv:files",
+    ignore = "needs target/opencv/files: bash tests/run.sh"
+)]
 #[test]
 fn ros_projection_matrix_is_what_ros_calibrator_writes() {
     let Some(path) = area_fixture("ros_projection.json") else {
@@ -871,6 +878,10 @@ fn ros_projection_matrix_is_what_ros_calibrator_writes() {
     }
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:files",
+    ignore = "needs target/opencv/files: bash tests/run.sh"
+)]
 #[test]
 fn opencv_json_gzip_and_other_names_written_by_cv2_read_bit_exactly() {
     let (Some(manifest), Some(fixtures)) =
@@ -933,9 +944,15 @@ fn opencv_json_gzip_and_other_names_written_by_cv2_read_bit_exactly() {
     );
 }
 
+#[cfg_attr(
+    overcam_missing = "venv",
+    ignore = "needs .venv with OpenCV: bash tests/run.sh"
+)]
 #[test]
 fn cv2_filestorage_reads_our_gzip_files() {
-    let Some(python) = python() else { return };
+    let Some(python) = common::venv_python() else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let mut cals = Vec::new();
     let mut paths = Vec::new();

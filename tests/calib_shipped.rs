@@ -15,11 +15,10 @@
 //! still explain OpenCV's own corners on those photos: re-scored with its intrinsics fixed
 //! (poses re-estimated), the RMS at most [`FISHEYE_RESCORE_RATIO`] × the file's RMS.
 
-mod common;
+use crate::common;
 
 use overcam::calib::check_calibration;
 use overcam::camera::read_calibration;
-use std::path::PathBuf;
 
 const INTRINSICS_REL: f64 = 0.005;
 const RMS_RATIO: f64 = 1.01;
@@ -53,6 +52,13 @@ fn assert_intrinsics_match(
     }
 }
 
+#[cfg_attr(
+    any(
+        overcam_missing = "opencv:calibrate",
+        overcam_missing = "opencv:fisheye_calib"
+    ),
+    ignore = "needs target/opencv/calibrate and target/opencv/fisheye_calib: bash tests/run.sh"
+)]
 #[test]
 fn shipped_calibrations_agree_with_opencv_on_the_same_photos() {
     let Some(fixtures) = common::opencv_dir("calibrate") else {
@@ -61,7 +67,7 @@ fn shipped_calibrations_agree_with_opencv_on_the_same_photos() {
     let sets: Vec<String> =
         serde_json::from_value(common::read_json(&fixtures.join("sets.json"))).unwrap();
     assert!(sets.len() >= 5, "{sets:?}");
-    let calib_dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calib");
+    let calib_dir = common::root().join("calib");
     let Some(fish_dir) = common::opencv_dir("fisheye_calib") else {
         return;
     };

@@ -17,7 +17,7 @@
 //! - [`SUBPIX_SLACK_PX`]: overcam's whole pipeline (its own `corner_subpix` on the rendered
 //!   images from OpenCV's start points, then `calibrate`) against OpenCV's (0.01 px).
 
-mod common;
+use crate::common;
 
 use nalgebra::Point2;
 use nalgebra::Vector2;
@@ -43,7 +43,7 @@ const CLOSENESS_SLACK_PX: f64 = 1e-3;
 fn renders_dir() -> Option<PathBuf> {
     let base = std::env::var_os("OVERCAM_RENDERS")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/renders"));
+        .unwrap_or_else(|| common::root().join("target/renders"));
     let dir = base.join("calib");
     if dir.join("truth.json").is_file() {
         return Some(dir);
@@ -159,6 +159,10 @@ fn check_set(file: &str, truth: &CameraModel, size: ImageSize) -> Vec<String> {
     failures
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:calibrate",
+    ignore = "needs target/opencv/calibrate: bash tests/run.sh"
+)]
 #[test]
 fn calibration_recovers_the_rendered_camera_at_least_as_well_as_opencv() {
     let Some(dir) = renders_dir() else {
@@ -176,6 +180,10 @@ fn calibration_recovers_the_rendered_camera_at_least_as_well_as_opencv() {
 
 /// overcam's own pipeline on the rendered images: `corner_subpix` from the same start points
 /// as OpenCV's cornerSubPix, then `calibrate`.
+#[cfg_attr(
+    overcam_missing = "opencv:calibrate",
+    ignore = "needs target/opencv/calibrate: bash tests/run.sh"
+)]
 #[test]
 fn overcam_subpix_and_calibration_recover_the_rendered_camera() {
     let Some(dir) = renders_dir() else {

@@ -23,7 +23,7 @@
 //! verification `aruco::verify` on) must find nothing, and overcam with
 //! `DetectorParameters::opencv_parity` exactly OpenCV's false positives (same ids, corners).
 
-mod common;
+use crate::common;
 
 use image::GrayImage;
 use nalgebra::Point2;
@@ -70,7 +70,7 @@ fn mean_dist(a: &Quad, b: &Quad, shift: usize) -> f64 {
 fn renders_dir() -> Option<PathBuf> {
     let dir = std::env::var_os("OVERCAM_RENDERS")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/renders"));
+        .unwrap_or_else(|| common::root().join("target/renders"));
     if dir.join("truth.json").is_file() {
         return Some(dir);
     }
@@ -231,6 +231,10 @@ fn opencv_dets(entry: &Value, refine: &str) -> Vec<Det> {
 /// What holds today and CI enforces: overcam's recall is at least OpenCV's (like with like, and
 /// overcam's default against OpenCV's best), and overcam has no more false positives on
 /// marker-free images than OpenCV with the same refinement.
+#[cfg_attr(
+    overcam_missing = "opencv:renders",
+    ignore = "needs target/opencv/renders: bash tests/run.sh"
+)]
 #[test]
 fn overcam_matches_or_beats_opencv_on_rendered_views() {
     compare_with_opencv(false);
@@ -240,6 +244,10 @@ fn overcam_matches_or_beats_opencv_on_rendered_views() {
 /// verification: the clutter frame that OpenCV reads as aruco_original id 1023 is rejected),
 /// and overcam's mean corner error with its default refinement (subpix) at most OpenCV's best
 /// (met: overcam's cornerSubPix is bit-exact with cv2's, so the means are equal).
+#[cfg_attr(
+    overcam_missing = "opencv:renders",
+    ignore = "needs target/opencv/renders: bash tests/run.sh"
+)]
 #[test]
 fn issue3_strict_targets() {
     compare_with_opencv(true);
@@ -255,6 +263,10 @@ const EMPTY_DICTIONARIES: [(&str, &str); 5] = [
 
 /// The extra marker-free clutter views, every dictionary: overcam (default) finds nothing,
 /// overcam in OpenCV parity finds exactly OpenCV's false positives.
+#[cfg_attr(
+    overcam_missing = "opencv:renders",
+    ignore = "needs target/opencv/renders: bash tests/run.sh"
+)]
 #[test]
 fn no_false_positive_on_extra_marker_free_views() {
     let Some(cv_dir) = common::opencv_dir("renders") else {
@@ -364,6 +376,10 @@ fn no_false_positive_on_extra_marker_free_views() {
 
 /// The 575 views with overcam's verification off: the same table as before the check, the
 /// same false positive as OpenCV (a regression guard for `opencv_parity`).
+#[cfg_attr(
+    overcam_missing = "opencv:renders",
+    ignore = "needs target/opencv/renders: bash tests/run.sh"
+)]
 #[test]
 fn opencv_parity_keeps_opencvs_false_positive() {
     let Some(cv_dir) = common::opencv_dir("renders") else {
@@ -564,7 +580,7 @@ fn compare_with_opencv(strict: bool) {
         })).collect::<Vec<_>>(),
         "table_markdown": table,
     });
-    let out = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/detect_truth.json");
+    let out = common::root().join("target/detect_truth.json");
     std::fs::write(&out, serde_json::to_string_pretty(&report).expect("json")).expect("write");
 
     let mut failures = Vec::new();

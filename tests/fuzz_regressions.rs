@@ -6,11 +6,12 @@
 //!
 //! No tolerances: the check is "no panic", per file, and every failing file is named.
 
+use crate::common;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 
 fn regressions_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/regressions")
+    common::root().join("fuzz/regressions")
 }
 
 /// The files of one target's folder, sorted by name.

@@ -3,6 +3,7 @@
 //! up-import, naming the file, the line and both layers. The simulator and the CLI are crates
 //! of their own (`crates/`), above the library, so they cannot be named from it at all.
 
+use crate::common;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -20,6 +21,7 @@ const LAYERS: &[(&str, &[&str])] = &[
             "output_file",
             "path_json",
             "test_seed",
+            "test_strategies",
         ],
     ),
     ("camera", &["camera"]),
@@ -112,7 +114,7 @@ fn without_comments(text: &str) -> String {
 
 #[test]
 fn no_module_imports_a_higher_layer() {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let src = common::root().join("src");
     let mut files = Vec::new();
     rust_files(&src, &mut files);
     files.sort();

@@ -10,7 +10,7 @@
 //! Tolerance: `EXACT_TOL` = 1e-12, float rounding of a handful of operations (the reply's
 //! numbers are printed with round-trip precision).
 
-mod common;
+use crate::common;
 
 use image::GrayImage;
 use overcam::aruco::{marker_image, Dictionary};

@@ -38,7 +38,7 @@
 //! millimetre regime; measured 0.6 mm worst); `COV_FACTOR` = 2 (the brief's calibration band);
 //! `SCRIPT_MIN_ERR_MM` = 10 mm (the subtraction must be visibly wrong on this camera).
 
-mod common;
+use crate::common;
 
 use nalgebra::{Point2, Vector3};
 use overcam::aruco::{CornerRefine, Detection, Detector, DetectorParameters, Dictionary};
@@ -529,12 +529,16 @@ fn opencv_errors(
     out
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:localize",
+    ignore = "needs target/opencv/localize: bash tests/run.sh"
+)]
 #[test]
 fn overcam_is_at_least_as_accurate_as_opencv() {
     let Some(dir) = common::opencv_dir("localize") else {
         return;
     };
-    let renders = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/renders/arena");
+    let renders = common::root().join("target/renders/arena");
     let read = |p: std::path::PathBuf| -> serde_json::Value {
         serde_json::from_str(
             &std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),

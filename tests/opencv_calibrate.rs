@@ -26,7 +26,7 @@
 //! 0.1484): when OpenCV's RMS exceeds ours by more than [`SAME_MINIMUM`], those two checks are
 //! skipped (and printed); the intrinsics and RMS checks still apply.
 
-mod common;
+use crate::common;
 
 use nalgebra::Vector2;
 use overcam::calib::{calibrate, CalibrationOptions, CalibrationResult};
@@ -213,6 +213,10 @@ fn compare(
     failures
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:calibrate",
+    ignore = "needs target/opencv/calibrate: bash tests/run.sh"
+)]
 #[test]
 fn calibration_matches_opencv_on_every_shared_set() {
     let Some(dir) = common::opencv_dir("calibrate") else {

@@ -17,7 +17,7 @@
 //!
 //! The command line's `detect --rejected` and `--dict auto` on the same fixtures are checked in
 //! `crates/overcam-cli/tests/opencv_detect.rs`.
-mod common;
+use crate::common;
 
 use image::GrayImage;
 use overcam::aruco::{
@@ -66,6 +66,10 @@ fn fixture() -> Option<(std::path::PathBuf, Value)> {
     Some((dir, json))
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:candidates",
+    ignore = "needs target/opencv/candidates: bash tests/run.sh"
+)]
 #[test]
 fn grey_conversion_matches_opencv() {
     let Some((dir, _)) = fixture() else { return };
@@ -80,6 +84,10 @@ fn grey_conversion_matches_opencv() {
     assert_eq!(differ, 0, "{differ} of {} grey pixels differ", ours.len());
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:candidates",
+    ignore = "needs target/opencv/candidates: bash tests/run.sh"
+)]
 #[test]
 fn thresholds_and_contours_match_opencv() {
     let Some((dir, json)) = fixture() else { return };
@@ -170,6 +178,10 @@ fn thresholds_and_contours_match_opencv() {
     eprintln!("thresholds: {pixels} pixels identical; contours: {contours_checked} identical");
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:candidates",
+    ignore = "needs target/opencv/candidates: bash tests/run.sh"
+)]
 #[test]
 fn approx_poly_dp_matches_opencv_on_every_contour() {
     let Some((dir, _)) = fixture() else { return };
@@ -284,6 +296,10 @@ fn check_tree(
     (groups.len(), accepted.len(), rejected.len())
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:candidates",
+    ignore = "needs target/opencv/candidates: bash tests/run.sh"
+)]
 #[test]
 fn candidate_tree_matches_opencv_markers_and_rejects() {
     let Some((dir, json)) = fixture() else { return };

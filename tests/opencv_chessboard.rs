@@ -54,7 +54,7 @@
 //! Known difference, reported and allowed: on a wrong, smaller size (8x6 on a 9x6 board)
 //! OpenCV sometimes returns a sub-board; we never do.
 
-mod common;
+use crate::common;
 
 use image::GrayImage;
 use nalgebra::Point2;
@@ -127,6 +127,10 @@ struct SetStats {
     dists: Vec<f64>,
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:chessboard",
+    ignore = "needs target/opencv/chessboard: bash tests/run.sh"
+)]
 #[test]
 fn chessboard_matches_opencv() {
     let Some(dir) = common::opencv_dir("chessboard") else {

@@ -18,7 +18,7 @@
 // Corner k of two quads is compared side by side.
 #![allow(clippy::needless_range_loop)]
 
-mod common;
+use crate::common;
 
 use image::GrayImage;
 use nalgebra::Point2;
@@ -102,6 +102,10 @@ fn fixture() -> Option<Fixture> {
     Some(Fixture { dir, data, images })
 }
 
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:decode"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/decode: bash tests/run.sh"
+)]
 #[test]
 fn canonical_images_and_cell_ratios_match_opencv() {
     let Some(fx) = fixture() else { return };
@@ -165,6 +169,10 @@ fn canonical_images_and_cell_ratios_match_opencv() {
     );
 }
 
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:decode"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/decode: bash tests/run.sh"
+)]
 #[test]
 fn opencv_markers_decode_to_their_id_and_corner_order() {
     let Some(fx) = fixture() else { return };
@@ -204,6 +212,10 @@ fn opencv_markers_decode_to_their_id_and_corner_order() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:decode"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/decode: bash tests/run.sh"
+)]
 #[test]
 fn opencv_rejected_candidates_do_not_decode() {
     let Some(fx) = fixture() else { return };
@@ -239,6 +251,10 @@ fn synthetic_params(c: &Value) -> DetectorParameters {
     }
 }
 
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:decode"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/decode: bash tests/run.sh"
+)]
 #[test]
 fn flipped_cells_are_accepted_or_rejected_as_opencv() {
     let Some(fx) = fixture() else { return };
@@ -270,6 +286,10 @@ fn flipped_cells_are_accepted_or_rejected_as_opencv() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:decode"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/decode: bash tests/run.sh"
+)]
 #[test]
 fn corner_subpix_matches_opencv_on_its_own_corners() {
     use overcam::calib::{corner_subpix, SubpixCriteria};
@@ -321,6 +341,10 @@ fn same_ids(e: &Value, key: &str) -> bool {
     e[key]["ids"] == e["none"]["ids"]
 }
 
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:decode"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/decode: bash tests/run.sh"
+)]
 #[test]
 fn aruco_subpix_rule_matches_opencv_subpix_detection() {
     use overcam::aruco::refine::refine_subpix;
@@ -366,6 +390,10 @@ fn aruco_subpix_rule_matches_opencv_subpix_detection() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:decode"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/decode: bash tests/run.sh"
+)]
 #[test]
 fn contour_refinement_matches_opencv() {
     use overcam::aruco::refine::LineFit;
@@ -562,6 +590,10 @@ fn same_values(ours: &serde_json::Map<String, Value>, theirs: &Value) -> Vec<Str
     diffs
 }
 
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:decode"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/decode: bash tests/run.sh"
+)]
 #[test]
 fn detector_parameter_files_read_and_write_as_opencv() {
     let Some(fx) = fixture() else { return };
@@ -588,6 +620,10 @@ fn detector_parameter_files_read_and_write_as_opencv() {
 }
 
 /// Full-detector agreement with OpenCV (after the candidate stage): ids, corners, rejected.
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:decode"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/decode: bash tests/run.sh"
+)]
 #[test]
 fn detector_matches_opencv_on_the_photos() {
     use overcam::aruco::{CornerRefine, Detector};
@@ -733,6 +769,10 @@ fn detector_matches_opencv_on_the_photos() {
 }
 
 /// The detector gives the same output with 1 and 2 rayon threads.
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:decode"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/decode: bash tests/run.sh"
+)]
 #[test]
 fn detector_output_does_not_depend_on_thread_count() {
     use overcam::aruco::Detector;
@@ -788,6 +828,10 @@ fn detector_survives_bad_images() {
 }
 
 /// Full detector with CONTOUR refinement and on the flipped-cell markers.
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:decode"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/decode: bash tests/run.sh"
+)]
 #[test]
 fn detector_contour_and_synthetic_match_opencv() {
     use overcam::aruco::{CornerRefine, Detector};

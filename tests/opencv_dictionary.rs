@@ -15,7 +15,7 @@
 //! rotation direction with DICT_4X4_50 marker 0 as printed in OpenCV's source table, without a
 //! fixture.
 
-mod common;
+use crate::common;
 
 use overcam::aruco::{marker_image, Dictionary, MarkerBits};
 use serde_json::Value;
@@ -96,6 +96,10 @@ fn compare_table(d: &Dictionary, entry: &Value, dir: &Path) {
     }
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:dictionary",
+    ignore = "needs target/opencv/dictionary: bash tests/run.sh"
+)]
 #[test]
 fn every_predefined_table_equals_opencv_bytes_list_in_all_rotations() {
     let Some(dir) = common::opencv_dir("dictionary") else {
@@ -113,6 +117,10 @@ fn every_predefined_table_equals_opencv_bytes_list_in_all_rotations() {
     }
 }
 
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:dictionary"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/dictionary: bash tests/run.sh"
+)]
 #[test]
 fn tutorial_yaml_dictionary_reads_like_opencv_read_dictionary() {
     let (Some(dir), Some(data)) = (common::opencv_dir("dictionary"), common::data_dir()) else {
@@ -139,6 +147,10 @@ fn dictionary_of(name: &str) -> Dictionary {
     }
 }
 
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:dictionary"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/dictionary: bash tests/run.sh"
+)]
 #[test]
 fn marker_images_equal_generate_image_marker_pixel_for_pixel() {
     let (Some(dir), Some(_)) = (common::opencv_dir("dictionary"), common::data_dir()) else {
@@ -176,6 +188,10 @@ fn marker_images_equal_generate_image_marker_pixel_for_pixel() {
     assert!(drawn > 100);
 }
 
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:dictionary"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/dictionary: bash tests/run.sh"
+)]
 #[test]
 fn identify_and_distance_equal_opencv() {
     let (Some(dir), Some(_)) = (common::opencv_dir("dictionary"), common::data_dir()) else {

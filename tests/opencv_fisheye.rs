@@ -32,7 +32,7 @@
 //! into a meaningless matrix or returns NaN); rays behind the new camera are far outside in
 //! our fixed-point map, where OpenCV's `CV_16SC2` map wraps ±inf to source pixel (0, 0).
 
-mod common;
+use crate::common;
 
 use nalgebra::{Matrix3, Vector2, Vector3};
 use overcam::camera::fisheye::estimate_new_camera_matrix;
@@ -171,6 +171,10 @@ fn magnitude_px(model: &CameraModel, p: Vector2<f64>, in_px: bool) -> f64 {
     }
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:fisheye",
+    ignore = "needs target/opencv/fisheye: bash tests/run.sh"
+)]
 #[test]
 fn project_points_and_jacobian_match_opencv() {
     let Some(fx) = fixture() else { return };
@@ -258,6 +262,10 @@ fn project_points_and_jacobian_match_opencv() {
     );
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:fisheye",
+    ignore = "needs target/opencv/fisheye: bash tests/run.sh"
+)]
 #[test]
 fn points_behind_the_camera_are_mirrored_by_opencv_only() {
     let Some(fx) = fixture() else { return };
@@ -302,6 +310,10 @@ fn points_behind_the_camera_are_mirrored_by_opencv_only() {
     println!("behind the camera: {n} points, OpenCV = ours of the mirror within {worst:e} px");
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:fisheye",
+    ignore = "needs target/opencv/fisheye: bash tests/run.sh"
+)]
 #[test]
 fn distort_points_match_opencv() {
     let Some(fx) = fixture() else { return };
@@ -372,6 +384,10 @@ fn compare_parity(
     (worst, n, sentinels, exact)
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:fisheye",
+    ignore = "needs target/opencv/fisheye: bash tests/run.sh"
+)]
 #[test]
 fn parity_undistort_points_matches_opencv() {
     let Some(fx) = fixture() else { return };
@@ -447,6 +463,10 @@ fn parity_undistort_points_matches_opencv() {
     );
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:fisheye",
+    ignore = "needs target/opencv/fisheye: bash tests/run.sh"
+)]
 #[test]
 fn accurate_undistort_points_against_opencv_and_truth() {
     let Some(fx) = fixture() else { return };
@@ -550,6 +570,10 @@ fn ulp(v: f32) -> f32 {
     f32::from_bits(a.to_bits() + 1) - a
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:fisheye",
+    ignore = "needs target/opencv/fisheye: bash tests/run.sh"
+)]
 #[test]
 fn undistort_rectify_maps_match_opencv() {
     let Some(fx) = fixture() else { return };
@@ -678,6 +702,10 @@ fn undistort_rectify_maps_match_opencv() {
     );
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:fisheye",
+    ignore = "needs target/opencv/fisheye: bash tests/run.sh"
+)]
 #[test]
 fn estimate_new_camera_matrix_matches_opencv() {
     let Some(fx) = fixture() else { return };
@@ -773,6 +801,10 @@ fn estimate_new_camera_matrix_matches_opencv() {
     );
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:fisheye",
+    ignore = "needs target/opencv/fisheye: bash tests/run.sh"
+)]
 #[test]
 fn fisheye_solve_pnp_ippe_matches_opencv() {
     let Some(fx) = fixture() else { return };

@@ -15,7 +15,7 @@
 //!
 //! The seconds of both sides are printed (the ratio is in BENCHMARKS.md, not asserted).
 
-mod common;
+use crate::common;
 
 use nalgebra::{Vector2, Vector3};
 use overcam::calib::{calibrate, check_calibration, CalibrationOptions, View};
@@ -94,6 +94,10 @@ fn held_out(views: &[View], size: ImageSize) -> (f64, f64, usize) {
     (fit.rms, (sum_sq / n as f64).sqrt(), left_out)
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:fisheye_calib",
+    ignore = "needs target/opencv/fisheye_calib: bash tests/run.sh"
+)]
 #[test]
 fn fisheye_calibration_matches_or_beats_opencv_on_the_shared_sets() {
     let Some(dir) = common::opencv_dir("fisheye_calib") else {
@@ -175,6 +179,10 @@ fn fisheye_calibration_matches_or_beats_opencv_on_the_shared_sets() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:fisheye_calib",
+    ignore = "needs target/opencv/fisheye_calib: bash tests/run.sh"
+)]
 #[test]
 fn the_wide_lens_opencv_cannot_start_is_recovered() {
     let Some(dir) = common::opencv_dir("fisheye_calib") else {

@@ -13,7 +13,7 @@
 //!   [`CORNER_MEAN_PX`] mean of the true ones (either order: the board's half-turn symmetry).
 //!   So a view only we find is a real board, not a false positive.
 
-mod common;
+use crate::common;
 
 use nalgebra::Point2;
 use overcam::calib::{
@@ -42,11 +42,19 @@ fn mean_error(ours: &[Point2<f64>], truth: &[Point2<f64>]) -> f64 {
     mean(&mut ours.iter().zip(truth)).min(mean(&mut ours.iter().rev().zip(truth)))
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:fisheye_renders",
+    ignore = "needs target/opencv/fisheye_renders: bash tests/run.sh"
+)]
 #[test]
 fn every_fisheye_view_opencv_finds_is_found_at_the_truth() {
     check_renders("cases.json", &KNOWN_MISSES);
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:fisheye_renders",
+    ignore = "needs target/opencv/fisheye_renders: bash tests/run.sh"
+)]
 #[test]
 fn every_low_light_fisheye_view_opencv_finds_is_found_at_the_truth() {
     check_renders("cases-dim.json", &KNOWN_MISSES_DIM);

@@ -11,7 +11,7 @@
 //!   rounds differently from libjpeg-turbo's by one level on about 0.6 % of a grey JPEG's
 //!   pixels).
 
-mod common;
+use crate::common;
 
 use image::GrayImage;
 use overcam::image_io::open_gray;
@@ -28,6 +28,10 @@ fn diff(a: &GrayImage, b: &GrayImage) -> (i32, usize) {
         .fold((0, 0), |(m, n), d| (m.max(d), n + usize::from(d > 0)))
 }
 
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:chessboard"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/chessboard: bash tests/run.sh"
+)]
 #[test]
 fn grey_decoding_matches_opencv_imread_grayscale() {
     let (Some(fixtures), Some(data)) = (common::opencv_dir("chessboard"), common::data_dir())

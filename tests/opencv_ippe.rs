@@ -25,7 +25,7 @@
 //!
 //! The measured maxima are printed (`--nocapture`).
 
-mod common;
+use crate::common;
 
 use nalgebra::{Vector2, Vector3};
 use overcam::camera::{CameraModel, Distortion, Intrinsics, UndistortMode};
@@ -161,6 +161,10 @@ fn solve(case: &Case) -> Result<PosePair, overcam::pose::PoseError> {
     }
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:ippe",
+    ignore = "needs target/opencv/ippe: bash tests/run.sh"
+)]
 #[test]
 fn ippe_matches_opencv_on_photos_and_random_planes() {
     let Some(dir) = common::opencv_dir("ippe") else {
@@ -295,6 +299,10 @@ fn ippe_matches_opencv_on_photos_and_random_planes() {
     assert!(compared[0] > 100 && compared[1] > 800);
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:ippe",
+    ignore = "needs target/opencv/ippe: bash tests/run.sh"
+)]
 #[test]
 fn lm_refinement_matches_solvepnp_refine_lm() {
     let Some(dir) = common::opencv_dir("ippe") else {

@@ -15,7 +15,7 @@
 //!   15 columns; ours has 10 (the model has no coefficients), and OpenCV's extra five columns
 //!   are compared with our [`PointJacobian`]'s k1 k2 p1 p2 k3 derivatives.
 
-mod common;
+use crate::common;
 
 use nalgebra::{Vector2, Vector3};
 use overcam::camera::{
@@ -87,6 +87,10 @@ fn load_cases() -> Option<Vec<Case>> {
     Some(out)
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:project",
+    ignore = "needs target/opencv/project: bash tests/run.sh"
+)]
 #[test]
 fn pixels_match_opencv() {
     let Some(cases) = load_cases() else {
@@ -118,6 +122,10 @@ fn pixels_match_opencv() {
     );
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:project",
+    ignore = "needs target/opencv/project: bash tests/run.sh"
+)]
 #[test]
 fn jacobian_matches_opencv() {
     let Some(cases) = load_cases() else {

@@ -18,7 +18,7 @@
 //!   `Interpolation::FixedPointFromFloatMap` (OpenCV 4.14 rounds the float maps to 1/32 pixel;
 //!   its newer float kernel is not used for 8-bit images in this release).
 
-mod common;
+use crate::common;
 
 use image::{DynamicImage, GrayImage, RgbImage};
 use nalgebra::Matrix3;
@@ -100,6 +100,10 @@ fn sampled(size: ImageSize, step: usize) -> Vec<usize> {
         .collect()
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:remap",
+    ignore = "needs target/opencv/remap: bash tests/run.sh"
+)]
 #[test]
 fn maps_match_opencv() {
     let Some(dir) = common::opencv_dir("remap") else {
@@ -191,6 +195,10 @@ fn load(path: &Path) -> DynamicImage {
     image::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:remap",
+    ignore = "needs target/opencv/remap: bash tests/run.sh"
+)]
 #[test]
 fn images_match_opencv_undistort_and_remap() {
     let Some(dir) = common::opencv_dir("remap") else {

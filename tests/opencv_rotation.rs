@@ -16,7 +16,7 @@
 //! - slightly non-orthogonal matrices: R(ours) within [`POLAR_TOL`] of numpy's polar factor.
 //! - inputs OpenCV silently maps to zeros or garbage are errors here.
 
-mod common;
+use crate::common;
 
 use nalgebra::{Matrix3, Vector3};
 use overcam::pose::{
@@ -79,6 +79,10 @@ fn opencv_jacobian_error(theta: f64) -> f64 {
     4.0 * (f64::EPSILON / theta).min(theta)
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:rotation",
+    ignore = "needs target/opencv/rotation: bash tests/run.sh"
+)]
 #[test]
 fn vector_to_matrix_is_bit_identical_to_opencv() {
     let Some(dir) = common::opencv_dir("rotation") else {
@@ -104,6 +108,10 @@ fn vector_to_matrix_is_bit_identical_to_opencv() {
     );
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:rotation",
+    ignore = "needs target/opencv/rotation: bash tests/run.sh"
+)]
 #[test]
 fn matrix_and_jacobian_match_the_exact_reference() {
     let Some(dir) = common::opencv_dir("rotation") else {
@@ -145,6 +153,10 @@ fn matrix_and_jacobian_match_the_exact_reference() {
     );
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:rotation",
+    ignore = "needs target/opencv/rotation: bash tests/run.sh"
+)]
 #[test]
 fn jacobian_matches_opencv_within_its_error() {
     let Some(dir) = common::opencv_dir("rotation") else {
@@ -179,6 +191,10 @@ fn jacobian_matches_opencv_within_its_error() {
     );
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:rotation",
+    ignore = "needs target/opencv/rotation: bash tests/run.sh"
+)]
 #[test]
 fn matrix_to_vector_is_accurate_and_matches_opencv_where_it_is() {
     let Some(dir) = common::opencv_dir("rotation") else {
@@ -274,6 +290,10 @@ fn matrix_to_vector_is_accurate_and_matches_opencv_where_it_is() {
     );
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:rotation",
+    ignore = "needs target/opencv/rotation: bash tests/run.sh"
+)]
 #[test]
 fn inputs_opencv_maps_to_garbage_are_errors() {
     let Some(dir) = common::opencv_dir("rotation") else {

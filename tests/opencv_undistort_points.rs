@@ -11,7 +11,7 @@
 //! - [`ACCURATE_TRUTH_TOL_PX`] = 1e-6 px: accurate mode against ground truth where the model
 //!   is invertible (the task's requirement).
 
-mod common;
+use crate::common;
 
 use nalgebra::{Matrix3, Vector2};
 use overcam::camera::{
@@ -141,6 +141,10 @@ fn compare_parity(
     (max, n, nonfinite)
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:undistort_points",
+    ignore = "needs target/opencv/undistort_points: bash tests/run.sh"
+)]
 #[test]
 fn parity_mode_matches_opencv_undistort_points() {
     let Some(fx) = fixture() else { return };
@@ -200,6 +204,10 @@ fn parity_mode_matches_opencv_undistort_points() {
     );
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:undistort_points",
+    ignore = "needs target/opencv/undistort_points: bash tests/run.sh"
+)]
 #[test]
 fn optimal_new_camera_matrix_matches_opencv() {
     let Some(fx) = fixture() else { return };
@@ -259,6 +267,10 @@ fn optimal_new_camera_matrix_matches_opencv() {
     );
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:undistort_points",
+    ignore = "needs target/opencv/undistort_points: bash tests/run.sh"
+)]
 #[test]
 fn accurate_mode_beats_opencv_against_ground_truth() {
     let Some(fx) = fixture() else { return };
@@ -320,6 +332,10 @@ fn accurate_mode_beats_opencv_against_ground_truth() {
     );
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:undistort_points",
+    ignore = "needs target/opencv/undistort_points: bash tests/run.sh"
+)]
 #[test]
 fn accurate_residuals_on_random_pixels() {
     let Some(fx) = fixture() else { return };

@@ -52,7 +52,7 @@
 //! deviations of the sign test); `BIAS_DEG` = 0.01°; `FLIP_DEG` = 20° (a larger rotation error
 //! is a flipped solution).
 
-mod common;
+use crate::common;
 
 use nalgebra::{Matrix3, Vector2, Vector3};
 use overcam::camera::{project_points, CameraModel, Distortion, Intrinsics, UndistortMode};
@@ -264,6 +264,10 @@ fn read_f64(path: &Path) -> Vec<f64> {
         .collect()
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:ippe",
+    ignore = "needs target/opencv/ippe: bash tests/run.sh"
+)]
 #[test]
 fn noisy_poses_against_opencv_on_the_same_corners() {
     let Some(dir) = common::opencv_dir("ippe") else {

@@ -8,7 +8,7 @@
 //!
 //! The photos come from `OVERCAM_DATA` (default `../shared/data`); without them the photo
 //! test is skipped, and under `CI=true` it fails.
-mod common;
+use crate::common;
 
 use image::GrayImage;
 use overcam::aruco::{
@@ -223,6 +223,10 @@ fn every_plan_equals_the_serial_plan_with_more_and_wider_windows() {
     }
 }
 
+#[cfg_attr(
+    overcam_missing = "data",
+    ignore = "needs the shared photographs (OVERCAM_DATA): bash tests/run.sh"
+)]
 #[test]
 fn every_plan_equals_the_serial_plan_on_the_photos() {
     let Some(data) = common::data_dir() else {

@@ -21,7 +21,7 @@
 //! answers a new client, the stalled client's updates were dropped rather than queued, and
 //! once it reads, its replies arrive in order from its first request (held back, not dropped).
 
-mod common;
+use crate::common;
 
 use image::GrayImage;
 use overcam::aruco::{marker_image, Dictionary};

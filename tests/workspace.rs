@@ -5,6 +5,7 @@
 //! of the library on (`camera` included), the features resolved for the library alone as
 //! `cargo add overcam` would (`cargo metadata` would unify them with the other members').
 
+use crate::common;
 use std::collections::BTreeSet;
 use std::process::Command;
 
@@ -49,7 +50,7 @@ fn library_tree() -> BTreeSet<String> {
         .args(["tree", "--offline", "-p", "overcam", "-e", "normal,build"])
         .args(["--all-features", "--prefix", "none", "--format", "{p}"])
         .arg("--manifest-path")
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml"))
+        .arg(common::root().join("Cargo.toml"))
         .output()
         .expect("run cargo tree");
     assert!(

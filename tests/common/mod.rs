@@ -4,6 +4,13 @@
 
 use std::path::PathBuf;
 
+/// The library's fixed proptest seed and seeded generator, and its shared strategies (both
+/// files name only proptest and nalgebra).
+#[path = "../../src/test_seed.rs"]
+pub mod test_seed;
+#[path = "../../src/test_strategies.rs"]
+pub mod test_strategies;
+
 /// True when running under CI (`CI=true`), where nothing may be skipped.
 pub fn in_ci() -> bool {
     std::env::var("CI").map(|v| v == "true").unwrap_or(false)
@@ -46,6 +53,19 @@ pub fn opencv_dir(area: &str) -> Option<PathBuf> {
     missing(&format!(
         "OpenCV fixtures {} (run `bash tests/run.sh`, which generates them)",
         dir.display()
+    ))
+}
+
+/// The Python of the test venv, with the pinned OpenCV (`.venv`, created by `tests/run.sh`).
+/// `None` means skip; under CI, panics.
+pub fn venv_python() -> Option<PathBuf> {
+    let python = root().join(".venv/bin/python");
+    if python.is_file() {
+        return Some(python);
+    }
+    missing(&format!(
+        "Python venv with OpenCV {} (run `bash tests/run.sh`, which creates it)",
+        python.display()
     ))
 }
 

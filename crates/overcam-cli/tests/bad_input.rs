@@ -30,8 +30,7 @@
 //!
 //! No tolerances: every check is exact (messages, exit codes, ids).
 
-#[path = "../../../tests/common/mod.rs"]
-mod common;
+use crate::common;
 
 use image::codecs::jpeg::JpegEncoder;
 use image::{GrayImage, ImageEncoder, Luma};
@@ -716,6 +715,10 @@ fn localize_images_reports_each_bad_frame_and_processes_the_others() {
     }
 }
 
+#[cfg_attr(
+    overcam_missing = "data",
+    ignore = "needs the shared photographs (OVERCAM_DATA): bash tests/run.sh"
+)]
 #[test]
 fn calibrate_rejects_each_bad_photo_by_reason_and_calibrates_on_the_others() {
     let Some(data) = common::data_dir() else {
@@ -1126,6 +1129,10 @@ fn localize_reads_frames_whose_names_are_not_utf8() {
 /// non-UTF-8 photo and a non-UTF-8 output file: no panic, the photo used, exit code 1 (the
 /// missing photo, named on stderr), the file written under its exact name, every path in the
 /// summary shown lossily in an object flagged `"path_lossy": true`.
+#[cfg_attr(
+    overcam_missing = "data",
+    ignore = "needs the shared photographs (OVERCAM_DATA): bash tests/run.sh"
+)]
 #[test]
 fn calibrate_takes_photos_and_files_whose_names_are_not_utf8() {
     let Some(data) = common::data_dir() else {
@@ -1603,6 +1610,10 @@ fn outputs_never_overwrite_inputs_or_each_other() {
 /// An output name ending in `/` is a folder, created when missing (`undistort -o und/` wrote
 /// nothing and failed: "cannot write und/"); without the slash a missing folder is refused
 /// with a hint. A command whose output is a file refuses a folder name.
+#[cfg_attr(
+    overcam_missing = "data",
+    ignore = "needs the shared photographs (OVERCAM_DATA): bash tests/run.sh"
+)]
 #[test]
 fn a_trailing_slash_names_an_output_folder_which_is_created() {
     let dir = tempfile::tempdir().unwrap();
@@ -1718,6 +1729,10 @@ fn a_trailing_slash_names_an_output_folder_which_is_created() {
 /// link), a path under a regular file, an unsupported format. Each is a clear error naming the
 /// file and exits non-zero, without a panic; a good file already at the output is never
 /// truncated (a failed `save` left 0 bytes there); `calibrate` still prints its summary.
+#[cfg_attr(
+    overcam_missing = "data",
+    ignore = "needs the shared photographs (OVERCAM_DATA): bash tests/run.sh"
+)]
 #[test]
 fn unwritable_outputs_are_clear_errors_and_never_truncate_a_good_file() {
     let dir = tempfile::tempdir().unwrap();

@@ -10,8 +10,7 @@
 //! [`CAPTURE_FOCAL_REL`], cx, cy within [`CAPTURE_CENTRE_PX`], k1 within [`CAPTURE_K1_ABS`]
 //! of the truth.
 
-#[path = "../../../tests/common/mod.rs"]
-mod common;
+use crate::common;
 
 use overcam::camera::read_calibration;
 use serde_json::Value;
@@ -91,6 +90,10 @@ fn reason_of<'a>(summary: &'a Value, name: &str) -> &'a str {
         .unwrap()
 }
 
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:calibrate"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/calibrate: bash tests/run.sh"
+)]
 #[test]
 fn calibrates_opencv_samples_left_and_rechecks_it() {
     let Some(data) = common::data_dir() else {
@@ -177,6 +180,10 @@ fn calibrates_opencv_samples_left_and_rechecks_it() {
     assert!(check["rms"].as_f64().unwrap() <= rms * 1.05, "{check}");
 }
 
+#[cfg_attr(
+    overcam_missing = "data",
+    ignore = "needs the shared photographs (OVERCAM_DATA): bash tests/run.sh"
+)]
 #[test]
 fn a_board_larger_than_the_printed_one_rejects_every_photo_with_a_reason() {
     let Some(data) = common::data_dir() else {
@@ -470,6 +477,10 @@ fn the_webcam_capture_loop_keeps_new_views_of_the_first_size() {
 /// baseline asserts on corners refined with the tutorial's fixed 11 px window): the summary says fisheye with 4 coefficients,
 /// the OpenCV YAML carries `fisheye_model: 1` and reads back as fisheye, and `--check` with
 /// that file on the same photos finds no drift. `--model auto` picks fisheye and says why.
+#[cfg_attr(
+    overcam_missing = "data",
+    ignore = "needs the shared photographs (OVERCAM_DATA): bash tests/run.sh"
+)]
 #[test]
 fn fisheye_model_calibrates_the_t265_set_and_auto_picks_it() {
     let Some(data) = common::data_dir() else {
@@ -563,6 +574,13 @@ fn fisheye_model_calibrates_the_t265_set_and_auto_picks_it() {
 /// the board cut by the edge, `GOPR0055`), and fx, fy land within [`FOCAL_REL`] of
 /// `cv2.calibrateCamera` (standard model) and of `cv2.fisheye.calibrate` (fisheye model) on
 /// OpenCV's own corners.
+#[cfg_attr(
+    any(
+        overcam_missing = "opencv:calibrate",
+        overcam_missing = "opencv:fisheye_calib"
+    ),
+    ignore = "needs target/opencv/calibrate and target/opencv/fisheye_calib: bash tests/run.sh"
+)]
 #[test]
 fn calibrates_the_gopro_wide_set_as_opencv_does() {
     let set = common::root().join("tests/data/udacity-gopro-wide");

@@ -2,8 +2,7 @@
 //! (a marker image pasted at a known offset), plus the pose fields, annotation, thread-count
 //! independence, and bad input.
 
-#[path = "../../../tests/common/mod.rs"]
-mod common;
+use crate::common;
 
 use image::{GrayImage, Luma};
 use overcam::aruco::{marker_image, Dictionary};

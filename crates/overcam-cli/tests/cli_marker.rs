@@ -4,8 +4,7 @@
 //! PNGs are compared exactly. `SVG_MM_TOL` = 1e-5 mm: the SVG writes lengths with 6 decimals.
 //! Exit codes follow `src/cli/mod.rs`: 2 when the command cannot run (bad id, bad folder).
 
-#[path = "../../../tests/common/mod.rs"]
-mod common;
+use crate::common;
 
 use overcam::aruco::{marker_image, Dictionary};
 use std::path::Path;
@@ -37,6 +36,10 @@ fn assert_same_image(ours: &image::GrayImage, theirs: &image::GrayImage, what: &
     }
 }
 
+#[cfg_attr(
+    overcam_missing = "opencv:dictionary",
+    ignore = "needs target/opencv/dictionary: bash tests/run.sh"
+)]
 #[test]
 fn png_equals_library_and_opencv() {
     let tmp = tempfile::tempdir().unwrap();
@@ -67,6 +70,10 @@ fn png_equals_library_and_opencv() {
     }
 }
 
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:dictionary"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/dictionary: bash tests/run.sh"
+)]
 #[test]
 fn custom_yaml_dictionary_png_equals_opencv() {
     let (Some(dir), Some(data)) = (common::opencv_dir("dictionary"), common::data_dir()) else {

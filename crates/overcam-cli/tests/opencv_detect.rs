@@ -1,8 +1,7 @@
 //! `overcam detect` on the fixtures of `tests/opencv_candidates.rs` (area `candidates`,
 //! from `tests/opencv/xc_candidates.py`): the rejected candidates printed are OpenCV's
 //! `rejectedImgPoints` exactly, and `--dict auto` picks a dictionary of the set's kind.
-#[path = "../../../tests/common/mod.rs"]
-mod common;
+use crate::common;
 
 use serde_json::Value;
 use std::collections::HashSet;
@@ -16,6 +15,10 @@ fn fixture() -> Option<(std::path::PathBuf, Value)> {
 /// The command line's `detect --rejected` prints OpenCV's `rejectedImgPoints` exactly (default
 /// parameters, integer corners, the same order), and `--dict auto`, told nothing of the set,
 /// picks a dictionary of the set's kind that finds every marker OpenCV finds with the set's.
+#[cfg_attr(
+    overcam_missing = "opencv:candidates",
+    ignore = "needs target/opencv/candidates: bash tests/run.sh"
+)]
 #[test]
 fn detect_cli_rejected_corners_and_dict_auto_agree_with_opencv() {
     let Some((dir, json)) = fixture() else { return };

@@ -6,8 +6,7 @@
 //! Uses `.venv/bin/python` if present, else `python3`; outside CI a missing Python skips the
 //! test, under `CI=true` it fails.
 
-#[path = "../../../tests/common/mod.rs"]
-mod common;
+use crate::common;
 
 use std::path::PathBuf;
 use std::process::Command;

@@ -9,8 +9,7 @@
 //! skipped; the few flags of other tools that the prose names alone are listed in
 //! [`FOREIGN`] with the file that must define them, so the list cannot go stale.
 
-#[path = "../../../tests/common/mod.rs"]
-mod common;
+use crate::common;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::process::Command;
