@@ -49,6 +49,8 @@ pub mod output_file;
 pub mod path_json;
 pub mod pose;
 pub mod schedule;
+#[doc(hidden)]
+pub mod simd;
 
 mod bounded_read;
 mod error;

@@ -15,6 +15,7 @@ const LAYERS: &[(&str, &[&str])] = &[
             "imgproc",
             "geometry",
             "schedule",
+            "simd",
             "image_io",
             "bounded_read",
             "output_file",

@@ -201,8 +201,8 @@ pub fn warp_nearest(gray: &GrayImage, m: &[f64; 9], side: usize, out: &mut Vec<u
     {
         // The vector path computes `y·w + x` in `i32`.
         let small = (gray.width() as u64) * (gray.height() as u64) < (1u64 << 31);
-        if small && std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 is available (checked above).
+        if small && crate::simd::level() >= crate::simd::CpuLevel::Avx2Fma {
+            // SAFETY: AVX2 is available (level checked above).
             warp_blocks(gray, m, side, out, |a, o| unsafe { warp_row_avx2(a, o) });
             return;
         }
@@ -523,17 +523,19 @@ fn count_cells(
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "popcnt")]
-unsafe fn count_cells_popcnt(
-    masks: &[u64],
-    cells: usize,
-    c: usize,
-    margin: usize,
-    inner: usize,
-    out: &mut [f32],
-) {
-    count_cells(masks, cells, c, margin, inner, out)
+crate::simd::twin! {
+    Ssse3Popcnt =>
+    /// [`count_cells`], compiled with POPCNT when the CPU has it.
+    fn count_cells_any(
+        masks: &[u64],
+        cells: usize,
+        c: usize,
+        margin: usize,
+        inner: usize,
+        out: &mut [f32],
+    ) {
+        count_cells(masks, cells, c, margin, inner, out)
+    }
 }
 
 /// The white ratio of every cell (border included, row-major) of the candidate, OpenCV's
@@ -571,13 +573,7 @@ pub fn cell_ratios<'a>(
         let mut masks = [0u64; MASK_SIDE];
         row_masks(img, side, t, &mut masks[..side]);
         let masks = &masks[..side];
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("popcnt") {
-            // SAFETY: POPCNT is available (checked above).
-            unsafe { count_cells_popcnt(masks, cells, c, margin, inner, &mut scratch.ratios) };
-            return &scratch.ratios;
-        }
-        count_cells(masks, cells, c, margin, inner, &mut scratch.ratios);
+        count_cells_any(masks, cells, c, margin, inner, &mut scratch.ratios);
         return &scratch.ratios;
     }
     let total = (inner * inner) as f32;

@@ -114,19 +114,11 @@ pub const BLAS_GEMM_MIN_ROWS: usize = 100;
 /// each kernel: SkylakeX (Intel with AVX-512) 448 and 16; Haswell and Zen (AMD CPUs, and
 /// Intel without AVX-512) 320 and 8. Other CPUs get the latter, unmeasured.
 pub fn opencv_blas_block() -> (usize, usize) {
-    static BLOCK: std::sync::OnceLock<(usize, usize)> = std::sync::OnceLock::new();
-    *BLOCK.get_or_init(|| {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let id = std::arch::x86_64::__cpuid(0);
-            // "GenuineIntel" in EBX, EDX, ECX.
-            let intel = (id.ebx, id.edx, id.ecx) == (0x756e_6547, 0x4965_6e69, 0x6c65_746e);
-            if intel && std::arch::is_x86_feature_detected!("avx512f") {
-                return (448, 16);
-            }
-        }
+    if crate::simd::intel_with_avx512f() {
+        (448, 16)
+    } else {
         (320, 8)
-    })
+    }
 }
 
 /// `Σ u·v` and `Σ v` as `cv2.gemm(A, b, GEMM_1_T)` gives them for A = [u 1], on OpenCV's

@@ -540,7 +540,7 @@ mod simd {
     impl Columns {
         /// `None` on CPUs without AVX2 and FMA.
         pub(super) fn new(k: &MapKernel, width: usize) -> Option<Self> {
-            if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+            if crate::simd::level() < crate::simd::CpuLevel::Avx2Fma {
                 return None;
             }
             if k.fisheye.is_some() {

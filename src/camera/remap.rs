@@ -570,11 +570,7 @@ impl RemapTable {
             height: self.src_size.height as usize,
         };
         #[cfg(target_arch = "x86_64")]
-        let use_fma = std::arch::is_x86_feature_detected!("fma");
-        #[cfg(target_arch = "x86_64")]
-        let use_avx2 = std::arch::is_x86_feature_detected!("avx2");
-        #[cfg(target_arch = "x86_64")]
-        let use_ssse3 = std::arch::is_x86_feature_detected!("ssse3");
+        let use_ssse3 = crate::simd::level() >= crate::simd::CpuLevel::Ssse3Popcnt;
         #[cfg(target_arch = "x86_64")]
         let stream = row_len * self.dst_size.height as usize >= STREAM_MIN_BYTES;
         dst[..row_len * self.dst_size.height as usize]
@@ -636,39 +632,16 @@ impl RemapTable {
                             };
                             #[cfg(not(target_arch = "x86_64"))]
                             let done = false;
-                            #[cfg(target_arch = "x86_64")]
-                            if !done && packed.len() < row_len {
-                                packed.resize(row_len, 0);
-                            }
-                            #[cfg(target_arch = "x86_64")]
-                            if !done && use_avx2 {
-                                // SAFETY: `fixed_row_avx2` only requires AVX2, which the
-                                // running CPU has (checked before the loop).
-                                unsafe { fixed_row_avx2::<CN>(&src, ofs, w, row, &mut packed) };
-                            } else if !done {
-                                fixed_row::<CN>(&src, ofs, w, row, &mut packed);
-                            }
-                            #[cfg(not(target_arch = "x86_64"))]
-                            if packed.len() < row_len {
-                                packed.resize(row_len, 0);
-                            }
-                            #[cfg(not(target_arch = "x86_64"))]
                             if !done {
-                                fixed_row::<CN>(&src, ofs, w, row, &mut packed);
+                                if packed.len() < row_len {
+                                    packed.resize(row_len, 0);
+                                }
+                                fixed_row_any::<CN>(&src, ofs, w, row, &mut packed);
                             }
                         }
                         Weights::Float(w) => {
                             let w = &w[range.clone()];
-                            #[cfg(target_arch = "x86_64")]
-                            if use_fma {
-                                // SAFETY: `float_row_fma` only requires the FMA instructions,
-                                // and the running CPU has them (checked before the loop).
-                                unsafe { float_row_fma::<CN>(&src, ofs, w, row) };
-                            } else {
-                                float_row::<CN>(&src, ofs, w, row);
-                            }
-                            #[cfg(not(target_arch = "x86_64"))]
-                            float_row::<CN>(&src, ofs, w, row);
+                            float_row_any::<CN>(&src, ofs, w, row);
                         }
                     }
                     let parts = &self.partial
@@ -882,20 +855,17 @@ fn fixed_blend_packed(q: u32, frac: u16) -> u8 {
     ((s + (1 << (2 * INTER_BITS - 1))) >> (2 * INTER_BITS)) as u8
 }
 
-/// [`fixed_row`] compiled for AVX2.
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn fixed_row_avx2<const CN: usize>(
-    src: &Source<CN>,
-    ofs: &[u32],
-    frac: &[u16],
-    row: &mut [u8],
-    packed: &mut [u32],
-) {
-    fixed_row::<CN>(src, ofs, frac, row, packed)
+crate::simd::twin! {
+    /// [`fixed_row`], compiled for AVX2 + FMA when the CPU has them.
+    fn fixed_row_any[const CN: usize](
+        src: &Source<CN>,
+        ofs: &[u32],
+        frac: &[u16],
+        row: &mut [u8],
+        packed: &mut [u32],
+    ) {
+        fixed_row::<CN>(src, ofs, frac, row, packed)
+    }
 }
 
 #[inline(always)]
@@ -912,19 +882,17 @@ fn float_row<const CN: usize>(src: &Source<CN>, ofs: &[u32], ab: &[[f32; 2]], ro
     }
 }
 
-/// [`float_row`] compiled with hardware fused multiply-add.
-///
-/// # Safety
-/// The CPU must support FMA.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "fma")]
-unsafe fn float_row_fma<const CN: usize>(
-    src: &Source<CN>,
-    ofs: &[u32],
-    ab: &[[f32; 2]],
-    row: &mut [u8],
-) {
-    float_row::<CN>(src, ofs, ab, row)
+crate::simd::twin! {
+    /// [`float_row`], compiled for AVX2 + FMA (hardware fused multiply-add) when the CPU has
+    /// them.
+    fn float_row_any[const CN: usize](
+        src: &Source<CN>,
+        ofs: &[u32],
+        ab: &[[f32; 2]],
+        row: &mut [u8],
+    ) {
+        float_row::<CN>(src, ofs, ab, row)
+    }
 }
 
 /// The fixed-point interior pass with SSSE3 byte shuffles on source windows.

@@ -184,27 +184,19 @@ pub(crate) fn trace_labels<F: FnMut(&Border<'_>)>(scratch: &mut ContourScratch, 
         scratch.table = Some(step_table(stride));
         scratch.table_stride = stride;
     }
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the running CPU has AVX2 (checked just above).
-        unsafe { trace_avx2(scratch, &mut f) };
-        return;
-    }
-    trace_body::<false, F>(scratch, &mut f);
+    trace(scratch, &mut f);
 }
 
-/// [`trace_body`] compiled for AVX2, with the 32-position scan.
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn trace_avx2<F: FnMut(&Border<'_>)>(scratch: &mut ContourScratch, f: &mut F) {
-    trace_body::<true, F>(scratch, f)
+crate::simd::twin! {
+    /// [`trace_body`], compiled for AVX2 + FMA with the 32-position scan when the CPU has
+    /// them, else with the 16-position one.
+    fn trace[F: FnMut(&Border<'_>)](scratch: &mut ContourScratch, f: &mut F) where const AVX2 {
+        trace_body::<AVX2, F>(scratch, f)
+    }
 }
 
 /// Neighbour masks, then the scan and the borders. `AVX2` selects the 32-position scan (only
-/// instantiated inside [`trace_avx2`]). The labels, masks and table are laid out for the
+/// instantiated in the AVX2 copy of [`trace`]). The labels, masks and table are laid out for the
 /// scratch's dims (checked by [`trace_labels`]).
 #[inline(always)]
 fn trace_body<const AVX2: bool, F: FnMut(&Border<'_>)>(scratch: &mut ContourScratch, f: &mut F) {
@@ -329,7 +321,8 @@ unsafe fn starts_at<const AVX2: bool>(labels: &[u8], i: usize) -> u32 {
         // SAFETY: the caller's bounds.
         let window = unsafe { labels.as_ptr().add(i - 1) };
         if AVX2 {
-            // SAFETY: the caller's bounds and CPU (only instantiated inside `trace_avx2`).
+            // SAFETY: the caller's bounds; the CPU has AVX2 (`AVX2` is only true in the AVX2
+            // copy of `trace`).
             return unsafe { starts32(window) };
         }
         // SAFETY: the caller's bounds.

@@ -57,14 +57,7 @@ pub fn approx_poly_dp_closed_into(
     }
     let eps2 = epsilon * epsilon;
     if small_coordinates(contour) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the running CPU has AVX2 (checked just above).
-            unsafe { seed_and_split_avx2(contour, eps2, scratch, out) };
-            clean_up(out, eps2);
-            return;
-        }
-        seed_and_split::<I32>(contour, eps2, scratch, out);
+        seed_and_split_i32(contour, eps2, scratch, out);
     } else {
         seed_and_split::<F64>(contour, eps2, scratch, out);
     }
@@ -190,19 +183,16 @@ fn first_where(seg: &[Pixel], f: impl Fn(Pixel) -> bool) -> Option<usize> {
     None
 }
 
-/// [`seed_and_split`] in 32-bit arithmetic compiled for AVX2.
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn seed_and_split_avx2(
-    contour: &[Pixel],
-    eps2: f64,
-    scratch: &mut ApproxScratch,
-    out: &mut Vec<Pixel>,
-) {
-    seed_and_split::<I32>(contour, eps2, scratch, out)
+crate::simd::twin! {
+    /// [`seed_and_split`] in 32-bit arithmetic, compiled for AVX2 + FMA when the CPU has them.
+    fn seed_and_split_i32(
+        contour: &[Pixel],
+        eps2: f64,
+        scratch: &mut ApproxScratch,
+        out: &mut Vec<Pixel>,
+    ) {
+        seed_and_split::<I32>(contour, eps2, scratch, out)
+    }
 }
 
 /// Steps 1 and 2 (module docs) on a non-empty contour, vertices into `out`. The cyclic runs of

@@ -304,7 +304,7 @@ pub fn corner_subpix(
         .map(f64::from)
         .collect();
     #[cfg(target_arch = "x86_64")]
-    if corners.len() > 1 && std::arch::is_x86_feature_detected!("avx2") {
+    if corners.len() > 1 && crate::simd::level() >= crate::simd::CpuLevel::Avx2Fma {
         refine_lanes(gray, corners, (w, h), &mask, &stop);
         return Ok(());
     }

@@ -508,8 +508,6 @@ fn run_fast_lanes<L: Lane>(
     let bands = h.div_ceil(band_rows);
     levels.resize(bands * per_band, 0);
     sums.resize(bands * w, L::default());
-    #[cfg(target_arch = "x86_64")]
-    let avx2 = std::arch::is_x86_feature_detected!("avx2");
     let src_raw: &[u8] = src.as_raw();
     let work = |band: usize, out: &mut [u8], tmp: &mut [u16], acc: &mut [L]| {
         let job = Band {
@@ -523,13 +521,7 @@ fn run_fast_lanes<L: Lane>(
             x_off,
             on,
         };
-        #[cfg(target_arch = "x86_64")]
-        if avx2 {
-            // SAFETY: the running CPU has AVX2 (checked above).
-            unsafe { band_avx2(&job, out, tmp, acc) };
-            return;
-        }
-        band_fast(&job, out, tmp, acc);
+        run_band(&job, out, tmp, acc);
     };
     if bands == 1 {
         work(
@@ -571,14 +563,11 @@ impl Band<'_> {
     }
 }
 
-/// [`band_fast`] compiled for AVX2.
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn band_avx2<L: Lane>(job: &Band<'_>, out: &mut [u8], tmp: &mut [u16], acc: &mut [L]) {
-    band_fast(job, out, tmp, acc)
+crate::simd::twin! {
+    /// [`band_fast`], compiled for AVX2 + FMA when the CPU has them.
+    fn run_band[L: Lane](job: &Band<'_>, out: &mut [u8], tmp: &mut [u16], acc: &mut [L]) {
+        band_fast(job, out, tmp, acc)
+    }
 }
 
 /// One band of output rows: vertical running sums per column, then per row the horizontal

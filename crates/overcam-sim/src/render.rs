@@ -1857,41 +1857,21 @@ fn quantise_row(out: &mut [u8], inp: &[f32], noise_sigma: f64, seed: u64, y: usi
 /// the random stream's order), then the pairs in a branch-free loop the compiler vectorizes.
 const NOISE_BLOCK: usize = 64;
 
-/// One block of [`quantise_row`]: the fast normals of the uniforms `u` (interleaved into
-/// `noise`), then `out[j]` = the rounding of `inp[j] + noise_sigma · noise[j]` and
-/// `clear[j]` whether that rounding is certain (see [`quantise_checked`]). Returns whether
-/// every one is. With AVX2 (4 lanes) when the CPU has it.
-fn noise_block(
-    u: &[[f64; NOISE_BLOCK]; 2],
-    noise: &mut [f64; 2 * NOISE_BLOCK],
-    out: &mut [u8],
-    inp: &[f32],
-    noise_sigma: f64,
-    clear: &mut [bool; 2 * NOISE_BLOCK],
-) -> bool {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the running CPU has AVX2 (checked just above).
-        return unsafe { noise_block_avx2(u, noise, out, inp, noise_sigma, clear) };
+overcam::simd::twin! {
+    /// One block of [`quantise_row`]: the fast normals of the uniforms `u` (interleaved into
+    /// `noise`), then `out[j]` = the rounding of `inp[j] + noise_sigma · noise[j]` and
+    /// `clear[j]` whether that rounding is certain (see [`quantise_checked`]). Returns whether
+    /// every one is. With AVX2 + FMA (the same operations, 4 lanes) when the CPU has them.
+    fn noise_block(
+        u: &[[f64; NOISE_BLOCK]; 2],
+        noise: &mut [f64; 2 * NOISE_BLOCK],
+        out: &mut [u8],
+        inp: &[f32],
+        noise_sigma: f64,
+        clear: &mut [bool; 2 * NOISE_BLOCK],
+    ) -> bool {
+        noise_block_generic(u, noise, out, inp, noise_sigma, clear)
     }
-    noise_block_generic(u, noise, out, inp, noise_sigma, clear)
-}
-
-/// [`noise_block_generic`] compiled for AVX2 (the same operations, 4 lanes).
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn noise_block_avx2(
-    u: &[[f64; NOISE_BLOCK]; 2],
-    noise: &mut [f64; 2 * NOISE_BLOCK],
-    out: &mut [u8],
-    inp: &[f32],
-    noise_sigma: f64,
-    clear: &mut [bool; 2 * NOISE_BLOCK],
-) -> bool {
-    noise_block_generic(u, noise, out, inp, noise_sigma, clear)
 }
 
 /// [`noise_block`] in branch-free loops the compiler vectorizes.

@@ -263,19 +263,10 @@ fn saddle(work: &Working<'_>) -> (Vec<f32>, f32) {
         unit: work.scale / 256.0,
     };
     let mut out: Vec<f32> = Vec::with_capacity(n);
-    #[cfg(target_arch = "x86_64")]
-    let avx2 = std::arch::is_x86_feature_detected!("avx2");
     let peaks: Vec<f32> = out.spare_capacity_mut()[..n]
         .par_chunks_mut(w * ROWS_PER_TASK)
         .enumerate()
-        .map(|(band, rows)| {
-            #[cfg(target_arch = "x86_64")]
-            if avx2 {
-                // SAFETY: the running CPU has AVX2 (checked above).
-                return unsafe { saddle_band_avx2(&job, band * ROWS_PER_TASK, rows) };
-            }
-            saddle_band(&job, band * ROWS_PER_TASK, rows)
-        })
+        .map(|(band, rows)| saddle_band_any(&job, band * ROWS_PER_TASK, rows))
         .collect();
     // SAFETY: `saddle_band` initialises every element of its rows (each of the `n / w` rows
     // is written in full, see there), and the bands cover `out[..n]`.
@@ -284,18 +275,15 @@ fn saddle(work: &Working<'_>) -> (Vec<f32>, f32) {
     (out, peak)
 }
 
-/// [`saddle_band`] compiled for AVX2.
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn saddle_band_avx2(
-    job: &SaddleJob<'_>,
-    y0: usize,
-    out: &mut [std::mem::MaybeUninit<f32>],
-) -> f32 {
-    saddle_band(job, y0, out)
+crate::simd::twin! {
+    /// [`saddle_band`], compiled for AVX2 + FMA when the CPU has them.
+    fn saddle_band_any(
+        job: &SaddleJob<'_>,
+        y0: usize,
+        out: &mut [std::mem::MaybeUninit<f32>],
+    ) -> f32 {
+        saddle_band(job, y0, out)
+    }
 }
 
 /// Rows `y0..` of the saddle map (`out.len() / w` of them, each written in full); returns their
@@ -458,23 +446,12 @@ pub fn candidates(
     if peak.is_nan() || peak <= t {
         return (Vec::new(), s);
     }
-    #[cfg(target_arch = "x86_64")]
-    let avx2 = std::arch::is_x86_feature_detected!("avx2");
     let bands: Vec<Vec<Peak>> = (3..h - 3)
         .collect::<Vec<usize>>()
         .par_chunks(ROWS_PER_TASK)
         .map(|ys| {
             let mut found = Vec::new();
-            #[cfg(target_arch = "x86_64")]
-            if avx2 {
-                // SAFETY: the running CPU has AVX2 (checked above).
-                unsafe { maxima_avx2(&s, w, ys, t, &mut found) };
-                return found;
-            }
-            let mut flags = vec![0u8; w];
-            for &y in ys {
-                local_maxima(&s, w, y, t, &mut flags, &mut found);
-            }
+            maxima(&s, w, ys, t, &mut found);
             found
         })
         .collect();
@@ -483,16 +460,13 @@ pub fn candidates(
     (kept, s)
 }
 
-/// [`local_maxima`] of rows `ys`, compiled for AVX2.
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn maxima_avx2(s: &[f32], w: usize, ys: &[usize], t: f32, found: &mut Vec<Peak>) {
-    let mut flags = vec![0u8; w];
-    for &y in ys {
-        local_maxima(s, w, y, t, &mut flags, found);
+crate::simd::twin! {
+    /// [`local_maxima`] of rows `ys`, compiled for AVX2 + FMA when the CPU has them.
+    fn maxima(s: &[f32], w: usize, ys: &[usize], t: f32, found: &mut Vec<Peak>) {
+        let mut flags = vec![0u8; w];
+        for &y in ys {
+            local_maxima(s, w, y, t, &mut flags, found);
+        }
     }
 }
 
@@ -877,8 +851,8 @@ pub fn x_corners(
     max_asymmetry: f32,
 ) -> Vec<Candidate> {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the running CPU has AVX2 (checked above).
+    if crate::simd::level() >= crate::simd::CpuLevel::Avx2Fma {
+        // SAFETY: the running CPU has AVX2 (level checked above).
         return unsafe { x_corners_avx2(img, cands, radius, min_contrast, max_asymmetry) };
     }
     x_corners_in(img, cands, radius, min_contrast, max_asymmetry)
@@ -1042,7 +1016,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn gathered_ring_samples_equal_the_scalar_ones() {
-        if !std::arch::is_x86_feature_detected!("avx2") {
+        if crate::simd::level() < crate::simd::CpuLevel::Avx2Fma {
             return;
         }
         let g = GrayImage::from_fn(37, 29, |x, y| {
