@@ -354,7 +354,7 @@ unsafe fn warp_row_avx2(a: &RowArgs<'_>, out: &mut [u8]) {
         } else {
             // SAFETY: only inside lanes are read (mask), where 3 ≤ k < width·height, so bytes
             // k − 3 ..= k of `src` are read.
-            let words = _mm_mask_i32gather_epi32::<1>(zero_i, base, k, inside);
+            let words = unsafe { _mm_mask_i32gather_epi32::<1>(zero_i, base, k, inside) };
             let bytes = _mm_cvtsi128_si32(_mm_shuffle_epi8(words, pick)) as u32;
             out[x1..x1 + 4].copy_from_slice(&bytes.to_le_bytes());
         }

@@ -754,7 +754,8 @@ mod simd {
     #[target_feature(enable = "avx2,fma")]
     #[inline]
     unsafe fn store_fixed(xy: *mut [i16; 2], fr: *mut u16, j: usize, u: __m256d, v: __m256d) {
-        let (iu, iv) = (fixed_round(u), fixed_round(v));
+        // SAFETY: AVX2 (caller), all `fixed_round` needs.
+        let (iu, iv) = unsafe { (fixed_round(u), fixed_round(v)) };
         let mask = _mm_set1_epi32(INTER_TAB_SIZE - 1);
         let frac = _mm_or_si128(
             _mm_slli_epi32::<{ INTER_BITS as i32 }>(_mm_and_si128(iv, mask)),
