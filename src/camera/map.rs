@@ -179,17 +179,13 @@ pub(crate) unsafe fn assume_init_plane<T>(v: Vec<MaybeUninit<T>>) -> Vec<T> {
 #[cfg(target_os = "linux")]
 fn advise_huge_pages<T>(v: &mut [MaybeUninit<T>]) {
     const HUGE_PAGE: usize = 2 << 20;
-    const MADV_HUGEPAGE: i32 = 14;
-    extern "C" {
-        fn madvise(addr: *mut std::ffi::c_void, len: usize, advice: i32) -> i32;
-    }
     let start = v.as_mut_ptr() as usize;
     let end = start + std::mem::size_of_val(v);
     let (lo, hi) = (start.next_multiple_of(HUGE_PAGE), end & !(HUGE_PAGE - 1));
     if hi > lo {
         // SAFETY: [lo, hi) is page-aligned and inside the vector's allocation; the advice
         // changes how pages are backed, never their contents. The result is only a hint.
-        unsafe { madvise(lo as *mut std::ffi::c_void, hi - lo, MADV_HUGEPAGE) };
+        unsafe { libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE) };
     }
 }
 
