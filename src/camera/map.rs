@@ -179,17 +179,13 @@ pub(crate) unsafe fn assume_init_plane<T>(v: Vec<MaybeUninit<T>>) -> Vec<T> {
 #[cfg(target_os = "linux")]
 fn advise_huge_pages<T>(v: &mut [MaybeUninit<T>]) {
     const HUGE_PAGE: usize = 2 << 20;
-    const MADV_HUGEPAGE: i32 = 14;
-    extern "C" {
-        fn madvise(addr: *mut std::ffi::c_void, len: usize, advice: i32) -> i32;
-    }
     let start = v.as_mut_ptr() as usize;
     let end = start + std::mem::size_of_val(v);
     let (lo, hi) = (start.next_multiple_of(HUGE_PAGE), end & !(HUGE_PAGE - 1));
     if hi > lo {
         // SAFETY: [lo, hi) is page-aligned and inside the vector's allocation; the advice
         // changes how pages are backed, never their contents. The result is only a hint.
-        unsafe { madvise(lo as *mut std::ffi::c_void, hi - lo, MADV_HUGEPAGE) };
+        unsafe { libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE) };
     }
 }
 
@@ -540,7 +536,7 @@ mod simd {
     impl Columns {
         /// `None` on CPUs without AVX2 and FMA.
         pub(super) fn new(k: &MapKernel, width: usize) -> Option<Self> {
-            if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+            if crate::simd::level() < crate::simd::CpuLevel::Avx2Fma {
                 return None;
             }
             if k.fisheye.is_some() {
@@ -754,7 +750,8 @@ mod simd {
     #[target_feature(enable = "avx2,fma")]
     #[inline]
     unsafe fn store_fixed(xy: *mut [i16; 2], fr: *mut u16, j: usize, u: __m256d, v: __m256d) {
-        let (iu, iv) = (fixed_round(u), fixed_round(v));
+        // SAFETY: AVX2 (caller), all `fixed_round` needs.
+        let (iu, iv) = unsafe { (fixed_round(u), fixed_round(v)) };
         let mask = _mm_set1_epi32(INTER_TAB_SIZE - 1);
         let frac = _mm_or_si128(
             _mm_slli_epi32::<{ INTER_BITS as i32 }>(_mm_and_si128(iv, mask)),
