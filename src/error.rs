@@ -1,5 +1,8 @@
-//! The crate-wide error: one variant per area, each wrapping that area's own error enum.
+//! The crate-wide error: one variant per area, each wrapping that area's own error enum, so
+//! that `?` carries any stage's error into one `Result<_, overcam::Error>`.
 
+use crate::localize::tracker::RecvError;
+use std::fmt;
 use thiserror::Error;
 
 /// Any error overcam's library returns.
@@ -35,4 +38,101 @@ pub enum Error {
     /// The pose server could not start.
     #[error(transparent)]
     Server(#[from] crate::localize::server::ServerError),
+    /// An image could not be read or decoded.
+    #[error(transparent)]
+    ImageRead(#[from] crate::image_io::ImageReadError),
+    /// cornerSubPix cannot run with this window on this image.
+    #[error(transparent)]
+    Subpix(#[from] crate::imgproc::SubpixError),
+    /// The marker detector cannot be built or cannot run.
+    #[error(transparent)]
+    Detect(#[from] crate::aruco::DetectError),
+    /// A dictionary search cannot be built.
+    #[error(transparent)]
+    DictionarySearch(#[from] crate::aruco::DictionarySearchError),
+    /// A detector-parameters file cannot be read.
+    #[error(transparent)]
+    ParamsFile(#[from] crate::aruco::ParamsFileError),
+    /// No tracker state arrived (timeout, or the tracker has ended).
+    #[error(transparent)]
+    Recv(#[from] RecvError),
+}
+
+impl fmt::Display for RecvError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            RecvError::Timeout => "no tracker state arrived in time",
+            RecvError::Ended => "the tracker has stopped and every state was received",
+        })
+    }
+}
+
+impl std::error::Error for RecvError {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `?` on each area's error gives the matching variant.
+    #[test]
+    fn question_mark_converts_every_public_error() {
+        fn via<E>(e: E) -> Result<(), Error>
+        where
+            Error: From<E>,
+        {
+            Err(e)?
+        }
+        use std::path::PathBuf;
+        let cases: Vec<(Error, &str)> = vec![
+            (
+                via(crate::image_io::ImageReadError::Open {
+                    reason: std::io::Error::other("gone"),
+                })
+                .unwrap_err(),
+                "ImageRead",
+            ),
+            (
+                via(crate::imgproc::SubpixError::EmptyWindow {
+                    half_width: 0,
+                    half_height: 0,
+                })
+                .unwrap_err(),
+                "Subpix",
+            ),
+            (
+                via(crate::aruco::DetectError::Aruco3Unsupported).unwrap_err(),
+                "Detect",
+            ),
+            (
+                via(crate::aruco::DictionarySearchError::Detect(
+                    crate::aruco::DetectError::Aruco3Unsupported,
+                ))
+                .unwrap_err(),
+                "DictionarySearch",
+            ),
+            (
+                via(crate::aruco::ParamsFileError::TooLarge {
+                    path: PathBuf::from("p.yml"),
+                    limit: 1,
+                })
+                .unwrap_err(),
+                "ParamsFile",
+            ),
+            (via(RecvError::Timeout).unwrap_err(), "Recv"),
+            (via(RecvError::Ended).unwrap_err(), "Recv"),
+        ];
+        for (err, variant) in cases {
+            let matched = match &err {
+                Error::ImageRead(_) => "ImageRead",
+                Error::Subpix(_) => "Subpix",
+                Error::Detect(_) => "Detect",
+                Error::DictionarySearch(_) => "DictionarySearch",
+                Error::ParamsFile(_) => "ParamsFile",
+                Error::Recv(_) => "Recv",
+                _ => "another",
+            };
+            assert_eq!(matched, variant, "{err}");
+            assert!(!err.to_string().is_empty());
+        }
+    }
 }
