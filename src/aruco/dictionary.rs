@@ -17,7 +17,7 @@
 
 use super::error::DictionaryError;
 use std::fmt;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::OnceLock;
 
 /// Smallest marker size overcam accepts, cells per side.
@@ -362,28 +362,43 @@ impl Dictionary {
     /// row-major, 1 = white). A missing `maxCorrectionBits` is 0, OpenCV's default in
     /// `readDictionary`. `path` only names the file in errors and gives the dictionary its name.
     ///
-    /// The reader takes flat `key: value` lines at any indentation (so a dictionary nested under
-    /// one name also reads); `%YAML` directives, `---` and `#` comments are skipped.
+    /// The text is read as YAML (serde-saphyr; OpenCV's `%YAML:1.0` header accepted), and the
+    /// fields of a nested map as if they stood at the top (so a dictionary nested under one
+    /// name also reads). Numbers may be quoted; bit strings should be, as OpenCV writes them,
+    /// since YAML reads an unquoted `0110` as the number 110.
     pub fn from_opencv_yaml(text: &str, path: &Path) -> Result<Dictionary, DictionaryError> {
-        let fields = parse_flat_yaml(text, path)?;
+        use crate::camera::YamlNode as Node;
+        let fields =
+            crate::camera::flat_fields(text).map_err(|message| DictionaryError::Parse {
+                path: path.to_path_buf(),
+                message,
+            })?;
         let get = |field: &str| {
             fields
                 .iter()
                 .rev()
-                .find(|(k, _)| k == field)
-                .map(|(_, v)| v)
+                .find(|f| f.key == field && f.value != Node::Null)
+                .map(|f| &f.value)
         };
         let number = |field: &str| -> Result<Option<usize>, DictionaryError> {
+            let bad = |value: String| DictionaryError::BadNumber {
+                path: path.to_path_buf(),
+                field: field.to_string(),
+                value,
+            };
             match get(field) {
                 None => Ok(None),
-                Some(v) => v
+                Some(Node::Int(i)) => usize::try_from(*i)
+                    .map(Some)
+                    .map_err(|_| bad(i.to_string())),
+                Some(Node::Str(s)) => s
+                    .trim()
                     .parse::<usize>()
                     .map(Some)
-                    .map_err(|_| DictionaryError::BadNumber {
-                        path: path.to_path_buf(),
-                        field: field.to_string(),
-                        value: v.clone(),
-                    }),
+                    .map_err(|_| bad(s.clone())),
+                Some(Node::Float(f)) => Err(bad(format!("{f:?}"))),
+                Some(Node::Bool(b)) => Err(bad(b.to_string())),
+                Some(other) => Err(bad(other.describe())),
             }
         };
         let missing = |field: &str| DictionaryError::MissingField {
@@ -413,7 +428,8 @@ impl Dictionary {
         }
         let mut distinct: Vec<&str> = fields
             .iter()
-            .map(|(k, _)| k.as_str())
+            .filter(|f| f.value != Node::Null)
+            .map(|f| f.key.as_str())
             .filter(|k| {
                 k.strip_prefix("marker_")
                     .is_some_and(|d| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit()))
@@ -426,7 +442,19 @@ impl Dictionary {
         let mut codes = Vec::with_capacity(nmarkers.min(distinct.len()));
         for id in 0..nmarkers {
             let field = format!("marker_{id}");
-            let value = get(&field).ok_or_else(|| missing(&field))?;
+            let value = match get(&field).ok_or_else(|| missing(&field))? {
+                Node::Str(s) => s.clone(),
+                // An unquoted bit string is a number to YAML: its digits are the bits unless
+                // it started with a 0 (then its length tells).
+                Node::Int(i) if *i >= 0 => i.to_string(),
+                other => {
+                    return Err(DictionaryError::BitStringNotText {
+                        path: path.to_path_buf(),
+                        field,
+                        found: other.describe(),
+                    })
+                }
+            };
             let found = value.chars().count();
             if found != expected {
                 return Err(DictionaryError::BitStringLength {
@@ -699,48 +727,6 @@ fn parse_table(builtin: &Builtin) -> Result<Dictionary, String> {
     .map_err(|e| e.to_string())
 }
 
-/// `key: value` pairs of flat YAML, values unquoted, in file order.
-fn parse_flat_yaml(text: &str, path: &Path) -> Result<Vec<(String, String)>, DictionaryError> {
-    let mut fields = Vec::new();
-    for (index, raw) in text.lines().enumerate() {
-        let line = raw.trim();
-        if line.is_empty()
-            || line.starts_with('#')
-            || line.starts_with('%')
-            || line == "---"
-            || line == "..."
-        {
-            continue;
-        }
-        let malformed = || DictionaryError::MalformedLine {
-            path: PathBuf::from(path),
-            line: index + 1,
-            text: raw.to_string(),
-        };
-        let (key, value) = line.split_once(':').ok_or_else(malformed)?;
-        let key = key.trim();
-        let value = value.trim();
-        if key.is_empty() {
-            return Err(malformed());
-        }
-        if value.is_empty() {
-            continue; // start of a nested mapping
-        }
-        let unquoted = if let Some(inner) = value
-            .strip_prefix('"')
-            .and_then(|v| v.strip_suffix('"'))
-            .or_else(|| value.strip_prefix('\'').and_then(|v| v.strip_suffix('\'')))
-        {
-            inner
-        } else {
-            // An unquoted scalar may carry a trailing comment.
-            value.split(" #").next().unwrap_or(value).trim()
-        };
-        fields.push((key.to_string(), unquoted.to_string()));
-    }
-    Ok(fields)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -822,6 +808,28 @@ mod tests {
     }
 
     #[test]
+    fn yaml_reads_nested_unquoted_and_commented_fields() {
+        let text = "%YAML:1.0\n---\ndict:\n  nmarkers: \"1\" # one\n  markersize: 2\n  \
+                    marker_0: 1001\n";
+        let d = Dictionary::from_opencv_yaml(text, Path::new("n.yml")).unwrap();
+        assert_eq!((d.len(), d.codes()[0][0]), (1, 0b1001));
+        let err = Dictionary::from_opencv_yaml(
+            "nmarkers: 1\nmarkersize: 2\nmarker_0: [1]",
+            Path::new("n.yml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("marker_0") && err.contains("a list of 1 item"),
+            "{err}"
+        );
+        let err = Dictionary::from_opencv_yaml("nmarkers: 1\nmarkersize: [2\n", Path::new("n.yml"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("n.yml: not valid YAML at line"), "{err}");
+    }
+
+    #[test]
     fn yaml_errors_name_the_problem() {
         let p = Path::new("d.yml");
         let err = |t: &str| Dictionary::from_opencv_yaml(t, p).unwrap_err();
@@ -864,7 +872,7 @@ mod tests {
         ));
         assert!(matches!(
             err("just text"),
-            DictionaryError::MalformedLine { line: 1, .. }
+            DictionaryError::Parse { message, .. } if message.contains("the string \"just text\"")
         ));
     }
 

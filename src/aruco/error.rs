@@ -23,15 +23,13 @@ pub enum DictionaryError {
         #[source]
         source: std::io::Error,
     },
-    /// A line of the dictionary YAML is not `key: value`.
-    #[error("{path}:{line}: not a `key: value` line: '{text}'")]
-    MalformedLine {
+    /// The dictionary file is not YAML, or not a map of `key: value` fields.
+    #[error("{path}: {message}")]
+    Parse {
         /// The file (or `<text>`).
         path: PathBuf,
-        /// 1-based line number.
-        line: usize,
-        /// The offending line.
-        text: String,
+        /// What is wrong, with the line and column for a YAML syntax error.
+        message: String,
     },
     /// A required field of the dictionary YAML is missing.
     #[error("{path}: missing field '{field}'")]
@@ -74,6 +72,16 @@ pub enum DictionaryError {
         field: String,
         /// The first bad character.
         character: char,
+    },
+    /// A marker's bits are not a string (a list, a map, a negative number).
+    #[error("{path}: field '{field}' must be a string of '0' and '1' bits, found {found}")]
+    BitStringNotText {
+        /// The file.
+        path: PathBuf,
+        /// The field name (`marker_<id>`).
+        field: String,
+        /// What it holds.
+        found: String,
     },
     /// The marker size is outside what overcam supports (codes are stored in 64 bits).
     #[error("marker size {marker_size} cells per side is out of range {min}..={max}")]

@@ -122,7 +122,7 @@ pub struct DetectorParameters {
     pub min_one_dimensional_module_px: f64,
     /// overcam only: reproduce the float arithmetic of OpenCV's pip wheel where it is not
     /// plain `f64` (CORNER_REFINE_CONTOUR's line fit: `f32` normal equations summed in the
-    /// order of the CPU's OpenBLAS kernel, [`super::refine::LineFit::OpenCvParity`]). Off by
+    /// order of the CPU's OpenBLAS kernel, `parity::refine::LineFit::OpenCvParity`). Off by
     /// default, so that the output is the same on every CPU; on in
     /// [`DetectorParameters::opencv_parity`].
     pub opencv_arithmetic: bool,
@@ -176,15 +176,13 @@ impl Default for DetectorParameters {
 /// A detector-parameter file that cannot be read.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ParamsFileError {
-    /// A line is not `key: value`.
-    #[error("{path}:{line}: not a `key: value` line: '{text}'")]
-    MalformedLine {
+    /// The file is not YAML, or not a map of `key: value` fields.
+    #[error("{path}: {message}")]
+    Parse {
         /// The file (or `<text>`).
         path: std::path::PathBuf,
-        /// 1-based line number.
-        line: usize,
-        /// The offending line.
-        text: String,
+        /// What is wrong, with the line and column for a YAML syntax error.
+        message: String,
     },
     /// A known key holds a value of the wrong kind.
     #[error("{path}:{line}: {key} must be {expected}, found '{value}'")]
@@ -423,70 +421,62 @@ impl DetectorParameters {
     /// [`DetectorParameters::from_opencv_yaml`] that also returns the keys it ignored (OpenCV
     /// ignores them silently: e.g. `detectInvertedMarker`, `aprilTag*`, keys of older versions).
     ///
-    /// Keys are read as flat `key: value` lines at any indentation; `%YAML`, `---` and `#`
-    /// comments are skipped. Integer keys round real values as FileStorage does; booleans are
-    /// integers (non-zero = true); `cornerRefinementMethod` 3 (AprilTag) is refused.
+    /// The text is read as YAML (serde-saphyr; OpenCV's `%YAML:1.0` header accepted); the
+    /// fields of a nested map are read as if they stood at the top, and an empty value is
+    /// skipped. Integer keys round real values as FileStorage does; booleans are integers
+    /// (non-zero = true); numbers may be quoted and NaN or infinity may be spelt as OpenCV
+    /// writes them (`.Nan`, `-.Inf`); `cornerRefinementMethod` 3 (AprilTag) is refused.
     pub fn from_opencv_yaml_with_ignored(
         text: &str,
         path: &std::path::Path,
     ) -> Result<(Self, Vec<String>), ParamsFileError> {
+        use crate::camera::YamlNode as Node;
+        let fields =
+            crate::camera::flat_fields(text).map_err(|message| ParamsFileError::Parse {
+                path: path.to_path_buf(),
+                message,
+            })?;
         let mut params = Self::default();
         let mut ignored = Vec::new();
-        for (index, raw) in text.lines().enumerate() {
-            let line = raw.trim();
-            if line.is_empty()
-                || line.starts_with('#')
-                || line.starts_with('%')
-                || line == "---"
-                || line == "..."
-            {
+        for field in fields {
+            if field.value == Node::Null {
                 continue;
             }
-            let malformed = || ParamsFileError::MalformedLine {
-                path: path.to_path_buf(),
-                line: index + 1,
-                text: raw.to_string(),
+            let Some((name, slot)) = KEYS.iter().find(|(k, _)| *k == field.key) else {
+                ignored.push(field.key);
+                continue;
             };
-            let (key, value) = line.split_once(':').ok_or_else(malformed)?;
-            let key = key.trim().trim_matches('"');
-            let value = value
-                .split(" #")
-                .next()
-                .unwrap_or("")
-                .trim()
-                .trim_matches('"');
-            if key.is_empty() {
-                return Err(malformed());
-            }
-            if value.is_empty() || value == "{" {
-                continue; // a nested mapping's name
-            }
-            let Some((name, slot)) = KEYS.iter().find(|(k, _)| *k == key) else {
-                ignored.push(key.to_string());
-                continue;
+            // The scalar's text, as OpenCV's FileNode conversions read it.
+            let text = match &field.value {
+                Node::Str(s) => Some(s.trim().to_string()),
+                Node::Int(i) => Some(i.to_string()),
+                Node::Float(f) if f.is_nan() => Some(".nan".to_string()),
+                Node::Float(f) if f.is_infinite() => {
+                    Some(if *f > 0.0 { ".inf" } else { "-.inf" }.to_string())
+                }
+                Node::Float(f) => Some(format!("{f:?}")),
+                _ => None,
             };
             let bad = |expected: &'static str| ParamsFileError::BadValue {
                 path: path.to_path_buf(),
-                line: index + 1,
+                line: usize::try_from(field.line).unwrap_or(usize::MAX),
                 key: name,
                 expected,
-                value: value.to_string(),
+                value: match &field.value {
+                    Node::Str(s) => s.clone(),
+                    Node::Bool(b) => b.to_string(),
+                    other => text.clone().unwrap_or_else(|| other.describe()),
+                },
             };
+            let int = || text.as_deref().and_then(parse_int);
+            let real = || text.as_deref().and_then(parse_real);
             match slot {
-                Slot::Int(f) => {
-                    *f(&mut params) = parse_int(value).ok_or_else(|| bad("an integer"))?
-                }
-                Slot::Double(f) => {
-                    *f(&mut params) = parse_real(value).ok_or_else(|| bad("a number"))?
-                }
-                Slot::Float(f) => {
-                    *f(&mut params) = parse_real(value).ok_or_else(|| bad("a number"))? as f32
-                }
-                Slot::Bool(f) => {
-                    *f(&mut params) = parse_int(value).ok_or_else(|| bad("0 or 1"))? != 0
-                }
+                Slot::Int(f) => *f(&mut params) = int().ok_or_else(|| bad("an integer"))?,
+                Slot::Double(f) => *f(&mut params) = real().ok_or_else(|| bad("a number"))?,
+                Slot::Float(f) => *f(&mut params) = real().ok_or_else(|| bad("a number"))? as f32,
+                Slot::Bool(f) => *f(&mut params) = int().ok_or_else(|| bad("0 or 1"))? != 0,
                 Slot::Method => {
-                    params.corner_refinement_method = parse_int(value)
+                    params.corner_refinement_method = int()
                         .and_then(CornerRefine::from_opencv_code)
                         .ok_or_else(|| bad("0 (none), 1 (subpix) or 2 (contour)"))?
                 }
@@ -570,6 +560,38 @@ mod tests {
         let p =
             DetectorParameters::from_opencv_yaml("markerBorderBits: 2.5", Path::new("x")).unwrap();
         assert_eq!(p.marker_border_bits, 2);
+    }
+
+    #[test]
+    fn yaml_syntax_nesting_quotes_and_opencv_spellings() {
+        let text = "%YAML:1.0\n---\ndetector:\n  minOtsuStdDev: \"3.5\"\n  \
+                    adaptiveThreshConstant: .Nan\n  errorCorrectionRate: -.Inf\n\
+                    markerBorderBits:\n";
+        let (p, ignored) =
+            DetectorParameters::from_opencv_yaml_with_ignored(text, Path::new("x")).unwrap();
+        assert_eq!(p.min_otsu_std_dev, 3.5);
+        assert!(p.adaptive_thresh_constant.is_nan());
+        assert_eq!(p.error_correction_rate, f64::NEG_INFINITY);
+        assert_eq!(p.marker_border_bits, 1);
+        assert!(ignored.is_empty(), "{ignored:?}");
+        let err = DetectorParameters::from_opencv_yaml("a: 1\nb: [1, 2\n", Path::new("p.yml"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("p.yml: not valid YAML at line"), "{err}");
+        let err = DetectorParameters::from_opencv_yaml("x: 1\nminOtsuStdDev: [1]", Path::new("p"))
+            .unwrap_err();
+        assert!(matches!(
+            err,
+            ParamsFileError::BadValue {
+                key: "minOtsuStdDev",
+                line: 2,
+                ..
+            }
+        ));
+        let err = DetectorParameters::from_opencv_yaml("no colon", Path::new("p.yml"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("not `key: value` fields"), "{err}");
     }
 
     proptest::proptest! {

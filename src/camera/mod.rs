@@ -16,6 +16,9 @@ mod undistort_points;
 mod undistorter;
 
 pub use error::{CalibFileError, CameraError};
+// The flat-YAML reader of the calibration files, shared with the detector's dictionary and
+// parameter files.
+pub(crate) use files::node::{flat_fields, Node as YamlNode};
 pub use files::{
     detect_format, format_calibration, format_limitation, parse_calibration, read_calibration,
     write_calibration, CalibFormat, Calibration, JSON_SCHEMA_VERSION, MAX_CALIBRATION_FILE_BYTES,

@@ -2298,7 +2298,7 @@ fn dictionary_cases() -> Vec<FileCase> {
         (
             "malformed.yml",
             text(&format!("{good}this line has no colon\n")),
-            "not a `key: value` line",
+            "not valid YAML at line",
         ),
         ("truncated.yml", text(&good[..good.len() - 8]), ""),
     ]
@@ -2433,7 +2433,7 @@ fn params_cases() -> Vec<FileCase> {
         (
             "malformed.yml",
             p("adaptiveThreshWinSizeMin 3"),
-            "not a `key: value` line",
+            "not `key: value` fields",
         ),
         (
             "garbage.yml",

@@ -24,7 +24,7 @@
 
 mod json;
 mod kalibr;
-mod node;
+pub(crate) mod node;
 mod opencv;
 mod ros;
 mod xml;

@@ -120,16 +120,8 @@ impl<'de> Visitor<'de> for NodeVisitor {
     fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Node, A::Error> {
         let mut out = Vec::new();
         while let Some(k) = map.next_key::<Node>()? {
-            let key = match k {
-                Node::Str(s) => s,
-                Node::Int(i) => i.to_string(),
-                Node::Float(f) => f.to_string(),
-                Node::Bool(b) => b.to_string(),
-                Node::Null => "null".to_string(),
-                other => other.describe(),
-            };
             let v = map.next_value::<Node>()?;
-            out.push((key, v));
+            out.push((key_text(k), v));
         }
         Ok(Node::Map(out))
     }
@@ -154,6 +146,18 @@ pub(crate) fn parse_documents(
     path: &Path,
     what: &str,
 ) -> Result<Vec<Node>, CalibFileError> {
+    let docs = parse_yaml::<Node>(text, what).map_err(|message| CalibFileError::Parse {
+        path: path.to_path_buf(),
+        message,
+    })?;
+    // A document that is only `~` or `null` is empty too.
+    Ok(docs.into_iter().filter(|d| *d != Node::Null).collect())
+}
+
+/// The documents of YAML (or JSON) text, each deserialized as `T`, with OpenCV's `%YAML:1.0`
+/// header accepted. The error is a message for a user: "not valid {what} at line L column C:
+/// ..." without the parser's API words (see [`parser_message`]).
+fn parse_yaml<T: serde::de::DeserializeOwned>(text: &str, what: &str) -> Result<Vec<T>, String> {
     let options = serde_saphyr::options! {
         non_finite_float_policy: serde_saphyr::NonFiniteFloatPolicy::PassThrough,
         with_snippet: false,
@@ -170,18 +174,151 @@ pub(crate) fn parse_documents(
         }
         None => std::borrow::Cow::Borrowed(text),
     };
-    let docs = serde_saphyr::from_multiple_with_options::<Node>(&text, options).map_err(|e| {
+    serde_saphyr::from_multiple_with_options::<T>(&text, options).map_err(|e| {
         let location = e
             .location()
             .map(|l| format!(" at line {} column {}", l.line(), l.column()))
             .unwrap_or_default();
-        CalibFileError::Parse {
-            path: path.to_path_buf(),
-            message: format!("not valid {what}{location}: {}", parser_message(&e)),
+        format!("not valid {what}{location}: {}", parser_message(&e))
+    })
+}
+
+/// One `key: value` of a YAML document's maps, nested maps flattened (see [`flat_fields`]).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Field {
+    /// The key (a nested map's own name is not part of it).
+    pub(crate) key: String,
+    /// 1-based line of the value.
+    pub(crate) line: u64,
+    /// The value: a scalar or a list, never a map.
+    pub(crate) value: Node,
+}
+
+/// A document as maps of located values, for [`flat_fields`].
+enum Located {
+    Value(Node),
+    Map(Vec<(String, serde_saphyr::Spanned<Located>)>),
+}
+
+impl<'de> Deserialize<'de> for Located {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(LocatedVisitor)
+    }
+}
+
+struct LocatedVisitor;
+
+impl<'de> Visitor<'de> for LocatedVisitor {
+    type Value = Located;
+
+    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("any YAML value")
+    }
+    fn visit_bool<E>(self, v: bool) -> Result<Located, E> {
+        Ok(Located::Value(Node::Bool(v)))
+    }
+    fn visit_i64<E>(self, v: i64) -> Result<Located, E> {
+        Ok(Located::Value(Node::Int(v.into())))
+    }
+    fn visit_u64<E>(self, v: u64) -> Result<Located, E> {
+        Ok(Located::Value(Node::Int(v.into())))
+    }
+    fn visit_i128<E>(self, v: i128) -> Result<Located, E> {
+        Ok(Located::Value(Node::Int(v)))
+    }
+    fn visit_u128<E>(self, v: u128) -> Result<Located, E> {
+        Ok(Located::Value(
+            i128::try_from(v).map_or(Node::Float(v as f64), Node::Int),
+        ))
+    }
+    fn visit_f64<E>(self, v: f64) -> Result<Located, E> {
+        Ok(Located::Value(Node::Float(v)))
+    }
+    fn visit_str<E>(self, v: &str) -> Result<Located, E> {
+        Ok(Located::Value(Node::Str(v.to_string())))
+    }
+    fn visit_string<E>(self, v: String) -> Result<Located, E> {
+        Ok(Located::Value(Node::Str(v)))
+    }
+    fn visit_bytes<E>(self, v: &[u8]) -> Result<Located, E> {
+        Ok(Located::Value(Node::Str(
+            String::from_utf8_lossy(v).into_owned(),
+        )))
+    }
+    fn visit_unit<E>(self) -> Result<Located, E> {
+        Ok(Located::Value(Node::Null))
+    }
+    fn visit_none<E>(self) -> Result<Located, E> {
+        Ok(Located::Value(Node::Null))
+    }
+    fn visit_some<D: Deserializer<'de>>(self, d: D) -> Result<Located, D::Error> {
+        Located::deserialize(d)
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, seq: A) -> Result<Located, A::Error> {
+        NodeVisitor.visit_seq(seq).map(Located::Value)
+    }
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Located, A::Error> {
+        let mut out = Vec::new();
+        while let Some(k) = map.next_key::<Node>()? {
+            let v = map.next_value::<serde_saphyr::Spanned<Located>>()?;
+            out.push((key_text(k), v));
         }
-    })?;
-    // A document that is only `~` or `null` is empty too.
-    Ok(docs.into_iter().filter(|d| *d != Node::Null).collect())
+        Ok(Located::Map(out))
+    }
+}
+
+/// A map key as text (YAML keys may be numbers or booleans).
+fn key_text(k: Node) -> String {
+    match k {
+        Node::Str(s) => s,
+        Node::Int(i) => i.to_string(),
+        Node::Float(f) => f.to_string(),
+        Node::Bool(b) => b.to_string(),
+        Node::Null => "null".to_string(),
+        other => other.describe(),
+    }
+}
+
+/// The `key: value` fields of every document of YAML text, in file order, for the flat files
+/// OpenCV writes (detector parameters, dictionaries): a nested map's fields are read as if
+/// they stood at the top (its own name is dropped), an empty document (none, `~`) has no
+/// fields. OpenCV's `%YAML:1.0` header is accepted.
+///
+/// # Errors
+/// A message for a user (without the file name): not valid YAML (with the line and column),
+/// or a document that is not a map of fields.
+pub(crate) fn flat_fields(text: &str) -> Result<Vec<Field>, String> {
+    fn flatten(map: Vec<(String, serde_saphyr::Spanned<Located>)>, out: &mut Vec<Field>) {
+        for (key, value) in map {
+            match value.value {
+                Located::Map(inner) => flatten(inner, out),
+                Located::Value(v) => out.push(Field {
+                    key,
+                    line: value.referenced.line(),
+                    value: v,
+                }),
+            }
+        }
+    }
+    let mut out = Vec::new();
+    for (index, doc) in parse_yaml::<Located>(text, "YAML")?.into_iter().enumerate() {
+        match doc {
+            Located::Map(map) => flatten(map, &mut out),
+            Located::Value(Node::Null) => {}
+            Located::Value(other) => {
+                let which = if index == 0 {
+                    String::new()
+                } else {
+                    format!(" (document {})", index + 1)
+                };
+                return Err(format!(
+                    "not `key: value` fields: the file{which} holds {}",
+                    other.describe()
+                ));
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// Words that belong to a Rust programmer, not to someone whose file was refused: the YAML
