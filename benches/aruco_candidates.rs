@@ -6,10 +6,11 @@
 //! `../shared/data`); without it a synthetic 1920×1080 image with a few black squares is used.
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use image::GrayImage;
-use overcam::aruco::{
-    adaptive_threshold_mean_inv_with, find_candidates, for_each_contour, gray_from_rgb,
-    CandidateScratch, ContourScratch, DetectorParameters, ThresholdScratch,
+use overcam::aruco::{gray_from_rgb, DetectorParameters};
+use overcam::imgproc::{
+    adaptive_threshold_mean_inv_with, for_each_contour, ContourScratch, ThresholdScratch,
 };
+use overcam::parity::{find_candidates, CandidateScratch};
 use std::path::PathBuf;
 
 /// Windows OpenCV's default detector runs.

@@ -6,10 +6,10 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use image::GrayImage;
 use nalgebra::Point2;
-use overcam::aruco::bits::{decode_candidate, BitsScratch};
-use overcam::aruco::refine::refine_subpix;
 use overcam::aruco::{gray_from_rgb, marker_image, Detector, DetectorParameters, Dictionary};
 use overcam::calib::SubpixCriteria;
+use overcam::parity::bits::{decode_candidate, BitsScratch};
+use overcam::parity::refine::refine_subpix;
 use std::hint::black_box;
 
 /// A marker of `side` pixels on white at (40, 40) in a 1920x1080 image.
@@ -81,11 +81,11 @@ fn bench_detect(c: &mut Criterion) {
         .expect("dictionary")
         .clone();
     let mut det = Detector::new(d, DetectorParameters::default()).expect("detector");
-    let groups = overcam::aruco::find_candidates(
+    let groups = overcam::parity::find_candidates(
         &gray,
         4,
         &DetectorParameters::default(),
-        &mut overcam::aruco::CandidateScratch::new(),
+        &mut overcam::parity::CandidateScratch::new(),
     );
     c.bench_function("decode_groups_1080p", |b| {
         b.iter(|| {

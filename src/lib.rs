@@ -5,25 +5,34 @@
 //! estimates their pose and expresses robots in the world frame, with no OpenCV and no C
 //! vision library, cross-checked against `opencv-contrib-python` in its tests.
 //!
-//! # Entry points
-//! - [`camera`]: [`CameraModel`] (intrinsics and OpenCV's distortion vector), point projection,
-//!   point undistortion, undistortion maps and [`camera::Undistorter`], calibration files.
-//! - [`geometry`]: Rodrigues rotations (OpenCV's, both ways, with the Jacobian), Euler angles,
-//!   rigid transforms; also re-exported from [`pose`].
-//! - [`pose`]: IPPE for squares and planar targets, Levenberg–Marquardt refinement.
-//! - [`aruco`]: marker dictionaries (every OpenCV predefined one, and custom YAML), Hamming
-//!   identification, printable marker images, the marker detector ([`aruco::Detector`]).
-//! - [`calib`]: OpenCV's cornerSubPix (shared with the detector), chessboard corners, Zhang's
-//!   closed form, Levenberg–Marquardt calibration and its re-check on new photos.
-//! - [`localize`]: robots in the world frame of floor markers, odometry ↔ world conversion,
-//!   frame sources, the tracker thread and the TCP pose server.
+//! # The API
+//! - [`camera`]: [`CameraModel`] (intrinsics and OpenCV's distortion vector),
+//!   [`camera::project_points`], [`camera::undistort_points`], undistortion of whole images
+//!   ([`camera::Undistorter`]), calibration files ([`camera::read_calibration`],
+//!   [`camera::write_calibration`]: OpenCV, ROS, Kalibr and overcam's JSON).
+//! - [`aruco`]: marker dictionaries ([`aruco::Dictionary`]: every OpenCV predefined one, and
+//!   OpenCV's dictionary YAML), printable marker images, the marker detector
+//!   ([`aruco::Detector`]) and its [`aruco::DetectorParameters`] (OpenCV's YAML files too).
+//! - [`pose`]: IPPE for squares and planar targets ([`pose::solve_square`],
+//!   [`pose::solve_planar`]), Levenberg–Marquardt refinement; Rodrigues rotations, Euler
+//!   angles and rigid transforms ([`pose::Se3`], from [`geometry`]).
+//! - [`calib`]: chessboard corners ([`calib::find_chessboard`]), camera calibration
+//!   ([`calib::calibrate`]) and its re-check on new photos, cornerSubPix.
+//! - [`localize`]: robots in the world frame of floor markers ([`localize::Localizer`]),
+//!   odometry ↔ world conversion, frame sources, the tracker thread ([`localize::Tracker`])
+//!   and the TCP pose server.
+//! - [`image_io`]: reading photos as grey images with decoder limits.
+//! - [`schedule`]: how the algorithms spread over threads ([`schedule::Execution`],
+//!   [`schedule::Plan`]), chosen once per call and passed down.
+//! - [`Error`]: every error of the library converts into it, so `?` works across stages.
+//!
+//! [`imgproc`] holds the generic image operations the detectors are built on (OpenCV's grey
+//! conversion, adaptive threshold, `findContours`, `approxPolyDP`, `cornerSubPix`).
 //!
 //! The scene renderer with exact ground truth, the synthetic arena and the experiment are the
 //! separate crate `overcam-sim` (with its plots), the command line `overcam` is
 //! `overcam-cli`: both are built on this library, which depends on neither (no plotting, font
 //! or command-line crate is compiled for a library user).
-//! - [`schedule`]: how the algorithms spread over threads ([`schedule::Execution`],
-//!   [`schedule::Plan`]), chosen once per call and passed down.
 //!
 //! # Conventions
 //! - Pixels: x to the right, y down; integer coordinates are pixel **centres** (OpenCV's
@@ -46,6 +55,8 @@ pub mod image_io;
 pub mod imgproc;
 pub mod localize;
 pub mod output_file;
+#[doc(hidden)]
+pub mod parity;
 pub mod path_json;
 pub mod pose;
 pub mod schedule;

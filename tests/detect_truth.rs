@@ -27,9 +27,8 @@ mod common;
 
 use image::GrayImage;
 use nalgebra::Point2;
-use overcam::aruco::{
-    find_candidates, CandidateScratch, CornerRefine, Detector, DetectorParameters, Dictionary,
-};
+use overcam::aruco::{CornerRefine, Detector, DetectorParameters, Dictionary};
+use overcam::parity::{find_candidates, CandidateScratch};
 use rayon::prelude::*;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;

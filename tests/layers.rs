@@ -28,9 +28,9 @@ const LAYERS: &[(&str, &[&str])] = &[
     ("localize", &["localize"]),
 ];
 
-/// The crate root's aggregators, which name every layer by design: the crate-wide error type
-/// and the fuzzing entry points (`#[doc(hidden)]`).
-const ROOT: &[&str] = &["lib", "error", "fuzzing"];
+/// The crate root's aggregators, which name every layer by design: the crate-wide error type,
+/// the fuzzing entry points and the parity tests' re-exports (both `#[doc(hidden)]`).
+const ROOT: &[&str] = &["lib", "error", "fuzzing", "parity"];
 
 fn rank(module: &str) -> Option<usize> {
     LAYERS.iter().position(|(_, ms)| ms.contains(&module))

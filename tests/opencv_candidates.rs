@@ -20,10 +20,11 @@
 mod common;
 
 use image::GrayImage;
-use overcam::aruco::{
-    adaptive_threshold_mean_inv, approx_poly_dp_closed, find_candidates, find_contours,
-    gray_from_rgb, is_contour_convex, CandidateScratch, DetectorParameters, Pixel,
+use overcam::aruco::{gray_from_rgb, DetectorParameters, Pixel};
+use overcam::imgproc::{
+    adaptive_threshold_mean_inv, approx_poly_dp_closed, find_contours, is_contour_convex,
 };
+use overcam::parity::{find_candidates, CandidateScratch};
 use serde_json::Value;
 use std::collections::HashSet;
 use std::path::Path;

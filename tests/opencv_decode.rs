@@ -22,8 +22,8 @@ mod common;
 
 use image::GrayImage;
 use nalgebra::Point2;
-use overcam::aruco::bits::{self, BitsScratch, CellReader};
 use overcam::aruco::{DetectorParameters, Dictionary};
+use overcam::parity::bits::{self, BitsScratch, CellReader};
 use serde_json::Value;
 use std::path::Path;
 
@@ -323,8 +323,8 @@ fn same_ids(e: &Value, key: &str) -> bool {
 
 #[test]
 fn aruco_subpix_rule_matches_opencv_subpix_detection() {
-    use overcam::aruco::refine::refine_subpix;
     use overcam::calib::SubpixCriteria;
+    use overcam::parity::refine::refine_subpix;
     let Some(fx) = fixture() else { return };
     let (mut worst, mut count) = (0.0f64, 0);
     let mut failures = Vec::new();
@@ -368,16 +368,16 @@ fn aruco_subpix_rule_matches_opencv_subpix_detection() {
 
 #[test]
 fn contour_refinement_matches_opencv() {
-    use overcam::aruco::refine::LineFit;
+    use overcam::parity::refine::LineFit;
     // Parity mode: bit-exact. The default (f64 least squares, the same on every CPU) within
     // ACCURATE_CONTOUR_TOL_PX of OpenCV's f32 answer.
     contour_refinement_against_opencv(LineFit::opencv(), CONTOUR_TOL_PX);
     contour_refinement_against_opencv(LineFit::Accurate, ACCURATE_CONTOUR_TOL_PX);
 }
 
-fn contour_refinement_against_opencv(fit: overcam::aruco::refine::LineFit, tol_px: f64) {
-    use overcam::aruco::refine::refine_contour_lines;
+fn contour_refinement_against_opencv(fit: overcam::parity::refine::LineFit, tol_px: f64) {
     use overcam::aruco::Pixel;
+    use overcam::parity::refine::refine_contour_lines;
     let Some(fx) = fixture() else { return };
     let (mut worst, mut count, mut skipped) = (0.0f64, 0, 0);
     let mut failures = Vec::new();
@@ -863,7 +863,7 @@ fn detector_contour_and_synthetic_match_opencv() {
     }
     // How OpenBLAS sums on the machine that ran cv2, probed there, and overcam's model of it.
     let probed = common::read_json(&fx.dir.join("openblas.json"))["block"].clone();
-    let model = overcam::aruco::refine::opencv_blas_block();
+    let model = overcam::parity::refine::opencv_blas_block();
     assert_eq!(
         probed,
         serde_json::json!([model.0, model.1]),

@@ -12,9 +12,9 @@ mod common;
 
 use image::GrayImage;
 use overcam::aruco::{
-    find_candidates_with, marker_image, threshold_windows, CandidateGroup, CandidateScratch,
-    CornerRefine, Detection, Detector, DetectorParameters, Dictionary,
+    marker_image, CandidateGroup, CornerRefine, Detection, Detector, DetectorParameters, Dictionary,
 };
+use overcam::parity::{find_candidates_with, threshold_windows, CandidateScratch};
 use overcam::schedule::{Execution, Plan};
 
 /// Every plan, with several worker and band counts (more bands than a small image has rows,

@@ -22,10 +22,9 @@
 
 use anyhow::{bail, Context, Result};
 use image::GrayImage;
-use overcam::aruco::{
-    adaptive_threshold_mean_inv_with, find_candidates_with, threshold_windows, CandidateScratch,
-    Detector, DetectorParameters, Dictionary, ThresholdScratch,
-};
+use overcam::aruco::{Detector, DetectorParameters, Dictionary};
+use overcam::imgproc::{adaptive_threshold_mean_inv_with, ThresholdScratch};
+use overcam::parity::{find_candidates_with, threshold_windows, CandidateScratch};
 use overcam::schedule::{Execution, Plan, BANDS_PER_THREAD};
 use serde::Deserialize;
 use serde_json::{json, Value};
