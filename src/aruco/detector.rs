@@ -38,6 +38,28 @@ use std::sync::Arc;
 pub const MAX_CANONICAL_SIDE: usize = 1024;
 
 /// An ArUco detector for one dictionary, owning its scratch buffers across frames.
+///
+/// ```
+/// # fn main() -> Result<(), overcam::Error> {
+/// use overcam::aruco::{marker_image, Detector, DetectorParameters, Dictionary};
+///
+/// // Marker 3 of DICT_4X4_50, 120 px wide, on a white page (a photo would come from
+/// // `overcam::image_io::open_gray`).
+/// let dictionary = Dictionary::predefined("4x4_50")?;
+/// let marker = marker_image(dictionary, 3, 120, 1)?;
+/// let mut page = image::GrayImage::from_pixel(320, 240, image::Luma([255]));
+/// image::imageops::overlay(&mut page, &marker, 100, 60);
+///
+/// let mut detector = Detector::new(dictionary.clone(), DetectorParameters::default())?;
+/// let detection = detector.detect(&page)?;
+/// assert_eq!(detection.markers.len(), 1);
+/// assert_eq!(detection.markers[0].id, 3);
+/// // Corners clockwise from the marker's top-left, in pixels (pixel centres).
+/// let top_left = detection.markers[0].corners[0];
+/// assert!((top_left.x - 100.0).abs() < 2.0 && (top_left.y - 60.0).abs() < 2.0);
+/// # Ok(())
+/// # }
+/// ```
 #[derive(Debug)]
 pub struct Detector {
     dictionary: Arc<Dictionary>,

@@ -424,6 +424,31 @@ pub fn tilt_matrix(tau_x: f64, tau_y: f64) -> Matrix3<f64> {
 }
 
 /// A calibrated pinhole camera: intrinsics plus distortion.
+///
+/// Project camera-frame points to pixels and undistort pixels back to rays:
+///
+/// ```
+/// # fn main() -> Result<(), overcam::Error> {
+/// use nalgebra::{Vector2, Vector3};
+/// use overcam::camera::{project_points, read_calibration, undistort_point, UndistortMode};
+///
+/// // An OpenCV calibration file (cv2.FileStorage YAML) of a 640x480 camera.
+/// let path = concat!(env!("CARGO_MANIFEST_DIR"), "/calib/opencv-samples-left.yaml");
+/// let camera = read_calibration(std::path::Path::new(path))?.model;
+///
+/// // A point 2 m in front of the camera, 0.3 m to the right and 0.1 m up (camera frame:
+/// // x right, y down, z forward), seen from the camera itself (rvec = tvec = 0).
+/// let point = Vector3::new(0.3, -0.1, 2.0);
+/// let pixels = project_points(&camera, &Vector3::zeros(), &Vector3::zeros(), &[point])?;
+/// assert!(pixels[0].x > 320.0 && pixels[0].y < 240.0);
+///
+/// // Back from the distorted pixel to the ray (x/z, y/z).
+/// let ray = undistort_point(&camera, pixels[0], UndistortMode::accurate())?;
+/// assert!(ray.converged);
+/// assert!((ray.normalized - Vector2::new(0.15, -0.05)).norm() < 1e-9);
+/// # Ok(())
+/// # }
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CameraModel {
     /// Pinhole intrinsics (pixels).

@@ -368,6 +368,52 @@ type FloorObs = (u32, [Vector3<f64>; 4], [Vector2<f64>; 4]);
 
 /// Frame → world frame and robot poses. Owns a [`Detector`] (and its scratch buffers) and the
 /// fused world frame.
+///
+/// [`Localizer::process`] takes grey frames; [`Localizer::estimate`] takes detections, here
+/// made by projecting the markers of a known scene: the world marker (id 0) on the floor
+/// under a camera 1.5 m up looking straight down, and a robot (marker 7, 0.1 m above the
+/// floor) at x = 0.3 m, y = 0.2 m.
+///
+/// ```
+/// # fn main() -> Result<(), overcam::Error> {
+/// use nalgebra::{Point2, Vector3};
+/// use overcam::aruco::{Detection, Detector, DetectorParameters, Dictionary, Marker};
+/// use overcam::camera::{project_points, read_calibration};
+/// use overcam::localize::{Localizer, LocalizerConfig, RobotSpec};
+/// use overcam::pose::{marker_object_points, MarkerLengths};
+///
+/// let path = concat!(env!("CARGO_MANIFEST_DIR"), "/calib/opencv-samples-left.yaml");
+/// let camera = read_calibration(std::path::Path::new(path))?.model;
+/// let detector = Detector::new(
+///     Dictionary::predefined("4x4_50")?.clone(),
+///     DetectorParameters::default(),
+/// )?;
+/// let robots = vec![RobotSpec::new(7, 0.1)];
+/// let config = LocalizerConfig::new(0, robots, MarkerLengths::uniform(0.1)?);
+/// let mut localizer = Localizer::new(camera, detector, config)?;
+///
+/// // Camera looking down: X_cam = Rx(π)·X_world + (0, 0, 1.5).
+/// let rvec = Vector3::new(std::f64::consts::PI, 0.0, 0.0);
+/// let tvec = Vector3::new(0.0, 0.0, 1.5);
+/// let seen = |id: u32, at: Vector3<f64>| -> Result<Marker, overcam::Error> {
+///     let corners = marker_object_points(0.1)?.map(|c| c + at);
+///     let px = project_points(&camera, &rvec, &tvec, &corners)?;
+///     let corners = [0, 1, 2, 3].map(|i| Point2::from(px[i]));
+///     Ok(Marker { id, corners, hamming: 0, inverted: false })
+/// };
+/// let detection = Detection {
+///     markers: vec![seen(0, Vector3::zeros())?, seen(7, Vector3::new(0.3, 0.2, 0.1))?],
+///     rejected: Vec::new(),
+/// };
+///
+/// let frame = localizer.estimate(detection);
+/// assert!(frame.world_visible());
+/// let robot = &frame.robots[0].pose;
+/// assert!((robot.x - 0.3).abs() < 1e-3 && (robot.y - 0.2).abs() < 1e-3);
+/// assert!(robot.yaw.abs() < 1e-3);
+/// # Ok(())
+/// # }
+/// ```
 #[derive(Debug)]
 pub struct Localizer {
     camera: CameraModel,
