@@ -17,10 +17,12 @@ use super::source::{Frame, FrameSource, SourceError};
 use super::{Localizer, Pose2, WorldJump, WorldPose};
 use nalgebra::Matrix3;
 use serde_json::{json, Value};
-use std::collections::VecDeque;
+use crossbeam_channel::{
+    bounded, Receiver, RecvTimeoutError, SendTimeoutError, Sender, TrySendError,
+};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, Weak};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -321,63 +323,64 @@ pub enum RecvError {
     Ended,
 }
 
-struct QueueInner {
-    items: VecDeque<State>,
-    receiver_gone: bool,
-    ended: bool,
+/// The publisher's end of a subscription.
+struct SubSender {
+    tx: Sender<State>,
+    /// A lossy queue's second receiver, through which a full queue gives up its oldest state.
+    oldest: Option<Receiver<State>>,
+    /// The subscription's drop counter: gone with the subscription.
+    dropped: Weak<AtomicU64>,
 }
 
-struct SubQueue {
-    inner: Mutex<QueueInner>,
-    cond: Condvar,
-    capacity: usize,
-    lossless: bool,
-    dropped: AtomicU64,
-}
-
-impl SubQueue {
+impl SubSender {
     /// Queues a state; false when the receiver is gone (remove the queue).
     fn push(&self, state: &State, stop: &AtomicBool, counters: &Counters) -> bool {
-        let mut g = lock(&self.inner);
-        if g.receiver_gone {
+        let Some(dropped) = self.dropped.upgrade() else {
             return false;
-        }
-        if self.lossless {
-            while g.items.len() >= self.capacity && !g.receiver_gone {
-                if stop.load(Ordering::SeqCst) {
-                    return true;
+        };
+        let mut state = state.clone();
+        let Some(oldest) = &self.oldest else {
+            // Lossless: wait for room, looking at `stop` now and then.
+            loop {
+                match self.tx.send_timeout(state, Duration::from_millis(50)) {
+                    Ok(()) => return true,
+                    Err(SendTimeoutError::Timeout(_)) if stop.load(Ordering::SeqCst) => {
+                        return true
+                    }
+                    Err(SendTimeoutError::Timeout(s)) => state = s,
+                    Err(SendTimeoutError::Disconnected(_)) => return false,
                 }
-                g = wait_timeout(&self.cond, g, Duration::from_millis(50));
             }
-            if g.receiver_gone {
-                return false;
+        };
+        loop {
+            match self.tx.try_send(state) {
+                Ok(()) => return true,
+                Err(TrySendError::Full(s)) => {
+                    state = s;
+                    if oldest.try_recv().is_ok() {
+                        dropped.fetch_add(1, Ordering::Relaxed);
+                        counters.subscriber_dropped.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                Err(TrySendError::Disconnected(_)) => return false,
             }
-        } else if g.items.len() >= self.capacity {
-            g.items.pop_front();
-            self.dropped.fetch_add(1, Ordering::Relaxed);
-            counters.subscriber_dropped.fetch_add(1, Ordering::Relaxed);
         }
-        g.items.push_back(state.clone());
-        self.cond.notify_all();
-        true
-    }
-
-    fn end(&self) {
-        lock(&self.inner).ended = true;
-        self.cond.notify_all();
     }
 }
 
 /// A consumer's queue of published states ([`TrackerHandle::subscribe`]).
 pub struct Subscription {
-    queue: Arc<SubQueue>,
+    rx: Receiver<State>,
+    capacity: usize,
+    lossless: bool,
+    dropped: Arc<AtomicU64>,
 }
 
 impl std::fmt::Debug for Subscription {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Subscription")
-            .field("capacity", &self.queue.capacity)
-            .field("lossless", &self.queue.lossless)
+            .field("capacity", &self.capacity)
+            .field("lossless", &self.lossless)
             .field("dropped", &self.dropped())
             .finish()
     }
@@ -386,20 +389,7 @@ impl std::fmt::Debug for Subscription {
 impl Subscription {
     /// Waits for the next state; `None` when the tracker has ended and the queue is empty.
     pub fn recv(&self) -> Option<State> {
-        let mut g = lock(&self.queue.inner);
-        loop {
-            if let Some(s) = g.items.pop_front() {
-                self.queue.cond.notify_all();
-                return Some(s);
-            }
-            if g.ended {
-                return None;
-            }
-            g = match self.queue.cond.wait(g) {
-                Ok(g) => g,
-                Err(e) => e.into_inner(),
-            };
-        }
+        self.rx.recv().ok()
     }
 
     /// Waits at most `timeout` for the next state.
@@ -407,41 +397,20 @@ impl Subscription {
     /// # Errors
     /// [`RecvError::Timeout`] or [`RecvError::Ended`].
     pub fn recv_timeout(&self, timeout: Duration) -> Result<State, RecvError> {
-        let deadline = Instant::now() + timeout;
-        let mut g = lock(&self.queue.inner);
-        loop {
-            if let Some(s) = g.items.pop_front() {
-                self.queue.cond.notify_all();
-                return Ok(s);
-            }
-            if g.ended {
-                return Err(RecvError::Ended);
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return Err(RecvError::Timeout);
-            }
-            g = wait_timeout(&self.queue.cond, g, deadline - now);
-        }
+        self.rx.recv_timeout(timeout).map_err(|e| match e {
+            RecvTimeoutError::Timeout => RecvError::Timeout,
+            RecvTimeoutError::Disconnected => RecvError::Ended,
+        })
     }
 
     /// The next state if one is queued.
     pub fn try_recv(&self) -> Option<State> {
-        let s = lock(&self.queue.inner).items.pop_front();
-        self.queue.cond.notify_all();
-        s
+        self.rx.try_recv().ok()
     }
 
     /// States dropped from this queue because it was full.
     pub fn dropped(&self) -> u64 {
-        self.queue.dropped.load(Ordering::Relaxed)
-    }
-}
-
-impl Drop for Subscription {
-    fn drop(&mut self) {
-        lock(&self.queue.inner).receiver_gone = true;
-        self.queue.cond.notify_all();
+        self.dropped.load(Ordering::Relaxed)
     }
 }
 
@@ -450,70 +419,51 @@ enum Item {
     Skipped { path: PathBuf, reason: String },
 }
 
-struct MailInner {
-    item: Option<Item>,
-    closed: bool,
-}
-
-/// The one-slot mailbox between capture and processing.
+/// Capture's end of the one-slot mailbox to processing.
 struct Mailbox {
-    inner: Mutex<MailInner>,
-    cond: Condvar,
-    lossless: AtomicBool,
+    tx: Sender<Item>,
+    /// For a live source: takes back the item a newer one replaces.
+    oldest: Option<Receiver<Item>>,
 }
 
 impl Mailbox {
-    fn put(&self, item: Item, stop: &AtomicBool, counters: &Counters) {
-        let mut g = lock(&self.inner);
-        if self.lossless.load(Ordering::SeqCst) {
-            while g.item.is_some() && !g.closed {
-                if stop.load(Ordering::SeqCst) {
-                    return;
+    fn put(&self, mut item: Item, stop: &AtomicBool, counters: &Counters) {
+        let Some(oldest) = &self.oldest else {
+            // Every frame: wait for processing, looking at `stop` now and then.
+            loop {
+                match self.tx.send_timeout(item, Duration::from_millis(50)) {
+                    Err(SendTimeoutError::Timeout(i)) if !stop.load(Ordering::SeqCst) => item = i,
+                    _ => return,
                 }
-                g = wait_timeout(&self.cond, g, Duration::from_millis(50));
             }
-        }
-        if let Some(Item::Frame(_)) = g.item.replace(item) {
-            counters.dropped.fetch_add(1, Ordering::Relaxed);
-        }
-        self.cond.notify_all();
-    }
-
-    fn take(&self) -> Option<Item> {
-        let mut g = lock(&self.inner);
+        };
         loop {
-            if let Some(item) = g.item.take() {
-                self.cond.notify_all();
-                return Some(item);
+            match self.tx.try_send(item) {
+                Err(TrySendError::Full(i)) => {
+                    item = i;
+                    if let Ok(Item::Frame(_)) = oldest.try_recv() {
+                        counters.dropped.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                _ => return,
             }
-            if g.closed {
-                return None;
-            }
-            g = match self.cond.wait(g) {
-                Ok(g) => g,
-                Err(e) => e.into_inner(),
-            };
         }
-    }
-
-    fn close(&self) {
-        lock(&self.inner).closed = true;
-        self.cond.notify_all();
     }
 }
 
 struct Shared {
     config: TrackerConfig,
+    // Kept a Mutex+Condvar: the newest state wins and any number of readers wait on it with
+    // a timeout and their own cursor, which no channel offers.
     latest: Mutex<Option<State>>,
     latest_cond: Condvar,
-    subs: Mutex<Vec<Arc<SubQueue>>>,
+    subs: Mutex<Vec<Arc<SubSender>>>,
     stop: AtomicBool,
-    sleep_lock: Mutex<()>,
-    sleep_cond: Condvar,
     finished: AtomicBool,
     failure: Mutex<Option<String>>,
     counters: Counters,
-    mailbox: Mailbox,
+    /// The source processes every frame (set by capture once the source is made).
+    lossless: AtomicBool,
 }
 
 impl Shared {
@@ -529,7 +479,7 @@ impl Shared {
             state
         };
         self.counters.published.fetch_add(1, Ordering::Relaxed);
-        let subs: Vec<Arc<SubQueue>> = lock(&self.subs).clone();
+        let subs: Vec<Arc<SubSender>> = lock(&self.subs).clone();
         let mut gone = Vec::new();
         for (i, q) in subs.iter().enumerate() {
             if !q.push(&state, &self.stop, &self.counters) {
@@ -541,20 +491,11 @@ impl Shared {
         }
     }
 
-    /// Sleeps `d` unless the tracker is stopped first; false when stopped.
-    fn sleep(&self, d: Duration) -> bool {
-        let deadline = Instant::now() + d;
-        let mut g = lock(&self.sleep_lock);
-        loop {
-            if self.stop.load(Ordering::SeqCst) {
-                return false;
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return true;
-            }
-            g = wait_timeout(&self.sleep_cond, g, deadline - now);
-        }
+    /// Sleeps `d` unless the tracker is stopped first (its stop drops the sender of
+    /// `stopped`); false when stopped.
+    fn sleep(&self, stopped: &Receiver<()>, d: Duration) -> bool {
+        !self.stop.load(Ordering::SeqCst)
+            && stopped.recv_timeout(d) == Err(RecvTimeoutError::Timeout)
     }
 
     fn finish(&self) {
@@ -563,9 +504,8 @@ impl Shared {
             let _g = lock(&self.latest);
             self.latest_cond.notify_all();
         }
-        for q in lock(&self.subs).iter() {
-            q.end();
-        }
+        // Dropping the senders ends each subscription once its queue is read.
+        lock(&self.subs).clear();
     }
 }
 
@@ -627,22 +567,25 @@ impl TrackerHandle {
     }
 
     fn add_subscription(&self, capacity: usize, lossless: bool) -> Subscription {
-        let queue = Arc::new(SubQueue {
-            inner: Mutex::new(QueueInner {
-                items: VecDeque::new(),
-                receiver_gone: false,
-                ended: self.shared.finished.load(Ordering::SeqCst),
-            }),
-            cond: Condvar::new(),
+        let (tx, rx) = bounded(capacity);
+        let dropped = Arc::new(AtomicU64::new(0));
+        let sender = SubSender {
+            tx,
+            oldest: (!lossless).then(|| rx.clone()),
+            dropped: Arc::downgrade(&dropped),
+        };
+        let mut subs = lock(&self.shared.subs);
+        // Under the lock `finish` clears: made after the end, the subscription is ended.
+        if !self.shared.finished.load(Ordering::SeqCst) {
+            subs.push(Arc::new(sender));
+        }
+        drop(subs);
+        Subscription {
+            rx,
             capacity,
             lossless,
-            dropped: AtomicU64::new(0),
-        });
-        lock(&self.shared.subs).push(queue.clone());
-        if self.shared.finished.load(Ordering::SeqCst) {
-            queue.end();
+            dropped,
         }
-        Subscription { queue }
     }
 
     /// Counters so far.
@@ -683,6 +626,8 @@ pub struct Tracker {
     handle: TrackerHandle,
     threads: Vec<JoinHandle<()>>,
     started: bool,
+    /// Dropped by [`Tracker::stop`] to wake capture from a retry pause.
+    stop_signal: Option<Sender<()>>,
 }
 
 impl std::fmt::Debug for Tracker {
@@ -710,24 +655,16 @@ impl Tracker {
             latest_cond: Condvar::new(),
             subs: Mutex::new(Vec::new()),
             stop: AtomicBool::new(false),
-            sleep_lock: Mutex::new(()),
-            sleep_cond: Condvar::new(),
             finished: AtomicBool::new(false),
             failure: Mutex::new(None),
             counters: Counters::default(),
-            mailbox: Mailbox {
-                inner: Mutex::new(MailInner {
-                    item: None,
-                    closed: false,
-                }),
-                cond: Condvar::new(),
-                lossless: AtomicBool::new(false),
-            },
+            lossless: AtomicBool::new(false),
         });
         Self {
             handle: TrackerHandle { shared },
             threads: Vec::new(),
             started: false,
+            stop_signal: None,
         }
     }
 
@@ -771,10 +708,14 @@ impl Tracker {
         }
         self.started = true;
         let shared = self.handle.shared.clone();
+        let (stop_tx, stopped) = bounded(0);
+        self.stop_signal = Some(stop_tx);
+        let (tx, rx) = bounded(1);
+        let oldest = rx.clone();
         let s = shared.clone();
         let capture = std::thread::Builder::new()
             .name("overcam-capture".into())
-            .spawn(move || capture_loop(&s, make_source));
+            .spawn(move || capture_loop(&s, make_source, tx, oldest, &stopped));
         let capture = match capture {
             Ok(c) => c,
             Err(e) => {
@@ -785,7 +726,7 @@ impl Tracker {
         let s = shared.clone();
         let process = std::thread::Builder::new()
             .name("overcam-process".into())
-            .spawn(move || process_loop(&s, localizer));
+            .spawn(move || process_loop(&s, localizer, &rx));
         match process {
             Ok(p) => {
                 self.threads = vec![capture, p];
@@ -793,7 +734,7 @@ impl Tracker {
             }
             Err(e) => {
                 shared.stop.store(true, Ordering::SeqCst);
-                shared.mailbox.close();
+                self.stop_signal = None;
                 let _ = capture.join();
                 shared.finish();
                 Err(e)
@@ -818,11 +759,7 @@ impl Tracker {
     pub fn stop(&mut self) {
         let shared = self.handle.shared.clone();
         shared.stop.store(true, Ordering::SeqCst);
-        {
-            let _g = lock(&shared.sleep_lock);
-            shared.sleep_cond.notify_all();
-        }
-        shared.mailbox.close();
+        self.stop_signal = None;
         self.wait();
         shared.finish();
     }
@@ -834,8 +771,15 @@ impl Drop for Tracker {
     }
 }
 
-fn capture_loop<F, S>(shared: &Shared, make_source: F)
-where
+/// Reads `make_source`'s frames into the mailbox `tx` (`oldest`: its receiving end, for
+/// replacing a frame processing has not taken); dropping `tx` on return ends processing.
+fn capture_loop<F, S>(
+    shared: &Shared,
+    make_source: F,
+    tx: Sender<Item>,
+    oldest: Receiver<Item>,
+    stopped: &Receiver<()>,
+) where
     F: FnOnce() -> Result<S, SourceError>,
     S: FrameSource,
 {
@@ -844,14 +788,15 @@ where
         Ok(s) => s,
         Err(e) => {
             fail(shared, e.to_string());
-            shared.mailbox.close();
             return;
         }
     };
-    shared
-        .mailbox
-        .lossless
-        .store(source.every_frame(), Ordering::SeqCst);
+    let lossless = source.every_frame();
+    shared.lossless.store(lossless, Ordering::SeqCst);
+    let mailbox = Mailbox {
+        tx,
+        oldest: (!lossless).then_some(oldest),
+    };
     let mut backoff = shared.config.backoff_initial;
     let mut attempt = 0u32;
     while !shared.stop.load(Ordering::SeqCst) {
@@ -860,16 +805,12 @@ where
                 c.captured.fetch_add(1, Ordering::Relaxed);
                 attempt = 0;
                 backoff = shared.config.backoff_initial;
-                shared
-                    .mailbox
-                    .put(Item::Frame(frame), &shared.stop, &shared.counters);
+                mailbox.put(Item::Frame(frame), &shared.stop, c);
             }
             Ok(None) => break,
             Err(SourceError::Skipped { path, reason }) => {
                 c.skipped.fetch_add(1, Ordering::Relaxed);
-                shared
-                    .mailbox
-                    .put(Item::Skipped { path, reason }, &shared.stop, c);
+                mailbox.put(Item::Skipped { path, reason }, &shared.stop, c);
             }
             Err(e) if e.is_retryable() => {
                 c.source_errors.fetch_add(1, Ordering::Relaxed);
@@ -890,7 +831,7 @@ where
                     };
                     s
                 });
-                if !shared.sleep(retry_in) {
+                if !shared.sleep(stopped, retry_in) {
                     break;
                 }
                 backoff = (backoff * 2).min(shared.config.backoff_max);
@@ -902,7 +843,6 @@ where
             }
         }
     }
-    shared.mailbox.close();
 }
 
 fn fail(shared: &Shared, reason: String) {
@@ -942,19 +882,19 @@ struct Track {
     filter: Option<CvFilter>,
 }
 
-fn process_loop(shared: &Shared, mut localizer: Localizer) {
+fn process_loop(shared: &Shared, mut localizer: Localizer, mailbox: &Receiver<Item>) {
     let c = &shared.counters;
     let smoothing = shared.config.smoothing;
     // Tracks are made on a robot's first sighting (only the localizer's documented output
     // is used), kept sorted by marker id.
     let mut tracks: Vec<Track> = Vec::new();
-    while let Some(item) = shared.mailbox.take() {
+    while let Ok(item) = mailbox.recv() {
         if shared.stop.load(Ordering::SeqCst) {
             break;
         }
         match item {
             Item::Frame(frame) => {
-                let lossless = shared.mailbox.lossless.load(Ordering::SeqCst);
+                let lossless = shared.lossless.load(Ordering::SeqCst);
                 let (world_visible, world_jump, status, seen) =
                     match localizer.process(&frame.image) {
                         Ok(est) => (est.world_visible(), est.world_jump, Status::Ok, est.robots),
@@ -1193,6 +1133,7 @@ mod tests {
     use crate::pose::MarkerLengths;
     use image::GrayImage;
     use std::sync::atomic::AtomicUsize;
+    use std::collections::VecDeque;
 
     fn localizer() -> Localizer {
         let camera = CameraModel::new(
