@@ -203,6 +203,8 @@ impl Outgoing {
 }
 
 struct Client {
+    // Kept a Mutex+Condvar: the queue drops its oldest update lines from among replies it
+    // never drops and counts bytes, neither of which a channel can do.
     outgoing: Mutex<Outgoing>,
     cond: Condvar,
     stream: TcpStream,
