@@ -158,20 +158,16 @@ static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 #[cfg(unix)]
 fn install_interrupt_handler() {
-    extern "C" fn on_signal(_sig: i32) {
+    extern "C" fn on_signal(_sig: libc::c_int) {
         // Only an atomic store: async-signal-safe.
         INTERRUPTED.store(true, Ordering::SeqCst);
     }
-    extern "C" {
-        fn signal(signum: i32, handler: extern "C" fn(i32)) -> usize;
-    }
-    const SIGINT: i32 = 2;
-    const SIGTERM: i32 = 15;
-    // SAFETY: `signal` is the C library's; the handler only stores to an atomic, which is
-    // async-signal-safe, and lives for the whole program.
+    let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe, and lives for
+    // the whole program.
     unsafe {
-        signal(SIGINT, on_signal);
-        signal(SIGTERM, on_signal);
+        libc::signal(libc::SIGINT, handler);
+        libc::signal(libc::SIGTERM, handler);
     }
 }
 
