@@ -622,6 +622,55 @@ impl TrackerHandle {
 
 /// The running tracker: owns the capture and processing threads. Dropping it stops and joins
 /// them.
+///
+/// Tracking a robot through a folder of recorded frames (the webcam of the `camera` feature
+/// is another [`FrameSource`]):
+///
+/// ```
+/// use overcam::aruco::{Detector, DetectorParameters, Dictionary};
+/// use overcam::localize::{ImageFolder, Localizer, LocalizerConfig, RobotSpec};
+/// use overcam::localize::{Tracker, TrackerConfig};
+/// use overcam::pose::MarkerLengths;
+/// use overcam::{CameraModel, Distortion, Intrinsics};
+///
+/// # fn main() -> Result<(), Box<dyn std::error::Error>> {
+/// # let dir = tempfile::tempdir()?;
+/// # let dict = Dictionary::predefined("4x4_50")?;
+/// # for (i, robot_x) in [90, 100].into_iter().enumerate() {
+/// #     let mut img = image::GrayImage::from_pixel(160, 120, image::Luma([255]));
+/// #     for (id, x) in [(0, 20), (1, robot_x)] {
+/// #         let marker = overcam::aruco::marker_image(dict, id, 40, 1)?;
+/// #         image::imageops::replace(&mut img, &marker, x, 40);
+/// #     }
+/// #     img.save(dir.path().join(format!("{i}.png")))?;
+/// # }
+/// # let frames = dir.path();
+/// let camera = CameraModel::new(
+///     Intrinsics::new(300.0, 300.0, 79.5, 59.5, 0.0)?,
+///     Distortion::from_coeffs(&[0.0; 5])?,
+/// )?;
+/// let dictionary = Dictionary::predefined("4x4_50")?.clone();
+/// let detector = Detector::new(dictionary, DetectorParameters::default())?;
+/// // World marker 0 on the floor, robot marker 1 at floor height, both 5 cm across.
+/// let robots = vec![RobotSpec::new(1, 0.0)];
+/// let config = LocalizerConfig::new(0, robots, MarkerLengths::uniform(0.05)?);
+/// let localizer = Localizer::new(camera, detector, config)?;
+///
+/// let mut tracker = Tracker::new(TrackerConfig::default());
+/// let states = tracker.subscribe_all(); // before `run`, so that no state is missed
+/// tracker.run(ImageFolder::open(frames, None)?, localizer)?;
+/// let mut seen = 0;
+/// while let Some(state) = states.recv() {
+///     if let Some(robot) = state.robot(1).filter(|r| r.seen) {
+///         println!("frame {}: x {:.3} m, y {:.3} m", state.frame, robot.pose.x, robot.pose.y);
+///         seen += 1;
+///     }
+/// }
+/// tracker.wait();
+/// assert_eq!(seen, 2);
+/// # Ok(())
+/// # }
+/// ```
 pub struct Tracker {
     handle: TrackerHandle,
     threads: Vec<JoinHandle<()>>,
