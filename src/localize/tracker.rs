@@ -15,11 +15,11 @@
 
 use super::source::{Frame, FrameSource, SourceError};
 use super::{Localizer, Pose2, WorldJump, WorldPose};
-use nalgebra::Matrix3;
-use serde_json::{json, Value};
 use crossbeam_channel::{
     bounded, Receiver, RecvTimeoutError, SendTimeoutError, Sender, TrySendError,
 };
+use nalgebra::Matrix3;
+use serde_json::{json, Value};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, Weak};
@@ -555,7 +555,8 @@ impl TrackerHandle {
     }
 
     /// A queue of every state published from now on, holding at most `capacity` (at least
-    /// 1); when the consumer falls behind, the oldest queued states are dropped and counted.
+    /// 1, its slots allocated up front); when the consumer falls behind, the oldest queued
+    /// states are dropped and counted.
     pub fn subscribe(&self, capacity: usize) -> Subscription {
         self.add_subscription(capacity.max(1), false)
     }
@@ -1181,8 +1182,8 @@ mod tests {
     use crate::localize::{LocalizerConfig, RobotSpec};
     use crate::pose::MarkerLengths;
     use image::GrayImage;
-    use std::sync::atomic::AtomicUsize;
     use std::collections::VecDeque;
+    use std::sync::atomic::AtomicUsize;
 
     fn localizer() -> Localizer {
         let camera = CameraModel::new(
