@@ -26,6 +26,11 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard, Weak};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+/// The most states one subscription queues (about 20 minutes of a 60 fps camera). The slots
+/// are allocated when subscribing, so an absurd capacity is clamped here instead of failing
+/// to allocate.
+pub const MAX_SUBSCRIBER_CAPACITY: usize = 1 << 16;
+
 /// Default age after which a robot's pose is stale, milliseconds.
 pub const DEFAULT_STALE_MS: u64 = 500;
 /// Default queue length of a [`TrackerHandle::subscribe`] subscription, states.
@@ -554,11 +559,11 @@ impl TrackerHandle {
         }
     }
 
-    /// A queue of every state published from now on, holding at most `capacity` (at least
-    /// 1, its slots allocated up front); when the consumer falls behind, the oldest queued
-    /// states are dropped and counted.
+    /// A queue of every state published from now on, holding at most `capacity` states,
+    /// clamped to 1..=[`MAX_SUBSCRIBER_CAPACITY`] (the slots are allocated up front); when the
+    /// consumer falls behind, the oldest queued states are dropped and counted.
     pub fn subscribe(&self, capacity: usize) -> Subscription {
-        self.add_subscription(capacity.max(1), false)
+        self.add_subscription(capacity.clamp(1, MAX_SUBSCRIBER_CAPACITY), false)
     }
 
     /// A queue that never drops: processing waits while it is full. Only for consumers that
@@ -1451,6 +1456,21 @@ mod tests {
         assert_eq!(kept, [26, 27, 28, 29]);
         assert_eq!(slow.dropped(), 26);
         assert_eq!(t.stats().subscriber_dropped, 26);
+    }
+
+    #[test]
+    fn an_absurd_queue_capacity_is_clamped_not_fatal() {
+        let steps = (0..3).map(|_| Step::Frame(scene())).collect();
+        let (src, _) = scripted(steps, true);
+        let mut t = Tracker::new(TrackerConfig::default());
+        let huge = t.subscribe(usize::MAX);
+        t.run(src, localizer()).unwrap();
+        t.wait();
+        let mut kept = 0;
+        while huge.try_recv().is_some() {
+            kept += 1;
+        }
+        assert_eq!((kept, huge.dropped()), (3, 0));
     }
 
     #[test]
