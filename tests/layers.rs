@@ -29,6 +29,18 @@ const LAYERS: &[(&str, &[&str])] = &[
     ("localize", &["localize"]),
 ];
 
+/// `#[macro_export]` macros, which Rust places at the crate root (`crate::name`), with the
+/// module that defines them and whose layer they belong to.
+const EXPORTED_MACROS: &[(&str, &str)] = &[("__simd_twin", "simd")];
+
+/// The module a `crate::name` path stands for: `name`, or an exported macro's module.
+fn module_of(name: &str) -> &str {
+    EXPORTED_MACROS
+        .iter()
+        .find(|(m, _)| *m == name)
+        .map_or(name, |(_, module)| module)
+}
+
 /// The crate root's aggregators, which name every layer by design: the crate-wide error type
 /// and the fuzzing entry points (`#[doc(hidden)]`).
 const ROOT: &[&str] = &["lib", "error", "fuzzing"];
@@ -146,6 +158,7 @@ fn no_module_imports_a_higher_layer() {
         for (n, name) in names {
             let line = lines.get(n).copied().unwrap_or("");
             {
+                let name = module_of(&name).to_string();
                 if name.is_empty() || name == top {
                     continue;
                 }
