@@ -2,7 +2,6 @@
 //! that `?` carries any stage's error into one `Result<_, overcam::Error>`.
 
 use crate::localize::tracker::RecvError;
-use std::fmt;
 use thiserror::Error;
 
 /// Any error overcam's library returns.
@@ -57,17 +56,6 @@ pub enum Error {
     #[error(transparent)]
     Recv(#[from] RecvError),
 }
-
-impl fmt::Display for RecvError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            RecvError::Timeout => "no tracker state arrived in time",
-            RecvError::Ended => "the tracker has stopped and every state was received",
-        })
-    }
-}
-
-impl std::error::Error for RecvError {}
 
 #[cfg(test)]
 mod tests {

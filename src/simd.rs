@@ -74,7 +74,7 @@ pub fn intel_with_avx512f() -> bool {
 /// Defines a safe function that runs `body` compiled for a [`CpuLevel`]'s instructions when
 /// the CPU has them, else `body` as it is: the same code compiled twice, picked at run time.
 ///
-/// ```ignore
+/// ```text
 /// overcam::simd::twin! {
 ///     /// [`band_fast`] for the CPU.
 ///     fn band[L: Lane](job: &Band<'_>, out: &mut [u8], acc: &mut [L]) {

@@ -320,11 +320,13 @@ fn wait_timeout<'a, T>(c: &Condvar, g: MutexGuard<'a, T>, d: Duration) -> MutexG
 }
 
 /// Why [`Subscription::recv_timeout`] returned no state.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum RecvError {
     /// Nothing arrived in time.
+    #[error("no tracker state arrived in time")]
     Timeout,
     /// The tracker has stopped and the queue is empty.
+    #[error("the tracker has stopped and every state was received")]
     Ended,
 }
 
