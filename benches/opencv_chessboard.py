@@ -37,7 +37,7 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests" / "opencv"))
 from photo_sets import photo_sets  # noqa: E402  (the shared data, then tests/data)
 
-EXE = ROOT / "target" / "release" / "examples" / "bench_chessboard"
+EXE = ROOT / "target" / "release" / "bench_chessboard"
 FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
 SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.001)
 

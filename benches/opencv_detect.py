@@ -34,7 +34,7 @@ import cv2
 import benchjson
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-EXE = ROOT / "target" / "release" / "examples" / "bench_detect"
+EXE = ROOT / "target" / "release" / "bench_detect"
 
 
 def load_set(data, name):

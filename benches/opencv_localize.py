@@ -32,7 +32,7 @@ import numpy as np
 import benchjson
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-EXE = ROOT / "target" / "release" / "examples" / "bench_localize"
+EXE = ROOT / "target" / "release" / "bench_localize"
 
 
 def opencv_times(truth, blobs, runs, threads):

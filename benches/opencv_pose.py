@@ -94,7 +94,7 @@ def main():
     }
     if not args.no_build:
         subprocess.run(["cargo", "build", "--release", "-p", "overcam-tools", "--bin", "bench_pose"], cwd=ROOT, check=True)
-    exe = ROOT / "target" / "release" / "examples" / "bench_pose"
+    exe = ROOT / "target" / "release" / "bench_pose"
     ours = json.loads(subprocess.run([str(exe), str(args.seconds)], check=True, capture_output=True, text=True).stdout)
 
     def row(name, cv_rate, our_rate, our_name):
