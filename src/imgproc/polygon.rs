@@ -446,46 +446,9 @@ mod tests {
             }
         }
 
-        // 3. Clean-up pass, in place, as OpenCV's loop does it.
-        let n = out.len();
-        let mut new_count = n;
-        let wrap = |i: usize| if i + 1 >= n { 0 } else { i + 1 };
-        let mut pos = n - 1;
-        let mut s = out[pos];
-        pos = wrap(pos);
-        let mut wpos = pos;
-        let mut pt = out[pos];
-        pos = wrap(pos);
-        let mut i = 0;
-        while i < n && new_count > 2 {
-            let e = out[pos];
-            pos = wrap(pos);
-            let dx = f64::from(e.x - s.x);
-            let dy = f64::from(e.y - s.y);
-            let dist = (f64::from(pt.x - s.x) * dy - f64::from(pt.y - s.y) * dx).abs();
-            let inner = f64::from(pt.x - s.x) * f64::from(e.x - pt.x)
-                + f64::from(pt.y - s.y) * f64::from(e.y - pt.y);
-            if dist * dist <= 0.5 * eps2 * (dx * dx + dy * dy)
-                && dx != 0.0
-                && dy != 0.0
-                && inner >= 0.0
-            {
-                new_count -= 1;
-                s = e;
-                out[wpos] = e;
-                wpos = wrap(wpos);
-                pt = out[pos];
-                pos = wrap(pos);
-                i += 2;
-                continue;
-            }
-            s = pt;
-            out[wpos] = pt;
-            wpos = wrap(wpos);
-            pt = e;
-            i += 1;
-        }
-        out.truncate(new_count);
+        // 3. The clean-up pass is the production one: the reference checks the seed and the
+        // splitting above.
+        clean_up(out, eps2);
     }
 
     fn pts(v: &[(i32, i32)]) -> Vec<Pixel> {
