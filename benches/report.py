@@ -14,6 +14,12 @@ Two commands, both run by scripts/bench-all.sh with the OpenCV venv's Python:
       section (RUN/peers.md), and writes the whole file. Every ratio and every verdict is
       computed here from those numbers; the only fixed text is what each section compares.
 
+A third, run by scripts/bench-before-after.sh:
+
+  report.py compare --before RUN1 --after RUN2 --out FILE
+      every comparison of two runs side by side: ratios, overcam's and OpenCV's times, the
+      verdicts that changed.
+
 Ratios are OpenCV / overcam for times (and overcam / OpenCV for rates): above 1, overcam is
 faster; the speed goal is 2. For accuracy the ratio is OpenCV's error / overcam's error: the
 goal is 1 (at least as accurate as OpenCV).
@@ -135,9 +141,12 @@ class Summary:
     def __init__(self):
         self.rows = []  # (section, kind, label, ratio, goal text, met)
         self.missing = []  # sections without results
+        self.times = {}  # (section, label) -> (OpenCV, overcam) in milliseconds, for `compare`
 
-    def speed(self, section, label, opencv, overcam):
+    def speed(self, section, label, opencv, overcam, unit_ms=1.0):
+        """Times of one call (smaller is faster); `unit_ms` converts them to milliseconds."""
         r = opencv / overcam if overcam > 0 else float("inf")
+        self.times[(section, label)] = (opencv * unit_ms, overcam * unit_ms)
         self.rows.append((section, "speed", label, r, f"{SPEED_GOAL:g}x", r >= SPEED_GOAL))
         return r
 
@@ -325,7 +334,7 @@ def sec_pose(run, steps, summ):
            "|---|---:|---:|---|---:|---:|---:|---|"]
     for row in d["rows"]:
         c, o = row["opencv_poses_per_s"], row["overcam_poses_per_s"]
-        r = summ.speed(title, f"{row['opencv_call']} / {row['overcam_call']}", 1 / c, 1 / o)
+        r = summ.speed(title, f"{row['opencv_call']} / {row['overcam_call']}", 1 / c, 1 / o, 1e3)
         out.append(f"| {row['opencv_call']} | {c:,.0f} | {1e6 / c:.2f} | {row['overcam_call']} | {o:,.0f} | "
                    f"{1e6 / o:.2f} | {ratio_str(r)} | {verdict([('', r)])} |")
     out += ["",
@@ -415,8 +424,8 @@ def sec_calibrate(run, steps, summ):
                        "OpenCV cannot |")
             continue
         a, b = s["1"], s["default"]
-        r1 = summ.speed(title, f"{s['label']}, 1 thread", a["opencv_s"], a["overcam_s"])
-        r2 = summ.speed(title, f"{s['label']}, 2 threads", b["opencv_s"], b["overcam_s"])
+        r1 = summ.speed(title, f"{s['label']}, 1 thread", a["opencv_s"], a["overcam_s"], 1e3)
+        r2 = summ.speed(title, f"{s['label']}, 2 threads", b["opencv_s"], b["overcam_s"], 1e3)
         once = " †" if s.get("opencv_default_is_1_thread") else ""
         out.append(f"| {s['label']} | {s['images']} ({s['used_opencv']} / {s['used_overcam']}) | "
                    f"{fmt(a['opencv_s'], 3)} | {fmt(a['overcam_s'], 3)} | {ratio_str(r1)} | {fmt(b['opencv_s'], 3)}{once} | "
@@ -821,6 +830,15 @@ def summary_table(summ):
     return out
 
 
+def sections(run, steps, summ, quick):
+    """Every section of one run, in the order of the file; fills `summ`."""
+    body = []
+    for f in (sec_undistort, sec_detect, sec_detect_truth, sec_pose, sec_pose_truth, sec_chessboard,
+              sec_calibrate, sec_calibrate_truth, sec_localize):
+        body += f(run, steps, summ)
+    return body + sec_localize_truth(run, steps, summ, quick)
+
+
 def render(args):
     run = pathlib.Path(args.dir)
     m = json.loads((run / "machine.json").read_text())
@@ -828,11 +846,7 @@ def render(args):
     end_utc, end_load = utc_now(), loadavg()
     elapsed = datetime.datetime.now(datetime.timezone.utc).timestamp() - m["start_epoch"]
     summ = Summary()
-    body = []
-    for f in (sec_undistort, sec_detect, sec_detect_truth, sec_pose, sec_pose_truth, sec_chessboard,
-              sec_calibrate, sec_calibrate_truth, sec_localize):
-        body += f(run, steps, summ)
-    body += sec_localize_truth(run, steps, summ, m["quick"])
+    body = sections(run, steps, summ, m["quick"])
     body += sec_peers(run, steps)
 
     head = []
@@ -873,6 +887,57 @@ def render(args):
     print(f"wrote {args.out} ({len(summ.rows)} comparisons, {elapsed / 60:.1f} min)")
 
 
+def run_summary(run):
+    run = pathlib.Path(run)
+    m = json.loads((run / "machine.json").read_text())
+    summ = Summary()
+    sections(run, read_steps(run), summ, m["quick"])
+    return m, summ
+
+
+def pct(before, after):
+    return f"{(after / before - 1) * 100:+.0f} %" if before > 0 else ""
+
+
+def compare(args):
+    """One table of every comparison of two runs: before (an older commit) and after."""
+    mb, sb = run_summary(args.before)
+    ma, sa = run_summary(args.after)
+    key = lambda row: (row[0], row[1], row[2])  # noqa: E731
+    before = {key(r): r for r in sb.rows}
+    after = {key(r): r for r in sa.rows}
+    keys = list(before) + [k for k in after if k not in before]
+    run = lambda m: (f"`{m['commit'][:12]}` ({m['commit_subject'][:90]}), started {m['start_utc']}, "  # noqa: E731
+                     f"load {m['load_start']}" + (", QUICK" if m["quick"] else ""))
+    out = ["# Before and after", "",
+           f"Two runs of `scripts/bench-all.sh`, one after the other on this machine "
+           f"(`bash scripts/bench-before-after.sh {args.label}`), on the same rendered inputs and fixtures:", "",
+           f"- before: {run(mb)}", f"- after: {run(ma)}", "",
+           "Speed: the ratio is OpenCV's time / overcam's in that run; overcam's own time is compared too, "
+           "because OpenCV's time moves between runs as well. Accuracy: OpenCV's error / overcam's. A row in "
+           "one run only is marked —.", ""]
+    met = lambda rows: sum(1 for r in rows.values() if r[5])  # noqa: E731
+    out += [f"Goals met: before {met(before)} of {len(before)}, after {met(after)} of {len(after)}.", ""]
+    changed = [k for k in keys if k in before and k in after and before[k][5] != after[k][5]]
+    if changed:
+        out += ["Verdicts that changed:", ""]
+        out += [f"- {k[0]}: {k[2]}: {'met' if before[k][5] else 'NOT met'} -> {'met' if after[k][5] else 'NOT met'}"
+                for k in changed]
+        out.append("")
+    out += ["| section | comparison | ratio before | ratio after | overcam ms before | overcam ms after | "
+            "overcam change | OpenCV ms before | OpenCV ms after |", "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for k in keys:
+        b, a = before.get(k), after.get(k)
+        rat = lambda r: "—" if r is None else ("check " + ("met" if r[5] else "NOT met") if r[3] is None  # noqa: E731
+                                               else (ratio_str(r[3]) if r[1] == "speed" else f"{r[3]:.4f}"))
+        tb, ta = sb.times.get((k[0], k[2])), sa.times.get((k[0], k[2]))
+        ms = lambda t, i: f"{t[i]:.3f}" if t else ""  # noqa: E731
+        out.append(f"| {k[0]} | {k[2]} | {rat(b)} | {rat(a)} | {ms(tb, 1)} | {ms(ta, 1)} | "
+                   f"{pct(tb[1], ta[1]) if tb and ta else ''} | {ms(tb, 0)} | {ms(ta, 0)} |")
+    pathlib.Path(args.out).write_text("\n".join(out) + "\n")
+    print(f"wrote {args.out} ({len(keys)} comparisons)")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -883,11 +948,13 @@ def main():
     b = sub.add_parser("render")
     b.add_argument("--dir", required=True)
     b.add_argument("--out", required=True)
+    c = sub.add_parser("compare")
+    c.add_argument("--before", required=True, help="target/bench-all of the older run")
+    c.add_argument("--after", required=True, help="target/bench-all of the newer run")
+    c.add_argument("--label", default="REV", help="the revision argument of bench-before-after.sh")
+    c.add_argument("--out", required=True)
     args = ap.parse_args()
-    if args.cmd == "machine":
-        machine(args)
-    else:
-        render(args)
+    {"machine": machine, "render": render, "compare": compare}[args.cmd](args)
 
 
 if __name__ == "__main__":
