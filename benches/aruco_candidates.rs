@@ -34,7 +34,8 @@ fn image_1080p() -> (GrayImage, &'static str) {
             for x in x0..x0 + side {
                 let inner =
                     x >= x0 + cell && x < x0 + 5 * cell && y >= y0 + cell && y < y0 + 5 * cell;
-                let white = inner && ((x - x0) / cell + (y - y0) / cell + i as u32) % 2 == 0;
+                let white =
+                    inner && ((x - x0) / cell + (y - y0) / cell + i as u32).is_multiple_of(2);
                 img.put_pixel(x, y, image::Luma([if white { 230 } else { 25 }]));
             }
         }

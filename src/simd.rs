@@ -60,7 +60,11 @@ pub fn intel_with_avx512f() -> bool {
         static INTEL_512: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
         *INTEL_512.get_or_init(|| {
             // CPUID leaf 0: the vendor string, "GenuineIntel" in EBX, EDX, ECX.
-            let id = std::arch::x86_64::__cpuid(0);
+            // (Safe to call in newer Rust; the block is for the oldest compiler of
+            // rust-version.)
+            #[allow(unused_unsafe)]
+            // SAFETY: CPUID exists on every x86-64 CPU, and leaf 0 is always valid.
+            let id = unsafe { std::arch::x86_64::__cpuid(0) };
             let intel = (id.ebx, id.edx, id.ecx) == (0x756e_6547, 0x4965_6e69, 0x6c65_746e);
             intel && std::arch::is_x86_feature_detected!("avx512f")
         })

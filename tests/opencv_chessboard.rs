@@ -253,7 +253,7 @@ fn chessboard_matches_opencv() {
                 continue;
             }
         }
-        if direct > tol && board.cols % 2 == 0 && board.rows % 2 == 0 {
+        if direct > tol && board.cols.is_multiple_of(2) && board.rows.is_multiple_of(2) {
             // OpenCV turns an even×even board by 180° when the first corner of its last row
             // is above corner 0 (`order::opencv_order`); within EVEN_EVEN_TIE_PX of level,
             // its raw quad corners decide, which ours cannot see.

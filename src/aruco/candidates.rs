@@ -103,7 +103,7 @@ pub fn threshold_windows(params: &DetectorParameters) -> Option<Vec<u32>> {
         (0..n)
             .map(|i| {
                 let w = (min + i * step) as u32;
-                if w % 2 == 0 {
+                if w.is_multiple_of(2) {
                     w + 1
                 } else {
                     w

@@ -652,7 +652,7 @@ mod simd {
             a: *mut u8,
             b: *mut u8,
         ) {
-            debug_assert!(n % 4 == 0 && n <= self.jx.len());
+            debug_assert!(n.is_multiple_of(4) && n <= self.jx.len());
             let r = RowStart::new(k, i);
             let [k1, k2, p1, p2, k3, k4, k5, k6, ..] = k.k;
             let s = _mm256_set1_pd;

@@ -1130,7 +1130,7 @@ mod ssse3 {
             let lut = rel_offsets(stride);
             let group = 2 * GRAY_BLOCK;
             let n16 = n.min(rel.len()).min(base.len() * GRAY_BLOCK);
-            let aligned = stream && (row.as_ptr() as usize) % 16 == 0;
+            let aligned = stream && (row.as_ptr() as usize).is_multiple_of(16);
             while x + group <= n16 {
                 let j = x / GRAY_BLOCK;
                 let (b0, b1) = (base[j], base[j + 1]);
@@ -1217,8 +1217,13 @@ mod ssse3 {
             }
             if aligned {
                 // Orders the streamed stores before the border pass and before the row is
-                // handed back to other threads.
-                _mm_sfence();
+                // handed back to other threads. (Newer compilers call it safely from this
+                // `target_feature` function; the oldest of rust-version needs the block.)
+                #[allow(unused_unsafe)]
+                // SAFETY: SSE2 is part of x86-64; a fence has no precondition.
+                unsafe {
+                    _mm_sfence()
+                };
             }
         }
         while x + 4 <= n {

@@ -67,7 +67,7 @@ impl ThresholdScratch {
 /// [`MAX_THRESHOLD_WINDOW`].
 pub fn effective_window(win: u32) -> u32 {
     let w = win.clamp(3, MAX_THRESHOLD_WINDOW);
-    if w % 2 == 0 {
+    if w.is_multiple_of(2) {
         w.saturating_add(1)
     } else {
         w
@@ -386,7 +386,7 @@ struct FastTest {
 impl FastTest {
     /// The test for an effective window and integer δ, or `None` outside the proven range.
     fn new(win: u32, delta: i32) -> Option<Self> {
-        if !(3..=FAST_MAX_WIN).contains(&win) || win % 2 == 0 {
+        if !(3..=FAST_MAX_WIN).contains(&win) || win.is_multiple_of(2) {
             return None;
         }
         let area = win * win;

@@ -731,7 +731,7 @@ fn run_with(
         };
         let mut captured = false;
         if let Some((renderer, link)) = &camera {
-            if step % timing.frame_steps == 0 {
+            if step.is_multiple_of(timing.frame_steps) {
                 // The truth renders the frame; the camera path sees only the image.
                 let image = renderer
                     .frame(frame_noise_seed(seed, frames), truth, cube)?
@@ -773,7 +773,7 @@ fn run_with(
             collisions += 1;
         }
         touching = contact;
-        if captured || step % timing.trace_steps == 0 {
+        if captured || step.is_multiple_of(timing.trace_steps) {
             trace.push(TraceSample {
                 t_s: t,
                 truth,

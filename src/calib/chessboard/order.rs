@@ -50,7 +50,7 @@ pub fn opencv_order(
     let even_black = count[1] == 0 || sum[0] / count[0] as f64 <= sum[1] / count[1] as f64;
     // The outer square at each board corner has the parity of the inner square there, seen
     // from (0, 0): top-right `cols`, bottom-left `rows`, bottom-right `cols + rows`.
-    let black = |parity: usize| (parity % 2 == 0) == even_black;
+    let black = |parity: usize| parity.is_multiple_of(2) == even_black;
     let starts = [
         (0, 0, 0),
         (0, cols - 1, cols),
@@ -136,7 +136,7 @@ fn odd_odd_start(m: &[Vec<Point2<f32>>], even_black: bool) -> (usize, usize) {
     }
     // Squares (a, b), a in 0..=cols, b in 0..=rows; square (a, b) spans v[b..=b+1][a..=a+1].
     let (nx, ny) = (cols + 1, rows + 1);
-    let black = |a: usize, b: usize| ((a + b) % 2 == 0) == even_black;
+    let black = |a: usize, b: usize| (a + b).is_multiple_of(2) == even_black;
     // Lattice order of a square's corners (v offsets) and of the squares across them.
     let mut corner_off = [(0, 0), (1, 0), (1, 1), (0, 1)];
     let mut across = [(-1, -1), (1, -1), (1, 1), (-1, 1)];
