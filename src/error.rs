@@ -16,6 +16,12 @@ pub enum Error {
     /// A marker dictionary problem.
     #[error(transparent)]
     Dictionary(#[from] crate::aruco::DictionaryError),
+    /// A ChArUco or grid board cannot be built, drawn or matched.
+    #[error(transparent)]
+    Board(#[from] crate::aruco::BoardError),
+    /// A board description file cannot be read or describes no valid board.
+    #[error(transparent)]
+    BoardFile(#[from] crate::aruco::BoardFileError),
     /// A rotation or pose problem.
     #[error(transparent)]
     Pose(#[from] crate::pose::PoseError),
@@ -106,6 +112,10 @@ mod tests {
                 .unwrap_err(),
                 "ParamsFile",
             ),
+            (
+                via(crate::aruco::BoardError::DuplicateId { id: 3 }).unwrap_err(),
+                "Board",
+            ),
             (via(RecvError::Timeout).unwrap_err(), "Recv"),
             (via(RecvError::Ended).unwrap_err(), "Recv"),
         ];
@@ -117,6 +127,7 @@ mod tests {
                 Error::DictionarySearch(_) => "DictionarySearch",
                 Error::ParamsFile(_) => "ParamsFile",
                 Error::Recv(_) => "Recv",
+                Error::Board(_) => "Board",
                 _ => "another",
             };
             assert_eq!(matched, variant, "{err}");

@@ -14,6 +14,8 @@ mod calib_files;
 mod opencv_calibrate;
 #[path = "opencv_candidates.rs"]
 mod opencv_candidates;
+#[path = "opencv_charuco.rs"]
+mod opencv_charuco;
 #[path = "opencv_chessboard.rs"]
 mod opencv_chessboard;
 #[path = "opencv_decode.rs"]

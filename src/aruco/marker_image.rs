@@ -13,7 +13,13 @@ pub const DEFAULT_QUIET_ZONE_CELLS: u32 = 1;
 
 /// Cell (row, col) of the tiny marker image of `cells = n + 2·border` per side: white when inside
 /// the data area and the marker's bit is 1, black elsewhere (the border).
-fn tiny_white(dict: &Dictionary, code: u64, border: usize, row: usize, col: usize) -> bool {
+pub(super) fn tiny_white(
+    dict: &Dictionary,
+    code: u64,
+    border: usize,
+    row: usize,
+    col: usize,
+) -> bool {
     let n = dict.marker_size();
     let (Some(r), Some(c)) = (row.checked_sub(border), col.checked_sub(border)) else {
         return false;
@@ -74,7 +80,7 @@ pub fn marker_image(
 }
 
 /// A number for SVG: at most 6 decimals, no trailing zeros.
-fn num(x: f64) -> String {
+pub(super) fn num(x: f64) -> String {
     let s = format!("{x:.6}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     if s == "-0" {
@@ -84,7 +90,7 @@ fn num(x: f64) -> String {
     }
 }
 
-fn xml_escape(text: &str) -> String {
+pub(super) fn xml_escape(text: &str) -> String {
     text.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

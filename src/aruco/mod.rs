@@ -2,10 +2,14 @@
 //! identification, printable marker images ([`marker_image`], [`marker_svg`]), and the detector
 //! ([`Detector`]: grey image → candidates → decoded, refined markers) with its parameters
 //! ([`DetectorParameters`], OpenCV's YAML files included). [`DictionarySearch`] finds which
-//! dictionary a set of photos uses.
+//! dictionary a set of photos uses. Boards of markers: [`CharucoBoard`] (found by
+//! [`CharucoDetector`]) and [`GridBoard`], described in files by [`BoardSpec`].
 
 pub(crate) mod bits;
+mod board;
+mod board_file;
 pub(crate) mod candidates;
+mod charuco;
 mod detector;
 mod dictionary;
 mod dictionary_search;
@@ -18,6 +22,11 @@ mod split;
 mod types;
 pub mod verify;
 
+pub use board::{
+    chessboard_image, chessboard_svg, BoardError, CharucoBoard, GridBoard, MatchedPoints,
+};
+pub use board_file::{Board, BoardFileError, BoardSpec, MAX_BOARD_FILE_BYTES};
+pub use charuco::{CharucoDetection, CharucoDetector, CharucoParameters};
 pub use detector::{validate as validate_parameters, Detector, MAX_CANONICAL_SIDE};
 pub use dictionary::{
     Dictionary, Identified, MarkerBits, MAX_DICTIONARY_FILE_BYTES, MAX_MARKER_SIZE, MIN_MARKER_SIZE,

@@ -13,6 +13,8 @@ mod cli;
 mod cli_calibrate;
 #[path = "cli_cameras.rs"]
 mod cli_cameras;
+#[path = "cli_charuco.rs"]
+mod cli_charuco;
 #[path = "cli_chessboard.rs"]
 mod cli_chessboard;
 #[path = "cli_demo.rs"]

@@ -3,8 +3,10 @@
 //! processed), 2 the command could not run at all (bad arguments, unreadable calibration).
 
 mod annotate;
+mod board;
 mod calibrate;
 mod cameras;
+mod charuco;
 mod chessboard;
 mod common;
 mod demo;
@@ -36,6 +38,8 @@ enum Command {
     Detect(detect::Args),
     /// Find chessboard inner corners (OpenCV's order): one JSON line per image.
     Chessboard(chessboard::Args),
+    /// Find ChArUco board corners (OpenCV's CharucoDetector contract): one JSON line per image.
+    Charuco(charuco::Args),
     /// Undistort images with a calibration file.
     Undistort(undistort::Args),
     /// Track robots in the world frame (camera, images or the synthetic arena): one JSON line
@@ -43,6 +47,9 @@ enum Command {
     Localize(localize::Args),
     /// Draw a marker to print: PNG identical to OpenCV's generateImageMarker, or SVG to scale.
     Marker(marker::Args),
+    /// Draw a ChArUco board, a grid of markers or a chessboard to print: SVG to scale, or PNG
+    /// identical to OpenCV's generateImage.
+    Board(board::Args),
     /// Run the experiment on the built-in course (odometry alone against camera-corrected,
     /// several seeds): prints the table, writes results.json and PNG plots.
     Demo(demo::Args),
@@ -64,9 +71,11 @@ pub fn main() -> ExitCode {
         Command::Calibrate(args) => calibrate::run(args, &limits),
         Command::Detect(args) => detect::run(args, &limits),
         Command::Chessboard(args) => chessboard::run(args, &limits),
+        Command::Charuco(args) => charuco::run(args, &limits),
         Command::Undistort(args) => undistort::run(args, &limits),
         Command::Localize(args) => localize::run(args, &limits),
         Command::Marker(args) => marker::run(args),
+        Command::Board(args) => board::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Cameras(args) => cameras::run(args),
     };

@@ -1,0 +1,223 @@
+"""ChArUco and grid boards: OpenCV's geometry and images (area `charuco`).
+
+Writes into `out/`:
+- `boards.json`: for ChArUco boards (sizes, lengths, layouts, first ids) OpenCV's marker ids
+  and object corners (`getIds`, `getObjPoints`), chessboard corners (`getChessboardCorners`),
+  and `checkCharucoCornersCollinear` on id lists (the nearest markers, `getNearestMarkerIdx`,
+  are not exposed to Python in 4.14: the detection fixtures test them through interpolation);
+  for grid boards the ids and object corners;
+- `images.json` + `images/*.png`: `generateImage` of ChArUco and grid boards for several sizes,
+  margins and border widths (combinations OpenCV refuses are listed with `"error": true`).
+- `detect.json` (+ `views/*.png`): `CharucoDetector.detectBoard` (default parameters) on the
+  shared ChArUco photos and on views rendered here (a `generateImage` board warped by a random
+  homography, blurred, with noise, partly outside the frame or occluded; their true corner
+  positions are stored): ChArUco ids and corners, marker ids and corners, and the corners
+  interpolated from OpenCV's own markers (`detectBoard` with markers given).
+The rendered inputs are generated here from a fixed seed.
+"""
+
+import json
+import pathlib
+
+import cv2
+import numpy as np
+
+CHARUCO = [
+    # squares, square length, marker length, dictionary, legacy, first id
+    ((5, 7), 0.04, 0.02, "DICT_4X4_50", False, 0),
+    ((7, 5), 0.04, 0.03, "DICT_5X5_100", False, 0),
+    ((8, 6), 0.015, 0.012, "DICT_4X4_50", False, 0),
+    ((8, 6), 0.015, 0.012, "DICT_4X4_50", True, 0),
+    ((5, 4), 1.0, 0.8, "DICT_6X6_250", True, 10),
+    ((12, 9), 0.06, 0.047, "DICT_5X5_100", False, 0),
+    ((18, 9), 0.015, 0.012, "DICT_4X4_250", False, 0),
+    ((3, 3), 0.035, 0.026, "DICT_4X4_50", False, 0),
+    ((2, 2), 1.0, 0.5, "DICT_4X4_50", True, 7),
+]
+GRID = [
+    # markers, marker length, separation, dictionary, first id
+    ((4, 3), 0.04, 0.01, "DICT_4X4_50", 0),
+    ((5, 7), 0.05, 0.0125, "DICT_6X6_250", 3),
+    ((1, 1), 1.0, 0.3, "DICT_4X4_50", 0),
+    ((6, 2), 1.0, 0.3, "DICT_5X5_100", 20),
+]
+SIZES = [(600, 500), (500, 700), (1000, 1000), (333, 517), (1234, 873), (2480, 3508)]
+MARGINS = [0, 10, 23]
+
+
+def charuco_board(squares, s, m, dname, legacy, first):
+    d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dname))
+    probe = cv2.aruco.CharucoBoard(squares, s, m, d)
+    n = len(probe.getIds())
+    b = cv2.aruco.CharucoBoard(squares, s, m, d, np.arange(first, first + n, dtype=np.int32))
+    b.setLegacyPattern(legacy)
+    return b
+
+
+def grid_board(markers, m, g, dname, first):
+    d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dname))
+    n = markers[0] * markers[1]
+    return cv2.aruco.GridBoard(markers, m, g, d, np.arange(first, first + n, dtype=np.int32))
+
+
+def floats(a):
+    return np.asarray(a, dtype=np.float64).tolist()
+
+
+def generate(out: pathlib.Path, data: pathlib.Path) -> None:
+    rng = np.random.default_rng(19)
+    boards = {"charuco": [], "grid": []}
+    for squares, s, m, dname, legacy, first in CHARUCO:
+        b = charuco_board(squares, s, m, dname, legacy, first)
+        ncorners = (squares[0] - 1) * (squares[1] - 1)
+        id_lists = [list(range(min(3, ncorners))), list(range(squares[0] - 1))]
+        for _ in range(6):
+            k = int(rng.integers(1, ncorners + 1))
+            id_lists.append(sorted(rng.choice(ncorners, size=k, replace=False).tolist()))
+        boards["charuco"].append({
+            "squares": squares, "square_length": s, "marker_length": m, "dict": dname,
+            "legacy": legacy, "first_id": first,
+            "ids": b.getIds().ravel().tolist(),
+            "obj_points": [floats(o) for o in b.getObjPoints()],
+            "chessboard_corners": floats(b.getChessboardCorners()),
+            "collinear": [{"ids": ids, "collinear": bool(b.checkCharucoCornersCollinear(
+                np.array(ids, dtype=np.int32)))} for ids in id_lists],
+        })
+    for markers, m, g, dname, first in GRID:
+        b = grid_board(markers, m, g, dname, first)
+        boards["grid"].append({
+            "markers": markers, "marker_length": m, "separation": g, "dict": dname, "first_id": first,
+            "ids": b.getIds().ravel().tolist(), "obj_points": [floats(o) for o in b.getObjPoints()],
+        })
+    (out / "boards.json").write_text(json.dumps(boards))
+
+    (out / "images").mkdir()
+    cases = []
+
+    def draw(kind, k, board, size, margin, border, desc):
+        case = dict(desc, kind=kind, board=k, size=size, margin=margin, border=border)
+        try:
+            img = board.generateImage(size, marginSize=margin, borderBits=border)
+        except cv2.error:
+            case["error"] = True
+            cases.append(case)
+            return
+        file = f"images/{kind}{k}_{size[0]}x{size[1]}_m{margin}_b{border}.png"
+        cv2.imwrite(str(out / file), img)
+        case["file"] = file
+        cases.append(case)
+
+    for k, (squares, s, m, dname, legacy, first) in enumerate(CHARUCO):
+        b = charuco_board(squares, s, m, dname, legacy, first)
+        for size in SIZES:
+            for margin in MARGINS:
+                for border in (1, 2):
+                    if size == (2480, 3508) and (margin, border) != (23, 1):
+                        continue  # one A4-at-300-dpi print per board keeps the fixtures small
+                    draw("charuco", k, b, size, margin, border, {})
+    for k, (markers, m, g, dname, first) in enumerate(GRID):
+        b = grid_board(markers, m, g, dname, first)
+        for size in [(600, 600), (600, 500), (801, 433)]:
+            for margin in (0, 10):
+                for border in (1, 2):
+                    draw("grid", k, b, size, margin, border, {})
+    (out / "images.json").write_text(json.dumps(cases, indent=0))
+    generate_detection(out, data)
+
+
+# Detection: the shared ChArUco photos and views rendered here (a board image from
+# generateImage warped by a known homography, partly outside the frame, partly occluded).
+PHOTO_SETS = ["pycalib-gopro-charuco"]
+VIEWS = [
+    # board index in CHARUCO, image size, views, occlude
+    (1, (1280, 960), 8, False),
+    (5, (1280, 960), 6, True),
+    (3, (1024, 768), 6, False),
+    (6, (1280, 720), 4, True),
+]
+
+
+def detector_for(squares, s, m, dname, legacy, first):
+    board = charuco_board(squares, s, m, dname, legacy, first)
+    return board, cv2.aruco.CharucoDetector(board)
+
+
+def detection(det, gray):
+    cc, ci, mc, mi = det.detectBoard(gray)
+    out = {
+        "charuco_ids": [] if ci is None else ci.ravel().tolist(),
+        "charuco_corners": [] if cc is None else floats(cc.reshape(-1, 2)),
+        "marker_ids": [] if mi is None else mi.ravel().tolist(),
+        "marker_corners": [floats(c.reshape(4, 2)) for c in mc],
+    }
+    # The interpolation alone, from OpenCV's own markers.
+    if mi is not None and len(mi):
+        cc2, ci2, _, _ = det.detectBoard(gray, markerCorners=mc, markerIds=mi)
+        out["from_markers_ids"] = [] if ci2 is None else ci2.ravel().tolist()
+        out["from_markers_corners"] = [] if cc2 is None else floats(cc2.reshape(-1, 2))
+    return out
+
+
+def random_view(rng, board_px, size, partial):
+    """A homography from the board image to a view: tilted up to ~50 degrees, rotated, and
+    with `partial` shifted so that part of the board leaves the frame."""
+    bw, bh = board_px
+    w, h = size
+    src = np.float32([[0, 0], [bw, 0], [bw, bh], [0, bh]])
+    scale = rng.uniform(0.55, 0.85) * min(w / bw, h / bh)
+    cx, cy = w / 2 + rng.uniform(-0.1, 0.1) * w, h / 2 + rng.uniform(-0.1, 0.1) * h
+    if partial:
+        cx += rng.choice([-1, 1]) * rng.uniform(0.25, 0.4) * w
+    ang = rng.uniform(-np.pi, np.pi)
+    rot = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+    pts = (src - [bw / 2, bh / 2]) * scale
+    # perspective: shrink one side
+    k = rng.uniform(0.0, 0.35)
+    side = rng.integers(0, 4)
+    idx = [(side + i) % 4 for i in range(2)]
+    pts[idx] *= 1 - k
+    dst = np.float32(pts @ rot.T + [cx, cy])
+    return cv2.getPerspectiveTransform(src, dst)
+
+
+def generate_detection(out: pathlib.Path, data: pathlib.Path) -> None:
+    rng = np.random.default_rng(1919)
+    (out / "views").mkdir()
+    cases = []
+    for name in PHOTO_SETS:
+        meta = json.loads((data / name / "set.json").read_text())
+        key = (tuple(meta["squares"]), meta["square_length"], meta["marker_length"], meta["dictionary"],
+               meta["legacy_pattern"], 0)
+        _, det = detector_for(*key)
+        for img in sorted((data / name).glob("*.jpg")):
+            gray = cv2.imread(str(img), cv2.IMREAD_GRAYSCALE)  # as overcam::image_io::open_gray
+            cases.append(dict(detection(det, gray), image=f"data:{name}/{img.name}",
+                              board=dict(zip(["squares", "square_length", "marker_length", "dict",
+                                              "legacy", "first_id"], key))))
+    for k, size, n, occlude in VIEWS:
+        key = CHARUCO[k]
+        board, det = detector_for(*key)
+        squares = key[0]
+        px = 60
+        bimg = board.generateImage((squares[0] * px + 2 * px, squares[1] * px + 2 * px), marginSize=px)
+        for v in range(n):
+            hmat = random_view(rng, bimg.shape[::-1], size, partial=(v % 3 == 2))
+            view = cv2.warpPerspective(bimg, hmat, size, flags=cv2.INTER_LINEAR, borderValue=200)
+            # Soften and add noise, as a camera would.
+            view = cv2.GaussianBlur(view, (3, 3), 0.8)
+            noise = rng.normal(0, 3.0, view.shape)
+            view = np.clip(view.astype(np.float64) * 0.8 + 30 + noise, 0, 255).astype(np.uint8)
+            if occlude and v % 2 == 1:
+                x0, y0 = int(rng.uniform(0.3, 0.6) * size[0]), int(rng.uniform(0.3, 0.6) * size[1])
+                view[y0:y0 + size[1] // 6, x0:x0 + size[0] // 8] = 90
+            file = f"views/board{k}_{v}.png"
+            cv2.imwrite(str(out / file), view)
+            # True corner positions: the board's corners in the board image (a square edge lies
+            # half a pixel before the first pixel of the square, pixel centres at integers),
+            # through the warp (which maps pixel centres to pixel centres).
+            obj = board.getChessboardCorners()[:, :2] / key[1] * px + px - 0.5
+            true = cv2.perspectiveTransform(obj.reshape(-1, 1, 2).astype(np.float64), hmat).reshape(-1, 2)
+            cases.append(dict(detection(det, view), image=file, truth=floats(true),
+                              board=dict(zip(["squares", "square_length", "marker_length", "dict",
+                                              "legacy", "first_id"], key))))
+    (out / "detect.json").write_text(json.dumps(cases))

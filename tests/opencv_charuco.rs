@@ -1,0 +1,353 @@
+//! ChArUco and grid boards against OpenCV 4.14 (fixtures: `tests/opencv/xc_charuco.py`, area
+//! `charuco`):
+//! - marker ids and object corners, ChArUco corners and the collinearity check equal
+//!   `CharucoBoard`'s and `GridBoard`'s (object points to OpenCV's `float`, 1e-6 of a unit);
+//! - `CharucoBoard::image` and `GridBoard::image` equal `generateImage` pixel for pixel, and
+//!   refuse exactly the sizes OpenCV refuses.
+
+use crate::common;
+
+use overcam::aruco::{CharucoBoard, Dictionary, GridBoard};
+use serde_json::Value;
+
+fn dictionary(name: &str) -> Dictionary {
+    Dictionary::predefined(name).unwrap().clone()
+}
+
+fn pair(v: &Value) -> (u32, u32) {
+    (v[0].as_u64().unwrap() as u32, v[1].as_u64().unwrap() as u32)
+}
+
+fn charuco(b: &Value) -> CharucoBoard {
+    CharucoBoard::new(
+        pair(&b["squares"]),
+        b["square_length"].as_f64().unwrap(),
+        b["marker_length"].as_f64().unwrap(),
+        dictionary(b["dict"].as_str().unwrap()),
+    )
+    .unwrap()
+    .with_first_id(b["first_id"].as_u64().unwrap() as u32)
+    .unwrap()
+    .legacy(b["legacy"].as_bool().unwrap())
+}
+
+fn grid(b: &Value) -> GridBoard {
+    GridBoard::new(
+        pair(&b["markers"]),
+        b["marker_length"].as_f64().unwrap(),
+        b["separation"].as_f64().unwrap(),
+        dictionary(b["dict"].as_str().unwrap()),
+    )
+    .unwrap()
+    .with_first_id(b["first_id"].as_u64().unwrap() as u32)
+    .unwrap()
+}
+
+/// OpenCV's object points are `float`: ours (f64) agree to its precision.
+const OBJ_TOL: f64 = 1e-6;
+
+fn same_points(ours: &[nalgebra::Point3<f64>], theirs: &Value, what: &str) {
+    let theirs = theirs.as_array().unwrap();
+    assert_eq!(ours.len(), theirs.len(), "{what}");
+    for (k, (o, t)) in ours.iter().zip(theirs).enumerate() {
+        for (a, b) in [o.x, o.y, o.z].iter().zip(t.as_array().unwrap()) {
+            let b = b.as_f64().unwrap();
+            assert!(
+                (a - b).abs() <= OBJ_TOL * b.abs().max(1.0),
+                "{what} point {k}: {o} vs {t}"
+            );
+        }
+    }
+}
+
+fn ids(v: &Value) -> Vec<u32> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap() as u32)
+        .collect()
+}
+
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:charuco"),
+    ignore = "needs target/opencv/charuco: bash tests/run.sh"
+)]
+#[test]
+fn board_geometry_equals_opencv() {
+    let Some(dir) = common::opencv_dir("charuco") else {
+        return;
+    };
+    let boards = common::read_json(&dir.join("boards.json"));
+    let mut checked = 0;
+    for b in boards["charuco"].as_array().unwrap() {
+        let board = charuco(b);
+        let what = format!("{}", b["squares"]);
+        assert_eq!(board.ids(), ids(&b["ids"]).as_slice(), "{what} ids");
+        let objects = b["obj_points"].as_array().unwrap();
+        assert_eq!(objects.len(), board.ids().len());
+        for (k, o) in objects.iter().enumerate() {
+            same_points(
+                &board.marker_object_corners(k).unwrap(),
+                o,
+                &format!("{what} marker {k}"),
+            );
+        }
+        same_points(
+            &board.corners(),
+            &b["chessboard_corners"],
+            &format!("{what} corners"),
+        );
+        for case in b["collinear"].as_array().unwrap() {
+            assert_eq!(
+                board.corners_collinear(&ids(&case["ids"])),
+                case["collinear"].as_bool().unwrap(),
+                "{what} collinear {case}"
+            );
+        }
+        checked += 1;
+    }
+    for b in boards["grid"].as_array().unwrap() {
+        let board = grid(b);
+        let what = format!("grid {}", b["markers"]);
+        assert_eq!(board.ids(), ids(&b["ids"]).as_slice(), "{what} ids");
+        for (k, o) in b["obj_points"].as_array().unwrap().iter().enumerate() {
+            same_points(
+                &board.marker_object_corners(k).unwrap(),
+                o,
+                &format!("{what} marker {k}"),
+            );
+        }
+        checked += 1;
+    }
+    assert!(checked >= 10, "{checked} boards");
+}
+
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:charuco"),
+    ignore = "needs target/opencv/charuco: bash tests/run.sh"
+)]
+#[test]
+fn board_images_equal_generate_image_pixel_for_pixel() {
+    let Some(dir) = common::opencv_dir("charuco") else {
+        return;
+    };
+    let boards = common::read_json(&dir.join("boards.json"));
+    let cases = common::read_json(&dir.join("images.json"));
+    let (mut drawn, mut refused) = (0, 0);
+    for case in cases.as_array().unwrap() {
+        let k = case["board"].as_u64().unwrap() as usize;
+        let (w, h) = pair(&case["size"]);
+        let margin = case["margin"].as_u64().unwrap() as u32;
+        let border = case["border"].as_u64().unwrap() as u32;
+        let ours = match case["kind"].as_str().unwrap() {
+            "charuco" => charuco(&boards["charuco"][k]).image(w, h, margin, border),
+            _ => grid(&boards["grid"][k]).image(w, h, margin, border),
+        };
+        if case["error"].as_bool() == Some(true) {
+            assert!(ours.is_err(), "OpenCV refuses {case}, we drew it");
+            refused += 1;
+            continue;
+        }
+        let ours = ours.unwrap_or_else(|e| panic!("{case}: OpenCV draws it, we fail: {e}"));
+        let theirs = image::open(dir.join(case["file"].as_str().unwrap()))
+            .unwrap()
+            .to_luma8();
+        assert_eq!(ours.dimensions(), theirs.dimensions(), "{case}");
+        let differing = ours
+            .pixels()
+            .zip(theirs.pixels())
+            .filter(|(a, b)| a != b)
+            .count();
+        if let Some((x, y, a, b)) = ours
+            .enumerate_pixels()
+            .zip(theirs.pixels())
+            .find(|((_, _, a), b)| a != b)
+            .map(|((x, y, a), b)| (x, y, a.0[0], b.0[0]))
+        {
+            panic!("{case}: {differing} pixels differ, first ({x}, {y}) ours {a} vs OpenCV {b}");
+        }
+        drawn += 1;
+    }
+    assert!(drawn > 250, "{drawn} images compared");
+    assert!(refused > 0, "no refused case was exercised");
+}
+
+/// Largest distance from OpenCV's corner when both start from OpenCV's markers, pixels.
+const FROM_MARKERS_TOL: f64 = 0.02;
+
+/// The median of some distances (pixels); 0 for none.
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn markers_of(case: &Value) -> Vec<overcam::aruco::Marker> {
+    let ids = ids(&case["marker_ids"]);
+    let corners = case["marker_corners"].as_array().unwrap();
+    ids.iter()
+        .zip(corners)
+        .map(|(&id, c)| {
+            let p = common::points(c);
+            overcam::aruco::Marker {
+                id,
+                corners: [p[0], p[1], p[2], p[3]],
+                hamming: 0,
+                inverted: false,
+            }
+        })
+        .collect()
+}
+
+fn detector_for(case: &Value) -> overcam::aruco::CharucoDetector {
+    overcam::aruco::CharucoDetector::new(
+        charuco(&case["board"]),
+        overcam::aruco::DetectorParameters::default(),
+        overcam::aruco::CharucoParameters::default(),
+    )
+    .unwrap()
+}
+
+fn image_of(dir: &std::path::Path, case: &Value) -> image::GrayImage {
+    let name = case["image"].as_str().unwrap();
+    let path = match name.strip_prefix("data:") {
+        Some(rel) => common::data_dir().expect("shared data").join(rel),
+        None => dir.join(name),
+    };
+    overcam::image_io::open_gray(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Distances between two id-keyed corner lists, over the ids both have.
+fn corner_distances(
+    ids_a: &[u32],
+    a: &[nalgebra::Point2<f64>],
+    ids_b: &[u32],
+    b: &[nalgebra::Point2<f64>],
+) -> Vec<f64> {
+    ids_a
+        .iter()
+        .zip(a)
+        .filter_map(|(id, p)| {
+            let k = ids_b.iter().position(|x| x == id)?;
+            Some((p - b[k]).norm())
+        })
+        .collect()
+}
+
+/// Given OpenCV's own markers, the interpolation and refinement give OpenCV's corners: the same
+/// ids, most corners bit for bit (the median difference is 0) and every one within [`FROM_MARKERS_TOL`]
+/// (measured: 1381 of 2483 identical, p99 3.7e-3 px, worst 1.9e-2 px; the predictions are
+/// OpenCV's to the bit, so the rest is cornerSubPix stopping at its 0.1 px step a little
+/// earlier or later).
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:charuco"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/charuco: bash tests/run.sh"
+)]
+#[test]
+fn corners_from_opencv_markers_equal_opencv() {
+    let (Some(dir), Some(_)) = (common::opencv_dir("charuco"), common::data_dir()) else {
+        return;
+    };
+    let cases = common::read_json(&dir.join("detect.json"));
+    let (mut boards, mut corners, mut worst) = (0, 0, 0.0f64);
+    let mut all = Vec::new();
+    for case in cases.as_array().unwrap() {
+        if case.get("from_markers_ids").is_none() {
+            continue;
+        }
+        let gray = image_of(&dir, case);
+        let det = detector_for(case).corners_from_markers(&gray, markers_of(case));
+        let want = ids(&case["from_markers_ids"]);
+        assert_eq!(det.charuco_ids, want, "{}: ChArUco ids", case["image"]);
+        let theirs = common::points(&case["from_markers_corners"]);
+        for (d, id) in corner_distances(&det.charuco_ids, &det.charuco_corners, &want, &theirs)
+            .into_iter()
+            .zip(&want)
+        {
+            assert!(
+                d <= FROM_MARKERS_TOL,
+                "{}: corner {id} {d} px from OpenCV's",
+                case["image"]
+            );
+            worst = worst.max(d);
+            all.push(d);
+        }
+        boards += usize::from(!want.is_empty());
+        corners += want.len();
+    }
+    all.sort_by(f64::total_cmp);
+    let q = |f: f64| all[((all.len() - 1) as f64 * f) as usize];
+    let exact = all.iter().filter(|&&d| d == 0.0).count();
+    eprintln!(
+        "from OpenCV's markers: {boards} boards, {corners} corners, worst {worst:.2e} px, \
+         median {:.2e}, p99 {:.2e}, {exact} identical",
+        q(0.5),
+        q(0.99)
+    );
+    assert!(
+        boards >= 20 && corners > 1000,
+        "{boards} boards, {corners} corners"
+    );
+}
+
+/// The whole detection on the shared ChArUco photos and the rendered views: the same marker ids
+/// and the same ChArUco ids as OpenCV, corners within 0.05 px median of OpenCV's; on the views,
+/// the mean distance to the true corners no worse than OpenCV's.
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:charuco"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/charuco: bash tests/run.sh"
+)]
+#[test]
+fn detect_board_matches_opencv_on_photos_and_views() {
+    let (Some(dir), Some(_)) = (common::opencv_dir("charuco"), common::data_dir()) else {
+        return;
+    };
+    let cases = common::read_json(&dir.join("detect.json"));
+    let (mut ours_err, mut theirs_err) = (Vec::new(), Vec::new());
+    let mut boards = 0;
+    for case in cases.as_array().unwrap() {
+        let gray = image_of(&dir, case);
+        let det = detector_for(case).detect_board(&gray).unwrap();
+        let what = case["image"].as_str().unwrap();
+        let mut ours_ids: Vec<u32> = det.markers.iter().map(|m| m.id).collect();
+        let mut their_ids = ids(&case["marker_ids"]);
+        ours_ids.sort_unstable();
+        their_ids.sort_unstable();
+        assert_eq!(ours_ids, their_ids, "{what}: marker ids");
+        let want = ids(&case["charuco_ids"]);
+        assert_eq!(det.charuco_ids, want, "{what}: ChArUco ids");
+        let theirs = common::points(&case["charuco_corners"]);
+        let d = corner_distances(&det.charuco_ids, &det.charuco_corners, &want, &theirs);
+        let med = median(d);
+        assert!(
+            med <= 0.05,
+            "{what}: corners {med} px (median) from OpenCV's"
+        );
+        if let Some(truth) = case.get("truth") {
+            let truth = common::points(truth);
+            for (&id, p) in det.charuco_ids.iter().zip(&det.charuco_corners) {
+                ours_err.push((p - truth[id as usize]).norm());
+            }
+            for (&id, p) in want.iter().zip(&theirs) {
+                theirs_err.push((p - truth[id as usize]).norm());
+            }
+        }
+        boards += usize::from(!want.is_empty());
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let (o, t) = (mean(&ours_err), mean(&theirs_err));
+    eprintln!(
+        "{boards} boards; rendered views: overcam {o:.4} px mean from the truth ({} corners), \
+         OpenCV {t:.4} px ({} corners)",
+        ours_err.len(),
+        theirs_err.len()
+    );
+    assert!(boards >= 20, "{boards} boards found");
+    assert!(!ours_err.is_empty());
+    assert!(
+        o <= t * 1.0001 + 1e-9,
+        "overcam {o} px, OpenCV {t} px from the truth"
+    );
+}
