@@ -351,3 +351,120 @@ fn detect_board_matches_opencv_on_photos_and_views() {
         "overcam {o} px, OpenCV {t} px from the truth"
     );
 }
+
+/// Calibration from ChArUco views (partial views included), against OpenCV's
+/// `calibrateCameraCharucoExtended` (standard and rational models) and, for the fisheye model
+/// that OpenCV cannot reach from ChArUco directly, its `matchImagePoints` + `fisheye.calibrate`:
+/// each from its own detections of the shared GoPro ChArUco photos; focal lengths within
+/// [`CALIB_FOCAL_TOL`] of OpenCV's, principal point within [`CALIB_CENTRE_TOL_PX`].
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:charuco"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/charuco: bash tests/run.sh"
+)]
+#[test]
+fn calibration_from_charuco_views_matches_opencv() {
+    use overcam::calib::{
+        calibrate, charuco_view, CalibrationOptions, DEFAULT_MIN_CHARUCO_CORNERS,
+    };
+    let (Some(dir), Some(data)) = (common::opencv_dir("charuco"), common::data_dir()) else {
+        return;
+    };
+    let sets = common::read_json(&dir.join("calibrate.json"));
+    for set in sets.as_array().unwrap() {
+        let name = set["set"].as_str().unwrap();
+        let meta = common::read_json(&data.join(name).join("set.json"));
+        let board = CharucoBoard::new(
+            pair(&meta["squares"]),
+            meta["square_length"].as_f64().unwrap(),
+            meta["marker_length"].as_f64().unwrap(),
+            dictionary(meta["dictionary"].as_str().unwrap()),
+        )
+        .unwrap()
+        .legacy(meta["legacy_pattern"].as_bool().unwrap());
+        let mut det = overcam::aruco::CharucoDetector::new(
+            board.clone(),
+            overcam::aruco::DetectorParameters::default(),
+            overcam::aruco::CharucoParameters::default(),
+        )
+        .unwrap();
+        let mut photos: Vec<_> = std::fs::read_dir(data.join(name))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == "jpg"))
+            .collect();
+        photos.sort();
+        let views: Vec<_> = photos
+            .iter()
+            .filter_map(|p| {
+                let gray = overcam::image_io::open_gray(p).unwrap();
+                let found = det.detect_board(&gray).unwrap();
+                charuco_view(&board, &found, DEFAULT_MIN_CHARUCO_CORNERS).ok()
+            })
+            .collect();
+        assert_eq!(
+            views.len() as u64,
+            set["views"].as_u64().unwrap(),
+            "{name}: views"
+        );
+        let size = common::image_size(set);
+        for (model, options) in [
+            ("standard", CalibrationOptions::default()),
+            (
+                "rational",
+                CalibrationOptions {
+                    rational: true,
+                    ..CalibrationOptions::default()
+                },
+            ),
+            (
+                "fisheye",
+                CalibrationOptions {
+                    lens: overcam::camera::LensModel::Fisheye,
+                    ..CalibrationOptions::default()
+                },
+            ),
+        ] {
+            let ours = calibrate(&views, size, &options).unwrap();
+            let k = &set["models"][model]["camera_matrix"];
+            let (fx, fy) = (k[0][0].as_f64().unwrap(), k[1][1].as_f64().unwrap());
+            let (cx, cy) = (k[0][2].as_f64().unwrap(), k[1][2].as_f64().unwrap());
+            let i = &ours.model.intrinsics;
+            eprintln!(
+                "{name} {model}: fx {:.3} / OpenCV {fx:.3}, fy {:.3} / {fy:.3}, cx {:.2} / {cx:.2}, \
+                 cy {:.2} / {cy:.2}, rms {:.4} / {:.4}",
+                i.fx,
+                i.fy,
+                i.cx,
+                i.cy,
+                ours.rms,
+                set["models"][model]["rms"].as_f64().unwrap()
+            );
+            assert!(
+                (i.fx / fx - 1.0).abs() <= CALIB_FOCAL_TOL,
+                "{name} {model}: fx {} vs {fx}",
+                i.fx
+            );
+            assert!(
+                (i.fy / fy - 1.0).abs() <= CALIB_FOCAL_TOL,
+                "{name} {model}: fy {} vs {fy}",
+                i.fy
+            );
+            assert!(
+                (i.cx - cx).abs() <= CALIB_CENTRE_TOL_PX,
+                "{name} {model}: cx {} vs {cx}",
+                i.cx
+            );
+            assert!(
+                (i.cy - cy).abs() <= CALIB_CENTRE_TOL_PX,
+                "{name} {model}: cy {} vs {cy}",
+                i.cy
+            );
+        }
+    }
+}
+
+/// Focal lengths of a ChArUco calibration against OpenCV's: within 0.5 % (issue 19).
+const CALIB_FOCAL_TOL: f64 = 0.005;
+
+/// Principal point against OpenCV's, pixels.
+const CALIB_CENTRE_TOL_PX: f64 = 2.0;

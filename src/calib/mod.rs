@@ -5,6 +5,7 @@
 //! with a re-check of an existing calibration on new photos.
 
 pub mod calibrate;
+mod charuco;
 pub mod chessboard;
 mod error;
 pub mod fisheye_start;
@@ -18,6 +19,7 @@ pub use calibrate::{
     board_object_points, calibrate, check_calibration, CalibrationOptions, CalibrationResult,
     CheckResult, RejectedView, StdDevs, View, MAX_POSE_CONDITION,
 };
+pub use charuco::{charuco_view, CharucoViewError, DEFAULT_MIN_CHARUCO_CORNERS};
 pub use chessboard::{
     adaptive_half_windows, find_chessboard, refine_corners, refine_corners_adaptive, BoardSize,
     ChessboardError, ChessboardParams, CALIB_SUBPIX_CRITERIA, CALIB_SUBPIX_HALF_WINDOW,

@@ -13,6 +13,9 @@ Writes into `out/`:
   homography, blurred, with noise, partly outside the frame or occluded; their true corner
   positions are stored): ChArUco ids and corners, marker ids and corners, and the corners
   interpolated from OpenCV's own markers (`detectBoard` with markers given).
+- `calibrate.json`: OpenCV's calibrations of the shared ChArUco photos from its own detections
+  (views with at least 6 corners, not collinear): `calibrateCameraCharucoExtended` with flags 0
+  and RATIONAL_MODEL, and `matchImagePoints` + `fisheye.calibrate`.
 The rendered inputs are generated here from a fixed seed.
 """
 
@@ -123,6 +126,7 @@ def generate(out: pathlib.Path, data: pathlib.Path) -> None:
                     draw("grid", k, b, size, margin, border, {})
     (out / "images.json").write_text(json.dumps(cases, indent=0))
     generate_detection(out, data)
+    generate_calibration(out, data)
 
 
 # Detection: the shared ChArUco photos and views rendered here (a board image from
@@ -221,3 +225,39 @@ def generate_detection(out: pathlib.Path, data: pathlib.Path) -> None:
                               board=dict(zip(["squares", "square_length", "marker_length", "dict",
                                               "legacy", "first_id"], key))))
     (out / "detect.json").write_text(json.dumps(cases))
+
+
+def generate_calibration(out: pathlib.Path, data: pathlib.Path) -> None:
+    """OpenCV's calibrations from its own ChArUco detections of the shared photos:
+    `calibrateCameraCharucoExtended` (flags 0 and RATIONAL_MODEL) and, as OpenCV has no
+    ChArUco path through cv::fisheye, `matchImagePoints` + `fisheye.calibrate`."""
+    results = []
+    for name in PHOTO_SETS:
+        meta = json.loads((data / name / "set.json").read_text())
+        key = (tuple(meta["squares"]), meta["square_length"], meta["marker_length"], meta["dictionary"],
+               meta["legacy_pattern"], 0)
+        board, det = detector_for(*key)
+        corners, ids, size = [], [], None
+        for img in sorted((data / name).glob("*.jpg")):
+            gray = cv2.imread(str(img), cv2.IMREAD_GRAYSCALE)
+            size = gray.shape[::-1]
+            cc, ci, _, _ = det.detectBoard(gray)
+            if ci is not None and len(ci) >= 6 and not board.checkCharucoCornersCollinear(ci):
+                corners.append(cc)
+                ids.append(ci)
+        entry = {"set": name, "views": len(corners), "image_size": list(size), "models": {}}
+        for model, flags in (("standard", 0), ("rational", cv2.CALIB_RATIONAL_MODEL)):
+            rms, k, d, *_ = cv2.aruco.calibrateCameraCharucoExtended(corners, ids, board, size, None, None,
+                                                                      flags=flags)
+            entry["models"][model] = {"rms": rms, "camera_matrix": floats(k), "dist_coeffs": floats(d.ravel())}
+        obj, imgp = [], []
+        for cc, ci in zip(corners, ids):
+            o, i = board.matchImagePoints(cc, ci)
+            obj.append(o.astype(np.float64).reshape(-1, 1, 3))
+            imgp.append(i.astype(np.float64).reshape(-1, 1, 2))
+        flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
+        crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-10)
+        rms, k, d, _, _ = cv2.fisheye.calibrate(obj, imgp, size, None, None, flags=flags, criteria=crit)
+        entry["models"]["fisheye"] = {"rms": rms, "camera_matrix": floats(k), "dist_coeffs": floats(d.ravel())}
+        results.append(entry)
+    (out / "calibrate.json").write_text(json.dumps(results, indent=1))
