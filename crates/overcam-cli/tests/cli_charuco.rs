@@ -301,3 +301,63 @@ fn bad_input_is_refused_with_the_reason() {
     assert!(found[0].get("error").is_some());
     assert_eq!(found[1]["charuco_ids"].as_array().unwrap().len(), 24);
 }
+
+/// `overcam calibrate --charuco` on the shared GoPro ChArUco photos: every photo is a view and
+/// the focal lengths are OpenCV's `calibrateCameraCharucoExtended` ones within 0.5 % (standard
+/// model) and its `fisheye.calibrate` ones (fisheye model).
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:charuco"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/charuco: bash tests/run.sh"
+)]
+#[test]
+fn calibrate_charuco_matches_opencv() {
+    let (Some(dir), Some(data)) = (common::opencv_dir("charuco"), common::data_dir()) else {
+        return;
+    };
+    let fixture = common::read_json(&dir.join("calibrate.json"));
+    let set = &fixture[0];
+    let photos = data.join(set["set"].as_str().unwrap());
+    let tmp = tempfile::tempdir().unwrap();
+    for model in ["standard", "fisheye"] {
+        let out_file = tmp.path().join(format!("{model}.yaml"));
+        let out = overcam(&[
+            "calibrate",
+            "--charuco",
+            "18x9",
+            "--square",
+            "0.015",
+            "--marker",
+            "0.012",
+            "--dictionary",
+            "DICT_4X4_250",
+            "--model",
+            model,
+            "--out",
+            out_file.to_str().unwrap(),
+            photos.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(summary["views_used"], set["views"], "{model}");
+        let k = &summary["camera_matrix"];
+        let want = &set["models"][model]["camera_matrix"];
+        for (r, c) in [(0, 0), (1, 1)] {
+            let (a, b) = (k[r][c].as_f64().unwrap(), want[r][c].as_f64().unwrap());
+            assert!(
+                (a / b - 1.0).abs() <= 0.005,
+                "{model}: K[{r}][{c}] {a} vs OpenCV {b}"
+            );
+        }
+        assert!(out_file.is_file());
+    }
+    // A ChArUco calibration needs the marker and the dictionary.
+    let out = overcam(&[
+        "calibrate",
+        "--charuco",
+        "18x9",
+        "--square",
+        "0.015",
+        photos.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+}

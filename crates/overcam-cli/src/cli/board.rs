@@ -13,7 +13,8 @@ use std::process::ExitCode;
 /// ids of a ChArUco board fit every dictionary's numbering.
 const MAX_BOARD_SIDE: u32 = 200;
 
-fn board_side(text: &str) -> Result<(u32, u32), String> {
+/// Value parser of a board size COLSxROWS, each 1 to [`MAX_BOARD_SIDE`].
+pub fn board_side(text: &str) -> Result<(u32, u32), String> {
     let (a, b) = text
         .split_once(['x', 'X'])
         .ok_or_else(|| format!("'{text}' is not COLSxROWS (e.g. 7x5)"))?;

@@ -23,6 +23,12 @@
 //! stderr, as for the other commands: a failed input); 0 otherwise. A photo that was read but
 //! shows no board, or is of another size, is only rejected.
 //!
+//! `--charuco COLSxROWS --square S --marker M --dictionary D` calibrates from a ChArUco board
+//! instead ([`overcam::aruco::CharucoDetector`], OpenCV's `detectBoard`): a photo is a view
+//! when at least `--min-corners` corners (default 6) are found and they are not all on one line
+//! ([`overcam::calib::charuco_view`]), so partial views near the image edges count; every
+//! `--model` applies, fisheye included.
+//!
 //! `--check FILE IMAGE...`: the intrinsics of FILE are kept, each photo's pose is estimated,
 //! and the JSON `{"calibration", "rms", "threshold_px", "drifted", "verdict", "per_view_rms",
 //! "rejected"}` is printed (rule in [`overcam::calib::check_calibration`]); exit code 1 on
@@ -45,10 +51,12 @@ use super::common::Failures;
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::Vector2;
+use overcam::aruco::{CharucoBoard, CharucoDetector, CharucoParameters, DetectorParameters};
 use overcam::calib::{
-    board_object_points, calibrate, check_calibration, find_chessboard, refine_corners_adaptive,
-    select_model, BoardSize, CalibModel, CalibrationOptions, CalibrationResult, ChessboardParams,
-    Selection, SubpixCriteria, View,
+    board_object_points, calibrate, charuco_view, check_calibration, find_chessboard,
+    refine_corners_adaptive, select_model, BoardSize, CalibModel, CalibrationOptions,
+    CalibrationResult, ChessboardParams, Selection, SubpixCriteria, View,
+    DEFAULT_MIN_CHARUCO_CORNERS,
 };
 use overcam::camera::{read_calibration, write_calibration, CalibFormat, Calibration, ImageSize};
 use overcam::image_io::ImageLimits;
@@ -108,8 +116,36 @@ pub enum Format {
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Inner corners of the chessboard, COLSxROWS (e.g. 9x6).
-    #[arg(long, value_name = "COLSxROWS")]
-    board: BoardSize,
+    #[arg(long, value_name = "COLSxROWS", required_unless_present = "charuco")]
+    board: Option<BoardSize>,
+    /// A ChArUco board instead of a chessboard: squares across x down, COLSxROWS (e.g. 7x5),
+    /// with --square (the square side), --marker and --dictionary. Partial views count: every
+    /// photo with at least --min-corners corners, not all on one line, is a view.
+    #[arg(
+        long,
+        value_name = "COLSxROWS",
+        value_parser = super::board::board_side,
+        conflicts_with_all = ["board", "camera", "camera_frames", "check"],
+        requires_all = ["marker", "dictionary", "square"]
+    )]
+    charuco: Option<(u32, u32)>,
+    /// ChArUco: side of a marker (black border included), metres; smaller than --square.
+    #[arg(long, value_name = "METRES", requires = "charuco", value_parser = super::common::number_in(MIN_SQUARE_M, MAX_SQUARE_M, "metres"))]
+    marker: Option<f64>,
+    /// ChArUco: the markers' dictionary, a predefined name (DICT_5X5_100) or a dictionary file.
+    #[arg(long, value_name = "NAME|FILE", requires = "charuco")]
+    dictionary: Option<String>,
+    /// ChArUco: OpenCV's legacy layout (before 4.6, and calib.io's boards).
+    #[arg(long, requires = "charuco")]
+    legacy: bool,
+    /// ChArUco: fewest corners of a view, 4 to 10000 (default 6, as OpenCV's DLT needs).
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = DEFAULT_MIN_CHARUCO_CORNERS,
+        value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(4..=10_000)
+    )]
+    min_corners: usize,
     /// Side of one square, metres, 0.0001 to 10 (required, except with --check, whose
     /// reprojection error does not depend on the scale).
     #[arg(
@@ -430,6 +466,89 @@ fn print(value: &Value) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The ChArUco board of `--charuco`, `--square`, `--marker`, `--dictionary`, `--legacy`.
+fn charuco_board(args: &Args, squares: (u32, u32), square: f64) -> anyhow::Result<CharucoBoard> {
+    let (Some(marker), Some(dictionary)) = (args.marker, &args.dictionary) else {
+        bail!("--charuco needs --marker and --dictionary");
+    };
+    let dict = super::common::load_dictionary(std::ffi::OsStr::new(dictionary))?;
+    Ok(CharucoBoard::new(squares, square, marker, dict)?.legacy(args.legacy))
+}
+
+/// ChArUco views of every photo, in parallel (one detector per worker), then the photos not
+/// of the majority size are rejected as in [`detect_all`]. Returns the accepted (path, image
+/// points), the rejected (path, reason), the size, and the views in the accepted order.
+#[allow(clippy::type_complexity)]
+fn detect_all_charuco(
+    images: &[PathBuf],
+    limits: &ImageLimits,
+    board: &CharucoBoard,
+    min_corners: usize,
+    failures: &mut Failures,
+) -> anyhow::Result<(
+    Vec<(PathBuf, Vec<Vector2<f64>>)>,
+    Vec<(PathBuf, String)>,
+    Option<ImageSize>,
+    Vec<View>,
+)> {
+    let params = CharucoParameters::default();
+    // Checked once, so that a bad board is one error.
+    CharucoDetector::new(board.clone(), DetectorParameters::default(), params)?;
+    let bar = progress(images.len(), "detecting the ChArUco board");
+    let found: Vec<Result<(ImageSize, View), (bool, String)>> = images
+        .par_iter()
+        .map_init(
+            || CharucoDetector::new(board.clone(), DetectorParameters::default(), params).ok(),
+            |det, path| {
+                let out = (|| {
+                    let det = det.as_mut().ok_or((false, "no detector".to_string()))?;
+                    let gray = super::common::open_gray(path, limits)
+                        .map_err(|e| (true, super::common::error_text(&e)))?;
+                    let size = ImageSize::new(gray.width(), gray.height())
+                        .map_err(|_| (false, "empty image".to_string()))?;
+                    let detection = det
+                        .detect_board(&gray)
+                        .map_err(|e| (false, format!("ChArUco detection failed: {e}")))?;
+                    let view = charuco_view(board, &detection, min_corners)
+                        .map_err(|e| (false, e.to_string()))?;
+                    Ok((size, view))
+                })();
+                bar.inc(1);
+                out
+            },
+        )
+        .collect();
+    bar.finish_and_clear();
+    let mut counts: HashMap<ImageSize, usize> = HashMap::new();
+    for (s, _) in found.iter().flatten() {
+        *counts.entry(*s).or_default() += 1;
+    }
+    let size = counts
+        .into_iter()
+        .max_by_key(|(s, n)| (*n, s.width, s.height))
+        .map(|(s, _)| s);
+    let (mut used, mut rejected, mut views) = (Vec::new(), Vec::new(), Vec::new());
+    for (p, f) in images.iter().zip(found) {
+        match f {
+            Ok((s, v)) if Some(s) == size => {
+                used.push((p.clone(), v.image_points.clone()));
+                views.push(v);
+            }
+            Ok((s, _)) => {
+                let want = size.map_or_else(String::new, |z| z.to_string());
+                rejected.push((p.clone(), format!("size {s} differs from {want}")));
+            }
+            Err((true, r)) => {
+                let reason = format!("unreadable: {r}");
+                failures.report(p, &reason);
+                rejected.push((p.clone(), reason));
+            }
+            Err((false, r)) => rejected.push((p.clone(), r)),
+        }
+    }
+    Ok((used, rejected, size, views))
+}
+
 fn views_from(used: &[(PathBuf, Vec<Vector2<f64>>)], board: BoardSize, square: f64) -> Vec<View> {
     let object = board_object_points(board.cols, board.rows, square);
     used.iter()
@@ -601,7 +720,17 @@ fn run_in_pool(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
         bail!("--frames needs --camera");
     }
     let mut failures = Failures::default();
-    let (used, rejected, size, total) = if capturing {
+    let (used, rejected, size, total, views) = if let Some(squares) = args.charuco {
+        let images = collect_images(&args.inputs)?;
+        let read: Vec<&Path> = images.iter().map(PathBuf::as_path).collect();
+        super::common::check_not_an_input(&file, &read)?;
+        let board = charuco_board(args, squares, square)?;
+        let c = detect_all_charuco(&images, limits, &board, args.min_corners, &mut failures)?;
+        (c.0, c.1, c.2, images.len(), c.3)
+    } else if capturing {
+        let Some(board) = args.board else {
+            bail!("--board is required");
+        };
         let frames = args.frames.unwrap_or(0);
         if frames < 3 {
             bail!("--frames {frames}: a calibration needs at least 3 views");
@@ -611,7 +740,7 @@ fn run_in_pool(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
             capture_views(
                 &mut source,
                 frames,
-                args.board,
+                board,
                 "frames",
                 &timings,
                 &mut failures,
@@ -620,19 +749,24 @@ fn run_in_pool(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
             capture(
                 args.camera.unwrap_or(0),
                 frames,
-                args.board,
+                board,
                 &timings,
                 &mut failures,
             )?
         };
-        (c.kept, c.rejected, c.size, c.frames_read)
+        let views = views_from(&c.kept, board, square);
+        (c.kept, c.rejected, c.size, c.frames_read, views)
     } else {
+        let Some(board) = args.board else {
+            bail!("--board is required");
+        };
         let images = collect_images(&args.inputs)?;
         let read: Vec<&Path> = images.iter().map(PathBuf::as_path).collect();
         super::common::check_not_an_input(&file, &read)?;
         let (used, rejected, size, _) =
-            detect_all(&images, limits, args.board, None, &timings, &mut failures);
-        (used, rejected, size, images.len())
+            detect_all(&images, limits, board, None, &timings, &mut failures);
+        let views = views_from(&used, board, square);
+        (used, rejected, size, images.len(), views)
     };
     let detected = timings.now();
     let fail = |msg: String| -> anyhow::Result<ExitCode> {
@@ -657,7 +791,6 @@ fn run_in_pool(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
         fix_principal_point: args.fix_principal_point,
         ..CalibrationOptions::default()
     };
-    let views = views_from(&used, args.board, square);
     let spinner = ProgressBar::new_spinner();
     spinner.set_message(format!("calibrating on {} views", views.len()));
     let fitted = match model {
@@ -731,13 +864,16 @@ fn run_check(
     file: &Path,
     timings: &Timings,
 ) -> anyhow::Result<ExitCode> {
+    let Some(board) = args.board else {
+        bail!("--check needs --board (a chessboard)");
+    };
     let cal = read_calibration(file)?;
     let images = collect_images(&args.inputs)?;
     let mut failures = Failures::default();
     let (used, rejected, _, other_sizes) = detect_all(
         &images,
         limits,
-        args.board,
+        board,
         cal.image_size,
         timings,
         &mut failures,
@@ -759,7 +895,7 @@ fn run_check(
         ))?;
         bail!("{error}");
     }
-    let views = views_from(&used, args.board, args.square.unwrap_or(1.0));
+    let views = views_from(&used, board, args.square.unwrap_or(1.0));
     let check = check_calibration(&cal.model, &views, cal.rms_px)?;
     print(&with_path(
         json!({
