@@ -387,6 +387,35 @@ def sec_chessboard(run, steps, summ):
     return out
 
 
+def sec_charuco(run, steps, summ):
+    d = load_json(run, "charuco.json")
+    title = "ChArUco detection"
+    if d is None:
+        return missing(title, "charuco", steps, summ)
+    out = [f"## {title}", "",
+           f"OpenCV {d['opencv']} `CharucoDetector(board).detectBoard(gray)` (default parameters: markers, "
+           "local-homography interpolation, cornerSubPix, minMarkers 2, checkMarkers) against overcam's "
+           "`CharucoDetector::detect_board` with the same defaults (`crates/overcam-tools/src/bin/bench_charuco.rs`, "
+           "release), on the same grey pixels (written by cv2 as PNG): the shared GoPro ChArUco photos and 1080p "
+           f"views of a 12x9 board warped by fixed homographies. ms per image: the median of {d['runs']} calls "
+           "after a warm-up, then the mean over the set. Issue 19's goal: at 1080p at most half of OpenCV's time.",
+           "", "| images | n | threads | OpenCV ms | overcam ms | ratio | corners (OpenCV / overcam) | goal ≥ 2x |",
+           "|---|---:|---:|---:|---:|---:|---|---|"]
+    same = True
+    for g in d["groups"]:
+        for threads in ("1", "2"):
+            m = g[threads]
+            r = summ.speed(title, f"{g['label']}, {threads} thread(s)", m["opencv_ms"], m["overcam_ms"])
+            same &= m["corners_opencv"] == m["corners_overcam"]
+            out.append(f"| {g['label']} | {g['n']} | {threads} | {fmt(m['opencv_ms'])} | {fmt(m['overcam_ms'])} | "
+                       f"{ratio_str(r)} | {m['corners_opencv']} / {m['corners_overcam']} | {verdict([('', r)])} |")
+    summ.boolean(title, "ChArUco corners found: as many as OpenCV on every set", same,
+                 "the ids themselves: tests/opencv_charuco.rs")
+    out += ["", f"Command: `.venv/bin/python benches/opencv_charuco.py --no-build --runs {d['runs']}`. "
+            f"{measured_note(d)}", ""]
+    return out
+
+
 def sec_calibrate(run, steps, summ):
     d = load_json(run, "calibrate.json")
     title = "Calibration, whole pipeline"
@@ -834,7 +863,7 @@ def sections(run, steps, summ, quick):
     """Every section of one run, in the order of the file; fills `summ`."""
     body = []
     for f in (sec_undistort, sec_detect, sec_detect_truth, sec_pose, sec_pose_truth, sec_chessboard,
-              sec_calibrate, sec_calibrate_truth, sec_localize):
+              sec_charuco, sec_calibrate, sec_calibrate_truth, sec_localize):
         body += f(run, steps, summ)
     return body + sec_localize_truth(run, steps, summ, quick)
 

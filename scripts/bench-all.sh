@@ -14,7 +14,7 @@
 #    calibration set `render_chessboards --views 100` into target/renders/calib100, read only by
 #    benches/opencv_calibrate.py) and the OpenCV fixtures the accuracy
 #    tests read (tests/opencv/crosscheck.py, areas renders, ippe, calibrate, localize);
-# 5. runs, in sequence, every side-by-side timing (benches/opencv_{undistort,detect,pose,
+# 5. runs, in sequence, every side-by-side timing (benches/opencv_{undistort,detect,pose,charuco,
 #    chessboard,calibrate,localize}.py --json), the peer comparison if
 #    crates/overcam-peers/src/main.rs exists, and the accuracy tables of tests/{detect,pose,calibrate,localize}_truth.rs;
 # 6. writes FILE (default BENCHMARKS.md) entirely from this run (benches/report.py render):
@@ -83,7 +83,7 @@ step() {
 
 PEERS=0
 [ -f crates/overcam-peers/src/main.rs ] && PEERS=1
-BINS=(bench_undistort bench_detect bench_pose bench_chessboard bench_localize
+BINS=(bench_undistort bench_detect bench_pose bench_chessboard bench_charuco bench_localize
           render_views render_chessboards render_arena)
 BIN_ARGS=()
 for e in "${BINS[@]}"; do BIN_ARGS+=(--bin "$e"); done
@@ -131,6 +131,7 @@ if [ "$QUICK" = 1 ]; then
   DETECT=(--rounds 1 --runs 1 --upscale 1)
   POSE=(--seconds 0.1)
   CHESS=(--runs 1 --max-images 3)
+  CHARUCO=(--runs 1 --views 2)
   CALIB=(--runs 1 --max-images 5)
   LOCALIZE=(--frames 4 --runs 1 --rounds 1)
   LOCALIZE_TRUTH_SKIP=(--skip default_arena_meets_the_targets)
@@ -139,6 +140,7 @@ else
   DETECT=(--rounds 3 --runs 7 --upscale 3)
   POSE=(--seconds 1.0)
   CHESS=(--runs 5)
+  CHARUCO=(--runs 7)
   CALIB=(--runs 3 --rendered-runs 1 --opencv-once-over 50)
   LOCALIZE=(--frames 20 --runs 5 --rounds 3)
   LOCALIZE_TRUTH_SKIP=()
@@ -149,6 +151,7 @@ step undistort "$PY" benches/opencv_undistort.py --data "$OVERCAM_DATA" --no-bui
 step detect "$PY" benches/opencv_detect.py --data "$OVERCAM_DATA" --no-build --no-write "${DETECT[@]}" --json "$RUN/detect.json"
 step pose "$PY" benches/opencv_pose.py --no-build --no-write "${POSE[@]}" --json "$RUN/pose.json"
 step chessboard "$PY" benches/opencv_chessboard.py --data "$OVERCAM_DATA" --no-build "${CHESS[@]}" --json "$RUN/chessboard.json"
+step charuco "$PY" benches/opencv_charuco.py --data "$OVERCAM_DATA" --no-build "${CHARUCO[@]}" --json "$RUN/charuco.json"
 step calibrate "$PY" benches/opencv_calibrate.py --data "$OVERCAM_DATA" "${CALIB[@]}" --json "$RUN/calibrate.json"
 step localize "$PY" benches/opencv_localize.py --no-build "${LOCALIZE[@]}" --json "$RUN/localize.json"
 if [ "$PEERS" = 1 ]; then
