@@ -468,3 +468,102 @@ const CALIB_FOCAL_TOL: f64 = 0.005;
 
 /// Principal point against OpenCV's, pixels.
 const CALIB_CENTRE_TOL_PX: f64 = 2.0;
+
+/// Through a 190-degree fisheye lens (views rendered by `xc_charuco.py` with a known
+/// Kannala-Brandt camera, boards up to ~70 degrees off the axis): without the camera overcam
+/// finds exactly OpenCV's ids (the OpenCV mode); given the camera it predicts each corner in
+/// the undistorted plane and must find at least as many corners, no further from the truth on
+/// average than OpenCV's (within [`FISHEYE_TIE`]). Measured: the same 317 corners, 0.0663 px
+/// against 0.0654 px: cornerSubPix pulls both predictions to the same saddle on these views,
+/// so the undistorted prediction does not yet buy accuracy here (see the stop's note).
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:charuco"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/charuco: bash tests/run.sh"
+)]
+#[test]
+fn fisheye_views_through_the_camera_match_opencv() {
+    use overcam::camera::{CameraModel, Distortion, Intrinsics};
+    let Some(dir) = common::opencv_dir("charuco") else {
+        return;
+    };
+    let cases = common::read_json(&dir.join("fisheye.json"));
+    let (mut ours, mut theirs, mut plain) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut n_ours, mut n_theirs) = (0, 0);
+    for case in cases.as_array().unwrap() {
+        let gray = image_of(&dir, case);
+        let k = &case["camera"]["camera_matrix"];
+        let d: Vec<f64> = case["camera"]["dist_coeffs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let camera = CameraModel::new(
+            Intrinsics::new(
+                k[0][0].as_f64().unwrap(),
+                k[1][1].as_f64().unwrap(),
+                k[0][2].as_f64().unwrap(),
+                k[1][2].as_f64().unwrap(),
+                0.0,
+            )
+            .unwrap(),
+            Distortion::fisheye([d[0], d[1], d[2], d[3]]).unwrap(),
+        )
+        .unwrap();
+        let truth = common::points(&case["truth"]);
+        let mut det = detector_for(case);
+        let without = det.detect_board(&gray).unwrap();
+        assert_eq!(
+            without.charuco_ids,
+            ids(&case["charuco_ids"]),
+            "{}: OpenCV mode",
+            case["image"]
+        );
+        for (&id, p) in without.charuco_ids.iter().zip(&without.charuco_corners) {
+            plain.push((p - truth[id as usize]).norm());
+        }
+        let mut det = det.with_camera(camera);
+        let with = det.detect_board(&gray).unwrap();
+        for (&id, p) in with.charuco_ids.iter().zip(&with.charuco_corners) {
+            ours.push((p - truth[id as usize]).norm());
+        }
+        for (&id, p) in ids(&case["charuco_ids"])
+            .iter()
+            .zip(common::points(&case["charuco_corners"]))
+        {
+            theirs.push((p - truth[id as usize]).norm());
+        }
+        n_ours += with.charuco_ids.len();
+        n_theirs += case["charuco_ids"].as_array().unwrap().len();
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+    eprintln!(
+        "fisheye views: through the camera {n_ours} corners, mean {:.4} px, worst {:.3} px; \
+         OpenCV {n_theirs} corners, mean {:.4} px, worst {:.3} px; overcam without the camera \
+         mean {:.4} px",
+        mean(&ours),
+        max(&ours),
+        mean(&theirs),
+        max(&theirs),
+        mean(&plain)
+    );
+    assert!(
+        n_theirs > 200,
+        "{n_theirs} OpenCV corners: the views should show the board"
+    );
+    assert!(
+        n_ours >= n_theirs,
+        "{n_ours} corners against OpenCV's {n_theirs}"
+    );
+    assert!(
+        mean(&ours) <= mean(&theirs) * FISHEYE_TIE,
+        "{} px vs OpenCV {} px",
+        mean(&ours),
+        mean(&theirs)
+    );
+}
+
+/// Mean corner error through the camera against OpenCV's, on the fisheye renders: at most 3 %
+/// more (the measured gap is 1.4 %, the noise of cornerSubPix stopping at 0.1 px steps).
+const FISHEYE_TIE: f64 = 1.03;

@@ -14,9 +14,10 @@ use super::detector::Detector;
 use super::error::DetectError;
 use super::params::DetectorParameters;
 use super::types::Marker;
+use crate::camera::{undistort_points, CameraModel, UndistortMode};
 use crate::imgproc::{corner_subpix, SubpixCriteria};
 use image::GrayImage;
-use nalgebra::Point2;
+use nalgebra::{Matrix3, Point2, SMatrix, SVector, Vector2, Vector3};
 use std::sync::Arc;
 
 /// The ChArUco options of OpenCV's `CharucoParameters` (without a camera matrix: corners are
@@ -58,6 +59,7 @@ pub struct CharucoDetector {
     board: CharucoBoard,
     detector: Detector,
     params: CharucoParameters,
+    camera: Option<CameraModel>,
 }
 
 impl CharucoDetector {
@@ -81,7 +83,29 @@ impl CharucoDetector {
             board,
             detector,
             params,
+            camera: None,
         })
+    }
+
+    /// Predicts the corners through `camera` (any lens model, the fisheye model included)
+    /// instead of in pixels: each marker's corners are undistorted to the normalized image
+    /// plane, where the view of a plane is exactly a homography, the corner is predicted
+    /// there (the mean of its two markers' predictions) and distorted back to pixels. Without
+    /// a camera the local homographies assume each marker's neighbourhood is projective, which
+    /// a wide lens breaks; OpenCV's own camera path is pinhole-only (one board pose, projected
+    /// with the standard model) and has no fisheye model. The refinement, the windows and the
+    /// checks are unchanged. Measured on 16 rendered 190-degree views (`tests/opencv_charuco.rs`):
+    /// the same corners as without the camera, as close to the truth, because cornerSubPix pulls
+    /// both predictions to the same saddle; the prediction matters where a corner's window is
+    /// small (its markers' corners are near) and the pixel prediction falls outside it.
+    pub fn with_camera(mut self, camera: CameraModel) -> Self {
+        self.camera = Some(camera);
+        self
+    }
+
+    /// The camera the corners are predicted through, if any.
+    pub fn camera(&self) -> Option<&CameraModel> {
+        self.camera.as_ref()
     }
 
     /// The board searched for.
@@ -123,18 +147,43 @@ impl CharucoDetector {
                 found[index].get_or_insert(k);
             }
         }
-        let homographies: Vec<Option<[f64; 9]>> = out
-            .markers
-            .iter()
-            .zip(&markers32)
-            .map(|(m, image)| {
-                let index = self.board.marker_index(m.id)?;
-                let object = self.board.marker_object_corners(index)?;
-                let object = object.map(|p| Point2::new(p.x as f32, p.y as f32));
-                let h = perspective_transform(&object, image);
-                (determinant(&h).abs() > 1e-6).then_some(h)
-            })
-            .collect();
+        let predictor = match &self.camera {
+            None => Predictor::Pixels(
+                out.markers
+                    .iter()
+                    .zip(&markers32)
+                    .map(|(m, image)| {
+                        let index = self.board.marker_index(m.id)?;
+                        let object = self.board.marker_object_corners(index)?;
+                        let object = object.map(|p| Point2::new(p.x as f32, p.y as f32));
+                        let h = perspective_transform(&object, image);
+                        (determinant(&h).abs() > 1e-6).then_some(h)
+                    })
+                    .collect(),
+            ),
+            Some(camera) => Predictor::Normalized(
+                camera,
+                out.markers
+                    .iter()
+                    .map(|m| {
+                        let index = self.board.marker_index(m.id)?;
+                        let object = self.board.marker_object_corners(index)?;
+                        let object = object.map(|p| Point2::new(p.x, p.y));
+                        let pixels: Vec<Vector2<f64>> =
+                            m.corners.iter().map(|c| Vector2::new(c.x, c.y)).collect();
+                        let flat =
+                            undistort_points(camera, &pixels, UndistortMode::accurate()).ok()?;
+                        if !flat.iter().all(|u| u.converged) {
+                            return None;
+                        }
+                        let image = std::array::from_fn(|k| {
+                            Point2::new(flat[k].normalized.x, flat[k].normalized.y)
+                        });
+                        homography_f64(&object, &image)
+                    })
+                    .collect(),
+            ),
+        };
         let (w, h) = (gray.width() as f32, gray.height() as f32);
         let default_window = self.detector.params().corner_refinement_win_size.max(1) as usize;
         let criteria = SubpixCriteria {
@@ -151,21 +200,10 @@ impl CharucoDetector {
             else {
                 continue;
             };
-            let object = Point2::new(object.x as f32, object.y as f32);
-            let predictions: Vec<Point2<f32>> = near
-                .iter()
-                .filter_map(|&(index, _)| {
-                    let k = found[index]?;
-                    homographies[k].map(|h| transform(&h, object))
-                })
-                .collect();
-            let predicted = match predictions.as_slice() {
-                [] => continue,
-                [p] => *p,
-                [a, b, ..] => Point2::new(
-                    (f64::from(a.x + b.x) / 2.0) as f32,
-                    (f64::from(a.y + b.y) / 2.0) as f32,
-                ),
+            let markers: Vec<usize> = near.iter().filter_map(|&(index, _)| found[index]).collect();
+            let Some(predicted) = predictor.predict(Point2::new(object.x, object.y), &markers)
+            else {
+                continue;
             };
             // OpenCV's Rect(2, 2, cols − 4, rows − 4).contains.
             let inside = predicted.x >= 2.0
@@ -257,6 +295,78 @@ impl CharucoDetector {
         }
         true
     }
+}
+
+/// How the corners are predicted from the detected markers (indices into the detection).
+enum Predictor<'a> {
+    /// OpenCV's way: each marker's homography from the board to pixels, in `float`.
+    Pixels(Vec<Option<[f64; 9]>>),
+    /// Through the camera: each marker's homography from the board to the normalized plane.
+    Normalized(&'a CameraModel, Vec<Option<Matrix3<f64>>>),
+}
+
+impl Predictor<'_> {
+    /// The corner at board point `object` predicted from `markers` (the detected ones among
+    /// its two), or `None` when none of them gives a prediction.
+    fn predict(&self, object: Point2<f64>, markers: &[usize]) -> Option<Point2<f32>> {
+        match self {
+            Predictor::Pixels(h) => {
+                let object = Point2::new(object.x as f32, object.y as f32);
+                let p: Vec<Point2<f32>> = markers
+                    .iter()
+                    .filter_map(|&k| h[k].map(|h| transform(&h, object)))
+                    .collect();
+                match p.as_slice() {
+                    [] => None,
+                    [p] => Some(*p),
+                    // OpenCV: (a + b) / 2. with a float sum and a double division.
+                    [a, b, ..] => Some(Point2::new(
+                        (f64::from(a.x + b.x) / 2.0) as f32,
+                        (f64::from(a.y + b.y) / 2.0) as f32,
+                    )),
+                }
+            }
+            Predictor::Normalized(camera, h) => {
+                let q: Vec<Vector2<f64>> = markers
+                    .iter()
+                    .filter_map(|&k| {
+                        let p = h[k]? * Vector3::new(object.x, object.y, 1.0);
+                        (p.z.abs() > f64::EPSILON).then(|| Vector2::new(p.x / p.z, p.y / p.z))
+                    })
+                    .collect();
+                if q.is_empty() {
+                    return None;
+                }
+                let mean = q.iter().sum::<Vector2<f64>>() / q.len() as f64;
+                let pixel = camera
+                    .intrinsics
+                    .pixel_from_normalized(camera.distortion.distort(mean));
+                (pixel.x.is_finite() && pixel.y.is_finite())
+                    .then(|| Point2::new(pixel.x as f32, pixel.y as f32))
+            }
+        }
+    }
+}
+
+/// The homography (h₂₂ = 1) mapping four points `src` to `dst`, in `f64`; `None` when they are
+/// degenerate.
+fn homography_f64(src: &[Point2<f64>; 4], dst: &[Point2<f64>; 4]) -> Option<Matrix3<f64>> {
+    let mut a = SMatrix::<f64, 8, 8>::zeros();
+    let mut b = SVector::<f64, 8>::zeros();
+    for i in 0..4 {
+        let (sx, sy, dx, dy) = (src[i].x, src[i].y, dst[i].x, dst[i].y);
+        for (c, v) in [(0, sx), (1, sy), (2, 1.0), (6, -sx * dx), (7, -sy * dx)] {
+            a[(i, c)] = v;
+        }
+        for (c, v) in [(3, sx), (4, sy), (5, 1.0), (6, -sx * dy), (7, -sy * dy)] {
+            a[(i + 4, c)] = v;
+        }
+        b[i] = dx;
+        b[i + 4] = dy;
+    }
+    let x = a.lu().solve(&b)?;
+    let h = Matrix3::new(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], 1.0);
+    (h.iter().all(|v| v.is_finite()) && h.determinant().abs() > 1e-12).then_some(h)
 }
 
 /// The determinant of a row-major 3x3 matrix.

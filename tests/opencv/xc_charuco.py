@@ -13,6 +13,8 @@ Writes into `out/`:
   homography, blurred, with noise, partly outside the frame or occluded; their true corner
   positions are stored): ChArUco ids and corners, marker ids and corners, and the corners
   interpolated from OpenCV's own markers (`detectBoard` with markers given).
+- `fisheye.json` (+ `views/fisheye_*.png`): detectBoard on 16 views of a board through a
+  190-degree Kannala-Brandt camera (rendered here, the camera and the true corners stored);
 - `calibrate.json`: OpenCV's calibrations of the shared ChArUco photos from its own detections
   (views with at least 6 corners, not collinear): `calibrateCameraCharucoExtended` with flags 0
   and RATIONAL_MODEL, and `matchImagePoints` + `fisheye.calibrate`.
@@ -127,6 +129,7 @@ def generate(out: pathlib.Path, data: pathlib.Path) -> None:
     (out / "images.json").write_text(json.dumps(cases, indent=0))
     generate_detection(out, data)
     generate_calibration(out, data)
+    generate_fisheye(out)
 
 
 # Detection: the shared ChArUco photos and views rendered here (a board image from
@@ -261,3 +264,87 @@ def generate_calibration(out: pathlib.Path, data: pathlib.Path) -> None:
         entry["models"]["fisheye"] = {"rms": rms, "camera_matrix": floats(k), "dist_coeffs": floats(d.ravel())}
         results.append(entry)
     (out / "calibrate.json").write_text(json.dumps(results, indent=1))
+
+
+# Fisheye views: a Kannala-Brandt camera (cv::fisheye) of 1280x960 with a 190-degree diagonal
+# field, boards posed in 3D at up to ~70 degrees off the axis. Each view is rendered through a
+# virtual pinhole canvas (the board warped into it by its exact homography) resampled at the
+# fisheye image's undistorted rays; true corners go through cv2.fisheye.distortPoints.
+FISHEYE_K = np.array([[380.0, 0, 639.5], [0, 380.0, 479.5], [0, 0, 1]])
+FISHEYE_D = np.array([0.02, -0.006, 0.001, -0.0002])
+FISHEYE_SIZE = (1280, 960)
+FISHEYE_BOARD = 1  # CHARUCO[1]: 7x5, 0.04 / 0.03, DICT_5X5_100
+
+
+def rodrigues(rng, max_tilt):
+    axis = rng.normal(size=3)
+    axis[2] = 0
+    axis /= np.linalg.norm(axis)
+    r, _ = cv2.Rodrigues(axis * rng.uniform(0.2, max_tilt))
+    return r
+
+
+def fisheye_views(rng, n):
+    squares, s, m, dname, legacy, first = CHARUCO[FISHEYE_BOARD]
+    board = charuco_board(squares, s, m, dname, legacy, first)
+    px = 40  # board image pixels per square
+    bimg = board.generateImage((squares[0] * px, squares[1] * px), marginSize=0)
+    # board image pixel (centre convention) -> board metres
+    to_m = np.array([[s / px, 0, 0.5 * s / px], [0, s / px, 0.5 * s / px], [0, 0, 1]])
+    cw, ch, cf = 4800, 3600, 380.0
+    kp = np.array([[cf, 0, cw / 2 - 0.5], [0, cf, ch / 2 - 0.5], [0, 0, 1]])
+    # the fisheye image's rays on the canvas, sampled 2x2 per pixel (averaged below)
+    w2, h2 = 2 * FISHEYE_SIZE[0], 2 * FISHEYE_SIZE[1]
+    u, v = np.meshgrid((np.arange(w2) + 0.5) / 2 - 0.5, (np.arange(h2) + 0.5) / 2 - 0.5)
+    pix = np.stack([u.ravel(), v.ravel()], axis=1).reshape(-1, 1, 2)
+    und = cv2.fisheye.undistortPoints(pix, FISHEYE_K, FISHEYE_D).reshape(-1, 2)
+    mapx = (und[:, 0] * cf + kp[0, 2]).reshape(h2, w2).astype(np.float32)
+    mapy = (und[:, 1] * cf + kp[1, 2]).reshape(h2, w2).astype(np.float32)
+    # rays beyond about 83 degrees have no useful pinhole point: off the canvas
+    theta_d = np.hypot((pix[:, 0, 0] - FISHEYE_K[0, 2]) / FISHEYE_K[0, 0],
+                       (pix[:, 0, 1] - FISHEYE_K[1, 2]) / FISHEYE_K[1, 1])
+    mapx[(theta_d > 1.45).reshape(h2, w2)] = -1e4
+    views = []
+    for _ in range(n):
+        off = rng.uniform(0.3, 1.2)  # angle of the board centre off the axis, radians
+        az = rng.uniform(-np.pi, np.pi)
+        dist = rng.uniform(0.22, 0.4)
+        centre = dist * np.array([np.sin(off) * np.cos(az), np.sin(off) * np.sin(az), np.cos(off)])
+        r = rodrigues(rng, 0.6)
+        # face the camera roughly, then tilt
+        look = -centre / np.linalg.norm(centre)
+        z = -look
+        x = np.cross([0, 1, 0], z)
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        r = np.stack([x, y, z], axis=1) @ r
+        half = np.array([squares[0] * s / 2, squares[1] * s / 2, 0])
+        t = centre - r @ half
+        h = kp @ np.column_stack([r[:, 0], r[:, 1], t]) @ to_m
+        canvas = cv2.warpPerspective(bimg, h, (cw, ch), flags=cv2.INTER_LINEAR, borderValue=170)
+        view = cv2.remap(canvas, mapx, mapy, cv2.INTER_LINEAR, borderValue=170)
+        view = cv2.resize(view, FISHEYE_SIZE, interpolation=cv2.INTER_AREA)
+        view = cv2.GaussianBlur(view, (3, 3), 0.7)
+        view = np.clip(view.astype(np.float64) * 0.85 + 20 + rng.normal(0, 2.5, view.shape), 0, 255)
+        obj = np.column_stack([board.getChessboardCorners()[:, :2], np.zeros(len(board.getChessboardCorners()))])
+        cam = (r @ obj.T).T + t
+        norm = cam[:, :2] / cam[:, 2:3]
+        true = cv2.fisheye.distortPoints(norm.reshape(-1, 1, 2), FISHEYE_K, FISHEYE_D).reshape(-1, 2)
+        views.append((view.astype(np.uint8), true))
+    return board, views
+
+
+def generate_fisheye(out: pathlib.Path) -> None:
+    rng = np.random.default_rng(1717)
+    board, views = fisheye_views(rng, 16)
+    det = cv2.aruco.CharucoDetector(board)
+    key = CHARUCO[FISHEYE_BOARD]
+    cases = []
+    for k, (view, true) in enumerate(views):
+        file = f"views/fisheye_{k}.png"
+        cv2.imwrite(str(out / file), view)
+        cases.append(dict(detection(det, view), image=file, truth=floats(true),
+                          camera={"camera_matrix": floats(FISHEYE_K), "dist_coeffs": floats(FISHEYE_D)},
+                          board=dict(zip(["squares", "square_length", "marker_length", "dict", "legacy",
+                                          "first_id"], key))))
+    (out / "fisheye.json").write_text(json.dumps(cases))
