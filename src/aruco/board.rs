@@ -374,12 +374,7 @@ impl CharucoBoard {
         let (s, m) = (self.square_length, self.marker_length);
         let d = (s - m) / 2.0;
         let (x0, y0) = (f64::from(x) * s + d, f64::from(y) * s + d);
-        Some([
-            Point3::new(x0, y0, 0.0),
-            Point3::new(x0 + m, y0, 0.0),
-            Point3::new(x0 + m, y0 + m, 0.0),
-            Point3::new(x0, y0 + m, 0.0),
-        ])
+        Some(square(x0, y0, m))
     }
 
     /// The two markers that touch ChArUco corner `id` diagonally, as (marker index, index of the
@@ -479,7 +474,7 @@ impl CharucoBoard {
             .iter()
             .map(|&(x, y)| {
                 let (x0, y0) = (x as f32 * s + d, y as f32 * s + d);
-                [[x0, y0], [x0 + m, y0], [x0 + m, y0 + m], [x0, y0 + m]]
+                square_f32(x0, y0, m)
             })
             .collect()
     }
@@ -587,6 +582,22 @@ impl CharucoBoard {
     }
 }
 
+/// The corners TL, TR, BR, BL of a marker of side `m` whose top-left corner is (x0, y0), on
+/// the board (z = 0).
+fn square(x0: f64, y0: f64, m: f64) -> [Point3<f64>; 4] {
+    [
+        Point3::new(x0, y0, 0.0),
+        Point3::new(x0 + m, y0, 0.0),
+        Point3::new(x0 + m, y0 + m, 0.0),
+        Point3::new(x0, y0 + m, 0.0),
+    ]
+}
+
+/// [`square`] in `float`, as OpenCV stores a board's marker corners (for drawing).
+fn square_f32(x0: f32, y0: f32, m: f32) -> [[f32; 2]; 4] {
+    [[x0, y0], [x0 + m, y0], [x0 + m, y0 + m], [x0, y0 + m]]
+}
+
 /// Refuses pictures no image reader of overcam would accept (and allocations of gigabytes).
 fn check_size(width: u32, height: u32) -> Result<(), BoardError> {
     let max = crate::image_io::MAX_IMAGE_SIDE_PX;
@@ -594,6 +605,26 @@ fn check_size(width: u32, height: u32) -> Result<(), BoardError> {
         return Err(BoardError::ImageTooLarge { width, height, max });
     }
     Ok(())
+}
+
+/// The picture inside the margins, pixels: checked for size, and not empty.
+fn inner_area(width: u32, height: u32, margin: u32) -> Result<(u32, u32), BoardError> {
+    check_size(width, height)?;
+    let inner = |side: u32| {
+        margin
+            .checked_mul(2)
+            .and_then(|m| side.checked_sub(m))
+            .filter(|&v| v > 0)
+    };
+    match (inner(width), inner(height)) {
+        (Some(iw), Some(ih)) => Ok((iw, ih)),
+        _ => Err(too_small(
+            width,
+            height,
+            margin,
+            "the margins fill the image",
+        )),
+    }
 }
 
 fn too_small(width: u32, height: u32, margin: u32, why: &str) -> BoardError {
@@ -614,19 +645,7 @@ fn board_zone(
     height: u32,
     margin: u32,
 ) -> Result<(f32, Zone), BoardError> {
-    check_size(width, height)?;
-    let (iw, ih) = (
-        width.checked_sub(2 * margin).filter(|&v| v > 0),
-        height.checked_sub(2 * margin).filter(|&v| v > 0),
-    );
-    let (Some(iw), Some(ih)) = (iw, ih) else {
-        return Err(too_small(
-            width,
-            height,
-            margin,
-            "the margins fill the image",
-        ));
-    };
+    let (iw, ih) = inner_area(width, height, margin)?;
     let (w, h) = (squares_x as f32, squares_y as f32);
     let (px, py) = (iw as f32 / w, ih as f32 / h);
     let (p, zone) = if px <= py {
@@ -845,12 +864,7 @@ impl GridBoard {
         let (x, y) = (index as u32 % self.markers_x, index as u32 / self.markers_x);
         let (m, pitch) = (self.marker_length, self.marker_length + self.separation);
         let (x0, y0) = (f64::from(x) * pitch, f64::from(y) * pitch);
-        Some([
-            Point3::new(x0, y0, 0.0),
-            Point3::new(x0 + m, y0, 0.0),
-            Point3::new(x0 + m, y0 + m, 0.0),
-            Point3::new(x0, y0 + m, 0.0),
-        ])
+        Some(square(x0, y0, m))
     }
 
     /// OpenCV's `Board.matchImagePoints`: for each detected marker that is on the board, in the
@@ -879,7 +893,7 @@ impl GridBoard {
             .map(|k| {
                 let (x, y) = (k % self.markers_x, k / self.markers_x);
                 let (x0, y0) = (x as f32 * (m + g), y as f32 * (m + g));
-                [[x0, y0], [x0 + m, y0], [x0 + m, y0 + m], [x0, y0 + m]]
+                square_f32(x0, y0, m)
             })
             .collect()
     }
@@ -894,15 +908,8 @@ impl GridBoard {
         margin: u32,
         border_bits: u32,
     ) -> Result<GrayImage, BoardError> {
-        check_size(width, height)?;
         let too_small = |why: &str| too_small(width, height, margin, why);
-        let (iw, ih) = (
-            width.checked_sub(2 * margin).filter(|&v| v > 0),
-            height.checked_sub(2 * margin).filter(|&v| v > 0),
-        );
-        let (Some(iw), Some(ih)) = (iw, ih) else {
-            return Err(too_small("the margins fill the image"));
-        };
+        let (iw, ih) = inner_area(width, height, margin)?;
         let mut img = GrayImage::from_pixel(width, height, Luma([255]));
         paint_markers(
             &mut img,
@@ -1226,6 +1233,14 @@ mod tests {
         assert!(matches!(
             c.image(20, 20, 10, 1),
             Err(BoardError::ImageTooSmall { .. })
+        ));
+        assert!(matches!(
+            c.image(20, 20, u32::MAX, 1),
+            Err(BoardError::ImageTooSmall { .. })
+        ));
+        assert!(matches!(
+            c.image(100_000, 100, 0, 1),
+            Err(BoardError::ImageTooLarge { .. })
         ));
     }
 

@@ -12,10 +12,10 @@ use anyhow::{bail, Context, Result};
 use overcam::aruco::{
     CharucoBoard, CharucoDetector, CharucoParameters, DetectorParameters, Dictionary,
 };
+use overcam_tools::median_ms;
 use serde::Deserialize;
 use serde_json::json;
 use std::hint::black_box;
-use std::time::Instant;
 
 #[derive(Deserialize)]
 struct Entry {
@@ -30,25 +30,6 @@ struct Entry {
 #[derive(Deserialize)]
 struct Manifest {
     images: Vec<Entry>,
-}
-
-/// Median of `runs` timings of `f` (milliseconds), after one untimed warm-up call.
-fn median_ms(runs: usize, mut f: impl FnMut()) -> f64 {
-    f();
-    let mut t: Vec<f64> = (0..runs)
-        .map(|_| {
-            let start = Instant::now();
-            f();
-            start.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    let n = t.len();
-    if n % 2 == 1 {
-        t[n / 2]
-    } else {
-        (t[n / 2 - 1] + t[n / 2]) / 2.0
-    }
 }
 
 fn main() -> Result<()> {
