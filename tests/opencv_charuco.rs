@@ -567,3 +567,85 @@ fn fisheye_views_through_the_camera_match_opencv() {
 /// Mean corner error through the camera against OpenCV's, on the fisheye renders: at most 3 %
 /// more (the measured gap is 1.4 %, the noise of cornerSubPix stopping at 0.1 px steps).
 const FISHEYE_TIE: f64 = 1.03;
+
+/// The board pose (`CharucoBoard::pose`: planar IPPE, then LM on every corner) from OpenCV's
+/// corners and calibration equals `estimatePoseCharucoBoard`'s (`solvePnP` ITERATIVE): both
+/// reach the minimum of the reprojection error, within [`POSE_TOL_RAD`] and [`POSE_TOL_REL`].
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:charuco"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/charuco: bash tests/run.sh"
+)]
+#[test]
+fn board_pose_equals_opencv() {
+    use overcam::camera::{CameraModel, Distortion, Intrinsics};
+    let (Some(dir), Some(data)) = (common::opencv_dir("charuco"), common::data_dir()) else {
+        return;
+    };
+    let sets = common::read_json(&dir.join("calibrate.json"));
+    let mut checked = 0;
+    for set in sets.as_array().unwrap() {
+        let meta = common::read_json(&data.join(set["set"].as_str().unwrap()).join("set.json"));
+        let board = CharucoBoard::new(
+            pair(&meta["squares"]),
+            meta["square_length"].as_f64().unwrap(),
+            meta["marker_length"].as_f64().unwrap(),
+            dictionary(meta["dictionary"].as_str().unwrap()),
+        )
+        .unwrap();
+        let m = &set["models"]["standard"];
+        let k = &m["camera_matrix"];
+        let d: Vec<f64> = m["dist_coeffs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let camera = CameraModel::new(
+            Intrinsics::new(
+                k[0][0].as_f64().unwrap(),
+                k[1][1].as_f64().unwrap(),
+                k[0][2].as_f64().unwrap(),
+                k[1][2].as_f64().unwrap(),
+                0.0,
+            )
+            .unwrap(),
+            Distortion::from_coeffs(&d).unwrap(),
+        )
+        .unwrap();
+        for p in set["poses"].as_array().unwrap() {
+            assert!(p["ok"].as_bool().unwrap());
+            let det = overcam::aruco::CharucoDetection {
+                charuco_ids: ids(&p["charuco_ids"]),
+                charuco_corners: common::points(&p["charuco_corners"]),
+                markers: Vec::new(),
+            };
+            let ours = board.pose(&det, &camera).unwrap();
+            let v = |x: &Value| {
+                nalgebra::Vector3::new(
+                    x[0].as_f64().unwrap(),
+                    x[1].as_f64().unwrap(),
+                    x[2].as_f64().unwrap(),
+                )
+            };
+            let (rvec, tvec) = (v(&p["rvec"]), v(&p["tvec"]));
+            assert!(
+                (ours.rvec - rvec).norm() <= POSE_TOL_RAD,
+                "rvec {} vs OpenCV {rvec}",
+                ours.rvec
+            );
+            assert!(
+                (ours.tvec - tvec).norm() <= POSE_TOL_REL * tvec.norm(),
+                "tvec {} vs OpenCV {tvec}",
+                ours.tvec
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 9, "{checked} poses");
+}
+
+/// Board rotation against OpenCV's, radians.
+const POSE_TOL_RAD: f64 = 1e-5;
+
+/// Board translation against OpenCV's, relative to its length.
+const POSE_TOL_REL: f64 = 1e-5;

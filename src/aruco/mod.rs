@@ -8,6 +8,7 @@
 pub(crate) mod bits;
 mod board;
 mod board_file;
+mod board_pose;
 pub(crate) mod candidates;
 mod charuco;
 mod detector;
@@ -26,6 +27,7 @@ pub use board::{
     chessboard_image, chessboard_svg, BoardError, CharucoBoard, GridBoard, MatchedPoints,
 };
 pub use board_file::{Board, BoardFileError, BoardSpec, MAX_BOARD_FILE_BYTES};
+pub use board_pose::MIN_BOARD_POSE_POINTS;
 pub use charuco::{CharucoDetection, CharucoDetector, CharucoParameters};
 pub use detector::{validate as validate_parameters, Detector, MAX_CANONICAL_SIDE};
 pub use dictionary::{

@@ -17,7 +17,9 @@ Writes into `out/`:
   190-degree Kannala-Brandt camera (rendered here, the camera and the true corners stored);
 - `calibrate.json`: OpenCV's calibrations of the shared ChArUco photos from its own detections
   (views with at least 6 corners, not collinear): `calibrateCameraCharucoExtended` with flags 0
-  and RATIONAL_MODEL, and `matchImagePoints` + `fisheye.calibrate`.
+  and RATIONAL_MODEL, and `matchImagePoints` + `fisheye.calibrate`; and each view's board pose
+  with the standard calibration (`matchImagePoints` + `solvePnP`, what `estimatePoseCharucoBoard`
+  does), beside the corners it was computed from.
 The rendered inputs are generated here from a fixed seed.
 """
 
@@ -253,6 +255,16 @@ def generate_calibration(out: pathlib.Path, data: pathlib.Path) -> None:
             rms, k, d, *_ = cv2.aruco.calibrateCameraCharucoExtended(corners, ids, board, size, None, None,
                                                                       flags=flags)
             entry["models"][model] = {"rms": rms, "camera_matrix": floats(k), "dist_coeffs": floats(d.ravel())}
+        # Board poses with the standard calibration (estimatePoseCharucoBoard = matchImagePoints +
+        # solvePnP ITERATIVE), on OpenCV's own corners, which are stored with them.
+        k_std = np.array(entry["models"]["standard"]["camera_matrix"])
+        d_std = np.array(entry["models"]["standard"]["dist_coeffs"])
+        entry["poses"] = []
+        for cc, ci in zip(corners, ids):
+            o, i = board.matchImagePoints(cc, ci)
+            ok, rvec, tvec = cv2.solvePnP(o, i, k_std, d_std)
+            entry["poses"].append({"charuco_ids": ci.ravel().tolist(), "charuco_corners": floats(cc.reshape(-1, 2)),
+                                   "rvec": floats(rvec.ravel()), "tvec": floats(tvec.ravel()), "ok": bool(ok)})
         obj, imgp = [], []
         for cc, ci in zip(corners, ids):
             o, i = board.matchImagePoints(cc, ci)

@@ -1,0 +1,166 @@
+//! The pose of a whole board (OpenCV's `estimatePoseCharucoBoard` and `estimatePoseBoard`):
+//! every point found on the board at once, so the pose stays defined while some markers are
+//! hidden (a robot driving over a floor board) and is far better conditioned than one
+//! marker's. Planar IPPE gives the start (both solutions; the one with the lower pixel error),
+//! then Levenberg–Marquardt on all points minimises the reprojection error, the minimum
+//! OpenCV's `SOLVEPNP_ITERATIVE` also reaches. Board frame as [`super::board`]'s (x right,
+//! y down, z into the board); rvec/tvec as OpenCV returns them (board → camera, metres).
+
+use super::board::{CharucoBoard, GridBoard};
+use super::charuco::CharucoDetection;
+use super::types::Marker;
+use crate::camera::{CameraModel, UndistortMode};
+use crate::pose::{refine_pose_lm, solve_planar, PoseError, PoseSolution, RefineCriteria};
+use nalgebra::{Point2, Point3, Vector2, Vector3};
+
+/// Fewest ChArUco corners a board pose uses: OpenCV's `estimatePoseCharucoBoard` also needs 4.
+pub const MIN_BOARD_POSE_POINTS: usize = 4;
+
+/// IPPE on all points, then LM refinement (its defaults, as `solvePnPRefineLM`).
+fn board_pose(
+    camera: &CameraModel,
+    object: &[Point3<f64>],
+    image: &[Point2<f64>],
+) -> Result<PoseSolution, PoseError> {
+    if object.len() < MIN_BOARD_POSE_POINTS {
+        return Err(PoseError::TooFewPoints {
+            count: object.len(),
+            required: MIN_BOARD_POSE_POINTS,
+        });
+    }
+    let object: Vec<Vector3<f64>> = object.iter().map(|p| p.coords).collect();
+    let image: Vec<Vector2<f64>> = image.iter().map(|p| p.coords).collect();
+    let start = solve_planar(camera, &object, &image, UndistortMode::accurate())?.best;
+    let refined = refine_pose_lm(
+        camera,
+        &object,
+        &image,
+        &start.rvec,
+        &start.tvec,
+        &RefineCriteria::default(),
+    )?;
+    Ok(refined.solution)
+}
+
+impl CharucoBoard {
+    /// The board's pose from a detection (at least [`MIN_BOARD_POSE_POINTS`] corners, not all
+    /// on one line, as [`CharucoBoard::corners_collinear`] checks; OpenCV would fail inside
+    /// its DLT on collinear corners).
+    ///
+    /// # Errors
+    /// [`PoseError::TooFewPoints`], [`PoseError::Collinear`] for collinear corners, and the
+    /// errors of the solver (an invalid camera, points behind it).
+    pub fn pose(
+        &self,
+        detection: &CharucoDetection,
+        camera: &CameraModel,
+    ) -> Result<PoseSolution, PoseError> {
+        if detection.charuco_ids.len() >= MIN_BOARD_POSE_POINTS
+            && self.corners_collinear(&detection.charuco_ids)
+        {
+            return Err(PoseError::Collinear {
+                what: "object",
+                ratio: 0.0,
+                limit: 1e-6,
+            });
+        }
+        let (object, image) = self
+            .match_image_points(&detection.charuco_ids, &detection.charuco_corners)
+            .map_err(|_| PoseError::NotFinite {
+                what: "ChArUco corner ids (not on this board)",
+            })?;
+        board_pose(camera, &object, &image)
+    }
+}
+
+impl GridBoard {
+    /// The board's pose from the markers found (those of other boards are ignored): the four
+    /// corners of every board marker at once (OpenCV's `estimatePoseBoard`).
+    ///
+    /// # Errors
+    /// [`PoseError::TooFewPoints`] when no board marker was found, and the solver's errors.
+    pub fn pose(
+        &self,
+        markers: &[Marker],
+        camera: &CameraModel,
+    ) -> Result<PoseSolution, PoseError> {
+        let found: Vec<(u32, [Point2<f64>; 4])> =
+            markers.iter().map(|m| (m.id, m.corners)).collect();
+        let (object, image) = self.match_image_points(&found);
+        board_pose(camera, &object, &image)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::aruco::Dictionary;
+    use crate::camera::{Distortion, Intrinsics};
+    use crate::geometry::Se3;
+
+    fn camera() -> CameraModel {
+        CameraModel::new(
+            Intrinsics::new(800.0, 800.0, 639.5, 479.5, 0.0).unwrap(),
+            Distortion::none(),
+        )
+        .unwrap()
+    }
+
+    /// Corners projected from a known pose give that pose back.
+    #[test]
+    fn a_projected_board_gives_its_pose_back() {
+        let dict = Dictionary::predefined("DICT_4X4_50").unwrap().clone();
+        let board = CharucoBoard::new((6, 5), 0.04, 0.03, dict.clone()).unwrap();
+        let rvec = Vector3::new(0.3, -0.2, 0.1);
+        let tvec = Vector3::new(-0.1, -0.05, 0.6);
+        let pose = Se3::from_rvec_tvec(&rvec, &tvec).unwrap();
+        let cam = camera();
+        let project = |p: Point3<f64>| {
+            let c = pose.apply(&p.coords);
+            let n = Vector2::new(c.x / c.z, c.y / c.z);
+            Point2::from(cam.intrinsics.pixel_from_normalized(n))
+        };
+        // A partial view: the corners of the left half only.
+        let ids: Vec<u32> = (0..20).filter(|id| id % 5 < 3).collect();
+        let detection = CharucoDetection {
+            charuco_corners: ids
+                .iter()
+                .map(|&id| project(board.corner(id).unwrap()))
+                .collect(),
+            charuco_ids: ids,
+            markers: Vec::new(),
+        };
+        let got = board.pose(&detection, &cam).unwrap();
+        assert!((got.rvec - rvec).norm() < 1e-9, "{}", got.rvec);
+        assert!((got.tvec - tvec).norm() < 1e-9, "{}", got.tvec);
+        // Collinear corners fix no pose.
+        let line = CharucoDetection {
+            charuco_ids: vec![0, 1, 2, 3],
+            charuco_corners: (0..4)
+                .map(|id| project(board.corner(id).unwrap()))
+                .collect(),
+            markers: Vec::new(),
+        };
+        assert!(matches!(
+            board.pose(&line, &cam),
+            Err(PoseError::Collinear { .. })
+        ));
+
+        let grid = GridBoard::new((3, 2), 0.05, 0.01, dict).unwrap();
+        let markers: Vec<Marker> = (0..6)
+            .filter(|&k| k != 4) // one marker hidden
+            .map(|k| Marker {
+                id: grid.ids()[k],
+                corners: grid.marker_object_corners(k).unwrap().map(project),
+                hamming: 0,
+                inverted: false,
+            })
+            .collect();
+        let got = grid.pose(&markers, &cam).unwrap();
+        assert!((got.tvec - tvec).norm() < 1e-9, "{}", got.tvec);
+        assert!(matches!(
+            grid.pose(&[], &cam),
+            Err(PoseError::TooFewPoints { .. })
+        ));
+    }
+}
