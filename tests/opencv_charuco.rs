@@ -618,6 +618,7 @@ fn board_pose_equals_opencv() {
                 charuco_ids: ids(&p["charuco_ids"]),
                 charuco_corners: common::points(&p["charuco_corners"]),
                 markers: Vec::new(),
+                check_failed: false,
             };
             let ours = board.pose(&det, &camera).unwrap();
             let v = |x: &Value| {

@@ -129,6 +129,7 @@ mod tests {
                 .collect(),
             charuco_ids: ids,
             markers: Vec::new(),
+            check_failed: false,
         };
         let got = board.pose(&detection, &cam).unwrap();
         assert!((got.rvec - rvec).norm() < 1e-9, "{}", got.rvec);
@@ -140,6 +141,7 @@ mod tests {
                 .map(|id| project(board.corner(id).unwrap()))
                 .collect(),
             markers: Vec::new(),
+            check_failed: false,
         };
         assert!(matches!(
             board.pose(&line, &cam),

@@ -51,6 +51,10 @@ pub struct CharucoDetection {
     pub charuco_corners: Vec<Point2<f64>>,
     /// Every marker detected in the image (board markers and others), in detection order.
     pub markers: Vec<Marker>,
+    /// True when corners were found but the board check dropped them all
+    /// ([`CharucoParameters::check_markers`]): the board's size, layout (legacy or not) or
+    /// dictionary most likely does not match the print.
+    pub check_failed: bool,
 }
 
 /// Detects one ChArUco board.
@@ -241,6 +245,7 @@ impl CharucoDetector {
             ));
         }
         if self.params.check_markers && !self.board_is_consistent(&out, &markers32) {
+            out.check_failed = !out.charuco_ids.is_empty();
             out.charuco_ids.clear();
             out.charuco_corners.clear();
         }
@@ -441,6 +446,7 @@ mod tests {
         let found = det.detect_board(&img).unwrap();
         assert!(!found.markers.is_empty());
         assert!(found.charuco_ids.is_empty(), "{:?}", found.charuco_ids);
+        assert!(found.check_failed);
     }
 
     #[test]

@@ -96,6 +96,7 @@ mod tests {
                 .map(|&i| Point2::new(f64::from(i), 1.0))
                 .collect(),
             markers: Vec::new(),
+            check_failed: false,
         }
     }
 

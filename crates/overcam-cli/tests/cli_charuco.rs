@@ -361,3 +361,31 @@ fn calibrate_charuco_matches_opencv() {
     ]);
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
 }
+
+/// A board declared with the wrong layout gives no corners, and stderr says why and what to try.
+#[test]
+fn a_wrong_layout_is_explained() {
+    let tmp = tempfile::tempdir().unwrap();
+    let png = tmp.path().join("b.png");
+    let board = [
+        "--squares",
+        "6x4",
+        "--square",
+        "0.04",
+        "--marker",
+        "0.03",
+        "--dictionary",
+        "DICT_4X4_50",
+    ];
+    let mut args = vec!["board", "charuco"];
+    args.extend(board);
+    args.extend(["--out", png.to_str().unwrap()]);
+    assert!(overcam(&args).status.success());
+    let mut args = vec!["charuco", "--legacy"];
+    args.extend(board);
+    args.push(png.to_str().unwrap());
+    let out = overcam(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(lines(&out)[0]["charuco_ids"].as_array().unwrap().len(), 0);
+    assert!(stderr(&out).contains("--legacy"), "{}", stderr(&out));
+}

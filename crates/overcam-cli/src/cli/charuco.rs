@@ -80,6 +80,14 @@ fn detect_one(
 ) -> anyhow::Result<Value> {
     let gray = super::common::open_gray(path, limits)?;
     let found = det.detect_board(&gray)?;
+    if found.check_failed {
+        eprintln!(
+            "overcam: {}: the ChArUco corners failed the board check (a corner nearer to another \
+             marker than to its own) and were dropped: the board's size, layout (--legacy) or \
+             dictionary may not match the print (--no-check keeps them)",
+            path.display()
+        );
+    }
     Ok(with_path(
         json!({
             "charuco_ids": found.charuco_ids,
