@@ -172,6 +172,30 @@ fn board_images_equal_generate_image_pixel_for_pixel() {
     assert!(refused > 0, "no refused case was exercised");
 }
 
+/// A fixture's camera (`camera_matrix`, `dist_coeffs`): the fisheye model's four
+/// coefficients, or OpenCV's standard distortion vector.
+fn camera_of(v: &Value, fisheye: bool) -> overcam::camera::CameraModel {
+    use overcam::camera::{CameraModel, Distortion, Intrinsics};
+    let k = &v["camera_matrix"];
+    let f = |r: usize, c: usize| k[r][c].as_f64().unwrap();
+    let d: Vec<f64> = v["dist_coeffs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let distortion = if fisheye {
+        Distortion::fisheye([d[0], d[1], d[2], d[3]])
+    } else {
+        Distortion::from_coeffs(&d)
+    };
+    CameraModel::new(
+        Intrinsics::new(f(0, 0), f(1, 1), f(0, 2), f(1, 2), 0.0).unwrap(),
+        distortion.unwrap(),
+    )
+    .unwrap()
+}
+
 /// Largest distance from OpenCV's corner when both start from OpenCV's markers, pixels.
 const FROM_MARKERS_TOL: f64 = 0.02;
 
@@ -482,7 +506,6 @@ const CALIB_CENTRE_TOL_PX: f64 = 2.0;
 )]
 #[test]
 fn fisheye_views_through_the_camera_match_opencv() {
-    use overcam::camera::{CameraModel, Distortion, Intrinsics};
     let Some(dir) = common::opencv_dir("charuco") else {
         return;
     };
@@ -491,25 +514,7 @@ fn fisheye_views_through_the_camera_match_opencv() {
     let (mut n_ours, mut n_theirs) = (0, 0);
     for case in cases.as_array().unwrap() {
         let gray = image_of(&dir, case);
-        let k = &case["camera"]["camera_matrix"];
-        let d: Vec<f64> = case["camera"]["dist_coeffs"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
-        let camera = CameraModel::new(
-            Intrinsics::new(
-                k[0][0].as_f64().unwrap(),
-                k[1][1].as_f64().unwrap(),
-                k[0][2].as_f64().unwrap(),
-                k[1][2].as_f64().unwrap(),
-                0.0,
-            )
-            .unwrap(),
-            Distortion::fisheye([d[0], d[1], d[2], d[3]]).unwrap(),
-        )
-        .unwrap();
+        let camera = camera_of(&case["camera"], true);
         let truth = common::points(&case["truth"]);
         let mut det = detector_for(case);
         let without = det.detect_board(&gray).unwrap();
@@ -577,7 +582,6 @@ const FISHEYE_TIE: f64 = 1.03;
 )]
 #[test]
 fn board_pose_equals_opencv() {
-    use overcam::camera::{CameraModel, Distortion, Intrinsics};
     let (Some(dir), Some(data)) = (common::opencv_dir("charuco"), common::data_dir()) else {
         return;
     };
@@ -592,26 +596,7 @@ fn board_pose_equals_opencv() {
             dictionary(meta["dictionary"].as_str().unwrap()),
         )
         .unwrap();
-        let m = &set["models"]["standard"];
-        let k = &m["camera_matrix"];
-        let d: Vec<f64> = m["dist_coeffs"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
-        let camera = CameraModel::new(
-            Intrinsics::new(
-                k[0][0].as_f64().unwrap(),
-                k[1][1].as_f64().unwrap(),
-                k[0][2].as_f64().unwrap(),
-                k[1][2].as_f64().unwrap(),
-                0.0,
-            )
-            .unwrap(),
-            Distortion::from_coeffs(&d).unwrap(),
-        )
-        .unwrap();
+        let camera = camera_of(&set["models"]["standard"], false);
         for p in set["poses"].as_array().unwrap() {
             assert!(p["ok"].as_bool().unwrap());
             let det = overcam::aruco::CharucoDetection {
