@@ -31,6 +31,14 @@ pub enum CharucoViewError {
         /// Corners found.
         found: usize,
     },
+    /// The detection has not one corner per id.
+    #[error("{corners} ChArUco corners but {ids} ids")]
+    LengthMismatch {
+        /// Corners given.
+        corners: usize,
+        /// Ids given.
+        ids: usize,
+    },
     /// A corner id is not on this board (the detection came from another board).
     #[error("ChArUco corner id {id} is not on the board")]
     UnknownCorner {
@@ -47,6 +55,12 @@ pub fn charuco_view(
     min_corners: usize,
 ) -> Result<View, CharucoViewError> {
     let found = detection.charuco_ids.len();
+    if detection.charuco_corners.len() != found {
+        return Err(CharucoViewError::LengthMismatch {
+            corners: detection.charuco_corners.len(),
+            ids: found,
+        });
+    }
     if found < min_corners.max(4) {
         return Err(CharucoViewError::TooFewCorners {
             found,
@@ -114,6 +128,12 @@ mod tests {
                 needed: 6
             })
         );
+        let mut short = detection(&[0, 1, 2, 5, 6, 7]);
+        short.charuco_corners.pop();
+        assert!(matches!(
+            charuco_view(&b, &short, 6),
+            Err(CharucoViewError::LengthMismatch { .. })
+        ));
         assert_eq!(
             charuco_view(&b, &detection(&[0, 1, 2, 3, 4, 0]), 6),
             Err(CharucoViewError::Collinear { found: 6 })
