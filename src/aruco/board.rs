@@ -14,7 +14,7 @@
 
 use super::dictionary::Dictionary;
 use super::error::DictionaryError;
-use super::marker_image::{marker_image, num, tiny_white, xml_escape};
+use super::marker_image::{black_runs, marker_image, num, xml_escape};
 use image::{GrayImage, Luma};
 use nalgebra::{Point2, Point3};
 use std::collections::HashMap;
@@ -143,7 +143,7 @@ fn positive(what: &'static str, value: f64) -> Result<(), BoardError> {
 
 /// Checks an id list against the dictionary: in range, no repeats.
 fn check_ids(ids: &[u32], dictionary: &Dictionary) -> Result<(), BoardError> {
-    let mut seen = HashMap::with_capacity(ids.len());
+    let mut seen = std::collections::HashSet::with_capacity(ids.len());
     for &id in ids {
         if id as usize >= dictionary.len() {
             return Err(BoardError::IdOutOfRange {
@@ -152,7 +152,7 @@ fn check_ids(ids: &[u32], dictionary: &Dictionary) -> Result<(), BoardError> {
                 len: dictionary.len(),
             });
         }
-        if seen.insert(id, ()).is_some() {
+        if !seen.insert(id) {
             return Err(BoardError::DuplicateId { id });
         }
     }
@@ -1037,27 +1037,16 @@ fn board_svg(
     for &(id, x, y, s) in &layout.markers {
         let code = layout.dictionary.bits(id as usize)?.cells();
         let cell = s * unit_mm / cells as f64;
-        for row in 0..cells {
-            let mut col = 0;
-            while col < cells {
-                if tiny_white(layout.dictionary, code, border, row, col) {
-                    col += 1;
-                    continue;
-                }
-                let start = col;
-                while col < cells && !tiny_white(layout.dictionary, code, border, row, col) {
-                    col += 1;
-                }
-                let _ = writeln!(
-                    svg,
-                    r#"<path d="M{} {}h{}v{}h-{}z"/>"#,
-                    num(at(x) + start as f64 * cell),
-                    num(at(y) + row as f64 * cell),
-                    num((col - start) as f64 * cell),
-                    num(cell),
-                    num((col - start) as f64 * cell)
-                );
-            }
+        for (row, start, run) in black_runs(layout.dictionary, code, border) {
+            let _ = writeln!(
+                svg,
+                r#"<path d="M{} {}h{}v{}h-{}z"/>"#,
+                num(at(x) + start as f64 * cell),
+                num(at(y) + row as f64 * cell),
+                num(run as f64 * cell),
+                num(cell),
+                num(run as f64 * cell)
+            );
         }
     }
     let _ = writeln!(svg, "</g>");

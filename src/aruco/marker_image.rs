@@ -27,6 +27,32 @@ pub(super) fn tiny_white(
     r < n && c < n && code & (1u64 << (n * n - 1 - (r * n + c))) != 0
 }
 
+/// The black cells of a marker (border included) as horizontal runs (row, first column,
+/// length), row by row: one SVG path each, for a single marker and for a board.
+pub(super) fn black_runs(
+    dict: &Dictionary,
+    code: u64,
+    border: usize,
+) -> Vec<(usize, usize, usize)> {
+    let cells = dict.marker_size() + 2 * border;
+    let mut runs = Vec::new();
+    for row in 0..cells {
+        let mut col = 0;
+        while col < cells {
+            if tiny_white(dict, code, border, row, col) {
+                col += 1;
+                continue;
+            }
+            let start = col;
+            while col < cells && !tiny_white(dict, code, border, row, col) {
+                col += 1;
+            }
+            runs.push((row, start, col - start));
+        }
+    }
+    runs
+}
+
 fn check(dict: &Dictionary, id: usize, border_bits: u32) -> Result<(u64, usize), DictionaryError> {
     let code = dict.bits(id)?.cells();
     if border_bits == 0 {
@@ -154,25 +180,13 @@ pub fn marker_svg(
         num(height_cells)
     );
     let _ = writeln!(svg, r##"<g fill="#000" shape-rendering="crispEdges">"##);
-    for row in 0..cells {
-        let mut col = 0;
-        while col < cells {
-            if tiny_white(dict, code, border, row, col) {
-                col += 1;
-                continue;
-            }
-            let start = col;
-            while col < cells && !tiny_white(dict, code, border, row, col) {
-                col += 1;
-            }
-            let run = col - start;
-            let _ = writeln!(
-                svg,
-                r#"<path d="M{} {}h{run}v1h-{run}z"/>"#,
-                start + quiet,
-                row + quiet
-            );
-        }
+    for (row, start, run) in black_runs(dict, code, border) {
+        let _ = writeln!(
+            svg,
+            r#"<path d="M{} {}h{run}v1h-{run}z"/>"#,
+            start + quiet,
+            row + quiet
+        );
     }
     let _ = writeln!(svg, "</g>");
     let _ = writeln!(
