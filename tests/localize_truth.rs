@@ -352,6 +352,154 @@ fn floor_map_keeps_the_world_when_the_world_marker_is_hidden() {
     }
 }
 
+/// Where the floor board's bottom-left corner lies in the arena's world, metres: the board is
+/// centred on the crossing of the robot's figure of eight (0.45, 0.3), so the robot drives
+/// over it at the start and at frame 600.
+const BOARD_ORIGIN: (f64, f64) = (0.335, 0.215);
+
+/// Issue 19, `localize --world-board`: a 4x3 grid board of 5 cm markers (ids 10-21, 1 cm
+/// apart) printed on the floor defines the world frame ([`WorldMap::from_board`]: origin at
+/// its bottom-left corner). The robot drives across it, covering markers, and in frames
+/// 600-629 its first marker is hidden too. The world must stay seen (not remembered) and
+/// match the truth, the per-frame world must equal the board pose of `GridBoard::pose`
+/// (OpenCV's `estimatePoseBoard`, cross-checked in `opencv_charuco.rs`) moved by
+/// `world_from_board`, and the robot must meet the same targets as with a single marker.
+/// Measured: see the printed rows.
+#[test]
+fn a_floor_board_defines_the_world_while_the_robot_covers_it() {
+    use overcam::aruco::{Board, GridBoard};
+    use overcam::localize::{world_from_board, WorldMap};
+    let board = GridBoard::new(
+        (4, 3),
+        ARENA_MARKER_SIDE_M,
+        0.01,
+        Dictionary::load("4x4_50").unwrap(),
+    )
+    .unwrap()
+    .with_first_id(10)
+    .unwrap();
+    let board = Board::Grid(board);
+    let map = WorldMap::from_board(&board);
+    let (x0, y0) = BOARD_ORIGIN;
+    let mut cfg = ArenaConfig::default_1080p().unwrap();
+    cfg.floor_markers = map
+        .markers
+        .iter()
+        .map(|m| overcam_sim::arena::FloorMarker {
+            id: m.id,
+            side_m: ARENA_MARKER_SIDE_M,
+            pose: Pose2::new(m.x + x0, m.y + y0, m.yaw),
+        })
+        .collect();
+    let t_arena_board_world =
+        Se3::new(nalgebra::Rotation3::identity(), Vector3::new(x0, y0, 0.0)).unwrap();
+    let truth_cam_world = cfg.T_world_cam.inverse().compose(&t_arena_board_world);
+    let arena = Arena::new(cfg).unwrap();
+    let robot = RobotSpec::new(ARENA_ROBOT_ID, ARENA_ROBOT_HEIGHT_M);
+    let make = |fuse: bool| {
+        let mut c = LocalizerConfig::new(
+            0,
+            vec![robot],
+            MarkerLengths::uniform(ARENA_MARKER_SIDE_M).unwrap(),
+        );
+        c.map = Some(map.clone());
+        c.fuse_world = fuse;
+        Localizer::new(*arena.camera(), detector(), c).unwrap()
+    };
+    let (mut fused, mut single) = (make(true), make(false));
+    let list: Vec<u64> = (0..40).step_by(2).chain((590..640).step_by(2)).collect();
+    let rendered: Vec<ArenaFrame> = list.par_iter().map(|&i| arena.frame(i).unwrap()).collect();
+    let (mut e_fused, mut e_single) = (Vec::new(), Vec::new());
+    let (mut covered, mut worst_world_deg, mut worst_world_mm) = (0, [0f64; 2], [0f64; 2]);
+    let (mut worst_vs_board, mut rejected) = (0f64, 0);
+    let Board::Grid(grid) = &board else {
+        unreachable!()
+    };
+    for frame in &rendered {
+        for (loc, errs) in [(&mut fused, &mut e_fused), (&mut single, &mut e_single)] {
+            let est = loc.process(&frame.image).unwrap();
+            assert_eq!(est.world_source, WorldSource::Seen, "frame {}", frame.index);
+            let world = est.T_cam_world.unwrap();
+            let rot = (world.rotation().inverse() * truth_cam_world.rotation()).angle();
+            let mm = (world.translation() - truth_cam_world.translation()).norm() * 1e3;
+            let k = usize::from(!loc.config().fuse_world);
+            worst_world_deg[k] = worst_world_deg[k].max(rot.to_degrees());
+            worst_world_mm[k] = worst_world_mm[k].max(mm);
+            // The truth is in the arena's world; the board's world is shifted by its origin.
+            let mut shifted = frame.clone();
+            for t in &mut shifted.robots {
+                t.pose = Pose2::new(t.pose.x - x0, t.pose.y - y0, t.pose.yaw);
+            }
+            errs.extend(errors(&shifted, &est));
+            if !loc.config().fuse_world {
+                if est.floor_markers_seen.len() < 12 {
+                    covered += 1;
+                }
+                rejected += est.floor_markers_rejected.len();
+                let kept: Vec<_> = est
+                    .detection
+                    .markers
+                    .iter()
+                    .filter(|m| !est.floor_markers_rejected.contains(&m.id))
+                    .cloned()
+                    .collect();
+                let pose = grid.pose(&kept, arena.camera()).unwrap();
+                let from_board = pose
+                    .se3()
+                    .unwrap()
+                    .compose(&world_from_board(&board).inverse());
+                let d = (from_board.rotation().inverse() * world.rotation()).angle()
+                    + (from_board.translation() - world.translation()).norm();
+                worst_vs_board = worst_vs_board.max(d);
+            }
+        }
+    }
+    println!("{}", row("floor board, fused world", &e_fused));
+    println!("{}", row("floor board, per-frame world", &e_single));
+    println!(
+        "floor board: {covered} of {} frames with board markers covered or hidden, {rejected} \
+         partly covered markers rejected; world vs truth worst fused {:.4}° {:.3} mm, per frame \
+         {:.4}° {:.3} mm; per-frame world vs the board pose {worst_vs_board:.2e}",
+        rendered.len(),
+        worst_world_deg[0],
+        worst_world_mm[0],
+        worst_world_deg[1],
+        worst_world_mm[1],
+    );
+    assert!(
+        covered >= 20,
+        "only {covered} frames had a board marker covered"
+    );
+    assert!(
+        rejected > 0,
+        "no covered marker was rejected: the test lost its point"
+    );
+    assert!(
+        worst_world_deg[0] < BOARD_WORLD_FUSED_DEG,
+        "{worst_world_deg:?}°"
+    );
+    assert!(worst_world_deg[1] < BOARD_WORLD_DEG, "{worst_world_deg:?}°");
+    for mm in worst_world_mm {
+        assert!(mm < BOARD_WORLD_MM, "{mm} mm");
+    }
+    assert!(worst_vs_board < 1e-6, "{worst_vs_board}");
+    for e in [&e_fused, &e_single] {
+        assert!(e.len() >= 40, "{} robot estimates", e.len());
+        let s = stats(e);
+        assert!(s[0] <= MEDIAN_POS_MM && s[2] < HIDDEN_POS_MM, "{s:?}");
+        assert!(s[3] <= MEDIAN_YAW_DEG && s[5] < FLIP_DEG, "{s:?}");
+    }
+}
+
+/// The floor board's world frame against the truth, per frame: rotation, degrees (a 23 x 17 cm
+/// board 1.5 m away constrains its tilt to about 0.1°; measured worst 0.21°, and 2.1° before
+/// partly covered markers were rejected).
+const BOARD_WORLD_DEG: f64 = 0.3;
+/// The same for the fused world (measured worst 0.066°).
+const BOARD_WORLD_FUSED_DEG: f64 = 0.1;
+/// The floor board's world origin against the truth, millimetres.
+const BOARD_WORLD_MM: f64 = 3.0;
+
 /// splitmix64 uniform in (0, 1) and Box–Muller normals.
 struct Rng(u64);
 

@@ -13,6 +13,7 @@
 use super::board::{BoardError, CharucoBoard, GridBoard};
 use super::dictionary::Dictionary;
 use super::error::DictionaryError;
+use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -205,6 +206,59 @@ impl BoardSpec {
                 .map_err(board)?,
             ),
         })
+    }
+}
+
+impl Board {
+    /// The dictionary of the board's markers.
+    pub fn dictionary(&self) -> &Dictionary {
+        match self {
+            Board::Charuco(b) => b.dictionary(),
+            Board::Grid(b) => b.dictionary(),
+        }
+    }
+
+    /// The board's marker ids, in OpenCV's marker order.
+    pub fn ids(&self) -> &[u32] {
+        match self {
+            Board::Charuco(b) => b.ids(),
+            Board::Grid(b) => b.ids(),
+        }
+    }
+
+    /// Side of a marker, metres.
+    pub fn marker_length(&self) -> f64 {
+        match self {
+            Board::Charuco(b) => b.marker_length(),
+            Board::Grid(b) => b.marker_length(),
+        }
+    }
+
+    /// Corners of the marker at `index` (OpenCV's board frame: metres, x along the columns, y
+    /// down the rows of the print, z into it; clockwise from the top-left as printed).
+    pub fn marker_object_corners(&self, index: usize) -> Option<[Point3<f64>; 4]> {
+        match self {
+            Board::Charuco(b) => b.marker_object_corners(index),
+            Board::Grid(b) => b.marker_object_corners(index),
+        }
+    }
+
+    /// Width and height of the printed pattern (without the quiet zone), metres: the squares
+    /// of a ChArUco board, the outer marker edges of a grid.
+    pub fn extent_m(&self) -> (f64, f64) {
+        match self {
+            Board::Charuco(b) => {
+                let (x, y) = b.squares();
+                let s = b.square_length();
+                (f64::from(x) * s, f64::from(y) * s)
+            }
+            Board::Grid(b) => {
+                let (x, y) = b.markers();
+                let (m, g) = (b.marker_length(), b.separation());
+                let span = |n: u32| f64::from(n) * m + f64::from(n.saturating_sub(1)) * g;
+                (span(x), span(y))
+            }
+        }
     }
 }
 

@@ -7,8 +7,10 @@
 //! may be left out to take the marker length of the localizer's configuration.
 
 use super::{LocalizeError, Pose2};
+use crate::aruco::Board;
+use crate::pose::Se3;
 use crate::pose::{marker_object_points, MarkerLengths};
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::{Matrix3, Rotation3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -76,6 +78,38 @@ impl WorldMap {
                 size: size_m,
             }],
         }
+    }
+
+    /// The markers of a floor board ([`Board`]: a ChArUco board or a grid of markers, as
+    /// `overcam board --describe` writes it) as a map, so that the board defines the world
+    /// frame with all its markers and stays valid while robots cover some of them.
+    ///
+    /// The world frame is the board as printed and seen from above: origin at the pattern's
+    /// bottom-left outer corner, x along the columns, y towards the top row, z up out of the
+    /// floor (right-handed, z up, so every point of the board has x, y ≥ 0). OpenCV's board
+    /// frame (`estimatePoseBoard`) has its origin at the top-left, y down the rows and z into
+    /// the board; [`world_from_board`] converts between the two.
+    pub fn from_board(board: &Board) -> Self {
+        let to_world = world_from_board(board);
+        let markers = board
+            .ids()
+            .iter()
+            .enumerate()
+            .filter_map(|(index, &id)| {
+                let corners = board.marker_object_corners(index)?;
+                let centre = corners.iter().map(|p| p.coords).sum::<Vector3<f64>>() / 4.0;
+                let centre = to_world.apply(&centre);
+                // Printed face up, each marker's top edge faces the board's top row: yaw 0.
+                Some(MapMarker {
+                    id,
+                    x: centre.x,
+                    y: centre.y,
+                    yaw: 0.0,
+                    size: Some(board.marker_length()),
+                })
+            })
+            .collect();
+        Self { markers }
     }
 
     /// Parses the JSON format of the module doc and validates it.
@@ -174,6 +208,20 @@ impl WorldMap {
     }
 }
 
+/// `T_world_board`: from OpenCV's board frame (origin at the top-left of the pattern, x along
+/// the columns, y down the rows, z into the board; metres) to the world frame of
+/// [`WorldMap::from_board`] (origin at the bottom-left, y up the rows, z out of the board):
+/// `(x, y, z) ↦ (x, H − y, −z)` with `H` the pattern's height. A board pose from
+/// `estimatePoseBoard` (`T_cam_board`) gives the world as `T_cam_board · T_world_board⁻¹`.
+pub fn world_from_board(board: &Board) -> Se3 {
+    let (_, height_m) = board.extent_m();
+    let flip = Rotation3::from_matrix_unchecked(Matrix3::new(
+        1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0,
+    ));
+    // A board's lengths are finite (its constructors check), so this cannot fail.
+    Se3::new(flip, Vector3::new(0.0, height_m, 0.0)).unwrap_or_else(|_| Se3::identity())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -194,6 +242,54 @@ mod tests {
         let centre = c.iter().sum::<Vector3<f64>>() / 4.0;
         assert!((centre - Vector3::new(0.8, -0.2, 0.0)).norm() < 1e-12);
         assert!(((c[1] - c[0]).norm() - 0.1).abs() < 1e-12);
+    }
+
+    /// Each board marker's map corners (from its centre, yaw and size) are its board corners
+    /// moved into the world frame, in the same (clockwise from top-left) order, inside the
+    /// positive quadrant, z up.
+    #[test]
+    fn a_board_map_puts_every_marker_where_the_board_has_it() {
+        use crate::aruco::{BoardSpec, Dictionary};
+        let charuco = BoardSpec::parse(
+            r#"{"kind": "charuco", "squares": [5, 4], "square_length": 0.04,
+                "marker_length": 0.03, "dictionary": "DICT_4X4_50", "legacy": true}"#,
+        )
+        .unwrap()
+        .build()
+        .unwrap();
+        let grid = Board::Grid(
+            crate::aruco::GridBoard::new(
+                (4, 3),
+                0.05,
+                0.01,
+                Dictionary::predefined("4x4_50").unwrap().clone(),
+            )
+            .unwrap()
+            .with_first_id(10)
+            .unwrap(),
+        );
+        let lengths = MarkerLengths::default();
+        for board in [charuco, grid] {
+            let map = WorldMap::from_board(&board);
+            map.validate().unwrap();
+            assert_eq!(map.markers.len(), board.ids().len());
+            let (w, h) = board.extent_m();
+            let t = world_from_board(&board);
+            for (index, m) in map.markers.iter().enumerate() {
+                assert_eq!(m.id, board.ids()[index]);
+                let ours = map.corners_world(m, &lengths).unwrap();
+                let theirs = board.marker_object_corners(index).unwrap();
+                for (a, b) in ours.iter().zip(&theirs) {
+                    let b = t.apply(&b.coords);
+                    assert!((a - b).norm() < 1e-12, "{a} vs {b}");
+                    let inside = |v: f64, end: f64| (-1e-12..=end + 1e-12).contains(&v);
+                    assert!(inside(a.x, w) && inside(a.y, h), "{a}");
+                }
+            }
+            // z up: the board's z (into the print) is the world's −z.
+            let z = t.rotation() * Vector3::z();
+            assert!((z + Vector3::z()).norm() < 1e-12);
+        }
     }
 
     #[test]

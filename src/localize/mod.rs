@@ -25,7 +25,7 @@ mod world;
 
 pub use edges::{refine_corners_by_edges, EDGE_SPAN, MAX_SHIFT_PX, MIN_CONTRAST};
 pub use error::LocalizeError;
-pub use map::{MapMarker, WorldMap};
+pub use map::{world_from_board, MapMarker, WorldMap};
 pub use odometry::{OdometryConversion, Pose2};
 pub use source::{Frame, FrameSource, ImageFolder, SourceError};
 pub use tracker::{State, Tracker, TrackerConfig, TrackerHandle};

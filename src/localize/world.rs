@@ -31,7 +31,7 @@
 use super::planar;
 use super::{refine_corners_by_edges, LocalizeError, WorldMap};
 use crate::aruco::{Detection, Detector, Marker};
-use crate::camera::{CameraModel, UndistortMode};
+use crate::camera::{project_points, CameraModel, UndistortMode};
 use crate::pose::{
     euler_from_rotation, marker_object_points, refine_pair, refine_pose_lm, rotation_of,
     solve_planar, solve_square, MarkerLengths, PoseSolution, RefineCriteria, Se3,
@@ -181,6 +181,12 @@ pub const DEFAULT_JUMP_FRAMES: u32 = 3;
 /// When the two world poses' pixel errors are within this ratio, the one nearer the previous
 /// world wins over the lower error (temporal consistency of the world marker's ambiguity).
 pub const WORLD_AMBIGUITY_RATIO: f64 = 3.0;
+/// A floor marker whose RMS corner error under the world fitted to all floor markers exceeds
+/// this (pixels) and [`FLOOR_OUTLIER_RATIO`] times the median marker's is left out of the
+/// world (far above the 0.05-0.2 px corner noise, below a covered corner's error).
+pub const FLOOR_OUTLIER_PX: f64 = 1.0;
+/// See [`FLOOR_OUTLIER_PX`].
+pub const FLOOR_OUTLIER_RATIO: f64 = 4.0;
 
 impl LocalizerConfig {
     /// A configuration with overcam's defaults for everything not given (accurate
@@ -340,6 +346,10 @@ pub struct FrameEstimate {
     pub world_jump: WorldJump,
     /// Floor markers seen in this frame (ids).
     pub floor_markers_seen: Vec<u32>,
+    /// Floor markers seen in this frame but left out of its world (ids): they moved against
+    /// their average while most did not, or did not fit the others (a robot covering part
+    /// of a marker; see [`FLOOR_OUTLIER_PX`]).
+    pub floor_markers_rejected: Vec<u32>,
     /// Robots seen in this frame (only when a world is known), in configuration order.
     pub robots: Vec<RobotEstimate>,
     /// The detector's output for the frame (corners of floor and robot markers edge-refined
@@ -424,6 +434,8 @@ pub struct Localizer {
     fusion: Fusion,
     /// The last world frame used (fused or per frame).
     world: Option<Se3>,
+    /// The floor markers of the current frame left out of its world.
+    rejected: Vec<u32>,
 }
 
 impl Localizer {
@@ -451,6 +463,7 @@ impl Localizer {
             floor,
             fusion: Fusion::default(),
             world: None,
+            rejected: Vec::new(),
         })
     }
 
@@ -528,6 +541,7 @@ impl Localizer {
             world_source,
             world_jump,
             floor_markers_seen,
+            floor_markers_rejected: std::mem::take(&mut self.rejected),
             robots,
             detection,
         }
@@ -536,6 +550,7 @@ impl Localizer {
     /// This frame's world frame, where it came from and whether the floor jumped; updates
     /// the fusion.
     fn update_world(&mut self, obs: &[FloorObs]) -> (Option<Se3>, WorldSource, WorldJump) {
+        self.rejected.clear();
         if obs.is_empty() {
             let source = if self.world.is_some() {
                 WorldSource::Remembered
@@ -545,24 +560,44 @@ impl Localizer {
             return (self.world, source, WorldJump::None);
         }
         if !self.config.fuse_world {
-            let frame = self.solve_world(obs, self.world.as_ref());
+            let frame = self.solve_world_robust(obs, self.world.as_ref());
             return match frame {
-                Some(w) => {
+                Some((w, dropped)) => {
+                    self.rejected = dropped;
                     self.world = Some(w);
                     (Some(w), WorldSource::Seen, WorldJump::None)
                 }
                 None => (self.world, self.remembered(), WorldJump::None),
             };
         }
-        // Jump test against the running averages.
-        let jump = obs.iter().any(|(id, _, px)| {
+        // Jump test against the running averages. When only a minority of the floor markers
+        // with an average moved, those are outliers of this frame (a robot covering part of
+        // a marker), not a moved camera: they are left out of this frame.
+        let moved = |id: &u32, px: &[Vector2<f64>; 4]| {
             self.fusion.means.iter().any(|(mid, _, mean)| {
                 mid == id && {
                     let ss: f64 = (0..4).map(|k| (px[k] - mean[k]).norm_squared()).sum();
                     (ss / 4.0).sqrt() > self.config.jump_px
                 }
             })
-        });
+        };
+        let known = obs
+            .iter()
+            .filter(|o| self.fusion.means.iter().any(|m| m.0 == o.0))
+            .count();
+        let n_moved = obs.iter().filter(|o| moved(&o.0, &o.2)).count();
+        let steady: Vec<FloorObs>;
+        let (obs, jump) = if n_moved > 0 && 2 * n_moved < known {
+            steady = obs.iter().filter(|o| !moved(&o.0, &o.2)).copied().collect();
+            self.rejected = obs
+                .iter()
+                .filter(|o| moved(&o.0, &o.2))
+                .map(|o| o.0)
+                .collect();
+            (&steady[..], false)
+        } else {
+            (obs, n_moved > 0)
+        };
         let mut world_jump = WorldJump::None;
         if jump {
             self.fusion.jumping += 1;
@@ -603,8 +638,20 @@ impl Localizer {
             })
             .collect();
         let reference = self.world;
-        match self
-            .solve_world(&fused_obs, reference.as_ref())
+        let fused = self.solve_world_robust(&fused_obs, reference.as_ref());
+        if let Some((_, dropped)) = &fused {
+            // An average that does not fit the others (first seen while partly covered)
+            // starts again from the next view.
+            self.fusion.means.retain(|m| !dropped.contains(&m.0));
+            let seen: Vec<u32> = dropped
+                .iter()
+                .copied()
+                .filter(|id| obs.iter().any(|o| o.0 == *id))
+                .collect();
+            self.rejected.extend(seen);
+        }
+        match fused
+            .map(|(w, _)| w)
             .or_else(|| self.solve_world(obs, reference.as_ref()))
         {
             Some(w) => {
@@ -627,6 +674,52 @@ impl Localizer {
     /// solutions refined by LM; the lower pixel error wins unless the two are within
     /// [`WORLD_AMBIGUITY_RATIO`] and a previous world exists, then the nearer rotation wins.
     fn solve_world(&self, obs: &[FloorObs], reference: Option<&Se3>) -> Option<Se3> {
+        self.solve_world_robust(obs, reference).map(|(w, _)| w)
+    }
+
+    /// [`Self::solve_world_once`], then, while at least three floor markers remain, the one
+    /// that fits worst is dropped and the world solved again if its RMS corner error exceeds
+    /// [`FLOOR_OUTLIER_PX`] and [`FLOOR_OUTLIER_RATIO`] times the median marker's: a floor
+    /// marker partly covered by a robot is still detected, with a corner on the robot's edge,
+    /// and would tilt the world by degrees. Returns the world and the ids dropped.
+    fn solve_world_robust(
+        &self,
+        obs: &[FloorObs],
+        reference: Option<&Se3>,
+    ) -> Option<(Se3, Vec<u32>)> {
+        let mut kept = obs.to_vec();
+        let mut dropped = Vec::new();
+        loop {
+            let world = self.solve_world_once(&kept, reference)?;
+            if kept.len() < 3 {
+                return Some((world, dropped));
+            }
+            let (rvec, tvec) = world.to_rvec_tvec();
+            let mut errors = Vec::with_capacity(kept.len());
+            for o in &kept {
+                let px = project_points(&self.camera, &rvec, &tvec, &o.1).ok()?;
+                let ss: f64 = px
+                    .iter()
+                    .zip(&o.2)
+                    .map(|(a, b)| (a - b).norm_squared())
+                    .sum();
+                errors.push((ss / 4.0).sqrt());
+            }
+            let (worst, &worst_px) = errors
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.total_cmp(b.1))?;
+            let mut sorted = errors.clone();
+            sorted.sort_by(f64::total_cmp);
+            let median = sorted[sorted.len() / 2];
+            if worst_px <= FLOOR_OUTLIER_PX.max(FLOOR_OUTLIER_RATIO * median) {
+                return Some((world, dropped));
+            }
+            dropped.push(kept.remove(worst).0);
+        }
+    }
+
+    fn solve_world_once(&self, obs: &[FloorObs], reference: Option<&Se3>) -> Option<Se3> {
         let object: Vec<Vector3<f64>> = obs.iter().flat_map(|o| o.1).collect();
         let image: Vec<Vector2<f64>> = obs.iter().flat_map(|o| o.2).collect();
         let pair = solve_planar(&self.camera, &object, &image, self.config.undistort).ok()?;
