@@ -29,6 +29,8 @@ import pathlib
 import cv2
 import numpy as np
 
+from photo_sets import photo_sets
+
 CHARUCO = [
     # squares, square length, marker length, dictionary, legacy, first id
     ((5, 7), 0.04, 0.02, "DICT_4X4_50", False, 0),
@@ -134,9 +136,25 @@ def generate(out: pathlib.Path, data: pathlib.Path) -> None:
     generate_fisheye(out)
 
 
-# Detection: the shared ChArUco photos and views rendered here (a board image from
-# generateImage warped by a known homography, partly outside the frame, partly occluded).
-PHOTO_SETS = ["pycalib-gopro-charuco"]
+# Detection: the ChArUco photo sets (`"kind": "charuco"` in the shared data and in `tests/data`,
+# `photo_sets.py`) and views rendered here (a board image from generateImage warped by a known
+# homography, partly outside the frame, partly occluded).
+def charuco_sets(data: pathlib.Path):
+    """(name, folder, board key) of every ChArUco photo set."""
+    return [(name, d, (tuple(meta["squares"]), meta["square_length"], meta["marker_length"],
+                       meta["dictionary"], meta["legacy_pattern"], 0))
+            for name, d, meta in photo_sets(data, kind="charuco")]
+
+
+# Sets calibrated by `generate_calibration`: at least this many usable views (a set of a few
+# frames of one board pose, such as psegs-ios-charuco's 5, does not constrain a camera).
+MIN_CALIBRATION_VIEWS = 8
+
+# calibrateCamera's own default stops after 30 iterations; on a narrow lens with a weakly
+# determined principal point (pycamset-mono-charuco, f = 2860 px, cx standard deviation 8.8 px)
+# its rational fit has not converged by then (cx 608.8 after 30, 612.3 after 100 and after 1000
+# iterations). The reference is the converged minimum.
+CALIB_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, float(np.finfo(np.float64).eps))
 VIEWS = [
     # board index in CHARUCO, image size, views, occlude
     (1, (1280, 960), 8, False),
@@ -193,14 +211,18 @@ def generate_detection(out: pathlib.Path, data: pathlib.Path) -> None:
     rng = np.random.default_rng(1919)
     (out / "views").mkdir()
     cases = []
-    for name in PHOTO_SETS:
-        meta = json.loads((data / name / "set.json").read_text())
-        key = (tuple(meta["squares"]), meta["square_length"], meta["marker_length"], meta["dictionary"],
-               meta["legacy_pattern"], 0)
+    (out / "photos").mkdir()
+    for name, folder, key in charuco_sets(data):
         _, det = detector_for(*key)
-        for img in sorted((data / name).glob("*.jpg")):
-            gray = cv2.imread(str(img), cv2.IMREAD_GRAYSCALE)  # as overcam::image_io::open_gray
-            cases.append(dict(detection(det, gray), image=f"data:{name}/{img.name}",
+        for img in sorted(folder.glob("*.jpg")):
+            gray = cv2.imread(str(img), cv2.IMREAD_GRAYSCALE)
+            # The grey pixels OpenCV saw: the Rust detection checks run on these, so that they
+            # compare the detectors and not the JPEG decoders (zune-jpeg's IDCT differs from
+            # libjpeg-turbo's by one grey level on about 0.6 % of pixels, tests/opencv_image_io.rs).
+            grey_file = f"photos/{name}__{img.stem}.png"
+            cv2.imwrite(str(out / grey_file), gray)
+            cases.append(dict(detection(det, gray), image=f"data:{name}/{img.name}", gray=grey_file,
+                              dir=str(folder.resolve()),
                               board=dict(zip(["squares", "square_length", "marker_length", "dict",
                                               "legacy", "first_id"], key))))
     for k, size, n, occlude in VIEWS:
@@ -237,23 +259,23 @@ def generate_calibration(out: pathlib.Path, data: pathlib.Path) -> None:
     `calibrateCameraCharucoExtended` (flags 0 and RATIONAL_MODEL) and, as OpenCV has no
     ChArUco path through cv::fisheye, `matchImagePoints` + `fisheye.calibrate`."""
     results = []
-    for name in PHOTO_SETS:
-        meta = json.loads((data / name / "set.json").read_text())
-        key = (tuple(meta["squares"]), meta["square_length"], meta["marker_length"], meta["dictionary"],
-               meta["legacy_pattern"], 0)
+    for name, folder, key in charuco_sets(data):
         board, det = detector_for(*key)
         corners, ids, size = [], [], None
-        for img in sorted((data / name).glob("*.jpg")):
+        for img in sorted(folder.glob("*.jpg")):
             gray = cv2.imread(str(img), cv2.IMREAD_GRAYSCALE)
             size = gray.shape[::-1]
             cc, ci, _, _ = det.detectBoard(gray)
             if ci is not None and len(ci) >= 6 and not board.checkCharucoCornersCollinear(ci):
                 corners.append(cc)
                 ids.append(ci)
-        entry = {"set": name, "views": len(corners), "image_size": list(size), "models": {}}
+        if len(corners) < MIN_CALIBRATION_VIEWS:
+            continue
+        entry = {"set": name, "dir": str(folder.resolve()), "views": len(corners), "image_size": list(size),
+                 "models": {}}
         for model, flags in (("standard", 0), ("rational", cv2.CALIB_RATIONAL_MODEL)):
             rms, k, d, *_ = cv2.aruco.calibrateCameraCharucoExtended(corners, ids, board, size, None, None,
-                                                                      flags=flags)
+                                                                      flags=flags, criteria=CALIB_CRITERIA)
             entry["models"][model] = {"rms": rms, "camera_matrix": floats(k), "dist_coeffs": floats(d.ravel())}
         # Board poses with the standard calibration (estimatePoseCharucoBoard = matchImagePoints +
         # solvePnP ITERATIVE), on OpenCV's own corners, which are stored with them.
