@@ -8,18 +8,22 @@ Writes into `out/`:
   for grid boards the ids and object corners;
 - `images.json` + `images/*.png`: `generateImage` of ChArUco and grid boards for several sizes,
   margins and border widths (combinations OpenCV refuses are listed with `"error": true`).
-- `detect.json` (+ `views/*.png`): `CharucoDetector.detectBoard` (default parameters) on the
-  shared ChArUco photos and on views rendered here (a `generateImage` board warped by a random
-  homography, blurred, with noise, partly outside the frame or occluded; their true corner
-  positions are stored): ChArUco ids and corners, marker ids and corners, and the corners
-  interpolated from OpenCV's own markers (`detectBoard` with markers given).
+- `detect.json` (+ `views/*.png`, `photos/*.png`): `CharucoDetector.detectBoard` (default
+  parameters) on the ChArUco photo sets (`"kind": "charuco"` in the shared data and in
+  `tests/data`, `photo_sets.py`; each photo's grey pixels as `imread(IMREAD_GRAYSCALE)` gave
+  them, under `photos/`, and its set's folder as `dir`) and on views rendered here (a
+  `generateImage` board warped by a random homography, blurred, with noise, partly outside the
+  frame or occluded; their true corner positions are stored): ChArUco ids and corners, marker
+  ids and corners, and the corners interpolated from OpenCV's own markers (`detectBoard` with
+  markers given).
 - `fisheye.json` (+ `views/fisheye_*.png`): detectBoard on 16 views of a board through a
   190-degree Kannala-Brandt camera (rendered here, the camera and the true corners stored);
-- `calibrate.json`: OpenCV's calibrations of the shared ChArUco photos from its own detections
-  (views with at least 6 corners, not collinear): `calibrateCameraCharucoExtended` with flags 0
-  and RATIONAL_MODEL, and `matchImagePoints` + `fisheye.calibrate`; and each view's board pose
-  with the standard calibration (`matchImagePoints` + `solvePnP`, what `estimatePoseCharucoBoard`
-  does), beside the corners it was computed from.
+- `calibrate.json`: OpenCV's calibrations of the ChArUco photo sets with at least
+  `MIN_CALIBRATION_VIEWS` usable views from its own detections (views with at least 6 corners,
+  not collinear): `calibrateCameraCharucoExtended` with flags 0 and RATIONAL_MODEL (run to
+  convergence, `CALIB_CRITERIA`), and `matchImagePoints` + `fisheye.calibrate`; and each view's
+  board pose with the standard calibration (`matchImagePoints` + `solvePnP`, what
+  `estimatePoseCharucoBoard` does), beside the corners it was computed from.
 The rendered inputs are generated here from a fixed seed.
 """
 
@@ -255,7 +259,7 @@ def generate_detection(out: pathlib.Path, data: pathlib.Path) -> None:
 
 
 def generate_calibration(out: pathlib.Path, data: pathlib.Path) -> None:
-    """OpenCV's calibrations from its own ChArUco detections of the shared photos:
+    """OpenCV's calibrations from its own ChArUco detections of the photo sets:
     `calibrateCameraCharucoExtended` (flags 0 and RATIONAL_MODEL) and, as OpenCV has no
     ChArUco path through cv::fisheye, `matchImagePoints` + `fisheye.calibrate`."""
     results = []
