@@ -286,7 +286,7 @@ fn corner_distances(
 /// [`FROM_MARKERS_TOL`] (measured on the three photo sets and the views, from the grey pixels
 /// OpenCV saw: 3788 of 3968 corners identical, p99 6.1e-5 px, worst 1.8e-4 px; the predictions
 /// are OpenCV's to the bit, the rest is cornerSubPix's arithmetic. From overcam's own JPEG
-/// decode the worst was 2.4e-2 px, on the blurred `pycamset-mono-charuco/cal13.jpg`).
+/// decode corner 161 of the blurred `pycamset-mono-charuco/cal13.jpg` was 2.4e-2 px away).
 #[cfg_attr(
     any(overcam_missing = "data", overcam_missing = "opencv:charuco"),
     ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/charuco: bash tests/run.sh"
@@ -419,8 +419,9 @@ fn detect_board_matches_opencv_on_photos_and_views() {
 }
 
 /// Median distance of a board's corners from OpenCV's in the whole detection, pixels (issue 19).
-/// The photos are at most mildly distorted where the board is (the GoPro set's board stays in
-/// the middle of the frame), so no separate tolerance for strong distortion is stated.
+/// Measured on OpenCV's grey pixels: 0 px for every photo and view (at least half of each
+/// board's corners bit-identical), the GoPro set's wide-lens photos included, so no separate
+/// tolerance for strongly distorted photos is needed.
 const DETECT_MEDIAN_TOL_PX: f64 = 0.05;
 
 /// Calibration from ChArUco views (partial views included), against OpenCV's
@@ -695,11 +696,13 @@ fn board_pose_equals_opencv() {
 
 /// The calibrated sets whose poses are compared. Not `pycamset-mono-charuco`: a known defect
 /// (issue 19 report). Its views are close-ups through a narrow lens (f = 2860 px), where the
-/// planar pose has several local minima, and on 3 of its 17 views IPPE + LM stops in a worse
-/// one than `solvePnP` ITERATIVE: views 6, 12 and 13 of `calibrate.json` (`cal16`, `cal4`,
-/// `cal6`), reprojection 1.694 / 2.903 / 2.727 px against OpenCV's 0.910 / 1.231 / 1.004 px
-/// (OpenCV's own IPPE + `solvePnPRefineLM` gives overcam's poses). Refining both IPPE
-/// solutions and keeping the better would fix the first two, not the third.
+/// planar pose has several local minima, and on 3 of its 17 views (6, 12 and 13 of
+/// `calibrate.json`: `cal16`, `cal4`, `cal6`) overcam stops at a worse one than `solvePnP`
+/// ITERATIVE: per-point RMS reprojection 1.694 / 2.903 / 2.727 px against OpenCV's 0.910 /
+/// 1.231 / 1.004 px. overcam's poses are exactly OpenCV's `solvePnP(IPPE)` +
+/// `solvePnPRefineLM` (defaults). On `cal16` the other IPPE solution refines to OpenCV's
+/// minimum; on `cal4` the same one does, given 200 LM iterations instead of 20; on `cal6`
+/// neither does (2.727 / 3.742 px after 200 iterations).
 const POSE_SETS: [&str; 1] = ["pycalib-gopro-charuco"];
 
 /// Board rotation against OpenCV's, radians.
