@@ -445,3 +445,135 @@ fn a_moved_camera_is_detected_and_re_anchored() {
         assert!(stderr(&out).contains(msg), "{bad:?}: {}", stderr(&out));
     }
 }
+
+/// `--world-board`: the grid board `overcam board grid --describe` wrote lies on the floor of
+/// the arena (its markers placed where the board has them, bottom-left corner at
+/// `(0.335, 0.215)` of the arena's world, under the robot's path), the default world marker is
+/// gone. Every frame has a world, and the robot is reported in the board's frame (the truth
+/// shifted by the board's corner). A board whose dictionary is not --dict, a robot id on the
+/// board and a missing board file are refused by name.
+#[test]
+fn a_floor_board_gives_the_world_frame() {
+    use overcam::aruco::BoardSpec;
+    use overcam::localize::Pose2;
+    use overcam::localize::WorldMap;
+    use overcam_sim::arena::{ArenaConfig, FloorMarker};
+    let dir = tempfile::tempdir().unwrap();
+    let board_file = dir.path().join("floor.json");
+    let svg = dir.path().join("floor.svg");
+    let made = Command::new(env!("CARGO_BIN_EXE_overcam"))
+        .args(["board", "grid", "--markers", "4x3", "--marker", "0.05"])
+        .args([
+            "--separation",
+            "0.01",
+            "--dictionary",
+            "DICT_4X4_50",
+            "--first-id",
+            "10",
+        ])
+        .args([
+            "--out",
+            svg.to_str().unwrap(),
+            "--describe",
+            board_file.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(made.status.code(), Some(0), "{}", stderr(&made));
+    let board = BoardSpec::load(&board_file).unwrap().build().unwrap();
+    let (x0, y0) = (0.335, 0.215);
+    let mut cfg = ArenaConfig::default_1080p().unwrap();
+    cfg.floor_markers = WorldMap::from_board(&board)
+        .markers
+        .iter()
+        .map(|m| FloorMarker {
+            id: m.id,
+            side_m: 0.05,
+            pose: Pose2::new(m.x + x0, m.y + y0, m.yaw),
+        })
+        .collect();
+    let arena = Arena::new(cfg).unwrap();
+    let frames_dir = dir.path().join("frames");
+    std::fs::create_dir(&frames_dir).unwrap();
+    let mut truths = Vec::new();
+    for (k, i) in [0u64, 300, 605].into_iter().enumerate() {
+        let frame = arena.frame(i).unwrap();
+        frame
+            .image
+            .save(frames_dir.join(format!("f{k}.png")))
+            .unwrap();
+        let t = frame.robots[0].pose;
+        truths.push((t.x - x0, t.y - y0, t.yaw));
+    }
+    let calib = dir.path().join("calib.json");
+    write_calibration(
+        &calib,
+        &Calibration::new(*arena.camera()),
+        CalibFormat::Json,
+    )
+    .unwrap();
+    let run = |extra: &[&str]| {
+        let base = [
+            "--calib",
+            calib.to_str().unwrap(),
+            "--marker-length",
+            "0.05",
+            "--images",
+            frames_dir.to_str().unwrap(),
+        ];
+        overcam(&[&base[..], extra].concat())
+    };
+    let board_arg = board_file.to_str().unwrap();
+    let out = run(&["--robot", "1:0.06", "--world-board", board_arg]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let got = lines(&out);
+    assert_eq!(got.len(), 3);
+    for (k, (line, t)) in got.iter().zip(&truths).enumerate() {
+        assert_eq!(line["world_visible"], true, "{line}");
+        assert_near(&line["robots"][0], *t, &format!("frame {k} on the board"));
+    }
+    // The same dictionary given explicitly is fine; another one is refused by name.
+    let same = run(&[
+        "--robot",
+        "1:0.06",
+        "--world-board",
+        board_arg,
+        "--dict",
+        "4x4_50",
+    ]);
+    assert_eq!(same.status.code(), Some(0), "{}", stderr(&same));
+    for (extra, needles) in [
+        (
+            vec![
+                "--robot",
+                "1:0.06",
+                "--world-board",
+                board_arg,
+                "--dict",
+                "5x5_50",
+            ],
+            vec!["--dict 5x5_50", "floor.json", "DICT_4X4_50"],
+        ),
+        (
+            vec!["--robot", "12:0.06", "--world-board", board_arg],
+            vec!["12", "twice"],
+        ),
+        (
+            vec![
+                "--robot",
+                "1:0.06",
+                "--world-board",
+                "/nonexistent/floor.json",
+            ],
+            vec!["/nonexistent/floor.json"],
+        ),
+    ] {
+        let bad = run(&extra);
+        let err = stderr(&bad);
+        assert_ne!(bad.status.code(), Some(0), "{extra:?}: {err}");
+        for n in needles {
+            assert!(err.contains(n), "{extra:?}: {n:?} not in {err}");
+        }
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}

@@ -47,7 +47,13 @@ fn flags_of(text: &str) -> BTreeSet<String> {
 
 /// The subcommands of `overcam --help`.
 fn subcommands() -> Vec<String> {
-    let text = help(&["--help"]);
+    let out = commands_in(&help(&["--help"]));
+    assert!(out.len() >= 5, "subcommands of overcam --help: {out:?}");
+    out
+}
+
+/// The names listed under `Commands:` in a help text.
+fn commands_in(text: &str) -> Vec<String> {
     let mut out = Vec::new();
     let mut inside = false;
     for line in text.lines() {
@@ -65,10 +71,6 @@ fn subcommands() -> Vec<String> {
             }
         }
     }
-    assert!(
-        out.len() >= 5,
-        "subcommands of overcam --help: {out:?}\n{text}"
-    );
     out
 }
 
@@ -110,9 +112,16 @@ fn every_flag_the_readme_shows_is_accepted() {
     let root = common::root();
     let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
     let subs = subcommands();
-    let helps: BTreeMap<&str, BTreeSet<String>> = subs
+    let texts: BTreeMap<&str, String> = subs
         .iter()
-        .map(|s| (s.as_str(), flags_of(&help(&[s, "--help"]))))
+        .map(|s| (s.as_str(), help(&[s, "--help"])))
+        .collect();
+    let helps: BTreeMap<&str, BTreeSet<String>> =
+        texts.iter().map(|(s, t)| (*s, flags_of(t))).collect();
+    // The subcommands of `overcam SUB` (`overcam board charuco|grid|chessboard`).
+    let nested_of: BTreeMap<&str, BTreeSet<String>> = texts
+        .iter()
+        .map(|(s, t)| (*s, commands_in(t).into_iter().collect()))
         .collect();
     let all: BTreeSet<&String> = helps.values().flatten().collect();
     for (flag, file) in FOREIGN {
@@ -124,6 +133,7 @@ fn every_flag_the_readme_shows_is_accepted() {
     }
     let mut bad = Vec::new();
     let mut checked = 0;
+    let mut nested_helps: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
     for command in readme_commands(&readme) {
         let words: Vec<&str> = command.split_whitespace().collect();
         // Where overcam's own arguments start, and the subcommand if one is named.
@@ -155,7 +165,30 @@ fn every_flag_the_readme_shows_is_accepted() {
         let Some(sub) = words.get(start).filter(|w| helps.contains_key(**w)) else {
             continue;
         };
-        for w in &words[start + 1..] {
+        // A nested subcommand (`overcam board grid ...`) is checked against its own help, not
+        // its parent's (whose examples would otherwise let any flag shown there pass).
+        let nested = words
+            .get(start + 1)
+            .filter(|w| !is_flag(w) && nested_of[*sub].contains(**w));
+        let (flags, first) = match nested {
+            Some(n) => (
+                nested_helps
+                    .entry(format!("{sub} {n}"))
+                    .or_insert_with(|| flags_of(&help(&[sub, n, "--help"]))),
+                start + 2,
+            ),
+            None => (
+                nested_helps
+                    .entry((*sub).to_owned())
+                    .or_insert_with(|| helps[*sub].clone()),
+                start + 1,
+            ),
+        };
+        let label = match nested {
+            Some(n) => format!("{sub} {n}"),
+            None => (*sub).to_owned(),
+        };
+        for w in &words[first..] {
             if matches!(*w, "|" | "&&" | ";" | ">" | "2>" | "|&") {
                 break;
             }
@@ -166,8 +199,8 @@ fn every_flag_the_readme_shows_is_accepted() {
                 .unwrap_or(w);
             if is_flag(flag) {
                 checked += 1;
-                if !helps[*sub].contains(flag) {
-                    bad.push(format!("`{command}`: overcam {sub} has no {flag}"));
+                if !flags.contains(flag) {
+                    bad.push(format!("`{command}`: overcam {label} has no {flag}"));
                 }
             }
         }

@@ -10,7 +10,7 @@
 
 use super::common::is_broken_pipe;
 use anyhow::{bail, Context};
-use overcam::aruco::{CornerRefine, Detector, DetectorParameters, Dictionary};
+use overcam::aruco::{BoardSpec, CornerRefine, Detector, DetectorParameters, Dictionary};
 use overcam::camera::{read_calibration, CameraModel};
 use overcam::image_io::ImageLimits;
 use overcam::localize::server::{Server, ServerConfig};
@@ -21,7 +21,7 @@ use overcam::localize::{
 use overcam::pose::MarkerLengths;
 use overcam_sim::arena::{Arena, SyntheticArena};
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -66,6 +66,12 @@ pub struct Args {
     /// --marker-length) [default: the --world-marker alone at the origin].
     #[arg(long, value_name = "FILE", conflicts_with = "world_marker")]
     map: Option<PathBuf>,
+    /// A board on the floor defines the world frame with all its markers, staying valid while
+    /// robots cover some: the board file `overcam board ... --describe FILE` wrote (ChArUco or
+    /// grid, JSON or YAML). World origin at the board's bottom-left corner as printed, x along
+    /// its columns, y towards its top row, z up; its dictionary is the default --dict.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["world_marker", "map", "synthetic"])]
+    world_board: Option<PathBuf>,
     /// A robot to track: its marker id (an id of --dict) and the marker's height above the
     /// floor in metres, -10 to 10 (default 0) (repeat) [default with --synthetic: the arena's
     /// robots].
@@ -76,9 +82,10 @@ pub struct Args {
         value_parser = parse_robot
     )]
     robots: Vec<RobotSpec>,
-    /// Dictionary (OpenCV's name without DICT_, lower case, or a custom dictionary YAML).
-    #[arg(long, default_value = "4x4_50")]
-    dict: std::ffi::OsString,
+    /// Dictionary (OpenCV's name without DICT_, lower case, or a custom dictionary YAML)
+    /// [default: 4x4_50, or the dictionary of --world-board].
+    #[arg(long)]
+    dict: Option<std::ffi::OsString>,
     /// Webcam index, 0 to 255 (as `overcam cameras` lists them; feature `camera`).
     #[arg(long, value_name = "INDEX", value_parser = clap::value_parser!(u32).range(0..=255))]
     camera: Option<u32>,
@@ -288,7 +295,29 @@ pub fn run(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
     }
     // Everything that can be checked cheaply is checked before the arena is built.
     let robots: Vec<RobotSpec> = args.robots.clone();
-    let dictionary = super::common::load_dictionary(&args.dict)?;
+    let board = match &args.world_board {
+        Some(path) => Some(BoardSpec::load(path)?.build_named(path)?),
+        None => None,
+    };
+    let dictionary =
+        match (&args.dict, &board) {
+            (Some(d), Some(b)) => {
+                let given = super::common::load_dictionary(d)?;
+                if &given != b.dictionary() {
+                    bail!(
+                    "--dict {} is not the dictionary of the board {} ({}): leave --dict out or \
+                     give the board's",
+                    d.to_string_lossy(),
+                    args.world_board.as_deref().unwrap_or(Path::new("")).display(),
+                    b.dictionary().label()
+                );
+                }
+                given
+            }
+            (Some(d), None) => super::common::load_dictionary(d)?,
+            (None, Some(b)) => b.dictionary().clone(),
+            (None, None) => super::common::load_dictionary(std::ffi::OsStr::new("4x4_50"))?,
+        };
     if let Some(id) = args.world_marker {
         check_id(&dictionary, "--world-marker", id)?;
     }
@@ -305,7 +334,10 @@ pub fn run(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
     } else {
         None
     };
-    let map = args.map.as_deref().map(WorldMap::load).transpose()?;
+    let map = match &board {
+        Some(b) => Some(WorldMap::from_board(b)),
+        None => args.map.as_deref().map(WorldMap::load).transpose()?,
+    };
     let s = setup(args, robots, arena.as_ref())?;
     let params = DetectorParameters {
         corner_refinement_method: CornerRefine::Subpix,
