@@ -633,10 +633,11 @@ fn fisheye_views_through_the_camera_match_opencv() {
 /// more (the measured gap is 1.4 %, the noise of cornerSubPix stopping at 0.1 px steps).
 const FISHEYE_TIE: f64 = 1.03;
 
-/// The board pose (`CharucoBoard::pose`: planar IPPE, then LM on every corner) from OpenCV's
-/// corners and calibration equals `estimatePoseCharucoBoard`'s (`solvePnP` ITERATIVE): both
-/// reach the minimum of the reprojection error, within [`POSE_TOL_RAD`] and [`POSE_TOL_REL`],
-/// on the sets of [`POSE_SETS`].
+/// The board pose (`CharucoBoard::pose`: LM on every corner from three starts) from OpenCV's
+/// corners and calibration against `estimatePoseCharucoBoard`'s (`solvePnP` ITERATIVE) on the
+/// sets of [`POSE_SETS`]: never a higher pixel error, and where both reach the same minimum
+/// the same pose within [`POSE_TOL_RAD`] and [`POSE_TOL_REL`] (a lower minimum is counted
+/// and printed).
 #[cfg_attr(
     any(overcam_missing = "data", overcam_missing = "opencv:charuco"),
     ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/charuco: bash tests/run.sh"
@@ -647,7 +648,7 @@ fn board_pose_equals_opencv() {
         return;
     };
     let sets = common::read_json(&dir.join("calibrate.json"));
-    let mut checked = 0;
+    let (mut checked, mut lower) = (0, 0);
     for set in sets.as_array().unwrap() {
         if !POSE_SETS.contains(&set["set"].as_str().unwrap()) {
             continue;
@@ -678,6 +679,33 @@ fn board_pose_equals_opencv() {
                 )
             };
             let (rvec, tvec) = (v(&p["rvec"]), v(&p["tvec"]));
+            // OpenCV's pixel error, measured the same way as ours.
+            let (object, image) = board
+                .match_image_points(&det.charuco_ids, &det.charuco_corners)
+                .unwrap();
+            let object: Vec<_> = object.iter().map(|q| q.coords).collect();
+            let px = overcam::camera::project_points(&camera, &rvec, &tvec, &object).unwrap();
+            let ss: f64 = px
+                .iter()
+                .zip(&image)
+                .map(|(a, b)| (a - b.coords).norm_squared())
+                .sum();
+            let theirs = (ss / (2 * px.len()) as f64).sqrt();
+            assert!(
+                ours.reprojection_error_px <= theirs * (1.0 + 1e-6),
+                "{}: {} px against OpenCV's {theirs} px",
+                p["image"],
+                ours.reprojection_error_px
+            );
+            if ours.reprojection_error_px < theirs * (1.0 - 1e-4) {
+                eprintln!(
+                    "{}: a lower minimum than solvePnP's: {:.4} px against {theirs:.4} px",
+                    p["image"], ours.reprojection_error_px
+                );
+                lower += 1;
+                checked += 1;
+                continue;
+            }
             assert!(
                 (ours.rvec - rvec).norm() <= POSE_TOL_RAD,
                 "rvec {} vs OpenCV {rvec}",
@@ -691,19 +719,17 @@ fn board_pose_equals_opencv() {
             checked += 1;
         }
     }
-    assert!(checked >= 9, "{checked} poses");
+    eprintln!("board poses: {checked} views, {lower} at a lower minimum than solvePnP's");
+    assert!(checked >= 26, "{checked} poses");
 }
 
-/// The calibrated sets whose poses are compared. Not `pycamset-mono-charuco`: a known defect
-/// (issue 19 report). Its views are close-ups through a narrow lens (f = 2860 px), where the
-/// planar pose has several local minima, and on 3 of its 17 views (6, 12 and 13 of
-/// `calibrate.json`: `cal16`, `cal4`, `cal6`) overcam stops at a worse one than `solvePnP`
-/// ITERATIVE: per-point RMS reprojection 1.694 / 2.903 / 2.727 px against OpenCV's 0.910 /
-/// 1.231 / 1.004 px. overcam's poses are exactly OpenCV's `solvePnP(IPPE)` +
-/// `solvePnPRefineLM` (defaults). On `cal16` the other IPPE solution refines to OpenCV's
-/// minimum; on `cal4` the same one does, given 200 LM iterations instead of 20; on `cal6`
-/// neither does (2.727 / 3.742 px after 200 iterations).
-const POSE_SETS: [&str; 1] = ["pycalib-gopro-charuco"];
+/// The calibrated sets whose poses are compared. `pycamset-mono-charuco`'s views are close-ups
+/// through a narrow lens (f = 2860 px), where the planar pose has several local minima: with
+/// OpenCV's IPPE + `solvePnPRefineLM` (one start, 20 iterations) overcam stopped at a worse
+/// one than `solvePnP` ITERATIVE on 3 of its 17 views (`cal16`, `cal4`, `cal6`: 1.694 / 2.903
+/// / 2.727 px against 0.910 / 1.231 / 1.004 px). Starting LM from both IPPE solutions and
+/// from the homography's pose, 100 iterations each, it reaches the lowest of them.
+const POSE_SETS: [&str; 2] = ["pycalib-gopro-charuco", "pycamset-mono-charuco"];
 
 /// Board rotation against OpenCV's, radians.
 const POSE_TOL_RAD: f64 = 1e-5;

@@ -1,22 +1,31 @@
 //! The pose of a whole board (OpenCV's `estimatePoseCharucoBoard` and `estimatePoseBoard`):
 //! every point found on the board at once, so the pose stays defined while some markers are
 //! hidden (a robot driving over a floor board) and is far better conditioned than one
-//! marker's. Planar IPPE gives the start (both solutions; the one with the lower pixel error),
-//! then Levenberg–Marquardt on all points minimises the reprojection error, the minimum
-//! OpenCV's `SOLVEPNP_ITERATIVE` also reaches. Board frame as [`super::board`]'s (x right,
+//! marker's. Levenberg–Marquardt on all points minimises the reprojection error from three
+//! starts (both planar IPPE solutions and the homography's pose), and the lowest is kept: the
+//! minimum OpenCV's `SOLVEPNP_ITERATIVE` reaches, or a lower one. Board frame as [`super::board`]'s (x right,
 //! y down, z into the board); rvec/tvec as OpenCV returns them (board → camera, metres).
 
 use super::board::{CharucoBoard, GridBoard};
 use super::charuco::CharucoDetection;
 use super::types::Marker;
-use crate::camera::{CameraModel, UndistortMode};
+use crate::calib::zhang::{extrinsics_from_homography, find_homography};
+use crate::camera::{undistort_points, CameraModel, Intrinsics, UndistortMode};
 use crate::pose::{refine_pose_lm, solve_planar, PoseError, PoseSolution, RefineCriteria};
 use nalgebra::{Point2, Point3, Vector2, Vector3};
 
 /// Fewest ChArUco corners a board pose uses: OpenCV's `estimatePoseCharucoBoard` also needs 4.
 pub const MIN_BOARD_POSE_POINTS: usize = 4;
 
-/// IPPE on all points, then LM refinement (its defaults, as `solvePnPRefineLM`).
+/// LM iterations per start: the board's many points make each cheap, and OpenCV's 20 stop
+/// short of the minimum on close-up views (measured: `cal4` of `pycamset-mono-charuco`).
+const BOARD_LM_ITERATIONS: usize = 100;
+
+/// LM refinement on all points from three starts, the lowest pixel error kept: both planar
+/// IPPE solutions and the pose of the plane's homography in the undistorted image (the start
+/// of OpenCV's `SOLVEPNP_ITERATIVE`). On close-up views through a narrow lens the planar pose
+/// has several local minima, and the better IPPE solution does not always lead to the lowest
+/// one (`tests/opencv_charuco.rs`, `board_pose_equals_opencv`).
 fn board_pose(
     camera: &CameraModel,
     object: &[Point3<f64>],
@@ -30,16 +39,56 @@ fn board_pose(
     }
     let object: Vec<Vector3<f64>> = object.iter().map(|p| p.coords).collect();
     let image: Vec<Vector2<f64>> = image.iter().map(|p| p.coords).collect();
-    let start = solve_planar(camera, &object, &image, UndistortMode::accurate())?.best;
-    let refined = refine_pose_lm(
-        camera,
-        &object,
-        &image,
-        &start.rvec,
-        &start.tvec,
-        &RefineCriteria::default(),
-    )?;
-    Ok(refined.solution)
+    let pair = solve_planar(camera, &object, &image, UndistortMode::accurate())?;
+    let mut starts = vec![(pair.best.rvec, pair.best.tvec)];
+    starts.extend(pair.second.map(|s| (s.rvec, s.tvec)));
+    starts.extend(homography_start(camera, &object, &image));
+    let criteria = RefineCriteria {
+        max_iterations: BOARD_LM_ITERATIONS,
+        ..RefineCriteria::default()
+    };
+    let mut best: Option<PoseSolution> = None;
+    let mut first_error = None;
+    for (rvec, tvec) in starts {
+        match refine_pose_lm(camera, &object, &image, &rvec, &tvec, &criteria) {
+            Ok(r) => {
+                let better = best
+                    .as_ref()
+                    .is_none_or(|b| r.solution.reprojection_error_px < b.reprojection_error_px);
+                if better {
+                    best = Some(r.solution);
+                }
+            }
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    match (best, first_error) {
+        (Some(b), _) => Ok(b),
+        (None, Some(e)) => Err(e),
+        (None, None) => Err(PoseError::NotFinite {
+            what: "board pose (no start converged)",
+        }),
+    }
+}
+
+/// The pose from the homography between the board plane and the undistorted (normalized)
+/// image points; `None` when the points do not undistort or the homography is degenerate.
+fn homography_start(
+    camera: &CameraModel,
+    object: &[Vector3<f64>],
+    image: &[Vector2<f64>],
+) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    let flat = undistort_points(camera, image, UndistortMode::accurate()).ok()?;
+    if !flat.iter().all(|u| u.converged) {
+        return None;
+    }
+    let plane: Vec<Vector2<f64>> = object.iter().map(|p| p.xy()).collect();
+    let normalized: Vec<Vector2<f64>> = flat.iter().map(|u| u.normalized).collect();
+    let h = find_homography(&plane, &normalized, true)?;
+    let unit = Intrinsics::new(1.0, 1.0, 0.0, 0.0, 0.0).ok()?;
+    extrinsics_from_homography(&unit, &h)
 }
 
 impl CharucoBoard {
