@@ -326,6 +326,7 @@ fn fuzz_state() -> State {
         image: None,
         world_visible: true,
         world_jump: Default::default(),
+        floor_rejected: Vec::new(),
         robots: vec![
             RobotState {
                 id: 1,

@@ -786,6 +786,7 @@ mod tests {
             image: None,
             world_visible: true,
             world_jump: Default::default(),
+            floor_rejected: Vec::new(),
             robots: vec![RobotState {
                 id: 1,
                 pose: WorldPose {

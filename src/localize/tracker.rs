@@ -168,6 +168,9 @@ pub struct State {
     /// Whether the floor markers jumped against the fused world in that frame (a moved
     /// camera): `"world_jump": "held"` or `"reanchored"` in the line.
     pub world_jump: WorldJump,
+    /// Floor markers of that frame left out of its world (partly covered, or moved while
+    /// the others did not): `"floor_rejected": [ids]` in the line when there are any.
+    pub floor_rejected: Vec<u32>,
     /// Robots seen at least once, by marker id.
     pub robots: Vec<RobotState>,
     /// Whether poses are smoothed.
@@ -201,7 +204,7 @@ impl State {
     /// The state as one JSON object, the line `overcam localize` prints and the server sends:
     /// `{"frame", "t", "image"?, "world_visible", "robots": [{"id", "x", "y", "z", "yaw",
     /// "age_ms", "stale", "seen", "cov"?, "truth"?}], "latency_ms", "smoothed"?,
-    /// "world_jump"?, ...}`;
+    /// "world_jump"?, "floor_rejected"?, ...}`;
     /// notices add `"skipped"`/`"reason"`, `"source_error"`/`"attempt"`/`"retry_in_ms"`,
     /// `"failed"` or `"error"`. Non-finite numbers become `null`; a file name that is not UTF-8
     /// is shown lossily with `"path_lossy": true` ([`crate::path_json`]).
@@ -246,6 +249,9 @@ impl State {
         }
         if let Some(jump) = self.world_jump.name() {
             v["world_jump"] = json!(jump);
+        }
+        if !self.floor_rejected.is_empty() {
+            v["floor_rejected"] = json!(self.floor_rejected);
         }
         match &self.status {
             Status::Ok => {}
@@ -926,6 +932,7 @@ fn empty_state(seq: u64) -> State {
         image: None,
         world_visible: false,
         world_jump: WorldJump::None,
+        floor_rejected: Vec::new(),
         robots: Vec::new(),
         smoothed: false,
         status: Status::Ok,
@@ -952,12 +959,19 @@ fn process_loop(shared: &Shared, mut localizer: Localizer, mailbox: &Receiver<It
         match item {
             Item::Frame(frame) => {
                 let lossless = shared.lossless.load(Ordering::SeqCst);
-                let (world_visible, world_jump, status, seen) =
+                let (world_visible, world_jump, floor_rejected, status, seen) =
                     match localizer.process(&frame.image) {
-                        Ok(est) => (est.world_visible(), est.world_jump, Status::Ok, est.robots),
+                        Ok(est) => (
+                            est.world_visible(),
+                            est.world_jump,
+                            est.floor_markers_rejected,
+                            Status::Ok,
+                            est.robots,
+                        ),
                         Err(e) => (
                             false,
                             WorldJump::None,
+                            Vec::new(),
                             Status::FrameError {
                                 reason: e.to_string(),
                             },
@@ -1038,6 +1052,7 @@ fn process_loop(shared: &Shared, mut localizer: Localizer, mailbox: &Receiver<It
                         image: frame.path.clone(),
                         world_visible,
                         world_jump,
+                        floor_rejected,
                         robots,
                         smoothed: smoothing.is_some(),
                         status,
@@ -1303,6 +1318,16 @@ mod tests {
         assert_eq!(s.processed + s.dropped, s.captured, "{s:?}");
         // The last frame is always processed (it is the newest).
         assert_eq!(t.latest().unwrap().frame, 39);
+    }
+
+    /// The line names the floor markers a frame left out of its world, and only when there are
+    /// some, so a user sees a covered marker without every other line growing.
+    #[test]
+    fn floor_markers_left_out_are_named_in_the_line_only_when_there_are_some() {
+        let mut state = empty_state(7);
+        assert!(state.to_json().get("floor_rejected").is_none());
+        state.floor_rejected = vec![13, 18];
+        assert_eq!(state.to_json()["floor_rejected"], json!([13, 18]));
     }
 
     #[test]
