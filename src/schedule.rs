@@ -228,6 +228,136 @@ impl Execution {
     }
 }
 
+/// How a command spreads a list of independent inputs (files) over threads: `workers` inputs
+/// at a time, each processed with `per_input`. Decoding one file and detecting in it are
+/// serial work of a few milliseconds, so on 2+ threads whole files in parallel beat splitting
+/// each image ([`Execution::files`]); outputs stay in input order ([`run_in_order`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FilePlan {
+    /// Inputs in flight at once (at least 1); 1 runs them one after another on the calling
+    /// thread.
+    pub workers: usize,
+    /// How each input's own work is spread.
+    pub per_input: Execution,
+}
+
+impl Execution {
+    /// The plan for `inputs` independent inputs:
+    /// - one thread or one input: one at a time, each with this execution (every thread on the
+    ///   one image);
+    /// - at least as many inputs as threads: one input per thread, each serial;
+    /// - fewer inputs than threads: every input at once, the threads shared among them, no
+    ///   helper (the other inputs are using the cores).
+    pub fn files(&self, inputs: usize) -> FilePlan {
+        if self.threads < 2 || inputs < 2 {
+            FilePlan {
+                workers: 1,
+                per_input: *self,
+            }
+        } else if inputs >= self.threads {
+            FilePlan {
+                workers: self.threads,
+                per_input: Execution {
+                    plan: self.plan,
+                    ..Execution::serial()
+                },
+            }
+        } else {
+            FilePlan {
+                workers: inputs,
+                per_input: Execution::with_threads(self.threads / inputs).spinning_helper(false),
+            }
+        }
+    }
+}
+
+/// Runs `work(state, index, execution)` for every index in `0..count` as `plan` says, and
+/// hands each result to `emit` on the calling thread in index order as soon as it and all
+/// before it are done, so output streams while later inputs are still being worked on. Each
+/// worker makes its own `state` with `init` (a detector and its buffers) and reuses it for
+/// every input it takes. With several workers they run as tasks of the calling thread's rayon
+/// pool (the global pool outside one), so the per-input work's own parallel loops share that
+/// pool instead of oversubscribing the cores. When `emit` fails no further input is started; the error is
+/// returned once the inputs in flight are done.
+pub fn run_in_order<S, R, E>(
+    plan: FilePlan,
+    count: usize,
+    init: impl Fn() -> S + Sync,
+    work: impl Fn(&mut S, usize, &Execution) -> R + Sync,
+    mut emit: impl FnMut(usize, R) -> Result<(), E>,
+) -> Result<(), E>
+where
+    R: Send,
+{
+    use std::collections::BTreeMap;
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    let workers = plan.workers.clamp(1, count.max(1));
+    if workers == 1 {
+        let mut state = init();
+        for i in 0..count {
+            emit(i, work(&mut state, i, &plan.per_input))?;
+        }
+        return Ok(());
+    }
+    let next = AtomicUsize::new(0);
+    let stop = AtomicBool::new(false);
+    let (tx, rx) = std::sync::mpsc::channel::<(usize, R)>();
+    // A caller that is itself one of the pool's threads must keep running the pool's tasks
+    // while it waits, or a pool of one thread would never start the workers.
+    let in_pool = rayon::current_thread_index().is_some();
+    rayon::in_place_scope(|tasks| {
+        let (next, stop, init, work) = (&next, &stop, &init, &work);
+        for _ in 0..workers {
+            let tx = tx.clone();
+            tasks.spawn(move |_| {
+                let mut state = init();
+                while !stop.load(Ordering::Relaxed) {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= count || tx.send((i, work(&mut state, i, &plan.per_input))).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        let mut waiting = BTreeMap::new();
+        let mut due = 0;
+        let mut failed = None;
+        loop {
+            let (i, result) = if in_pool {
+                match rx.try_recv() {
+                    Ok(message) => message,
+                    Err(std::sync::mpsc::TryRecvError::Disconnected) => break,
+                    Err(std::sync::mpsc::TryRecvError::Empty) => {
+                        if rayon::yield_now() != Some(rayon::Yield::Executed) {
+                            std::thread::sleep(std::time::Duration::from_micros(50));
+                        }
+                        continue;
+                    }
+                }
+            } else {
+                match rx.recv() {
+                    Ok(message) => message,
+                    Err(_) => break,
+                }
+            };
+            if failed.is_some() {
+                continue;
+            }
+            waiting.insert(i, result);
+            while let Some(result) = waiting.remove(&due) {
+                if let Err(e) = emit(due, result) {
+                    stop.store(true, Ordering::Relaxed);
+                    failed = Some(e);
+                    break;
+                }
+                due += 1;
+            }
+        }
+        failed.map_or(Ok(()), Err)
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -308,5 +438,104 @@ mod tests {
         assert!(!inside.helper_allowed());
         assert_eq!(inside.plan_for(140, 174, 3), Plan::Serial);
         assert_eq!(Execution::default(), Execution::current());
+    }
+
+    #[test]
+    fn files_go_one_per_thread_when_there_are_enough() {
+        let two = Execution::with_threads(2);
+        assert_eq!(two.files(36).workers, 2);
+        assert_eq!(two.files(36).per_input.threads(), 1);
+        assert_eq!(
+            two.files(36).per_input.plan_for(1920, 1080, 3),
+            Plan::Serial
+        );
+        assert_eq!(
+            two.files(1),
+            FilePlan {
+                workers: 1,
+                per_input: two
+            }
+        );
+        let one = Execution::with_threads(1);
+        assert_eq!(
+            one.files(36),
+            FilePlan {
+                workers: 1,
+                per_input: one
+            }
+        );
+        let eight = Execution::with_threads(8).files(3);
+        assert_eq!(eight.workers, 3);
+        assert_eq!(eight.per_input.threads(), 2);
+        assert!(!eight.per_input.helper_allowed());
+    }
+
+    /// Results arrive out of order from the workers (later inputs are quicker here) and are
+    /// emitted in input order, each input worked on exactly once, on every plan; from inside
+    /// a pool too, even one of a single thread asked for more workers than it has.
+    #[test]
+    fn results_come_out_in_input_order_on_every_plan() {
+        for (pool_threads, threads) in [(3, 1), (3, 2), (3, 3), (1, 2)] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(pool_threads)
+                .build()
+                .unwrap();
+            let plan = Execution::with_threads(threads).files(20);
+            let mut seen = Vec::new();
+            let done: Result<(), ()> = pool.install(|| {
+                run_in_order(
+                    plan,
+                    20,
+                    || 0usize,
+                    |calls, i, _| {
+                        *calls += 1;
+                        std::thread::sleep(std::time::Duration::from_micros(
+                            ((20 - i) * 200) as u64,
+                        ));
+                        i * i
+                    },
+                    |i, r| {
+                        seen.push((i, r));
+                        Ok(())
+                    },
+                )
+            });
+            done.unwrap();
+            assert_eq!(
+                seen,
+                (0..20).map(|i| (i, i * i)).collect::<Vec<_>>(),
+                "{threads} of {pool_threads}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_failing_emit_stops_new_inputs_and_is_returned() {
+        let started = std::sync::atomic::AtomicUsize::new(0);
+        let plan = Execution::with_threads(2).files(1000);
+        let mut emitted = 0;
+        let got = run_in_order(
+            plan,
+            1000,
+            || (),
+            |_, i, _| {
+                started.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                std::thread::sleep(std::time::Duration::from_micros(100));
+                i
+            },
+            |i, _| {
+                emitted += 1;
+                if i == 5 {
+                    Err("broken pipe")
+                } else {
+                    Ok(())
+                }
+            },
+        );
+        assert_eq!(got, Err("broken pipe"));
+        assert_eq!(emitted, 6);
+        assert!(started.load(std::sync::atomic::Ordering::Relaxed) < 1000);
+        let none: Result<(), ()> = run_in_order(plan, 0, || (), |_, i, _| i, |_, _| Err(()));
+        assert_eq!(none, Ok(()));
     }
 }

@@ -209,6 +209,58 @@ fn one_and_two_threads_give_the_same_markers() {
     assert_eq!(run("1"), run("2"));
 }
 
+/// Over more images than threads the images are worked on in parallel: every thread count
+/// prints the same lines (errors included) in the order of the arguments.
+#[test]
+fn many_images_on_several_threads_keep_their_lines_and_order() {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let d = dir.path();
+    let mut names = Vec::new();
+    for k in 0..9u32 {
+        let name = format!("s{k}.png");
+        scene(&[
+            (k % 5, 60 + 8 * k, 20 + 10 * k, 30),
+            (9, 70, 280, 150 + 5 * k),
+        ])
+        .save(d.join(&name))
+        .unwrap();
+        names.push(name);
+    }
+    names.insert(3, "junk.jpg".into());
+    names.insert(6, "empty.png".into());
+    names.push("missing.png".into());
+    let run = |n: &str| {
+        let mut args: Vec<std::ffi::OsString> = vec!["detect".into(), "--threads".into(), n.into()];
+        args.extend(names.iter().map(|m| d.join(m).into_os_string()));
+        let refs: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+        let out = overcam(&refs);
+        assert_eq!(
+            out.status.code(),
+            Some(1),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let mut l = lines(&out);
+        for line in &mut l {
+            line.as_object_mut().unwrap().remove("detect_ms");
+        }
+        l
+    };
+    let one = run("1");
+    assert_eq!(one.len(), names.len());
+    for (line, name) in one.iter().zip(&names) {
+        assert!(
+            line["image"].as_str().unwrap().ends_with(name.as_str()),
+            "{line}"
+        );
+    }
+    assert_eq!(one[0]["markers"].as_array().unwrap().len(), 2, "{}", one[0]);
+    assert!(one[3]["error"].is_string() && one[names.len() - 1]["error"].is_string());
+    assert_eq!(run("2"), one);
+    assert_eq!(run("3"), one);
+}
+
 #[test]
 fn bad_arguments_exit_2() {
     let dir = tempfile::tempdir().unwrap();

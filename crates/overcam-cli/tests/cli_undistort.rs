@@ -106,6 +106,68 @@ fn bad_inputs_are_reported_and_the_rest_processed() {
     assert_eq!(stdout.matches("\"error\"").count(), 3, "{stdout}");
 }
 
+/// Several images on several threads: the same lines in the same order and the same pixels
+/// as on one thread (each size's undistortion built once and shared).
+#[test]
+fn several_threads_write_the_same_outputs_in_order() {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let d = dir.path();
+    let mut inputs = vec!["junk.png".to_string(), "small.png".to_string()];
+    for k in 0..6 {
+        let name = format!("i{k}.png");
+        let img = GrayImage::from_fn(64, 48, |x, y| {
+            image::Luma([((x * (k + 3) + y * 11) % 253) as u8])
+        });
+        img.save(d.join(&name)).unwrap();
+        inputs.insert(1 + k as usize, name);
+    }
+    let run = |threads: &str| {
+        let outdir = d.join(format!("out{threads}"));
+        std::fs::create_dir(&outdir).unwrap();
+        let mut args: Vec<std::ffi::OsString> = vec![
+            "undistort".into(),
+            "--threads".into(),
+            threads.into(),
+            "--calib".into(),
+            d.join("cam.yaml").into_os_string(),
+            "-o".into(),
+            outdir.clone().into_os_string(),
+        ];
+        args.extend(inputs.iter().map(|m| d.join(m).into_os_string()));
+        let refs: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+        let out = overcam(&refs);
+        assert_eq!(
+            out.status.code(),
+            Some(1),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8_lossy(&out.stdout).replace(&format!("out{threads}"), "out");
+        let pixels: Vec<Vec<u8>> = inputs[1..7]
+            .iter()
+            .map(|m| image::open(outdir.join(m)).unwrap().to_luma8().into_raw())
+            .collect();
+        (text, pixels)
+    };
+    let (text, pixels) = run("1");
+    let names: Vec<&str> = text
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+            let image = v["image"].as_str().unwrap().to_string();
+            inputs
+                .iter()
+                .find(|m| image.ends_with(m.as_str()))
+                .unwrap()
+                .as_str()
+        })
+        .collect();
+    assert_eq!(names, inputs.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(run("2"), (text.clone(), pixels.clone()));
+    assert_eq!(run("3"), (text, pixels));
+}
+
 #[test]
 fn missing_output_folder_and_bad_calibration_exit_2() {
     let dir = tempfile::tempdir().unwrap();

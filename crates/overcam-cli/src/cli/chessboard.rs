@@ -6,14 +6,13 @@
 //! detector's own corners (already refined with a small window).
 
 use super::common::Failures;
-use anyhow::Context;
 use overcam::calib::{
     find_chessboard, refine_corners, BoardSize, ChessboardParams, CALIB_SUBPIX_CRITERIA,
     CALIB_SUBPIX_HALF_WINDOW,
 };
 use overcam::image_io::ImageLimits;
 use overcam::path_json::with as with_path;
-use rayon::prelude::*;
+use overcam::schedule::{run_in_order, Execution};
 use serde_json::{json, Value};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -50,23 +49,22 @@ pub struct Args {
 
 /// Runs `overcam chessboard`.
 pub fn run(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads.unwrap_or(0))
-        .build()
-        .context("cannot start the thread pool")?;
+    super::common::thread_pool(args.threads)?;
     let params = ChessboardParams::default();
-    let results: Vec<anyhow::Result<Value>> = pool.install(|| {
-        args.images
-            .par_iter()
-            .map(|path| find_one(path, limits, args, &params))
-            .collect()
-    });
     let mut failures = Failures::default();
     let mut stdout = std::io::stdout().lock();
-    for (path, result) in args.images.iter().zip(results) {
-        let line = failures.json_line(path, result);
-        writeln!(stdout, "{line}")?;
-    }
+    // Whole images on the threads, lines in input order as they are ready.
+    run_in_order(
+        Execution::current().files(args.images.len()),
+        args.images.len(),
+        || (),
+        |_, i, _| find_one(&args.images[i], limits, args, &params),
+        |i, result| -> anyhow::Result<()> {
+            let line = failures.json_line(&args.images[i], result);
+            writeln!(stdout, "{line}")?;
+            Ok(())
+        },
+    )?;
     Ok(failures.exit_code())
 }
 

@@ -13,6 +13,7 @@ use overcam::camera::{read_calibration, CameraModel, UndistortMode};
 use overcam::image_io::ImageLimits;
 use overcam::path_json::with as with_path;
 use overcam::pose::{solve_square, MarkerLengths, PosePair, PoseSolution};
+use overcam::schedule::{run_in_order, Execution};
 use serde_json::{json, Value};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -138,7 +139,8 @@ pub fn run(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
         Choice::Auto => auto_dictionary(&search_params, limits, &args.images)?,
         Choice::Default => Dictionary::predefined(DEFAULT_DICTIONARY)?.clone(),
     };
-    let mut detector = Detector::new(dictionary, params).with_context(|| match &args.params {
+    // One detector per worker; the first one checks the parameters.
+    let detector = Detector::new(dictionary, params).with_context(|| match &args.params {
         Some(path) => format!("{}: bad detector parameters", path.display()),
         None => "bad detector parameters".to_string(),
     })?;
@@ -176,18 +178,46 @@ pub fn run(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
     let mut failures = Failures::default();
     let mut stdout = std::io::stdout().lock();
     let mut doubtful: Vec<&Path> = Vec::new();
-    for path in &args.images {
-        let result = detect_one(&mut detector, pose.as_ref(), args, limits, path);
-        if args.dict.is_none() {
-            if let Ok(line) = &result {
-                if implausible(line, path) {
-                    doubtful.push(path);
+    // Whole images on the threads when there are enough of them (schedule::Execution::files),
+    // the lines printed in input order as they are ready.
+    let plan = Execution::current().files(args.images.len());
+    let (dictionary, params) = (detector.dictionary().clone(), detector.params().clone());
+    let spare = std::sync::Mutex::new(Some(detector));
+    run_in_order(
+        plan,
+        args.images.len(),
+        || {
+            spare
+                .lock()
+                .ok()
+                .and_then(|mut d| d.take())
+                .map_or_else(|| Detector::new(dictionary.clone(), params.clone()), Ok)
+        },
+        |detector, i, execution| match detector {
+            Ok(detector) => detect_one(
+                detector,
+                execution,
+                pose.as_ref(),
+                args,
+                limits,
+                &args.images[i],
+            ),
+            Err(e) => Err(anyhow::anyhow!("bad detector parameters: {e}")),
+        },
+        |i, result| -> anyhow::Result<()> {
+            let path = &args.images[i];
+            if args.dict.is_none() {
+                if let Ok(line) = &result {
+                    if implausible(line, path) {
+                        doubtful.push(path);
+                    }
                 }
             }
-        }
-        let line = failures.json_line(path, result);
-        writeln!(stdout, "{line}")?;
-    }
+            let line = failures.json_line(path, result);
+            writeln!(stdout, "{line}")?;
+            Ok(())
+        },
+    )?;
     drop(stdout);
     if !doubtful.is_empty() {
         check_default(&search_params, limits, &doubtful);
@@ -320,20 +350,21 @@ fn check_default(params: &DetectorParameters, limits: &ImageLimits, doubtful: &[
     );
 }
 
+/// One image: decoded straight to grey (a JPEG's luma, as OpenCV's `IMREAD_GRAYSCALE`), so
+/// the detections do not depend on `--annotate`, which decodes the colour image again to draw
+/// on it.
 fn detect_one(
     detector: &mut Detector,
+    execution: &Execution,
     pose: Option<&PoseSetup>,
     args: &Args,
     limits: &ImageLimits,
     path: &Path,
 ) -> anyhow::Result<Value> {
-    let img = open_image(path, limits)?;
-    let (width, height) = (img.width(), img.height());
+    let grey = open_gray(path, limits)?;
+    let (width, height) = (grey.width(), grey.height());
     let start = Instant::now();
-    let detection = match &img {
-        DynamicImage::ImageLuma8(grey) => detector.detect(grey)?,
-        other => detector.detect_rgb(&other.to_rgb8())?,
-    };
+    let detection = detector.detect_with(&grey, execution)?;
     let detect_ms = start.elapsed().as_secs_f64() * 1e3;
 
     let poses: Vec<Option<Result<PosePair, String>>> = detection
@@ -361,6 +392,7 @@ fn detect_one(
                 &pair.best,
             ))
         };
+        let img = open_image(path, limits)?;
         let drawn = annotate::draw_detection(&img, &detection, &side_and_model);
         write_image(&DynamicImage::ImageRgb8(drawn), &out)?;
     }

@@ -20,11 +20,12 @@ use overcam::camera::{
 };
 use overcam::image_io::ImageLimits;
 use overcam::path_json::with as with_path;
-use std::collections::hash_map::Entry;
+use overcam::schedule::{run_in_order, Execution};
 use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::{Arc, Mutex};
 
 /// Arguments of `overcam undistort`.
 #[derive(Debug, clap::Args)]
@@ -71,10 +72,18 @@ pub struct Args {
     /// format. An output never replaces an input, and two inputs of the same name are refused.
     #[arg(short, long, value_name = "OUT")]
     out: PathBuf,
+    /// Worker threads, 1 to 256 (default: all cores).
+    #[arg(long, value_name = "N", value_parser = super::common::threads_parser())]
+    threads: Option<usize>,
 }
+
+/// The undistortion of each image size, built once (by the first image of that size; the
+/// others of that size wait for it) and shared by every worker.
+type Undistorters = Mutex<HashMap<ImageSize, Arc<(Undistorter, PixelRect)>>>;
 
 /// Runs `overcam undistort`.
 pub fn run(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
+    super::common::thread_pool(args.threads)?;
     let calib = read_calibration(&args.calib)?;
     let fisheye = calib.model.distortion.is_fisheye();
     if fisheye && args.alpha.is_some() {
@@ -120,28 +129,38 @@ pub fn run(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
         .collect();
     check_outputs(&read, &plan)?;
 
-    let mut undistorters: HashMap<ImageSize, (Undistorter, PixelRect)> = HashMap::new();
+    let undistorters = Undistorters::default();
     let mut failures = Failures::default();
     let mut stdout = std::io::stdout().lock();
-    for (input, output) in args.inputs.iter().zip(outputs) {
-        let Some(output) = output else {
-            let line = failures.json_line(input, Err(anyhow::anyhow!("not a file name")));
+    // Whole images on the threads when there are enough of them, lines in input order.
+    run_in_order(
+        Execution::current().files(args.inputs.len()),
+        args.inputs.len(),
+        || (),
+        |_, i, _| {
+            let output = outputs[i]
+                .as_deref()
+                .ok_or_else(|| anyhow::anyhow!("not a file name"))?;
+            undistort_one(args, limits, &calib, &args.inputs[i], output, &undistorters)
+        },
+        |i, result| -> anyhow::Result<()> {
+            let input = &args.inputs[i];
+            let line = match (result, &outputs[i]) {
+                (Ok((size, roi)), Some(output)) => {
+                    let v = serde_json::json!({
+                        "width": size.width,
+                        "height": size.height,
+                        "roi": [roi.x, roi.y, roi.width, roi.height],
+                    });
+                    with_path(with_path(v, "image", input), "output", output)
+                }
+                (Ok(_), None) => failures.json_line(input, Err(anyhow::anyhow!("not a file name"))),
+                (Err(err), _) => failures.json_line(input, Err(err)),
+            };
             writeln!(stdout, "{line}")?;
-            continue;
-        };
-        let line = match undistort_one(args, limits, &calib, input, &output, &mut undistorters) {
-            Ok((size, roi)) => {
-                let v = serde_json::json!({
-                    "width": size.width,
-                    "height": size.height,
-                    "roi": [roi.x, roi.y, roi.width, roi.height],
-                });
-                with_path(with_path(v, "image", input), "output", &output)
-            }
-            Err(err) => failures.json_line(input, Err(err)),
-        };
-        writeln!(stdout, "{line}")?;
-    }
+            Ok(())
+        },
+    )?;
     Ok(failures.exit_code())
 }
 
@@ -151,7 +170,7 @@ fn undistort_one(
     calib: &Calibration,
     input: &Path,
     output: &Path,
-    undistorters: &mut HashMap<ImageSize, (Undistorter, PixelRect)>,
+    undistorters: &Undistorters,
 ) -> anyhow::Result<(ImageSize, PixelRect)> {
     let img = open_image(input, limits)?;
     let size = ImageSize::new(img.width(), img.height())?;
@@ -163,59 +182,69 @@ fn undistort_one(
             );
         }
     }
-    let (und, roi) = match undistorters.entry(size) {
-        Entry::Occupied(entry) => entry.into_mut(),
-        Entry::Vacant(entry) => {
-            let full = PixelRect {
-                x: 0,
-                y: 0,
-                width: size.width as i32,
-                height: size.height as i32,
-            };
-            let (new_k, roi): (Intrinsics, PixelRect) = match args.alpha {
-                Some(alpha) => optimal_new_camera_matrix(&calib.model, size, alpha, size, false)?,
-                None if args.balance.is_none() && args.fov_scale.is_some() => {
-                    let s = args.fov_scale.unwrap_or(1.0);
-                    let k = calib.model.intrinsics;
-                    let k = Intrinsics::new(k.fx / s, k.fy / s, k.cx, k.cy, k.skew / s)?;
-                    (k, full)
-                }
-                None if args.balance.is_some() => {
-                    let k = estimate_new_camera_matrix(
-                        &calib.model,
-                        size,
-                        None,
-                        args.balance.unwrap_or(0.0),
-                        None,
-                        args.fov_scale.unwrap_or(1.0),
-                        UndistortMode::Accurate {
-                            max_iterations: 50,
-                            tolerance_px: 1e-9,
-                        },
-                    )
-                    .with_context(|| {
-                        format!(
-                            "no pinhole view for --balance/--fov-scale with {} (an edge \
+    let built = {
+        let mut cache = undistorters
+            .lock()
+            .map_err(|_| anyhow::anyhow!("an undistortion of another image failed"))?;
+        match cache.get(&size) {
+            Some(built) => built.clone(),
+            None => {
+                let full = PixelRect {
+                    x: 0,
+                    y: 0,
+                    width: size.width as i32,
+                    height: size.height as i32,
+                };
+                let (new_k, roi): (Intrinsics, PixelRect) = match args.alpha {
+                    Some(alpha) => {
+                        optimal_new_camera_matrix(&calib.model, size, alpha, size, false)?
+                    }
+                    None if args.balance.is_none() && args.fov_scale.is_some() => {
+                        let s = args.fov_scale.unwrap_or(1.0);
+                        let k = calib.model.intrinsics;
+                        let k = Intrinsics::new(k.fx / s, k.fy / s, k.cx, k.cy, k.skew / s)?;
+                        (k, full)
+                    }
+                    None if args.balance.is_some() => {
+                        let k = estimate_new_camera_matrix(
+                            &calib.model,
+                            size,
+                            None,
+                            args.balance.unwrap_or(0.0),
+                            None,
+                            args.fov_scale.unwrap_or(1.0),
+                            UndistortMode::Accurate {
+                                max_iterations: 50,
+                                tolerance_px: 1e-9,
+                            },
+                        )
+                        .with_context(|| {
+                            format!(
+                                "no pinhole view for --balance/--fov-scale with {} (an edge \
                              midpoint 90 degrees or more off axis cannot be shown; leave \
                              them out to use the calibration's camera matrix)",
-                            args.calib.display()
-                        )
-                    })?;
-                    (k, full)
-                }
-                None => (
-                    calib.model.intrinsics,
-                    PixelRect {
-                        x: 0,
-                        y: 0,
-                        width: size.width as i32,
-                        height: size.height as i32,
-                    },
-                ),
-            };
-            entry.insert((Undistorter::new(&calib.model, size, &new_k)?, roi))
+                                args.calib.display()
+                            )
+                        })?;
+                        (k, full)
+                    }
+                    None => (
+                        calib.model.intrinsics,
+                        PixelRect {
+                            x: 0,
+                            y: 0,
+                            width: size.width as i32,
+                            height: size.height as i32,
+                        },
+                    ),
+                };
+                let built = Arc::new((Undistorter::new(&calib.model, size, &new_k)?, roi));
+                cache.insert(size, built.clone());
+                built
+            }
         }
     };
+    let (und, roi) = &*built;
     let result = match img {
         DynamicImage::ImageLuma8(grey) => DynamicImage::ImageLuma8(und.undistort_gray(&grey)?),
         other => DynamicImage::ImageRgb8(und.undistort_rgb(&other.to_rgb8())?),
