@@ -9,6 +9,8 @@ mod common;
 
 #[path = "calibrate_truth.rs"]
 mod calibrate_truth;
+#[path = "charuco_truth.rs"]
+mod charuco_truth;
 #[path = "detect_truth.rs"]
 mod detect_truth;
 #[path = "experiment.rs"]

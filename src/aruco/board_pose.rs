@@ -17,7 +17,7 @@ use nalgebra::{Point2, Point3, Vector2, Vector3};
 pub const MIN_BOARD_POSE_POINTS: usize = 4;
 
 /// IPPE on all points, then LM refinement (its defaults, as `solvePnPRefineLM`).
-fn board_pose(
+pub(super) fn board_pose(
     camera: &CameraModel,
     object: &[Point3<f64>],
     image: &[Point2<f64>],

@@ -64,6 +64,7 @@ pub struct CharucoDetector {
     detector: Detector,
     params: CharucoParameters,
     camera: Option<CameraModel>,
+    accurate: bool,
 }
 
 impl CharucoDetector {
@@ -88,6 +89,7 @@ impl CharucoDetector {
             detector,
             params,
             camera: None,
+            accurate: false,
         })
     }
 
@@ -105,6 +107,25 @@ impl CharucoDetector {
     pub fn with_camera(mut self, camera: CameraModel) -> Self {
         self.camera = Some(camera);
         self
+    }
+
+    /// The accurate mode instead of OpenCV's (see `charuco_accurate.rs`): every inner corner
+    /// of the board is predicted, those whose markers were not found included (occluded, cut
+    /// by the image edge, too distorted to decode), with a camera from the board pose through
+    /// the lens model, without one from the local grid of markers and accepted corners;
+    /// cornerSubPix runs to convergence, and a corner is kept only when the image around it
+    /// is a saddle of the board's orientation there. [`CharucoParameters::min_markers`] does
+    /// not apply (that verification replaces it); the board check still does. Measured on
+    /// rendered wide-angle and fisheye views (`tests/charuco_truth.rs`): more corners than
+    /// OpenCV and closer to the truth.
+    pub fn accurate(mut self) -> Self {
+        self.accurate = true;
+        self
+    }
+
+    /// Whether the accurate mode is on ([`CharucoDetector::accurate`]).
+    pub fn is_accurate(&self) -> bool {
+        self.accurate
     }
 
     /// The camera the corners are predicted through, if any.
@@ -150,6 +171,22 @@ impl CharucoDetector {
             if let Some(index) = self.board.marker_index(m.id) {
                 found[index].get_or_insert(k);
             }
+        }
+        if self.accurate {
+            let corners = super::charuco_accurate::accurate_corners(
+                &self.board,
+                self.camera.as_ref(),
+                gray,
+                &out.markers,
+                &found,
+            );
+            (out.charuco_ids, out.charuco_corners) = corners.into_iter().unzip();
+            if self.params.check_markers && !self.board_is_consistent(&out, &markers32) {
+                out.check_failed = !out.charuco_ids.is_empty();
+                out.charuco_ids.clear();
+                out.charuco_corners.clear();
+            }
+            return out;
         }
         let predictor = match &self.camera {
             None => Predictor::Pixels(

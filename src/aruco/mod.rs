@@ -11,6 +11,7 @@ mod board_file;
 mod board_pose;
 pub(crate) mod candidates;
 mod charuco;
+mod charuco_accurate;
 mod detector;
 mod dictionary;
 mod dictionary_search;

@@ -14,7 +14,9 @@
 //! - Wide and fisheye cameras: a fisheye [`CameraModel`](overcam::camera::CameraModel) renders
 //!   its whole field, past 90° from the axis included, black beyond the lens's field
 //!   ([`Renderer::with_field_stop`]); [`FisheyeLens`] are the lenses of the experiments and
-//!   [`spread_board_views`] / [`chessboard_scene`] the calibration boards over their field.
+//!   [`spread_board_views`] / [`chessboard_scene`] the calibration boards over their field;
+//!   [`charuco_scene`] / [`charuco_truth`] a ChArUco board (optionally partly hidden by a
+//!   [`CharucoOccluder`]) with its true chessboard corners.
 //! - [`arena`]: an overhead camera above a floor with a world marker and robots driving
 //!   known paths, rendered frame by frame with the floor cached ([`Renderer::cache`]).
 //! - The experiment of the original study, run end to end: [`drive`] (differential-drive
@@ -59,6 +61,7 @@
 
 pub mod arena;
 mod boards;
+mod charuco;
 pub mod controller;
 pub mod course;
 pub mod drive;
@@ -73,6 +76,7 @@ mod view;
 pub use boards::{
     chessboard_scene, spread_board_views, BoardPoseOptions, BoardView, Chessboard, FisheyeLens,
 };
+pub use charuco::{charuco_scene, charuco_truth, CharucoOccluder, CharucoTruth};
 pub use error::SimError;
 pub use render::{
     render, Background, Block, Lighting, MarkerTruth, PlacedMarker, RadianceCache, RenderedScene,
