@@ -495,22 +495,25 @@ const CALIB_CENTRE_TOL_PX: f64 = 2.0;
 
 /// Through a 190-degree fisheye lens (views rendered by `xc_charuco.py` with a known
 /// Kannala-Brandt camera, boards up to ~70 degrees off the axis): without the camera overcam
-/// finds exactly OpenCV's ids (the OpenCV mode); given the camera it predicts each corner in
-/// the undistorted plane and must find at least as many corners, no further from the truth on
-/// average than OpenCV's (within [`FISHEYE_TIE`]). Measured: the same 317 corners, 0.0663 px
-/// against 0.0654 px: cornerSubPix pulls both predictions to the same saddle on these views,
-/// so the undistorted prediction does not yet buy accuracy here (see the stop's note).
+/// finds exactly OpenCV's ids (the OpenCV mode); the accurate mode through the camera
+/// (`CharucoDetector::accurate`, from the same markers) must find at least OpenCV's corners,
+/// none further than [`FISHEYE_WRONG_PX`] from the truth, with a mean error at most
+/// [`FISHEYE_MEAN_RATIO`] of OpenCV's. The OpenCV mode through the camera is printed beside
+/// it. Measured: OpenCV 317 corners, mean 0.0654 px; overcam OpenCV mode through the camera
+/// 317, 0.0663 px (cornerSubPix pulls both predictions to the same saddle); accurate mode
+/// 377 corners (the 60 more are corners of markers OpenCV did not find), mean 0.0186 px,
+/// median 0.0152 px, worst 0.306 px (OpenCV: median 0.0539 px, worst 0.360 px).
 #[cfg_attr(
     any(overcam_missing = "data", overcam_missing = "opencv:charuco"),
     ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/charuco: bash tests/run.sh"
 )]
 #[test]
-fn fisheye_views_through_the_camera_match_opencv() {
+fn fisheye_views_accurate_mode_beats_opencv() {
     let Some(dir) = common::opencv_dir("charuco") else {
         return;
     };
     let cases = common::read_json(&dir.join("fisheye.json"));
-    let (mut ours, mut theirs, mut plain) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut ours, mut theirs, mut through) = (Vec::new(), Vec::new(), Vec::new());
     let (mut n_ours, mut n_theirs) = (0, 0);
     for case in cases.as_array().unwrap() {
         let gray = image_of(&dir, case);
@@ -524,12 +527,17 @@ fn fisheye_views_through_the_camera_match_opencv() {
             "{}: OpenCV mode",
             case["image"]
         );
-        for (&id, p) in without.charuco_ids.iter().zip(&without.charuco_corners) {
-            plain.push((p - truth[id as usize]).norm());
+        let det = det.with_camera(camera);
+        let opencv_mode = det.corners_from_markers(&gray, without.markers.clone());
+        for (&id, p) in opencv_mode
+            .charuco_ids
+            .iter()
+            .zip(&opencv_mode.charuco_corners)
+        {
+            through.push((p - truth[id as usize]).norm());
         }
-        let mut det = det.with_camera(camera);
-        let with = det.detect_board(&gray).unwrap();
-        for (&id, p) in with.charuco_ids.iter().zip(&with.charuco_corners) {
+        let accurate = det.accurate().corners_from_markers(&gray, without.markers);
+        for (&id, p) in accurate.charuco_ids.iter().zip(&accurate.charuco_corners) {
             ours.push((p - truth[id as usize]).norm());
         }
         for (&id, p) in ids(&case["charuco_ids"])
@@ -538,20 +546,23 @@ fn fisheye_views_through_the_camera_match_opencv() {
         {
             theirs.push((p - truth[id as usize]).norm());
         }
-        n_ours += with.charuco_ids.len();
+        n_ours += accurate.charuco_ids.len();
         n_theirs += case["charuco_ids"].as_array().unwrap().len();
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
     eprintln!(
-        "fisheye views: through the camera {n_ours} corners, mean {:.4} px, worst {:.3} px; \
-         OpenCV {n_theirs} corners, mean {:.4} px, worst {:.3} px; overcam without the camera \
-         mean {:.4} px",
+        "fisheye views: accurate {n_ours} corners, mean {:.4} px, median {:.4} px, worst {:.3} px; \
+         OpenCV {n_theirs} corners, mean {:.4} px, median {:.4} px, worst {:.3} px; OpenCV mode \
+         through the camera {} corners, mean {:.4} px",
         mean(&ours),
+        median(ours.clone()),
         max(&ours),
         mean(&theirs),
+        median(theirs.clone()),
         max(&theirs),
-        mean(&plain)
+        through.len(),
+        mean(&through)
     );
     assert!(
         n_theirs > 200,
@@ -562,16 +573,24 @@ fn fisheye_views_through_the_camera_match_opencv() {
         "{n_ours} corners against OpenCV's {n_theirs}"
     );
     assert!(
-        mean(&ours) <= mean(&theirs) * FISHEYE_TIE,
+        max(&ours) <= FISHEYE_WRONG_PX,
+        "a corner {} px from the truth",
+        max(&ours)
+    );
+    assert!(
+        mean(&ours) <= mean(&theirs) * FISHEYE_MEAN_RATIO,
         "{} px vs OpenCV {} px",
         mean(&ours),
         mean(&theirs)
     );
 }
 
-/// Mean corner error through the camera against OpenCV's, on the fisheye renders: at most 3 %
-/// more (the measured gap is 1.4 %, the noise of cornerSubPix stopping at 0.1 px steps).
-const FISHEYE_TIE: f64 = 1.03;
+/// A corner further than this from the truth is a wrong corner, pixels.
+const FISHEYE_WRONG_PX: f64 = 1.0;
+
+/// The accurate mode's mean error on the fisheye renders may be at most this fraction of
+/// OpenCV's (measured 0.28).
+const FISHEYE_MEAN_RATIO: f64 = 0.6;
 
 /// The board pose (`CharucoBoard::pose`: planar IPPE, then LM on every corner) from OpenCV's
 /// corners and calibration equals `estimatePoseCharucoBoard`'s (`solvePnP` ITERATIVE): both

@@ -486,6 +486,66 @@ mod tests {
         assert!(found.check_failed);
     }
 
+    /// The accurate mode on a drawn board with one marker painted over (its inside only, its
+    /// square's corners stay): OpenCV's mode drops the four corners of the missing marker, the
+    /// accurate mode finds all 20 from the local grid, within 0.05 px of the drawn corners.
+    #[test]
+    fn accurate_mode_finds_the_corners_of_a_hidden_marker() {
+        let dict = Dictionary::predefined("DICT_4X4_50").unwrap().clone();
+        let board = CharucoBoard::new((6, 5), 0.04, 0.03, dict).unwrap();
+        let mut img = board.image(6 * 60 + 80, 5 * 60 + 80, 40, 1).unwrap();
+        // Marker 4 sits in square (2, 1): pixels 160..220 x 100..160; paint its middle grey.
+        for y in 112..148 {
+            for x in 172..208 {
+                img.put_pixel(x, y, image::Luma([128]));
+            }
+        }
+        let new = || {
+            CharucoDetector::new(
+                board.clone(),
+                DetectorParameters::default(),
+                CharucoParameters::default(),
+            )
+            .unwrap()
+        };
+        let opencv = new().detect_board(&img).unwrap();
+        assert_eq!(opencv.markers.len(), 14);
+        assert_eq!(opencv.charuco_ids.len(), 16, "{:?}", opencv.charuco_ids);
+        let found = new().accurate().detect_board(&img).unwrap();
+        assert_eq!(found.charuco_ids, (0..20).collect::<Vec<u32>>());
+        for (&id, c) in found.charuco_ids.iter().zip(&found.charuco_corners) {
+            let (i, j) = (id % 5 + 1, id / 5 + 1);
+            let (x, y) = (
+                40.0 + 60.0 * f64::from(i) - 0.5,
+                40.0 + 60.0 * f64::from(j) - 0.5,
+            );
+            assert!(
+                (c.x - x).abs() < 0.05 && (c.y - y).abs() < 0.05,
+                "{id}: {c} vs ({x}, {y})"
+            );
+        }
+    }
+
+    /// The accurate mode checks each corner's orientation: the wrong layout (legacy for a
+    /// current print: the markers one square off) gives no corner.
+    #[test]
+    fn accurate_mode_rejects_a_wrong_layout() {
+        let dict = Dictionary::predefined("DICT_4X4_50").unwrap().clone();
+        let board = CharucoBoard::new((6, 4), 0.04, 0.03, dict).unwrap();
+        let img = board.image(6 * 60 + 80, 4 * 60 + 80, 40, 1).unwrap();
+        let params = CharucoParameters {
+            check_markers: false,
+            ..CharucoParameters::default()
+        };
+        let wrong = board.clone().legacy(true);
+        let mut det = CharucoDetector::new(wrong, DetectorParameters::default(), params)
+            .unwrap()
+            .accurate();
+        let found = det.detect_board(&img).unwrap();
+        assert!(!found.markers.is_empty());
+        assert!(found.charuco_ids.is_empty(), "{:?}", found.charuco_ids);
+    }
+
     #[test]
     fn min_markers_above_two_is_refused() {
         let dict = Dictionary::predefined("DICT_4X4_50").unwrap().clone();

@@ -453,11 +453,12 @@ fn saddle_point(gray: &GrayImage, start: Vector2<f64>, radius: f64) -> Option<Ve
         let c = normal.lu().solve(&rhs)?;
         let (a, b, e) = (2.0 * c[3], c[4], 2.0 * c[5]);
         let det = a * e - b * b;
-        if !(det < 0.0) {
+        // A saddle has a negative Hessian determinant (NaN is not one).
+        if det.is_nan() || det >= 0.0 {
             return None;
         }
         let step = Vector2::new(-(e * c[1] - b * c[2]) / det, -(a * c[2] - b * c[1]) / det);
-        if !(step.norm() <= radius) {
+        if step.norm().is_nan() || step.norm() > radius {
             return None;
         }
         p += step;
