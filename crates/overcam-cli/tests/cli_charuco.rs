@@ -120,6 +120,37 @@ fn board_svg_has_the_true_size_and_is_found_again() {
     assert_eq!(found[0]["marker_ids"].as_array().unwrap().len(), 17);
 }
 
+/// `--refine accurate` finds the corners of a marker painted over, which OpenCV's mode drops.
+#[test]
+fn refine_accurate_finds_the_corners_of_a_hidden_marker() {
+    let tmp = tempfile::tempdir().unwrap();
+    let png = tmp.path().join("hidden.png");
+    let dict = overcam::aruco::Dictionary::predefined("DICT_5X5_100")
+        .unwrap()
+        .clone();
+    let board = overcam::aruco::CharucoBoard::new((7, 5), 0.04, 0.03, dict).unwrap();
+    // 60 px squares, 40 px margin: marker 0 fills square (1, 0), pixels 100..160 x 40..100.
+    let mut img = board.image(7 * 60 + 80, 5 * 60 + 80, 40, 1).unwrap();
+    for y in 52..88 {
+        for x in 112..148 {
+            img.put_pixel(x, y, image::Luma([128]));
+        }
+    }
+    img.save(&png).unwrap();
+    let count = |extra: &[&str]| {
+        let mut args = vec!["charuco"];
+        args.extend(BOARD);
+        args.extend(extra);
+        args.push(png.to_str().unwrap());
+        let out = overcam(&args);
+        assert!(out.status.success(), "{}", stderr(&out));
+        lines(&out)[0]["charuco_ids"].as_array().unwrap().len()
+    };
+    // Marker 0 touches corners 0 and 1.
+    assert_eq!(count(&[]), 22);
+    assert_eq!(count(&["--refine", "accurate"]), 24);
+}
+
 #[test]
 fn grid_and_chessboard_boards_are_drawn() {
     let tmp = tempfile::tempdir().unwrap();

@@ -30,6 +30,11 @@ pub struct Args {
     /// its own: usually a wrong board size, layout or dictionary).
     #[arg(long)]
     no_check: bool,
+    /// Corner refinement: `opencv` (OpenCV's detectBoard) or `accurate` (every corner
+    /// predicted from the local grid, those of unfound markers too, fitted as a saddle point
+    /// and verified: closer to the truth under distortion).
+    #[arg(long, default_value = "opencv", value_name = "MODE", value_parser = ["opencv", "accurate"])]
+    refine: String,
     /// Worker threads, 1 to 256 (default: all cores).
     #[arg(long, value_name = "N", value_parser = super::common::threads_parser())]
     threads: Option<usize>,
@@ -48,6 +53,7 @@ pub fn run(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
     // Checked once here, so a bad option is one error and not one per image.
     let detector = CharucoDetector::new(board.clone(), DetectorParameters::default(), params)?;
     drop(detector);
+    let accurate = args.refine == "accurate";
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()
@@ -56,7 +62,7 @@ pub fn run(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
         args.images
             .par_iter()
             .map_init(
-                || CharucoDetector::new(board.clone(), DetectorParameters::default(), params),
+                || new_detector(&board, params, accurate),
                 |det, path| match det {
                     Ok(det) => detect_one(det, path, limits),
                     Err(e) => Err(anyhow::anyhow!("{e}")),
@@ -71,6 +77,16 @@ pub fn run(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
         writeln!(stdout, "{line}")?;
     }
     Ok(failures.exit_code())
+}
+
+/// A detector of `board`, in the accurate mode when asked (`--refine accurate`).
+fn new_detector(
+    board: &overcam::aruco::CharucoBoard,
+    params: CharucoParameters,
+    accurate: bool,
+) -> Result<CharucoDetector, overcam::aruco::DetectError> {
+    let det = CharucoDetector::new(board.clone(), DetectorParameters::default(), params)?;
+    Ok(if accurate { det.accurate() } else { det })
 }
 
 fn detect_one(
