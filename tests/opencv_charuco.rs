@@ -585,12 +585,107 @@ fn fisheye_views_accurate_mode_beats_opencv() {
     );
 }
 
-/// A corner further than this from the truth is a wrong corner, pixels.
+/// A corner further than this from the truth (or, on photos, from OpenCV's) is a wrong
+/// corner, pixels.
 const FISHEYE_WRONG_PX: f64 = 1.0;
 
 /// The accurate mode's mean error on the fisheye renders may be at most this fraction of
 /// OpenCV's (measured 0.28).
 const FISHEYE_MEAN_RATIO: f64 = 0.6;
+
+/// The accurate mode (`CharucoDetector::accurate`, no camera: the local grid) on
+/// `detect.json`: on the views rendered by `xc_charuco.py` (warped by homographies, blurred,
+/// noisy, partly outside the frame or occluded) at least OpenCV's corner count, none further
+/// than [`FISHEYE_WRONG_PX`] from the truth, a mean error at most [`FISHEYE_MEAN_RATIO`] of
+/// OpenCV's; on the shared photos (no truth) at least OpenCV's corners, every one within
+/// [`FISHEYE_WRONG_PX`] of OpenCV's corner of the same id. Measured: views 1358 corners,
+/// 0.0199 px mean, worst 0.165 px, against OpenCV's 1263, 0.0692 px, 0.795 px; photos 1224
+/// corners against 1220, at most 0.70 px from OpenCV's.
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:charuco"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/charuco: bash tests/run.sh"
+)]
+#[test]
+fn accurate_mode_on_views_and_photos() {
+    let (Some(dir), Some(_)) = (common::opencv_dir("charuco"), common::data_dir()) else {
+        return;
+    };
+    let cases = common::read_json(&dir.join("detect.json"));
+    let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+    let (mut photo_ours, mut photo_theirs, mut photo_worst) = (0, 0, 0.0f64);
+    for case in cases.as_array().unwrap() {
+        let gray = image_of(&dir, case);
+        let what = case["image"].as_str().unwrap();
+        let found = detector_for(case).accurate().detect_board(&gray).unwrap();
+        let want = ids(&case["charuco_ids"]);
+        let corners = common::points(&case["charuco_corners"]);
+        match case.get("truth") {
+            Some(truth) => {
+                let truth = common::points(truth);
+                for (&id, p) in found.charuco_ids.iter().zip(&found.charuco_corners) {
+                    ours.push((p - truth[id as usize]).norm());
+                }
+                for (&id, p) in want.iter().zip(&corners) {
+                    theirs.push((p - truth[id as usize]).norm());
+                }
+            }
+            None => {
+                photo_ours += found.charuco_ids.len();
+                photo_theirs += want.len();
+                let d =
+                    corner_distances(&found.charuco_ids, &found.charuco_corners, &want, &corners);
+                let worst = d.iter().copied().fold(0.0, f64::max);
+                assert!(
+                    worst <= FISHEYE_WRONG_PX,
+                    "{what}: a corner {worst} px from OpenCV's"
+                );
+                photo_worst = photo_worst.max(worst);
+            }
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+    eprintln!(
+        "views: accurate {} corners, mean {:.4} px, worst {:.3} px; OpenCV {}, {:.4} px, {:.3} px; \
+         photos: accurate {photo_ours} corners, OpenCV {photo_theirs}, at most {photo_worst:.3} px apart",
+        ours.len(),
+        mean(&ours),
+        max(&ours),
+        theirs.len(),
+        mean(&theirs),
+        max(&theirs)
+    );
+    assert!(
+        theirs.len() > 500,
+        "{} OpenCV corners on the views",
+        theirs.len()
+    );
+    assert!(
+        ours.len() >= theirs.len(),
+        "{} corners against OpenCV's {}",
+        ours.len(),
+        theirs.len()
+    );
+    assert!(
+        max(&ours) <= FISHEYE_WRONG_PX,
+        "a corner {} px from the truth",
+        max(&ours)
+    );
+    assert!(
+        mean(&ours) <= mean(&theirs) * FISHEYE_MEAN_RATIO,
+        "{} px vs OpenCV {} px",
+        mean(&ours),
+        mean(&theirs)
+    );
+    assert!(
+        photo_theirs > 500,
+        "{photo_theirs} OpenCV corners on the photos"
+    );
+    assert!(
+        photo_ours >= photo_theirs,
+        "photos: {photo_ours} corners against OpenCV's {photo_theirs}"
+    );
+}
 
 /// The board pose (`CharucoBoard::pose`: planar IPPE, then LM on every corner) from OpenCV's
 /// corners and calibration equals `estimatePoseCharucoBoard`'s (`solvePnP` ITERATIVE): both
