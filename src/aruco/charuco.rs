@@ -6,7 +6,9 @@
 //! marker than to its own (OpenCV's `checkBoard`: a wrong board size or layout).
 //!
 //! The prediction and the checks run in `float` as in OpenCV, so on the same markers the same
-//! corners are found (see `tests/opencv_charuco.rs`).
+//! corners are found (see `tests/opencv_charuco.rs`). [`CharucoDetector::accurate`] opts into
+//! a mode that departs from OpenCV for accuracy (`charuco_accurate.rs`): every corner
+//! predicted, a saddle-point fit, each corner verified.
 
 use super::bits::perspective_transform;
 use super::board::CharucoBoard;
@@ -103,7 +105,9 @@ impl CharucoDetector {
     /// checks are unchanged. Measured on 16 rendered 190-degree views (`tests/opencv_charuco.rs`):
     /// the same corners as without the camera, as close to the truth, because cornerSubPix pulls
     /// both predictions to the same saddle; the prediction matters where a corner's window is
-    /// small (its markers' corners are near) and the pixel prediction falls outside it.
+    /// small (its markers' corners are near) and the pixel prediction falls outside it. With
+    /// [`CharucoDetector::accurate`] the camera gives the board pose every corner is predicted
+    /// from instead.
     pub fn with_camera(mut self, camera: CameraModel) -> Self {
         self.camera = Some(camera);
         self
