@@ -15,6 +15,11 @@
 //! (`accurate`) with and without the camera. A corner counts as correct within
 //! [`WRONG_PX`] of the truth; a corner further away, or one the truth says is hidden (under
 //! the occluder, outside the image, beyond the field) is wrong.
+//!
+//! OpenCV itself (`detectBoard` with and without `cameraMatrix` + `distCoeffs`) is measured on
+//! views of the same wide lens rendered by `tests/opencv/xc_charuco_wide.py` (area
+//! `charuco_wide`); on the fisheye lens OpenCV has no camera path, and the real-OpenCV
+//! fisheye comparison is `tests/opencv_charuco.rs`'s.
 
 use nalgebra::{Point2, Rotation3, Unit, Vector3};
 use overcam::aruco::{
@@ -278,3 +283,251 @@ fn accurate_corners_beat_opencv_on_wide_renders() {
 fn accurate_corners_beat_opencv_on_fisheye_renders() {
     check("fisheye");
 }
+
+/// The six detections of [`accurate_corners_beat_opencv_with_its_camera_on_wide_views`]:
+/// OpenCV's two (from the fixture) and overcam's four, each on the image alone.
+const WIDE_RUNS: [&str; 6] = [
+    "OpenCV",
+    "OpenCV with the camera",
+    "overcam OpenCV mode",
+    "overcam OpenCV mode through the camera",
+    "overcam accurate, no camera",
+    "overcam accurate through the camera",
+];
+
+/// A fixture's detection (`charuco_ids`, `charuco_corners`) as a [`CharucoDetection`].
+fn fixture_detection(v: &serde_json::Value) -> CharucoDetection {
+    CharucoDetection {
+        charuco_ids: v["charuco_ids"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap() as u32)
+            .collect(),
+        charuco_corners: crate::common::points(&v["charuco_corners"]),
+        ..CharucoDetection::default()
+    }
+}
+
+/// Corners of two detections of one view, matched by id: the distances (pixels) of the ids
+/// both report, and the count of ids only one reports.
+#[derive(Default)]
+struct Agreement {
+    distances: Vec<f64>,
+    unmatched: usize,
+}
+
+impl Agreement {
+    fn add(&mut self, ours: &CharucoDetection, theirs: &CharucoDetection) {
+        let of = |d: &CharucoDetection| -> std::collections::BTreeMap<u32, Point2<f64>> {
+            d.charuco_ids
+                .iter()
+                .copied()
+                .zip(d.charuco_corners.iter().copied())
+                .collect()
+        };
+        let (a, b) = (of(ours), of(theirs));
+        for (id, p) in &a {
+            match b.get(id) {
+                Some(q) => self.distances.push((p - q).norm()),
+                None => self.unmatched += 1,
+            }
+        }
+        self.unmatched += b.keys().filter(|id| !a.contains_key(id)).count();
+    }
+
+    fn median(&self) -> f64 {
+        let mut v = self.distances.clone();
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(0.0)
+    }
+
+    fn worst(&self) -> f64 {
+        self.distances.iter().copied().fold(0.0, f64::max)
+    }
+}
+
+/// OpenCV itself on the wide lens, with and without the camera (`xc_charuco_wide.py`: the same
+/// camera and board, rendered in Python by warping `generateImage`, an occluder painted on
+/// every other view), against the rendered truth and against overcam's four detections of
+/// the same PNGs (OpenCV mode and accurate mode, each with and without the camera, every one
+/// finding its own markers). Against the truth: the accurate mode, with and without the
+/// camera, must report no wrong corner, at least as many correct ones as either OpenCV run and
+/// [`MIN_FOUND`] of the visible ones, a mean error at most [`MEAN_RATIO`] of either OpenCV
+/// run's, and a median and worst error at most theirs. Against OpenCV: without the camera the
+/// OpenCV mode must report OpenCV's corners ([`WIDE_PARITY_PX`]); through the camera, which is
+/// not OpenCV's camera path, the same ids ([`WIDE_CAMERA_UNMATCHED`]) and most corners on the
+/// same spot ([`WIDE_CAMERA_MEDIAN_PX`]).
+///
+/// Measured (12 views, 606 corners visible; correct, wrong, mean, median, worst error):
+/// - OpenCV: 541, 1 (1.33 px off), 0.1074 px, 0.0810 px, 0.818 px;
+/// - OpenCV with the camera: 542, 0, 0.0978, 0.0702, 0.496;
+/// - overcam OpenCV mode: 541, 1, 0.1074, 0.0810, 0.818 (OpenCV's corners);
+/// - overcam OpenCV mode through the camera: 541, 1, 0.1074, 0.0788, 0.833;
+/// - overcam accurate, no camera: 597, 0, 0.0398, 0.0266, 0.219;
+/// - overcam accurate through the camera: 599, 0, 0.0393, 0.0263, 0.219.
+///
+/// Every detector's errors here are about twice those on the in-process renders above (another
+/// renderer: `generateImage` at 40 px a square, bilinear warps, 2×2 supersampling); the
+/// comparison is between detectors on the same images.
+#[cfg_attr(
+    overcam_missing = "opencv:charuco_wide",
+    ignore = "needs target/opencv/charuco_wide: bash tests/run.sh"
+)]
+#[test]
+fn accurate_corners_beat_opencv_with_its_camera_on_wide_views() {
+    let Some(dir) = crate::common::opencv_dir("charuco_wide") else {
+        return;
+    };
+    let cases = crate::common::read_json(&dir.join("wide.json"));
+    let cases = cases.as_array().unwrap();
+    assert_eq!(cases.len(), 12, "views in wide.json");
+    let mut t: [Tally; 6] = Default::default();
+    let mut parity: [Agreement; 2] = Default::default();
+    let mut visible = 0;
+    for case in cases {
+        let image =
+            overcam::image_io::open_gray(&dir.join(case["image"].as_str().unwrap())).unwrap();
+        let truth = crate::common::points(&case["truth"]);
+        let seen: Vec<bool> = case["visible"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_bool().unwrap())
+            .collect();
+        assert_eq!(truth.len(), board().corners().len(), "{}", case["image"]);
+        assert_eq!(seen.len(), truth.len(), "{}", case["image"]);
+        visible += seen.iter().filter(|&&v| v).count();
+        let view = View {
+            image,
+            truth: truth
+                .iter()
+                .zip(&seen)
+                .map(|(p, &v)| v.then_some(*p))
+                .collect(),
+        };
+        let k = &case["camera"]["camera_matrix"];
+        let f = |r: usize, c: usize| k[r][c].as_f64().unwrap();
+        let d: Vec<f64> = case["camera"]["dist_coeffs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        let camera = CameraModel::new(
+            Intrinsics::new(f(0, 0), f(1, 1), f(0, 2), f(1, 2), 0.0).unwrap(),
+            Distortion::from_coeffs(&d).unwrap(),
+        )
+        .unwrap();
+        let new = || {
+            CharucoDetector::new(
+                board(),
+                DetectorParameters::default(),
+                CharucoParameters::default(),
+            )
+            .unwrap()
+        };
+        let detections = [
+            fixture_detection(&case["without_camera"]),
+            fixture_detection(&case["with_camera"]),
+            new().detect_board(&view.image).unwrap(),
+            new().with_camera(camera).detect_board(&view.image).unwrap(),
+            new().accurate().detect_board(&view.image).unwrap(),
+            new()
+                .accurate()
+                .with_camera(camera)
+                .detect_board(&view.image)
+                .unwrap(),
+        ];
+        for (tally, det) in t.iter_mut().zip(&detections) {
+            tally.add(&view, det);
+        }
+        parity[0].add(&detections[2], &detections[0]);
+        parity[1].add(&detections[3], &detections[1]);
+    }
+    eprintln!(
+        "wide views (OpenCV's renders): {} views, {visible} corners visible",
+        cases.len()
+    );
+    for (tally, name) in t.iter().zip(WIDE_RUNS) {
+        eprintln!("  {}", tally.line(name));
+    }
+    for (a, name) in parity.iter().zip(["without", "with"]) {
+        eprintln!(
+            "  OpenCV mode against OpenCV, {name} the camera: {} corners matched, {} unmatched, \
+             median {:.4} px, worst {:.3} px",
+            a.distances.len(),
+            a.unmatched,
+            a.median(),
+            a.worst()
+        );
+    }
+    // Without the camera the OpenCV mode is OpenCV's algorithm: its corners.
+    let [plain, through] = &parity;
+    assert_eq!(plain.unmatched, 0, "OpenCV mode: ids not OpenCV's");
+    assert!(
+        plain.worst() <= WIDE_PARITY_PX,
+        "OpenCV mode: a corner {} px from OpenCV's",
+        plain.worst()
+    );
+    // Through the camera it is not OpenCV's camera path (local homographies on the
+    // normalized plane, not one board pose): the same ids, most corners on the same saddle.
+    assert!(
+        through.unmatched <= WIDE_CAMERA_UNMATCHED,
+        "OpenCV mode through the camera: {} ids not OpenCV's",
+        through.unmatched
+    );
+    assert!(
+        through.median() <= WIDE_CAMERA_MEDIAN_PX,
+        "OpenCV mode through the camera: median {} px from OpenCV's corners",
+        through.median()
+    );
+    for k in [4, 5] {
+        let ours = &t[k];
+        assert_eq!(ours.wrong, 0, "{}: wrong corners", WIDE_RUNS[k]);
+        for (opencv, name) in t[..2].iter().zip(WIDE_RUNS) {
+            assert!(
+                ours.errors.len() >= opencv.errors.len(),
+                "{}: {} correct corners against {name}'s {}",
+                WIDE_RUNS[k],
+                ours.errors.len(),
+                opencv.errors.len()
+            );
+            assert!(
+                ours.mean() <= MEAN_RATIO * opencv.mean(),
+                "{}: mean {} px against {name}'s {} px",
+                WIDE_RUNS[k],
+                ours.mean(),
+                opencv.mean()
+            );
+            assert!(
+                ours.median() <= opencv.median() && ours.worst() <= opencv.worst(),
+                "{}: median {} px, worst {} px against {name}'s {} px, {} px",
+                WIDE_RUNS[k],
+                ours.median(),
+                ours.worst(),
+                opencv.median(),
+                opencv.worst()
+            );
+        }
+        assert!(
+            ours.errors.len() as f64 >= MIN_FOUND * visible as f64,
+            "{}: {} of {visible} visible corners",
+            WIDE_RUNS[k],
+            ours.errors.len()
+        );
+    }
+}
+
+/// The OpenCV mode's corners against OpenCV's without the camera, pixels (measured: the same
+/// 542 ids, none more than 0.0005 px apart).
+const WIDE_PARITY_PX: f64 = 0.02;
+
+/// Ids the OpenCV mode through the camera may report that OpenCV with the camera does not, or
+/// miss, over the 12 views (measured: none).
+const WIDE_CAMERA_UNMATCHED: usize = 5;
+
+/// Median distance of the OpenCV mode's corners through the camera from OpenCV's with the
+/// camera, pixels (measured 0.0176 px; worst 1.32 px, a corner both cornerSubPix runs of ours
+/// and OpenCV's without the camera pull to a wrong spot, which OpenCV's pose prediction avoids).
+const WIDE_CAMERA_MEDIAN_PX: f64 = 0.03;
