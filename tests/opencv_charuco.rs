@@ -555,22 +555,25 @@ const CALIB_CENTRE_TOL_PX: f64 = 2.0;
 
 /// Through a 190-degree fisheye lens (views rendered by `xc_charuco.py` with a known
 /// Kannala-Brandt camera, boards up to ~70 degrees off the axis): without the camera overcam
-/// finds exactly OpenCV's ids (the OpenCV mode); given the camera it predicts each corner in
-/// the undistorted plane and must find at least as many corners, no further from the truth on
-/// average than OpenCV's (within [`FISHEYE_TIE`]). Measured: the same 317 corners, 0.0663 px
-/// against 0.0654 px: cornerSubPix pulls both predictions to the same saddle on these views,
-/// so the undistorted prediction does not yet buy accuracy here (see the stop's note).
+/// finds exactly OpenCV's ids (the OpenCV mode); the accurate mode through the camera
+/// (`CharucoDetector::accurate`, from the same markers) must find at least OpenCV's corners,
+/// none further than [`FISHEYE_WRONG_PX`] from the truth, with a mean error at most
+/// [`FISHEYE_MEAN_RATIO`] of OpenCV's. The OpenCV mode through the camera is printed beside
+/// it. Measured: OpenCV 317 corners, mean 0.0654 px; overcam OpenCV mode through the camera
+/// 317, 0.0663 px (cornerSubPix pulls both predictions to the same saddle); accurate mode
+/// 377 corners (the 60 more are corners of markers OpenCV did not find), mean 0.0186 px,
+/// median 0.0152 px, worst 0.306 px (OpenCV: median 0.0539 px, worst 0.360 px).
 #[cfg_attr(
     any(overcam_missing = "data", overcam_missing = "opencv:charuco"),
     ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/charuco: bash tests/run.sh"
 )]
 #[test]
-fn fisheye_views_through_the_camera_match_opencv() {
+fn fisheye_views_accurate_mode_beats_opencv() {
     let Some(dir) = common::opencv_dir("charuco") else {
         return;
     };
     let cases = common::read_json(&dir.join("fisheye.json"));
-    let (mut ours, mut theirs, mut plain) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut ours, mut theirs, mut through) = (Vec::new(), Vec::new(), Vec::new());
     let (mut n_ours, mut n_theirs) = (0, 0);
     for case in cases.as_array().unwrap() {
         let gray = image_of(&dir, case);
@@ -584,12 +587,17 @@ fn fisheye_views_through_the_camera_match_opencv() {
             "{}: OpenCV mode",
             case["image"]
         );
-        for (&id, p) in without.charuco_ids.iter().zip(&without.charuco_corners) {
-            plain.push((p - truth[id as usize]).norm());
+        let det = det.with_camera(camera);
+        let opencv_mode = det.corners_from_markers(&gray, without.markers.clone());
+        for (&id, p) in opencv_mode
+            .charuco_ids
+            .iter()
+            .zip(&opencv_mode.charuco_corners)
+        {
+            through.push((p - truth[id as usize]).norm());
         }
-        let mut det = det.with_camera(camera);
-        let with = det.detect_board(&gray).unwrap();
-        for (&id, p) in with.charuco_ids.iter().zip(&with.charuco_corners) {
+        let accurate = det.accurate().corners_from_markers(&gray, without.markers);
+        for (&id, p) in accurate.charuco_ids.iter().zip(&accurate.charuco_corners) {
             ours.push((p - truth[id as usize]).norm());
         }
         for (&id, p) in ids(&case["charuco_ids"])
@@ -598,20 +606,23 @@ fn fisheye_views_through_the_camera_match_opencv() {
         {
             theirs.push((p - truth[id as usize]).norm());
         }
-        n_ours += with.charuco_ids.len();
+        n_ours += accurate.charuco_ids.len();
         n_theirs += case["charuco_ids"].as_array().unwrap().len();
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
     eprintln!(
-        "fisheye views: through the camera {n_ours} corners, mean {:.4} px, worst {:.3} px; \
-         OpenCV {n_theirs} corners, mean {:.4} px, worst {:.3} px; overcam without the camera \
-         mean {:.4} px",
+        "fisheye views: accurate {n_ours} corners, mean {:.4} px, median {:.4} px, worst {:.3} px; \
+         OpenCV {n_theirs} corners, mean {:.4} px, median {:.4} px, worst {:.3} px; OpenCV mode \
+         through the camera {} corners, mean {:.4} px",
         mean(&ours),
+        median(ours.clone()),
         max(&ours),
         mean(&theirs),
+        median(theirs.clone()),
         max(&theirs),
-        mean(&plain)
+        through.len(),
+        mean(&through)
     );
     assert!(
         n_theirs > 200,
@@ -622,16 +633,119 @@ fn fisheye_views_through_the_camera_match_opencv() {
         "{n_ours} corners against OpenCV's {n_theirs}"
     );
     assert!(
-        mean(&ours) <= mean(&theirs) * FISHEYE_TIE,
+        max(&ours) <= FISHEYE_WRONG_PX,
+        "a corner {} px from the truth",
+        max(&ours)
+    );
+    assert!(
+        mean(&ours) <= mean(&theirs) * FISHEYE_MEAN_RATIO,
         "{} px vs OpenCV {} px",
         mean(&ours),
         mean(&theirs)
     );
 }
 
-/// Mean corner error through the camera against OpenCV's, on the fisheye renders: at most 3 %
-/// more (the measured gap is 1.4 %, the noise of cornerSubPix stopping at 0.1 px steps).
-const FISHEYE_TIE: f64 = 1.03;
+/// A corner further than this from the truth (or, on photos, from OpenCV's) is a wrong
+/// corner, pixels.
+const FISHEYE_WRONG_PX: f64 = 1.0;
+
+/// The accurate mode's mean error on the fisheye renders may be at most this fraction of
+/// OpenCV's (measured 0.28).
+const FISHEYE_MEAN_RATIO: f64 = 0.6;
+
+/// The accurate mode (`CharucoDetector::accurate`, no camera: the local grid) on
+/// `detect.json`: on the views rendered by `xc_charuco.py` (warped by homographies, blurred,
+/// noisy, partly outside the frame or occluded) at least OpenCV's corner count, none further
+/// than [`FISHEYE_WRONG_PX`] from the truth, a mean error at most [`FISHEYE_MEAN_RATIO`] of
+/// OpenCV's; on the shared photos (no truth) at least OpenCV's corners, every one within
+/// [`FISHEYE_WRONG_PX`] of OpenCV's corner of the same id. Measured: views 1358 corners,
+/// 0.0199 px mean, worst 0.165 px, against OpenCV's 1263, 0.0692 px, 0.795 px; photos 1224
+/// corners against 1220, at most 0.70 px from OpenCV's.
+#[cfg_attr(
+    any(overcam_missing = "data", overcam_missing = "opencv:charuco"),
+    ignore = "needs the shared photographs (OVERCAM_DATA) and target/opencv/charuco: bash tests/run.sh"
+)]
+#[test]
+fn accurate_mode_on_views_and_photos() {
+    let (Some(dir), Some(_)) = (common::opencv_dir("charuco"), common::data_dir()) else {
+        return;
+    };
+    let cases = common::read_json(&dir.join("detect.json"));
+    let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+    let (mut photo_ours, mut photo_theirs, mut photo_worst) = (0, 0, 0.0f64);
+    for case in cases.as_array().unwrap() {
+        let gray = image_of(&dir, case);
+        let what = case["image"].as_str().unwrap();
+        let found = detector_for(case).accurate().detect_board(&gray).unwrap();
+        let want = ids(&case["charuco_ids"]);
+        let corners = common::points(&case["charuco_corners"]);
+        match case.get("truth") {
+            Some(truth) => {
+                let truth = common::points(truth);
+                for (&id, p) in found.charuco_ids.iter().zip(&found.charuco_corners) {
+                    ours.push((p - truth[id as usize]).norm());
+                }
+                for (&id, p) in want.iter().zip(&corners) {
+                    theirs.push((p - truth[id as usize]).norm());
+                }
+            }
+            None => {
+                photo_ours += found.charuco_ids.len();
+                photo_theirs += want.len();
+                let d =
+                    corner_distances(&found.charuco_ids, &found.charuco_corners, &want, &corners);
+                let worst = d.iter().copied().fold(0.0, f64::max);
+                assert!(
+                    worst <= FISHEYE_WRONG_PX,
+                    "{what}: a corner {worst} px from OpenCV's"
+                );
+                photo_worst = photo_worst.max(worst);
+            }
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+    eprintln!(
+        "views: accurate {} corners, mean {:.4} px, worst {:.3} px; OpenCV {}, {:.4} px, {:.3} px; \
+         photos: accurate {photo_ours} corners, OpenCV {photo_theirs}, at most {photo_worst:.3} px apart",
+        ours.len(),
+        mean(&ours),
+        max(&ours),
+        theirs.len(),
+        mean(&theirs),
+        max(&theirs)
+    );
+    assert!(
+        theirs.len() > 500,
+        "{} OpenCV corners on the views",
+        theirs.len()
+    );
+    assert!(
+        ours.len() >= theirs.len(),
+        "{} corners against OpenCV's {}",
+        ours.len(),
+        theirs.len()
+    );
+    assert!(
+        max(&ours) <= FISHEYE_WRONG_PX,
+        "a corner {} px from the truth",
+        max(&ours)
+    );
+    assert!(
+        mean(&ours) <= mean(&theirs) * FISHEYE_MEAN_RATIO,
+        "{} px vs OpenCV {} px",
+        mean(&ours),
+        mean(&theirs)
+    );
+    assert!(
+        photo_theirs > 500,
+        "{photo_theirs} OpenCV corners on the photos"
+    );
+    assert!(
+        photo_ours >= photo_theirs,
+        "photos: {photo_ours} corners against OpenCV's {photo_theirs}"
+    );
+}
 
 /// The board pose (`CharucoBoard::pose`: LM on every corner from three starts) from OpenCV's
 /// corners and calibration against `estimatePoseCharucoBoard`'s (`solvePnP` ITERATIVE) on the

@@ -26,7 +26,7 @@ const BOARD_LM_ITERATIONS: usize = 100;
 /// of OpenCV's `SOLVEPNP_ITERATIVE`). On close-up views through a narrow lens the planar pose
 /// has several local minima, and the better IPPE solution does not always lead to the lowest
 /// one (`tests/opencv_charuco.rs`, `board_pose_equals_opencv`).
-fn board_pose(
+pub(super) fn board_pose(
     camera: &CameraModel,
     object: &[Point3<f64>],
     image: &[Point2<f64>],

@@ -6,7 +6,9 @@
 //! marker than to its own (OpenCV's `checkBoard`: a wrong board size or layout).
 //!
 //! The prediction and the checks run in `float` as in OpenCV, so on the same markers the same
-//! corners are found (see `tests/opencv_charuco.rs`).
+//! corners are found (see `tests/opencv_charuco.rs`). [`CharucoDetector::accurate`] opts into
+//! a mode that departs from OpenCV for accuracy (`charuco_accurate.rs`): every corner
+//! predicted, a saddle-point fit, each corner verified.
 
 use super::bits::perspective_transform;
 use super::board::CharucoBoard;
@@ -64,6 +66,7 @@ pub struct CharucoDetector {
     detector: Detector,
     params: CharucoParameters,
     camera: Option<CameraModel>,
+    accurate: bool,
 }
 
 impl CharucoDetector {
@@ -88,6 +91,7 @@ impl CharucoDetector {
             detector,
             params,
             camera: None,
+            accurate: false,
         })
     }
 
@@ -101,10 +105,31 @@ impl CharucoDetector {
     /// checks are unchanged. Measured on 16 rendered 190-degree views (`tests/opencv_charuco.rs`):
     /// the same corners as without the camera, as close to the truth, because cornerSubPix pulls
     /// both predictions to the same saddle; the prediction matters where a corner's window is
-    /// small (its markers' corners are near) and the pixel prediction falls outside it.
+    /// small (its markers' corners are near) and the pixel prediction falls outside it. With
+    /// [`CharucoDetector::accurate`] the camera gives the board pose every corner is predicted
+    /// from instead.
     pub fn with_camera(mut self, camera: CameraModel) -> Self {
         self.camera = Some(camera);
         self
+    }
+
+    /// The accurate mode instead of OpenCV's (see `charuco_accurate.rs`): every inner corner
+    /// of the board is predicted, those whose markers were not found included (occluded, cut
+    /// by the image edge, too distorted to decode), with a camera from the board pose through
+    /// the lens model, without one from the local grid of markers and accepted corners;
+    /// cornerSubPix runs to convergence, and a corner is kept only when the image around it
+    /// is a saddle of the board's orientation there. [`CharucoParameters::min_markers`] does
+    /// not apply (that verification replaces it); the board check still does. Measured on
+    /// rendered wide-angle and fisheye views (`tests/charuco_truth.rs`): more corners than
+    /// OpenCV and closer to the truth.
+    pub fn accurate(mut self) -> Self {
+        self.accurate = true;
+        self
+    }
+
+    /// Whether the accurate mode is on ([`CharucoDetector::accurate`]).
+    pub fn is_accurate(&self) -> bool {
+        self.accurate
     }
 
     /// The camera the corners are predicted through, if any.
@@ -150,6 +175,22 @@ impl CharucoDetector {
             if let Some(index) = self.board.marker_index(m.id) {
                 found[index].get_or_insert(k);
             }
+        }
+        if self.accurate {
+            let corners = super::charuco_accurate::accurate_corners(
+                &self.board,
+                self.camera.as_ref(),
+                gray,
+                &out.markers,
+                &found,
+            );
+            (out.charuco_ids, out.charuco_corners) = corners.into_iter().unzip();
+            if self.params.check_markers && !self.board_is_consistent(&out, &markers32) {
+                out.check_failed = !out.charuco_ids.is_empty();
+                out.charuco_ids.clear();
+                out.charuco_corners.clear();
+            }
+            return out;
         }
         let predictor = match &self.camera {
             None => Predictor::Pixels(
@@ -447,6 +488,66 @@ mod tests {
         assert!(!found.markers.is_empty());
         assert!(found.charuco_ids.is_empty(), "{:?}", found.charuco_ids);
         assert!(found.check_failed);
+    }
+
+    /// The accurate mode on a drawn board with one marker painted over (its inside only, its
+    /// square's corners stay): OpenCV's mode drops the four corners of the missing marker, the
+    /// accurate mode finds all 20 from the local grid, within 0.05 px of the drawn corners.
+    #[test]
+    fn accurate_mode_finds_the_corners_of_a_hidden_marker() {
+        let dict = Dictionary::predefined("DICT_4X4_50").unwrap().clone();
+        let board = CharucoBoard::new((6, 5), 0.04, 0.03, dict).unwrap();
+        let mut img = board.image(6 * 60 + 80, 5 * 60 + 80, 40, 1).unwrap();
+        // Marker 4 sits in square (2, 1): pixels 160..220 x 100..160; paint its middle grey.
+        for y in 112..148 {
+            for x in 172..208 {
+                img.put_pixel(x, y, image::Luma([128]));
+            }
+        }
+        let new = || {
+            CharucoDetector::new(
+                board.clone(),
+                DetectorParameters::default(),
+                CharucoParameters::default(),
+            )
+            .unwrap()
+        };
+        let opencv = new().detect_board(&img).unwrap();
+        assert_eq!(opencv.markers.len(), 14);
+        assert_eq!(opencv.charuco_ids.len(), 16, "{:?}", opencv.charuco_ids);
+        let found = new().accurate().detect_board(&img).unwrap();
+        assert_eq!(found.charuco_ids, (0..20).collect::<Vec<u32>>());
+        for (&id, c) in found.charuco_ids.iter().zip(&found.charuco_corners) {
+            let (i, j) = (id % 5 + 1, id / 5 + 1);
+            let (x, y) = (
+                40.0 + 60.0 * f64::from(i) - 0.5,
+                40.0 + 60.0 * f64::from(j) - 0.5,
+            );
+            assert!(
+                (c.x - x).abs() < 0.05 && (c.y - y).abs() < 0.05,
+                "{id}: {c} vs ({x}, {y})"
+            );
+        }
+    }
+
+    /// The accurate mode checks each corner's orientation: the wrong layout (legacy for a
+    /// current print: the markers one square off) gives no corner.
+    #[test]
+    fn accurate_mode_rejects_a_wrong_layout() {
+        let dict = Dictionary::predefined("DICT_4X4_50").unwrap().clone();
+        let board = CharucoBoard::new((6, 4), 0.04, 0.03, dict).unwrap();
+        let img = board.image(6 * 60 + 80, 4 * 60 + 80, 40, 1).unwrap();
+        let params = CharucoParameters {
+            check_markers: false,
+            ..CharucoParameters::default()
+        };
+        let wrong = board.clone().legacy(true);
+        let mut det = CharucoDetector::new(wrong, DetectorParameters::default(), params)
+            .unwrap()
+            .accurate();
+        let found = det.detect_board(&img).unwrap();
+        assert!(!found.markers.is_empty());
+        assert!(found.charuco_ids.is_empty(), "{:?}", found.charuco_ids);
     }
 
     #[test]
