@@ -4,11 +4,10 @@
 
 use super::board::BoardArgs;
 use super::common::Failures;
-use anyhow::Context;
 use overcam::aruco::{CharucoDetector, CharucoParameters, DetectorParameters};
 use overcam::image_io::ImageLimits;
 use overcam::path_json::with as with_path;
-use rayon::prelude::*;
+use overcam::schedule::{run_in_order, Execution};
 use serde_json::{json, Value};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -54,28 +53,24 @@ pub fn run(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
     let detector = CharucoDetector::new(board.clone(), DetectorParameters::default(), params)?;
     drop(detector);
     let accurate = args.refine == "accurate";
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads.unwrap_or(0))
-        .build()
-        .context("cannot start the thread pool")?;
-    let results: Vec<anyhow::Result<Value>> = pool.install(|| {
-        args.images
-            .par_iter()
-            .map_init(
-                || new_detector(&board, params, accurate),
-                |det, path| match det {
-                    Ok(det) => detect_one(det, path, limits),
-                    Err(e) => Err(anyhow::anyhow!("{e}")),
-                },
-            )
-            .collect()
-    });
+    super::common::thread_pool(args.threads)?;
     let mut failures = Failures::default();
     let mut stdout = std::io::stdout().lock();
-    for (path, result) in args.images.iter().zip(results) {
-        let line = failures.json_line(path, result);
-        writeln!(stdout, "{line}")?;
-    }
+    // Whole images on the threads, one detector per worker, lines in input order.
+    run_in_order(
+        Execution::current().files(args.images.len()),
+        args.images.len(),
+        || new_detector(&board, params, accurate),
+        |det, i, _| match det {
+            Ok(det) => detect_one(det, &args.images[i], limits),
+            Err(e) => Err(anyhow::anyhow!("{e}")),
+        },
+        |i, result| -> anyhow::Result<()> {
+            let line = failures.json_line(&args.images[i], result);
+            writeln!(stdout, "{line}")?;
+            Ok(())
+        },
+    )?;
     Ok(failures.exit_code())
 }
 
