@@ -168,6 +168,79 @@ fn several_threads_write_the_same_outputs_in_order() {
     assert_eq!(run("3"), (text, pixels));
 }
 
+/// JPEG outputs: OpenCV's default quality 95 (4:2:0), `--jpeg-quality` honoured, the decoded
+/// pixels (image crate) close to the undistorted image (measured on this smooth image: mean
+/// 0.20 and worst 1 grey level at 95, 1.20 and 5 at 40), a lower quality a smaller file, and
+/// a quality outside 1..100 refused.
+#[test]
+fn jpeg_outputs_follow_the_quality() {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let d = dir.path();
+    let smooth = GrayImage::from_fn(64, 48, |x, y| {
+        let (fx, fy) = (x as f64 / 63.0, y as f64 / 47.0);
+        image::Luma([(40.0 + 150.0 * fx * fy + 50.0 * (6.0 * fx).sin().abs()) as u8])
+    });
+    smooth.save(d.join("smooth.png")).unwrap();
+    let cal = read_calibration(&d.join("cam.yaml")).unwrap();
+    let und = Undistorter::new(&cal.model, cal.image_size.unwrap(), &cal.model.intrinsics).unwrap();
+    let expected = und.undistort_gray(&smooth).unwrap();
+    let run = |name: &str, quality: Option<&str>| {
+        let out_path = d.join(name);
+        let mut args: Vec<&std::ffi::OsStr> = vec!["undistort".as_ref(), "--calib".as_ref()];
+        let calib = d.join("cam.yaml");
+        let input = d.join("smooth.png");
+        args.push(calib.as_os_str());
+        if let Some(q) = quality {
+            args.push("--jpeg-quality".as_ref());
+            args.push(q.as_ref());
+        }
+        args.push(input.as_os_str());
+        args.push("-o".as_ref());
+        args.push(out_path.as_os_str());
+        let out = overcam(&args);
+        (out, out_path)
+    };
+    let error = |path: &Path| {
+        let got = image::open(path).unwrap().to_luma8();
+        let diffs: Vec<i32> = got
+            .as_raw()
+            .iter()
+            .zip(expected.as_raw())
+            .map(|(a, b)| (*a as i32 - *b as i32).abs())
+            .collect();
+        let mean = diffs.iter().sum::<i32>() as f64 / diffs.len() as f64;
+        (mean, *diffs.iter().max().unwrap())
+    };
+    let (out, q95) = run("q95.jpg", None);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (mean, worst) = error(&q95);
+    assert!(
+        mean < 0.6 && worst <= 4,
+        "quality 95: mean {mean}, worst {worst}"
+    );
+    let (out, q40) = run("q40.jpg", Some("40"));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (mean40, worst40) = error(&q40);
+    assert!(
+        mean40 < 1.5 && worst40 <= 8,
+        "quality 40: mean {mean40}, worst {worst40}"
+    );
+    let size = |p: &Path| std::fs::metadata(p).unwrap().len();
+    assert!(size(&q40) < size(&q95), "{} >= {}", size(&q40), size(&q95));
+    let (out, _) = run("q0.jpg", Some("0"));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--jpeg-quality"));
+}
+
 #[test]
 fn missing_output_folder_and_bad_calibration_exit_2() {
     let dir = tempfile::tempdir().unwrap();

@@ -292,19 +292,72 @@ pub fn write_output(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// OpenCV's `IMWRITE_JPEG_QUALITY` default.
+pub const DEFAULT_JPEG_QUALITY: u8 = 95;
+
 /// Encodes `img` in the format of `path`'s extension, in memory (so that an encoding error
-/// touches no file), and writes it with [`write_output`].
+/// touches no file), and writes it with [`write_output`]; JPEG at
+/// [`DEFAULT_JPEG_QUALITY`].
 pub fn write_image(img: &DynamicImage, path: &Path) -> anyhow::Result<()> {
+    write_image_with(img, path, DEFAULT_JPEG_QUALITY)
+}
+
+/// [`write_image`] with a JPEG quality of 1 to 100. As OpenCV's `imwrite` defaults: JPEG
+/// with 4:2:0 chroma subsampling (`jpeg-encoder`, AVX2 when the CPU has it), PNG at the
+/// fastest compression (OpenCV's `IMWRITE_PNG_COMPRESSION` 1); any other extension through
+/// the image crate.
+pub fn write_image_with(img: &DynamicImage, path: &Path, jpeg_quality: u8) -> anyhow::Result<()> {
     let format = image::ImageFormat::from_path(path).map_err(|_| {
         anyhow::anyhow!(
             "cannot write {}: its extension names no image format (use .png or .jpg)",
             path.display()
         )
     })?;
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut bytes, format)
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    write_output(path, bytes.get_ref())
+    let context = || format!("cannot write {}", path.display());
+    let mut bytes = Vec::new();
+    match format {
+        image::ImageFormat::Jpeg => {
+            encode_jpeg(img, jpeg_quality, &mut bytes).with_context(context)?
+        }
+        image::ImageFormat::Png => {
+            use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+            let encoder = PngEncoder::new_with_quality(
+                &mut bytes,
+                CompressionType::Fast,
+                FilterType::Adaptive,
+            );
+            img.write_with_encoder(encoder).with_context(context)?;
+        }
+        _ => img
+            .write_to(&mut std::io::Cursor::new(&mut bytes), format)
+            .with_context(context)?,
+    }
+    write_output(path, &bytes)
+}
+
+fn encode_jpeg(img: &DynamicImage, quality: u8, out: &mut Vec<u8>) -> anyhow::Result<()> {
+    use jpeg_encoder::{ColorType, Encoder, SamplingFactor};
+    let too_large = || {
+        anyhow::anyhow!(
+            "{}x{} pixels is larger than JPEG allows (65535 a side): write .png",
+            img.width(),
+            img.height()
+        )
+    };
+    let width = u16::try_from(img.width()).map_err(|_| too_large())?;
+    let height = u16::try_from(img.height()).map_err(|_| too_large())?;
+    let mut encoder = Encoder::new(out, quality.clamp(1, 100));
+    encoder.set_sampling_factor(SamplingFactor::F_2_2);
+    match img {
+        DynamicImage::ImageLuma8(grey) => {
+            encoder.encode(grey.as_raw(), width, height, ColorType::Luma)?
+        }
+        DynamicImage::ImageRgb8(rgb) => {
+            encoder.encode(rgb.as_raw(), width, height, ColorType::Rgb)?
+        }
+        other => encoder.encode(other.to_rgb8().as_raw(), width, height, ColorType::Rgb)?,
+    }
+    Ok(())
 }
 
 /// The `--dict` argument: a predefined name or a dictionary file ([`Dictionary::load`]); a

@@ -9,7 +9,8 @@
 //! `{"image", "error"}`); a bad input is reported and the others are still processed.
 
 use super::common::{
-    check_outputs, names_folder, open_image, output_folder, output_parent, write_image, Failures,
+    check_outputs, names_folder, open_image, output_folder, output_parent, write_image_with,
+    Failures,
 };
 use anyhow::{bail, Context};
 use image::DynamicImage;
@@ -72,6 +73,10 @@ pub struct Args {
     /// format. An output never replaces an input, and two inputs of the same name are refused.
     #[arg(short, long, value_name = "OUT")]
     out: PathBuf,
+    /// JPEG quality of .jpg outputs, 1 to 100 (OpenCV's IMWRITE_JPEG_QUALITY).
+    #[arg(long, value_name = "Q", default_value_t = super::common::DEFAULT_JPEG_QUALITY,
+          value_parser = clap::value_parser!(u8).range(1..=100))]
+    jpeg_quality: u8,
     /// Worker threads, 1 to 256 (default: all cores).
     #[arg(long, value_name = "N", value_parser = super::common::threads_parser())]
     threads: Option<usize>,
@@ -249,6 +254,6 @@ fn undistort_one(
         DynamicImage::ImageLuma8(grey) => DynamicImage::ImageLuma8(und.undistort_gray(&grey)?),
         other => DynamicImage::ImageRgb8(und.undistort_rgb(&other.to_rgb8())?),
     };
-    write_image(&result, output)?;
+    write_image_with(&result, output, args.jpeg_quality)?;
     Ok((size, *roi))
 }
