@@ -506,6 +506,29 @@ def sec_localize(run, steps, summ):
     return out
 
 
+def sec_commands(run, steps, summ):
+    d = load_json(run, "commands.json")
+    title = "Whole commands, as users run them"
+    if d is None:
+        return missing(title, "commands", steps, summ)
+    out = [f"## {title}", "",
+           "The release binary over folders of real photos, the whole process (start-up, decoding, the work, "
+           "the outputs), against the same steps in OpenCV's Python API on the same files in one process "
+           "(`imread`, the call, `imwrite` where a file is written; interpreter start-up and `import cv2` left "
+           "out, in OpenCV's favour), `--threads T` against `cv2.setNumThreads(T)`, runs alternating, median "
+           f"of {d['runs']} (`benches/opencv_commands.py`, its docstring says what each side does). Issue 24's "
+           "goal: at most half of OpenCV's time.", "",
+           "| command | threads | OpenCV s | overcam s | ratio | goal ≥ 2x |",
+           "|---|---:|---:|---:|---:|---|"]
+    for row in d["rows"]:
+        r = summ.speed(title, f"{row['command']}, {row['threads']} thread(s)", row["opencv_s"], row["overcam_s"],
+                       unit_ms=1e3)
+        out.append(f"| {row['label']} | {row['threads']} | {fmt(row['opencv_s'], 3)} | {fmt(row['overcam_s'], 3)} | "
+                   f"{ratio_str(r)} | {verdict([('', r)])} |")
+    out += ["", f"Command: `.venv/bin/python benches/opencv_commands.py --runs {d['runs']}`. {measured_note(d)}", ""]
+    return out
+
+
 # ---------------------------------------------------------------------------------------------
 # Accuracy sections (from the tests' output)
 
@@ -863,7 +886,7 @@ def sections(run, steps, summ, quick):
     """Every section of one run, in the order of the file; fills `summ`."""
     body = []
     for f in (sec_undistort, sec_detect, sec_detect_truth, sec_pose, sec_pose_truth, sec_chessboard,
-              sec_charuco, sec_calibrate, sec_calibrate_truth, sec_localize):
+              sec_charuco, sec_calibrate, sec_calibrate_truth, sec_localize, sec_commands):
         body += f(run, steps, summ)
     return body + sec_localize_truth(run, steps, summ, quick)
 

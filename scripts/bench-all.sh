@@ -15,7 +15,7 @@
 #    benches/opencv_calibrate.py) and the OpenCV fixtures the accuracy
 #    tests read (tests/opencv/crosscheck.py, areas renders, ippe, calibrate, localize);
 # 5. runs, in sequence, every side-by-side timing (benches/opencv_{undistort,detect,pose,charuco,
-#    chessboard,calibrate,localize}.py --json), the peer comparison if
+#    chessboard,calibrate,localize,commands}.py --json), the peer comparison if
 #    crates/overcam-peers/src/main.rs exists, and the accuracy tables of tests/{detect,pose,calibrate,localize}_truth.rs;
 # 6. writes FILE (default BENCHMARKS.md) entirely from this run (benches/report.py render):
 #    ratios and verdicts against the goal are computed, not written by hand.
@@ -134,6 +134,7 @@ if [ "$QUICK" = 1 ]; then
   CHARUCO=(--runs 1 --views 2)
   CALIB=(--runs 1 --max-images 5)
   LOCALIZE=(--frames 4 --runs 1 --rounds 1)
+  COMMANDS=(--runs 1)
   LOCALIZE_TRUTH_SKIP=(--skip default_arena_meets_the_targets)
 else
   UNDISTORT=(--reps 30 --runs 3)
@@ -143,6 +144,7 @@ else
   CHARUCO=(--runs 7)
   CALIB=(--runs 3 --rendered-runs 1 --opencv-once-over 50)
   LOCALIZE=(--frames 20 --runs 5 --rounds 3)
+  COMMANDS=(--runs 3)
   LOCALIZE_TRUTH_SKIP=()
 fi
 
@@ -154,6 +156,7 @@ step chessboard "$PY" benches/opencv_chessboard.py --data "$OVERCAM_DATA" --no-b
 step charuco "$PY" benches/opencv_charuco.py --data "$OVERCAM_DATA" --no-build "${CHARUCO[@]}" --json "$RUN/charuco.json"
 step calibrate "$PY" benches/opencv_calibrate.py --data "$OVERCAM_DATA" "${CALIB[@]}" --json "$RUN/calibrate.json"
 step localize "$PY" benches/opencv_localize.py --no-build "${LOCALIZE[@]}" --json "$RUN/localize.json"
+step commands "$PY" benches/opencv_commands.py --data "$OVERCAM_DATA" "${COMMANDS[@]}" --json "$RUN/commands.json"
 if [ "$PEERS" = 1 ]; then
   step peers bash -c '"$1" --data "$2" --json "$3" > "$4"; rc=$?; cat "$4"; exit $rc' _ \
     "$EX/bench_peers" "$OVERCAM_DATA" "$RUN/peers.json" "$RUN/peers.md"
