@@ -8,6 +8,8 @@
 #[path = "common/mod.rs"]
 mod common;
 
+#[path = "board_guess.rs"]
+mod board_guess;
 #[path = "calib_files.rs"]
 mod calib_files;
 #[path = "opencv_calibrate.rs"]

@@ -8,6 +8,7 @@
 pub(crate) mod bits;
 mod board;
 mod board_file;
+mod board_guess;
 mod board_pose;
 pub(crate) mod candidates;
 mod charuco;
@@ -27,6 +28,9 @@ pub use board::{
     chessboard_image, chessboard_svg, BoardError, CharucoBoard, GridBoard, MatchedPoints,
 };
 pub use board_file::{Board, BoardFileError, BoardSpec, MAX_BOARD_FILE_BYTES};
+pub use board_guess::{
+    board_of, guess_board, BoardCandidate, BoardGuess, GuessError, GuessedBoard, MIN_GUESS_MARKERS,
+};
 pub use board_pose::MIN_BOARD_POSE_POINTS;
 pub use charuco::{CharucoDetection, CharucoDetector, CharucoParameters};
 pub use detector::{validate as validate_parameters, Detector, MAX_CANONICAL_SIDE};
