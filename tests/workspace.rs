@@ -1,4 +1,4 @@
-//! The library stays a library: `cargo add overcam` must compile no plotting, font or
+//! The library stays a library: `cargo add overcam` must compile no plotting, font, PDF or
 //! command-line crate (those belong to `crates/overcam-sim` and `crates/overcam-cli`). Asks
 //! `cargo tree --offline` (Cargo.lock and the crates already downloaded, no network) for the
 //! library's own dependency tree on this platform: normal and build dependencies, every feature
@@ -19,6 +19,7 @@ const FORBIDDEN: &[&str] = &[
     "plotters",
     "plotters-",
     "font8x8",
+    "pdf-writer",
     "ab_glyph",
     "ab_glyph_",
     "ttf-parser",

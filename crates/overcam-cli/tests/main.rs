@@ -9,6 +9,8 @@ mod common;
 mod bad_input;
 #[path = "cli.rs"]
 mod cli;
+#[path = "cli_board.rs"]
+mod cli_board;
 #[path = "cli_calibrate.rs"]
 mod cli_calibrate;
 #[path = "cli_cameras.rs"]

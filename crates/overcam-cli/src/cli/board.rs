@@ -1,11 +1,17 @@
-//! `overcam board`: a ChArUco board, a grid of markers or a chessboard to print, as an SVG of
-//! true size (millimetres, a white quiet zone, the parameters printed below the board) or a
+//! `overcam board`: a ChArUco board, a grid of markers or a chessboard to print, as an SVG or
+//! PDF of true size (millimetres, a white quiet zone, the parameters printed below the board;
+//! the PDF is the SVG's drawing re-encoded, so both show the same rectangles) or a
 //! PNG (for ChArUco and grid boards, pixel for pixel OpenCV's `generateImage` for the same size
 //! and margin). `--describe FILE` also writes the board description that `overcam charuco
 //! --board` reads. The board options are shared with `overcam charuco` ([`BoardArgs`]).
+//! `overcam board guess` names the board in photos from its markers alone
+//! ([`overcam::aruco::guess_board`]) and writes that description.
 
 use anyhow::{bail, Context};
 use overcam::aruco::{chessboard_image, chessboard_svg, BoardSpec, CharucoBoard, GridBoard};
+use overcam::aruco::{guess_board, Detector, DetectorParameters, GuessedBoard, Marker};
+use overcam::image_io::ImageLimits;
+use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -105,7 +111,8 @@ impl BoardArgs {
     overcam board charuco --squares 7x5 --square 0.04 --marker 0.03 --dictionary DICT_5X5_100 --out board.svg\n  \
     overcam board charuco --squares 7x5 --square 0.04 --marker 0.03 --dictionary DICT_5X5_100 --out board.png --pixels 1400x1000 --margin-px 20\n  \
     overcam board grid --markers 4x3 --marker 0.05 --separation 0.01 --dictionary DICT_4X4_50 --out floor.svg --describe floor.json\n  \
-    overcam board chessboard --squares 10x7 --square 0.025 --out chess.svg")]
+    overcam board chessboard --squares 10x7 --square 0.025 --out chess.svg\n  \
+    overcam board guess --dictionary DICT_4X4_250 photos/*.jpg --out board.json")]
 pub struct Args {
     #[command(subcommand)]
     kind: Kind,
@@ -151,15 +158,44 @@ enum Kind {
         #[command(flatten)]
         out: OutArgs,
     },
+    /// Name the ChArUco or grid board in photos from the markers detected: prints its
+    /// description (what --describe writes, plus "guess": detections explained, ids seen) on
+    /// stdout, the ranked candidates on stderr; --out writes the description alone.
+    Guess(GuessArgs),
+}
+
+/// Arguments of `overcam board guess`.
+#[derive(Debug, clap::Args)]
+struct GuessArgs {
+    /// Dictionary of the markers: a predefined name (DICT_4X4_250, 4x4_250) or a dictionary
+    /// YAML file.
+    #[arg(long, value_name = "NAME|FILE")]
+    dictionary: std::ffi::OsString,
+    /// Side of a ChArUco square, metres (the photos give only ratios; default 1, lengths in
+    /// squares). Corner detection does not need it, poses and calibration do.
+    #[arg(long, value_name = "METRES", value_parser = super::common::number_in(1e-5, 100.0, "metres"), conflicts_with = "marker")]
+    square: Option<f64>,
+    /// Side of a marker, metres (the other lengths follow from the ratios measured).
+    #[arg(long, value_name = "METRES", value_parser = super::common::number_in(1e-5, 100.0, "metres"))]
+    marker: Option<f64>,
+    /// Also write the description to this file (for `overcam charuco --board FILE`).
+    #[arg(long, short, value_name = "FILE")]
+    out: Option<PathBuf>,
+    /// Worker threads, 1 to 256 (default: all cores).
+    #[arg(long, value_name = "N", value_parser = super::common::threads_parser())]
+    threads: Option<usize>,
+    /// Photos of one board (PNG or JPEG).
+    #[arg(required = true, value_name = "IMAGE")]
+    images: Vec<PathBuf>,
 }
 
 /// Where and how to draw.
 #[derive(Debug, clap::Args)]
 struct OutArgs {
-    /// Output file: `.svg` (true size) or `.png`.
+    /// Output file: `.svg` or `.pdf` (true size, vector) or `.png`.
     #[arg(long, short, value_name = "FILE")]
     out: PathBuf,
-    /// SVG: white quiet zone around the board, millimetres.
+    /// SVG and PDF: white quiet zone around the board, millimetres.
     #[arg(long, value_name = "MM", default_value_t = 10.0, value_parser = super::common::number_in(0.0, 1000.0, "millimetres"))]
     margin_mm: f64,
     /// PNG size in pixels, e.g. 1400x1000 (OpenCV's outSize; default: the board at 300 dpi
@@ -196,12 +232,139 @@ fn pixels(text: &str) -> Result<(u32, u32), String> {
     Ok((parse(a)?, parse(b)?))
 }
 
+/// PDF points per millimetre (72 points an inch, 25.4 mm an inch).
+const PT_PER_MM: f64 = 72.0 / 25.4;
+
+/// The board SVG (the library's one vector description of a board: true size in mm, black
+/// rectangles and run paths, the caption) re-encoded as a one-page PDF of the same size:
+/// the same rectangles as filled paths, the caption in Helvetica (a base-14 font, not
+/// embedded). Only the elements the library writes are read; anything else is an error.
+fn pdf_of_board_svg(svg: &str) -> anyhow::Result<Vec<u8>> {
+    use pdf_writer::{Content, Name, Pdf, Rect, Ref, Str};
+    let attr = |tag: &str, name: &str| -> Option<f64> {
+        let start = tag.find(&format!(" {name}=\""))? + name.len() + 3;
+        let len = tag[start..].find('"')?;
+        tag[start..start + len].trim_end_matches("mm").parse().ok()
+    };
+    let (mut width_mm, mut height_mm) = (None, None);
+    let mut black: Vec<[f64; 4]> = Vec::new();
+    let mut caption: Option<(f64, f64, f64, String)> = None;
+    let mut in_black = false;
+    for line in svg.lines() {
+        let line = line.trim();
+        if line.starts_with("<svg ") {
+            width_mm = attr(line, "width");
+            height_mm = attr(line, "height");
+        } else if line.starts_with("<g ") {
+            in_black = true;
+        } else if line == "</g>" {
+            in_black = false;
+        } else if in_black && line.starts_with("<rect ") {
+            let r = ["x", "y", "width", "height"].map(|a| attr(line, a));
+            let [Some(x), Some(y), Some(w), Some(h)] = r else {
+                bail!("internal: unexpected board SVG element {line}");
+            };
+            black.push([x, y, w, h]);
+        } else if in_black && line.starts_with("<path d=\"M") {
+            // M{x} {y}h{w}v{h}h-{w}z: one run of black cells.
+            let d = line
+                .trim_start_matches("<path d=\"M")
+                .trim_end_matches("z\"/>");
+            let nums: Vec<f64> = d
+                .split([' ', 'h', 'v'])
+                .filter(|t| !t.is_empty())
+                .map(str::parse)
+                .collect::<Result<_, _>>()
+                .with_context(|| format!("internal: unexpected board SVG path {line}"))?;
+            let [x, y, w, h, _] = nums[..] else {
+                bail!("internal: unexpected board SVG path {line}");
+            };
+            black.push([x, y, w, h]);
+        } else if line.starts_with("<text ") {
+            let (Some(x), Some(y), Some(size)) =
+                (attr(line, "x"), attr(line, "y"), attr(line, "font-size"))
+            else {
+                bail!("internal: unexpected board SVG text {line}");
+            };
+            let text = line
+                .split_once('>')
+                .and_then(|(_, rest)| rest.rsplit_once("</text>"))
+                .map(|(t, _)| t)
+                .unwrap_or_default()
+                .replace("&lt;", "<")
+                .replace("&gt;", ">")
+                .replace("&quot;", "\"")
+                .replace("&apos;", "'")
+                .replace("&amp;", "&");
+            caption = Some((x, y, size, text));
+        }
+    }
+    let (Some(width_mm), Some(height_mm)) = (width_mm, height_mm) else {
+        bail!("internal: the board SVG has no size");
+    };
+    let (w_pt, h_pt) = (width_mm * PT_PER_MM, height_mm * PT_PER_MM);
+    let (catalog, pages, page, font, contents) = (
+        Ref::new(1),
+        Ref::new(2),
+        Ref::new(3),
+        Ref::new(4),
+        Ref::new(5),
+    );
+    let mut content = Content::new();
+    // Millimetres with y down (the SVG's frame) to points with y up (the page's).
+    let k = PT_PER_MM as f32;
+    content.save_state();
+    content.transform([k, 0.0, 0.0, -k, 0.0, h_pt as f32]);
+    content.set_fill_gray(0.0);
+    for [x, y, w, h] in &black {
+        content.rect(*x as f32, *y as f32, *w as f32, *h as f32);
+    }
+    if !black.is_empty() {
+        content.fill_nonzero();
+    }
+    content.restore_state();
+    if let Some((x, y, size, text)) = &caption {
+        // Helvetica's built-in encoding covers ASCII: anything else prints as '?'.
+        let ascii: Vec<u8> = text
+            .chars()
+            .map(|c| {
+                if c.is_ascii() && !c.is_ascii_control() {
+                    c as u8
+                } else {
+                    b'?'
+                }
+            })
+            .collect();
+        content.set_fill_gray(0.0);
+        content.begin_text();
+        content.set_font(Name(b"F1"), (size * PT_PER_MM) as f32);
+        content.next_line((x * PT_PER_MM) as f32, (h_pt - y * PT_PER_MM) as f32);
+        content.show(Str(&ascii));
+        content.end_text();
+    }
+    let stream = content.finish();
+    let mut pdf = Pdf::new();
+    pdf.catalog(catalog).pages(pages);
+    pdf.pages(pages).kids([page]).count(1);
+    {
+        let mut p = pdf.page(page);
+        p.media_box(Rect::new(0.0, 0.0, w_pt as f32, h_pt as f32));
+        p.parent(pages);
+        p.contents(contents);
+        p.resources().fonts().pair(Name(b"F1"), font);
+    }
+    pdf.type1_font(font).base_font(Name(b"Helvetica"));
+    pdf.stream(contents, &stream);
+    Ok(pdf.finish())
+}
+
 /// Pixels per millimetre at 300 dpi, the default PNG resolution (a print shop's usual).
 const PX_PER_MM: f64 = 300.0 / 25.4;
 
 /// Runs `overcam board`.
-pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+pub fn run(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
     let (out, drawn): (&OutArgs, Drawn) = match &args.kind {
+        Kind::Guess(guess) => return run_guess(guess, limits),
         Kind::Charuco { board, out } => {
             let spec = board.spec()?;
             let b = board.charuco()?;
@@ -282,16 +445,27 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         .out
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("png"));
-    if !is_svg && !is_png {
-        bail!("--out {}: give a .svg or .png file name", out.out.display());
+    let is_pdf = out
+        .out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("pdf"));
+    if !is_svg && !is_png && !is_pdf {
+        bail!(
+            "--out {}: give a .svg, .pdf or .png file name",
+            out.out.display()
+        );
     }
-    let bytes = if is_svg {
-        match &drawn.what {
+    let bytes = if is_svg || is_pdf {
+        let svg = match &drawn.what {
             Board::Charuco(b) => b.svg(1000.0, out.margin_mm, out.border_bits)?,
             Board::Grid(b) => b.svg(1000.0, out.margin_mm, out.border_bits)?,
             Board::Chessboard(sq, s) => chessboard_svg(*sq, *s, 1000.0, out.margin_mm)?,
+        };
+        if is_pdf {
+            pdf_of_board_svg(&svg)?
+        } else {
+            svg.into_bytes()
         }
-        .into_bytes()
     } else {
         let margin = out
             .margin_px
@@ -331,7 +505,11 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         out.out.display(),
         drawn.size_m.0 * 1000.0,
         drawn.size_m.1 * 1000.0,
-        if is_svg { ", print at 100 %" } else { "" }
+        if is_svg || is_pdf {
+            ", print at 100 %"
+        } else {
+            ""
+        }
     );
     Ok(ExitCode::SUCCESS)
 }
@@ -346,4 +524,108 @@ struct Drawn {
     spec: Option<BoardSpec>,
     size_m: (f64, f64),
     what: Board,
+}
+
+/// `overcam board guess`: detect the markers in every photo (a photo that cannot be read is
+/// reported and left out), guess the board, print its description.
+fn run_guess(args: &GuessArgs, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
+    let dictionary = super::common::load_dictionary(&args.dictionary)?;
+    let dictionary_name = args.dictionary.to_string_lossy().into_owned();
+    // Checked once here, so a bad option is one error and not one per image.
+    Detector::new(dictionary.clone(), DetectorParameters::default())?;
+    if let Some(out) = &args.out {
+        super::common::output_parent(out, "--out")?;
+        let inputs: Vec<&Path> = args.images.iter().map(PathBuf::as_path).collect();
+        super::common::check_not_an_input(out, &inputs)?;
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+        .context("cannot start the thread pool")?;
+    let found: Vec<anyhow::Result<Vec<Marker>>> = pool.install(|| {
+        args.images
+            .par_iter()
+            .map_init(
+                || Detector::new(dictionary.clone(), DetectorParameters::default()),
+                |det, path| {
+                    let det = det.as_mut().map_err(|e| anyhow::anyhow!("{e}"))?;
+                    let gray = super::common::open_gray(path, limits)?;
+                    Ok(det.detect(&gray)?.markers)
+                },
+            )
+            .collect()
+    });
+    let mut failures = super::common::Failures::default();
+    let mut views = Vec::new();
+    for (path, result) in args.images.iter().zip(found) {
+        match result {
+            Ok(markers) => {
+                eprintln!("overcam: {}: {} markers", path.display(), markers.len());
+                views.push(markers);
+            }
+            Err(err) => failures.report(path, &super::common::error_text(&err)),
+        }
+    }
+    if views.is_empty() {
+        bail!("no photo could be read, so no board can be guessed");
+    }
+    let guess = guess_board(&views, &dictionary)
+        .with_context(|| format!("cannot name the board in {} photos", views.len()))?;
+    if let (GuessedBoard::Grid { .. }, Some(_)) = (&guess.best.board, args.square) {
+        bail!("--square: the board is a grid of markers; give --marker METRES");
+    }
+    let length = match (&guess.best.board, args.square, args.marker) {
+        (_, Some(square), _) => square,
+        // The description carries the ratio to three decimals: the square follows from it.
+        (GuessedBoard::Charuco { marker_ratio, .. }, None, Some(marker)) => {
+            marker / ((marker_ratio * 1000.0).round() / 1000.0)
+        }
+        (GuessedBoard::Grid { .. }, None, Some(marker)) => marker,
+        (_, None, None) => {
+            eprintln!(
+                "overcam: lengths are in units of a {} (give --square or --marker METRES for metres)",
+                match guess.best.board {
+                    GuessedBoard::Charuco { .. } => "square",
+                    GuessedBoard::Grid { .. } => "marker",
+                }
+            );
+            1.0
+        }
+    };
+    let spec = guess.best.board.spec(&dictionary_name, length);
+    // Refused here rather than in `overcam charuco --board` later.
+    spec.build().context("the board guessed cannot be built")?;
+    for (rank, c) in std::iter::once(&guess.best)
+        .chain(&guess.runners_up)
+        .enumerate()
+    {
+        eprintln!(
+            "overcam: {}. {}: {} of {} markers predicted by their neighbours (score {:.3}, rms {:.3} marker sides)",
+            rank + 1,
+            c.board,
+            c.inliers,
+            c.tested,
+            c.score(),
+            c.rms_sides
+        );
+    }
+    eprintln!("overcam: note: {}", guess.caveat());
+    if let Some(out) = &args.out {
+        super::common::write_output(out, spec.to_json().as_bytes())?;
+        eprintln!("overcam: wrote {}", out.display());
+    }
+    // The description's own fields plus "guess" (which the board file reader ignores), so
+    // the line saved as it is is a board file too.
+    let mut line = serde_json::to_value(&spec).context("internal: board description")?;
+    line["guess"] = serde_json::json!({
+        "detections_explained": guess.best.inliers,
+        "detections_tested": guess.best.tested,
+        "rms_marker_sides": guess.best.rms_sides,
+        "ids_seen": guess.ids_seen,
+        "id_range": [guess.id_range.0, guess.id_range.1],
+        "photos": views.len(),
+        "caveat": guess.caveat(),
+    });
+    println!("{line}");
+    Ok(failures.exit_code())
 }

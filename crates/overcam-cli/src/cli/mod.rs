@@ -47,8 +47,8 @@ enum Command {
     Localize(localize::Args),
     /// Draw a marker to print: PNG identical to OpenCV's generateImageMarker, or SVG to scale.
     Marker(marker::Args),
-    /// Draw a ChArUco board, a grid of markers or a chessboard to print: SVG to scale, or PNG
-    /// identical to OpenCV's generateImage.
+    /// Draw a ChArUco board, a grid of markers or a chessboard to print: SVG or PDF to scale,
+    /// or PNG identical to OpenCV's generateImage; or name the board in photos (guess).
     Board(board::Args),
     /// Run the experiment on the built-in course (odometry alone against camera-corrected,
     /// several seeds): prints the table, writes results.json and PNG plots.
@@ -75,7 +75,7 @@ pub fn main() -> ExitCode {
         Command::Undistort(args) => undistort::run(args, &limits),
         Command::Localize(args) => localize::run(args, &limits),
         Command::Marker(args) => marker::run(args),
-        Command::Board(args) => board::run(args),
+        Command::Board(args) => board::run(args, &limits),
         Command::Demo(args) => demo::run(args),
         Command::Cameras(args) => cameras::run(args),
     };
