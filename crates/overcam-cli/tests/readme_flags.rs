@@ -4,7 +4,8 @@
 //! Every shell line of the README's code blocks (continuations joined) and every inline code
 //! span is read. Where it names a subcommand (`overcam SUB ...`, `cargo run --release -- SUB
 //! ...`, or a span starting with `SUB --`), each `--flag` after it must appear in `overcam SUB
-//! --help`; a span of flags alone (prose such as "`--map FILE` gives ...") must name a flag of
+//! --help` (`overcam SUB NESTED --help` when SUB has subcommands, as `board charuco` does, so
+//! the parent's examples cannot vouch for a flag); a span of flags alone (prose such as "`--map FILE` gives ...") must name a flag of
 //! some subcommand. Lines of other tools (cargo's own flags before `--`, Python, scripts) are
 //! skipped; the few flags of other tools that the prose names alone are listed in
 //! [`FOREIGN`] with the file that must define them, so the list cannot go stale.
@@ -47,7 +48,16 @@ fn flags_of(text: &str) -> BTreeSet<String> {
 
 /// The subcommands of `overcam --help`.
 fn subcommands() -> Vec<String> {
-    let text = help(&["--help"]);
+    let out = subcommands_of(&[]);
+    assert!(out.len() >= 5, "subcommands of overcam --help: {out:?}");
+    out
+}
+
+/// The subcommands of `overcam ARGS... --help` (none for most).
+fn subcommands_of(args: &[&str]) -> Vec<String> {
+    let mut args = args.to_vec();
+    args.push("--help");
+    let text = help(&args);
     let mut out = Vec::new();
     let mut inside = false;
     for line in text.lines() {
@@ -65,10 +75,6 @@ fn subcommands() -> Vec<String> {
             }
         }
     }
-    assert!(
-        out.len() >= 5,
-        "subcommands of overcam --help: {out:?}\n{text}"
-    );
     out
 }
 
@@ -114,7 +120,26 @@ fn every_flag_the_readme_shows_is_accepted() {
         .iter()
         .map(|s| (s.as_str(), flags_of(&help(&[s, "--help"]))))
         .collect();
-    let all: BTreeSet<&String> = helps.values().flatten().collect();
+    // Flags of nested subcommands (`overcam board charuco --squares`): checked against
+    // `overcam board charuco --help`, not the parent's examples.
+    let nested: BTreeMap<(&str, String), BTreeSet<String>> = subs
+        .iter()
+        .flat_map(|s| {
+            subcommands_of(&[s])
+                .into_iter()
+                .map(move |n| (s.as_str(), n))
+        })
+        .map(|(s, n)| {
+            let flags = flags_of(&help(&[s, &n, "--help"]));
+            ((s, n), flags)
+        })
+        .collect();
+    assert!(
+        nested.contains_key(&("board", "guess".to_owned())),
+        "nested subcommands: {:?}",
+        nested.keys()
+    );
+    let all: BTreeSet<&String> = helps.values().chain(nested.values()).flatten().collect();
     for (flag, file) in FOREIGN {
         let text = std::fs::read_to_string(root.join(file)).unwrap();
         assert!(
@@ -155,7 +180,14 @@ fn every_flag_the_readme_shows_is_accepted() {
         let Some(sub) = words.get(start).filter(|w| helps.contains_key(**w)) else {
             continue;
         };
-        for w in &words[start + 1..] {
+        let (flags, rest, name) = match words
+            .get(start + 1)
+            .and_then(|n| nested.get(&(*sub, (*n).to_owned())))
+        {
+            Some(flags) => (flags, start + 2, format!("{sub} {}", words[start + 1])),
+            None => (&helps[*sub], start + 1, (*sub).to_owned()),
+        };
+        for w in &words[rest..] {
             if matches!(*w, "|" | "&&" | ";" | ">" | "2>" | "|&") {
                 break;
             }
@@ -166,8 +198,8 @@ fn every_flag_the_readme_shows_is_accepted() {
                 .unwrap_or(w);
             if is_flag(flag) {
                 checked += 1;
-                if !helps[*sub].contains(flag) {
-                    bad.push(format!("`{command}`: overcam {sub} has no {flag}"));
+                if !flags.contains(flag) {
+                    bad.push(format!("`{command}`: overcam {name} has no {flag}"));
                 }
             }
         }
