@@ -511,6 +511,20 @@ fn guess_without_enough_markers_says_why() {
         "{}",
         stderr(&out)
     );
+    // A photo of no markers (a blank page): it says it found none.
+    let blank = tmp.path().join("blank.png");
+    image::GrayImage::from_pixel(320, 240, image::Luma([255]))
+        .save(&blank)
+        .unwrap();
+    let (out, spec) = guess(&["--dictionary", "DICT_4X4_50", blank.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(spec.is_none());
+    assert!(
+        stderr(&out).contains("blank.png: 0 markers")
+            && stderr(&out).contains("0 distinct markers detected"),
+        "{}",
+        stderr(&out)
+    );
     // Not a picture at all: named, and then nothing to guess from.
     let txt = tmp.path().join("notes.png");
     std::fs::write(&txt, "not an image").unwrap();
@@ -522,6 +536,65 @@ fn guess_without_enough_markers_says_why() {
         "{}",
         stderr(&out)
     );
+}
+
+#[test]
+fn guess_names_a_printed_grid_board() {
+    let tmp = tempfile::tempdir().unwrap();
+    let png = tmp.path().join("grid.png");
+    // 5x4 markers of 40 mm, 10 mm apart (separation/marker 0.25), ids from 3.
+    let out = overcam(&[
+        "board",
+        "grid",
+        "--markers",
+        "5x4",
+        "--marker",
+        "0.04",
+        "--separation",
+        "0.01",
+        "--dictionary",
+        "DICT_4X4_50",
+        "--first-id",
+        "3",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    // 300 dpi and 10 mm margins: 240 x 190 mm is 2835 x 2244 px plus 2 x 118; OpenCV's
+    // placement rounds the last row of markers one pixel past that height, so the default
+    // size may grow by up to 2 px.
+    let (w, h) = image::image_dimensions(&png).unwrap();
+    assert!(
+        (3071..=3073).contains(&w) && (2480..=2482).contains(&h),
+        "{w}x{h}"
+    );
+    let (out, spec) = guess(&[
+        "--dictionary",
+        "DICT_4X4_50",
+        "--marker",
+        "0.04",
+        png.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let spec = spec.unwrap_or_else(|| panic!("no JSON on stdout: {}", stderr(&out)));
+    assert_eq!(spec["kind"], "grid", "{spec}");
+    assert_eq!(spec["markers"], serde_json::json!([5, 4]), "{spec}");
+    assert_eq!(spec["first_id"], 3, "{spec}");
+    assert_eq!(spec["marker_length"], 0.04, "{spec}");
+    let separation = spec["separation"].as_f64().unwrap();
+    assert!((separation - 0.01).abs() < 0.01 * 0.05, "{spec}");
+    assert_eq!(spec["guess"]["ids_seen"], 20, "{spec}");
+    // --square names a ChArUco length: refused for a grid, with the flag to use instead.
+    let (out, spec) = guess(&[
+        "--dictionary",
+        "DICT_4X4_50",
+        "--square",
+        "0.04",
+        png.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    assert!(spec.is_none());
+    assert!(stderr(&out).contains("give --marker"), "{}", stderr(&out));
 }
 
 #[cfg_attr(

@@ -470,24 +470,35 @@ pub fn run(args: &Args, limits: &ImageLimits) -> anyhow::Result<ExitCode> {
         let margin = out
             .margin_px
             .unwrap_or((out.margin_mm * PX_PER_MM).round() as u32);
-        let (w, h) = match out.pixels {
-            Some(p) => p,
+        let draw = |w: u32, h: u32| match &drawn.what {
+            Board::Charuco(b) => b.image(w, h, margin, out.border_bits),
+            Board::Grid(b) => b.image(w, h, margin, out.border_bits),
+            Board::Chessboard(sq, _) => chessboard_image(*sq, w, h, margin),
+        };
+        let img = match out.pixels {
+            Some((w, h)) => draw(w, h)?,
             None => {
                 let px = |m: f64| (m * 1000.0 * PX_PER_MM).round() as u64 + 2 * u64::from(margin);
                 let (w, h) = (px(drawn.size_m.0), px(drawn.size_m.1));
                 let max = u64::from(overcam::image_io::MAX_IMAGE_SIDE_PX);
-                if w > max || h > max {
+                if w + 2 > max || h + 2 > max {
                     bail!(
                         "the board at 300 dpi is {w}x{h} px, beyond {max} px a side: give --pixels"
                     );
                 }
-                (w as u32, h as u32)
+                let (w, h) = (w as u32, h as u32);
+                // generateImage scales x and y separately and refuses a marker that rounds one
+                // pixel past the area (a 5x4 grid of 40 mm markers 10 mm apart does): the
+                // default size then grows by a pixel or two, under 0.2 mm at 300 dpi.
+                let grown = [(0, 1), (1, 0), (1, 1), (0, 2), (2, 0), (2, 2)];
+                match draw(w, h) {
+                    Ok(img) => img,
+                    Err(first) => grown
+                        .iter()
+                        .find_map(|&(dw, dh)| draw(w + dw, h + dh).ok())
+                        .ok_or(first)?,
+                }
             }
-        };
-        let img = match &drawn.what {
-            Board::Charuco(b) => b.image(w, h, margin, out.border_bits)?,
-            Board::Grid(b) => b.image(w, h, margin, out.border_bits)?,
-            Board::Chessboard(sq, _) => chessboard_image(*sq, w, h, margin)?,
         };
         let mut png = std::io::Cursor::new(Vec::new());
         img.write_to(&mut png, image::ImageFormat::Png)
