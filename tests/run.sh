@@ -4,7 +4,8 @@
 # 1. creates .venv with the pinned OpenCV (tests/opencv/requirements.txt), if it is not there;
 # 2. runs tests/opencv/crosscheck.py, which writes OpenCV's answers to target/opencv/;
 # 3. checks formatting and clippy, then runs every Rust test of the workspace;
-# 4. under CI, builds and checks the fully static binary (scripts/static-build.sh).
+# 4. builds the Python wheel (crates/overcam-py, maturin) and runs tests/python against cv2;
+# 5. under CI, builds and checks the fully static binary (scripts/static-build.sh).
 # With libclang available (CI installs it) the webcam feature `camera` is built and tested too.
 # OVERCAM_DATA points at the shared photographs (default ../shared/data).
 set -euo pipefail
@@ -48,6 +49,15 @@ echo "== cargo test --workspace ${FEATURES[*]}"
 # --workspace: the library, the simulator, the command line (its binary tests) and the tools;
 # plain `cargo test` would leave out overcam-sim and overcam-tools (not default members).
 cargo test --workspace "${FEATURES[@]}"
+
+echo "== Python wheel (crates/overcam-py, maturin) and tests/python against cv2.aruco"
+# Into the one target/ (release, as the renderers above: the library's build is shared), then
+# into .venv beside the pinned OpenCV.
+"$PY" -m pip install -q --disable-pip-version-check -r tests/python/requirements.txt
+rm -rf target/wheels
+"$PY" -m maturin build --release --quiet -m crates/overcam-py/Cargo.toml -o target/wheels
+"$PY" -m pip install -q --disable-pip-version-check --force-reinstall --no-deps target/wheels/overcam-*.whl
+"$PY" -m pytest -q tests/python
 
 # A second release build (measured on the shared 2-core machine: 24 minutes from scratch,
 # 3 minutes when only overcam changed):
