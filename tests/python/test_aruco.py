@@ -455,6 +455,8 @@ def test_detect_markers_releases_the_gil():
             now = time.perf_counter()
             worst = max(worst, now - last)
             last = now
+        # The pause that ends with the detection (the loop may have been waiting at its test)
+        worst = max(worst, time.perf_counter() - last)
         t.join()
         gaps.append(worst)
         if worst < alone / 2:
