@@ -293,6 +293,20 @@ def test_non_contiguous_arrays(scene):
         assert_same(ours_on(view), theirs, name)
 
 
+def test_legacy_detect_markers_function(scene):
+    """cv2.aruco.detectMarkers(image, dictionary, parameters=...), OpenCV's function before the
+    ArucoDetector class, gives the same as the class."""
+    gray, theirs = scene
+    d = oa.getPredefinedDictionary(oa.DICT_4X4_50)
+    assert_same(oa.detectMarkers(gray, d), theirs, "detectMarkers(image, dictionary)")
+    p = oa.DetectorParameters()
+    p.cornerRefinementMethod = oa.CORNER_REFINE_SUBPIX
+    tp = cv2.aruco.DetectorParameters()
+    tp.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    theirs_s = cv2.aruco.detectMarkers(gray, cv2.aruco.getPredefinedDictionary(0), parameters=tp)
+    assert_same(oa.detectMarkers(gray, d, parameters=p), theirs_s, "detectMarkers SUBPIX")
+
+
 def test_no_marker():
     """Nothing to find: cv2's ((), None, ()) on a flat image; on noise the same empty corners
     and None, and the same rejected candidates as cv2."""
@@ -353,6 +367,13 @@ def test_detector_parameters_are_used(scene):
     det.setDetectorParameters(op)
     assert det.getDetectorParameters().minMarkerPerimeterRate == 2.0
     assert det.detectMarkers(gray)[1] is None
+
+
+def test_constants_are_cv2s():
+    names = [n for n in dir(oa) if n.startswith(("DICT_", "CORNER_REFINE_"))]
+    assert len(names) == 25
+    for n in names:
+        assert getattr(oa, n) == getattr(cv2.aruco, n), n
 
 
 def test_dictionary():

@@ -13,6 +13,16 @@ from ._overcam import (
     getPredefinedDictionary,
 )
 
+
+
+def detectMarkers(image, dictionary, corners=None, ids=None, parameters=None,
+                  rejectedImgPoints=None):
+    """cv2.aruco.detectMarkers, the function of OpenCV before 4.7: a detector for this call,
+    then `ArucoDetector.detectMarkers(image)`. `corners`, `ids` and `rejectedImgPoints` are
+    accepted for cv2's signature and ignored (cv2's Python binding returns new objects too)."""
+    return ArucoDetector(dictionary, parameters).detectMarkers(image)
+
+
 # cv2.aruco's dictionary numbers (cv2.aruco.DICT_*), in OpenCV's enum order.
 DICT_4X4_50 = 0
 DICT_4X4_100 = 1
@@ -47,6 +57,7 @@ __all__ = [
     "DetectorParameters",
     "Dictionary",
     "getPredefinedDictionary",
+    "detectMarkers",
     "CORNER_REFINE_NONE",
     "CORNER_REFINE_SUBPIX",
     "CORNER_REFINE_CONTOUR",
