@@ -54,10 +54,16 @@ echo "== Python wheel (crates/overcam-py, maturin) and tests/python against cv2.
 # Into the one target/ (release, as the renderers above: the library's build is shared), then
 # into .venv beside the pinned OpenCV.
 "$PY" -m pip install -q --disable-pip-version-check -r tests/python/requirements.txt
+# tests/python/test_no_avx2.py runs the wheel on an emulated CPU without AVX2 (skipped without
+# qemu-x86_64 outside CI)
+if [ "${CI:-}" = "true" ] && [ "$(uname -m)" = "x86_64" ] && ! command -v qemu-x86_64 >/dev/null; then
+  echo "== installing qemu-user for the wheel's no-AVX2 test"
+  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq qemu-user) >/dev/null
+fi
 rm -rf target/wheels
 "$PY" -m maturin build --release --quiet -m crates/overcam-py/Cargo.toml -o target/wheels
 "$PY" -m pip install -q --disable-pip-version-check --force-reinstall --no-deps target/wheels/overcam-*.whl
-"$PY" -m pytest -q tests/python
+"$PY" -m pytest -q -rs tests/python
 
 # A second release build (measured on the shared 2-core machine: 24 minutes from scratch,
 # 3 minutes when only overcam changed):
