@@ -51,8 +51,11 @@ echo "== cargo test --workspace ${FEATURES[*]}"
 cargo test --workspace "${FEATURES[@]}"
 
 echo "== Python wheel (crates/overcam-py, maturin) and tests/python against cv2.aruco"
-# Into the one target/ (release, as the renderers above: the library's build is shared), then
-# into .venv beside the pinned OpenCV.
+# Into the one target/ (release, as the renderers above), then into .venv beside the pinned
+# OpenCV. Not all of the release build is shared: the wheel's numpy crate turns on features of
+# nalgebra's dependencies (matrixmultiply cgemm, num-complex and num-integer default) that the
+# renderers' build lacks, so nalgebra and the library compile once more for the wheel (the
+# library alone: 159 s on the shared 2-core machine under load 6).
 "$PY" -m pip install -q --disable-pip-version-check -r tests/python/requirements.txt
 # tests/python/test_no_avx2.py runs the wheel on an emulated CPU without AVX2 (skipped without
 # qemu-x86_64 outside CI)
