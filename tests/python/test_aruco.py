@@ -453,6 +453,33 @@ def test_panic_becomes_an_exception():
 # ---- the GIL ----------------------------------------------------------------------------
 
 
+def test_one_detector_shared_by_threads(scene):
+    """Threads detecting with one detector while another reads and replaces its parameters:
+    every call gives cv2's answer, none deadlocks."""
+    gray, theirs = scene
+    det = oa.ArucoDetector(oa.getPredefinedDictionary(oa.DICT_4X4_50), oa.DetectorParameters())
+    results, errors = [], []
+
+    def work():
+        try:
+            for _ in range(4):
+                results.append(det.detectMarkers(gray))
+        except Exception as e:  # reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=work) for _ in range(3)]
+    for t in threads:
+        t.start()
+    while any(t.is_alive() for t in threads):
+        det.setDetectorParameters(det.getDetectorParameters())
+    for t in threads:
+        t.join(timeout=60)
+    assert not errors, errors
+    assert len(results) == 12
+    for r in results:
+        assert_same(r, theirs, "threaded")
+
+
 def test_detect_markers_releases_the_gil():
     """While one thread is inside detectMarkers another runs Python: the longest pause the
     main thread sees is well below one detection's time (were the GIL held, it would be the

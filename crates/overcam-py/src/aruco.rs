@@ -305,36 +305,50 @@ impl PyArucoDetector {
 
     /// The dictionary searched.
     #[pyo3(name = "getDictionary")]
-    fn get_dictionary(&self) -> PyDictionary {
-        PyDictionary {
-            inner: Arc::new(lock(&self.state).dictionary().clone()),
-        }
+    fn get_dictionary(&self, py: Python<'_>) -> PyDictionary {
+        let inner = self.with_state(py, |d| Arc::new(d.dictionary().clone()));
+        PyDictionary { inner }
     }
 
     /// A copy of the parameters in use (changing it does not change the detector; pass it to
     /// `setDetectorParameters`).
     #[pyo3(name = "getDetectorParameters")]
-    fn get_detector_parameters(&self) -> PyDetectorParameters {
-        PyDetectorParameters::from_params(lock(&self.state).params())
+    fn get_detector_parameters(&self, py: Python<'_>) -> PyDetectorParameters {
+        self.with_state(py, |d| PyDetectorParameters::from_params(d.params()))
     }
 
     /// Replaces the dictionary.
     #[pyo3(name = "setDictionary")]
-    fn set_dictionary(&self, dictionary: PyRef<'_, PyDictionary>) -> PyResult<()> {
-        let mut state = lock(&self.state);
-        *state = detector(dictionary.inner.clone(), state.params().clone())?;
-        Ok(())
+    fn set_dictionary(&self, py: Python<'_>, dictionary: PyRef<'_, PyDictionary>) -> PyResult<()> {
+        let dictionary = dictionary.inner.clone();
+        self.with_state(py, |d| {
+            *d = detector(dictionary, d.params().clone())?;
+            Ok(())
+        })
     }
 
     /// Replaces the parameters (checked as the constructor checks them).
     #[pyo3(name = "setDetectorParameters")]
     #[allow(non_snake_case)]
-    fn set_detector_parameters(&self, detectorParameters: PyDetectorParameters) -> PyResult<()> {
+    fn set_detector_parameters(
+        &self,
+        py: Python<'_>,
+        detectorParameters: PyDetectorParameters,
+    ) -> PyResult<()> {
         let params = detectorParameters.to_params()?;
-        let mut state = lock(&self.state);
-        let dictionary = Arc::new(state.dictionary().clone());
-        *state = detector(dictionary, params)?;
-        Ok(())
+        self.with_state(py, |d| {
+            *d = detector(Arc::new(d.dictionary().clone()), params)?;
+            Ok(())
+        })
+    }
+}
+
+impl PyArucoDetector {
+    /// `f` on the detector, waiting for it (another thread may be detecting) with the GIL
+    /// released: a thread that holds the GIL never waits for the lock, so the detecting thread
+    /// can always take the GIL back.
+    fn with_state<T: Send>(&self, py: Python<'_>, f: impl FnOnce(&mut Detector) -> T + Send) -> T {
+        py.detach(|| f(&mut lock(&self.state)))
     }
 }
 
