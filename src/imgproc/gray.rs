@@ -18,9 +18,10 @@ const B_WEIGHT: u32 = 1868;
 /// Fixed-point fractional bits.
 const SHIFT: u32 = 14;
 
-/// Grey level of one RGB pixel, bit-exact with OpenCV.
+/// Grey level of one RGB pixel, bit-exact with OpenCV (public for callers whose pixels are
+/// not an [`RgbImage`], such as the Python bindings' BGR numpy arrays).
 #[inline]
-pub(crate) fn gray_level(r: u8, g: u8, b: u8) -> u8 {
+pub fn gray_level(r: u8, g: u8, b: u8) -> u8 {
     let y = (u32::from(r) * R_WEIGHT
         + u32::from(g) * G_WEIGHT
         + u32::from(b) * B_WEIGHT

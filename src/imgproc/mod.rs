@@ -12,7 +12,7 @@ pub mod subpix;
 pub mod threshold;
 
 pub use contours::{find_contours, for_each_contour, ContourScratch};
-pub use gray::gray_from_rgb;
+pub use gray::{gray_from_rgb, gray_level};
 pub use polygon::{
     approx_poly_dp_closed, approx_poly_dp_closed_into, is_contour_convex, ApproxScratch,
 };

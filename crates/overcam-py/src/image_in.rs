@@ -1,13 +1,15 @@
 //! numpy images in: the arrays `cv2.aruco` accepts (uint8 grey HxW or HxWx1, BGR HxWx3, BGRA
 //! HxWx4), C-contiguous or any strided view, made into the grey image the detector reads.
 //! Colour goes to grey with OpenCV's `cvtColor(COLOR_BGR2GRAY)` weights (the library's
-//! `gray_from_rgb`, bit-exact with cv2; alpha is ignored as `COLOR_BGRA2GRAY` does).
+//! `gray_level`, bit-exact with cv2; alpha is ignored as `COLOR_BGRA2GRAY` does).
 
 use crate::ImageError;
-use image::{GrayImage, RgbImage};
+use image::GrayImage;
 use numpy::ndarray::{ArrayViewD, Axis};
 use numpy::{PyArrayDescrMethods, PyArrayDyn, PyUntypedArray, PyUntypedArrayMethods};
+use overcam::imgproc::gray_level;
 use pyo3::prelude::*;
+use rayon::prelude::*;
 
 /// What the array holds, checked before the GIL is released.
 #[derive(Debug, Clone, Copy)]
@@ -98,22 +100,35 @@ pub(crate) fn to_gray(view: &ArrayViewD<'_, u8>, layout: Layout) -> Option<GrayI
             height,
             channels,
         } => {
-            // The library's conversion takes RGB; the array is BGR(A).
-            let mut rgb = Vec::with_capacity(width as usize * height as usize * 3);
+            // Straight from BGR(A) to grey, rows in parallel when the array is C-contiguous
+            // (no RGB copy in between).
+            let w = width as usize;
+            let mut gray = vec![0u8; w.checked_mul(height as usize)?];
+            if w == 0 {
+                return GrayImage::from_raw(width, height, gray);
+            }
             match view.as_slice() {
-                Some(s) => {
-                    for p in s.chunks_exact(channels) {
-                        rgb.extend_from_slice(&[p[2], p[1], p[0]]);
-                    }
-                }
+                Some(s) if channels == 3 => bgr_rows_to_gray::<3>(s, &mut gray, w),
+                Some(s) => bgr_rows_to_gray::<4>(s, &mut gray, w),
                 None => {
-                    for p in view.lanes(Axis(2)) {
-                        rgb.extend_from_slice(&[p[2], p[1], p[0]]);
+                    for (d, p) in gray.iter_mut().zip(view.lanes(Axis(2))) {
+                        *d = gray_level(p[2], p[1], p[0]);
                     }
                 }
             }
-            let rgb = RgbImage::from_raw(width, height, rgb)?;
-            Some(overcam::aruco::gray_from_rgb(&rgb))
+            GrayImage::from_raw(width, height, gray)
         }
     }
+}
+
+/// C-contiguous BGR (`C` = 3) or BGRA (`C` = 4) rows of `w` pixels to grey, rows in parallel;
+/// `C` known at compile time, so the loop has no bounds checks and vectorizes.
+fn bgr_rows_to_gray<const C: usize>(src: &[u8], gray: &mut [u8], w: usize) {
+    gray.par_chunks_mut(w)
+        .zip(src.par_chunks(w * C))
+        .for_each(|(dst, row)| {
+            for (d, p) in dst.iter_mut().zip(row.chunks_exact(C)) {
+                *d = gray_level(p[2], p[1], p[0]);
+            }
+        });
 }
