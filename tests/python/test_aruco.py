@@ -369,6 +369,36 @@ def test_detector_parameters_are_used(scene):
     assert det.detectMarkers(gray)[1] is None
 
 
+def test_stubs_match_the_module():
+    """overcam/_overcam.pyi (shipped in the wheel) names exactly what the extension module has:
+    its functions and classes, and each class's public methods and attributes."""
+    import ast
+    import importlib.resources
+
+    ext = overcam._overcam
+    text = importlib.resources.files("overcam").joinpath("_overcam.pyi").read_text()
+    tree = ast.parse(text)
+    top = set()
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            top.add(node.name)
+        elif isinstance(node, ast.AnnAssign):
+            top.add(node.target.id)
+        if isinstance(node, ast.ClassDef) and not issubclass(getattr(ext, node.name), Exception):
+            stubbed = set()
+            for item in node.body:
+                if isinstance(item, ast.FunctionDef) and (not item.name.startswith("_") or item.name == "__len__"):
+                    stubbed.add(item.name)
+                elif isinstance(item, ast.AnnAssign):
+                    stubbed.add(item.target.id)
+            cls = getattr(ext, node.name)
+            real = {n for n in dir(cls) if not n.startswith("_")} | ({"__len__"} & set(dir(cls)))
+            assert stubbed == real, f"{node.name}: stub only {sorted(stubbed - real)}, module only {sorted(real - stubbed)}"
+    real_top = {n for n in dir(ext) if not n.startswith("__")} | {"__version__"}
+    assert top - {"_Corners"} == real_top, f"stub only {sorted(top - real_top)}, module only {sorted(real_top - top)}"
+    assert importlib.resources.files("overcam").joinpath("py.typed").is_file()
+
+
 def test_constants_are_cv2s():
     names = [n for n in dir(oa) if n.startswith(("DICT_", "CORNER_REFINE_"))]
     assert len(names) == 25

@@ -6,6 +6,8 @@
 >>> corners, ids, rejected = detector.detectMarkers(image)  # doctest: +SKIP
 """
 
+from typing import TYPE_CHECKING, Optional, Tuple
+
 from ._overcam import (
     ArucoDetector,
     DetectorParameters,
@@ -13,10 +15,22 @@ from ._overcam import (
     getPredefinedDictionary,
 )
 
+if TYPE_CHECKING:
+    import numpy as np
+    import numpy.typing as npt
+
+    _Quads = Tuple[npt.NDArray[np.float32], ...]
+    _DetectResult = Tuple[_Quads, Optional[npt.NDArray[np.int32]], _Quads]
 
 
-def detectMarkers(image, dictionary, corners=None, ids=None, parameters=None,
-                  rejectedImgPoints=None):
+def detectMarkers(
+    image: "npt.NDArray[np.uint8]",
+    dictionary: Dictionary,
+    corners: object = None,
+    ids: object = None,
+    parameters: "Optional[DetectorParameters]" = None,
+    rejectedImgPoints: object = None,
+) -> "_DetectResult":
     """cv2.aruco.detectMarkers, the function of OpenCV before 4.7: a detector for this call,
     then `ArucoDetector.detectMarkers(image)`. `corners`, `ids` and `rejectedImgPoints` are
     accepted for cv2's signature and ignored (cv2's Python binding returns new objects too)."""
