@@ -4,7 +4,8 @@
 # 1. creates .venv with the pinned OpenCV (tests/opencv/requirements.txt), if it is not there;
 # 2. runs tests/opencv/crosscheck.py, which writes OpenCV's answers to target/opencv/;
 # 3. checks formatting and clippy, then runs every Rust test of the workspace;
-# 4. under CI, builds and checks the fully static binary (scripts/static-build.sh).
+# 4. builds the Python wheel (crates/overcam-py, maturin) and runs tests/python against cv2;
+# 5. under CI, builds and checks the fully static binary (scripts/static-build.sh).
 # With libclang available (CI installs it) the webcam feature `camera` is built and tested too.
 # OVERCAM_DATA points at the shared photographs (default ../shared/data).
 set -euo pipefail
@@ -48,6 +49,24 @@ echo "== cargo test --workspace ${FEATURES[*]}"
 # --workspace: the library, the simulator, the command line (its binary tests) and the tools;
 # plain `cargo test` would leave out overcam-sim and overcam-tools (not default members).
 cargo test --workspace "${FEATURES[@]}"
+
+echo "== Python wheel (crates/overcam-py, maturin) and tests/python against cv2.aruco"
+# Into the one target/ (release, as the renderers above), then into .venv beside the pinned
+# OpenCV. Not all of the release build is shared: the wheel's numpy crate turns on features of
+# nalgebra's dependencies (matrixmultiply cgemm, num-complex and num-integer default) that the
+# renderers' build lacks, so nalgebra and the library compile once more for the wheel (the
+# library alone: 159 s on the shared 2-core machine under load 6).
+"$PY" -m pip install -q --disable-pip-version-check -r tests/python/requirements.txt
+# tests/python/test_no_avx2.py runs the wheel on an emulated CPU without AVX2 (skipped without
+# qemu-x86_64 outside CI)
+if [ "${CI:-}" = "true" ] && [ "$(uname -m)" = "x86_64" ] && ! command -v qemu-x86_64 >/dev/null; then
+  echo "== installing qemu-user for the wheel's no-AVX2 test"
+  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq qemu-user) >/dev/null
+fi
+rm -rf target/wheels
+"$PY" -m maturin build --release --quiet -m crates/overcam-py/Cargo.toml -o target/wheels
+"$PY" -m pip install -q --disable-pip-version-check --force-reinstall --no-deps target/wheels/overcam-*.whl
+"$PY" -m pytest -q -rs tests/python
 
 # A second release build (measured on the shared 2-core machine: 24 minutes from scratch,
 # 3 minutes when only overcam changed):
