@@ -1,15 +1,16 @@
-//! The library stays a library: `cargo add overcam` must compile no plotting, font, PDF or
-//! command-line crate (those belong to `crates/overcam-sim` and `crates/overcam-cli`). Asks
-//! `cargo tree --offline` (Cargo.lock and the crates already downloaded, no network) for the
-//! library's own dependency tree on this platform: normal and build dependencies, every feature
-//! of the library on (`camera` included), the features resolved for the library alone as
-//! `cargo add overcam` would (`cargo metadata` would unify them with the other members').
+//! The library stays a library: `cargo add overcam` must compile no plotting, font, PDF,
+//! Python or command-line crate (those belong to `crates/overcam-sim`, `crates/overcam-cli`
+//! and `crates/overcam-py`). Asks `cargo tree --offline` (Cargo.lock and the crates already
+//! downloaded, no network) for the library's own dependency tree on this platform: normal and
+//! build dependencies, every feature of the library on (`camera` included), the features
+//! resolved for the library alone as `cargo add overcam` would (`cargo metadata` would unify
+//! them with the other members').
 
 use crate::common;
 use std::collections::BTreeSet;
 use std::process::Command;
 
-/// Crates of the command line, the plots and the fonts, by name (prefixes end in `-` or `_`).
+/// Crates of the command line, the plots, the fonts and the Python bindings, by name (prefixes end in `-` or `_`).
 const FORBIDDEN: &[&str] = &[
     "clap",
     "clap_",
@@ -32,6 +33,11 @@ const FORBIDDEN: &[&str] = &[
     "overcam-sim",
     "overcam-cli",
     "overcam-tools",
+    "overcam-py",
+    "pyo3",
+    "pyo3-",
+    "numpy",
+    "jpeg-encoder",
 ];
 
 fn forbidden(name: &str) -> bool {
