@@ -277,8 +277,10 @@ impl Execution {
 /// worker makes its own `state` with `init` (a detector and its buffers) and reuses it for
 /// every input it takes. With several workers they run as tasks of the calling thread's rayon
 /// pool (the global pool outside one), so the per-input work's own parallel loops share that
-/// pool instead of oversubscribing the cores. When `emit` fails no further input is started; the error is
-/// returned once the inputs in flight are done.
+/// pool instead of oversubscribing the cores. When `emit` fails no further input is started;
+/// the error is returned once the inputs in flight are done. `work` must not hold a lock
+/// across parallel loops of its own: while a thread waits in such a loop rayon may run another
+/// input's task on it, and that task would wait for the lock forever.
 pub fn run_in_order<S, R, E>(
     plan: FilePlan,
     count: usize,

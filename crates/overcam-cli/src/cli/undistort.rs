@@ -187,66 +187,25 @@ fn undistort_one(
             );
         }
     }
-    let built = {
-        let mut cache = undistorters
-            .lock()
-            .map_err(|_| anyhow::anyhow!("an undistortion of another image failed"))?;
-        match cache.get(&size) {
-            Some(built) => built.clone(),
-            None => {
-                let full = PixelRect {
-                    x: 0,
-                    y: 0,
-                    width: size.width as i32,
-                    height: size.height as i32,
-                };
-                let (new_k, roi): (Intrinsics, PixelRect) = match args.alpha {
-                    Some(alpha) => {
-                        optimal_new_camera_matrix(&calib.model, size, alpha, size, false)?
-                    }
-                    None if args.balance.is_none() && args.fov_scale.is_some() => {
-                        let s = args.fov_scale.unwrap_or(1.0);
-                        let k = calib.model.intrinsics;
-                        let k = Intrinsics::new(k.fx / s, k.fy / s, k.cx, k.cy, k.skew / s)?;
-                        (k, full)
-                    }
-                    None if args.balance.is_some() => {
-                        let k = estimate_new_camera_matrix(
-                            &calib.model,
-                            size,
-                            None,
-                            args.balance.unwrap_or(0.0),
-                            None,
-                            args.fov_scale.unwrap_or(1.0),
-                            UndistortMode::Accurate {
-                                max_iterations: 50,
-                                tolerance_px: 1e-9,
-                            },
-                        )
-                        .with_context(|| {
-                            format!(
-                                "no pinhole view for --balance/--fov-scale with {} (an edge \
-                             midpoint 90 degrees or more off axis cannot be shown; leave \
-                             them out to use the calibration's camera matrix)",
-                                args.calib.display()
-                            )
-                        })?;
-                        (k, full)
-                    }
-                    None => (
-                        calib.model.intrinsics,
-                        PixelRect {
-                            x: 0,
-                            y: 0,
-                            width: size.width as i32,
-                            height: size.height as i32,
-                        },
-                    ),
-                };
-                let built = Arc::new((Undistorter::new(&calib.model, size, &new_k)?, roi));
-                cache.insert(size, built.clone());
-                built
-            }
+    let cached = undistorters
+        .lock()
+        .map_err(|_| anyhow::anyhow!("an undistortion of another image failed"))?
+        .get(&size)
+        .cloned();
+    let built = match cached {
+        Some(built) => built,
+        None => {
+            // Built without holding the lock: the map's own parallel loops can run another
+            // image's task on this thread (rayon steals work while it waits), and that task
+            // would wait for the lock forever. Two workers may build one size twice, at the
+            // start only; the first one stored is kept.
+            let built = Arc::new(build_undistorter(args, calib, size)?);
+            undistorters
+                .lock()
+                .map_err(|_| anyhow::anyhow!("an undistortion of another image failed"))?
+                .entry(size)
+                .or_insert(built)
+                .clone()
         }
     };
     let (und, roi) = &*built;
@@ -256,4 +215,53 @@ fn undistort_one(
     };
     write_image_with(&result, output, args.jpeg_quality)?;
     Ok((size, *roi))
+}
+
+/// The undistortion of `size` images and the valid-pixel rectangle, with the new camera matrix
+/// the options ask for.
+fn build_undistorter(
+    args: &Args,
+    calib: &Calibration,
+    size: ImageSize,
+) -> anyhow::Result<(Undistorter, PixelRect)> {
+    let full = PixelRect {
+        x: 0,
+        y: 0,
+        width: size.width as i32,
+        height: size.height as i32,
+    };
+    let (new_k, roi): (Intrinsics, PixelRect) = match args.alpha {
+        Some(alpha) => optimal_new_camera_matrix(&calib.model, size, alpha, size, false)?,
+        None if args.balance.is_none() && args.fov_scale.is_some() => {
+            let s = args.fov_scale.unwrap_or(1.0);
+            let k = calib.model.intrinsics;
+            let k = Intrinsics::new(k.fx / s, k.fy / s, k.cx, k.cy, k.skew / s)?;
+            (k, full)
+        }
+        None if args.balance.is_some() => {
+            let k = estimate_new_camera_matrix(
+                &calib.model,
+                size,
+                None,
+                args.balance.unwrap_or(0.0),
+                None,
+                args.fov_scale.unwrap_or(1.0),
+                UndistortMode::Accurate {
+                    max_iterations: 50,
+                    tolerance_px: 1e-9,
+                },
+            )
+            .with_context(|| {
+                format!(
+                    "no pinhole view for --balance/--fov-scale with {} (an edge \
+                     midpoint 90 degrees or more off axis cannot be shown; leave \
+                     them out to use the calibration's camera matrix)",
+                    args.calib.display()
+                )
+            })?;
+            (k, full)
+        }
+        None => (calib.model.intrinsics, full),
+    };
+    Ok((Undistorter::new(&calib.model, size, &new_k)?, roi))
 }
