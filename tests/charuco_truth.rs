@@ -531,3 +531,99 @@ const WIDE_CAMERA_UNMATCHED: usize = 5;
 /// camera, pixels (measured 0.0176 px; worst 1.32 px, a corner both cornerSubPix runs of ours
 /// and OpenCV's without the camera pull to a wrong spot, which OpenCV's pose prediction avoids).
 const WIDE_CAMERA_MEDIAN_PX: f64 = 0.03;
+
+/// Issue 19's calibration bar: within this fraction of the true focal lengths (and of
+/// OpenCV's).
+const CALIB_FOCAL_TOL: f64 = 0.005;
+
+/// Calibration from ChArUco views through the strongly distorted wide lens
+/// (`xc_charuco_wide.py`'s 12 renders, occluders on every other one): the rational model from
+/// overcam's accurate corners (no camera given) against OpenCV's `calibrateCameraCharucoExtended`
+/// from its own corners (`wide_calibration.json`), both measured against the true camera
+/// matrix. overcam's focal lengths must be within 0.5 % of the truth and of OpenCV's, and no
+/// further from the truth than OpenCV's. Measured (f = 520 px): overcam fx 520.373, fy 520.365
+/// (rms 0.054 px); OpenCV 520.420, 520.461 (rms 0.149 px); principal point 0.04 px from the
+/// truth against OpenCV's 0.41 px.
+#[cfg_attr(
+    overcam_missing = "opencv:charuco_wide",
+    ignore = "needs target/opencv/charuco_wide: bash tests/run.sh"
+)]
+#[test]
+fn calibration_from_wide_views_is_closer_to_the_truth_than_opencv() {
+    use overcam::calib::{
+        calibrate, charuco_view, CalibrationOptions, DEFAULT_MIN_CHARUCO_CORNERS,
+    };
+    let Some(dir) = crate::common::opencv_dir("charuco_wide") else {
+        return;
+    };
+    let cases = crate::common::read_json(&dir.join("wide.json"));
+    let opencv = crate::common::read_json(&dir.join("wide_calibration.json"));
+    let k = |m: &serde_json::Value, r: usize, c: usize| m[r][c].as_f64().unwrap();
+    let truth = &opencv["true_camera_matrix"];
+    let ocv = &opencv["camera_matrix"];
+    let board = board();
+    let mut det = CharucoDetector::new(
+        board.clone(),
+        DetectorParameters::default(),
+        CharucoParameters::default(),
+    )
+    .unwrap()
+    .accurate();
+    let views: Vec<_> = cases
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|case| {
+            let image =
+                overcam::image_io::open_gray(&dir.join(case["image"].as_str().unwrap())).unwrap();
+            let found = det.detect_board(&image).unwrap();
+            charuco_view(&board, &found, DEFAULT_MIN_CHARUCO_CORNERS).ok()
+        })
+        .collect();
+    assert!(
+        views.len() as u64 >= opencv["views"].as_u64().unwrap(),
+        "overcam kept {} views, OpenCV {}",
+        views.len(),
+        opencv["views"]
+    );
+    let options = CalibrationOptions {
+        rational: true,
+        ..CalibrationOptions::default()
+    };
+    let ours = calibrate(&views, ImageSize::new(1280, 800).unwrap(), &options).unwrap();
+    let i = &ours.model.intrinsics;
+    let rel = |a: f64, b: f64| (a / b - 1.0).abs();
+    let (ofx, ofy) = (k(ocv, 0, 0), k(ocv, 1, 1));
+    let (tfx, tfy) = (k(truth, 0, 0), k(truth, 1, 1));
+    eprintln!(
+        "wide ChArUco calibration (rational), {} views / OpenCV {}: fx {:.3} / OpenCV {ofx:.3} / \
+         truth {tfx}, fy {:.3} / {ofy:.3} / {tfy}, cx {:.2} / {:.2} / {}, cy {:.2} / {:.2} / {}, \
+         rms {:.4} / {:.4} px",
+        views.len(),
+        opencv["views"],
+        i.fx,
+        i.fy,
+        i.cx,
+        k(ocv, 0, 2),
+        k(truth, 0, 2),
+        i.cy,
+        k(ocv, 1, 2),
+        k(truth, 1, 2),
+        ours.rms,
+        opencv["rms"].as_f64().unwrap()
+    );
+    for (name, ours, cv, true_f) in [("fx", i.fx, ofx, tfx), ("fy", i.fy, ofy, tfy)] {
+        assert!(
+            rel(ours, true_f) <= CALIB_FOCAL_TOL,
+            "{name} {ours} vs truth {true_f}"
+        );
+        assert!(
+            rel(ours, cv) <= CALIB_FOCAL_TOL,
+            "{name} {ours} vs OpenCV {cv}"
+        );
+        assert!(
+            (ours - true_f).abs() <= (cv - true_f).abs(),
+            "{name}: {ours} further from the truth {true_f} than OpenCV's {cv}"
+        );
+    }
+}

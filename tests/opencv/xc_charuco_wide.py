@@ -12,7 +12,9 @@ resampled at the wide image's undistorted rays (`undistortPointsIter` to 1e-12, 
 reprojection misses by more than 0.01 px are left grey), 2x2 supersampled, blurred
 (sigma 0.7 px) and noisy (sigma 2). True corners: `projectPoints`. Writes `wide.json` (per view:
 the image, the camera, the truth, each corner's visibility, OpenCV's corners without and with
-the camera) and `views/*.png`. Inputs are generated here from a fixed seed.
+the camera) and `views/*.png`; `wide_calibration.json`: `calibrateCameraCharucoExtended`
+(rational model) from OpenCV's own corners of the views with at least 6, beside the true
+camera matrix. Inputs are generated here from a fixed seed.
 """
 
 import json
@@ -122,3 +124,17 @@ def generate(out: pathlib.Path, data: pathlib.Path) -> None:
             "with_camera": detection(with_camera, view),
         })
     (out / "wide.json").write_text(json.dumps(cases))
+    # Calibration from OpenCV's own corners (no camera given) of every view with at least 6,
+    # rational model (the lens's own), run to convergence, against the true K and D.
+    corners, ids = [], []
+    for c in cases:
+        det = c["without_camera"]
+        if len(det["charuco_ids"]) >= 6:
+            corners.append(np.array(det["charuco_corners"], dtype=np.float32).reshape(-1, 1, 2))
+            ids.append(np.array(det["charuco_ids"], dtype=np.int32).reshape(-1, 1))
+    crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, float(np.finfo(np.float64).eps))
+    rms, k, dist, *_ = cv2.aruco.calibrateCameraCharucoExtended(
+        corners, ids, board, SIZE, None, None, flags=cv2.CALIB_RATIONAL_MODEL, criteria=crit)
+    (out / "wide_calibration.json").write_text(json.dumps({
+        "views": len(corners), "rms": float(rms), "camera_matrix": floats(k),
+        "dist_coeffs": floats(dist.ravel()), "true_camera_matrix": floats(K)}))
