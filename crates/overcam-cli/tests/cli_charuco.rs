@@ -420,3 +420,33 @@ fn a_wrong_layout_is_explained() {
     assert_eq!(lines(&out)[0]["charuco_ids"].as_array().unwrap().len(), 0);
     assert!(stderr(&out).contains("--legacy"), "{}", stderr(&out));
 }
+
+/// A board declared with the wrong dictionary finds none of its markers, and stderr says which
+/// board was looked for and how to name the one in the photo.
+#[test]
+fn a_wrong_dictionary_is_explained() {
+    let tmp = tempfile::tempdir().unwrap();
+    let png = tmp.path().join("b.png");
+    let board = ["--squares", "6x4", "--square", "0.04", "--marker", "0.03"];
+    let mut args = vec!["board", "charuco"];
+    args.extend(board);
+    args.extend([
+        "--dictionary",
+        "DICT_4X4_50",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert!(overcam(&args).status.success());
+    let mut args = vec!["charuco"];
+    args.extend(board);
+    args.extend(["--dictionary", "DICT_5X5_50", png.to_str().unwrap()]);
+    let out = overcam(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(lines(&out)[0]["marker_ids"].as_array().unwrap().len(), 0);
+    let err = stderr(&out);
+    assert!(
+        err.contains("b.png") && err.contains("no marker of the board (ids 0..11 of 5x5_50)"),
+        "{err}"
+    );
+    assert!(err.contains("overcam board guess"), "{err}");
+}

@@ -91,6 +91,19 @@ fn detect_one(
 ) -> anyhow::Result<Value> {
     let gray = super::common::open_gray(path, limits)?;
     let found = det.detect_board(&gray)?;
+    if found.markers.is_empty() {
+        let ids = det.board().ids();
+        let (lo, hi) = (ids.iter().min(), ids.iter().max());
+        eprintln!(
+            "overcam: {}: no marker of the board (ids {}..{} of {}) was found: if the board is \
+             in view, its dictionary or first id does not match the print (`overcam board guess \
+             --dictionary NAME IMAGE` names the board)",
+            path.display(),
+            lo.copied().unwrap_or(0),
+            hi.copied().unwrap_or(0),
+            det.board().dictionary().name()
+        );
+    }
     if found.check_failed {
         eprintln!(
             "overcam: {}: the ChArUco corners failed the board check (a corner nearer to another \
