@@ -457,15 +457,21 @@ mod tests {
         let found = det.detect_board(&img).unwrap();
         assert_eq!(found.markers.len(), 15);
         assert_eq!(found.charuco_ids, (0..20).collect::<Vec<u32>>());
+        assert_drawn_corners(&found, 0.2);
+    }
+
+    /// Each found corner within `tol_px` of its drawn position on a 6-squares-wide board drawn
+    /// at 60 px a square with a 40 px margin: the edge between pixels 99 and 100 is at 99.5
+    /// with pixel centres at integers.
+    fn assert_drawn_corners(found: &CharucoDetection, tol_px: f64) {
         for (&id, c) in found.charuco_ids.iter().zip(&found.charuco_corners) {
             let (i, j) = (id % 5 + 1, id / 5 + 1);
-            // The edge between pixels 99 and 100 is at 99.5 with pixel centres at integers.
             let (x, y) = (
                 40.0 + 60.0 * f64::from(i) - 0.5,
                 40.0 + 60.0 * f64::from(j) - 0.5,
             );
             assert!(
-                (c.x - x).abs() < 0.2 && (c.y - y).abs() < 0.2,
+                (c.x - x).abs() < tol_px && (c.y - y).abs() < tol_px,
                 "{id}: {c} vs ({x}, {y})"
             );
         }
@@ -517,17 +523,7 @@ mod tests {
         assert_eq!(opencv.charuco_ids.len(), 16, "{:?}", opencv.charuco_ids);
         let found = new().accurate().detect_board(&img).unwrap();
         assert_eq!(found.charuco_ids, (0..20).collect::<Vec<u32>>());
-        for (&id, c) in found.charuco_ids.iter().zip(&found.charuco_corners) {
-            let (i, j) = (id % 5 + 1, id / 5 + 1);
-            let (x, y) = (
-                40.0 + 60.0 * f64::from(i) - 0.5,
-                40.0 + 60.0 * f64::from(j) - 0.5,
-            );
-            assert!(
-                (c.x - x).abs() < 0.05 && (c.y - y).abs() < 0.05,
-                "{id}: {c} vs ({x}, {y})"
-            );
-        }
+        assert_drawn_corners(&found, 0.05);
     }
 
     /// The accurate mode checks each corner's orientation: the wrong layout (legacy for a
