@@ -27,10 +27,24 @@ fn markers_of(case: &Value) -> Vec<Marker> {
         .collect()
 }
 
+/// Whether the views show a marker of the first and of the last row pair of the board, so
+/// that the smallest board holding the ids seen is the printed one (pyCamSet's close-ups of a
+/// 20x20 board do not: ids 13..194 of 0..199).
+fn shows_first_and_last_rows(board: &Value, seen: &[u32]) -> bool {
+    let sq = board["squares"].as_array().unwrap();
+    let (w, h) = (
+        sq[0].as_u64().unwrap() as u32,
+        sq[1].as_u64().unwrap() as u32,
+    );
+    let first = board["first_id"].as_u64().unwrap() as u32;
+    let (lo, hi) = (seen[0], seen[seen.len() - 1]);
+    lo - first < w / 2 && (first + w * h / 2 - 1 - hi) < w / 2
+}
+
 /// The board a fixture names, as the guess would state it: the smallest board that holds the
 /// ids seen (first id and rows from the smallest and largest ids), the layout flag only where
 /// it changes the board (even rows).
-fn expected(board: &Value, seen: &[u32]) -> (u32, u32, bool, u32, f64) {
+fn expected(board: &Value) -> (u32, u32, bool, u32, f64) {
     let sq = board["squares"].as_array().unwrap();
     let (w, h) = (
         sq[0].as_u64().unwrap() as u32,
@@ -39,12 +53,6 @@ fn expected(board: &Value, seen: &[u32]) -> (u32, u32, bool, u32, f64) {
     let legacy = board["legacy"].as_bool().unwrap() && h % 2 == 0;
     let first = board["first_id"].as_u64().unwrap() as u32;
     let ratio = board["marker_length"].as_f64().unwrap() / board["square_length"].as_f64().unwrap();
-    let (lo, hi) = (seen[0], seen[seen.len() - 1]);
-    // The fixtures' views all show the first and the last row of markers.
-    assert!(
-        lo - first < w / 2 && (first + w * h / 2 - 1 - hi) < w / 2,
-        "{board}: {lo}..{hi}"
-    );
     (w, h, legacy, first, ratio)
 }
 
@@ -53,8 +61,18 @@ fn check(name: &str, views: &[Vec<Marker>], board: &Value, ratio_tolerance: f64)
     let mut seen: Vec<u32> = views.iter().flatten().map(|m| m.id).collect();
     seen.sort_unstable();
     seen.dedup();
-    let (w, h, legacy, first, ratio) = expected(board, &seen);
-    let guess = guess_board(views, dict).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let (w, h, legacy, first, ratio) = expected(board);
+    let full = shows_first_and_last_rows(board, &seen);
+    let guess = match guess_board(views, dict) {
+        Ok(guess) => guess,
+        // Rows never seen: shifted boards can explain the photos equally, and the guess must
+        // say so rather than pick one (pyCamSet's close-ups: first id 9 or 10).
+        Err(e) if !full && e.to_string().contains("do not tell them apart") => {
+            eprintln!("{name}: {e}");
+            return;
+        }
+        Err(e) => panic!("{name}: {e}"),
+    };
     let GuessedBoard::Charuco {
         squares,
         legacy: l,
@@ -75,12 +93,29 @@ fn check(name: &str, views: &[Vec<Marker>], board: &Value, ratio_tolerance: f64)
             .first()
             .map_or("none".into(), |c| format!("{} ({})", c.board, c.inliers))
     );
-    assert_eq!(
-        (squares, l, first_id),
-        ((w, h), legacy, first),
-        "{name}: {}",
-        guess.best.board
-    );
+    if full {
+        assert_eq!(
+            (squares, l, first_id),
+            ((w, h), legacy, first),
+            "{name}: {}",
+            guess.best.board
+        );
+    } else {
+        // Rows never seen cannot be told apart from rows that are not there: the guess is
+        // the part of the printed board that holds the ids seen, as wide as the print.
+        assert_eq!(squares.0, w, "{name}: {}", guess.best.board);
+        assert!(
+            squares.1 <= h && first_id >= first && first_id <= seen[0],
+            "{name}: {}",
+            guess.best.board
+        );
+        assert!(
+            guess.best.inliers * 100 >= guess.best.tested * 95,
+            "{name}: {} of {} detections explained",
+            guess.best.inliers,
+            guess.best.tested
+        );
+    }
     assert!(
         (marker_ratio - ratio).abs() <= ratio_tolerance,
         "{name}: ratio {marker_ratio:.4}, board {ratio:.4}"
@@ -116,7 +151,7 @@ fn boards_of_opencv_detections_are_recovered() {
                 .push(markers_of(case));
         }
     }
-    assert_eq!(groups.len(), 6, "{:?}", groups.keys());
+    assert_eq!(groups.len(), 8, "{:?}", groups.keys());
     for (name, (board, views)) in &groups {
         // Rendered views: the ratio to 0.02. The GoPro photos show a screen through a wide
         // lens; the sources measured about 0.77 for the printed 0.8.
