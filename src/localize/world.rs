@@ -434,8 +434,6 @@ pub struct Localizer {
     fusion: Fusion,
     /// The last world frame used (fused or per frame).
     world: Option<Se3>,
-    /// The floor markers of the current frame left out of its world.
-    rejected: Vec<u32>,
 }
 
 impl Localizer {
@@ -463,7 +461,6 @@ impl Localizer {
             floor,
             fusion: Fusion::default(),
             world: None,
-            rejected: Vec::new(),
         })
     }
 
@@ -525,7 +522,7 @@ impl Localizer {
             })
             .collect();
         let floor_markers_seen = obs.iter().map(|o| o.0).collect();
-        let (world, world_source, world_jump) = self.update_world(&obs);
+        let (world, world_source, world_jump, floor_markers_rejected) = self.update_world(&obs);
         let mut robots = Vec::new();
         if let Some(t_cam_world) = world {
             for spec in &self.config.robots {
@@ -541,59 +538,56 @@ impl Localizer {
             world_source,
             world_jump,
             floor_markers_seen,
-            floor_markers_rejected: std::mem::take(&mut self.rejected),
+            floor_markers_rejected,
             robots,
             detection,
         }
     }
 
-    /// This frame's world frame, where it came from and whether the floor jumped; updates
-    /// the fusion.
-    fn update_world(&mut self, obs: &[FloorObs]) -> (Option<Se3>, WorldSource, WorldJump) {
-        self.rejected.clear();
+    /// This frame's world frame, where it came from, whether the floor jumped and the floor
+    /// markers left out of it; updates the fusion.
+    fn update_world(
+        &mut self,
+        obs: &[FloorObs],
+    ) -> (Option<Se3>, WorldSource, WorldJump, Vec<u32>) {
         if obs.is_empty() {
-            let source = if self.world.is_some() {
-                WorldSource::Remembered
-            } else {
-                WorldSource::Unknown
-            };
-            return (self.world, source, WorldJump::None);
+            return (self.world, self.remembered(), WorldJump::None, Vec::new());
         }
         if !self.config.fuse_world {
             let frame = self.solve_world_robust(obs, self.world.as_ref());
             return match frame {
                 Some((w, dropped)) => {
-                    self.rejected = dropped;
                     self.world = Some(w);
-                    (Some(w), WorldSource::Seen, WorldJump::None)
+                    (Some(w), WorldSource::Seen, WorldJump::None, dropped)
                 }
-                None => (self.world, self.remembered(), WorldJump::None),
+                None => (self.world, self.remembered(), WorldJump::None, Vec::new()),
             };
         }
         // Jump test against the running averages. When only a minority of the floor markers
         // with an average moved, those are outliers of this frame (a robot covering part of
         // a marker), not a moved camera: they are left out of this frame.
-        let moved = |id: &u32, px: &[Vector2<f64>; 4]| {
-            self.fusion.means.iter().any(|(mid, _, mean)| {
-                mid == id && {
-                    let ss: f64 = (0..4).map(|k| (px[k] - mean[k]).norm_squared()).sum();
-                    (ss / 4.0).sqrt() > self.config.jump_px
-                }
+        let moved: Vec<bool> = obs
+            .iter()
+            .map(|(id, _, px)| {
+                self.fusion.means.iter().any(|(mid, _, mean)| {
+                    mid == id && {
+                        let ss: f64 = (0..4).map(|k| (px[k] - mean[k]).norm_squared()).sum();
+                        (ss / 4.0).sqrt() > self.config.jump_px
+                    }
+                })
             })
-        };
+            .collect();
         let known = obs
             .iter()
             .filter(|o| self.fusion.means.iter().any(|m| m.0 == o.0))
             .count();
-        let n_moved = obs.iter().filter(|o| moved(&o.0, &o.2)).count();
+        let n_moved = moved.iter().filter(|&&m| m).count();
+        let mut rejected = Vec::new();
         let steady: Vec<FloorObs>;
         let (obs, jump) = if n_moved > 0 && 2 * n_moved < known {
-            steady = obs.iter().filter(|o| !moved(&o.0, &o.2)).copied().collect();
-            self.rejected = obs
-                .iter()
-                .filter(|o| moved(&o.0, &o.2))
-                .map(|o| o.0)
-                .collect();
+            let (out, kept): (Vec<_>, Vec<_>) = obs.iter().zip(&moved).partition(|(_, &m)| m);
+            rejected = out.iter().map(|(o, _)| o.0).collect();
+            steady = kept.iter().map(|(o, _)| **o).collect();
             (&steady[..], false)
         } else {
             (obs, n_moved > 0)
@@ -603,7 +597,7 @@ impl Localizer {
             self.fusion.jumping += 1;
             if self.fusion.jumping < self.config.jump_frames {
                 if self.world.is_some() {
-                    return (self.world, WorldSource::Seen, WorldJump::Held);
+                    return (self.world, WorldSource::Seen, WorldJump::Held, rejected);
                 }
             } else {
                 self.fusion = Fusion::default();
@@ -643,12 +637,12 @@ impl Localizer {
             // An average that does not fit the others (first seen while partly covered)
             // starts again from the next view.
             self.fusion.means.retain(|m| !dropped.contains(&m.0));
-            let seen: Vec<u32> = dropped
-                .iter()
-                .copied()
-                .filter(|id| obs.iter().any(|o| o.0 == *id))
-                .collect();
-            self.rejected.extend(seen);
+            rejected.extend(
+                dropped
+                    .iter()
+                    .copied()
+                    .filter(|id| obs.iter().any(|o| o.0 == *id)),
+            );
         }
         match fused
             .map(|(w, _)| w)
@@ -656,9 +650,9 @@ impl Localizer {
         {
             Some(w) => {
                 self.world = Some(w);
-                (Some(w), WorldSource::Seen, world_jump)
+                (Some(w), WorldSource::Seen, world_jump, rejected)
             }
-            None => (self.world, self.remembered(), world_jump),
+            None => (self.world, self.remembered(), world_jump, rejected),
         }
     }
 
