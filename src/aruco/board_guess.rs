@@ -1,6 +1,6 @@
 //! Which board is this? Given only the markers detected in one or more photos and their
-//! dictionary, the ChArUco board ([`CharucoBoard`]: squares across, legacy layout, first id,
-//! marker/square ratio) or grid board ([`GridBoard`]: markers across, first id,
+//! dictionary, the ChArUco board ([`CharucoBoard`](super::board::CharucoBoard): squares across, legacy layout, first id,
+//! marker/square ratio) or grid board ([`GridBoard`](super::board::GridBoard): markers across, first id,
 //! separation/marker ratio) that best explains them ([`guess_board`]).
 //!
 //! The ids alone cannot tell a board: ids 0..80 fit 18x9 squares as well as 9x18 or 27x6. So
@@ -19,7 +19,6 @@
 //! the smallest and largest ids); a board with more rows, or one that starts earlier, explains
 //! the same photos. [`BoardGuess::caveat`] says so in words.
 
-use super::board::{CharucoBoard, GridBoard};
 use super::board_file::BoardSpec;
 use super::dictionary::Dictionary;
 use super::types::Marker;
@@ -136,8 +135,9 @@ impl GuessedBoard {
     }
 }
 
-/// Ratios are measured to about a percent: three decimals is all they carry.
-fn round_ratio(r: f64) -> f64 {
+/// A guessed length ratio as board descriptions carry it (three decimals: ratios are measured
+/// to about a percent); the CLI derives a square length from a marker length with it.
+pub fn round_ratio(r: f64) -> f64 {
     (r * 1000.0).round() / 1000.0
 }
 
@@ -824,48 +824,10 @@ impl Affine {
     }
 }
 
-/// The board a guess names, built (for the caller that wants to detect with it at once).
-pub fn board_of(
-    board: &GuessedBoard,
-    dictionary: &Dictionary,
-    length: f64,
-) -> Result<super::board_file::Board, super::board::BoardError> {
-    use super::board_file::Board;
-    Ok(match *board {
-        GuessedBoard::Charuco {
-            squares,
-            legacy,
-            first_id,
-            marker_ratio,
-        } => Board::Charuco(
-            CharucoBoard::new(
-                squares,
-                length,
-                round_ratio(marker_ratio) * length,
-                dictionary.clone(),
-            )?
-            .with_first_id(first_id)?
-            .legacy(legacy),
-        ),
-        GuessedBoard::Grid {
-            markers,
-            first_id,
-            separation_ratio,
-        } => Board::Grid(
-            GridBoard::new(
-                markers,
-                length,
-                round_ratio(separation_ratio) * length,
-                dictionary.clone(),
-            )?
-            .with_first_id(first_id)?,
-        ),
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::aruco::board::{CharucoBoard, GridBoard};
     use crate::aruco::{Detector, DetectorParameters};
     use image::{GrayImage, Luma};
     use nalgebra::Matrix3;
@@ -905,44 +867,11 @@ mod tests {
     }
 
     /// A homography that puts the `w` x `h` source into the output quadrilateral `quad`
-    /// (TL, TR, BR, BL), by the four-point DLT.
+    /// (TL, TR, BR, BL).
     fn homography(w: f64, h: f64, quad: [(f64, f64); 4]) -> Matrix3<f64> {
-        let src = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)];
-        let mut a = nalgebra::SMatrix::<f64, 8, 8>::zeros();
-        let mut b = nalgebra::SVector::<f64, 8>::zeros();
-        for k in 0..4 {
-            let ((x, y), (u, v)) = (src[k], quad[k]);
-            a.set_row(
-                2 * k,
-                &nalgebra::RowSVector::<f64, 8>::from_row_slice(&[
-                    x,
-                    y,
-                    1.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    -u * x,
-                    -u * y,
-                ]),
-            );
-            a.set_row(
-                2 * k + 1,
-                &nalgebra::RowSVector::<f64, 8>::from_row_slice(&[
-                    0.0,
-                    0.0,
-                    0.0,
-                    x,
-                    y,
-                    1.0,
-                    -v * x,
-                    -v * y,
-                ]),
-            );
-            b[2 * k] = u;
-            b[2 * k + 1] = v;
-        }
-        let m = a.lu().solve(&b).unwrap();
-        Matrix3::new(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], 1.0)
+        let v = |(x, y): (f64, f64)| nalgebra::Vector2::new(x, y);
+        let src = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)].map(v);
+        crate::calib::zhang::find_homography(&src, &quad.map(v), false).unwrap()
     }
 
     fn detect(img: &GrayImage, dict: &Dictionary) -> Vec<Marker> {

@@ -30,7 +30,8 @@ pub use board::{
 };
 pub use board_file::{Board, BoardFileError, BoardSpec, MAX_BOARD_FILE_BYTES};
 pub use board_guess::{
-    board_of, guess_board, BoardCandidate, BoardGuess, GuessError, GuessedBoard, MIN_GUESS_MARKERS,
+    guess_board, round_ratio, BoardCandidate, BoardGuess, GuessError, GuessedBoard,
+    MIN_GUESS_MARKERS,
 };
 pub use board_pose::MIN_BOARD_POSE_POINTS;
 pub use charuco::{CharucoDetection, CharucoDetector, CharucoParameters};

@@ -549,23 +549,19 @@ fn run_guess(args: &GuessArgs, limits: &ImageLimits) -> anyhow::Result<ExitCode>
         let inputs: Vec<&Path> = args.images.iter().map(PathBuf::as_path).collect();
         super::common::check_not_an_input(out, &inputs)?;
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads.unwrap_or(0))
-        .build()
-        .context("cannot start the thread pool")?;
-    let found: Vec<anyhow::Result<Vec<Marker>>> = pool.install(|| {
-        args.images
-            .par_iter()
-            .map_init(
-                || Detector::new(dictionary.clone(), DetectorParameters::default()),
-                |det, path| {
-                    let det = det.as_mut().map_err(|e| anyhow::anyhow!("{e}"))?;
-                    let gray = super::common::open_gray(path, limits)?;
-                    Ok(det.detect(&gray)?.markers)
-                },
-            )
-            .collect()
-    });
+    super::common::thread_pool(args.threads)?;
+    let found: Vec<anyhow::Result<Vec<Marker>>> = args
+        .images
+        .par_iter()
+        .map_init(
+            || Detector::new(dictionary.clone(), DetectorParameters::default()),
+            |det, path| {
+                let det = det.as_mut().map_err(|e| anyhow::anyhow!("{e}"))?;
+                let gray = super::common::open_gray(path, limits)?;
+                Ok(det.detect(&gray)?.markers)
+            },
+        )
+        .collect();
     let mut failures = super::common::Failures::default();
     let mut views = Vec::new();
     for (path, result) in args.images.iter().zip(found) {
@@ -589,7 +585,7 @@ fn run_guess(args: &GuessArgs, limits: &ImageLimits) -> anyhow::Result<ExitCode>
         (_, Some(square), _) => square,
         // The description carries the ratio to three decimals: the square follows from it.
         (GuessedBoard::Charuco { marker_ratio, .. }, None, Some(marker)) => {
-            marker / ((marker_ratio * 1000.0).round() / 1000.0)
+            marker / overcam::aruco::round_ratio(*marker_ratio)
         }
         (GuessedBoard::Grid { .. }, None, Some(marker)) => marker,
         (_, None, None) => {
